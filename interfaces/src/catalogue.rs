@@ -1,0 +1,444 @@
+//! The topic catalogue: every topic's name, message type and QoS class, defined once.
+//!
+//! Processes open topics only through these constants (the runtime's `Node::publisher(TOPIC)`),
+//! so no two processes can disagree about a topic's type or QoS. iceoryx2 fixes a service's QoS
+//! when the first process creates it and refuses later openers asking for more; deriving every
+//! opener's QoS from this one table makes that impossible.
+
+use core::marker::PhantomData;
+
+use crate::msg::*;
+
+/// How a topic behaves; see design.md §4.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum QosClass {
+    /// Sensor-like data: newest wins, never blocks the publisher.
+    Stream,
+    /// State that late joiners need (map, path, mission, health): history 1.
+    Latched,
+    /// Control setpoints (cmd_vel, wheel_cmd): newest wins; a stale setpoint is a fault the
+    /// consumer detects by deadline.
+    Setpoint,
+    /// Commands that must not be lost (goal, cancel, estop): no overflow, checked delivery.
+    Event,
+}
+
+/// The iceoryx2 quality of service derived from a [`QosClass`] and the topic's fan-out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Qos {
+    /// The class.
+    pub class: QosClass,
+    /// Per-subscriber queue depth.
+    pub buffer: usize,
+    /// Samples replayed to late joiners.
+    pub history: usize,
+    /// Whether a full queue overwrites its oldest sample (false: the send is refused).
+    pub safe_overflow: bool,
+    /// Publishers allowed at once (dead ports count until cleaned).
+    pub max_publishers: usize,
+    /// Subscribers allowed at once.
+    pub max_subscribers: usize,
+    /// Samples a subscriber may hold at once.
+    pub max_borrowed: usize,
+}
+
+impl Qos {
+    /// The QoS of a class with default fan-out: a few publishers (a restarted process briefly
+    /// overlaps its dead predecessor) and room for tools (`strata topic echo`, the bridge).
+    pub const fn of(class: QosClass) -> Qos {
+        let (buffer, history, safe_overflow) = match class {
+            QosClass::Stream => (4, 0, true),
+            QosClass::Latched => (4, 1, true),
+            QosClass::Setpoint => (2, 0, true),
+            QosClass::Event => (32, 0, false),
+        };
+        Qos {
+            class,
+            buffer,
+            history,
+            safe_overflow,
+            max_publishers: 4,
+            max_subscribers: 12,
+            max_borrowed: 2,
+        }
+    }
+
+    /// The same QoS allowing `n` publishers.
+    pub const fn with_publishers(mut self, n: usize) -> Qos {
+        self.max_publishers = n;
+        self
+    }
+
+    /// The same QoS allowing `n` subscribers.
+    pub const fn with_subscribers(mut self, n: usize) -> Qos {
+        self.max_subscribers = n;
+        self
+    }
+
+    /// The same QoS with a queue of `n` per subscriber.
+    pub const fn with_buffer(mut self, n: usize) -> Qos {
+        self.buffer = n;
+        self
+    }
+}
+
+/// A typed topic: name, message type and QoS, bound together.
+#[derive(Debug)]
+pub struct Topic<T> {
+    /// The topic's name (`odom`); the iceoryx2 service is `strata/<name>`, the Zenoh key
+    /// `strata/<robot>/<name>`.
+    pub name: &'static str,
+    /// Its QoS.
+    pub qos: Qos,
+    kind: PhantomData<fn() -> T>,
+}
+
+impl<T> Clone for Topic<T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<T> Copy for Topic<T> {}
+
+impl<T> Topic<T> {
+    /// A topic named `name` with QoS `qos`.
+    pub const fn new(name: &'static str, qos: Qos) -> Self {
+        Self {
+            name,
+            qos,
+            kind: PhantomData,
+        }
+    }
+}
+
+/// A slice topic: a header type `H` and a variable-length payload of `T` (occupancy grids).
+#[derive(Debug)]
+pub struct SliceTopic<H, T> {
+    /// The topic's name.
+    pub name: &'static str,
+    /// Its QoS.
+    pub qos: Qos,
+    /// Elements the first publisher preallocates; it grows (power of two) beyond that.
+    pub initial_len: usize,
+    /// Samples the publisher preallocates (0: iceoryx2's worst case for the QoS). Lower it for
+    /// large payloads whose consumers never hold more than a few samples.
+    pub preallocated_samples: usize,
+    kind: PhantomData<fn() -> (H, T)>,
+}
+
+impl<H, T> Clone for SliceTopic<H, T> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<H, T> Copy for SliceTopic<H, T> {}
+
+impl<H, T> SliceTopic<H, T> {
+    /// A slice topic.
+    pub const fn new(name: &'static str, qos: Qos, initial_len: usize) -> Self {
+        Self {
+            name,
+            qos,
+            initial_len,
+            preallocated_samples: 0,
+            kind: PhantomData,
+        }
+    }
+
+    /// The same topic preallocating `initial_len` elements per sample.
+    pub const fn with_initial_len(mut self, initial_len: usize) -> Self {
+        self.initial_len = initial_len;
+        self
+    }
+
+    /// The same topic preallocating at most `n` samples.
+    pub const fn with_preallocated_samples(mut self, n: usize) -> Self {
+        self.preallocated_samples = n;
+        self
+    }
+}
+
+/// A request-response service: request type `Q`, response type `R`.
+#[derive(Debug)]
+pub struct RpcTopic<Q, R> {
+    /// The service's name.
+    pub name: &'static str,
+    /// The event service clients notify after sending a request.
+    pub request_events: &'static str,
+    /// The event service servers notify after answering.
+    pub response_events: &'static str,
+    /// Requests a client may have in flight.
+    pub max_active_requests: usize,
+    /// Clients allowed at once.
+    pub max_clients: usize,
+    /// Servers allowed at once (a restarted server overlaps its dead predecessor).
+    pub max_servers: usize,
+    kind: PhantomData<fn() -> (Q, R)>,
+}
+
+impl<Q, R> Clone for RpcTopic<Q, R> {
+    fn clone(&self) -> Self {
+        *self
+    }
+}
+impl<Q, R> Copy for RpcTopic<Q, R> {}
+
+const fn stream() -> Qos {
+    Qos::of(QosClass::Stream)
+}
+const fn latched() -> Qos {
+    Qos::of(QosClass::Latched)
+}
+const fn setpoint() -> Qos {
+    Qos::of(QosClass::Setpoint)
+}
+const fn event() -> Qos {
+    Qos::of(QosClass::Event)
+}
+
+/// Body velocity command, behaviors → motion.
+pub const CMD_VEL: Topic<VelocityCommand> = Topic::new("cmd_vel", setpoint());
+/// Wheel speed setpoints, motion → sim / motor driver.
+pub const WHEEL_CMD: Topic<WheelCommand> = Topic::new("wheel_cmd", setpoint());
+/// Car-like command, motion → sim.
+pub const CAR_CMD: Topic<CarCommand> = Topic::new("car_cmd", setpoint());
+/// Encoder readings, sim / driver → motion.
+pub const WHEEL_STATE: Topic<WheelState> = Topic::new("wheel_state", stream());
+/// Wheel odometry, motion → everyone.
+pub const ODOM: Topic<Odometry> = Topic::new("odom", stream());
+/// Map-frame pose estimate, localization → navigation.
+pub const POSE: Topic<PoseEstimate> = Topic::new("pose", stream());
+/// Laser scans.
+pub const SCAN: Topic<LaserScan> = Topic::new("scan", stream());
+/// Bumper contacts.
+pub const BUMPER: Topic<Bumper> = Topic::new("bumper", stream());
+/// Moving obstacles found by perception.
+pub const TRACKED_OBSTACLES: Topic<TrackedObstacles> = Topic::new("tracked_obstacles", stream());
+/// Simulator ground truth (tests and viewers only).
+pub const GROUND_TRUTH: Topic<GroundTruth> = Topic::new("ground_truth", stream());
+/// The current path, planner → behaviors, viewers.
+pub const PATH: Topic<Path> = Topic::new("path", latched());
+/// Navigation goals (from the CLI, the bridge, the manifest).
+pub const GOAL: Topic<Goal> = Topic::new("goal", event());
+/// Goal cancellation.
+pub const CANCEL: Topic<Cancel> = Topic::new("cancel", event());
+/// Emergency stop engage / release.
+pub const ESTOP: Topic<EmergencyStop> = Topic::new("estop", event());
+/// Mission progress, executive → supervisor, viewers.
+pub const MISSION_STATUS: Topic<MissionStatus> = Topic::new("mission_status", latched());
+/// Behavior activation, executive → behaviors.
+pub const BEHAVIOR_CMD: Topic<BehaviorCommand> = Topic::new("behavior_cmd", latched());
+/// Behavior progress and blockage, behaviors → executive, supervisor.
+pub const BEHAVIOR_STATUS: Topic<BehaviorStatus> = Topic::new("behavior_status", stream());
+/// Heartbeats of every process (one publisher each), → supervisor.
+pub const HEARTBEAT: Topic<Heartbeat> = Topic::new(
+    "heartbeat",
+    Qos::of(QosClass::Stream)
+        .with_publishers(DeploymentHealth::MAX_PROCESSES + 8)
+        .with_buffer(DeploymentHealth::MAX_PROCESSES * 2),
+);
+/// The supervisor's view of the deployment.
+pub const HEALTH: Topic<DeploymentHealth> = Topic::new("health", latched());
+/// Hopper state.
+pub const HOPPER_STATE: Topic<HopperState> = Topic::new("hopper_state", stream());
+/// Hopper command.
+pub const HOPPER_CMD: Topic<HopperCommand> = Topic::new("hopper_cmd", setpoint());
+/// The static occupancy grid (one byte per cell, row-major; see [`GridInfo`]).
+pub const MAP: SliceTopic<GridInfo, u8> = SliceTopic::new("map", latched(), 512 * 512);
+/// Plan requests, executive and supervisor → planner.
+pub const PLAN: RpcTopic<PlanRequest, PlanResponse> = RpcTopic {
+    name: "plan",
+    request_events: "plan/requests",
+    response_events: "plan/responses",
+    max_active_requests: 4,
+    max_clients: 8,
+    max_servers: 2,
+    kind: PhantomData,
+};
+
+/// What a topic carries, for tools that handle topics by name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TopicKind {
+    /// Fixed-size messages.
+    Message,
+    /// A header plus a slice.
+    Slice,
+    /// Request-response.
+    Rpc,
+}
+
+/// One catalogue row, for tools (`strata topic list`).
+#[derive(Debug, Clone, Copy)]
+pub struct TopicInfo {
+    /// Topic name.
+    pub name: &'static str,
+    /// Message type name as iceoryx2 sees it.
+    pub type_name: &'static str,
+    /// Its QoS class (`None` for request-response).
+    pub class: Option<QosClass>,
+    /// What it carries.
+    pub kind: TopicKind,
+}
+
+/// Calls the visitor's method with the typed topic named `name`; false when none has that name.
+///
+/// This is how tools such as `strata topic echo` handle any topic without a match per tool.
+pub fn visit_topic(name: &str, visitor: &mut impl TopicVisitor) -> bool {
+    macro_rules! try_topic {
+        ($($t:ident),*) => {
+            $( if name == $t.name { visitor.visit($t); return true; } )*
+        };
+    }
+    try_topic!(
+        CMD_VEL,
+        WHEEL_CMD,
+        CAR_CMD,
+        WHEEL_STATE,
+        ODOM,
+        POSE,
+        SCAN,
+        BUMPER,
+        TRACKED_OBSTACLES,
+        GROUND_TRUTH,
+        PATH,
+        GOAL,
+        CANCEL,
+        ESTOP,
+        MISSION_STATUS,
+        BEHAVIOR_CMD,
+        BEHAVIOR_STATUS,
+        HEARTBEAT,
+        HEALTH,
+        HOPPER_STATE,
+        HOPPER_CMD
+    );
+    if name == MAP.name {
+        visitor.visit_slice(MAP);
+        return true;
+    }
+    false
+}
+
+/// Receives a typed topic from [`visit_topic`].
+pub trait TopicVisitor {
+    /// A fixed-size message topic.
+    fn visit<T: Message>(&mut self, topic: Topic<T>);
+    /// A slice topic.
+    fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>);
+}
+
+/// Everything a message type must be to travel on a topic.
+pub trait Message:
+    iceoryx2::prelude::ZeroCopySend
+    + Copy
+    + Default
+    + core::fmt::Debug
+    + serde::Serialize
+    + for<'de> serde::Deserialize<'de>
+    + 'static
+{
+    /// The header.
+    fn header(&self) -> &Header;
+    /// The header, mutably.
+    fn header_mut(&mut self) -> &mut Header;
+}
+
+macro_rules! impl_message {
+    ($($t:ty),* $(,)?) => {
+        $(impl Message for $t {
+            fn header(&self) -> &Header { &self.header }
+            fn header_mut(&mut self) -> &mut Header { &mut self.header }
+        })*
+    };
+}
+
+impl_message!(
+    VelocityCommand,
+    Odometry,
+    PoseEstimate,
+    WheelCommand,
+    WheelState,
+    CarCommand,
+    LaserScan,
+    Bumper,
+    TrackedObstacles,
+    Path,
+    PlanRequest,
+    PlanResponse,
+    Goal,
+    Cancel,
+    MissionStatus,
+    BehaviorCommand,
+    BehaviorStatus,
+    EmergencyStop,
+    Heartbeat,
+    DeploymentHealth,
+    GridInfo,
+    GroundTruth,
+    HopperState,
+    HopperCommand,
+);
+
+/// Every catalogue row.
+pub fn topics() -> Vec<TopicInfo> {
+    struct Collect(Vec<TopicInfo>);
+    impl TopicVisitor for Collect {
+        fn visit<T: Message>(&mut self, topic: Topic<T>) {
+            self.0.push(TopicInfo {
+                name: topic.name,
+                // SAFETY: reading the name has no preconditions; the trait marks it unsafe
+                // only because implementors must keep layouts in sync.
+                type_name: unsafe { <T as iceoryx2::prelude::ZeroCopySend>::type_name() },
+                class: Some(topic.qos.class),
+                kind: TopicKind::Message,
+            });
+        }
+        fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+            self.0.push(TopicInfo {
+                name: topic.name,
+                // SAFETY: as above.
+                type_name: unsafe { <H as iceoryx2::prelude::ZeroCopySend>::type_name() },
+                class: Some(topic.qos.class),
+                kind: TopicKind::Slice,
+            });
+        }
+    }
+    let mut out = Collect(Vec::new());
+    for name in TOPIC_NAMES {
+        visit_topic(name, &mut out);
+    }
+    out.0.push(TopicInfo {
+        name: PLAN.name,
+        // SAFETY: as above.
+        type_name: unsafe { <PlanRequest as iceoryx2::prelude::ZeroCopySend>::type_name() },
+        class: None,
+        kind: TopicKind::Rpc,
+    });
+    out.0
+}
+
+/// The names of every publish-subscribe topic in the catalogue.
+pub const TOPIC_NAMES: &[&str] = &[
+    "cmd_vel",
+    "wheel_cmd",
+    "car_cmd",
+    "wheel_state",
+    "odom",
+    "pose",
+    "scan",
+    "bumper",
+    "tracked_obstacles",
+    "ground_truth",
+    "path",
+    "goal",
+    "cancel",
+    "estop",
+    "mission_status",
+    "behavior_cmd",
+    "behavior_status",
+    "heartbeat",
+    "health",
+    "hopper_state",
+    "hopper_cmd",
+    "map",
+];

@@ -1,0 +1,835 @@
+//! Every message exchanged between Strata processes.
+//!
+//! All types are `#[repr(C)]`, `Copy`, contain no pointers, and carry a versioned iceoryx2 type
+//! name (`strata/<Type>/v<N>`). iceoryx2 checks only name, size and alignment: **bump the version
+//! in the type name whenever a layout changes**. Units are part of field names.
+
+use iceoryx2::prelude::ZeroCopySend;
+use serde::{Deserialize, Serialize};
+
+use crate::fields::{Bounded, EnumField, Flag, Name};
+use crate::int_enum;
+
+/// Starts every message: when it was stamped and its sequence number on its topic.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct Header {
+    /// Deployment time at which the data was valid, in nanoseconds.
+    pub stamp_ns: u64,
+    /// Per-publisher sequence number, starting at 0.
+    pub seq: u64,
+}
+
+/// A 2-D pose in a named frame (map or odom, by topic).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct Pose2D {
+    /// Position along x, metres.
+    pub x_m: f64,
+    /// Position along y, metres.
+    pub y_m: f64,
+    /// Heading, radians, counter-clockwise from +x.
+    pub theta_rad: f64,
+}
+
+/// A 2-D body velocity (unicycle form).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct Twist2D {
+    /// Forward speed, m/s.
+    pub v_mps: f64,
+    /// Yaw rate, rad/s, counter-clockwise positive.
+    pub omega_radps: f64,
+}
+
+/// A point in the plane.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct Point2D {
+    /// x, metres.
+    pub x_m: f64,
+    /// y, metres.
+    pub y_m: f64,
+}
+
+/// Velocity command to motion control (`cmd_vel`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/VelocityCommand/v1")]
+#[serde(deny_unknown_fields)]
+pub struct VelocityCommand {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Commanded body velocity.
+    pub twist: Twist2D,
+}
+
+/// Wheel odometry: pose in the odom frame and body velocity, from the encoders.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Odometry/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Odometry {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Pose in the odom frame.
+    pub pose: Pose2D,
+    /// Body velocity.
+    pub twist: Twist2D,
+    /// Distance travelled since start, metres.
+    pub distance_m: f64,
+}
+
+/// The map-frame pose estimate (`pose`) that localization publishes.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/PoseEstimate/v1")]
+#[serde(deny_unknown_fields)]
+pub struct PoseEstimate {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Estimated pose in the map frame.
+    pub pose: Pose2D,
+    /// Standard deviation of x and y, metres.
+    pub sigma_xy_m: f64,
+    /// Standard deviation of the heading, radians.
+    pub sigma_theta_rad: f64,
+}
+
+/// Wheel angular-velocity setpoints to the motor driver (`wheel_cmd`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/WheelCommand/v1")]
+#[serde(deny_unknown_fields)]
+pub struct WheelCommand {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Left wheel speed setpoint, rad/s.
+    pub left_radps: f64,
+    /// Right wheel speed setpoint, rad/s.
+    pub right_radps: f64,
+}
+
+/// Wheel encoder readings (`wheel_state`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/WheelState/v1")]
+#[serde(deny_unknown_fields)]
+pub struct WheelState {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Cumulative left encoder count.
+    pub left_ticks: i64,
+    /// Cumulative right encoder count.
+    pub right_ticks: i64,
+    /// Encoder counts per wheel revolution.
+    pub ticks_per_rev: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Measured left wheel speed, rad/s.
+    pub left_radps: f64,
+    /// Measured right wheel speed, rad/s.
+    pub right_radps: f64,
+}
+
+/// Command for a car-like robot (seed 000): speed and steering rate (`car_cmd`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/CarCommand/v1")]
+#[serde(deny_unknown_fields)]
+pub struct CarCommand {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Driving speed, m/s.
+    pub speed_mps: f64,
+    /// Steering angle rate, rad/s.
+    pub steering_rate_radps: f64,
+}
+
+/// A planar laser scan (`scan`), beams counter-clockwise from `angle_min_rad`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/LaserScan/v1")]
+#[serde(deny_unknown_fields)]
+pub struct LaserScan {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Angle of the first beam in the sensor frame, radians.
+    pub angle_min_rad: f32,
+    /// Angle between beams, radians.
+    pub angle_increment_rad: f32,
+    /// Shortest measurable range, metres.
+    pub range_min_m: f32,
+    /// Longest measurable range, metres; a beam that hit nothing reads this.
+    pub range_max_m: f32,
+    /// Measured ranges, metres.
+    pub ranges_m: Bounded<f32, { LaserScan::MAX_BEAMS }>,
+}
+
+impl LaserScan {
+    /// The most beams a scan holds.
+    pub const MAX_BEAMS: usize = 1080;
+}
+
+/// Bumper contacts (`bumper`), one bit per bumper.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Bumper/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Bumper {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Contact bits; see [`Bumper::FRONT`] etc. Unknown bits make [`Bumper::contacts`] fail.
+    pub contact_bits: u32,
+}
+
+/// A bumper bit was set that names no bumper.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("unknown bumper bits {0:#x}")]
+pub struct InvalidBumperBits(pub u32);
+
+impl Bumper {
+    /// Front bumper.
+    pub const FRONT: u32 = 1 << 0;
+    /// Left bumper.
+    pub const LEFT: u32 = 1 << 1;
+    /// Right bumper.
+    pub const RIGHT: u32 = 1 << 2;
+    /// Rear bumper.
+    pub const REAR: u32 = 1 << 3;
+    const ALL: u32 = Self::FRONT | Self::LEFT | Self::RIGHT | Self::REAR;
+
+    /// The contact bits, or an error if an unknown bit is set.
+    pub fn contacts(&self) -> Result<u32, InvalidBumperBits> {
+        if self.contact_bits & !Self::ALL != 0 {
+            Err(InvalidBumperBits(self.contact_bits))
+        } else {
+            Ok(self.contact_bits)
+        }
+    }
+
+    /// Whether any bumper is pressed (an invalid field counts as pressed: fail safe).
+    pub fn any_pressed(&self) -> bool {
+        self.contacts().map_or(true, |bits| bits != 0)
+    }
+}
+
+/// One moving obstacle as tracked by perception.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct TrackedObstacle {
+    /// Track identifier, stable while the track lives.
+    pub track_id: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Position in the map frame.
+    pub position: Point2D,
+    /// Velocity in the map frame, m/s.
+    pub vx_mps: f64,
+    /// Velocity in the map frame, m/s.
+    pub vy_mps: f64,
+    /// Radius of a bounding circle, metres.
+    pub radius_m: f64,
+}
+
+/// Moving obstacles found in the laser scan (`tracked_obstacles`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/TrackedObstacles/v1")]
+#[serde(deny_unknown_fields)]
+pub struct TrackedObstacles {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The tracks.
+    pub obstacles: Bounded<TrackedObstacle, { TrackedObstacles::MAX_OBSTACLES }>,
+}
+
+impl TrackedObstacles {
+    /// The most tracks a message holds.
+    pub const MAX_OBSTACLES: usize = 64;
+}
+
+int_enum! {
+    /// Why a plan was asked for.
+    #[derive(Default)]
+    pub enum PlanReason {
+        /// A new goal.
+        #[default]
+        NewGoal = 0 => "new_goal",
+        /// Behaviors reported the path blocked.
+        Blocked = 1 => "blocked",
+        /// Behaviors reported no progress.
+        NoProgress = 2 => "no_progress",
+        /// After a recovery manoeuvre.
+        Recovery = 3 => "recovery",
+        /// A restarted process asks for the current goal again.
+        Resume = 4 => "resume",
+    }
+}
+
+int_enum! {
+    /// Which global planner to use.
+    #[derive(Default)]
+    pub enum PlannerKind {
+        /// The planner's configured default.
+        #[default]
+        Default = 0 => "default",
+        /// NF1 wavefront.
+        Nf1 = 1 => "nf1",
+        /// A* on the grid.
+        AStar = 2 => "a_star",
+        /// Visibility graph over grown polygons.
+        VisibilityGraph = 3 => "visibility_graph",
+        /// Theta* (any-angle).
+        ThetaStar = 4 => "theta_star",
+    }
+}
+
+int_enum! {
+    /// Why planning failed, or `None`.
+    #[derive(Default)]
+    pub enum PlanFailure {
+        /// Planning succeeded.
+        #[default]
+        None = 0 => "none",
+        /// The start lies in an obstacle.
+        StartOccupied = 1 => "start_occupied",
+        /// The goal lies in an obstacle.
+        GoalOccupied = 2 => "goal_occupied",
+        /// No path exists.
+        NoPath = 3 => "no_path",
+        /// The planner ran out of time.
+        Timeout = 4 => "timeout",
+        /// The request was malformed (non-finite numbers, outside the map).
+        InvalidRequest = 5 => "invalid_request",
+        /// The path has more points than a message holds.
+        TooLong = 6 => "too_long",
+    }
+}
+
+/// A grid cell, by column and row.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct Cell {
+    /// Column.
+    pub col: i32,
+    /// Row.
+    pub row: i32,
+}
+
+/// A path through the map (`path`, latched; also the body of a plan response).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Path/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Path {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal this path leads to.
+    pub goal_id: u64,
+    /// The plan that produced it (increases with every replan).
+    pub plan_id: u64,
+    /// Why there is no path, or `none`.
+    pub failure: EnumField<PlanFailure>,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Length along the points, metres.
+    pub length_m: f64,
+    /// Way points in the map frame, start first.
+    pub points: Bounded<Point2D, { Path::MAX_POINTS }>,
+}
+
+impl Path {
+    /// The most points a path holds.
+    pub const MAX_POINTS: usize = 2048;
+}
+
+/// A request to the planner (request-response `plan`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/PlanRequest/v1")]
+#[serde(deny_unknown_fields)]
+pub struct PlanRequest {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal to plan for.
+    pub goal_id: u64,
+    /// Start pose (map frame).
+    pub start: Pose2D,
+    /// Goal pose (map frame).
+    pub goal: Pose2D,
+    /// Why the plan is asked for.
+    pub reason: EnumField<PlanReason>,
+    /// Which planner.
+    pub planner: EnumField<PlannerKind>,
+    /// Time budget, milliseconds (0 = the planner's default).
+    pub timeout_ms: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Cells to treat as blocked in addition to the costmap (a reported blockage).
+    pub blocked_cells: Bounded<Cell, { PlanRequest::MAX_BLOCKED_CELLS }>,
+}
+
+impl PlanRequest {
+    /// The most blocked cells a request carries.
+    pub const MAX_BLOCKED_CELLS: usize = 256;
+}
+
+/// The planner's answer to a [`PlanRequest`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/PlanResponse/v1")]
+#[serde(deny_unknown_fields)]
+pub struct PlanResponse {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Time spent planning, microseconds.
+    pub compute_us: u64,
+    /// The path, or its failure reason.
+    pub path: Path,
+}
+
+int_enum! {
+    /// Goal options.
+    #[derive(Default)]
+    pub enum GoalKind {
+        /// Reach the position; any final heading.
+        #[default]
+        Position = 0 => "position",
+        /// Reach the position and the heading.
+        Pose = 1 => "pose",
+        /// Pass through the position without stopping (a waypoint).
+        Waypoint = 2 => "waypoint",
+    }
+}
+
+/// A navigation goal (`goal`, event class).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Goal/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Goal {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Identifier chosen by the sender (0 = assign one).
+    pub goal_id: u64,
+    /// Target pose in the map frame.
+    pub pose: Pose2D,
+    /// Position tolerance, metres (0 = default).
+    pub tolerance_m: f64,
+    /// Position, pose or waypoint.
+    pub kind: EnumField<GoalKind>,
+    /// Padding, always 0.
+    pub reserved: u32,
+}
+
+/// Cancels a goal (`cancel`, event class).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Cancel/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Cancel {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal to cancel; 0 cancels the current goal and empties the queue.
+    pub goal_id: u64,
+}
+
+int_enum! {
+    /// State of the mission's current goal.
+    #[derive(Default)]
+    pub enum MissionState {
+        /// No goal.
+        #[default]
+        Idle = 0 => "idle",
+        /// Waiting for a path.
+        Planning = 1 => "planning",
+        /// Driving.
+        Active = 2 => "active",
+        /// Running a recovery manoeuvre.
+        Recovering = 3 => "recovering",
+        /// The goal was reached.
+        Succeeded = 4 => "succeeded",
+        /// The goal was given up; see the abort reason.
+        Aborted = 5 => "aborted",
+        /// The goal was cancelled.
+        Cancelled = 6 => "cancelled",
+    }
+}
+
+int_enum! {
+    /// Why a goal was aborted.
+    #[derive(Default)]
+    pub enum AbortReason {
+        /// Not aborted.
+        #[default]
+        None = 0 => "none",
+        /// The planner found no path.
+        NoPath = 1 => "no_path",
+        /// Stuck after recovery.
+        Stuck = 2 => "stuck",
+        /// The goal timed out.
+        Timeout = 3 => "timeout",
+        /// The goal is invalid (outside the map, in an obstacle).
+        InvalidGoal = 4 => "invalid_goal",
+        /// An emergency stop or a failed process stopped the mission.
+        SafetyStop = 5 => "safety_stop",
+    }
+}
+
+/// The mission as the executive sees it (`mission_status`, latched).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/MissionStatus/v1")]
+#[serde(deny_unknown_fields)]
+pub struct MissionStatus {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The current (or last) goal.
+    pub goal_id: u64,
+    /// Index of the current goal in the mission, from 0.
+    pub goal_index: u32,
+    /// Goals in the mission so far.
+    pub n_goals: u32,
+    /// State of the current goal.
+    pub state: EnumField<MissionState>,
+    /// Why it was aborted, when it was.
+    pub abort_reason: EnumField<AbortReason>,
+    /// Replans for the current goal so far.
+    pub replans: u32,
+    /// Goals that succeeded so far.
+    pub n_succeeded: u32,
+    /// Distance left along the path, metres.
+    pub distance_remaining_m: f64,
+}
+
+int_enum! {
+    /// What the behaviors tier should do.
+    #[derive(Default)]
+    pub enum BehaviorKind {
+        /// Stand still.
+        #[default]
+        Idle = 0 => "idle",
+        /// Follow the current path, avoiding obstacles.
+        FollowPath = 1 => "follow_path",
+        /// Approach the goal pose directly.
+        ReachGoal = 2 => "reach_goal",
+        /// Turn in place to refresh the local map.
+        RotateInPlace = 3 => "rotate_in_place",
+        /// Back off a short distance.
+        BackOff = 4 => "back_off",
+    }
+}
+
+/// Activates a behavior (`behavior_cmd`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/BehaviorCommand/v1")]
+#[serde(deny_unknown_fields)]
+pub struct BehaviorCommand {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal this serves.
+    pub goal_id: u64,
+    /// The path to follow (matches `path.plan_id`).
+    pub plan_id: u64,
+    /// Which behavior.
+    pub behavior: EnumField<BehaviorKind>,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// The goal pose.
+    pub goal: Pose2D,
+    /// Position tolerance, metres.
+    pub tolerance_m: f64,
+}
+
+int_enum! {
+    /// How the active behavior is doing.
+    #[derive(Default)]
+    pub enum BehaviorState {
+        /// Nothing active.
+        #[default]
+        Idle = 0 => "idle",
+        /// Running and progressing.
+        Running = 1 => "running",
+        /// Finished successfully.
+        Succeeded = 2 => "succeeded",
+        /// The path is blocked (debounced); see `blocked_at`.
+        Blocked = 3 => "blocked",
+        /// No progress for too long.
+        NoProgress = 4 => "no_progress",
+        /// Failed otherwise.
+        Failed = 5 => "failed",
+    }
+}
+
+/// Progress and blockage of the active behavior (`behavior_status`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/BehaviorStatus/v1")]
+#[serde(deny_unknown_fields)]
+pub struct BehaviorStatus {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal being served.
+    pub goal_id: u64,
+    /// The path being followed.
+    pub plan_id: u64,
+    /// The active behavior.
+    pub behavior: EnumField<BehaviorKind>,
+    /// Its state.
+    pub state: EnumField<BehaviorState>,
+    /// Distance left along the path, metres.
+    pub distance_remaining_m: f64,
+    /// Where the path is blocked (valid when `state` is blocked).
+    pub blocked_at: Point2D,
+    /// Radius around `blocked_at` to treat as blocked, metres.
+    pub blocked_radius_m: f64,
+}
+
+/// Engages or releases the emergency stop (`estop`, event class; latched in motion control).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/EmergencyStop/v1")]
+#[serde(deny_unknown_fields)]
+pub struct EmergencyStop {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// True engages, false releases.
+    pub engage: Flag,
+    /// Padding, always 0.
+    pub reserved: [u8; 7],
+    /// Who sent it (`cli`, `supervisor`, `bridge`, ...).
+    pub source: Name,
+}
+
+int_enum! {
+    /// A process's own view of itself.
+    #[derive(Default)]
+    pub enum ProcessState {
+        /// Opening ports.
+        #[default]
+        Starting = 0 => "starting",
+        /// Ports open, working.
+        Ready = 1 => "ready",
+        /// Working, but an input is stale.
+        Degraded = 2 => "degraded",
+        /// Shutting down.
+        Stopping = 3 => "stopping",
+    }
+}
+
+/// Liveness from inside a process's work loop (`heartbeat`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Heartbeat/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Heartbeat {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The process's name in the manifest.
+    pub process: Name,
+    /// Its state.
+    pub state: EnumField<ProcessState>,
+    /// Its OS process id.
+    pub pid: u32,
+    /// Loop iterations so far.
+    pub n_iterations: u64,
+    /// Ticks that started late or ran past their period.
+    pub n_overruns: u64,
+    /// Missed input deadlines so far.
+    pub n_stale_inputs: u64,
+}
+
+int_enum! {
+    /// A process as the supervisor sees it.
+    #[derive(Default)]
+    pub enum SupervisedState {
+        /// Not started yet.
+        #[default]
+        Pending = 0 => "pending",
+        /// Started, not ready yet.
+        Starting = 1 => "starting",
+        /// Ready and heart beating.
+        Running = 2 => "running",
+        /// Died or hung; waiting to restart.
+        Restarting = 3 => "restarting",
+        /// Restart budget spent, or exited for good.
+        Failed = 4 => "failed",
+        /// Exited normally (transient or temporary).
+        Exited = 5 => "exited",
+        /// Stopped by the supervisor.
+        Stopped = 6 => "stopped",
+    }
+}
+
+/// One supervised process, in [`DeploymentHealth`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessHealth {
+    /// The process's name in the manifest.
+    pub process: Name,
+    /// Its state.
+    pub state: EnumField<SupervisedState>,
+    /// Its OS process id (0 when not running).
+    pub pid: u32,
+    /// Restarts so far.
+    pub n_restarts: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Deployment time of the last heartbeat (0 = none yet).
+    pub last_heartbeat_ns: u64,
+    /// Loop overruns, as last reported.
+    pub n_overruns: u64,
+    /// Missed input deadlines, as last reported.
+    pub n_stale_inputs: u64,
+}
+
+/// The supervisor's view of the deployment (`health`, latched).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/DeploymentHealth/v1")]
+#[serde(deny_unknown_fields)]
+pub struct DeploymentHealth {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Deployment name.
+    pub deployment: Name,
+    /// Supervisor's OS process id.
+    pub supervisor_pid: u32,
+    /// Padding, always 0.
+    pub reserved: u32,
+    /// Every process of the manifest.
+    pub processes: Bounded<ProcessHealth, { DeploymentHealth::MAX_PROCESSES }>,
+}
+
+impl DeploymentHealth {
+    /// The most processes a deployment has.
+    pub const MAX_PROCESSES: usize = 32;
+}
+
+/// Describes the cells of an occupancy grid (the user header of the `map` slice topic).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/GridInfo/v1")]
+#[serde(deny_unknown_fields)]
+pub struct GridInfo {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Columns.
+    pub width_cells: u32,
+    /// Rows.
+    pub height_cells: u32,
+    /// Edge length of a cell, metres.
+    pub resolution_m: f64,
+    /// Map-frame pose of cell (0, 0)'s outer corner.
+    pub origin: Pose2D,
+}
+
+impl GridInfo {
+    /// Cell value: free.
+    pub const FREE: u8 = 0;
+    /// Cell value: occupied.
+    pub const OCCUPIED: u8 = 100;
+    /// Cell value: unknown.
+    pub const UNKNOWN: u8 = 255;
+}
+
+/// Simulator ground truth (`ground_truth`), for tests and viewers only; navigation never reads it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/GroundTruth/v1")]
+#[serde(deny_unknown_fields)]
+pub struct GroundTruth {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// True pose in the map frame.
+    pub pose: Pose2D,
+    /// True body velocity.
+    pub twist: Twist2D,
+    /// Collisions so far in which the robot was moving.
+    pub n_collisions: u32,
+    /// Collisions so far in which a moving obstacle ran into the standing robot.
+    pub n_collisions_while_stopped: u32,
+    /// Smallest distance between footprint and any obstacle so far, metres.
+    pub min_clearance_m: f64,
+    /// Whether the footprint overlaps an obstacle now.
+    pub in_collision: Flag,
+    /// Padding, always 0.
+    pub reserved: [u8; 7],
+}
+
+int_enum! {
+    /// Phase of the hopper's hop cycle (seed 002).
+    #[derive(Default)]
+    pub enum HopperPhase {
+        /// In the air.
+        #[default]
+        Flight = 0 => "flight",
+        /// Foot on the ground, leg compressing.
+        Compression = 1 => "compression",
+        /// Foot on the ground, leg thrusting.
+        Thrust = 2 => "thrust",
+    }
+}
+
+/// State of the one-legged hopper (`hopper_state`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/HopperState/v1")]
+#[serde(deny_unknown_fields)]
+pub struct HopperState {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Horizontal position of the body, metres.
+    pub x_m: f64,
+    /// Height of the body, metres.
+    pub z_m: f64,
+    /// Horizontal speed, m/s.
+    pub vx_mps: f64,
+    /// Vertical speed, m/s.
+    pub vz_mps: f64,
+    /// Body pitch, radians.
+    pub body_pitch_rad: f64,
+    /// Leg angle from vertical, radians.
+    pub leg_angle_rad: f64,
+    /// Leg length, metres.
+    pub leg_length_m: f64,
+    /// Hop phase.
+    pub phase: EnumField<HopperPhase>,
+    /// Padding, always 0.
+    pub reserved: u32,
+}
+
+/// Command to the hopper's controller (`hopper_cmd`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/HopperCommand/v1")]
+#[serde(deny_unknown_fields)]
+pub struct HopperCommand {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Desired forward speed, m/s.
+    pub speed_mps: f64,
+    /// Desired hop height, metres.
+    pub hop_height_m: f64,
+}
+
+/// Header of the IPC benchmark's slice payload (`bench/ping`, `bench/pong`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/BenchHeader/v1")]
+#[serde(deny_unknown_fields)]
+pub struct BenchHeader {
+    /// Round-trip sequence number.
+    pub seq: u64,
+    /// Sender's monotonic clock at send, nanoseconds.
+    pub sent_ns: u64,
+}

@@ -1,0 +1,160 @@
+//! The deployment clock: monotonic time since the deployment started, scaled.
+//!
+//! Every process of a deployment shares the same epoch (a `CLOCK_MONOTONIC` reading taken by the
+//! supervisor) and the same time scale, so stamps from different processes are comparable and a
+//! test can run a deployment several times faster than real time. This is the only module that
+//! reads the OS clock; algorithms get `now` as an argument.
+
+use std::time::Duration;
+
+/// Nanoseconds of `CLOCK_MONOTONIC`, the same in every process on the machine.
+pub fn monotonic_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
+    assert_eq!(rc, 0, "CLOCK_MONOTONIC is always available");
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// A time scale was not a finite number in (0, 1000].
+#[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
+#[error("time scale {0} must be a finite number greater than 0 and at most 1000")]
+pub struct InvalidTimeScale(pub f64);
+
+/// Monotonic deployment time with a time scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Clock {
+    epoch_monotonic_ns: u64,
+    time_scale: f64,
+}
+
+impl Clock {
+    /// A clock whose zero is now.
+    pub fn start(time_scale: f64) -> Result<Self, InvalidTimeScale> {
+        Self::with_epoch(monotonic_ns(), time_scale)
+    }
+
+    /// A clock whose zero is the monotonic reading `epoch_monotonic_ns`.
+    pub fn with_epoch(epoch_monotonic_ns: u64, time_scale: f64) -> Result<Self, InvalidTimeScale> {
+        if !(time_scale.is_finite() && time_scale > 0.0 && time_scale <= 1000.0) {
+            return Err(InvalidTimeScale(time_scale));
+        }
+        Ok(Self {
+            epoch_monotonic_ns,
+            time_scale,
+        })
+    }
+
+    /// The monotonic reading at deployment time zero.
+    pub fn epoch_monotonic_ns(&self) -> u64 {
+        self.epoch_monotonic_ns
+    }
+
+    /// Deployment seconds per wall second.
+    pub fn time_scale(&self) -> f64 {
+        self.time_scale
+    }
+
+    /// Deployment time now, nanoseconds.
+    pub fn now_ns(&self) -> u64 {
+        self.deployment_ns_at(monotonic_ns())
+    }
+
+    /// Deployment time at the monotonic reading `monotonic_ns` (0 before the epoch).
+    pub fn deployment_ns_at(&self, monotonic_ns: u64) -> u64 {
+        let wall = monotonic_ns.saturating_sub(self.epoch_monotonic_ns);
+        (wall as f64 * self.time_scale) as u64
+    }
+
+    /// The wall-clock duration that lasts `deployment` in deployment time.
+    pub fn to_wall(&self, deployment: Duration) -> Duration {
+        deployment.div_f64(self.time_scale)
+    }
+
+    /// The deployment duration that lasts `wall` in wall time.
+    pub fn to_deployment(&self, wall: Duration) -> Duration {
+        wall.mul_f64(self.time_scale)
+    }
+
+    /// Sleeps for `deployment` in deployment time. Only for tools and tests; processes wait in
+    /// their WaitSet instead.
+    pub fn sleep(&self, deployment: Duration) {
+        std::thread::sleep(self.to_wall(deployment));
+    }
+}
+
+/// A wall-clock stopwatch, for timeouts in tools and tests.
+#[derive(Debug, Clone, Copy)]
+pub struct Stopwatch {
+    start_ns: u64,
+}
+
+impl Stopwatch {
+    /// Starts now.
+    pub fn start() -> Self {
+        Self {
+            start_ns: monotonic_ns(),
+        }
+    }
+    /// Wall time since start.
+    pub fn elapsed(&self) -> Duration {
+        Duration::from_nanos(monotonic_ns().saturating_sub(self.start_ns))
+    }
+}
+
+/// Calls `condition` every few milliseconds until it returns `Some`, or `None` after `timeout`
+/// (wall time).
+pub fn wait_until<T>(timeout: Duration, mut condition: impl FnMut() -> Option<T>) -> Option<T> {
+    let watch = Stopwatch::start();
+    loop {
+        if let Some(v) = condition() {
+            return Some(v);
+        }
+        if watch.elapsed() >= timeout {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scale_is_applied_from_the_epoch() {
+        let clock = Clock::with_epoch(1_000, 4.0).unwrap();
+        assert_eq!(clock.deployment_ns_at(500), 0, "before the epoch reads 0");
+        assert_eq!(clock.deployment_ns_at(1_000), 0);
+        assert_eq!(clock.deployment_ns_at(1_250), 1_000);
+        assert_eq!(clock.to_wall(Duration::from_millis(100)), Duration::from_millis(25));
+        assert_eq!(clock.to_deployment(Duration::from_millis(25)), Duration::from_millis(100));
+    }
+
+    #[test]
+    fn bad_scales_are_refused() {
+        for bad in [0.0, -1.0, f64::NAN, f64::INFINITY, 1e6] {
+            assert!(Clock::start(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn clock_is_monotonic() {
+        let clock = Clock::start(10.0).unwrap();
+        let mut last = clock.now_ns();
+        for _ in 0..1000 {
+            let now = clock.now_ns();
+            assert!(now >= last);
+            last = now;
+        }
+    }
+
+    #[test]
+    fn wait_until_times_out() {
+        assert_eq!(wait_until(Duration::from_millis(20), || None::<()>), None);
+        assert_eq!(wait_until(Duration::from_millis(20), || Some(3)), Some(3));
+    }
+}

@@ -1,0 +1,493 @@
+//! The deployment manifest: the deployment, the robot description, and the processes.
+//!
+//! A manifest is deserialized into [`RawManifest`] (the TOML schema, unknown keys refused) and
+//! then validated into [`Manifest`]: unique process names, known dependencies, no dependency
+//! cycles, a usable iceoryx2 prefix. Every error names the file, the line and the key.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::{self, line_of, ConfigError};
+
+/// The TOML schema of a manifest.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawManifest {
+    /// `[deployment]`.
+    pub deployment: RawDeployment,
+    /// `[robot]`.
+    pub robot: RobotDescription,
+    /// `[supervisor]`, optional.
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+    /// `[[process]]` entries.
+    #[serde(default, rename = "process")]
+    pub processes: Vec<RawProcess>,
+}
+
+/// `[deployment]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawDeployment {
+    /// Deployment name (letters, digits, `-`, `_`).
+    pub name: String,
+    /// Robot identifier, used in Zenoh keys (`strata/<robot_id>/<topic>`).
+    pub robot_id: String,
+    /// iceoryx2 prefix isolating this deployment's shared memory; default `strata_<name>_`.
+    pub iceoryx2_prefix: Option<String>,
+    /// Deployment seconds per wall second (default 1.0).
+    #[serde(default = "one")]
+    pub time_scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+/// The physical robot; every process reads the same description.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RobotDescription {
+    /// Radius of the circular footprint, metres.
+    pub footprint_radius_m: f64,
+    /// Nominal wheel radius, metres.
+    pub wheel_radius_m: f64,
+    /// Nominal distance between the wheels' contact points, metres.
+    pub wheelbase_m: f64,
+    /// Forward speed limit, m/s.
+    pub max_speed_mps: f64,
+    /// Reverse speed limit (a positive number), m/s.
+    pub max_reverse_speed_mps: f64,
+    /// Yaw rate limit, rad/s.
+    pub max_yaw_rate_radps: f64,
+    /// Linear acceleration limit, m/s².
+    pub max_accel_mps2: f64,
+    /// Braking limit, m/s².
+    pub max_decel_mps2: f64,
+    /// Yaw acceleration limit, rad/s².
+    pub max_yaw_accel_radps2: f64,
+    /// Where the laser sits on the robot.
+    pub laser_mount: MountPose,
+}
+
+/// A sensor's pose in the robot frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MountPose {
+    /// Forward offset, metres.
+    pub x_m: f64,
+    /// Leftward offset, metres.
+    pub y_m: f64,
+    /// Yaw, radians.
+    pub theta_rad: f64,
+}
+
+/// `[supervisor]`: deadlines and the default restart budget.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// A started process must report ready within this (deployment) time.
+    pub startup_timeout_ms: u64,
+    /// A process whose last heartbeat is older than this (deployment time) is hung.
+    pub heartbeat_timeout_ms: u64,
+    /// How long a process gets to exit after SIGTERM before SIGKILL (wall time).
+    pub stop_timeout_ms: u64,
+    /// Restarts allowed within `restart_window_s` before the supervisor gives up.
+    pub max_restarts: u32,
+    /// The restart budget's window, deployment seconds.
+    pub restart_window_s: f64,
+    /// Wait before restarting a process, deployment time.
+    pub restart_delay_ms: u64,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            startup_timeout_ms: 10_000,
+            heartbeat_timeout_ms: 1_000,
+            stop_timeout_ms: 3_000,
+            max_restarts: 5,
+            restart_window_s: 60.0,
+            restart_delay_ms: 100,
+        }
+    }
+}
+
+/// When a process that ended is started again (Erlang/OTP's terms).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RestartPolicy {
+    /// Always restarted.
+    #[default]
+    Permanent,
+    /// Restarted only when it failed (non-zero exit, signal, hang).
+    Transient,
+    /// Never restarted.
+    Temporary,
+}
+
+/// `[[process]]`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RawProcess {
+    /// Unique name within the deployment.
+    pub name: String,
+    /// Which service it runs (`sim`, `teleop`, ...).
+    pub service: String,
+    /// Names of processes that must be ready first.
+    #[serde(default)]
+    pub depends_on: Vec<String>,
+    /// Restart policy.
+    #[serde(default)]
+    pub restart: RestartPolicy,
+    /// The service's configuration, inline.
+    pub config: Option<toml::Spanned<toml::Table>>,
+    /// The service's configuration, as a file relative to the manifest.
+    pub config_file: Option<PathBuf>,
+}
+
+/// A validated manifest.
+#[derive(Debug, Clone)]
+pub struct Manifest {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// Deployment name.
+    pub name: String,
+    /// Robot identifier.
+    pub robot_id: String,
+    /// iceoryx2 prefix.
+    pub prefix: String,
+    /// Time scale.
+    pub time_scale: f64,
+    /// The robot.
+    pub robot: RobotDescription,
+    /// Supervisor settings.
+    pub supervisor: SupervisorConfig,
+    /// Processes in start order (dependencies first).
+    pub processes: Vec<ProcessSpec>,
+}
+
+/// A validated `[[process]]`.
+#[derive(Debug, Clone)]
+pub struct ProcessSpec {
+    /// Unique name.
+    pub name: String,
+    /// Service.
+    pub service: String,
+    /// Dependencies (by name).
+    pub depends_on: Vec<String>,
+    /// Restart policy.
+    pub restart: RestartPolicy,
+    /// Its configuration table (inline or loaded from `config_file`; empty when none).
+    pub config: toml::Table,
+    /// Where the configuration came from, for error messages.
+    pub config_source: PathBuf,
+    /// Line of the configuration's start in `config_source`.
+    pub config_line: Option<usize>,
+    /// Key prefix of the configuration in `config_source` (`process[0].config`, or empty).
+    pub config_key: String,
+}
+
+impl ProcessSpec {
+    /// Parses this process's configuration as `T`; errors name the file, line and key.
+    pub fn parse_config<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
+        config::from_table(
+            &self.config_source,
+            self.config_line,
+            &self.config_key,
+            &self.config,
+        )
+    }
+}
+
+const MAX_PREFIX_LEN: usize = 32;
+
+/// Whether `prefix` is usable as an iceoryx2 prefix and a file name.
+pub fn validate_prefix(prefix: &str) -> Result<(), String> {
+    if prefix.is_empty() || prefix.len() > MAX_PREFIX_LEN {
+        return Err(format!(
+            "iceoryx2 prefix `{prefix}` must be 1 to {MAX_PREFIX_LEN} characters"
+        ));
+    }
+    if !prefix
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+    {
+        return Err(format!(
+            "iceoryx2 prefix `{prefix}` may contain only ASCII letters, digits, `_` and `-`"
+        ));
+    }
+    Ok(())
+}
+
+fn valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= strata_interfaces::Name::CAPACITY
+        && name
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+}
+
+impl Manifest {
+    /// Reads and validates the manifest at `path`.
+    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+        Self::from_str(path, &text)
+    }
+
+    /// Validates the manifest text `text`, read from `path`.
+    pub fn from_str(path: &Path, text: &str) -> Result<Self, ConfigError> {
+        let raw: RawManifest = config::from_str(path, text)?;
+        let find_line = |needle: &str| text.find(needle).map(|offset| line_of(text, offset));
+        let err_at = |key: &str, needle: &str, message: String| {
+            let mut err = ConfigError::new(path, message).at_key(key);
+            err.line = find_line(needle);
+            err
+        };
+
+        let d = &raw.deployment;
+        if !valid_name(&d.name) {
+            return Err(err_at(
+                "deployment.name",
+                "name",
+                format!(
+                    "`{}` is not a valid name (1-{} ASCII letters, digits, `_`, `-`)",
+                    d.name,
+                    strata_interfaces::Name::CAPACITY
+                ),
+            ));
+        }
+        if !valid_name(&d.robot_id) {
+            return Err(err_at(
+                "deployment.robot_id",
+                "robot_id",
+                format!("`{}` is not a valid robot id", d.robot_id),
+            ));
+        }
+        let prefix = d
+            .iceoryx2_prefix
+            .clone()
+            .unwrap_or_else(|| format!("strata_{}_", d.name));
+        validate_prefix(&prefix)
+            .map_err(|m| err_at("deployment.iceoryx2_prefix", "iceoryx2_prefix", m))?;
+        crate::clock::Clock::with_epoch(0, d.time_scale)
+            .map_err(|e| err_at("deployment.time_scale", "time_scale", e.to_string()))?;
+
+        check_robot(&raw.robot).map_err(|(key, m)| {
+            let field = key.rsplit('.').next().unwrap_or(&key).to_string();
+            err_at(&key, &field, m)
+        })?;
+        let s = &raw.supervisor;
+        if s.startup_timeout_ms == 0 || s.heartbeat_timeout_ms == 0 {
+            return Err(err_at(
+                "supervisor",
+                "[supervisor]",
+                "startup_timeout_ms and heartbeat_timeout_ms must be greater than 0".into(),
+            ));
+        }
+        if !(s.restart_window_s.is_finite() && s.restart_window_s > 0.0) {
+            return Err(err_at(
+                "supervisor.restart_window_s",
+                "restart_window_s",
+                "must be a positive number of seconds".into(),
+            ));
+        }
+        if raw.processes.len() > strata_interfaces::msg::DeploymentHealth::MAX_PROCESSES {
+            return Err(ConfigError::new(
+                path,
+                format!(
+                    "{} processes; a deployment has at most {}",
+                    raw.processes.len(),
+                    strata_interfaces::msg::DeploymentHealth::MAX_PROCESSES
+                ),
+            ));
+        }
+
+        let base = path.parent().unwrap_or(Path::new("."));
+        let mut specs: Vec<ProcessSpec> = Vec::new();
+        let mut index_of: HashMap<&str, usize> = HashMap::new();
+        for (i, p) in raw.processes.iter().enumerate() {
+            let key = format!("process[{i}]");
+            let name_line = find_line(&format!("\"{}\"", p.name));
+            let name_err = |m: String| {
+                let mut e = ConfigError::new(path, m).at_key(format!("{key}.name"));
+                e.line = name_line;
+                e
+            };
+            if !valid_name(&p.name) {
+                return Err(name_err(format!(
+                    "`{}` is not a valid process name (1-{} ASCII letters, digits, `_`, `-`)",
+                    p.name,
+                    strata_interfaces::Name::CAPACITY
+                )));
+            }
+            if index_of.insert(&p.name, i).is_some() {
+                return Err(name_err(format!("duplicate process name `{}`", p.name)));
+            }
+            let (config, config_source, config_line, config_key) =
+                match (&p.config, &p.config_file) {
+                    (Some(_), Some(_)) => {
+                        return Err(name_err(
+                            "set either `config` or `config_file`, not both".into(),
+                        ))
+                    }
+                    (Some(table), None) => (
+                        table.get_ref().clone(),
+                        path.to_path_buf(),
+                        Some(line_of(text, table.span().start)),
+                        format!("{key}.config"),
+                    ),
+                    (None, Some(file)) => {
+                        let file = base.join(file);
+                        let table: toml::Table = config::load(&file)?;
+                        (table, file, None, String::new())
+                    }
+                    (None, None) => (toml::Table::new(), path.to_path_buf(), None, key.clone()),
+                };
+            specs.push(ProcessSpec {
+                name: p.name.clone(),
+                service: p.service.clone(),
+                depends_on: p.depends_on.clone(),
+                restart: p.restart,
+                config,
+                config_source,
+                config_line,
+                config_key,
+            });
+        }
+        for (i, p) in specs.iter().enumerate() {
+            for dep in &p.depends_on {
+                if !index_of.contains_key(dep.as_str()) {
+                    let mut e = ConfigError::new(
+                        path,
+                        format!("process `{}` depends on unknown process `{dep}`", p.name),
+                    )
+                    .at_key(format!("process[{i}].depends_on"));
+                    e.line = find_line(&format!("\"{dep}\""));
+                    return Err(e);
+                }
+            }
+        }
+        let order = start_order(&specs).map_err(|cycle| {
+            ConfigError::new(
+                path,
+                format!("dependency cycle: {}", cycle.join(" -> ")),
+            )
+            .at_key("process.depends_on")
+        })?;
+        let processes = order.into_iter().map(|i| specs[i].clone()).collect();
+
+        Ok(Manifest {
+            path: path.to_path_buf(),
+            name: d.name.clone(),
+            robot_id: d.robot_id.clone(),
+            prefix,
+            time_scale: d.time_scale,
+            robot: raw.robot,
+            supervisor: raw.supervisor,
+            processes,
+        })
+    }
+
+    /// The process named `name`.
+    pub fn process(&self, name: &str) -> Option<&ProcessSpec> {
+        self.processes.iter().find(|p| p.name == name)
+    }
+
+    /// Startup deadline in deployment time.
+    pub fn startup_timeout(&self) -> Duration {
+        Duration::from_millis(self.supervisor.startup_timeout_ms)
+    }
+}
+
+fn check_robot(r: &RobotDescription) -> Result<(), (String, String)> {
+    let positive = [
+        ("footprint_radius_m", r.footprint_radius_m),
+        ("wheel_radius_m", r.wheel_radius_m),
+        ("wheelbase_m", r.wheelbase_m),
+        ("max_speed_mps", r.max_speed_mps),
+        ("max_yaw_rate_radps", r.max_yaw_rate_radps),
+        ("max_accel_mps2", r.max_accel_mps2),
+        ("max_decel_mps2", r.max_decel_mps2),
+        ("max_yaw_accel_radps2", r.max_yaw_accel_radps2),
+    ];
+    for (key, v) in positive {
+        if !(v.is_finite() && v > 0.0) {
+            return Err((
+                format!("robot.{key}"),
+                format!("must be a finite number greater than 0, got {v}"),
+            ));
+        }
+    }
+    if !(r.max_reverse_speed_mps.is_finite() && r.max_reverse_speed_mps >= 0.0) {
+        return Err((
+            "robot.max_reverse_speed_mps".into(),
+            "must be a finite number, 0 or more".into(),
+        ));
+    }
+    let m = r.laser_mount;
+    if ![m.x_m, m.y_m, m.theta_rad].iter().all(|v| v.is_finite()) {
+        return Err((
+            "robot.laser_mount".into(),
+            "must hold finite numbers".into(),
+        ));
+    }
+    Ok(())
+}
+
+/// Topological order of `specs` by `depends_on`; on a cycle, the names along it.
+fn start_order(specs: &[ProcessSpec]) -> Result<Vec<usize>, Vec<String>> {
+    #[derive(Clone, Copy, PartialEq)]
+    enum Mark {
+        New,
+        Visiting,
+        Done,
+    }
+    let index: BTreeMap<&str, usize> = specs
+        .iter()
+        .enumerate()
+        .map(|(i, p)| (p.name.as_str(), i))
+        .collect();
+    let mut marks = vec![Mark::New; specs.len()];
+    let mut order = Vec::with_capacity(specs.len());
+    fn visit(
+        i: usize,
+        specs: &[ProcessSpec],
+        index: &BTreeMap<&str, usize>,
+        marks: &mut [Mark],
+        order: &mut Vec<usize>,
+        stack: &mut Vec<usize>,
+    ) -> Result<(), Vec<String>> {
+        match marks[i] {
+            Mark::Done => return Ok(()),
+            Mark::Visiting => {
+                let from = stack.iter().position(|&s| s == i).unwrap_or(0);
+                let mut cycle: Vec<String> =
+                    stack[from..].iter().map(|&s| specs[s].name.clone()).collect();
+                cycle.push(specs[i].name.clone());
+                return Err(cycle);
+            }
+            Mark::New => {}
+        }
+        marks[i] = Mark::Visiting;
+        stack.push(i);
+        for dep in &specs[i].depends_on {
+            visit(index[dep.as_str()], specs, index, marks, order, stack)?;
+        }
+        stack.pop();
+        marks[i] = Mark::Done;
+        order.push(i);
+        Ok(())
+    }
+    for i in 0..specs.len() {
+        visit(i, specs, &index, &mut marks, &mut order, &mut Vec::new())?;
+    }
+    Ok(order)
+}
+
+#[cfg(test)]
+mod tests;
