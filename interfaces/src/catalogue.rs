@@ -377,6 +377,7 @@ impl_message!(
     GroundTruth,
     HopperState,
     HopperCommand,
+    BenchHeader,
 );
 
 /// Every catalogue row.

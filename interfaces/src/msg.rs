@@ -822,14 +822,13 @@ pub struct HopperCommand {
     pub hop_height_m: f64,
 }
 
-/// Header of the IPC benchmark's slice payload (`bench/ping`, `bench/pong`).
+/// Header of the IPC benchmark's slice payload: the round trip's sequence number and the
+/// sender's monotonic send time in `header`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
 #[type_name("strata/BenchHeader/v1")]
 #[serde(deny_unknown_fields)]
 pub struct BenchHeader {
-    /// Round-trip sequence number.
-    pub seq: u64,
-    /// Sender's monotonic clock at send, nanoseconds.
-    pub sent_ns: u64,
+    /// `seq` = round-trip number, `stamp_ns` = sender's monotonic clock at send.
+    pub header: Header,
 }

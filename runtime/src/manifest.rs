@@ -175,6 +175,10 @@ pub struct Manifest {
 pub struct ProcessSpec {
     /// Unique name.
     pub name: String,
+    /// Position of its `[[process]]` entry in the file, from 0.
+    pub index: usize,
+    /// Line of its `name` in the manifest, when found.
+    pub line: Option<usize>,
     /// Service.
     pub service: String,
     /// Dependencies (by name).
@@ -350,6 +354,8 @@ impl Manifest {
                 };
             specs.push(ProcessSpec {
                 name: p.name.clone(),
+                index: i,
+                line: name_line,
                 service: p.service.clone(),
                 depends_on: p.depends_on.clone(),
                 restart: p.restart,

@@ -16,11 +16,14 @@ pub fn init() {
         .or_else(|_| std::env::var("RUST_LOG"))
         .unwrap_or_else(|_| DEFAULT_FILTER.to_string());
     let env_filter = EnvFilter::try_new(&filter).unwrap_or_else(|_| EnvFilter::new(DEFAULT_FILTER));
+    let plain = std::env::var_os("STRATA_LOG_PLAIN").is_some();
+    let ansi = !plain && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let builder = tracing_subscriber::fmt()
         .with_env_filter(env_filter)
+        .with_ansi(ansi)
         .with_writer(std::io::stderr)
         .with_target(false);
-    let _ = if std::env::var_os("STRATA_LOG_PLAIN").is_some() {
+    let _ = if plain {
         builder.without_time().try_init()
     } else {
         builder.try_init()

@@ -1,0 +1,201 @@
+//! A kinematic unicycle with velocity and acceleration limits. Pure: no clock, no IO.
+
+use strata_interfaces::msg::{Pose2D, Twist2D};
+use strata_runtime::RobotDescription;
+
+/// Velocity and acceleration limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Limits {
+    /// Forward speed limit, m/s.
+    pub max_speed_mps: f64,
+    /// Reverse speed limit (positive), m/s.
+    pub max_reverse_speed_mps: f64,
+    /// Yaw rate limit, rad/s.
+    pub max_yaw_rate_radps: f64,
+    /// Acceleration limit, m/s².
+    pub max_accel_mps2: f64,
+    /// Braking limit, m/s².
+    pub max_decel_mps2: f64,
+    /// Yaw acceleration limit, rad/s².
+    pub max_yaw_accel_radps2: f64,
+}
+
+impl From<&RobotDescription> for Limits {
+    fn from(r: &RobotDescription) -> Self {
+        Self {
+            max_speed_mps: r.max_speed_mps,
+            max_reverse_speed_mps: r.max_reverse_speed_mps,
+            max_yaw_rate_radps: r.max_yaw_rate_radps,
+            max_accel_mps2: r.max_accel_mps2,
+            max_decel_mps2: r.max_decel_mps2,
+            max_yaw_accel_radps2: r.max_yaw_accel_radps2,
+        }
+    }
+}
+
+/// The plant's state.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Unicycle {
+    pose: Pose2D,
+    twist: Twist2D,
+}
+
+fn approach(current: f64, target: f64, max_step_up: f64, max_step_down: f64) -> f64 {
+    let delta = target - current;
+    // Speeding up (away from zero) uses the acceleration limit, slowing down the braking limit.
+    let speeding_up = target.abs() > current.abs() && target.signum() * current.signum() >= 0.0;
+    let step = if speeding_up { max_step_up } else { max_step_down };
+    current + delta.clamp(-step, step)
+}
+
+/// Wraps an angle to (-π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let wrapped = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    if wrapped <= -std::f64::consts::PI {
+        wrapped + std::f64::consts::TAU
+    } else {
+        wrapped
+    }
+}
+
+impl Unicycle {
+    /// At rest at the given pose.
+    pub fn at(x_m: f64, y_m: f64, theta_rad: f64) -> Self {
+        Self {
+            pose: Pose2D {
+                x_m,
+                y_m,
+                theta_rad: wrap_angle(theta_rad),
+            },
+            twist: Twist2D::default(),
+        }
+    }
+
+    /// The pose.
+    pub fn pose(&self) -> Pose2D {
+        self.pose
+    }
+
+    /// The body velocity.
+    pub fn twist(&self) -> Twist2D {
+        self.twist
+    }
+
+    /// Advances by `dt_s` towards the commanded velocity within the limits (exact arc).
+    pub fn step(&mut self, command: Twist2D, dt_s: f64, limits: &Limits) {
+        let v_target = if command.v_mps.is_finite() {
+            command
+                .v_mps
+                .clamp(-limits.max_reverse_speed_mps, limits.max_speed_mps)
+        } else {
+            0.0
+        };
+        let w_target = if command.omega_radps.is_finite() {
+            command
+                .omega_radps
+                .clamp(-limits.max_yaw_rate_radps, limits.max_yaw_rate_radps)
+        } else {
+            0.0
+        };
+        let v = approach(
+            self.twist.v_mps,
+            v_target,
+            limits.max_accel_mps2 * dt_s,
+            limits.max_decel_mps2 * dt_s,
+        );
+        let yaw_step = limits.max_yaw_accel_radps2 * dt_s;
+        let w = approach(self.twist.omega_radps, w_target, yaw_step, yaw_step);
+        let th = self.pose.theta_rad;
+        let dth = w * dt_s;
+        let (dx, dy) = if dth.abs() < 1e-9 {
+            (v * dt_s * th.cos(), v * dt_s * th.sin())
+        } else {
+            let r = v / w;
+            (
+                r * ((th + dth).sin() - th.sin()),
+                -r * ((th + dth).cos() - th.cos()),
+            )
+        };
+        self.pose = Pose2D {
+            x_m: self.pose.x_m + dx,
+            y_m: self.pose.y_m + dy,
+            theta_rad: wrap_angle(th + dth),
+        };
+        self.twist = Twist2D {
+            v_mps: v,
+            omega_radps: w,
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn limits() -> Limits {
+        Limits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.2,
+            max_yaw_rate_radps: 2.0,
+            max_accel_mps2: 0.5,
+            max_decel_mps2: 1.0,
+            max_yaw_accel_radps2: 4.0,
+        }
+    }
+
+    #[test]
+    fn accelerates_within_the_limit_then_cruises() {
+        let mut p = Unicycle::default();
+        let cmd = Twist2D {
+            v_mps: 0.8,
+            omega_radps: 0.0,
+        };
+        for _ in 0..1000 {
+            p.step(cmd, 1e-3, &limits());
+        }
+        assert!((p.twist().v_mps - 0.5).abs() < 1e-9, "0.5 m/s² for 1 s");
+        for _ in 0..1000 {
+            p.step(cmd, 1e-3, &limits());
+        }
+        assert!((p.twist().v_mps - 0.8).abs() < 1e-9);
+        // distance: 0.25 (ramp to 0.5) + 0.39 (ramp 0.5->0.8 in 0.6 s) + 0.32 (0.4 s at 0.8)
+        assert!((p.pose().x_m - 0.96).abs() < 2e-3, "{}", p.pose().x_m);
+    }
+
+    #[test]
+    fn a_full_circle_returns_to_the_start() {
+        let mut p = Unicycle::default();
+        let mut lim = limits();
+        lim.max_accel_mps2 = 1e9;
+        lim.max_yaw_accel_radps2 = 1e9;
+        let cmd = Twist2D {
+            v_mps: 0.5,
+            omega_radps: 1.0,
+        };
+        let n = (std::f64::consts::TAU / 1e-3).round() as usize;
+        for _ in 0..n {
+            p.step(cmd, std::f64::consts::TAU / n as f64, &lim);
+        }
+        assert!(p.pose().x_m.abs() < 1e-9 && p.pose().y_m.abs() < 1e-9, "{:?}", p.pose());
+    }
+
+    proptest! {
+        #[test]
+        fn limits_hold_and_nothing_is_nan(v in -10.0f64..10.0, w in -10.0f64..10.0, steps in 1usize..500) {
+            let mut p = Unicycle::default();
+            let lim = limits();
+            let mut last = p.twist();
+            for _ in 0..steps {
+                p.step(Twist2D { v_mps: v, omega_radps: w }, 1e-3, &lim);
+                let t = p.twist();
+                prop_assert!(t.v_mps <= lim.max_speed_mps + 1e-12 && t.v_mps >= -lim.max_reverse_speed_mps - 1e-12);
+                prop_assert!(t.omega_radps.abs() <= lim.max_yaw_rate_radps + 1e-12);
+                prop_assert!((t.v_mps - last.v_mps).abs() <= lim.max_decel_mps2 * 1e-3 + 1e-12);
+                last = t;
+                let pose = p.pose();
+                prop_assert!(pose.x_m.is_finite() && pose.y_m.is_finite() && pose.theta_rad.is_finite());
+            }
+        }
+    }
+}

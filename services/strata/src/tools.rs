@@ -1,0 +1,308 @@
+//! Inspection of a running deployment: `strata status`, `strata topic list|echo|hz`.
+
+use std::io::Write;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use iceoryx2::prelude::*;
+use strata_interfaces::catalogue::{self, SliceTopic, Topic, TopicVisitor, HEALTH};
+use strata_interfaces::msg::DeploymentHealth;
+use strata_interfaces::Message;
+use strata_runtime::clock::{wait_until, Stopwatch};
+use strata_runtime::iox::{self, IoxConfig};
+use strata_runtime::{signals, Clock, Node};
+
+/// Which deployment a tool looks at.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Target {
+    /// The deployment's manifest (its iceoryx2 prefix is read from it).
+    #[arg(long, conflicts_with = "prefix")]
+    pub manifest: Option<std::path::PathBuf>,
+    /// The deployment's iceoryx2 prefix.
+    #[arg(long)]
+    pub prefix: Option<String>,
+}
+
+impl Target {
+    /// The deployment's iceoryx2 config.
+    pub fn iox(&self) -> anyhow::Result<IoxConfig> {
+        let prefix = match (&self.manifest, &self.prefix) {
+            (Some(path), _) => strata_runtime::Manifest::load(path)?.prefix,
+            (None, Some(prefix)) => prefix.clone(),
+            (None, None) => bail!("name the deployment with --manifest <file> or --prefix <p>"),
+        };
+        Ok(IoxConfig::for_prefix(&prefix)?)
+    }
+
+    fn node(&self, role: &str) -> anyhow::Result<Node> {
+        let iox = self.iox()?;
+        // Tools do not know the deployment's epoch; stamps they write are their own time.
+        let node = Node::create(&format!("{role}-{}", std::process::id()), &iox, Clock::start(1.0)?)?;
+        Ok(node)
+    }
+}
+
+/// The latest deployment health, waiting up to `timeout` for the supervisor's latched sample.
+pub fn read_health(target: &Target, timeout: Duration) -> anyhow::Result<DeploymentHealth> {
+    let node = target.node("status")?;
+    let sub = node.subscriber(HEALTH)?;
+    let health = wait_until(timeout, || sub.take_latest().ok().flatten());
+    health.with_context(|| {
+        format!(
+            "no health report from a supervisor under prefix `{}` within {:?}; is the deployment running?",
+            node.config().prefix(),
+            timeout
+        )
+    })
+}
+
+/// `strata status`.
+pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
+    let health = read_health(target, Duration::from_secs(3))?;
+    if json {
+        println!("{}", serde_json::to_string(&health)?);
+        return Ok(());
+    }
+    let now_ns = health.header.stamp_ns;
+    println!(
+        "deployment {} (supervisor pid {}, deployment time {:.1} s)",
+        health.deployment.as_str().unwrap_or("?"),
+        health.supervisor_pid,
+        now_ns as f64 * 1e-9
+    );
+    println!(
+        "{:<16} {:<11} {:>8} {:>8} {:>14} {:>9} {:>7}",
+        "PROCESS", "STATE", "PID", "RESTARTS", "HEARTBEAT AGO", "OVERRUNS", "STALE"
+    );
+    for p in health.processes.as_slice()? {
+        let ago = if p.last_heartbeat_ns == 0 {
+            "-".to_string()
+        } else {
+            format!("{:.0} ms", now_ns.saturating_sub(p.last_heartbeat_ns) as f64 * 1e-6)
+        };
+        let state = p
+            .state
+            .get()
+            .map(|s| s.to_string())
+            .unwrap_or_else(|e| e.to_string());
+        println!(
+            "{:<16} {:<11} {:>8} {:>8} {:>14} {:>9} {:>7}",
+            p.process.as_str().unwrap_or("?"),
+            state,
+            p.pid,
+            p.n_restarts,
+            ago,
+            p.n_overruns,
+            p.n_stale_inputs
+        );
+    }
+    Ok(())
+}
+
+/// `strata topic list`.
+pub fn topic_list(target: &Target, json: bool) -> anyhow::Result<()> {
+    let iox = target.iox()?;
+    let mut rows: Vec<(String, String, usize, usize)> = Vec::new();
+    ipc::Service::list(iox.iceoryx2(), |service| {
+        let name = service.static_details.name().to_string();
+        let is_pubsub = matches!(
+            service.static_details.messaging_pattern(),
+            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
+        );
+        if let (Some(topic), true) = (iox::topic_of(&name), is_pubsub) {
+            let (n_alive, n_dead) = service
+                .dynamic_details
+                .as_ref()
+                .map(|d| {
+                    let alive = d
+                        .nodes
+                        .iter()
+                        .filter(|n| matches!(n, iceoryx2::node::NodeState::Alive(_)))
+                        .count();
+                    (alive, d.nodes.len() - alive)
+                })
+                .unwrap_or((0, 0));
+            rows.push((topic.to_string(), String::new(), n_alive, n_dead));
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| anyhow::anyhow!("cannot list services: {e:?}"))?;
+    let catalogue = catalogue::topics();
+    for row in &mut rows {
+        row.1 = catalogue
+            .iter()
+            .find(|t| t.name == row.0)
+            .map(|t| t.type_name.to_string())
+            .unwrap_or_else(|| "(not in the catalogue)".into());
+    }
+    rows.sort();
+    if json {
+        for (name, type_name, n_pub, n_sub) in &rows {
+            println!(
+                "{}",
+                serde_json::json!({"topic": name, "type": type_name, "nodes": n_pub, "dead_nodes": n_sub})
+            );
+        }
+    } else {
+        println!("{:<20} {:<30} {:>5} {:>4}", "TOPIC", "TYPE", "NODES", "DEAD");
+        for (name, type_name, n_pub, n_sub) in &rows {
+            println!("{name:<20} {type_name:<30} {n_pub:>5} {n_sub:>4}");
+        }
+    }
+    Ok(())
+}
+
+struct Echo<'a> {
+    node: &'a Node,
+    count: Option<u64>,
+    timeout: Option<Duration>,
+    result: anyhow::Result<u64>,
+}
+
+impl TopicVisitor for Echo<'_> {
+    fn visit<T: Message>(&mut self, topic: Topic<T>) {
+        self.result = (|| {
+            let sub = self.node.subscriber(topic)?;
+            let out = std::io::stdout();
+            let mut n = 0u64;
+            let watch = Stopwatch::start();
+            while !signals::termination_requested()
+                && self.count.is_none_or(|c| n < c)
+                && self.timeout.is_none_or(|t| watch.elapsed() < t)
+            {
+                match sub.receive()? {
+                    Some(msg) => {
+                        let mut lock = out.lock();
+                        serde_json::to_writer(&mut lock, &msg)?;
+                        writeln!(lock)?;
+                        n += 1;
+                    }
+                    None => std::thread::sleep(Duration::from_millis(2)),
+                }
+            }
+            Ok(n)
+        })();
+    }
+    fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+        self.result = (|| {
+            let sub = self.node.slice_subscriber(topic)?;
+            let mut n = 0u64;
+            let watch = Stopwatch::start();
+            while !signals::termination_requested()
+                && self.count.is_none_or(|c| n < c)
+                && self.timeout.is_none_or(|t| watch.elapsed() < t)
+            {
+                let got = sub.for_each(|header, bytes| {
+                    println!(
+                        "{}",
+                        serde_json::json!({"header": header, "payload_bytes": bytes.len()})
+                    );
+                })?;
+                n += got as u64;
+                if got == 0 {
+                    std::thread::sleep(Duration::from_millis(2));
+                }
+            }
+            Ok(n)
+        })();
+    }
+}
+
+/// `strata topic echo`: prints messages as JSON lines.
+pub fn topic_echo(
+    target: &Target,
+    topic: &str,
+    count: Option<u64>,
+    timeout: Option<Duration>,
+) -> anyhow::Result<()> {
+    let node = target.node("echo")?;
+    let mut echo = Echo {
+        node: &node,
+        count,
+        timeout,
+        result: Ok(0),
+    };
+    if !catalogue::visit_topic(topic, &mut echo) {
+        bail!(
+            "unknown topic `{topic}`; the catalogue has: {}",
+            catalogue::TOPIC_NAMES.join(", ")
+        );
+    }
+    echo.result.map(|_| ())
+}
+
+struct Hz<'a> {
+    node: &'a Node,
+    window: Duration,
+    result: anyhow::Result<(u64, Vec<u64>)>,
+}
+
+impl TopicVisitor for Hz<'_> {
+    fn visit<T: Message>(&mut self, topic: Topic<T>) {
+        self.result = (|| {
+            let sub = self.node.subscriber(topic)?;
+            let mut stamps = Vec::new();
+            let watch = Stopwatch::start();
+            while watch.elapsed() < self.window && !signals::termination_requested() {
+                let n = sub.for_each(|m| stamps.push(m.header().stamp_ns))?;
+                if n == 0 {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            }
+            Ok((stamps.len() as u64, stamps))
+        })();
+    }
+    fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+        self.result = (|| {
+            let sub = self.node.slice_subscriber(topic)?;
+            let mut stamps = Vec::new();
+            let watch = Stopwatch::start();
+            while watch.elapsed() < self.window && !signals::termination_requested() {
+                let n = sub.for_each(|h, _| stamps.push(h.header().stamp_ns))?;
+                if n == 0 {
+                    std::thread::sleep(Duration::from_millis(1));
+                }
+            }
+            Ok((stamps.len() as u64, stamps))
+        })();
+    }
+}
+
+/// Rate figures from `strata topic hz`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct Rate {
+    /// Messages received.
+    pub messages: u64,
+    /// Wall-clock rate, Hz.
+    pub wall_hz: f64,
+    /// Rate in deployment time, from the stamps, Hz.
+    pub deployment_hz: f64,
+}
+
+/// `strata topic hz`: counts messages for `window` (wall time).
+pub fn topic_hz(target: &Target, topic: &str, window: Duration) -> anyhow::Result<Rate> {
+    let node = target.node("hz")?;
+    let mut hz = Hz {
+        node: &node,
+        window,
+        result: Ok((0, Vec::new())),
+    };
+    if !catalogue::visit_topic(topic, &mut hz) {
+        bail!(
+            "unknown topic `{topic}`; the catalogue has: {}",
+            catalogue::TOPIC_NAMES.join(", ")
+        );
+    }
+    let (n, stamps) = hz.result?;
+    let deployment_hz = match (stamps.first(), stamps.last()) {
+        (Some(&a), Some(&b)) if b > a && stamps.len() > 1 => {
+            (stamps.len() - 1) as f64 / ((b - a) as f64 * 1e-9)
+        }
+        _ => 0.0,
+    };
+    Ok(Rate {
+        messages: n,
+        wall_hz: n as f64 / window.as_secs_f64(),
+        deployment_hz,
+    })
+}
