@@ -403,7 +403,9 @@ impl<T: Copy + ZeroCopySend, const N: usize> Bounded<T, N> {
     /// The valid items, or an error when the stored length exceeds the capacity.
     pub fn as_slice(&self) -> Result<&[T], CapacityExceeded> {
         let len = self.len as usize;
-        self.items.get(..len).ok_or(CapacityExceeded { len, capacity: N })
+        self.items
+            .get(..len)
+            .ok_or(CapacityExceeded { len, capacity: N })
     }
 
     /// The stored length (unchecked; see [`Bounded::as_slice`]).

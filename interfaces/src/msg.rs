@@ -129,6 +129,7 @@ pub struct WheelState {
     /// Encoder counts per wheel revolution.
     pub ticks_per_rev: u32,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Measured left wheel speed, rad/s.
     pub left_radps: f64,
@@ -226,6 +227,7 @@ pub struct TrackedObstacle {
     /// Track identifier, stable while the track lives.
     pub track_id: u32,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Position in the map frame.
     pub position: Point2D,
@@ -338,6 +340,7 @@ pub struct Path {
     /// Why there is no path, or `none`.
     pub failure: EnumField<PlanFailure>,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Length along the points, metres.
     pub length_m: f64,
@@ -371,6 +374,7 @@ pub struct PlanRequest {
     /// Time budget, milliseconds (0 = the planner's default).
     pub timeout_ms: u32,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Cells to treat as blocked in addition to the costmap (a reported blockage).
     pub blocked_cells: Bounded<Cell, { PlanRequest::MAX_BLOCKED_CELLS }>,
@@ -426,6 +430,7 @@ pub struct Goal {
     /// Position, pose or waypoint.
     pub kind: EnumField<GoalKind>,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
 }
 
@@ -542,6 +547,7 @@ pub struct BehaviorCommand {
     /// Which behavior.
     pub behavior: EnumField<BehaviorKind>,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// The goal pose.
     pub goal: Pose2D,
@@ -604,6 +610,7 @@ pub struct EmergencyStop {
     /// True engages, false releases.
     pub engage: Flag,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: [u8; 7],
     /// Who sent it (`cli`, `supervisor`, `bridge`, ...).
     pub source: Name,
@@ -683,6 +690,7 @@ pub struct ProcessHealth {
     /// Restarts so far.
     pub n_restarts: u32,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Deployment time of the last heartbeat (0 = none yet).
     pub last_heartbeat_ns: u64,
@@ -705,6 +713,7 @@ pub struct DeploymentHealth {
     /// Supervisor's OS process id.
     pub supervisor_pid: u32,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
     /// Every process of the manifest.
     pub processes: Bounded<ProcessHealth, { DeploymentHealth::MAX_PROCESSES }>,
@@ -763,6 +772,7 @@ pub struct GroundTruth {
     /// Whether the footprint overlaps an obstacle now.
     pub in_collision: Flag,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: [u8; 7],
 }
 
@@ -805,6 +815,7 @@ pub struct HopperState {
     /// Hop phase.
     pub phase: EnumField<HopperPhase>,
     /// Padding, always 0.
+    #[serde(skip)]
     pub reserved: u32,
 }
 

@@ -33,7 +33,10 @@ fn messages_round_trip_through_json() {
         ..Default::default()
     };
     path.points
-        .set(&[Point2D { x_m: 0.0, y_m: 0.0 }, Point2D { x_m: 2.0, y_m: 0.0 }])
+        .set(&[
+            Point2D { x_m: 0.0, y_m: 0.0 },
+            Point2D { x_m: 2.0, y_m: 0.0 },
+        ])
         .unwrap();
     check_json_round_trip(&path);
 
@@ -65,7 +68,10 @@ fn invalid_enum_bytes_give_an_error() {
     // And refused when parsed back.
     assert!(serde_json::from_str::<EnumField<MissionState>>("42").is_err());
     let err = serde_json::from_str::<EnumField<MissionState>>("\"flying\"").unwrap_err();
-    assert!(err.to_string().contains("unknown MissionState `flying`"), "{err}");
+    assert!(
+        err.to_string().contains("unknown MissionState `flying`"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -130,8 +130,14 @@ mod tests {
         assert_eq!(clock.deployment_ns_at(500), 0, "before the epoch reads 0");
         assert_eq!(clock.deployment_ns_at(1_000), 0);
         assert_eq!(clock.deployment_ns_at(1_250), 1_000);
-        assert_eq!(clock.to_wall(Duration::from_millis(100)), Duration::from_millis(25));
-        assert_eq!(clock.to_deployment(Duration::from_millis(25)), Duration::from_millis(100));
+        assert_eq!(
+            clock.to_wall(Duration::from_millis(100)),
+            Duration::from_millis(25)
+        );
+        assert_eq!(
+            clock.to_deployment(Duration::from_millis(25)),
+            Duration::from_millis(100)
+        );
     }
 
     #[test]

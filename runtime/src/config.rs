@@ -176,12 +176,20 @@ mod tests {
 
     #[test]
     fn missing_key_is_named() {
-        check_err("name = 'a'\n[inner]\n", Some(2), Some("inner"), "missing field `rate_hz`");
+        check_err(
+            "name = 'a'\n[inner]\n",
+            Some(2),
+            Some("inner"),
+            "missing field `rate_hz`",
+        );
     }
 
     #[test]
     fn missing_file_is_named() {
         let err = load::<Outer>(Path::new("/nonexistent/strata.toml")).unwrap_err();
-        assert!(err.to_string().contains("/nonexistent/strata.toml"), "{err}");
+        assert!(
+            err.to_string().contains("/nonexistent/strata.toml"),
+            "{err}"
+        );
     }
 }

@@ -86,13 +86,20 @@ impl ProcessContext {
             name: ENV_EPOCH_NS,
             problem: format!("{e}"),
         })?;
-        let scale: f64 = env(ENV_TIME_SCALE)?.parse().map_err(|e| ContextError::Env {
-            name: ENV_TIME_SCALE,
-            problem: format!("{e}"),
-        })?;
+        let scale: f64 = env(ENV_TIME_SCALE)?
+            .parse()
+            .map_err(|e| ContextError::Env {
+                name: ENV_TIME_SCALE,
+                problem: format!("{e}"),
+            })?;
         let prefix = env(ENV_PREFIX)?;
         let manifest = Manifest::load(&manifest_path)?;
-        Self::new(manifest, &process, Clock::with_epoch(epoch, scale)?, &prefix)
+        Self::new(
+            manifest,
+            &process,
+            Clock::with_epoch(epoch, scale)?,
+            &prefix,
+        )
     }
 
     /// The context of process `process` of `manifest`.
@@ -102,13 +109,14 @@ impl ProcessContext {
         clock: Clock,
         prefix: &str,
     ) -> Result<Self, ContextError> {
-        let spec = manifest
-            .process(process)
-            .cloned()
-            .ok_or_else(|| ContextError::UnknownProcess {
-                manifest: manifest.path.clone(),
-                process: process.to_string(),
-            })?;
+        let spec =
+            manifest
+                .process(process)
+                .cloned()
+                .ok_or_else(|| ContextError::UnknownProcess {
+                    manifest: manifest.path.clone(),
+                    process: process.to_string(),
+                })?;
         Ok(Self {
             iox: IoxConfig::for_prefix(prefix)?,
             manifest,

@@ -153,10 +153,7 @@ impl<'a> Executor<'a> {
 
     /// Runs until the handler stops or SIGINT/SIGTERM arrives. The first heartbeat (state
     /// `ready`) goes out before the first wait: the ports are open by then.
-    pub fn run(
-        &mut self,
-        mut handler: impl FnMut(Wake) -> Flow,
-    ) -> Result<LoopExit, LoopError> {
+    pub fn run(&mut self, mut handler: impl FnMut(Wake) -> Flow) -> Result<LoopExit, LoopError> {
         let ws_err = |e: &dyn std::fmt::Debug| LoopError::WaitSet(format!("{e:?}"));
         let clock = *self.node.clock();
         let waitset = WaitSetBuilder::new()
@@ -223,7 +220,10 @@ impl<'a> Executor<'a> {
                     Wake::Stale(InputId(i)) => {
                         self.stats.n_stale_inputs += 1;
                         if !self.inputs[i].stale {
-                            tracing::warn!(topic = self.inputs[i].input.topic_name(), "input stale");
+                            tracing::warn!(
+                                topic = self.inputs[i].input.topic_name(),
+                                "input stale"
+                            );
                         }
                         self.inputs[i].stale = true;
                     }

@@ -36,8 +36,7 @@ impl IoxConfig {
         config.global.prefix =
             FileName::new(prefix.as_bytes()).map_err(|e| InvalidPrefix(format!("{e:?}")))?;
         let root = format!("{ROOT_BASE}/{prefix}/");
-        let root_path =
-            Path::new(root.as_bytes()).map_err(|e| InvalidPrefix(format!("{e:?}")))?;
+        let root_path = Path::new(root.as_bytes()).map_err(|e| InvalidPrefix(format!("{e:?}")))?;
         config.global.set_root_path(&root_path);
         Ok(Self {
             prefix: prefix.to_string(),

@@ -332,26 +332,26 @@ impl Manifest {
             if index_of.insert(&p.name, i).is_some() {
                 return Err(name_err(format!("duplicate process name `{}`", p.name)));
             }
-            let (config, config_source, config_line, config_key) =
-                match (&p.config, &p.config_file) {
-                    (Some(_), Some(_)) => {
-                        return Err(name_err(
-                            "set either `config` or `config_file`, not both".into(),
-                        ))
-                    }
-                    (Some(table), None) => (
-                        table.get_ref().clone(),
-                        path.to_path_buf(),
-                        Some(line_of(text, table.span().start)),
-                        format!("{key}.config"),
-                    ),
-                    (None, Some(file)) => {
-                        let file = base.join(file);
-                        let table: toml::Table = config::load(&file)?;
-                        (table, file, None, String::new())
-                    }
-                    (None, None) => (toml::Table::new(), path.to_path_buf(), None, key.clone()),
-                };
+            let (config, config_source, config_line, config_key) = match (&p.config, &p.config_file)
+            {
+                (Some(_), Some(_)) => {
+                    return Err(name_err(
+                        "set either `config` or `config_file`, not both".into(),
+                    ))
+                }
+                (Some(table), None) => (
+                    table.get_ref().clone(),
+                    path.to_path_buf(),
+                    Some(line_of(text, table.span().start)),
+                    format!("{key}.config"),
+                ),
+                (None, Some(file)) => {
+                    let file = base.join(file);
+                    let table: toml::Table = config::load(&file)?;
+                    (table, file, None, String::new())
+                }
+                (None, None) => (toml::Table::new(), path.to_path_buf(), None, key.clone()),
+            };
             specs.push(ProcessSpec {
                 name: p.name.clone(),
                 index: i,
@@ -379,11 +379,8 @@ impl Manifest {
             }
         }
         let order = start_order(&specs).map_err(|cycle| {
-            ConfigError::new(
-                path,
-                format!("dependency cycle: {}", cycle.join(" -> ")),
-            )
-            .at_key("process.depends_on")
+            ConfigError::new(path, format!("dependency cycle: {}", cycle.join(" -> ")))
+                .at_key("process.depends_on")
         })?;
         let processes = order.into_iter().map(|i| specs[i].clone()).collect();
 
@@ -472,8 +469,10 @@ fn start_order(specs: &[ProcessSpec]) -> Result<Vec<usize>, Vec<String>> {
             Mark::Done => return Ok(()),
             Mark::Visiting => {
                 let from = stack.iter().position(|&s| s == i).unwrap_or(0);
-                let mut cycle: Vec<String> =
-                    stack[from..].iter().map(|&s| specs[s].name.clone()).collect();
+                let mut cycle: Vec<String> = stack[from..]
+                    .iter()
+                    .map(|&s| specs[s].name.clone())
+                    .collect();
                 cycle.push(specs[i].name.clone());
                 return Err(cycle);
             }

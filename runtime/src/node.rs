@@ -148,8 +148,10 @@ impl Node {
     fn pubsub_service<T: Message>(
         &self,
         topic: &Topic<T>,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>, PortError>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, T, ()>,
+        PortError,
+    > {
         let name =
             iox::service_name(topic.name).map_err(|e| port_err(topic.name, "service name")(&e))?;
         let q = topic.qos;
@@ -220,8 +222,10 @@ impl Node {
     fn slice_service<H: Message>(
         &self,
         topic: &SliceTopic<H, u8>,
-    ) -> Result<iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], H>, PortError>
-    {
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<Ipc, [u8], H>,
+        PortError,
+    > {
         let name =
             iox::service_name(topic.name).map_err(|e| port_err(topic.name, "service name")(&e))?;
         let q = topic.qos;

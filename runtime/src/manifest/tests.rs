@@ -62,7 +62,11 @@ fn inline_config_errors_name_the_key_and_line() {
     }
     let m = Manifest::from_str(Path::new("m.toml"), GOOD).unwrap();
     let err = m.process("a").unwrap().parse_config::<Cfg>().unwrap_err();
-    assert_eq!(err.key.as_deref(), Some("process[1].config.rate_hz"), "{err}");
+    assert_eq!(
+        err.key.as_deref(),
+        Some("process[1].config.rate_hz"),
+        "{err}"
+    );
     assert_eq!(err.line, Some(28), "{err}");
 }
 
@@ -77,7 +81,10 @@ fn cycle_is_named() {
     let text = GOOD.replace("restart = \"transient\"", "depends_on = [\"b\"]");
     let err = Manifest::from_str(Path::new("m.toml"), &text).unwrap_err();
     assert!(err.message.contains("dependency cycle"), "{err}");
-    assert!(err.message.contains("a -> b -> a") || err.message.contains("b -> a -> b"), "{err}");
+    assert!(
+        err.message.contains("a -> b -> a") || err.message.contains("b -> a -> b"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -108,7 +115,10 @@ fn bad_values_are_refused() {
         "greater than 0",
     );
     check_err(
-        &GOOD.replace("robot_id = \"r1\"", "robot_id = \"r1\"\niceoryx2_prefix = \"a/b\""),
+        &GOOD.replace(
+            "robot_id = \"r1\"",
+            "robot_id = \"r1\"\niceoryx2_prefix = \"a/b\"",
+        ),
         "deployment.iceoryx2_prefix",
         "may contain only",
     );

@@ -93,9 +93,12 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let timeout_ns = config.command_timeout_ms * 1_000_000;
 
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
-    // Wake at most every millisecond of wall time; run as many physics steps as deployment
-    // time has advanced, so a raised time scale stays exact.
-    let tick = ctx.clock.to_deployment(Duration::from_millis(1)).max(Duration::from_nanos(step_ns));
+    // Wake every 2 ms of wall time and run as many physics steps as deployment time has
+    // advanced, so a raised time scale keeps the physics exact.
+    let tick = ctx
+        .clock
+        .to_deployment(Duration::from_millis(2))
+        .max(Duration::from_nanos(step_ns));
     exec.tick_every(tick);
     let cmd_input = exec.add_input(&cmd_vel, None);
 
@@ -135,7 +138,8 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                             },
                             pose: plant.pose(),
                             twist: plant.twist(),
-                            min_clearance_m: f64::INFINITY,
+                            // No obstacles in this plant yet: the largest finite distance.
+                            min_clearance_m: f64::MAX,
                             ..Default::default()
                         };
                         let _ = ground_truth.publish(truth);

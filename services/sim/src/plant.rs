@@ -44,13 +44,18 @@ fn approach(current: f64, target: f64, max_step_up: f64, max_step_down: f64) -> 
     let delta = target - current;
     // Speeding up (away from zero) uses the acceleration limit, slowing down the braking limit.
     let speeding_up = target.abs() > current.abs() && target.signum() * current.signum() >= 0.0;
-    let step = if speeding_up { max_step_up } else { max_step_down };
+    let step = if speeding_up {
+        max_step_up
+    } else {
+        max_step_down
+    };
     current + delta.clamp(-step, step)
 }
 
 /// Wraps an angle to (-π, π].
 pub fn wrap_angle(a: f64) -> f64 {
-    let wrapped = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+    let wrapped =
+        (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     if wrapped <= -std::f64::consts::PI {
         wrapped + std::f64::consts::TAU
     } else {
@@ -177,7 +182,11 @@ mod tests {
         for _ in 0..n {
             p.step(cmd, std::f64::consts::TAU / n as f64, &lim);
         }
-        assert!(p.pose().x_m.abs() < 1e-9 && p.pose().y_m.abs() < 1e-9, "{:?}", p.pose());
+        assert!(
+            p.pose().x_m.abs() < 1e-9 && p.pose().y_m.abs() < 1e-9,
+            "{:?}",
+            p.pose()
+        );
     }
 
     proptest! {

@@ -40,10 +40,18 @@ const RESEND_AFTER: Duration = Duration::from_millis(50);
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
     /// Payload sizes in bytes.
-    #[arg(long, value_delimiter = ',', default_value = "8,1024,65536,1048576,4194304")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "8,1024,65536,1048576,4194304"
+    )]
     pub sizes: Vec<usize>,
     /// Transports to measure.
-    #[arg(long, value_delimiter = ',', default_value = "strata,iceoryx2,zenoh-tcp,uds")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "strata,iceoryx2,zenoh-tcp,uds"
+    )]
     pub transports: Vec<Transport>,
     /// Rounds over every transport and size.
     #[arg(long, default_value_t = 5)]
@@ -128,7 +136,11 @@ fn check(options: &Options) -> anyhow::Result<()> {
     if options.sizes.is_empty() || options.transports.is_empty() {
         bail!("--sizes and --transports must not be empty");
     }
-    if let Some(&bad) = options.sizes.iter().find(|&&s| s < HEADER_BYTES.min(8) || s > 64 << 20) {
+    if let Some(&bad) = options
+        .sizes
+        .iter()
+        .find(|&&s| s < HEADER_BYTES.min(8) || s > 64 << 20)
+    {
         bail!("payload size {bad} must be between 8 bytes and 64 MiB");
     }
     if options.samples == 0 || options.rounds == 0 {
@@ -213,8 +225,10 @@ impl StrataEnds {
             Side::Ping => ("ping", "pong"),
             Side::Pong => ("pong", "ping"),
         };
-        let out = SliceTopic::<BenchHeader, u8>::new(topic_name(phase, out_dir), BENCH_QOS, phase.size);
-        let inp = SliceTopic::<BenchHeader, u8>::new(topic_name(phase, in_dir), BENCH_QOS, phase.size);
+        let out =
+            SliceTopic::<BenchHeader, u8>::new(topic_name(phase, out_dir), BENCH_QOS, phase.size);
+        let inp =
+            SliceTopic::<BenchHeader, u8>::new(topic_name(phase, in_dir), BENCH_QOS, phase.size);
         let publisher = node.slice_publisher(out)?;
         let subscriber = node.slice_subscriber(inp)?;
         Ok(Self {
@@ -238,13 +252,14 @@ impl ShmEnds for StrataEnds {
         // SAFETY: with `full` every byte is written; otherwise the chunk was written in full
         // during warm-up (every preallocated chunk is cycled through by then).
         unsafe {
-            self.publisher.publish_in_place(self.size, |header, payload| {
-                header.header = Header {
-                    stamp_ns: monotonic_ns(),
-                    seq,
-                };
-                fill_payload(payload, full);
-            })?;
+            self.publisher
+                .publish_in_place(self.size, |header, payload| {
+                    header.header = Header {
+                        stamp_ns: monotonic_ns(),
+                        seq,
+                    };
+                    fill_payload(payload, full);
+                })?;
         }
         Ok(())
     }
@@ -367,9 +382,8 @@ impl ShmEnds for RawEnds {
 
 struct ZenohEnds {
     publisher: zenoh::pubsub::Publisher<'static>,
-    subscriber: zenoh::pubsub::Subscriber<
-        zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>,
-    >,
+    subscriber:
+        zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
     buffer: std::cell::RefCell<Vec<u8>>,
 }
 
@@ -700,7 +714,12 @@ fn spawn_peer(options: &Options) -> anyhow::Result<Child> {
         .arg("--zenoh-port")
         .arg(options.zenoh_port.unwrap_or_default().to_string())
         .arg("--socket")
-        .arg(options.socket.as_deref().unwrap_or(std::path::Path::new("")))
+        .arg(
+            options
+                .socket
+                .as_deref()
+                .unwrap_or(std::path::Path::new("")),
+        )
         .stdin(Stdio::null());
     // SAFETY: only async-signal-safe calls between fork and exec.
     unsafe {
@@ -753,7 +772,10 @@ fn run_ping(options: &Options, iox: &IoxConfig) -> anyhow::Result<()> {
         None
     };
     let zenoh = if uses(Transport::ZenohTcp) {
-        Some(zenoh_session(options.zenoh_port.unwrap_or_default(), Side::Ping)?)
+        Some(zenoh_session(
+            options.zenoh_port.unwrap_or_default(),
+            Side::Ping,
+        )?)
     } else {
         None
     };
@@ -848,8 +870,12 @@ fn report(options: &Options, mut results: BTreeMap<(Transport, usize), Vec<f64>>
         println!();
     }
     let n = results.values().next().map_or(0, |v| v.len());
-    println!("{n} samples per cell ({} rounds × {})", options.rounds, options.samples);
-    if options.transports.contains(&Transport::Strata) && options.transports.contains(&Transport::Iceoryx2)
+    println!(
+        "{n} samples per cell ({} rounds × {})",
+        options.rounds, options.samples
+    );
+    if options.transports.contains(&Transport::Strata)
+        && options.transports.contains(&Transport::Iceoryx2)
     {
         for &size in &options.sizes {
             println!(
@@ -894,7 +920,10 @@ pub fn peer(options: &Options) -> anyhow::Result<()> {
         None
     };
     let zenoh = if uses(Transport::ZenohTcp) {
-        Some(zenoh_session(options.zenoh_port.unwrap_or_default(), Side::Pong)?)
+        Some(zenoh_session(
+            options.zenoh_port.unwrap_or_default(),
+            Side::Pong,
+        )?)
     } else {
         None
     };
@@ -939,7 +968,12 @@ mod tests {
         let order: Vec<_> = phases(&options).iter().map(|p| p.transport).collect();
         assert_eq!(
             order,
-            [Transport::Strata, Transport::Uds, Transport::Uds, Transport::Strata]
+            [
+                Transport::Strata,
+                Transport::Uds,
+                Transport::Uds,
+                Transport::Strata
+            ]
         );
     }
 }

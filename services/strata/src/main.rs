@@ -206,8 +206,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Service { name } => {
-            let entry = services::find(&name)
-                .ok_or_else(|| anyhow::anyhow!("unknown service `{name}`"))?;
+            let entry =
+                services::find(&name).ok_or_else(|| anyhow::anyhow!("unknown service `{name}`"))?;
             strata_runtime::signals::install()?;
             let ctx = strata_runtime::ProcessContext::from_env()?;
             let span = tracing::info_span!("service", name = %ctx.process.name);

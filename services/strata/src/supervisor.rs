@@ -26,11 +26,16 @@ use strata_interfaces::msg::{
 };
 use strata_interfaces::{EnumField, Flag, Name};
 use strata_runtime::clock::{monotonic_ns, Stopwatch};
-use strata_runtime::context::{ENV_EPOCH_NS, ENV_MANIFEST, ENV_PREFIX, ENV_PROCESS, ENV_TIME_SCALE};
+use strata_runtime::context::{
+    ENV_EPOCH_NS, ENV_MANIFEST, ENV_PREFIX, ENV_PROCESS, ENV_TIME_SCALE,
+};
 use strata_runtime::iox::{self, IoxConfig};
 use strata_runtime::manifest::{Manifest, ProcessSpec, RestartPolicy};
 use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
+
+/// The supervisor's iceoryx2 node name; one live node of this name marks a prefix in use.
+const SUPERVISOR_NODE: &str = "supervisor";
 
 /// Options of `strata up`.
 #[derive(Debug, Clone)]
@@ -150,8 +155,20 @@ fn spawn(
         .spawn()
         .with_context(|| format!("cannot start process `{}`", spec.name))?;
     for (stream, is_err) in [
-        (child.stdout.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), false),
-        (child.stderr.take().map(|s| Box::new(s) as Box<dyn std::io::Read + Send>), true),
+        (
+            child
+                .stdout
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            false,
+        ),
+        (
+            child
+                .stderr
+                .take()
+                .map(|s| Box::new(s) as Box<dyn std::io::Read + Send>),
+            true,
+        ),
     ] {
         let Some(stream) = stream else { continue };
         let name = spec.name.clone();
@@ -398,10 +415,15 @@ impl Supervisor {
     }
 
     fn all_done(&self) -> Option<bool> {
-        let done = self.procs.iter().all(|p| {
-            matches!(p.state, SupervisedState::Exited | SupervisedState::Failed)
-        });
-        done.then(|| self.procs.iter().all(|p| p.state == SupervisedState::Exited))
+        let done = self
+            .procs
+            .iter()
+            .all(|p| matches!(p.state, SupervisedState::Exited | SupervisedState::Failed));
+        done.then(|| {
+            self.procs
+                .iter()
+                .all(|p| p.state == SupervisedState::Exited)
+        })
     }
 
     /// Stops every live process, last started first: SIGTERM, then SIGKILL after the timeout.
@@ -458,13 +480,17 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
     let clock = Clock::start(manifest.time_scale)?;
     signals::install().context("cannot install signal handlers")?;
 
-    // A crashed earlier run may have left dead nodes; a live one means the prefix is in use.
+    // A crashed earlier run may have left dead nodes; a live supervisor means the prefix is in
+    // use. (Other live nodes may be tools already waiting for the deployment.)
     let cleanup = iox::cleanup_dead_nodes(&iox);
     if cleanup.removed > 0 {
-        tracing::info!(removed = cleanup.removed, "cleaned dead nodes of an earlier run");
+        tracing::info!(
+            removed = cleanup.removed,
+            "cleaned dead nodes of an earlier run"
+        );
     }
     let alive = iox::alive_nodes(&iox);
-    if !alive.is_empty() {
+    if alive.iter().any(|n| n == SUPERVISOR_NODE) {
         bail!(
             "iceoryx2 prefix `{}` is in use by a running deployment (live nodes: {}); stop it or choose another prefix",
             manifest.prefix,
@@ -479,7 +505,12 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         processes = manifest.processes.len(),
         "deployment starting"
     );
-    let procs = manifest.processes.iter().cloned().map(Supervised::new).collect();
+    let procs = manifest
+        .processes
+        .iter()
+        .cloned()
+        .map(Supervised::new)
+        .collect();
     let mut sup = Supervisor {
         manifest,
         clock,
@@ -492,9 +523,19 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
     // Everything of ours is gone now; our own node was dropped inside run_loop.
     let cleanup = iox::cleanup_dead_nodes(&iox);
     if cleanup.failed > 0 {
-        tracing::warn!(failed = cleanup.failed, "some dead nodes could not be cleaned");
+        tracing::warn!(
+            failed = cleanup.failed,
+            "some dead nodes could not be cleaned"
+        );
     }
-    if let Err(e) = iox::remove_all(&iox) {
+    let still_alive = iox::alive_nodes(&iox);
+    if !still_alive.is_empty() {
+        // Tools such as `strata topic echo` may still be attached; their memory stays theirs.
+        tracing::warn!(
+            nodes = %still_alive.join(", "),
+            "other nodes still use the prefix; leaving its shared memory to them"
+        );
+    } else if let Err(e) = iox::remove_all(&iox) {
         tracing::warn!(error = %e, "could not remove all shared memory of the deployment");
     }
     let outcome = result?;
@@ -503,7 +544,7 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
 }
 
 fn run_loop(sup: &mut Supervisor) -> anyhow::Result<Outcome> {
-    let node = Node::create("supervisor", &sup.iox, sup.clock)?;
+    let node = Node::create(SUPERVISOR_NODE, &sup.iox, sup.clock)?;
     let heartbeats = node.subscriber(HEARTBEAT)?;
     let health = node.publisher(HEALTH)?;
     let estop = node.publisher(ESTOP)?;

@@ -37,7 +37,11 @@ impl Target {
     fn node(&self, role: &str) -> anyhow::Result<Node> {
         let iox = self.iox()?;
         // Tools do not know the deployment's epoch; stamps they write are their own time.
-        let node = Node::create(&format!("{role}-{}", std::process::id()), &iox, Clock::start(1.0)?)?;
+        let node = Node::create(
+            &format!("{role}-{}", std::process::id()),
+            &iox,
+            Clock::start(1.0)?,
+        )?;
         Ok(node)
     }
 }
@@ -78,7 +82,10 @@ pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
         let ago = if p.last_heartbeat_ns == 0 {
             "-".to_string()
         } else {
-            format!("{:.0} ms", now_ns.saturating_sub(p.last_heartbeat_ns) as f64 * 1e-6)
+            format!(
+                "{:.0} ms",
+                now_ns.saturating_sub(p.last_heartbeat_ns) as f64 * 1e-6
+            )
         };
         let state = p
             .state
@@ -107,7 +114,9 @@ pub fn topic_list(target: &Target, json: bool) -> anyhow::Result<()> {
         let name = service.static_details.name().to_string();
         let is_pubsub = matches!(
             service.static_details.messaging_pattern(),
-            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(_)
+            iceoryx2::service::static_config::messaging_pattern::MessagingPattern::PublishSubscribe(
+                _
+            )
         );
         if let (Some(topic), true) = (iox::topic_of(&name), is_pubsub) {
             let (n_alive, n_dead) = service
@@ -144,7 +153,10 @@ pub fn topic_list(target: &Target, json: bool) -> anyhow::Result<()> {
             );
         }
     } else {
-        println!("{:<20} {:<30} {:>5} {:>4}", "TOPIC", "TYPE", "NODES", "DEAD");
+        println!(
+            "{:<20} {:<30} {:>5} {:>4}",
+            "TOPIC", "TYPE", "NODES", "DEAD"
+        );
         for (name, type_name, n_pub, n_sub) in &rows {
             println!("{name:<20} {type_name:<30} {n_pub:>5} {n_sub:>4}");
         }

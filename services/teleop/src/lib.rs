@@ -125,7 +125,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
     let start_ns = node.clock().now_ns();
-    tracing::info!(side_m = config.side_m, laps = config.laps, "driving a square");
+    tracing::info!(
+        side_m = config.side_m,
+        laps = config.laps,
+        "driving a square"
+    );
     exec.run(|wake| {
         if let Wake::Tick { now_ns } = wake {
             let t_s = now_ns.saturating_sub(start_ns) as f64 * 1e-9;
@@ -159,7 +163,11 @@ mod tests {
         assert_eq!(s.command_at(0.5).v_mps, 0.5);
         assert_eq!(s.command_at(2.5).omega_radps, FRAC_PI_2);
         assert_eq!(s.command_at(3.5).v_mps, 0.5);
-        assert_eq!(s.command_at(12.5), Twist2D::default(), "stops after its laps");
+        assert_eq!(
+            s.command_at(12.5),
+            Twist2D::default(),
+            "stops after its laps"
+        );
     }
 
     #[test]

@@ -1,0 +1,211 @@
+//! The `strata` command's other subcommands: check, status, topic, bench ipc.
+
+use std::path::Path;
+use std::time::Duration;
+
+use crate::harness::*;
+
+fn repo_root() -> &'static Path {
+    Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../.."))
+}
+
+#[test]
+fn every_shipped_manifest_checks() {
+    let deploy = repo_root().join("deploy");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&deploy).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let out = strata(&["check", path.to_str().unwrap()], None);
+            assert!(
+                out.status.success(),
+                "{}: {}",
+                path.display(),
+                String::from_utf8_lossy(&out.stderr)
+            );
+            n += 1;
+        }
+    }
+    assert!(n >= 1, "deploy/ holds manifests");
+}
+
+#[track_caller]
+fn check_rejects(text: &str, expected: &[&str]) {
+    let dir = TempDir::new(&unique("check"));
+    let path = dir.0.join("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    let out = strata(&["check", path.to_str().unwrap()], None);
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    for part in expected {
+        assert!(err.contains(part), "expected `{part}` in: {err}");
+    }
+}
+
+#[test]
+fn check_names_file_line_and_key() {
+    let good = manifest_text("c", "c_", 1.0, "", SIM_AND_TELEOP);
+    check_rejects(
+        &good.replace("speed_mps = 0.4", "speed_mps = 0.4\ntop_speed = 1"),
+        &[
+            "bad.toml:",
+            "process[1].config",
+            "unknown field `top_speed`",
+        ],
+    );
+    check_rejects(
+        &good.replace("service = \"teleop\"", "service = \"teleport\""),
+        &[
+            "bad.toml:",
+            "process[1].service",
+            "unknown service `teleport`",
+        ],
+    );
+    check_rejects(
+        &good.replace("depends_on = [\"sim\"]", "depends_on = [\"simulator\"]"),
+        &[
+            "bad.toml:",
+            "process[1].depends_on",
+            "unknown process `simulator`",
+        ],
+    );
+    check_rejects(
+        &good.replace("speed_mps = 0.4", "speed_mps = -1.0"),
+        &["bad.toml:", "process[1].config", "speed_mps must be"],
+    );
+    check_rejects("[deployment\n", &["bad.toml:1"]);
+    check_rejects(
+        &good.replace("wheelbase_m = 0.35", "wheelbase_m = \"wide\""),
+        &["robot.wheelbase_m", "invalid type"],
+    );
+}
+
+#[test]
+fn status_and_topic_tools_see_a_running_deployment() {
+    let _serial = serial();
+    let mut d = Deployment::start("tools", 1.0, "", SIM_AND_TELEOP);
+    d.wait_running(Duration::from_secs(30));
+    let manifest = d.manifest.to_str().unwrap().to_string();
+
+    let out = strata(&["status", "--manifest", &manifest], None);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("sim") && text.contains("teleop") && text.contains("running"),
+        "{text}"
+    );
+
+    let out = strata(&["topic", "list", "--prefix", &d.prefix], None);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("cmd_vel") && text.contains("strata/VelocityCommand/v1"),
+        "{text}"
+    );
+
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            "cmd_vel",
+            "--prefix",
+            &d.prefix,
+            "-n",
+            "3",
+            "--timeout-s",
+            "10",
+        ],
+        None,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let lines: Vec<serde_json::Value> = text
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    assert!(lines[0]["twist"]["v_mps"].is_number());
+
+    let out = strata(
+        &[
+            "topic",
+            "hz",
+            "pose",
+            "--prefix",
+            &d.prefix,
+            "--window-s",
+            "1",
+            "--json",
+        ],
+        None,
+    );
+    let rate: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let hz = rate["deployment_hz"].as_f64().unwrap();
+    assert!(
+        (hz - 50.0).abs() < 5.0,
+        "pose is published at 50 Hz: {rate}"
+    );
+
+    let out = strata(
+        &["topic", "echo", "no_such_topic", "--prefix", &d.prefix],
+        None,
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("unknown topic `no_such_topic`"));
+
+    assert!(d.stop().success());
+    d.assert_clean();
+}
+
+#[test]
+fn status_without_a_deployment_says_so() {
+    let out = strata(&["status", "--prefix", &unique("none")], None);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("is the deployment running?"));
+}
+
+#[test]
+fn bench_ipc_measures_every_transport() {
+    let _serial = serial();
+    let out = strata(
+        &[
+            "bench",
+            "ipc",
+            "--sizes",
+            "8,65536",
+            "--rounds",
+            "1",
+            "--samples",
+            "20",
+            "--warmup",
+            "5",
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    assert_eq!(rows.len(), 8, "{rows:?}");
+    for transport in ["strata", "iceoryx2", "zenoh-tcp", "uds"] {
+        for size in [8, 65536] {
+            let row = rows
+                .iter()
+                .find(|r| r["transport"] == transport && r["payload_bytes"] == size)
+                .unwrap_or_else(|| panic!("no row for {transport} {size}"));
+            assert_eq!(row["samples"], 20);
+            let (p50, p99) = (
+                row["p50_us"].as_f64().unwrap(),
+                row["p99_us"].as_f64().unwrap(),
+            );
+            assert!(p50 > 0.0 && p99 >= p50, "{row}");
+        }
+    }
+}

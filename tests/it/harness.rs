@@ -1,0 +1,304 @@
+//! Starts real deployments with `strata up` and looks at them from outside.
+//!
+//! Every deployment gets its own iceoryx2 prefix and temporary folder; deployment tests hold a
+//! global lock so they run one at a time (they compete for two cores). Every wait has a timeout.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Output, Stdio};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Mutex, MutexGuard};
+use std::time::Duration;
+
+use strata_interfaces::catalogue::{GROUND_TRUTH, HEALTH};
+use strata_interfaces::msg::{DeploymentHealth, GroundTruth, ProcessHealth, SupervisedState};
+use strata_runtime::clock::wait_until;
+use strata_runtime::iox::{self, IoxConfig};
+use strata_runtime::{Clock, Node};
+
+pub const STRATA: &str = env!("CARGO_BIN_EXE_strata");
+
+static SERIAL: Mutex<()> = Mutex::new(());
+static COUNTER: AtomicUsize = AtomicUsize::new(0);
+
+/// Holds the one-deployment-at-a-time lock (poisoning from a failed test is ignored).
+pub fn serial() -> MutexGuard<'static, ()> {
+    SERIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// A fresh name for prefixes and folders.
+pub fn unique(tag: &str) -> String {
+    format!(
+        "it{}{}_{}_",
+        std::process::id(),
+        tag,
+        COUNTER.fetch_add(1, Ordering::SeqCst)
+    )
+}
+
+/// A temporary folder removed on drop.
+pub struct TempDir(pub PathBuf);
+
+impl TempDir {
+    pub fn new(name: &str) -> Self {
+        let path = std::env::temp_dir().join(format!("strata-{name}"));
+        let _ = std::fs::remove_dir_all(&path);
+        std::fs::create_dir_all(&path).expect("create temp dir");
+        Self(path)
+    }
+}
+
+impl Drop for TempDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+pub const ROBOT: &str = r#"
+[robot]
+footprint_radius_m = 0.25
+wheel_radius_m = 0.05
+wheelbase_m = 0.35
+max_speed_mps = 0.8
+max_reverse_speed_mps = 0.2
+max_yaw_rate_radps = 2.0
+max_accel_mps2 = 1.0
+max_decel_mps2 = 2.0
+max_yaw_accel_radps2 = 4.0
+laser_mount = { x_m = 0.12, y_m = 0.0, theta_rad = 0.0 }
+"#;
+
+/// sim + teleop, the smallest deployment that moves.
+pub const SIM_AND_TELEOP: &str = r#"
+[[process]]
+name = "sim"
+service = "sim"
+[process.config]
+command_timeout_ms = 250
+
+[[process]]
+name = "teleop"
+service = "teleop"
+depends_on = ["sim"]
+[process.config]
+side_m = 1.0
+speed_mps = 0.4
+"#;
+
+/// A manifest text for a deployment named `name`.
+pub fn manifest_text(
+    name: &str,
+    prefix: &str,
+    time_scale: f64,
+    supervisor: &str,
+    processes: &str,
+) -> String {
+    format!(
+        "[deployment]\nname = \"{name}\"\nrobot_id = \"r1\"\niceoryx2_prefix = \"{prefix}\"\ntime_scale = {time_scale}\n{ROBOT}\n[supervisor]\n{supervisor}\n{processes}"
+    )
+}
+
+/// Whether `pid` is a live (not zombie) process.
+pub fn pid_alive(pid: u32) -> bool {
+    if pid == 0 {
+        return false;
+    }
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Ok(stat) => {
+            let state = stat
+                .rsplit(')')
+                .next()
+                .and_then(|s| s.split_whitespace().next());
+            !matches!(state, Some("Z") | Some("X") | None)
+        }
+        Err(_) => false,
+    }
+}
+
+pub fn signal(pid: u32, sig: libc::c_int) {
+    // SAFETY: plain syscall.
+    unsafe {
+        libc::kill(pid as libc::pid_t, sig);
+    }
+}
+
+/// A running `strata up`.
+pub struct Deployment {
+    pub dir: TempDir,
+    pub manifest: PathBuf,
+    pub prefix: String,
+    pub iox: IoxConfig,
+    pub child: Option<Child>,
+}
+
+impl Deployment {
+    /// Writes a manifest with `processes` and starts `strata up` on it.
+    pub fn start(tag: &str, time_scale: f64, supervisor: &str, processes: &str) -> Self {
+        let prefix = unique(tag);
+        let dir = TempDir::new(&prefix);
+        let manifest = dir.0.join("manifest.toml");
+        std::fs::write(
+            &manifest,
+            manifest_text(tag, &prefix, time_scale, supervisor, processes),
+        )
+        .expect("write manifest");
+        Self::start_manifest(dir, manifest, prefix)
+    }
+
+    pub fn start_manifest(dir: TempDir, manifest: PathBuf, prefix: String) -> Self {
+        let log = std::fs::File::create(dir.0.join("up.log")).expect("log file");
+        let child = Command::new(STRATA)
+            .arg("up")
+            .arg(&manifest)
+            .arg("--prefix")
+            .arg(&prefix)
+            .env("STRATA_LOG", "info")
+            .stdin(Stdio::null())
+            .stdout(log.try_clone().expect("log"))
+            .stderr(log)
+            .spawn()
+            .expect("start strata up");
+        Self {
+            iox: IoxConfig::for_prefix(&prefix).expect("prefix"),
+            dir,
+            manifest,
+            prefix,
+            child: Some(child),
+        }
+    }
+
+    pub fn log(&self) -> String {
+        std::fs::read_to_string(self.dir.0.join("up.log")).unwrap_or_default()
+    }
+
+    pub fn supervisor_pid(&self) -> u32 {
+        self.child.as_ref().map_or(0, |c| c.id())
+    }
+
+    /// A short-lived node of our own under the deployment's prefix (dropped right after use, so
+    /// it never keeps the deployment's shared memory alive).
+    fn with_node<T>(&self, f: impl FnOnce(&Node) -> Option<T>) -> Option<T> {
+        let node = Node::create(
+            &format!("it-{}", std::process::id()),
+            &self.iox,
+            Clock::start(1.0).expect("clock"),
+        )
+        .ok()?;
+        f(&node)
+    }
+
+    /// Waits until the supervisor's health report satisfies `cond`.
+    pub fn wait_health(
+        &self,
+        timeout: Duration,
+        mut cond: impl FnMut(&DeploymentHealth) -> bool,
+    ) -> Option<DeploymentHealth> {
+        self.with_node(|node| {
+            let sub = node.subscriber(HEALTH).ok()?;
+            wait_until(timeout, || {
+                sub.take_latest().ok().flatten().filter(|h| cond(h))
+            })
+        })
+    }
+
+    /// Waits until every process is running; returns the report.
+    pub fn wait_running(&self, timeout: Duration) -> DeploymentHealth {
+        self.wait_health(timeout, |h| {
+            let procs = h.processes.as_slice().unwrap_or(&[]);
+            !procs.is_empty()
+                && procs
+                    .iter()
+                    .all(|p| p.state.get() == Ok(SupervisedState::Running))
+        })
+        .unwrap_or_else(|| panic!("deployment did not come up; log:\n{}", self.log()))
+    }
+
+    /// Waits for a ground-truth message satisfying `cond`.
+    pub fn wait_ground_truth(
+        &self,
+        timeout: Duration,
+        mut cond: impl FnMut(&GroundTruth) -> bool,
+    ) -> Option<GroundTruth> {
+        self.with_node(|node| {
+            let sub = node.subscriber(GROUND_TRUTH).ok()?;
+            wait_until(timeout, || {
+                let mut found = None;
+                while let Ok(Some(m)) = sub.receive() {
+                    if cond(&m) {
+                        found = Some(m);
+                    }
+                }
+                found
+            })
+        })
+    }
+
+    /// Stops the deployment with SIGINT and returns its exit status.
+    pub fn stop(&mut self) -> ExitStatus {
+        let mut child = self.child.take().expect("deployment running");
+        signal(child.id(), libc::SIGINT);
+        wait_exit(&mut child, Duration::from_secs(20))
+            .unwrap_or_else(|| panic!("strata up did not stop; log:\n{}", self.log()))
+    }
+
+    /// Waits for `strata up` to exit by itself.
+    pub fn wait_exit(&mut self, timeout: Duration) -> ExitStatus {
+        let mut child = self.child.take().expect("deployment running");
+        wait_exit(&mut child, timeout)
+            .unwrap_or_else(|| panic!("strata up did not exit; log:\n{}", self.log()))
+    }
+
+    /// Asserts nothing of the deployment is left in shared memory or the root path.
+    pub fn assert_clean(&self) {
+        let files = iox::shm_files(&self.prefix);
+        assert!(
+            files.is_empty(),
+            "shared memory left behind: {files:?}\n{}",
+            self.log()
+        );
+        assert!(
+            !self.iox.root_dir().exists(),
+            "iceoryx2 root folder left behind: {}",
+            self.iox.root_dir().display()
+        );
+    }
+}
+
+impl Drop for Deployment {
+    fn drop(&mut self) {
+        if let Some(mut child) = self.child.take() {
+            signal(child.id(), libc::SIGKILL);
+            let _ = child.wait();
+        }
+        // Best-effort cleanup after a failed test.
+        wait_until(Duration::from_secs(2), || {
+            (iox::alive_nodes(&self.iox).is_empty()).then_some(())
+        });
+        iox::cleanup_dead_nodes(&self.iox);
+        let _ = iox::remove_all(&self.iox);
+    }
+}
+
+pub fn wait_exit(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
+    wait_until(timeout, || child.try_wait().ok().flatten())
+}
+
+/// The report's entry for process `name`.
+pub fn process<'a>(health: &'a DeploymentHealth, name: &str) -> &'a ProcessHealth {
+    health
+        .processes
+        .as_slice()
+        .expect("valid report")
+        .iter()
+        .find(|p| p.process.as_str() == Ok(name))
+        .unwrap_or_else(|| panic!("no process {name} in {health:?}"))
+}
+
+/// Runs the strata command with `args` to completion.
+pub fn strata(args: &[&str], cwd: Option<&Path>) -> Output {
+    let mut cmd = Command::new(STRATA);
+    cmd.args(args).stdin(Stdio::null());
+    if let Some(dir) = cwd {
+        cmd.current_dir(dir);
+    }
+    cmd.output().expect("run strata")
+}

@@ -1,0 +1,183 @@
+//! `strata up`: start, message flow across processes, restart, hang detection, restart budget,
+//! clean shutdown, and recovery after a supervisor crash.
+
+use std::time::Duration;
+
+use strata_interfaces::msg::SupervisedState;
+use strata_runtime::clock::wait_until;
+use strata_runtime::iox;
+
+use crate::harness::*;
+
+const UP: Duration = Duration::from_secs(30);
+
+#[test]
+fn deployment_moves_the_robot_and_stops_clean() {
+    let _serial = serial();
+    let mut d = Deployment::start("move", 2.0, "", SIM_AND_TELEOP);
+    let health = d.wait_running(UP);
+    let pids: Vec<u32> = health
+        .processes
+        .as_slice()
+        .unwrap()
+        .iter()
+        .map(|p| p.pid)
+        .collect();
+    // teleop's cmd_vel crosses to the sim process, whose ground truth crosses back to us.
+    let moved = d.wait_ground_truth(UP, |gt| gt.pose.x_m > 0.2 && gt.twist.v_mps > 0.1);
+    assert!(moved.is_some(), "the robot never moved; log:\n{}", d.log());
+    let status = d.stop();
+    assert!(
+        status.success(),
+        "strata up exit: {status}; log:\n{}",
+        d.log()
+    );
+    for pid in pids {
+        assert!(!pid_alive(pid), "process {pid} outlived the deployment");
+    }
+    d.assert_clean();
+}
+
+#[test]
+fn killed_process_is_restarted_alone() {
+    let _serial = serial();
+    let mut d = Deployment::start("kill", 2.0, "", SIM_AND_TELEOP);
+    let health = d.wait_running(UP);
+    let sim_pid = process(&health, "sim").pid;
+    let teleop_pid = process(&health, "teleop").pid;
+    signal(sim_pid, libc::SIGKILL);
+    let after = d
+        .wait_health(UP, |h| {
+            let sim = process(h, "sim");
+            sim.n_restarts == 1
+                && sim.pid != sim_pid
+                && sim.state.get() == Ok(SupervisedState::Running)
+        })
+        .unwrap_or_else(|| panic!("sim was not restarted; log:\n{}", d.log()));
+    assert_eq!(
+        process(&after, "teleop").pid,
+        teleop_pid,
+        "one_for_one: teleop untouched"
+    );
+    // The restarted sim works: the robot moves again.
+    let new_sim = process(&after, "sim").pid;
+    assert!(pid_alive(new_sim));
+    assert!(d.wait_ground_truth(UP, |gt| gt.twist.v_mps > 0.1).is_some());
+    assert!(d.stop().success());
+    d.assert_clean();
+}
+
+#[test]
+fn hung_process_is_detected_and_restarted() {
+    let _serial = serial();
+    let mut d = Deployment::start("hang", 2.0, "heartbeat_timeout_ms = 500", SIM_AND_TELEOP);
+    let health = d.wait_running(UP);
+    let teleop_pid = process(&health, "teleop").pid;
+    signal(teleop_pid, libc::SIGSTOP);
+    let after = d
+        .wait_health(UP, |h| {
+            let t = process(h, "teleop");
+            t.n_restarts == 1
+                && t.pid != teleop_pid
+                && t.state.get() == Ok(SupervisedState::Running)
+        })
+        .unwrap_or_else(|| panic!("hung teleop was not replaced; log:\n{}", d.log()));
+    assert!(!pid_alive(teleop_pid), "the hung process was killed");
+    assert!(d.log().contains("missed heartbeat deadline"), "{}", d.log());
+    assert_eq!(process(&after, "sim").n_restarts, 0);
+    assert!(d.stop().success());
+    d.assert_clean();
+}
+
+#[test]
+fn spent_restart_budget_stops_the_deployment() {
+    let _serial = serial();
+    let mut d = Deployment::start(
+        "budget",
+        2.0,
+        "max_restarts = 2\nrestart_window_s = 600.0\nrestart_delay_ms = 10",
+        SIM_AND_TELEOP,
+    );
+    let mut pid = process(&d.wait_running(UP), "sim").pid;
+    for round in 0..3 {
+        signal(pid, libc::SIGKILL);
+        if round == 2 {
+            break;
+        }
+        let h = d
+            .wait_health(UP, |h| {
+                let s = process(h, "sim");
+                s.pid != pid && s.pid != 0 && s.state.get() == Ok(SupervisedState::Running)
+            })
+            .unwrap_or_else(|| panic!("no restart in round {round}; log:\n{}", d.log()));
+        pid = process(&h, "sim").pid;
+    }
+    let status = d.wait_exit(UP);
+    assert_eq!(
+        status.code(),
+        Some(2),
+        "budget exhaustion exits with 2; log:\n{}",
+        d.log()
+    );
+    assert!(d.log().contains("restart budget spent"), "{}", d.log());
+    d.assert_clean();
+}
+
+#[test]
+fn supervisor_crash_takes_children_along_and_next_up_cleans() {
+    let _serial = serial();
+    let mut d = Deployment::start("crash", 2.0, "", SIM_AND_TELEOP);
+    let health = d.wait_running(UP);
+    let pids: Vec<u32> = health
+        .processes
+        .as_slice()
+        .unwrap()
+        .iter()
+        .map(|p| p.pid)
+        .collect();
+    signal(d.supervisor_pid(), libc::SIGKILL);
+    let mut child = d.child.take().unwrap();
+    let _ = child.wait();
+    let gone = wait_until(Duration::from_secs(10), || {
+        pids.iter().all(|&p| !pid_alive(p)).then_some(())
+    });
+    assert!(gone.is_some(), "children outlived their supervisor");
+    assert!(
+        !iox::shm_files(&d.prefix).is_empty(),
+        "a crash leaves dead nodes' memory behind"
+    );
+
+    // A new supervisor on the same prefix cleans up and runs.
+    let again = Deployment::start_manifest(
+        TempDir::new(&format!("{}again", d.prefix)),
+        d.manifest.clone(),
+        d.prefix.clone(),
+    );
+    let mut again = again;
+    again.wait_running(UP);
+    assert!(
+        again.log().contains("cleaned dead nodes of an earlier run"),
+        "{}",
+        again.log()
+    );
+    assert!(again.stop().success());
+    again.assert_clean();
+}
+
+#[test]
+fn a_second_deployment_on_a_live_prefix_is_refused() {
+    let _serial = serial();
+    let mut d = Deployment::start("twice", 1.0, "", SIM_AND_TELEOP);
+    d.wait_running(UP);
+    let out = strata(
+        &["up", d.manifest.to_str().unwrap(), "--prefix", &d.prefix],
+        None,
+    );
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("is in use by a running deployment"), "{err}");
+    // The first one is unharmed.
+    assert!(d.wait_ground_truth(UP, |gt| gt.twist.v_mps > 0.1).is_some());
+    assert!(d.stop().success());
+    d.assert_clean();
+}
