@@ -215,7 +215,7 @@ impl Bumper {
 
     /// Whether any bumper is pressed (an invalid field counts as pressed: fail safe).
     pub fn any_pressed(&self) -> bool {
-        self.contacts().map_or(true, |bits| bits != 0)
+        !self.contacts().is_ok_and(|bits| bits == 0)
     }
 }
 

@@ -144,11 +144,11 @@ fn catalogue_is_complete_and_consistent() {
 
 #[test]
 fn capacities_are_at_least_what_the_design_needs() {
-    assert!(LaserScan::MAX_BEAMS >= 720);
-    assert!(Path::MAX_POINTS >= 2048);
+    const { assert!(LaserScan::MAX_BEAMS >= 720) };
+    const { assert!(Path::MAX_POINTS >= 2048) };
     // Messages stay well inside a shared-memory chunk budget.
-    assert!(core::mem::size_of::<Path>() < 64 * 1024);
-    assert!(core::mem::size_of::<PlanResponse>() < 64 * 1024);
+    const { assert!(core::mem::size_of::<Path>() < 64 * 1024) };
+    const { assert!(core::mem::size_of::<PlanResponse>() < 64 * 1024) };
 }
 
 fn mission_state() -> impl Strategy<Value = MissionState> {

@@ -232,7 +232,7 @@ impl Supervisor {
             &self.procs[i].spec,
             &self.manifest.path,
             &self.clock,
-            &self.iox.prefix().to_string(),
+            self.iox.prefix(),
         )?;
         let p = &mut self.procs[i];
         p.pid = child.id();
