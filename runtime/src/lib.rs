@@ -20,3 +20,6 @@ pub use context::ProcessContext;
 pub use exec::{Executor, Flow, InputId, LoopExit, Wake};
 pub use manifest::{Manifest, RobotDescription};
 pub use node::{Node, Publisher, Subscriber};
+
+#[cfg(test)]
+mod tests;
