@@ -160,9 +160,32 @@ fn status_and_topic_tools_see_a_running_deployment() {
 
 #[test]
 fn status_without_a_deployment_says_so() {
-    let out = strata(&["status", "--prefix", &unique("none")], None);
+    let prefix = unique("none");
+    let out = strata(&["status", "--prefix", &prefix], None);
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("is the deployment running?"));
+    // An echo that finds nothing leaves nothing behind either.
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            "odom",
+            "--prefix",
+            &prefix,
+            "--timeout-s",
+            "0.2",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(strata_runtime::iox::shm_files(&prefix).is_empty());
+    assert!(!std::path::Path::new(strata_runtime::iox::ROOT_BASE)
+        .join(&prefix)
+        .exists());
 }
 
 #[test]

@@ -8,6 +8,7 @@
 #![warn(missing_docs)]
 
 pub mod plant;
+pub mod world;
 
 use std::time::Duration;
 

@@ -54,11 +54,15 @@ pub struct Options {
     )]
     pub transports: Vec<Transport>,
     /// Rounds over every transport and size.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 20)]
     pub rounds: usize,
     /// Measured round trips per transport, size and round.
-    #[arg(long, default_value_t = 400)]
+    #[arg(long, default_value_t = 100)]
     pub samples: usize,
+    /// Do not pin the two processes to different CPUs (pinned by default when there are two or
+    /// more, so that scheduling does not decide the result).
+    #[arg(long)]
+    pub no_pin: bool,
     /// Unmeasured round trips before each measurement (they also initialise every buffer).
     #[arg(long, default_value_t = 50)]
     pub warmup: usize,
@@ -676,6 +680,22 @@ fn run_phase(
     }
 }
 
+/// CPUs for the pinging and the echoing process, when pinning applies.
+fn pinning(options: &Options) -> Option<(usize, usize)> {
+    let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+    (!options.no_pin && n >= 2).then_some((0, 1))
+}
+
+/// Pins the calling thread (and the threads it starts later) to `cpu`. Async-signal-safe.
+fn pin_to(cpu: usize) {
+    // SAFETY: cpu_set_t is plain data; CPU_SET and sched_setaffinity only touch it.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
 fn free_port() -> anyhow::Result<u16> {
     let listener = std::net::TcpListener::bind("127.0.0.1:0")?;
     Ok(listener.local_addr()?.port())
@@ -756,6 +776,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         .socket
         .get_or_insert_with(|| socket_dir.join("ipc.sock"));
     let iox = IoxConfig::for_prefix(options.prefix.as_deref().unwrap_or_default())?;
+    if let Some((cpu, _)) = pinning(&options) {
+        pin_to(cpu);
+    }
     let result = run_ping(&options, &iox);
     let _ = std::fs::remove_dir_all(&socket_dir);
     iox::cleanup_dead_nodes(&iox);
@@ -960,6 +983,7 @@ mod tests {
             rounds: 2,
             samples: 1,
             warmup: 0,
+            no_pin: false,
             json: false,
             prefix: None,
             zenoh_port: None,

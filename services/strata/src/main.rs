@@ -3,6 +3,7 @@
 //! that one binary is all a robot computer needs.
 
 mod bench_ipc;
+mod calibrate;
 mod services;
 mod supervisor;
 mod tools;
@@ -51,6 +52,11 @@ enum Command {
     Topic {
         #[command(subcommand)]
         command: TopicCommand,
+    },
+    /// Calibrate the robot (UMBmark odometry calibration).
+    Calibrate {
+        #[command(subcommand)]
+        command: CalibrateCommand,
     },
     /// Benchmarks.
     Bench {
@@ -103,6 +109,13 @@ enum TopicCommand {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(Debug, Subcommand)]
+enum CalibrateCommand {
+    /// UMBmark (Borenstein & Feng): wheelbase and wheel-diameter corrections from a
+    /// bidirectional square test.
+    Umbmark(calibrate::UmbmarkOptions),
 }
 
 #[derive(Debug, Subcommand)]
@@ -171,7 +184,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     timeout_s,
                 } => {
                     let timeout = timeout_s.map(|s| seconds(s, "--timeout-s")).transpose()?;
-                    tools::topic_echo(&target, &topic, count, timeout)?
+                    let result = tools::topic_echo(&target, &topic, count, timeout);
+                    tools::cleanup_if_unused(&target);
+                    result?
                 }
                 TopicCommand::Hz {
                     topic,
@@ -179,7 +194,9 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     window_s,
                     json,
                 } => {
-                    let rate = tools::topic_hz(&target, &topic, seconds(window_s, "--window-s")?)?;
+                    let rate = tools::topic_hz(&target, &topic, seconds(window_s, "--window-s")?);
+                    tools::cleanup_if_unused(&target);
+                    let rate = rate?;
                     if json {
                         println!("{}", serde_json::to_string(&rate)?);
                     } else {
@@ -189,6 +206,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         );
                     }
                 }
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Calibrate { command } => {
+            match command {
+                CalibrateCommand::Umbmark(options) => calibrate::umbmark_data(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }

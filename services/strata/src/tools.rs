@@ -46,8 +46,26 @@ impl Target {
     }
 }
 
+/// Removes what a tool's own node left under a prefix nobody else uses (a tool started when no
+/// deployment ran, or one that outlived it).
+pub fn cleanup_if_unused(target: &Target) {
+    if let Ok(iox) = target.iox() {
+        if iox::alive_nodes(&iox).is_empty() {
+            iox::cleanup_dead_nodes(&iox);
+            let _ = iox::remove_all(&iox);
+        }
+    }
+}
+
 /// The latest deployment health, waiting up to `timeout` for the supervisor's latched sample.
 pub fn read_health(target: &Target, timeout: Duration) -> anyhow::Result<DeploymentHealth> {
+    let iox = target.iox()?;
+    if !iox.root_dir().exists() {
+        bail!(
+            "no deployment under iceoryx2 prefix `{}`; is the deployment running?",
+            iox.prefix()
+        );
+    }
     let node = target.node("status")?;
     let sub = node.subscriber(HEALTH)?;
     let health = wait_until(timeout, || sub.take_latest().ok().flatten());

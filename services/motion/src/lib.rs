@@ -1,0 +1,12 @@
+//! `strata-motion`: the motion-control tier.
+//!
+//! Pure algorithm modules — [`kinematics`], [`odometry`], [`pid`], [`umbmark`] — take their
+//! inputs and time step as arguments; [`optiodom`] reads recorded calibration runs.
+
+#![warn(missing_docs)]
+
+pub mod kinematics;
+pub mod odometry;
+pub mod optiodom;
+pub mod pid;
+pub mod umbmark;

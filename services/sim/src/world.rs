@@ -1,0 +1,807 @@
+//! Worlds: an arena with circle and polygon obstacles, or an occupancy grid (Moving AI `.map`),
+//! plus moving and appearing obstacles. Ray casting and distance queries. Pure, apart from
+//! [`load`], which reads a world file.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use strata_interfaces::msg::Point2D;
+
+/// A world could not be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{}{}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
+pub struct WorldError {
+    /// The file.
+    pub file: PathBuf,
+    /// 1-based line, when known.
+    pub line: Option<usize>,
+    /// What is wrong.
+    pub message: String,
+}
+
+fn world_err(file: &Path, line: Option<usize>, message: impl Into<String>) -> WorldError {
+    WorldError {
+        file: file.to_path_buf(),
+        line,
+        message: message.into(),
+    }
+}
+
+/// A circle obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Circle {
+    /// Centre x, metres.
+    pub x_m: f64,
+    /// Centre y, metres.
+    pub y_m: f64,
+    /// Radius, metres.
+    pub radius_m: f64,
+}
+
+/// A polygon obstacle (vertices in order, closed implicitly).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Polygon {
+    /// Vertices `[x, y]`, metres.
+    pub points: Vec<[f64; 2]>,
+}
+
+/// When an appearing obstacle appears.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Trigger {
+    /// At this deployment time, seconds.
+    pub at_s: Option<f64>,
+    /// When the robot comes within `within_m` of this point.
+    pub robot_near: Option<[f64; 2]>,
+    /// Distance for `robot_near`, metres.
+    #[serde(default = "one_m")]
+    pub within_m: f64,
+}
+
+fn one_m() -> f64 {
+    1.0
+}
+
+/// A circular obstacle that moves along waypoints, or with constant velocity.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Mover {
+    /// Radius, metres.
+    pub radius_m: f64,
+    /// Waypoints `[x, y]` visited in order (the first is the start).
+    #[serde(default)]
+    pub waypoints: Vec<[f64; 2]>,
+    /// Speed along the waypoints, m/s.
+    #[serde(default)]
+    pub speed_mps: f64,
+    /// Go back to the first waypoint after the last (else stop there).
+    #[serde(default = "yes")]
+    pub cycle: bool,
+    /// Constant velocity `[vx, vy]` from `waypoints[0]`, m/s (instead of following waypoints).
+    pub velocity_mps: Option<[f64; 2]>,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// An obstacle hidden until its trigger fires (to block the robot's path).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Appearing {
+    /// The obstacle.
+    pub circle: Circle,
+    /// When it appears.
+    pub trigger: Trigger,
+}
+
+/// The TOML world file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldFile {
+    /// Arena size; walls surround it.
+    pub arena: Option<Arena>,
+    /// A Moving AI `.map` file (relative to the world file) instead of an arena.
+    pub grid_map: Option<GridMapRef>,
+    /// Static circles.
+    #[serde(default, rename = "circle")]
+    pub circles: Vec<Circle>,
+    /// Static polygons.
+    #[serde(default, rename = "polygon")]
+    pub polygons: Vec<Polygon>,
+    /// Moving obstacles.
+    #[serde(default, rename = "mover")]
+    pub movers: Vec<Mover>,
+    /// Appearing obstacles.
+    #[serde(default, rename = "appearing")]
+    pub appearing: Vec<Appearing>,
+}
+
+/// `[arena]`.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Arena {
+    /// Width (x), metres.
+    pub width_m: f64,
+    /// Height (y), metres.
+    pub height_m: f64,
+}
+
+/// `[grid_map]`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridMapRef {
+    /// The `.map` file.
+    pub file: PathBuf,
+    /// Cell size, metres.
+    pub resolution_m: f64,
+}
+
+/// An occupancy grid: `true` cells are blocked; cell (0, 0) at the origin, rows along +y.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grid {
+    /// Columns.
+    pub width: usize,
+    /// Rows.
+    pub height: usize,
+    /// Cell size, metres.
+    pub resolution_m: f64,
+    /// Row-major, row 0 at y = 0.
+    pub blocked: Vec<bool>,
+}
+
+impl Grid {
+    /// Whether the cell holding `p` is blocked (outside the grid counts as blocked).
+    pub fn blocked_at(&self, x_m: f64, y_m: f64) -> bool {
+        let (c, r) = (
+            (x_m / self.resolution_m).floor(),
+            (y_m / self.resolution_m).floor(),
+        );
+        if c < 0.0 || r < 0.0 || c >= self.width as f64 || r >= self.height as f64 {
+            return true;
+        }
+        self.blocked[r as usize * self.width + c as usize]
+    }
+}
+
+/// Parses a Moving AI `.map` file (`type octile`, `height`, `width`, `map`, then rows; `.` `G`
+/// `S` passable, anything else blocked; CRLF accepted). The file's first row is the top (max y).
+pub fn parse_movingai(file: &Path, text: &str, resolution_m: f64) -> Result<Grid, WorldError> {
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
+    let (mut width, mut height) = (None, None);
+    loop {
+        let (n, line) = lines
+            .next()
+            .ok_or_else(|| world_err(file, None, "missing `map` line"))?;
+        let mut parts = line.split_whitespace();
+        match (parts.next(), parts.next()) {
+            (Some("type"), _) => {}
+            (Some("height"), Some(v)) => {
+                height = Some(
+                    v.parse::<usize>()
+                        .map_err(|_| world_err(file, Some(n), "bad height"))?,
+                )
+            }
+            (Some("width"), Some(v)) => {
+                width = Some(
+                    v.parse::<usize>()
+                        .map_err(|_| world_err(file, Some(n), "bad width"))?,
+                )
+            }
+            (Some("map"), None) => break,
+            _ => {
+                return Err(world_err(
+                    file,
+                    Some(n),
+                    format!("unexpected header line `{line}`"),
+                ))
+            }
+        }
+    }
+    let width = width.ok_or_else(|| world_err(file, None, "missing width"))?;
+    let height = height.ok_or_else(|| world_err(file, None, "missing height"))?;
+    if width == 0 || height == 0 || width * height > 64 << 20 {
+        return Err(world_err(
+            file,
+            None,
+            "map size must be between 1 and 64 Mi cells",
+        ));
+    }
+    let mut blocked = vec![true; width * height];
+    let mut n_rows = 0;
+    for (n, line) in lines {
+        if n_rows == height {
+            if line.trim().is_empty() {
+                continue;
+            }
+            return Err(world_err(file, Some(n), format!("more than {height} rows")));
+        }
+        if line.len() != width {
+            return Err(world_err(
+                file,
+                Some(n),
+                format!("row has {} cells, expected {width}", line.len()),
+            ));
+        }
+        let row = height - 1 - n_rows;
+        for (c, ch) in line.bytes().enumerate() {
+            blocked[row * width + c] = !matches!(ch, b'.' | b'G' | b'S');
+        }
+        n_rows += 1;
+    }
+    if n_rows != height {
+        return Err(world_err(
+            file,
+            None,
+            format!("{n_rows} rows, expected {height}"),
+        ));
+    }
+    Ok(Grid {
+        width,
+        height,
+        resolution_m,
+        blocked,
+    })
+}
+
+/// The static part of a world plus its dynamic obstacles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct World {
+    /// Arena size (walls around it), when not a grid world.
+    pub arena: Option<Arena>,
+    /// Grid, for grid worlds.
+    pub grid: Option<Grid>,
+    /// Static circles.
+    pub circles: Vec<Circle>,
+    /// Static polygons, as vertex lists.
+    pub polygons: Vec<Vec<Point2D>>,
+    /// Moving obstacles.
+    pub movers: Vec<Mover>,
+    /// Appearing obstacles.
+    pub appearing: Vec<Appearing>,
+}
+
+/// Reads a world: a TOML world file, or a Moving AI `.map` directly (1 m cells).
+pub fn load(path: &Path) -> Result<World, WorldError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| world_err(path, None, format!("cannot read: {e}")))?;
+    if path.extension().is_some_and(|e| e == "map") {
+        let grid = parse_movingai(path, &text, 1.0)?;
+        return Ok(World::from_grid(grid));
+    }
+    let file: WorldFile =
+        strata_runtime::config::from_str(path, &text).map_err(|e| WorldError {
+            file: e.file.clone(),
+            line: e.line,
+            message: match &e.key {
+                Some(k) => format!("key `{k}`: {}", e.message),
+                None => e.message.clone(),
+            },
+        })?;
+    let grid = match &file.grid_map {
+        Some(g) => {
+            let map_path = path.parent().unwrap_or(Path::new(".")).join(&g.file);
+            let map_text = std::fs::read_to_string(&map_path)
+                .map_err(|e| world_err(&map_path, None, format!("cannot read: {e}")))?;
+            if !(g.resolution_m.is_finite() && g.resolution_m > 0.0) {
+                return Err(world_err(
+                    path,
+                    None,
+                    "grid_map.resolution_m must be positive",
+                ));
+            }
+            Some(parse_movingai(&map_path, &map_text, g.resolution_m)?)
+        }
+        None => None,
+    };
+    if grid.is_none() && file.arena.is_none() {
+        return Err(world_err(
+            path,
+            None,
+            "a world needs an [arena] or a [grid_map]",
+        ));
+    }
+    let world = World {
+        arena: file.arena,
+        grid,
+        circles: file.circles,
+        polygons: file
+            .polygons
+            .iter()
+            .map(|p| {
+                p.points
+                    .iter()
+                    .map(|&[x, y]| Point2D { x_m: x, y_m: y })
+                    .collect()
+            })
+            .collect(),
+        movers: file.movers,
+        appearing: file.appearing,
+    };
+    world.validate().map_err(|m| world_err(path, None, m))?;
+    Ok(world)
+}
+
+/// Distance from `p` to segment `a`–`b`.
+fn segment_distance(p: Point2D, a: Point2D, b: Point2D) -> f64 {
+    let (dx, dy) = (b.x_m - a.x_m, b.y_m - a.y_m);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 == 0.0 {
+        0.0
+    } else {
+        (((p.x_m - a.x_m) * dx + (p.y_m - a.y_m) * dy) / len2).clamp(0.0, 1.0)
+    };
+    (p.x_m - (a.x_m + t * dx)).hypot(p.y_m - (a.y_m + t * dy))
+}
+
+fn inside_polygon(p: Point2D, poly: &[Point2D]) -> bool {
+    let mut inside = false;
+    let mut j = poly.len() - 1;
+    for i in 0..poly.len() {
+        let (a, b) = (poly[i], poly[j]);
+        if (a.y_m > p.y_m) != (b.y_m > p.y_m)
+            && p.x_m < (b.x_m - a.x_m) * (p.y_m - a.y_m) / (b.y_m - a.y_m) + a.x_m
+        {
+            inside = !inside;
+        }
+        j = i;
+    }
+    inside
+}
+
+/// Ray from `o` along unit `d` against segment `a`–`b`: distance, if hit.
+fn ray_segment(o: Point2D, d: (f64, f64), a: Point2D, b: Point2D) -> Option<f64> {
+    let e = (b.x_m - a.x_m, b.y_m - a.y_m);
+    let denom = d.0 * e.1 - d.1 * e.0;
+    if denom.abs() < 1e-12 {
+        return None;
+    }
+    let w = (a.x_m - o.x_m, a.y_m - o.y_m);
+    let t = (w.0 * e.1 - w.1 * e.0) / denom;
+    let u = (w.0 * d.1 - w.1 * d.0) / denom;
+    (t >= 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
+}
+
+/// Ray from `o` along unit `d` against a circle: distance to the first crossing, if hit.
+fn ray_circle(o: Point2D, d: (f64, f64), c: Point2D, r: f64) -> Option<f64> {
+    let (fx, fy) = (o.x_m - c.x_m, o.y_m - c.y_m);
+    let b = fx * d.0 + fy * d.1;
+    let cc = fx * fx + fy * fy - r * r;
+    let disc = b * b - cc;
+    if disc < 0.0 {
+        return None;
+    }
+    let s = disc.sqrt();
+    let t1 = -b - s;
+    let t2 = -b + s;
+    if t1 >= 0.0 {
+        Some(t1)
+    } else if t2 >= 0.0 {
+        Some(0.0) // inside the circle
+    } else {
+        None
+    }
+}
+
+/// A dynamic circle at some moment (a mover's or an appeared obstacle's position).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DynamicCircle {
+    /// Centre.
+    pub centre: Point2D,
+    /// Radius, metres.
+    pub radius_m: f64,
+    /// Velocity, m/s.
+    pub velocity: (f64, f64),
+}
+
+impl World {
+    /// A grid world.
+    pub fn from_grid(grid: Grid) -> Self {
+        World {
+            arena: None,
+            grid: Some(grid),
+            circles: Vec::new(),
+            polygons: Vec::new(),
+            movers: Vec::new(),
+            appearing: Vec::new(),
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if let Some(a) = self.arena {
+            if !(a.width_m > 0.0
+                && a.height_m > 0.0
+                && a.width_m.is_finite()
+                && a.height_m.is_finite())
+            {
+                return Err("arena size must be positive".into());
+            }
+        }
+        for (i, c) in self.circles.iter().enumerate() {
+            if !(c.radius_m > 0.0
+                && c.x_m.is_finite()
+                && c.y_m.is_finite()
+                && c.radius_m.is_finite())
+            {
+                return Err(format!(
+                    "circle {i}: centre must be finite and radius positive"
+                ));
+            }
+        }
+        for (i, p) in self.polygons.iter().enumerate() {
+            if p.len() < 3 || !p.iter().all(|v| v.x_m.is_finite() && v.y_m.is_finite()) {
+                return Err(format!("polygon {i}: needs at least 3 finite vertices"));
+            }
+        }
+        for (i, m) in self.movers.iter().enumerate() {
+            if m.waypoints.is_empty() || !(m.radius_m > 0.0) {
+                return Err(format!(
+                    "mover {i}: needs a radius and at least one waypoint"
+                ));
+            }
+            if m.velocity_mps.is_none() && m.waypoints.len() > 1 && !(m.speed_mps > 0.0) {
+                return Err(format!("mover {i}: speed_mps must be positive"));
+            }
+        }
+        for (i, a) in self.appearing.iter().enumerate() {
+            if a.trigger.at_s.is_none() && a.trigger.robot_near.is_none() {
+                return Err(format!("appearing {i}: trigger needs at_s or robot_near"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The walls of the arena as segments.
+    fn walls(&self) -> Vec<(Point2D, Point2D)> {
+        let Some(a) = self.arena else {
+            return Vec::new();
+        };
+        let p = |x, y| Point2D { x_m: x, y_m: y };
+        let (w, h) = (a.width_m, a.height_m);
+        vec![
+            (p(0.0, 0.0), p(w, 0.0)),
+            (p(w, 0.0), p(w, h)),
+            (p(w, h), p(0.0, h)),
+            (p(0.0, h), p(0.0, 0.0)),
+        ]
+    }
+
+    /// Positions of the movers at time `t_s`.
+    pub fn movers_at(&self, t_s: f64) -> Vec<DynamicCircle> {
+        self.movers.iter().map(|m| mover_at(m, t_s)).collect()
+    }
+
+    /// Distance from `p` to the nearest static obstacle surface (negative inside one).
+    pub fn static_distance(&self, p: Point2D) -> f64 {
+        let mut best = f64::INFINITY;
+        for (a, b) in self.walls() {
+            best = best.min(segment_distance(p, a, b));
+        }
+        if let Some(a) = self.arena {
+            if p.x_m < 0.0 || p.y_m < 0.0 || p.x_m > a.width_m || p.y_m > a.height_m {
+                best = -best;
+            }
+        }
+        for c in &self.circles {
+            best = best.min((p.x_m - c.x_m).hypot(p.y_m - c.y_m) - c.radius_m);
+        }
+        for poly in &self.polygons {
+            let mut d = f64::INFINITY;
+            for i in 0..poly.len() {
+                d = d.min(segment_distance(p, poly[i], poly[(i + 1) % poly.len()]));
+            }
+            best = best.min(if inside_polygon(p, poly) { -d } else { d });
+        }
+        if let Some(g) = &self.grid {
+            best = best.min(grid_distance(g, p, 3.0));
+        }
+        best
+    }
+
+    /// Range along a ray from `o` at heading `angle`, up to `max_m`, against static obstacles and
+    /// `dynamic` circles.
+    pub fn cast(&self, o: Point2D, angle: f64, max_m: f64, dynamic: &[DynamicCircle]) -> f64 {
+        let d = (angle.cos(), angle.sin());
+        let mut best = max_m;
+        for (a, b) in self.walls() {
+            if let Some(t) = ray_segment(o, d, a, b) {
+                best = best.min(t);
+            }
+        }
+        for c in &self.circles {
+            if let Some(t) = ray_circle(
+                o,
+                d,
+                Point2D {
+                    x_m: c.x_m,
+                    y_m: c.y_m,
+                },
+                c.radius_m,
+            ) {
+                best = best.min(t);
+            }
+        }
+        for poly in &self.polygons {
+            for i in 0..poly.len() {
+                if let Some(t) = ray_segment(o, d, poly[i], poly[(i + 1) % poly.len()]) {
+                    best = best.min(t);
+                }
+            }
+        }
+        for c in dynamic {
+            if let Some(t) = ray_circle(o, d, c.centre, c.radius_m) {
+                best = best.min(t);
+            }
+        }
+        if let Some(g) = &self.grid {
+            best = best.min(grid_cast(g, o, d, best));
+        }
+        best
+    }
+}
+
+/// Where a mover is at `t_s`.
+pub fn mover_at(m: &Mover, t_s: f64) -> DynamicCircle {
+    let start = Point2D {
+        x_m: m.waypoints[0][0],
+        y_m: m.waypoints[0][1],
+    };
+    if let Some([vx, vy]) = m.velocity_mps {
+        return DynamicCircle {
+            centre: Point2D {
+                x_m: start.x_m + vx * t_s,
+                y_m: start.y_m + vy * t_s,
+            },
+            radius_m: m.radius_m,
+            velocity: (vx, vy),
+        };
+    }
+    let pts: Vec<Point2D> = m
+        .waypoints
+        .iter()
+        .map(|&[x, y]| Point2D { x_m: x, y_m: y })
+        .collect();
+    if pts.len() < 2 {
+        return DynamicCircle {
+            centre: start,
+            radius_m: m.radius_m,
+            velocity: (0.0, 0.0),
+        };
+    }
+    let mut legs: Vec<(Point2D, Point2D)> = pts.windows(2).map(|w| (w[0], w[1])).collect();
+    if m.cycle {
+        legs.push((pts[pts.len() - 1], pts[0]));
+    }
+    let lengths: Vec<f64> = legs
+        .iter()
+        .map(|(a, b)| (b.x_m - a.x_m).hypot(b.y_m - a.y_m))
+        .collect();
+    let total: f64 = lengths.iter().sum();
+    let mut s = m.speed_mps * t_s.max(0.0);
+    if m.cycle && total > 0.0 {
+        s = s.rem_euclid(total);
+    } else if s >= total {
+        let end = pts[pts.len() - 1];
+        return DynamicCircle {
+            centre: end,
+            radius_m: m.radius_m,
+            velocity: (0.0, 0.0),
+        };
+    }
+    for ((a, b), len) in legs.iter().zip(&lengths) {
+        if s <= *len && *len > 0.0 {
+            let f = s / len;
+            let (ux, uy) = ((b.x_m - a.x_m) / len, (b.y_m - a.y_m) / len);
+            return DynamicCircle {
+                centre: Point2D {
+                    x_m: a.x_m + f * (b.x_m - a.x_m),
+                    y_m: a.y_m + f * (b.y_m - a.y_m),
+                },
+                radius_m: m.radius_m,
+                velocity: (ux * m.speed_mps, uy * m.speed_mps),
+            };
+        }
+        s -= len;
+    }
+    DynamicCircle {
+        centre: start,
+        radius_m: m.radius_m,
+        velocity: (0.0, 0.0),
+    }
+}
+
+/// Distance to the nearest blocked cell's boundary, searched within `window_m`.
+fn grid_distance(g: &Grid, p: Point2D, window_m: f64) -> f64 {
+    if g.blocked_at(p.x_m, p.y_m) {
+        return -1e-9;
+    }
+    let res = g.resolution_m;
+    let n = (window_m / res).ceil() as i64;
+    let (pc, pr) = ((p.x_m / res).floor() as i64, (p.y_m / res).floor() as i64);
+    let mut best = window_m;
+    for r in (pr - n)..=(pr + n) {
+        for c in (pc - n)..=(pc + n) {
+            let out = c < 0 || r < 0 || c >= g.width as i64 || r >= g.height as i64;
+            if out || g.blocked[r as usize * g.width + c as usize] {
+                let (x0, y0) = (c as f64 * res, r as f64 * res);
+                let dx = (x0 - p.x_m).max(0.0).max(p.x_m - (x0 + res));
+                let dy = (y0 - p.y_m).max(0.0).max(p.y_m - (y0 + res));
+                best = best.min(dx.hypot(dy));
+            }
+        }
+    }
+    best
+}
+
+/// Ray marching through grid cells (Amanatides–Woo), up to `max_m`.
+fn grid_cast(g: &Grid, o: Point2D, d: (f64, f64), max_m: f64) -> f64 {
+    let res = g.resolution_m;
+    let (mut c, mut r) = ((o.x_m / res).floor() as i64, (o.y_m / res).floor() as i64);
+    let blocked = |c: i64, r: i64| {
+        c < 0
+            || r < 0
+            || c >= g.width as i64
+            || r >= g.height as i64
+            || g.blocked[r as usize * g.width + c as usize]
+    };
+    if blocked(c, r) {
+        return 0.0;
+    }
+    let step_c = if d.0 > 0.0 { 1 } else { -1 };
+    let step_r = if d.1 > 0.0 { 1 } else { -1 };
+    let next_boundary = |cell: i64, step: i64| (cell + i64::from(step > 0)) as f64 * res;
+    let mut t_max_c = if d.0.abs() < 1e-12 {
+        f64::INFINITY
+    } else {
+        (next_boundary(c, step_c) - o.x_m) / d.0
+    };
+    let mut t_max_r = if d.1.abs() < 1e-12 {
+        f64::INFINITY
+    } else {
+        (next_boundary(r, step_r) - o.y_m) / d.1
+    };
+    let t_delta_c = if d.0.abs() < 1e-12 {
+        f64::INFINITY
+    } else {
+        res / d.0.abs()
+    };
+    let t_delta_r = if d.1.abs() < 1e-12 {
+        f64::INFINITY
+    } else {
+        res / d.1.abs()
+    };
+    loop {
+        let t = if t_max_c < t_max_r {
+            c += step_c;
+            let t = t_max_c;
+            t_max_c += t_delta_c;
+            t
+        } else {
+            r += step_r;
+            let t = t_max_r;
+            t_max_r += t_delta_r;
+            t
+        };
+        if t >= max_m {
+            return max_m;
+        }
+        if blocked(c, r) {
+            return t;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arena() -> World {
+        World {
+            arena: Some(Arena {
+                width_m: 10.0,
+                height_m: 5.0,
+            }),
+            grid: None,
+            circles: vec![Circle {
+                x_m: 5.0,
+                y_m: 2.5,
+                radius_m: 0.5,
+            }],
+            polygons: vec![vec![
+                Point2D { x_m: 1.0, y_m: 1.0 },
+                Point2D { x_m: 2.0, y_m: 1.0 },
+                Point2D { x_m: 2.0, y_m: 2.0 },
+                Point2D { x_m: 1.0, y_m: 2.0 },
+            ]],
+            movers: vec![],
+            appearing: vec![],
+        }
+    }
+
+    #[test]
+    fn rays_hit_circles_polygons_and_walls() {
+        let w = arena();
+        let o = Point2D { x_m: 3.0, y_m: 2.5 };
+        assert!(
+            (w.cast(o, 0.0, 20.0, &[]) - 1.5).abs() < 1e-9,
+            "circle at 4.5"
+        );
+        assert!(
+            (w.cast(o, std::f64::consts::FRAC_PI_2, 20.0, &[]) - 2.5).abs() < 1e-9,
+            "top wall"
+        );
+        let o2 = Point2D { x_m: 3.0, y_m: 1.5 };
+        assert!(
+            (w.cast(o2, std::f64::consts::PI, 20.0, &[]) - 1.0).abs() < 1e-9,
+            "polygon edge x=2"
+        );
+        assert_eq!(w.cast(o, 0.0, 1.0, &[]), 1.0, "max range");
+    }
+
+    #[test]
+    fn distances_are_signed() {
+        let w = arena();
+        assert!((w.static_distance(Point2D { x_m: 5.0, y_m: 3.5 }) - 0.5).abs() < 1e-9);
+        assert!(
+            w.static_distance(Point2D { x_m: 1.5, y_m: 1.5 }) < 0.0,
+            "inside the polygon"
+        );
+        assert!(
+            (w.static_distance(Point2D { x_m: 8.0, y_m: 0.3 }) - 0.3).abs() < 1e-9,
+            "wall"
+        );
+    }
+
+    #[test]
+    fn movers_follow_waypoints_and_cycle() {
+        let m = Mover {
+            radius_m: 0.2,
+            waypoints: vec![[0.0, 0.0], [2.0, 0.0]],
+            speed_mps: 1.0,
+            cycle: true,
+            velocity_mps: None,
+        };
+        assert!((mover_at(&m, 1.0).centre.x_m - 1.0).abs() < 1e-12);
+        assert!(
+            (mover_at(&m, 3.0).centre.x_m - 1.0).abs() < 1e-12,
+            "on the way back"
+        );
+        assert!((mover_at(&m, 3.0).velocity.0 + 1.0).abs() < 1e-12);
+        let c = Mover {
+            velocity_mps: Some([0.5, 0.0]),
+            ..m
+        };
+        assert!((mover_at(&c, 2.0).centre.x_m - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn moving_ai_maps_parse_with_crlf_and_cast() {
+        let text = "type octile\r\nheight 3\r\nwidth 4\r\nmap\r\n....\r\n.@..\r\n....\r\n";
+        let g = parse_movingai(Path::new("t.map"), text, 1.0).unwrap();
+        assert!(g.blocked_at(1.5, 1.5) && !g.blocked_at(0.5, 0.5));
+        let w = World::from_grid(g);
+        let d = w.cast(Point2D { x_m: 0.5, y_m: 1.5 }, 0.0, 10.0, &[]);
+        assert!((d - 0.5).abs() < 1e-9, "{d}");
+        let bad = parse_movingai(
+            Path::new("t.map"),
+            "type octile\nheight 2\nwidth 2\nmap\n..\n.\n",
+            1.0,
+        );
+        assert_eq!(bad.unwrap_err().line, Some(6));
+    }
+
+    #[test]
+    fn the_shipped_moving_ai_maps_load() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/movingai");
+        for name in ["arena2.map", "random512-10-0.map"] {
+            let w = load(&Path::new(dir).join(name)).unwrap();
+            let g = w.grid.unwrap();
+            assert!(g.width > 0 && g.blocked.iter().any(|b| !b));
+        }
+    }
+}

@@ -1,0 +1,111 @@
+//! `strata calibrate umbmark --data` against the published OptiOdom answers.
+
+use std::path::PathBuf;
+
+use crate::harness::*;
+
+fn optiodom() -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/odometry/optiodom"
+    ))
+}
+
+/// (dataset folder, b_cal_m, Dr_cal_m, Dl_cal_m) from umbmark_answers.csv.
+fn answers() -> Vec<(String, f64, f64, f64)> {
+    let text = std::fs::read_to_string(optiodom().join("umbmark_answers.csv")).expect("answers");
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    lines
+        .filter(|l| !l.trim().is_empty())
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let id = f[col("dataset")].rsplit('/').next().unwrap().to_string();
+            let num = |name: &str| f[col(name)].parse::<f64>().unwrap();
+            (id, num("b_cal_m"), num("Dr_cal_m"), num("Dl_cal_m"))
+        })
+        .collect()
+}
+
+#[test]
+fn recorded_runs_reproduce_the_published_calibration() {
+    let answers = answers();
+    assert_eq!(answers.len(), 2);
+    for (id, b, dr, dl) in answers {
+        let folder = optiodom().join(&id);
+        let out = strata(
+            &[
+                "calibrate",
+                "umbmark",
+                "--data",
+                folder.to_str().unwrap(),
+                "--json",
+            ],
+            None,
+        );
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+        for (key, want) in [("b_m", b), ("d_right_m", dr), ("d_left_m", dl)] {
+            let got = v[key].as_f64().unwrap();
+            assert!(
+                (got - want).abs() <= 1e-5,
+                "{id} {key}: {got} vs published {want}"
+            );
+        }
+        for key in ["alpha_rad", "beta_rad", "e_b", "e_d"] {
+            assert!(v[key].as_f64().is_some(), "{key} in {v}");
+        }
+        assert_eq!(v["convention"]["integration"], "midpoint");
+        assert_eq!(v["convention"]["ed_wheelbase"], "corrected");
+    }
+}
+
+#[test]
+fn malformed_recordings_get_clear_errors() {
+    let dir = TempDir::new(&unique("odo"));
+    let set = dir.0.join("x1");
+    std::fs::create_dir_all(&set).unwrap();
+    // Missing metadata.
+    let out = strata(
+        &["calibrate", "umbmark", "--data", set.to_str().unwrap()],
+        None,
+    );
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x1_metadata.csv: cannot read"));
+    // Odd number of runs.
+    std::fs::write(
+        set.join("x1_metadata.csv"),
+        "type,diff\nngear,43.7\nencRes,64\nLi,0.2\nDi,0.084,0.084\nN,3\nL,0.75\n",
+    )
+    .unwrap();
+    let out = strata(
+        &["calibrate", "umbmark", "--data", set.to_str().unwrap()],
+        None,
+    );
+    assert!(String::from_utf8_lossy(&out.stderr).contains("x1_metadata.csv:6: `N` must be an even"));
+    // A run with a bad number, CRLF line endings accepted.
+    std::fs::write(
+        set.join("x1_metadata.csv"),
+        "type,diff\r\nngear,43.7\r\nencRes,64\r\nLi,0.2\r\nDi,0.084,0.084\r\nN,2\r\nL,0.75\r\n",
+    )
+    .unwrap();
+    std::fs::write(
+        set.join("x1_run-01.csv"),
+        "0,0,0,0,0,0\r\n0.05,0.1,0,0,12,abc\r\n",
+    )
+    .unwrap();
+    let out = strata(
+        &["calibrate", "umbmark", "--data", set.to_str().unwrap()],
+        None,
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("x1_run-01.csv:2: ticks_left: `abc` is not a number"),
+        "{err}"
+    );
+}
