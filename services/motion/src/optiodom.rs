@@ -131,7 +131,7 @@ pub fn load(folder: &Path) -> Result<Recording, DataError> {
             ));
         }
     }
-    if n_runs < 2.0 || n_runs.fract() != 0.0 || (n_runs as usize) % 2 != 0 {
+    if n_runs < 2.0 || n_runs.fract() != 0.0 || !(n_runs as usize).is_multiple_of(2) {
         return Err(err(
             &meta_path,
             meta.get("N").map(|m| m.0),

@@ -439,12 +439,12 @@ impl World {
             }
         }
         for (i, m) in self.movers.iter().enumerate() {
-            if m.waypoints.is_empty() || !(m.radius_m > 0.0) {
+            if m.waypoints.is_empty() || !(m.radius_m.is_finite() && m.radius_m > 0.0) {
                 return Err(format!(
                     "mover {i}: needs a radius and at least one waypoint"
                 ));
             }
-            if m.velocity_mps.is_none() && m.waypoints.len() > 1 && !(m.speed_mps > 0.0) {
+            if m.velocity_mps.is_none() && m.waypoints.len() > 1 && !(m.speed_mps.is_finite() && m.speed_mps > 0.0) {
                 return Err(format!("mover {i}: speed_mps must be positive"));
             }
         }
