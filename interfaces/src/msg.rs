@@ -100,7 +100,19 @@ pub struct PoseEstimate {
     pub sigma_theta_rad: f64,
 }
 
-/// Wheel angular-velocity setpoints to the motor driver (`wheel_cmd`).
+int_enum! {
+    /// What a [`WheelCommand`]'s values mean.
+    #[derive(Default)]
+    pub enum WheelCommandMode {
+        /// Wheel speed setpoints, rad/s, for a driver with its own speed loop.
+        #[default]
+        Speed = 0 => "speed",
+        /// Motor efforts in [-1, 1] (normalised voltage), for motion control's own PID.
+        Effort = 1 => "effort",
+    }
+}
+
+/// Command to the motor driver (`wheel_cmd`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
 #[type_name("strata/WheelCommand/v1")]
@@ -108,10 +120,15 @@ pub struct PoseEstimate {
 pub struct WheelCommand {
     /// Stamp and sequence.
     pub header: Header,
-    /// Left wheel speed setpoint, rad/s.
-    pub left_radps: f64,
-    /// Right wheel speed setpoint, rad/s.
-    pub right_radps: f64,
+    /// Speed setpoints or efforts.
+    pub mode: EnumField<WheelCommandMode>,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: u32,
+    /// Left wheel: rad/s (speed) or effort.
+    pub left: f64,
+    /// Right wheel: rad/s (speed) or effort.
+    pub right: f64,
 }
 
 /// Wheel encoder readings (`wheel_state`).

@@ -55,6 +55,7 @@ mod tests {
         });
         assert!((v - 0.5).abs() < 1e-12 && (w - 0.2).abs() < 1e-12);
         let back = ROBOT.inverse(0.5, 0.2);
-        assert!((back.right_radps - 5.5).abs() < 1e-12 && (back.left_radps - 4.5).abs() < 1e-12);
+        assert!((back.right_radps - 5.5).abs() < 1e-12);
+        assert!((back.left_radps - 4.5).abs() < 1e-12);
     }
 }

@@ -9,4 +9,8 @@ pub mod kinematics;
 pub mod odometry;
 pub mod optiodom;
 pub mod pid;
+pub mod safety;
+pub mod service;
 pub mod umbmark;
+
+pub use service::{check_config, run};

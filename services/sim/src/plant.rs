@@ -208,3 +208,166 @@ mod tests {
         }
     }
 }
+
+/// A motor: first-order response `τ ω̇ = ω_max·u − ω` to an effort `u` in [-1, 1].
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Motor {
+    /// Wheel speed at full effort with no load, rad/s.
+    pub no_load_speed_radps: f64,
+    /// Mechanical time constant, seconds.
+    pub time_constant_s: f64,
+}
+
+/// What the driver is told to do, per wheel.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum WheelInput {
+    /// Track these speeds (rad/s) with the driver's own loop (a first-order lag).
+    Speed(f64, f64),
+    /// Apply these efforts in [-1, 1].
+    Effort(f64, f64),
+}
+
+/// The actual (not nominal) geometry of a differential-drive robot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiffDriveGeometry {
+    /// Actual left wheel radius, metres.
+    pub left_radius_m: f64,
+    /// Actual right wheel radius, metres.
+    pub right_radius_m: f64,
+    /// Actual wheelbase, metres.
+    pub wheelbase_m: f64,
+}
+
+/// A differential-drive robot with motor dynamics. Wheels roll without slipping.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DiffDrivePlant {
+    /// Geometry.
+    pub geometry: DiffDriveGeometry,
+    /// Both motors.
+    pub motor: Motor,
+    pose: Pose2D,
+    wheel_radps: (f64, f64),
+    wheel_angle_rad: (f64, f64),
+}
+
+impl DiffDrivePlant {
+    /// At rest at `pose`.
+    pub fn new(geometry: DiffDriveGeometry, motor: Motor, pose: Pose2D) -> Self {
+        Self {
+            geometry,
+            motor,
+            pose,
+            wheel_radps: (0.0, 0.0),
+            wheel_angle_rad: (0.0, 0.0),
+        }
+    }
+
+    /// Pose.
+    pub fn pose(&self) -> Pose2D {
+        self.pose
+    }
+
+    /// Wheel speeds (left, right), rad/s.
+    pub fn wheel_speeds(&self) -> (f64, f64) {
+        self.wheel_radps
+    }
+
+    /// Cumulative wheel angles (left, right), radians.
+    pub fn wheel_angles(&self) -> (f64, f64) {
+        self.wheel_angle_rad
+    }
+
+    /// Body velocity.
+    pub fn twist(&self) -> Twist2D {
+        let g = self.geometry;
+        let (wl, wr) = self.wheel_radps;
+        Twist2D {
+            v_mps: (g.right_radius_m * wr + g.left_radius_m * wl) / 2.0,
+            omega_radps: (g.right_radius_m * wr - g.left_radius_m * wl) / g.wheelbase_m,
+        }
+    }
+
+    /// Advances by `dt_s`.
+    pub fn step(&mut self, input: WheelInput, dt_s: f64) {
+        let m = self.motor;
+        let clean = |x: f64| if x.is_finite() { x } else { 0.0 };
+        let tau = m.time_constant_s.max(dt_s);
+        let advance = |w: f64, target: f64| w + (target - w) * (dt_s / tau);
+        let (wl, wr) = self.wheel_radps;
+        let max = m.no_load_speed_radps;
+        self.wheel_radps = match input {
+            WheelInput::Speed(l, r) => (
+                advance(wl, clean(l).clamp(-max, max)),
+                advance(wr, clean(r).clamp(-max, max)),
+            ),
+            WheelInput::Effort(l, r) => (
+                advance(wl, max * clean(l).clamp(-1.0, 1.0)),
+                advance(wr, max * clean(r).clamp(-1.0, 1.0)),
+            ),
+        };
+        let (wl, wr) = self.wheel_radps;
+        self.wheel_angle_rad.0 += wl * dt_s;
+        self.wheel_angle_rad.1 += wr * dt_s;
+        let g = self.geometry;
+        let s_l = g.left_radius_m * wl * dt_s;
+        let s_r = g.right_radius_m * wr * dt_s;
+        let ds = (s_l + s_r) / 2.0;
+        let dth = (s_r - s_l) / g.wheelbase_m;
+        let th = self.pose.theta_rad;
+        let (dx, dy) = if dth.abs() < 1e-12 {
+            (ds * th.cos(), ds * th.sin())
+        } else {
+            let k = ds / dth;
+            (
+                k * ((th + dth).sin() - th.sin()),
+                -k * ((th + dth).cos() - th.cos()),
+            )
+        };
+        self.pose = Pose2D {
+            x_m: self.pose.x_m + dx,
+            y_m: self.pose.y_m + dy,
+            theta_rad: wrap_angle(th + dth),
+        };
+    }
+}
+
+#[cfg(test)]
+mod diff_drive_tests {
+    use super::*;
+
+    fn plant(right_scale: f64) -> DiffDrivePlant {
+        DiffDrivePlant::new(
+            DiffDriveGeometry {
+                left_radius_m: 0.05,
+                right_radius_m: 0.05 * right_scale,
+                wheelbase_m: 0.35,
+            },
+            Motor {
+                no_load_speed_radps: 30.0,
+                time_constant_s: 0.05,
+            },
+            Pose2D::default(),
+        )
+    }
+
+    #[test]
+    fn equal_wheels_drive_straight_and_reach_the_motor_speed() {
+        let mut p = plant(1.0);
+        for _ in 0..2000 {
+            p.step(WheelInput::Effort(0.5, 0.5), 1e-3);
+        }
+        assert!((p.wheel_speeds().0 - 15.0).abs() < 1e-6);
+        assert!(p.pose().y_m.abs() < 1e-12 && p.pose().theta_rad.abs() < 1e-12);
+        assert!((p.twist().v_mps - 0.75).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_larger_right_wheel_curves_left() {
+        let mut p = plant(1.01);
+        for _ in 0..2000 {
+            p.step(WheelInput::Speed(10.0, 10.0), 1e-3);
+        }
+        assert!(p.pose().theta_rad > 0.0 && p.pose().y_m > 0.0);
+    }
+}

@@ -400,6 +400,18 @@ pub struct DynamicCircle {
 }
 
 impl World {
+    /// No obstacles at all.
+    pub fn open_space() -> Self {
+        World {
+            arena: None,
+            grid: None,
+            circles: Vec::new(),
+            polygons: Vec::new(),
+            movers: Vec::new(),
+            appearing: Vec::new(),
+        }
+    }
+
     /// A grid world.
     pub fn from_grid(grid: Grid) -> Self {
         World {
@@ -444,7 +456,10 @@ impl World {
                     "mover {i}: needs a radius and at least one waypoint"
                 ));
             }
-            if m.velocity_mps.is_none() && m.waypoints.len() > 1 && !(m.speed_mps.is_finite() && m.speed_mps > 0.0) {
+            if m.velocity_mps.is_none()
+                && m.waypoints.len() > 1
+                && !(m.speed_mps.is_finite() && m.speed_mps > 0.0)
+            {
                 return Err(format!("mover {i}: speed_mps must be positive"));
             }
         }

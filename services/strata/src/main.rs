@@ -53,6 +53,15 @@ enum Command {
         #[command(subcommand)]
         command: TopicCommand,
     },
+    /// Engage the emergency stop of a running deployment (latched in motion control), or
+    /// release it.
+    Estop {
+        #[command(flatten)]
+        target: tools::Target,
+        /// Release instead of engaging.
+        #[arg(long)]
+        release: bool,
+    },
     /// Calibrate the robot (UMBmark odometry calibration).
     Calibrate {
         #[command(subcommand)]
@@ -207,6 +216,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     }
                 }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Estop { target, release } => {
+            tools::estop(&target, !release)?;
+            println!(
+                "emergency stop {}",
+                if release { "released" } else { "engaged" }
+            );
             Ok(ExitCode::SUCCESS)
         }
         Command::Calibrate { command } => {

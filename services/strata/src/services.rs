@@ -3,7 +3,7 @@
 
 use strata_runtime::config::ConfigError;
 use strata_runtime::manifest::{Manifest, ProcessSpec};
-use strata_runtime::ProcessContext;
+use strata_runtime::{ProcessContext, RobotDescription};
 
 /// One runnable service.
 pub struct ServiceEntry {
@@ -12,7 +12,7 @@ pub struct ServiceEntry {
     /// One line about it.
     pub summary: &'static str,
     /// Validates a process's configuration for this service.
-    pub check: fn(&ProcessSpec) -> Result<(), ConfigError>,
+    pub check: fn(&ProcessSpec, &RobotDescription) -> Result<(), ConfigError>,
     /// Runs the service until SIGTERM.
     pub run: fn(ProcessContext) -> anyhow::Result<()>,
 }
@@ -21,14 +21,20 @@ pub struct ServiceEntry {
 pub const SERVICES: &[ServiceEntry] = &[
     ServiceEntry {
         name: "sim",
-        summary: "simulated robot: kinematic plant, ground truth, pose estimate",
-        check: |spec| strata_sim::check_config(spec).map(|_| ()),
+        summary: "simulated robot: plant, encoders, laser, bumpers, pose estimate, ground truth",
+        check: |spec, _| strata_sim::check_config(spec).map(|_| ()),
         run: strata_sim::run,
+    },
+    ServiceEntry {
+        name: "motion",
+        summary: "motion control: wheel PID, odometry, dead-man, emergency and protective stops",
+        check: |spec, robot| strata_motion::check_config(spec, robot).map(|_| ()),
+        run: strata_motion::run,
     },
     ServiceEntry {
         name: "teleop",
         summary: "scripted velocity commands (a square)",
-        check: |spec| strata_teleop::check_config(spec).map(|_| ()),
+        check: |spec, _| strata_teleop::check_config(spec).map(|_| ()),
         run: strata_teleop::run,
     },
 ];
@@ -55,7 +61,7 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), ConfigError> {
             .at_key(format!("process[{}].service", p.index))
             .at_line(p.line.unwrap_or(1)));
         };
-        (service.check)(p)?;
+        (service.check)(p, &manifest.robot)?;
     }
     Ok(())
 }

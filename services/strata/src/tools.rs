@@ -78,6 +78,25 @@ pub fn read_health(target: &Target, timeout: Duration) -> anyhow::Result<Deploym
     })
 }
 
+/// `strata estop`: sends an engage (or release) that must reach a listener.
+pub fn estop(target: &Target, engage: bool) -> anyhow::Result<()> {
+    let node = target.node("estop")?;
+    let publisher = node.publisher(strata_interfaces::catalogue::ESTOP)?;
+    let msg = strata_interfaces::msg::EmergencyStop {
+        engage: strata_interfaces::Flag::new(engage),
+        source: strata_interfaces::Name::new("cli").unwrap_or_default(),
+        ..Default::default()
+    };
+    // A new publisher connects to the subscribers on its first sends; retry briefly.
+    let sent = wait_until(Duration::from_secs(2), || publisher.publish(msg).ok());
+    drop(publisher);
+    drop(node);
+    cleanup_if_unused(target);
+    sent.map(|_| ()).context(
+        "no process received the emergency stop (is motion control running under this prefix?)",
+    )
+}
+
 /// `strata status`.
 pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
     let health = read_health(target, Duration::from_secs(3))?;

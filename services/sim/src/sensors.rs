@@ -1,0 +1,302 @@
+//! Simulated sensors: encoders, laser, bumpers and contact, the localization stand-in. Pure:
+//! randomness comes from the caller's seeded generator.
+
+use rand::Rng;
+use rand_distr::{Distribution, Normal};
+use serde::Deserialize;
+use strata_interfaces::msg::{Bumper, LaserScan, Point2D, Pose2D, Twist2D};
+use strata_runtime::manifest::MountPose;
+
+use crate::plant::wrap_angle;
+use crate::world::{DynamicCircle, Trigger, World};
+
+fn gaussian(rng: &mut impl Rng, sigma: f64) -> f64 {
+    if sigma > 0.0 {
+        Normal::new(0.0, sigma).map_or(0.0, |n| n.sample(rng))
+    } else {
+        0.0
+    }
+}
+
+/// Wheel encoders: quantised wheel angles plus accumulated noise.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Encoders {
+    ticks_per_rev: f64,
+    noise_ticks: f64,
+    drift: (f64, f64),
+}
+
+impl Encoders {
+    /// Encoders with `ticks_per_rev` counts per revolution and per-reading noise.
+    pub fn new(ticks_per_rev: u32, noise_ticks: f64) -> Self {
+        Self {
+            ticks_per_rev: f64::from(ticks_per_rev),
+            noise_ticks,
+            drift: (0.0, 0.0),
+        }
+    }
+
+    /// Counts (left, right) for cumulative wheel angles.
+    pub fn read(&mut self, angles_rad: (f64, f64), rng: &mut impl Rng) -> (i64, i64) {
+        self.drift.0 += gaussian(rng, self.noise_ticks);
+        self.drift.1 += gaussian(rng, self.noise_ticks);
+        let per_rad = self.ticks_per_rev / std::f64::consts::TAU;
+        (
+            (angles_rad.0 * per_rad + self.drift.0).floor() as i64,
+            (angles_rad.1 * per_rad + self.drift.1).floor() as i64,
+        )
+    }
+}
+
+/// The laser.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct LaserConfig {
+    /// Beams per scan (at most 1080).
+    pub beams: u32,
+    /// Field of view, degrees, centred on the sensor's heading.
+    pub fov_deg: f64,
+    /// Shortest range, metres.
+    pub range_min_m: f64,
+    /// Longest range, metres.
+    pub range_max_m: f64,
+    /// Standard deviation of range noise, metres.
+    pub noise_m: f64,
+    /// Scans per second.
+    pub rate_hz: f64,
+}
+
+impl Default for LaserConfig {
+    fn default() -> Self {
+        Self {
+            beams: 360,
+            fov_deg: 270.0,
+            range_min_m: 0.05,
+            range_max_m: 8.0,
+            noise_m: 0.01,
+            rate_hz: 10.0,
+        }
+    }
+}
+
+impl LaserConfig {
+    /// Checks the limits.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.beams < 2 || self.beams as usize > LaserScan::MAX_BEAMS {
+            return Err(format!("laser.beams must be 2 to {}", LaserScan::MAX_BEAMS));
+        }
+        if !(self.fov_deg > 0.0 && self.fov_deg <= 360.0) {
+            return Err("laser.fov_deg must be in (0, 360]".into());
+        }
+        if !(self.range_min_m >= 0.0
+            && self.range_max_m > self.range_min_m
+            && self.range_max_m.is_finite())
+        {
+            return Err("laser ranges must satisfy 0 <= range_min_m < range_max_m".into());
+        }
+        if !(self.noise_m >= 0.0 && self.noise_m.is_finite()) {
+            return Err("laser.noise_m must not be negative".into());
+        }
+        Ok(())
+    }
+
+    /// Fills `msg` with a scan from the robot at `pose`.
+    pub fn scan(
+        &self,
+        world: &World,
+        pose: Pose2D,
+        mount: MountPose,
+        dynamic: &[DynamicCircle],
+        rng: &mut impl Rng,
+        msg: &mut LaserScan,
+    ) {
+        let (s, c) = pose.theta_rad.sin_cos();
+        let origin = Point2D {
+            x_m: pose.x_m + c * mount.x_m - s * mount.y_m,
+            y_m: pose.y_m + s * mount.x_m + c * mount.y_m,
+        };
+        let fov = self.fov_deg.to_radians();
+        let n = self.beams as usize;
+        let increment = if self.fov_deg >= 360.0 {
+            fov / n as f64
+        } else {
+            fov / (n - 1) as f64
+        };
+        msg.angle_min_rad = (-fov / 2.0) as f32;
+        msg.angle_increment_rad = increment as f32;
+        msg.range_min_m = self.range_min_m as f32;
+        msg.range_max_m = self.range_max_m as f32;
+        msg.ranges_m.clear();
+        for i in 0..n {
+            let angle = pose.theta_rad + mount.theta_rad - fov / 2.0 + increment * i as f64;
+            let hit = world.cast(origin, angle, self.range_max_m, dynamic);
+            let range = if hit >= self.range_max_m {
+                self.range_max_m
+            } else {
+                (hit + gaussian(rng, self.noise_m)).clamp(self.range_min_m, self.range_max_m)
+            };
+            // Capacity was checked in validate().
+            let _ = msg.ranges_m.push(range as f32);
+        }
+    }
+}
+
+/// The localization stand-in: ground truth plus Gaussian noise.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Localization {
+    /// Standard deviation of x and y, metres.
+    pub sigma_xy_m: f64,
+    /// Standard deviation of the heading, radians.
+    pub sigma_theta_rad: f64,
+    /// Estimates per second.
+    pub rate_hz: f64,
+}
+
+impl Default for Localization {
+    fn default() -> Self {
+        Self {
+            sigma_xy_m: 0.01,
+            sigma_theta_rad: 0.005,
+            rate_hz: 20.0,
+        }
+    }
+}
+
+impl Localization {
+    /// Checks the limits.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.sigma_xy_m >= 0.0 && self.sigma_theta_rad >= 0.0) {
+            return Err("localization sigmas must not be negative".into());
+        }
+        Ok(())
+    }
+
+    /// An estimate of `truth`.
+    pub fn estimate(&self, truth: Pose2D, rng: &mut impl Rng) -> Pose2D {
+        Pose2D {
+            x_m: truth.x_m + gaussian(rng, self.sigma_xy_m),
+            y_m: truth.y_m + gaussian(rng, self.sigma_xy_m),
+            theta_rad: wrap_angle(truth.theta_rad + gaussian(rng, self.sigma_theta_rad)),
+        }
+    }
+}
+
+/// Whether `trigger` has fired at `t_s` with the robot at `robot`.
+pub fn triggered(trigger: &Trigger, t_s: f64, robot: Pose2D) -> bool {
+    trigger.at_s.is_some_and(|at| t_s >= at)
+        || trigger
+            .robot_near
+            .is_some_and(|[x, y]| (robot.x_m - x).hypot(robot.y_m - y) <= trigger.within_m)
+}
+
+/// Movers at `t_s` plus the appearing obstacles that have appeared.
+pub fn dynamic_obstacles(world: &World, t_s: f64, appeared: &[bool]) -> Vec<DynamicCircle> {
+    let mut out = world.movers_at(t_s);
+    for (a, &on) in world.appearing.iter().zip(appeared) {
+        if on {
+            out.push(DynamicCircle {
+                centre: Point2D {
+                    x_m: a.circle.x_m,
+                    y_m: a.circle.y_m,
+                },
+                radius_m: a.circle.radius_m,
+                velocity: (0.0, 0.0),
+            });
+        }
+    }
+    out
+}
+
+/// Tracks contact between the footprint and obstacles: collisions, clearance, bumpers.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ContactMonitor {
+    radius_m: f64,
+    /// Collisions while the robot moved.
+    pub n_collisions: u32,
+    /// Collisions in which a moving obstacle ran into the standing robot.
+    pub n_collisions_while_stopped: u32,
+    /// Smallest clearance so far, metres.
+    pub min_clearance_m: f64,
+    /// Whether the footprint overlaps an obstacle now.
+    pub in_contact: bool,
+    /// Bumper bits now.
+    pub bumper_bits: u32,
+}
+
+impl ContactMonitor {
+    /// A monitor for a footprint of radius `radius_m`.
+    pub fn new(radius_m: f64) -> Self {
+        Self {
+            radius_m,
+            n_collisions: 0,
+            n_collisions_while_stopped: 0,
+            min_clearance_m: f64::INFINITY,
+            in_contact: false,
+            bumper_bits: 0,
+        }
+    }
+
+    /// Updates with the robot at `pose` moving with `twist`.
+    pub fn update(
+        &mut self,
+        world: &World,
+        pose: Pose2D,
+        twist: Twist2D,
+        dynamic: &[DynamicCircle],
+    ) {
+        let centre = Point2D {
+            x_m: pose.x_m,
+            y_m: pose.y_m,
+        };
+        let static_d = world.static_distance(centre);
+        let (dyn_d, dyn_moving) = dynamic
+            .iter()
+            .map(|c| {
+                let d = (centre.x_m - c.centre.x_m).hypot(centre.y_m - c.centre.y_m) - c.radius_m;
+                (d, c.velocity.0 != 0.0 || c.velocity.1 != 0.0)
+            })
+            .fold(
+                (f64::INFINITY, false),
+                |best, x| if x.0 < best.0 { x } else { best },
+            );
+        let clearance = static_d.min(dyn_d) - self.radius_m;
+        self.min_clearance_m = self.min_clearance_m.min(clearance);
+        let touching = clearance < 0.0;
+        if touching && !self.in_contact {
+            let robot_still = twist.v_mps.abs() < 0.01 && twist.omega_radps.abs() < 0.01;
+            if robot_still && dyn_d <= static_d && dyn_moving {
+                self.n_collisions_while_stopped += 1;
+            } else {
+                self.n_collisions += 1;
+            }
+        }
+        self.in_contact = touching;
+        self.bumper_bits = 0;
+        if touching {
+            // Which sides touch: probe points just outside the footprint's rim.
+            for k in 0..16 {
+                let a = k as f64 * std::f64::consts::TAU / 16.0;
+                let p = Point2D {
+                    x_m: centre.x_m + (self.radius_m + 1e-3) * (pose.theta_rad + a).cos(),
+                    y_m: centre.y_m + (self.radius_m + 1e-3) * (pose.theta_rad + a).sin(),
+                };
+                let inside_dynamic = dynamic
+                    .iter()
+                    .any(|c| (p.x_m - c.centre.x_m).hypot(p.y_m - c.centre.y_m) < c.radius_m);
+                if world.static_distance(p) < 0.0 || inside_dynamic {
+                    let deg = wrap_angle(a).to_degrees();
+                    self.bumper_bits |= if deg.abs() <= 45.0 {
+                        Bumper::FRONT
+                    } else if deg > 45.0 && deg < 135.0 {
+                        Bumper::LEFT
+                    } else if deg < -45.0 && deg > -135.0 {
+                        Bumper::RIGHT
+                    } else {
+                        Bumper::REAR
+                    };
+                }
+            }
+        }
+    }
+}
