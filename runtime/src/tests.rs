@@ -199,3 +199,32 @@ fn the_loop_ticks_reports_stale_inputs_and_beats() {
     assert!(n_beats >= 2, "ready, periodic and stopping beats");
     assert_eq!(first_state, Some(Ok(ProcessState::Ready)));
 }
+
+#[test]
+fn events_vanish_with_a_publisher_the_subscriber_never_saw() {
+    // iceoryx2 drops samples whose publisher left before the subscriber connected to it. That is
+    // why short-lived senders (`strata estop`) keep their publisher a while after sending.
+    let scope = Scope::new();
+    let b = scope.node("b");
+    let sub = b.subscriber(ESTOP).unwrap();
+    {
+        let a = scope.node("a");
+        let estop = a.publisher(ESTOP).unwrap();
+        let msg = EmergencyStop {
+            engage: Flag::TRUE,
+            ..Default::default()
+        };
+        assert_eq!(estop.publish(msg), Ok(1));
+    }
+    assert!(sub.receive().unwrap().is_none());
+    // Once the subscriber has connected to a publisher, what it sent stays readable.
+    let a = scope.node("a2");
+    let estop = a.publisher(ESTOP).unwrap();
+    let msg = EmergencyStop::default();
+    assert_eq!(estop.publish(msg), Ok(1));
+    assert!(sub.receive().unwrap().is_some());
+    assert_eq!(estop.publish(msg), Ok(1));
+    drop(estop);
+    drop(a);
+    assert!(sub.receive().unwrap().is_some());
+}

@@ -73,6 +73,7 @@ pub const SIM_AND_TELEOP: &str = r#"
 name = "sim"
 service = "sim"
 [process.config]
+plant = "unicycle"
 command_timeout_ms = 250
 
 [[process]]

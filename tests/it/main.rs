@@ -3,4 +3,5 @@
 mod calibrate;
 mod cli;
 mod harness;
+mod robot;
 mod supervision;

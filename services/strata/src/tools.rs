@@ -89,6 +89,11 @@ pub fn estop(target: &Target, engage: bool) -> anyhow::Result<()> {
     };
     // A new publisher connects to the subscribers on its first sends; retry briefly.
     let sent = wait_until(Duration::from_secs(2), || publisher.publish(msg).ok());
+    // iceoryx2 discards samples of a publisher that leaves before a subscriber connected to it:
+    // stay long enough for the receivers (woken by the notification) to read it.
+    if sent.is_some() {
+        std::thread::sleep(Duration::from_millis(500));
+    }
     drop(publisher);
     drop(node);
     cleanup_if_unused(target);
