@@ -109,3 +109,58 @@ fn malformed_recordings_get_clear_errors() {
         "{err}"
     );
 }
+
+#[test]
+fn umbmark_in_simulation_reaches_the_target_improvement() {
+    let _serial = serial();
+    let dir = TempDir::new(&unique("umbsim"));
+    let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy/umbmark.toml");
+    let output = dir.0.join("calibration.toml");
+    let plot = dir.0.join("umbmark.png");
+    let out = strata(
+        &[
+            "calibrate",
+            "umbmark",
+            "--sim",
+            manifest,
+            "--side-m",
+            "1",
+            "--runs",
+            "2",
+            "--time-scale",
+            "8",
+            "--output",
+            output.to_str().unwrap(),
+            "--plot",
+            plot.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let (cw, ccw) = (
+        v["improvement_cw_pct"].as_f64().unwrap(),
+        v["improvement_ccw_pct"].as_f64().unwrap(),
+    );
+    assert!(
+        cw >= 90.0 && ccw >= 90.0,
+        "improvement CW {cw:.1} %, CCW {ccw:.1} %: {v}"
+    );
+    // The truth is a 1 % longer wheelbase and a 0.5 % larger right wheel.
+    let b = v["calibration"]["b_m"].as_f64().unwrap();
+    assert!((b - 0.35 * 1.01).abs() < 0.002, "wheelbase {b}");
+    let ratio = v["calibration"]["d_right_m"].as_f64().unwrap()
+        / v["calibration"]["d_left_m"].as_f64().unwrap();
+    assert!((ratio - 1.005).abs() < 0.001, "diameter ratio {ratio}");
+    // The calibration file is one motion control loads.
+    let text = std::fs::read_to_string(&output).unwrap();
+    let cal: toml::Table = toml::from_str(&text).unwrap();
+    assert!(cal.contains_key("wheelbase_m") && cal.contains_key("left_diameter_m"));
+    let png = std::fs::read(&plot).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+}

@@ -11,6 +11,7 @@ pub mod optiodom;
 pub mod pid;
 pub mod safety;
 pub mod service;
+pub mod square;
 pub mod umbmark;
 
 pub use service::{check_config, run};

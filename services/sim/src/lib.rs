@@ -92,7 +92,7 @@ pub struct Config {
     pub motor: Motor,
     /// Encoder counts per wheel revolution.
     pub ticks_per_rev: u32,
-    /// Standard deviation of the encoder noise added per reading, counts (accumulates).
+    /// Standard deviation of the jitter of each encoder reading, counts (does not accumulate).
     pub encoder_noise_ticks: f64,
     /// Systematic errors.
     pub errors: Errors,
@@ -173,7 +173,9 @@ pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), ConfigError> 
     if !(e.wheel_diameter_ratio_pct.abs() < 20.0 && e.wheelbase_pct.abs() < 20.0) {
         return Err(bad("errors must be within ±20 %"));
     }
-    if config.ticks_per_rev == 0 || !(config.encoder_noise_ticks.is_finite() && config.encoder_noise_ticks >= 0.0) {
+    if config.ticks_per_rev == 0
+        || !(config.encoder_noise_ticks.is_finite() && config.encoder_noise_ticks >= 0.0)
+    {
         return Err(bad(
             "ticks_per_rev must be positive and encoder_noise_ticks not negative",
         ));

@@ -18,12 +18,12 @@ fn gaussian(rng: &mut impl Rng, sigma: f64) -> f64 {
     }
 }
 
-/// Wheel encoders: quantised wheel angles plus accumulated noise.
+/// Wheel encoders: quantised wheel angles with reading jitter (Gaussian, per reading, not
+/// accumulating: an optical encoder miscounts an edge, it does not drift).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Encoders {
     ticks_per_rev: f64,
     noise_ticks: f64,
-    drift: (f64, f64),
 }
 
 impl Encoders {
@@ -32,18 +32,15 @@ impl Encoders {
         Self {
             ticks_per_rev: f64::from(ticks_per_rev),
             noise_ticks,
-            drift: (0.0, 0.0),
         }
     }
 
     /// Counts (left, right) for cumulative wheel angles.
     pub fn read(&mut self, angles_rad: (f64, f64), rng: &mut impl Rng) -> (i64, i64) {
-        self.drift.0 += gaussian(rng, self.noise_ticks);
-        self.drift.1 += gaussian(rng, self.noise_ticks);
         let per_rad = self.ticks_per_rev / std::f64::consts::TAU;
         (
-            (angles_rad.0 * per_rad + self.drift.0).floor() as i64,
-            (angles_rad.1 * per_rad + self.drift.1).floor() as i64,
+            (angles_rad.0 * per_rad + gaussian(rng, self.noise_ticks)).floor() as i64,
+            (angles_rad.1 * per_rad + gaussian(rng, self.noise_ticks)).floor() as i64,
         )
     }
 }

@@ -29,8 +29,32 @@ pub enum EdWheelbaseArg {
 #[derive(Debug, Clone, clap::Args)]
 pub struct UmbmarkOptions {
     /// A recorded bidirectional square test in the OptiOdom format (a folder).
+    #[arg(long, required_unless_present = "sim", conflicts_with = "sim")]
+    pub data: Option<PathBuf>,
+    /// Drive the test in simulation with this manifest's sim and motion processes.
     #[arg(long)]
-    pub data: PathBuf,
+    pub sim: Option<PathBuf>,
+    /// Square side, metres (--sim).
+    #[arg(long, default_value_t = 4.0)]
+    pub side_m: f64,
+    /// Runs per direction (--sim).
+    #[arg(long, default_value_t = 5)]
+    pub runs: usize,
+    /// Calibration passes at most; a later pass runs only when the target is missed (--sim).
+    #[arg(long, default_value_t = 2)]
+    pub passes: usize,
+    /// Improvement in both directions that ends the iteration, percent (--sim).
+    #[arg(long, default_value_t = 90.0)]
+    pub target_pct: f64,
+    /// Deployment time scale of the runs (--sim).
+    #[arg(long, default_value_t = 5.0)]
+    pub time_scale: f64,
+    /// Calibration file to write (--sim); motion control loads it via `calibration_file`.
+    #[arg(long, default_value = "calibration.toml")]
+    pub output: PathBuf,
+    /// Plot of the end points before and after (--sim), PNG.
+    #[arg(long, default_value = "umbmark.png")]
+    pub plot: PathBuf,
     /// Dead reckoning rule for the recorded ticks.
     #[arg(long, value_enum, default_value = "midpoint")]
     pub integration: IntegrationArg,
@@ -42,9 +66,29 @@ pub struct UmbmarkOptions {
     pub json: bool,
 }
 
-/// Runs `strata calibrate umbmark --data`.
-pub fn umbmark_data(options: &UmbmarkOptions) -> anyhow::Result<()> {
-    let recording = optiodom::load(&options.data)?;
+/// Runs `strata calibrate umbmark`.
+pub fn umbmark(options: &UmbmarkOptions) -> anyhow::Result<()> {
+    match (&options.data, &options.sim) {
+        (Some(data), _) => umbmark_data(options, data),
+        (None, Some(manifest)) => {
+            crate::calibrate_sim::umbmark_sim(&crate::calibrate_sim::SimOptions {
+                manifest: manifest.clone(),
+                side_m: options.side_m,
+                runs: options.runs,
+                passes: options.passes,
+                target_pct: options.target_pct,
+                time_scale: options.time_scale,
+                output: options.output.clone(),
+                plot: options.plot.clone(),
+                json: options.json,
+            })
+        }
+        (None, None) => anyhow::bail!("give --data <folder> or --sim <manifest>"),
+    }
+}
+
+fn umbmark_data(options: &UmbmarkOptions, data: &std::path::Path) -> anyhow::Result<()> {
+    let recording = optiodom::load(data)?;
     let integration = match options.integration {
         IntegrationArg::ExactArc => Integration::ExactArc,
         IntegrationArg::Midpoint => Integration::Midpoint,
@@ -55,7 +99,7 @@ pub fn umbmark_data(options: &UmbmarkOptions) -> anyhow::Result<()> {
     };
     let runs = recording.end_errors(integration);
     let c = umbmark::calibrate(&recording.nominal, &runs, ed)
-        .with_context(|| format!("UMBmark on {}", options.data.display()))?;
+        .with_context(|| format!("UMBmark on {}", data.display()))?;
     let convention = serde_json::json!({
         "integration": match integration { Integration::ExactArc => "exact_arc", Integration::Midpoint => "midpoint" },
         "ed_wheelbase": match ed { EdWheelbase::Nominal => "nominal", EdWheelbase::Corrected => "corrected" },

@@ -4,6 +4,7 @@
 
 mod bench_ipc;
 mod calibrate;
+mod calibrate_sim;
 mod services;
 mod supervisor;
 mod tools;
@@ -228,7 +229,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }
         Command::Calibrate { command } => {
             match command {
-                CalibrateCommand::Umbmark(options) => calibrate::umbmark_data(&options)?,
+                CalibrateCommand::Umbmark(options) => calibrate::umbmark(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }
