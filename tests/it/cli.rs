@@ -232,3 +232,36 @@ fn bench_ipc_measures_every_transport() {
         }
     }
 }
+
+#[test]
+fn bench_motion_reports_the_control_period() {
+    let _serial = serial();
+    let manifest = repo_root().join("deploy/robot.toml");
+    let out = strata(
+        &[
+            "bench",
+            "motion",
+            "--manifest",
+            manifest.to_str().unwrap(),
+            "--seconds",
+            "1",
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["rate_hz"], 200.0);
+    assert!(v["samples"].as_u64().unwrap() > 50, "{v}");
+    let (p50, p99, max) = (
+        v["period_p50_ms"].as_f64().unwrap(),
+        v["period_p99_ms"].as_f64().unwrap(),
+        v["period_max_ms"].as_f64().unwrap(),
+    );
+    assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{v}");
+    assert!(v["overruns"].is_u64());
+}

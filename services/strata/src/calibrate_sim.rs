@@ -8,7 +8,6 @@
 //! and iterates once more if the first pass is not enough.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{bail, Context};
@@ -18,8 +17,9 @@ use strata_interfaces::msg::{GroundTruth, Odometry, Pose2D, Twist2D, VelocityCom
 use strata_motion::service::CalibrationFile;
 use strata_motion::square::{end_error, Direction, SquareDriver, SquareParams};
 use strata_motion::umbmark::{self, Calibration, EdWheelbase, Nominal, Runs};
-use strata_runtime::clock::{wait_until, Stopwatch};
-use strata_runtime::iox::{self, IoxConfig};
+use strata_runtime::clock::Stopwatch;
+
+use crate::child::start;
 use strata_runtime::{signals, Clock, Manifest, Node};
 
 /// Options of `strata calibrate umbmark --sim`.
@@ -150,65 +150,6 @@ fn write_calibration(path: &Path, c: &CalibrationFile) -> anyhow::Result<()> {
         toml::to_string(c)?
     );
     std::fs::write(path, text).with_context(|| format!("cannot write {}", path.display()))
-}
-
-struct Running {
-    child: Child,
-    iox: IoxConfig,
-    log: PathBuf,
-}
-
-impl Running {
-    fn log_text(&self) -> String {
-        std::fs::read_to_string(&self.log).unwrap_or_default()
-    }
-
-    fn stop(mut self) -> anyhow::Result<()> {
-        // SAFETY: plain syscall.
-        unsafe {
-            libc::kill(self.child.id() as libc::pid_t, libc::SIGINT);
-        }
-        let status = wait_until(Duration::from_secs(20), || {
-            self.child.try_wait().ok().flatten()
-        });
-        if status.is_none() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-        Ok(())
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        if let Ok(None) = self.child.try_wait() {
-            let _ = self.child.kill();
-            let _ = self.child.wait();
-        }
-        wait_until(Duration::from_secs(2), || {
-            iox::alive_nodes(&self.iox).is_empty().then_some(())
-        });
-        iox::cleanup_dead_nodes(&self.iox);
-        let _ = iox::remove_all(&self.iox);
-    }
-}
-
-fn start(manifest: &Path, dir: &Path, prefix: &str) -> anyhow::Result<Running> {
-    let log = dir.join(format!("{prefix}up.log"));
-    let file = std::fs::File::create(&log)?;
-    let child = Command::new(std::env::current_exe()?)
-        .arg("up")
-        .arg(manifest)
-        .stdin(Stdio::null())
-        .stdout(file.try_clone()?)
-        .stderr(file)
-        .spawn()
-        .context("cannot start the deployment")?;
-    Ok(Running {
-        child,
-        iox: IoxConfig::for_prefix(prefix)?,
-        log,
-    })
 }
 
 /// Newest odometry and ground truth.

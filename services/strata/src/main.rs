@@ -3,8 +3,10 @@
 //! that one binary is all a robot computer needs.
 
 mod bench_ipc;
+mod bench_motion;
 mod calibrate;
 mod calibrate_sim;
+mod child;
 mod services;
 mod supervisor;
 mod tools;
@@ -132,6 +134,8 @@ enum CalibrateCommand {
 enum BenchCommand {
     /// Cross-process ping-pong latency: Strata topics, raw iceoryx2, Zenoh over TCP, a Unix socket.
     Ipc(bench_ipc::Options),
+    /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
+    Motion(bench_motion::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -237,6 +241,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             match command {
                 BenchCommand::Ipc(options) => bench_ipc::run(&options)?,
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
+                BenchCommand::Motion(options) => bench_motion::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }

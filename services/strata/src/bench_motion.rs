@@ -1,0 +1,185 @@
+//! `strata bench motion`: the motion-control loop's period, measured across processes.
+//!
+//! Starts a deployment (by default `deploy/robot.toml`: sim, motion, teleop), subscribes to
+//! `wheel_cmd` — which motion control publishes once per control tick — and records the arrival
+//! times in this process. The period distribution therefore includes the IPC hop and wake-up.
+//! Overruns are the motion process's own count (late or long ticks), from the supervisor.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use iceoryx2::prelude::*;
+use strata_interfaces::catalogue::{HEALTH, WHEEL_CMD};
+use strata_runtime::clock::{monotonic_ns, wait_until, Stopwatch};
+use strata_runtime::node::{Input, Ipc};
+use strata_runtime::{signals, Clock, Manifest, Node};
+
+use crate::child::start;
+
+/// Options of `strata bench motion`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Options {
+    /// The deployment to measure (needs a motion process).
+    #[arg(long, default_value = "deploy/robot.toml")]
+    pub manifest: PathBuf,
+    /// Measuring time, wall seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Time scale (default: the manifest's).
+    #[arg(long)]
+    pub time_scale: Option<f64>,
+    /// One JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn percentile(sorted: &[f64], p: f64) -> f64 {
+    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
+    sorted[rank.clamp(1, sorted.len()) - 1]
+}
+
+/// Runs `strata bench motion`.
+pub fn run(options: &Options) -> anyhow::Result<()> {
+    if !(options.seconds.is_finite() && options.seconds > 0.0) {
+        bail!("--seconds must be positive");
+    }
+    signals::install()?;
+    let manifest = Manifest::load(&options.manifest)?;
+    crate::services::check_manifest(&manifest)?;
+    let motion = manifest
+        .processes
+        .iter()
+        .find(|p| p.service == "motion")
+        .context("the manifest has no motion process")?;
+    let (config, _) = strata_motion::check_config(motion, &manifest.robot)?;
+    let scale = options.time_scale.unwrap_or(manifest.time_scale);
+    let prefix = format!("benchm{}_", std::process::id());
+    let dir = std::env::temp_dir().join(format!("strata-bench-motion-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let mut text = std::fs::read_to_string(&options.manifest)?;
+    if options.time_scale.is_some() {
+        let mut doc: toml::Table = toml::from_str(&text)?;
+        if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
+            d.insert("time_scale".into(), scale.into());
+        }
+        text = toml::to_string(&doc)?;
+    }
+    // Keep the manifest beside the original so its relative paths (worlds) still resolve.
+    let copy = options
+        .manifest
+        .with_file_name(format!(".bench-motion-{}.toml", std::process::id()));
+    std::fs::write(&copy, text)?;
+    let running = start(&copy, &dir, &prefix);
+    let result = (|| -> anyhow::Result<()> {
+        let running = running?;
+        let node = Node::create(
+            &format!("bench-motion-{}", std::process::id()),
+            &running.iox,
+            Clock::start(1.0)?,
+        )?;
+        let sub = node.subscriber(WHEEL_CMD)?;
+        let health = node.subscriber(HEALTH)?;
+        let up = wait_until(Duration::from_secs(30), || {
+            health.take_latest().ok().flatten().filter(|h| {
+                h.processes.as_slice().is_ok_and(|ps| {
+                    !ps.is_empty()
+                        && ps.iter().all(|p| {
+                            p.state.get() == Ok(strata_interfaces::msg::SupervisedState::Running)
+                        })
+                })
+            })
+        });
+        if up.is_none() {
+            bail!(
+                "the deployment did not come up; its log:\n{}",
+                running.log_text()
+            );
+        }
+        let waitset = WaitSetBuilder::new()
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<Ipc>()
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let _guard = waitset
+            .attach_notification(sub.listener())
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        let _ = sub.take_latest()?;
+        let mut arrivals =
+            Vec::with_capacity((options.seconds * config.rate_hz * 2.0 / scale.min(1.0)) as usize);
+        let watch = Stopwatch::start();
+        let window = Duration::from_secs_f64(options.seconds);
+        while watch.elapsed() < window && !signals::termination_requested() {
+            waitset
+                .wait_and_process_once_with_timeout(
+                    |_| CallbackProgression::Continue,
+                    Duration::from_millis(100),
+                )
+                .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+            sub.drain_notifications();
+            let now = monotonic_ns();
+            sub.for_each(|_| arrivals.push(now))?;
+        }
+        let report = wait_until(Duration::from_secs(2), || {
+            health.take_latest().ok().flatten()
+        });
+        let overruns = report
+            .and_then(|h| {
+                h.processes.as_slice().ok().and_then(|ps| {
+                    ps.iter()
+                        .find(|p| p.process.as_str() == Ok(motion.name.as_str()))
+                        .map(|p| p.n_overruns)
+                })
+            })
+            .unwrap_or(0);
+        drop(_guard);
+        drop(waitset);
+        drop(sub);
+        drop(health);
+        drop(node);
+        running.stop()?;
+        if arrivals.len() < 10 {
+            bail!("only {} wheel commands arrived", arrivals.len());
+        }
+        let mut periods: Vec<f64> = arrivals
+            .windows(2)
+            .map(|w| (w[1] - w[0]) as f64 * 1e-6 * scale)
+            .collect();
+        periods.sort_by(|a, b| a.total_cmp(b));
+        let expected_ms = 1000.0 / config.rate_hz;
+        let (p50, p99, max) = (
+            percentile(&periods, 50.0),
+            percentile(&periods, 99.0),
+            *periods.last().unwrap_or(&0.0),
+        );
+        let late = periods.iter().filter(|&&p| p > 1.5 * expected_ms).count();
+        if options.json {
+            println!(
+                "{}",
+                serde_json::json!({
+                    "process": motion.name,
+                    "rate_hz": config.rate_hz,
+                    "time_scale": scale,
+                    "period_p50_ms": p50,
+                    "period_p99_ms": p99,
+                    "period_max_ms": max,
+                    "late_periods": late,
+                    "samples": periods.len(),
+                    "overruns": overruns,
+                })
+            );
+        } else {
+            println!(
+                "motion control loop ({} Hz, expected period {expected_ms:.2} ms; time scale {scale}), seen from another process via wheel_cmd:",
+                config.rate_hz
+            );
+            println!(
+                "  period p50 {p50:.3} ms, p99 {p99:.3} ms, max {max:.3} ms (deployment time)"
+            );
+            println!("  {} periods, {late} longer than 1.5x expected; motion reports {overruns} overruns", periods.len());
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_file(&copy);
+    let _ = std::fs::remove_dir_all(&dir);
+    result
+}

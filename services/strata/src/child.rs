@@ -1,0 +1,76 @@
+//! A deployment started as a child `strata up`, for commands that drive or measure one
+//! (`calibrate umbmark --sim`, `bench motion`). Stopped and cleaned up on drop.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use anyhow::Context;
+use strata_runtime::clock::wait_until;
+use strata_runtime::iox::{self, IoxConfig};
+
+/// A running child deployment.
+pub struct Running {
+    child: Child,
+    /// Its iceoryx2 config.
+    pub iox: IoxConfig,
+    log: PathBuf,
+}
+
+impl Running {
+    /// What it logged so far.
+    pub fn log_text(&self) -> String {
+        std::fs::read_to_string(&self.log).unwrap_or_default()
+    }
+
+    /// Stops it with SIGINT (SIGKILL after 20 s).
+    pub fn stop(mut self) -> anyhow::Result<()> {
+        // SAFETY: plain syscall.
+        unsafe {
+            libc::kill(self.child.id() as libc::pid_t, libc::SIGINT);
+        }
+        let status = wait_until(Duration::from_secs(20), || {
+            self.child.try_wait().ok().flatten()
+        });
+        if status.is_none() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            let _ = self.child.kill();
+            let _ = self.child.wait();
+        }
+        wait_until(Duration::from_secs(2), || {
+            iox::alive_nodes(&self.iox).is_empty().then_some(())
+        });
+        iox::cleanup_dead_nodes(&self.iox);
+        let _ = iox::remove_all(&self.iox);
+    }
+}
+
+/// Starts `strata up <manifest>` with its output in `dir`; `prefix` must be the manifest's.
+pub fn start(manifest: &Path, dir: &Path, prefix: &str) -> anyhow::Result<Running> {
+    let log = dir.join(format!("{prefix}up.log"));
+    let file = std::fs::File::create(&log)?;
+    let child = Command::new(std::env::current_exe()?)
+        .arg("up")
+        .arg(manifest)
+        .arg("--prefix")
+        .arg(prefix)
+        .stdin(Stdio::null())
+        .stdout(file.try_clone()?)
+        .stderr(file)
+        .spawn()
+        .context("cannot start the deployment")?;
+    Ok(Running {
+        child,
+        iox: IoxConfig::for_prefix(prefix)?,
+        log,
+    })
+}
