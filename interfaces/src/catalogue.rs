@@ -200,8 +200,10 @@ const fn event() -> Qos {
 pub const CMD_VEL: Topic<VelocityCommand> = Topic::new("cmd_vel", setpoint());
 /// Wheel speed setpoints, motion → sim / motor driver.
 pub const WHEEL_CMD: Topic<WheelCommand> = Topic::new("wheel_cmd", setpoint());
-/// Car-like command, motion → sim.
+/// Car-like command, behaviors → motion.
 pub const CAR_CMD: Topic<CarCommand> = Topic::new("car_cmd", setpoint());
+/// Car-like command after motion control's limits and stops, motion → sim / driver.
+pub const CAR_DRIVE: Topic<CarCommand> = Topic::new("car_drive", setpoint());
 /// Encoder readings, sim / driver → motion.
 pub const WHEEL_STATE: Topic<WheelState> = Topic::new("wheel_state", stream());
 /// Wheel odometry, motion → everyone.
@@ -293,6 +295,7 @@ pub fn visit_topic(name: &str, visitor: &mut impl TopicVisitor) -> bool {
         CMD_VEL,
         WHEEL_CMD,
         CAR_CMD,
+        CAR_DRIVE,
         WHEEL_STATE,
         ODOM,
         POSE,
@@ -423,6 +426,7 @@ pub const TOPIC_NAMES: &[&str] = &[
     "cmd_vel",
     "wheel_cmd",
     "car_cmd",
+    "car_drive",
     "wheel_state",
     "odom",
     "pose",

@@ -168,3 +168,78 @@ fn the_emergency_stop_latches_until_released() {
     assert!(d.stop().success());
     d.assert_clean();
 }
+
+#[test]
+fn the_car_like_robot_drives_through_motion_control_and_stops_on_the_dead_man() {
+    use strata_interfaces::catalogue::{CAR_CMD, GROUND_TRUTH};
+    use strata_interfaces::msg::CarCommand;
+    use strata_runtime::clock::{wait_until, Stopwatch};
+    use strata_runtime::{Clock, Node};
+
+    let _serial = serial();
+    let mut d = Deployment::start(
+        "car",
+        2.0,
+        "",
+        r#"
+[[process]]
+name = "sim"
+service = "sim"
+[process.config]
+plant = "car"
+car = { axle_distance_m = 0.4, max_steering_rad = 0.5, max_steering_rate_radps = 1.0 }
+
+[[process]]
+name = "motion"
+service = "motion"
+depends_on = ["sim"]
+[process.config]
+drive = "car"
+cmd_timeout_ms = 300
+"#,
+    );
+    d.wait_running(UP);
+    let node = Node::create("it-car", &d.iox, Clock::start(1.0).unwrap()).unwrap();
+    let cmd = node.publisher(CAR_CMD).unwrap();
+    let truth = node.subscriber(GROUND_TRUTH).unwrap();
+    let watch = Stopwatch::start();
+    let mut last = None;
+    while watch.elapsed() < Duration::from_secs(3) {
+        // Steer left for the first 0.25 s, then hold the angle.
+        let rate = if watch.elapsed() < Duration::from_millis(250) {
+            0.8
+        } else {
+            0.0
+        };
+        cmd.publish(CarCommand {
+            speed_mps: 0.4,
+            steering_rate_radps: rate,
+            ..Default::default()
+        })
+        .unwrap();
+        if let Some(t) = truth.take_latest().unwrap() {
+            last = Some(t);
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let moving = last.expect("ground truth");
+    assert!(moving.twist.v_mps > 0.3, "{moving:?}");
+    assert!(
+        moving.pose.theta_rad > 0.3 && moving.pose.y_m > 0.05,
+        "turned left: {moving:?}"
+    );
+    drop(cmd);
+    // No more commands: motion's dead-man and the driver watchdog bring it to rest.
+    let stopped = wait_until(Duration::from_secs(10), || {
+        truth
+            .take_latest()
+            .ok()
+            .flatten()
+            .filter(|t| t.twist.v_mps.abs() < 0.01)
+    });
+    assert!(stopped.is_some(), "car stopped; log:\n{}", d.log());
+    drop(truth);
+    drop(node);
+    assert!(d.stop().success());
+    d.assert_clean();
+}

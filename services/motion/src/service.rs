@@ -6,9 +6,11 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use serde::Deserialize;
-use strata_interfaces::catalogue::{BUMPER, CMD_VEL, ESTOP, ODOM, SCAN, WHEEL_CMD, WHEEL_STATE};
+use strata_interfaces::catalogue::{
+    BUMPER, CAR_CMD, CAR_DRIVE, CMD_VEL, ESTOP, ODOM, SCAN, WHEEL_CMD, WHEEL_STATE,
+};
 use strata_interfaces::msg::{
-    LaserScan, Odometry, Twist2D, WheelCommand, WheelCommandMode, WheelState,
+    CarCommand, LaserScan, Odometry, Twist2D, WheelCommand, WheelCommandMode, WheelState,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::ConfigError;
@@ -29,6 +31,18 @@ pub enum Control {
     Pid,
     /// Send speed setpoints to a driver with its own speed loop.
     Speed,
+}
+
+/// Which kind of base motion control drives.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Drive {
+    /// Differential drive: `cmd_vel` in, `wheel_cmd` out (the default).
+    #[default]
+    Differential,
+    /// Car-like (seed 000): `car_cmd` (speed, steering rate) in, `car_drive` out, with the same
+    /// limits, dead-man and stops.
+    Car,
 }
 
 /// `[protective_stop]`.
@@ -56,6 +70,10 @@ impl Default for ProtectiveStop {
 pub struct Config {
     /// Control rate, Hz.
     pub rate_hz: f64,
+    /// Differential or car-like base.
+    pub drive: Drive,
+    /// Steering rate limit of a car-like base, rad/s.
+    pub max_steering_rate_radps: f64,
     /// PID or speed setpoints.
     pub control: Control,
     /// Wheel-speed PID gains (effort per rad/s of error).
@@ -76,6 +94,8 @@ impl Default for Config {
     fn default() -> Self {
         Self {
             rate_hz: 200.0,
+            drive: Drive::Differential,
+            max_steering_rate_radps: 1.0,
             control: Control::Pid,
             pid: PidGains {
                 kp: 0.05,
@@ -178,6 +198,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let scan = node.subscriber(SCAN)?;
     let wheel_cmd = node.publisher(WHEEL_CMD)?;
     let odom = node.publisher(ODOM)?;
+    let car_cmd = node.subscriber(CAR_CMD)?;
+    let car_drive = node.publisher(CAR_DRIVE)?;
+    let mut steering_rate = 0.0f64;
 
     let kinematics = DiffDrive {
         wheel_radius_m: robot.wheel_radius_m,
@@ -205,6 +228,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let in_estop = exec.add_input(&estop, None);
     let in_bumper = exec.add_input(&bumper, None);
     let in_scan = exec.add_input(&scan, None);
+    let in_car = exec.add_input(&car_cmd, None);
 
     let mut pids = (Pid::new(config.pid), Pid::new(config.pid));
     let mut limiter = Limiter::new(&robot);
@@ -229,6 +253,22 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         stale_reported = false;
                     } else {
                         tracing::warn!("cmd_vel with non-finite numbers ignored");
+                    }
+                }
+            }
+            Wake::Data(id) if id == in_car => {
+                if let Ok(Some(msg)) = car_cmd.take_latest() {
+                    if config.drive == Drive::Car
+                        && msg.speed_mps.is_finite()
+                        && msg.steering_rate_radps.is_finite()
+                    {
+                        command = Twist2D {
+                            v_mps: msg.speed_mps,
+                            omega_radps: 0.0,
+                        };
+                        steering_rate = msg.steering_rate_radps;
+                        command_ns = Some(node.clock().now_ns());
+                        stale_reported = false;
                     }
                 }
             }
@@ -343,6 +383,22 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 } else {
                     limiter.step(target, dt)
                 };
+                if config.drive == Drive::Car {
+                    let rate = if fresh && !estop_latched {
+                        steering_rate.clamp(
+                            -config.max_steering_rate_radps,
+                            config.max_steering_rate_radps,
+                        )
+                    } else {
+                        0.0
+                    };
+                    let _ = car_drive.publish(CarCommand {
+                        speed_mps: out.v_mps,
+                        steering_rate_radps: rate,
+                        ..Default::default()
+                    });
+                    return Flow::Continue;
+                }
                 let refs = kinematics.inverse(out.v_mps, out.omega_radps);
                 let msg = match config.control {
                     Control::Speed => WheelCommand {

@@ -19,7 +19,7 @@ use std::time::Duration;
 use rand::SeedableRng;
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
-    BUMPER, CMD_VEL, GROUND_TRUTH, POSE, SCAN, WHEEL_CMD, WHEEL_STATE,
+    BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, POSE, SCAN, WHEEL_CMD, WHEEL_STATE,
 };
 use strata_interfaces::msg::{
     Bumper, GroundTruth, Header, Pose2D, PoseEstimate, Twist2D, WheelCommandMode, WheelState,
@@ -29,7 +29,9 @@ use strata_runtime::config::ConfigError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
-use crate::plant::{DiffDriveGeometry, DiffDrivePlant, Limits, Motor, Unicycle, WheelInput};
+use crate::plant::{
+    CarParams, CarPlant, DiffDriveGeometry, DiffDrivePlant, Limits, Motor, Unicycle, WheelInput,
+};
 use crate::sensors::{Encoders, LaserConfig, Localization};
 use crate::world::World;
 
@@ -42,6 +44,8 @@ pub enum PlantKind {
     DiffDrive,
     /// Kinematic unicycle driven by `cmd_vel` directly (no motion tier needed).
     Unicycle,
+    /// Car-like robot (seed 000) driven by `car_drive` (speed, steering rate) from motion.
+    Car,
 }
 
 /// Systematic errors of the simulated robot relative to the robot description.
@@ -100,6 +104,8 @@ pub struct Config {
     pub laser: LaserConfig,
     /// Localization stand-in.
     pub localization: Localization,
+    /// Car-like plant parameters.
+    pub car: CarParams,
 }
 
 impl Default for Config {
@@ -124,6 +130,7 @@ impl Default for Config {
             errors: Errors::default(),
             laser: LaserConfig::default(),
             localization: Localization::default(),
+            car: CarParams::default(),
         }
     }
 }
@@ -213,6 +220,7 @@ pub fn actual_geometry(robot: &strata_runtime::RobotDescription, e: &Errors) -> 
 enum Plant {
     Diff(DiffDrivePlant),
     Uni(Unicycle, Limits),
+    Car(CarPlant, Limits),
 }
 
 impl Plant {
@@ -220,12 +228,14 @@ impl Plant {
         match self {
             Plant::Diff(p) => p.pose(),
             Plant::Uni(p, _) => p.pose(),
+            Plant::Car(p, _) => p.pose(),
         }
     }
     fn twist(&self) -> Twist2D {
         match self {
             Plant::Diff(p) => p.twist(),
             Plant::Uni(p, _) => p.twist(),
+            Plant::Car(p, _) => p.twist(),
         }
     }
 }
@@ -237,6 +247,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let node = ctx.node()?;
     let wheel_cmd = node.subscriber(WHEEL_CMD)?;
     let cmd_vel = node.subscriber(CMD_VEL)?;
+    let car_drive = node.subscriber(CAR_DRIVE)?;
     let wheel_state = node.publisher(WHEEL_STATE)?;
     let scan = node.publisher(SCAN)?;
     let bumper = node.publisher(BUMPER)?;
@@ -258,6 +269,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             Unicycle::at(start.x_m, start.y_m, start.theta_rad),
             Limits::from(&robot),
         ),
+        PlantKind::Car => Plant::Car(CarPlant::new(config.car, start), Limits::from(&robot)),
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(config.seed);
     let mut encoders = Encoders::new(config.ticks_per_rev, config.encoder_noise_ticks);
@@ -283,6 +295,8 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     exec.tick_every(tick);
     let wheel_input = exec.add_input(&wheel_cmd, None);
     let vel_input = exec.add_input(&cmd_vel, None);
+    let car_input = exec.add_input(&car_drive, None);
+    let mut car_cmd = (0.0, 0.0);
 
     let t0 = node.clock().now_ns();
     let mut sim_ns = t0;
@@ -318,6 +332,15 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     }
                 }
             }
+            Wake::Data(id) if id == car_input => {
+                if let Ok(Some(msg)) = car_drive.take_latest() {
+                    if matches!(plant, Plant::Car(..)) {
+                        car_cmd = (msg.speed_mps, msg.steering_rate_radps);
+                        command_ns = Some(node.clock().now_ns());
+                        watchdog_tripped = false;
+                    }
+                }
+            }
             Wake::Tick { now_ns } => {
                 while sim_ns + step_ns <= now_ns {
                     sim_ns += step_ns;
@@ -338,6 +361,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         ),
                         Plant::Uni(p, lim) => {
                             p.step(if fresh { twist_cmd } else { Twist2D::default() }, dt, lim)
+                        }
+                        Plant::Car(p, lim) => {
+                            let (v, u2) = if fresh { car_cmd } else { (0.0, 0.0) };
+                            p.step(v, u2, dt, lim)
                         }
                     }
                     let t_s = (sim_ns - t0) as f64 * 1e-9;

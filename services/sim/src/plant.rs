@@ -371,3 +371,155 @@ mod diff_drive_tests {
         assert!(p.pose().theta_rad > 0.0 && p.pose().y_m > 0.0);
     }
 }
+
+/// Parameters of the car-like robot (seed 000; algorithms.md §1.4).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CarParams {
+    /// Distance between the axles, metres.
+    pub axle_distance_m: f64,
+    /// Steering angle limit, radians.
+    pub max_steering_rad: f64,
+    /// Steering rate limit, rad/s.
+    pub max_steering_rate_radps: f64,
+}
+
+impl Default for CarParams {
+    fn default() -> Self {
+        Self {
+            axle_distance_m: 0.4,
+            max_steering_rad: 0.6,
+            max_steering_rate_radps: 1.0,
+        }
+    }
+}
+
+/// The car-like robot: q = [x y θ φ] with the guide point at the robot's centre.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarPlant {
+    /// Parameters.
+    pub params: CarParams,
+    pose: Pose2D,
+    steering_rad: f64,
+    speed_mps: f64,
+}
+
+impl CarPlant {
+    /// At rest at `pose`, wheels straight.
+    pub fn new(params: CarParams, pose: Pose2D) -> Self {
+        Self {
+            params,
+            pose,
+            steering_rad: 0.0,
+            speed_mps: 0.0,
+        }
+    }
+
+    /// Pose of the centre.
+    pub fn pose(&self) -> Pose2D {
+        self.pose
+    }
+
+    /// Steering angle φ, radians.
+    pub fn steering(&self) -> f64 {
+        self.steering_rad
+    }
+
+    /// Body velocity (speed of the driving wheel, yaw rate).
+    pub fn twist(&self) -> Twist2D {
+        Twist2D {
+            v_mps: self.speed_mps,
+            omega_radps: self.speed_mps / self.params.axle_distance_m * self.steering_rad.tan(),
+        }
+    }
+
+    /// Advances by `dt_s` with driving speed `speed_mps` (ρ·u1) and steering rate u2, within
+    /// `limits` and the steering limits.
+    pub fn step(&mut self, speed_mps: f64, steering_rate_radps: f64, dt_s: f64, limits: &Limits) {
+        let p = self.params;
+        let target = if speed_mps.is_finite() {
+            speed_mps.clamp(-limits.max_reverse_speed_mps, limits.max_speed_mps)
+        } else {
+            0.0
+        };
+        self.speed_mps = approach(
+            self.speed_mps,
+            target,
+            limits.max_accel_mps2 * dt_s,
+            limits.max_decel_mps2 * dt_s,
+        );
+        let u2 = if steering_rate_radps.is_finite() {
+            steering_rate_radps.clamp(-p.max_steering_rate_radps, p.max_steering_rate_radps)
+        } else {
+            0.0
+        };
+        self.steering_rad =
+            (self.steering_rad + u2 * dt_s).clamp(-p.max_steering_rad, p.max_steering_rad);
+        let (v, th, tphi) = (self.speed_mps, self.pose.theta_rad, self.steering_rad.tan());
+        // Midpoint integration of ẋ = v cosθ − (v/2) sinθ tanφ, ẏ = v sinθ + (v/2) cosθ tanφ,
+        // θ̇ = (v/l) tanφ.
+        let dth = v / p.axle_distance_m * tphi * dt_s;
+        let thm = th + dth / 2.0;
+        self.pose = Pose2D {
+            x_m: self.pose.x_m + (v * thm.cos() - v / 2.0 * thm.sin() * tphi) * dt_s,
+            y_m: self.pose.y_m + (v * thm.sin() + v / 2.0 * thm.cos() * tphi) * dt_s,
+            theta_rad: wrap_angle(th + dth),
+        };
+    }
+}
+
+#[cfg(test)]
+mod car_tests {
+    use super::*;
+
+    #[test]
+    fn a_constant_steering_angle_drives_a_circle_of_the_kinematic_radius() {
+        let mut lim = Limits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.5,
+            max_yaw_rate_radps: 5.0,
+            max_accel_mps2: 1e6,
+            max_decel_mps2: 1e6,
+            max_yaw_accel_radps2: 1e6,
+        };
+        lim.max_speed_mps = 1.0;
+        let params = CarParams {
+            axle_distance_m: 1.0,
+            max_steering_rad: 0.6,
+            max_steering_rate_radps: 100.0,
+        };
+        let mut car = CarPlant::new(params, Pose2D::default());
+        // Steer to 0.2 rad in one step, then hold.
+        car.step(0.0, 0.2 / 1e-3, 1e-3, &lim);
+        assert!((car.steering() - 0.2).abs() < 1e-12);
+        let yaw_rate = 0.5 / 1.0 * 0.2f64.tan();
+        let period = std::f64::consts::TAU / yaw_rate;
+        let n = (period / 1e-3).round() as usize;
+        for _ in 0..n {
+            car.step(0.5, 0.0, period / n as f64, &lim);
+        }
+        let p = car.pose();
+        assert!(
+            p.x_m.abs() < 1e-3 && p.y_m.abs() < 1e-3,
+            "closed the circle: {p:?}"
+        );
+        assert!((car.twist().omega_radps - yaw_rate).abs() < 1e-12);
+    }
+
+    #[test]
+    fn steering_is_limited() {
+        let lim = Limits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.5,
+            max_yaw_rate_radps: 5.0,
+            max_accel_mps2: 1.0,
+            max_decel_mps2: 1.0,
+            max_yaw_accel_radps2: 1.0,
+        };
+        let mut car = CarPlant::new(CarParams::default(), Pose2D::default());
+        for _ in 0..10_000 {
+            car.step(0.3, 10.0, 1e-3, &lim);
+        }
+        assert!((car.steering() - 0.6).abs() < 1e-12);
+    }
+}
