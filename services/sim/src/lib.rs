@@ -445,3 +445,6 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     })?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests;

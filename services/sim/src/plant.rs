@@ -486,7 +486,7 @@ mod car_tests {
         let params = CarParams {
             axle_distance_m: 1.0,
             max_steering_rad: 0.6,
-            max_steering_rate_radps: 100.0,
+            max_steering_rate_radps: 1000.0,
         };
         let mut car = CarPlant::new(params, Pose2D::default());
         // Steer to 0.2 rad in one step, then hold.

@@ -105,6 +105,8 @@ pub struct WorldFile {
     pub arena: Option<Arena>,
     /// A Moving AI `.map` file (relative to the world file) instead of an arena.
     pub grid_map: Option<GridMapRef>,
+    /// A ROS map_server map (`.yaml` beside its `.pgm`, relative to the world file).
+    pub ros_map: Option<PathBuf>,
     /// Static circles.
     #[serde(default, rename = "circle")]
     pub circles: Vec<Circle>,
@@ -139,9 +141,12 @@ pub struct GridMapRef {
     pub resolution_m: f64,
 }
 
-/// An occupancy grid: `true` cells are blocked; cell (0, 0) at the origin, rows along +y.
+/// An occupancy grid: `true` cells are blocked; cell (0, 0)'s outer corner at `origin`, rows
+/// along +y.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Grid {
+    /// Map-frame position of cell (0, 0)'s outer corner.
+    pub origin: Point2D,
     /// Columns.
     pub width: usize,
     /// Rows.
@@ -155,6 +160,7 @@ pub struct Grid {
 impl Grid {
     /// Whether the cell holding `p` is blocked (outside the grid counts as blocked).
     pub fn blocked_at(&self, x_m: f64, y_m: f64) -> bool {
+        let (x_m, y_m) = (x_m - self.origin.x_m, y_m - self.origin.y_m);
         let (c, r) = (
             (x_m / self.resolution_m).floor(),
             (y_m / self.resolution_m).floor(),
@@ -242,9 +248,87 @@ pub fn parse_movingai(file: &Path, text: &str, resolution_m: f64) -> Result<Grid
         ));
     }
     Ok(Grid {
+        origin: Point2D::default(),
         width,
         height,
         resolution_m,
+        blocked,
+    })
+}
+
+/// A ROS map_server map description (`<map>.yaml`).
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct RosMapYaml {
+    /// The image file, relative to the YAML file.
+    pub image: PathBuf,
+    /// Cell size, metres.
+    pub resolution: f64,
+    /// Pose `[x, y, yaw]` of the lower-left pixel (yaw must be 0).
+    pub origin: [f64; 3],
+    /// 1: white is occupied.
+    #[serde(default)]
+    pub negate: u8,
+    /// Occupancy probability above which a cell is occupied.
+    pub occupied_thresh: f64,
+    /// Occupancy probability below which a cell is free.
+    pub free_thresh: f64,
+    /// `trinary` (default), `scale` or `raw`; only the thresholds matter here.
+    #[serde(default)]
+    pub mode: Option<String>,
+}
+
+/// Reads a ROS map_server map (YAML + PGM). Cells that are neither free nor occupied (unknown)
+/// count as blocked: the robot must not drive into unmapped space.
+pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, WorldError> {
+    let text = std::fs::read_to_string(yaml_path)
+        .map_err(|e| world_err(yaml_path, None, format!("cannot read: {e}")))?;
+    let meta: RosMapYaml = serde_yaml::from_str(&text)
+        .map_err(|e| world_err(yaml_path, e.location().map(|l| l.line()), e.to_string()))?;
+    if !(meta.resolution.is_finite() && meta.resolution > 0.0) {
+        return Err(world_err(yaml_path, None, "resolution must be positive"));
+    }
+    if meta.origin[2] != 0.0 {
+        return Err(world_err(
+            yaml_path,
+            None,
+            "rotated map origins (yaw != 0) are not supported",
+        ));
+    }
+    if !(0.0..=1.0).contains(&meta.free_thresh)
+        || !(0.0..=1.0).contains(&meta.occupied_thresh)
+        || meta.free_thresh > meta.occupied_thresh
+    {
+        return Err(world_err(
+            yaml_path,
+            None,
+            "need 0 <= free_thresh <= occupied_thresh <= 1",
+        ));
+    }
+    let image_path = yaml_path
+        .parent()
+        .unwrap_or(Path::new("."))
+        .join(&meta.image);
+    let img = image::open(&image_path)
+        .map_err(|e| world_err(&image_path, None, format!("cannot read the map image: {e}")))?
+        .to_luma8();
+    let (width, height) = (img.width() as usize, img.height() as usize);
+    let mut blocked = vec![true; width * height];
+    for (x, y, px) in img.enumerate_pixels() {
+        let value = f64::from(px.0[0]) / 255.0;
+        let occupancy = if meta.negate == 1 { value } else { 1.0 - value };
+        let free = occupancy < meta.free_thresh;
+        // Image row 0 is the top of the map.
+        let row = height - 1 - y as usize;
+        blocked[row * width + x as usize] = !free;
+    }
+    Ok(Grid {
+        origin: Point2D {
+            x_m: meta.origin[0],
+            y_m: meta.origin[1],
+        },
+        width,
+        height,
+        resolution_m: meta.resolution,
         blocked,
     })
 }
@@ -274,6 +358,9 @@ pub fn load(path: &Path) -> Result<World, WorldError> {
         let grid = parse_movingai(path, &text, 1.0)?;
         return Ok(World::from_grid(grid));
     }
+    if path.extension().is_some_and(|e| e == "yaml" || e == "yml") {
+        return Ok(World::from_grid(load_ros_map(path)?));
+    }
     let file: WorldFile =
         strata_runtime::config::from_str(path, &text).map_err(|e| WorldError {
             file: e.file.clone(),
@@ -297,8 +384,16 @@ pub fn load(path: &Path) -> Result<World, WorldError> {
             }
             Some(parse_movingai(&map_path, &map_text, g.resolution_m)?)
         }
-        None => None,
+        None => match &file.ros_map {
+            Some(yaml) => Some(load_ros_map(
+                &path.parent().unwrap_or(Path::new(".")).join(yaml),
+            )?),
+            None => None,
+        },
     };
+    if file.grid_map.is_some() && file.ros_map.is_some() {
+        return Err(world_err(path, None, "set grid_map or ros_map, not both"));
+    }
     if grid.is_none() && file.arena.is_none() {
         return Err(world_err(
             path,
@@ -635,6 +730,10 @@ fn grid_distance(g: &Grid, p: Point2D, window_m: f64) -> f64 {
     if g.blocked_at(p.x_m, p.y_m) {
         return -1e-9;
     }
+    let p = Point2D {
+        x_m: p.x_m - g.origin.x_m,
+        y_m: p.y_m - g.origin.y_m,
+    };
     let res = g.resolution_m;
     let n = (window_m / res).ceil() as i64;
     let (pc, pr) = ((p.x_m / res).floor() as i64, (p.y_m / res).floor() as i64);
@@ -655,6 +754,10 @@ fn grid_distance(g: &Grid, p: Point2D, window_m: f64) -> f64 {
 
 /// Ray marching through grid cells (Amanatides–Woo), up to `max_m`.
 fn grid_cast(g: &Grid, o: Point2D, d: (f64, f64), max_m: f64) -> f64 {
+    let o = Point2D {
+        x_m: o.x_m - g.origin.x_m,
+        y_m: o.y_m - g.origin.y_m,
+    };
     let res = g.resolution_m;
     let (mut c, mut r) = ((o.x_m / res).floor() as i64, (o.y_m / res).floor() as i64);
     let blocked = |c: i64, r: i64| {
@@ -808,6 +911,36 @@ mod tests {
             1.0,
         );
         assert_eq!(bad.unwrap_err().line, Some(6));
+    }
+
+    #[test]
+    fn ros_maps_load_with_origin_and_thresholds() {
+        let dir = std::env::temp_dir().join(format!("strata-rosmap-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // 3 x 2 map: top row free free occupied, bottom row unknown free free.
+        let mut pgm = b"P5\n3 2\n255\n".to_vec();
+        pgm.extend_from_slice(&[254, 254, 0, 205, 254, 254]);
+        std::fs::write(dir.join("m.pgm"), pgm).unwrap();
+        std::fs::write(
+            dir.join("m.yaml"),
+            "image: m.pgm\nresolution: 0.5\norigin: [-1.0, 2.0, 0.0]\nnegate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n",
+        )
+        .unwrap();
+        let g = load_ros_map(&dir.join("m.yaml")).unwrap();
+        assert_eq!((g.width, g.height), (3, 2));
+        assert_eq!(g.blocked, [true, false, false, false, false, true], "{g:?}");
+        assert!(g.blocked_at(-0.75, 2.25), "unknown counts as blocked");
+        assert!(!g.blocked_at(-0.25, 2.25));
+        assert!(g.blocked_at(0.25, 2.75), "occupied");
+        assert!(!g.blocked_at(-0.75, 2.75));
+        std::fs::write(dir.join("bad.yaml"), "image: m.pgm\nresolution: -1\norigin: [0, 0, 0]\noccupied_thresh: 0.6\nfree_thresh: 0.2\n").unwrap();
+        assert!(load_ros_map(&dir.join("bad.yaml"))
+            .unwrap_err()
+            .message
+            .contains("resolution"));
+        std::fs::write(dir.join("bad2.yaml"), "image: m.pgm\nresolution: [\n").unwrap();
+        assert!(load_ros_map(&dir.join("bad2.yaml")).is_err());
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
