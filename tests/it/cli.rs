@@ -144,8 +144,8 @@ fn status_and_topic_tools_see_a_running_deployment() {
     let rate: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
     let hz = rate["deployment_hz"].as_f64().unwrap();
     assert!(
-        (hz - 50.0).abs() < 5.0,
-        "pose is published at 50 Hz: {rate}"
+        (hz - 20.0).abs() < 2.0,
+        "pose is published at 20 Hz: {rate}"
     );
 
     let out = strata(

@@ -24,8 +24,11 @@ fn world() -> World {
     w
 }
 
-/// Runs 3 s of physics and sensing with a fixed command sequence; returns everything observed.
-fn run(seed: u64) -> (Vec<Pose2D>, Vec<(i64, i64)>, Vec<Pose2D>, Vec<f32>) {
+/// Everything a run observed: true poses, encoder counts, pose estimates, laser ranges.
+type Observed = (Vec<Pose2D>, Vec<(i64, i64)>, Vec<Pose2D>, Vec<f32>);
+
+/// Runs 3 s of physics and sensing with a fixed command sequence.
+fn run(seed: u64) -> Observed {
     let w = world();
     let mut plant = DiffDrivePlant::new(
         DiffDriveGeometry {

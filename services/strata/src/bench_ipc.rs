@@ -752,7 +752,7 @@ fn spawn_peer(options: &Options) -> anyhow::Result<Child> {
 }
 
 /// Percentile (nearest rank) of sorted values.
-fn percentile(sorted: &[f64], p: f64) -> f64 {
+pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
     if sorted.is_empty() {
         return f64::NAN;
     }

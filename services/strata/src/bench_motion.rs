@@ -8,14 +8,15 @@
 use std::path::PathBuf;
 use std::time::Duration;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use iceoryx2::prelude::*;
 use strata_interfaces::catalogue::{HEALTH, WHEEL_CMD};
 use strata_runtime::clock::{monotonic_ns, wait_until, Stopwatch};
 use strata_runtime::node::{Input, Ipc};
-use strata_runtime::{signals, Clock, Manifest, Node};
+use strata_runtime::{signals, Clock, Node};
 
-use crate::child::start;
+use crate::bench_ipc::percentile;
+use crate::child::{load_with_motion, start};
 
 /// Options of `strata bench motion`.
 #[derive(Debug, Clone, clap::Args)]
@@ -34,25 +35,13 @@ pub struct Options {
     pub json: bool,
 }
 
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
-}
-
 /// Runs `strata bench motion`.
 pub fn run(options: &Options) -> anyhow::Result<()> {
     if !(options.seconds.is_finite() && options.seconds > 0.0) {
         bail!("--seconds must be positive");
     }
     signals::install()?;
-    let manifest = Manifest::load(&options.manifest)?;
-    crate::services::check_manifest(&manifest)?;
-    let motion = manifest
-        .processes
-        .iter()
-        .find(|p| p.service == "motion")
-        .context("the manifest has no motion process")?;
-    let (config, _) = strata_motion::check_config(motion, &manifest.robot)?;
+    let (manifest, motion, config, _) = load_with_motion(&options.manifest)?;
     let scale = options.time_scale.unwrap_or(manifest.time_scale);
     let prefix = format!("benchm{}_", std::process::id());
     let dir = std::env::temp_dir().join(format!("strata-bench-motion-{}", std::process::id()));

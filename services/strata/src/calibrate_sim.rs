@@ -19,8 +19,8 @@ use strata_motion::square::{end_error, Direction, SquareDriver, SquareParams};
 use strata_motion::umbmark::{self, Calibration, EdWheelbase, Nominal, Runs};
 use strata_runtime::clock::Stopwatch;
 
-use crate::child::start;
-use strata_runtime::{signals, Clock, Manifest, Node};
+use crate::child::{load_with_motion, start};
+use strata_runtime::{signals, Clock, Node};
 
 /// Options of `strata calibrate umbmark --sim`.
 #[derive(Debug, Clone)]
@@ -382,14 +382,7 @@ pub fn umbmark_sim(options: &SimOptions) -> anyhow::Result<()> {
         bail!("--passes must be 1, 2 or 3");
     }
     signals::install()?;
-    let manifest = Manifest::load(&options.manifest)?;
-    crate::services::check_manifest(&manifest)?;
-    let motion = manifest
-        .processes
-        .iter()
-        .find(|p| p.service == "motion")
-        .context("the manifest has no motion process")?;
-    let (_, start_params) = strata_motion::check_config(motion, &manifest.robot)?;
+    let (_, _, _, start_params) = load_with_motion(&options.manifest)?;
     let manifest_path = std::fs::canonicalize(&options.manifest)?;
     let options = SimOptions {
         manifest: manifest_path,

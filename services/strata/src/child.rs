@@ -6,8 +6,11 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 use anyhow::Context;
+use strata_motion::service::{CalibrationFile, Config as MotionConfig};
 use strata_runtime::clock::wait_until;
 use strata_runtime::iox::{self, IoxConfig};
+use strata_runtime::manifest::ProcessSpec;
+use strata_runtime::Manifest;
 
 /// A running child deployment.
 pub struct Running {
@@ -73,4 +76,20 @@ pub fn start(manifest: &Path, dir: &Path, prefix: &str) -> anyhow::Result<Runnin
         iox: IoxConfig::for_prefix(prefix)?,
         log,
     })
+}
+
+/// A checked manifest, its motion process, and that process's configuration and calibration.
+pub fn load_with_motion(
+    path: &Path,
+) -> anyhow::Result<(Manifest, ProcessSpec, MotionConfig, CalibrationFile)> {
+    let manifest = Manifest::load(path)?;
+    crate::services::check_manifest(&manifest)?;
+    let motion = manifest
+        .processes
+        .iter()
+        .find(|p| p.service == "motion")
+        .cloned()
+        .context("the manifest has no motion process")?;
+    let (config, calibration) = strata_motion::check_config(&motion, &manifest.robot)?;
+    Ok((manifest, motion, config, calibration))
 }
