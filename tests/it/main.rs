@@ -3,5 +3,6 @@
 mod calibrate;
 mod cli;
 mod harness;
+mod plan;
 mod robot;
 mod supervision;

@@ -7,6 +7,7 @@ mod bench_motion;
 mod calibrate;
 mod calibrate_sim;
 mod child;
+mod plan;
 mod services;
 mod supervisor;
 mod tools;
@@ -65,6 +66,9 @@ enum Command {
         #[arg(long)]
         release: bool,
     },
+    /// Run every scenario of a Moving AI benchmark with the grid A*; fails on any length that
+    /// differs from the published optimum.
+    Plan(plan::PlanOptions),
     /// Calibrate the robot (UMBmark odometry calibration).
     Calibrate {
         #[command(subcommand)]
@@ -134,6 +138,8 @@ enum CalibrateCommand {
 enum BenchCommand {
     /// Cross-process ping-pong latency: Strata topics, raw iceoryx2, Zenoh over TCP, a Unix socket.
     Ipc(bench_ipc::Options),
+    /// Grid A* per query: ours against the `pathfinding` crate's, same grid and rules.
+    Planner(plan::PlanOptions),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
     Motion(bench_motion::Options),
     /// The echo side of `bench ipc` (started by it).
@@ -231,6 +237,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
+        Command::Plan(options) => Ok(if plan::plan(&options)? {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        }),
         Command::Calibrate { command } => {
             match command {
                 CalibrateCommand::Umbmark(options) => calibrate::umbmark(&options)?,
@@ -242,6 +253,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Ipc(options) => bench_ipc::run(&options)?,
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
+                BenchCommand::Planner(options) => plan::bench(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -1,0 +1,123 @@
+//! Occupancy grids for planning (algorithms.md §3.1). Pure.
+
+/// A cell by column (x) and row (y).
+pub type Cell = (usize, usize);
+
+/// A grid of passable and blocked cells, row-major, row 0 first.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Grid {
+    width: usize,
+    height: usize,
+    passable: Vec<bool>,
+}
+
+impl Grid {
+    /// A grid from row-major passability; `passable.len()` must be `width * height`.
+    pub fn new(width: usize, height: usize, passable: Vec<bool>) -> Self {
+        assert_eq!(passable.len(), width * height, "grid size mismatch");
+        Self {
+            width,
+            height,
+            passable,
+        }
+    }
+
+    /// A grid from text rows: `.` free, anything else blocked.
+    pub fn from_rows(rows: &[&str]) -> Self {
+        let height = rows.len();
+        let width = rows.first().map_or(0, |r| r.len());
+        let passable = rows
+            .iter()
+            .flat_map(|r| r.bytes().map(|b| b == b'.'))
+            .collect();
+        Self::new(width, height, passable)
+    }
+
+    /// Columns.
+    pub fn width(&self) -> usize {
+        self.width
+    }
+
+    /// Rows.
+    pub fn height(&self) -> usize {
+        self.height
+    }
+
+    /// Whether `(x, y)` is inside and passable.
+    pub fn passable(&self, (x, y): Cell) -> bool {
+        x < self.width && y < self.height && self.passable[y * self.width + x]
+    }
+
+    /// Row-major passability.
+    pub fn cells(&self) -> &[bool] {
+        &self.passable
+    }
+
+    /// Blocked cells count.
+    pub fn n_blocked(&self) -> usize {
+        self.passable.iter().filter(|p| !**p).count()
+    }
+
+    /// The configuration space of a disc robot of `radius_cells`: every cell whose centre lies
+    /// within the radius of a blocked cell's centre is blocked (`di² + dj² ≤ R²`, with a small
+    /// tolerance so that 0.3 / 0.1 counts as 3).
+    pub fn inflated(&self, radius_cells: f64) -> Grid {
+        let r = radius_cells.max(0.0);
+        let reach = (r + 1e-9).floor() as i64;
+        let r2 = r * r + 1e-9;
+        let mut out = self.passable.clone();
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.passable[y * self.width + x] {
+                    continue;
+                }
+                for dy in -reach..=reach {
+                    for dx in -reach..=reach {
+                        if (dx * dx + dy * dy) as f64 > r2 {
+                            continue;
+                        }
+                        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+                        if nx >= 0
+                            && ny >= 0
+                            && (nx as usize) < self.width
+                            && (ny as usize) < self.height
+                        {
+                            out[ny as usize * self.width + nx as usize] = false;
+                        }
+                    }
+                }
+            }
+        }
+        Grid::new(self.width, self.height, out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    use crate::m1;
+
+    #[test]
+    fn inflating_m1_by_one_cell_blocks_30_cells() {
+        let g = m1();
+        assert_eq!(g.n_blocked(), 9);
+        assert_eq!(g.inflated(1.0).n_blocked(), 30);
+    }
+
+    #[test]
+    fn disc_footprints_have_the_documented_sizes() {
+        for (r, cells) in [
+            (1.0, 5),
+            (1.5, 9),
+            (2.0, 13),
+            (2.3, 21),
+            (3.0, 29),
+            (0.3 / 0.1, 29),
+        ] {
+            let mut g = Grid::new(21, 21, vec![true; 21 * 21]);
+            g.passable[10 * 21 + 10] = false;
+            assert_eq!(g.inflated(r).n_blocked(), cells, "R = {r}");
+        }
+    }
+}

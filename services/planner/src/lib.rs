@@ -1,0 +1,30 @@
+//! `strata-planner`: the episodic planner tier (so far: its algorithms).
+//!
+//! - [`grid`]: occupancy grids and inflation by the robot radius (algorithms.md §3.1);
+//! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting (§3.3);
+//! - [`nf1`]: the NF1 wavefront (§3.2);
+//! - [`movingai`]: Moving AI `.map` and `.scen` files.
+//!
+//! Everything here is pure: grids and queries in, paths out.
+
+#![warn(missing_docs)]
+
+pub mod astar;
+pub mod grid;
+pub mod movingai;
+pub mod nf1;
+
+/// Map M1 of algorithms.md §3.1 (8 rows × 10 columns, row 0 on top; S = (0, 7), G = (9, 0)).
+#[cfg(test)]
+pub(crate) fn m1() -> grid::Grid {
+    grid::Grid::from_rows(&[
+        "..........",
+        "..........",
+        "...####...",
+        "......#...",
+        "......#...",
+        "..#...#...",
+        "..#.......",
+        "..........",
+    ])
+}

@@ -1,0 +1,128 @@
+//! `strata plan` and `strata bench planner` on the Moving AI benchmarks.
+
+use std::path::PathBuf;
+
+use crate::harness::*;
+
+fn data(name: &str) -> PathBuf {
+    PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../../shared/data/movingai"
+    ))
+    .join(name)
+}
+
+#[test]
+fn plan_matches_every_arena2_optimum_and_prints_json_lines() {
+    let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
+    let out = strata(
+        &[
+            "plan",
+            "--map",
+            map.to_str().unwrap(),
+            "--scen",
+            scen.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    assert!(rows.len() > 900);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r["index"], i);
+        let (e, l) = (
+            r["expected"].as_f64().unwrap(),
+            r["length"].as_f64().unwrap(),
+        );
+        assert!((e - l).abs() <= 1e-4, "{r}");
+        assert!(r["micros"].as_f64().unwrap() >= 0.0);
+    }
+}
+
+#[test]
+fn plan_fails_when_a_length_differs() {
+    let dir = TempDir::new(&unique("scen"));
+    let text = std::fs::read_to_string(data("arena2.map.scen")).unwrap();
+    // Claim a shorter optimum for the last scenario.
+    let mut lines: Vec<String> = text.lines().map(String::from).collect();
+    let last = lines.pop().unwrap();
+    let mut f: Vec<&str> = last.split('\t').collect();
+    f[8] = "1.00000000";
+    lines.push(f.join("\t"));
+    let bad = dir.0.join("bad.scen");
+    std::fs::write(&bad, lines.join("\n")).unwrap();
+    let out = strata(
+        &[
+            "plan",
+            "--map",
+            data("arena2.map").to_str().unwrap(),
+            "--scen",
+            bad.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("1 mismatches"));
+    // A scenario for another map size is refused with its line.
+    let other = dir.0.join("other.scen");
+    std::fs::write(
+        &other,
+        "version 1\n0\tx.map\t10\t10\t0\t0\t1\t1\t1.41421356\n",
+    )
+    .unwrap();
+    let out = strata(
+        &[
+            "plan",
+            "--map",
+            data("arena2.map").to_str().unwrap(),
+            "--scen",
+            other.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr)
+        .contains("other.scen:2: scenario is for a 10 x 10 map"));
+}
+
+#[test]
+fn bench_planner_compares_with_the_pathfinding_crate() {
+    let _serial = serial();
+    let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
+    let out = strata(
+        &[
+            "bench",
+            "planner",
+            "--map",
+            map.to_str().unwrap(),
+            "--scen",
+            scen.to_str().unwrap(),
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect();
+    assert_eq!(rows.len(), 2);
+    assert_eq!(rows[0]["impl"], "strata");
+    assert_eq!(rows[1]["impl"], "pathfinding");
+    for r in &rows {
+        assert!(r["queries"].as_u64().unwrap() > 900);
+        assert!(r["p50_us"].as_f64().unwrap() <= r["p99_us"].as_f64().unwrap());
+    }
+}
