@@ -126,3 +126,25 @@ fn bench_planner_compares_with_the_pathfinding_crate() {
         assert!(r["p50_us"].as_f64().unwrap() <= r["p99_us"].as_f64().unwrap());
     }
 }
+
+#[test]
+fn bench_dwa_reaches_the_goal_of_the_reference_scenario() {
+    let out = strata(&["bench", "dwa", "--json"], None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    assert_eq!(v["reached"], true, "{v}");
+    assert!(
+        v["closest_approach_m"].as_f64().unwrap() > 0.0,
+        "no contact: {v}"
+    );
+    let t = v["time_to_goal_s"].as_f64().unwrap();
+    let len = v["path_length_m"].as_f64().unwrap();
+    assert!(
+        len >= (10f64).hypot(10.0) - 1.0 && len < 40.0 && t > 0.0,
+        "{v}"
+    );
+}

@@ -2,6 +2,7 @@
 //! deployments, benchmarks — and every service as a subcommand (`strata service <name>`), so
 //! that one binary is all a robot computer needs.
 
+mod bench_dwa;
 mod bench_ipc;
 mod bench_motion;
 mod calibrate;
@@ -138,6 +139,9 @@ enum CalibrateCommand {
 enum BenchCommand {
     /// Cross-process ping-pong latency: Strata topics, raw iceoryx2, Zenoh over TCP, a Unix socket.
     Ipc(bench_ipc::Options),
+    /// The dynamic window approach on the classic reference scenario: compute per cycle, time
+    /// to the goal, path length, closest approach.
+    Dwa(bench_dwa::Options),
     /// Grid A* per query: ours against the `pathfinding` crate's, same grid and rules.
     Planner(plan::PlanOptions),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
@@ -254,6 +258,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
                 BenchCommand::Planner(options) => plan::bench(&options)?,
+                BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }

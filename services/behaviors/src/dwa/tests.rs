@@ -1,0 +1,83 @@
+use super::*;
+
+fn d1_limits() -> DwaLimits {
+    DwaLimits {
+        v_min_mps: 0.0,
+        v_max_mps: 1.0,
+        omega_max_radps: 1.0,
+        accel_mps2: 0.5,
+        yaw_accel_radps2: 4.0,
+        dt_s: 0.25,
+        v_resolution_mps: 0.125,
+        omega_resolution_radps: 0.5,
+        horizon_s: 3.0,
+        radius_m: 0.3,
+    }
+}
+
+const D1: Objective = Objective::Normalised {
+    alpha: 1.0,
+    beta: 1.0,
+    gamma: 0.5,
+    dist_cap_m: 3.0,
+    heading_after_s: 1.0,
+};
+
+#[track_caller]
+fn check(c: &[Candidate], v: f64, w: f64, dist: f64, score: f64) {
+    let found = c
+        .iter()
+        .find(|k| (k.v_mps - v).abs() < 1e-9 && (k.omega_radps - w).abs() < 1e-9)
+        .unwrap_or_else(|| panic!("no candidate ({v}, {w})"));
+    assert!(
+        (found.dist_m - dist).abs() < 1e-3,
+        "({v}, {w}) dist {}",
+        found.dist_m
+    );
+    assert!(
+        (found.score - score).abs() < 1e-4,
+        "({v}, {w}) score {}",
+        found.score
+    );
+}
+
+#[test]
+fn test_d1_of_algorithms_4_1() {
+    let l = d1_limits();
+    assert_eq!(window(&l, 0.5, 0.0), ((0.375, 0.625), (-1.0, 1.0)));
+    let obstacles = [(1.0, 0.0), (1.0, -0.4)];
+    let c = evaluate(&l, &D1, Pose2D::default(), 0.5, 0.0, (5.0, 0.0), &obstacles);
+    assert_eq!(c.len(), 15, "all admissible");
+    check(&c, 0.625, 0.0, 0.700, 1.5458);
+    check(&c, 0.625, -0.5, 0.796, 1.4076);
+    check(&c, 0.5, -0.5, 0.799, 1.3484);
+    check(&c, 0.375, 0.5, 3.0, 2.0220);
+    check(&c, 0.5, 0.5, 3.0, 2.0822);
+    check(&c, 0.625, 1.0, 3.0, 1.9738);
+    check(&c, 0.625, -1.0, 3.0, 1.9738);
+    let best = choose(&c).unwrap();
+    assert_eq!((best.v_mps, best.omega_radps), (0.625, 0.5));
+}
+
+#[test]
+fn inadmissible_speeds_are_rejected() {
+    // dist 0.3 m with a 0.5 m/s² brake allows at most 0.5477 m/s.
+    let l = d1_limits();
+    let obstacles = [(0.6, 0.0)];
+    let c = evaluate(&l, &D1, Pose2D::default(), 0.5, 0.0, (5.0, 0.0), &obstacles);
+    assert!(
+        c.iter()
+            .all(|k| !(k.omega_radps == 0.0 && k.v_mps > 0.5477)),
+        "{c:?}"
+    );
+    assert!(c
+        .iter()
+        .any(|k| k.omega_radps == 0.0 && (k.v_mps - 0.5).abs() < 1e-9));
+}
+
+#[test]
+fn the_epfl_variant_worked_value() {
+    // a·speed + b·dist + c·goal_heading with v=0.5/1, L=2/4, α=0.6, ω=0.3, T=1.
+    let value = 0.5 / 1.0 + 2.0 / 4.0 + (1.0 - (0.6f64 - 0.3 * 1.0).abs() / std::f64::consts::PI);
+    assert!((value - 1.904507).abs() < 1e-6);
+}

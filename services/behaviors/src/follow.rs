@@ -1,0 +1,103 @@
+//! Pure pursuit and the polar goal-reaching controller. Pure.
+
+use strata_interfaces::msg::Pose2D;
+
+fn wrap(a: f64) -> f64 {
+    a.sin().atan2(a.cos())
+}
+
+/// Curvature to steer from `pose` through the look-ahead point `(x, y)`: κ = 2 y_l / L_d².
+pub fn pure_pursuit_curvature(pose: Pose2D, x: f64, y: f64) -> f64 {
+    let (dx, dy) = (x - pose.x_m, y - pose.y_m);
+    let (c, s) = (pose.theta_rad.cos(), pose.theta_rad.sin());
+    let y_l = -s * dx + c * dy;
+    let l2 = dx * dx + dy * dy;
+    if l2 < 1e-12 {
+        0.0
+    } else {
+        2.0 * y_l / l2
+    }
+}
+
+/// Gains of the polar controller: v = k_ρ ρ, ω = k_α α + k_β β.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PolarGains {
+    /// k_ρ > 0.
+    pub k_rho: f64,
+    /// k_α > k_ρ.
+    pub k_alpha: f64,
+    /// k_β < 0.
+    pub k_beta: f64,
+}
+
+impl PolarGains {
+    /// The book's gains (3, 8, −1.5).
+    pub const BOOK: PolarGains = PolarGains {
+        k_rho: 3.0,
+        k_alpha: 8.0,
+        k_beta: -1.5,
+    };
+
+    /// Whether the gains give local exponential stability.
+    pub fn stable(&self) -> bool {
+        self.k_rho > 0.0 && self.k_beta < 0.0 && self.k_alpha - self.k_rho > 0.0
+    }
+}
+
+/// (v, ω) driving `pose` to `goal` (position and heading); unsaturated.
+pub fn polar_control(pose: Pose2D, goal: Pose2D, k: PolarGains) -> (f64, f64) {
+    let (dx, dy) = (goal.x_m - pose.x_m, goal.y_m - pose.y_m);
+    let rho = dx.hypot(dy);
+    let alpha = wrap(dy.atan2(dx) - pose.theta_rad);
+    let beta = wrap(-pose.theta_rad - alpha + goal.theta_rad);
+    (k.k_rho * rho, k.k_alpha * alpha + k.k_beta * beta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pure_pursuit_worked_cases_of_algorithms_2_2() {
+        let k = pure_pursuit_curvature(Pose2D::default(), 2.0, 1.0);
+        assert!((k - 0.4).abs() < 1e-12);
+        let pose = Pose2D {
+            x_m: 1.0,
+            y_m: 1.0,
+            theta_rad: std::f64::consts::FRAC_PI_2,
+        };
+        let k = pure_pursuit_curvature(pose, 0.0, 3.0);
+        assert!((k - 0.4).abs() < 1e-12);
+        assert!((0.4 * k - 0.16).abs() < 1e-12, "ω at v = 0.4");
+    }
+
+    #[test]
+    fn polar_controller_worked_case_and_convergence_of_algorithms_2_3() {
+        let start = Pose2D {
+            x_m: -1.0,
+            y_m: -1.0,
+            theta_rad: 0.0,
+        };
+        let (v, w) = polar_control(start, Pose2D::default(), PolarGains::BOOK);
+        assert!(
+            (v - 4.242641).abs() < 1e-6 && (w - 7.461283).abs() < 1e-6,
+            "{v} {w}"
+        );
+        assert!(PolarGains::BOOK.stable());
+        let mut p = start;
+        let dt = 1e-4;
+        let mut rho_at = Vec::new();
+        for k in 1..=30_000 {
+            let (v, w) = polar_control(p, Pose2D::default(), PolarGains::BOOK);
+            p.x_m += v * p.theta_rad.cos() * dt;
+            p.y_m += v * p.theta_rad.sin() * dt;
+            p.theta_rad += w * dt;
+            if k % 10_000 == 0 {
+                rho_at.push(p.x_m.hypot(p.y_m));
+            }
+        }
+        for (got, want) in rho_at.iter().zip([0.0779, 0.00399, 2.0e-4]) {
+            assert!((got - want).abs() <= 0.05 * want, "{rho_at:?}");
+        }
+    }
+}
