@@ -10,3 +10,5 @@
 
 pub mod dwa;
 pub mod follow;
+pub mod potential;
+pub mod vfh;
