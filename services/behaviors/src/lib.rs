@@ -8,6 +8,7 @@
 
 #![warn(missing_docs)]
 
+pub mod bug2;
 pub mod dwa;
 pub mod follow;
 pub mod potential;
