@@ -3,6 +3,7 @@
 //! - [`grid`]: occupancy grids and inflation by the robot radius (algorithms.md §3.1);
 //! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting (§3.3);
 //! - [`nf1`]: the NF1 wavefront (§3.2);
+//! - [`smooth`]: line-of-sight path smoothing, so the followed path is not a staircase;
 //! - [`visgraph`]: the visibility graph over polygons (§3.4);
 //! - [`movingai`]: Moving AI `.map` and `.scen` files.
 //!
@@ -14,6 +15,7 @@ pub mod astar;
 pub mod grid;
 pub mod movingai;
 pub mod nf1;
+pub mod smooth;
 pub mod visgraph;
 
 /// Map M1 of algorithms.md §3.1 (8 rows × 10 columns, row 0 on top; S = (0, 7), G = (9, 0)).
