@@ -1,5 +1,6 @@
 //! `strata-planner`: the episodic planner tier (so far: its algorithms).
 //!
+//! - [`costmap`]: static map + observed obstacles (marked and cleared by laser beams), inflation, clearance costs;
 //! - [`grid`]: occupancy grids and inflation by the robot radius (algorithms.md §3.1);
 //! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting (§3.3);
 //! - [`nf1`]: the NF1 wavefront (§3.2);
@@ -12,6 +13,7 @@
 #![warn(missing_docs)]
 
 pub mod astar;
+pub mod costmap;
 pub mod grid;
 pub mod movingai;
 pub mod nf1;
