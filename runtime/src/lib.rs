@@ -11,6 +11,7 @@ pub mod context;
 pub mod exec;
 pub mod iox;
 pub mod manifest;
+pub mod maps;
 pub mod node;
 pub mod signals;
 pub mod telemetry;

@@ -1,27 +1,16 @@
 //! Moving AI benchmark files (Sturtevant 2012): `.map` grids and `.scen` scenario lists.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+#[cfg(test)]
+use std::path::PathBuf;
 
 use crate::grid::Grid;
 
-/// A benchmark file could not be read.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}{}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
-pub struct BenchmarkFileError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// What is wrong.
-    pub message: String,
-}
+/// A benchmark file could not be read (the runtime's map-file error).
+pub use strata_runtime::maps::MapFileError as BenchmarkFileError;
 
 fn err(file: &Path, line: Option<usize>, message: impl Into<String>) -> BenchmarkFileError {
-    BenchmarkFileError {
-        file: file.to_path_buf(),
-        line,
-        message: message.into(),
-    }
+    BenchmarkFileError::new(file, line, message)
 }
 
 /// One scenario line.
@@ -39,72 +28,8 @@ pub struct Scenario {
 
 /// Parses a `.map` file's text (CRLF accepted). Row 0 is the top; `.` `G` `S` are passable.
 pub fn parse_map(file: &Path, text: &str) -> Result<Grid, BenchmarkFileError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
-    let (mut width, mut height) = (None, None);
-    loop {
-        let (n, line) = lines
-            .next()
-            .ok_or_else(|| err(file, None, "missing `map` line"))?;
-        let mut parts = line.split_whitespace();
-        match (parts.next(), parts.next()) {
-            (Some("type"), _) => {}
-            (Some("height"), Some(v)) => {
-                height = Some(
-                    v.parse::<usize>()
-                        .map_err(|_| err(file, Some(n), "bad height"))?,
-                )
-            }
-            (Some("width"), Some(v)) => {
-                width = Some(
-                    v.parse::<usize>()
-                        .map_err(|_| err(file, Some(n), "bad width"))?,
-                )
-            }
-            (Some("map"), None) => break,
-            _ => {
-                return Err(err(
-                    file,
-                    Some(n),
-                    format!("unexpected header line `{line}`"),
-                ))
-            }
-        }
-    }
-    let width = width.ok_or_else(|| err(file, None, "missing width"))?;
-    let height = height.ok_or_else(|| err(file, None, "missing height"))?;
-    if width == 0 || height == 0 || width.saturating_mul(height) > 64 << 20 {
-        return Err(err(
-            file,
-            None,
-            "map size must be between 1 and 64 Mi cells",
-        ));
-    }
-    let mut passable = Vec::with_capacity(width * height);
-    let mut rows = 0;
-    for (n, line) in lines {
-        if rows == height {
-            if line.trim().is_empty() {
-                continue;
-            }
-            return Err(err(file, Some(n), format!("more than {height} rows")));
-        }
-        if line.len() != width {
-            return Err(err(
-                file,
-                Some(n),
-                format!("row has {} cells, expected {width}", line.len()),
-            ));
-        }
-        passable.extend(line.bytes().map(|b| matches!(b, b'.' | b'G' | b'S')));
-        rows += 1;
-    }
-    if rows != height {
-        return Err(err(file, None, format!("{rows} rows, expected {height}")));
-    }
-    Ok(Grid::new(width, height, passable))
+    let g = strata_runtime::maps::parse_movingai(file, text)?;
+    Ok(Grid::new(g.width, g.height, g.passable))
 }
 
 /// Reads a `.map` file.

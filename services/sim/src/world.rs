@@ -172,85 +172,25 @@ impl Grid {
     }
 }
 
-/// Parses a Moving AI `.map` file (`type octile`, `height`, `width`, `map`, then rows; `.` `G`
-/// `S` passable, anything else blocked; CRLF accepted). The file's first row is the top (max y).
+/// Parses a Moving AI `.map` file (see `strata_runtime::maps`) into a grid of `resolution_m`
+/// cells. The file's first row is the top (max y).
 pub fn parse_movingai(file: &Path, text: &str, resolution_m: f64) -> Result<Grid, WorldError> {
-    let mut lines = text
-        .lines()
-        .enumerate()
-        .map(|(i, l)| (i + 1, l.trim_end_matches('\r')));
-    let (mut width, mut height) = (None, None);
-    loop {
-        let (n, line) = lines
-            .next()
-            .ok_or_else(|| world_err(file, None, "missing `map` line"))?;
-        let mut parts = line.split_whitespace();
-        match (parts.next(), parts.next()) {
-            (Some("type"), _) => {}
-            (Some("height"), Some(v)) => {
-                height = Some(
-                    v.parse::<usize>()
-                        .map_err(|_| world_err(file, Some(n), "bad height"))?,
-                )
-            }
-            (Some("width"), Some(v)) => {
-                width = Some(
-                    v.parse::<usize>()
-                        .map_err(|_| world_err(file, Some(n), "bad width"))?,
-                )
-            }
-            (Some("map"), None) => break,
-            _ => {
-                return Err(world_err(
-                    file,
-                    Some(n),
-                    format!("unexpected header line `{line}`"),
-                ))
-            }
+    let g = strata_runtime::maps::parse_movingai(file, text).map_err(|e| WorldError {
+        file: e.file,
+        line: e.line,
+        message: e.message,
+    })?;
+    let mut blocked = vec![true; g.width * g.height];
+    for (file_row, cells) in g.passable.chunks(g.width).enumerate() {
+        let row = g.height - 1 - file_row;
+        for (c, &free) in cells.iter().enumerate() {
+            blocked[row * g.width + c] = !free;
         }
-    }
-    let width = width.ok_or_else(|| world_err(file, None, "missing width"))?;
-    let height = height.ok_or_else(|| world_err(file, None, "missing height"))?;
-    if width == 0 || height == 0 || width * height > 64 << 20 {
-        return Err(world_err(
-            file,
-            None,
-            "map size must be between 1 and 64 Mi cells",
-        ));
-    }
-    let mut blocked = vec![true; width * height];
-    let mut n_rows = 0;
-    for (n, line) in lines {
-        if n_rows == height {
-            if line.trim().is_empty() {
-                continue;
-            }
-            return Err(world_err(file, Some(n), format!("more than {height} rows")));
-        }
-        if line.len() != width {
-            return Err(world_err(
-                file,
-                Some(n),
-                format!("row has {} cells, expected {width}", line.len()),
-            ));
-        }
-        let row = height - 1 - n_rows;
-        for (c, ch) in line.bytes().enumerate() {
-            blocked[row * width + c] = !matches!(ch, b'.' | b'G' | b'S');
-        }
-        n_rows += 1;
-    }
-    if n_rows != height {
-        return Err(world_err(
-            file,
-            None,
-            format!("{n_rows} rows, expected {height}"),
-        ));
     }
     Ok(Grid {
         origin: Point2D::default(),
-        width,
-        height,
+        width: g.width,
+        height: g.height,
         resolution_m,
         blocked,
     })
