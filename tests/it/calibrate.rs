@@ -34,22 +34,13 @@ fn recorded_runs_reproduce_the_published_calibration() {
     assert_eq!(answers.len(), 2);
     for (id, b, dr, dl) in answers {
         let folder = optiodom().join(&id);
-        let out = strata(
-            &[
-                "calibrate",
-                "umbmark",
-                "--data",
-                folder.to_str().unwrap(),
-                "--json",
-            ],
-            None,
-        );
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+        let v = strata_json(&[
+            "calibrate",
+            "umbmark",
+            "--data",
+            folder.to_str().unwrap(),
+            "--json",
+        ]);
         for (key, want) in [("b_m", b), ("d_right_m", dr), ("d_left_m", dl)] {
             let got = v[key].as_f64().unwrap();
             assert!(
@@ -117,32 +108,23 @@ fn umbmark_in_simulation_reaches_the_target_improvement() {
     let manifest = concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy/umbmark.toml");
     let output = dir.0.join("calibration.toml");
     let plot = dir.0.join("umbmark.png");
-    let out = strata(
-        &[
-            "calibrate",
-            "umbmark",
-            "--sim",
-            manifest,
-            "--side-m",
-            "1",
-            "--runs",
-            "2",
-            "--time-scale",
-            "8",
-            "--output",
-            output.to_str().unwrap(),
-            "--plot",
-            plot.to_str().unwrap(),
-            "--json",
-        ],
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let v = strata_json(&[
+        "calibrate",
+        "umbmark",
+        "--sim",
+        manifest,
+        "--side-m",
+        "1",
+        "--runs",
+        "2",
+        "--time-scale",
+        "8",
+        "--output",
+        output.to_str().unwrap(),
+        "--plot",
+        plot.to_str().unwrap(),
+        "--json",
+    ]);
     let (cw, ccw) = (
         v["improvement_cw_pct"].as_f64().unwrap(),
         v["improvement_ccw_pct"].as_f64().unwrap(),

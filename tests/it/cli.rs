@@ -191,31 +191,19 @@ fn status_without_a_deployment_says_so() {
 #[test]
 fn bench_ipc_measures_every_transport() {
     let _serial = serial();
-    let out = strata(
-        &[
-            "bench",
-            "ipc",
-            "--sizes",
-            "8,65536",
-            "--rounds",
-            "1",
-            "--samples",
-            "20",
-            "--warmup",
-            "5",
-            "--json",
-        ],
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("JSON line"))
-        .collect();
+    let rows = strata_json_lines(&[
+        "bench",
+        "ipc",
+        "--sizes",
+        "8,65536",
+        "--rounds",
+        "1",
+        "--samples",
+        "20",
+        "--warmup",
+        "5",
+        "--json",
+    ]);
     assert_eq!(rows.len(), 8, "{rows:?}");
     for transport in ["strata", "iceoryx2", "zenoh-tcp", "uds"] {
         for size in [8, 65536] {
@@ -237,24 +225,15 @@ fn bench_ipc_measures_every_transport() {
 fn bench_motion_reports_the_control_period() {
     let _serial = serial();
     let manifest = repo_root().join("deploy/robot.toml");
-    let out = strata(
-        &[
-            "bench",
-            "motion",
-            "--manifest",
-            manifest.to_str().unwrap(),
-            "--seconds",
-            "1",
-            "--json",
-        ],
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let v = strata_json(&[
+        "bench",
+        "motion",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--seconds",
+        "1",
+        "--json",
+    ]);
     assert_eq!(v["rate_hz"], 200.0);
     assert!(v["samples"].as_u64().unwrap() > 50, "{v}");
     let (p50, p99, max) = (

@@ -303,3 +303,30 @@ pub fn strata(args: &[&str], cwd: Option<&Path>) -> Output {
     }
     cmd.output().expect("run strata")
 }
+
+/// Runs the strata command, asserts it succeeded, and parses its output as one JSON object.
+#[track_caller]
+pub fn strata_json(args: &[&str]) -> serde_json::Value {
+    let out = strata(args, None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
+/// Runs the strata command, asserts it succeeded, and parses one JSON object per output line.
+#[track_caller]
+pub fn strata_json_lines(args: &[&str]) -> Vec<serde_json::Value> {
+    let out = strata(args, None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("JSON line"))
+        .collect()
+}

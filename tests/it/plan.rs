@@ -15,26 +15,14 @@ fn data(name: &str) -> PathBuf {
 #[test]
 fn plan_matches_every_arena2_optimum_and_prints_json_lines() {
     let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
-    let out = strata(
-        &[
-            "plan",
-            "--map",
-            map.to_str().unwrap(),
-            "--scen",
-            scen.to_str().unwrap(),
-            "--json",
-        ],
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("JSON line"))
-        .collect();
+    let rows = strata_json_lines(&[
+        "plan",
+        "--map",
+        map.to_str().unwrap(),
+        "--scen",
+        scen.to_str().unwrap(),
+        "--json",
+    ]);
     assert!(rows.len() > 900);
     for (i, r) in rows.iter().enumerate() {
         assert_eq!(r["index"], i);
@@ -97,27 +85,15 @@ fn plan_fails_when_a_length_differs() {
 fn bench_planner_compares_with_the_pathfinding_crate() {
     let _serial = serial();
     let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
-    let out = strata(
-        &[
-            "bench",
-            "planner",
-            "--map",
-            map.to_str().unwrap(),
-            "--scen",
-            scen.to_str().unwrap(),
-            "--json",
-        ],
-        None,
-    );
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let rows: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .map(|l| serde_json::from_str(l).expect("JSON line"))
-        .collect();
+    let rows = strata_json_lines(&[
+        "bench",
+        "planner",
+        "--map",
+        map.to_str().unwrap(),
+        "--scen",
+        scen.to_str().unwrap(),
+        "--json",
+    ]);
     assert_eq!(rows.len(), 2);
     assert_eq!(rows[0]["impl"], "strata");
     assert_eq!(rows[1]["impl"], "pathfinding");
@@ -129,13 +105,7 @@ fn bench_planner_compares_with_the_pathfinding_crate() {
 
 #[test]
 fn bench_dwa_reaches_the_goal_of_the_reference_scenario() {
-    let out = strata(&["bench", "dwa", "--json"], None);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let v = strata_json(&["bench", "dwa", "--json"]);
     assert_eq!(v["reached"], true, "{v}");
     assert!(
         v["closest_approach_m"].as_f64().unwrap() > 0.0,

@@ -120,7 +120,6 @@ pub fn clusters(
 pub struct Tracker {
     tracks: Vec<Track>,
     next_id: u32,
-    last_s: Option<f64>,
 }
 
 impl Tracker {
@@ -131,7 +130,6 @@ impl Tracker {
 
     /// Updates with the clusters seen at `now_s`.
     pub fn update(&mut self, now_s: f64, seen: &[Cluster], p: &TrackerParams) {
-        self.last_s = Some(now_s);
         let mut used = vec![false; seen.len()];
         for track in &mut self.tracks {
             let predicted = (
