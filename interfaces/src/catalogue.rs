@@ -232,6 +232,8 @@ pub const MISSION_STATUS: Topic<MissionStatus> = Topic::new("mission_status", la
 pub const BEHAVIOR_CMD: Topic<BehaviorCommand> = Topic::new("behavior_cmd", latched());
 /// Behavior progress and blockage, behaviors → executive, supervisor.
 pub const BEHAVIOR_STATUS: Topic<BehaviorStatus> = Topic::new("behavior_status", stream());
+/// Replanning decisions, supervisor → executive.
+pub const NAVIGATION_EVENTS: Topic<NavigationEvent> = Topic::new("navigation_events", event());
 /// Heartbeats of every process (one publisher each), → supervisor.
 pub const HEARTBEAT: Topic<Heartbeat> = Topic::new(
     "heartbeat",
@@ -310,6 +312,7 @@ pub fn visit_topic(name: &str, visitor: &mut impl TopicVisitor) -> bool {
         MISSION_STATUS,
         BEHAVIOR_CMD,
         BEHAVIOR_STATUS,
+        NAVIGATION_EVENTS,
         HEARTBEAT,
         HEALTH,
         HOPPER_STATE,
@@ -373,6 +376,7 @@ impl_message!(
     MissionStatus,
     BehaviorCommand,
     BehaviorStatus,
+    NavigationEvent,
     EmergencyStop,
     Heartbeat,
     DeploymentHealth,
@@ -441,6 +445,7 @@ pub const TOPIC_NAMES: &[&str] = &[
     "mission_status",
     "behavior_cmd",
     "behavior_status",
+    "navigation_events",
     "heartbeat",
     "health",
     "hopper_state",

@@ -288,6 +288,8 @@ int_enum! {
         Recovery = 3 => "recovery",
         /// A restarted process asks for the current goal again.
         Resume = 4 => "resume",
+        /// The robot left the path.
+        Deviation = 5 => "deviation",
     }
 }
 
@@ -614,6 +616,44 @@ pub struct BehaviorStatus {
     pub blocked_at: Point2D,
     /// Radius around `blocked_at` to treat as blocked, metres.
     pub blocked_radius_m: f64,
+}
+
+int_enum! {
+    /// What the supervisor's replanning rules decided for the current goal.
+    #[derive(Default)]
+    pub enum NavigationAction {
+        /// Nothing (never sent).
+        #[default]
+        None = 0 => "none",
+        /// A new path was planned from the current pose and published on `path`.
+        Replanned = 1 => "replanned",
+        /// The replanning budget is spent: run the bounded recovery, then plan again.
+        Recover = 2 => "recover",
+        /// The goal cannot be reached; end it as aborted with `abort_reason`.
+        Abort = 3 => "abort",
+    }
+}
+
+/// The supervisor's navigation decisions for the executive (`navigation_events`, event class).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/NavigationEvent/v1")]
+#[serde(deny_unknown_fields)]
+pub struct NavigationEvent {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal it concerns.
+    pub goal_id: u64,
+    /// The new path's plan id (when replanned).
+    pub plan_id: u64,
+    /// What was decided.
+    pub action: EnumField<NavigationAction>,
+    /// Why (blocked, no progress, deviation), when replanned or recovering.
+    pub trigger: EnumField<PlanReason>,
+    /// Why the goal ends, when aborted.
+    pub abort_reason: EnumField<AbortReason>,
+    /// Replans for this goal so far.
+    pub replans: u32,
 }
 
 /// Engages or releases the emergency stop (`estop`, event class; latched in motion control).

@@ -66,6 +66,23 @@ impl AStar {
     /// The shortest path from `start` to `goal`, or `None` when there is none (or either end is
     /// blocked).
     pub fn search(&mut self, grid: &Grid, start: Cell, goal: Cell) -> Option<GridPath> {
+        self.search_with_costs(grid, None, start, goal)
+    }
+
+    /// The cheapest path when entering cell `m` costs its step length times `1 + costs[m]`
+    /// (`costs` ≥ 0, one per cell, e.g. [`crate::costmap::Costmap::clearance_costs`] scaled by a
+    /// weight). The octile heuristic stays admissible, so the result is optimal for that cost;
+    /// [`GridPath::length`] is still the geometric length of the cells.
+    pub fn search_with_costs(
+        &mut self,
+        grid: &Grid,
+        costs: Option<&[f64]>,
+        start: Cell,
+        goal: Cell,
+    ) -> Option<GridPath> {
+        if let Some(c) = costs {
+            assert_eq!(c.len(), grid.cells().len(), "one cost per cell");
+        }
         assert_eq!(
             (grid.width(), grid.height()),
             (self.width, self.height),
@@ -113,7 +130,7 @@ impl AStar {
                 if this.closed[m] == gen {
                     return;
                 }
-                let ng = gn + cost;
+                let ng = gn + cost * (1.0 + costs.map_or(0.0, |c| c[m]));
                 if this.seen[m] != gen || ng < this.g[m] {
                     this.seen[m] = gen;
                     this.g[m] = ng;
@@ -185,6 +202,24 @@ mod tests {
     use super::*;
     use crate::m1;
     use proptest::prelude::*;
+
+    #[test]
+    fn clearance_costs_push_the_path_away_from_walls() {
+        // A 9-row room with a wall on row 0: the cheap path keeps off it.
+        let mut rows = vec!["#################"];
+        rows.extend(std::iter::repeat_n(".................", 8));
+        let g = Grid::from_rows(&rows);
+        let costs: Vec<f64> = (0..g.height())
+            .flat_map(|y| std::iter::repeat_n(if y <= 3 { 2.0 } else { 0.0 }, g.width()))
+            .collect();
+        let mut a = AStar::new(&g);
+        let plain = a.search(&g, (0, 1), (16, 1)).unwrap();
+        let kept = a.search_with_costs(&g, Some(&costs), (0, 1), (16, 1)).unwrap();
+        assert!((plain.length - 16.0).abs() < 1e-9);
+        assert!(kept.length > plain.length, "detours: {}", kept.length);
+        let off_wall = kept.cells.iter().filter(|c| c.1 >= 4).count();
+        assert!(off_wall > 8, "most of the path leaves the costly rows: {off_wall}");
+    }
 
     #[test]
     fn m1_cost_matches_algorithms_3_3() {

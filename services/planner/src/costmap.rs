@@ -55,8 +55,10 @@ impl Costmap {
     }
 
     /// Adds one laser beam from `origin` ending at `end` (`hit`: it ended on an obstacle):
-    /// cells along the beam are cleared, the end cell is marked when it was a hit.
-    pub fn add_beam(&mut self, origin: (f64, f64), end: (f64, f64), hit: bool) {
+    /// cells along the beam are cleared, the end cell is marked when it was a hit. Returns
+    /// whether any cell changed.
+    pub fn add_beam(&mut self, origin: (f64, f64), end: (f64, f64), hit: bool) -> bool {
+        let mut changed = false;
         let (w, h) = (self.static_map.width(), self.static_map.height());
         let len = (end.0 - origin.0).hypot(end.1 - origin.1);
         let steps = (len / (self.frame.resolution_m * 0.5)).ceil() as usize;
@@ -68,16 +70,20 @@ impl Costmap {
                 origin.1 + (end.1 - origin.1) * t,
             );
             if let Some(c) = self.frame.cell(p.0, p.1, w, h) {
-                if Some(c) != end_cell {
+                if Some(c) != end_cell && self.observed[c.1 * w + c.0] {
                     self.observed[c.1 * w + c.0] = false;
+                    changed = true;
                 }
             }
         }
         if hit {
             if let Some(c) = end_cell {
-                self.observed[c.1 * w + c.0] = true;
+                let cell = &mut self.observed[c.1 * w + c.0];
+                changed |= !*cell;
+                *cell = true;
             }
         }
+        changed
     }
 
     /// The grid to plan on: static and observed obstacles, inflated by `radius_m`.

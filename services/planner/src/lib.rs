@@ -1,4 +1,4 @@
-//! `strata-planner`: the episodic planner tier (so far: its algorithms).
+//! `strata-planner`: the episodic planner tier.
 //!
 //! - [`costmap`]: static map + observed obstacles (marked and cleared by laser beams), inflation, clearance costs;
 //! - [`grid`]: occupancy grids and inflation by the robot radius (algorithms.md §3.1);
@@ -8,7 +8,9 @@
 //! - [`visgraph`]: the visibility graph over polygons (§3.4);
 //! - [`movingai`]: Moving AI `.map` and `.scen` files.
 //!
-//! Everything here is pure: grids and queries in, paths out.
+//! - [`service`]: the planner process — plan requests in, paths out, on a costmap fed by the laser.
+//!
+//! Everything but [`service::run`] is pure: grids and queries in, paths out.
 
 #![warn(missing_docs)]
 
@@ -17,6 +19,7 @@ pub mod costmap;
 pub mod grid;
 pub mod movingai;
 pub mod nf1;
+pub mod service;
 pub mod smooth;
 pub mod visgraph;
 

@@ -141,36 +141,8 @@ pub struct GridMapRef {
     pub resolution_m: f64,
 }
 
-/// An occupancy grid: `true` cells are blocked; cell (0, 0)'s outer corner at `origin`, rows
-/// along +y.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Grid {
-    /// Map-frame position of cell (0, 0)'s outer corner.
-    pub origin: Point2D,
-    /// Columns.
-    pub width: usize,
-    /// Rows.
-    pub height: usize,
-    /// Cell size, metres.
-    pub resolution_m: f64,
-    /// Row-major, row 0 at y = 0.
-    pub blocked: Vec<bool>,
-}
-
-impl Grid {
-    /// Whether the cell holding `p` is blocked (outside the grid counts as blocked).
-    pub fn blocked_at(&self, x_m: f64, y_m: f64) -> bool {
-        let (x_m, y_m) = (x_m - self.origin.x_m, y_m - self.origin.y_m);
-        let (c, r) = (
-            (x_m / self.resolution_m).floor(),
-            (y_m / self.resolution_m).floor(),
-        );
-        if c < 0.0 || r < 0.0 || c >= self.width as f64 || r >= self.height as f64 {
-            return true;
-        }
-        self.blocked[r as usize * self.width + c as usize]
-    }
-}
+/// An occupancy grid in the map frame (shared with the planner and behaviors).
+pub use strata_runtime::maps::OccupancyGrid as Grid;
 
 /// Parses a Moving AI `.map` file (see `strata_runtime::maps`) into a grid of `resolution_m`
 /// cells. The file's first row is the top (max y).
@@ -528,6 +500,70 @@ impl World {
 
     /// Distance from `p` to the nearest static obstacle surface (negative inside one).
     pub fn static_distance(&self, p: Point2D) -> f64 {
+        let mut best = self.shape_distance(p);
+        if let Some(g) = &self.grid {
+            best = best.min(grid_distance(g, p, 3.0));
+        }
+        best
+    }
+
+    /// The map-frame rectangle the world covers: the arena, else the grid, else the shapes'
+    /// bounding box with a 1 m margin; `None` for open space.
+    pub fn bounds(&self) -> Option<(Point2D, Point2D)> {
+        let p = |x, y| Point2D { x_m: x, y_m: y };
+        if let Some(a) = self.arena {
+            return Some((p(0.0, 0.0), p(a.width_m, a.height_m)));
+        }
+        if let Some(g) = &self.grid {
+            return Some((
+                g.origin,
+                p(
+                    g.origin.x_m + g.width as f64 * g.resolution_m,
+                    g.origin.y_m + g.height as f64 * g.resolution_m,
+                ),
+            ));
+        }
+        let mut pts: Vec<Point2D> = self.polygons.iter().flatten().copied().collect();
+        for c in &self.circles {
+            pts.push(p(c.x_m - c.radius_m, c.y_m - c.radius_m));
+            pts.push(p(c.x_m + c.radius_m, c.y_m + c.radius_m));
+        }
+        let (mut lo, mut hi) = (p(f64::INFINITY, f64::INFINITY), p(-f64::INFINITY, -f64::INFINITY));
+        for q in pts {
+            lo = p(lo.x_m.min(q.x_m), lo.y_m.min(q.y_m));
+            hi = p(hi.x_m.max(q.x_m), hi.y_m.max(q.y_m));
+        }
+        lo.x_m.is_finite().then(|| (p(lo.x_m - 1.0, lo.y_m - 1.0), p(hi.x_m + 1.0, hi.y_m + 1.0)))
+    }
+
+    /// The static world (walls, circles, polygons, the grid; not movers or obstacles that
+    /// appear later) as an occupancy grid of `resolution_m` cells over [`World::bounds`]: a cell
+    /// is blocked when its centre lies within half a cell of an obstacle or inside one.
+    /// `None` for open space.
+    pub fn rasterize(&self, resolution_m: f64) -> Option<Grid> {
+        let (lo, hi) = self.bounds()?;
+        let width = ((hi.x_m - lo.x_m) / resolution_m).ceil().max(1.0) as usize;
+        let height = ((hi.y_m - lo.y_m) / resolution_m).ceil().max(1.0) as usize;
+        let mut out = Grid {
+            origin: lo,
+            width,
+            height,
+            resolution_m,
+            blocked: vec![false; width * height],
+        };
+        for r in 0..height {
+            for c in 0..width {
+                let (x, y) = out.centre((c, r));
+                let on_grid = self.grid.as_ref().is_some_and(|g| g.blocked_at(x, y));
+                out.blocked[r * width + c] =
+                    on_grid || self.shape_distance(Point2D { x_m: x, y_m: y }) < 0.5 * resolution_m;
+            }
+        }
+        Some(out)
+    }
+
+    /// Distance to the walls, circles and polygons (not the grid), negative inside.
+    fn shape_distance(&self, p: Point2D) -> f64 {
         let mut best = f64::INFINITY;
         for (a, b) in self.walls() {
             best = best.min(segment_distance(p, a, b));
@@ -546,9 +582,6 @@ impl World {
                 d = d.min(segment_distance(p, poly[i], poly[(i + 1) % poly.len()]));
             }
             best = best.min(if inside_polygon(p, poly) { -d } else { d });
-        }
-        if let Some(g) = &self.grid {
-            best = best.min(grid_distance(g, p, 3.0));
         }
         best
     }

@@ -1,0 +1,646 @@
+//! The planner process: answers `plan` requests on its costmap and publishes every new path
+//! (latched) on `path` and the planning grid on `map`.
+//!
+//! [`EpisodicPlanner`] is the pure part: a static map, laser observations and a request in, a
+//! [`Path`] out. [`run`] wires it to iceoryx2.
+
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use serde::Deserialize;
+use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN};
+use strata_interfaces::msg::{
+    GridInfo, LaserScan, Path, PlanFailure, PlanRequest, PlanResponse, PlannerKind, Point2D,
+    Pose2D,
+};
+use strata_interfaces::EnumField;
+use strata_runtime::config::ConfigError;
+use strata_runtime::manifest::{MountPose, ProcessSpec};
+use strata_runtime::maps::OccupancyGrid;
+use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+
+use crate::astar::AStar;
+use crate::costmap::{Costmap, Frame};
+use crate::grid::{Cell, Grid};
+use crate::{nf1, smooth};
+
+/// `[process.config]` of a planner process.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The static map: any world file the simulator reads (relative to the manifest).
+    pub map: Option<PathBuf>,
+    /// Costmap cell size, metres.
+    pub resolution_m: f64,
+    /// The planner used when a request asks for the default: `a_star` or `nf1`.
+    pub planner: String,
+    /// Added to the robot's footprint radius for the lethal inflation, metres.
+    pub inflation_margin_m: f64,
+    /// Width of the clearance-cost band beyond the inflation, metres.
+    pub clearance_gradient_m: f64,
+    /// Weight of the clearance cost: a step next to the inflation costs `1 + weight` times its
+    /// length.
+    pub clearance_weight: f64,
+    /// Extra clearance the smoothed path keeps where the A* path had it, metres.
+    pub smoothing_clearance_m: f64,
+    /// Add obstacles the laser observes to the costmap (cleared again by later beams).
+    pub observe_obstacles: bool,
+    /// How far a start inside the inflation may be moved to the nearest free cell, metres.
+    pub start_escape_m: f64,
+    /// Planning timeout when a request gives none, milliseconds.
+    pub timeout_ms: u32,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            map: None,
+            resolution_m: 0.05,
+            planner: "a_star".into(),
+            inflation_margin_m: 0.03,
+            clearance_gradient_m: 0.5,
+            clearance_weight: 3.0,
+            smoothing_clearance_m: 0.1,
+            observe_obstacles: true,
+            start_escape_m: 0.5,
+            timeout_ms: 5000,
+        }
+    }
+}
+
+impl Config {
+    fn default_kind(&self) -> Option<PlannerKind> {
+        match self.planner.as_str() {
+            "a_star" => Some(PlannerKind::AStar),
+            "nf1" => Some(PlannerKind::Nf1),
+            _ => None,
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.map.is_none() {
+            return Err("map is required: the world file the planner plans on".into());
+        }
+        if !(self.resolution_m.is_finite() && self.resolution_m >= 0.01 && self.resolution_m <= 1.0)
+        {
+            return Err("resolution_m must be between 0.01 and 1".into());
+        }
+        if self.default_kind().is_none() {
+            return Err(format!(
+                "planner `{}` is unknown; expected `a_star` or `nf1`",
+                self.planner
+            ));
+        }
+        for (key, v) in [
+            ("inflation_margin_m", self.inflation_margin_m),
+            ("clearance_gradient_m", self.clearance_gradient_m),
+            ("clearance_weight", self.clearance_weight),
+            ("smoothing_clearance_m", self.smoothing_clearance_m),
+            ("start_escape_m", self.start_escape_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key} must be a finite number ≥ 0"));
+            }
+        }
+        if self.timeout_ms == 0 {
+            return Err("timeout_ms must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// Parses and validates a planner process's configuration.
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
+    let config: Config = spec.parse_config()?;
+    config.validate().map_err(|m| {
+        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
+        e.line = spec.config_line;
+        e
+    })?;
+    Ok(config)
+}
+
+/// The planner's state: the costmap and everything derived from it, rebuilt lazily when the
+/// observations change.
+pub struct EpisodicPlanner {
+    config: Config,
+    robot_radius_m: f64,
+    costmap: Costmap,
+    width: usize,
+    height: usize,
+    cache: Option<Derived>,
+    astar: AStar,
+    next_plan_id: u64,
+}
+
+struct Derived {
+    lethal: Grid,
+    comfort: Grid,
+    costs: Vec<f64>,
+}
+
+impl EpisodicPlanner {
+    /// A planner over `map` for a robot of `robot_radius_m`.
+    pub fn new(config: Config, robot_radius_m: f64, map: &OccupancyGrid) -> Self {
+        let grid = Grid::new(
+            map.width,
+            map.height,
+            map.blocked.iter().map(|b| !b).collect(),
+        );
+        let frame = Frame {
+            origin_x_m: map.origin.x_m,
+            origin_y_m: map.origin.y_m,
+            resolution_m: map.resolution_m,
+        };
+        let astar = AStar::new(&grid);
+        Self {
+            config,
+            robot_radius_m,
+            costmap: Costmap::new(grid, frame),
+            width: map.width,
+            height: map.height,
+            cache: None,
+            astar,
+            next_plan_id: 1,
+        }
+    }
+
+    /// The costmap's frame.
+    pub fn frame(&self) -> Frame {
+        self.costmap.frame()
+    }
+
+    /// Grid size (columns, rows).
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// Adds a laser scan taken from `sensor` (the laser's map-frame pose) to the costmap.
+    pub fn observe(&mut self, scan: &LaserScan, sensor: Pose2D) {
+        let Ok(ranges) = scan.ranges_m.as_slice() else {
+            return;
+        };
+        let before = self.costmap.n_observed();
+        let mut changed = false;
+        for (i, &r) in ranges.iter().enumerate() {
+            if !r.is_finite() || r < scan.range_min_m {
+                continue;
+            }
+            let hit = r < scan.range_max_m;
+            let r = f64::from(r.min(scan.range_max_m));
+            let a = sensor.theta_rad
+                + f64::from(scan.angle_min_rad)
+                + f64::from(scan.angle_increment_rad) * i as f64;
+            let end = (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin());
+            changed |= self.costmap.add_beam((sensor.x_m, sensor.y_m), end, hit);
+        }
+        if changed || self.costmap.n_observed() != before {
+            self.cache = None;
+        }
+    }
+
+    fn derived(&mut self) -> &Derived {
+        if self.cache.is_none() {
+            let radius = self.robot_radius_m + self.config.inflation_margin_m;
+            let lethal = self.costmap.planning_grid(radius);
+            let comfort = self
+                .costmap
+                .planning_grid(radius + self.config.smoothing_clearance_m);
+            let frame = self.costmap.frame();
+            let occupancy = OccupancyGrid {
+                origin: Point2D {
+                    x_m: frame.origin_x_m,
+                    y_m: frame.origin_y_m,
+                },
+                width: self.width,
+                height: self.height,
+                resolution_m: frame.resolution_m,
+                blocked: lethal.cells().iter().map(|p| !p).collect(),
+            };
+            let field = occupancy.distance_field();
+            let (g, wgt) = (
+                self.config.clearance_gradient_m.max(1e-9),
+                self.config.clearance_weight,
+            );
+            let mut costs = vec![0.0; self.width * self.height];
+            for r in 0..self.height {
+                for c in 0..self.width {
+                    let (x, y) = occupancy.centre((c, r));
+                    let d = field.distance(x, y);
+                    costs[r * self.width + c] = wgt * (1.0 - d / g).max(0.0);
+                }
+            }
+            self.cache = Some(Derived {
+                lethal,
+                comfort,
+                costs,
+            });
+        }
+        self.cache.as_ref().expect("just built")
+    }
+
+    /// The lethal planning grid (true = passable) as it stands.
+    pub fn planning_grid(&mut self) -> Grid {
+        self.derived().lethal.clone()
+    }
+
+    fn cell_of(&self, x: f64, y: f64) -> Option<Cell> {
+        self.costmap.frame().cell(x, y, self.width, self.height)
+    }
+
+    fn centre(&self, (c, r): Cell) -> Point2D {
+        let f = self.costmap.frame();
+        Point2D {
+            x_m: f.origin_x_m + (c as f64 + 0.5) * f.resolution_m,
+            y_m: f.origin_y_m + (r as f64 + 0.5) * f.resolution_m,
+        }
+    }
+
+    /// The nearest passable cell to `from` within `max_m` (breadth-first over cells).
+    fn escape(grid: &Grid, from: Cell, max_cells: usize) -> Option<Cell> {
+        if grid.passable(from) {
+            return Some(from);
+        }
+        let mut best: Option<(usize, Cell)> = None;
+        let r = max_cells as i64;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let d2 = (dx * dx + dy * dy) as usize;
+                if d2 > max_cells * max_cells {
+                    continue;
+                }
+                let (x, y) = (from.0 as i64 + dx, from.1 as i64 + dy);
+                if x < 0 || y < 0 || x as usize >= grid.width() || y as usize >= grid.height() {
+                    continue;
+                }
+                let c = (x as usize, y as usize);
+                if grid.passable(c) && best.is_none_or(|(b, _)| d2 < b) {
+                    best = Some((d2, c));
+                }
+            }
+        }
+        best.map(|(_, c)| c)
+    }
+
+    /// Answers one plan request. A successful path gets the next plan id; a failed one carries
+    /// plan id 0 and the failure.
+    pub fn plan(&mut self, req: &PlanRequest) -> Path {
+        let started = Instant::now();
+        let fail = |failure: PlanFailure| Path {
+            goal_id: req.goal_id,
+            failure: EnumField::new(failure),
+            ..Default::default()
+        };
+        let finite = [req.start.x_m, req.start.y_m, req.goal.x_m, req.goal.y_m]
+            .iter()
+            .all(|v| v.is_finite());
+        let kind = match req.planner.get() {
+            Ok(PlannerKind::Default) => self.config.default_kind().unwrap_or(PlannerKind::AStar),
+            Ok(k @ (PlannerKind::AStar | PlannerKind::Nf1)) => k,
+            // The visibility graph and Theta* are not served by the process (yet).
+            Ok(_) | Err(_) => return fail(PlanFailure::InvalidRequest),
+        };
+        let (Some(start), Some(goal), true) = (
+            self.cell_of(req.start.x_m, req.start.y_m),
+            self.cell_of(req.goal.x_m, req.goal.y_m),
+            finite,
+        ) else {
+            return fail(PlanFailure::InvalidRequest);
+        };
+        let Ok(blocked) = req.blocked_cells.as_slice() else {
+            return fail(PlanFailure::InvalidRequest);
+        };
+        let timeout = Duration::from_millis(u64::from(if req.timeout_ms == 0 {
+            self.config.timeout_ms
+        } else {
+            req.timeout_ms
+        }));
+        let escape_cells = (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
+        let (w, h) = (self.width, self.height);
+        let derived = self.derived();
+        let mut lethal = derived.lethal.clone();
+        let comfort = derived.comfort.clone();
+        let costs = derived.costs.clone();
+        if !blocked.is_empty() {
+            let mut cells = lethal.cells().to_vec();
+            for c in blocked {
+                if c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h {
+                    cells[c.row as usize * w + c.col as usize] = false;
+                }
+            }
+            lethal = Grid::new(w, h, cells);
+        }
+        if !lethal.passable(goal) {
+            return fail(PlanFailure::GoalOccupied);
+        }
+        let Some(entry) = Self::escape(&lethal, start, escape_cells) else {
+            return fail(PlanFailure::StartOccupied);
+        };
+        let cells = match kind {
+            PlannerKind::Nf1 => {
+                let values = nf1::wavefront(&lethal, goal);
+                nf1::descend(&lethal, &values, entry)
+            }
+            _ => self
+                .astar
+                .search_with_costs(&lethal, Some(&costs), entry, goal)
+                .map(|p| p.cells),
+        };
+        let Some(cells) = cells else {
+            return fail(PlanFailure::NoPath);
+        };
+        if started.elapsed() > timeout {
+            return fail(PlanFailure::Timeout);
+        }
+        // Smooth where the path keeps the extra clearance; where it runs through a passage
+        // narrower than that, line of sight fails and the A* cells stay.
+        let smoothed = smooth::smooth(&comfort, &cells);
+        let mut points: Vec<Point2D> = Vec::with_capacity(smoothed.len() + 1);
+        points.push(Point2D {
+            x_m: req.start.x_m,
+            y_m: req.start.y_m,
+        });
+        for &c in smoothed.iter().skip(1) {
+            points.push(self.centre(c));
+        }
+        let goal_point = Point2D {
+            x_m: req.goal.x_m,
+            y_m: req.goal.y_m,
+        };
+        if points.len() > 1 {
+            points.pop();
+        }
+        points.push(goal_point);
+        let mut path = Path {
+            goal_id: req.goal_id,
+            ..Default::default()
+        };
+        if path.points.set(&points).is_err() {
+            return fail(PlanFailure::TooLong);
+        }
+        path.length_m = points
+            .windows(2)
+            .map(|p| (p[1].x_m - p[0].x_m).hypot(p[1].y_m - p[0].y_m))
+            .sum();
+        path.plan_id = self.next_plan_id;
+        self.next_plan_id += 1;
+        path
+    }
+
+    /// The planning grid as a `map` message: header and one byte per cell
+    /// ([`GridInfo::FREE`] / [`GridInfo::OCCUPIED`]), row 0 at the lowest y.
+    pub fn map_message(&mut self) -> (GridInfo, Vec<u8>) {
+        let frame = self.frame();
+        let info = GridInfo {
+            width_cells: self.width as u32,
+            height_cells: self.height as u32,
+            resolution_m: frame.resolution_m,
+            origin: Pose2D {
+                x_m: frame.origin_x_m,
+                y_m: frame.origin_y_m,
+                theta_rad: 0.0,
+            },
+            ..Default::default()
+        };
+        let bytes = self
+            .derived()
+            .lethal
+            .cells()
+            .iter()
+            .map(|&p| if p { GridInfo::FREE } else { GridInfo::OCCUPIED })
+            .collect();
+        (info, bytes)
+    }
+}
+
+/// The laser's map-frame pose for a robot at `pose`.
+pub fn sensor_pose(pose: Pose2D, mount: &MountPose) -> Pose2D {
+    let (s, c) = pose.theta_rad.sin_cos();
+    Pose2D {
+        x_m: pose.x_m + c * mount.x_m - s * mount.y_m,
+        y_m: pose.y_m + s * mount.x_m + c * mount.y_m,
+        theta_rad: pose.theta_rad + mount.theta_rad,
+    }
+}
+
+/// Runs the planner process on the static `map` until SIGTERM.
+pub fn run(ctx: ProcessContext, map: OccupancyGrid) -> anyhow::Result<()> {
+    let config = check_config(&ctx.process)?;
+    let robot = ctx.robot().clone();
+    let observe = config.observe_obstacles;
+    let mut planner = EpisodicPlanner::new(config, robot.footprint_radius_m, &map);
+    let node = ctx.node()?;
+    let server = node.server(PLAN)?;
+    let path_pub = node.publisher(PATH)?;
+    let map_pub = node.slice_publisher(MAP)?;
+    let scans = node.subscriber(SCAN)?;
+    let poses = node.subscriber(POSE)?;
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    exec.add_input(&server, None);
+    exec.add_input(&scans, None);
+    exec.tick_every(Duration::from_secs(1));
+    let mut pose: Option<Pose2D> = None;
+    let mut map_dirty = true;
+    let (w, h) = planner.size();
+    tracing::info!(
+        width = w,
+        height = h,
+        resolution_m = planner.frame().resolution_m,
+        "planner ready"
+    );
+    exec.run(|wake| {
+        match wake {
+            Wake::Data { .. } => {
+                if let Ok(Some(p)) = poses.take_latest() {
+                    pose = Some(p.pose);
+                }
+                if let Ok(Some(scan)) = scans.take_latest() {
+                    if let (true, Some(p)) = (observe, pose) {
+                        planner.observe(&scan, sensor_pose(p, &robot.laser_mount));
+                        map_dirty = true;
+                    }
+                }
+                let served = server.serve(|req| {
+                    let t0 = Instant::now();
+                    let path = planner.plan(req);
+                    let compute_us = t0.elapsed().as_micros() as u64;
+                    match path.failure.get() {
+                        Ok(PlanFailure::None) => {
+                            tracing::info!(
+                                goal_id = path.goal_id,
+                                plan_id = path.plan_id,
+                                length_m = path.length_m,
+                                points = path.points.raw_len(),
+                                compute_us,
+                                reason = ?req.reason.get(),
+                                "planned"
+                            );
+                            if let Err(e) = path_pub.publish(path) {
+                                tracing::warn!(error = %e, "path not published");
+                            }
+                        }
+                        other => tracing::warn!(
+                            goal_id = path.goal_id,
+                            failure = ?other,
+                            "no plan"
+                        ),
+                    }
+                    PlanResponse {
+                        compute_us,
+                        path,
+                        ..Default::default()
+                    }
+                });
+                if let Err(e) = served {
+                    tracing::warn!(error = %e, "plan requests not served");
+                }
+            }
+            Wake::Tick { .. } if map_dirty => {
+                map_dirty = false;
+                let (info, bytes) = planner.map_message();
+                if let Err(e) = map_pub.publish(info, &bytes) {
+                    tracing::warn!(error = %e, "map not published");
+                }
+            }
+            _ => {}
+        }
+        Flow::Continue
+    })?;
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use strata_interfaces::msg::Cell as MsgCell;
+
+    /// A 6 m × 3 m room (0.05 m cells) with a wall at x = 3 m and a door at y ∈ [1.0, 1.6].
+    fn room() -> OccupancyGrid {
+        let (w, h, res) = (120usize, 60usize, 0.05);
+        let mut blocked = vec![false; w * h];
+        for r in 0..h {
+            for c in 0..w {
+                let (x, y) = ((c as f64 + 0.5) * res, (r as f64 + 0.5) * res);
+                let wall = (2.9..3.1).contains(&x) && !(1.0..1.6).contains(&y);
+                let edge = r == 0 || c == 0 || r == h - 1 || c == w - 1;
+                blocked[r * w + c] = wall || edge;
+            }
+        }
+        OccupancyGrid {
+            origin: Point2D::default(),
+            width: w,
+            height: h,
+            resolution_m: res,
+            blocked,
+        }
+    }
+
+    fn request(sx: f64, sy: f64, gx: f64, gy: f64) -> PlanRequest {
+        PlanRequest {
+            goal_id: 7,
+            start: Pose2D {
+                x_m: sx,
+                y_m: sy,
+                theta_rad: 0.0,
+            },
+            goal: Pose2D {
+                x_m: gx,
+                y_m: gy,
+                theta_rad: 0.0,
+            },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn plans_through_the_door_and_keeps_clear_of_the_inflation() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let path = p.plan(&request(1.0, 1.5, 5.0, 1.5));
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        assert_eq!(path.plan_id, 1);
+        let pts = path.points.as_slice().unwrap();
+        assert_eq!((pts[0].x_m, pts[0].y_m), (1.0, 1.5));
+        assert_eq!(pts.last().map(|q| (q.x_m, q.y_m)), Some((5.0, 1.5)));
+        // Smoothed where the path has room; through the narrow door the cells stay.
+        assert!(pts.len() < 30, "smoothed: {} points", pts.len());
+        // Every segment stays out of the lethal inflation.
+        let field = map.distance_field();
+        for s in pts.windows(2) {
+            for k in 0..=50 {
+                let t = k as f64 / 50.0;
+                let (x, y) = (
+                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
+                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
+                );
+                assert!(field.distance(x, y) >= 0.25, "({x:.2}, {y:.2}) too close");
+            }
+        }
+        assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
+        // NF1 finds a path too.
+        let mut req = request(1.0, 1.5, 5.0, 1.5);
+        req.planner = EnumField::new(PlannerKind::Nf1);
+        assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::None));
+    }
+
+    #[test]
+    fn failures_name_their_reason() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let f = |p: &mut EpisodicPlanner, r: PlanRequest| p.plan(&r).failure.get().unwrap();
+        assert_eq!(f(&mut p, request(1.0, 1.5, 3.0, 0.5)), PlanFailure::GoalOccupied);
+        assert_eq!(f(&mut p, request(1.0, 1.5, 9.0, 1.5)), PlanFailure::InvalidRequest);
+        assert_eq!(f(&mut p, request(f64::NAN, 1.5, 5.0, 1.5)), PlanFailure::InvalidRequest);
+        // A start just inside the inflation escapes to the nearest free cell.
+        assert_eq!(f(&mut p, request(0.15, 1.5, 5.0, 1.5)), PlanFailure::None);
+        // Blocking the door's cells leaves no path.
+        let mut req = request(1.0, 1.5, 5.0, 1.5);
+        let cells: Vec<MsgCell> = (18..34)
+            .flat_map(|row| (56..64).map(move |col| MsgCell { col, row }))
+            .collect();
+        req.blocked_cells.set(&cells).unwrap();
+        assert_eq!(f(&mut p, req), PlanFailure::NoPath);
+        let mut req = request(1.0, 1.5, 5.0, 1.5);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        assert_eq!(f(&mut p, req), PlanFailure::InvalidRequest);
+    }
+
+    #[test]
+    fn an_observed_obstacle_in_the_door_is_planned_around_until_it_clears() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        // A scan from (2.0, 1.3) facing +x: the door is closed by something at x = 3.0.
+        let mut scan = LaserScan {
+            angle_min_rad: -0.3,
+            angle_increment_rad: 0.6 / 59.0,
+            range_min_m: 0.05,
+            range_max_m: 8.0,
+            ..Default::default()
+        };
+        let sensor = Pose2D {
+            x_m: 2.0,
+            y_m: 1.3,
+            theta_rad: 0.0,
+        };
+        let ranges: Vec<f32> = (0..60)
+            .map(|i| {
+                let a = -0.3 + 0.6 / 59.0 * f64::from(i);
+                (1.0 / a.cos()) as f32
+            })
+            .collect();
+        scan.ranges_m.set(&ranges).unwrap();
+        p.observe(&scan, sensor);
+        assert_eq!(
+            p.plan(&request(1.0, 1.5, 5.0, 1.5)).failure.get(),
+            Ok(PlanFailure::NoPath)
+        );
+        // The obstacle is gone: beams pass through the door.
+        let far: Vec<f32> = vec![7.9; 60];
+        scan.ranges_m.set(&far).unwrap();
+        p.observe(&scan, sensor);
+        assert_eq!(
+            p.plan(&request(1.0, 1.5, 5.0, 1.5)).failure.get(),
+            Ok(PlanFailure::None)
+        );
+    }
+}
