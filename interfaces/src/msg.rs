@@ -565,9 +565,8 @@ pub struct BehaviorCommand {
     pub plan_id: u64,
     /// Which behavior.
     pub behavior: EnumField<BehaviorKind>,
-    /// Padding, always 0.
-    #[serde(skip)]
-    pub reserved: u32,
+    /// Whether the goal's heading matters (pose) or not (position, waypoint).
+    pub goal_kind: EnumField<GoalKind>,
     /// The goal pose.
     pub goal: Pose2D,
     /// Position tolerance, metres.
@@ -826,6 +825,8 @@ pub struct GroundTruth {
     pub n_collisions_while_stopped: u32,
     /// Smallest distance between footprint and any obstacle so far, metres.
     pub min_clearance_m: f64,
+    /// Clearance now (same measure), metres.
+    pub clearance_m: f64,
     /// Whether the footprint overlaps an obstacle now.
     pub in_collision: Flag,
     /// Padding, always 0.

@@ -96,6 +96,26 @@ pub fn arc_pose(p: Pose2D, v: f64, w: f64, t_s: f64) -> Pose2D {
     }
 }
 
+/// A moving disc obstacle, predicted at constant velocity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MovingDisc {
+    /// Centre now, map frame.
+    pub position: (f64, f64),
+    /// Velocity, m/s.
+    pub velocity: (f64, f64),
+    /// Radius, metres.
+    pub radius_m: f64,
+}
+
+impl MovingDisc {
+    fn at(&self, t_s: f64) -> (f64, f64) {
+        (
+            self.position.0 + self.velocity.0 * t_s,
+            self.position.1 + self.velocity.1 * t_s,
+        )
+    }
+}
+
 /// Arc length from `p` along (v, ω) until the centre comes within `radius` of an obstacle
 /// point, or `cap` if it does not within the cap.
 pub fn free_arc_length(
@@ -106,19 +126,42 @@ pub fn free_arc_length(
     radius: f64,
     cap: f64,
 ) -> f64 {
+    free_arc_length_among(p, v, w, obstacles, &[], radius, cap)
+}
+
+/// [`free_arc_length`] among static points and `movers` predicted along the arc's timing (the
+/// robot reaches arc length s at s / |v|).
+pub fn free_arc_length_among(
+    p: Pose2D,
+    v: f64,
+    w: f64,
+    obstacles: &[(f64, f64)],
+    movers: &[MovingDisc],
+    radius: f64,
+    cap: f64,
+) -> f64 {
     let speed = v.abs();
     if speed < 1e-9 {
         // Turning in place never moves the centre.
         let clear = obstacles
             .iter()
-            .all(|&(x, y)| (x - p.x_m).hypot(y - p.y_m) > radius);
+            .all(|&(x, y)| (x - p.x_m).hypot(y - p.y_m) > radius)
+            && movers.iter().all(|m| {
+                let (x, y) = m.at(0.0);
+                (x - p.x_m).hypot(y - p.y_m) > radius + m.radius_m
+            });
         return if clear { cap } else { 0.0 };
     }
     let hit = |s: f64| {
-        let q = arc_pose(p, v, w, s / speed);
+        let t = s / speed;
+        let q = arc_pose(p, v, w, t);
         obstacles
             .iter()
             .any(|&(x, y)| (x - q.x_m).hypot(y - q.y_m) <= radius)
+            || movers.iter().any(|m| {
+                let (x, y) = m.at(t);
+                (x - q.x_m).hypot(y - q.y_m) <= radius + m.radius_m
+            })
     };
     if hit(0.0) {
         return 0.0;
@@ -174,6 +217,22 @@ pub fn evaluate(
     goal: (f64, f64),
     obstacles: &[(f64, f64)],
 ) -> Vec<Candidate> {
+    evaluate_among(l, objective, pose, v, w, goal, obstacles, &[])
+}
+
+/// [`evaluate`] with moving obstacles predicted at constant velocity (clearance of the
+/// normalised objective only; the cost form is the reference scenario's, with static points).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_among(
+    l: &DwaLimits,
+    objective: &Objective,
+    pose: Pose2D,
+    v: f64,
+    w: f64,
+    goal: (f64, f64),
+    obstacles: &[(f64, f64)],
+    movers: &[MovingDisc],
+) -> Vec<Candidate> {
     let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
     let mut out = Vec::new();
     for &cv in &samples(v_lo, v_hi, l.v_resolution_mps) {
@@ -186,7 +245,9 @@ pub fn evaluate(
                     dist_cap_m,
                     heading_after_s,
                 } => {
-                    let dist = free_arc_length(pose, cv, cw, obstacles, l.radius_m, dist_cap_m);
+                    let dist = free_arc_length_among(
+                        pose, cv, cw, obstacles, movers, l.radius_m, dist_cap_m,
+                    );
                     if cv > (2.0 * dist * l.accel_mps2).sqrt() + 1e-12 {
                         continue; // cannot brake in time
                     }

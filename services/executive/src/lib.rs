@@ -1,9 +1,14 @@
-//! `strata-executive`: the executive tier (so far: the replanning rules).
+//! `strata-executive`: the executive tier.
 //!
-//! [`replan`] holds the rules of algorithms.md §8 — debounced blockage, no progress, deviation,
-//! minimum interval between replans, replanning budget, bounded recovery, goal timeout — as one
-//! pure state machine. The supervisor runs it; the executive owns goals and their outcomes.
+//! - [`mission`]: the goal queue and each goal's life — planning, execution, recovery when the
+//!   supervisor asks for it, and the outcome (succeeded, aborted with a reason, cancelled);
+//! - [`replan`]: the rules of algorithms.md §8 — debounced blockage, no progress, deviation,
+//!   minimum interval between replans, replanning budget, bounded recovery, goal timeout — as
+//!   one pure state machine. The supervisor runs it; the executive owns goals and outcomes;
+//! - [`service`]: the executive process.
 
 #![warn(missing_docs)]
 
+pub mod mission;
 pub mod replan;
+pub mod service;

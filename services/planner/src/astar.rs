@@ -214,11 +214,16 @@ mod tests {
             .collect();
         let mut a = AStar::new(&g);
         let plain = a.search(&g, (0, 1), (16, 1)).unwrap();
-        let kept = a.search_with_costs(&g, Some(&costs), (0, 1), (16, 1)).unwrap();
+        let kept = a
+            .search_with_costs(&g, Some(&costs), (0, 1), (16, 1))
+            .unwrap();
         assert!((plain.length - 16.0).abs() < 1e-9);
         assert!(kept.length > plain.length, "detours: {}", kept.length);
         let off_wall = kept.cells.iter().filter(|c| c.1 >= 4).count();
-        assert!(off_wall > 8, "most of the path leaves the costly rows: {off_wall}");
+        assert!(
+            off_wall > 8,
+            "most of the path leaves the costly rows: {off_wall}"
+        );
     }
 
     #[test]

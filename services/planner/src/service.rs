@@ -10,8 +10,7 @@ use std::time::{Duration, Instant};
 use serde::Deserialize;
 use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN};
 use strata_interfaces::msg::{
-    GridInfo, LaserScan, Path, PlanFailure, PlanRequest, PlanResponse, PlannerKind, Point2D,
-    Pose2D,
+    GridInfo, LaserScan, Path, PlanFailure, PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::ConfigError;
@@ -315,7 +314,8 @@ impl EpisodicPlanner {
         } else {
             req.timeout_ms
         }));
-        let escape_cells = (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
+        let escape_cells =
+            (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
         let (w, h) = (self.width, self.height);
         let derived = self.derived();
         let mut lethal = derived.lethal.clone();
@@ -407,7 +407,13 @@ impl EpisodicPlanner {
             .lethal
             .cells()
             .iter()
-            .map(|&p| if p { GridInfo::FREE } else { GridInfo::OCCUPIED })
+            .map(|&p| {
+                if p {
+                    GridInfo::FREE
+                } else {
+                    GridInfo::OCCUPIED
+                }
+            })
             .collect();
         (info, bytes)
     }
@@ -588,9 +594,18 @@ mod tests {
         let map = room();
         let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
         let f = |p: &mut EpisodicPlanner, r: PlanRequest| p.plan(&r).failure.get().unwrap();
-        assert_eq!(f(&mut p, request(1.0, 1.5, 3.0, 0.5)), PlanFailure::GoalOccupied);
-        assert_eq!(f(&mut p, request(1.0, 1.5, 9.0, 1.5)), PlanFailure::InvalidRequest);
-        assert_eq!(f(&mut p, request(f64::NAN, 1.5, 5.0, 1.5)), PlanFailure::InvalidRequest);
+        assert_eq!(
+            f(&mut p, request(1.0, 1.5, 3.0, 0.5)),
+            PlanFailure::GoalOccupied
+        );
+        assert_eq!(
+            f(&mut p, request(1.0, 1.5, 9.0, 1.5)),
+            PlanFailure::InvalidRequest
+        );
+        assert_eq!(
+            f(&mut p, request(f64::NAN, 1.5, 5.0, 1.5)),
+            PlanFailure::InvalidRequest
+        );
         // A start just inside the inflation escapes to the nearest free cell.
         assert_eq!(f(&mut p, request(0.15, 1.5, 5.0, 1.5)), PlanFailure::None);
         // Blocking the door's cells leaves no path.

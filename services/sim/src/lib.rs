@@ -429,6 +429,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                             n_collisions: contact.n_collisions,
                             n_collisions_while_stopped: contact.n_collisions_while_stopped,
                             min_clearance_m: contact.min_clearance_m.min(f64::MAX),
+                            clearance_m: contact.clearance_m.min(f64::MAX),
                             in_collision: Flag::new(contact.in_contact),
                             ..Default::default()
                         });

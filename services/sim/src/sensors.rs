@@ -215,6 +215,8 @@ pub struct ContactMonitor {
     pub n_collisions_while_stopped: u32,
     /// Smallest clearance so far, metres.
     pub min_clearance_m: f64,
+    /// Clearance at the latest update, metres.
+    pub clearance_m: f64,
     /// Whether the footprint overlaps an obstacle now.
     pub in_contact: bool,
     /// Bumper bits now.
@@ -229,6 +231,7 @@ impl ContactMonitor {
             n_collisions: 0,
             n_collisions_while_stopped: 0,
             min_clearance_m: f64::INFINITY,
+            clearance_m: f64::INFINITY,
             in_contact: false,
             bumper_bits: 0,
         }
@@ -259,6 +262,7 @@ impl ContactMonitor {
             );
         let clearance = static_d.min(dyn_d) - self.radius_m;
         self.min_clearance_m = self.min_clearance_m.min(clearance);
+        self.clearance_m = clearance;
         let touching = clearance < 0.0;
         if touching && !self.in_contact {
             let robot_still = twist.v_mps.abs() < 0.01 && twist.omega_radps.abs() < 0.01;

@@ -528,12 +528,17 @@ impl World {
             pts.push(p(c.x_m - c.radius_m, c.y_m - c.radius_m));
             pts.push(p(c.x_m + c.radius_m, c.y_m + c.radius_m));
         }
-        let (mut lo, mut hi) = (p(f64::INFINITY, f64::INFINITY), p(-f64::INFINITY, -f64::INFINITY));
+        let (mut lo, mut hi) = (
+            p(f64::INFINITY, f64::INFINITY),
+            p(-f64::INFINITY, -f64::INFINITY),
+        );
         for q in pts {
             lo = p(lo.x_m.min(q.x_m), lo.y_m.min(q.y_m));
             hi = p(hi.x_m.max(q.x_m), hi.y_m.max(q.y_m));
         }
-        lo.x_m.is_finite().then(|| (p(lo.x_m - 1.0, lo.y_m - 1.0), p(hi.x_m + 1.0, hi.y_m + 1.0)))
+        lo.x_m
+            .is_finite()
+            .then(|| (p(lo.x_m - 1.0, lo.y_m - 1.0), p(hi.x_m + 1.0, hi.y_m + 1.0)))
     }
 
     /// The static world (walls, circles, polygons, the grid; not movers or obstacles that

@@ -8,7 +8,9 @@ mod bench_motion;
 mod calibrate;
 mod calibrate_sim;
 mod child;
+mod navsup;
 mod plan;
+mod plot;
 mod services;
 mod supervisor;
 mod tools;
@@ -39,6 +41,16 @@ enum Command {
         /// Use this time scale instead of the manifest's.
         #[arg(long)]
         time_scale: Option<f64>,
+        /// Exit when the mission ends: status 0 only if every goal succeeded without a
+        /// collision; prints a summary.
+        #[arg(long)]
+        exit_when_done: bool,
+        /// Print the summary as one JSON object on stdout (logs go to stderr).
+        #[arg(long, requires = "exit_when_done")]
+        json: bool,
+        /// Draw the world, the planned paths and the driven trajectory into this PNG.
+        #[arg(long)]
+        plot: Option<PathBuf>,
     },
     /// Validate a manifest and everything it references.
     Check {
@@ -66,6 +78,31 @@ enum Command {
         /// Release instead of engaging.
         #[arg(long)]
         release: bool,
+    },
+    /// Queue a navigation goal with a running deployment's executive.
+    Goal {
+        #[command(flatten)]
+        target: tools::Target,
+        /// Goal x, metres (map frame).
+        #[arg(allow_hyphen_values = true)]
+        x: f64,
+        /// Goal y, metres.
+        #[arg(allow_hyphen_values = true)]
+        y: f64,
+        /// Final heading, radians (omit: any heading).
+        #[arg(allow_hyphen_values = true)]
+        theta: Option<f64>,
+        /// Position tolerance, metres (0: the executive's default).
+        #[arg(long, default_value_t = 0.0)]
+        tolerance: f64,
+    },
+    /// Cancel the current goal and the queue, or one goal by id.
+    Cancel {
+        #[command(flatten)]
+        target: tools::Target,
+        /// The goal to cancel (default: the current goal and every queued one).
+        #[arg(long, default_value_t = 0)]
+        goal: u64,
     },
     /// Run every scenario of a Moving AI benchmark with the grid A*; fails on any length that
     /// differs from the published optimum.
@@ -158,19 +195,54 @@ fn seconds(s: f64, what: &str) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(s))
 }
 
+fn print_summary(s: &navsup::MissionSummary) {
+    println!(
+        "{:>5}  {:<10} {:<12} {:>8} {:>9} {:>13} {:>7}",
+        "goal", "outcome", "reason", "time_s", "driven_m", "clearance_m", "replans"
+    );
+    for g in &s.goals {
+        println!(
+            "{:>5}  {:<10} {:<12} {:>8.1} {:>9.2} {:>13.3} {:>7}",
+            g.index, g.outcome, g.reason, g.time_s, g.path_length_m, g.min_clearance_m, g.replans
+        );
+    }
+    println!(
+        "collisions: {}; mission {}",
+        s.collisions,
+        if s.success() { "succeeded" } else { "failed" }
+    );
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Up {
             manifest,
             prefix,
             time_scale,
+            exit_when_done,
+            json,
+            plot,
         } => {
             let outcome = supervisor::up(&supervisor::UpOptions {
                 manifest,
                 prefix,
                 time_scale,
+                exit_when_done,
+                plot,
             })?;
             Ok(match outcome {
+                supervisor::Outcome::MissionDone { summary } => {
+                    if json {
+                        println!("{}", serde_json::to_string(&summary)?);
+                    } else {
+                        print_summary(&summary);
+                    }
+                    if summary.success() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
                 supervisor::Outcome::Stopped => ExitCode::SUCCESS,
                 supervisor::Outcome::AllExited { success: true } => ExitCode::SUCCESS,
                 supervisor::Outcome::AllExited { success: false } => ExitCode::from(1),
@@ -231,6 +303,20 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     }
                 }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Goal {
+            target,
+            x,
+            y,
+            theta,
+            tolerance,
+        } => {
+            tools::goal(&target, x, y, theta, tolerance)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Cancel { target, goal } => {
+            tools::cancel(&target, goal)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Estop { target, release } => {

@@ -20,6 +20,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use iceoryx2::prelude::*;
+use strata_executive::replan::ReplanConfig;
 use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT};
 use strata_interfaces::msg::{
     DeploymentHealth, EmergencyStop, Heartbeat, ProcessHealth, ProcessState, SupervisedState,
@@ -34,6 +35,8 @@ use strata_runtime::manifest::{Manifest, ProcessSpec, RestartPolicy};
 use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
 
+use crate::navsup::{MissionSummary, NavSupervisor, Track};
+
 /// The supervisor's iceoryx2 node name; one live node of this name marks a prefix in use.
 const SUPERVISOR_NODE: &str = "supervisor";
 
@@ -46,11 +49,20 @@ pub struct UpOptions {
     pub prefix: Option<String>,
     /// Overrides the manifest's time scale.
     pub time_scale: Option<f64>,
+    /// End the deployment when the mission ends (needs an executive process).
+    pub exit_when_done: bool,
+    /// Draw the world, the planned paths and the driven trajectory here at the end.
+    pub plot: Option<PathBuf>,
 }
 
 /// Why the deployment ended.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
+    /// The mission ended (`--exit-when-done`).
+    MissionDone {
+        /// Each goal's outcome.
+        summary: MissionSummary,
+    },
     /// SIGINT / SIGTERM.
     Stopped,
     /// Every process ended and none is to be restarted.
@@ -212,6 +224,11 @@ struct Supervisor {
     iox: IoxConfig,
     procs: Vec<Supervised>,
     restart_times_ns: VecDeque<u64>,
+    /// The executive's replanning rules, when the deployment has an executive.
+    replan: Option<ReplanConfig>,
+    exit_when_done: bool,
+    /// What navigation did, for `--plot`.
+    track: Option<Track>,
 }
 
 impl Supervisor {
@@ -476,6 +493,22 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         manifest.time_scale = scale;
     }
     crate::services::check_manifest(&manifest)?;
+    let replan = manifest
+        .processes
+        .iter()
+        .find(|p| p.service == "executive")
+        .map(|p| strata_executive::service::check_config(p).map(|c| c.replan))
+        .transpose()?;
+    if options.exit_when_done && replan.is_none() {
+        bail!(
+            "--exit-when-done needs a mission: {} has no process running the `executive` service",
+            manifest.path.display()
+        );
+    }
+    let world = match &options.plot {
+        Some(_) => plot_world(&manifest)?,
+        None => None,
+    };
     let iox = IoxConfig::for_prefix(&manifest.prefix)?;
     let clock = Clock::start(manifest.time_scale)?;
     signals::install().context("cannot install signal handlers")?;
@@ -517,9 +550,18 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         iox: iox.clone(),
         procs,
         restart_times_ns: VecDeque::new(),
+        replan,
+        exit_when_done: options.exit_when_done,
+        track: None,
     };
     let result = run_loop(&mut sup);
     sup.stop_all();
+    if let (Some(out), Some(track)) = (&options.plot, &sup.track) {
+        match crate::plot::write(out, world.as_ref(), track) {
+            Ok(()) => tracing::info!(file = %out.display(), "plot written"),
+            Err(e) => tracing::warn!(error = %e, "no plot"),
+        }
+    }
     // Everything of ours is gone now; our own node was dropped inside run_loop.
     let cleanup = iox::cleanup_dead_nodes(&iox);
     if cleanup.failed > 0 {
@@ -543,8 +585,31 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
     Ok(outcome)
 }
 
+/// The static world to draw: the simulator's, else the planner's map.
+fn plot_world(manifest: &Manifest) -> anyhow::Result<Option<strata_runtime::maps::OccupancyGrid>> {
+    if let Some(sim) = manifest.processes.iter().find(|p| p.service == "sim") {
+        let (_, world) = strata_sim::check_config(sim)?;
+        return Ok(world.rasterize(0.02));
+    }
+    Ok(None)
+}
+
 fn run_loop(sup: &mut Supervisor) -> anyhow::Result<Outcome> {
     let node = Node::create(SUPERVISOR_NODE, &sup.iox, sup.clock)?;
+    let mut nav = match sup.replan {
+        Some(config) => Some(NavSupervisor::new(&node, config)?),
+        None => None,
+    };
+    let result = supervise(sup, &node, nav.as_mut());
+    sup.track = nav.map(|n| n.track().clone());
+    result
+}
+
+fn supervise(
+    sup: &mut Supervisor,
+    node: &Node,
+    mut nav: Option<&mut NavSupervisor>,
+) -> anyhow::Result<Outcome> {
     let heartbeats = node.subscriber(HEARTBEAT)?;
     let health = node.publisher(HEALTH)?;
     let estop = node.publisher(ESTOP)?;
@@ -601,6 +666,19 @@ fn run_loop(sup: &mut Supervisor) -> anyhow::Result<Outcome> {
         if now.saturating_sub(last_health_ns) >= 100_000_000 {
             last_health_ns = now;
             let _ = health.publish(sup.health());
+        }
+        if let Some(nav) = nav.as_deref_mut() {
+            nav.poll(sup.clock.now_ns() as f64 * 1e-9);
+            if sup.exit_when_done && nav.mission_done() {
+                let summary = nav.summary();
+                tracing::info!(
+                    goals = summary.goals.len(),
+                    collisions = summary.collisions,
+                    success = summary.success(),
+                    "mission ended"
+                );
+                return Ok(Outcome::MissionDone { summary });
+            }
         }
         if let Some(success) = sup.all_done() {
             let _ = health.publish(sup.health());

@@ -102,6 +102,105 @@ pub fn estop(target: &Target, engage: bool) -> anyhow::Result<()> {
     )
 }
 
+/// `strata goal`: queues a goal with the executive and waits until the mission counts it.
+pub fn goal(
+    target: &Target,
+    x_m: f64,
+    y_m: f64,
+    theta_rad: Option<f64>,
+    tolerance_m: f64,
+) -> anyhow::Result<()> {
+    use strata_interfaces::catalogue::{GOAL, MISSION_STATUS};
+    use strata_interfaces::msg::{Goal, GoalKind, Pose2D};
+    if !(x_m.is_finite() && y_m.is_finite() && theta_rad.is_none_or(f64::is_finite)) {
+        bail!("the goal must be finite numbers");
+    }
+    if !(tolerance_m.is_finite() && tolerance_m >= 0.0) {
+        bail!("--tolerance must be a finite number ≥ 0");
+    }
+    let node = target.node("goal")?;
+    let status = node.subscriber(MISSION_STATUS)?;
+    let publisher = node.publisher(GOAL)?;
+    let before = wait_until(Duration::from_secs(1), || {
+        status.take_latest().ok().flatten()
+    })
+    .map_or(0, |s| s.n_goals);
+    // An id of our own, so the goal can be cancelled by it.
+    let goal_id = (u64::from(std::process::id()) << 20)
+        | (strata_runtime::clock::monotonic_ns() >> 10 & 0xFFFFF);
+    let msg = Goal {
+        goal_id,
+        pose: Pose2D {
+            x_m,
+            y_m,
+            theta_rad: theta_rad.unwrap_or(0.0),
+        },
+        tolerance_m,
+        kind: strata_interfaces::EnumField::new(if theta_rad.is_some() {
+            GoalKind::Pose
+        } else {
+            GoalKind::Position
+        }),
+        ..Default::default()
+    };
+    let sent = wait_until(Duration::from_secs(2), || {
+        publisher.publish(msg).ok().filter(|n| *n > 0)
+    });
+    // The executive acknowledges by counting the goal in `mission_status`.
+    let acked = sent.and_then(|_| {
+        wait_until(Duration::from_secs(3), || {
+            status
+                .take_latest()
+                .ok()
+                .flatten()
+                .filter(|s| s.n_goals > before)
+        })
+    });
+    drop((publisher, status, node));
+    cleanup_if_unused(target);
+    let s =
+        acked.context("the executive did not acknowledge the goal (is the deployment running?)")?;
+    println!(
+        "goal {goal_id} queued: ({x_m}, {y_m}); the mission has {} goals",
+        s.n_goals
+    );
+    Ok(())
+}
+
+/// `strata cancel`: cancels one goal, or the current goal and the queue.
+pub fn cancel(target: &Target, goal_id: u64) -> anyhow::Result<()> {
+    use strata_interfaces::catalogue::{CANCEL, MISSION_STATUS};
+    use strata_interfaces::msg::{Cancel, MissionState};
+    let node = target.node("cancel")?;
+    let status = node.subscriber(MISSION_STATUS)?;
+    let publisher = node.publisher(CANCEL)?;
+    let msg = Cancel {
+        goal_id,
+        ..Default::default()
+    };
+    let sent = wait_until(Duration::from_secs(2), || {
+        publisher.publish(msg).ok().filter(|n| *n > 0)
+    });
+    // Acknowledged when the mission shows the goal cancelled; a queued goal shows nothing, so
+    // give the executive time to read the event instead.
+    let acked = sent.and_then(|_| {
+        wait_until(Duration::from_secs(1), || {
+            status.take_latest().ok().flatten().filter(|s| {
+                s.state.get() == Ok(MissionState::Cancelled)
+                    && (goal_id == 0 || s.goal_id == goal_id)
+            })
+        })
+    });
+    drop((publisher, status, node));
+    cleanup_if_unused(target);
+    sent.context("no executive received the cancel (is the deployment running?)")?;
+    match acked {
+        Some(s) => println!("goal {} cancelled", s.goal_id),
+        None => println!("cancel sent"),
+    }
+    Ok(())
+}
+
 /// `strata status`.
 pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
     let health = read_health(target, Duration::from_secs(3))?;

@@ -81,3 +81,23 @@ fn the_epfl_variant_worked_value() {
     let value = 0.5 / 1.0 + 2.0 / 4.0 + (1.0 - (0.6f64 - 0.3 * 1.0).abs() / std::f64::consts::PI);
     assert!((value - 1.904507).abs() < 1e-6);
 }
+
+#[test]
+fn a_crossing_mover_is_avoided_where_it_will_be_not_where_it_is() {
+    let p = Pose2D::default();
+    // A disc 2 m ahead and 2 m to the left, walking right at 1 m/s: it crosses the robot's
+    // straight line at x = 2 after 2 s — when the robot at 1 m/s is there too.
+    let m = MovingDisc {
+        position: (2.0, 2.0),
+        velocity: (0.0, -1.0),
+        radius_m: 0.2,
+    };
+    let straight = free_arc_length_among(p, 1.0, 0.0, &[], &[m], 0.3, 5.0);
+    assert!((1.5..1.9).contains(&straight), "{straight}");
+    // Standing still it never reaches us; a static reading of it would not block the line.
+    let frozen = free_arc_length(p, 1.0, 0.0, &[m.position], 0.5, 5.0);
+    assert_eq!(frozen, 5.0);
+    // Slowly, the robot passes behind it.
+    let slow = free_arc_length_among(p, 0.5, 0.0, &[], &[m], 0.3, 0.9);
+    assert_eq!(slow, 0.9);
+}

@@ -1,0 +1,614 @@
+//! The behaviors tier's decision for one control cycle: which behavior runs, the velocity
+//! command it gives, and the progress and blockage it reports. Pure: the pose, the speed, the
+//! laser points, the tracked obstacles, the path and `now` come in.
+//!
+//! - `follow_path`: the dynamic window steers towards a look-ahead point on the path (pure
+//!   pursuit's carrot), with the speed capped near turns and the goal; within
+//!   [`NavParams::approach_radius_m`] the polar controller of algorithms.md §2.3 takes over.
+//! - `rotate_in_place`, `back_off`: the recovery manoeuvres.
+//! - Blockage: a laser point not belonging to a moving track within the robot's radius (plus a
+//!   margin) of the path in the next [`NavParams::blocked_lookahead_m`], or no admissible
+//!   command but stopping, for longer than the debounce.
+
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+use strata_interfaces::msg::{BehaviorKind, BehaviorState, Pose2D, Twist2D};
+
+use crate::dwa::{self, DwaLimits, MovingDisc, Objective};
+use crate::follow::{polar_control, pure_pursuit_curvature, PolarGains};
+
+/// Parameters of the navigator.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NavParams {
+    /// Robot footprint radius, metres.
+    pub radius_m: f64,
+    /// Extra distance kept from obstacles by the dynamic window, metres.
+    pub safety_margin_m: f64,
+    /// Top speed, m/s.
+    pub max_speed_mps: f64,
+    /// Top yaw rate, rad/s.
+    pub max_yaw_rate_radps: f64,
+    /// Acceleration, m/s².
+    pub accel_mps2: f64,
+    /// Braking deceleration, m/s².
+    pub decel_mps2: f64,
+    /// Yaw acceleration, rad/s².
+    pub yaw_accel_radps2: f64,
+    /// Control period, seconds.
+    pub dt_s: f64,
+    /// Look-ahead distance at top speed, metres (at least half of it at rest).
+    pub lookahead_m: f64,
+    /// Final approach (polar controller) within this of the goal, metres.
+    pub approach_radius_m: f64,
+    /// Speed cap per unit curvature to the carrot: v ≤ v_max / (1 + k·|κ|).
+    pub turn_slowdown: f64,
+    /// How far ahead along the path blockage is looked for, metres.
+    pub blocked_lookahead_m: f64,
+    /// A blockage must persist this long to be reported, seconds.
+    pub blocked_debounce_s: f64,
+    /// No admissible command but stopping for this long counts as blocked, seconds.
+    pub stuck_s: f64,
+    /// Laser points farther than this are ignored by the dynamic window, metres.
+    pub obstacle_range_m: f64,
+    /// Tracks faster than this are moving obstacles (predicted, not blockage), m/s.
+    pub moving_speed_mps: f64,
+    /// Heading tolerance for pose goals, radians.
+    pub heading_tolerance_rad: f64,
+    /// Distance backed off in recovery, metres.
+    pub back_off_m: f64,
+}
+
+impl Default for NavParams {
+    fn default() -> Self {
+        Self {
+            radius_m: 0.25,
+            safety_margin_m: 0.05,
+            max_speed_mps: 0.6,
+            max_yaw_rate_radps: 1.5,
+            accel_mps2: 1.0,
+            decel_mps2: 1.5,
+            yaw_accel_radps2: 4.0,
+            dt_s: 0.05,
+            lookahead_m: 0.8,
+            approach_radius_m: 0.4,
+            turn_slowdown: 0.6,
+            blocked_lookahead_m: 2.0,
+            blocked_debounce_s: 0.3,
+            stuck_s: 2.0,
+            obstacle_range_m: 3.0,
+            moving_speed_mps: 0.15,
+            heading_tolerance_rad: 0.1,
+            back_off_m: 0.3,
+        }
+    }
+}
+
+/// What the executive asked for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Task {
+    /// Goal served.
+    pub goal_id: u64,
+    /// Behavior.
+    pub behavior: BehaviorKind,
+    /// Goal pose.
+    pub goal: Pose2D,
+    /// Position tolerance, metres.
+    pub tolerance_m: f64,
+    /// Whether the final heading matters.
+    pub with_heading: bool,
+}
+
+/// What the navigator sees this cycle.
+#[derive(Debug, Clone, Copy)]
+pub struct Inputs<'a> {
+    /// Now, seconds.
+    pub now_s: f64,
+    /// Map-frame pose estimate.
+    pub pose: Pose2D,
+    /// Laser points, map frame.
+    pub points: &'a [(f64, f64)],
+    /// Tracked obstacles (moving or not), map frame.
+    pub tracks: &'a [MovingDisc],
+}
+
+/// The navigator's output for one cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Output {
+    /// Velocity command.
+    pub twist: Twist2D,
+    /// State of the behavior.
+    pub state: BehaviorState,
+    /// Remaining path length, metres.
+    pub remaining_m: f64,
+    /// Where the path is blocked, when it is.
+    pub blocked_at: (f64, f64),
+    /// Radius to treat as blocked around `blocked_at`, metres.
+    pub blocked_radius_m: f64,
+}
+
+/// The navigator's state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Navigator {
+    params: NavParams,
+    task: Option<Task>,
+    path: Vec<(f64, f64)>,
+    plan_id: u64,
+    progress_index: usize,
+    last: Twist2D,
+    blocked_since_s: Option<f64>,
+    stuck_since_s: Option<f64>,
+    done: bool,
+    /// Rotate in place: yaw turned so far and the previous yaw.
+    turned_rad: f64,
+    last_yaw: Option<f64>,
+    /// Back off: where it started.
+    back_off_from: Option<(f64, f64)>,
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + PI).rem_euclid(TAU) - PI
+}
+
+/// Closest point on segment ab to p, and its parameter.
+fn project(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> ((f64, f64), f64) {
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let l2 = dx * dx + dy * dy;
+    let t = if l2 < 1e-12 {
+        0.0
+    } else {
+        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
+    };
+    ((a.0 + t * dx, a.1 + t * dy), t)
+}
+
+fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.0 - b.0).hypot(a.1 - b.1)
+}
+
+impl Navigator {
+    /// Idle.
+    pub fn new(params: NavParams) -> Self {
+        Self {
+            params,
+            task: None,
+            path: Vec::new(),
+            plan_id: 0,
+            progress_index: 0,
+            last: Twist2D::default(),
+            blocked_since_s: None,
+            stuck_since_s: None,
+            done: false,
+            turned_rad: 0.0,
+            last_yaw: None,
+            back_off_from: None,
+        }
+    }
+
+    /// The current task, if any.
+    pub fn task(&self) -> Option<Task> {
+        self.task
+    }
+
+    /// The plan being followed.
+    pub fn plan_id(&self) -> u64 {
+        self.plan_id
+    }
+
+    /// Caps the window's starting speed at what odometry measures (plus a little), so the
+    /// command does not wind up while something else (the protective stop) holds the robot.
+    pub fn limit_speed_to(&mut self, measured_v_mps: f64) {
+        if measured_v_mps.is_finite() {
+            self.last.v_mps = self.last.v_mps.min(measured_v_mps.max(0.0) + 0.1);
+        }
+    }
+
+    /// Sets the task; the same task again changes nothing.
+    pub fn set_task(&mut self, task: Option<Task>) {
+        if self.task == task {
+            return;
+        }
+        if self.task.map(|t| t.goal_id) != task.map(|t| t.goal_id) {
+            // Another goal: the old path is not its path.
+            self.path.clear();
+            self.plan_id = 0;
+            self.progress_index = 0;
+        }
+        self.task = task;
+        self.done = false;
+        self.blocked_since_s = None;
+        self.stuck_since_s = None;
+        self.turned_rad = 0.0;
+        self.last_yaw = None;
+        self.back_off_from = None;
+    }
+
+    /// Sets the path to follow (plan `plan_id`, map-frame points); a new plan restarts the
+    /// progress along it.
+    pub fn set_path(&mut self, plan_id: u64, points: &[(f64, f64)]) {
+        if plan_id == self.plan_id {
+            return;
+        }
+        self.plan_id = plan_id;
+        self.path = points.to_vec();
+        self.progress_index = 0;
+        self.blocked_since_s = None;
+        self.stuck_since_s = None;
+    }
+
+    fn stop(&mut self, state: BehaviorState, remaining_m: f64) -> Output {
+        self.last = Twist2D::default();
+        Output {
+            twist: self.last,
+            state,
+            remaining_m,
+            blocked_at: (0.0, 0.0),
+            blocked_radius_m: 0.0,
+        }
+    }
+
+    /// One control cycle.
+    pub fn step(&mut self, inp: &Inputs) -> Output {
+        let Some(task) = self.task else {
+            return self.stop(BehaviorState::Idle, 0.0);
+        };
+        if self.done {
+            return self.stop(BehaviorState::Succeeded, 0.0);
+        }
+        match task.behavior {
+            BehaviorKind::Idle => self.stop(BehaviorState::Idle, 0.0),
+            BehaviorKind::RotateInPlace => self.rotate(inp),
+            BehaviorKind::BackOff => self.back_off(inp),
+            BehaviorKind::FollowPath | BehaviorKind::ReachGoal => self.follow(inp, task),
+        }
+    }
+
+    fn rotate(&mut self, inp: &Inputs) -> Output {
+        let yaw = inp.pose.theta_rad;
+        if let Some(prev) = self.last_yaw {
+            self.turned_rad += wrap(yaw - prev).abs();
+        }
+        self.last_yaw = Some(yaw);
+        if self.turned_rad >= TAU {
+            self.done = true;
+            return self.stop(BehaviorState::Succeeded, 0.0);
+        }
+        let w = (self.last.omega_radps + self.params.yaw_accel_radps2 * self.params.dt_s)
+            .min(self.params.max_yaw_rate_radps * 0.6);
+        self.last = Twist2D {
+            v_mps: 0.0,
+            omega_radps: w,
+        };
+        self.output(BehaviorState::Running, 0.0)
+    }
+
+    fn back_off(&mut self, inp: &Inputs) -> Output {
+        let here = (inp.pose.x_m, inp.pose.y_m);
+        let from = *self.back_off_from.get_or_insert(here);
+        if dist(from, here) >= self.params.back_off_m {
+            self.done = true;
+            return self.stop(BehaviorState::Succeeded, 0.0);
+        }
+        self.last = Twist2D {
+            v_mps: -0.1,
+            omega_radps: 0.0,
+        };
+        self.output(BehaviorState::Running, 0.0)
+    }
+
+    fn output(&self, state: BehaviorState, remaining_m: f64) -> Output {
+        Output {
+            twist: self.last,
+            state,
+            remaining_m,
+            blocked_at: (0.0, 0.0),
+            blocked_radius_m: 0.0,
+        }
+    }
+
+    /// Advances the progress index and returns (closest point, remaining length, cumulative
+    /// length to the closest point's segment start).
+    fn progress(&mut self, p: (f64, f64)) -> ((f64, f64), f64) {
+        let n = self.path.len();
+        if n < 2 {
+            let end = self.path.first().copied().unwrap_or(p);
+            return (end, dist(p, end));
+        }
+        // Search a window ahead of the current segment, so a path that loops near itself is
+        // not short-cut.
+        let mut best = (f64::INFINITY, self.progress_index, p);
+        let mut along = 0.0;
+        for i in self.progress_index..n - 1 {
+            let (q, _) = project(p, self.path[i], self.path[i + 1]);
+            let d = dist(p, q);
+            if d < best.0 {
+                best = (d, i, q);
+            }
+            along += dist(self.path[i], self.path[i + 1]);
+            if along > 3.0 && i > best.1 + 1 {
+                break;
+            }
+        }
+        self.progress_index = best.1;
+        let q = best.2;
+        let mut remaining = dist(q, self.path[best.1 + 1]);
+        for i in best.1 + 1..n - 1 {
+            remaining += dist(self.path[i], self.path[i + 1]);
+        }
+        (q, remaining)
+    }
+
+    /// The point `ahead_m` along the path from the closest point `q` on segment
+    /// `progress_index`.
+    fn carrot(&self, q: (f64, f64), ahead_m: f64) -> (f64, f64) {
+        let mut left = ahead_m;
+        let mut from = q;
+        for i in self.progress_index + 1..self.path.len() {
+            let to = self.path[i];
+            let d = dist(from, to);
+            if d >= left {
+                let t = left / d.max(1e-12);
+                return (from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t);
+            }
+            left -= d;
+            from = to;
+        }
+        self.path.last().copied().unwrap_or(q)
+    }
+
+    /// Samples of the path from `q` for `ahead_m`, every `step_m`.
+    fn ahead(&self, q: (f64, f64), ahead_m: f64, step_m: f64) -> Vec<(f64, f64)> {
+        let mut out = vec![q];
+        let mut s = step_m;
+        while s <= ahead_m {
+            let c = self.carrot(q, s);
+            if out.last().is_some_and(|l| dist(*l, c) < 1e-9) {
+                break;
+            }
+            out.push(c);
+            s += step_m;
+        }
+        out
+    }
+
+    fn follow(&mut self, inp: &Inputs, task: Task) -> Output {
+        let p = self.params;
+        let here = (inp.pose.x_m, inp.pose.y_m);
+        let goal = (task.goal.x_m, task.goal.y_m);
+        if self.path.is_empty() {
+            return self.stop(BehaviorState::Running, dist(here, goal));
+        }
+        let (q, remaining) = self.progress(here);
+        let to_goal = dist(here, goal);
+        let heading_ok = !task.with_heading
+            || wrap(task.goal.theta_rad - inp.pose.theta_rad).abs() < p.heading_tolerance_rad;
+        if to_goal <= task.tolerance_m && heading_ok {
+            self.done = true;
+            return self.stop(BehaviorState::Succeeded, 0.0);
+        }
+        let moving: Vec<MovingDisc> = inp
+            .tracks
+            .iter()
+            .filter(|t| t.velocity.0.hypot(t.velocity.1) >= p.moving_speed_mps)
+            .copied()
+            .collect();
+        let near: Vec<(f64, f64)> = inp
+            .points
+            .iter()
+            .copied()
+            .filter(|&pt| dist(pt, here) <= p.obstacle_range_m)
+            .collect();
+
+        // Blockage: static points near the path ahead.
+        let ahead = self.ahead(q, p.blocked_lookahead_m.min(remaining), 0.1);
+        let clear_m = p.radius_m + p.safety_margin_m;
+        let blocking: Vec<(f64, f64)> = near
+            .iter()
+            .copied()
+            .filter(|&pt| {
+                !moving
+                    .iter()
+                    .any(|m| dist(pt, m.position) <= m.radius_m + 0.2)
+                    && ahead.iter().any(|&a| dist(a, pt) < clear_m)
+            })
+            .collect();
+        let blocked_now = !blocking.is_empty();
+
+        let (twist, admissible) = if remaining.min(to_goal) <= p.approach_radius_m {
+            (self.approach(inp.pose, task, to_goal, &near, &moving), true)
+        } else {
+            self.window(inp.pose, q, remaining, &near, &moving)
+        };
+        self.last = twist;
+
+        let now = inp.now_s;
+        if blocked_now {
+            self.blocked_since_s.get_or_insert(now);
+        } else {
+            self.blocked_since_s = None;
+        }
+        if !admissible {
+            self.stuck_since_s.get_or_insert(now);
+        } else {
+            self.stuck_since_s = None;
+        }
+        let blocked = self
+            .blocked_since_s
+            .is_some_and(|t| now - t >= p.blocked_debounce_s);
+        let stuck = self.stuck_since_s.is_some_and(|t| now - t >= p.stuck_s);
+        let mut out = self.output(BehaviorState::Running, remaining);
+        if blocked || stuck {
+            let pts = if blocking.is_empty() {
+                vec![self.carrot(q, 0.5)]
+            } else {
+                blocking
+            };
+            let n = pts.len() as f64;
+            let c = (
+                pts.iter().map(|a| a.0).sum::<f64>() / n,
+                pts.iter().map(|a| a.1).sum::<f64>() / n,
+            );
+            let spread = pts.iter().map(|&a| dist(a, c)).fold(0.0, f64::max);
+            out.state = BehaviorState::Blocked;
+            out.blocked_at = c;
+            out.blocked_radius_m = spread + clear_m;
+        }
+        out
+    }
+
+    /// The final approach: polar controller, saturated and slowed near obstacles.
+    fn approach(
+        &self,
+        pose: Pose2D,
+        task: Task,
+        to_goal: f64,
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> Twist2D {
+        let p = &self.params;
+        let goal = if task.with_heading {
+            task.goal
+        } else {
+            // Position only: approach along the current bearing, so β stays near 0.
+            Pose2D {
+                theta_rad: (task.goal.y_m - pose.y_m).atan2(task.goal.x_m - pose.x_m),
+                ..task.goal
+            }
+        };
+        let (mut v, mut w) = if to_goal <= task.tolerance_m {
+            // Position reached, heading not yet: turn in place.
+            (0.0, 2.0 * wrap(task.goal.theta_rad - pose.theta_rad))
+        } else {
+            let (v, w) = polar_control(pose, goal, PolarGains::BOOK);
+            let alpha = wrap((goal.y_m - pose.y_m).atan2(goal.x_m - pose.x_m) - pose.theta_rad);
+            // Goal behind (an overshoot): turn before driving.
+            (if alpha.abs() > FRAC_PI_2 { 0.0 } else { v }, w)
+        };
+        let front = near
+            .iter()
+            .map(|&q| dist(q, (pose.x_m, pose.y_m)) - p.radius_m)
+            .fold(f64::INFINITY, f64::min);
+        let v_cap = (0.4 * p.max_speed_mps)
+            .min((2.0 * p.decel_mps2 * (front - p.safety_margin_m).max(0.0)).sqrt());
+        v = v.clamp(-0.1, v_cap.max(0.0));
+        w = w.clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
+        // Moving obstacles: no faster than what still brakes before where they will be.
+        if v > 0.0 && !moving.is_empty() {
+            let free = dwa::free_arc_length_among(
+                pose,
+                v,
+                w,
+                &[],
+                moving,
+                p.radius_m + p.safety_margin_m,
+                1.0,
+            );
+            v = v.min((2.0 * p.decel_mps2 * (free - 0.05).max(0.0)).sqrt());
+        }
+        self.ramp(Twist2D {
+            v_mps: v,
+            omega_radps: w,
+        })
+    }
+
+    /// Limits the change from the last command to the acceleration limits.
+    fn ramp(&self, t: Twist2D) -> Twist2D {
+        let p = &self.params;
+        let dv = p.accel_mps2.max(p.decel_mps2) * p.dt_s;
+        let dw = p.yaw_accel_radps2 * p.dt_s;
+        Twist2D {
+            v_mps: t.v_mps.clamp(self.last.v_mps - dv, self.last.v_mps + dv),
+            omega_radps: t
+                .omega_radps
+                .clamp(self.last.omega_radps - dw, self.last.omega_radps + dw),
+        }
+    }
+
+    /// The dynamic window towards the carrot. Returns the command and whether any admissible
+    /// command other than stopping existed.
+    fn window(
+        &self,
+        pose: Pose2D,
+        q: (f64, f64),
+        remaining: f64,
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> (Twist2D, bool) {
+        let p = &self.params;
+        let speed_frac = (self.last.v_mps / p.max_speed_mps).clamp(0.0, 1.0);
+        let look = p.lookahead_m * (0.5 + 0.5 * speed_frac);
+        let carrot = self.carrot(q, look);
+        let kappa = pure_pursuit_curvature(pose, carrot.0, carrot.1);
+        let v_turn = p.max_speed_mps / (1.0 + p.turn_slowdown * kappa.abs());
+        let v_goal = (2.0 * p.decel_mps2 * 0.5 * remaining).sqrt();
+        let v_max = p.max_speed_mps.min(v_turn).min(v_goal.max(0.1));
+        let dt = p.dt_s;
+        let limits = DwaLimits {
+            v_min_mps: 0.0,
+            v_max_mps: v_max.max(self.last.v_mps - p.accel_mps2 * dt).max(0.0),
+            omega_max_radps: p.max_yaw_rate_radps,
+            accel_mps2: p.accel_mps2,
+            yaw_accel_radps2: p.yaw_accel_radps2,
+            dt_s: dt,
+            v_resolution_mps: (p.accel_mps2 * dt / 2.0).max(0.005),
+            omega_resolution_radps: (p.yaw_accel_radps2 * dt / 4.0).max(0.01),
+            horizon_s: 2.0,
+            radius_m: p.radius_m + p.safety_margin_m,
+        };
+        let objective = Objective::Normalised {
+            alpha: 1.0,
+            beta: 0.4,
+            gamma: 0.3,
+            dist_cap_m: 1.5,
+            heading_after_s: 0.5,
+        };
+        // The window is centred on the last command, allowing braking at full deceleration.
+        let mut candidates = dwa::evaluate_among(
+            &limits,
+            &objective,
+            pose,
+            self.last.v_mps.min(limits.v_max_mps),
+            self.last.omega_radps,
+            carrot,
+            near,
+            moving,
+        );
+        // Heading far off the carrot: turn first (only in-place candidates).
+        let bearing = (carrot.1 - pose.y_m).atan2(carrot.0 - pose.x_m);
+        if wrap(bearing - pose.theta_rad).abs() > 1.2 {
+            let slow: Vec<_> = candidates
+                .iter()
+                .copied()
+                .filter(|c| c.v_mps <= self.last.v_mps.min(0.1) + 1e-9)
+                .collect();
+            if !slow.is_empty() {
+                candidates = slow;
+            }
+        }
+        let moving_ok = candidates
+            .iter()
+            .any(|c| c.v_mps > 1e-3 || c.omega_radps.abs() > 1e-3);
+        match dwa::choose(&candidates) {
+            Some(c) => (
+                Twist2D {
+                    v_mps: c.v_mps,
+                    omega_radps: c.omega_radps,
+                },
+                moving_ok,
+            ),
+            None => {
+                // Nothing admissible: brake.
+                let v = (self.last.v_mps - p.decel_mps2 * dt).max(0.0);
+                (
+                    Twist2D {
+                        v_mps: v,
+                        omega_radps: 0.0,
+                    },
+                    false,
+                )
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

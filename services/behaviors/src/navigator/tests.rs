@@ -1,0 +1,184 @@
+use super::*;
+
+/// Drives a unicycle with the navigator's commands for up to `t_max` seconds, seeing the
+/// `obstacles` (points); returns the final output, the closest approach and the time.
+fn drive(
+    nav: &mut Navigator,
+    start: Pose2D,
+    obstacles: &[(f64, f64)],
+    t_max: f64,
+) -> (Output, f64, f64) {
+    let p = nav.params;
+    let mut pose = start;
+    let mut t = 0.0;
+    let mut closest = f64::INFINITY;
+    loop {
+        let visible: Vec<(f64, f64)> = obstacles
+            .iter()
+            .copied()
+            .filter(|&q| dist(q, (pose.x_m, pose.y_m)) < 8.0)
+            .collect();
+        let out = nav.step(&Inputs {
+            now_s: t,
+            pose,
+            points: &visible,
+            tracks: &[],
+        });
+        let Twist2D { v_mps, omega_radps } = out.twist;
+        assert!(
+            v_mps.is_finite() && omega_radps.is_finite(),
+            "NaN at t = {t}"
+        );
+        assert!(
+            v_mps <= p.max_speed_mps + 1e-9 && v_mps >= -0.1 - 1e-9,
+            "v = {v_mps}"
+        );
+        assert!(
+            omega_radps.abs() <= p.max_yaw_rate_radps + 1e-9,
+            "ω = {omega_radps}"
+        );
+        for &q in obstacles {
+            closest = closest.min(dist(q, (pose.x_m, pose.y_m)) - p.radius_m);
+        }
+        if matches!(out.state, BehaviorState::Succeeded | BehaviorState::Blocked) || t >= t_max {
+            return (out, closest, t);
+        }
+        pose.theta_rad += omega_radps * p.dt_s;
+        pose.x_m += v_mps * pose.theta_rad.cos() * p.dt_s;
+        pose.y_m += v_mps * pose.theta_rad.sin() * p.dt_s;
+        t += p.dt_s;
+    }
+}
+
+fn follow(goal: (f64, f64)) -> Task {
+    Task {
+        goal_id: 1,
+        behavior: BehaviorKind::FollowPath,
+        goal: Pose2D {
+            x_m: goal.0,
+            y_m: goal.1,
+            theta_rad: 0.0,
+        },
+        tolerance_m: 0.1,
+        with_heading: false,
+    }
+}
+
+/// Points every 5 cm along a segment.
+fn wall(a: (f64, f64), b: (f64, f64)) -> Vec<(f64, f64)> {
+    let n = (dist(a, b) / 0.05).ceil() as usize;
+    (0..=n)
+        .map(|k| {
+            let t = k as f64 / n as f64;
+            (a.0 + (b.0 - a.0) * t, a.1 + (b.1 - a.1) * t)
+        })
+        .collect()
+}
+
+#[test]
+fn follows_an_l_shaped_corridor_to_the_goal() {
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(follow((4.0, 4.0))));
+    nav.set_path(1, &[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)]);
+    // A corridor 1.2 m wide around the path.
+    let mut walls = wall((-1.0, -0.6), (4.6, -0.6));
+    walls.extend(wall((4.6, -0.6), (4.6, 5.0)));
+    walls.extend(wall((-1.0, 0.6), (3.4, 0.6)));
+    walls.extend(wall((3.4, 0.6), (3.4, 5.0)));
+    let (out, closest, t) = drive(&mut nav, Pose2D::default(), &walls, 60.0);
+    assert_eq!(out.state, BehaviorState::Succeeded, "after {t} s");
+    assert!(closest > 0.05, "kept clear of the walls: {closest}");
+    assert!(t < 25.0, "took {t} s for 8 m");
+}
+
+#[test]
+fn an_obstacle_on_the_path_stops_the_robot_and_is_reported_where_it_is() {
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(follow((6.0, 0.0))));
+    nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+    // A wall across the corridor at x = 3 from y = −1 to 1, and the corridor's sides.
+    let mut pts = wall((3.0, -1.0), (3.0, 1.0));
+    pts.extend(wall((-1.0, -1.0), (7.0, -1.0)));
+    pts.extend(wall((-1.0, 1.0), (7.0, 1.0)));
+    let (out, closest, _) = drive(&mut nav, Pose2D::default(), &pts, 30.0);
+    assert_eq!(out.state, BehaviorState::Blocked);
+    assert!((out.blocked_at.0 - 3.0).abs() < 0.1, "{:?}", out.blocked_at);
+    assert!(out.blocked_at.1.abs() < 0.3, "{:?}", out.blocked_at);
+    assert!(out.blocked_radius_m >= 0.3);
+    assert!(closest > 0.0, "no contact: {closest}");
+}
+
+#[test]
+fn a_crossing_mover_is_not_a_blockage() {
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(follow((6.0, 0.0))));
+    nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+    let mover = MovingDisc {
+        position: (1.0, 0.0),
+        velocity: (0.0, 0.5),
+        radius_m: 0.2,
+    };
+    let points = [(1.0, -0.2), (0.85, 0.0), (1.0, 0.2)];
+    let out = nav.step(&Inputs {
+        now_s: 0.0,
+        pose: Pose2D::default(),
+        points: &points,
+        tracks: &[mover],
+    });
+    let later = nav.step(&Inputs {
+        now_s: 1.0,
+        pose: Pose2D::default(),
+        points: &points,
+        tracks: &[mover],
+    });
+    assert_eq!(out.state, BehaviorState::Running);
+    assert_eq!(later.state, BehaviorState::Running);
+}
+
+#[test]
+fn rotate_in_place_turns_a_full_circle_then_succeeds() {
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(Task {
+        behavior: BehaviorKind::RotateInPlace,
+        ..follow((0.0, 0.0))
+    }));
+    let (out, _, t) = drive(&mut nav, Pose2D::default(), &[], 30.0);
+    assert_eq!(out.state, BehaviorState::Succeeded);
+    let w = NavParams::default().max_yaw_rate_radps * 0.6;
+    assert!(t > TAU / w && t < TAU / w + 2.0, "{t}");
+}
+
+#[test]
+fn a_pose_goal_ends_aligned() {
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(Task {
+        goal: Pose2D {
+            x_m: 2.0,
+            y_m: 0.0,
+            theta_rad: FRAC_PI_2,
+        },
+        with_heading: true,
+        ..follow((2.0, 0.0))
+    }));
+    nav.set_path(1, &[(0.0, 0.0), (2.0, 0.0)]);
+    let mut pose = Pose2D::default();
+    let mut last = None;
+    for k in 0..600 {
+        let out = nav.step(&Inputs {
+            now_s: k as f64 * 0.05,
+            pose,
+            points: &[],
+            tracks: &[],
+        });
+        if out.state == BehaviorState::Succeeded {
+            last = Some(pose);
+            break;
+        }
+        pose.theta_rad += out.twist.omega_radps * 0.05;
+        pose.x_m += out.twist.v_mps * pose.theta_rad.cos() * 0.05;
+        pose.y_m += out.twist.v_mps * pose.theta_rad.sin() * 0.05;
+    }
+    let end = last.expect("succeeded");
+    assert!(dist((end.x_m, end.y_m), (2.0, 0.0)) <= 0.1);
+    assert!(wrap(end.theta_rad - FRAC_PI_2).abs() < 0.1);
+}

@@ -1,0 +1,335 @@
+//! The behaviors process: runs the [`Navigator`] at a fixed rate on `pose`, `odom`, `scan`,
+//! `path` and `behavior_cmd`; publishes `cmd_vel`, `behavior_status` and, from its laser
+//! tracker, `tracked_obstacles`.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use serde::Deserialize;
+use strata_interfaces::catalogue::{
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CMD_VEL, ODOM, PATH, POSE, SCAN, TRACKED_OBSTACLES,
+};
+use strata_interfaces::msg::{
+    BehaviorCommand, BehaviorKind, BehaviorStatus, GoalKind, LaserScan, Point2D, Pose2D,
+    TrackedObstacle, TrackedObstacles, VelocityCommand,
+};
+use strata_interfaces::EnumField;
+use strata_runtime::config::ConfigError;
+use strata_runtime::manifest::{MountPose, ProcessSpec};
+use strata_runtime::maps::{DistanceField, OccupancyGrid};
+use strata_runtime::{Executor, Flow, ProcessContext, RobotDescription, Wake};
+
+use crate::dwa::MovingDisc;
+use crate::navigator::{Inputs, NavParams, Navigator, Task};
+use crate::tracker::{clusters, Tracker, TrackerParams};
+
+/// `[process.config]` of a behaviors process.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The static map the tracker explains laser points with (any world file the simulator
+    /// reads, relative to the manifest). Without one every point is unexplained.
+    pub map: Option<PathBuf>,
+    /// Map resolution for the tracker's distance field, metres.
+    pub map_resolution_m: f64,
+    /// Control rate, Hz.
+    pub rate_hz: f64,
+    /// Local obstacle avoidance: `dwa` (the dynamic window).
+    pub avoidance: String,
+    /// Cruise speed, m/s (at most the robot's top speed).
+    pub max_speed_mps: f64,
+    /// Yaw-rate limit, rad/s (at most the robot's).
+    pub max_yaw_rate_radps: f64,
+    /// Look-ahead distance at cruise speed, metres.
+    pub lookahead_m: f64,
+    /// Final approach within this of the goal, metres.
+    pub approach_radius_m: f64,
+    /// Distance kept from obstacles beyond the footprint, metres.
+    pub safety_margin_m: f64,
+    /// A blockage must persist this long before it is reported, seconds.
+    pub blocked_debounce_s: f64,
+    /// How far ahead along the path blockage is looked for, metres.
+    pub blocked_lookahead_m: f64,
+    /// A pose older than this stops the robot, milliseconds.
+    pub pose_timeout_ms: u64,
+    /// Goal tolerance when the command gives none, metres.
+    pub default_tolerance_m: f64,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            map: None,
+            map_resolution_m: 0.05,
+            rate_hz: 20.0,
+            avoidance: "dwa".into(),
+            max_speed_mps: 0.6,
+            max_yaw_rate_radps: 1.5,
+            lookahead_m: 0.8,
+            approach_radius_m: 0.4,
+            safety_margin_m: 0.05,
+            blocked_debounce_s: 0.3,
+            blocked_lookahead_m: 2.0,
+            pose_timeout_ms: 500,
+            default_tolerance_m: 0.1,
+        }
+    }
+}
+
+impl Config {
+    fn validate(&self, robot: &RobotDescription) -> Result<(), String> {
+        if self.avoidance != "dwa" {
+            return Err(format!(
+                "avoidance `{}` is not available in the process; expected `dwa` (VFH+, the \
+                 potential field and Bug2 exist as library code only)",
+                self.avoidance
+            ));
+        }
+        for (key, v) in [
+            ("rate_hz", self.rate_hz),
+            ("max_speed_mps", self.max_speed_mps),
+            ("max_yaw_rate_radps", self.max_yaw_rate_radps),
+            ("lookahead_m", self.lookahead_m),
+            ("approach_radius_m", self.approach_radius_m),
+            ("map_resolution_m", self.map_resolution_m),
+            ("default_tolerance_m", self.default_tolerance_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{key} must be a finite number greater than 0"));
+            }
+        }
+        for (key, v) in [
+            ("safety_margin_m", self.safety_margin_m),
+            ("blocked_debounce_s", self.blocked_debounce_s),
+            ("blocked_lookahead_m", self.blocked_lookahead_m),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key} must be a finite number ≥ 0"));
+            }
+        }
+        if self.max_speed_mps > robot.max_speed_mps {
+            return Err(format!(
+                "max_speed_mps {} exceeds the robot's max_speed_mps {}",
+                self.max_speed_mps, robot.max_speed_mps
+            ));
+        }
+        if self.max_yaw_rate_radps > robot.max_yaw_rate_radps {
+            return Err(format!(
+                "max_yaw_rate_radps {} exceeds the robot's max_yaw_rate_radps {}",
+                self.max_yaw_rate_radps, robot.max_yaw_rate_radps
+            ));
+        }
+        Ok(())
+    }
+
+    /// The navigator's parameters for this robot.
+    pub fn nav_params(&self, robot: &RobotDescription) -> NavParams {
+        NavParams {
+            radius_m: robot.footprint_radius_m,
+            safety_margin_m: self.safety_margin_m,
+            max_speed_mps: self.max_speed_mps,
+            max_yaw_rate_radps: self.max_yaw_rate_radps,
+            accel_mps2: robot.max_accel_mps2,
+            decel_mps2: robot.max_decel_mps2,
+            yaw_accel_radps2: robot.max_yaw_accel_radps2,
+            dt_s: 1.0 / self.rate_hz,
+            lookahead_m: self.lookahead_m,
+            approach_radius_m: self.approach_radius_m,
+            blocked_lookahead_m: self.blocked_lookahead_m,
+            blocked_debounce_s: self.blocked_debounce_s,
+            ..NavParams::default()
+        }
+    }
+}
+
+/// Parses and validates a behaviors process's configuration.
+pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Config, ConfigError> {
+    let config: Config = spec.parse_config()?;
+    config.validate(robot).map_err(|m| {
+        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
+        e.line = spec.config_line;
+        e
+    })?;
+    Ok(config)
+}
+
+fn sensor_pose(pose: Pose2D, mount: &MountPose) -> Pose2D {
+    let (s, c) = pose.theta_rad.sin_cos();
+    Pose2D {
+        x_m: pose.x_m + c * mount.x_m - s * mount.y_m,
+        y_m: pose.y_m + s * mount.x_m + c * mount.y_m,
+        theta_rad: pose.theta_rad + mount.theta_rad,
+    }
+}
+
+/// The scan's hits as map-frame points.
+pub fn scan_points(scan: &LaserScan, sensor: Pose2D) -> Vec<(f64, f64)> {
+    let Ok(ranges) = scan.ranges_m.as_slice() else {
+        return Vec::new();
+    };
+    ranges
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.is_finite() && **r >= scan.range_min_m && **r < scan.range_max_m)
+        .map(|(i, &r)| {
+            let a = sensor.theta_rad
+                + f64::from(scan.angle_min_rad)
+                + f64::from(scan.angle_increment_rad) * i as f64;
+            let r = f64::from(r);
+            (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin())
+        })
+        .collect()
+}
+
+fn task_of(cmd: &BehaviorCommand, default_tolerance_m: f64) -> Option<Task> {
+    let behavior = cmd.behavior.get().ok()?;
+    if behavior == BehaviorKind::Idle {
+        return None;
+    }
+    Some(Task {
+        goal_id: cmd.goal_id,
+        behavior,
+        goal: cmd.goal,
+        tolerance_m: if cmd.tolerance_m > 0.0 {
+            cmd.tolerance_m
+        } else {
+            default_tolerance_m
+        },
+        with_heading: cmd.goal_kind.get() == Ok(GoalKind::Pose),
+    })
+}
+
+/// Runs the behaviors process until SIGTERM; `map` is the static map for the tracker.
+pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()> {
+    let robot = ctx.robot().clone();
+    let config = check_config(&ctx.process, &robot)?;
+    let field: Option<DistanceField> = map.map(|m| m.distance_field());
+    let mut nav = Navigator::new(config.nav_params(&robot));
+    let mut tracker = Tracker::default();
+    let tracker_params = TrackerParams::default();
+    let node = ctx.node()?;
+    let cmd_vel = node.publisher(CMD_VEL)?;
+    let status_pub = node.publisher(BEHAVIOR_STATUS)?;
+    let tracks_pub = node.publisher(TRACKED_OBSTACLES)?;
+    let commands = node.subscriber(BEHAVIOR_CMD)?;
+    let paths = node.subscriber(PATH)?;
+    let poses = node.subscriber(POSE)?;
+    let odoms = node.subscriber(ODOM)?;
+    let scans = node.subscriber(SCAN)?;
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
+    let pose_timeout_ns = config.pose_timeout_ms * 1_000_000;
+    let mut pose: Option<(u64, Pose2D)> = None;
+    let mut points: Vec<(f64, f64)> = Vec::new();
+    let mut command: Option<BehaviorCommand> = None;
+    let mut path: Option<strata_interfaces::msg::Path> = None;
+    let mut measured_v = 0.0;
+    tracing::info!(rate_hz = config.rate_hz, avoidance = %config.avoidance, "behaviors ready");
+    exec.run(|wake| {
+        let Wake::Tick { now_ns } = wake else {
+            return Flow::Continue;
+        };
+        if let Ok(Some(p)) = poses.take_latest() {
+            pose = Some((p.header.stamp_ns, p.pose));
+        }
+        if let Ok(Some(o)) = odoms.take_latest() {
+            measured_v = o.twist.v_mps;
+        }
+        if let Ok(Some(c)) = commands.take_latest() {
+            command = Some(c);
+        }
+        if let Ok(Some(p)) = paths.take_latest() {
+            path = Some(p);
+        }
+        let now_s = now_ns as f64 * 1e-9;
+        let fresh = pose.filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns);
+        if let (Ok(Some(scan)), Some((_, p))) = (scans.take_latest(), fresh) {
+            let sensor = sensor_pose(p, &robot.laser_mount);
+            points = scan_points(&scan, sensor);
+            let seen = clusters(
+                &scan,
+                sensor,
+                |x, y| field.as_ref().map_or(f64::INFINITY, |f| f.distance(x, y)),
+                &tracker_params,
+            );
+            tracker.update(now_s, &seen, &tracker_params);
+            let mut msg = TrackedObstacles::default();
+            let list: Vec<TrackedObstacle> = tracker
+                .tracks()
+                .iter()
+                .filter(|t| t.n_updates >= 3)
+                .take(TrackedObstacles::MAX_OBSTACLES)
+                .map(|t| TrackedObstacle {
+                    track_id: t.id,
+                    position: Point2D {
+                        x_m: t.position.0,
+                        y_m: t.position.1,
+                    },
+                    vx_mps: t.velocity.0,
+                    vy_mps: t.velocity.1,
+                    radius_m: t.radius_m,
+                    ..Default::default()
+                })
+                .collect();
+            if msg.obstacles.set(&list).is_ok() {
+                let _ = tracks_pub.publish(msg);
+            }
+        }
+        let task = command
+            .as_ref()
+            .and_then(|c| task_of(c, config.default_tolerance_m));
+        nav.set_task(task);
+        if let (Some(t), Some(p)) = (task, path.as_ref()) {
+            if p.goal_id == t.goal_id {
+                if let Ok(pts) = p.points.as_slice() {
+                    let pts: Vec<(f64, f64)> = pts.iter().map(|q| (q.x_m, q.y_m)).collect();
+                    nav.set_path(p.plan_id, &pts);
+                }
+            }
+        }
+        let Some((_, here)) = fresh else {
+            // No current pose: hold still.
+            let _ = cmd_vel.publish(VelocityCommand::default());
+            return Flow::Continue;
+        };
+        let tracks: Vec<MovingDisc> = tracker
+            .tracks()
+            .iter()
+            .filter(|t| t.n_updates >= 3)
+            .map(|t| MovingDisc {
+                position: t.position,
+                velocity: t.velocity,
+                radius_m: t.radius_m,
+            })
+            .collect();
+        nav.limit_speed_to(measured_v);
+        let out = nav.step(&Inputs {
+            now_s,
+            pose: here,
+            points: &points,
+            tracks: &tracks,
+        });
+        if let Err(e) = cmd_vel.publish(VelocityCommand {
+            twist: out.twist,
+            ..Default::default()
+        }) {
+            tracing::warn!(error = %e, "cmd_vel not sent");
+        }
+        let (goal_id, behavior) = task.map_or((0, BehaviorKind::Idle), |t| (t.goal_id, t.behavior));
+        let _ = status_pub.publish(BehaviorStatus {
+            goal_id,
+            plan_id: nav.plan_id(),
+            behavior: EnumField::new(behavior),
+            state: EnumField::new(out.state),
+            distance_remaining_m: out.remaining_m,
+            blocked_at: Point2D {
+                x_m: out.blocked_at.0,
+                y_m: out.blocked_at.1,
+            },
+            blocked_radius_m: out.blocked_radius_m,
+            ..Default::default()
+        });
+        Flow::Continue
+    })?;
+    Ok(())
+}

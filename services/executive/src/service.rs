@@ -1,0 +1,354 @@
+//! The executive process: runs the [`Mission`] on `goal`, `cancel`, `behavior_status`,
+//! `navigation_events` and the planner's answers; sends plan requests, publishes
+//! `behavior_cmd` and `mission_status`.
+
+use std::time::Duration;
+
+use serde::Deserialize;
+use strata_interfaces::catalogue::{
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, MISSION_STATUS, NAVIGATION_EVENTS, PLAN, POSE,
+};
+use strata_interfaces::msg::{
+    BehaviorCommand, BehaviorKind, Goal, GoalKind, MissionState, MissionStatus, PlanReason,
+    PlanRequest, PlanResponse, PlannerKind, Pose2D,
+};
+use strata_interfaces::EnumField;
+use strata_runtime::config::ConfigError;
+use strata_runtime::manifest::ProcessSpec;
+use strata_runtime::node::PendingRequest;
+use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+
+use crate::mission::{Action, GoalSpec, Mission};
+use crate::replan::ReplanConfig;
+
+/// One goal of the manifest's mission.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalConfig {
+    /// Target x, metres (map frame).
+    pub x_m: f64,
+    /// Target y, metres.
+    pub y_m: f64,
+    /// Final heading, radians; given means the heading matters.
+    pub theta_rad: Option<f64>,
+    /// Position tolerance, metres (default: the process's `default_tolerance_m`).
+    pub tolerance_m: Option<f64>,
+    /// Pass through without stopping.
+    #[serde(default)]
+    pub waypoint: bool,
+}
+
+/// `[process.config]` of an executive process.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The mission: goals in order (more arrive on `goal`).
+    pub goals: Vec<GoalConfig>,
+    /// Loop rate, Hz.
+    pub rate_hz: f64,
+    /// Tolerance of goals that give none, metres.
+    pub default_tolerance_m: f64,
+    /// Tolerance of waypoints that give none, metres.
+    pub waypoint_tolerance_m: f64,
+    /// A plan not answered within this is asked for again, milliseconds.
+    pub plan_timeout_ms: u64,
+    /// Plan requests per goal before it is aborted as timed out.
+    pub plan_attempts: u32,
+    /// The replanning rules the supervisor runs for this mission (algorithms.md §8).
+    pub replan: ReplanConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            goals: Vec::new(),
+            rate_hz: 10.0,
+            default_tolerance_m: 0.1,
+            waypoint_tolerance_m: 0.3,
+            plan_timeout_ms: 5000,
+            plan_attempts: 3,
+            replan: ReplanConfig::default(),
+        }
+    }
+}
+
+impl Config {
+    fn validate(&self) -> Result<(), String> {
+        for (i, g) in self.goals.iter().enumerate() {
+            let finite = g.x_m.is_finite()
+                && g.y_m.is_finite()
+                && g.theta_rad.is_none_or(f64::is_finite)
+                && g.tolerance_m.is_none_or(|t| t.is_finite() && t > 0.0);
+            if !finite {
+                return Err(format!(
+                    "goals[{i}]: coordinates must be finite and tolerance_m positive"
+                ));
+            }
+        }
+        for (key, v) in [
+            ("rate_hz", self.rate_hz),
+            ("default_tolerance_m", self.default_tolerance_m),
+            ("waypoint_tolerance_m", self.waypoint_tolerance_m),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{key} must be a finite number greater than 0"));
+            }
+        }
+        if self.plan_timeout_ms == 0 || self.plan_attempts == 0 {
+            return Err("plan_timeout_ms and plan_attempts must be positive".into());
+        }
+        let r = &self.replan;
+        for (key, v) in [
+            ("replan.debounce_s", r.debounce_s),
+            ("replan.min_interval_s", r.min_interval_s),
+            ("replan.budget_window_s", r.budget_window_s),
+            ("replan.no_progress_min_m", r.no_progress_min_m),
+            ("replan.no_progress_window_s", r.no_progress_window_s),
+            ("replan.deviation_m", r.deviation_m),
+            ("replan.timeout_margin_s", r.timeout_margin_s),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(format!("{key} must be a finite number ≥ 0"));
+            }
+        }
+        if !(r.nominal_speed_mps.is_finite() && r.nominal_speed_mps > 0.0) {
+            return Err("replan.nominal_speed_mps must be greater than 0".into());
+        }
+        Ok(())
+    }
+
+    fn goal_spec(&self, g: &GoalConfig) -> GoalSpec {
+        let kind = if g.waypoint {
+            GoalKind::Waypoint
+        } else if g.theta_rad.is_some() {
+            GoalKind::Pose
+        } else {
+            GoalKind::Position
+        };
+        GoalSpec {
+            goal_id: 0,
+            pose: Pose2D {
+                x_m: g.x_m,
+                y_m: g.y_m,
+                theta_rad: g.theta_rad.unwrap_or(0.0),
+            },
+            tolerance_m: g.tolerance_m.unwrap_or(if g.waypoint {
+                self.waypoint_tolerance_m
+            } else {
+                self.default_tolerance_m
+            }),
+            kind,
+        }
+    }
+
+    /// A `goal` message as a mission goal, or why it is refused.
+    pub fn goal_from_message(&self, g: &Goal) -> Result<GoalSpec, String> {
+        let p = g.pose;
+        if !(p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite()) {
+            return Err("goal pose must be finite".into());
+        }
+        let kind = g.kind.get().map_err(|e| e.to_string())?;
+        if !(g.tolerance_m.is_finite() && g.tolerance_m >= 0.0) {
+            return Err("goal tolerance must be finite and not negative".into());
+        }
+        let tolerance_m = if g.tolerance_m > 0.0 {
+            g.tolerance_m
+        } else if kind == GoalKind::Waypoint {
+            self.waypoint_tolerance_m
+        } else {
+            self.default_tolerance_m
+        };
+        Ok(GoalSpec {
+            goal_id: g.goal_id,
+            pose: p,
+            tolerance_m,
+            kind,
+        })
+    }
+}
+
+/// Parses and validates an executive process's configuration.
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
+    let config: Config = spec.parse_config()?;
+    config.validate().map_err(|m| {
+        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
+        e.line = spec.config_line;
+        e
+    })?;
+    Ok(config)
+}
+
+fn status_message(m: &Mission) -> MissionStatus {
+    let s = m.status();
+    MissionStatus {
+        goal_id: s.goal_id,
+        goal_index: s.goal_index,
+        n_goals: s.n_goals,
+        state: EnumField::new(s.state),
+        abort_reason: EnumField::new(s.abort_reason),
+        replans: s.replans,
+        n_succeeded: s.n_succeeded,
+        distance_remaining_m: s.distance_remaining_m,
+        ..Default::default()
+    }
+}
+
+/// Runs the executive process until SIGTERM.
+pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
+    let config = check_config(&ctx.process)?;
+    let node = ctx.node()?;
+    let planner = node.client(PLAN)?;
+    let commands = node.publisher(BEHAVIOR_CMD)?;
+    let status_pub = node.publisher(MISSION_STATUS)?;
+    let status_in = node.subscriber(MISSION_STATUS)?;
+    let goals = node.subscriber(GOAL)?;
+    let cancels = node.subscriber(CANCEL)?;
+    let behavior = node.subscriber(BEHAVIOR_STATUS)?;
+    let navigation = node.subscriber(NAVIGATION_EVENTS)?;
+    let poses = node.subscriber(POSE)?;
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
+    exec.add_input(&goals, None);
+    exec.add_input(&cancels, None);
+
+    let mut mission = Mission::new(config.plan_timeout_ms as f64 * 1e-3, config.plan_attempts);
+    // A restarted executive resumes where the mission was: goals its predecessor finished are
+    // not driven again.
+    let mut skip = 0usize;
+    let mut previous = None;
+    let looked = std::time::Instant::now();
+    while previous.is_none() && looked.elapsed() < Duration::from_millis(300) {
+        previous = status_in.take_latest().ok().flatten();
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    drop(status_in);
+    if let Some(last) = previous {
+        let done = matches!(
+            last.state.get(),
+            Ok(MissionState::Succeeded | MissionState::Aborted | MissionState::Cancelled)
+        );
+        if last.n_goals > 0 {
+            skip = last.goal_index as usize + usize::from(done);
+            tracing::info!(
+                resumed_at = skip,
+                "resuming the mission of a previous executive"
+            );
+        }
+    }
+    for g in config.goals.iter().skip(skip) {
+        mission.push(config.goal_spec(g));
+    }
+    tracing::info!(
+        goals = config.goals.len() - skip.min(config.goals.len()),
+        "mission loaded"
+    );
+    let mut pose: Option<Pose2D> = None;
+    let mut pending: Vec<PendingRequest<PlanRequest, PlanResponse>> = Vec::new();
+    let mut last_status: Option<MissionStatus> = None;
+
+    exec.run(|wake| {
+        let now_ns = node.clock().now_ns();
+        let now_s = now_ns as f64 * 1e-9;
+        let mut actions = Vec::new();
+        if let Ok(Some(p)) = poses.take_latest() {
+            pose = Some(p.pose);
+        }
+        while let Ok(Some(g)) = goals.receive() {
+            match config.goal_from_message(&g) {
+                Ok(spec) => {
+                    let id = mission.push(spec);
+                    tracing::info!(goal_id = id, x_m = spec.pose.x_m, y_m = spec.pose.y_m, "goal queued");
+                }
+                Err(e) => tracing::warn!(error = %e, "goal refused"),
+            }
+        }
+        while let Ok(Some(c)) = cancels.receive() {
+            tracing::info!(goal_id = c.goal_id, "cancel");
+            actions.extend(mission.cancel(c.goal_id));
+        }
+        while let Ok(Some(s)) = behavior.receive() {
+            actions.extend(mission.behavior(now_s, &s));
+        }
+        while let Ok(Some(e)) = navigation.receive() {
+            tracing::info!(goal_id = e.goal_id, action = ?e.action.get(), reason = ?e.abort_reason.get(), "navigation event");
+            actions.extend(mission.navigation(&e));
+        }
+        pending.retain(|p| match p.try_response() {
+            Ok(Some(r)) => {
+                actions.extend(mission.planned(&r.path));
+                false
+            }
+            Ok(None) => p.is_connected(),
+            Err(_) => false,
+        });
+        // A goal that just ended is reported for one cycle before the next one starts.
+        let ended = actions.contains(&Action::Idle);
+        if matches!(wake, Wake::Tick { .. }) && !ended {
+            actions.extend(mission.tick(now_s));
+        }
+        for a in actions {
+            match a {
+                Action::Plan { goal, reason } => {
+                    let Some(start) = pose else {
+                        tracing::warn!("no pose yet: the plan request waits for a retry");
+                        continue;
+                    };
+                    let req = PlanRequest {
+                        goal_id: goal.goal_id,
+                        start,
+                        goal: goal.pose,
+                        reason: EnumField::new(reason),
+                        planner: EnumField::new(PlannerKind::Default),
+                        ..Default::default()
+                    };
+                    match planner.request(req) {
+                        Ok(p) => pending.push(p),
+                        Err(e) => tracing::warn!(error = %e, "plan request not sent"),
+                    }
+                    if reason == PlanReason::NewGoal {
+                        tracing::info!(goal_id = goal.goal_id, x_m = goal.pose.x_m, y_m = goal.pose.y_m, "goal started");
+                    }
+                }
+                Action::Behave {
+                    goal,
+                    behavior,
+                    plan_id,
+                } => {
+                    let _ = commands.publish(BehaviorCommand {
+                        goal_id: goal.goal_id,
+                        plan_id,
+                        behavior: EnumField::new(behavior),
+                        goal_kind: EnumField::new(goal.kind),
+                        goal: goal.pose,
+                        tolerance_m: goal.tolerance_m,
+                        ..Default::default()
+                    });
+                }
+                Action::Idle => {
+                    if let Some(o) = mission.outcomes().last() {
+                        tracing::info!(
+                            goal_id = o.goal.goal_id,
+                            index = o.index,
+                            outcome = ?o.state,
+                            reason = ?o.reason,
+                            replans = o.replans,
+                            "goal ended"
+                        );
+                    }
+                    let _ = commands.publish(BehaviorCommand {
+                        behavior: EnumField::new(BehaviorKind::Idle),
+                        ..Default::default()
+                    });
+                }
+            }
+        }
+        let status = status_message(&mission);
+        let changed = last_status.is_none_or(|l| MissionStatus { header: l.header, ..status } != l);
+        if changed || matches!(wake, Wake::Tick { .. }) {
+            let _ = status_pub.publish(status);
+            last_status = Some(status);
+        }
+        Flow::Continue
+    })?;
+    Ok(())
+}

@@ -1,0 +1,594 @@
+//! The supervisor's navigation duty (design.md §6, algorithms.md §8): it runs the replanning
+//! rules ([`ReplanRules`]) on what behaviors, the executive and the planner publish; asks the
+//! planner for a new path from the current pose when the path is blocked (with the blockage
+//! marked), there is no progress or the robot left the path; tells the executive to recover
+//! when the replanning budget is spent and to abort when planning or recovery fails.
+//!
+//! It also keeps the mission's record for `strata up --exit-when-done`: each goal's outcome,
+//! time, distance driven, closest approach and replans (from the simulator's ground truth,
+//! which navigation itself never reads), and the paths and trajectory for `--plot`.
+
+use serde::Serialize;
+use strata_executive::replan::{
+    Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger,
+};
+use strata_interfaces::catalogue::{
+    BEHAVIOR_STATUS, GROUND_TRUTH, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
+};
+use strata_interfaces::msg::{
+    AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, Cell, GridInfo, GroundTruth,
+    MissionState, MissionStatus, NavigationAction, NavigationEvent, Path, PlanFailure, PlanReason,
+    PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
+};
+use strata_interfaces::{EnumField, IntEnum};
+use strata_runtime::node::{PendingRequest, SliceSubscriber};
+use strata_runtime::{Node, Publisher, Subscriber};
+
+/// One goal's line in the summary.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct GoalReport {
+    /// Index in the mission.
+    pub index: u32,
+    /// `succeeded`, `aborted` or `cancelled`.
+    pub outcome: String,
+    /// Why it was aborted (`none` otherwise).
+    pub reason: String,
+    /// Deployment seconds from its start to its end.
+    pub time_s: f64,
+    /// Distance driven, metres (ground truth).
+    pub path_length_m: f64,
+    /// Smallest clearance between the footprint and any obstacle, metres (ground truth).
+    pub min_clearance_m: f64,
+    /// Replans it needed.
+    pub replans: u32,
+}
+
+/// The mission summary `strata up --exit-when-done` prints.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct MissionSummary {
+    /// Goals in order.
+    pub goals: Vec<GoalReport>,
+    /// Collisions in which the robot moved (ground truth).
+    pub collisions: u32,
+}
+
+impl MissionSummary {
+    /// Every goal succeeded and nothing was hit.
+    pub fn success(&self) -> bool {
+        self.collisions == 0 && self.goals.iter().all(|g| g.outcome == "succeeded")
+    }
+}
+
+/// What `--plot` draws.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Track {
+    /// Every path planned, in order.
+    pub paths: Vec<Vec<(f64, f64)>>,
+    /// The driven trajectory (ground truth).
+    pub trajectory: Vec<(f64, f64)>,
+    /// Goals as they started.
+    pub goals: Vec<(f64, f64)>,
+}
+
+struct Active {
+    goal_id: u64,
+    index: u32,
+    goal: Pose2D,
+    started_s: f64,
+    driven_m: f64,
+    min_clearance_m: f64,
+    recovering: bool,
+    plan_ids: Vec<u64>,
+    path: Vec<(f64, f64)>,
+    replans: u32,
+    done: bool,
+    n_succeeded_before: u32,
+}
+
+/// The navigation supervisor's state and ports.
+pub struct NavSupervisor {
+    rules: ReplanRules,
+    behavior: Subscriber<BehaviorStatus>,
+    mission: Subscriber<MissionStatus>,
+    poses: Subscriber<strata_interfaces::msg::PoseEstimate>,
+    paths: Subscriber<Path>,
+    truth: Subscriber<GroundTruth>,
+    map: SliceSubscriber<GridInfo>,
+    planner: strata_runtime::node::Client<PlanRequest, PlanResponse>,
+    events: Publisher<NavigationEvent>,
+    frame: Option<GridInfo>,
+    active: Option<Active>,
+    pending: Option<(PendingRequest<PlanRequest, PlanResponse>, u32)>,
+    last_status: Option<BehaviorStatus>,
+    pose: Option<Pose2D>,
+    last_truth: Option<GroundTruth>,
+    last_eval_s: f64,
+    reports: Vec<GoalReport>,
+    seen_goals: u32,
+    n_goals: u32,
+    mission_done: bool,
+    track: Track,
+}
+
+fn cross_track(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
+    path.windows(2)
+        .map(|s| {
+            let (a, b) = (s[0], s[1]);
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let l2 = dx * dx + dy * dy;
+            let t = if l2 < 1e-12 {
+                0.0
+            } else {
+                (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
+            };
+            (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// The cells of `frame` within `radius_m` of `centre`, nearest first, at most `max`.
+pub fn cells_around(frame: &GridInfo, centre: Point2D, radius_m: f64, max: usize) -> Vec<Cell> {
+    let res = frame.resolution_m;
+    if !(res > 0.0 && radius_m.is_finite() && centre.x_m.is_finite() && centre.y_m.is_finite()) {
+        return Vec::new();
+    }
+    let c0 = ((centre.x_m - frame.origin.x_m) / res).floor() as i64;
+    let r0 = ((centre.y_m - frame.origin.y_m) / res).floor() as i64;
+    let n = (radius_m / res).ceil() as i64;
+    let mut cells = Vec::new();
+    for dr in -n..=n {
+        for dc in -n..=n {
+            let (c, r) = (c0 + dc, r0 + dr);
+            if c < 0
+                || r < 0
+                || c >= i64::from(frame.width_cells)
+                || r >= i64::from(frame.height_cells)
+            {
+                continue;
+            }
+            let d = ((dc * dc + dr * dr) as f64).sqrt() * res;
+            if d <= radius_m {
+                cells.push((
+                    d,
+                    Cell {
+                        col: c as i32,
+                        row: r as i32,
+                    },
+                ));
+            }
+        }
+    }
+    cells.sort_by(|a, b| a.0.total_cmp(&b.0));
+    cells.into_iter().take(max).map(|(_, c)| c).collect()
+}
+
+fn abort_reason(f: Failure) -> AbortReason {
+    match f {
+        Failure::NoPath => AbortReason::NoPath,
+        Failure::Stuck => AbortReason::Stuck,
+        Failure::Timeout => AbortReason::Timeout,
+    }
+}
+
+impl NavSupervisor {
+    /// Opens the ports on `node`.
+    pub fn new(node: &Node, config: ReplanConfig) -> anyhow::Result<Self> {
+        Ok(Self {
+            rules: ReplanRules::new(config),
+            behavior: node.subscriber(BEHAVIOR_STATUS)?,
+            mission: node.subscriber(MISSION_STATUS)?,
+            poses: node.subscriber(POSE)?,
+            paths: node.subscriber(PATH)?,
+            truth: node.subscriber(GROUND_TRUTH)?,
+            map: node.slice_subscriber(MAP)?,
+            planner: node.client(PLAN)?,
+            events: node.publisher(NAVIGATION_EVENTS)?,
+            frame: None,
+            active: None,
+            pending: None,
+            last_status: None,
+            pose: None,
+            last_truth: None,
+            last_eval_s: f64::NEG_INFINITY,
+            reports: Vec::new(),
+            seen_goals: 0,
+            n_goals: 0,
+            mission_done: false,
+            track: Track::default(),
+        })
+    }
+
+    /// The mission has ended: every goal it has had is finished and the executive has reported
+    /// at least one.
+    pub fn mission_done(&self) -> bool {
+        self.mission_done
+    }
+
+    /// The summary so far. Goals the supervisor never saw running (cancelled while queued)
+    /// are listed as cancelled.
+    pub fn summary(&self) -> MissionSummary {
+        let mut goals = self.reports.clone();
+        for index in 0..self.n_goals.max(self.seen_goals) {
+            if !goals.iter().any(|g| g.index == index) {
+                goals.push(GoalReport {
+                    index,
+                    outcome: MissionState::Cancelled.name().into(),
+                    reason: AbortReason::None.name().into(),
+                    time_s: 0.0,
+                    path_length_m: 0.0,
+                    min_clearance_m: f64::NAN,
+                    replans: 0,
+                });
+            }
+        }
+        goals.sort_by_key(|g| g.index);
+        MissionSummary {
+            goals,
+            collisions: self.last_truth.map_or(0, |t| t.n_collisions),
+        }
+    }
+
+    /// What `--plot` draws.
+    pub fn track(&self) -> &Track {
+        &self.track
+    }
+
+    fn send(&self, goal_id: u64, action: NavigationAction, f: impl FnOnce(&mut NavigationEvent)) {
+        let mut e = NavigationEvent {
+            goal_id,
+            action: EnumField::new(action),
+            ..Default::default()
+        };
+        f(&mut e);
+        if let Err(err) = self.events.publish(e) {
+            tracing::warn!(error = %err, "navigation event not sent");
+        }
+    }
+
+    fn on_mission(&mut self, now_s: f64, m: &MissionStatus) {
+        let Ok(state) = m.state.get() else {
+            return;
+        };
+        let terminal = matches!(
+            state,
+            MissionState::Succeeded | MissionState::Aborted | MissionState::Cancelled
+        );
+        let new_goal = m.goal_id != 0
+            && self.active.as_ref().is_none_or(|a| a.goal_id != m.goal_id)
+            && !self
+                .reports
+                .iter()
+                .any(|r| r.index == m.goal_index && terminal);
+        if new_goal && !terminal {
+            if let Some(old) = self.active.as_ref().filter(|a| !a.done) {
+                // Its end was not seen; the mission's success count tells how it ended.
+                let succeeded = m.n_succeeded > old.n_succeeded_before;
+                self.reports.push(GoalReport {
+                    index: old.index,
+                    outcome: if succeeded { "succeeded" } else { "aborted" }.into(),
+                    reason: if succeeded { "none" } else { "unknown" }.into(),
+                    time_s: now_s - old.started_s,
+                    path_length_m: old.driven_m,
+                    min_clearance_m: old.min_clearance_m,
+                    replans: old.replans,
+                });
+            }
+            self.rules.new_goal(now_s);
+            self.pending = None;
+            self.last_status = None;
+            self.active = Some(Active {
+                goal_id: m.goal_id,
+                index: m.goal_index,
+                goal: Pose2D::default(),
+                started_s: now_s,
+                driven_m: 0.0,
+                min_clearance_m: f64::INFINITY,
+                recovering: false,
+                plan_ids: Vec::new(),
+                path: Vec::new(),
+                replans: 0,
+                done: false,
+                n_succeeded_before: m.n_succeeded,
+            });
+            self.seen_goals = self.seen_goals.max(m.goal_index + 1);
+            tracing::info!(
+                goal_id = m.goal_id,
+                index = m.goal_index,
+                "supervising goal"
+            );
+        }
+        if new_goal && terminal {
+            // A goal that ended before we saw it running (aborted at once).
+            self.reports.push(GoalReport {
+                index: m.goal_index,
+                outcome: state.name().into(),
+                reason: m.abort_reason.get().map_or("invalid", |r| r.name()).into(),
+                time_s: 0.0,
+                path_length_m: 0.0,
+                min_clearance_m: self.last_truth.map_or(f64::NAN, |t| t.clearance_m),
+                replans: m.replans,
+            });
+            self.seen_goals = self.seen_goals.max(m.goal_index + 1);
+        }
+        if let Some(a) = self
+            .active
+            .as_mut()
+            .filter(|a| a.goal_id == m.goal_id && !a.done)
+        {
+            a.replans = a.replans.max(m.replans);
+            if state == MissionState::Recovering {
+                a.recovering = true;
+            } else if a.recovering && !terminal {
+                a.recovering = false;
+                self.rules.recovered(now_s);
+            }
+            if terminal {
+                a.done = true;
+                self.reports.push(GoalReport {
+                    index: a.index,
+                    outcome: state.name().into(),
+                    reason: m.abort_reason.get().map_or("invalid", |r| r.name()).into(),
+                    time_s: now_s - a.started_s,
+                    path_length_m: a.driven_m,
+                    min_clearance_m: a.min_clearance_m,
+                    replans: m.replans,
+                });
+                tracing::info!(
+                    goal_id = a.goal_id,
+                    outcome = state.name(),
+                    reason = ?m.abort_reason.get(),
+                    time_s = now_s - a.started_s,
+                    "goal ended"
+                );
+            }
+        }
+        self.n_goals = self.n_goals.max(m.n_goals);
+        self.mission_done = terminal && m.goal_index + 1 >= m.n_goals;
+    }
+
+    fn on_path(&mut self, now_s: f64, p: &Path) {
+        let Ok(points) = p.points.as_slice() else {
+            return;
+        };
+        let pts: Vec<(f64, f64)> = points.iter().map(|q| (q.x_m, q.y_m)).collect();
+        let Some(a) = self
+            .active
+            .as_mut()
+            .filter(|a| a.goal_id == p.goal_id && !a.done)
+        else {
+            return;
+        };
+        if a.plan_ids.contains(&p.plan_id) || p.failure.get() != Ok(PlanFailure::None) {
+            return;
+        }
+        if a.plan_ids.is_empty() {
+            if let Some(&g) = pts.last() {
+                a.goal = Pose2D {
+                    x_m: g.0,
+                    y_m: g.1,
+                    theta_rad: 0.0,
+                };
+                self.track.goals.push(g);
+            }
+        }
+        a.plan_ids.push(p.plan_id);
+        a.path = pts.clone();
+        self.track.paths.push(pts);
+        let _ = self.rules.planned(now_s, Some(p.length_m));
+    }
+
+    fn decide(&mut self, d: Decision) {
+        let Some(a) = self.active.as_ref().filter(|a| !a.done) else {
+            return;
+        };
+        let goal_id = a.goal_id;
+        match d {
+            Decision::Replan { trigger, n } => {
+                let Some(start) = self.pose else {
+                    return;
+                };
+                let reason = match trigger {
+                    Trigger::Blocked => PlanReason::Blocked,
+                    Trigger::NoProgress => PlanReason::NoProgress,
+                    Trigger::Deviation => PlanReason::Deviation,
+                };
+                let mut req = PlanRequest {
+                    goal_id,
+                    start,
+                    goal: a.goal,
+                    reason: EnumField::new(reason),
+                    planner: EnumField::new(PlannerKind::Default),
+                    ..Default::default()
+                };
+                if let (Trigger::Blocked, Some(s), Some(frame)) =
+                    (trigger, self.last_status, self.frame)
+                {
+                    let cells = cells_around(
+                        &frame,
+                        s.blocked_at,
+                        s.blocked_radius_m,
+                        PlanRequest::MAX_BLOCKED_CELLS,
+                    );
+                    let _ = req.blocked_cells.set(&cells);
+                }
+                tracing::info!(
+                    goal_id,
+                    trigger = ?trigger,
+                    n,
+                    blocked_cells = req.blocked_cells.raw_len(),
+                    "replanning"
+                );
+                match self.planner.request(req) {
+                    Ok(p) => self.pending = Some((p, n)),
+                    Err(e) => tracing::warn!(error = %e, "replan request not sent"),
+                }
+            }
+            Decision::Recover => {
+                tracing::info!(goal_id, "replanning budget spent: recovery");
+                self.send(goal_id, NavigationAction::Recover, |_| {});
+            }
+            Decision::Fail(f) => {
+                tracing::warn!(goal_id, failure = ?f, "goal cannot be reached");
+                self.send(goal_id, NavigationAction::Abort, |e| {
+                    e.abort_reason = EnumField::new(abort_reason(f));
+                });
+            }
+            Decision::Continue | Decision::Plan | Decision::Succeeded => {}
+        }
+    }
+
+    /// Reads everything new and applies the rules (at most every 100 ms).
+    pub fn poll(&mut self, now_s: f64) {
+        let _ = self.map.for_each(|info, _| self.frame = Some(*info));
+        if let Ok(Some(p)) = self.poses.take_latest() {
+            self.pose = Some(p.pose);
+        }
+        while let Ok(Some(t)) = self.truth.receive() {
+            let here = (t.pose.x_m, t.pose.y_m);
+            if let Some(a) = self.active.as_mut().filter(|a| !a.done) {
+                if let Some(prev) = self.last_truth {
+                    a.driven_m += (here.0 - prev.pose.x_m).hypot(here.1 - prev.pose.y_m);
+                }
+                a.min_clearance_m = a.min_clearance_m.min(t.clearance_m);
+                if self
+                    .track
+                    .trajectory
+                    .last()
+                    .is_none_or(|l| (l.0 - here.0).hypot(l.1 - here.1) > 0.02)
+                {
+                    self.track.trajectory.push(here);
+                }
+            }
+            self.last_truth = Some(t);
+        }
+        while let Ok(Some(m)) = self.mission.receive() {
+            self.on_mission(now_s, &m);
+        }
+        while let Ok(Some(p)) = self.paths.receive() {
+            self.on_path(now_s, &p);
+        }
+        while let Ok(Some(s)) = self.behavior.receive() {
+            let current = self.active.as_ref().is_some_and(|a| a.goal_id == s.goal_id);
+            if current && s.behavior.get() == Ok(BehaviorKind::FollowPath) {
+                self.last_status = Some(s);
+            }
+        }
+        if let Some((p, n)) = &self.pending {
+            match p.try_response() {
+                Ok(Some(r)) => {
+                    let n = *n;
+                    self.pending = None;
+                    let goal_id = r.path.goal_id;
+                    if r.path.failure.get() == Ok(PlanFailure::None) {
+                        self.send(goal_id, NavigationAction::Replanned, |e| {
+                            e.plan_id = r.path.plan_id;
+                            e.replans = n;
+                        });
+                        // The same path arrives on `path` too; take it now so the rules see
+                        // the new plan at once.
+                        self.on_path(now_s, &r.path);
+                    } else {
+                        let d = self.rules.planned(now_s, None);
+                        self.decide(d);
+                    }
+                }
+                Ok(None) if !p.is_connected() => self.pending = None,
+                _ => {}
+            }
+        }
+        if now_s - self.last_eval_s < 0.1 {
+            return;
+        }
+        self.last_eval_s = now_s;
+        let Some(a) = self
+            .active
+            .as_ref()
+            .filter(|a| !a.done && !a.plan_ids.is_empty())
+        else {
+            return;
+        };
+        let status = self.last_status;
+        let obs = Observation {
+            blocked: status.is_some_and(|s| s.state.get() == Ok(BehaviorState::Blocked)),
+            remaining_m: status.map_or(f64::INFINITY, |s| s.distance_remaining_m),
+            cross_track_m: self
+                .pose
+                .map_or(0.0, |p| cross_track((p.x_m, p.y_m), &a.path)),
+            goal_reached: false,
+        };
+        let d = self.rules.evaluate(now_s, obs);
+        self.decide(d);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn blocked_cells_are_the_disc_nearest_first() {
+        let frame = GridInfo {
+            width_cells: 100,
+            height_cells: 100,
+            resolution_m: 0.1,
+            ..Default::default()
+        };
+        let c = cells_around(
+            &frame,
+            Point2D {
+                x_m: 5.05,
+                y_m: 5.05,
+            },
+            0.2,
+            256,
+        );
+        // Radius 2 cells: the 13-cell disc, its centre first.
+        assert_eq!(c.len(), 13);
+        assert_eq!(c[0], Cell { col: 50, row: 50 });
+        assert_eq!(
+            cells_around(
+                &frame,
+                Point2D {
+                    x_m: 5.05,
+                    y_m: 5.05
+                },
+                1.0,
+                20
+            )
+            .len(),
+            20
+        );
+        assert!(cells_around(
+            &frame,
+            Point2D {
+                x_m: f64::NAN,
+                y_m: 0.0
+            },
+            1.0,
+            20
+        )
+        .is_empty());
+        // At the map's corner only the inside counts.
+        assert_eq!(
+            cells_around(
+                &frame,
+                Point2D {
+                    x_m: 0.05,
+                    y_m: 0.05
+                },
+                0.1,
+                256
+            )
+            .len(),
+            3
+        );
+    }
+
+    #[test]
+    fn cross_track_is_the_distance_to_the_nearest_segment() {
+        let path = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)];
+        assert!((cross_track((2.0, 0.5), &path) - 0.5).abs() < 1e-12);
+        assert!((cross_track((5.0, 2.0), &path) - 1.0).abs() < 1e-12);
+        assert!((cross_track((-3.0, 4.0), &path) - 5.0).abs() < 1e-12);
+    }
+}
