@@ -56,6 +56,8 @@ pub struct NavParams {
     pub heading_tolerance_rad: f64,
     /// Distance backed off in recovery, metres.
     pub back_off_m: f64,
+    /// Moving obstacles block where they will be within this, seconds.
+    pub sweep_s: f64,
 }
 
 impl Default for NavParams {
@@ -79,6 +81,7 @@ impl Default for NavParams {
             moving_speed_mps: 0.15,
             heading_tolerance_rad: 0.1,
             back_off_m: 0.3,
+            sweep_s: 2.0,
         }
     }
 }
@@ -159,6 +162,27 @@ fn project(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> ((f64, f64), f64) {
         (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
     };
     ((a.0 + t * dx, a.1 + t * dy), t)
+}
+
+/// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s.
+fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
+    let n = (horizon_s / 0.25).ceil() as usize;
+    movers
+        .iter()
+        .flat_map(|m| {
+            (0..=n).map(move |k| {
+                let t = horizon_s * k as f64 / n.max(1) as f64;
+                MovingDisc {
+                    position: (
+                        m.position.0 + m.velocity.0 * t,
+                        m.position.1 + m.velocity.1 * t,
+                    ),
+                    velocity: (0.0, 0.0),
+                    radius_m: m.radius_m,
+                }
+            })
+        })
+        .collect()
 }
 
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
@@ -413,7 +437,15 @@ impl Navigator {
             .collect();
         let blocked_now = !blocking.is_empty();
 
-        let (twist, admissible) = if remaining.min(to_goal) <= p.approach_radius_m {
+        // Moving obstacles are predicted along each candidate arc in time (the window); when one
+        // will reach the robot within `sweep_s` wherever it stands, it gets out of the way.
+        let swept = sweep(&moving, p.sweep_s);
+        let threatened = swept
+            .iter()
+            .any(|d| dist(d.position, here) < d.radius_m + p.radius_m + p.safety_margin_m / 2.0);
+        let (twist, admissible) = if threatened {
+            (self.escape(inp.pose, &near, &moving), true)
+        } else if remaining.min(to_goal) <= p.approach_radius_m {
             (self.approach(inp.pose, task, to_goal, &near, &moving), true)
         } else {
             self.window(inp.pose, q, remaining, &near, &moving)
@@ -508,6 +540,51 @@ impl Navigator {
             v_mps: v,
             omega_radps: w,
         })
+    }
+
+    /// Out of a moving obstacle's way: among the commands reachable this cycle (reversing
+    /// slowly included), the one that keeps the largest distance from the movers over the
+    /// sweep horizon without running into a static point.
+    fn escape(&self, pose: Pose2D, near: &[(f64, f64)], moving: &[MovingDisc]) -> Twist2D {
+        let p = &self.params;
+        let dv = p.accel_mps2.max(p.decel_mps2) * p.dt_s;
+        let dw = p.yaw_accel_radps2 * p.dt_s;
+        let mut best = (f64::NEG_INFINITY, Twist2D::default());
+        for i in 0..=8 {
+            let v =
+                (self.last.v_mps - dv + 2.0 * dv * f64::from(i) / 8.0).clamp(-0.2, p.max_speed_mps);
+            for j in 0..=8 {
+                let w = (self.last.omega_radps - dw + 2.0 * dw * f64::from(j) / 8.0)
+                    .clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
+                let travel = (v.abs() * p.sweep_s).max(0.05);
+                let free = dwa::free_arc_length(pose, v, w, near, p.radius_m, travel);
+                if free < travel - 1e-9 {
+                    continue;
+                }
+                let mut margin = f64::INFINITY;
+                for k in 0..=10 {
+                    let t = p.sweep_s * f64::from(k) / 10.0;
+                    let q = dwa::arc_pose(pose, v, w, t);
+                    for m in moving {
+                        let c = (
+                            m.position.0 + m.velocity.0 * t,
+                            m.position.1 + m.velocity.1 * t,
+                        );
+                        margin = margin.min(dist(c, (q.x_m, q.y_m)) - m.radius_m - p.radius_m);
+                    }
+                }
+                if margin > best.0 {
+                    best = (
+                        margin,
+                        Twist2D {
+                            v_mps: v,
+                            omega_radps: w,
+                        },
+                    );
+                }
+            }
+        }
+        best.1
     }
 
     /// Limits the change from the last command to the acceleration limits.

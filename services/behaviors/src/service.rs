@@ -67,7 +67,7 @@ impl Default for Config {
             max_yaw_rate_radps: 1.5,
             lookahead_m: 0.8,
             approach_radius_m: 0.4,
-            safety_margin_m: 0.05,
+            safety_margin_m: 0.12,
             blocked_debounce_s: 0.3,
             blocked_lookahead_m: 2.0,
             pose_timeout_ms: 500,
@@ -224,6 +224,7 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
     let mut command: Option<BehaviorCommand> = None;
     let mut path: Option<strata_interfaces::msg::Path> = None;
     let mut measured_v = 0.0;
+    let mut last_debug_ns = 0u64;
     tracing::info!(rate_hz = config.rate_hz, avoidance = %config.avoidance, "behaviors ready");
     exec.run(|wake| {
         let Wake::Tick { now_ns } = wake else {
@@ -309,6 +310,21 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
             points: &points,
             tracks: &tracks,
         });
+        if now_ns.saturating_sub(last_debug_ns) >= 1_000_000_000 {
+            last_debug_ns = now_ns;
+            tracing::debug!(
+                x_m = here.x_m,
+                y_m = here.y_m,
+                theta_rad = here.theta_rad,
+                v_mps = out.twist.v_mps,
+                omega_radps = out.twist.omega_radps,
+                measured_v_mps = measured_v,
+                state = ?out.state,
+                remaining_m = out.remaining_m,
+                tracks = tracks.len(),
+                "cycle"
+            );
+        }
         if let Err(e) = cmd_vel.publish(VelocityCommand {
             twist: out.twist,
             ..Default::default()

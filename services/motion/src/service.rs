@@ -240,7 +240,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut estop_latched = false;
     let mut latest_scan: Option<LaserScan> = None;
     let mut stale_reported = false;
-    let mut protective_reported = false;
+    // Protective-stop engagements, reported at most every 5 s (deployment time).
+    let (mut protective_active, mut protective_count, mut protective_logged_ns) =
+        (false, 0u64, 0u64);
     let timeout_ns = config.cmd_timeout_ms * 1_000_000;
 
     exec.run(|wake| {
@@ -367,13 +369,18 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                             target.v_mps,
                             config.protective_stop.margin_m,
                         );
-                        if limited != target.v_mps && !protective_reported {
-                            protective_reported = true;
-                            tracing::warn!(
-                                "protective stop: obstacle inside the stopping distance"
-                            );
+                        if limited != target.v_mps && !protective_active {
+                            protective_active = true;
+                            protective_count += 1;
+                            if now_ns.saturating_sub(protective_logged_ns) >= 5_000_000_000 {
+                                protective_logged_ns = now_ns;
+                                tracing::warn!(
+                                    engagements = protective_count,
+                                    "protective stop: obstacle inside the stopping distance"
+                                );
+                            }
                         } else if limited == target.v_mps {
-                            protective_reported = false;
+                            protective_active = false;
                         }
                         target.v_mps = limited;
                     }

@@ -33,7 +33,8 @@ pub struct Config {
     pub resolution_m: f64,
     /// The planner used when a request asks for the default: `a_star` or `nf1`.
     pub planner: String,
-    /// Added to the robot's footprint radius for the lethal inflation, metres.
+    /// Added to the robot's footprint radius for the lethal inflation, metres. Keep it at least
+    /// the behaviors' `safety_margin_m`, or paths run where the local planner will not drive.
     pub inflation_margin_m: f64,
     /// Width of the clearance-cost band beyond the inflation, metres.
     pub clearance_gradient_m: f64,
@@ -56,7 +57,7 @@ impl Default for Config {
             map: None,
             resolution_m: 0.05,
             planner: "a_star".into(),
-            inflation_margin_m: 0.03,
+            inflation_margin_m: 0.15,
             clearance_gradient_m: 0.5,
             clearance_weight: 3.0,
             smoothing_clearance_m: 0.1,
@@ -520,14 +521,14 @@ mod tests {
     use super::*;
     use strata_interfaces::msg::Cell as MsgCell;
 
-    /// A 6 m × 3 m room (0.05 m cells) with a wall at x = 3 m and a door at y ∈ [1.0, 1.6].
+    /// A 6 m × 3 m room (0.05 m cells) with a wall at x = 3 m and a door at y ∈ [1.0, 2.0].
     fn room() -> OccupancyGrid {
         let (w, h, res) = (120usize, 60usize, 0.05);
         let mut blocked = vec![false; w * h];
         for r in 0..h {
             for c in 0..w {
                 let (x, y) = ((c as f64 + 0.5) * res, (r as f64 + 0.5) * res);
-                let wall = (2.9..3.1).contains(&x) && !(1.0..1.6).contains(&y);
+                let wall = (2.9..3.1).contains(&x) && !(1.0..2.0).contains(&y);
                 let edge = r == 0 || c == 0 || r == h - 1 || c == w - 1;
                 blocked[r * w + c] = wall || edge;
             }
@@ -610,7 +611,7 @@ mod tests {
         assert_eq!(f(&mut p, request(0.15, 1.5, 5.0, 1.5)), PlanFailure::None);
         // Blocking the door's cells leaves no path.
         let mut req = request(1.0, 1.5, 5.0, 1.5);
-        let cells: Vec<MsgCell> = (18..34)
+        let cells: Vec<MsgCell> = (18..42)
             .flat_map(|row| (56..64).map(move |col| MsgCell { col, row }))
             .collect();
         req.blocked_cells.set(&cells).unwrap();
@@ -624,22 +625,22 @@ mod tests {
     fn an_observed_obstacle_in_the_door_is_planned_around_until_it_clears() {
         let map = room();
         let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
-        // A scan from (2.0, 1.3) facing +x: the door is closed by something at x = 3.0.
+        // A scan from (2.0, 1.5) facing +x: the door is closed by something at x = 3.0.
         let mut scan = LaserScan {
-            angle_min_rad: -0.3,
-            angle_increment_rad: 0.6 / 59.0,
+            angle_min_rad: -0.5,
+            angle_increment_rad: 1.0 / 59.0,
             range_min_m: 0.05,
             range_max_m: 8.0,
             ..Default::default()
         };
         let sensor = Pose2D {
             x_m: 2.0,
-            y_m: 1.3,
+            y_m: 1.5,
             theta_rad: 0.0,
         };
         let ranges: Vec<f32> = (0..60)
             .map(|i| {
-                let a = -0.3 + 0.6 / 59.0 * f64::from(i);
+                let a = -0.5 + 1.0 / 59.0 * f64::from(i);
                 (1.0 / a.cos()) as f32
             })
             .collect();

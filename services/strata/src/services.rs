@@ -134,5 +134,29 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), ConfigError> {
         };
         (service.check)(p, &manifest.robot)?;
     }
+    check_margins(manifest)
+}
+
+/// The planner must not plan closer to obstacles than behaviors will drive.
+fn check_margins(manifest: &Manifest) -> Result<(), ConfigError> {
+    let find = |service: &str| manifest.processes.iter().find(|p| p.service == service);
+    let (Some(planner), Some(behaviors)) = (find("planner"), find("behaviors")) else {
+        return Ok(());
+    };
+    let inflation = strata_planner::service::check_config(planner)?.inflation_margin_m;
+    let margin =
+        strata_behaviors::service::check_config(behaviors, &manifest.robot)?.safety_margin_m;
+    if inflation + 1e-9 < margin {
+        let mut e = ConfigError::new(
+            &planner.config_source,
+            format!(
+                "inflation_margin_m {inflation} is smaller than behaviors' safety_margin_m {margin}: \
+                 the planner would plan where behaviors refuse to drive"
+            ),
+        )
+        .at_key(format!("{}.inflation_margin_m", planner.config_key));
+        e.line = planner.config_line;
+        return Err(e);
+    }
     Ok(())
 }

@@ -182,3 +182,32 @@ fn a_pose_goal_ends_aligned() {
     assert!(dist((end.x_m, end.y_m), (2.0, 0.0)) <= 0.1);
     assert!(wrap(end.theta_rad - FRAC_PI_2).abs() < 0.1);
 }
+
+#[test]
+fn a_mover_heading_for_the_robot_makes_it_give_way() {
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(follow((6.0, 0.0))));
+    nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+    // Someone 0.9 m to the left walking straight at the robot at 0.3 m/s.
+    let mut pose = Pose2D::default();
+    let mut closest = f64::INFINITY;
+    for k in 0..60 {
+        let t = k as f64 * 0.05;
+        let mover = MovingDisc {
+            position: (0.0, 0.9 - 0.3 * t),
+            velocity: (0.0, -0.3),
+            radius_m: 0.25,
+        };
+        let out = nav.step(&Inputs {
+            now_s: t,
+            pose,
+            points: &[],
+            tracks: &[mover],
+        });
+        pose.theta_rad += out.twist.omega_radps * 0.05;
+        pose.x_m += out.twist.v_mps * pose.theta_rad.cos() * 0.05;
+        pose.y_m += out.twist.v_mps * pose.theta_rad.sin() * 0.05;
+        closest = closest.min(dist(mover.position, (pose.x_m, pose.y_m)) - 0.5);
+    }
+    assert!(closest > 0.0, "no contact: {closest}");
+}
