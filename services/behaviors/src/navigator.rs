@@ -58,6 +58,9 @@ pub struct NavParams {
     pub back_off_m: f64,
     /// Moving obstacles block where they will be within this, seconds.
     pub sweep_s: f64,
+    /// Extra berth given to moving obstacles (people), metres: the laser sees only their near
+    /// side, so their tracked radius is short.
+    pub mover_margin_m: f64,
 }
 
 impl Default for NavParams {
@@ -82,6 +85,7 @@ impl Default for NavParams {
             heading_tolerance_rad: 0.1,
             back_off_m: 0.3,
             sweep_s: 2.0,
+            mover_margin_m: 0.1,
         }
     }
 }
@@ -413,7 +417,10 @@ impl Navigator {
             .tracks
             .iter()
             .filter(|t| t.velocity.0.hypot(t.velocity.1) >= p.moving_speed_mps)
-            .copied()
+            .map(|t| MovingDisc {
+                radius_m: t.radius_m + p.mover_margin_m,
+                ..*t
+            })
             .collect();
         let near: Vec<(f64, f64)> = inp
             .points
@@ -440,15 +447,22 @@ impl Navigator {
         // Moving obstacles are predicted along each candidate arc in time (the window); when one
         // will reach the robot within `sweep_s` wherever it stands, it gets out of the way.
         let swept = sweep(&moving, p.sweep_s);
+        // The window avoids both where movers will be along each arc and where they will be
+        // soon (standing discs): it must not stop in a mover's way either.
+        let avoid: Vec<MovingDisc> = moving
+            .iter()
+            .copied()
+            .chain(sweep(&moving, p.sweep_s * 0.75))
+            .collect();
         let threatened = swept
             .iter()
             .any(|d| dist(d.position, here) < d.radius_m + p.radius_m + p.safety_margin_m / 2.0);
         let (twist, admissible) = if threatened {
             (self.escape(inp.pose, &near, &moving), true)
         } else if remaining.min(to_goal) <= p.approach_radius_m {
-            (self.approach(inp.pose, task, to_goal, &near, &moving), true)
+            (self.approach(inp.pose, task, to_goal, &near, &avoid), true)
         } else {
-            self.window(inp.pose, q, remaining, &near, &moving)
+            self.window(inp.pose, q, remaining, &near, &avoid)
         };
         self.last = twist;
 
@@ -542,8 +556,8 @@ impl Navigator {
         })
     }
 
-    /// Out of a moving obstacle's way: among the commands reachable this cycle (reversing
-    /// slowly included), the one that keeps the largest distance from the movers over the
+    /// Out of a moving obstacle's way: among the forward and turning commands reachable this
+    /// cycle, the one that keeps the largest distance from the movers over the
     /// sweep horizon without running into a static point.
     fn escape(&self, pose: Pose2D, near: &[(f64, f64)], moving: &[MovingDisc]) -> Twist2D {
         let p = &self.params;
@@ -551,8 +565,9 @@ impl Navigator {
         let dw = p.yaw_accel_radps2 * p.dt_s;
         let mut best = (f64::NEG_INFINITY, Twist2D::default());
         for i in 0..=8 {
+            // Forward only: the laser does not see behind the robot.
             let v =
-                (self.last.v_mps - dv + 2.0 * dv * f64::from(i) / 8.0).clamp(-0.2, p.max_speed_mps);
+                (self.last.v_mps - dv + 2.0 * dv * f64::from(i) / 8.0).clamp(0.0, p.max_speed_mps);
             for j in 0..=8 {
                 let w = (self.last.omega_radps - dw + 2.0 * dw * f64::from(j) / 8.0)
                     .clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
@@ -652,10 +667,16 @@ impl Navigator {
         // Heading far off the carrot: turn first (only in-place candidates).
         let bearing = (carrot.1 - pose.y_m).atan2(carrot.0 - pose.x_m);
         if wrap(bearing - pose.theta_rad).abs() > 1.2 {
+            // Brake as hard as the window allows, then turn in place.
+            let v_floor = candidates
+                .iter()
+                .map(|c| c.v_mps)
+                .fold(f64::INFINITY, f64::min)
+                .max(0.0);
             let slow: Vec<_> = candidates
                 .iter()
                 .copied()
-                .filter(|c| c.v_mps <= self.last.v_mps.min(0.1) + 1e-9)
+                .filter(|c| c.v_mps <= v_floor.max(0.1).min(self.last.v_mps.max(0.1)) + 1e-9)
                 .collect();
             if !slow.is_empty() {
                 candidates = slow;
