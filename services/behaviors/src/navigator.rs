@@ -615,6 +615,28 @@ impl Navigator {
         }
     }
 
+    /// Speed allowed by the sharpest turn of the path in the next 1.5 m: a sharp corner ahead
+    /// is taken slowly, braking in time for it (speed adaptation near turns).
+    fn corner_speed(&self, q: (f64, f64)) -> f64 {
+        let p = &self.params;
+        let pts = self.ahead(q, 1.5, 0.1);
+        let mut v = p.max_speed_mps;
+        let mut travelled = 0.0;
+        for k in 1..pts.len().saturating_sub(3) {
+            travelled += dist(pts[k - 1], pts[k]);
+            let a = (pts[k].1 - pts[k - 1].1).atan2(pts[k].0 - pts[k - 1].0);
+            let b = (pts[k + 3].1 - pts[k].1).atan2(pts[k + 3].0 - pts[k].0);
+            let turn = wrap(b - a).abs();
+            if turn > 0.5 {
+                // Through the corner at a speed falling with its sharpness; before it, no faster
+                // than what brakes down to that speed in the distance left.
+                let v_in = (p.max_speed_mps * (1.0 - turn / 1.8)).max(0.1);
+                v = v.min((v_in * v_in + 2.0 * p.decel_mps2 * 0.5 * travelled).sqrt());
+            }
+        }
+        v
+    }
+
     /// The dynamic window towards the carrot. Returns the command and whether any admissible
     /// command other than stopping existed.
     fn window(
@@ -632,7 +654,8 @@ impl Navigator {
         let kappa = pure_pursuit_curvature(pose, carrot.0, carrot.1);
         let v_turn = p.max_speed_mps / (1.0 + p.turn_slowdown * kappa.abs());
         let v_goal = (2.0 * p.decel_mps2 * 0.5 * remaining).sqrt();
-        let v_max = p.max_speed_mps.min(v_turn).min(v_goal.max(0.1));
+        let v_corner = self.corner_speed(q);
+        let v_max = p.max_speed_mps.min(v_turn).min(v_corner).min(v_goal.max(0.1));
         let dt = p.dt_s;
         let limits = DwaLimits {
             v_min_mps: 0.0,
@@ -676,7 +699,7 @@ impl Navigator {
             let slow: Vec<_> = candidates
                 .iter()
                 .copied()
-                .filter(|c| c.v_mps <= v_floor.max(0.1).min(self.last.v_mps.max(0.1)) + 1e-9)
+                .filter(|c| c.v_mps <= v_floor + 1e-9)
                 .collect();
             if !slow.is_empty() {
                 candidates = slow;
