@@ -207,7 +207,9 @@ impl ProcessSpec {
     }
 }
 
-const MAX_PREFIX_LEN: usize = 32;
+/// The longest prefix iceoryx2 0.10 can use: longer ones make its event listeners' Unix socket
+/// paths too long (measured: 24 works, 25 fails with `ResourceCreationFailed`).
+const MAX_PREFIX_LEN: usize = 24;
 
 /// Whether `prefix` is usable as an iceoryx2 prefix and a file name.
 pub fn validate_prefix(prefix: &str) -> Result<(), String> {

@@ -3,6 +3,7 @@
 mod calibrate;
 mod cli;
 mod harness;
+mod navigation;
 mod plan;
 mod robot;
 mod supervision;

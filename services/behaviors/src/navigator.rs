@@ -655,7 +655,11 @@ impl Navigator {
         let v_turn = p.max_speed_mps / (1.0 + p.turn_slowdown * kappa.abs());
         let v_goal = (2.0 * p.decel_mps2 * 0.5 * remaining).sqrt();
         let v_corner = self.corner_speed(q);
-        let v_max = p.max_speed_mps.min(v_turn).min(v_corner).min(v_goal.max(0.1));
+        let v_max = p
+            .max_speed_mps
+            .min(v_turn)
+            .min(v_corner)
+            .min(v_goal.max(0.1));
         let dt = p.dt_s;
         let limits = DwaLimits {
             v_min_mps: 0.0,

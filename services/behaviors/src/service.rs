@@ -201,7 +201,7 @@ fn task_of(cmd: &BehaviorCommand, default_tolerance_m: f64) -> Option<Task> {
 
 /// Runs the behaviors process until SIGTERM; `map` is the static map for the tracker.
 pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()> {
-    let robot = ctx.robot().clone();
+    let robot = *ctx.robot();
     let config = check_config(&ctx.process, &robot)?;
     let field: Option<DistanceField> = map.map(|m| m.distance_field());
     let mut nav = Navigator::new(config.nav_params(&robot));

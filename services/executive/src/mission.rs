@@ -154,8 +154,8 @@ impl Mission {
     pub fn cancel(&mut self, goal_id: u64) -> Vec<Action> {
         if goal_id == 0 {
             let queued: Vec<GoalSpec> = self.queue.drain(..).collect();
-            let mut index = self.n_goals - queued.len() as u32;
-            for goal in queued {
+            let first = self.n_goals - queued.len() as u32;
+            for (index, goal) in (first..).zip(queued) {
                 self.outcomes.push(Outcome {
                     goal,
                     index,
@@ -163,7 +163,6 @@ impl Mission {
                     reason: AbortReason::None,
                     replans: 0,
                 });
-                index += 1;
             }
             // The current goal ends first in the record.
             let actions = self.finish(MissionState::Cancelled, AbortReason::None);

@@ -433,7 +433,7 @@ pub fn sensor_pose(pose: Pose2D, mount: &MountPose) -> Pose2D {
 /// Runs the planner process on the static `map` until SIGTERM.
 pub fn run(ctx: ProcessContext, map: OccupancyGrid) -> anyhow::Result<()> {
     let config = check_config(&ctx.process)?;
-    let robot = ctx.robot().clone();
+    let robot = *ctx.robot();
     let observe = config.observe_obstacles;
     let mut planner = EpisodicPlanner::new(config, robot.footprint_radius_m, &map);
     let node = ctx.node()?;

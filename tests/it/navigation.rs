@@ -1,0 +1,229 @@
+//! The main job: missions carried out by separate sim, motion, planner, behaviors and executive
+//! processes, judged by the mission summary of `strata up --exit-when-done --json` (which the
+//! supervisor builds from the simulator's ground truth). Deployment time runs at 3× real time.
+
+use std::process::{Command, ExitStatus, Stdio};
+use std::time::Duration;
+
+use crate::harness::*;
+
+const TIME_SCALE: &str = "3";
+
+/// A mission's run: exit status, summary, log, and the folder (holding `plot.png`).
+struct Run {
+    status: ExitStatus,
+    summary: serde_json::Value,
+    log: String,
+    dir: TempDir,
+}
+
+fn deploy_dir() -> std::path::PathBuf {
+    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy")
+}
+
+/// The example manifest `name` with `edit` applied, its relative paths made absolute, written to
+/// a fresh folder.
+fn example(name: &str, edit: impl FnOnce(String) -> String) -> (TempDir, std::path::PathBuf) {
+    let deploy = std::fs::canonicalize(deploy_dir()).expect("deploy folder");
+    let text = std::fs::read_to_string(deploy.join(format!("{name}.toml"))).expect("manifest");
+    let text = edit(text)
+        .replace("\"worlds/", &format!("\"{}/worlds/", deploy.display()))
+        .replace("\"config/", &format!("\"{}/config/", deploy.display()));
+    let dir = TempDir::new(&unique(name));
+    let path = dir.0.join(format!("{name}.toml"));
+    std::fs::write(&path, text).expect("write manifest");
+    (dir, path)
+}
+
+/// Runs the mission of `manifest` to its end.
+fn run_mission(tag: &str, dir: TempDir, manifest: &std::path::Path) -> Run {
+    let prefix = unique(tag);
+    let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
+    let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
+    let mut child = Command::new(STRATA)
+        .arg("up")
+        .arg(manifest)
+        .args(["--prefix", &prefix, "--time-scale", TIME_SCALE])
+        .args(["--exit-when-done", "--json", "--plot"])
+        .arg(dir.0.join("plot.png"))
+        .env("STRATA_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(stderr)
+        .spawn()
+        .expect("start strata up");
+    let status = wait_exit(&mut child, Duration::from_secs(300));
+    let log = std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default();
+    let Some(status) = status else {
+        signal(child.id(), libc::SIGKILL);
+        let _ = child.wait();
+        panic!("the mission did not end within 300 s; log:\n{log}");
+    };
+    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
+    let summary = serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("summary `{text}` is not JSON ({e}); log:\n{log}"));
+    let iox = strata_runtime::iox::IoxConfig::for_prefix(&prefix).expect("prefix");
+    assert!(
+        strata_runtime::iox::shm_files(&prefix).is_empty() && !iox.root_dir().exists(),
+        "the deployment left shared memory behind"
+    );
+    Run {
+        status,
+        summary,
+        log,
+        dir,
+    }
+}
+
+fn goals(run: &Run) -> &Vec<serde_json::Value> {
+    run.summary["goals"].as_array().expect("goals")
+}
+
+#[track_caller]
+fn assert_all_succeeded(run: &Run, n_goals: usize) {
+    let goals = goals(run);
+    assert_eq!(goals.len(), n_goals, "{}\n{}", run.summary, run.log);
+    for g in goals {
+        assert_eq!(g["outcome"], "succeeded", "{g}\n{}", run.log);
+        assert_eq!(g["reason"], "none");
+        assert!(g["path_length_m"].as_f64().unwrap() > 0.5, "{g}");
+        assert!(g["time_s"].as_f64().unwrap() > 0.0, "{g}");
+        assert!(g["min_clearance_m"].as_f64().unwrap() > 0.0, "{g}");
+    }
+    assert_eq!(run.summary["collisions"], 0, "{}\n{}", run.summary, run.log);
+    assert!(run.status.success(), "exit {:?}", run.status);
+    let plot = std::fs::metadata(run.dir.0.join("plot.png")).expect("plot written");
+    assert!(plot.len() > 1000);
+}
+
+#[test]
+fn the_default_mission_succeeds_without_a_collision() {
+    let _serial = serial();
+    let (dir, manifest) = example("robot", |t| t);
+    let run = run_mission("nav_main", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+    // The planner served each goal and the tracker saw the people walking about.
+    assert!(
+        run.log.matches("planned goal_id").count() >= 4,
+        "{}",
+        run.log
+    );
+}
+
+#[test]
+fn the_seed_001_arena_mission_succeeds() {
+    let _serial = serial();
+    let (dir, manifest) = example("arena", |t| t);
+    let run = run_mission("nav_arena", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+}
+
+#[test]
+fn a_door_blocked_on_the_way_makes_the_robot_replan_through_the_other() {
+    let _serial = serial();
+    let (dir, manifest) = example("office", |t| t);
+    let run = run_mission("nav_office", dir, &manifest);
+    assert_all_succeeded(&run, 2);
+    let first = &goals(&run)[0];
+    assert!(
+        first["replans"].as_u64().unwrap() >= 1,
+        "{first}\n{}",
+        run.log
+    );
+    assert!(run.log.contains("obstacle appeared"), "{}", run.log);
+    assert!(run.log.contains("trigger=Blocked"), "{}", run.log);
+    // Through door B, the detour is far longer than the 12 m straight through door A.
+    assert!(first["path_length_m"].as_f64().unwrap() > 15.0, "{first}");
+}
+
+#[test]
+fn an_unreachable_goal_is_aborted_with_its_reason_and_the_mission_goes_on() {
+    let _serial = serial();
+    // First a goal inside the closed store room, then one back near the start.
+    let (dir, manifest) = example("office", |t| {
+        let start = t.find("goals = [").expect("goals");
+        let end = start + t[start..].find(']').expect("end of goals") + 1;
+        format!(
+            "{}goals = [{{ x_m = 14.2, y_m = 8.2 }}, {{ x_m = 3.0, y_m = 1.5 }}]{}",
+            &t[..start],
+            &t[end..]
+        )
+    });
+    let run = run_mission("nav_nopath", dir, &manifest);
+    let goals = goals(&run);
+    assert_eq!(goals.len(), 2, "{}", run.summary);
+    assert_eq!(goals[0]["outcome"], "aborted", "{}", run.summary);
+    assert_eq!(goals[0]["reason"], "no_path", "{}", run.summary);
+    assert_eq!(
+        goals[1]["outcome"], "succeeded",
+        "{}\n{}",
+        run.summary, run.log
+    );
+    assert_eq!(run.summary["collisions"], 0);
+    assert_eq!(run.status.code(), Some(1), "not every goal succeeded");
+}
+
+#[test]
+fn goals_sent_with_strata_goal_run_and_strata_cancel_ends_them() {
+    let _serial = serial();
+    let (dir, manifest) = example("arena", |t| {
+        let start = t.find("goals = [").expect("goals");
+        let end = start + t[start..].find(']').expect("end of goals") + 1;
+        format!("{}goals = []{}", &t[..start], &t[end..])
+    });
+    let prefix = unique("nav_goal");
+    let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
+    let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
+    let mut up = Command::new(STRATA)
+        .arg("up")
+        .arg(&manifest)
+        .args(["--prefix", &prefix, "--time-scale", TIME_SCALE])
+        .args(["--exit-when-done", "--json"])
+        .env("STRATA_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(stderr)
+        .spawn()
+        .expect("start strata up");
+    let log = || std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default();
+    // The executive runs once the deployment is up; `strata goal` waits for its acknowledgement.
+    let queued = strata_runtime::clock::wait_until(Duration::from_secs(30), || {
+        let out = strata(&["goal", "--prefix", &prefix, "6.3", "1.5"], None);
+        out.status.success().then_some(out)
+    });
+    let out = queued.unwrap_or_else(|| panic!("goal never acknowledged; log:\n{}", log()));
+    let text = String::from_utf8_lossy(&out.stdout).to_string();
+    assert!(text.contains("queued: (6.3, 1.5)"), "{text}");
+    // Bad input is refused before anything is sent.
+    let bad = strata(&["goal", "--prefix", &prefix, "nan", "1"], None);
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("finite"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+    // Let it drive a little, then cancel everything.
+    let moving = strata_runtime::clock::wait_until(Duration::from_secs(30), || {
+        log().contains("supervising goal").then_some(())
+    });
+    assert!(moving.is_some(), "{}", log());
+    let out = strata(&["cancel", "--prefix", &prefix], None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let status = wait_exit(&mut up, Duration::from_secs(60)).unwrap_or_else(|| {
+        signal(up.id(), libc::SIGKILL);
+        panic!("the mission did not end after the cancel; log:\n{}", log())
+    });
+    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
+    let summary: serde_json::Value = serde_json::from_str(&text).expect("summary");
+    assert_eq!(
+        summary["goals"][0]["outcome"],
+        "cancelled",
+        "{summary}\n{}",
+        log()
+    );
+    assert_eq!(status.code(), Some(1));
+}
