@@ -241,8 +241,8 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut latest_scan: Option<LaserScan> = None;
     let mut stale_reported = false;
     // Protective-stop engagements, reported at most every 5 s (deployment time).
-    let (mut protective_active, mut protective_count, mut protective_logged_ns) =
-        (false, 0u64, 0u64);
+    let (mut protective_active, mut protective_count) = (false, 0u64);
+    let mut protective_logged_ns: Option<u64> = None;
     let timeout_ns = config.cmd_timeout_ms * 1_000_000;
 
     exec.run(|wake| {
@@ -372,8 +372,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         if limited != target.v_mps && !protective_active {
                             protective_active = true;
                             protective_count += 1;
-                            if now_ns.saturating_sub(protective_logged_ns) >= 5_000_000_000 {
-                                protective_logged_ns = now_ns;
+                            if protective_logged_ns
+                                .is_none_or(|t| now_ns.saturating_sub(t) >= 5_000_000_000)
+                            {
+                                protective_logged_ns = Some(now_ns);
                                 tracing::warn!(
                                     engagements = protective_count,
                                     "protective stop: obstacle inside the stopping distance"

@@ -372,6 +372,16 @@ impl EpisodicPlanner {
             points.pop();
         }
         points.push(goal_point);
+        // The exact start and goal lie inside their cells, not at the centres the smoothing
+        // checked: where the segment to or from them would graze the inflation, go through the
+        // cell centre.
+        let n = points.len();
+        if n >= 2 && !self.segment_clear(&lethal, points[n - 2], points[n - 1]) {
+            points.insert(n - 1, self.centre(goal));
+        }
+        if points.len() >= 2 && !self.segment_clear(&lethal, points[0], points[1]) {
+            points.insert(1, self.centre(entry));
+        }
         let mut path = Path {
             goal_id: req.goal_id,
             ..Default::default()
@@ -386,6 +396,20 @@ impl EpisodicPlanner {
         path.plan_id = self.next_plan_id;
         self.next_plan_id += 1;
         path
+    }
+
+    /// Whether the segment a–b crosses only passable cells of `grid` (sampled every quarter
+    /// cell).
+    fn segment_clear(&self, grid: &Grid, a: Point2D, b: Point2D) -> bool {
+        let res = self.frame().resolution_m;
+        let n = ((b.x_m - a.x_m).hypot(b.y_m - a.y_m) / (res / 4.0))
+            .ceil()
+            .max(1.0) as usize;
+        (0..=n).all(|k| {
+            let t = k as f64 / n as f64;
+            self.cell_of(a.x_m + (b.x_m - a.x_m) * t, a.y_m + (b.y_m - a.y_m) * t)
+                .is_some_and(|c| grid.passable(c))
+        })
     }
 
     /// The planning grid as a `map` message: header and one byte per cell
@@ -658,5 +682,60 @@ mod tests {
             p.plan(&request(1.0, 1.5, 5.0, 1.5)).failure.get(),
             Ok(PlanFailure::None)
         );
+    }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(48))]
+
+            /// On random maps, a planned path's segments never cross the lethal inflation
+            /// (apart from the start escaping it), and its ends are the request's.
+            #[test]
+            fn paths_never_cross_the_inflated_obstacles(
+                blocks in proptest::collection::vec((0usize..60, 0usize..40, 1usize..6), 0..25),
+                sx in 0.5..2.5f64, sy in 0.5..1.5f64, gx in 0.5..2.5f64, gy in 0.5..1.5f64,
+            ) {
+                let (w, h) = (60usize, 40usize);
+                let mut blocked = vec![false; w * h];
+                for (c, r, size) in blocks {
+                    for dr in 0..size {
+                        for dc in 0..size {
+                            if c + dc < w && r + dr < h {
+                                blocked[(r + dr) * w + c + dc] = true;
+                            }
+                        }
+                    }
+                }
+                let map = OccupancyGrid {
+                    origin: Point2D::default(),
+                    width: w,
+                    height: h,
+                    resolution_m: 0.05,
+                    blocked,
+                };
+                let config = Config { start_escape_m: 0.0, ..Config::default() };
+                let mut p = EpisodicPlanner::new(config, 0.1, &map);
+                let path = p.plan(&request(sx, sy, gx, gy));
+                if path.failure.get() == Ok(PlanFailure::None) {
+                    let lethal = p.planning_grid();
+                    let pts = path.points.as_slice().unwrap();
+                    prop_assert_eq!((pts[0].x_m, pts[0].y_m), (sx, sy));
+                    let last = pts[pts.len() - 1];
+                    prop_assert_eq!((last.x_m, last.y_m), (gx, gy));
+                    for s in pts.windows(2) {
+                        for k in 0..=40 {
+                            let t = f64::from(k) / 40.0;
+                            let (x, y) = (s[0].x_m + (s[1].x_m - s[0].x_m) * t, s[0].y_m + (s[1].y_m - s[0].y_m) * t);
+                            let c = p.frame().cell(x, y, w, h).unwrap();
+                            prop_assert!(lethal.passable(c), "({x:.3}, {y:.3}) in the inflation");
+                        }
+                    }
+                    prop_assert!(path.length_m.is_finite() && path.length_m > 0.0);
+                }
+            }
+        }
     }
 }

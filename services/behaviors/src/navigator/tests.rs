@@ -211,3 +211,45 @@ fn a_mover_heading_for_the_robot_makes_it_give_way() {
     }
     assert!(closest > 0.0, "no contact: {closest}");
 }
+
+mod properties {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+
+        /// Whatever it sees, the navigator commands finite speeds within the limits.
+        #[test]
+        fn commands_stay_within_limits(
+            x in -3.0..3.0f64,
+            y in -3.0..3.0f64,
+            th in -3.2..3.2f64,
+            pts in proptest::collection::vec((-4.0..4.0f64, -4.0..4.0f64), 0..40),
+            mover in proptest::option::of((-3.0..3.0f64, -3.0..3.0f64, -0.5..0.5f64, -0.5..0.5f64)),
+            kind in 0usize..3,
+        ) {
+            let p = NavParams::default();
+            let mut nav = Navigator::new(p);
+            let behavior = [BehaviorKind::FollowPath, BehaviorKind::RotateInPlace, BehaviorKind::BackOff][kind];
+            nav.set_task(Some(Task { behavior, ..follow((3.0, 3.0)) }));
+            nav.set_path(1, &[(x, y), (0.0, 0.0), (3.0, 3.0)]);
+            let tracks: Vec<MovingDisc> = mover
+                .map(|(mx, my, vx, vy)| MovingDisc { position: (mx, my), velocity: (vx, vy), radius_m: 0.25 })
+                .into_iter()
+                .collect();
+            let mut pose = Pose2D { x_m: x, y_m: y, theta_rad: th };
+            for k in 0..40 {
+                let out = nav.step(&Inputs { now_s: k as f64 * p.dt_s, pose, points: &pts, tracks: &tracks });
+                let t = out.twist;
+                prop_assert!(t.v_mps.is_finite() && t.omega_radps.is_finite());
+                prop_assert!(t.v_mps <= p.max_speed_mps + 1e-9 && t.v_mps >= -0.1 - 1e-9);
+                prop_assert!(t.omega_radps.abs() <= p.max_yaw_rate_radps + 1e-9);
+                prop_assert!(out.remaining_m.is_finite() && out.remaining_m >= 0.0);
+                pose.theta_rad += t.omega_radps * p.dt_s;
+                pose.x_m += t.v_mps * pose.theta_rad.cos() * p.dt_s;
+                pose.y_m += t.v_mps * pose.theta_rad.sin() * p.dt_s;
+            }
+        }
+    }
+}
