@@ -5,6 +5,8 @@
 //! - [`dwa`]: the dynamic window approach (§4.1), with the seed's normalised objective and the
 //!   cost form of the classic reference scenario.
 //!
+//! - [`chained`]: seed 000's moving-obstacle method for the car-like robot (§1.4, §5): chained
+//!   form, the polynomial family, time and geometric criteria, the choice of a6, steering;
 //! - [`navigator`]: one control cycle of the active behavior — path following with the dynamic
 //!   window, the final approach, the recovery manoeuvres, progress and blockage;
 //! - [`service`]: the behaviors process.
@@ -14,6 +16,7 @@
 #![warn(missing_docs)]
 
 pub mod bug2;
+pub mod chained;
 pub mod dwa;
 pub mod follow;
 pub mod navigator;
