@@ -323,5 +323,191 @@ impl Plan {
     }
 }
 
+/// What the car navigator asks for this cycle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CarCommandOut {
+    /// Driving speed ρ·u1, m/s.
+    pub speed_mps: f64,
+    /// Steering rate u2, rad/s.
+    pub steering_rate_radps: f64,
+    /// Reached the goal.
+    pub done: bool,
+    /// No feasible a6 even with the longest arrival time: stopped.
+    pub blocked: bool,
+}
+
+/// Drives the car to a goal with the analytic method, re-planning every `period_s` among the
+/// obstacles within `sensing_m`. The plan is made in a goal frame whose +x axis points from
+/// the start to the goal (the chained form needs |θ| < π/2 there). The steering angle, which
+/// the pose does not carry, is integrated from the commanded rates within `max_steering_rad`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CarNavigator {
+    car: Car,
+    radius_m: f64,
+    period_s: f64,
+    sensing_m: f64,
+    nominal_speed_mps: f64,
+    max_steering_rad: f64,
+    goal: Option<(f64, f64)>,
+    frame: (f64, f64, f64),
+    arrival_s: f64,
+    stretch: u32,
+    plan: Option<(f64, Plan)>,
+    phi: f64,
+    last_s: Option<f64>,
+    last_rate: f64,
+}
+
+impl CarNavigator {
+    /// A navigator for `car` (its `rho` is 1: speeds are the driving wheel's ρ·u1).
+    pub fn new(
+        axle_distance_m: f64,
+        radius_m: f64,
+        period_s: f64,
+        sensing_m: f64,
+        nominal_speed_mps: f64,
+        max_steering_rad: f64,
+    ) -> Self {
+        Self {
+            car: Car {
+                l: axle_distance_m,
+                rho: 1.0,
+            },
+            radius_m,
+            period_s,
+            sensing_m,
+            nominal_speed_mps,
+            max_steering_rad,
+            goal: None,
+            frame: (0.0, 0.0, 0.0),
+            arrival_s: 0.0,
+            stretch: 0,
+            plan: None,
+            phi: 0.0,
+            last_s: None,
+            last_rate: 0.0,
+        }
+    }
+
+    /// Starts (or restarts) a goal at `now_s` from `pose` (x, y, θ).
+    pub fn set_goal(&mut self, now_s: f64, pose: (f64, f64, f64), goal: Option<(f64, f64)>) {
+        if goal == self.goal {
+            return;
+        }
+        self.goal = goal;
+        self.plan = None;
+        self.stretch = 0;
+        if let Some(g) = goal {
+            let d = (g.0 - pose.0).hypot(g.1 - pose.1);
+            self.frame = (pose.0, pose.1, (g.1 - pose.1).atan2(g.0 - pose.0));
+            self.arrival_s = now_s + d / self.nominal_speed_mps.max(1e-3);
+        }
+    }
+
+    fn to_frame(&self, x: f64, y: f64) -> (f64, f64) {
+        let (ox, oy, a) = self.frame;
+        let (s, c) = a.sin_cos();
+        (c * (x - ox) + s * (y - oy), -s * (x - ox) + c * (y - oy))
+    }
+
+    /// One cycle at `now_s` with the robot at `pose` and `obstacles` (map frame).
+    pub fn step(
+        &mut self,
+        now_s: f64,
+        pose: (f64, f64, f64),
+        obstacles: &[Obstacle],
+        tolerance_m: f64,
+    ) -> CarCommandOut {
+        // Integrate the steering angle the last command produced.
+        if let Some(t) = self.last_s {
+            self.phi = (self.phi + self.last_rate * (now_s - t))
+                .clamp(-self.max_steering_rad, self.max_steering_rad);
+        }
+        self.last_s = Some(now_s);
+        let stop = |blocked: bool, done: bool| CarCommandOut {
+            speed_mps: 0.0,
+            steering_rate_radps: 0.0,
+            done,
+            blocked,
+        };
+        let Some(goal) = self.goal else {
+            self.last_rate = 0.0;
+            return stop(false, false);
+        };
+        let (gx, gy) = self.to_frame(goal.0, goal.1);
+        let (x, y) = self.to_frame(pose.0, pose.1);
+        let th = pose.2 - self.frame.2;
+        let th =
+            (th + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
+        let z = self.car.to_chained([x, y, th, self.phi]);
+        let zg = self.car.to_chained([gx, gy, 0.0, 0.0]);
+        if (goal.0 - pose.0).hypot(goal.1 - pose.1) <= tolerance_m || z[0] >= zg[0] - 1e-3 {
+            self.last_rate = 0.0;
+            return stop(false, true);
+        }
+        let due = self
+            .plan
+            .as_ref()
+            .is_none_or(|(t0, _)| now_s - t0 >= self.period_s - 1e-9);
+        if due {
+            // Keep v1 near the nominal speed: a robot that fell behind (limits, acceleration)
+            // gets a later arrival instead of an ever faster plan.
+            if (zg[0] - z[0]) / (self.arrival_s - now_s).max(1e-6) > 1.5 * self.nominal_speed_mps {
+                self.arrival_s = now_s + (zg[0] - z[0]) / self.nominal_speed_mps;
+            }
+            let seen: Vec<Obstacle> = obstacles
+                .iter()
+                .map(|o| {
+                    let p = self.to_frame(o.position.0, o.position.1);
+                    let (s, c) = self.frame.2.sin_cos();
+                    Obstacle {
+                        position: p,
+                        velocity: (
+                            c * o.velocity.0 + s * o.velocity.1,
+                            -s * o.velocity.0 + c * o.velocity.1,
+                        ),
+                        radius_m: o.radius_m,
+                    }
+                })
+                .collect();
+            self.plan = None;
+            while self.plan.is_none() && self.stretch <= 5 {
+                let arrival = self.arrival_s.max(now_s + self.period_s);
+                match plan(
+                    &self.car,
+                    z,
+                    zg,
+                    now_s,
+                    arrival,
+                    (x, y),
+                    self.radius_m,
+                    &seen,
+                    self.sensing_m,
+                    401,
+                ) {
+                    Some(p) => self.plan = Some((now_s, p)),
+                    None => {
+                        // No feasible a6: arrive later (slower v1), up to 5 × 20 %.
+                        self.stretch += 1;
+                        self.arrival_s = now_s + (self.arrival_s - now_s).max(self.period_s) * 1.2;
+                    }
+                }
+            }
+        }
+        let Some((t0, p)) = self.plan else {
+            self.last_rate = 0.0;
+            return stop(true, false);
+        };
+        let (_, (u1, u2)) = p.steer(&self.car, now_s - t0);
+        self.last_rate = if u2.is_finite() { u2 } else { 0.0 };
+        CarCommandOut {
+            speed_mps: if u1.is_finite() { u1 } else { 0.0 },
+            steering_rate_radps: self.last_rate,
+            done: false,
+            blocked: false,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests;

@@ -7,11 +7,11 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CMD_VEL, ODOM, PATH, POSE, SCAN, TRACKED_OBSTACLES,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, ODOM, PATH, POSE, SCAN, TRACKED_OBSTACLES,
 };
 use strata_interfaces::msg::{
-    BehaviorCommand, BehaviorKind, BehaviorStatus, GoalKind, LaserScan, Point2D, Pose2D,
-    TrackedObstacle, TrackedObstacles, VelocityCommand,
+    BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, LaserScan,
+    Point2D, Pose2D, TrackedObstacle, TrackedObstacles, VelocityCommand,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::ConfigError;
@@ -19,6 +19,7 @@ use strata_runtime::manifest::{MountPose, ProcessSpec};
 use strata_runtime::maps::{DistanceField, OccupancyGrid};
 use strata_runtime::{Executor, Flow, ProcessContext, RobotDescription, Wake};
 
+use crate::chained::{CarNavigator, Obstacle as CarObstacle};
 use crate::dwa::MovingDisc;
 use crate::navigator::{Inputs, NavParams, Navigator, Task};
 use crate::tracker::{clusters, Tracker, TrackerParams};
@@ -54,6 +55,42 @@ pub struct Config {
     pub pose_timeout_ms: u64,
     /// Goal tolerance when the command gives none, metres.
     pub default_tolerance_m: f64,
+    /// `differential` (the dynamic window, `cmd_vel`) or `car` (seed 000's analytic method
+    /// among moving obstacles, `car_cmd`; motion must run `drive = "car"`).
+    pub drive: String,
+    /// The car's parameters, for `drive = "car"`.
+    pub car: CarConfig,
+}
+
+/// `car = { ... }` of a behaviors process.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CarConfig {
+    /// Distance between the axles, metres (the simulator's `car.axle_distance_m`).
+    pub axle_distance_m: f64,
+    /// Steering angle limit, radians.
+    pub max_steering_rad: f64,
+    /// Re-planning period Ts, seconds.
+    pub replan_period_s: f64,
+    /// Obstacles farther than this (centre to centre) are ignored, metres.
+    pub sensing_range_m: f64,
+    /// Speed that sets the planned arrival time, m/s.
+    pub nominal_speed_mps: f64,
+    /// Added to tracked obstacles' radii, metres.
+    pub obstacle_margin_m: f64,
+}
+
+impl Default for CarConfig {
+    fn default() -> Self {
+        Self {
+            axle_distance_m: 0.4,
+            max_steering_rad: 0.6,
+            replan_period_s: 0.5,
+            sensing_range_m: 4.0,
+            nominal_speed_mps: 0.3,
+            obstacle_margin_m: 0.2,
+        }
+    }
 }
 
 impl Default for Config {
@@ -72,12 +109,33 @@ impl Default for Config {
             blocked_lookahead_m: 2.0,
             pose_timeout_ms: 500,
             default_tolerance_m: 0.1,
+            drive: "differential".into(),
+            car: CarConfig::default(),
         }
     }
 }
 
 impl Config {
     fn validate(&self, robot: &RobotDescription) -> Result<(), String> {
+        if !matches!(self.drive.as_str(), "differential" | "car") {
+            return Err(format!(
+                "drive `{}` is unknown; expected `differential` or `car`",
+                self.drive
+            ));
+        }
+        let c = &self.car;
+        for (key, v) in [
+            ("car.axle_distance_m", c.axle_distance_m),
+            ("car.max_steering_rad", c.max_steering_rad),
+            ("car.replan_period_s", c.replan_period_s),
+            ("car.sensing_range_m", c.sensing_range_m),
+            ("car.nominal_speed_mps", c.nominal_speed_mps),
+            ("car.obstacle_margin_m", c.obstacle_margin_m.max(1e-9)),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{key} must be a finite number greater than 0"));
+            }
+        }
         if self.avoidance != "dwa" {
             return Err(format!(
                 "avoidance `{}` is not available in the process; expected `dwa` (VFH+, the \
@@ -209,6 +267,16 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
     let tracker_params = TrackerParams::default();
     let node = ctx.node()?;
     let cmd_vel = node.publisher(CMD_VEL)?;
+    let car_cmd = node.publisher(CAR_CMD)?;
+    let is_car = config.drive == "car";
+    let mut car_nav = CarNavigator::new(
+        config.car.axle_distance_m,
+        robot.footprint_radius_m,
+        config.car.replan_period_s,
+        config.car.sensing_range_m,
+        config.car.nominal_speed_mps,
+        config.car.max_steering_rad,
+    );
     let status_pub = node.publisher(BEHAVIOR_STATUS)?;
     let tracks_pub = node.publisher(TRACKED_OBSTACLES)?;
     let commands = node.subscriber(BEHAVIOR_CMD)?;
@@ -225,7 +293,12 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
     let mut path: Option<strata_interfaces::msg::Path> = None;
     let mut measured_v = 0.0;
     let mut last_debug_ns = 0u64;
-    tracing::info!(rate_hz = config.rate_hz, avoidance = %config.avoidance, "behaviors ready");
+    tracing::info!(
+        rate_hz = config.rate_hz,
+        drive = %config.drive,
+        avoidance = %config.avoidance,
+        "behaviors ready"
+    );
     exec.run(|wake| {
         let Wake::Tick { now_ns } = wake else {
             return Flow::Continue;
@@ -303,6 +376,65 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
                 radius_m: t.radius_m,
             })
             .collect();
+        if is_car {
+            let goal = task
+                .filter(|t| {
+                    matches!(
+                        t.behavior,
+                        BehaviorKind::FollowPath | BehaviorKind::ReachGoal
+                    )
+                })
+                .map(|t| (t.goal.x_m, t.goal.y_m));
+            let here3 = (here.x_m, here.y_m, here.theta_rad);
+            car_nav.set_goal(now_s, here3, goal);
+            let obstacles: Vec<CarObstacle> = tracks
+                .iter()
+                .map(|m| CarObstacle {
+                    position: m.position,
+                    velocity: m.velocity,
+                    // The laser sees a person's near side: its tracked radius is short.
+                    radius_m: m.radius_m + config.car.obstacle_margin_m,
+                })
+                .collect();
+            let tolerance = task.map_or(config.default_tolerance_m, |t| t.tolerance_m);
+            let out = car_nav.step(now_s, here3, &obstacles, tolerance.max(0.15));
+            let _ = car_cmd.publish(CarCommand {
+                speed_mps: out.speed_mps,
+                steering_rate_radps: out.steering_rate_radps,
+                ..Default::default()
+            });
+            // A car cannot turn in place; its recovery manoeuvres end at once (it stands).
+            let recovery = task.is_some_and(|t| {
+                matches!(
+                    t.behavior,
+                    BehaviorKind::RotateInPlace | BehaviorKind::BackOff
+                )
+            });
+            let state = match (goal, out.done, out.blocked) {
+                _ if recovery => BehaviorState::Succeeded,
+                (None, ..) => BehaviorState::Idle,
+                (_, true, _) => BehaviorState::Succeeded,
+                (_, _, true) => BehaviorState::Blocked,
+                _ => BehaviorState::Running,
+            };
+            let (goal_id, behavior) =
+                task.map_or((0, BehaviorKind::Idle), |t| (t.goal_id, t.behavior));
+            let remaining = goal.map_or(0.0, |g| (g.0 - here.x_m).hypot(g.1 - here.y_m));
+            let _ = status_pub.publish(BehaviorStatus {
+                goal_id,
+                plan_id: nav.plan_id(),
+                behavior: EnumField::new(behavior),
+                state: EnumField::new(state),
+                distance_remaining_m: if out.done { 0.0 } else { remaining },
+                blocked_at: Point2D {
+                    x_m: here.x_m,
+                    y_m: here.y_m,
+                },
+                blocked_radius_m: 0.0,
+                ..Default::default()
+            });
+            return Flow::Continue;
+        }
         nav.limit_speed_to(measured_v);
         let out = nav.step(&Inputs {
             now_s,

@@ -141,3 +141,44 @@ fn replanning_every_ts_q2_keeps_clear_and_arrives() {
     close(end[0], 10.5, 1e-6);
     close(end[1], 5.0, 1e-6);
 }
+
+#[test]
+fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
+    let mut nav = CarNavigator::new(0.4, 0.25, 0.5, 4.0, 0.3, 0.6);
+    let car = Car { l: 0.4, rho: 1.0 };
+    let mut q = [1.0, 1.0, 0.0, 0.0];
+    let goal = (9.0, 4.0);
+    nav.set_goal(0.0, (q[0], q[1], q[2]), Some(goal));
+    let dt = 0.05;
+    let mut closest = f64::INFINITY;
+    let mut t = 0.0;
+    let mut done = false;
+    while t < 80.0 {
+        // Someone walking down across the way at 0.2 m/s.
+        let o = Obstacle {
+            position: (5.5, 7.0 - 0.2 * t),
+            velocity: (0.0, -0.2),
+            radius_m: 0.25,
+        };
+        let out = nav.step(t, (q[0], q[1], q[2]), &[o], 0.15);
+        assert!(out.speed_mps.is_finite() && out.steering_rate_radps.is_finite());
+        if out.done {
+            done = true;
+            break;
+        }
+        assert!(!out.blocked, "blocked at t = {t}");
+        // The car with its steering limits (0.6 rad, 1 rad/s) and top speed 0.8 m/s.
+        let v = out.speed_mps.clamp(-0.2, 0.8);
+        let u2 = out.steering_rate_radps.clamp(-1.0, 1.0);
+        let d = car.derivative(q, v, u2);
+        for k in 0..4 {
+            q[k] += d[k] * dt;
+        }
+        q[3] = q[3].clamp(-0.6, 0.6);
+        closest = closest.min((q[0] - o.position.0).hypot(q[1] - o.position.1) - 0.5);
+        t += dt;
+    }
+    assert!(done, "did not arrive: {q:?} at t = {t}");
+    assert!((q[0] - goal.0).hypot(q[1] - goal.1) < 0.3, "{q:?}");
+    assert!(closest > 0.0, "hit the obstacle: {closest}");
+}
