@@ -116,6 +116,22 @@ pub fn from_table<T: DeserializeOwned>(
     })
 }
 
+/// Checks that every `(key, value)` is a finite number greater than 0.
+pub fn positive(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((key, _)) => Err(format!("{key} must be a finite number greater than 0")),
+        None => Ok(()),
+    }
+}
+
+/// Checks that every `(key, value)` is a finite number ≥ 0.
+pub fn non_negative(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some((key, _)) => Err(format!("{key} must be a finite number ≥ 0")),
+        None => Ok(()),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

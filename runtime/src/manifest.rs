@@ -205,6 +205,24 @@ impl ProcessSpec {
             &self.config,
         )
     }
+
+    /// An error about this process's configuration table, naming its file, line and key.
+    pub fn config_error(&self, message: impl Into<String>) -> ConfigError {
+        let mut e = ConfigError::new(&self.config_source, message).at_key(self.config_key.clone());
+        e.line = self.config_line;
+        e
+    }
+
+    /// Parses the configuration as `T` and checks it with `validate`, whose message becomes a
+    /// [`ConfigError`] at this process's table.
+    pub fn parse_checked<T: serde::de::DeserializeOwned>(
+        &self,
+        validate: impl FnOnce(&T) -> Result<(), String>,
+    ) -> Result<T, ConfigError> {
+        let config: T = self.parse_config()?;
+        validate(&config).map_err(|m| self.config_error(m))?;
+        Ok(config)
+    }
 }
 
 /// The longest prefix iceoryx2 0.10 can use: longer ones make its event listeners' Unix socket

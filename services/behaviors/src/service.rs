@@ -124,18 +124,14 @@ impl Config {
             ));
         }
         let c = &self.car;
-        for (key, v) in [
+        strata_runtime::config::positive(&[
             ("car.axle_distance_m", c.axle_distance_m),
             ("car.max_steering_rad", c.max_steering_rad),
             ("car.replan_period_s", c.replan_period_s),
             ("car.sensing_range_m", c.sensing_range_m),
             ("car.nominal_speed_mps", c.nominal_speed_mps),
-            ("car.obstacle_margin_m", c.obstacle_margin_m.max(1e-9)),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{key} must be a finite number greater than 0"));
-            }
-        }
+        ])?;
+        strata_runtime::config::non_negative(&[("car.obstacle_margin_m", c.obstacle_margin_m)])?;
         if self.avoidance != "dwa" {
             return Err(format!(
                 "avoidance `{}` is not available in the process; expected `dwa` (VFH+, the \
@@ -143,7 +139,7 @@ impl Config {
                 self.avoidance
             ));
         }
-        for (key, v) in [
+        strata_runtime::config::positive(&[
             ("rate_hz", self.rate_hz),
             ("max_speed_mps", self.max_speed_mps),
             ("max_yaw_rate_radps", self.max_yaw_rate_radps),
@@ -151,20 +147,12 @@ impl Config {
             ("approach_radius_m", self.approach_radius_m),
             ("map_resolution_m", self.map_resolution_m),
             ("default_tolerance_m", self.default_tolerance_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{key} must be a finite number greater than 0"));
-            }
-        }
-        for (key, v) in [
+        ])?;
+        strata_runtime::config::non_negative(&[
             ("safety_margin_m", self.safety_margin_m),
             ("blocked_debounce_s", self.blocked_debounce_s),
             ("blocked_lookahead_m", self.blocked_lookahead_m),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{key} must be a finite number ≥ 0"));
-            }
-        }
+        ])?;
         if self.max_speed_mps > robot.max_speed_mps {
             return Err(format!(
                 "max_speed_mps {} exceeds the robot's max_speed_mps {}",
@@ -202,13 +190,7 @@ impl Config {
 
 /// Parses and validates a behaviors process's configuration.
 pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Config, ConfigError> {
-    let config: Config = spec.parse_config()?;
-    config.validate(robot).map_err(|m| {
-        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
-        e.line = spec.config_line;
-        e
-    })?;
-    Ok(config)
+    spec.parse_checked(|c: &Config| c.validate(robot))
 }
 
 fn sensor_pose(pose: Pose2D, mount: &MountPose) -> Pose2D {

@@ -85,20 +85,16 @@ impl Config {
                 ));
             }
         }
-        for (key, v) in [
+        strata_runtime::config::positive(&[
             ("rate_hz", self.rate_hz),
             ("default_tolerance_m", self.default_tolerance_m),
             ("waypoint_tolerance_m", self.waypoint_tolerance_m),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{key} must be a finite number greater than 0"));
-            }
-        }
+        ])?;
         if self.plan_timeout_ms == 0 || self.plan_attempts == 0 {
             return Err("plan_timeout_ms and plan_attempts must be positive".into());
         }
         let r = &self.replan;
-        for (key, v) in [
+        strata_runtime::config::non_negative(&[
             ("replan.debounce_s", r.debounce_s),
             ("replan.min_interval_s", r.min_interval_s),
             ("replan.budget_window_s", r.budget_window_s),
@@ -106,11 +102,7 @@ impl Config {
             ("replan.no_progress_window_s", r.no_progress_window_s),
             ("replan.deviation_m", r.deviation_m),
             ("replan.timeout_margin_s", r.timeout_margin_s),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{key} must be a finite number ≥ 0"));
-            }
-        }
+        ])?;
         if !(r.nominal_speed_mps.is_finite() && r.nominal_speed_mps > 0.0) {
             return Err("replan.nominal_speed_mps must be greater than 0".into());
         }
@@ -169,13 +161,7 @@ impl Config {
 
 /// Parses and validates an executive process's configuration.
 pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
-    let config: Config = spec.parse_config()?;
-    config.validate().map_err(|m| {
-        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
-        e.line = spec.config_line;
-        e
-    })?;
-    Ok(config)
+    spec.parse_checked(|c: &Config| c.validate())
 }
 
 fn status_message(m: &Mission) -> MissionStatus {

@@ -124,12 +124,6 @@ pub struct CalibrationFile {
     pub right_diameter_m: f64,
 }
 
-fn config_error(spec: &ProcessSpec, message: impl Into<String>) -> ConfigError {
-    let mut e = ConfigError::new(&spec.config_source, message).at_key(spec.config_key.clone());
-    e.line = spec.config_line;
-    e
-}
-
 /// Parses and validates a motion process's configuration and its calibration file.
 pub fn check_config(
     spec: &ProcessSpec,
@@ -137,7 +131,7 @@ pub fn check_config(
 ) -> Result<(Config, CalibrationFile), ConfigError> {
     let config: Config = spec.parse_config()?;
     if !(config.rate_hz.is_finite() && (10.0..=2000.0).contains(&config.rate_hz)) {
-        return Err(config_error(spec, "rate_hz must be between 10 and 2000"));
+        return Err(spec.config_error("rate_hz must be between 10 and 2000"));
     }
     let g = config.pid;
     if ![
@@ -150,13 +144,12 @@ pub fn check_config(
     .iter()
     .all(|v| v.is_finite() && *v >= 0.0)
     {
-        return Err(config_error(
-            spec,
+        return Err(spec.config_error(
             "pid gains, output_limit and feedforward must be finite and not negative",
         ));
     }
     if config.cmd_timeout_ms == 0 {
-        return Err(config_error(spec, "cmd_timeout_ms must be positive"));
+        return Err(spec.config_error("cmd_timeout_ms must be positive"));
     }
     let calibration = match &config.calibration_file {
         Some(file) => {

@@ -91,17 +91,13 @@ impl Config {
                 self.planner
             ));
         }
-        for (key, v) in [
+        strata_runtime::config::non_negative(&[
             ("inflation_margin_m", self.inflation_margin_m),
             ("clearance_gradient_m", self.clearance_gradient_m),
             ("clearance_weight", self.clearance_weight),
             ("smoothing_clearance_m", self.smoothing_clearance_m),
             ("start_escape_m", self.start_escape_m),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{key} must be a finite number ≥ 0"));
-            }
-        }
+        ])?;
         if self.timeout_ms == 0 {
             return Err("timeout_ms must be positive".into());
         }
@@ -111,13 +107,7 @@ impl Config {
 
 /// Parses and validates a planner process's configuration.
 pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
-    let config: Config = spec.parse_config()?;
-    config.validate().map_err(|m| {
-        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
-        e.line = spec.config_line;
-        e
-    })?;
-    Ok(config)
+    spec.parse_checked(|c: &Config| c.validate())
 }
 
 /// The planner's state: the costmap and everything derived from it, rebuilt lazily when the

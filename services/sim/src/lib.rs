@@ -135,16 +135,10 @@ impl Default for Config {
     }
 }
 
-fn config_error(spec: &ProcessSpec, message: String) -> ConfigError {
-    let mut e = ConfigError::new(&spec.config_source, message).at_key(spec.config_key.clone());
-    e.line = spec.config_line;
-    e
-}
-
 /// Parses and validates a sim process's configuration, and loads its world.
 pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), ConfigError> {
     let config: Config = spec.parse_config()?;
-    let bad = |m: &str| config_error(spec, m.to_string());
+    let bad = |m: &str| spec.config_error(m.to_string());
     if !(config.physics_hz.is_finite() && config.physics_hz >= 100.0) {
         return Err(bad("physics_hz must be at least 100"));
     }

@@ -43,15 +43,11 @@ impl Default for Config {
 
 impl Config {
     fn validate(&self) -> Result<(), String> {
-        for (key, v) in [
+        strata_runtime::config::positive(&[
             ("side_m", self.side_m),
             ("speed_mps", self.speed_mps),
             ("rate_hz", self.rate_hz),
-        ] {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{key} must be a finite number greater than 0"));
-            }
-        }
+        ])?;
         if !(self.yaw_rate_radps.is_finite() && self.yaw_rate_radps != 0.0) {
             return Err("yaw_rate_radps must be a finite non-zero number".into());
         }
@@ -107,13 +103,7 @@ impl SquareScript {
 
 /// Parses and validates a teleop process's configuration.
 pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
-    let config: Config = spec.parse_config()?;
-    config.validate().map_err(|m| {
-        let mut e = ConfigError::new(&spec.config_source, m).at_key(spec.config_key.clone());
-        e.line = spec.config_line;
-        e
-    })?;
-    Ok(config)
+    spec.parse_checked(|c: &Config| c.validate())
 }
 
 /// Runs the teleop process until SIGTERM.
