@@ -85,6 +85,18 @@ pub struct MountPose {
     pub theta_rad: f64,
 }
 
+impl MountPose {
+    /// The sensor's map-frame pose when the robot stands at `robot`.
+    pub fn in_map(&self, robot: strata_interfaces::msg::Pose2D) -> strata_interfaces::msg::Pose2D {
+        let (s, c) = robot.theta_rad.sin_cos();
+        strata_interfaces::msg::Pose2D {
+            x_m: robot.x_m + c * self.x_m - s * self.y_m,
+            y_m: robot.y_m + s * self.x_m + c * self.y_m,
+            theta_rad: robot.theta_rad + self.theta_rad,
+        }
+    }
+}
+
 /// `[supervisor]`: deadlines and the default restart budget.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]

@@ -35,33 +35,68 @@ fn example(name: &str, edit: impl FnOnce(String) -> String) -> (TempDir, std::pa
     (dir, path)
 }
 
-/// Runs the mission of `manifest` to its end.
-fn run_mission(tag: &str, dir: TempDir, manifest: &std::path::Path) -> Run {
-    let prefix = unique(tag);
+/// Starts `strata up <manifest> --exit-when-done --json` at 3× with `extra` arguments; its
+/// summary goes to `dir/summary.json`, its log to `dir/up.log`.
+fn start_mission(
+    dir: &TempDir,
+    manifest: &std::path::Path,
+    prefix: &str,
+    extra: &[&std::ffi::OsStr],
+) -> std::process::Child {
     let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
     let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
-    let mut child = Command::new(STRATA)
+    Command::new(STRATA)
         .arg("up")
         .arg(manifest)
-        .args(["--prefix", &prefix, "--time-scale", TIME_SCALE])
-        .args(["--exit-when-done", "--json", "--plot"])
-        .arg(dir.0.join("plot.png"))
+        .args(["--prefix", prefix, "--time-scale", TIME_SCALE])
+        .args(["--exit-when-done", "--json"])
+        .args(extra)
         .env("STRATA_LOG", "info")
         .stdin(Stdio::null())
         .stdout(stdout)
         .stderr(stderr)
         .spawn()
-        .expect("start strata up");
+        .expect("start strata up")
+}
+
+fn log_of(dir: &TempDir) -> String {
+    std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default()
+}
+
+/// The summary `strata up` printed (panics with the log when it is not one JSON object).
+fn summary_of(dir: &TempDir) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
+    serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("summary `{text}` is not JSON ({e}); log:\n{}", log_of(dir)))
+}
+
+/// A manifest's text with its executive's `goals = [...]` replaced by `goals`.
+fn with_goals(text: String, goals: &str) -> String {
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    format!("{}goals = {goals}{}", &text[..start], &text[end..])
+}
+
+/// Runs the mission of `manifest` to its end.
+fn run_mission(tag: &str, dir: TempDir, manifest: &std::path::Path) -> Run {
+    let prefix = unique(tag);
+    let plot = dir.0.join("plot.png");
+    let mut child = start_mission(
+        &dir,
+        manifest,
+        &prefix,
+        &["--plot".as_ref(), plot.as_os_str()],
+    );
     let status = wait_exit(&mut child, Duration::from_secs(300));
-    let log = std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default();
     let Some(status) = status else {
         signal(child.id(), libc::SIGKILL);
         let _ = child.wait();
-        panic!("the mission did not end within 300 s; log:\n{log}");
+        panic!(
+            "the mission did not end within 300 s; log:\n{}",
+            log_of(&dir)
+        );
     };
-    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
-    let summary = serde_json::from_str(&text)
-        .unwrap_or_else(|e| panic!("summary `{text}` is not JSON ({e}); log:\n{log}"));
+    let (summary, log) = (summary_of(&dir), log_of(&dir));
     let iox = strata_runtime::iox::IoxConfig::for_prefix(&prefix).expect("prefix");
     assert!(
         strata_runtime::iox::shm_files(&prefix).is_empty() && !iox.root_dir().exists(),
@@ -141,13 +176,7 @@ fn an_unreachable_goal_is_aborted_with_its_reason_and_the_mission_goes_on() {
     let _serial = serial();
     // First a goal inside the closed store room, then one back near the start.
     let (dir, manifest) = example("office", |t| {
-        let start = t.find("goals = [").expect("goals");
-        let end = start + t[start..].find(']').expect("end of goals") + 1;
-        format!(
-            "{}goals = [{{ x_m = 14.2, y_m = 8.2 }}, {{ x_m = 3.0, y_m = 1.5 }}]{}",
-            &t[..start],
-            &t[end..]
-        )
+        with_goals(t, "[{ x_m = 14.2, y_m = 8.2 }, { x_m = 3.0, y_m = 1.5 }]")
     });
     let run = run_mission("nav_nopath", dir, &manifest);
     let goals = goals(&run);
@@ -166,26 +195,10 @@ fn an_unreachable_goal_is_aborted_with_its_reason_and_the_mission_goes_on() {
 #[test]
 fn goals_sent_with_strata_goal_run_and_strata_cancel_ends_them() {
     let _serial = serial();
-    let (dir, manifest) = example("arena", |t| {
-        let start = t.find("goals = [").expect("goals");
-        let end = start + t[start..].find(']').expect("end of goals") + 1;
-        format!("{}goals = []{}", &t[..start], &t[end..])
-    });
+    let (dir, manifest) = example("arena", |t| with_goals(t, "[]"));
     let prefix = unique("nav_goal");
-    let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
-    let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
-    let mut up = Command::new(STRATA)
-        .arg("up")
-        .arg(&manifest)
-        .args(["--prefix", &prefix, "--time-scale", TIME_SCALE])
-        .args(["--exit-when-done", "--json"])
-        .env("STRATA_LOG", "info")
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(stderr)
-        .spawn()
-        .expect("start strata up");
-    let log = || std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default();
+    let mut up = start_mission(&dir, &manifest, &prefix, &[]);
+    let log = || log_of(&dir);
     // The executive runs once the deployment is up; `strata goal` waits for its acknowledgement.
     let queued = strata_runtime::clock::wait_until(Duration::from_secs(30), || {
         let out = strata(&["goal", "--prefix", &prefix, "6.3", "1.5"], None);
@@ -217,8 +230,7 @@ fn goals_sent_with_strata_goal_run_and_strata_cancel_ends_them() {
         signal(up.id(), libc::SIGKILL);
         panic!("the mission did not end after the cancel; log:\n{}", log())
     });
-    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
-    let summary: serde_json::Value = serde_json::from_str(&text).expect("summary");
+    let summary = summary_of(&dir);
     assert_eq!(
         summary["goals"][0]["outcome"],
         "cancelled",

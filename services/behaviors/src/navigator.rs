@@ -189,6 +189,18 @@ fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
         .collect()
 }
 
+/// Distance from `p` to the polyline `path` (infinite for an empty path).
+pub fn distance_to_path(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
+    match path {
+        [] => f64::INFINITY,
+        [only] => dist(p, *only),
+        _ => path
+            .windows(2)
+            .map(|s| dist(p, project(p, s[0], s[1]).0))
+            .fold(f64::INFINITY, f64::min),
+    }
+}
+
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     (a.0 - b.0).hypot(a.1 - b.1)
 }
@@ -265,13 +277,7 @@ impl Navigator {
 
     fn stop(&mut self, state: BehaviorState, remaining_m: f64) -> Output {
         self.last = Twist2D::default();
-        Output {
-            twist: self.last,
-            state,
-            remaining_m,
-            blocked_at: (0.0, 0.0),
-            blocked_radius_m: 0.0,
-        }
+        self.output(state, remaining_m)
     }
 
     /// One control cycle.

@@ -11,17 +11,17 @@ use strata_interfaces::catalogue::{
 };
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, LaserScan,
-    Point2D, Pose2D, TrackedObstacle, TrackedObstacles, VelocityCommand,
+    Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D, VelocityCommand,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::ConfigError;
-use strata_runtime::manifest::{MountPose, ProcessSpec};
+use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::maps::{DistanceField, OccupancyGrid};
 use strata_runtime::{Executor, Flow, ProcessContext, RobotDescription, Wake};
 
 use crate::chained::{CarNavigator, Obstacle as CarObstacle};
 use crate::dwa::MovingDisc;
-use crate::navigator::{Inputs, NavParams, Navigator, Task};
+use crate::navigator::{Inputs, NavParams, Navigator, Output, Task};
 use crate::tracker::{clusters, Tracker, TrackerParams};
 
 /// `[process.config]` of a behaviors process.
@@ -193,15 +193,6 @@ pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Conf
     spec.parse_checked(|c: &Config| c.validate(robot))
 }
 
-fn sensor_pose(pose: Pose2D, mount: &MountPose) -> Pose2D {
-    let (s, c) = pose.theta_rad.sin_cos();
-    Pose2D {
-        x_m: pose.x_m + c * mount.x_m - s * mount.y_m,
-        y_m: pose.y_m + s * mount.x_m + c * mount.y_m,
-        theta_rad: pose.theta_rad + mount.theta_rad,
-    }
-}
-
 /// The scan's hits as map-frame points.
 pub fn scan_points(scan: &LaserScan, sensor: Pose2D) -> Vec<(f64, f64)> {
     let Ok(ranges) = scan.ranges_m.as_slice() else {
@@ -239,10 +230,10 @@ fn task_of(cmd: &BehaviorCommand, default_tolerance_m: f64) -> Option<Task> {
     })
 }
 
-/// Runs the behaviors process until SIGTERM; `map` is the static map for the tracker.
-pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()> {
+/// Runs the behaviors process with its checked `config` until SIGTERM; `map` is the static map
+/// for the tracker.
+pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> anyhow::Result<()> {
     let robot = *ctx.robot();
-    let config = check_config(&ctx.process, &robot)?;
     let field: Option<DistanceField> = map.map(|m| m.distance_field());
     let mut nav = Navigator::new(config.nav_params(&robot));
     let mut tracker = Tracker::default();
@@ -300,7 +291,7 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
         let now_s = now_ns as f64 * 1e-9;
         let fresh = pose.filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns);
         if let (Ok(Some(scan)), Some((_, p))) = (scans.take_latest(), fresh) {
-            let sensor = sensor_pose(p, &robot.laser_mount);
+            let sensor = robot.laser_mount.in_map(p);
             points = scan_points(&scan, sensor);
             let seen = clusters(
                 &scan,
@@ -358,7 +349,7 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
                 radius_m: t.radius_m,
             })
             .collect();
-        if is_car {
+        let out = if is_car {
             let goal = task
                 .filter(|t| {
                     matches!(
@@ -379,10 +370,10 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
                 })
                 .collect();
             let tolerance = task.map_or(config.default_tolerance_m, |t| t.tolerance_m);
-            let out = car_nav.step(now_s, here3, &obstacles, tolerance.max(0.15));
+            let car = car_nav.step(now_s, here3, &obstacles, tolerance.max(0.15));
             let _ = car_cmd.publish(CarCommand {
-                speed_mps: out.speed_mps,
-                steering_rate_radps: out.steering_rate_radps,
+                speed_mps: car.speed_mps,
+                steering_rate_radps: car.steering_rate_radps,
                 ..Default::default()
             });
             // A car cannot turn in place; its recovery manoeuvres end at once (it stands).
@@ -392,38 +383,40 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
                     BehaviorKind::RotateInPlace | BehaviorKind::BackOff
                 )
             });
-            let state = match (goal, out.done, out.blocked) {
+            let state = match (goal, car.done, car.blocked) {
                 _ if recovery => BehaviorState::Succeeded,
                 (None, ..) => BehaviorState::Idle,
                 (_, true, _) => BehaviorState::Succeeded,
                 (_, _, true) => BehaviorState::Blocked,
                 _ => BehaviorState::Running,
             };
-            let (goal_id, behavior) =
-                task.map_or((0, BehaviorKind::Idle), |t| (t.goal_id, t.behavior));
             let remaining = goal.map_or(0.0, |g| (g.0 - here.x_m).hypot(g.1 - here.y_m));
-            let _ = status_pub.publish(BehaviorStatus {
-                goal_id,
-                plan_id: nav.plan_id(),
-                behavior: EnumField::new(behavior),
-                state: EnumField::new(state),
-                distance_remaining_m: if out.done { 0.0 } else { remaining },
-                blocked_at: Point2D {
-                    x_m: here.x_m,
-                    y_m: here.y_m,
+            Output {
+                twist: Twist2D {
+                    v_mps: car.speed_mps,
+                    omega_radps: 0.0,
                 },
+                state,
+                remaining_m: if car.done { 0.0 } else { remaining },
+                blocked_at: (here.x_m, here.y_m),
                 blocked_radius_m: 0.0,
-                ..Default::default()
+            }
+        } else {
+            nav.limit_speed_to(measured_v);
+            let out = nav.step(&Inputs {
+                now_s,
+                pose: here,
+                points: &points,
+                tracks: &tracks,
             });
-            return Flow::Continue;
-        }
-        nav.limit_speed_to(measured_v);
-        let out = nav.step(&Inputs {
-            now_s,
-            pose: here,
-            points: &points,
-            tracks: &tracks,
-        });
+            if let Err(e) = cmd_vel.publish(VelocityCommand {
+                twist: out.twist,
+                ..Default::default()
+            }) {
+                tracing::warn!(error = %e, "cmd_vel not sent");
+            }
+            out
+        };
         if now_ns.saturating_sub(last_debug_ns) >= 1_000_000_000 {
             last_debug_ns = now_ns;
             tracing::debug!(
@@ -438,12 +431,6 @@ pub fn run(ctx: ProcessContext, map: Option<OccupancyGrid>) -> anyhow::Result<()
                 tracks = tracks.len(),
                 "cycle"
             );
-        }
-        if let Err(e) = cmd_vel.publish(VelocityCommand {
-            twist: out.twist,
-            ..Default::default()
-        }) {
-            tracing::warn!(error = %e, "cmd_vel not sent");
         }
         let (goal_id, behavior) = task.map_or((0, BehaviorKind::Idle), |t| (t.goal_id, t.behavior));
         let _ = status_pub.publish(BehaviorStatus {

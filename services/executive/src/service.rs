@@ -109,6 +109,15 @@ impl Config {
         Ok(())
     }
 
+    /// The tolerance of a goal of `kind` that gives none.
+    fn default_tolerance(&self, kind: GoalKind) -> f64 {
+        if kind == GoalKind::Waypoint {
+            self.waypoint_tolerance_m
+        } else {
+            self.default_tolerance_m
+        }
+    }
+
     fn goal_spec(&self, g: &GoalConfig) -> GoalSpec {
         let kind = if g.waypoint {
             GoalKind::Waypoint
@@ -124,11 +133,7 @@ impl Config {
                 y_m: g.y_m,
                 theta_rad: g.theta_rad.unwrap_or(0.0),
             },
-            tolerance_m: g.tolerance_m.unwrap_or(if g.waypoint {
-                self.waypoint_tolerance_m
-            } else {
-                self.default_tolerance_m
-            }),
+            tolerance_m: g.tolerance_m.unwrap_or(self.default_tolerance(kind)),
             kind,
         }
     }
@@ -145,10 +150,8 @@ impl Config {
         }
         let tolerance_m = if g.tolerance_m > 0.0 {
             g.tolerance_m
-        } else if kind == GoalKind::Waypoint {
-            self.waypoint_tolerance_m
         } else {
-            self.default_tolerance_m
+            self.default_tolerance(kind)
         };
         Ok(GoalSpec {
             goal_id: g.goal_id,

@@ -14,7 +14,7 @@ use strata_interfaces::msg::{
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::ConfigError;
-use strata_runtime::manifest::{MountPose, ProcessSpec};
+use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::maps::OccupancyGrid;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
@@ -275,6 +275,15 @@ impl EpisodicPlanner {
     /// Answers one plan request. A successful path gets the next plan id; a failed one carries
     /// plan id 0 and the failure.
     pub fn plan(&mut self, req: &PlanRequest) -> Path {
+        // The derived grids are used in place, not copied per request.
+        self.derived();
+        let derived = self.cache.take().expect("just built");
+        let path = self.plan_on(req, &derived);
+        self.cache = Some(derived);
+        path
+    }
+
+    fn plan_on(&mut self, req: &PlanRequest, derived: &Derived) -> Path {
         let started = Instant::now();
         let fail = |failure: PlanFailure| Path {
             goal_id: req.goal_id,
@@ -308,33 +317,34 @@ impl EpisodicPlanner {
         let escape_cells =
             (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
         let (w, h) = (self.width, self.height);
-        let derived = self.derived();
-        let mut lethal = derived.lethal.clone();
-        let comfort = derived.comfort.clone();
-        let costs = derived.costs.clone();
-        if !blocked.is_empty() {
-            let mut cells = lethal.cells().to_vec();
+        let (comfort, costs) = (&derived.comfort, derived.costs.as_slice());
+        let with_blocked;
+        let lethal = if blocked.is_empty() {
+            &derived.lethal
+        } else {
+            let mut cells = derived.lethal.cells().to_vec();
             for c in blocked {
                 if c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h {
                     cells[c.row as usize * w + c.col as usize] = false;
                 }
             }
-            lethal = Grid::new(w, h, cells);
-        }
+            with_blocked = Grid::new(w, h, cells);
+            &with_blocked
+        };
         if !lethal.passable(goal) {
             return fail(PlanFailure::GoalOccupied);
         }
-        let Some(entry) = Self::escape(&lethal, start, escape_cells) else {
+        let Some(entry) = Self::escape(lethal, start, escape_cells) else {
             return fail(PlanFailure::StartOccupied);
         };
         let cells = match kind {
             PlannerKind::Nf1 => {
-                let values = nf1::wavefront(&lethal, goal);
-                nf1::descend(&lethal, &values, entry)
+                let values = nf1::wavefront(lethal, goal);
+                nf1::descend(lethal, &values, entry)
             }
             _ => self
                 .astar
-                .search_with_costs(&lethal, Some(&costs), entry, goal)
+                .search_with_costs(lethal, Some(costs), entry, goal)
                 .map(|p| p.cells),
         };
         let Some(cells) = cells else {
@@ -345,7 +355,7 @@ impl EpisodicPlanner {
         }
         // Smooth where the path keeps the extra clearance; where it runs through a passage
         // narrower than that, line of sight fails and the A* cells stay.
-        let smoothed = smooth::smooth(&comfort, &cells);
+        let smoothed = smooth::smooth(comfort, &cells);
         let mut points: Vec<Point2D> = Vec::with_capacity(smoothed.len() + 1);
         points.push(Point2D {
             x_m: req.start.x_m,
@@ -366,10 +376,10 @@ impl EpisodicPlanner {
         // checked: where the segment to or from them would graze the inflation, go through the
         // cell centre.
         let n = points.len();
-        if n >= 2 && !self.segment_clear(&lethal, points[n - 2], points[n - 1]) {
+        if n >= 2 && !self.segment_clear(lethal, points[n - 2], points[n - 1]) {
             points.insert(n - 1, self.centre(goal));
         }
-        if points.len() >= 2 && !self.segment_clear(&lethal, points[0], points[1]) {
+        if points.len() >= 2 && !self.segment_clear(lethal, points[0], points[1]) {
             points.insert(1, self.centre(entry));
         }
         let mut path = Path {
@@ -434,19 +444,8 @@ impl EpisodicPlanner {
     }
 }
 
-/// The laser's map-frame pose for a robot at `pose`.
-pub fn sensor_pose(pose: Pose2D, mount: &MountPose) -> Pose2D {
-    let (s, c) = pose.theta_rad.sin_cos();
-    Pose2D {
-        x_m: pose.x_m + c * mount.x_m - s * mount.y_m,
-        y_m: pose.y_m + s * mount.x_m + c * mount.y_m,
-        theta_rad: pose.theta_rad + mount.theta_rad,
-    }
-}
-
-/// Runs the planner process on the static `map` until SIGTERM.
-pub fn run(ctx: ProcessContext, map: OccupancyGrid) -> anyhow::Result<()> {
-    let config = check_config(&ctx.process)?;
+/// Runs the planner process with its checked `config` on the static `map` until SIGTERM.
+pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::Result<()> {
     let robot = *ctx.robot();
     let observe = config.observe_obstacles;
     let mut planner = EpisodicPlanner::new(config, robot.footprint_radius_m, &map);
@@ -477,7 +476,7 @@ pub fn run(ctx: ProcessContext, map: OccupancyGrid) -> anyhow::Result<()> {
                 }
                 if let Ok(Some(scan)) = scans.take_latest() {
                     if let (true, Some(p)) = (observe, pose) {
-                        planner.observe(&scan, sensor_pose(p, &robot.laser_mount));
+                        planner.observe(&scan, robot.laser_mount.in_map(p));
                         map_dirty = true;
                     }
                 }

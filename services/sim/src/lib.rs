@@ -184,20 +184,24 @@ pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), ConfigError> 
     config.laser.validate().map_err(|m| bad(&m))?;
     config.localization.validate().map_err(|m| bad(&m))?;
     let world = match &config.world {
-        Some(path) => {
-            let base = spec
-                .config_source
-                .parent()
-                .unwrap_or(std::path::Path::new("."));
-            world::load(&base.join(path)).map_err(|e| {
-                let mut err = ConfigError::new(e.file.clone(), e.message.clone());
-                err.line = e.line;
-                err
-            })?
-        }
+        Some(path) => load_world(spec, path)?,
         None => World::open_space(),
     };
     Ok((config, world))
+}
+
+/// Loads the world file `path` that a process's configuration names (relative to the file the
+/// configuration came from); errors name the world file and line.
+pub fn load_world(spec: &ProcessSpec, path: &std::path::Path) -> Result<World, ConfigError> {
+    let base = spec
+        .config_source
+        .parent()
+        .unwrap_or(std::path::Path::new("."));
+    world::load(&base.join(path)).map_err(|e| {
+        let mut err = ConfigError::new(e.file.clone(), e.message.clone());
+        err.line = e.line;
+        err
+    })
 }
 
 /// The robot's actual geometry given the nominal description and the errors.

@@ -107,10 +107,10 @@ impl LaserConfig {
         rng: &mut impl Rng,
         msg: &mut LaserScan,
     ) {
-        let (s, c) = pose.theta_rad.sin_cos();
+        let sensor = mount.in_map(pose);
         let origin = Point2D {
-            x_m: pose.x_m + c * mount.x_m - s * mount.y_m,
-            y_m: pose.y_m + s * mount.x_m + c * mount.y_m,
+            x_m: sensor.x_m,
+            y_m: sensor.y_m,
         };
         let fov = self.fov_deg.to_radians();
         let n = self.beams as usize;
@@ -125,7 +125,7 @@ impl LaserConfig {
         msg.range_max_m = self.range_max_m as f32;
         msg.ranges_m.clear();
         for i in 0..n {
-            let angle = pose.theta_rad + mount.theta_rad - fov / 2.0 + increment * i as f64;
+            let angle = sensor.theta_rad - fov / 2.0 + increment * i as f64;
             let hit = world.cast(origin, angle, self.range_max_m, dynamic);
             let range = if hit >= self.range_max_m {
                 self.range_max_m

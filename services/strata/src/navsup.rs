@@ -9,6 +9,7 @@
 //! which navigation itself never reads), and the paths and trajectory for `--plot`.
 
 use serde::Serialize;
+use strata_behaviors::navigator::distance_to_path;
 use strata_executive::replan::{
     Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger,
 };
@@ -85,6 +86,21 @@ struct Active {
     n_succeeded_before: u32,
 }
 
+impl Active {
+    /// The goal's summary line, ending at `now_s`.
+    fn report(&self, now_s: f64, outcome: &str, reason: &str, replans: u32) -> GoalReport {
+        GoalReport {
+            index: self.index,
+            outcome: outcome.into(),
+            reason: reason.into(),
+            time_s: now_s - self.started_s,
+            path_length_m: self.driven_m,
+            min_clearance_m: self.min_clearance_m,
+            replans,
+        }
+    }
+}
+
 /// The navigation supervisor's state and ports.
 pub struct NavSupervisor {
     rules: ReplanRules,
@@ -104,26 +120,9 @@ pub struct NavSupervisor {
     last_truth: Option<GroundTruth>,
     last_eval_s: f64,
     reports: Vec<GoalReport>,
-    seen_goals: u32,
     n_goals: u32,
     mission_done: bool,
     track: Track,
-}
-
-fn cross_track(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
-    path.windows(2)
-        .map(|s| {
-            let (a, b) = (s[0], s[1]);
-            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-            let l2 = dx * dx + dy * dy;
-            let t = if l2 < 1e-12 {
-                0.0
-            } else {
-                (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
-            };
-            (p.0 - a.0 - t * dx).hypot(p.1 - a.1 - t * dy)
-        })
-        .fold(f64::INFINITY, f64::min)
 }
 
 /// The cells of `frame` within `radius_m` of `centre`, nearest first, at most `max`.
@@ -191,7 +190,6 @@ impl NavSupervisor {
             last_truth: None,
             last_eval_s: f64::NEG_INFINITY,
             reports: Vec::new(),
-            seen_goals: 0,
             n_goals: 0,
             mission_done: false,
             track: Track::default(),
@@ -208,7 +206,7 @@ impl NavSupervisor {
     /// are listed as cancelled.
     pub fn summary(&self) -> MissionSummary {
         let mut goals = self.reports.clone();
-        for index in 0..self.n_goals.max(self.seen_goals) {
+        for index in 0..self.n_goals {
             if !goals.iter().any(|g| g.index == index) {
                 goals.push(GoalReport {
                     index,
@@ -263,15 +261,13 @@ impl NavSupervisor {
             if let Some(old) = self.active.as_ref().filter(|a| !a.done) {
                 // Its end was not seen; the mission's success count tells how it ended.
                 let succeeded = m.n_succeeded > old.n_succeeded_before;
-                self.reports.push(GoalReport {
-                    index: old.index,
-                    outcome: if succeeded { "succeeded" } else { "aborted" }.into(),
-                    reason: if succeeded { "none" } else { "unknown" }.into(),
-                    time_s: now_s - old.started_s,
-                    path_length_m: old.driven_m,
-                    min_clearance_m: old.min_clearance_m,
-                    replans: old.replans,
-                });
+                let (outcome, reason) = if succeeded {
+                    ("succeeded", "none")
+                } else {
+                    ("aborted", "unknown")
+                };
+                self.reports
+                    .push(old.report(now_s, outcome, reason, old.replans));
             }
             self.rules.new_goal(now_s);
             self.pending = None;
@@ -290,7 +286,6 @@ impl NavSupervisor {
                 done: false,
                 n_succeeded_before: m.n_succeeded,
             });
-            self.seen_goals = self.seen_goals.max(m.goal_index + 1);
             tracing::info!(
                 goal_id = m.goal_id,
                 index = m.goal_index,
@@ -308,7 +303,6 @@ impl NavSupervisor {
                 min_clearance_m: self.last_truth.map_or(f64::NAN, |t| t.clearance_m),
                 replans: m.replans,
             });
-            self.seen_goals = self.seen_goals.max(m.goal_index + 1);
         }
         if let Some(a) = self
             .active
@@ -324,15 +318,9 @@ impl NavSupervisor {
             }
             if terminal {
                 a.done = true;
-                self.reports.push(GoalReport {
-                    index: a.index,
-                    outcome: state.name().into(),
-                    reason: m.abort_reason.get().map_or("invalid", |r| r.name()).into(),
-                    time_s: now_s - a.started_s,
-                    path_length_m: a.driven_m,
-                    min_clearance_m: a.min_clearance_m,
-                    replans: m.replans,
-                });
+                let reason = m.abort_reason.get().map_or("invalid", |r| r.name());
+                self.reports
+                    .push(a.report(now_s, state.name(), reason, m.replans));
                 tracing::info!(
                     goal_id = a.goal_id,
                     outcome = state.name(),
@@ -513,7 +501,7 @@ impl NavSupervisor {
             remaining_m: status.map_or(f64::INFINITY, |s| s.distance_remaining_m),
             cross_track_m: self
                 .pose
-                .map_or(0.0, |p| cross_track((p.x_m, p.y_m), &a.path)),
+                .map_or(0.0, |p| distance_to_path((p.x_m, p.y_m), &a.path)),
             goal_reached: false,
         };
         let d = self.rules.evaluate(now_s, obs);
@@ -582,13 +570,5 @@ mod tests {
             .len(),
             3
         );
-    }
-
-    #[test]
-    fn cross_track_is_the_distance_to_the_nearest_segment() {
-        let path = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)];
-        assert!((cross_track((2.0, 0.5), &path) - 0.5).abs() < 1e-12);
-        assert!((cross_track((5.0, 2.0), &path) - 1.0).abs() < 1e-12);
-        assert!((cross_track((-3.0, 4.0), &path) - 5.0).abs() < 1e-12);
     }
 }

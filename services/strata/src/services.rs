@@ -35,14 +35,17 @@ pub const SERVICES: &[ServiceEntry] = &[
         name: "planner",
         summary: "episodic planner: plan requests on a laser-fed costmap (A*, NF1), latched path",
         check: |spec, _| {
-            strata_planner::service::check_config(spec)?;
-            static_map(spec, "map", "resolution_m").map(|_| ())
+            let config = strata_planner::service::check_config(spec)?;
+            static_world(spec, config.map.as_deref()).map(|_| ())
         },
         run: |ctx| {
-            let map = static_map(&ctx.process, "map", "resolution_m")?.ok_or_else(|| {
-                anyhow::anyhow!("the planner's map is open space: nothing to plan on")
-            })?;
-            strata_planner::service::run(ctx, map)
+            let config = strata_planner::service::check_config(&ctx.process)?;
+            let map = static_world(&ctx.process, config.map.as_deref())?
+                .and_then(|w| w.rasterize(config.resolution_m))
+                .ok_or_else(|| {
+                    anyhow::anyhow!("the planner's map is open space: nothing to plan on")
+                })?;
+            strata_planner::service::run(ctx, config, map)
         },
     },
     ServiceEntry {
@@ -50,12 +53,14 @@ pub const SERVICES: &[ServiceEntry] = &[
         summary:
             "behaviors: path following with the dynamic window, goal reaching, blockage, tracker",
         check: |spec, robot| {
-            strata_behaviors::service::check_config(spec, robot)?;
-            static_map(spec, "map", "map_resolution_m").map(|_| ())
+            let config = strata_behaviors::service::check_config(spec, robot)?;
+            static_world(spec, config.map.as_deref()).map(|_| ())
         },
         run: |ctx| {
-            let map = static_map(&ctx.process, "map", "map_resolution_m")?;
-            strata_behaviors::service::run(ctx, map)
+            let config = strata_behaviors::service::check_config(&ctx.process, ctx.robot())?;
+            let map = static_world(&ctx.process, config.map.as_deref())?
+                .and_then(|w| w.rasterize(config.map_resolution_m));
+            strata_behaviors::service::run(ctx, config, map)
         },
     },
     ServiceEntry {
@@ -72,42 +77,14 @@ pub const SERVICES: &[ServiceEntry] = &[
     },
 ];
 
-/// The static map a process names in its config key `key` (any world file the simulator
-/// reads, relative to the file the config came from), rasterised at the config's `res_key`
-/// (default 0.05 m). `None` when the key is absent or the world is open space.
-fn static_map(
+/// The world a planner or behaviors process names as its static map (`None`: none named).
+/// Checking loads it; only running rasterises it.
+fn static_world(
     spec: &ProcessSpec,
-    key: &str,
-    res_key: &str,
-) -> Result<Option<strata_runtime::maps::OccupancyGrid>, ConfigError> {
-    let Some(value) = spec.config.get(key) else {
-        return Ok(None);
-    };
-    let bad = |m: String| {
-        let mut e =
-            ConfigError::new(&spec.config_source, m).at_key(format!("{}.{key}", spec.config_key));
-        e.line = spec.config_line;
-        e
-    };
-    let Some(path) = value.as_str() else {
-        return Err(bad(format!("{key} must be a path")));
-    };
-    let resolution = match spec.config.get(res_key) {
-        Some(v) => v
-            .as_float()
-            .ok_or_else(|| bad(format!("{res_key} must be a number")))?,
-        None => 0.05,
-    };
-    let base = spec
-        .config_source
-        .parent()
-        .unwrap_or(std::path::Path::new("."));
-    let world = strata_sim::world::load(&base.join(path)).map_err(|e| {
-        let mut err = ConfigError::new(e.file.clone(), e.message.clone());
-        err.line = e.line;
-        err
-    })?;
-    Ok(world.rasterize(resolution))
+    map: Option<&std::path::Path>,
+) -> Result<Option<strata_sim::world::World>, ConfigError> {
+    map.map(|path| strata_sim::load_world(spec, path))
+        .transpose()
 }
 
 /// The service named `name`.
