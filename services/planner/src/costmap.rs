@@ -54,6 +54,17 @@ impl Costmap {
         self.observed.iter().filter(|o| **o).count()
     }
 
+    /// Observed-obstacle cells that are free on the static map (what the laser added).
+    pub fn observed_only(&self) -> Vec<Cell> {
+        let w = self.static_map.width();
+        self.observed
+            .iter()
+            .enumerate()
+            .filter(|&(i, &o)| o && self.static_map.cells()[i])
+            .map(|(i, _)| (i % w, i / w))
+            .collect()
+    }
+
     /// Adds one laser beam from `origin` ending at `end` (`hit`: it ended on an obstacle):
     /// cells along the beam are cleared, the end cell is marked when it was a hit. Returns
     /// whether any cell changed.

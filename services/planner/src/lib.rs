@@ -5,6 +5,7 @@
 //! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting (§3.3);
 //! - [`nf1`]: the NF1 wavefront (§3.2);
 //! - [`smooth`]: line-of-sight path smoothing, so the followed path is not a staircase;
+//! - [`thetastar`]: Theta*, any-angle A* on the grid (with the same clearance costs);
 //! - [`visgraph`]: the visibility graph over polygons (§3.4);
 //! - [`movingai`]: Moving AI `.map` and `.scen` files.
 //!
@@ -21,6 +22,7 @@ pub mod movingai;
 pub mod nf1;
 pub mod service;
 pub mod smooth;
+pub mod thetastar;
 pub mod visgraph;
 
 /// Map M1 of algorithms.md §3.1 (8 rows × 10 columns, row 0 on top; S = (0, 7), G = (9, 0)).

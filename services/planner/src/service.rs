@@ -21,7 +21,8 @@ use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 use crate::astar::AStar;
 use crate::costmap::{Costmap, Frame};
 use crate::grid::{Cell, Grid};
-use crate::{nf1, smooth};
+use crate::visgraph::{self, Roadmap};
+use crate::{nf1, smooth, thetastar};
 
 /// `[process.config]` of a planner process.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -31,7 +32,8 @@ pub struct Config {
     pub map: Option<PathBuf>,
     /// Costmap cell size, metres.
     pub resolution_m: f64,
-    /// The planner used when a request asks for the default: `a_star` or `nf1`.
+    /// The planner used when a request asks for the default: `a_star`, `nf1`, `theta_star`
+    /// (any-angle) or `visibility_graph` (polygon worlds only).
     pub planner: String,
     /// Added to the robot's footprint radius for the lethal inflation, metres. Keep it at least
     /// the behaviors' `safety_margin_m`, or paths run where the local planner will not drive.
@@ -73,6 +75,8 @@ impl Config {
         match self.planner.as_str() {
             "a_star" => Some(PlannerKind::AStar),
             "nf1" => Some(PlannerKind::Nf1),
+            "theta_star" => Some(PlannerKind::ThetaStar),
+            "visibility_graph" => Some(PlannerKind::VisibilityGraph),
             _ => None,
         }
     }
@@ -87,7 +91,8 @@ impl Config {
         }
         if self.default_kind().is_none() {
             return Err(format!(
-                "planner `{}` is unknown; expected `a_star` or `nf1`",
+                "planner `{}` is unknown; expected `a_star`, `nf1`, `theta_star` or \
+                 `visibility_graph`",
                 self.planner
             ));
         }
@@ -110,12 +115,26 @@ pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
     spec.parse_checked(|c: &Config| c.validate())
 }
 
+/// The static obstacles as shapes, for the visibility graph (polygon worlds; grid worlds have
+/// none).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ShapeMap {
+    /// The rectangle paths stay in (lower-left, upper-right), metres: the arena's walls.
+    pub bounds: ((f64, f64), (f64, f64)),
+    /// Polygons, as vertex lists, metres.
+    pub polygons: Vec<Vec<(f64, f64)>>,
+    /// Circles: centre and radius, metres.
+    pub circles: Vec<((f64, f64), f64)>,
+}
+
 /// The planner's state: the costmap and everything derived from it, rebuilt lazily when the
 /// observations change.
 pub struct EpisodicPlanner {
     config: Config,
     robot_radius_m: f64,
     costmap: Costmap,
+    shapes: Option<ShapeMap>,
+    roadmap: Option<Roadmap>,
     width: usize,
     height: usize,
     cache: Option<Derived>,
@@ -152,7 +171,103 @@ impl EpisodicPlanner {
             cache: None,
             astar,
             next_plan_id: 1,
+            shapes: None,
+            roadmap: None,
         }
+    }
+
+    /// Also plans on `shapes` (the same static obstacles as the map, as polygons and circles),
+    /// which the visibility graph needs.
+    pub fn with_shapes(mut self, shapes: ShapeMap) -> Self {
+        self.shapes = Some(shapes);
+        self.roadmap = None;
+        self
+    }
+
+    /// How far the visibility graph grows obstacles: the lethal inflation plus one cell, as
+    /// the grid's inflation is measured between cell centres.
+    fn growth_m(&self) -> f64 {
+        self.robot_radius_m + self.config.inflation_margin_m + self.frame().resolution_m
+    }
+
+    /// The roadmap over the grown static shapes, built on first use.
+    fn roadmap(&mut self) -> Option<&Roadmap> {
+        if self.roadmap.is_none() {
+            let shapes = self.shapes.as_ref()?;
+            let r = self.growth_m();
+            let mut pieces: Vec<Vec<(f64, f64)>> = shapes
+                .polygons
+                .iter()
+                .flat_map(|p| visgraph::grow(p, r, 8))
+                .collect();
+            pieces.extend(
+                shapes
+                    .circles
+                    .iter()
+                    .map(|&(c, radius)| visgraph::circumscribed(c, radius + r, 12)),
+            );
+            let ((x0, y0), (x1, y1)) = shapes.bounds;
+            let started = Instant::now();
+            let map = Roadmap::new(pieces, ((x0 + r, y0 + r), (x1 - r, y1 - r)));
+            tracing::info!(
+                nodes = map.n_nodes(),
+                build_ms = started.elapsed().as_millis() as u64,
+                "visibility roadmap built"
+            );
+            self.roadmap = Some(map);
+        }
+        self.roadmap.as_ref()
+    }
+
+    /// Obstacles not on the static shapes, as grown boxes: the laser's observations and the
+    /// request's blocked cells, clustered (cells within two cells of each other join).
+    fn extra_pieces(&self, blocked: &[Cell]) -> Vec<Vec<(f64, f64)>> {
+        let (w, h) = (self.width, self.height);
+        let mut mark = vec![false; w * h];
+        for c in self
+            .costmap
+            .observed_only()
+            .into_iter()
+            .chain(blocked.iter().copied())
+        {
+            mark[c.1 * w + c.0] = true;
+        }
+        let f = self.frame();
+        let r = self.growth_m();
+        let mut pieces = Vec::new();
+        let mut seen = vec![false; w * h];
+        for start in 0..w * h {
+            if !mark[start] || seen[start] {
+                continue;
+            }
+            seen[start] = true;
+            let mut stack = vec![start];
+            let (mut lo, mut hi) = ((usize::MAX, usize::MAX), (0, 0));
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                lo = (lo.0.min(x), lo.1.min(y));
+                hi = (hi.0.max(x), hi.1.max(y));
+                for ny in y.saturating_sub(2)..(y + 3).min(h) {
+                    for nx in x.saturating_sub(2)..(x + 3).min(w) {
+                        let j = ny * w + nx;
+                        if mark[j] && !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+            let x0 = f.origin_x_m + lo.0 as f64 * f.resolution_m;
+            let y0 = f.origin_y_m + lo.1 as f64 * f.resolution_m;
+            let x1 = f.origin_x_m + (hi.0 + 1) as f64 * f.resolution_m;
+            let y1 = f.origin_y_m + (hi.1 + 1) as f64 * f.resolution_m;
+            pieces.extend(visgraph::grow(
+                &[(x0, y0), (x1, y0), (x1, y1), (x0, y1)],
+                r,
+                8,
+            ));
+        }
+        pieces
     }
 
     /// The costmap's frame.
@@ -295,9 +410,15 @@ impl EpisodicPlanner {
             .all(|v| v.is_finite());
         let kind = match req.planner.get() {
             Ok(PlannerKind::Default) => self.config.default_kind().unwrap_or(PlannerKind::AStar),
-            Ok(k @ (PlannerKind::AStar | PlannerKind::Nf1)) => k,
-            // The visibility graph and Theta* are not served by the process (yet).
-            Ok(_) | Err(_) => return fail(PlanFailure::InvalidRequest),
+            Ok(PlannerKind::VisibilityGraph) if self.shapes.is_none() => {
+                tracing::warn!(
+                    goal_id = req.goal_id,
+                    "visibility graph asked for on a grid world: it needs polygons"
+                );
+                return fail(PlanFailure::InvalidRequest);
+            }
+            Ok(k) => k,
+            Err(_) => return fail(PlanFailure::InvalidRequest),
         };
         let (Some(start), Some(goal), true) = (
             self.cell_of(req.start.x_m, req.start.y_m),
@@ -337,41 +458,89 @@ impl EpisodicPlanner {
         let Some(entry) = Self::escape(lethal, start, escape_cells) else {
             return fail(PlanFailure::StartOccupied);
         };
-        let cells = match kind {
-            PlannerKind::Nf1 => {
-                let values = nf1::wavefront(lethal, goal);
-                nf1::descend(lethal, &values, entry)
-            }
-            _ => self
-                .astar
-                .search_with_costs(lethal, Some(costs), entry, goal)
-                .map(|p| p.cells),
-        };
-        let Some(cells) = cells else {
-            return fail(PlanFailure::NoPath);
-        };
-        if started.elapsed() > timeout {
-            return fail(PlanFailure::Timeout);
-        }
-        // Smooth where the path keeps the extra clearance; where it runs through a passage
-        // narrower than that, line of sight fails and the A* cells stay.
-        let smoothed = smooth::smooth(comfort, &cells);
-        let mut points: Vec<Point2D> = Vec::with_capacity(smoothed.len() + 1);
-        points.push(Point2D {
+        let start_point = Point2D {
             x_m: req.start.x_m,
             y_m: req.start.y_m,
-        });
-        for &c in smoothed.iter().skip(1) {
-            points.push(self.centre(c));
-        }
+        };
         let goal_point = Point2D {
             x_m: req.goal.x_m,
             y_m: req.goal.y_m,
         };
-        if points.len() > 1 {
-            points.pop();
+        let mut points: Vec<Point2D> = if kind == PlannerKind::VisibilityGraph {
+            let blocked: Vec<Cell> = blocked
+                .iter()
+                .filter(|c| {
+                    c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h
+                })
+                .map(|c| (c.col as usize, c.row as usize))
+                .collect();
+            let extra = self.extra_pieces(&blocked);
+            let entry_point = self.centre(entry);
+            let Some(roadmap) = self.roadmap() else {
+                return fail(PlanFailure::InvalidRequest);
+            };
+            let p = |q: Point2D| (q.x_m, q.y_m);
+            if !roadmap.free(p(goal_point), &extra) {
+                return fail(PlanFailure::GoalOccupied);
+            }
+            // A start inside the grown shapes leaves them through the grid's escape cell.
+            let from = if roadmap.free(p(start_point), &extra) {
+                start_point
+            } else if roadmap.free(p(entry_point), &extra) {
+                entry_point
+            } else {
+                return fail(PlanFailure::StartOccupied);
+            };
+            let Some((route, _)) = roadmap.shortest_path(p(from), p(goal_point), &extra) else {
+                return fail(PlanFailure::NoPath);
+            };
+            let mut points = vec![start_point];
+            points.extend(
+                route
+                    .iter()
+                    .skip(usize::from(from == start_point))
+                    .map(|&(x, y)| Point2D { x_m: x, y_m: y }),
+            );
+            points
+        } else {
+            let cells = match kind {
+                PlannerKind::Nf1 => {
+                    let values = nf1::wavefront(lethal, goal);
+                    nf1::descend(lethal, &values, entry)
+                }
+                PlannerKind::ThetaStar => {
+                    thetastar::search(lethal, Some(costs), entry, goal).map(|p| p.cells)
+                }
+                _ => self
+                    .astar
+                    .search_with_costs(lethal, Some(costs), entry, goal)
+                    .map(|p| p.cells),
+            };
+            let Some(cells) = cells else {
+                return fail(PlanFailure::NoPath);
+            };
+            // Smooth where the path keeps the extra clearance; where it runs through a passage
+            // narrower than that, line of sight fails and the A* cells stay. Theta*'s corners
+            // are already in sight of each other.
+            let corners = if kind == PlannerKind::ThetaStar {
+                cells
+            } else {
+                smooth::smooth(comfort, &cells)
+            };
+            let mut points: Vec<Point2D> = Vec::with_capacity(corners.len() + 1);
+            points.push(start_point);
+            for &c in corners.iter().skip(1) {
+                points.push(self.centre(c));
+            }
+            if points.len() > 1 {
+                points.pop();
+            }
+            points.push(goal_point);
+            points
+        };
+        if started.elapsed() > timeout {
+            return fail(PlanFailure::Timeout);
         }
-        points.push(goal_point);
         // The exact start and goal lie inside their cells, not at the centres the smoothing
         // checked: where the segment to or from them would graze the inflation, go through the
         // cell centre.
@@ -444,11 +613,30 @@ impl EpisodicPlanner {
     }
 }
 
-/// Runs the planner process with its checked `config` on the static `map` until SIGTERM.
-pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::Result<()> {
+/// Runs the planner process with its checked `config` on the static `map` (and, for polygon
+/// worlds, its `shapes`) until SIGTERM.
+pub fn run(
+    ctx: ProcessContext,
+    config: Config,
+    map: OccupancyGrid,
+    shapes: Option<ShapeMap>,
+) -> anyhow::Result<()> {
     let robot = *ctx.robot();
     let observe = config.observe_obstacles;
+    if config.default_kind() == Some(PlannerKind::VisibilityGraph) && shapes.is_none() {
+        anyhow::bail!(
+            "planner `visibility_graph` needs a polygon world; {} is a grid",
+            config
+                .map
+                .as_deref()
+                .unwrap_or(std::path::Path::new("?"))
+                .display()
+        );
+    }
     let mut planner = EpisodicPlanner::new(config, robot.footprint_radius_m, &map);
+    if let Some(shapes) = shapes {
+        planner = planner.with_shapes(shapes);
+    }
     let node = ctx.node()?;
     let server = node.server(PLAN)?;
     let path_pub = node.publisher(PATH)?;
@@ -601,6 +789,81 @@ mod tests {
         let mut req = request(1.0, 1.5, 5.0, 1.5);
         req.planner = EnumField::new(PlannerKind::Nf1);
         assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::None));
+        // And Theta*, in a few straight segments clear of the inflation.
+        req.planner = EnumField::new(PlannerKind::ThetaStar);
+        let path = p.plan(&req);
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        let pts = path.points.as_slice().unwrap();
+        assert!(pts.len() <= 6, "{pts:?}");
+        assert_clear(&field, pts, 0.25);
+        assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
+    }
+
+    fn assert_clear(field: &strata_runtime::maps::DistanceField, pts: &[Point2D], min_m: f64) {
+        for s in pts.windows(2) {
+            for k in 0..=50 {
+                let t = f64::from(k) / 50.0;
+                let (x, y) = (
+                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
+                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
+                );
+                assert!(field.distance(x, y) >= min_m, "({x:.2}, {y:.2}) too close");
+            }
+        }
+    }
+
+    /// The room's wall as shapes.
+    fn room_shapes() -> ShapeMap {
+        let rect =
+            |x0: f64, y0: f64, x1: f64, y1: f64| vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
+        ShapeMap {
+            bounds: ((0.05, 0.05), (5.95, 2.95)),
+            polygons: vec![rect(2.9, 0.0, 3.1, 1.0), rect(2.9, 2.0, 3.1, 3.0)],
+            circles: vec![((1.5, 2.4), 0.1)],
+        }
+    }
+
+    #[test]
+    fn the_visibility_graph_plans_through_the_door_on_grown_shapes() {
+        let map = room();
+        let field = map.distance_field();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map).with_shapes(room_shapes());
+        let mut req = request(1.0, 1.2, 5.0, 1.8);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        let path = p.plan(&req);
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        let pts = path.points.as_slice().unwrap();
+        // Start, the two grown door posts' corners it turns at, goal.
+        assert!(pts.len() <= 5, "{pts:?}");
+        assert_eq!((pts[0].x_m, pts[0].y_m), (1.0, 1.2));
+        assert_eq!(pts.last().map(|q| (q.x_m, q.y_m)), Some((5.0, 1.8)));
+        // Grown by the radius, the margin and a cell: 0.45 m from the walls everywhere.
+        assert_clear(&field, pts, 0.25 + 0.15);
+        assert!(
+            path.length_m < 4.3 && path.length_m >= (16.0f64 + 0.36).sqrt(),
+            "{}",
+            path.length_m
+        );
+        // The default planner answers the same request no shorter than the roadmap.
+        let grid_path = p.plan(&request(1.0, 1.2, 5.0, 1.8));
+        assert!(grid_path.length_m + 1e-6 >= path.length_m - 0.1);
+        // The door's cells blocked: no path; a goal in a grown shape: occupied.
+        let cells: Vec<MsgCell> = (18..42)
+            .flat_map(|row| (56..64).map(move |col| MsgCell { col, row }))
+            .collect();
+        req.blocked_cells.set(&cells).unwrap();
+        assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::NoPath));
+        let mut req = request(1.0, 1.2, 3.3, 0.5);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::GoalOccupied));
+        // Without shapes (a grid world) the request is refused.
+        let mut grid_only = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let mut req = request(1.0, 1.2, 5.0, 1.8);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        assert_eq!(
+            grid_only.plan(&req).failure.get(),
+            Ok(PlanFailure::InvalidRequest)
+        );
     }
 
     #[test]
@@ -629,9 +892,6 @@ mod tests {
             .collect();
         req.blocked_cells.set(&cells).unwrap();
         assert_eq!(f(&mut p, req), PlanFailure::NoPath);
-        let mut req = request(1.0, 1.5, 5.0, 1.5);
-        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
-        assert_eq!(f(&mut p, req), PlanFailure::InvalidRequest);
     }
 
     #[test]
@@ -659,18 +919,27 @@ mod tests {
             .collect();
         scan.ranges_m.set(&ranges).unwrap();
         p.observe(&scan, sensor);
-        assert_eq!(
-            p.plan(&request(1.0, 1.5, 5.0, 1.5)).failure.get(),
-            Ok(PlanFailure::NoPath)
-        );
+        let mut p = p.with_shapes(room_shapes());
+        let kinds = [
+            PlannerKind::AStar,
+            PlannerKind::ThetaStar,
+            PlannerKind::VisibilityGraph,
+        ];
+        let plan = |p: &mut EpisodicPlanner, kind| {
+            let mut req = request(1.0, 1.5, 5.0, 1.5);
+            req.planner = EnumField::new(kind);
+            p.plan(&req).failure.get()
+        };
+        for kind in kinds {
+            assert_eq!(plan(&mut p, kind), Ok(PlanFailure::NoPath), "{kind:?}");
+        }
         // The obstacle is gone: beams pass through the door.
         let far: Vec<f32> = vec![7.9; 60];
         scan.ranges_m.set(&far).unwrap();
         p.observe(&scan, sensor);
-        assert_eq!(
-            p.plan(&request(1.0, 1.5, 5.0, 1.5)).failure.get(),
-            Ok(PlanFailure::None)
-        );
+        for kind in kinds {
+            assert_eq!(plan(&mut p, kind), Ok(PlanFailure::None), "{kind:?}");
+        }
     }
 
     mod properties {
@@ -686,6 +955,11 @@ mod tests {
             fn paths_never_cross_the_inflated_obstacles(
                 blocks in proptest::collection::vec((0usize..60, 0usize..40, 1usize..6), 0..25),
                 sx in 0.5..2.5f64, sy in 0.5..1.5f64, gx in 0.5..2.5f64, gy in 0.5..1.5f64,
+                kind in prop_oneof![
+                    Just(PlannerKind::AStar),
+                    Just(PlannerKind::Nf1),
+                    Just(PlannerKind::ThetaStar),
+                ],
             ) {
                 let (w, h) = (60usize, 40usize);
                 let mut blocked = vec![false; w * h];
@@ -707,7 +981,9 @@ mod tests {
                 };
                 let config = Config { start_escape_m: 0.0, ..Config::default() };
                 let mut p = EpisodicPlanner::new(config, 0.1, &map);
-                let path = p.plan(&request(sx, sy, gx, gy));
+                let mut req = request(sx, sy, gx, gy);
+                req.planner = EnumField::new(kind);
+                let path = p.plan(&req);
                 if path.failure.get() == Ok(PlanFailure::None) {
                     let lethal = p.planning_grid();
                     let pts = path.points.as_slice().unwrap();

@@ -50,6 +50,11 @@ fn strictly_inside(p: P, poly: &[P]) -> bool {
 pub fn visible(p: P, q: P, polygons: &[Vec<P>]) -> bool {
     for poly in polygons {
         let n = poly.len();
+        let (lo, hi) = bounding_box(poly);
+        if p.0.max(q.0) < lo.0 || p.0.min(q.0) > hi.0 || p.1.max(q.1) < lo.1 || p.1.min(q.1) > hi.1
+        {
+            continue;
+        }
         for i in 0..n {
             let (a, b) = (poly[i], poly[(i + 1) % n]);
             let (d1, d2) = (cross(p, q, a), cross(p, q, b));
@@ -66,6 +71,179 @@ pub fn visible(p: P, q: P, polygons: &[Vec<P>]) -> bool {
         }
     }
     true
+}
+
+fn bounding_box(poly: &[P]) -> (P, P) {
+    poly.iter().fold(
+        (
+            (f64::INFINITY, f64::INFINITY),
+            (f64::NEG_INFINITY, f64::NEG_INFINITY),
+        ),
+        |(lo, hi), &v| {
+            (
+                (lo.0.min(v.0), lo.1.min(v.1)),
+                (hi.0.max(v.0), hi.1.max(v.1)),
+            )
+        },
+    )
+}
+
+/// The convex hull of `points`, counter-clockwise, without collinear points (Andrew's monotone
+/// chain).
+pub fn convex_hull(points: &[P]) -> Vec<P> {
+    let mut pts = points.to_vec();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    pts.dedup();
+    if pts.len() < 3 {
+        return pts;
+    }
+    let mut hull: Vec<P> = Vec::with_capacity(2 * pts.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &P>> = if pass == 0 {
+            Box::new(pts.iter())
+        } else {
+            Box::new(pts.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 1e-9
+            {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+fn is_convex(poly: &[P]) -> bool {
+    let n = poly.len();
+    let signs: Vec<f64> = (0..n)
+        .map(|i| cross(poly[i], poly[(i + 1) % n], poly[(i + 2) % n]))
+        .filter(|c| c.abs() > 1e-12)
+        .collect();
+    signs.iter().all(|&c| c > 0.0) || signs.iter().all(|&c| c < 0.0)
+}
+
+/// The regular `sides`-gon circumscribed about a disc of `radius` at `centre` (it contains the
+/// disc).
+pub fn circumscribed(centre: P, radius: f64, sides: usize) -> Vec<P> {
+    let r = radius / (std::f64::consts::PI / sides as f64).cos();
+    (0..sides)
+        .map(|k| {
+            let a = std::f64::consts::TAU * (k as f64 + 0.5) / sides as f64;
+            (centre.0 + r * a.cos(), centre.1 + r * a.sin())
+        })
+        .collect()
+}
+
+/// `poly` grown by `radius` (seed 004: "grow obstacles to avoid collisions"): the Minkowski sum
+/// with a disc, taken with the circumscribed `sides`-gon so the result contains the exact sum. A
+/// convex polygon gives one convex piece; a non-convex one gives one piece per edge (the edge
+/// swept by the disc), whose union is the grown boundary band.
+pub fn grow(poly: &[P], radius: f64, sides: usize) -> Vec<Vec<P>> {
+    let disc = circumscribed((0.0, 0.0), radius, sides);
+    let sum = |pts: &[P]| {
+        let all: Vec<P> = pts
+            .iter()
+            .flat_map(|p| disc.iter().map(move |d| (p.0 + d.0, p.1 + d.1)))
+            .collect();
+        convex_hull(&all)
+    };
+    if poly.len() < 3 || is_convex(poly) {
+        return vec![sum(poly)];
+    }
+    (0..poly.len())
+        .map(|i| sum(&[poly[i], poly[(i + 1) % poly.len()]]))
+        .collect()
+}
+
+/// A visibility roadmap over fixed (grown) obstacle pieces inside a rectangle, built once; each
+/// query adds its start, its goal and any extra pieces (obstacles seen since, blockages).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Roadmap {
+    pieces: Vec<Vec<P>>,
+    bounds: (P, P),
+    nodes: Vec<P>,
+    edges: Vec<(usize, usize)>,
+}
+
+impl Roadmap {
+    /// The roadmap among `pieces`, for paths inside the rectangle `bounds` (lower-left,
+    /// upper-right; already shrunk by the growth radius). Vertices outside it or strictly inside
+    /// another piece are no nodes.
+    pub fn new(pieces: Vec<Vec<P>>, bounds: (P, P)) -> Self {
+        let mut map = Self {
+            pieces,
+            bounds,
+            nodes: Vec::new(),
+            edges: Vec::new(),
+        };
+        let nodes: Vec<P> = map.pieces.iter().flatten().copied().collect();
+        map.nodes = nodes.into_iter().filter(|&v| map.free(v, &[])).collect();
+        for i in 0..map.nodes.len() {
+            for j in (i + 1)..map.nodes.len() {
+                if visible(map.nodes[i], map.nodes[j], &map.pieces) {
+                    map.edges.push((i, j));
+                }
+            }
+        }
+        map
+    }
+
+    /// Nodes of the fixed roadmap.
+    pub fn n_nodes(&self) -> usize {
+        self.nodes.len()
+    }
+
+    /// Whether `p` is inside the bounds and not strictly inside a piece (fixed or `extra`).
+    pub fn free(&self, p: P, extra: &[Vec<P>]) -> bool {
+        let (lo, hi) = self.bounds;
+        (lo.0..=hi.0).contains(&p.0)
+            && (lo.1..=hi.1).contains(&p.1)
+            && !self
+                .pieces
+                .iter()
+                .chain(extra)
+                .any(|poly| strictly_inside(p, poly))
+    }
+
+    /// The shortest path from `start` to `goal` among the fixed pieces and `extra` ones: its
+    /// points and length, or `None` when there is none. Both ends must be [`Roadmap::free`].
+    pub fn shortest_path(&self, start: P, goal: P, extra: &[Vec<P>]) -> Option<(Vec<P>, f64)> {
+        if !self.free(start, extra) || !self.free(goal, extra) {
+            return None;
+        }
+        let mut nodes = vec![start, goal];
+        nodes.extend_from_slice(&self.nodes);
+        let fixed = nodes.len();
+        nodes.extend(
+            extra
+                .iter()
+                .flatten()
+                .copied()
+                .filter(|&v| self.free(v, extra)),
+        );
+        let all: Vec<Vec<P>> = self.pieces.iter().chain(extra).cloned().collect();
+        let mut edges: Vec<(usize, usize)> = self
+            .edges
+            .iter()
+            .map(|&(i, j)| (i + 2, j + 2))
+            .filter(|&(i, j)| visible(nodes[i], nodes[j], extra))
+            .collect();
+        for i in 0..nodes.len() {
+            // Edges from the ends and the extra vertices to everything; the fixed pairs are known.
+            let from = if i < 2 || i >= fixed { i + 1 } else { fixed };
+            for j in from..nodes.len() {
+                if visible(nodes[i], nodes[j], &all) {
+                    edges.push((i, j));
+                }
+            }
+        }
+        VisibilityGraph { nodes, edges }.shortest_path()
+    }
 }
 
 /// A visibility graph.
@@ -162,6 +340,72 @@ mod tests {
             ]
         );
         assert_eq!(g.edges.len(), 17, "{:?}", g.edges);
+    }
+
+    fn square_distance(p: P, sq: &[P]) -> f64 {
+        (0..sq.len())
+            .map(|i| segment_distance(p, sq[i], sq[(i + 1) % sq.len()]))
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn growing_a_convex_polygon_contains_the_disc_sum() {
+        let sq = vec![(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (0.0, 1.0)];
+        let grown = grow(&sq, 0.5, 8);
+        assert_eq!(grown.len(), 1);
+        let g = &grown[0];
+        // The octagon's axis-parallel sides merge with the square's: an octagon again.
+        assert_eq!(g.len(), 8, "{g:?}");
+        let outer = 0.5 / (std::f64::consts::PI / 8.0).cos();
+        for &v in g {
+            let d = square_distance(v, &sq);
+            assert!(d >= 0.5 - 1e-9 && d <= outer + 1e-9, "{v:?} at {d}");
+        }
+        // Every point just within the radius of the square is inside the grown polygon.
+        for k in 0..64 {
+            let a = std::f64::consts::TAU * f64::from(k) / 64.0;
+            let corner = (1.0 + a.cos().signum(), 0.5 + 0.5 * a.sin().signum());
+            let p = (corner.0 + 0.499 * a.cos(), corner.1 + 0.499 * a.sin());
+            assert!(square_distance(p, &sq) < 0.5);
+            assert!(strictly_inside(p, g), "{p:?}");
+        }
+        assert!(!strictly_inside((2.0 + outer + 0.01, 0.5), g));
+        assert!(strictly_inside((2.49, 0.5), g));
+    }
+
+    #[test]
+    fn a_non_convex_polygon_grows_edge_by_edge() {
+        let l = vec![
+            (0.0, 0.0),
+            (3.0, 0.0),
+            (3.0, 1.0),
+            (1.0, 1.0),
+            (1.0, 3.0),
+            (0.0, 3.0),
+        ];
+        let grown = grow(&l, 0.25, 8);
+        assert_eq!(grown.len(), 6);
+        // The notch of the L stays open beyond the growth.
+        let notch = (2.5, 2.5);
+        assert!(!grown.iter().any(|g| strictly_inside(notch, g)));
+        assert!(grown.iter().any(|g| strictly_inside((2.0, 1.2), g)));
+    }
+
+    #[test]
+    fn the_roadmap_answers_the_worked_case_and_routes_round_extra_pieces() {
+        let rect = vec![(2.0, -1.0), (4.0, -1.0), (4.0, 2.0), (2.0, 2.0)];
+        let tri = vec![(6.0, -2.0), (8.0, -2.0), (7.0, 1.0)];
+        let map = Roadmap::new(vec![rect, tri], ((-5.0, -5.0), (15.0, 5.0)));
+        assert_eq!(map.n_nodes(), 7);
+        let (path, length) = map.shortest_path((0.0, 0.0), (10.0, 0.0), &[]).unwrap();
+        assert!((length - 11.003897).abs() < 1e-6, "{length} via {path:?}");
+        // A box put over the lower route sends the path over the top: 11.152982.
+        let extra = vec![vec![(4.5, -3.0), (5.5, -3.0), (5.5, 0.5), (4.5, 0.5)]];
+        let (path, length) = map.shortest_path((0.0, 0.0), (10.0, 0.0), &extra).unwrap();
+        assert!((length - 11.152982).abs() < 1e-6, "{length} via {path:?}");
+        // Ends outside the bounds or inside a piece have no path.
+        assert!(map.shortest_path((0.0, 0.0), (20.0, 0.0), &[]).is_none());
+        assert!(map.shortest_path((3.0, 0.0), (10.0, 0.0), &[]).is_none());
     }
 
     #[test]

@@ -33,19 +33,22 @@ pub const SERVICES: &[ServiceEntry] = &[
     },
     ServiceEntry {
         name: "planner",
-        summary: "episodic planner: plan requests on a laser-fed costmap (A*, NF1), latched path",
+        summary: "episodic planner: plan requests on a laser-fed costmap (A*, NF1, Theta*, visibility graph), latched path",
         check: |spec, _| {
             let config = strata_planner::service::check_config(spec)?;
             static_world(spec, config.map.as_deref()).map(|_| ())
         },
         run: |ctx| {
             let config = strata_planner::service::check_config(&ctx.process)?;
-            let map = static_world(&ctx.process, config.map.as_deref())?
+            let world = static_world(&ctx.process, config.map.as_deref())?;
+            let map = world
+                .as_ref()
                 .and_then(|w| w.rasterize(config.resolution_m))
                 .ok_or_else(|| {
                     anyhow::anyhow!("the planner's map is open space: nothing to plan on")
                 })?;
-            strata_planner::service::run(ctx, config, map)
+            let shapes = world.as_ref().and_then(shape_map);
+            strata_planner::service::run(ctx, config, map, shapes)
         },
     },
     ServiceEntry {
@@ -76,6 +79,28 @@ pub const SERVICES: &[ServiceEntry] = &[
         run: strata_teleop::run,
     },
 ];
+
+/// A world's static obstacles as shapes for the planner's visibility graph: `None` for grid
+/// worlds, whose obstacles are cells.
+fn shape_map(world: &strata_sim::world::World) -> Option<strata_planner::service::ShapeMap> {
+    if world.grid.is_some() {
+        return None;
+    }
+    let (lo, hi) = world.bounds()?;
+    Some(strata_planner::service::ShapeMap {
+        bounds: ((lo.x_m, lo.y_m), (hi.x_m, hi.y_m)),
+        polygons: world
+            .polygons
+            .iter()
+            .map(|p| p.iter().map(|q| (q.x_m, q.y_m)).collect())
+            .collect(),
+        circles: world
+            .circles
+            .iter()
+            .map(|c| ((c.x_m, c.y_m), c.radius_m))
+            .collect(),
+    })
+}
 
 /// The world a planner or behaviors process names as its static map (`None`: none named).
 /// Checking loads it; only running rasterises it.
