@@ -153,6 +153,41 @@ fn the_seed_001_arena_mission_succeeds() {
     assert_all_succeeded(&run, 4);
 }
 
+/// A manifest's text with its planner process's default planner set to `kind`.
+fn with_planner(text: String, kind: &str) -> String {
+    let line = format!("planner = \"{kind}\"");
+    if text.contains("planner = \"a_star\"") {
+        return text.replacen("planner = \"a_star\"", &line, 1);
+    }
+    let service = text
+        .find("service = \"planner\"")
+        .expect("a planner process");
+    let config = service
+        + text[service..]
+            .find("[process.config]\n")
+            .expect("its config")
+        + 17;
+    format!("{}{line}\n{}", &text[..config], &text[config..])
+}
+
+#[test]
+fn theta_star_paths_carry_out_the_default_mission() {
+    let _serial = serial();
+    let (dir, manifest) = example("robot", |t| with_planner(t, "theta_star"));
+    let run = run_mission("nav_theta", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+    assert!(run.log.contains("planner=theta_star"), "{}", run.log);
+}
+
+#[test]
+fn visibility_graph_paths_carry_out_the_arena_mission() {
+    let _serial = serial();
+    let (dir, manifest) = example("arena", |t| with_planner(t, "visibility_graph"));
+    let run = run_mission("nav_visgraph", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+    assert!(run.log.contains("visibility roadmap built"), "{}", run.log);
+}
+
 #[test]
 fn a_door_blocked_on_the_way_makes_the_robot_replan_through_the_other() {
     let _serial = serial();

@@ -475,7 +475,8 @@ impl EpisodicPlanner {
                 .map(|c| (c.col as usize, c.row as usize))
                 .collect();
             let extra = self.extra_pieces(&blocked);
-            let entry_point = self.centre(entry);
+            let escape_m = self.config.start_escape_m;
+            let step_m = self.frame().resolution_m / 2.0;
             let Some(roadmap) = self.roadmap() else {
                 return fail(PlanFailure::InvalidRequest);
             };
@@ -483,22 +484,18 @@ impl EpisodicPlanner {
             if !roadmap.free(p(goal_point), &extra) {
                 return fail(PlanFailure::GoalOccupied);
             }
-            // A start inside the grown shapes leaves them through the grid's escape cell.
-            let from = if roadmap.free(p(start_point), &extra) {
-                start_point
-            } else if roadmap.free(p(entry_point), &extra) {
-                entry_point
-            } else {
+            // A start inside the grown shapes leaves them for the nearest free point.
+            let Some(from) = roadmap.nearest_free(p(start_point), &extra, escape_m, step_m) else {
                 return fail(PlanFailure::StartOccupied);
             };
-            let Some((route, _)) = roadmap.shortest_path(p(from), p(goal_point), &extra) else {
+            let Some((route, _)) = roadmap.shortest_path(from, p(goal_point), &extra) else {
                 return fail(PlanFailure::NoPath);
             };
             let mut points = vec![start_point];
             points.extend(
                 route
                     .iter()
-                    .skip(usize::from(from == start_point))
+                    .skip(usize::from(from == p(start_point)))
                     .map(|&(x, y)| Point2D { x_m: x, y_m: y }),
             );
             points
@@ -633,6 +630,7 @@ pub fn run(
                 .display()
         );
     }
+    let default_planner = config.planner.clone();
     let mut planner = EpisodicPlanner::new(config, robot.footprint_radius_m, &map);
     if let Some(shapes) = shapes {
         planner = planner.with_shapes(shapes);
@@ -654,6 +652,7 @@ pub fn run(
         width = w,
         height = h,
         resolution_m = planner.frame().resolution_m,
+        planner = %default_planner,
         "planner ready"
     );
     exec.run(|wake| {

@@ -210,6 +210,23 @@ impl Roadmap {
                 .any(|poly| strictly_inside(p, poly))
     }
 
+    /// The nearest point to `p` that is [`Roadmap::free`] within `max_m`, searched on rings
+    /// every `step_m` (32 directions each): where a start inside the grown shapes leaves them.
+    pub fn nearest_free(&self, p: P, extra: &[Vec<P>], max_m: f64, step_m: f64) -> Option<P> {
+        if self.free(p, extra) {
+            return Some(p);
+        }
+        let rings = (max_m / step_m).floor() as usize;
+        (1..=rings).find_map(|k| {
+            let r = k as f64 * step_m;
+            (0..32).find_map(|i| {
+                let a = std::f64::consts::TAU * f64::from(i) / 32.0;
+                let q = (p.0 + r * a.cos(), p.1 + r * a.sin());
+                self.free(q, extra).then_some(q)
+            })
+        })
+    }
+
     /// The shortest path from `start` to `goal` among the fixed pieces and `extra` ones: its
     /// points and length, or `None` when there is none. Both ends must be [`Roadmap::free`].
     pub fn shortest_path(&self, start: P, goal: P, extra: &[Vec<P>]) -> Option<(Vec<P>, f64)> {
@@ -403,6 +420,13 @@ mod tests {
         let extra = vec![vec![(4.5, -3.0), (5.5, -3.0), (5.5, 0.5), (4.5, 0.5)]];
         let (path, length) = map.shortest_path((0.0, 0.0), (10.0, 0.0), &extra).unwrap();
         assert!((length - 11.152982).abs() < 1e-6, "{length} via {path:?}");
+        // A start inside a piece leaves it for the nearest free point.
+        let out = map.nearest_free((3.0, 1.8), &[], 0.5, 0.05).unwrap();
+        assert!(
+            (out.1 - 2.0).abs() < 0.05 + 1e-9 && map.free(out, &[]),
+            "{out:?}"
+        );
+        assert!(map.nearest_free((3.0, 0.0), &[], 0.5, 0.05).is_none());
         // Ends outside the bounds or inside a piece have no path.
         assert!(map.shortest_path((0.0, 0.0), (20.0, 0.0), &[]).is_none());
         assert!(map.shortest_path((3.0, 0.0), (10.0, 0.0), &[]).is_none());
