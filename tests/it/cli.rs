@@ -43,6 +43,27 @@ fn check_rejects(text: &str, expected: &[&str]) {
 }
 
 #[test]
+fn check_refuses_an_unknown_planner_or_avoidance_and_lists_the_known_ones() {
+    let deploy = repo_root().join("deploy");
+    let robot = std::fs::read_to_string(deploy.join("robot.toml"))
+        .unwrap()
+        .replace("\"worlds/", &format!("\"{}/worlds/", deploy.display()))
+        .replace("\"config/", &format!("\"{}/config/", deploy.display()));
+    check_rejects(
+        &robot.replace("avoidance = \"dwa\"", "avoidance = \"vfh+\""),
+        &[
+            "bad.toml:",
+            "avoidance `vfh+` is unknown",
+            "`dwa`, `vfh`, `potential`, `bug2`",
+        ],
+    );
+    check_rejects(
+        &robot.replace("planner = \"a_star\"", "planner = \"rrt\""),
+        &["bad.toml:", "planner `rrt` is unknown", "`theta_star`"],
+    );
+}
+
+#[test]
 fn check_names_file_line_and_key() {
     let good = manifest_text("c", "c_", 1.0, "", SIM_AND_TELEOP);
     check_rejects(

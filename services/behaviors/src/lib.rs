@@ -19,6 +19,7 @@ pub mod bug2;
 pub mod chained;
 pub mod dwa;
 pub mod follow;
+pub mod local;
 pub mod navigator;
 pub mod potential;
 pub mod service;

@@ -16,6 +16,7 @@ use strata_interfaces::msg::{BehaviorKind, BehaviorState, Pose2D, Twist2D};
 
 use crate::dwa::{self, DwaLimits, MovingDisc, Objective};
 use crate::follow::{polar_control, pure_pursuit_curvature, PolarGains};
+use crate::local::{self, Avoidance, Bug2Sensor, VfhSteering};
 
 /// Parameters of the navigator.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -61,6 +62,8 @@ pub struct NavParams {
     /// Extra berth given to moving obstacles (people), metres: the laser sees only their near
     /// side, so their tracked radius is short.
     pub mover_margin_m: f64,
+    /// The local method that follows the path.
+    pub avoidance: Avoidance,
 }
 
 impl Default for NavParams {
@@ -86,6 +89,7 @@ impl Default for NavParams {
             back_off_m: 0.3,
             sweep_s: 2.0,
             mover_margin_m: 0.1,
+            avoidance: Avoidance::Dwa,
         }
     }
 }
@@ -150,6 +154,10 @@ pub struct Navigator {
     last_yaw: Option<f64>,
     /// Back off: where it started.
     back_off_from: Option<(f64, f64)>,
+    /// VFH+'s hysteresis, when it is the local method.
+    vfh: VfhSteering,
+    /// Bug2's boundary walk, when it is the local method.
+    bug: Bug2Sensor,
 }
 
 fn wrap(a: f64) -> f64 {
@@ -221,6 +229,8 @@ impl Navigator {
             turned_rad: 0.0,
             last_yaw: None,
             back_off_from: None,
+            vfh: VfhSteering::new(params.radius_m, params.safety_margin_m),
+            bug: Bug2Sensor::new(params.radius_m + params.safety_margin_m + 0.1),
         }
     }
 
@@ -260,6 +270,8 @@ impl Navigator {
         self.turned_rad = 0.0;
         self.last_yaw = None;
         self.back_off_from = None;
+        self.vfh.reset();
+        self.bug.reset();
     }
 
     /// Sets the path to follow (plan `plan_id`, map-frame points); a new plan restarts the
@@ -273,6 +285,8 @@ impl Navigator {
         self.progress_index = 0;
         self.blocked_since_s = None;
         self.stuck_since_s = None;
+        self.vfh.reset();
+        self.bug.reset();
     }
 
     fn stop(&mut self, state: BehaviorState, remaining_m: f64) -> Output {
@@ -468,7 +482,7 @@ impl Navigator {
         } else if remaining.min(to_goal) <= p.approach_radius_m {
             (self.approach(inp.pose, task, to_goal, &near, &avoid), true)
         } else {
-            self.window(inp.pose, q, remaining, &near, &avoid)
+            self.local(inp.pose, q, remaining, &near, &avoid)
         };
         self.last = twist;
 
@@ -643,16 +657,9 @@ impl Navigator {
         v
     }
 
-    /// The dynamic window towards the carrot. Returns the command and whether any admissible
-    /// command other than stopping existed.
-    fn window(
-        &self,
-        pose: Pose2D,
-        q: (f64, f64),
-        remaining: f64,
-        near: &[(f64, f64)],
-        moving: &[MovingDisc],
-    ) -> (Twist2D, bool) {
+    /// Pure pursuit's carrot (the look-ahead grows with speed) and the speed allowed towards it:
+    /// capped by the curvature to it, the corners ahead and the distance left.
+    fn carrot_and_speed(&self, pose: Pose2D, q: (f64, f64), remaining: f64) -> ((f64, f64), f64) {
         let p = &self.params;
         let speed_frac = (self.last.v_mps / p.max_speed_mps).clamp(0.0, 1.0);
         let look = p.lookahead_m * (0.5 + 0.5 * speed_frac);
@@ -666,6 +673,103 @@ impl Navigator {
             .min(v_turn)
             .min(v_corner)
             .min(v_goal.max(0.1));
+        (carrot, v_max)
+    }
+
+    /// The configured local method towards the carrot: the dynamic window ([`Self::window`]),
+    /// or VFH+, the potential field or Bug2: the heading the method chooses,
+    /// driven at the allowed speed, no faster than brakes before what the laser sees along the
+    /// arc (moving obstacles where they will be). Returns the command and whether the method
+    /// found a way (VFH+: a free sector; the field: no local minimum; Bug2: not trapped).
+    fn local(
+        &mut self,
+        pose: Pose2D,
+        q: (f64, f64),
+        remaining: f64,
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> (Twist2D, bool) {
+        let p = self.params;
+        if p.avoidance == Avoidance::Dwa {
+            return self.window(pose, q, remaining, near, moving);
+        }
+        let (carrot, v_max) = self.carrot_and_speed(pose, q, remaining);
+        // The methods see points: moving obstacles are their discs' rims where they will be.
+        let mut points = near.to_vec();
+        for m in moving {
+            let n = ((TAU * m.radius_m / 0.1).ceil() as usize).max(8);
+            points.extend((0..n).map(|k| {
+                let a = TAU * k as f64 / n as f64;
+                (
+                    m.position.0 + m.radius_m * a.cos(),
+                    m.position.1 + m.radius_m * a.sin(),
+                )
+            }));
+        }
+        let bearing = (carrot.1 - pose.y_m).atan2(carrot.0 - pose.x_m);
+        let (heading, v_cap, found) = match p.avoidance {
+            Avoidance::Vfh => match self.vfh.heading(pose, &points, bearing) {
+                Some(h) => (h, v_max, true),
+                None => (pose.theta_rad, 0.0, false),
+            },
+            Avoidance::Potential => {
+                let gains = local::field_gains(p.radius_m, p.safety_margin_m);
+                match local::potential_heading(pose, carrot, &points, gains) {
+                    Some(h) => (h, v_max, true),
+                    None => (pose.theta_rad, 0.0, false),
+                }
+            }
+            Avoidance::Dwa | Avoidance::Bug2 => {
+                // (The dynamic window returned above.)
+                let beyond = self.carrot(q, 2.5);
+                let step = self.bug.step(pose, carrot, beyond, &points);
+                let v = if step.following {
+                    v_max.min(0.3)
+                } else {
+                    v_max
+                };
+                (step.heading_rad, v, !step.trapped)
+            }
+        };
+        let err = wrap(heading - pose.theta_rad);
+        let w = (2.5 * err).clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
+        // Turn first when the heading is far off.
+        let mut v = if err.abs() > 1.2 {
+            0.0
+        } else {
+            v_cap * err.cos().max(0.0)
+        };
+        if v > 0.0 {
+            let free = dwa::free_arc_length_among(
+                pose,
+                v,
+                w,
+                near,
+                moving,
+                p.radius_m + p.safety_margin_m,
+                3.0,
+            );
+            v = v.min((2.0 * 0.8 * p.decel_mps2 * (free - 0.05).max(0.0)).sqrt());
+        }
+        let twist = self.ramp(Twist2D {
+            v_mps: v,
+            omega_radps: w,
+        });
+        (twist, found)
+    }
+
+    /// The dynamic window towards the carrot. Returns the command and whether any admissible
+    /// command other than stopping existed.
+    fn window(
+        &self,
+        pose: Pose2D,
+        q: (f64, f64),
+        remaining: f64,
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> (Twist2D, bool) {
+        let p = &self.params;
+        let (carrot, v_max) = self.carrot_and_speed(pose, q, remaining);
         let dt = p.dt_s;
         let limits = DwaLimits {
             v_min_mps: 0.0,

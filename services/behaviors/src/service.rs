@@ -21,6 +21,7 @@ use strata_runtime::{Executor, Flow, ProcessContext, RobotDescription, Wake};
 
 use crate::chained::{CarNavigator, Obstacle as CarObstacle};
 use crate::dwa::MovingDisc;
+use crate::local::Avoidance;
 use crate::navigator::{Inputs, NavParams, Navigator, Output, Task};
 use crate::tracker::{clusters, Tracker, TrackerParams};
 
@@ -35,7 +36,8 @@ pub struct Config {
     pub map_resolution_m: f64,
     /// Control rate, Hz.
     pub rate_hz: f64,
-    /// Local obstacle avoidance: `dwa` (the dynamic window).
+    /// Local obstacle avoidance that follows the path: `dwa` (the dynamic window), `vfh`
+    /// (VFH+), `potential` (the potential field) or `bug2`.
     pub avoidance: String,
     /// Cruise speed, m/s (at most the robot's top speed).
     pub max_speed_mps: f64,
@@ -132,11 +134,11 @@ impl Config {
             ("car.nominal_speed_mps", c.nominal_speed_mps),
         ])?;
         strata_runtime::config::non_negative(&[("car.obstacle_margin_m", c.obstacle_margin_m)])?;
-        if self.avoidance != "dwa" {
+        if Avoidance::parse(&self.avoidance).is_none() {
             return Err(format!(
-                "avoidance `{}` is not available in the process; expected `dwa` (VFH+, the \
-                 potential field and Bug2 exist as library code only)",
-                self.avoidance
+                "avoidance `{}` is unknown; expected one of {}",
+                self.avoidance,
+                Avoidance::ALL.map(|(_, n)| format!("`{n}`")).join(", ")
             ));
         }
         strata_runtime::config::positive(&[
@@ -183,6 +185,7 @@ impl Config {
             approach_radius_m: self.approach_radius_m,
             blocked_lookahead_m: self.blocked_lookahead_m,
             blocked_debounce_s: self.blocked_debounce_s,
+            avoidance: Avoidance::parse(&self.avoidance).unwrap_or_default(),
             ..NavParams::default()
         }
     }

@@ -127,6 +127,10 @@ pub fn steer(
     p: &VfhParams,
 ) -> Option<usize> {
     let n = blocked.len();
+    if blocked.iter().all(|b| !b) {
+        // No borders at all: the target itself.
+        return Some(target);
+    }
     let mut candidates = Vec::new();
     for (k_r, k_l) in valleys(blocked) {
         let width = (k_l + n - k_r) % n + 1;
@@ -229,6 +233,9 @@ mod tests {
         let (_, p) = v1();
         let free = vec![false; 72];
         assert_eq!(steer(&free, 10, 0, 0, &p), Some(10));
+        // Also next to where the valley list starts and ends (sector 0).
+        assert_eq!(steer(&free, 3, 0, 0, &p), Some(3));
+        assert_eq!(steer(&free, 70, 0, 0, &p), Some(70));
         assert_eq!(steer(&[true; 72], 10, 0, 0, &p), None);
     }
 }

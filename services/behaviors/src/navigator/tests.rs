@@ -100,6 +100,42 @@ fn follows_an_l_shaped_corridor_to_the_goal() {
 }
 
 #[test]
+fn every_local_method_follows_the_corridor_and_stops_at_a_wall_across_it() {
+    for (method, name) in Avoidance::ALL {
+        let params = NavParams {
+            avoidance: method,
+            ..NavParams::default()
+        };
+        let mut nav = Navigator::new(params);
+        nav.set_task(Some(follow((4.0, 4.0))));
+        nav.set_path(1, &[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)]);
+        let mut walls = wall((-1.0, -0.6), (4.6, -0.6));
+        walls.extend(wall((4.6, -0.6), (4.6, 5.0)));
+        walls.extend(wall((-1.0, 0.6), (3.4, 0.6)));
+        walls.extend(wall((3.4, 0.6), (3.4, 5.0)));
+        let (out, closest, t) = drive(&mut nav, Pose2D::default(), &walls, 60.0);
+        assert_eq!(out.state, BehaviorState::Succeeded, "{name} after {t} s");
+        assert!(closest > 0.05, "{name} kept clear of the walls: {closest}");
+        assert!(t < 40.0, "{name} took {t} s for 8 m");
+
+        let mut nav = Navigator::new(params);
+        nav.set_task(Some(follow((6.0, 0.0))));
+        nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+        let mut pts = wall((3.0, -1.0), (3.0, 1.0));
+        pts.extend(wall((-1.0, -1.0), (7.0, -1.0)));
+        pts.extend(wall((-1.0, 1.0), (7.0, 1.0)));
+        let (out, closest, _) = drive(&mut nav, Pose2D::default(), &pts, 30.0);
+        assert_eq!(out.state, BehaviorState::Blocked, "{name}");
+        assert!(
+            (out.blocked_at.0 - 3.0).abs() < 0.1,
+            "{name}: {:?}",
+            out.blocked_at
+        );
+        assert!(closest > 0.0, "{name}: no contact: {closest}");
+    }
+}
+
+#[test]
 fn an_obstacle_on_the_path_stops_the_robot_and_is_reported_where_it_is() {
     let mut nav = Navigator::new(NavParams::default());
     nav.set_task(Some(follow((6.0, 0.0))));
