@@ -220,16 +220,21 @@ pub struct Bug2Step {
 pub struct Bug2Sensor {
     /// Standoff kept from the boundary (centre to obstacle), metres.
     pub standoff_m: f64,
+    /// The way is blocked where an obstacle point comes within this of it (centre to
+    /// obstacle: the footprint and its margin), metres.
+    pub clear_m: f64,
     /// Longest boundary walk before giving up, metres.
     pub max_boundary_m: f64,
     following: Option<Following>,
 }
 
 impl Bug2Sensor {
-    /// Bug2 keeping `standoff_m` from boundaries.
-    pub fn new(standoff_m: f64) -> Self {
+    /// Bug2 keeping `standoff_m` from boundaries, hitting an obstacle that comes within
+    /// `clear_m` of the way ahead.
+    pub fn new(standoff_m: f64, clear_m: f64) -> Self {
         Self {
             standoff_m,
+            clear_m,
             max_boundary_m: 20.0,
             following: None,
         }
@@ -277,7 +282,7 @@ impl Bug2Sensor {
     ) -> Bug2Step {
         let here = (pose.x_m, pose.y_m);
         let to_target = (target.1 - here.1).atan2(target.0 - here.0);
-        let probe = self.standoff_m + 0.3;
+        let probe = self.standoff_m + 0.2;
         let straight = Bug2Step {
             heading_rad: to_target,
             following: false,
@@ -285,7 +290,7 @@ impl Bug2Sensor {
         };
         let Some(mut f) = self.following else {
             // Heading for the target: an obstacle in the way within the probe is a hit point.
-            if Self::way_clear(here, target, points, self.standoff_m, probe) {
+            if Self::way_clear(here, target, points, self.clear_m, probe) {
                 return straight;
             }
             let f = Following {
@@ -307,9 +312,7 @@ impl Bug2Sensor {
             .abs()
             / m;
         let closer = dist(here, f.target) < f.hit_distance_m - 0.2;
-        if off_line < 0.15
-            && closer
-            && Self::way_clear(here, f.target, points, self.standoff_m, probe)
+        if off_line < 0.15 && closer && Self::way_clear(here, f.target, points, self.clear_m, probe)
         {
             self.following = None;
             return straight;
@@ -468,7 +471,7 @@ mod tests {
     fn bug2_goes_round_a_box_on_the_left_and_back_to_the_m_line() {
         // The worked case of §4.4 at a smaller scale: S = (0, 0), G = (5, 0), box [2, 3] × [−0.5, 0.5].
         let pts = square(2.0, 3.0, -0.5, 0.5);
-        let mut bug = Bug2Sensor::new(0.4);
+        let mut bug = Bug2Sensor::new(0.4, 0.3);
         let (trace, arrived) = drive_bug(&mut bug, (0.0, 0.0), (5.0, 0.0), &pts);
         assert!(arrived, "{trace:?}");
         // Turning left at the hit point: the obstacle stays on the right, so round the top.
@@ -494,7 +497,7 @@ mod tests {
     fn bug2_meets_its_hit_point_again_round_an_enclosed_target() {
         // The target is inside a closed box: the boundary walk comes back to the hit point.
         let pts = square(2.0, 3.0, -0.5, 0.5);
-        let mut bug = Bug2Sensor::new(0.4);
+        let mut bug = Bug2Sensor::new(0.4, 0.3);
         let (_, arrived) = drive_bug(&mut bug, (0.0, 0.0), (2.5, 0.0), &pts);
         assert!(!arrived);
     }

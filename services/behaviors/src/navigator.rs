@@ -154,6 +154,9 @@ pub struct Navigator {
     last_yaw: Option<f64>,
     /// Back off: where it started.
     back_off_from: Option<(f64, f64)>,
+    /// Laser points seen while rotating in place (5 cm cells, map frame): the laser does not
+    /// see behind the robot, so backing off checks against what the turn showed.
+    seen_around: std::collections::BTreeSet<(i64, i64)>,
     /// VFH+'s hysteresis, when it is the local method.
     vfh: VfhSteering,
     /// Bug2's boundary walk, when it is the local method.
@@ -229,8 +232,12 @@ impl Navigator {
             turned_rad: 0.0,
             last_yaw: None,
             back_off_from: None,
+            seen_around: Default::default(),
             vfh: VfhSteering::new(params.radius_m, params.safety_margin_m),
-            bug: Bug2Sensor::new(params.radius_m + params.safety_margin_m + 0.1),
+            bug: Bug2Sensor::new(
+                params.radius_m + params.safety_margin_m + 0.1,
+                params.radius_m + params.safety_margin_m,
+            ),
         }
     }
 
@@ -262,6 +269,10 @@ impl Navigator {
             self.path.clear();
             self.plan_id = 0;
             self.progress_index = 0;
+        }
+        if task.is_some_and(|t| t.behavior == BehaviorKind::RotateInPlace) {
+            // A fresh look around.
+            self.seen_around.clear();
         }
         self.task = task;
         self.done = false;
@@ -311,6 +322,12 @@ impl Navigator {
     }
 
     fn rotate(&mut self, inp: &Inputs) -> Output {
+        let cell = Self::SEEN_CELL_M;
+        self.seen_around.extend(
+            inp.points
+                .iter()
+                .map(|q| ((q.0 / cell).round() as i64, (q.1 / cell).round() as i64)),
+        );
         let yaw = inp.pose.theta_rad;
         if let Some(prev) = self.last_yaw {
             self.turned_rad += wrap(yaw - prev).abs();
@@ -329,10 +346,33 @@ impl Navigator {
         self.output(BehaviorState::Running, 0.0)
     }
 
+    /// Cell size of the points remembered from a turn in place, metres.
+    const SEEN_CELL_M: f64 = 0.05;
+
+    /// Backs off straight for [`NavParams::back_off_m`], or less where something the laser sees
+    /// now or saw during the last turn in place is in the way: it then ends there.
     fn back_off(&mut self, inp: &Inputs) -> Output {
+        let p = self.params;
         let here = (inp.pose.x_m, inp.pose.y_m);
         let from = *self.back_off_from.get_or_insert(here);
-        if dist(from, here) >= self.params.back_off_m {
+        let left = p.back_off_m - dist(from, here);
+        // Where the next 10 cm (or what is left) back would take the centre.
+        let th = inp.pose.theta_rad;
+        let probe = (0..=4).map(|k| {
+            let s = left.clamp(0.0, 0.1) * f64::from(k) / 4.0;
+            (here.0 - s * th.cos(), here.1 - s * th.sin())
+        });
+        let cell = Self::SEEN_CELL_M;
+        let remembered = self
+            .seen_around
+            .iter()
+            .map(|&(i, j)| (i as f64 * cell, j as f64 * cell));
+        let obstacles: Vec<(f64, f64)> = inp.points.iter().copied().chain(remembered).collect();
+        let clear = p.radius_m + 0.03;
+        let in_the_way = probe
+            .skip(1)
+            .any(|c| obstacles.iter().any(|&o| dist(o, c) < clear));
+        if left <= 0.0 || in_the_way {
             self.done = true;
             return self.stop(BehaviorState::Succeeded, 0.0);
         }

@@ -192,6 +192,48 @@ fn rotate_in_place_turns_a_full_circle_then_succeeds() {
     assert!(t > TAU / w && t < TAU / w + 2.0, "{t}");
 }
 
+/// Backs off from the origin (heading +x) seeing only `front` points; returns where it ended.
+fn back_off_seeing(nav: &mut Navigator, front: &[(f64, f64)]) -> f64 {
+    nav.set_task(Some(Task {
+        behavior: BehaviorKind::BackOff,
+        ..follow((0.0, 0.0))
+    }));
+    let mut pose = Pose2D::default();
+    for k in 0..400 {
+        let out = nav.step(&Inputs {
+            now_s: f64::from(k) * 0.05,
+            pose,
+            points: front,
+            tracks: &[],
+        });
+        if out.state == BehaviorState::Succeeded {
+            return pose.x_m;
+        }
+        assert!(out.twist.v_mps <= 0.0);
+        pose.x_m += out.twist.v_mps * 0.05;
+    }
+    panic!("back-off did not end");
+}
+
+#[test]
+fn backing_off_stops_short_of_what_the_turn_in_place_saw_behind() {
+    // A wall 0.45 m behind the robot, which the front laser cannot see.
+    let behind = wall((-0.45, -1.0), (-0.45, 1.0));
+    let mut nav = Navigator::new(NavParams::default());
+    nav.set_task(Some(Task {
+        behavior: BehaviorKind::RotateInPlace,
+        ..follow((0.0, 0.0))
+    }));
+    let (out, _, _) = drive(&mut nav, Pose2D::default(), &behind, 30.0);
+    assert_eq!(out.state, BehaviorState::Succeeded);
+    let x = back_off_seeing(&mut nav, &[]);
+    // Stopped with the footprint (0.25 m) and a few centimetres clear of the wall.
+    assert!(x > -0.45 + 0.25 + 0.02 && x < 0.0, "ended at {x}");
+    // Without the look around it backs off the full 0.3 m.
+    let x = back_off_seeing(&mut Navigator::new(NavParams::default()), &[]);
+    assert!((x + 0.3).abs() < 0.02, "ended at {x}");
+}
+
 #[test]
 fn a_pose_goal_ends_aligned() {
     let mut nav = Navigator::new(NavParams::default());
