@@ -153,27 +153,56 @@ fn the_seed_001_arena_mission_succeeds() {
     assert_all_succeeded(&run, 4);
 }
 
-/// A manifest's text with its planner process's default planner set to `kind`.
-fn with_planner(text: String, kind: &str) -> String {
-    let line = format!("planner = \"{kind}\"");
-    if text.contains("planner = \"a_star\"") {
-        return text.replacen("planner = \"a_star\"", &line, 1);
-    }
-    let service = text
-        .find("service = \"planner\"")
-        .expect("a planner process");
-    let config = service
-        + text[service..]
-            .find("[process.config]\n")
-            .expect("its config")
-        + 17;
-    format!("{}{line}\n{}", &text[..config], &text[config..])
+/// A manifest's text with `key = "value"` in the config of its process running `service`
+/// (replacing the key's line there, or added to the config).
+fn with_setting(text: String, service: &str, key: &str, value: &str) -> String {
+    let line = format!("{key} = \"{value}\"");
+    let at = text
+        .find(&format!("service = \"{service}\""))
+        .unwrap_or_else(|| panic!("no {service} process"));
+    let config = at + text[at..].find("[process.config]\n").expect("its config") + 17;
+    let end = text[config..]
+        .find("[[process]]")
+        .map_or(text.len(), |e| config + e);
+    let block = &text[config..end];
+    let block = match block.find(&format!("\n{key} = ")) {
+        Some(i) => {
+            let eol = block[i + 1..].find('\n').map_or(block.len(), |e| i + 1 + e);
+            format!("{}\n{line}{}", &block[..i], &block[eol..])
+        }
+        None if block.starts_with(&format!("{key} = ")) => {
+            let eol = block.find('\n').unwrap_or(block.len());
+            format!("{line}{}", &block[eol..])
+        }
+        None => format!("{line}\n{block}"),
+    };
+    format!("{}{block}{}", &text[..config], &text[end..])
+}
+
+#[test]
+fn settings_replace_or_add_their_line() {
+    let text =
+        "[[process]]\nservice = \"planner\"\n[process.config]\nplanner = \"a_star\"\nx = 1\n\
+                [[process]]\nservice = \"behaviors\"\n[process.config]\nmap = \"m\"\n"
+            .to_string();
+    let t = with_setting(text.clone(), "planner", "planner", "nf1");
+    assert!(
+        t.contains("planner = \"nf1\"\nx = 1") && !t.contains("a_star"),
+        "{t}"
+    );
+    let t = with_setting(text, "behaviors", "avoidance", "vfh");
+    assert!(
+        t.ends_with("[process.config]\navoidance = \"vfh\"\nmap = \"m\"\n"),
+        "{t}"
+    );
 }
 
 #[test]
 fn theta_star_paths_carry_out_the_default_mission() {
     let _serial = serial();
-    let (dir, manifest) = example("robot", |t| with_planner(t, "theta_star"));
+    let (dir, manifest) = example("robot", |t| {
+        with_setting(t, "planner", "planner", "theta_star")
+    });
     let run = run_mission("nav_theta", dir, &manifest);
     assert_all_succeeded(&run, 4);
     assert!(run.log.contains("planner=theta_star"), "{}", run.log);
@@ -182,10 +211,50 @@ fn theta_star_paths_carry_out_the_default_mission() {
 #[test]
 fn visibility_graph_paths_carry_out_the_arena_mission() {
     let _serial = serial();
-    let (dir, manifest) = example("arena", |t| with_planner(t, "visibility_graph"));
+    let (dir, manifest) = example("arena", |t| {
+        with_setting(t, "planner", "planner", "visibility_graph")
+    });
     let run = run_mission("nav_visgraph", dir, &manifest);
     assert_all_succeeded(&run, 4);
     assert!(run.log.contains("visibility roadmap built"), "{}", run.log);
+}
+
+#[test]
+fn vfh_follows_the_office_mission_round_the_blocked_door() {
+    let _serial = serial();
+    let (dir, manifest) = example("office", |t| {
+        with_setting(t, "behaviors", "avoidance", "vfh")
+    });
+    let run = run_mission("nav_vfh", dir, &manifest);
+    assert_all_succeeded(&run, 2);
+    assert!(
+        goals(&run)[0]["replans"].as_u64().unwrap() >= 1,
+        "{}",
+        run.summary
+    );
+    assert!(run.log.contains("avoidance=vfh"), "{}", run.log);
+}
+
+#[test]
+fn the_potential_field_carries_out_the_default_mission() {
+    let _serial = serial();
+    let (dir, manifest) = example("robot", |t| {
+        with_setting(t, "behaviors", "avoidance", "potential")
+    });
+    let run = run_mission("nav_potential", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+    assert!(run.log.contains("avoidance=potential"), "{}", run.log);
+}
+
+#[test]
+fn bug2_carries_out_the_arena_mission() {
+    let _serial = serial();
+    let (dir, manifest) = example("arena", |t| {
+        with_setting(t, "behaviors", "avoidance", "bug2")
+    });
+    let run = run_mission("nav_bug2", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+    assert!(run.log.contains("avoidance=bug2"), "{}", run.log);
 }
 
 #[test]
