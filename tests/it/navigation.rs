@@ -258,6 +258,18 @@ fn bug2_carries_out_the_arena_mission() {
 }
 
 #[test]
+fn the_car_crosses_the_hall_round_the_pillar_and_past_the_people() {
+    let _serial = serial();
+    let (dir, manifest) = example("car", |t| t);
+    let run = run_mission("nav_car", dir, &manifest);
+    assert_all_succeeded(&run, 1);
+    assert!(run.log.contains("drive=car"), "{}", run.log);
+    // The planner's route bends round the pillar, about 10 m.
+    let g = &goals(&run)[0];
+    assert!(g["path_length_m"].as_f64().unwrap() > 10.0, "{g}");
+}
+
+#[test]
 fn a_door_blocked_on_the_way_makes_the_robot_replan_through_the_other() {
     let _serial = serial();
     let (dir, manifest) = example("office", |t| t);

@@ -8,6 +8,8 @@
 //! re-planning instant, also while no obstacle is within the sensing range (algorithms.md §5,
 //! test Q2, first reading).
 
+use crate::route::Route;
+
 /// Car geometry: axle distance `l` and driving-wheel radius `rho`, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Car {
@@ -139,6 +141,16 @@ impl Family {
             p[2] + a6 * g[2],
             p[3] + a6 * g[3],
         ]
+    }
+
+    /// The largest |dz4/dz1| (= |tan θ|) along the path with `a6`, sampled at 64 points.
+    pub fn max_slope(&self, a6: f64) -> f64 {
+        (0..=64)
+            .map(|k| {
+                let z1 = self.a + (self.b - self.a) * f64::from(k) / 64.0;
+                self.z4(z1, a6)[1].abs()
+            })
+            .fold(0.0, f64::max)
     }
 
     /// The path-length proxy J(a6) = ∫ (p5' + a6 G')² dz1 over the interval (Simpson, 2000
@@ -336,10 +348,17 @@ pub struct CarCommandOut {
     pub blocked: bool,
 }
 
-/// Drives the car to a goal with the analytic method, re-planning every `period_s` among the
-/// obstacles within `sensing_m`. The plan is made in a goal frame whose +x axis points from
-/// the start to the goal (the chained form needs |θ| < π/2 there). The steering angle, which
-/// the pose does not carry, is integrated from the commanded rates within `max_steering_rad`.
+/// Drives the car along a route to a goal with the analytic method, re-planning every
+/// `period_s` among the moving obstacles within `sensing_m`.
+///
+/// Each plan is made in a frame at the car's current pose whose +x axis points at a sub-goal
+/// [`CarNavigator::LOOKAHEAD_M`] ahead on the route (the planner's path, which keeps clear of the
+/// static obstacles; without one, the goal itself), so the chained form's |θ| < π/2 holds
+/// wherever the route turns. A chosen a6 must keep |θ| within [`CarNavigator::MAX_HEADING_RAD`]
+/// of that axis, or the car would loop; when the car itself points further off the axis (a sharp
+/// turn, or just after one) it first turns towards it at full lock and reduced speed. The steering
+/// angle, which the pose does not carry, is integrated from the commanded rates within
+/// `max_steering_rad`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CarNavigator {
     car: Car,
@@ -349,16 +368,28 @@ pub struct CarNavigator {
     nominal_speed_mps: f64,
     max_steering_rad: f64,
     goal: Option<(f64, f64)>,
-    frame: (f64, f64, f64),
-    arrival_s: f64,
-    stretch: u32,
+    route: Route,
+    plan_id: u64,
     plan: Option<(f64, Plan)>,
+    /// Turning towards the frame axis: the sign of the steering to hold, and since when.
+    turning: Option<(f64, f64)>,
     phi: f64,
     last_s: Option<f64>,
     last_rate: f64,
 }
 
+fn wrap(a: f64) -> f64 {
+    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
+}
+
 impl CarNavigator {
+    /// How far ahead on the route the sub-goal of each plan lies, metres.
+    pub const LOOKAHEAD_M: f64 = 2.5;
+    /// The nearest the sub-goal may be, metres.
+    pub const MIN_LOOKAHEAD_M: f64 = 0.8;
+    /// The largest heading off the plan's axis a path may have, radians.
+    pub const MAX_HEADING_RAD: f64 = 1.1;
+
     /// A navigator for `car` (its `rho` is 1: speeds are the driving wheel's ρ·u1).
     pub fn new(
         axle_distance_m: f64,
@@ -379,50 +410,120 @@ impl CarNavigator {
             nominal_speed_mps,
             max_steering_rad,
             goal: None,
-            frame: (0.0, 0.0, 0.0),
-            arrival_s: 0.0,
-            stretch: 0,
+            route: Route::default(),
+            plan_id: 0,
             plan: None,
+            turning: None,
             phi: 0.0,
             last_s: None,
             last_rate: 0.0,
         }
     }
 
-    /// Starts (or restarts) a goal at `now_s` from `pose` (x, y, θ).
-    pub fn set_goal(&mut self, now_s: f64, pose: (f64, f64, f64), goal: Option<(f64, f64)>) {
+    /// Sets (or clears) the goal; a new goal forgets the old route.
+    pub fn set_goal(&mut self, goal: Option<(f64, f64)>) {
         if goal == self.goal {
             return;
         }
         self.goal = goal;
+        self.route = Route::default();
+        self.plan_id = 0;
         self.plan = None;
-        self.stretch = 0;
-        if let Some(g) = goal {
-            let d = (g.0 - pose.0).hypot(g.1 - pose.1);
-            self.frame = (pose.0, pose.1, (g.1 - pose.1).atan2(g.0 - pose.0));
-            self.arrival_s = now_s + d / self.nominal_speed_mps.max(1e-3);
+        self.turning = None;
+    }
+
+    /// Sets the route to the goal (plan `plan_id`, map-frame points).
+    pub fn set_path(&mut self, plan_id: u64, points: &[(f64, f64)]) {
+        if plan_id != self.plan_id {
+            self.plan_id = plan_id;
+            self.route = Route::new(points);
+            self.plan = None;
         }
     }
 
-    fn to_frame(&self, x: f64, y: f64) -> (f64, f64) {
-        let (ox, oy, a) = self.frame;
-        let (s, c) = a.sin_cos();
-        (c * (x - ox) + s * (y - oy), -s * (x - ox) + c * (y - oy))
+    /// The plan for the next period from `pose` towards `sub` among `obstacles` (map frame),
+    /// arriving later (slower) by 20 % steps up to 5 times when no a6 is feasible.
+    fn replan(
+        &self,
+        now_s: f64,
+        pose: (f64, f64, f64),
+        sub: (f64, f64),
+        obstacles: &[Obstacle],
+    ) -> Option<Plan> {
+        let axis = (sub.1 - pose.1).atan2(sub.0 - pose.0);
+        let (s, c) = axis.sin_cos();
+        let to_frame = |x: f64, y: f64| {
+            let (dx, dy) = (x - pose.0, y - pose.1);
+            (c * dx + s * dy, -s * dx + c * dy)
+        };
+        let seen: Vec<Obstacle> = obstacles
+            .iter()
+            .map(|o| Obstacle {
+                position: to_frame(o.position.0, o.position.1),
+                velocity: (
+                    c * o.velocity.0 + s * o.velocity.1,
+                    -s * o.velocity.0 + c * o.velocity.1,
+                ),
+                radius_m: o.radius_m,
+            })
+            .collect();
+        let d = (sub.0 - pose.0).hypot(sub.1 - pose.1);
+        let z = self
+            .car
+            .to_chained([0.0, 0.0, wrap(pose.2 - axis), self.phi]);
+        let zg = self.car.to_chained([d, 0.0, 0.0, 0.0]);
+        let max_slope = Self::MAX_HEADING_RAD.tan();
+        (0..=5).find_map(|k| {
+            let arrival = now_s + (d / self.nominal_speed_mps.max(1e-3)) * 1.2f64.powi(k);
+            let p = plan(
+                &self.car,
+                z,
+                zg,
+                now_s,
+                arrival.max(now_s + self.period_s),
+                (0.0, 0.0),
+                self.radius_m,
+                &seen,
+                self.sensing_m,
+                401,
+            )?;
+            (p.family.max_slope(p.a6) <= max_slope).then_some(p)
+        })
     }
 
-    /// One cycle at `now_s` with the robot at `pose` and `obstacles` (map frame).
+    /// The sub-goal: the farthest point of the route within [`Self::LOOKAHEAD_M`] (at least
+    /// [`Self::MIN_LOOKAHEAD_M`]) that the car sees in a straight line clear of the laser
+    /// `points` by `clear_m`, so it does not cut a corner round an obstacle.
+    fn sub_goal(&mut self, here: (f64, f64), points: &[(f64, f64)], clear_m: f64) -> (f64, f64) {
+        let (q, _) = self.route.advance(here);
+        let clear = |to: (f64, f64)| {
+            points
+                .iter()
+                .all(|&o| crate::route::distance_to_path(o, &[here, to]) >= clear_m)
+        };
+        let samples = self.route.samples(q, Self::LOOKAHEAD_M, 0.1);
+        samples
+            .iter()
+            .rev()
+            .find(|&&c| (c.0 - here.0).hypot(c.1 - here.1) <= Self::MIN_LOOKAHEAD_M || clear(c))
+            .copied()
+            .unwrap_or_else(|| self.route.ahead_of(q, Self::MIN_LOOKAHEAD_M))
+    }
+
+    /// One cycle at `now_s` with the robot at `pose`, moving `obstacles` and laser `points` (map
+    /// frame).
     pub fn step(
         &mut self,
         now_s: f64,
         pose: (f64, f64, f64),
         obstacles: &[Obstacle],
+        points: &[(f64, f64)],
         tolerance_m: f64,
     ) -> CarCommandOut {
         // Integrate the steering angle the last command produced.
-        if let Some(t) = self.last_s {
-            self.phi = (self.phi + self.last_rate * (now_s - t))
-                .clamp(-self.max_steering_rad, self.max_steering_rad);
-        }
+        let dt = self.last_s.map_or(0.0, |t| now_s - t);
+        self.phi =
+            (self.phi + self.last_rate * dt).clamp(-self.max_steering_rad, self.max_steering_rad);
         self.last_s = Some(now_s);
         let stop = |blocked: bool, done: bool| CarCommandOut {
             speed_mps: 0.0,
@@ -434,65 +535,42 @@ impl CarNavigator {
             self.last_rate = 0.0;
             return stop(false, false);
         };
-        let (gx, gy) = self.to_frame(goal.0, goal.1);
-        let (x, y) = self.to_frame(pose.0, pose.1);
-        let th = pose.2 - self.frame.2;
-        let th =
-            (th + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-        let z = self.car.to_chained([x, y, th, self.phi]);
-        let zg = self.car.to_chained([gx, gy, 0.0, 0.0]);
-        if (goal.0 - pose.0).hypot(goal.1 - pose.1) <= tolerance_m || z[0] >= zg[0] - 1e-3 {
+        let here = (pose.0, pose.1);
+        if (goal.0 - here.0).hypot(goal.1 - here.1) <= tolerance_m {
             self.last_rate = 0.0;
             return stop(false, true);
         }
-        let due = self
-            .plan
-            .as_ref()
-            .is_none_or(|(t0, _)| now_s - t0 >= self.period_s - 1e-9);
+        let due = match (self.plan.map(|(t0, _)| t0), self.turning) {
+            (_, Some((_, t0))) | (Some(t0), _) => now_s - t0 >= self.period_s - 1e-9,
+            (None, None) => true,
+        };
         if due {
-            // Keep v1 near the nominal speed: a robot that fell behind (limits, acceleration)
-            // gets a later arrival instead of an ever faster plan.
-            if (zg[0] - z[0]) / (self.arrival_s - now_s).max(1e-6) > 1.5 * self.nominal_speed_mps {
-                self.arrival_s = now_s + (zg[0] - z[0]) / self.nominal_speed_mps;
+            let sub = if self.route.is_empty() {
+                goal
+            } else {
+                self.sub_goal(here, points, self.radius_m + self.car.l / 2.0)
+            };
+            let off = wrap(pose.2 - (sub.1 - here.1).atan2(sub.0 - here.0));
+            let near = (sub.0 - here.0).hypot(sub.1 - here.1) < 0.6;
+            self.turning = None;
+            if off.abs() > Self::MAX_HEADING_RAD && !near {
+                // Pointing too far off: turn towards the axis first (right when it lies right).
+                self.plan = None;
+                self.turning = Some((-off.signum(), now_s));
+            } else if !(near && self.plan.is_some()) {
+                // (Close to the goal the last plan, which ends there, is kept.)
+                self.plan = self.replan(now_s, pose, sub, obstacles).map(|p| (now_s, p));
             }
-            let seen: Vec<Obstacle> = obstacles
-                .iter()
-                .map(|o| {
-                    let p = self.to_frame(o.position.0, o.position.1);
-                    let (s, c) = self.frame.2.sin_cos();
-                    Obstacle {
-                        position: p,
-                        velocity: (
-                            c * o.velocity.0 + s * o.velocity.1,
-                            -s * o.velocity.0 + c * o.velocity.1,
-                        ),
-                        radius_m: o.radius_m,
-                    }
-                })
-                .collect();
-            self.plan = None;
-            while self.plan.is_none() && self.stretch <= 5 {
-                let arrival = self.arrival_s.max(now_s + self.period_s);
-                match plan(
-                    &self.car,
-                    z,
-                    zg,
-                    now_s,
-                    arrival,
-                    (x, y),
-                    self.radius_m,
-                    &seen,
-                    self.sensing_m,
-                    401,
-                ) {
-                    Some(p) => self.plan = Some((now_s, p)),
-                    None => {
-                        // No feasible a6: arrive later (slower v1), up to 5 × 20 %.
-                        self.stretch += 1;
-                        self.arrival_s = now_s + (self.arrival_s - now_s).max(self.period_s) * 1.2;
-                    }
-                }
-            }
+        }
+        if let Some((side, _)) = self.turning {
+            let target = side * self.max_steering_rad;
+            self.last_rate = ((target - self.phi) / self.period_s).clamp(-2.0, 2.0);
+            return CarCommandOut {
+                speed_mps: 0.5 * self.nominal_speed_mps,
+                steering_rate_radps: self.last_rate,
+                done: false,
+                blocked: false,
+            };
         }
         let Some((t0, p)) = self.plan else {
             self.last_rate = 0.0;

@@ -22,6 +22,7 @@ pub mod follow;
 pub mod local;
 pub mod navigator;
 pub mod potential;
+pub mod route;
 pub mod service;
 pub mod tracker;
 pub mod vfh;

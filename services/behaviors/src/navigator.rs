@@ -17,6 +17,8 @@ use strata_interfaces::msg::{BehaviorKind, BehaviorState, Pose2D, Twist2D};
 use crate::dwa::{self, DwaLimits, MovingDisc, Objective};
 use crate::follow::{polar_control, pure_pursuit_curvature, PolarGains};
 use crate::local::{self, Avoidance, Bug2Sensor, VfhSteering};
+pub use crate::route::distance_to_path;
+use crate::route::Route;
 
 /// Parameters of the navigator.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -142,9 +144,8 @@ pub struct Output {
 pub struct Navigator {
     params: NavParams,
     task: Option<Task>,
-    path: Vec<(f64, f64)>,
+    route: Route,
     plan_id: u64,
-    progress_index: usize,
     last: Twist2D,
     blocked_since_s: Option<f64>,
     stuck_since_s: Option<f64>,
@@ -165,18 +166,6 @@ pub struct Navigator {
 
 fn wrap(a: f64) -> f64 {
     (a + PI).rem_euclid(TAU) - PI
-}
-
-/// Closest point on segment ab to p, and its parameter.
-fn project(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> ((f64, f64), f64) {
-    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-    let l2 = dx * dx + dy * dy;
-    let t = if l2 < 1e-12 {
-        0.0
-    } else {
-        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
-    };
-    ((a.0 + t * dx, a.1 + t * dy), t)
 }
 
 /// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s.
@@ -200,18 +189,6 @@ fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
         .collect()
 }
 
-/// Distance from `p` to the polyline `path` (infinite for an empty path).
-pub fn distance_to_path(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
-    match path {
-        [] => f64::INFINITY,
-        [only] => dist(p, *only),
-        _ => path
-            .windows(2)
-            .map(|s| dist(p, project(p, s[0], s[1]).0))
-            .fold(f64::INFINITY, f64::min),
-    }
-}
-
 fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
     (a.0 - b.0).hypot(a.1 - b.1)
 }
@@ -222,9 +199,8 @@ impl Navigator {
         Self {
             params,
             task: None,
-            path: Vec::new(),
+            route: Route::default(),
             plan_id: 0,
-            progress_index: 0,
             last: Twist2D::default(),
             blocked_since_s: None,
             stuck_since_s: None,
@@ -266,9 +242,8 @@ impl Navigator {
         }
         if self.task.map(|t| t.goal_id) != task.map(|t| t.goal_id) {
             // Another goal: the old path is not its path.
-            self.path.clear();
+            self.route = Route::default();
             self.plan_id = 0;
-            self.progress_index = 0;
         }
         if task.is_some_and(|t| t.behavior == BehaviorKind::RotateInPlace) {
             // A fresh look around.
@@ -292,8 +267,7 @@ impl Navigator {
             return;
         }
         self.plan_id = plan_id;
-        self.path = points.to_vec();
-        self.progress_index = 0;
+        self.route = Route::new(points);
         self.blocked_since_s = None;
         self.stuck_since_s = None;
         self.vfh.reset();
@@ -393,79 +367,14 @@ impl Navigator {
         }
     }
 
-    /// Advances the progress index and returns (closest point, remaining length, cumulative
-    /// length to the closest point's segment start).
-    fn progress(&mut self, p: (f64, f64)) -> ((f64, f64), f64) {
-        let n = self.path.len();
-        if n < 2 {
-            let end = self.path.first().copied().unwrap_or(p);
-            return (end, dist(p, end));
-        }
-        // Search a window ahead of the current segment, so a path that loops near itself is
-        // not short-cut.
-        let mut best = (f64::INFINITY, self.progress_index, p);
-        let mut along = 0.0;
-        for i in self.progress_index..n - 1 {
-            let (q, _) = project(p, self.path[i], self.path[i + 1]);
-            let d = dist(p, q);
-            if d < best.0 {
-                best = (d, i, q);
-            }
-            along += dist(self.path[i], self.path[i + 1]);
-            if along > 3.0 && i > best.1 + 1 {
-                break;
-            }
-        }
-        self.progress_index = best.1;
-        let q = best.2;
-        let mut remaining = dist(q, self.path[best.1 + 1]);
-        for i in best.1 + 1..n - 1 {
-            remaining += dist(self.path[i], self.path[i + 1]);
-        }
-        (q, remaining)
-    }
-
-    /// The point `ahead_m` along the path from the closest point `q` on segment
-    /// `progress_index`.
-    fn carrot(&self, q: (f64, f64), ahead_m: f64) -> (f64, f64) {
-        let mut left = ahead_m;
-        let mut from = q;
-        for i in self.progress_index + 1..self.path.len() {
-            let to = self.path[i];
-            let d = dist(from, to);
-            if d >= left {
-                let t = left / d.max(1e-12);
-                return (from.0 + (to.0 - from.0) * t, from.1 + (to.1 - from.1) * t);
-            }
-            left -= d;
-            from = to;
-        }
-        self.path.last().copied().unwrap_or(q)
-    }
-
-    /// Samples of the path from `q` for `ahead_m`, every `step_m`.
-    fn ahead(&self, q: (f64, f64), ahead_m: f64, step_m: f64) -> Vec<(f64, f64)> {
-        let mut out = vec![q];
-        let mut s = step_m;
-        while s <= ahead_m {
-            let c = self.carrot(q, s);
-            if out.last().is_some_and(|l| dist(*l, c) < 1e-9) {
-                break;
-            }
-            out.push(c);
-            s += step_m;
-        }
-        out
-    }
-
     fn follow(&mut self, inp: &Inputs, task: Task) -> Output {
         let p = self.params;
         let here = (inp.pose.x_m, inp.pose.y_m);
         let goal = (task.goal.x_m, task.goal.y_m);
-        if self.path.is_empty() {
+        if self.route.is_empty() {
             return self.stop(BehaviorState::Running, dist(here, goal));
         }
-        let (q, remaining) = self.progress(here);
+        let (q, remaining) = self.route.advance(here);
         let to_goal = dist(here, goal);
         let heading_ok = !task.with_heading
             || wrap(task.goal.theta_rad - inp.pose.theta_rad).abs() < p.heading_tolerance_rad;
@@ -490,7 +399,9 @@ impl Navigator {
             .collect();
 
         // Blockage: static points near the path ahead.
-        let ahead = self.ahead(q, p.blocked_lookahead_m.min(remaining), 0.1);
+        let ahead = self
+            .route
+            .samples(q, p.blocked_lookahead_m.min(remaining), 0.1);
         let clear_m = p.radius_m + p.safety_margin_m;
         let blocking: Vec<(f64, f64)> = near
             .iter()
@@ -544,7 +455,7 @@ impl Navigator {
         let mut out = self.output(BehaviorState::Running, remaining);
         if blocked || stuck {
             let pts = if blocking.is_empty() {
-                vec![self.carrot(q, 0.5)]
+                vec![self.route.ahead_of(q, 0.5)]
             } else {
                 blocking
             };
@@ -679,7 +590,7 @@ impl Navigator {
     /// is taken slowly, braking in time for it (speed adaptation near turns).
     fn corner_speed(&self, q: (f64, f64)) -> f64 {
         let p = &self.params;
-        let pts = self.ahead(q, 1.5, 0.1);
+        let pts = self.route.samples(q, 1.5, 0.1);
         let mut v = p.max_speed_mps;
         let mut travelled = 0.0;
         for k in 1..pts.len().saturating_sub(3) {
@@ -703,7 +614,7 @@ impl Navigator {
         let p = &self.params;
         let speed_frac = (self.last.v_mps / p.max_speed_mps).clamp(0.0, 1.0);
         let look = p.lookahead_m * (0.5 + 0.5 * speed_frac);
-        let carrot = self.carrot(q, look);
+        let carrot = self.route.ahead_of(q, look);
         let kappa = pure_pursuit_curvature(pose, carrot.0, carrot.1);
         let v_turn = p.max_speed_mps / (1.0 + p.turn_slowdown * kappa.abs());
         let v_goal = (2.0 * p.decel_mps2 * 0.5 * remaining).sqrt();
@@ -761,7 +672,7 @@ impl Navigator {
             }
             Avoidance::Dwa | Avoidance::Bug2 => {
                 // (The dynamic window returned above.)
-                let beyond = self.carrot(q, 2.5);
+                let beyond = self.route.ahead_of(q, 2.5);
                 let step = self.bug.step(pose, carrot, beyond, &points);
                 let v = if step.following {
                     v_max.min(0.3)

@@ -269,6 +269,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     let mut path: Option<strata_interfaces::msg::Path> = None;
     let mut measured_v = 0.0;
     let mut last_debug_ns = 0u64;
+    let mut last_wait_log_ns = 0u64;
     tracing::info!(
         rate_hz = config.rate_hz,
         drive = %config.drive,
@@ -329,13 +330,17 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             .as_ref()
             .and_then(|c| task_of(c, config.default_tolerance_m));
         nav.set_task(task);
-        if let (Some(t), Some(p)) = (task, path.as_ref()) {
-            if p.goal_id == t.goal_id {
-                if let Ok(pts) = p.points.as_slice() {
-                    let pts: Vec<(f64, f64)> = pts.iter().map(|q| (q.x_m, q.y_m)).collect();
-                    nav.set_path(p.plan_id, &pts);
-                }
-            }
+        // The latest path, when it is for the task's goal.
+        let route: Option<(u64, Vec<(f64, f64)>)> = match (task, path.as_ref()) {
+            (Some(t), Some(p)) if p.goal_id == t.goal_id => p
+                .points
+                .as_slice()
+                .ok()
+                .map(|pts| (p.plan_id, pts.iter().map(|q| (q.x_m, q.y_m)).collect())),
+            _ => None,
+        };
+        if let Some((plan_id, pts)) = &route {
+            nav.set_path(*plan_id, pts);
         }
         let Some((_, here)) = fresh else {
             // No current pose: hold still.
@@ -362,7 +367,10 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 })
                 .map(|t| (t.goal.x_m, t.goal.y_m));
             let here3 = (here.x_m, here.y_m, here.theta_rad);
-            car_nav.set_goal(now_s, here3, goal);
+            car_nav.set_goal(goal);
+            if let Some((plan_id, pts)) = &route {
+                car_nav.set_path(*plan_id, pts);
+            }
             let obstacles: Vec<CarObstacle> = tracks
                 .iter()
                 .map(|m| CarObstacle {
@@ -373,7 +381,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 })
                 .collect();
             let tolerance = task.map_or(config.default_tolerance_m, |t| t.tolerance_m);
-            let car = car_nav.step(now_s, here3, &obstacles, tolerance.max(0.15));
+            let car = car_nav.step(now_s, here3, &obstacles, &points, tolerance.max(0.15));
             let _ = car_cmd.publish(CarCommand {
                 speed_mps: car.speed_mps,
                 steering_rate_radps: car.steering_rate_radps,
@@ -386,13 +394,20 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                     BehaviorKind::RotateInPlace | BehaviorKind::BackOff
                 )
             });
-            let state = match (goal, car.done, car.blocked) {
+            // No feasible a6 means a moving obstacle is in every way: the car waits for it to
+            // pass, as the differential drive gives way. That is not a blockage (there are no
+            // cells to mark for the planner); a wait that lasts is the supervisor's
+            // no-progress case.
+            let state = match (goal, car.done) {
                 _ if recovery => BehaviorState::Succeeded,
-                (None, ..) => BehaviorState::Idle,
-                (_, true, _) => BehaviorState::Succeeded,
-                (_, _, true) => BehaviorState::Blocked,
+                (None, _) => BehaviorState::Idle,
+                (_, true) => BehaviorState::Succeeded,
                 _ => BehaviorState::Running,
             };
+            if car.blocked && now_ns.saturating_sub(last_wait_log_ns) > 1_000_000_000 {
+                last_wait_log_ns = now_ns;
+                tracing::debug!("car waiting: no feasible a6 among the moving obstacles");
+            }
             let remaining = goal.map_or(0.0, |g| (g.0 - here.x_m).hypot(g.1 - here.y_m));
             Output {
                 twist: Twist2D {

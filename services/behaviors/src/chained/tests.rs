@@ -148,7 +148,7 @@ fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
     let car = Car { l: 0.4, rho: 1.0 };
     let mut q = [1.0, 1.0, 0.0, 0.0];
     let goal = (9.0, 4.0);
-    nav.set_goal(0.0, (q[0], q[1], q[2]), Some(goal));
+    nav.set_goal(Some(goal));
     let dt = 0.05;
     let mut closest = f64::INFINITY;
     let mut t = 0.0;
@@ -160,7 +160,7 @@ fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
             velocity: (0.0, -0.2),
             radius_m: 0.25,
         };
-        let out = nav.step(t, (q[0], q[1], q[2]), &[o], 0.15);
+        let out = nav.step(t, (q[0], q[1], q[2]), &[o], &[], 0.15);
         assert!(out.speed_mps.is_finite() && out.steering_rate_radps.is_finite());
         if out.done {
             done = true;
@@ -181,4 +181,49 @@ fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
     assert!(done, "did not arrive: {q:?} at t = {t}");
     assert!((q[0] - goal.0).hypot(q[1] - goal.1) < 0.3, "{q:?}");
     assert!(closest > 0.0, "hit the obstacle: {closest}");
+}
+
+/// Drives the car model from `q` with the navigator's commands for up to `t_max` s; returns
+/// whether it arrived, the final state and the total heading turned.
+fn drive_car(nav: &mut CarNavigator, mut q: CarState, t_max: f64) -> (bool, CarState, f64) {
+    let car = Car { l: 0.4, rho: 1.0 };
+    let (dt, mut t, mut turned) = (0.05, 0.0, 0.0);
+    while t < t_max {
+        let out = nav.step(t, (q[0], q[1], q[2]), &[], &[], 0.2);
+        assert!(out.speed_mps.is_finite() && out.steering_rate_radps.is_finite());
+        if out.done {
+            return (true, q, turned);
+        }
+        let v = out.speed_mps.clamp(-0.2, 0.8);
+        let u2 = out.steering_rate_radps.clamp(-1.0, 1.0);
+        let d = car.derivative(q, v, u2);
+        for k in 0..4 {
+            q[k] += d[k] * dt;
+        }
+        q[3] = q[3].clamp(-0.6, 0.6);
+        turned += (d[2] * dt).abs();
+        t += dt;
+    }
+    (false, q, turned)
+}
+
+#[test]
+fn the_car_follows_a_route_round_a_corner_without_looping() {
+    let mut nav = CarNavigator::new(0.4, 0.25, 0.5, 4.0, 0.3, 0.6);
+    nav.set_goal(Some((6.0, 6.0)));
+    nav.set_path(1, &[(1.0, 1.0), (6.0, 1.0), (6.0, 6.0)]);
+    let (arrived, q, turned) = drive_car(&mut nav, [1.0, 1.0, 0.0, 0.0], 120.0);
+    assert!(arrived, "{q:?}");
+    // One left turn of about 90°, not a loop.
+    assert!(turned < 2.5, "turned {turned} rad");
+}
+
+#[test]
+fn a_goal_behind_the_car_is_reached_by_turning_round_first() {
+    let mut nav = CarNavigator::new(0.4, 0.25, 0.5, 4.0, 0.3, 0.6);
+    nav.set_goal(Some((5.0, 1.0)));
+    // Facing away from the goal: the chained form cannot start there.
+    let (arrived, q, turned) = drive_car(&mut nav, [1.0, 1.0, std::f64::consts::PI, 0.0], 120.0);
+    assert!(arrived, "{q:?}");
+    assert!(turned < 2.0 * std::f64::consts::PI, "turned {turned} rad");
 }
