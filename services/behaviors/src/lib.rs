@@ -3,12 +3,16 @@
 //! - [`follow`]: pure pursuit (algorithms.md §2.2) and the polar goal-reaching controller (§2.3);
 //! - [`tracker`]: moving obstacles from the laser (clusters of unexplained points, constant-velocity tracks);
 //! - [`dwa`]: the dynamic window approach (§4.1), with the seed's normalised objective and the
-//!   cost form of the classic reference scenario.
+//!   cost form of the classic reference scenario;
+//! - [`vfh`], [`potential`], [`bug2`]: VFH+ (§4.2), the potential field (§4.3) and Bug2 among
+//!   polygons (§4.4), with their worked cases;
+//! - [`local`]: those three as local methods on the laser — each a heading to drive;
+//! - [`route`]: progress along a path and the point ahead.
 //!
 //! - [`chained`]: seed 000's moving-obstacle method for the car-like robot (§1.4, §5): chained
 //!   form, the polynomial family, time and geometric criteria, the choice of a6, steering;
-//! - [`navigator`]: one control cycle of the active behavior — path following with the dynamic
-//!   window, the final approach, the recovery manoeuvres, progress and blockage;
+//! - [`navigator`]: one control cycle of the active behavior — path following with the
+//!   configured local method, the final approach, the recovery manoeuvres, progress and blockage;
 //! - [`service`]: the behaviors process.
 //!
 //! Everything but [`service::run`] is pure: poses, obstacles and limits in, velocity commands out.
