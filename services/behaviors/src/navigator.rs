@@ -168,7 +168,12 @@ fn wrap(a: f64) -> f64 {
     (a + PI).rem_euclid(TAU) - PI
 }
 
-/// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s.
+/// How fast the uncertainty of a mover's predicted position grows, m/s: its tracked velocity
+/// lags when it turns (a person pacing a lane reverses at each end).
+const MOVER_SPREAD_MPS: f64 = 0.15;
+
+/// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s, each
+/// grown by the prediction's uncertainty at its time.
 fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
     let n = (horizon_s / 0.25).ceil() as usize;
     movers
@@ -182,7 +187,7 @@ fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
                         m.position.1 + m.velocity.1 * t,
                     ),
                     velocity: (0.0, 0.0),
-                    radius_m: m.radius_m,
+                    radius_m: m.radius_m + MOVER_SPREAD_MPS * t,
                 }
             })
         })
@@ -527,50 +532,60 @@ impl Navigator {
         })
     }
 
-    /// Out of a moving obstacle's way: among the forward and turning commands reachable this
-    /// cycle, the one that keeps the largest distance from the movers over the
-    /// sweep horizon without running into a static point.
+    /// Out of a moving obstacle's way: among target commands over the whole forward velocity
+    /// range, each reached from the current one at the acceleration limits and held, the one
+    /// whose simulated motion keeps the largest distance from the movers over the sweep horizon
+    /// without running into a static point; the command steps towards it. (Judging only what is
+    /// reachable in one cycle and held would see no way out from a standstill.)
     fn escape(&self, pose: Pose2D, near: &[(f64, f64)], moving: &[MovingDisc]) -> Twist2D {
         let p = &self.params;
-        let dv = p.accel_mps2.max(p.decel_mps2) * p.dt_s;
-        let dw = p.yaw_accel_radps2 * p.dt_s;
-        let mut best = (f64::NEG_INFINITY, Twist2D::default());
-        for i in 0..=8 {
+        let step = 0.1;
+        let steps = (p.sweep_s / step).ceil() as usize;
+        let mut best = (f64::NEG_INFINITY, self.last);
+        for i in 0..=4 {
             // Forward only: the laser does not see behind the robot.
-            let v =
-                (self.last.v_mps - dv + 2.0 * dv * f64::from(i) / 8.0).clamp(0.0, p.max_speed_mps);
+            let v_target = p.max_speed_mps * f64::from(i) / 4.0;
             for j in 0..=8 {
-                let w = (self.last.omega_radps - dw + 2.0 * dw * f64::from(j) / 8.0)
-                    .clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
-                let travel = (v.abs() * p.sweep_s).max(0.05);
-                let free = dwa::free_arc_length(pose, v, w, near, p.radius_m, travel);
-                if free < travel - 1e-9 {
-                    continue;
-                }
+                let w_target = p.max_yaw_rate_radps * (f64::from(j) / 4.0 - 1.0);
+                let (mut q, mut v, mut w) = (pose, self.last.v_mps, self.last.omega_radps);
                 let mut margin = f64::INFINITY;
-                for k in 0..=10 {
-                    let t = p.sweep_s * f64::from(k) / 10.0;
-                    let q = dwa::arc_pose(pose, v, w, t);
+                let mut hits = false;
+                for k in 1..=steps {
+                    let dv = if v_target > v {
+                        p.accel_mps2
+                    } else {
+                        p.decel_mps2
+                    } * step;
+                    v += (v_target - v).clamp(-dv, dv);
+                    w +=
+                        (w_target - w).clamp(-p.yaw_accel_radps2 * step, p.yaw_accel_radps2 * step);
+                    q = dwa::arc_pose(q, v, w, step);
+                    let here = (q.x_m, q.y_m);
+                    if near.iter().any(|&o| dist(o, here) < p.radius_m) {
+                        hits = true;
+                        break;
+                    }
+                    let t = step * k as f64;
                     for m in moving {
                         let c = (
                             m.position.0 + m.velocity.0 * t,
                             m.position.1 + m.velocity.1 * t,
                         );
-                        margin = margin.min(dist(c, (q.x_m, q.y_m)) - m.radius_m - p.radius_m);
+                        margin = margin.min(dist(c, here) - m.radius_m - p.radius_m);
                     }
                 }
-                if margin > best.0 {
+                if !hits && margin > best.0 {
                     best = (
                         margin,
                         Twist2D {
-                            v_mps: v,
-                            omega_radps: w,
+                            v_mps: v_target,
+                            omega_radps: w_target,
                         },
                     );
                 }
             }
         }
-        best.1
+        self.ramp(best.1)
     }
 
     /// Limits the change from the last command to the acceleration limits.

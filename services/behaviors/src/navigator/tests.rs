@@ -298,6 +298,54 @@ fn a_mover_heading_for_the_robot_makes_it_give_way() {
     assert!(closest > 0.0, "no contact: {closest}");
 }
 
+/// Standing on the path across someone's way, facing any direction (towards them too), the
+/// robot gets out before they arrive (judging single-cycle commands held for the horizon, it
+/// could not from a standstill facing them).
+#[test]
+fn from_a_standstill_it_gets_out_of_a_fast_walker_lane() {
+    let mut failures = Vec::new();
+    for th in [0.0, -0.8, -1.57, 0.8, 1.57, 2.4, -2.4] {
+        for x0 in [-0.3, 0.0, 0.3] {
+            for speed in [0.3, 0.45] {
+                let mut nav = Navigator::new(NavParams::default());
+                nav.set_task(Some(follow((6.0, 0.0))));
+                nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+                let mut pose = Pose2D {
+                    theta_rad: th,
+                    ..Pose2D::default()
+                };
+                let mut closest = f64::INFINITY;
+                for k in 0..100 {
+                    let t = k as f64 * 0.05;
+                    let mover = MovingDisc {
+                        position: (x0, 1.3 - speed * t),
+                        velocity: (0.0, -speed),
+                        radius_m: 0.25,
+                    };
+                    let out = nav.step(&Inputs {
+                        now_s: t,
+                        pose,
+                        points: &[],
+                        tracks: &[mover],
+                    });
+                    pose.theta_rad += out.twist.omega_radps * 0.05;
+                    pose.x_m += out.twist.v_mps * pose.theta_rad.cos() * 0.05;
+                    pose.y_m += out.twist.v_mps * pose.theta_rad.sin() * 0.05;
+                    closest = closest.min(dist(mover.position, (pose.x_m, pose.y_m)) - 0.5);
+                }
+                if closest <= 0.0 {
+                    failures.push((th, x0, speed, closest));
+                }
+            }
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "{} failures: {failures:?}",
+        failures.len()
+    );
+}
+
 mod properties {
     use super::*;
     use proptest::prelude::*;
