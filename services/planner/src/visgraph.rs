@@ -432,6 +432,44 @@ mod tests {
         assert!(map.shortest_path((3.0, 0.0), (10.0, 0.0), &[]).is_none());
     }
 
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(64))]
+
+            /// Among random grown boxes, a roadmap path runs between its ends, crosses no piece,
+            /// and is no shorter than the straight line.
+            #[test]
+            fn roadmap_paths_cross_no_piece(
+                boxes in proptest::collection::vec((1.0..9.0f64, 1.0..5.0f64, 0.2..1.5f64, 0.2..1.5f64), 0..6),
+                gy in 0.5..5.5f64,
+            ) {
+                let pieces: Vec<Vec<P>> = boxes
+                    .iter()
+                    .flat_map(|&(x, y, w, h)| {
+                        grow(&[(x, y), (x + w, y), (x + w, y + h), (x, y + h)], 0.3, 8)
+                    })
+                    .collect();
+                let map = Roadmap::new(pieces.clone(), ((0.0, 0.0), (10.0, 6.0)));
+                let (start, goal) = ((0.2, 3.0), (9.8, gy));
+                if let Some((path, length)) = map.shortest_path(start, goal, &[]) {
+                    prop_assert_eq!(path.first(), Some(&start));
+                    prop_assert_eq!(path.last(), Some(&goal));
+                    prop_assert!(length >= dist(start, goal) - 1e-9);
+                    for s in path.windows(2) {
+                        prop_assert!(visible(s[0], s[1], &pieces), "{:?}", s);
+                    }
+                } else {
+                    // No path only when an end is enclosed or the way is walled off; the
+                    // straight line then is not free either.
+                    prop_assert!(!visible(start, goal, &pieces));
+                }
+            }
+        }
+    }
+
     #[test]
     fn a_walled_in_goal_has_no_path() {
         let box_ = vec![(4.0, -1.0), (6.0, -1.0), (6.0, 1.0), (4.0, 1.0)];

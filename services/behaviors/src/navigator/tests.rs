@@ -353,7 +353,8 @@ mod properties {
     proptest! {
         #![proptest_config(ProptestConfig::with_cases(64))]
 
-        /// Whatever it sees, the navigator commands finite speeds within the limits.
+        /// Whatever it sees, the navigator commands finite speeds within the limits, with every
+        /// local method.
         #[test]
         fn commands_stay_within_limits(
             x in -3.0..3.0f64,
@@ -362,8 +363,9 @@ mod properties {
             pts in proptest::collection::vec((-4.0..4.0f64, -4.0..4.0f64), 0..40),
             mover in proptest::option::of((-3.0..3.0f64, -3.0..3.0f64, -0.5..0.5f64, -0.5..0.5f64)),
             kind in 0usize..3,
+            method in 0usize..4,
         ) {
-            let p = NavParams::default();
+            let p = NavParams { avoidance: Avoidance::ALL[method].0, ..NavParams::default() };
             let mut nav = Navigator::new(p);
             let behavior = [BehaviorKind::FollowPath, BehaviorKind::RotateInPlace, BehaviorKind::BackOff][kind];
             nav.set_task(Some(Task { behavior, ..follow((3.0, 3.0)) }));
