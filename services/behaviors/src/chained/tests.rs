@@ -145,7 +145,6 @@ fn replanning_every_ts_q2_keeps_clear_and_arrives() {
 #[test]
 fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
     let mut nav = CarNavigator::new(0.4, 0.25, 0.5, 4.0, 0.3, 0.6);
-    let car = Car { l: 0.4, rho: 1.0 };
     let mut q = [1.0, 1.0, 0.0, 0.0];
     let goal = (9.0, 4.0);
     nav.set_goal(Some(goal));
@@ -167,14 +166,7 @@ fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
             break;
         }
         assert!(!out.blocked, "blocked at t = {t}");
-        // The car with its steering limits (0.6 rad, 1 rad/s) and top speed 0.8 m/s.
-        let v = out.speed_mps.clamp(-0.2, 0.8);
-        let u2 = out.steering_rate_radps.clamp(-1.0, 1.0);
-        let d = car.derivative(q, v, u2);
-        for k in 0..4 {
-            q[k] += d[k] * dt;
-        }
-        q[3] = q[3].clamp(-0.6, 0.6);
+        car_step(&mut q, out.speed_mps, out.steering_rate_radps, dt);
         closest = closest.min((q[0] - o.position.0).hypot(q[1] - o.position.1) - 0.5);
         t += dt;
     }
@@ -183,10 +175,21 @@ fn the_car_navigator_reaches_its_goal_past_a_crossing_obstacle() {
     assert!(closest > 0.0, "hit the obstacle: {closest}");
 }
 
+/// One Euler step of the car with its limits (top speed 0.8 m/s, reverse 0.2 m/s, steering
+/// 0.6 rad at 1 rad/s) under `speed` and `steering_rate`; returns the heading change.
+fn car_step(q: &mut CarState, speed: f64, steering_rate: f64, dt: f64) -> f64 {
+    let car = Car { l: 0.4, rho: 1.0 };
+    let d = car.derivative(*q, speed.clamp(-0.2, 0.8), steering_rate.clamp(-1.0, 1.0));
+    for k in 0..4 {
+        q[k] += d[k] * dt;
+    }
+    q[3] = q[3].clamp(-0.6, 0.6);
+    d[2] * dt
+}
+
 /// Drives the car model from `q` with the navigator's commands for up to `t_max` s; returns
 /// whether it arrived, the final state and the total heading turned.
 fn drive_car(nav: &mut CarNavigator, mut q: CarState, t_max: f64) -> (bool, CarState, f64) {
-    let car = Car { l: 0.4, rho: 1.0 };
     let (dt, mut t, mut turned) = (0.05, 0.0, 0.0);
     while t < t_max {
         let out = nav.step(t, (q[0], q[1], q[2]), &[], &[], 0.2);
@@ -194,14 +197,7 @@ fn drive_car(nav: &mut CarNavigator, mut q: CarState, t_max: f64) -> (bool, CarS
         if out.done {
             return (true, q, turned);
         }
-        let v = out.speed_mps.clamp(-0.2, 0.8);
-        let u2 = out.steering_rate_radps.clamp(-1.0, 1.0);
-        let d = car.derivative(q, v, u2);
-        for k in 0..4 {
-            q[k] += d[k] * dt;
-        }
-        q[3] = q[3].clamp(-0.6, 0.6);
-        turned += (d[2] * dt).abs();
+        turned += car_step(&mut q, out.speed_mps, out.steering_rate_radps, dt).abs();
         t += dt;
     }
     (false, q, turned)

@@ -83,17 +83,35 @@ fn distance_to_path_is_the_distance_to_the_nearest_segment() {
     assert!((distance_to_path((-3.0, 4.0), &path) - 5.0).abs() < 1e-12);
 }
 
-#[test]
-fn follows_an_l_shaped_corridor_to_the_goal() {
-    let mut nav = Navigator::new(NavParams::default());
+/// Drives `params`' navigator along an L-shaped corridor 1.2 m wide to (4, 4): the final
+/// output, the closest approach and the time.
+fn l_corridor(params: NavParams) -> (Output, f64, f64) {
+    let mut nav = Navigator::new(params);
     nav.set_task(Some(follow((4.0, 4.0))));
     nav.set_path(1, &[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)]);
-    // A corridor 1.2 m wide around the path.
     let mut walls = wall((-1.0, -0.6), (4.6, -0.6));
     walls.extend(wall((4.6, -0.6), (4.6, 5.0)));
     walls.extend(wall((-1.0, 0.6), (3.4, 0.6)));
     walls.extend(wall((3.4, 0.6), (3.4, 5.0)));
-    let (out, closest, t) = drive(&mut nav, Pose2D::default(), &walls, 60.0);
+    drive(&mut nav, Pose2D::default(), &walls, 60.0)
+}
+
+/// Drives `params`' navigator along a corridor 2 m wide closed by a wall across it at x = 3:
+/// the final output and the closest approach.
+fn walled_corridor(params: NavParams) -> (Output, f64) {
+    let mut nav = Navigator::new(params);
+    nav.set_task(Some(follow((6.0, 0.0))));
+    nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+    let mut pts = wall((3.0, -1.0), (3.0, 1.0));
+    pts.extend(wall((-1.0, -1.0), (7.0, -1.0)));
+    pts.extend(wall((-1.0, 1.0), (7.0, 1.0)));
+    let (out, closest, _) = drive(&mut nav, Pose2D::default(), &pts, 30.0);
+    (out, closest)
+}
+
+#[test]
+fn follows_an_l_shaped_corridor_to_the_goal() {
+    let (out, closest, t) = l_corridor(NavParams::default());
     assert_eq!(out.state, BehaviorState::Succeeded, "after {t} s");
     assert!(closest > 0.05, "kept clear of the walls: {closest}");
     assert!(t < 25.0, "took {t} s for 8 m");
@@ -106,25 +124,11 @@ fn every_local_method_follows_the_corridor_and_stops_at_a_wall_across_it() {
             avoidance: method,
             ..NavParams::default()
         };
-        let mut nav = Navigator::new(params);
-        nav.set_task(Some(follow((4.0, 4.0))));
-        nav.set_path(1, &[(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)]);
-        let mut walls = wall((-1.0, -0.6), (4.6, -0.6));
-        walls.extend(wall((4.6, -0.6), (4.6, 5.0)));
-        walls.extend(wall((-1.0, 0.6), (3.4, 0.6)));
-        walls.extend(wall((3.4, 0.6), (3.4, 5.0)));
-        let (out, closest, t) = drive(&mut nav, Pose2D::default(), &walls, 60.0);
+        let (out, closest, t) = l_corridor(params);
         assert_eq!(out.state, BehaviorState::Succeeded, "{name} after {t} s");
         assert!(closest > 0.05, "{name} kept clear of the walls: {closest}");
         assert!(t < 40.0, "{name} took {t} s for 8 m");
-
-        let mut nav = Navigator::new(params);
-        nav.set_task(Some(follow((6.0, 0.0))));
-        nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
-        let mut pts = wall((3.0, -1.0), (3.0, 1.0));
-        pts.extend(wall((-1.0, -1.0), (7.0, -1.0)));
-        pts.extend(wall((-1.0, 1.0), (7.0, 1.0)));
-        let (out, closest, _) = drive(&mut nav, Pose2D::default(), &pts, 30.0);
+        let (out, closest) = walled_corridor(params);
         assert_eq!(out.state, BehaviorState::Blocked, "{name}");
         assert!(
             (out.blocked_at.0 - 3.0).abs() < 0.1,
@@ -137,14 +141,7 @@ fn every_local_method_follows_the_corridor_and_stops_at_a_wall_across_it() {
 
 #[test]
 fn an_obstacle_on_the_path_stops_the_robot_and_is_reported_where_it_is() {
-    let mut nav = Navigator::new(NavParams::default());
-    nav.set_task(Some(follow((6.0, 0.0))));
-    nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
-    // A wall across the corridor at x = 3 from y = −1 to 1, and the corridor's sides.
-    let mut pts = wall((3.0, -1.0), (3.0, 1.0));
-    pts.extend(wall((-1.0, -1.0), (7.0, -1.0)));
-    pts.extend(wall((-1.0, 1.0), (7.0, 1.0)));
-    let (out, closest, _) = drive(&mut nav, Pose2D::default(), &pts, 30.0);
+    let (out, closest) = walled_corridor(NavParams::default());
     assert_eq!(out.state, BehaviorState::Blocked);
     assert!((out.blocked_at.0 - 3.0).abs() < 0.1, "{:?}", out.blocked_at);
     assert!(out.blocked_at.1.abs() < 0.3, "{:?}", out.blocked_at);
@@ -269,19 +266,20 @@ fn a_pose_goal_ends_aligned() {
     assert!(wrap(end.theta_rad - FRAC_PI_2).abs() < 0.1);
 }
 
-#[test]
-fn a_mover_heading_for_the_robot_makes_it_give_way() {
+/// Follows the path (0, 0) → (6, 0) from `start` for `steps` cycles with one mover walking
+/// straight down from (`x0`, `y0`) at `speed`; returns the closest approach (centre distance
+/// less both radii).
+fn closest_to_a_walker(start: Pose2D, x0: f64, y0: f64, speed: f64, steps: u32) -> f64 {
     let mut nav = Navigator::new(NavParams::default());
     nav.set_task(Some(follow((6.0, 0.0))));
     nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
-    // Someone 0.9 m to the left walking straight at the robot at 0.3 m/s.
-    let mut pose = Pose2D::default();
+    let mut pose = start;
     let mut closest = f64::INFINITY;
-    for k in 0..60 {
-        let t = k as f64 * 0.05;
+    for k in 0..steps {
+        let t = f64::from(k) * 0.05;
         let mover = MovingDisc {
-            position: (0.0, 0.9 - 0.3 * t),
-            velocity: (0.0, -0.3),
+            position: (x0, y0 - speed * t),
+            velocity: (0.0, -speed),
             radius_m: 0.25,
         };
         let out = nav.step(&Inputs {
@@ -295,6 +293,13 @@ fn a_mover_heading_for_the_robot_makes_it_give_way() {
         pose.y_m += out.twist.v_mps * pose.theta_rad.sin() * 0.05;
         closest = closest.min(dist(mover.position, (pose.x_m, pose.y_m)) - 0.5);
     }
+    closest
+}
+
+#[test]
+fn a_mover_heading_for_the_robot_makes_it_give_way() {
+    // Someone 0.9 m to the left walking straight at the robot at 0.3 m/s.
+    let closest = closest_to_a_walker(Pose2D::default(), 0.0, 0.9, 0.3, 60);
     assert!(closest > 0.0, "no contact: {closest}");
 }
 
@@ -307,32 +312,11 @@ fn from_a_standstill_it_gets_out_of_a_fast_walker_lane() {
     for th in [0.0, -0.8, -1.57, 0.8, 1.57, 2.4, -2.4] {
         for x0 in [-0.3, 0.0, 0.3] {
             for speed in [0.3, 0.45] {
-                let mut nav = Navigator::new(NavParams::default());
-                nav.set_task(Some(follow((6.0, 0.0))));
-                nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
-                let mut pose = Pose2D {
+                let start = Pose2D {
                     theta_rad: th,
                     ..Pose2D::default()
                 };
-                let mut closest = f64::INFINITY;
-                for k in 0..100 {
-                    let t = k as f64 * 0.05;
-                    let mover = MovingDisc {
-                        position: (x0, 1.3 - speed * t),
-                        velocity: (0.0, -speed),
-                        radius_m: 0.25,
-                    };
-                    let out = nav.step(&Inputs {
-                        now_s: t,
-                        pose,
-                        points: &[],
-                        tracks: &[mover],
-                    });
-                    pose.theta_rad += out.twist.omega_radps * 0.05;
-                    pose.x_m += out.twist.v_mps * pose.theta_rad.cos() * 0.05;
-                    pose.y_m += out.twist.v_mps * pose.theta_rad.sin() * 0.05;
-                    closest = closest.min(dist(mover.position, (pose.x_m, pose.y_m)) - 0.5);
-                }
+                let closest = closest_to_a_walker(start, x0, 1.3, speed, 100);
                 if closest <= 0.0 {
                     failures.push((th, x0, speed, closest));
                 }
