@@ -265,3 +265,63 @@ fn bench_motion_reports_the_control_period() {
     assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{v}");
     assert!(v["overruns"].is_u64());
 }
+
+#[test]
+fn bench_paths_times_every_planner_on_a_world() {
+    let world = repo_root().join("deploy/worlds/arena.toml");
+    let out = strata(
+        &[
+            "bench",
+            "paths",
+            "--world",
+            world.to_str().unwrap(),
+            "--queries",
+            "12",
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let lines: Vec<serde_json::Value> = String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("one JSON object per line"))
+        .collect();
+    let names: Vec<&str> = lines
+        .iter()
+        .map(|v| v["planner"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["a_star", "nf1", "theta_star", "visibility_graph"]);
+    for v in &lines {
+        assert_eq!(v["queries"], 12);
+        let (p50, p99) = (v["p50_us"].as_f64().unwrap(), v["p99_us"].as_f64().unwrap());
+        assert!(p50 > 0.0 && p50 <= p99, "{v}");
+        assert!(v["found"].as_u64().unwrap() > 0, "{v}");
+        assert!(v["mean_length_m"].as_f64().unwrap() > 1.0, "{v}");
+    }
+    // A grid world (Moving AI, 1 m cells) has no shapes: no visibility graph.
+    let map = repo_root().join("../shared/data/movingai/arena2.map");
+    let out = strata(
+        &[
+            "bench",
+            "paths",
+            "--world",
+            map.to_str().unwrap(),
+            "--queries",
+            "3",
+            "--resolution-m",
+            "1.0",
+            "--json",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 3);
+}

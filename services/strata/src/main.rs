@@ -5,6 +5,7 @@
 mod bench_dwa;
 mod bench_ipc;
 mod bench_motion;
+mod bench_paths;
 mod calibrate;
 mod calibrate_sim;
 mod child;
@@ -181,6 +182,9 @@ enum BenchCommand {
     Dwa(bench_dwa::Options),
     /// Grid A* per query: ours against the `pathfinding` crate's, same grid and rules.
     Planner(plan::PlanOptions),
+    /// The planner process's planning step on a world, per planner (A*, NF1, Theta*, the
+    /// visibility graph): compute per query (p50 / p99), paths found, mean length.
+    Paths(bench_paths::Options),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
     Motion(bench_motion::Options),
     /// The echo side of `bench ipc` (started by it).
@@ -344,6 +348,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
                 BenchCommand::Planner(options) => plan::bench(&options)?,
+                BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)

@@ -82,7 +82,9 @@ pub const SERVICES: &[ServiceEntry] = &[
 
 /// A world's static obstacles as shapes for the planner's visibility graph: `None` for grid
 /// worlds, whose obstacles are cells.
-fn shape_map(world: &strata_sim::world::World) -> Option<strata_planner::service::ShapeMap> {
+pub(crate) fn shape_map(
+    world: &strata_sim::world::World,
+) -> Option<strata_planner::service::ShapeMap> {
     if world.grid.is_some() {
         return None;
     }

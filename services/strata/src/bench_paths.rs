@@ -1,0 +1,190 @@
+//! `strata bench paths`: the planner process's planning step on a world, per planner. Random
+//! start/goal pairs in the world's free space (a fixed seed, so every run asks the same
+//! questions) are planned with each planner the world allows, on the same `EpisodicPlanner` the
+//! process runs (static map, inflation, clearance costs, smoothing); each query's compute time
+//! and path length are recorded.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context as _;
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use strata_interfaces::msg::{PlanFailure, PlanRequest, PlannerKind, Pose2D};
+use strata_interfaces::EnumField;
+use strata_planner::service::{Config, EpisodicPlanner};
+
+use crate::bench_ipc::percentile;
+
+/// Options of `strata bench paths`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Options {
+    /// A world file (TOML world, Moving AI `.map`).
+    #[arg(long)]
+    pub world: PathBuf,
+    /// Start/goal pairs.
+    #[arg(long, default_value_t = 200)]
+    pub queries: usize,
+    /// Robot footprint radius, metres.
+    #[arg(long, default_value_t = 0.25)]
+    pub radius_m: f64,
+    /// Costmap cell size, metres.
+    #[arg(long, default_value_t = 0.05)]
+    pub resolution_m: f64,
+    /// Seed of the start/goal pairs.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// One JSON object per planner.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One planner's figures.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+struct Figures {
+    planner: &'static str,
+    queries: usize,
+    found: usize,
+    p50_us: f64,
+    p99_us: f64,
+    /// Mean length over the pairs every planner found a path for.
+    mean_length_m: f64,
+    /// Why the others failed: start occupied, goal occupied, no path, other.
+    failures: [usize; 4],
+}
+
+/// Runs `strata bench paths`.
+pub fn run(options: &Options) -> anyhow::Result<()> {
+    anyhow::ensure!(options.queries > 0, "--queries must be positive");
+    anyhow::ensure!(
+        options.radius_m.is_finite() && options.radius_m > 0.0,
+        "--radius-m must be positive"
+    );
+    let world = strata_sim::world::load(&options.world)
+        .with_context(|| format!("loading {}", options.world.display()))?;
+    let map = world.rasterize(options.resolution_m).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{} is open space: nothing to plan on",
+            options.world.display()
+        )
+    })?;
+    let config = Config {
+        resolution_m: options.resolution_m,
+        ..Config::default()
+    };
+    let mut planner = EpisodicPlanner::new(config, options.radius_m, &map);
+    let mut kinds = vec![
+        (PlannerKind::AStar, "a_star"),
+        (PlannerKind::Nf1, "nf1"),
+        (PlannerKind::ThetaStar, "theta_star"),
+    ];
+    if let Some(shapes) = crate::services::shape_map(&world) {
+        planner = planner.with_shapes(shapes);
+        kinds.push((PlannerKind::VisibilityGraph, "visibility_graph"));
+    }
+    // Pairs of free cells' centres (free after inflation), far enough apart to need a plan.
+    let free = planner.planning_grid();
+    let frame = planner.frame();
+    let (w, h) = planner.size();
+    let mut rng = StdRng::seed_from_u64(options.seed);
+    let mut pick = || loop {
+        let (c, r) = (rng.random_range(0..w), rng.random_range(0..h));
+        if free.passable((c, r)) {
+            return Pose2D {
+                x_m: frame.origin_x_m + (c as f64 + 0.5) * frame.resolution_m,
+                y_m: frame.origin_y_m + (r as f64 + 0.5) * frame.resolution_m,
+                theta_rad: 0.0,
+            };
+        }
+    };
+    anyhow::ensure!(
+        free.cells().iter().any(|&p| p),
+        "{} has no free cell for a {} m robot",
+        options.world.display(),
+        options.radius_m
+    );
+    let mut pairs = Vec::with_capacity(options.queries);
+    while pairs.len() < options.queries {
+        let (a, b) = (pick(), pick());
+        if (a.x_m - b.x_m).hypot(a.y_m - b.y_m) >= 1.0 {
+            pairs.push((a, b));
+        }
+    }
+    let mut all = Vec::new();
+    let mut lengths: Vec<Vec<Option<f64>>> = Vec::new();
+    for (kind, name) in kinds {
+        let mut times = Vec::with_capacity(pairs.len());
+        let mut found = Vec::with_capacity(pairs.len());
+        let mut failures = [0; 4];
+        for (i, &(start, goal)) in pairs.iter().enumerate() {
+            let request = PlanRequest {
+                goal_id: i as u64 + 1,
+                start,
+                goal,
+                planner: EnumField::new(kind),
+                ..Default::default()
+            };
+            let t0 = Instant::now();
+            let path = planner.plan(&request);
+            times.push(t0.elapsed().as_secs_f64() * 1e6);
+            let failure = path.failure.get();
+            found.push((failure == Ok(PlanFailure::None)).then_some(path.length_m));
+            match failure {
+                Ok(PlanFailure::None) => {}
+                Ok(PlanFailure::StartOccupied) => failures[0] += 1,
+                Ok(PlanFailure::GoalOccupied) => failures[1] += 1,
+                Ok(PlanFailure::NoPath) => failures[2] += 1,
+                _ => failures[3] += 1,
+            }
+        }
+        times.sort_by(f64::total_cmp);
+        all.push(Figures {
+            planner: name,
+            queries: pairs.len(),
+            found: found.iter().flatten().count(),
+            p50_us: percentile(&times, 50.0),
+            p99_us: percentile(&times, 99.0),
+            mean_length_m: f64::NAN,
+            failures,
+        });
+        lengths.push(found);
+    }
+    // Lengths compare on the pairs every planner solved.
+    let common: Vec<usize> = (0..pairs.len())
+        .filter(|&i| lengths.iter().all(|l| l[i].is_some()))
+        .collect();
+    for (f, l) in all.iter_mut().zip(&lengths) {
+        let sum: f64 = common.iter().filter_map(|&i| l[i]).sum();
+        f.mean_length_m = sum / common.len().max(1) as f64;
+    }
+    if options.json {
+        for f in &all {
+            println!("{}", serde_json::to_string(f)?);
+        }
+    } else {
+        println!(
+            "{} ({} × {} cells of {} m), {} queries, robot radius {} m",
+            options.world.display(),
+            w,
+            h,
+            options.resolution_m,
+            options.queries,
+            options.radius_m
+        );
+        println!(
+            "{:<17} {:>6} {:>10} {:>10} {:>10}  failures (start, goal occupied, no path, other)",
+            "planner", "found", "p50 µs", "p99 µs", "length m"
+        );
+        for f in &all {
+            println!(
+                "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2}  {:?}",
+                f.planner, f.found, f.p50_us, f.p99_us, f.mean_length_m, f.failures
+            );
+        }
+        println!(
+            "(lengths: mean over the {} pairs every planner solved)",
+            common.len()
+        );
+    }
+    Ok(())
+}
