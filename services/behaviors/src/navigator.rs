@@ -170,7 +170,7 @@ fn wrap(a: f64) -> f64 {
 
 /// How fast the uncertainty of a mover's predicted position grows, m/s: its tracked velocity
 /// lags when it turns (a person pacing a lane reverses at each end).
-const MOVER_SPREAD_MPS: f64 = 0.15;
+const MOVER_SPREAD_MPS: f64 = 0.0;
 
 /// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s, each
 /// grown by the prediction's uncertainty at its time.
@@ -434,7 +434,8 @@ impl Navigator {
             .iter()
             .any(|d| dist(d.position, here) < d.radius_m + p.radius_m + p.safety_margin_m / 2.0);
         let (twist, admissible) = if threatened {
-            (self.escape(inp.pose, &near, &moving), true)
+            let goal_ward = self.route.ahead_of(q, p.lookahead_m);
+            (self.escape(inp.pose, goal_ward, &near, &moving), true)
         } else if remaining.min(to_goal) <= p.approach_radius_m {
             (self.approach(inp.pose, task, to_goal, &near, &avoid), true)
         } else {
@@ -537,7 +538,13 @@ impl Navigator {
     /// whose simulated motion keeps the largest distance from the movers over the sweep horizon
     /// without running into a static point; the command steps towards it. (Judging only what is
     /// reachable in one cycle and held would see no way out from a standstill.)
-    fn escape(&self, pose: Pose2D, near: &[(f64, f64)], moving: &[MovingDisc]) -> Twist2D {
+    fn escape(
+        &self,
+        pose: Pose2D,
+        towards: (f64, f64),
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> Twist2D {
         let p = &self.params;
         let step = 0.1;
         let steps = (p.sweep_s / step).ceil() as usize;
@@ -574,9 +581,14 @@ impl Navigator {
                         margin = margin.min(dist(c, here) - m.radius_m - p.radius_m);
                     }
                 }
-                if !hits && margin > best.0 {
+                // Enough margin is enough: among the candidates that keep it, the one that
+                // ends nearest `towards` (the path ahead), not the one that flees furthest (down
+                // the mover's own way, ahead of it).
+                let progress = -dist((q.x_m, q.y_m), towards);
+                let score = margin.min(Self::ESCAPE_MARGIN_M) + 0.05 * progress;
+                if !hits && score > best.0 {
                     best = (
-                        margin,
+                        score,
                         Twist2D {
                             v_mps: v_target,
                             omega_radps: w_target,
@@ -587,6 +599,9 @@ impl Navigator {
         }
         self.ramp(best.1)
     }
+
+    /// The margin from movers beyond which the escape prefers progress, metres.
+    const ESCAPE_MARGIN_M: f64 = 0.4;
 
     /// Limits the change from the last command to the acceleration limits.
     fn ramp(&self, t: Twist2D) -> Twist2D {
