@@ -8,6 +8,7 @@
 //! re-planning instant, also while no obstacle is within the sensing range (algorithms.md §5,
 //! test Q2, first reading).
 
+use crate::geom::wrap;
 use crate::route::Route;
 
 /// Car geometry: axle distance `l` and driving-wheel radius `rho`, metres.
@@ -378,10 +379,6 @@ pub struct CarNavigator {
     last_rate: f64,
 }
 
-fn wrap(a: f64) -> f64 {
-    (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI
-}
-
 impl CarNavigator {
     /// How far ahead on the route the sub-goal of each plan lies, metres.
     pub const LOOKAHEAD_M: f64 = 2.5;
@@ -430,6 +427,11 @@ impl CarNavigator {
         self.plan_id = 0;
         self.plan = None;
         self.turning = None;
+    }
+
+    /// The plan whose route is followed (0: none).
+    pub fn plan_id(&self) -> u64 {
+        self.plan_id
     }
 
     /// Sets the route to the goal (plan `plan_id`, map-frame points).

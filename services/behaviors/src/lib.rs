@@ -23,6 +23,7 @@ pub mod bug2;
 pub mod chained;
 pub mod dwa;
 pub mod follow;
+mod geom;
 pub mod local;
 pub mod navigator;
 pub mod potential;

@@ -3,10 +3,11 @@
 //! potential field (§4.3) and Bug2 on the sensor (§4.4). The navigator turns the heading into a
 //! velocity command and keeps it within braking distance of what the laser sees. Pure.
 
-use std::f64::consts::{FRAC_PI_2, FRAC_PI_3, PI, TAU};
+use std::f64::consts::{FRAC_PI_2, FRAC_PI_3, TAU};
 
 use strata_interfaces::msg::Pose2D;
 
+use crate::geom::{dist, wrap};
 use crate::potential::{self, FieldGains};
 use crate::vfh::{self, CellValue, VfhParams};
 
@@ -37,14 +38,6 @@ impl Avoidance {
     pub fn parse(name: &str) -> Option<Self> {
         Self::ALL.iter().find(|(_, n)| *n == name).map(|(a, _)| *a)
     }
-}
-
-fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(TAU) - PI
-}
-
-fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
-    (a.0 - b.0).hypot(a.1 - b.1)
 }
 
 /// VFH+ steering with its hysteresis state (the previous binary histogram and choice).

@@ -10,12 +10,13 @@
 //!   margin) of the path in the next [`NavParams::blocked_lookahead_m`], or no admissible
 //!   command but stopping, for longer than the debounce.
 
-use std::f64::consts::{FRAC_PI_2, PI, TAU};
+use std::f64::consts::{FRAC_PI_2, TAU};
 
 use strata_interfaces::msg::{BehaviorKind, BehaviorState, Pose2D, Twist2D};
 
 use crate::dwa::{self, DwaLimits, MovingDisc, Objective};
 use crate::follow::{polar_control, pure_pursuit_curvature, PolarGains};
+use crate::geom::{dist, wrap};
 use crate::local::{self, Avoidance, Bug2Sensor, VfhSteering};
 pub use crate::route::distance_to_path;
 use crate::route::Route;
@@ -164,10 +165,6 @@ pub struct Navigator {
     bug: Bug2Sensor,
 }
 
-fn wrap(a: f64) -> f64 {
-    (a + PI).rem_euclid(TAU) - PI
-}
-
 /// How fast the uncertainty of a mover's predicted position grows, m/s: its tracked velocity
 /// lags when it turns (a person pacing a lane reverses at each end).
 const MOVER_SPREAD_MPS: f64 = 0.0;
@@ -192,10 +189,6 @@ fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
             })
         })
         .collect()
-}
-
-fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
-    (a.0 - b.0).hypot(a.1 - b.1)
 }
 
 impl Navigator {

@@ -1,5 +1,7 @@
 //! A path being followed: where along it the robot is and the points ahead of it. Pure.
 
+use crate::geom::dist;
+
 /// Closest point on segment ab to p, and its parameter.
 pub fn project(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> ((f64, f64), f64) {
     let (dx, dy) = (b.0 - a.0, b.1 - a.1);
@@ -22,10 +24,6 @@ pub fn distance_to_path(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
             .map(|s| dist(p, project(p, s[0], s[1]).0))
             .fold(f64::INFINITY, f64::min),
     }
-}
-
-fn dist(a: (f64, f64), b: (f64, f64)) -> f64 {
-    (a.0 - b.0).hypot(a.1 - b.1)
 }
 
 /// A polyline and the progress along it.

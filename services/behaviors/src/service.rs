@@ -330,17 +330,35 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             .as_ref()
             .and_then(|c| task_of(c, config.default_tolerance_m));
         nav.set_task(task);
-        // The latest path, when it is for the task's goal.
-        let route: Option<(u64, Vec<(f64, f64)>)> = match (task, path.as_ref()) {
-            (Some(t), Some(p)) if p.goal_id == t.goal_id => p
-                .points
-                .as_slice()
-                .ok()
-                .map(|pts| (p.plan_id, pts.iter().map(|q| (q.x_m, q.y_m)).collect())),
-            _ => None,
+        // The car drives to goals of the path-following behaviors only.
+        let car_goal = task
+            .filter(|t| {
+                matches!(
+                    t.behavior,
+                    BehaviorKind::FollowPath | BehaviorKind::ReachGoal
+                )
+            })
+            .map(|t| (t.goal.x_m, t.goal.y_m));
+        if is_car {
+            car_nav.set_goal(car_goal);
+        }
+        // The latest path, when it is for the task's goal and not the plan already followed.
+        let followed = if is_car {
+            car_nav.plan_id()
+        } else {
+            nav.plan_id()
         };
-        if let Some((plan_id, pts)) = &route {
-            nav.set_path(*plan_id, pts);
+        if let (Some(t), Some(p)) = (task, path.as_ref()) {
+            if p.goal_id == t.goal_id && p.plan_id != followed {
+                if let Ok(pts) = p.points.as_slice() {
+                    let pts: Vec<(f64, f64)> = pts.iter().map(|q| (q.x_m, q.y_m)).collect();
+                    if is_car {
+                        car_nav.set_path(p.plan_id, &pts);
+                    } else {
+                        nav.set_path(p.plan_id, &pts);
+                    }
+                }
+            }
         }
         let Some((_, here)) = fresh else {
             // No current pose: hold still.
@@ -358,19 +376,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             })
             .collect();
         let out = if is_car {
-            let goal = task
-                .filter(|t| {
-                    matches!(
-                        t.behavior,
-                        BehaviorKind::FollowPath | BehaviorKind::ReachGoal
-                    )
-                })
-                .map(|t| (t.goal.x_m, t.goal.y_m));
             let here3 = (here.x_m, here.y_m, here.theta_rad);
-            car_nav.set_goal(goal);
-            if let Some((plan_id, pts)) = &route {
-                car_nav.set_path(*plan_id, pts);
-            }
             let obstacles: Vec<CarObstacle> = tracks
                 .iter()
                 .map(|m| CarObstacle {
@@ -398,7 +404,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             // pass, as the differential drive gives way. That is not a blockage (there are no
             // cells to mark for the planner); a wait that lasts is the supervisor's
             // no-progress case.
-            let state = match (goal, car.done) {
+            let state = match (car_goal, car.done) {
                 _ if recovery => BehaviorState::Succeeded,
                 (None, _) => BehaviorState::Idle,
                 (_, true) => BehaviorState::Succeeded,
@@ -408,7 +414,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 last_wait_log_ns = now_ns;
                 tracing::debug!("car waiting: no feasible a6 among the moving obstacles");
             }
-            let remaining = goal.map_or(0.0, |g| (g.0 - here.x_m).hypot(g.1 - here.y_m));
+            let remaining = car_goal.map_or(0.0, |g| (g.0 - here.x_m).hypot(g.1 - here.y_m));
             Output {
                 twist: Twist2D {
                     v_mps: car.speed_mps,

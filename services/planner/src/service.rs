@@ -439,15 +439,19 @@ impl EpisodicPlanner {
             (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
         let (w, h) = (self.width, self.height);
         let (comfort, costs) = (&derived.comfort, derived.costs.as_slice());
+        // The request's blocked cells that lie on the grid.
+        let blocked: Vec<Cell> = blocked
+            .iter()
+            .filter(|c| c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h)
+            .map(|c| (c.col as usize, c.row as usize))
+            .collect();
         let with_blocked;
         let lethal = if blocked.is_empty() {
             &derived.lethal
         } else {
             let mut cells = derived.lethal.cells().to_vec();
-            for c in blocked {
-                if c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h {
-                    cells[c.row as usize * w + c.col as usize] = false;
-                }
+            for &(c, r) in &blocked {
+                cells[r * w + c] = false;
             }
             with_blocked = Grid::new(w, h, cells);
             &with_blocked
@@ -467,13 +471,6 @@ impl EpisodicPlanner {
             y_m: req.goal.y_m,
         };
         let mut points: Vec<Point2D> = if kind == PlannerKind::VisibilityGraph {
-            let blocked: Vec<Cell> = blocked
-                .iter()
-                .filter(|c| {
-                    c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h
-                })
-                .map(|c| (c.col as usize, c.row as usize))
-                .collect();
             let extra = self.extra_pieces(&blocked);
             let escape_m = self.config.start_escape_m;
             let step_m = self.frame().resolution_m / 2.0;

@@ -243,7 +243,6 @@ impl Roadmap {
                 .copied()
                 .filter(|&v| self.free(v, extra)),
         );
-        let all: Vec<Vec<P>> = self.pieces.iter().chain(extra).cloned().collect();
         let mut edges: Vec<(usize, usize)> = self
             .edges
             .iter()
@@ -254,7 +253,7 @@ impl Roadmap {
             // Edges from the ends and the extra vertices to everything; the fixed pairs are known.
             let from = if i < 2 || i >= fixed { i + 1 } else { fixed };
             for j in from..nodes.len() {
-                if visible(nodes[i], nodes[j], &all) {
+                if visible(nodes[i], nodes[j], &self.pieces) && visible(nodes[i], nodes[j], extra) {
                     edges.push((i, j));
                 }
             }
