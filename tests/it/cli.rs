@@ -44,11 +44,7 @@ fn check_rejects(text: &str, expected: &[&str]) {
 
 #[test]
 fn check_refuses_an_unknown_planner_or_avoidance_and_lists_the_known_ones() {
-    let deploy = repo_root().join("deploy");
-    let robot = std::fs::read_to_string(deploy.join("robot.toml"))
-        .unwrap()
-        .replace("\"worlds/", &format!("\"{}/worlds/", deploy.display()))
-        .replace("\"config/", &format!("\"{}/config/", deploy.display()));
+    let robot = deploy_manifest("robot");
     check_rejects(
         &robot.replace("avoidance = \"dwa\"", "avoidance = \"vfh+\""),
         &[

@@ -98,6 +98,17 @@ pub fn manifest_text(
     )
 }
 
+/// The shipped example manifest `deploy/<name>.toml` with its `worlds/` and `config/` paths
+/// made absolute, so it can be written anywhere.
+pub fn deploy_manifest(name: &str) -> String {
+    let deploy = std::fs::canonicalize(concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy"))
+        .expect("deploy folder");
+    std::fs::read_to_string(deploy.join(format!("{name}.toml")))
+        .expect("manifest")
+        .replace("\"worlds/", &format!("\"{}/worlds/", deploy.display()))
+        .replace("\"config/", &format!("\"{}/config/", deploy.display()))
+}
+
 /// Whether `pid` is a live (not zombie) process.
 pub fn pid_alive(pid: u32) -> bool {
     if pid == 0 {

@@ -17,18 +17,10 @@ struct Run {
     dir: TempDir,
 }
 
-fn deploy_dir() -> std::path::PathBuf {
-    std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy")
-}
-
 /// The example manifest `name` with `edit` applied, its relative paths made absolute, written to
 /// a fresh folder.
 fn example(name: &str, edit: impl FnOnce(String) -> String) -> (TempDir, std::path::PathBuf) {
-    let deploy = std::fs::canonicalize(deploy_dir()).expect("deploy folder");
-    let text = std::fs::read_to_string(deploy.join(format!("{name}.toml"))).expect("manifest");
-    let text = edit(text)
-        .replace("\"worlds/", &format!("\"{}/worlds/", deploy.display()))
-        .replace("\"config/", &format!("\"{}/config/", deploy.display()));
+    let text = edit(deploy_manifest(name));
     let dir = TempDir::new(&unique(name));
     let path = dir.0.join(format!("{name}.toml"));
     std::fs::write(&path, text).expect("write manifest");
