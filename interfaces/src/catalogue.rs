@@ -9,7 +9,7 @@ use core::marker::PhantomData;
 
 use crate::msg::*;
 
-/// How a topic behaves; see design.md §4.
+/// How a topic behaves; see docs/design.md.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum QosClass {
     /// Sensor-like data: newest wins, never blocks the publisher.

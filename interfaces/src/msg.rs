@@ -154,7 +154,7 @@ pub struct WheelState {
     pub right_radps: f64,
 }
 
-/// Command for a car-like robot (seed 000): speed and steering rate (`car_cmd`).
+/// Command for a car-like robot (Qu, Wang & Plaisted 2004): speed and steering rate (`car_cmd`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
 #[type_name("strata/CarCommand/v1")]
@@ -835,7 +835,7 @@ pub struct GroundTruth {
 }
 
 int_enum! {
-    /// Phase of the hopper's hop cycle (seed 002).
+    /// Phase of the hopper's hop cycle (Harbick & Sukhatme 2001).
     #[derive(Default)]
     pub enum HopperPhase {
         /// In the air.

@@ -7,7 +7,7 @@ use crate::harness::*;
 fn optiodom() -> PathBuf {
     PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/odometry/optiodom"
+        "/../../data/odometry/optiodom"
     ))
 }
 

@@ -299,7 +299,7 @@ fn bench_paths_times_every_planner_on_a_world() {
         assert!(v["mean_length_m"].as_f64().unwrap() > 1.0, "{v}");
     }
     // A grid world (Moving AI, 1 m cells) has no shapes: no visibility graph.
-    let map = repo_root().join("../shared/data/movingai/arena2.map");
+    let map = repo_root().join("data/movingai/arena2.map");
     let out = strata(
         &[
             "bench",

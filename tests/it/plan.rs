@@ -7,7 +7,7 @@ use crate::harness::*;
 fn data(name: &str) -> PathBuf {
     PathBuf::from(concat!(
         env!("CARGO_MANIFEST_DIR"),
-        "/../../../shared/data/movingai"
+        "/../../data/movingai"
     ))
     .join(name)
 }

@@ -1,4 +1,4 @@
-//! Bug2 (Lumelsky & Stepanov; seed 004; algorithms.md §4.4) among polygons, turning left at a
+//! Bug2 (Lumelsky & Stepanov; Siegwart & Nourbakhsh 2004; docs/local-avoidance.md) among polygons, turning left at a
 //! hit point (the obstacle stays on the robot's right: clockwise around it). Pure.
 
 type P = (f64, f64);
@@ -139,7 +139,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn bug2_around_a_square_is_12() {
+    fn case_b1_round_a_square() {
         let square = vec![(4.0, -1.0), (6.0, -1.0), (6.0, 1.0), (4.0, 1.0)];
         let (points, length) =
             bug2((0.0, 0.0), (10.0, 0.0), std::slice::from_ref(&square)).unwrap();

@@ -1,12 +1,12 @@
-//! Seed 000's moving-obstacle method for the car-like robot (algorithms.md §1.4 and §5): the
+//! Qu, Wang & Plaisted's (2004) moving-obstacle method for the car-like robot (docs/kinematics.md, docs/moving-obstacles.md): the
 //! car in chained form, a polynomial family of feasible paths `z4 = p5(z1) + a6·G(z1)` that all
 //! meet the boundary conditions, the time and geometric collision criteria that bound `a6`, and
 //! the choice of `a6` closest to the shortest path. Re-planned every `Ts` with the obstacles'
 //! newest constant-velocity estimates, the open-loop steering acts as feedback. Pure.
 //!
 //! This module reads the method as the pseudo-code says: `a6` is re-optimised at every
-//! re-planning instant, also while no obstacle is within the sensing range (algorithms.md §5,
-//! test Q2, first reading).
+//! re-planning instant, also while no obstacle is within the sensing range (docs/moving-obstacles.md,
+//! case Q2).
 
 use crate::geom::wrap;
 use crate::route::Route;

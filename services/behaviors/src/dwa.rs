@@ -1,4 +1,4 @@
-//! The dynamic window approach (Fox, Burgard & Thrun 1997; seed 004; algorithms.md §4.1). Pure.
+//! The dynamic window approach (Fox, Burgard & Thrun 1997; Siegwart & Nourbakhsh 2004; docs/local-avoidance.md). Pure.
 //!
 //! Candidate (v, ω) pairs are sampled in the dynamic window (what the robot can reach within
 //! one control period), restricted to admissible ones (the robot can still brake before the
@@ -38,7 +38,7 @@ pub struct DwaLimits {
 /// How candidates are scored.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Objective {
-    /// The seed's objective, maximised: `α·heading + β·dist + γ·vel`, each normalised to
+    /// Fox et al.'s objective, maximised: `α·heading + β·dist + γ·vel`, each normalised to
     /// [0, 1]; heading is measured at the pose after `heading_after_s` on the arc and dist is
     /// the free arc length capped at `dist_cap_m`.
     Normalised {

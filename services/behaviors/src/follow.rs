@@ -58,7 +58,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn pure_pursuit_worked_cases_of_algorithms_2_2() {
+    fn case_f1_pure_pursuit() {
         let k = pure_pursuit_curvature(Pose2D::default(), 2.0, 1.0);
         assert!((k - 0.4).abs() < 1e-12);
         let pose = Pose2D {
@@ -72,7 +72,7 @@ mod tests {
     }
 
     #[test]
-    fn polar_controller_worked_case_and_convergence_of_algorithms_2_3() {
+    fn case_f2_polar_controller() {
         let start = Pose2D {
             x_m: -1.0,
             y_m: -1.0,

@@ -1,15 +1,16 @@
-//! `strata-behaviors`: the behaviors tier.
+//! `strata-behaviors`: the behaviors tier. The algorithms are described, with their sources and
+//! worked cases, in `docs/local-avoidance.md`, `docs/kinematics.md` and
+//! `docs/moving-obstacles.md`.
 //!
-//! - [`follow`]: pure pursuit (algorithms.md §2.2) and the polar goal-reaching controller (§2.3);
+//! - [`follow`]: pure pursuit and the polar goal-reaching controller;
 //! - [`tracker`]: moving obstacles from the laser (clusters of unexplained points, constant-velocity tracks);
-//! - [`dwa`]: the dynamic window approach (§4.1), with the seed's normalised objective and the
-//!   cost form of the classic reference scenario;
-//! - [`vfh`], [`potential`], [`bug2`]: VFH+ (§4.2), the potential field (§4.3) and Bug2 among
-//!   polygons (§4.4), with their worked cases;
+//! - [`dwa`]: the dynamic window approach, with Fox et al.'s normalised objective and the cost
+//!   form of the classic reference scenario;
+//! - [`vfh`], [`potential`], [`bug2`]: VFH+, the potential field and Bug2 among polygons, with
+//!   their worked cases;
 //! - [`local`]: those three as local methods on the laser — each a heading to drive;
 //! - [`route`]: progress along a path and the point ahead.
-//!
-//! - [`chained`]: seed 000's moving-obstacle method for the car-like robot (§1.4, §5): chained
+//! - [`chained`]: Qu, Wang & Plaisted's moving-obstacle method for the car-like robot: chained
 //!   form, the polynomial family, time and geometric criteria, the choice of a6, steering;
 //! - [`navigator`]: one control cycle of the active behavior — path following with the
 //!   configured local method, the final approach, the recovery manoeuvres, progress and blockage;

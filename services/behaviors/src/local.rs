@@ -1,6 +1,6 @@
 //! The local obstacle-avoidance methods the navigator can run instead of the dynamic window,
-//! each turning the laser points and a target into the heading to drive: VFH+ (§4.2), the
-//! potential field (§4.3) and Bug2 on the sensor (§4.4). The navigator turns the heading into a
+//! each turning the laser points and a target into the heading to drive: VFH+ (docs/local-avoidance.md), the
+//! potential field (docs/local-avoidance.md) and Bug2 on the sensor (docs/local-avoidance.md). The navigator turns the heading into a
 //! velocity command and keeps it within braking distance of what the laser sees. Pure.
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_3, TAU};
@@ -14,7 +14,7 @@ use crate::vfh::{self, CellValue, VfhParams};
 /// Which local method follows the path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum Avoidance {
-    /// The dynamic window approach (seed 004's objective).
+    /// The dynamic window approach (the objective of Fox et al., normalised as in Siegwart & Nourbakhsh).
     #[default]
     Dwa,
     /// VFH+ on a certainty grid built from the laser points.
@@ -55,7 +55,7 @@ impl VfhSteering {
     const MAX_CERTAINTY: f64 = 3.0;
 
     /// VFH+ for a robot of `radius_m` keeping `safety_m` (r_rs = their sum), on an active
-    /// window of 21 × 21 cells of 0.1 m (algorithms.md's V1 window).
+    /// window of 21 × 21 cells of 0.1 m (case V1's window, docs/local-avoidance.md).
     pub fn new(radius_m: f64, safety_m: f64) -> Self {
         let (cells, cell_m) = (21usize, 0.1);
         let d_max = 2f64.sqrt() * (cells - 1) as f64 / 2.0 * cell_m;
@@ -146,7 +146,7 @@ pub fn field_gains(radius_m: f64, safety_m: f64) -> FieldGains {
 /// The heading the potential field's force points along at `pose` towards `carrot`, or `None`
 /// at a local minimum (the force nearly vanishes: the field's known trap).
 ///
-/// §4.3's repulsion takes the closest obstacle point; between two walls that point jumps from
+/// The textbook potential field's repulsion takes the closest obstacle point; between two walls that point jumps from
 /// one to the other every cycle and the robot weaves (the field's other known trouble). Here
 /// every 10° sector around the robot repels from its own closest point and the forces add, so
 /// walls on both sides cancel.
@@ -205,7 +205,7 @@ pub struct Bug2Step {
     pub trapped: bool,
 }
 
-/// Bug2 on the laser (Lumelsky & Stepanov; algorithms.md §4.4): head for the target along the
+/// Bug2 on the laser (Lumelsky & Stepanov; docs/local-avoidance.md): head for the target along the
 /// M-line; at an obstacle in the way, follow its boundary keeping it on the right (turning left,
 /// clockwise round it) at a fixed standoff; leave at the first M-line point closer to the target
 /// than the hit point from which the way to the target is clear.
@@ -462,7 +462,7 @@ mod tests {
 
     #[test]
     fn bug2_goes_round_a_box_on_the_left_and_back_to_the_m_line() {
-        // The worked case of §4.4 at a smaller scale: S = (0, 0), G = (5, 0), box [2, 3] × [−0.5, 0.5].
+        // Case B1 (docs/local-avoidance.md) at a smaller scale: S = (0, 0), G = (5, 0), box [2, 3] × [−0.5, 0.5].
         let pts = square(2.0, 3.0, -0.5, 0.5);
         let mut bug = Bug2Sensor::new(0.4, 0.3);
         let (trace, arrived) = drive_bug(&mut bug, (0.0, 0.0), (5.0, 0.0), &pts);

@@ -4,7 +4,7 @@
 //!
 //! - `follow_path`: the dynamic window steers towards a look-ahead point on the path (pure
 //!   pursuit's carrot), with the speed capped near turns and the goal; within
-//!   [`NavParams::approach_radius_m`] the polar controller of algorithms.md §2.3 takes over.
+//!   [`NavParams::approach_radius_m`] the polar controller of docs/kinematics.md takes over.
 //! - `rotate_in_place`, `back_off`: the recovery manoeuvres.
 //! - Blockage: a laser point not belonging to a moving track within the robot's radius (plus a
 //!   margin) of the path in the next [`NavParams::blocked_lookahead_m`], or no admissible

@@ -1,4 +1,4 @@
-//! Potential field (Khatib; seed 004; algorithms.md §4.3). Pure.
+//! Potential field (Khatib; Siegwart & Nourbakhsh 2004; docs/local-avoidance.md). Pure.
 
 /// Field gains.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,7 +48,7 @@ mod tests {
     };
 
     #[test]
-    fn worked_cases_of_algorithms_4_3() {
+    fn case_e1_forces_and_potentials() {
         let ((fx, fy), u) = field((1.0, 1.0), (5.0, 1.0), &[(2.0, 2.0)], G);
         assert!(
             (fx - 3.926777).abs() < 1e-6
@@ -64,7 +64,7 @@ mod tests {
     }
 
     #[test]
-    fn descent_stops_in_the_local_minimum() {
+    fn case_e2_local_minimum() {
         // Goal (4, 0) behind the obstacle (2, 0): descending from the left stops at x = 1.363025.
         let mut x = 0.0f64;
         for _ in 0..200_000 {

@@ -57,7 +57,7 @@ pub struct Config {
     pub pose_timeout_ms: u64,
     /// Goal tolerance when the command gives none, metres.
     pub default_tolerance_m: f64,
-    /// `differential` (the dynamic window, `cmd_vel`) or `car` (seed 000's analytic method
+    /// `differential` (the dynamic window, `cmd_vel`) or `car` (Qu, Wang & Plaisted's analytic method
     /// among moving obstacles, `car_cmd`; motion must run `drive = "car"`).
     pub drive: String,
     /// The car's parameters, for `drive = "car"`.

@@ -1,4 +1,4 @@
-//! VFH+ (Ulrich & Borenstein 1998; seed 004; algorithms.md §4.2) for a point-turn
+//! VFH+ (Ulrich & Borenstein 1998; Siegwart & Nourbakhsh 2004; docs/local-avoidance.md) for a point-turn
 //! differential-drive robot (the trajectory mask of step 4 is a no-op for it). Pure.
 
 /// VFH+ parameters.
@@ -184,7 +184,7 @@ mod tests {
     }
 
     #[test]
-    fn test_v1_of_algorithms_4_2() {
+    fn case_v1_histogram_and_steering() {
         let (cells, p) = v1();
         // a − b·d_max² = 1 with d_max = √2·(21 − 1)/2·0.1.
         let d_max = 2f64.sqrt() * 10.0 * 0.1;

@@ -2,7 +2,7 @@
 //!
 //! - [`mission`]: the goal queue and each goal's life — planning, execution, recovery when the
 //!   supervisor asks for it, and the outcome (succeeded, aborted with a reason, cancelled);
-//! - [`replan`]: the rules of algorithms.md §8 — debounced blockage, no progress, deviation,
+//! - [`replan`]: the rules of docs/replanning.md — debounced blockage, no progress, deviation,
 //!   minimum interval between replans, replanning budget, bounded recovery, goal timeout — as
 //!   one pure state machine. The supervisor runs it; the executive owns goals and outcomes;
 //! - [`service`]: the executive process.

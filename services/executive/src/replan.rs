@@ -1,9 +1,9 @@
-//! The replanning rules (algorithms.md §8) as one pure state machine: inputs and `now` in,
+//! The replanning rules (docs/replanning.md) as one pure state machine: inputs and `now` in,
 //! one decision out. No clock, no IO.
 
 use serde::Deserialize;
 
-/// Rule parameters (the defaults are algorithms.md §8's).
+/// Rule parameters (the defaults are docs/replanning.md's).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct ReplanConfig {

@@ -54,7 +54,7 @@ pub struct Config {
     pub plan_timeout_ms: u64,
     /// Plan requests per goal before it is aborted as timed out.
     pub plan_attempts: u32,
-    /// The replanning rules the supervisor runs for this mission (algorithms.md §8).
+    /// The replanning rules the supervisor runs for this mission (docs/replanning.md).
     pub replan: ReplanConfig,
 }
 

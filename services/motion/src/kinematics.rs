@@ -1,4 +1,4 @@
-//! Differential-drive kinematics (algorithms.md §1.1). Pure.
+//! Differential-drive kinematics (docs/kinematics.md). Pure.
 
 /// Wheel radius and wheelbase.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -48,7 +48,7 @@ mod tests {
     };
 
     #[test]
-    fn worked_case_of_algorithms_1_1() {
+    fn case_k1_forward_and_inverse() {
         let (v, w) = ROBOT.forward(WheelSpeeds {
             left_radps: 4.5,
             right_radps: 5.5,

@@ -1,4 +1,4 @@
-//! Dead reckoning from wheel encoder increments (algorithms.md §1.2). Pure.
+//! Dead reckoning from wheel encoder increments (docs/kinematics.md). Pure.
 
 use strata_interfaces::msg::Pose2D;
 
@@ -105,7 +105,7 @@ mod tests {
     }
 
     #[test]
-    fn worked_cases_of_algorithms_1_2() {
+    fn case_o1_arc_and_midpoint() {
         check(Integration::ExactArc, (0.343054, 0.036056, 0.209440));
         check(Integration::Midpoint, (0.343682, 0.036122, 0.209440));
     }

@@ -1,4 +1,4 @@
-//! Reads a recorded UMBmark test in the OptiOdom format (shared/data/odometry/optiodom).
+//! Reads a recorded UMBmark test in the OptiOdom format (`data/odometry/optiodom`).
 //!
 //! A folder `<id>/` holds `<id>_metadata.csv` (gear ratio, encoder resolution, nominal wheelbase
 //! and diameters, number of runs — first half clockwise — and the square's side) and

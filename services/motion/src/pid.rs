@@ -1,4 +1,4 @@
-//! Discrete PID with output saturation and anti-windup (algorithms.md §2.1). Pure.
+//! Discrete PID with output saturation and anti-windup (docs/kinematics.md). Pure.
 
 /// Gains and output limit.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize, serde::Serialize)]
@@ -68,7 +68,7 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
-    fn test_a_of_algorithms_2_1() {
+    fn case_p1_three_steps() {
         let mut pid = Pid::new(PidGains {
             kp: 1.0,
             ki: 0.5,
@@ -82,7 +82,7 @@ mod tests {
     }
 
     #[test]
-    fn test_b_first_order_plant_tracks_the_analytic_response() {
+    fn case_p2_first_order_plant() {
         let mut pid = Pid::new(PidGains {
             kp: 0.5,
             ki: 5.0,

@@ -40,7 +40,7 @@ pub enum Drive {
     /// Differential drive: `cmd_vel` in, `wheel_cmd` out (the default).
     #[default]
     Differential,
-    /// Car-like (seed 000): `car_cmd` (speed, steering rate) in, `car_drive` out, with the same
+    /// Car-like (Qu, Wang & Plaisted 2004): `car_cmd` (speed, steering rate) in, `car_drive` out, with the same
     /// limits, dead-man and stops.
     Car,
 }

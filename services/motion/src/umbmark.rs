@@ -1,4 +1,4 @@
-//! UMBmark odometry calibration (Borenstein & Feng 1996; seed 003; algorithms.md §6). Pure.
+//! UMBmark odometry calibration (Borenstein & Feng 1996; Maddahi et al.; docs/odometry.md). Pure.
 //!
 //! From the end-pose errors (ground truth − odometry) of n clockwise and n counter-clockwise
 //! runs around a square of side L, it estimates the wheelbase error (type A, α) and the
@@ -9,7 +9,7 @@
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum EdWheelbase {
-    /// The nominal wheelbase (Borenstein & Feng; algorithms.md §6 test U1).
+    /// The nominal wheelbase (Borenstein & Feng; docs/odometry.md case U1).
     #[default]
     Nominal,
     /// The corrected wheelbase E_b·b (the OptiOdom published answers).
@@ -191,7 +191,7 @@ mod tests {
     }
 
     #[test]
-    fn test_u1_of_algorithms_6() {
+    fn case_u1_given_centroids() {
         let (nominal, runs) = u1();
         let c = calibrate(&nominal, &runs, EdWheelbase::Nominal).unwrap();
         close(c.alpha_rad, 0.018750, 1e-9);
@@ -209,7 +209,7 @@ mod tests {
     }
 
     #[test]
-    fn test_u2_of_algorithms_6() {
+    fn case_u2_simulated_robot() {
         let nominal = Nominal {
             side_m: 4.0,
             wheelbase_m: 0.5,

@@ -1,5 +1,5 @@
 //! A* on a grid: 8-connected, step cost 1 / √2, octile heuristic, no corner cutting
-//! (algorithms.md §3.3). Pure.
+//! (docs/planning.md). Pure.
 //!
 //! [`AStar`] keeps its buffers between queries and resets them by generation stamps, so a query
 //! costs only what it explores.
@@ -227,7 +227,7 @@ mod tests {
     }
 
     #[test]
-    fn m1_cost_matches_algorithms_3_3() {
+    fn case_m1_a_star_cost() {
         let g = m1();
         let mut a = AStar::new(&g);
         let p = a.search(&g, (0, 7), (9, 0)).unwrap();

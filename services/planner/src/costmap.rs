@@ -1,6 +1,6 @@
 //! The planner's costmap: the static map plus obstacles the laser observes (cleared again when
 //! later beams pass through them), inflated by the robot radius, with a cost gradient beyond
-//! the inflation so paths keep clearance (algorithms.md §3.1). Pure.
+//! the inflation so paths keep clearance (docs/planning.md). Pure.
 
 use crate::grid::{Cell, Grid};
 

@@ -1,4 +1,4 @@
-//! Occupancy grids for planning (algorithms.md §3.1). Pure.
+//! Occupancy grids for planning (docs/planning.md). Pure.
 
 /// A cell by column (x) and row (y).
 pub type Cell = (usize, usize);
@@ -99,7 +99,7 @@ mod tests {
     use crate::m1;
 
     #[test]
-    fn inflating_m1_by_one_cell_blocks_30_cells() {
+    fn case_m1_inflate_by_one_cell() {
         let g = m1();
         assert_eq!(g.n_blocked(), 9);
         assert_eq!(g.inflated(1.0).n_blocked(), 30);

@@ -1,12 +1,13 @@
-//! `strata-planner`: the episodic planner tier.
+//! `strata-planner`: the episodic planner tier. The algorithms, their sources and worked cases
+//! are in `docs/planning.md`.
 //!
 //! - [`costmap`]: static map + observed obstacles (marked and cleared by laser beams), inflation, clearance costs;
-//! - [`grid`]: occupancy grids and inflation by the robot radius (algorithms.md §3.1);
-//! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting (§3.3);
-//! - [`nf1`]: the NF1 wavefront (§3.2);
+//! - [`grid`]: occupancy grids and inflation by the robot radius;
+//! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting;
+//! - [`nf1`]: the NF1 wavefront;
 //! - [`smooth`]: line-of-sight path smoothing, so the followed path is not a staircase;
 //! - [`thetastar`]: Theta*, any-angle A* on the grid (with the same clearance costs);
-//! - [`visgraph`]: the visibility graph over polygons (§3.4);
+//! - [`visgraph`]: the visibility graph over polygons;
 //! - [`movingai`]: Moving AI `.map` and `.scen` files.
 //!
 //! - [`service`]: the planner process — plan requests in, paths out, on a costmap fed by the laser.
@@ -25,7 +26,7 @@ pub mod smooth;
 pub mod thetastar;
 pub mod visgraph;
 
-/// Map M1 of algorithms.md §3.1 (8 rows × 10 columns, row 0 on top; S = (0, 7), G = (9, 0)).
+/// Map M1 of docs/planning.md (8 rows × 10 columns, row 0 on top; S = (0, 7), G = (9, 0)).
 #[cfg(test)]
 pub(crate) fn m1() -> grid::Grid {
     grid::Grid::from_rows(&[

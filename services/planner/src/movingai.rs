@@ -129,7 +129,7 @@ mod tests {
     fn data(name: &str) -> PathBuf {
         PathBuf::from(concat!(
             env!("CARGO_MANIFEST_DIR"),
-            "/../../../shared/data/movingai"
+            "/../../data/movingai"
         ))
         .join(name)
     }

@@ -1,4 +1,4 @@
-//! The NF1 wavefront (algorithms.md §3.2): breadth-first from the goal over free cells with
+//! The NF1 wavefront (docs/planning.md): breadth-first from the goal over free cells with
 //! 4-connectivity; the path descends the values. Pure.
 
 use std::collections::VecDeque;
@@ -62,7 +62,7 @@ mod tests {
     use crate::m1;
 
     #[test]
-    fn m1_values_match_algorithms_3_2() {
+    fn case_m1_wavefront() {
         let g = m1();
         let values = wavefront(&g, (9, 0));
         let row = |y: usize| -> Vec<Option<u32>> { values[y * 10..(y + 1) * 10].to_vec() };

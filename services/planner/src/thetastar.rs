@@ -197,7 +197,7 @@ mod tests {
     }
 
     #[test]
-    fn m1_is_no_longer_than_a_star_and_turns_at_the_wall_ends() {
+    fn case_m1_theta_star() {
         let g = m1();
         let a = AStar::new(&g).search(&g, (0, 7), (9, 0)).unwrap();
         let t = search(&g, None, (0, 7), (9, 0)).unwrap();

@@ -1,4 +1,4 @@
-//! Visibility graph over polygons (seed 004; algorithms.md §3.4): nodes are start, goal and the
+//! Visibility graph over polygons (Siegwart & Nourbakhsh 2004; docs/planning.md): nodes are start, goal and the
 //! (grown) polygon vertices; an edge joins two nodes when the segment between them crosses no
 //! polygon interior (touching edges and vertices is allowed). Dijkstra on Euclidean lengths.
 //! Pure.
@@ -139,7 +139,7 @@ pub fn circumscribed(centre: P, radius: f64, sides: usize) -> Vec<P> {
         .collect()
 }
 
-/// `poly` grown by `radius` (seed 004: "grow obstacles to avoid collisions"): the Minkowski sum
+/// `poly` grown by `radius` (Siegwart & Nourbakhsh 2004: "grow obstacles to avoid collisions"): the Minkowski sum
 /// with a disc, taken with the circumscribed `sides`-gon so the result contains the exact sum. A
 /// convex polygon gives one convex piece; a non-convex one gives one piece per edge (the edge
 /// swept by the disc), whose union is the grown boundary band.
@@ -338,7 +338,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn worked_case_of_algorithms_3_4() {
+    fn case_g1_rectangle_and_triangle() {
         let rect = vec![(2.0, -1.0), (4.0, -1.0), (4.0, 2.0), (2.0, 2.0)];
         let tri = vec![(6.0, -2.0), (8.0, -2.0), (7.0, 1.0)];
         let g = VisibilityGraph::build((0.0, 0.0), (10.0, 0.0), &[rect, tri]);

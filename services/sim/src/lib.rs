@@ -44,7 +44,7 @@ pub enum PlantKind {
     DiffDrive,
     /// Kinematic unicycle driven by `cmd_vel` directly (no motion tier needed).
     Unicycle,
-    /// Car-like robot (seed 000) driven by `car_drive` (speed, steering rate) from motion.
+    /// Car-like robot (Qu, Wang & Plaisted 2004) driven by `car_drive` (speed, steering rate) from motion.
     Car,
 }
 

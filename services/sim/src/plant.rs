@@ -372,7 +372,7 @@ mod diff_drive_tests {
     }
 }
 
-/// Parameters of the car-like robot (seed 000; algorithms.md §1.4).
+/// Parameters of the car-like robot (Qu, Wang & Plaisted 2004; docs/kinematics.md).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct CarParams {

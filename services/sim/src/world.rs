@@ -923,7 +923,7 @@ mod tests {
 
     #[test]
     fn the_shipped_moving_ai_maps_load() {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../../shared/data/movingai");
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/movingai");
         for name in ["arena2.map", "random512-10-0.map"] {
             let w = load(&Path::new(dir).join(name)).unwrap();
             let g = w.grid.unwrap();

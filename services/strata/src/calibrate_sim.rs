@@ -3,7 +3,7 @@
 //!
 //! The manifest's sim and motion processes are started (in open space, under a fresh prefix);
 //! this command drives the bidirectional square on odometry as the robot's own controller would,
-//! measures each run's end error against ground truth (the seed's cameras), computes the
+//! measures each run's end error against ground truth (the motion-capture cameras of a real UMBmark test), computes the
 //! corrections, writes them to a calibration file that motion control loads, runs the test again,
 //! and iterates once more if the first pass is not enough.
 
@@ -308,7 +308,7 @@ fn run_trial(
     result
 }
 
-/// Draws the end points of `trials` (before, after) for CW and CCW, like the seed's Fig. 10.
+/// Draws the end points of `trials` (before, after) for CW and CCW, like Borenstein & Feng's figures.
 /// Colours: CW before red, CCW before blue, CW after orange, CCW after cyan; the cross is the
 /// origin, grid lines every 5 cm.
 fn plot(path: &Path, before: &Runs, after: &Runs) -> anyhow::Result<()> {

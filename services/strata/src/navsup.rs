@@ -1,4 +1,4 @@
-//! The supervisor's navigation duty (design.md §6, algorithms.md §8): it runs the replanning
+//! The supervisor's navigation duty (docs/design.md, docs/replanning.md): it runs the replanning
 //! rules ([`ReplanRules`]) on what behaviors, the executive and the planner publish; asks the
 //! planner for a new path from the current pose when the path is blocked (with the blockage
 //! marked), there is no progress or the robot left the path; tells the executive to recover

@@ -54,7 +54,7 @@ pub const SERVICES: &[ServiceEntry] = &[
     ServiceEntry {
         name: "behaviors",
         summary:
-            "behaviors: path following (DWA, VFH+, potential field, Bug2; the car: seed 000), goal reaching, blockage, tracker",
+            "behaviors: path following (DWA, VFH+, potential field, Bug2; the car: Qu, Wang & Plaisted), goal reaching, blockage, tracker",
         check: |spec, robot| {
             let config = strata_behaviors::service::check_config(spec, robot)?;
             static_world(spec, config.map.as_deref()).map(|_| ())

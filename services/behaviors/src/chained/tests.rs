@@ -8,7 +8,7 @@ fn close(a: f64, b: f64, tol: f64) {
 }
 
 #[test]
-fn chained_form_matches_algorithms_1_4() {
+fn case_c1_chained_form() {
     let q = [1.0, 2.0, 0.3, 0.2];
     let z = CAR.to_chained(q);
     for (a, b) in z.iter().zip([0.522332, 0.232491, 0.309336, 1.852240]) {
@@ -44,7 +44,7 @@ fn q1() -> (Chained, Chained, Obstacle) {
 }
 
 #[test]
-fn single_shot_q1_bounds_costs_and_choice() {
+fn case_q1_single_shot() {
     let (z, goal, o) = q1();
     assert_eq!(z, [0.0, 0.0, 0.0, 0.0]);
     let f = Family::new(z, goal);
@@ -94,7 +94,7 @@ fn single_shot_q1_bounds_costs_and_choice() {
 }
 
 #[test]
-fn replanning_every_ts_q2_keeps_clear_and_arrives() {
+fn case_q2_replanning_every_ts() {
     // Re-plan every Ts = 0.5 s with the obstacle seen within 4 m (centre to centre), the robot
     // following each plan exactly for Ts.
     let (mut z, goal, o) = q1();

@@ -42,7 +42,7 @@ fn check(c: &[Candidate], v: f64, w: f64, dist: f64, score: f64) {
 }
 
 #[test]
-fn test_d1_of_algorithms_4_1() {
+fn case_d1_window_and_choice() {
     let l = d1_limits();
     assert_eq!(window(&l, 0.5, 0.0), ((0.375, 0.625), (-1.0, 1.0)));
     let obstacles = [(1.0, 0.0), (1.0, -0.4)];
@@ -76,7 +76,7 @@ fn inadmissible_speeds_are_rejected() {
 }
 
 #[test]
-fn the_epfl_variant_worked_value() {
+fn case_d2_epfl_objective() {
     // a·speed + b·dist + c·goal_heading with v=0.5/1, L=2/4, α=0.6, ω=0.3, T=1.
     let value = 0.5 / 1.0 + 2.0 / 4.0 + (1.0 - (0.6f64 - 0.3 * 1.0).abs() / std::f64::consts::PI);
     assert!((value - 1.904507).abs() < 1e-6);

@@ -1,8 +1,8 @@
 use super::*;
 
-/// Trace test T1 of algorithms.md §8, evaluated at 10 Hz.
+/// Case T1 of docs/replanning.md, evaluated at 10 Hz.
 #[test]
-fn trace_t1() {
+fn case_t1_trace() {
     let mut rules = ReplanRules::new(ReplanConfig::default());
     let mut log: Vec<(f64, Decision)> = Vec::new();
     assert_eq!(rules.new_goal(0.0), Decision::Plan);
