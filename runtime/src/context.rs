@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use crate::clock::{Clock, InvalidTimeScale};
-use crate::config::ConfigError;
+use crate::config::FileError;
 use crate::iox::{InvalidPrefix, IoxConfig};
 use crate::manifest::{Manifest, ProcessSpec, RobotDescription};
 use crate::node::{Node, PortError};
@@ -37,7 +37,7 @@ pub enum ContextError {
     },
     /// The manifest is invalid.
     #[error(transparent)]
-    Manifest(#[from] ConfigError),
+    Manifest(#[from] FileError),
     /// The manifest has no such process.
     #[error("manifest {manifest} has no process named `{process}`")]
     UnknownProcess {
@@ -131,7 +131,7 @@ impl ProcessContext {
     }
 
     /// Parses this process's configuration.
-    pub fn config<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
+    pub fn config<T: serde::de::DeserializeOwned>(&self) -> Result<T, FileError> {
         self.process.parse_config()
     }
 

@@ -10,7 +10,9 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 
-use crate::config::{self, line_of, ConfigError};
+pub use strata_core::robot::{MountPose, RobotDescription};
+
+use crate::config::{self, line_of, FileError};
 
 /// The TOML schema of a manifest.
 #[derive(Debug, Clone, Deserialize)]
@@ -45,56 +47,6 @@ pub struct RawDeployment {
 
 fn one() -> f64 {
     1.0
-}
-
-/// The physical robot; every process reads the same description.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RobotDescription {
-    /// Radius of the circular footprint, metres.
-    pub footprint_radius_m: f64,
-    /// Nominal wheel radius, metres.
-    pub wheel_radius_m: f64,
-    /// Nominal distance between the wheels' contact points, metres.
-    pub wheelbase_m: f64,
-    /// Forward speed limit, m/s.
-    pub max_speed_mps: f64,
-    /// Reverse speed limit (a positive number), m/s.
-    pub max_reverse_speed_mps: f64,
-    /// Yaw rate limit, rad/s.
-    pub max_yaw_rate_radps: f64,
-    /// Linear acceleration limit, m/s².
-    pub max_accel_mps2: f64,
-    /// Braking limit, m/s².
-    pub max_decel_mps2: f64,
-    /// Yaw acceleration limit, rad/s².
-    pub max_yaw_accel_radps2: f64,
-    /// Where the laser sits on the robot.
-    pub laser_mount: MountPose,
-}
-
-/// A sensor's pose in the robot frame.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MountPose {
-    /// Forward offset, metres.
-    pub x_m: f64,
-    /// Leftward offset, metres.
-    pub y_m: f64,
-    /// Yaw, radians.
-    pub theta_rad: f64,
-}
-
-impl MountPose {
-    /// The sensor's map-frame pose when the robot stands at `robot`.
-    pub fn in_map(&self, robot: strata_interfaces::msg::Pose2D) -> strata_interfaces::msg::Pose2D {
-        let (s, c) = robot.theta_rad.sin_cos();
-        strata_interfaces::msg::Pose2D {
-            x_m: robot.x_m + c * self.x_m - s * self.y_m,
-            y_m: robot.y_m + s * self.x_m + c * self.y_m,
-            theta_rad: robot.theta_rad + self.theta_rad,
-        }
-    }
 }
 
 /// `[supervisor]`: deadlines and the default restart budget.
@@ -208,8 +160,17 @@ pub struct ProcessSpec {
 }
 
 impl ProcessSpec {
+    /// `path` as named in this process's configuration: relative to the file the configuration
+    /// came from.
+    pub fn resolve(&self, path: &Path) -> PathBuf {
+        self.config_source
+            .parent()
+            .unwrap_or(Path::new("."))
+            .join(path)
+    }
+
     /// Parses this process's configuration as `T`; errors name the file, line and key.
-    pub fn parse_config<T: serde::de::DeserializeOwned>(&self) -> Result<T, ConfigError> {
+    pub fn parse_config<T: serde::de::DeserializeOwned>(&self) -> Result<T, FileError> {
         config::from_table(
             &self.config_source,
             self.config_line,
@@ -219,18 +180,18 @@ impl ProcessSpec {
     }
 
     /// An error about this process's configuration table, naming its file, line and key.
-    pub fn config_error(&self, message: impl Into<String>) -> ConfigError {
-        let mut e = ConfigError::new(&self.config_source, message).at_key(self.config_key.clone());
+    pub fn config_error(&self, message: impl Into<String>) -> FileError {
+        let mut e = FileError::new(&self.config_source, message).at_key(self.config_key.clone());
         e.line = self.config_line;
         e
     }
 
     /// Parses the configuration as `T` and checks it with `validate`, whose message becomes a
-    /// [`ConfigError`] at this process's table.
+    /// [`FileError`] at this process's table.
     pub fn parse_checked<T: serde::de::DeserializeOwned>(
         &self,
         validate: impl FnOnce(&T) -> Result<(), String>,
-    ) -> Result<T, ConfigError> {
+    ) -> Result<T, FileError> {
         let config: T = self.parse_config()?;
         validate(&config).map_err(|m| self.config_error(m))?;
         Ok(config)
@@ -269,18 +230,18 @@ fn valid_name(name: &str) -> bool {
 
 impl Manifest {
     /// Reads and validates the manifest at `path`.
-    pub fn load(path: &Path) -> Result<Self, ConfigError> {
+    pub fn load(path: &Path) -> Result<Self, FileError> {
         let text = std::fs::read_to_string(path)
-            .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+            .map_err(|e| FileError::new(path, format!("cannot read: {e}")))?;
         Self::from_str(path, &text)
     }
 
     /// Validates the manifest text `text`, read from `path`.
-    pub fn from_str(path: &Path, text: &str) -> Result<Self, ConfigError> {
+    pub fn from_str(path: &Path, text: &str) -> Result<Self, FileError> {
         let raw: RawManifest = config::from_str(path, text)?;
         let find_line = |needle: &str| text.find(needle).map(|offset| line_of(text, offset));
         let err_at = |key: &str, needle: &str, message: String| {
-            let mut err = ConfigError::new(path, message).at_key(key);
+            let mut err = FileError::new(path, message).at_key(key);
             err.line = find_line(needle);
             err
         };
@@ -333,7 +294,7 @@ impl Manifest {
             ));
         }
         if raw.processes.len() > strata_interfaces::msg::DeploymentHealth::MAX_PROCESSES {
-            return Err(ConfigError::new(
+            return Err(FileError::new(
                 path,
                 format!(
                     "{} processes; a deployment has at most {}",
@@ -350,7 +311,7 @@ impl Manifest {
             let key = format!("process[{i}]");
             let name_line = find_line(&format!("\"{}\"", p.name));
             let name_err = |m: String| {
-                let mut e = ConfigError::new(path, m).at_key(format!("{key}.name"));
+                let mut e = FileError::new(path, m).at_key(format!("{key}.name"));
                 e.line = name_line;
                 e
             };
@@ -400,7 +361,7 @@ impl Manifest {
         for (i, p) in specs.iter().enumerate() {
             for dep in &p.depends_on {
                 if !index_of.contains_key(dep.as_str()) {
-                    let mut e = ConfigError::new(
+                    let mut e = FileError::new(
                         path,
                         format!("process `{}` depends on unknown process `{dep}`", p.name),
                     )
@@ -411,7 +372,7 @@ impl Manifest {
             }
         }
         let order = start_order(&specs).map_err(|cycle| {
-            ConfigError::new(path, format!("dependency cycle: {}", cycle.join(" -> ")))
+            FileError::new(path, format!("dependency cycle: {}", cycle.join(" -> ")))
                 .at_key("process.depends_on")
         })?;
         let processes = order.into_iter().map(|i| specs[i].clone()).collect();
@@ -440,38 +401,7 @@ impl Manifest {
 }
 
 fn check_robot(r: &RobotDescription) -> Result<(), (String, String)> {
-    let positive = [
-        ("footprint_radius_m", r.footprint_radius_m),
-        ("wheel_radius_m", r.wheel_radius_m),
-        ("wheelbase_m", r.wheelbase_m),
-        ("max_speed_mps", r.max_speed_mps),
-        ("max_yaw_rate_radps", r.max_yaw_rate_radps),
-        ("max_accel_mps2", r.max_accel_mps2),
-        ("max_decel_mps2", r.max_decel_mps2),
-        ("max_yaw_accel_radps2", r.max_yaw_accel_radps2),
-    ];
-    for (key, v) in positive {
-        if !(v.is_finite() && v > 0.0) {
-            return Err((
-                format!("robot.{key}"),
-                format!("must be a finite number greater than 0, got {v}"),
-            ));
-        }
-    }
-    if !(r.max_reverse_speed_mps.is_finite() && r.max_reverse_speed_mps >= 0.0) {
-        return Err((
-            "robot.max_reverse_speed_mps".into(),
-            "must be a finite number, 0 or more".into(),
-        ));
-    }
-    let m = r.laser_mount;
-    if ![m.x_m, m.y_m, m.theta_rad].iter().all(|v| v.is_finite()) {
-        return Err((
-            "robot.laser_mount".into(),
-            "must hold finite numbers".into(),
-        ));
-    }
-    Ok(())
+    r.check().map_err(|(key, m)| (format!("robot.{key}"), m))
 }
 
 /// Topological order of `specs` by `depends_on`; on a cycle, the names along it.

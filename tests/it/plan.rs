@@ -5,11 +5,7 @@ use std::path::PathBuf;
 use crate::harness::*;
 
 fn data(name: &str) -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../data/movingai"
-    ))
-    .join(name)
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/movingai")).join(name)
 }
 
 #[test]

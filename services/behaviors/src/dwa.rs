@@ -4,6 +4,7 @@
 //! one control period), restricted to admissible ones (the robot can still brake before the
 //! first obstacle on the arc), and scored by an [`Objective`].
 
+use strata_core::robot::MotionLimits;
 use strata_interfaces::msg::Pose2D;
 
 fn wrap(a: f64) -> f64 {
@@ -13,16 +14,10 @@ fn wrap(a: f64) -> f64 {
 /// The robot's limits and the sampling of the window.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DwaLimits {
-    /// Slowest speed (may be negative), m/s.
-    pub v_min_mps: f64,
-    /// Fastest speed, m/s.
-    pub v_max_mps: f64,
-    /// |ω| limit, rad/s.
-    pub omega_max_radps: f64,
-    /// Linear acceleration (and braking) limit, m/s².
-    pub accel_mps2: f64,
-    /// Yaw acceleration limit, rad/s².
-    pub yaw_accel_radps2: f64,
+    /// Speeds and accelerations: the window spans `[−max_reverse_speed, max_speed]` and
+    /// `±max_yaw_rate`; it grows by the acceleration limits and shrinks by the braking limit,
+    /// which also decides admissibility (stopping before the first obstacle on the arc).
+    pub motion: MotionLimits,
     /// Control period: the window spans what is reachable within it, seconds.
     pub dt_s: f64,
     /// Speed sampling step, m/s.
@@ -197,12 +192,12 @@ fn samples(lo: f64, hi: f64, step: f64) -> Vec<f64> {
 pub fn window(l: &DwaLimits, v: f64, w: f64) -> ((f64, f64), (f64, f64)) {
     (
         (
-            (v - l.accel_mps2 * l.dt_s).max(l.v_min_mps),
-            (v + l.accel_mps2 * l.dt_s).min(l.v_max_mps),
+            (v - l.motion.max_decel_mps2 * l.dt_s).max(-l.motion.max_reverse_speed_mps),
+            (v + l.motion.max_accel_mps2 * l.dt_s).min(l.motion.max_speed_mps),
         ),
         (
-            (w - l.yaw_accel_radps2 * l.dt_s).max(-l.omega_max_radps),
-            (w + l.yaw_accel_radps2 * l.dt_s).min(l.omega_max_radps),
+            (w - l.motion.max_yaw_accel_radps2 * l.dt_s).max(-l.motion.max_yaw_rate_radps),
+            (w + l.motion.max_yaw_accel_radps2 * l.dt_s).min(l.motion.max_yaw_rate_radps),
         ),
     )
 }
@@ -248,15 +243,15 @@ pub fn evaluate_among(
                     let dist = free_arc_length_among(
                         pose, cv, cw, obstacles, movers, l.radius_m, dist_cap_m,
                     );
-                    if cv > (2.0 * dist * l.accel_mps2).sqrt() + 1e-12 {
+                    if cv > (2.0 * dist * l.motion.max_decel_mps2).sqrt() + 1e-12 {
                         continue; // cannot brake in time
                     }
                     let q = arc_pose(pose, cv, cw, heading_after_s);
                     let bearing = (goal.1 - q.y_m).atan2(goal.0 - q.x_m);
                     let heading = (std::f64::consts::PI - wrap(bearing - q.theta_rad).abs())
                         / std::f64::consts::PI;
-                    let vel = if l.v_max_mps > 0.0 {
-                        cv / l.v_max_mps
+                    let vel = if l.motion.max_speed_mps > 0.0 {
+                        cv / l.motion.max_speed_mps
                     } else {
                         0.0
                     };
@@ -292,7 +287,7 @@ pub fn evaluate_among(
                     }
                     let bearing = (goal.1 - q.y_m).atan2(goal.0 - q.x_m);
                     let cost = kg * wrap(bearing - q.theta_rad).abs()
-                        + ks * (l.v_max_mps - cv)
+                        + ks * (l.motion.max_speed_mps - cv)
                         + ko / min_d;
                     Candidate {
                         v_mps: cv,

@@ -17,6 +17,8 @@ use strata_interfaces::msg::{BehaviorKind, BehaviorState, Pose2D, Twist2D};
 use crate::dwa::{self, DwaLimits, MovingDisc, Objective};
 use crate::follow::{polar_control, pure_pursuit_curvature, PolarGains};
 use crate::geom::{dist, wrap};
+use strata_core::robot::MotionLimits;
+
 use crate::local::{self, Avoidance, Bug2Sensor, VfhSteering};
 pub use crate::route::distance_to_path;
 use crate::route::Route;
@@ -28,16 +30,9 @@ pub struct NavParams {
     pub radius_m: f64,
     /// Extra distance kept from obstacles by the dynamic window, metres.
     pub safety_margin_m: f64,
-    /// Top speed, m/s.
-    pub max_speed_mps: f64,
-    /// Top yaw rate, rad/s.
-    pub max_yaw_rate_radps: f64,
-    /// Acceleration, m/s².
-    pub accel_mps2: f64,
-    /// Braking deceleration, m/s².
-    pub decel_mps2: f64,
-    /// Yaw acceleration, rad/s².
-    pub yaw_accel_radps2: f64,
+    /// Behaviors' own top speed and yaw rate (at most the robot's) and the robot's
+    /// accelerations and braking.
+    pub limits: MotionLimits,
     /// Control period, seconds.
     pub dt_s: f64,
     /// Look-ahead distance at top speed, metres (at least half of it at rest).
@@ -74,11 +69,14 @@ impl Default for NavParams {
         Self {
             radius_m: 0.25,
             safety_margin_m: 0.05,
-            max_speed_mps: 0.6,
-            max_yaw_rate_radps: 1.5,
-            accel_mps2: 1.0,
-            decel_mps2: 1.5,
-            yaw_accel_radps2: 4.0,
+            limits: MotionLimits {
+                max_speed_mps: 0.6,
+                max_reverse_speed_mps: 0.2,
+                max_yaw_rate_radps: 1.5,
+                max_accel_mps2: 1.0,
+                max_decel_mps2: 1.5,
+                max_yaw_accel_radps2: 4.0,
+            },
             dt_s: 0.05,
             lookahead_m: 0.8,
             approach_radius_m: 0.4,
@@ -309,8 +307,9 @@ impl Navigator {
             self.done = true;
             return self.stop(BehaviorState::Succeeded, 0.0);
         }
-        let w = (self.last.omega_radps + self.params.yaw_accel_radps2 * self.params.dt_s)
-            .min(self.params.max_yaw_rate_radps * 0.6);
+        let w = (self.last.omega_radps
+            + self.params.limits.max_yaw_accel_radps2 * self.params.dt_s)
+            .min(self.params.limits.max_yaw_rate_radps * 0.6);
         self.last = Twist2D {
             v_mps: 0.0,
             omega_radps: w,
@@ -503,10 +502,10 @@ impl Navigator {
             .iter()
             .map(|&q| dist(q, (pose.x_m, pose.y_m)) - p.radius_m)
             .fold(f64::INFINITY, f64::min);
-        let v_cap = (0.4 * p.max_speed_mps)
-            .min((2.0 * p.decel_mps2 * (front - p.safety_margin_m).max(0.0)).sqrt());
+        let v_cap = (0.4 * p.limits.max_speed_mps)
+            .min((2.0 * p.limits.max_decel_mps2 * (front - p.safety_margin_m).max(0.0)).sqrt());
         v = v.clamp(-0.1, v_cap.max(0.0));
-        w = w.clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
+        w = w.clamp(-p.limits.max_yaw_rate_radps, p.limits.max_yaw_rate_radps);
         // Moving obstacles: no faster than what still brakes before where they will be.
         if v > 0.0 && !moving.is_empty() {
             let free = dwa::free_arc_length_among(
@@ -518,7 +517,7 @@ impl Navigator {
                 p.radius_m + p.safety_margin_m,
                 1.0,
             );
-            v = v.min((2.0 * p.decel_mps2 * (free - 0.05).max(0.0)).sqrt());
+            v = v.min((2.0 * p.limits.max_decel_mps2 * (free - 0.05).max(0.0)).sqrt());
         }
         self.ramp(Twist2D {
             v_mps: v,
@@ -544,21 +543,23 @@ impl Navigator {
         let mut best = (f64::NEG_INFINITY, self.last);
         for i in 0..=4 {
             // Forward only: the laser does not see behind the robot.
-            let v_target = p.max_speed_mps * f64::from(i) / 4.0;
+            let v_target = p.limits.max_speed_mps * f64::from(i) / 4.0;
             for j in 0..=8 {
-                let w_target = p.max_yaw_rate_radps * (f64::from(j) / 4.0 - 1.0);
+                let w_target = p.limits.max_yaw_rate_radps * (f64::from(j) / 4.0 - 1.0);
                 let (mut q, mut v, mut w) = (pose, self.last.v_mps, self.last.omega_radps);
                 let mut margin = f64::INFINITY;
                 let mut hits = false;
                 for k in 1..=steps {
                     let dv = if v_target > v {
-                        p.accel_mps2
+                        p.limits.max_accel_mps2
                     } else {
-                        p.decel_mps2
+                        p.limits.max_decel_mps2
                     } * step;
                     v += (v_target - v).clamp(-dv, dv);
-                    w +=
-                        (w_target - w).clamp(-p.yaw_accel_radps2 * step, p.yaw_accel_radps2 * step);
+                    w += (w_target - w).clamp(
+                        -p.limits.max_yaw_accel_radps2 * step,
+                        p.limits.max_yaw_accel_radps2 * step,
+                    );
                     q = dwa::arc_pose(q, v, w, step);
                     let here = (q.x_m, q.y_m);
                     if near.iter().any(|&o| dist(o, here) < p.radius_m) {
@@ -599,8 +600,8 @@ impl Navigator {
     /// Limits the change from the last command to the acceleration limits.
     fn ramp(&self, t: Twist2D) -> Twist2D {
         let p = &self.params;
-        let dv = p.accel_mps2.max(p.decel_mps2) * p.dt_s;
-        let dw = p.yaw_accel_radps2 * p.dt_s;
+        let dv = p.limits.max_accel_mps2.max(p.limits.max_decel_mps2) * p.dt_s;
+        let dw = p.limits.max_yaw_accel_radps2 * p.dt_s;
         Twist2D {
             v_mps: t.v_mps.clamp(self.last.v_mps - dv, self.last.v_mps + dv),
             omega_radps: t
@@ -614,7 +615,7 @@ impl Navigator {
     fn corner_speed(&self, q: (f64, f64)) -> f64 {
         let p = &self.params;
         let pts = self.route.samples(q, 1.5, 0.1);
-        let mut v = p.max_speed_mps;
+        let mut v = p.limits.max_speed_mps;
         let mut travelled = 0.0;
         for k in 1..pts.len().saturating_sub(3) {
             travelled += dist(pts[k - 1], pts[k]);
@@ -624,8 +625,8 @@ impl Navigator {
             if turn > 0.5 {
                 // Through the corner at a speed falling with its sharpness; before it, no faster
                 // than what brakes down to that speed in the distance left.
-                let v_in = (p.max_speed_mps * (1.0 - turn / 1.8)).max(0.1);
-                v = v.min((v_in * v_in + 2.0 * p.decel_mps2 * 0.5 * travelled).sqrt());
+                let v_in = (p.limits.max_speed_mps * (1.0 - turn / 1.8)).max(0.1);
+                v = v.min((v_in * v_in + 2.0 * p.limits.max_decel_mps2 * 0.5 * travelled).sqrt());
             }
         }
         v
@@ -635,14 +636,15 @@ impl Navigator {
     /// capped by the curvature to it, the corners ahead and the distance left.
     fn carrot_and_speed(&self, pose: Pose2D, q: (f64, f64), remaining: f64) -> ((f64, f64), f64) {
         let p = &self.params;
-        let speed_frac = (self.last.v_mps / p.max_speed_mps).clamp(0.0, 1.0);
+        let speed_frac = (self.last.v_mps / p.limits.max_speed_mps).clamp(0.0, 1.0);
         let look = p.lookahead_m * (0.5 + 0.5 * speed_frac);
         let carrot = self.route.ahead_of(q, look);
         let kappa = pure_pursuit_curvature(pose, carrot.0, carrot.1);
-        let v_turn = p.max_speed_mps / (1.0 + p.turn_slowdown * kappa.abs());
-        let v_goal = (2.0 * p.decel_mps2 * 0.5 * remaining).sqrt();
+        let v_turn = p.limits.max_speed_mps / (1.0 + p.turn_slowdown * kappa.abs());
+        let v_goal = (2.0 * p.limits.max_decel_mps2 * 0.5 * remaining).sqrt();
         let v_corner = self.corner_speed(q);
         let v_max = p
+            .limits
             .max_speed_mps
             .min(v_turn)
             .min(v_corner)
@@ -706,7 +708,7 @@ impl Navigator {
             }
         };
         let err = wrap(heading - pose.theta_rad);
-        let w = (2.5 * err).clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
+        let w = (2.5 * err).clamp(-p.limits.max_yaw_rate_radps, p.limits.max_yaw_rate_radps);
         // Turn first when the heading is far off.
         let mut v = if err.abs() > 1.2 {
             0.0
@@ -723,7 +725,7 @@ impl Navigator {
                 p.radius_m + p.safety_margin_m,
                 3.0,
             );
-            v = v.min((2.0 * 0.8 * p.decel_mps2 * (free - 0.05).max(0.0)).sqrt());
+            v = v.min((2.0 * 0.8 * p.limits.max_decel_mps2 * (free - 0.05).max(0.0)).sqrt());
         }
         let twist = self.ramp(Twist2D {
             v_mps: v,
@@ -746,14 +748,19 @@ impl Navigator {
         let (carrot, v_max) = self.carrot_and_speed(pose, q, remaining);
         let dt = p.dt_s;
         let limits = DwaLimits {
-            v_min_mps: 0.0,
-            v_max_mps: v_max.max(self.last.v_mps - p.accel_mps2 * dt).max(0.0),
-            omega_max_radps: p.max_yaw_rate_radps,
-            accel_mps2: p.accel_mps2,
-            yaw_accel_radps2: p.yaw_accel_radps2,
+            // Forward only, capped per cycle; the window also brakes at the acceleration
+            // limit, as the navigator was tuned.
+            motion: MotionLimits {
+                max_speed_mps: v_max
+                    .max(self.last.v_mps - p.limits.max_accel_mps2 * dt)
+                    .max(0.0),
+                max_reverse_speed_mps: 0.0,
+                max_decel_mps2: p.limits.max_accel_mps2,
+                ..p.limits
+            },
             dt_s: dt,
-            v_resolution_mps: (p.accel_mps2 * dt / 2.0).max(0.005),
-            omega_resolution_radps: (p.yaw_accel_radps2 * dt / 4.0).max(0.01),
+            v_resolution_mps: (p.limits.max_accel_mps2 * dt / 2.0).max(0.005),
+            omega_resolution_radps: (p.limits.max_yaw_accel_radps2 * dt / 4.0).max(0.01),
             horizon_s: 2.0,
             radius_m: p.radius_m + p.safety_margin_m,
         };
@@ -769,7 +776,7 @@ impl Navigator {
             &limits,
             &objective,
             pose,
-            self.last.v_mps.min(limits.v_max_mps),
+            self.last.v_mps.min(limits.motion.max_speed_mps),
             self.last.omega_radps,
             carrot,
             near,
@@ -806,7 +813,7 @@ impl Navigator {
             ),
             None => {
                 // Nothing admissible: brake.
-                let v = (self.last.v_mps - p.decel_mps2 * dt).max(0.0);
+                let v = (self.last.v_mps - p.limits.max_decel_mps2 * dt).max(0.0);
                 (
                     Twist2D {
                         v_mps: v,

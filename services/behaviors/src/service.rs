@@ -6,6 +6,8 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use serde::Deserialize;
+use strata_core::grid::{DistanceField, OccupancyGrid};
+use strata_core::robot::{MotionLimits, RobotDescription};
 use strata_interfaces::catalogue::{
     BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, ODOM, PATH, POSE, SCAN, TRACKED_OBSTACLES,
 };
@@ -14,10 +16,9 @@ use strata_interfaces::msg::{
     Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D, VelocityCommand,
 };
 use strata_interfaces::EnumField;
-use strata_runtime::config::ConfigError;
+use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
-use strata_runtime::maps::{DistanceField, OccupancyGrid};
-use strata_runtime::{Executor, Flow, ProcessContext, RobotDescription, Wake};
+use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::chained::{CarNavigator, Obstacle as CarObstacle};
 use crate::dwa::MovingDisc;
@@ -155,16 +156,16 @@ impl Config {
             ("blocked_debounce_s", self.blocked_debounce_s),
             ("blocked_lookahead_m", self.blocked_lookahead_m),
         ])?;
-        if self.max_speed_mps > robot.max_speed_mps {
+        if self.max_speed_mps > robot.limits.max_speed_mps {
             return Err(format!(
                 "max_speed_mps {} exceeds the robot's max_speed_mps {}",
-                self.max_speed_mps, robot.max_speed_mps
+                self.max_speed_mps, robot.limits.max_speed_mps
             ));
         }
-        if self.max_yaw_rate_radps > robot.max_yaw_rate_radps {
+        if self.max_yaw_rate_radps > robot.limits.max_yaw_rate_radps {
             return Err(format!(
                 "max_yaw_rate_radps {} exceeds the robot's max_yaw_rate_radps {}",
-                self.max_yaw_rate_radps, robot.max_yaw_rate_radps
+                self.max_yaw_rate_radps, robot.limits.max_yaw_rate_radps
             ));
         }
         Ok(())
@@ -175,11 +176,11 @@ impl Config {
         NavParams {
             radius_m: robot.footprint_radius_m,
             safety_margin_m: self.safety_margin_m,
-            max_speed_mps: self.max_speed_mps,
-            max_yaw_rate_radps: self.max_yaw_rate_radps,
-            accel_mps2: robot.max_accel_mps2,
-            decel_mps2: robot.max_decel_mps2,
-            yaw_accel_radps2: robot.max_yaw_accel_radps2,
+            limits: MotionLimits {
+                max_speed_mps: self.max_speed_mps,
+                max_yaw_rate_radps: self.max_yaw_rate_radps,
+                ..robot.limits
+            },
             dt_s: 1.0 / self.rate_hz,
             lookahead_m: self.lookahead_m,
             approach_radius_m: self.approach_radius_m,
@@ -192,7 +193,7 @@ impl Config {
 }
 
 /// Parses and validates a behaviors process's configuration.
-pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Config, ConfigError> {
+pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Config, FileError> {
     spec.parse_checked(|c: &Config| c.validate(robot))
 }
 

@@ -13,7 +13,7 @@ use strata_interfaces::msg::{
     PlanRequest, PlanResponse, PlannerKind, Pose2D,
 };
 use strata_interfaces::EnumField;
-use strata_runtime::config::ConfigError;
+use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::node::PendingRequest;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
@@ -163,7 +163,7 @@ impl Config {
 }
 
 /// Parses and validates an executive process's configuration.
-pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
     spec.parse_checked(|c: &Config| c.validate())
 }
 

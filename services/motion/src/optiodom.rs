@@ -6,31 +6,16 @@
 //! increments since the previous row.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
+use strata_core::FileError;
 use strata_interfaces::msg::Pose2D;
 
 use crate::odometry::{integrate, Integration};
 use crate::umbmark::{Nominal, Runs};
 
-/// A recorded test could not be read.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}{}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
-pub struct DataError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// What is wrong.
-    pub message: String,
-}
-
-fn err(file: &Path, line: Option<usize>, message: impl Into<String>) -> DataError {
-    DataError {
-        file: file.to_path_buf(),
-        line,
-        message: message.into(),
-    }
+fn err(file: &Path, line: Option<usize>, message: impl Into<String>) -> FileError {
+    FileError::at(file, line, message)
 }
 
 /// One recorded test.
@@ -57,13 +42,13 @@ pub struct Sample {
     pub d_ticks_right: f64,
 }
 
-fn read(path: &Path) -> Result<String, DataError> {
+fn read(path: &Path) -> Result<String, FileError> {
     let text =
         std::fs::read_to_string(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
     Ok(text.trim_start_matches('\u{feff}').to_string())
 }
 
-fn number(path: &Path, line: usize, field: &str, what: &str) -> Result<f64, DataError> {
+fn number(path: &Path, line: usize, field: &str, what: &str) -> Result<f64, FileError> {
     let v: f64 = field.trim().parse().map_err(|_| {
         err(
             path,
@@ -78,7 +63,7 @@ fn number(path: &Path, line: usize, field: &str, what: &str) -> Result<f64, Data
 }
 
 /// Reads the test in `folder`.
-pub fn load(folder: &Path) -> Result<Recording, DataError> {
+pub fn load(folder: &Path) -> Result<Recording, FileError> {
     let id = folder
         .file_name()
         .and_then(|n| n.to_str())
@@ -96,7 +81,7 @@ pub fn load(folder: &Path) -> Result<Recording, DataError> {
             .collect();
         meta.insert(key.trim().to_string(), (i + 1, values));
     }
-    let get = |key: &str, index: usize| -> Result<f64, DataError> {
+    let get = |key: &str, index: usize| -> Result<f64, FileError> {
         let (line, values) = meta
             .get(key)
             .ok_or_else(|| err(&meta_path, None, format!("missing `{key}`")))?;

@@ -1,12 +1,12 @@
 //! Velocity limiting and the laser protective stop. Pure.
 
+use strata_core::robot::{MotionLimits, RobotDescription};
 use strata_interfaces::msg::{LaserScan, Twist2D};
-use strata_runtime::manifest::RobotDescription;
 
 /// Applies velocity and acceleration limits to successive commands.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Limiter {
-    robot: RobotDescription,
+    limits: MotionLimits,
     current: Twist2D,
 }
 
@@ -18,9 +18,9 @@ fn ramp(current: f64, target: f64, up: f64, down: f64) -> f64 {
 
 impl Limiter {
     /// At rest.
-    pub fn new(robot: &RobotDescription) -> Self {
+    pub fn new(limits: &MotionLimits) -> Self {
         Self {
-            robot: *robot,
+            limits: *limits,
             current: Twist2D::default(),
         }
     }
@@ -32,7 +32,7 @@ impl Limiter {
 
     /// Moves towards `target` within the limits over `dt_s`.
     pub fn step(&mut self, target: Twist2D, dt_s: f64) -> Twist2D {
-        let r = &self.robot;
+        let r = &self.limits;
         let v = if target.v_mps.is_finite() {
             target.v_mps
         } else {
@@ -111,25 +111,27 @@ pub fn protective_limit(
     if usable <= 0.0 {
         return 0.0;
     }
-    target_v_mps.min((2.0 * robot.max_decel_mps2 * usable).sqrt())
+    target_v_mps.min((2.0 * robot.limits.max_decel_mps2 * usable).sqrt())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use strata_runtime::manifest::MountPose;
+    use strata_core::robot::MountPose;
 
     fn robot() -> RobotDescription {
         RobotDescription {
             footprint_radius_m: 0.25,
             wheel_radius_m: 0.05,
             wheelbase_m: 0.35,
-            max_speed_mps: 1.0,
-            max_reverse_speed_mps: 0.2,
-            max_yaw_rate_radps: 2.0,
-            max_accel_mps2: 1.0,
-            max_decel_mps2: 2.0,
-            max_yaw_accel_radps2: 4.0,
+            limits: MotionLimits {
+                max_speed_mps: 1.0,
+                max_reverse_speed_mps: 0.2,
+                max_yaw_rate_radps: 2.0,
+                max_accel_mps2: 1.0,
+                max_decel_mps2: 2.0,
+                max_yaw_accel_radps2: 4.0,
+            },
             laser_mount: MountPose {
                 x_m: 0.0,
                 y_m: 0.0,
@@ -178,7 +180,7 @@ mod tests {
     #[test]
     fn limiter_respects_acceleration() {
         let r = robot();
-        let mut l = Limiter::new(&r);
+        let mut l = Limiter::new(&r.limits);
         let out = l.step(
             Twist2D {
                 v_mps: 5.0,

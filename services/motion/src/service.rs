@@ -6,6 +6,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use serde::Deserialize;
+use strata_core::robot::RobotDescription;
 use strata_interfaces::catalogue::{
     BUMPER, CAR_CMD, CAR_DRIVE, CMD_VEL, ESTOP, ODOM, SCAN, WHEEL_CMD, WHEEL_STATE,
 };
@@ -13,8 +14,8 @@ use strata_interfaces::msg::{
     CarCommand, LaserScan, Odometry, Twist2D, WheelCommand, WheelCommandMode, WheelState,
 };
 use strata_interfaces::EnumField;
-use strata_runtime::config::ConfigError;
-use strata_runtime::manifest::{ProcessSpec, RobotDescription};
+use strata_runtime::config::FileError;
+use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::kinematics::DiffDrive;
@@ -128,7 +129,7 @@ pub struct CalibrationFile {
 pub fn check_config(
     spec: &ProcessSpec,
     robot: &RobotDescription,
-) -> Result<(Config, CalibrationFile), ConfigError> {
+) -> Result<(Config, CalibrationFile), FileError> {
     let config: Config = spec.parse_config()?;
     if !(config.rate_hz.is_finite() && (10.0..=2000.0).contains(&config.rate_hz)) {
         return Err(spec.config_error("rate_hz must be between 10 and 2000"));
@@ -163,10 +164,7 @@ pub fn check_config(
                 .iter()
                 .all(|v| v.is_finite() && *v > 0.0)
             {
-                return Err(ConfigError::new(
-                    path,
-                    "calibration values must be positive",
-                ));
+                return Err(FileError::new(path, "calibration values must be positive"));
             }
             c
         }
@@ -224,7 +222,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let in_car = exec.add_input(&car_cmd, None);
 
     let mut pids = (Pid::new(config.pid), Pid::new(config.pid));
-    let mut limiter = Limiter::new(&robot);
+    let mut limiter = Limiter::new(&robot.limits);
     let mut odometer = Odometer::default();
     let mut last_ticks: Option<(i64, i64)> = None;
     let mut measured = (0.0, 0.0);

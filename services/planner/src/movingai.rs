@@ -7,10 +7,10 @@ use std::path::PathBuf;
 use crate::grid::Grid;
 
 /// A benchmark file could not be read (the runtime's map-file error).
-pub use strata_runtime::maps::MapFileError as BenchmarkFileError;
+use strata_core::FileError;
 
-fn err(file: &Path, line: Option<usize>, message: impl Into<String>) -> BenchmarkFileError {
-    BenchmarkFileError::new(file, line, message)
+fn err(file: &Path, line: Option<usize>, message: impl Into<String>) -> FileError {
+    FileError::at(file, line, message)
 }
 
 /// One scenario line.
@@ -27,24 +27,20 @@ pub struct Scenario {
 }
 
 /// Parses a `.map` file's text (CRLF accepted). Row 0 is the top; `.` `G` `S` are passable.
-pub fn parse_map(file: &Path, text: &str) -> Result<Grid, BenchmarkFileError> {
-    let g = strata_runtime::maps::parse_movingai(file, text)?;
+pub fn parse_map(file: &Path, text: &str) -> Result<Grid, FileError> {
+    let g = strata_core::grid::parse_movingai(file, text)?;
     Ok(Grid::new(g.width, g.height, g.passable))
 }
 
 /// Reads a `.map` file.
-pub fn load_map(path: &Path) -> Result<Grid, BenchmarkFileError> {
+pub fn load_map(path: &Path) -> Result<Grid, FileError> {
     let text =
         std::fs::read_to_string(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
     parse_map(path, &text)
 }
 
 /// Parses a `.scen` file's text and checks every scenario against `grid`'s size.
-pub fn parse_scenarios(
-    file: &Path,
-    text: &str,
-    grid: &Grid,
-) -> Result<Vec<Scenario>, BenchmarkFileError> {
+pub fn parse_scenarios(file: &Path, text: &str, grid: &Grid) -> Result<Vec<Scenario>, FileError> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate() {
         let line = line.trim_end_matches('\r');
@@ -59,7 +55,7 @@ pub fn parse_scenarios(
                 format!("expected 9 tab-separated fields, found {}", f.len()),
             ));
         }
-        let num = |k: usize, what: &str| -> Result<usize, BenchmarkFileError> {
+        let num = |k: usize, what: &str| -> Result<usize, FileError> {
             f[k].trim().parse().map_err(|_| {
                 err(
                     file,
@@ -109,7 +105,7 @@ pub fn parse_scenarios(
 }
 
 /// Reads a `.scen` file for `grid`.
-pub fn load_scenarios(path: &Path, grid: &Grid) -> Result<Vec<Scenario>, BenchmarkFileError> {
+pub fn load_scenarios(path: &Path, grid: &Grid) -> Result<Vec<Scenario>, FileError> {
     let text =
         std::fs::read_to_string(path).map_err(|e| err(path, None, format!("cannot read: {e}")))?;
     parse_scenarios(path, &text, grid)
@@ -127,11 +123,7 @@ mod tests {
     use crate::astar::AStar;
 
     fn data(name: &str) -> PathBuf {
-        PathBuf::from(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/../../data/movingai"
-        ))
-        .join(name)
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/movingai")).join(name)
     }
 
     #[track_caller]

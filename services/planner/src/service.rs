@@ -8,14 +8,14 @@ use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
 use serde::Deserialize;
+use strata_core::grid::OccupancyGrid;
 use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN};
 use strata_interfaces::msg::{
     GridInfo, LaserScan, Path, PlanFailure, PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
 };
 use strata_interfaces::EnumField;
-use strata_runtime::config::ConfigError;
+use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
-use strata_runtime::maps::OccupancyGrid;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::astar::AStar;
@@ -111,7 +111,7 @@ impl Config {
 }
 
 /// Parses and validates a planner process's configuration.
-pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
     spec.parse_checked(|c: &Config| c.validate())
 }
 
@@ -795,7 +795,7 @@ mod tests {
         assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
     }
 
-    fn assert_clear(field: &strata_runtime::maps::DistanceField, pts: &[Point2D], min_m: f64) {
+    fn assert_clear(field: &strata_core::grid::DistanceField, pts: &[Point2D], min_m: f64) {
         for s in pts.windows(2) {
             for k in 0..=50 {
                 let t = f64::from(k) / 50.0;

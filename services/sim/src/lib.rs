@@ -11,7 +11,6 @@
 
 pub mod plant;
 pub mod sensors;
-pub mod world;
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -25,15 +24,16 @@ use strata_interfaces::msg::{
     Bumper, GroundTruth, Header, Pose2D, PoseEstimate, Twist2D, WheelCommandMode, WheelState,
 };
 use strata_interfaces::Flag;
-use strata_runtime::config::ConfigError;
+use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::plant::{
-    CarParams, CarPlant, DiffDriveGeometry, DiffDrivePlant, Limits, Motor, Unicycle, WheelInput,
+    CarParams, CarPlant, DiffDriveGeometry, DiffDrivePlant, Motor, Unicycle, WheelInput,
 };
 use crate::sensors::{Encoders, LaserConfig, Localization};
-use crate::world::World;
+use strata_core::robot::{MotionLimits, RobotDescription};
+use strata_core::world::{self, World};
 
 /// Which plant to simulate.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -136,7 +136,7 @@ impl Default for Config {
 }
 
 /// Parses and validates a sim process's configuration, and loads its world.
-pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), ConfigError> {
+pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), FileError> {
     let config: Config = spec.parse_config()?;
     let bad = |m: &str| spec.config_error(m.to_string());
     if !(config.physics_hz.is_finite() && config.physics_hz >= 100.0) {
@@ -184,28 +184,14 @@ pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), ConfigError> 
     config.laser.validate().map_err(|m| bad(&m))?;
     config.localization.validate().map_err(|m| bad(&m))?;
     let world = match &config.world {
-        Some(path) => load_world(spec, path)?,
+        Some(path) => world::load(&spec.resolve(path))?,
         None => World::open_space(),
     };
     Ok((config, world))
 }
 
-/// Loads the world file `path` that a process's configuration names (relative to the file the
-/// configuration came from); errors name the world file and line.
-pub fn load_world(spec: &ProcessSpec, path: &std::path::Path) -> Result<World, ConfigError> {
-    let base = spec
-        .config_source
-        .parent()
-        .unwrap_or(std::path::Path::new("."));
-    world::load(&base.join(path)).map_err(|e| {
-        let mut err = ConfigError::new(e.file.clone(), e.message.clone());
-        err.line = e.line;
-        err
-    })
-}
-
 /// The robot's actual geometry given the nominal description and the errors.
-pub fn actual_geometry(robot: &strata_runtime::RobotDescription, e: &Errors) -> DiffDriveGeometry {
+pub fn actual_geometry(robot: &RobotDescription, e: &Errors) -> DiffDriveGeometry {
     let ratio = 1.0 + e.wheel_diameter_ratio_pct / 100.0;
     let r = robot.wheel_radius_m;
     DiffDriveGeometry {
@@ -217,8 +203,8 @@ pub fn actual_geometry(robot: &strata_runtime::RobotDescription, e: &Errors) -> 
 
 enum Plant {
     Diff(DiffDrivePlant),
-    Uni(Unicycle, Limits),
-    Car(CarPlant, Limits),
+    Uni(Unicycle, MotionLimits),
+    Car(CarPlant, MotionLimits),
 }
 
 impl Plant {
@@ -265,9 +251,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         )),
         PlantKind::Unicycle => Plant::Uni(
             Unicycle::at(start.x_m, start.y_m, start.theta_rad),
-            Limits::from(&robot),
+            robot.limits,
         ),
-        PlantKind::Car => Plant::Car(CarPlant::new(config.car, start), Limits::from(&robot)),
+        PlantKind::Car => Plant::Car(CarPlant::new(config.car, start), robot.limits),
     };
     let mut rng = rand::rngs::StdRng::seed_from_u64(config.seed);
     let mut encoders = Encoders::new(config.ticks_per_rev, config.encoder_noise_ticks);

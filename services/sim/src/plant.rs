@@ -1,37 +1,7 @@
 //! A kinematic unicycle with velocity and acceleration limits. Pure: no clock, no IO.
 
+use strata_core::robot::MotionLimits;
 use strata_interfaces::msg::{Pose2D, Twist2D};
-use strata_runtime::RobotDescription;
-
-/// Velocity and acceleration limits.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Limits {
-    /// Forward speed limit, m/s.
-    pub max_speed_mps: f64,
-    /// Reverse speed limit (positive), m/s.
-    pub max_reverse_speed_mps: f64,
-    /// Yaw rate limit, rad/s.
-    pub max_yaw_rate_radps: f64,
-    /// Acceleration limit, m/s².
-    pub max_accel_mps2: f64,
-    /// Braking limit, m/s².
-    pub max_decel_mps2: f64,
-    /// Yaw acceleration limit, rad/s².
-    pub max_yaw_accel_radps2: f64,
-}
-
-impl From<&RobotDescription> for Limits {
-    fn from(r: &RobotDescription) -> Self {
-        Self {
-            max_speed_mps: r.max_speed_mps,
-            max_reverse_speed_mps: r.max_reverse_speed_mps,
-            max_yaw_rate_radps: r.max_yaw_rate_radps,
-            max_accel_mps2: r.max_accel_mps2,
-            max_decel_mps2: r.max_decel_mps2,
-            max_yaw_accel_radps2: r.max_yaw_accel_radps2,
-        }
-    }
-}
 
 /// The plant's state.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -87,7 +57,7 @@ impl Unicycle {
     }
 
     /// Advances by `dt_s` towards the commanded velocity within the limits (exact arc).
-    pub fn step(&mut self, command: Twist2D, dt_s: f64, limits: &Limits) {
+    pub fn step(&mut self, command: Twist2D, dt_s: f64, limits: &MotionLimits) {
         let v_target = if command.v_mps.is_finite() {
             command
                 .v_mps
@@ -138,8 +108,8 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    fn limits() -> Limits {
-        Limits {
+    fn limits() -> MotionLimits {
+        MotionLimits {
             max_speed_mps: 1.0,
             max_reverse_speed_mps: 0.2,
             max_yaw_rate_radps: 2.0,
@@ -435,7 +405,13 @@ impl CarPlant {
 
     /// Advances by `dt_s` with driving speed `speed_mps` (ρ·u1) and steering rate u2, within
     /// `limits` and the steering limits.
-    pub fn step(&mut self, speed_mps: f64, steering_rate_radps: f64, dt_s: f64, limits: &Limits) {
+    pub fn step(
+        &mut self,
+        speed_mps: f64,
+        steering_rate_radps: f64,
+        dt_s: f64,
+        limits: &MotionLimits,
+    ) {
         let p = self.params;
         let target = if speed_mps.is_finite() {
             speed_mps.clamp(-limits.max_reverse_speed_mps, limits.max_speed_mps)
@@ -474,7 +450,7 @@ mod car_tests {
 
     #[test]
     fn a_constant_steering_angle_drives_a_circle_of_the_kinematic_radius() {
-        let mut lim = Limits {
+        let mut lim = MotionLimits {
             max_speed_mps: 1.0,
             max_reverse_speed_mps: 0.5,
             max_yaw_rate_radps: 5.0,
@@ -508,7 +484,7 @@ mod car_tests {
 
     #[test]
     fn steering_is_limited() {
-        let lim = Limits {
+        let lim = MotionLimits {
             max_speed_mps: 1.0,
             max_reverse_speed_mps: 0.5,
             max_yaw_rate_radps: 5.0,

@@ -4,11 +4,11 @@
 use rand::Rng;
 use rand_distr::{Distribution, Normal};
 use serde::Deserialize;
+use strata_core::robot::MountPose;
 use strata_interfaces::msg::{Bumper, LaserScan, Point2D, Pose2D, Twist2D};
-use strata_runtime::manifest::MountPose;
 
 use crate::plant::wrap_angle;
-use crate::world::{DynamicCircle, Trigger, World};
+use strata_core::world::{DynamicCircle, Trigger, World};
 
 fn gaussian(rng: &mut impl Rng, sigma: f64) -> f64 {
     if sigma > 0.0 {

@@ -1,12 +1,12 @@
 //! Whole-simulator properties: determinism and the laser seeing moving obstacles.
 
 use rand::SeedableRng;
+use strata_core::robot::MountPose;
 use strata_interfaces::msg::{LaserScan, Point2D, Pose2D};
-use strata_runtime::manifest::MountPose;
 
 use crate::plant::{DiffDriveGeometry, DiffDrivePlant, Motor, WheelInput};
 use crate::sensors::{ContactMonitor, Encoders, LaserConfig, Localization};
-use crate::world::{Arena, Mover, World};
+use strata_core::world::{Arena, Mover, World};
 
 fn world() -> World {
     let mut w = World::open_space();

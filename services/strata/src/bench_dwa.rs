@@ -3,6 +3,7 @@
 
 use anyhow::bail;
 use strata_behaviors::dwa::{self, DwaLimits, Objective};
+use strata_core::robot::MotionLimits;
 use strata_interfaces::msg::Pose2D;
 use strata_runtime::clock::monotonic_ns;
 
@@ -37,11 +38,14 @@ const OBSTACLES: [(f64, f64); 15] = [
 /// Runs `strata bench dwa`.
 pub fn run(options: &Options) -> anyhow::Result<()> {
     let limits = DwaLimits {
-        v_min_mps: -0.5,
-        v_max_mps: 1.0,
-        omega_max_radps: 40f64.to_radians(),
-        accel_mps2: 0.2,
-        yaw_accel_radps2: 40f64.to_radians(),
+        motion: MotionLimits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.5,
+            max_yaw_rate_radps: 40f64.to_radians(),
+            max_accel_mps2: 0.2,
+            max_decel_mps2: 0.2,
+            max_yaw_accel_radps2: 40f64.to_radians(),
+        },
         dt_s: 0.1,
         v_resolution_mps: 0.01,
         omega_resolution_radps: 0.1f64.to_radians(),
@@ -72,7 +76,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         (v, w) = match best {
             // The reference's rule against standing still facing an obstacle: turn.
             Some(c) if c.v_mps.abs() < 1e-3 && v.abs() < 1e-3 => {
-                (c.v_mps, -limits.yaw_accel_radps2 * limits.dt_s)
+                (c.v_mps, -limits.motion.max_yaw_accel_radps2 * limits.dt_s)
             }
             Some(c) => (c.v_mps, c.omega_radps),
             None => (0.0, 0.0),

@@ -60,7 +60,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         options.radius_m.is_finite() && options.radius_m > 0.0,
         "--radius-m must be positive"
     );
-    let world = strata_sim::world::load(&options.world)
+    let world = strata_core::world::load(&options.world)
         .with_context(|| format!("loading {}", options.world.display()))?;
     let map = world.rasterize(options.resolution_m).ok_or_else(|| {
         anyhow::anyhow!(

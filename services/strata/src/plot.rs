@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use image::{Rgb, RgbImage};
-use strata_runtime::maps::OccupancyGrid;
+use strata_core::grid::OccupancyGrid;
 
 use crate::navsup::Track;
 

@@ -1,9 +1,10 @@
 //! The services this binary can run as subcommands (`strata service <name>`): a multi-call
 //! binary, so `cargo run` builds everything `strata up` starts.
 
-use strata_runtime::config::ConfigError;
+use strata_core::robot::RobotDescription;
+use strata_runtime::config::FileError;
 use strata_runtime::manifest::{Manifest, ProcessSpec};
-use strata_runtime::{ProcessContext, RobotDescription};
+use strata_runtime::ProcessContext;
 
 /// One runnable service.
 pub struct ServiceEntry {
@@ -12,7 +13,7 @@ pub struct ServiceEntry {
     /// One line about it.
     pub summary: &'static str,
     /// Validates a process's configuration for this service.
-    pub check: fn(&ProcessSpec, &RobotDescription) -> Result<(), ConfigError>,
+    pub check: fn(&ProcessSpec, &RobotDescription) -> Result<(), FileError>,
     /// Runs the service until SIGTERM.
     pub run: fn(ProcessContext) -> anyhow::Result<()>,
 }
@@ -83,7 +84,7 @@ pub const SERVICES: &[ServiceEntry] = &[
 /// A world's static obstacles as shapes for the planner's visibility graph: `None` for grid
 /// worlds, whose obstacles are cells.
 pub(crate) fn shape_map(
-    world: &strata_sim::world::World,
+    world: &strata_core::world::World,
 ) -> Option<strata_planner::service::ShapeMap> {
     if world.grid.is_some() {
         return None;
@@ -109,8 +110,8 @@ pub(crate) fn shape_map(
 fn static_world(
     spec: &ProcessSpec,
     map: Option<&std::path::Path>,
-) -> Result<Option<strata_sim::world::World>, ConfigError> {
-    map.map(|path| strata_sim::load_world(spec, path))
+) -> Result<Option<strata_core::world::World>, FileError> {
+    map.map(|path| strata_core::world::load(&spec.resolve(path)))
         .transpose()
 }
 
@@ -120,11 +121,11 @@ pub fn find(name: &str) -> Option<&'static ServiceEntry> {
 }
 
 /// Checks that every process names a known service with a valid configuration.
-pub fn check_manifest(manifest: &Manifest) -> Result<(), ConfigError> {
+pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
     for p in &manifest.processes {
         let Some(service) = find(&p.service) else {
             let known: Vec<_> = SERVICES.iter().map(|s| s.name).collect();
-            return Err(ConfigError::new(
+            return Err(FileError::new(
                 &manifest.path,
                 format!(
                     "process `{}` runs unknown service `{}`; known services: {}",
@@ -142,7 +143,7 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), ConfigError> {
 }
 
 /// The planner must not plan closer to obstacles than behaviors will drive.
-fn check_margins(manifest: &Manifest) -> Result<(), ConfigError> {
+fn check_margins(manifest: &Manifest) -> Result<(), FileError> {
     let find = |service: &str| manifest.processes.iter().find(|p| p.service == service);
     let (Some(planner), Some(behaviors)) = (find("planner"), find("behaviors")) else {
         return Ok(());
@@ -151,7 +152,7 @@ fn check_margins(manifest: &Manifest) -> Result<(), ConfigError> {
     let margin =
         strata_behaviors::service::check_config(behaviors, &manifest.robot)?.safety_margin_m;
     if inflation + 1e-9 < margin {
-        let mut e = ConfigError::new(
+        let mut e = FileError::new(
             &planner.config_source,
             format!(
                 "inflation_margin_m {inflation} is smaller than behaviors' safety_margin_m {margin}: \

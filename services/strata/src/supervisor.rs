@@ -586,7 +586,7 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
 }
 
 /// The static world to draw: the simulator's, else the planner's map.
-fn plot_world(manifest: &Manifest) -> anyhow::Result<Option<strata_runtime::maps::OccupancyGrid>> {
+fn plot_world(manifest: &Manifest) -> anyhow::Result<Option<strata_core::grid::OccupancyGrid>> {
     if let Some(sim) = manifest.processes.iter().find(|p| p.service == "sim") {
         let (_, world) = strata_sim::check_config(sim)?;
         return Ok(world.rasterize(0.02));

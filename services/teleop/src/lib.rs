@@ -9,7 +9,7 @@ use std::time::Duration;
 use serde::Deserialize;
 use strata_interfaces::catalogue::CMD_VEL;
 use strata_interfaces::msg::{Twist2D, VelocityCommand};
-use strata_runtime::config::ConfigError;
+use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
@@ -102,7 +102,7 @@ impl SquareScript {
 }
 
 /// Parses and validates a teleop process's configuration.
-pub fn check_config(spec: &ProcessSpec) -> Result<Config, ConfigError> {
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
     spec.parse_checked(|c: &Config| c.validate())
 }
 

@@ -1,12 +1,16 @@
 use super::*;
+use strata_core::robot::MotionLimits;
 
 fn d1_limits() -> DwaLimits {
     DwaLimits {
-        v_min_mps: 0.0,
-        v_max_mps: 1.0,
-        omega_max_radps: 1.0,
-        accel_mps2: 0.5,
-        yaw_accel_radps2: 4.0,
+        motion: MotionLimits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.0,
+            max_yaw_rate_radps: 1.0,
+            max_accel_mps2: 0.5,
+            max_decel_mps2: 0.5,
+            max_yaw_accel_radps2: 4.0,
+        },
         dt_s: 0.25,
         v_resolution_mps: 0.125,
         omega_resolution_radps: 0.5,

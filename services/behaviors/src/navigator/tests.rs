@@ -30,11 +30,11 @@ fn drive(
             "NaN at t = {t}"
         );
         assert!(
-            v_mps <= p.max_speed_mps + 1e-9 && v_mps >= -0.1 - 1e-9,
+            v_mps <= p.limits.max_speed_mps + 1e-9 && v_mps >= -0.1 - 1e-9,
             "v = {v_mps}"
         );
         assert!(
-            omega_radps.abs() <= p.max_yaw_rate_radps + 1e-9,
+            omega_radps.abs() <= p.limits.max_yaw_rate_radps + 1e-9,
             "ω = {omega_radps}"
         );
         for &q in obstacles {
@@ -185,7 +185,7 @@ fn rotate_in_place_turns_a_full_circle_then_succeeds() {
     }));
     let (out, _, t) = drive(&mut nav, Pose2D::default(), &[], 30.0);
     assert_eq!(out.state, BehaviorState::Succeeded);
-    let w = NavParams::default().max_yaw_rate_radps * 0.6;
+    let w = NavParams::default().limits.max_yaw_rate_radps * 0.6;
     assert!(t > TAU / w && t < TAU / w + 2.0, "{t}");
 }
 
@@ -363,8 +363,8 @@ mod properties {
                 let out = nav.step(&Inputs { now_s: k as f64 * p.dt_s, pose, points: &pts, tracks: &tracks });
                 let t = out.twist;
                 prop_assert!(t.v_mps.is_finite() && t.omega_radps.is_finite());
-                prop_assert!(t.v_mps <= p.max_speed_mps + 1e-9 && t.v_mps >= -0.1 - 1e-9);
-                prop_assert!(t.omega_radps.abs() <= p.max_yaw_rate_radps + 1e-9);
+                prop_assert!(t.v_mps <= p.limits.max_speed_mps + 1e-9 && t.v_mps >= -0.1 - 1e-9);
+                prop_assert!(t.omega_radps.abs() <= p.limits.max_yaw_rate_radps + 1e-9);
                 prop_assert!(out.remaining_m.is_finite() && out.remaining_m >= 0.0);
                 pose.theta_rad += t.omega_radps * p.dt_s;
                 pose.x_m += t.v_mps * pose.theta_rad.cos() * p.dt_s;

@@ -7,25 +7,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use strata_interfaces::msg::Point2D;
 
-/// A world could not be read.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("{}{}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
-pub struct WorldError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// What is wrong.
-    pub message: String,
-}
-
-fn world_err(file: &Path, line: Option<usize>, message: impl Into<String>) -> WorldError {
-    WorldError {
-        file: file.to_path_buf(),
-        line,
-        message: message.into(),
-    }
-}
+use crate::FileError;
 
 /// A circle obstacle.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -142,16 +124,12 @@ pub struct GridMapRef {
 }
 
 /// An occupancy grid in the map frame (shared with the planner and behaviors).
-pub use strata_runtime::maps::OccupancyGrid as Grid;
+pub use crate::grid::OccupancyGrid as Grid;
 
-/// Parses a Moving AI `.map` file (see `strata_runtime::maps`) into a grid of `resolution_m`
+/// Parses a Moving AI `.map` file (see [`crate::grid`]) into a grid of `resolution_m`
 /// cells. The file's first row is the top (max y).
-pub fn parse_movingai(file: &Path, text: &str, resolution_m: f64) -> Result<Grid, WorldError> {
-    let g = strata_runtime::maps::parse_movingai(file, text).map_err(|e| WorldError {
-        file: e.file,
-        line: e.line,
-        message: e.message,
-    })?;
+pub fn parse_movingai(file: &Path, text: &str, resolution_m: f64) -> Result<Grid, FileError> {
+    let g = crate::grid::parse_movingai(file, text)?;
     let mut blocked = vec![true; g.width * g.height];
     for (file_row, cells) in g.passable.chunks(g.width).enumerate() {
         let row = g.height - 1 - file_row;
@@ -191,16 +169,20 @@ pub struct RosMapYaml {
 
 /// Reads a ROS map_server map (YAML + PGM). Cells that are neither free nor occupied (unknown)
 /// count as blocked: the robot must not drive into unmapped space.
-pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, WorldError> {
+pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, FileError> {
     let text = std::fs::read_to_string(yaml_path)
-        .map_err(|e| world_err(yaml_path, None, format!("cannot read: {e}")))?;
+        .map_err(|e| FileError::at(yaml_path, None, format!("cannot read: {e}")))?;
     let meta: RosMapYaml = serde_yaml::from_str(&text)
-        .map_err(|e| world_err(yaml_path, e.location().map(|l| l.line()), e.to_string()))?;
+        .map_err(|e| FileError::at(yaml_path, e.location().map(|l| l.line()), e.to_string()))?;
     if !(meta.resolution.is_finite() && meta.resolution > 0.0) {
-        return Err(world_err(yaml_path, None, "resolution must be positive"));
+        return Err(FileError::at(
+            yaml_path,
+            None,
+            "resolution must be positive",
+        ));
     }
     if meta.origin[2] != 0.0 {
-        return Err(world_err(
+        return Err(FileError::at(
             yaml_path,
             None,
             "rotated map origins (yaw != 0) are not supported",
@@ -210,7 +192,7 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, WorldError> {
         || !(0.0..=1.0).contains(&meta.occupied_thresh)
         || meta.free_thresh > meta.occupied_thresh
     {
-        return Err(world_err(
+        return Err(FileError::at(
             yaml_path,
             None,
             "need 0 <= free_thresh <= occupied_thresh <= 1",
@@ -221,7 +203,7 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, WorldError> {
         .unwrap_or(Path::new("."))
         .join(&meta.image);
     let img = image::open(&image_path)
-        .map_err(|e| world_err(&image_path, None, format!("cannot read the map image: {e}")))?
+        .map_err(|e| FileError::at(&image_path, None, format!("cannot read the map image: {e}")))?
         .to_luma8();
     let (width, height) = (img.width() as usize, img.height() as usize);
     let mut blocked = vec![true; width * height];
@@ -263,9 +245,9 @@ pub struct World {
 }
 
 /// Reads a world: a TOML world file, or a Moving AI `.map` directly (1 m cells).
-pub fn load(path: &Path) -> Result<World, WorldError> {
+pub fn load(path: &Path) -> Result<World, FileError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| world_err(path, None, format!("cannot read: {e}")))?;
+        .map_err(|e| FileError::at(path, None, format!("cannot read: {e}")))?;
     if path.extension().is_some_and(|e| e == "map") {
         let grid = parse_movingai(path, &text, 1.0)?;
         return Ok(World::from_grid(grid));
@@ -273,22 +255,14 @@ pub fn load(path: &Path) -> Result<World, WorldError> {
     if path.extension().is_some_and(|e| e == "yaml" || e == "yml") {
         return Ok(World::from_grid(load_ros_map(path)?));
     }
-    let file: WorldFile =
-        strata_runtime::config::from_str(path, &text).map_err(|e| WorldError {
-            file: e.file.clone(),
-            line: e.line,
-            message: match &e.key {
-                Some(k) => format!("key `{k}`: {}", e.message),
-                None => e.message.clone(),
-            },
-        })?;
+    let file: WorldFile = crate::config::from_str(path, &text)?;
     let grid = match &file.grid_map {
         Some(g) => {
             let map_path = path.parent().unwrap_or(Path::new(".")).join(&g.file);
             let map_text = std::fs::read_to_string(&map_path)
-                .map_err(|e| world_err(&map_path, None, format!("cannot read: {e}")))?;
+                .map_err(|e| FileError::at(&map_path, None, format!("cannot read: {e}")))?;
             if !(g.resolution_m.is_finite() && g.resolution_m > 0.0) {
-                return Err(world_err(
+                return Err(FileError::at(
                     path,
                     None,
                     "grid_map.resolution_m must be positive",
@@ -304,10 +278,14 @@ pub fn load(path: &Path) -> Result<World, WorldError> {
         },
     };
     if file.grid_map.is_some() && file.ros_map.is_some() {
-        return Err(world_err(path, None, "set grid_map or ros_map, not both"));
+        return Err(FileError::at(
+            path,
+            None,
+            "set grid_map or ros_map, not both",
+        ));
     }
     if grid.is_none() && file.arena.is_none() {
-        return Err(world_err(
+        return Err(FileError::at(
             path,
             None,
             "a world needs an [arena] or a [grid_map]",
@@ -330,7 +308,7 @@ pub fn load(path: &Path) -> Result<World, WorldError> {
         movers: file.movers,
         appearing: file.appearing,
     };
-    world.validate().map_err(|m| world_err(path, None, m))?;
+    world.validate().map_err(|m| FileError::at(path, None, m))?;
     Ok(world)
 }
 
@@ -923,7 +901,7 @@ mod tests {
 
     #[test]
     fn the_shipped_moving_ai_maps_load() {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/movingai");
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/movingai");
         for name in ["arena2.map", "random512-10-0.map"] {
             let w = load(&Path::new(dir).join(name)).unwrap();
             let g = w.grid.unwrap();

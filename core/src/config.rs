@@ -1,4 +1,6 @@
-//! TOML configuration through serde, with errors that name the file, line, key and problem.
+//! TOML configuration through serde, with errors that name the file, line, key and problem, and
+//! [`FileError`], the one error type for every file Strata reads (manifests, process configs,
+//! worlds, maps, benchmark scenarios, recorded runs).
 //!
 //! Every config struct uses `#[serde(deny_unknown_fields)]`, so a misspelt key is an error, not a
 //! silently ignored setting.
@@ -8,9 +10,9 @@ use std::path::{Path, PathBuf};
 
 use serde::de::DeserializeOwned;
 
-/// A configuration file could not be read or did not match its schema.
+/// A file could not be read, or did not match its format or schema.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-pub struct ConfigError {
+pub struct FileError {
     /// The file (or a description of the source, such as `process 'sim' config`).
     pub file: PathBuf,
     /// 1-based line of the problem, when known.
@@ -21,7 +23,7 @@ pub struct ConfigError {
     pub message: String,
 }
 
-impl fmt::Display for ConfigError {
+impl fmt::Display for FileError {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(f, "{}", self.file.display())?;
         if let Some(line) = self.line {
@@ -34,7 +36,7 @@ impl fmt::Display for ConfigError {
     }
 }
 
-impl ConfigError {
+impl FileError {
     /// An error about `file` with no position.
     pub fn new(file: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         Self {
@@ -42,6 +44,14 @@ impl ConfigError {
             line: None,
             key: None,
             message: message.into(),
+        }
+    }
+
+    /// An error about `file` at `line`, when known.
+    pub fn at(file: impl Into<PathBuf>, line: Option<usize>, message: impl Into<String>) -> Self {
+        Self {
+            line,
+            ..Self::new(file, message)
         }
     }
 
@@ -64,9 +74,9 @@ pub fn line_of(text: &str, offset: usize) -> usize {
 }
 
 /// Parses `text` (the contents of `file`) as a `T`.
-pub fn from_str<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, ConfigError> {
+pub fn from_str<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, FileError> {
     let deserializer = toml::de::Deserializer::parse(text).map_err(|e| {
-        let mut err = ConfigError::new(file, e.message().trim().to_string());
+        let mut err = FileError::new(file, e.message().trim().to_string());
         if let Some(span) = e.span() {
             err = err.at_line(line_of(text, span.start));
         }
@@ -75,7 +85,7 @@ pub fn from_str<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, Confi
     serde_path_to_error::deserialize(deserializer).map_err(|e| {
         let key = e.path().to_string();
         let inner = e.into_inner();
-        let mut err = ConfigError::new(file, inner.message().trim().to_string());
+        let mut err = FileError::new(file, inner.message().trim().to_string());
         if let Some(span) = inner.span() {
             err = err.at_line(line_of(text, span.start));
         }
@@ -87,9 +97,9 @@ pub fn from_str<T: DeserializeOwned>(file: &Path, text: &str) -> Result<T, Confi
 }
 
 /// Reads and parses the TOML file at `path` as a `T`.
-pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, ConfigError> {
+pub fn load<T: DeserializeOwned>(path: &Path) -> Result<T, FileError> {
     let text = std::fs::read_to_string(path)
-        .map_err(|e| ConfigError::new(path, format!("cannot read: {e}")))?;
+        .map_err(|e| FileError::new(path, format!("cannot read: {e}")))?;
     from_str(path, &text)
 }
 
@@ -101,7 +111,7 @@ pub fn from_table<T: DeserializeOwned>(
     line: Option<usize>,
     key_prefix: &str,
     table: &toml::Table,
-) -> Result<T, ConfigError> {
+) -> Result<T, FileError> {
     let value = toml::Value::Table(table.clone());
     serde_path_to_error::deserialize(value).map_err(|e| {
         let path = e.path().to_string();
@@ -110,7 +120,7 @@ pub fn from_table<T: DeserializeOwned>(
         } else {
             format!("{key_prefix}.{path}")
         };
-        let mut err = ConfigError::new(source, e.into_inner().message().trim().to_string());
+        let mut err = FileError::new(source, e.into_inner().message().trim().to_string());
         err.line = line;
         err.at_key(key)
     })

@@ -1,32 +1,11 @@
 //! Maps shared by the simulator, the planner and behaviors: the occupancy grid in the map frame,
 //! its distance field, and the Moving AI `.map` reader.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use strata_interfaces::msg::Point2D;
 
-/// A map file could not be read.
-#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{}{}: {message}", file.display(), line.map(|l| format!(":{l}")).unwrap_or_default())]
-pub struct MapFileError {
-    /// The file.
-    pub file: PathBuf,
-    /// 1-based line, when known.
-    pub line: Option<usize>,
-    /// What is wrong.
-    pub message: String,
-}
-
-impl MapFileError {
-    /// An error about `file` at `line`.
-    pub fn new(file: &Path, line: Option<usize>, message: impl Into<String>) -> Self {
-        Self {
-            file: file.to_path_buf(),
-            line,
-            message: message.into(),
-        }
-    }
-}
+use crate::FileError;
 
 /// A grid as the file lists it: row 0 is the file's first row (the top of the map).
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -41,8 +20,8 @@ pub struct FileGrid {
 
 /// Parses a Moving AI `.map` file's text: `type`, `height`, `width`, `map`, then the rows;
 /// `.` `G` `S` are passable, anything else blocked; CRLF line endings are accepted.
-pub fn parse_movingai(file: &Path, text: &str) -> Result<FileGrid, MapFileError> {
-    let err = |line, message: String| MapFileError::new(file, line, message);
+pub fn parse_movingai(file: &Path, text: &str) -> Result<FileGrid, FileError> {
+    let err = |line, message: String| FileError::at(file, line, message);
     let mut lines = text
         .lines()
         .enumerate()
