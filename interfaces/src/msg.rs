@@ -691,7 +691,7 @@ int_enum! {
 /// Liveness from inside a process's work loop (`heartbeat`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/Heartbeat/v1")]
+#[type_name("strata/Heartbeat/v2")]
 #[serde(deny_unknown_fields)]
 pub struct Heartbeat {
     /// Stamp and sequence.
@@ -708,6 +708,8 @@ pub struct Heartbeat {
     pub n_overruns: u64,
     /// Missed input deadlines so far.
     pub n_stale_inputs: u64,
+    /// Messages this process failed to send so far (it carried on without them).
+    pub n_send_errors: u64,
 }
 
 int_enum! {
@@ -754,12 +756,14 @@ pub struct ProcessHealth {
     pub n_overruns: u64,
     /// Missed input deadlines, as last reported.
     pub n_stale_inputs: u64,
+    /// Failed sends, as last reported.
+    pub n_send_errors: u64,
 }
 
 /// The supervisor's view of the deployment (`health`, latched).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/DeploymentHealth/v1")]
+#[type_name("strata/DeploymentHealth/v2")]
 #[serde(deny_unknown_fields)]
 pub struct DeploymentHealth {
     /// Stamp and sequence.

@@ -132,8 +132,13 @@ fn catalogue_is_complete_and_consistent() {
     names.dedup();
     assert_eq!(names.len(), rows.len(), "topic names are unique");
     for row in &rows {
+        let version = row
+            .type_name
+            .strip_prefix("strata/")
+            .and_then(|rest| rest.rsplit_once("/v"))
+            .map(|(_, n)| n);
         assert!(
-            row.type_name.starts_with("strata/") && row.type_name.ends_with("/v1"),
+            version.is_some_and(|n| n.parse::<u32>().is_ok_and(|n| n >= 1)),
             "{} has a versioned type name, got {}",
             row.name,
             row.type_name

@@ -136,6 +136,7 @@ impl<'a> Executor<'a> {
             n_iterations: self.stats.n_iterations,
             n_overruns: self.stats.n_overruns,
             n_stale_inputs: self.stats.n_stale_inputs,
+            n_send_errors: self.node.n_send_errors(),
             ..Default::default()
         };
         if let Err(e) = self.heartbeat.publish(msg) {

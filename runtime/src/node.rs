@@ -6,6 +6,8 @@
 use std::cell::Cell;
 use std::fmt::Debug;
 use std::mem::MaybeUninit;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
 
 use iceoryx2::node::Node as IoxNode;
 use iceoryx2::port::listener::Listener;
@@ -76,6 +78,9 @@ pub struct Node {
     name: String,
     clock: Clock,
     config: IoxConfig,
+    /// Sends that failed on any of this node's publishers (shared with them): a process that
+    /// drops a message does not stop for it, but the count reaches its heartbeat and `health`.
+    n_send_errors: Arc<AtomicU64>,
 }
 
 impl Debug for Node {
@@ -104,7 +109,14 @@ impl Node {
             name: name.to_string(),
             clock,
             config: config.clone(),
+            n_send_errors: Arc::default(),
         })
+    }
+
+    /// Sends that failed on this node's publishers so far (loans exhausted, refused sends,
+    /// event messages nobody received).
+    pub fn n_send_errors(&self) -> u64 {
+        self.n_send_errors.load(Ordering::Relaxed)
     }
 
     /// The node's name.
@@ -195,6 +207,7 @@ impl Node {
             notifier,
             next_seq: Cell::new(0),
             clock: self.clock,
+            n_send_errors: Arc::clone(&self.n_send_errors),
         })
     }
 
@@ -424,6 +437,7 @@ pub struct Publisher<T: Message> {
     notifier: Notifier<Ipc>,
     next_seq: Cell<u64>,
     clock: Clock,
+    n_send_errors: Arc<AtomicU64>,
 }
 
 impl<T: Message> Publisher<T> {
@@ -443,21 +457,36 @@ impl<T: Message> Publisher<T> {
     /// Publishes `msg`, setting its sequence number (and its stamp when 0), and wakes the
     /// subscribers. Returns how many subscribers received it. On an event-class topic a message
     /// nobody received is an error ([`SendError::NotDelivered`]).
+    ///
+    /// Every failure is also counted on the node ([`Node::n_send_errors`]), so a caller that
+    /// carries on without the message loses nothing silently.
     pub fn publish(&self, mut msg: T) -> Result<usize, SendError> {
         self.stamp(msg.header_mut());
-        let sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
-        let sample = sample.write_payload(msg);
-        self.finish(sample.send().map_err(|_| SendError::Send)?)
+        self.counted(|| {
+            let sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
+            let sample = sample.write_payload(msg);
+            self.finish(sample.send().map_err(|_| SendError::Send)?)
+        })
+    }
+
+    fn counted(&self, send: impl FnOnce() -> Result<usize, SendError>) -> Result<usize, SendError> {
+        let result = send();
+        if result.is_err() {
+            self.n_send_errors.fetch_add(1, Ordering::Relaxed);
+        }
+        result
     }
 
     /// Publishes a message built in place in shared memory (for large messages): `fill` gets a
     /// default-initialised message to write into.
     pub fn publish_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, SendError> {
-        let sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
-        let mut sample = sample.write_payload(T::default());
-        fill(sample.payload_mut());
-        self.stamp(sample.payload_mut().header_mut());
-        self.finish(sample.send().map_err(|_| SendError::Send)?)
+        self.counted(|| {
+            let sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
+            let mut sample = sample.write_payload(T::default());
+            fill(sample.payload_mut());
+            self.stamp(sample.payload_mut().header_mut());
+            self.finish(sample.send().map_err(|_| SendError::Send)?)
+        })
     }
 
     fn finish(&self, n_delivered: usize) -> Result<usize, SendError> {

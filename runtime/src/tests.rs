@@ -91,11 +91,14 @@ fn undelivered_events_are_errors() {
         engage: Flag::TRUE,
         ..Default::default()
     };
+    assert_eq!(a.n_send_errors(), 0);
     assert_eq!(estop.publish(msg), Err(SendError::NotDelivered));
+    assert_eq!(a.n_send_errors(), 1, "a failed send is counted on the node");
     let b = scope.node("b");
     let sub = b.subscriber(ESTOP).unwrap();
     assert_eq!(estop.publish(msg), Ok(1));
     assert_eq!(sub.receive().unwrap().unwrap().engage.get(), Ok(true));
+    assert_eq!(a.n_send_errors(), 1, "a delivered send is not");
 }
 
 #[test]

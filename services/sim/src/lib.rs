@@ -11,28 +11,26 @@
 
 pub mod plant;
 pub mod sensors;
+pub mod simulation;
 
 use std::path::PathBuf;
 use std::time::Duration;
 
-use rand::SeedableRng;
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
     BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, POSE, SCAN, WHEEL_CMD, WHEEL_STATE,
 };
 use strata_interfaces::msg::{
-    Bumper, GroundTruth, Header, Pose2D, PoseEstimate, Twist2D, WheelCommandMode, WheelState,
+    Bumper, GroundTruth, LaserScan, PoseEstimate, WheelCommandMode, WheelState,
 };
-use strata_interfaces::Flag;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
-use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+use strata_runtime::{Executor, Flow, ProcessContext, Publisher, Wake};
 
-use crate::plant::{
-    CarParams, CarPlant, DiffDriveGeometry, DiffDrivePlant, Motor, Unicycle, WheelInput,
-};
-use crate::sensors::{Encoders, LaserConfig, Localization};
-use strata_core::robot::{MotionLimits, RobotDescription};
+use crate::plant::{CarParams, DiffDriveGeometry, Motor, WheelInput};
+use crate::sensors::{LaserConfig, Localization};
+use crate::simulation::{Command, CommandError, SimEvent, Simulation, Sink};
+use strata_core::robot::RobotDescription;
 use strata_core::world::{self, World};
 
 /// Which plant to simulate.
@@ -139,8 +137,13 @@ impl Default for Config {
 pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), FileError> {
     let config: Config = spec.parse_config()?;
     let bad = |m: &str| spec.config_error(m.to_string());
-    if !(config.physics_hz.is_finite() && config.physics_hz >= 100.0) {
-        return Err(bad("physics_hz must be at least 100"));
+    if !(config.physics_hz.is_finite()
+        && (100.0..=simulation::MAX_PHYSICS_HZ).contains(&config.physics_hz))
+    {
+        return Err(bad(&format!(
+            "physics_hz must be between 100 and {}",
+            simulation::MAX_PHYSICS_HZ
+        )));
     }
     for (name, hz) in [
         ("publish_hz", config.publish_hz),
@@ -201,25 +204,41 @@ pub fn actual_geometry(robot: &RobotDescription, e: &Errors) -> DiffDriveGeometr
     }
 }
 
-enum Plant {
-    Diff(DiffDrivePlant),
-    Uni(Unicycle, MotionLimits),
-    Car(CarPlant, MotionLimits),
+/// Publishes what the simulation produces; a failed send is counted by the node.
+struct Publishers {
+    wheel_state: Publisher<WheelState>,
+    scan: Publisher<LaserScan>,
+    pose: Publisher<PoseEstimate>,
+    ground_truth: Publisher<GroundTruth>,
+    bumper: Publisher<Bumper>,
 }
 
-impl Plant {
-    fn pose(&self) -> Pose2D {
-        match self {
-            Plant::Diff(p) => p.pose(),
-            Plant::Uni(p, _) => p.pose(),
-            Plant::Car(p, _) => p.pose(),
-        }
+impl Sink for Publishers {
+    fn wheel_state(&mut self, msg: WheelState) {
+        let _ = self.wheel_state.publish(msg);
     }
-    fn twist(&self) -> Twist2D {
-        match self {
-            Plant::Diff(p) => p.twist(),
-            Plant::Uni(p, _) => p.twist(),
-            Plant::Car(p, _) => p.twist(),
+    fn scan(&mut self, fill: &mut dyn FnMut(&mut LaserScan)) {
+        let _ = self.scan.publish_with(fill);
+    }
+    fn pose(&mut self, msg: PoseEstimate) {
+        let _ = self.pose.publish(msg);
+    }
+    fn ground_truth(&mut self, msg: GroundTruth) {
+        let _ = self.ground_truth.publish(msg);
+    }
+    fn bumper(&mut self, msg: Bumper) {
+        let _ = self.bumper.publish(msg);
+    }
+    fn event(&mut self, event: SimEvent) {
+        match event {
+            SimEvent::Appeared { index } => tracing::info!(obstacle = index, "obstacle appeared"),
+            SimEvent::WatchdogTripped => {
+                tracing::warn!("motor driver watchdog: command stale, braking")
+            }
+            SimEvent::Skipped { ns } => tracing::warn!(
+                skipped_ms = ns as f64 * 1e-6,
+                "the simulation fell behind: deployment time skipped"
+            ),
         }
     }
 }
@@ -232,70 +251,38 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let wheel_cmd = node.subscriber(WHEEL_CMD)?;
     let cmd_vel = node.subscriber(CMD_VEL)?;
     let car_drive = node.subscriber(CAR_DRIVE)?;
-    let wheel_state = node.publisher(WHEEL_STATE)?;
-    let scan = node.publisher(SCAN)?;
-    let bumper = node.publisher(BUMPER)?;
-    let ground_truth = node.publisher(GROUND_TRUTH)?;
-    let pose = node.publisher(POSE)?;
-
-    let start = Pose2D {
-        x_m: config.start_x_m,
-        y_m: config.start_y_m,
-        theta_rad: config.start_theta_rad,
+    let mut out = Publishers {
+        wheel_state: node.publisher(WHEEL_STATE)?,
+        scan: node.publisher(SCAN)?,
+        pose: node.publisher(POSE)?,
+        ground_truth: node.publisher(GROUND_TRUTH)?,
+        bumper: node.publisher(BUMPER)?,
     };
-    let mut plant = match config.plant {
-        PlantKind::DiffDrive => Plant::Diff(DiffDrivePlant::new(
-            actual_geometry(&robot, &config.errors),
-            config.motor,
-            start,
-        )),
-        PlantKind::Unicycle => Plant::Uni(
-            Unicycle::at(start.x_m, start.y_m, start.theta_rad),
-            robot.limits,
-        ),
-        PlantKind::Car => Plant::Car(CarPlant::new(config.car, start), robot.limits),
-    };
-    let mut rng = rand::rngs::StdRng::seed_from_u64(config.seed);
-    let mut encoders = Encoders::new(config.ticks_per_rev, config.encoder_noise_ticks);
-    let mut contact = sensors::ContactMonitor::new(robot.footprint_radius_m);
-    let mut appeared = vec![false; world.appearing.len()];
-
-    let step_ns = (1e9 / config.physics_hz) as u64;
-    let every = |hz: f64| (1e9 / hz) as u64;
-    let (truth_every, enc_every, scan_every, pose_every) = (
-        every(config.publish_hz),
-        every(config.encoder_hz),
-        every(config.laser.rate_hz),
-        every(config.localization.rate_hz),
-    );
-    let timeout_ns = config.command_timeout_ms * 1_000_000;
+    let mut sim = Simulation::new(&config, &robot, world, node.clock().now_ns());
 
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     // Wake every 2 ms of wall time and run as many physics steps as deployment time advanced.
     let tick = ctx
         .clock
         .to_deployment(Duration::from_millis(2))
-        .max(Duration::from_nanos(step_ns));
+        .max(Duration::from_nanos(sim.step_ns()));
     exec.tick_every(tick);
     let wheel_input = exec.add_input(&wheel_cmd, None);
     let vel_input = exec.add_input(&cmd_vel, None);
     let car_input = exec.add_input(&car_drive, None);
-    let mut car_cmd = (0.0, 0.0);
 
-    let t0 = node.clock().now_ns();
-    let mut sim_ns = t0;
-    let mut input = WheelInput::Speed(0.0, 0.0);
-    let mut twist_cmd = Twist2D::default();
-    let mut command_ns: Option<u64> = None;
-    let mut watchdog_tripped = false;
-    let (mut next_truth, mut next_enc, mut next_scan, mut next_pose) =
-        (sim_ns, sim_ns, sim_ns, sim_ns);
     tracing::info!(plant = ?config.plant, physics_hz = config.physics_hz, "simulation running");
+    let command = |sim: &mut Simulation, c: Command, topic: &str| match sim
+        .command(c, node.clock().now_ns())
+    {
+        Ok(()) | Err(CommandError::WrongPlant) => {}
+        Err(e) => tracing::warn!(topic, error = %e, "command refused"),
+    };
     exec.run(|wake| {
         match wake {
             Wake::Data(id) if id == wheel_input => {
                 if let Ok(Some(msg)) = wheel_cmd.take_latest() {
-                    input = match msg.mode.get() {
+                    let input = match msg.mode.get() {
                         Ok(WheelCommandMode::Speed) => WheelInput::Speed(msg.left, msg.right),
                         Ok(WheelCommandMode::Effort) => WheelInput::Effort(msg.left, msg.right),
                         Err(e) => {
@@ -303,126 +290,25 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                             WheelInput::Speed(0.0, 0.0)
                         }
                     };
-                    command_ns = Some(node.clock().now_ns());
-                    watchdog_tripped = false;
+                    command(&mut sim, Command::Wheels(input), "wheel_cmd");
                 }
             }
             Wake::Data(id) if id == vel_input => {
                 if let Ok(Some(msg)) = cmd_vel.take_latest() {
-                    if matches!(plant, Plant::Uni(..)) {
-                        twist_cmd = msg.twist;
-                        command_ns = Some(node.clock().now_ns());
-                        watchdog_tripped = false;
-                    }
+                    command(&mut sim, Command::Twist(msg.twist), "cmd_vel");
                 }
             }
             Wake::Data(id) if id == car_input => {
                 if let Ok(Some(msg)) = car_drive.take_latest() {
-                    if matches!(plant, Plant::Car(..)) {
-                        car_cmd = (msg.speed_mps, msg.steering_rate_radps);
-                        command_ns = Some(node.clock().now_ns());
-                        watchdog_tripped = false;
-                    }
+                    let c = Command::Car {
+                        speed_mps: msg.speed_mps,
+                        steering_rate_radps: msg.steering_rate_radps,
+                    };
+                    command(&mut sim, c, "car_drive");
                 }
             }
             Wake::Tick { now_ns } => {
-                while sim_ns + step_ns <= now_ns {
-                    sim_ns += step_ns;
-                    let fresh = command_ns.is_some_and(|t| sim_ns.saturating_sub(t) <= timeout_ns);
-                    if !fresh && command_ns.is_some() && !watchdog_tripped {
-                        watchdog_tripped = true;
-                        tracing::warn!("motor driver watchdog: command stale, braking");
-                    }
-                    let dt = step_ns as f64 * 1e-9;
-                    match &mut plant {
-                        Plant::Diff(p) => p.step(
-                            if fresh {
-                                input
-                            } else {
-                                WheelInput::Speed(0.0, 0.0)
-                            },
-                            dt,
-                        ),
-                        Plant::Uni(p, lim) => {
-                            p.step(if fresh { twist_cmd } else { Twist2D::default() }, dt, lim)
-                        }
-                        Plant::Car(p, lim) => {
-                            let (v, u2) = if fresh { car_cmd } else { (0.0, 0.0) };
-                            p.step(v, u2, dt, lim)
-                        }
-                    }
-                    let t_s = (sim_ns - t0) as f64 * 1e-9;
-                    let truth = plant.pose();
-                    for (k, a) in world.appearing.iter().enumerate() {
-                        if !appeared[k] && sensors::triggered(&a.trigger, t_s, truth) {
-                            appeared[k] = true;
-                            tracing::info!(obstacle = k, "obstacle appeared");
-                        }
-                    }
-                    let dynamic = sensors::dynamic_obstacles(&world, t_s, &appeared);
-                    contact.update(&world, truth, plant.twist(), &dynamic);
-                    let header = Header {
-                        stamp_ns: sim_ns,
-                        seq: 0,
-                    };
-                    if sim_ns >= next_enc {
-                        next_enc += enc_every;
-                        if let Plant::Diff(p) = &plant {
-                            let (l, r) = encoders.read(p.wheel_angles(), &mut rng);
-                            let (wl, wr) = p.wheel_speeds();
-                            let _ = wheel_state.publish(WheelState {
-                                header,
-                                left_ticks: l,
-                                right_ticks: r,
-                                ticks_per_rev: config.ticks_per_rev,
-                                left_radps: wl,
-                                right_radps: wr,
-                                ..Default::default()
-                            });
-                        }
-                    }
-                    if sim_ns >= next_scan {
-                        next_scan += scan_every;
-                        let _ = scan.publish_with(|msg| {
-                            config.laser.scan(
-                                &world,
-                                truth,
-                                robot.laser_mount,
-                                &dynamic,
-                                &mut rng,
-                                msg,
-                            );
-                            msg.header = header;
-                        });
-                    }
-                    if sim_ns >= next_pose {
-                        next_pose += pose_every;
-                        let _ = pose.publish(PoseEstimate {
-                            header,
-                            pose: config.localization.estimate(truth, &mut rng),
-                            sigma_xy_m: config.localization.sigma_xy_m,
-                            sigma_theta_rad: config.localization.sigma_theta_rad,
-                        });
-                    }
-                    if sim_ns >= next_truth {
-                        next_truth += truth_every;
-                        let _ = ground_truth.publish(GroundTruth {
-                            header,
-                            pose: truth,
-                            twist: plant.twist(),
-                            n_collisions: contact.n_collisions,
-                            n_collisions_while_stopped: contact.n_collisions_while_stopped,
-                            min_clearance_m: contact.min_clearance_m.min(f64::MAX),
-                            clearance_m: contact.clearance_m.min(f64::MAX),
-                            in_collision: Flag::new(contact.in_contact),
-                            ..Default::default()
-                        });
-                        let _ = bumper.publish(Bumper {
-                            header,
-                            contact_bits: contact.bumper_bits,
-                        });
-                    }
-                }
+                sim.advance_to(now_ns, &mut out);
             }
             _ => {}
         }

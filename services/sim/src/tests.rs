@@ -1,12 +1,16 @@
-//! Whole-simulator properties: determinism and the laser seeing moving obstacles.
+//! Whole-simulator properties, on the shipped [`Simulation`]: determinism, command checks, the
+//! watchdog, bounded catch-up, and the laser seeing moving obstacles.
 
-use rand::SeedableRng;
-use strata_core::robot::MountPose;
-use strata_interfaces::msg::{LaserScan, Point2D, Pose2D};
-
-use crate::plant::{DiffDriveGeometry, DiffDrivePlant, Motor, WheelInput};
-use crate::sensors::{ContactMonitor, Encoders, LaserConfig, Localization};
+use strata_core::robot::{MotionLimits, MountPose, RobotDescription};
 use strata_core::world::{Arena, Mover, World};
+use strata_interfaces::msg::{
+    Bumper, GroundTruth, LaserScan, Point2D, Pose2D, PoseEstimate, Twist2D, WheelState,
+};
+
+use crate::plant::WheelInput;
+use crate::sensors::ContactMonitor;
+use crate::simulation::{Command, CommandError, SimEvent, Simulation, Sink, MAX_CATCH_UP_NS};
+use crate::{Config, Errors};
 
 fn world() -> World {
     let mut w = World::open_space();
@@ -24,79 +28,203 @@ fn world() -> World {
     w
 }
 
-/// Everything a run observed: true poses, encoder counts, pose estimates, laser ranges.
-type Observed = (Vec<Pose2D>, Vec<(i64, i64)>, Vec<Pose2D>, Vec<f32>);
+/// Records everything a simulation produces.
+#[derive(Default)]
+struct Recorder {
+    truth: Vec<Pose2D>,
+    ticks: Vec<(i64, i64)>,
+    estimates: Vec<Pose2D>,
+    ranges: Vec<f32>,
+    events: Vec<SimEvent>,
+}
 
-/// Runs 3 s of physics and sensing with a fixed command sequence.
-fn run(seed: u64) -> Observed {
-    let w = world();
-    let mut plant = DiffDrivePlant::new(
-        DiffDriveGeometry {
-            left_radius_m: 0.05,
-            right_radius_m: 0.0502,
-            wheelbase_m: 0.35,
+impl Sink for Recorder {
+    fn wheel_state(&mut self, msg: WheelState) {
+        self.ticks.push((msg.left_ticks, msg.right_ticks));
+    }
+    fn scan(&mut self, fill: &mut dyn FnMut(&mut LaserScan)) {
+        let mut scan = LaserScan::default();
+        fill(&mut scan);
+        self.ranges
+            .extend_from_slice(scan.ranges_m.as_slice().unwrap());
+    }
+    fn pose(&mut self, msg: PoseEstimate) {
+        self.estimates.push(msg.pose);
+    }
+    fn ground_truth(&mut self, msg: GroundTruth) {
+        self.truth.push(msg.pose);
+    }
+    fn bumper(&mut self, _: Bumper) {}
+    fn event(&mut self, event: SimEvent) {
+        self.events.push(event);
+    }
+}
+
+fn robot() -> RobotDescription {
+    RobotDescription {
+        footprint_radius_m: 0.25,
+        wheel_radius_m: 0.05,
+        wheelbase_m: 0.35,
+        limits: MotionLimits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.2,
+            max_yaw_rate_radps: 2.0,
+            max_accel_mps2: 1.0,
+            max_decel_mps2: 2.0,
+            max_yaw_accel_radps2: 4.0,
         },
-        Motor {
-            no_load_speed_radps: 30.0,
-            time_constant_s: 0.05,
-        },
-        Pose2D {
-            x_m: 2.0,
-            y_m: 5.0,
+        laser_mount: MountPose {
+            x_m: 0.1,
+            y_m: 0.0,
             theta_rad: 0.0,
         },
-    );
-    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
-    let mut enc = Encoders::new(4096, 0.5);
-    let loc = Localization::default();
-    let laser = LaserConfig::default();
-    let mut contact = ContactMonitor::new(0.25);
-    let (mut poses, mut ticks, mut estimates, mut ranges) = (vec![], vec![], vec![], vec![]);
-    for k in 0..3000 {
+    }
+}
+
+fn config(seed: u64) -> Config {
+    Config {
+        start_x_m: 2.0,
+        start_y_m: 5.0,
+        seed,
+        publish_hz: 1000.0,
+        errors: Errors {
+            wheel_diameter_ratio_pct: 0.4,
+            wheelbase_pct: 0.0,
+        },
+        ..Config::default()
+    }
+}
+
+/// Runs 3 s of the shipped simulation (1 kHz physics) with a fixed command sequence, sending a
+/// command every millisecond as a motion controller would.
+fn run(seed: u64) -> Recorder {
+    let mut sim = Simulation::new(&config(seed), &robot(), world(), 0);
+    let mut out = Recorder::default();
+    for k in 0..3000u64 {
         let input = if k < 1500 {
             WheelInput::Effort(0.4, 0.45)
         } else {
             WheelInput::Speed(8.0, 6.0)
         };
-        plant.step(input, 1e-3);
-        let t = k as f64 * 1e-3;
-        let dynamic = w.movers_at(t);
-        contact.update(&w, plant.pose(), plant.twist(), &dynamic);
-        poses.push(plant.pose());
-        if k % 5 == 0 {
-            ticks.push(enc.read(plant.wheel_angles(), &mut rng));
-        }
-        if k % 50 == 0 {
-            estimates.push(loc.estimate(plant.pose(), &mut rng));
-        }
-        if k % 100 == 0 {
-            let mut scan = LaserScan::default();
-            laser.scan(
-                &w,
-                plant.pose(),
-                MountPose {
-                    x_m: 0.1,
-                    y_m: 0.0,
-                    theta_rad: 0.0,
-                },
-                &dynamic,
-                &mut rng,
-                &mut scan,
-            );
-            ranges.extend_from_slice(scan.ranges_m.as_slice().unwrap());
-        }
+        sim.command(Command::Wheels(input), k * 1_000_000).unwrap();
+        sim.advance_to((k + 1) * 1_000_000, &mut out);
     }
-    (poses, ticks, estimates, ranges)
+    out
 }
 
 #[test]
 fn same_seed_and_commands_give_the_same_trajectory_and_readings() {
-    let a = run(7);
-    let b = run(7);
-    assert_eq!(a, b);
-    let c = run(8);
-    assert_eq!(a.0, c.0, "the physics does not depend on the noise seed");
-    assert_ne!(a.1, c.1, "the noise does");
+    let (a, b, c) = (run(7), run(7), run(8));
+    assert_eq!(a.truth.len(), 3000);
+    assert!(!a.ticks.is_empty() && !a.estimates.is_empty() && !a.ranges.is_empty());
+    assert_eq!(
+        (&a.truth, &a.ticks, &a.estimates, &a.ranges),
+        (&b.truth, &b.ticks, &b.estimates, &b.ranges)
+    );
+    assert_eq!(
+        a.truth, c.truth,
+        "the physics does not depend on the noise seed"
+    );
+    assert_ne!(a.ticks, c.ticks, "the noise does");
+    assert!(a.truth[2999].x_m > 2.5, "it drove: {:?}", a.truth[2999]);
+}
+
+/// Wakes every 2 ms up to `until_ns`, as the process does.
+fn advance(sim: &mut Simulation, until_ns: u64, out: &mut Recorder) {
+    while sim.now_ns() + 2_000_000 <= until_ns {
+        let next = sim.now_ns() + 2_000_000;
+        sim.advance_to(next, out);
+    }
+}
+
+#[test]
+fn a_non_finite_command_brakes_and_a_command_for_another_plant_is_ignored() {
+    let mut sim = Simulation::new(&config(1), &robot(), world(), 0);
+    let mut out = Recorder::default();
+    sim.command(Command::Wheels(WheelInput::Speed(10.0, 10.0)), 0)
+        .unwrap();
+    advance(&mut sim, 500_000_000, &mut out);
+    let moving = sim.pose().x_m;
+    assert!(moving > 2.05, "{moving}");
+    assert_eq!(
+        sim.command(
+            Command::Twist(Twist2D {
+                v_mps: 1.0,
+                omega_radps: 0.0
+            }),
+            500_000_000
+        ),
+        Err(CommandError::WrongPlant)
+    );
+    assert_eq!(
+        sim.command(
+            Command::Wheels(WheelInput::Speed(f64::NAN, f64::INFINITY)),
+            500_000_000
+        ),
+        Err(CommandError::NotFinite)
+    );
+    advance(&mut sim, 1_500_000_000, &mut out);
+    let p = sim.pose();
+    assert!(p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite());
+    let stopped = sim.pose();
+    advance(&mut sim, 1_600_000_000, &mut out);
+    assert!(
+        (sim.pose().x_m - stopped.x_m).abs() < 1e-6,
+        "braked to a stop"
+    );
+}
+
+#[test]
+fn a_stale_command_trips_the_watchdog_once() {
+    let mut sim = Simulation::new(&config(1), &robot(), world(), 0);
+    let mut out = Recorder::default();
+    sim.command(Command::Wheels(WheelInput::Speed(5.0, 5.0)), 0)
+        .unwrap();
+    advance(&mut sim, 1_000_000_000, &mut out);
+    let trips = out
+        .events
+        .iter()
+        .filter(|e| **e == SimEvent::WatchdogTripped)
+        .count();
+    assert_eq!(trips, 1, "{:?}", out.events);
+}
+
+#[test]
+fn catching_up_after_a_stall_is_bounded_and_reported() {
+    let mut sim = Simulation::new(&config(1), &robot(), world(), 0);
+    let mut out = Recorder::default();
+    // An hour's stall: at most MAX_CATCH_UP_NS of steps, the rest skipped.
+    let hour_ns = 3_600_000_000_000;
+    let n = sim.advance_to(hour_ns, &mut out);
+    assert_eq!(n, MAX_CATCH_UP_NS / sim.step_ns());
+    assert!(
+        matches!(out.events[0], SimEvent::Skipped { ns } if ns >= hour_ns - MAX_CATCH_UP_NS - 1_000_000)
+    );
+    assert!(sim.now_ns() <= hour_ns && sim.now_ns() + sim.step_ns() > hour_ns);
+    // Sensors resume on schedule, with no burst of stale readings.
+    assert!(out.truth.len() as u64 <= MAX_CATCH_UP_NS / 1_000_000 + 1);
+}
+
+proptest::proptest! {
+    #[test]
+    fn any_commands_keep_the_state_finite(
+        commands in proptest::collection::vec((-1e9f64..1e9, -1e9f64..1e9, 0u8..3), 1..40),
+    ) {
+        let mut sim = Simulation::new(&config(1), &robot(), world(), 0);
+        let mut out = Recorder::default();
+        for (k, (l, r, kind)) in commands.into_iter().enumerate() {
+            let k = k as u64;
+            let input = match kind {
+                0 => WheelInput::Speed(l, r),
+                1 => WheelInput::Effort(l, r),
+                _ => WheelInput::Speed(f64::NAN, r),
+            };
+            let _ = sim.command(Command::Wheels(input), k * 20_000_000);
+            sim.advance_to((k + 1) * 20_000_000, &mut out);
+            let p = sim.pose();
+            proptest::prop_assert!(p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite());
+        }
+    }
 }
 
 #[test]

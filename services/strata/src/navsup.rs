@@ -126,26 +126,38 @@ pub struct NavSupervisor {
 }
 
 /// The cells of `frame` within `radius_m` of `centre`, nearest first, at most `max`.
+///
+/// The work is bounded whatever the radius and centre (they come from another process): only
+/// the square that can hold the `max` nearest cells, clipped to the grid, is visited.
 pub fn cells_around(frame: &GridInfo, centre: Point2D, radius_m: f64, max: usize) -> Vec<Cell> {
     let res = frame.resolution_m;
-    if !(res > 0.0 && radius_m.is_finite() && centre.x_m.is_finite() && centre.y_m.is_finite()) {
+    if !(res > 0.0
+        && radius_m.is_finite()
+        && radius_m >= 0.0
+        && centre.x_m.is_finite()
+        && centre.y_m.is_finite())
+    {
         return Vec::new();
     }
+    // A disc of n cells' radius holds about π n² cells: past that the nearest `max` are found.
+    let span = ((max as f64 / std::f64::consts::PI).sqrt().ceil() as i64).saturating_add(2);
+    let n = ((radius_m / res).ceil() as i64).min(span);
+    // Saturating casts: a centre far outside the grid clips to an empty range below.
     let c0 = ((centre.x_m - frame.origin.x_m) / res).floor() as i64;
     let r0 = ((centre.y_m - frame.origin.y_m) / res).floor() as i64;
-    let n = (radius_m / res).ceil() as i64;
+    let (c_lo, c_hi) = (
+        c0.saturating_sub(n).max(0),
+        c0.saturating_add(n).min(i64::from(frame.width_cells) - 1),
+    );
+    let (r_lo, r_hi) = (
+        r0.saturating_sub(n).max(0),
+        r0.saturating_add(n).min(i64::from(frame.height_cells) - 1),
+    );
     let mut cells = Vec::new();
-    for dr in -n..=n {
-        for dc in -n..=n {
-            let (c, r) = (c0 + dc, r0 + dr);
-            if c < 0
-                || r < 0
-                || c >= i64::from(frame.width_cells)
-                || r >= i64::from(frame.height_cells)
-            {
-                continue;
-            }
-            let d = ((dc * dc + dr * dr) as f64).sqrt() * res;
+    for r in r_lo..=r_hi {
+        for c in c_lo..=c_hi {
+            let (dc, dr) = ((c - c0) as f64, (r - r0) as f64);
+            let d = dc.hypot(dr) * res;
             if d <= radius_m {
                 cells.push((
                     d,
@@ -570,5 +582,54 @@ mod tests {
             .len(),
             3
         );
+    }
+
+    #[test]
+    fn hostile_radii_and_centres_are_bounded_work() {
+        let frame = GridInfo {
+            width_cells: 4000,
+            height_cells: 4000,
+            resolution_m: 0.05,
+            ..Default::default()
+        };
+        let at = |x_m, y_m| Point2D { x_m, y_m };
+        // A radius of 1e30 m would be an endless loop; it is the `max` nearest cells.
+        let c = cells_around(&frame, at(100.0, 100.0), 1e30, 256);
+        assert_eq!(c.len(), 256);
+        assert_eq!(
+            c[0],
+            Cell {
+                col: 2000,
+                row: 2000
+            }
+        );
+        // Far outside the grid (saturating casts): nothing, and no overflow.
+        assert!(cells_around(&frame, at(1e300, -1e300), 1e30, 256).is_empty());
+        assert!(cells_around(&frame, at(0.0, 0.0), -1.0, 256).is_empty());
+        assert!(cells_around(&frame, at(0.0, 0.0), f64::INFINITY, 256).is_empty());
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn cells_are_inside_the_grid_within_the_radius_and_nearest_first(
+            x in -50.0f64..50.0, y in -50.0f64..50.0, radius in 0.0f64..1e6, max in 0usize..300,
+        ) {
+            let frame = GridInfo {
+                width_cells: 200,
+                height_cells: 100,
+                resolution_m: 0.1,
+                ..Default::default()
+            };
+            let cells = cells_around(&frame, Point2D { x_m: x, y_m: y }, radius, max);
+            proptest::prop_assert!(cells.len() <= max);
+            let (c0, r0) = ((x / 0.1).floor(), (y / 0.1).floor());
+            let mut last = 0.0;
+            for c in &cells {
+                proptest::prop_assert!(c.col >= 0 && c.col < 200 && c.row >= 0 && c.row < 100);
+                let d = (f64::from(c.col) - c0).hypot(f64::from(c.row) - r0) * 0.1;
+                proptest::prop_assert!(d <= radius + 1e-9 && d + 1e-9 >= last);
+                last = d;
+            }
+        }
     }
 }

@@ -87,6 +87,7 @@ struct Supervised {
     last_heartbeat_ns: u64,
     n_overruns: u64,
     n_stale_inputs: u64,
+    n_send_errors: u64,
     restart_at_ns: Option<u64>,
     last_exit_ok: bool,
 }
@@ -103,6 +104,7 @@ impl Supervised {
             last_heartbeat_ns: 0,
             n_overruns: 0,
             n_stale_inputs: 0,
+            n_send_errors: 0,
             restart_at_ns: None,
             last_exit_ok: true,
         }
@@ -207,6 +209,11 @@ fn forward_output(name: &str, stream: Box<dyn std::io::Read + Send>, is_err: boo
     }
 }
 
+/// Signals a child's process group and the child itself.
+///
+/// Only call this while the child is not yet reaped (alive, or a zombie): until `waitpid`
+/// collects it, its pid — and so its group's id — cannot be given to another process, so the
+/// signal cannot reach a stranger that reused the number.
 fn kill_group(pid: u32, signal: libc::c_int) {
     if pid == 0 {
         return;
@@ -215,6 +222,23 @@ fn kill_group(pid: u32, signal: libc::c_int) {
     unsafe {
         libc::kill(-(pid as libc::pid_t), signal);
         libc::kill(pid as libc::pid_t, signal);
+    }
+}
+
+/// Whether child `pid` has exited, without reaping it (`WNOWAIT`): it stays a zombie, so its
+/// pid stays reserved for [`kill_group`].
+fn has_exited(pid: u32) -> bool {
+    // SAFETY: waitid writes only into `info`, which is zeroed and ours.
+    unsafe {
+        let mut info: libc::siginfo_t = std::mem::zeroed();
+        let rc = libc::waitid(
+            libc::P_PID,
+            pid as libc::id_t,
+            &mut info,
+            libc::WEXITED | libc::WNOHANG | libc::WNOWAIT,
+        );
+        // rc < 0: not our child any more (already reaped): it has exited.
+        rc < 0 || info.si_pid() != 0
     }
 }
 
@@ -277,6 +301,7 @@ impl Supervisor {
         p.last_heartbeat_ns = now;
         p.n_overruns = hb.n_overruns;
         p.n_stale_inputs = hb.n_stale_inputs;
+        p.n_send_errors = hb.n_send_errors;
         if p.state == SupervisedState::Starting
             && matches!(
                 hb.state.get(),
@@ -425,6 +450,7 @@ impl Supervisor {
                 last_heartbeat_ns: p.last_heartbeat_ns,
                 n_overruns: p.n_overruns,
                 n_stale_inputs: p.n_stale_inputs,
+                n_send_errors: p.n_send_errors,
                 ..Default::default()
             });
         }
@@ -452,28 +478,32 @@ impl Supervisor {
             };
             kill_group(p.pid, libc::SIGTERM);
             let watch = Stopwatch::start();
-            let status = loop {
-                match child.try_wait() {
-                    Ok(Some(status)) => break Some(status),
-                    Ok(None) if watch.elapsed() < timeout => {
-                        std::thread::sleep(Duration::from_millis(5));
-                    }
-                    _ => break None,
+            let stopped = loop {
+                if has_exited(p.pid) {
+                    break true;
                 }
+                if watch.elapsed() >= timeout {
+                    break false;
+                }
+                #[allow(
+                    clippy::disallowed_methods,
+                    reason = "the SIGTERM grace period is wall time"
+                )]
+                std::thread::sleep(Duration::from_millis(5));
             };
-            match status {
-                Some(status) => {
+            if !stopped {
+                tracing::warn!(process = %p.spec.name, pid = p.pid, "did not stop in time, killing");
+            }
+            // Still unreaped: whatever is left in its group (or the child itself) goes now.
+            kill_group(p.pid, libc::SIGKILL);
+            match child.wait() {
+                Ok(status) if stopped => {
                     let (how, _) = describe_exit(status);
                     tracing::info!(process = %p.spec.name, pid = p.pid, "stopped ({how})");
                 }
-                None => {
-                    tracing::warn!(process = %p.spec.name, pid = p.pid, "did not stop in time, killing");
-                    kill_group(p.pid, libc::SIGKILL);
-                    let _ = child.wait();
-                }
+                Ok(_) => {}
+                Err(e) => tracing::warn!(process = %p.spec.name, error = %e, "cannot reap"),
             }
-            // Anything else left in its group.
-            kill_group(p.pid, libc::SIGKILL);
             p.state = SupervisedState::Stopped;
             p.pid = 0;
         }

@@ -216,8 +216,8 @@ pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
         now_ns as f64 * 1e-9
     );
     println!(
-        "{:<16} {:<11} {:>8} {:>8} {:>14} {:>9} {:>7}",
-        "PROCESS", "STATE", "PID", "RESTARTS", "HEARTBEAT AGO", "OVERRUNS", "STALE"
+        "{:<16} {:<11} {:>8} {:>8} {:>14} {:>9} {:>7} {:>11}",
+        "PROCESS", "STATE", "PID", "RESTARTS", "HEARTBEAT AGO", "OVERRUNS", "STALE", "SEND ERRORS"
     );
     for p in health.processes.as_slice()? {
         let ago = if p.last_heartbeat_ns == 0 {
@@ -234,14 +234,15 @@ pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
             .map(|s| s.to_string())
             .unwrap_or_else(|e| e.to_string());
         println!(
-            "{:<16} {:<11} {:>8} {:>8} {:>14} {:>9} {:>7}",
+            "{:<16} {:<11} {:>8} {:>8} {:>14} {:>9} {:>7} {:>11}",
             p.process.as_str().unwrap_or("?"),
             state,
             p.pid,
             p.n_restarts,
             ago,
             p.n_overruns,
-            p.n_stale_inputs
+            p.n_stale_inputs,
+            p.n_send_errors
         );
     }
     Ok(())
