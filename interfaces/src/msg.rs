@@ -324,8 +324,8 @@ int_enum! {
         GoalOccupied = 2 => "goal_occupied",
         /// No path exists.
         NoPath = 3 => "no_path",
-        /// The planner ran out of time.
-        Timeout = 4 => "timeout",
+        /// The search's expansion budget ran out before it found the goal.
+        BudgetExhausted = 4 => "budget_exhausted",
         /// The request was malformed (non-finite numbers, outside the map).
         InvalidRequest = 5 => "invalid_request",
         /// The path has more points than a message holds.
@@ -375,7 +375,7 @@ impl Path {
 /// A request to the planner (request-response `plan`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/PlanRequest/v1")]
+#[type_name("strata/PlanRequest/v2")]
 #[serde(deny_unknown_fields)]
 pub struct PlanRequest {
     /// Stamp and sequence.
@@ -390,8 +390,8 @@ pub struct PlanRequest {
     pub reason: EnumField<PlanReason>,
     /// Which planner.
     pub planner: EnumField<PlannerKind>,
-    /// Time budget, milliseconds (0 = the planner's default).
-    pub timeout_ms: u32,
+    /// Search budget, expanded cells (0 = the planner's default `max_expansions`).
+    pub max_expansions: u32,
     /// Padding, always 0.
     #[serde(skip)]
     pub reserved: u32,

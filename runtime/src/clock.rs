@@ -14,6 +14,10 @@ pub fn monotonic_ns() -> u64 {
         tv_nsec: 0,
     };
     // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    #[allow(
+        clippy::disallowed_methods,
+        reason = "the one place that reads the OS clock"
+    )]
     let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
     assert_eq!(rc, 0, "CLOCK_MONOTONIC is always available");
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
@@ -82,7 +86,7 @@ impl Clock {
     /// Sleeps for `deployment` in deployment time. Only for tools and tests; processes wait in
     /// their WaitSet instead.
     pub fn sleep(&self, deployment: Duration) {
-        std::thread::sleep(self.to_wall(deployment));
+        pause(self.to_wall(deployment));
     }
 }
 
@@ -116,8 +120,15 @@ pub fn wait_until<T>(timeout: Duration, mut condition: impl FnMut() -> Option<T>
         if watch.elapsed() >= timeout {
             return None;
         }
-        std::thread::sleep(Duration::from_millis(5));
+        pause(Duration::from_millis(5));
     }
+}
+
+/// Pauses the calling thread for `wall` of wall time: for tools' polling loops, grace periods
+/// and retries. A process's work loop never pauses; it waits in its WaitSet.
+pub fn pause(wall: Duration) {
+    #[allow(clippy::disallowed_methods, reason = "the one place that sleeps")]
+    std::thread::sleep(wall);
 }
 
 #[cfg(test)]

@@ -82,7 +82,7 @@ pub fn retry_open<T, E>(mut open: impl FnMut() -> Result<T, E>) -> Result<T, E> 
             Err(e) if attempt >= 4 => return Err(e),
             Err(_) => {
                 attempt += 1;
-                std::thread::sleep(Duration::from_millis(10 << attempt));
+                crate::clock::pause(Duration::from_millis(10 << attempt));
             }
         }
     }

@@ -1,5 +1,6 @@
 //! Process-level tests: real deployments started with `strata up`, one at a time.
 
+mod architecture;
 mod calibrate;
 mod cli;
 mod harness;

@@ -220,7 +220,7 @@ cmd_timeout_ms = 300
         if let Some(t) = truth.take_latest().unwrap() {
             last = Some(t);
         }
-        std::thread::sleep(Duration::from_millis(20));
+        strata_runtime::clock::pause(Duration::from_millis(20));
     }
     let moving = last.expect("ground truth");
     assert!(moving.twist.v_mps > 0.3, "{moving:?}");

@@ -256,7 +256,7 @@ impl Mission {
             Ok(PlanFailure::GoalOccupied | PlanFailure::InvalidRequest) => {
                 self.finish(MissionState::Aborted, AbortReason::InvalidGoal)
             }
-            Ok(PlanFailure::Timeout) => self.finish(MissionState::Aborted, AbortReason::Timeout),
+            // No path within the search budget: for the mission, no path.
             _ => self.finish(MissionState::Aborted, AbortReason::NoPath),
         }
     }

@@ -204,12 +204,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     // A restarted executive resumes where the mission was: goals its predecessor finished are
     // not driven again.
     let mut skip = 0usize;
-    let mut previous = None;
-    let looked = std::time::Instant::now();
-    while previous.is_none() && looked.elapsed() < Duration::from_millis(300) {
-        previous = status_in.take_latest().ok().flatten();
-        std::thread::sleep(Duration::from_millis(10));
-    }
+    // The latched status arrives within moments of opening the subscriber, if there is one.
+    let previous = strata_runtime::clock::wait_until(Duration::from_millis(300), || {
+        status_in.take_latest().ok().flatten()
+    });
     drop(status_in);
     if let Some(last) = previous {
         let done = matches!(

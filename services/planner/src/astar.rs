@@ -22,6 +22,18 @@ pub struct GridPath {
     pub expanded: usize,
 }
 
+/// Why a bounded search gave no path.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum SearchError {
+    /// Every reachable cell was explored: there is no path (or an end is blocked).
+    #[error("no path")]
+    NoPath,
+    /// The expansion budget ran out first. Searches are bounded by work, not by a clock, so the
+    /// same request always gets the same answer.
+    #[error("expansion budget exhausted")]
+    BudgetExhausted,
+}
+
 /// Octile distance.
 pub fn octile(a: Cell, b: Cell) -> f64 {
     let dx = a.0.abs_diff(b.0) as f64;
@@ -80,6 +92,19 @@ impl AStar {
         start: Cell,
         goal: Cell,
     ) -> Option<GridPath> {
+        self.search_bounded(grid, costs, start, goal, usize::MAX)
+            .ok()
+    }
+
+    /// [`AStar::search_with_costs`] that expands at most `max_expansions` cells.
+    pub fn search_bounded(
+        &mut self,
+        grid: &Grid,
+        costs: Option<&[f64]>,
+        start: Cell,
+        goal: Cell,
+        max_expansions: usize,
+    ) -> Result<GridPath, SearchError> {
         if let Some(c) = costs {
             assert_eq!(c.len(), grid.cells().len(), "one cost per cell");
         }
@@ -89,7 +114,7 @@ impl AStar {
             "grid size changed"
         );
         if !grid.passable(start) || !grid.passable(goal) {
-            return None;
+            return Err(SearchError::NoPath);
         }
         self.generation = self.generation.wrapping_add(1);
         if self.generation == 0 {
@@ -114,10 +139,13 @@ impl AStar {
             if self.closed[ni] == gen {
                 continue;
             }
+            if expanded == max_expansions {
+                return Err(SearchError::BudgetExhausted);
+            }
             self.closed[ni] = gen;
             expanded += 1;
             if n == t {
-                return Some(self.path(n, expanded, start));
+                return Ok(self.path(n, expanded, start));
             }
             let (x, y) = (ni % w, ni / w);
             let gn = self.g[ni];
@@ -165,7 +193,7 @@ impl AStar {
                 relax(ni + w + 1, SQRT2, self);
             }
         }
-        None
+        Err(SearchError::NoPath)
     }
 
     fn path(&self, goal: u32, expanded: usize, start: Cell) -> GridPath {

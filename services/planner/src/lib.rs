@@ -1,7 +1,9 @@
 //! `strata-planner`: the episodic planner tier. The algorithms, their sources and worked cases
 //! are in `docs/planning.md`.
 //!
-//! - [`costmap`]: static map + observed obstacles (marked and cleared by laser beams), inflation, clearance costs;
+//! - [`costmap`]: static map + observed obstacles (marked and cleared by laser beams), inflation,
+//!   clearance costs;
+//! - [`episodic`]: the episodic planner, `EpisodicPlanner`: costmap, planners, smoothing, failures;
 //! - [`grid`]: occupancy grids and inflation by the robot radius;
 //! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting;
 //! - [`nf1`]: the NF1 wavefront;
@@ -18,6 +20,7 @@
 
 pub mod astar;
 pub mod costmap;
+pub mod episodic;
 pub mod grid;
 pub mod movingai;
 pub mod nf1;

@@ -10,6 +10,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
+use crate::astar::SearchError;
 use crate::grid::{Cell, Grid};
 
 /// An any-angle path.
@@ -98,11 +99,22 @@ fn euclid(a: Cell, b: Cell) -> f64 {
 /// The Euclidean heuristic is admissible for that cost. Theta* is not guaranteed optimal among
 /// all any-angle paths; its paths are usually close to the true shortest ones.
 pub fn search(grid: &Grid, costs: Option<&[f64]>, start: Cell, goal: Cell) -> Option<AnyAnglePath> {
+    search_bounded(grid, costs, start, goal, usize::MAX).ok()
+}
+
+/// [`search`] that expands at most `max_expansions` cells.
+pub fn search_bounded(
+    grid: &Grid,
+    costs: Option<&[f64]>,
+    start: Cell,
+    goal: Cell,
+    max_expansions: usize,
+) -> Result<AnyAnglePath, SearchError> {
     if let Some(c) = costs {
         assert_eq!(c.len(), grid.cells().len(), "one cost per cell");
     }
     if !grid.passable(start) || !grid.passable(goal) {
-        return None;
+        return Err(SearchError::NoPath);
     }
     let (w, h) = (grid.width(), grid.height());
     let n = w * h;
@@ -121,6 +133,9 @@ pub fn search(grid: &Grid, costs: Option<&[f64]>, start: Cell, goal: Cell) -> Op
         if closed[u] {
             continue;
         }
+        if expanded == max_expansions {
+            return Err(SearchError::BudgetExhausted);
+        }
         closed[u] = true;
         expanded += 1;
         let cu = at(u);
@@ -133,7 +148,7 @@ pub fn search(grid: &Grid, costs: Option<&[f64]>, start: Cell, goal: Cell) -> Op
             }
             cells.reverse();
             let length = cells.windows(2).map(|p| euclid(p[0], p[1])).sum();
-            return Some(AnyAnglePath {
+            return Ok(AnyAnglePath {
                 cells,
                 length,
                 cost: g[u],
@@ -177,7 +192,7 @@ pub fn search(grid: &Grid, costs: Option<&[f64]>, start: Cell, goal: Cell) -> Op
             }
         }
     }
-    None
+    Err(SearchError::NoPath)
 }
 
 #[cfg(test)]

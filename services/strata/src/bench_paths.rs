@@ -5,7 +5,7 @@
 //! and path length are recorded.
 
 use std::path::PathBuf;
-use std::time::Instant;
+use strata_runtime::clock::Stopwatch;
 
 use anyhow::Context as _;
 use rand::rngs::StdRng;
@@ -124,9 +124,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 planner: EnumField::new(kind),
                 ..Default::default()
             };
-            let t0 = Instant::now();
+            let watch = Stopwatch::start();
             let path = planner.plan(&request);
-            times.push(t0.elapsed().as_secs_f64() * 1e6);
+            times.push(watch.elapsed().as_secs_f64() * 1e6);
             let failure = path.failure.get();
             found.push((failure == Ok(PlanFailure::None)).then_some(path.length_m));
             match failure {

@@ -210,7 +210,7 @@ impl Feeds<'_> {
                     _ => {}
                 }
             } else {
-                std::thread::sleep(Duration::from_millis(1));
+                strata_runtime::clock::pause(Duration::from_millis(1));
             }
         }
     }
@@ -257,7 +257,7 @@ fn run_trial(
                 );
             }
             feeds.poll()?;
-            std::thread::sleep(Duration::from_millis(5));
+            strata_runtime::clock::pause(Duration::from_millis(5));
         }
         let square = SquareParams {
             side_m: options.side_m,
@@ -290,7 +290,7 @@ fn run_trial(
                         let odom = feeds.last_odom.map(|o| o.pose).unwrap_or_default();
                         feeds.send(driver.command(odom));
                     } else {
-                        std::thread::sleep(Duration::from_micros(500));
+                        strata_runtime::clock::pause(Duration::from_micros(500));
                     }
                 }
                 let (gt1, odo1) = feeds.settle(settle_ns, &watch, limit)?;

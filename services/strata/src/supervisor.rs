@@ -489,7 +489,7 @@ impl Supervisor {
                     clippy::disallowed_methods,
                     reason = "the SIGTERM grace period is wall time"
                 )]
-                std::thread::sleep(Duration::from_millis(5));
+                strata_runtime::clock::pause(Duration::from_millis(5));
             };
             if !stopped {
                 tracing::warn!(process = %p.spec.name, pid = p.pid, "did not stop in time, killing");

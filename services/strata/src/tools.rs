@@ -92,7 +92,7 @@ pub fn estop(target: &Target, engage: bool) -> anyhow::Result<()> {
     // iceoryx2 discards samples of a publisher that leaves before a subscriber connected to it:
     // stay long enough for the receivers (woken by the notification) to read it.
     if sent.is_some() {
-        std::thread::sleep(Duration::from_millis(500));
+        strata_runtime::clock::pause(Duration::from_millis(500));
     }
     drop(publisher);
     drop(node);
@@ -331,7 +331,7 @@ impl TopicVisitor for Echo<'_> {
                         writeln!(lock)?;
                         n += 1;
                     }
-                    None => std::thread::sleep(Duration::from_millis(2)),
+                    None => strata_runtime::clock::pause(Duration::from_millis(2)),
                 }
             }
             Ok(n)
@@ -354,7 +354,7 @@ impl TopicVisitor for Echo<'_> {
                 })?;
                 n += got as u64;
                 if got == 0 {
-                    std::thread::sleep(Duration::from_millis(2));
+                    strata_runtime::clock::pause(Duration::from_millis(2));
                 }
             }
             Ok(n)
@@ -400,7 +400,7 @@ impl TopicVisitor for Hz<'_> {
             while watch.elapsed() < self.window && !signals::termination_requested() {
                 let n = sub.for_each(|m| stamps.push(m.header().stamp_ns))?;
                 if n == 0 {
-                    std::thread::sleep(Duration::from_millis(1));
+                    strata_runtime::clock::pause(Duration::from_millis(1));
                 }
             }
             Ok((stamps.len() as u64, stamps))
@@ -414,7 +414,7 @@ impl TopicVisitor for Hz<'_> {
             while watch.elapsed() < self.window && !signals::termination_requested() {
                 let n = sub.for_each(|h, _| stamps.push(h.header().stamp_ns))?;
                 if n == 0 {
-                    std::thread::sleep(Duration::from_millis(1));
+                    strata_runtime::clock::pause(Duration::from_millis(1));
                 }
             }
             Ok((stamps.len() as u64, stamps))

@@ -1,0 +1,917 @@
+//! The episodic planner (docs/planning.md): a static map, laser observations and a request in,
+//! a [`Path`] out. It plans only when asked — a new goal, a blockage, a failure — and every
+//! answer is a pure function of its inputs: searches are bounded by an expansion budget, not by
+//! a clock, and nothing here logs, reads a clock or does IO.
+
+use std::path::PathBuf;
+
+use serde::Deserialize;
+use strata_core::grid::OccupancyGrid;
+use strata_interfaces::msg::{
+    GridInfo, LaserScan, Path, PlanFailure, PlanRequest, PlannerKind, Point2D, Pose2D,
+};
+use strata_interfaces::EnumField;
+
+use crate::astar::{AStar, SearchError};
+use crate::costmap::{Costmap, Frame};
+use crate::grid::{Cell, Grid};
+use crate::visgraph::{self, Roadmap};
+use crate::{nf1, smooth, thetastar};
+
+/// `[process.config]` of a planner process.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The static map: any world file the simulator reads (relative to the manifest).
+    pub map: Option<PathBuf>,
+    /// Costmap cell size, metres.
+    pub resolution_m: f64,
+    /// The planner used when a request asks for the default: `a_star`, `nf1`, `theta_star`
+    /// (any-angle) or `visibility_graph` (polygon worlds only).
+    pub planner: String,
+    /// Added to the robot's footprint radius for the lethal inflation, metres. Keep it at least
+    /// the behaviors' `safety_margin_m`, or paths run where the local planner will not drive.
+    pub inflation_margin_m: f64,
+    /// Width of the clearance-cost band beyond the inflation, metres.
+    pub clearance_gradient_m: f64,
+    /// Weight of the clearance cost: a step next to the inflation costs `1 + weight` times its
+    /// length.
+    pub clearance_weight: f64,
+    /// Extra clearance the smoothed path keeps where the A* path had it, metres.
+    pub smoothing_clearance_m: f64,
+    /// Add obstacles the laser observes to the costmap (cleared again by later beams).
+    pub observe_obstacles: bool,
+    /// How far a start inside the inflation may be moved to the nearest free cell, metres.
+    pub start_escape_m: f64,
+    /// Search budget when a request gives none: the most cells A* or Theta* expands before the
+    /// request fails as `budget_exhausted`. Work, not time, so the same request always gets the
+    /// same answer (4 million is a whole 2000 × 2000 grid).
+    pub max_expansions: u32,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Self {
+            map: None,
+            resolution_m: 0.05,
+            planner: "a_star".into(),
+            inflation_margin_m: 0.15,
+            clearance_gradient_m: 0.5,
+            clearance_weight: 3.0,
+            smoothing_clearance_m: 0.1,
+            observe_obstacles: true,
+            start_escape_m: 0.5,
+            max_expansions: 4_000_000,
+        }
+    }
+}
+
+impl Config {
+    /// The planner a request gets when it names none.
+    pub fn default_kind(&self) -> Option<PlannerKind> {
+        match self.planner.as_str() {
+            "a_star" => Some(PlannerKind::AStar),
+            "nf1" => Some(PlannerKind::Nf1),
+            "theta_star" => Some(PlannerKind::ThetaStar),
+            "visibility_graph" => Some(PlannerKind::VisibilityGraph),
+            _ => None,
+        }
+    }
+
+    /// Checks every setting; `Err` says which and why.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.map.is_none() {
+            return Err("map is required: the world file the planner plans on".into());
+        }
+        if !(self.resolution_m.is_finite() && self.resolution_m >= 0.01 && self.resolution_m <= 1.0)
+        {
+            return Err("resolution_m must be between 0.01 and 1".into());
+        }
+        if self.default_kind().is_none() {
+            return Err(format!(
+                "planner `{}` is unknown; expected `a_star`, `nf1`, `theta_star` or \
+                 `visibility_graph`",
+                self.planner
+            ));
+        }
+        strata_core::config::non_negative(&[
+            ("inflation_margin_m", self.inflation_margin_m),
+            ("clearance_gradient_m", self.clearance_gradient_m),
+            ("clearance_weight", self.clearance_weight),
+            ("smoothing_clearance_m", self.smoothing_clearance_m),
+            ("start_escape_m", self.start_escape_m),
+        ])?;
+        if self.max_expansions == 0 {
+            return Err("max_expansions must be positive".into());
+        }
+        Ok(())
+    }
+}
+
+/// The static obstacles as shapes, for the visibility graph (polygon worlds; grid worlds have
+/// none).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct ShapeMap {
+    /// The rectangle paths stay in (lower-left, upper-right), metres: the arena's walls.
+    pub bounds: ((f64, f64), (f64, f64)),
+    /// Polygons, as vertex lists, metres.
+    pub polygons: Vec<Vec<(f64, f64)>>,
+    /// Circles: centre and radius, metres.
+    pub circles: Vec<((f64, f64), f64)>,
+}
+
+/// The planner's state: the costmap and everything derived from it, rebuilt lazily when the
+/// observations change.
+pub struct EpisodicPlanner {
+    config: Config,
+    robot_radius_m: f64,
+    costmap: Costmap,
+    shapes: Option<ShapeMap>,
+    roadmap: Option<Roadmap>,
+    width: usize,
+    height: usize,
+    cache: Option<Derived>,
+    astar: AStar,
+    next_plan_id: u64,
+}
+
+struct Derived {
+    lethal: Grid,
+    comfort: Grid,
+    costs: Vec<f64>,
+}
+
+impl EpisodicPlanner {
+    /// A planner over `map` for a robot of `robot_radius_m`.
+    pub fn new(config: Config, robot_radius_m: f64, map: &OccupancyGrid) -> Self {
+        let grid = Grid::new(
+            map.width,
+            map.height,
+            map.blocked.iter().map(|b| !b).collect(),
+        );
+        let frame = Frame {
+            origin_x_m: map.origin.x_m,
+            origin_y_m: map.origin.y_m,
+            resolution_m: map.resolution_m,
+        };
+        let astar = AStar::new(&grid);
+        Self {
+            config,
+            robot_radius_m,
+            costmap: Costmap::new(grid, frame),
+            width: map.width,
+            height: map.height,
+            cache: None,
+            astar,
+            next_plan_id: 1,
+            shapes: None,
+            roadmap: None,
+        }
+    }
+
+    /// Also plans on `shapes` (the same static obstacles as the map, as polygons and circles),
+    /// which the visibility graph needs.
+    pub fn with_shapes(mut self, shapes: ShapeMap) -> Self {
+        self.shapes = Some(shapes);
+        self.roadmap = None;
+        self
+    }
+
+    /// How far the visibility graph grows obstacles: the lethal inflation plus one cell, as
+    /// the grid's inflation is measured between cell centres.
+    fn growth_m(&self) -> f64 {
+        self.robot_radius_m + self.config.inflation_margin_m + self.frame().resolution_m
+    }
+
+    /// The roadmap over the grown static shapes, built on first use.
+    fn roadmap(&mut self) -> Option<&Roadmap> {
+        if self.roadmap.is_none() {
+            let shapes = self.shapes.as_ref()?;
+            let r = self.growth_m();
+            let mut pieces: Vec<Vec<(f64, f64)>> = shapes
+                .polygons
+                .iter()
+                .flat_map(|p| visgraph::grow(p, r, 8))
+                .collect();
+            pieces.extend(
+                shapes
+                    .circles
+                    .iter()
+                    .map(|&(c, radius)| visgraph::circumscribed(c, radius + r, 12)),
+            );
+            let ((x0, y0), (x1, y1)) = shapes.bounds;
+            let map = Roadmap::new(pieces, ((x0 + r, y0 + r), (x1 - r, y1 - r)));
+            self.roadmap = Some(map);
+        }
+        self.roadmap.as_ref()
+    }
+
+    /// Obstacles not on the static shapes, as grown boxes: the laser's observations and the
+    /// request's blocked cells, clustered (cells within two cells of each other join).
+    fn extra_pieces(&self, blocked: &[Cell]) -> Vec<Vec<(f64, f64)>> {
+        let (w, h) = (self.width, self.height);
+        let mut mark = vec![false; w * h];
+        for c in self
+            .costmap
+            .observed_only()
+            .into_iter()
+            .chain(blocked.iter().copied())
+        {
+            mark[c.1 * w + c.0] = true;
+        }
+        let f = self.frame();
+        let r = self.growth_m();
+        let mut pieces = Vec::new();
+        let mut seen = vec![false; w * h];
+        for start in 0..w * h {
+            if !mark[start] || seen[start] {
+                continue;
+            }
+            seen[start] = true;
+            let mut stack = vec![start];
+            let (mut lo, mut hi) = ((usize::MAX, usize::MAX), (0, 0));
+            while let Some(i) = stack.pop() {
+                let (x, y) = (i % w, i / w);
+                lo = (lo.0.min(x), lo.1.min(y));
+                hi = (hi.0.max(x), hi.1.max(y));
+                for ny in y.saturating_sub(2)..(y + 3).min(h) {
+                    for nx in x.saturating_sub(2)..(x + 3).min(w) {
+                        let j = ny * w + nx;
+                        if mark[j] && !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+            let x0 = f.origin_x_m + lo.0 as f64 * f.resolution_m;
+            let y0 = f.origin_y_m + lo.1 as f64 * f.resolution_m;
+            let x1 = f.origin_x_m + (hi.0 + 1) as f64 * f.resolution_m;
+            let y1 = f.origin_y_m + (hi.1 + 1) as f64 * f.resolution_m;
+            pieces.extend(visgraph::grow(
+                &[(x0, y0), (x1, y0), (x1, y1), (x0, y1)],
+                r,
+                8,
+            ));
+        }
+        pieces
+    }
+
+    /// The costmap's frame.
+    pub fn frame(&self) -> Frame {
+        self.costmap.frame()
+    }
+
+    /// Grid size (columns, rows).
+    pub fn size(&self) -> (usize, usize) {
+        (self.width, self.height)
+    }
+
+    /// Adds a laser scan taken from `sensor` (the laser's map-frame pose) to the costmap.
+    pub fn observe(&mut self, scan: &LaserScan, sensor: Pose2D) {
+        let Ok(ranges) = scan.ranges_m.as_slice() else {
+            return;
+        };
+        let before = self.costmap.n_observed();
+        let mut changed = false;
+        for (i, &r) in ranges.iter().enumerate() {
+            if !r.is_finite() || r < scan.range_min_m {
+                continue;
+            }
+            let hit = r < scan.range_max_m;
+            let r = f64::from(r.min(scan.range_max_m));
+            let a = sensor.theta_rad
+                + f64::from(scan.angle_min_rad)
+                + f64::from(scan.angle_increment_rad) * i as f64;
+            let end = (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin());
+            changed |= self.costmap.add_beam((sensor.x_m, sensor.y_m), end, hit);
+        }
+        if changed || self.costmap.n_observed() != before {
+            self.cache = None;
+        }
+    }
+
+    fn derived(&mut self) -> &Derived {
+        if self.cache.is_none() {
+            let radius = self.robot_radius_m + self.config.inflation_margin_m;
+            let lethal = self.costmap.planning_grid(radius);
+            let comfort = self
+                .costmap
+                .planning_grid(radius + self.config.smoothing_clearance_m);
+            let frame = self.costmap.frame();
+            let occupancy = OccupancyGrid {
+                origin: Point2D {
+                    x_m: frame.origin_x_m,
+                    y_m: frame.origin_y_m,
+                },
+                width: self.width,
+                height: self.height,
+                resolution_m: frame.resolution_m,
+                blocked: lethal.cells().iter().map(|p| !p).collect(),
+            };
+            let field = occupancy.distance_field();
+            let (g, wgt) = (
+                self.config.clearance_gradient_m.max(1e-9),
+                self.config.clearance_weight,
+            );
+            let mut costs = vec![0.0; self.width * self.height];
+            for r in 0..self.height {
+                for c in 0..self.width {
+                    let (x, y) = occupancy.centre((c, r));
+                    let d = field.distance(x, y);
+                    costs[r * self.width + c] = wgt * (1.0 - d / g).max(0.0);
+                }
+            }
+            self.cache = Some(Derived {
+                lethal,
+                comfort,
+                costs,
+            });
+        }
+        self.cache.as_ref().expect("just built")
+    }
+
+    /// The lethal planning grid (true = passable) as it stands.
+    pub fn planning_grid(&mut self) -> Grid {
+        self.derived().lethal.clone()
+    }
+
+    fn cell_of(&self, x: f64, y: f64) -> Option<Cell> {
+        self.costmap.frame().cell(x, y, self.width, self.height)
+    }
+
+    fn centre(&self, (c, r): Cell) -> Point2D {
+        let f = self.costmap.frame();
+        Point2D {
+            x_m: f.origin_x_m + (c as f64 + 0.5) * f.resolution_m,
+            y_m: f.origin_y_m + (r as f64 + 0.5) * f.resolution_m,
+        }
+    }
+
+    /// The nearest passable cell to `from` within `max_m` (breadth-first over cells).
+    fn escape(grid: &Grid, from: Cell, max_cells: usize) -> Option<Cell> {
+        if grid.passable(from) {
+            return Some(from);
+        }
+        let mut best: Option<(usize, Cell)> = None;
+        let r = max_cells as i64;
+        for dy in -r..=r {
+            for dx in -r..=r {
+                let d2 = (dx * dx + dy * dy) as usize;
+                if d2 > max_cells * max_cells {
+                    continue;
+                }
+                let (x, y) = (from.0 as i64 + dx, from.1 as i64 + dy);
+                if x < 0 || y < 0 || x as usize >= grid.width() || y as usize >= grid.height() {
+                    continue;
+                }
+                let c = (x as usize, y as usize);
+                if grid.passable(c) && best.is_none_or(|(b, _)| d2 < b) {
+                    best = Some((d2, c));
+                }
+            }
+        }
+        best.map(|(_, c)| c)
+    }
+
+    /// Answers one plan request. A successful path gets the next plan id; a failed one carries
+    /// plan id 0 and the failure.
+    pub fn plan(&mut self, req: &PlanRequest) -> Path {
+        // The derived grids are used in place, not copied per request.
+        self.derived();
+        let derived = self.cache.take().expect("just built");
+        let path = self.plan_on(req, &derived);
+        self.cache = Some(derived);
+        path
+    }
+
+    fn plan_on(&mut self, req: &PlanRequest, derived: &Derived) -> Path {
+        let fail = |failure: PlanFailure| Path {
+            goal_id: req.goal_id,
+            failure: EnumField::new(failure),
+            ..Default::default()
+        };
+        let finite = [req.start.x_m, req.start.y_m, req.goal.x_m, req.goal.y_m]
+            .iter()
+            .all(|v| v.is_finite());
+        let kind = match req.planner.get() {
+            Ok(PlannerKind::Default) => self.config.default_kind().unwrap_or(PlannerKind::AStar),
+            // The visibility graph needs polygons; a grid world has none.
+            Ok(PlannerKind::VisibilityGraph) if self.shapes.is_none() => {
+                return fail(PlanFailure::InvalidRequest);
+            }
+            Ok(k) => k,
+            Err(_) => return fail(PlanFailure::InvalidRequest),
+        };
+        let (Some(start), Some(goal), true) = (
+            self.cell_of(req.start.x_m, req.start.y_m),
+            self.cell_of(req.goal.x_m, req.goal.y_m),
+            finite,
+        ) else {
+            return fail(PlanFailure::InvalidRequest);
+        };
+        let Ok(blocked) = req.blocked_cells.as_slice() else {
+            return fail(PlanFailure::InvalidRequest);
+        };
+        let budget = if req.max_expansions == 0 {
+            self.config.max_expansions
+        } else {
+            req.max_expansions
+        } as usize;
+        let escape_cells =
+            (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
+        let (w, h) = (self.width, self.height);
+        let (comfort, costs) = (&derived.comfort, derived.costs.as_slice());
+        // The request's blocked cells that lie on the grid.
+        let blocked: Vec<Cell> = blocked
+            .iter()
+            .filter(|c| c.col >= 0 && c.row >= 0 && (c.col as usize) < w && (c.row as usize) < h)
+            .map(|c| (c.col as usize, c.row as usize))
+            .collect();
+        let with_blocked;
+        let lethal = if blocked.is_empty() {
+            &derived.lethal
+        } else {
+            let mut cells = derived.lethal.cells().to_vec();
+            for &(c, r) in &blocked {
+                cells[r * w + c] = false;
+            }
+            with_blocked = Grid::new(w, h, cells);
+            &with_blocked
+        };
+        if !lethal.passable(goal) {
+            return fail(PlanFailure::GoalOccupied);
+        }
+        let Some(entry) = Self::escape(lethal, start, escape_cells) else {
+            return fail(PlanFailure::StartOccupied);
+        };
+        let start_point = Point2D {
+            x_m: req.start.x_m,
+            y_m: req.start.y_m,
+        };
+        let goal_point = Point2D {
+            x_m: req.goal.x_m,
+            y_m: req.goal.y_m,
+        };
+        let mut points: Vec<Point2D> = if kind == PlannerKind::VisibilityGraph {
+            let extra = self.extra_pieces(&blocked);
+            let escape_m = self.config.start_escape_m;
+            let step_m = self.frame().resolution_m / 2.0;
+            let Some(roadmap) = self.roadmap() else {
+                return fail(PlanFailure::InvalidRequest);
+            };
+            let p = |q: Point2D| (q.x_m, q.y_m);
+            if !roadmap.free(p(goal_point), &extra) {
+                return fail(PlanFailure::GoalOccupied);
+            }
+            // A start inside the grown shapes leaves them for the nearest free point.
+            let Some(from) = roadmap.nearest_free(p(start_point), &extra, escape_m, step_m) else {
+                return fail(PlanFailure::StartOccupied);
+            };
+            let Some((route, _)) = roadmap.shortest_path(from, p(goal_point), &extra) else {
+                return fail(PlanFailure::NoPath);
+            };
+            let mut points = vec![start_point];
+            points.extend(
+                route
+                    .iter()
+                    .skip(usize::from(from == p(start_point)))
+                    .map(|&(x, y)| Point2D { x_m: x, y_m: y }),
+            );
+            points
+        } else {
+            let cells = match kind {
+                // The wavefront visits each cell once: bounded by the (bounded) map.
+                PlannerKind::Nf1 => {
+                    let values = nf1::wavefront(lethal, goal);
+                    nf1::descend(lethal, &values, entry).ok_or(SearchError::NoPath)
+                }
+                PlannerKind::ThetaStar => {
+                    thetastar::search_bounded(lethal, Some(costs), entry, goal, budget)
+                        .map(|p| p.cells)
+                }
+                _ => self
+                    .astar
+                    .search_bounded(lethal, Some(costs), entry, goal, budget)
+                    .map(|p| p.cells),
+            };
+            let cells = match cells {
+                Ok(cells) => cells,
+                Err(SearchError::NoPath) => return fail(PlanFailure::NoPath),
+                Err(SearchError::BudgetExhausted) => return fail(PlanFailure::BudgetExhausted),
+            };
+            // Smooth where the path keeps the extra clearance; where it runs through a passage
+            // narrower than that, line of sight fails and the A* cells stay. Theta*'s corners
+            // are already in sight of each other.
+            let corners = if kind == PlannerKind::ThetaStar {
+                cells
+            } else {
+                smooth::smooth(comfort, &cells)
+            };
+            let mut points: Vec<Point2D> = Vec::with_capacity(corners.len() + 1);
+            points.push(start_point);
+            for &c in corners.iter().skip(1) {
+                points.push(self.centre(c));
+            }
+            if points.len() > 1 {
+                points.pop();
+            }
+            points.push(goal_point);
+            points
+        };
+        // The exact start and goal lie inside their cells, not at the centres the smoothing
+        // checked: where the segment to or from them would graze the inflation, go through the
+        // cell centre.
+        let n = points.len();
+        if n >= 2 && !self.segment_clear(lethal, points[n - 2], points[n - 1]) {
+            points.insert(n - 1, self.centre(goal));
+        }
+        if points.len() >= 2 && !self.segment_clear(lethal, points[0], points[1]) {
+            points.insert(1, self.centre(entry));
+        }
+        let mut path = Path {
+            goal_id: req.goal_id,
+            ..Default::default()
+        };
+        if path.points.set(&points).is_err() {
+            return fail(PlanFailure::TooLong);
+        }
+        path.length_m = points
+            .windows(2)
+            .map(|p| (p[1].x_m - p[0].x_m).hypot(p[1].y_m - p[0].y_m))
+            .sum();
+        path.plan_id = self.next_plan_id;
+        self.next_plan_id += 1;
+        path
+    }
+
+    /// Whether the segment a–b crosses only passable cells of `grid` (sampled every quarter
+    /// cell).
+    fn segment_clear(&self, grid: &Grid, a: Point2D, b: Point2D) -> bool {
+        let res = self.frame().resolution_m;
+        let n = ((b.x_m - a.x_m).hypot(b.y_m - a.y_m) / (res / 4.0))
+            .ceil()
+            .max(1.0) as usize;
+        (0..=n).all(|k| {
+            let t = k as f64 / n as f64;
+            self.cell_of(a.x_m + (b.x_m - a.x_m) * t, a.y_m + (b.y_m - a.y_m) * t)
+                .is_some_and(|c| grid.passable(c))
+        })
+    }
+
+    /// The planning grid as a `map` message: header and one byte per cell
+    /// ([`GridInfo::FREE`] / [`GridInfo::OCCUPIED`]), row 0 at the lowest y.
+    pub fn map_message(&mut self) -> (GridInfo, Vec<u8>) {
+        let frame = self.frame();
+        let info = GridInfo {
+            width_cells: self.width as u32,
+            height_cells: self.height as u32,
+            resolution_m: frame.resolution_m,
+            origin: Pose2D {
+                x_m: frame.origin_x_m,
+                y_m: frame.origin_y_m,
+                theta_rad: 0.0,
+            },
+            ..Default::default()
+        };
+        let bytes = self
+            .derived()
+            .lethal
+            .cells()
+            .iter()
+            .map(|&p| {
+                if p {
+                    GridInfo::FREE
+                } else {
+                    GridInfo::OCCUPIED
+                }
+            })
+            .collect();
+        (info, bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use strata_interfaces::msg::Cell as MsgCell;
+
+    /// A 6 m × 3 m room (0.05 m cells) with a wall at x = 3 m and a door at y ∈ [1.0, 2.0].
+    fn room() -> OccupancyGrid {
+        let (w, h, res) = (120usize, 60usize, 0.05);
+        let mut blocked = vec![false; w * h];
+        for r in 0..h {
+            for c in 0..w {
+                let (x, y) = ((c as f64 + 0.5) * res, (r as f64 + 0.5) * res);
+                let wall = (2.9..3.1).contains(&x) && !(1.0..2.0).contains(&y);
+                let edge = r == 0 || c == 0 || r == h - 1 || c == w - 1;
+                blocked[r * w + c] = wall || edge;
+            }
+        }
+        OccupancyGrid {
+            origin: Point2D::default(),
+            width: w,
+            height: h,
+            resolution_m: res,
+            blocked,
+        }
+    }
+
+    fn request(sx: f64, sy: f64, gx: f64, gy: f64) -> PlanRequest {
+        PlanRequest {
+            goal_id: 7,
+            start: Pose2D {
+                x_m: sx,
+                y_m: sy,
+                theta_rad: 0.0,
+            },
+            goal: Pose2D {
+                x_m: gx,
+                y_m: gy,
+                theta_rad: 0.0,
+            },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn plans_through_the_door_and_keeps_clear_of_the_inflation() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let path = p.plan(&request(1.0, 1.5, 5.0, 1.5));
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        assert_eq!(path.plan_id, 1);
+        let pts = path.points.as_slice().unwrap();
+        assert_eq!((pts[0].x_m, pts[0].y_m), (1.0, 1.5));
+        assert_eq!(pts.last().map(|q| (q.x_m, q.y_m)), Some((5.0, 1.5)));
+        // Smoothed where the path has room; through the narrow door the cells stay.
+        assert!(pts.len() < 30, "smoothed: {} points", pts.len());
+        // Every segment stays out of the lethal inflation.
+        let field = map.distance_field();
+        for s in pts.windows(2) {
+            for k in 0..=50 {
+                let t = k as f64 / 50.0;
+                let (x, y) = (
+                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
+                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
+                );
+                assert!(field.distance(x, y) >= 0.25, "({x:.2}, {y:.2}) too close");
+            }
+        }
+        assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
+        // NF1 finds a path too.
+        let mut req = request(1.0, 1.5, 5.0, 1.5);
+        req.planner = EnumField::new(PlannerKind::Nf1);
+        assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::None));
+        // And Theta*, in a few straight segments clear of the inflation.
+        req.planner = EnumField::new(PlannerKind::ThetaStar);
+        let path = p.plan(&req);
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        let pts = path.points.as_slice().unwrap();
+        assert!(pts.len() <= 6, "{pts:?}");
+        assert_clear(&field, pts, 0.25);
+        assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
+    }
+
+    fn assert_clear(field: &strata_core::grid::DistanceField, pts: &[Point2D], min_m: f64) {
+        for s in pts.windows(2) {
+            for k in 0..=50 {
+                let t = f64::from(k) / 50.0;
+                let (x, y) = (
+                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
+                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
+                );
+                assert!(field.distance(x, y) >= min_m, "({x:.2}, {y:.2}) too close");
+            }
+        }
+    }
+
+    /// The room's wall as shapes.
+    fn room_shapes() -> ShapeMap {
+        let rect =
+            |x0: f64, y0: f64, x1: f64, y1: f64| vec![(x0, y0), (x1, y0), (x1, y1), (x0, y1)];
+        ShapeMap {
+            bounds: ((0.05, 0.05), (5.95, 2.95)),
+            polygons: vec![rect(2.9, 0.0, 3.1, 1.0), rect(2.9, 2.0, 3.1, 3.0)],
+            circles: vec![((1.5, 2.4), 0.1)],
+        }
+    }
+
+    #[test]
+    fn the_visibility_graph_plans_through_the_door_on_grown_shapes() {
+        let map = room();
+        let field = map.distance_field();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map).with_shapes(room_shapes());
+        let mut req = request(1.0, 1.2, 5.0, 1.8);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        let path = p.plan(&req);
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        let pts = path.points.as_slice().unwrap();
+        // Start, the two grown door posts' corners it turns at, goal.
+        assert!(pts.len() <= 5, "{pts:?}");
+        assert_eq!((pts[0].x_m, pts[0].y_m), (1.0, 1.2));
+        assert_eq!(pts.last().map(|q| (q.x_m, q.y_m)), Some((5.0, 1.8)));
+        // Grown by the radius, the margin and a cell: 0.45 m from the walls everywhere.
+        assert_clear(&field, pts, 0.25 + 0.15);
+        assert!(
+            path.length_m < 4.3 && path.length_m >= (16.0f64 + 0.36).sqrt(),
+            "{}",
+            path.length_m
+        );
+        // The default planner answers the same request no shorter than the roadmap.
+        let grid_path = p.plan(&request(1.0, 1.2, 5.0, 1.8));
+        assert!(grid_path.length_m + 1e-6 >= path.length_m - 0.1);
+        // The door's cells blocked: no path; a goal in a grown shape: occupied.
+        let cells: Vec<MsgCell> = (18..42)
+            .flat_map(|row| (56..64).map(move |col| MsgCell { col, row }))
+            .collect();
+        req.blocked_cells.set(&cells).unwrap();
+        assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::NoPath));
+        let mut req = request(1.0, 1.2, 3.3, 0.5);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        assert_eq!(p.plan(&req).failure.get(), Ok(PlanFailure::GoalOccupied));
+        // Without shapes (a grid world) the request is refused.
+        let mut grid_only = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let mut req = request(1.0, 1.2, 5.0, 1.8);
+        req.planner = EnumField::new(PlannerKind::VisibilityGraph);
+        assert_eq!(
+            grid_only.plan(&req).failure.get(),
+            Ok(PlanFailure::InvalidRequest)
+        );
+    }
+
+    #[test]
+    fn the_expansion_budget_decides_and_the_same_request_gets_the_same_answer() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let mut req = request(1.0, 1.5, 5.0, 1.5);
+        let full = p.plan(&req);
+        assert_eq!(full.failure.get(), Ok(PlanFailure::None));
+        for kind in [PlannerKind::AStar, PlannerKind::ThetaStar] {
+            req.planner = EnumField::new(kind);
+            req.max_expansions = 10;
+            let a = p.plan(&req);
+            assert_eq!(
+                a.failure.get(),
+                Ok(PlanFailure::BudgetExhausted),
+                "{kind:?}"
+            );
+            req.max_expansions = 0; // the config's default: ample
+            let (b, c) = (p.plan(&req), p.plan(&req));
+            assert_eq!(b.failure.get(), Ok(PlanFailure::None), "{kind:?}");
+            assert_eq!(
+                (b.points.as_slice().unwrap(), b.length_m),
+                (c.points.as_slice().unwrap(), c.length_m),
+                "{kind:?} is a function of the request"
+            );
+        }
+        let config = Config {
+            max_expansions: 10,
+            ..Config::default()
+        };
+        let mut tight = EpisodicPlanner::new(config, 0.25, &map);
+        let req = request(1.0, 1.5, 5.0, 1.5);
+        assert_eq!(
+            tight.plan(&req).failure.get(),
+            Ok(PlanFailure::BudgetExhausted)
+        );
+    }
+
+    #[test]
+    fn failures_name_their_reason() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let f = |p: &mut EpisodicPlanner, r: PlanRequest| p.plan(&r).failure.get().unwrap();
+        assert_eq!(
+            f(&mut p, request(1.0, 1.5, 3.0, 0.5)),
+            PlanFailure::GoalOccupied
+        );
+        assert_eq!(
+            f(&mut p, request(1.0, 1.5, 9.0, 1.5)),
+            PlanFailure::InvalidRequest
+        );
+        assert_eq!(
+            f(&mut p, request(f64::NAN, 1.5, 5.0, 1.5)),
+            PlanFailure::InvalidRequest
+        );
+        // A start just inside the inflation escapes to the nearest free cell.
+        assert_eq!(f(&mut p, request(0.15, 1.5, 5.0, 1.5)), PlanFailure::None);
+        // Blocking the door's cells leaves no path.
+        let mut req = request(1.0, 1.5, 5.0, 1.5);
+        let cells: Vec<MsgCell> = (18..42)
+            .flat_map(|row| (56..64).map(move |col| MsgCell { col, row }))
+            .collect();
+        req.blocked_cells.set(&cells).unwrap();
+        assert_eq!(f(&mut p, req), PlanFailure::NoPath);
+    }
+
+    #[test]
+    fn an_observed_obstacle_in_the_door_is_planned_around_until_it_clears() {
+        let map = room();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        // A scan from (2.0, 1.5) facing +x: the door is closed by something at x = 3.0.
+        let mut scan = LaserScan {
+            angle_min_rad: -0.5,
+            angle_increment_rad: 1.0 / 59.0,
+            range_min_m: 0.05,
+            range_max_m: 8.0,
+            ..Default::default()
+        };
+        let sensor = Pose2D {
+            x_m: 2.0,
+            y_m: 1.5,
+            theta_rad: 0.0,
+        };
+        let ranges: Vec<f32> = (0..60)
+            .map(|i| {
+                let a = -0.5 + 1.0 / 59.0 * f64::from(i);
+                (1.0 / a.cos()) as f32
+            })
+            .collect();
+        scan.ranges_m.set(&ranges).unwrap();
+        p.observe(&scan, sensor);
+        let mut p = p.with_shapes(room_shapes());
+        let kinds = [
+            PlannerKind::AStar,
+            PlannerKind::ThetaStar,
+            PlannerKind::VisibilityGraph,
+        ];
+        let plan = |p: &mut EpisodicPlanner, kind| {
+            let mut req = request(1.0, 1.5, 5.0, 1.5);
+            req.planner = EnumField::new(kind);
+            p.plan(&req).failure.get()
+        };
+        for kind in kinds {
+            assert_eq!(plan(&mut p, kind), Ok(PlanFailure::NoPath), "{kind:?}");
+        }
+        // The obstacle is gone: beams pass through the door.
+        let far: Vec<f32> = vec![7.9; 60];
+        scan.ranges_m.set(&far).unwrap();
+        p.observe(&scan, sensor);
+        for kind in kinds {
+            assert_eq!(plan(&mut p, kind), Ok(PlanFailure::None), "{kind:?}");
+        }
+    }
+
+    mod properties {
+        use super::*;
+        use proptest::prelude::*;
+
+        proptest! {
+            #![proptest_config(ProptestConfig::with_cases(48))]
+
+            /// On random maps, a planned path's segments never cross the lethal inflation
+            /// (apart from the start escaping it), and its ends are the request's.
+            #[test]
+            fn paths_never_cross_the_inflated_obstacles(
+                blocks in proptest::collection::vec((0usize..60, 0usize..40, 1usize..6), 0..25),
+                sx in 0.5..2.5f64, sy in 0.5..1.5f64, gx in 0.5..2.5f64, gy in 0.5..1.5f64,
+                kind in prop_oneof![
+                    Just(PlannerKind::AStar),
+                    Just(PlannerKind::Nf1),
+                    Just(PlannerKind::ThetaStar),
+                ],
+            ) {
+                let (w, h) = (60usize, 40usize);
+                let mut blocked = vec![false; w * h];
+                for (c, r, size) in blocks {
+                    for dr in 0..size {
+                        for dc in 0..size {
+                            if c + dc < w && r + dr < h {
+                                blocked[(r + dr) * w + c + dc] = true;
+                            }
+                        }
+                    }
+                }
+                let map = OccupancyGrid {
+                    origin: Point2D::default(),
+                    width: w,
+                    height: h,
+                    resolution_m: 0.05,
+                    blocked,
+                };
+                let config = Config { start_escape_m: 0.0, ..Config::default() };
+                let mut p = EpisodicPlanner::new(config, 0.1, &map);
+                let mut req = request(sx, sy, gx, gy);
+                req.planner = EnumField::new(kind);
+                let path = p.plan(&req);
+                if path.failure.get() == Ok(PlanFailure::None) {
+                    let lethal = p.planning_grid();
+                    let pts = path.points.as_slice().unwrap();
+                    prop_assert_eq!((pts[0].x_m, pts[0].y_m), (sx, sy));
+                    let last = pts[pts.len() - 1];
+                    prop_assert_eq!((last.x_m, last.y_m), (gx, gy));
+                    for s in pts.windows(2) {
+                        for k in 0..=40 {
+                            let t = f64::from(k) / 40.0;
+                            let (x, y) = (s[0].x_m + (s[1].x_m - s[0].x_m) * t, s[0].y_m + (s[1].y_m - s[0].y_m) * t);
+                            let c = p.frame().cell(x, y, w, h).unwrap();
+                            prop_assert!(lethal.passable(c), "({x:.3}, {y:.3}) in the inflation");
+                        }
+                    }
+                    prop_assert!(path.length_m.is_finite() && path.length_m > 0.0);
+                }
+            }
+        }
+    }
+}
