@@ -7,6 +7,29 @@ use strata_interfaces::msg::Point2D;
 
 use crate::FileError;
 
+/// The most cells a map may have: 16 Mi cells (4096 × 4096). The planner keeps several values
+/// per cell (costmap layers, inflation, clearance costs, a distance field, search buffers — about
+/// 60 bytes), so this bounds a planner at about 1 GiB. A world that would rasterise to more is
+/// refused by `strata check`, not discovered by a capacity overflow at start.
+pub const MAX_CELLS: usize = 1 << 24;
+
+/// Checks a `width × height` grid against [`MAX_CELLS`]; `Err` says how big it would be.
+pub fn check_size(width: f64, height: f64) -> Result<(usize, usize), String> {
+    let fits = width.is_finite()
+        && height.is_finite()
+        && width >= 1.0
+        && height >= 1.0
+        && width * height <= MAX_CELLS as f64;
+    if !fits {
+        return Err(format!(
+            "a {width} × {height} grid has {:.3e} cells; at most {MAX_CELLS} (4096 × 4096) are \
+             allowed: make the map smaller or its cells larger",
+            width * height
+        ));
+    }
+    Ok((width as usize, height as usize))
+}
+
 /// A grid as the file lists it: row 0 is the file's first row (the top of the map).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct FileGrid {
@@ -52,12 +75,7 @@ pub fn parse_movingai(file: &Path, text: &str) -> Result<FileGrid, FileError> {
     }
     let width = width.ok_or_else(|| err(None, "missing width".into()))?;
     let height = height.ok_or_else(|| err(None, "missing height".into()))?;
-    if width == 0 || height == 0 || width.saturating_mul(height) > 64 << 20 {
-        return Err(err(
-            None,
-            "map size must be between 1 and 64 Mi cells".into(),
-        ));
-    }
+    check_size(width as f64, height as f64).map_err(|m| err(None, m))?;
     let mut passable = Vec::with_capacity(width * height);
     let mut rows = 0;
     for (n, line) in lines {

@@ -205,7 +205,8 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, FileError> {
     let img = image::open(&image_path)
         .map_err(|e| FileError::at(&image_path, None, format!("cannot read the map image: {e}")))?
         .to_luma8();
-    let (width, height) = (img.width() as usize, img.height() as usize);
+    let (width, height) = crate::grid::check_size(f64::from(img.width()), f64::from(img.height()))
+        .map_err(|m| FileError::at(&image_path, None, m))?;
     let mut blocked = vec![true; width * height];
     for (x, y, px) in img.enumerate_pixels() {
         let value = f64::from(px.0[0]) / 255.0;
@@ -523,10 +524,11 @@ impl World {
     /// appear later) as an occupancy grid of `resolution_m` cells over [`World::bounds`]: a cell
     /// is blocked when its centre lies within half a cell of an obstacle or inside one.
     /// `None` for open space.
-    pub fn rasterize(&self, resolution_m: f64) -> Option<Grid> {
-        let (lo, hi) = self.bounds()?;
-        let width = ((hi.x_m - lo.x_m) / resolution_m).ceil().max(1.0) as usize;
-        let height = ((hi.y_m - lo.y_m) / resolution_m).ceil().max(1.0) as usize;
+    pub fn rasterize(&self, resolution_m: f64) -> Result<Option<Grid>, String> {
+        let Some((width, height)) = self.raster_size(resolution_m)? else {
+            return Ok(None);
+        };
+        let (lo, _) = self.bounds().expect("a raster size means bounds");
         let mut out = Grid {
             origin: lo,
             width,
@@ -542,7 +544,23 @@ impl World {
                     on_grid || self.shape_distance(Point2D { x_m: x, y_m: y }) < 0.5 * resolution_m;
             }
         }
-        Some(out)
+        Ok(Some(out))
+    }
+
+    /// The size in cells of [`World::rasterize`]'s grid at `resolution_m` (`None` for open
+    /// space), or why it would be too large (more than [`crate::grid::MAX_CELLS`]).
+    pub fn raster_size(&self, resolution_m: f64) -> Result<Option<(usize, usize)>, String> {
+        if !(resolution_m.is_finite() && resolution_m > 0.0) {
+            return Err(format!("resolution {resolution_m} m must be positive"));
+        }
+        let Some((lo, hi)) = self.bounds() else {
+            return Ok(None);
+        };
+        let width = ((hi.x_m - lo.x_m) / resolution_m).ceil().max(1.0);
+        let height = ((hi.y_m - lo.y_m) / resolution_m).ceil().max(1.0);
+        crate::grid::check_size(width, height)
+            .map(Some)
+            .map_err(|m| format!("at {resolution_m} m cells, {m}"))
     }
 
     /// Distance to the walls, circles and polygons (not the grid), negative inside.
@@ -897,6 +915,27 @@ mod tests {
         std::fs::write(dir.join("bad2.yaml"), "image: m.pgm\nresolution: [\n").unwrap();
         assert!(load_ros_map(&dir.join("bad2.yaml")).is_err());
         let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_world_too_large_to_rasterise_is_refused_before_allocating() {
+        let mut w = World::open_space();
+        assert_eq!(w.raster_size(0.05), Ok(None), "open space has no grid");
+        w.arena = Some(Arena {
+            width_m: 1e9,
+            height_m: 1e9,
+        });
+        let err = w.raster_size(0.05).unwrap_err();
+        assert!(err.contains("at most 16777216"), "{err}");
+        assert!(w.rasterize(0.05).is_err());
+        assert!(w.raster_size(f64::NAN).is_err() && w.raster_size(0.0).is_err());
+        w.arena = Some(Arena {
+            width_m: 10.0,
+            height_m: 5.0,
+        });
+        // 10 m × 5 m at 5 cm.
+        assert_eq!(w.raster_size(0.05), Ok(Some((200, 100))));
+        assert_eq!(w.rasterize(0.05).unwrap().unwrap().blocked.len(), 200 * 100);
     }
 
     #[test]

@@ -43,6 +43,33 @@ fn check_rejects(text: &str, expected: &[&str]) {
 }
 
 #[test]
+fn check_refuses_worlds_and_rates_that_would_crash_or_hang_the_processes() {
+    // A 1e9 m arena rasterises to 4e20 cells: refused at check time, naming the setting.
+    let dir = TempDir::new(&unique("huge"));
+    let world = dir.0.join("huge.toml");
+    std::fs::write(&world, "[arena]\nwidth_m = 1e9\nheight_m = 1e9\n").unwrap();
+    let default_world = repo_root().join("deploy/worlds/default.toml");
+    let default_world = std::fs::canonicalize(default_world).unwrap();
+    let robot = deploy_manifest("robot");
+    assert!(robot.contains(default_world.to_str().unwrap()));
+    let huge = robot.replace(default_world.to_str().unwrap(), world.to_str().unwrap());
+    check_rejects(
+        &huge,
+        &[
+            "bad.toml:",
+            "huge.toml is too large",
+            "at most 16777216",
+            "resolution_m",
+        ],
+    );
+    // A physics rate of 1e12 Hz would be a step of 0 ns.
+    check_rejects(
+        &robot.replace("physics_hz = 1000.0", "physics_hz = 1e12"),
+        &["bad.toml:", "physics_hz must be between 100 and 200000"],
+    );
+}
+
+#[test]
 fn check_refuses_an_unknown_planner_or_avoidance_and_lists_the_known_ones() {
     let robot = deploy_manifest("robot");
     check_rejects(

@@ -62,12 +62,15 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     );
     let world = strata_core::world::load(&options.world)
         .with_context(|| format!("loading {}", options.world.display()))?;
-    let map = world.rasterize(options.resolution_m).ok_or_else(|| {
-        anyhow::anyhow!(
-            "{} is open space: nothing to plan on",
-            options.world.display()
-        )
-    })?;
+    let map = world
+        .rasterize(options.resolution_m)
+        .map_err(anyhow::Error::msg)?
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{} is open space: nothing to plan on",
+                options.world.display()
+            )
+        })?;
     let config = Config {
         resolution_m: options.resolution_m,
         ..Config::default()

@@ -37,14 +37,12 @@ pub const SERVICES: &[ServiceEntry] = &[
         summary: "episodic planner: plan requests on a laser-fed costmap (A*, NF1, Theta*, visibility graph), latched path",
         check: |spec, _| {
             let config = strata_planner::service::check_config(spec)?;
-            static_world(spec, config.map.as_deref()).map(|_| ())
+            static_map(spec, config.map.as_deref(), config.resolution_m, "resolution_m").map(|_| ())
         },
         run: |ctx| {
             let config = strata_planner::service::check_config(&ctx.process)?;
             let world = static_world(&ctx.process, config.map.as_deref())?;
-            let map = world
-                .as_ref()
-                .and_then(|w| w.rasterize(config.resolution_m))
+            let map = raster(&ctx.process, world.as_ref(), config.resolution_m, "resolution_m")?
                 .ok_or_else(|| {
                     anyhow::anyhow!("the planner's map is open space: nothing to plan on")
                 })?;
@@ -58,12 +56,14 @@ pub const SERVICES: &[ServiceEntry] = &[
             "behaviors: path following (DWA, VFH+, potential field, Bug2; the car: Qu, Wang & Plaisted), goal reaching, blockage, tracker",
         check: |spec, robot| {
             let config = strata_behaviors::service::check_config(spec, robot)?;
-            static_world(spec, config.map.as_deref()).map(|_| ())
+            let key = "map_resolution_m";
+            static_map(spec, config.map.as_deref(), config.map_resolution_m, key).map(|_| ())
         },
         run: |ctx| {
             let config = strata_behaviors::service::check_config(&ctx.process, ctx.robot())?;
-            let map = static_world(&ctx.process, config.map.as_deref())?
-                .and_then(|w| w.rasterize(config.map_resolution_m));
+            let world = static_world(&ctx.process, config.map.as_deref())?;
+            let key = "map_resolution_m";
+            let map = raster(&ctx.process, world.as_ref(), config.map_resolution_m, key)?;
             strata_behaviors::service::run(ctx, config, map)
         },
     },
@@ -113,6 +113,50 @@ fn static_world(
 ) -> Result<Option<strata_core::world::World>, FileError> {
     map.map(|path| strata_core::world::load(&spec.resolve(path)))
         .transpose()
+}
+
+/// Loads the static map a planner or behaviors process names and checks that it rasterises at
+/// `resolution_m` (the config key `key`) within the map size bound.
+fn static_map(
+    spec: &ProcessSpec,
+    map: Option<&std::path::Path>,
+    resolution_m: f64,
+    key: &str,
+) -> Result<Option<strata_core::world::World>, FileError> {
+    let world = static_world(spec, map)?;
+    if let Some(w) = &world {
+        w.raster_size(resolution_m)
+            .map_err(|m| size_error(spec, map, key, &m))?;
+    }
+    Ok(world)
+}
+
+/// `world` as the process's occupancy grid.
+fn raster(
+    spec: &ProcessSpec,
+    world: Option<&strata_core::world::World>,
+    resolution_m: f64,
+    key: &str,
+) -> Result<Option<strata_core::grid::OccupancyGrid>, FileError> {
+    match world {
+        None => Ok(None),
+        Some(w) => w
+            .rasterize(resolution_m)
+            .map_err(|m| size_error(spec, None, key, &m)),
+    }
+}
+
+fn size_error(
+    spec: &ProcessSpec,
+    map: Option<&std::path::Path>,
+    key: &str,
+    message: &str,
+) -> FileError {
+    let world = map
+        .map(|m| format!(" of {}", spec.resolve(m).display()))
+        .unwrap_or_default();
+    spec.config_error(format!("the map{world} is too large: {message}"))
+        .at_key(format!("{}.{key}", spec.config_key))
 }
 
 /// The service named `name`.

@@ -619,7 +619,13 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
 fn plot_world(manifest: &Manifest) -> anyhow::Result<Option<strata_core::grid::OccupancyGrid>> {
     if let Some(sim) = manifest.processes.iter().find(|p| p.service == "sim") {
         let (_, world) = strata_sim::check_config(sim)?;
-        return Ok(world.rasterize(0.02));
+        // A coarser raster for a world too large to draw at 2 cm.
+        let resolution_m = if world.raster_size(0.02).is_ok() {
+            0.02
+        } else {
+            0.5
+        };
+        return world.rasterize(resolution_m).map_err(anyhow::Error::msg);
     }
     Ok(None)
 }
