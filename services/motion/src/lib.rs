@@ -5,6 +5,7 @@
 
 #![warn(missing_docs)]
 
+pub mod control;
 pub mod kinematics;
 pub mod odometry;
 pub mod optiodom;

@@ -1,0 +1,220 @@
+use proptest::prelude::*;
+use strata_core::robot::{MotionLimits, MountPose};
+
+use super::*;
+
+fn robot() -> RobotDescription {
+    RobotDescription {
+        footprint_radius_m: 0.25,
+        wheel_radius_m: 0.05,
+        wheelbase_m: 0.35,
+        limits: MotionLimits {
+            max_speed_mps: 1.0,
+            max_reverse_speed_mps: 0.2,
+            max_yaw_rate_radps: 2.0,
+            max_accel_mps2: 1.0,
+            max_decel_mps2: 2.0,
+            max_yaw_accel_radps2: 4.0,
+        },
+        laser_mount: MountPose::default(),
+    }
+}
+
+const MS: u64 = 1_000_000;
+const FORWARD: Twist2D = Twist2D {
+    v_mps: 0.8,
+    omega_radps: 0.0,
+};
+
+fn controller(control: Control) -> MotionController {
+    let config = Config {
+        control,
+        ..Config::default()
+    };
+    MotionController::new(&config, &robot())
+}
+
+/// Runs 200 Hz cycles from `from_ns` for `n` ticks, re-sending `cmd` each cycle when given.
+fn run(c: &mut MotionController, from_ns: u64, n: u64, cmd: Option<Twist2D>) -> Vec<Actuation> {
+    (0..n)
+        .map(|k| {
+            let now = from_ns + k * 5 * MS;
+            if let Some(t) = cmd {
+                c.velocity_command(t, now).unwrap();
+            }
+            c.tick(now).0
+        })
+        .collect()
+}
+
+fn wheels(a: &Actuation) -> (f64, f64) {
+    match a {
+        Actuation::Wheels(w) => (w.left, w.right),
+        Actuation::Car(_) => panic!("a differential drive"),
+    }
+}
+
+/// A scan with a wall `d` metres ahead.
+fn wall_at(d: f32) -> LaserScan {
+    let mut s = LaserScan {
+        angle_min_rad: -0.5,
+        angle_increment_rad: 0.01,
+        range_min_m: 0.05,
+        range_max_m: 8.0,
+        ..Default::default()
+    };
+    for i in 0..101 {
+        let a = -0.5 + 0.01 * i as f32;
+        s.ranges_m.push(d / a.cos()).unwrap();
+    }
+    s
+}
+
+#[test]
+fn commands_ramp_up_within_the_limits_and_the_dead_man_stops_the_robot() {
+    let mut c = controller(Control::Speed);
+    run(&mut c, 0, 200, Some(FORWARD));
+    assert!((c.current().v_mps - 0.8).abs() < 1e-9, "{:?}", c.current());
+    // No new command: after 300 ms the robot brakes at 2 m/s² to zero, and says so once.
+    let (mut events, mut t) = (Vec::new(), 200 * 5 * MS);
+    for _ in 0..200 {
+        if let (_, Some(e)) = c.tick(t) {
+            events.push(e);
+        }
+        t += 5 * MS;
+    }
+    assert_eq!(events, vec![ControlEvent::CommandStale]);
+    assert_eq!(c.current(), Twist2D::default());
+}
+
+#[test]
+fn the_estop_latches_through_commands_until_released() {
+    let mut c = controller(Control::Pid);
+    run(&mut c, 0, 100, Some(FORWARD));
+    assert_eq!(c.estop::<()>(Ok(true)), Some(ControlEvent::EstopEngaged));
+    assert_eq!(c.estop::<()>(Ok(true)), None, "already latched");
+    for a in run(&mut c, 100 * 5 * MS, 50, Some(FORWARD)) {
+        assert_eq!(wheels(&a), (0.0, 0.0), "braked at once");
+    }
+    // An unreadable request fails safe: it engages.
+    assert_eq!(
+        c.estop(Ok::<_, ()>(false)),
+        Some(ControlEvent::EstopReleased)
+    );
+    assert_eq!(
+        c.estop::<&str>(Err("bad byte")),
+        Some(ControlEvent::EstopEngaged)
+    );
+    c.estop::<()>(Ok(false));
+    run(&mut c, 150 * 5 * MS, 100, Some(FORWARD));
+    assert!(c.current().v_mps > 0.5, "drives again: {:?}", c.current());
+    // A bumper latches it too; only the topic releases it.
+    assert_eq!(c.bumper(true), Some(ControlEvent::BumperEngaged));
+    assert_eq!(c.bumper(false), None);
+    assert!(c.estop_latched());
+}
+
+#[test]
+fn the_protective_stop_caps_speed_to_the_braking_distance() {
+    let mut c = controller(Control::Speed);
+    c.scan(&wall_at(0.45));
+    let (_, first) = c.tick(0);
+    assert_eq!(first, None, "no command yet: nothing limited");
+    c.velocity_command(FORWARD, 0).unwrap();
+    let mut engaged = Vec::new();
+    for k in 1..200 {
+        c.velocity_command(FORWARD, k * 5 * MS).unwrap();
+        if let (_, Some(e)) = c.tick(k * 5 * MS) {
+            engaged.push(e);
+        }
+    }
+    // 0.45 m to the wall: reach 0.2 m, usable 0.1 m → √(2·2·0.1) ≈ 0.632 m/s.
+    assert!(
+        (c.current().v_mps - 0.4f64.sqrt()).abs() < 1e-3,
+        "{:?}",
+        c.current()
+    );
+    assert_eq!(engaged, vec![ControlEvent::ProtectiveEngaged { n: 1 }]);
+}
+
+#[test]
+fn non_finite_commands_are_refused_and_change_nothing() {
+    let mut c = controller(Control::Pid);
+    run(&mut c, 0, 50, Some(FORWARD));
+    let before = c.current();
+    let bad = Twist2D {
+        v_mps: f64::NAN,
+        omega_radps: 0.0,
+    };
+    assert_eq!(c.velocity_command(bad, 250 * MS), Err(NotFinite));
+    assert_eq!(c.car_command(f64::INFINITY, 0.0, 250 * MS), Err(NotFinite));
+    assert_eq!(c.current(), before);
+}
+
+#[test]
+fn a_car_gets_speed_and_a_clamped_steering_rate() {
+    let config = Config {
+        drive: Drive::Car,
+        max_steering_rate_radps: 0.5,
+        ..Config::default()
+    };
+    let mut c = MotionController::new(&config, &robot());
+    c.car_command(0.5, 3.0, 0).unwrap();
+    match c.tick(0).0 {
+        Actuation::Car(car) => {
+            assert_eq!(car.steering_rate_radps, 0.5);
+            assert!(car.speed_mps > 0.0 && car.speed_mps <= 0.5);
+        }
+        Actuation::Wheels(_) => panic!("a car"),
+    }
+}
+
+proptest! {
+    /// Whatever arrives, in any order: efforts stay within ±1 and finite, speeds within the
+    /// limits, and a latched e-stop always means a zero command: speed setpoints of zero, or
+    /// efforts that only brake the wheels' measured motion (never drive them).
+    #[test]
+    fn any_inputs_keep_the_output_within_limits_and_the_estop_absolute(
+        steps in proptest::collection::vec(
+            (0u8..6, -5.0f64..5.0, -5.0f64..5.0, 0.0f32..3.0),
+            1..150,
+        ),
+        pid in proptest::bool::ANY,
+    ) {
+        let mut c = controller(if pid { Control::Pid } else { Control::Speed });
+        let limits = robot().limits;
+        let mut measured = (0.0, 0.0);
+        for (k, (kind, a, b, d)) in steps.into_iter().enumerate() {
+            let now = k as u64 * 5 * MS;
+            match kind {
+                0 => { let _ = c.velocity_command(Twist2D { v_mps: a, omega_radps: b }, now); }
+                1 => { c.estop::<()>(Ok(a > 0.0)); }
+                2 => { c.bumper(a > 4.0); }
+                3 => c.scan(&wall_at(d)),
+                4 => {
+                    measured = (a * 10.0, b * 10.0);
+                    c.measured(measured.0, measured.1);
+                }
+                _ => {}
+            }
+            let (out, _) = c.tick(now);
+            let t = c.current();
+            prop_assert!(t.v_mps <= limits.max_speed_mps + 1e-9);
+            prop_assert!(t.v_mps >= -limits.max_reverse_speed_mps - 1e-9);
+            prop_assert!(t.omega_radps.abs() <= limits.max_yaw_rate_radps + 1e-9);
+            let (l, r) = wheels(&out);
+            prop_assert!(l.is_finite() && r.is_finite());
+            if pid {
+                prop_assert!(l.abs() <= 1.0 && r.abs() <= 1.0);
+            }
+            if c.estop_latched() {
+                prop_assert_eq!(t, Twist2D::default());
+                if pid {
+                    prop_assert!(l * measured.0 <= 0.0 && r * measured.1 <= 0.0, "brakes only");
+                } else {
+                    prop_assert_eq!((l, r), (0.0, 0.0));
+                }
+            }
+        }
+    }
+}
