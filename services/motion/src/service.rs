@@ -138,15 +138,16 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             tracing::warn!("bumper pressed: emergency stop engaged")
         }
         Some(ControlEvent::CommandStale) => tracing::warn!("cmd_vel stale: controlled stop"),
-        Some(ControlEvent::ProtectiveEngaged { n }) => {
-            if logged.is_none_or(|t| now_ns.saturating_sub(t) >= 5_000_000_000) {
-                *logged = Some(now_ns);
-                tracing::warn!(
-                    engagements = n,
-                    "protective stop: obstacle inside the stopping distance"
-                );
-            }
+        Some(ControlEvent::ProtectiveEngaged { n })
+            if logged.is_none_or(|t| now_ns.saturating_sub(t) >= 5_000_000_000) =>
+        {
+            *logged = Some(now_ns);
+            tracing::warn!(
+                engagements = n,
+                "protective stop: obstacle inside the stopping distance"
+            );
         }
+        Some(ControlEvent::ProtectiveEngaged { .. }) => {}
     };
 
     exec.run(|wake| {
