@@ -76,13 +76,19 @@ fn check_refuses_an_unknown_planner_or_avoidance_and_lists_the_known_ones() {
         &robot.replace("avoidance = \"dwa\"", "avoidance = \"vfh+\""),
         &[
             "bad.toml:",
-            "avoidance `vfh+` is unknown",
+            ".avoidance",
+            "unknown variant `vfh+`",
             "`dwa`, `vfh`, `potential`, `bug2`",
         ],
     );
     check_rejects(
         &robot.replace("planner = \"a_star\"", "planner = \"rrt\""),
-        &["bad.toml:", "planner `rrt` is unknown", "`theta_star`"],
+        &[
+            "bad.toml:",
+            ".planner",
+            "unknown variant `rrt`",
+            "`a_star`, `nf1`, `theta_star`, `visibility_graph`",
+        ],
     );
 }
 

@@ -11,8 +11,9 @@ use crate::geom::{dist, wrap};
 use crate::potential::{self, FieldGains};
 use crate::vfh::{self, CellValue, VfhParams};
 
-/// Which local method follows the path.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Which local method follows the path (`avoidance = "dwa" | "vfh" | "potential" | "bug2"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
 pub enum Avoidance {
     /// The dynamic window approach (the objective of Fox et al., normalised as in Siegwart & Nourbakhsh).
     #[default]
@@ -37,6 +38,14 @@ impl Avoidance {
     /// The method named `name` in a configuration.
     pub fn parse(name: &str) -> Option<Self> {
         Self::ALL.iter().find(|(_, n)| *n == name).map(|(a, _)| *a)
+    }
+
+    /// Its configuration name.
+    pub fn name(self) -> &'static str {
+        Self::ALL
+            .iter()
+            .find(|(a, _)| *a == self)
+            .map_or("?", |(_, n)| n)
     }
 }
 

@@ -39,7 +39,7 @@ pub struct Config {
     pub rate_hz: f64,
     /// Local obstacle avoidance that follows the path: `dwa` (the dynamic window), `vfh`
     /// (VFH+), `potential` (the potential field) or `bug2`.
-    pub avoidance: String,
+    pub avoidance: Avoidance,
     /// Cruise speed, m/s (at most the robot's top speed).
     pub max_speed_mps: f64,
     /// Yaw-rate limit, rad/s (at most the robot's).
@@ -58,11 +58,32 @@ pub struct Config {
     pub pose_timeout_ms: u64,
     /// Goal tolerance when the command gives none, metres.
     pub default_tolerance_m: f64,
-    /// `differential` (the dynamic window, `cmd_vel`) or `car` (Qu, Wang & Plaisted's analytic method
-    /// among moving obstacles, `car_cmd`; motion must run `drive = "car"`).
-    pub drive: String,
+    /// The base behaviors drive.
+    pub drive: Drive,
     /// The car's parameters, for `drive = "car"`.
     pub car: CarConfig,
+}
+
+/// Which base behaviors drive, and so which navigator runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Drive {
+    /// A differential drive: the path follower with the local method, on `cmd_vel` (the
+    /// default).
+    #[default]
+    Differential,
+    /// A car-like base: Qu, Wang & Plaisted's analytic method among moving obstacles, on
+    /// `car_cmd` (motion must run `drive = "car"` too).
+    Car,
+}
+
+impl std::fmt::Display for Drive {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Drive::Differential => "differential",
+            Drive::Car => "car",
+        })
+    }
 }
 
 /// `car = { ... }` of a behaviors process.
@@ -102,7 +123,7 @@ impl Default for Config {
             map: None,
             map_resolution_m: 0.05,
             rate_hz: 20.0,
-            avoidance: "dwa".into(),
+            avoidance: Avoidance::Dwa,
             max_speed_mps: 0.6,
             max_yaw_rate_radps: 1.5,
             lookahead_m: 0.8,
@@ -112,7 +133,7 @@ impl Default for Config {
             blocked_lookahead_m: 2.0,
             pose_timeout_ms: 500,
             default_tolerance_m: 0.1,
-            drive: "differential".into(),
+            drive: Drive::Differential,
             car: CarConfig::default(),
         }
     }
@@ -120,29 +141,16 @@ impl Default for Config {
 
 impl Config {
     fn validate(&self, robot: &RobotDescription) -> Result<(), String> {
-        if !matches!(self.drive.as_str(), "differential" | "car") {
-            return Err(format!(
-                "drive `{}` is unknown; expected `differential` or `car`",
-                self.drive
-            ));
-        }
         let c = &self.car;
-        strata_runtime::config::positive(&[
+        strata_core::config::positive(&[
             ("car.axle_distance_m", c.axle_distance_m),
             ("car.max_steering_rad", c.max_steering_rad),
             ("car.replan_period_s", c.replan_period_s),
             ("car.sensing_range_m", c.sensing_range_m),
             ("car.nominal_speed_mps", c.nominal_speed_mps),
         ])?;
-        strata_runtime::config::non_negative(&[("car.obstacle_margin_m", c.obstacle_margin_m)])?;
-        if Avoidance::parse(&self.avoidance).is_none() {
-            return Err(format!(
-                "avoidance `{}` is unknown; expected one of {}",
-                self.avoidance,
-                Avoidance::ALL.map(|(_, n)| format!("`{n}`")).join(", ")
-            ));
-        }
-        strata_runtime::config::positive(&[
+        strata_core::config::non_negative(&[("car.obstacle_margin_m", c.obstacle_margin_m)])?;
+        strata_core::config::positive(&[
             ("rate_hz", self.rate_hz),
             ("max_speed_mps", self.max_speed_mps),
             ("max_yaw_rate_radps", self.max_yaw_rate_radps),
@@ -151,7 +159,7 @@ impl Config {
             ("map_resolution_m", self.map_resolution_m),
             ("default_tolerance_m", self.default_tolerance_m),
         ])?;
-        strata_runtime::config::non_negative(&[
+        strata_core::config::non_negative(&[
             ("safety_margin_m", self.safety_margin_m),
             ("blocked_debounce_s", self.blocked_debounce_s),
             ("blocked_lookahead_m", self.blocked_lookahead_m),
@@ -186,7 +194,7 @@ impl Config {
             approach_radius_m: self.approach_radius_m,
             blocked_lookahead_m: self.blocked_lookahead_m,
             blocked_debounce_s: self.blocked_debounce_s,
-            avoidance: Avoidance::parse(&self.avoidance).unwrap_or_default(),
+            avoidance: self.avoidance,
             ..NavParams::default()
         }
     }
@@ -245,7 +253,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     let node = ctx.node()?;
     let cmd_vel = node.publisher(CMD_VEL)?;
     let car_cmd = node.publisher(CAR_CMD)?;
-    let is_car = config.drive == "car";
+    let is_car = config.drive == Drive::Car;
     let mut car_nav = CarNavigator::new(
         config.car.axle_distance_m,
         robot.footprint_radius_m,
@@ -274,7 +282,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     tracing::info!(
         rate_hz = config.rate_hz,
         drive = %config.drive,
-        avoidance = %config.avoidance,
+        avoidance = config.avoidance.name(),
         "behaviors ready"
     );
     exec.run(|wake| {

@@ -18,6 +18,21 @@ use crate::grid::{Cell, Grid};
 use crate::visgraph::{self, Roadmap};
 use crate::{nf1, smooth, thetastar};
 
+/// The planner a process uses when a request names none (`planner = "..."`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DefaultPlanner {
+    /// A* with clearance costs, then smoothing (the default).
+    #[default]
+    AStar,
+    /// The NF1 wavefront.
+    Nf1,
+    /// Theta*, any-angle.
+    ThetaStar,
+    /// The visibility graph over grown polygons (polygon worlds only).
+    VisibilityGraph,
+}
+
 /// `[process.config]` of a planner process.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -28,7 +43,7 @@ pub struct Config {
     pub resolution_m: f64,
     /// The planner used when a request asks for the default: `a_star`, `nf1`, `theta_star`
     /// (any-angle) or `visibility_graph` (polygon worlds only).
-    pub planner: String,
+    pub planner: DefaultPlanner,
     /// Added to the robot's footprint radius for the lethal inflation, metres. Keep it at least
     /// the behaviors' `safety_margin_m`, or paths run where the local planner will not drive.
     pub inflation_margin_m: f64,
@@ -54,7 +69,7 @@ impl Default for Config {
         Self {
             map: None,
             resolution_m: 0.05,
-            planner: "a_star".into(),
+            planner: DefaultPlanner::AStar,
             inflation_margin_m: 0.15,
             clearance_gradient_m: 0.5,
             clearance_weight: 3.0,
@@ -68,13 +83,12 @@ impl Default for Config {
 
 impl Config {
     /// The planner a request gets when it names none.
-    pub fn default_kind(&self) -> Option<PlannerKind> {
-        match self.planner.as_str() {
-            "a_star" => Some(PlannerKind::AStar),
-            "nf1" => Some(PlannerKind::Nf1),
-            "theta_star" => Some(PlannerKind::ThetaStar),
-            "visibility_graph" => Some(PlannerKind::VisibilityGraph),
-            _ => None,
+    pub fn default_kind(&self) -> PlannerKind {
+        match self.planner {
+            DefaultPlanner::AStar => PlannerKind::AStar,
+            DefaultPlanner::Nf1 => PlannerKind::Nf1,
+            DefaultPlanner::ThetaStar => PlannerKind::ThetaStar,
+            DefaultPlanner::VisibilityGraph => PlannerKind::VisibilityGraph,
         }
     }
 
@@ -86,13 +100,6 @@ impl Config {
         if !(self.resolution_m.is_finite() && self.resolution_m >= 0.01 && self.resolution_m <= 1.0)
         {
             return Err("resolution_m must be between 0.01 and 1".into());
-        }
-        if self.default_kind().is_none() {
-            return Err(format!(
-                "planner `{}` is unknown; expected `a_star`, `nf1`, `theta_star` or \
-                 `visibility_graph`",
-                self.planner
-            ));
         }
         strata_core::config::non_negative(&[
             ("inflation_margin_m", self.inflation_margin_m),
@@ -395,7 +402,7 @@ impl EpisodicPlanner {
             .iter()
             .all(|v| v.is_finite());
         let kind = match req.planner.get() {
-            Ok(PlannerKind::Default) => self.config.default_kind().unwrap_or(PlannerKind::AStar),
+            Ok(PlannerKind::Default) => self.config.default_kind(),
             // The visibility graph needs polygons; a grid world has none.
             Ok(PlannerKind::VisibilityGraph) if self.shapes.is_none() => {
                 return fail(PlanFailure::InvalidRequest);

@@ -30,7 +30,7 @@ pub fn run(
 ) -> anyhow::Result<()> {
     let robot = *ctx.robot();
     let observe = config.observe_obstacles;
-    if config.default_kind() == Some(PlannerKind::VisibilityGraph) && shapes.is_none() {
+    if config.default_kind() == PlannerKind::VisibilityGraph && shapes.is_none() {
         anyhow::bail!(
             "planner `visibility_graph` needs a polygon world; {} is a grid",
             config
@@ -40,7 +40,7 @@ pub fn run(
                 .display()
         );
     }
-    let default_planner = config.planner.clone();
+    let default_planner = config.default_kind();
     let mut planner = EpisodicPlanner::new(config, robot.footprint_radius_m, &map);
     if let Some(shapes) = shapes {
         planner = planner.with_shapes(shapes);
