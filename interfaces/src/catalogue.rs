@@ -196,59 +196,93 @@ const fn event() -> Qos {
     Qos::of(QosClass::Event)
 }
 
-/// Body velocity command, behaviors → motion.
-pub const CMD_VEL: Topic<VelocityCommand> = Topic::new("cmd_vel", setpoint());
-/// Wheel speed setpoints, motion → sim / motor driver.
-pub const WHEEL_CMD: Topic<WheelCommand> = Topic::new("wheel_cmd", setpoint());
-/// Car-like command, behaviors → motion.
-pub const CAR_CMD: Topic<CarCommand> = Topic::new("car_cmd", setpoint());
-/// Car-like command after motion control's limits and stops, motion → sim / driver.
-pub const CAR_DRIVE: Topic<CarCommand> = Topic::new("car_drive", setpoint());
-/// Encoder readings, sim / driver → motion.
-pub const WHEEL_STATE: Topic<WheelState> = Topic::new("wheel_state", stream());
-/// Wheel odometry, motion → everyone.
-pub const ODOM: Topic<Odometry> = Topic::new("odom", stream());
-/// Map-frame pose estimate, localization → navigation.
-pub const POSE: Topic<PoseEstimate> = Topic::new("pose", stream());
-/// Laser scans.
-pub const SCAN: Topic<LaserScan> = Topic::new("scan", stream());
-/// Bumper contacts.
-pub const BUMPER: Topic<Bumper> = Topic::new("bumper", stream());
-/// Moving obstacles found by perception.
-pub const TRACKED_OBSTACLES: Topic<TrackedObstacles> = Topic::new("tracked_obstacles", stream());
-/// Simulator ground truth (tests and viewers only).
-pub const GROUND_TRUTH: Topic<GroundTruth> = Topic::new("ground_truth", stream());
-/// The current path, planner → behaviors, viewers.
-pub const PATH: Topic<Path> = Topic::new("path", latched());
-/// Navigation goals (from the CLI, the bridge, the manifest).
-pub const GOAL: Topic<Goal> = Topic::new("goal", event());
-/// Goal cancellation.
-pub const CANCEL: Topic<Cancel> = Topic::new("cancel", event());
-/// Emergency stop engage / release.
-pub const ESTOP: Topic<EmergencyStop> = Topic::new("estop", event());
-/// Mission progress, executive → supervisor, viewers.
-pub const MISSION_STATUS: Topic<MissionStatus> = Topic::new("mission_status", latched());
-/// Behavior activation, executive → behaviors.
-pub const BEHAVIOR_CMD: Topic<BehaviorCommand> = Topic::new("behavior_cmd", latched());
-/// Behavior progress and blockage, behaviors → executive, supervisor.
-pub const BEHAVIOR_STATUS: Topic<BehaviorStatus> = Topic::new("behavior_status", stream());
-/// Replanning decisions, supervisor → executive.
-pub const NAVIGATION_EVENTS: Topic<NavigationEvent> = Topic::new("navigation_events", event());
-/// Heartbeats of every process (one publisher each), → supervisor.
-pub const HEARTBEAT: Topic<Heartbeat> = Topic::new(
-    "heartbeat",
-    Qos::of(QosClass::Stream)
-        .with_publishers(DeploymentHealth::MAX_PROCESSES + 8)
-        .with_buffer(DeploymentHealth::MAX_PROCESSES * 2),
-);
-/// The supervisor's view of the deployment.
-pub const HEALTH: Topic<DeploymentHealth> = Topic::new("health", latched());
-/// Hopper state.
-pub const HOPPER_STATE: Topic<HopperState> = Topic::new("hopper_state", stream());
-/// Hopper command.
-pub const HOPPER_CMD: Topic<HopperCommand> = Topic::new("hopper_cmd", setpoint());
-/// The static occupancy grid (one byte per cell, row-major; see [`GridInfo`]).
-pub const MAP: SliceTopic<GridInfo, u8> = SliceTopic::new("map", latched(), 512 * 512);
+/// The catalogue: one row per topic. It generates the topic constants, [`visit_topic`] and
+/// [`TOPIC_NAMES`], so the three cannot disagree.
+macro_rules! catalogue {
+    (
+        messages {
+            $( $(#[$m:meta])* $c:ident: $t:ty = $name:literal, $qos:expr; )*
+        }
+        slices {
+            $( $(#[$sm:meta])* $sc:ident: $h:ty = $sname:literal, $sqos:expr, $len:expr; )*
+        }
+    ) => {
+        $( $(#[$m])* pub const $c: Topic<$t> = Topic::new($name, $qos); )*
+        $( $(#[$sm])* pub const $sc: SliceTopic<$h, u8> = SliceTopic::new($sname, $sqos, $len); )*
+
+        /// The names of every publish-subscribe topic in the catalogue.
+        pub const TOPIC_NAMES: &[&str] = &[$($name,)* $($sname,)*];
+
+        /// Calls the visitor's method with the typed topic named `name`; false when none has
+        /// that name.
+        ///
+        /// This is how tools such as `strata topic echo` handle any topic without a match per
+        /// tool.
+        pub fn visit_topic(name: &str, visitor: &mut impl TopicVisitor) -> bool {
+            $( if name == $c.name { visitor.visit($c); return true; } )*
+            $( if name == $sc.name { visitor.visit_slice($sc); return true; } )*
+            false
+        }
+    };
+}
+
+catalogue! {
+    messages {
+        /// Body velocity command, behaviors → motion.
+        CMD_VEL: VelocityCommand = "cmd_vel", setpoint();
+        /// Wheel speed setpoints, motion → sim / motor driver.
+        WHEEL_CMD: WheelCommand = "wheel_cmd", setpoint();
+        /// Car-like command, behaviors → motion.
+        CAR_CMD: CarCommand = "car_cmd", setpoint();
+        /// Car-like command after motion control's limits and stops, motion → sim / driver.
+        CAR_DRIVE: CarCommand = "car_drive", setpoint();
+        /// Encoder readings, sim / driver → motion.
+        WHEEL_STATE: WheelState = "wheel_state", stream();
+        /// Wheel odometry, motion → everyone.
+        ODOM: Odometry = "odom", stream();
+        /// Map-frame pose estimate, localization → navigation.
+        POSE: PoseEstimate = "pose", stream();
+        /// Laser scans.
+        SCAN: LaserScan = "scan", stream();
+        /// Bumper contacts.
+        BUMPER: Bumper = "bumper", stream();
+        /// Moving obstacles found by perception.
+        TRACKED_OBSTACLES: TrackedObstacles = "tracked_obstacles", stream();
+        /// Simulator ground truth (tests and viewers only).
+        GROUND_TRUTH: GroundTruth = "ground_truth", stream();
+        /// The current path, planner → behaviors, viewers.
+        PATH: Path = "path", latched();
+        /// Navigation goals (from the CLI, the bridge, the manifest).
+        GOAL: Goal = "goal", event();
+        /// Goal cancellation.
+        CANCEL: Cancel = "cancel", event();
+        /// Emergency stop engage / release.
+        ESTOP: EmergencyStop = "estop", event();
+        /// Mission progress, executive → supervisor, viewers.
+        MISSION_STATUS: MissionStatus = "mission_status", latched();
+        /// Behavior activation, executive → behaviors.
+        BEHAVIOR_CMD: BehaviorCommand = "behavior_cmd", latched();
+        /// Behavior progress and blockage, behaviors → executive, supervisor.
+        BEHAVIOR_STATUS: BehaviorStatus = "behavior_status", stream();
+        /// Replanning decisions, supervisor → executive.
+        NAVIGATION_EVENTS: NavigationEvent = "navigation_events", event();
+        /// Heartbeats of every process (one publisher each), → supervisor.
+        HEARTBEAT: Heartbeat = "heartbeat", Qos::of(QosClass::Stream)
+            .with_publishers(DeploymentHealth::MAX_PROCESSES + 8)
+            .with_buffer(DeploymentHealth::MAX_PROCESSES * 2);
+        /// The supervisor's view of the deployment.
+        HEALTH: DeploymentHealth = "health", latched();
+        /// Hopper state.
+        HOPPER_STATE: HopperState = "hopper_state", stream();
+        /// Hopper command.
+        HOPPER_CMD: HopperCommand = "hopper_cmd", setpoint();
+    }
+    slices {
+        /// The static occupancy grid (one byte per cell, row-major; see [`GridInfo`]).
+        MAP: GridInfo = "map", latched(), 512 * 512;
+    }
+}
+
 /// Plan requests, executive and supervisor → planner.
 pub const PLAN: RpcTopic<PlanRequest, PlanResponse> = RpcTopic {
     name: "plan",
@@ -282,47 +316,6 @@ pub struct TopicInfo {
     pub class: Option<QosClass>,
     /// What it carries.
     pub kind: TopicKind,
-}
-
-/// Calls the visitor's method with the typed topic named `name`; false when none has that name.
-///
-/// This is how tools such as `strata topic echo` handle any topic without a match per tool.
-pub fn visit_topic(name: &str, visitor: &mut impl TopicVisitor) -> bool {
-    macro_rules! try_topic {
-        ($($t:ident),*) => {
-            $( if name == $t.name { visitor.visit($t); return true; } )*
-        };
-    }
-    try_topic!(
-        CMD_VEL,
-        WHEEL_CMD,
-        CAR_CMD,
-        CAR_DRIVE,
-        WHEEL_STATE,
-        ODOM,
-        POSE,
-        SCAN,
-        BUMPER,
-        TRACKED_OBSTACLES,
-        GROUND_TRUTH,
-        PATH,
-        GOAL,
-        CANCEL,
-        ESTOP,
-        MISSION_STATUS,
-        BEHAVIOR_CMD,
-        BEHAVIOR_STATUS,
-        NAVIGATION_EVENTS,
-        HEARTBEAT,
-        HEALTH,
-        HOPPER_STATE,
-        HOPPER_CMD
-    );
-    if name == MAP.name {
-        visitor.visit_slice(MAP);
-        return true;
-    }
-    false
 }
 
 /// Receives a typed topic from [`visit_topic`].
@@ -424,31 +417,3 @@ pub fn topics() -> Vec<TopicInfo> {
     });
     out.0
 }
-
-/// The names of every publish-subscribe topic in the catalogue.
-pub const TOPIC_NAMES: &[&str] = &[
-    "cmd_vel",
-    "wheel_cmd",
-    "car_cmd",
-    "car_drive",
-    "wheel_state",
-    "odom",
-    "pose",
-    "scan",
-    "bumper",
-    "tracked_obstacles",
-    "ground_truth",
-    "path",
-    "goal",
-    "cancel",
-    "estop",
-    "mission_status",
-    "behavior_cmd",
-    "behavior_status",
-    "navigation_events",
-    "heartbeat",
-    "health",
-    "hopper_state",
-    "hopper_cmd",
-    "map",
-];

@@ -41,6 +41,27 @@ fn port_err(topic: &'static str, op: &'static str) -> impl FnOnce(&dyn Debug) ->
     }
 }
 
+/// Applies a topic's QoS to a publish-subscribe service builder: the one place where the
+/// catalogue's `Qos` becomes iceoryx2 settings, for typed and slice topics alike, so every
+/// process opening a topic asks for the same service.
+fn with_qos<P, H>(
+    builder: iceoryx2::service::builder::publish_subscribe::Builder<P, H, Ipc>,
+    q: &Qos,
+) -> iceoryx2::service::builder::publish_subscribe::Builder<P, H, Ipc>
+where
+    P: Debug + iceoryx2::prelude::IceoryxSend + ?Sized,
+    H: Debug + iceoryx2::prelude::ZeroCopySend,
+{
+    builder
+        .max_publishers(q.max_publishers)
+        .max_subscribers(q.max_subscribers)
+        .max_nodes(q.max_publishers + q.max_subscribers)
+        .history_size(q.history)
+        .subscriber_max_buffer_size(q.buffer)
+        .subscriber_max_borrowed_samples(q.max_borrowed)
+        .enable_safe_overflow(q.safe_overflow)
+}
+
 macro_rules! try_port {
     ($e:expr, $topic:expr, $op:expr) => {
         $e.map_err(|e| port_err($topic, $op)(&e))
@@ -166,19 +187,12 @@ impl Node {
     > {
         let name =
             iox::service_name(topic.name).map_err(|e| port_err(topic.name, "service name")(&e))?;
-        let q = topic.qos;
         iox::retry_open(|| {
-            self.inner
-                .service_builder(&name)
-                .publish_subscribe::<T>()
-                .max_publishers(q.max_publishers)
-                .max_subscribers(q.max_subscribers)
-                .max_nodes(q.max_publishers + q.max_subscribers)
-                .history_size(q.history)
-                .subscriber_max_buffer_size(q.buffer)
-                .subscriber_max_borrowed_samples(q.max_borrowed)
-                .enable_safe_overflow(q.safe_overflow)
-                .open_or_create()
+            with_qos(
+                self.inner.service_builder(&name).publish_subscribe::<T>(),
+                &topic.qos,
+            )
+            .open_or_create()
         })
         .map_err(|e| port_err(topic.name, "open service")(&e))
     }
@@ -241,20 +255,12 @@ impl Node {
     > {
         let name =
             iox::service_name(topic.name).map_err(|e| port_err(topic.name, "service name")(&e))?;
-        let q = topic.qos;
         iox::retry_open(|| {
-            self.inner
+            let builder = self
+                .inner
                 .service_builder(&name)
-                .publish_subscribe::<[u8]>()
-                .user_header::<H>()
-                .max_publishers(q.max_publishers)
-                .max_subscribers(q.max_subscribers)
-                .max_nodes(q.max_publishers + q.max_subscribers)
-                .history_size(q.history)
-                .subscriber_max_buffer_size(q.buffer)
-                .subscriber_max_borrowed_samples(q.max_borrowed)
-                .enable_safe_overflow(q.safe_overflow)
-                .open_or_create()
+                .publish_subscribe::<[u8]>();
+            with_qos(builder.user_header::<H>(), &topic.qos).open_or_create()
         })
         .map_err(|e| port_err(topic.name, "open service")(&e))
     }
