@@ -207,7 +207,13 @@ fn print_summary(s: &navsup::MissionSummary) {
     for g in &s.goals {
         println!(
             "{:>5}  {:<10} {:<12} {:>8.1} {:>9.2} {:>13.3} {:>7}",
-            g.index, g.outcome, g.reason, g.time_s, g.path_length_m, g.min_clearance_m, g.replans
+            g.index,
+            g.outcome.name(),
+            g.reason.name(),
+            g.time_s,
+            g.path_length_m,
+            g.min_clearance_m,
+            g.replans
         );
     }
     println!(

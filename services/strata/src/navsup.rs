@@ -25,15 +25,97 @@ use strata_interfaces::{EnumField, IntEnum};
 use strata_runtime::node::{PendingRequest, SliceSubscriber};
 use strata_runtime::{Node, Publisher, Subscriber};
 
+/// How a goal ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Reached.
+    Succeeded,
+    /// Given up; the report's reason says why.
+    Aborted,
+    /// Cancelled by a command.
+    Cancelled,
+}
+
+impl Outcome {
+    /// The outcome a terminal mission state stands for (`None` while the goal runs).
+    pub fn of(state: MissionState) -> Option<Self> {
+        match state {
+            MissionState::Succeeded => Some(Outcome::Succeeded),
+            MissionState::Aborted => Some(Outcome::Aborted),
+            MissionState::Cancelled => Some(Outcome::Cancelled),
+            _ => None,
+        }
+    }
+
+    /// Its name in the summary.
+    pub fn name(self) -> &'static str {
+        match self {
+            Outcome::Succeeded => "succeeded",
+            Outcome::Aborted => "aborted",
+            Outcome::Cancelled => "cancelled",
+        }
+    }
+}
+
+/// Why a goal was aborted, in the summary.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Reason {
+    /// Not aborted.
+    None,
+    /// The planner found no path.
+    NoPath,
+    /// Stuck after recovery.
+    Stuck,
+    /// The goal timed out.
+    Timeout,
+    /// Outside the map or in an obstacle.
+    InvalidGoal,
+    /// An emergency stop or a failed process stopped the mission.
+    SafetyStop,
+    /// The goal's end was not seen (the executive restarted meanwhile), or its status was
+    /// unreadable.
+    Unknown,
+}
+
+impl Reason {
+    /// The reason an `abort_reason` field holds; an unreadable one is [`Reason::Unknown`].
+    pub fn of<E>(reason: Result<AbortReason, E>) -> Self {
+        match reason {
+            Ok(AbortReason::None) => Reason::None,
+            Ok(AbortReason::NoPath) => Reason::NoPath,
+            Ok(AbortReason::Stuck) => Reason::Stuck,
+            Ok(AbortReason::Timeout) => Reason::Timeout,
+            Ok(AbortReason::InvalidGoal) => Reason::InvalidGoal,
+            Ok(AbortReason::SafetyStop) => Reason::SafetyStop,
+            Err(_) => Reason::Unknown,
+        }
+    }
+
+    /// Its name in the summary.
+    pub fn name(self) -> &'static str {
+        match self {
+            Reason::None => "none",
+            Reason::NoPath => "no_path",
+            Reason::Stuck => "stuck",
+            Reason::Timeout => "timeout",
+            Reason::InvalidGoal => "invalid_goal",
+            Reason::SafetyStop => "safety_stop",
+            Reason::Unknown => "unknown",
+        }
+    }
+}
+
 /// One goal's line in the summary.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct GoalReport {
     /// Index in the mission.
     pub index: u32,
-    /// `succeeded`, `aborted` or `cancelled`.
-    pub outcome: String,
+    /// How it ended.
+    pub outcome: Outcome,
     /// Why it was aborted (`none` otherwise).
-    pub reason: String,
+    pub reason: Reason,
     /// Deployment seconds from its start to its end.
     pub time_s: f64,
     /// Distance driven, metres (ground truth).
@@ -56,7 +138,7 @@ pub struct MissionSummary {
 impl MissionSummary {
     /// Every goal succeeded and nothing was hit.
     pub fn success(&self) -> bool {
-        self.collisions == 0 && self.goals.iter().all(|g| g.outcome == "succeeded")
+        self.collisions == 0 && self.goals.iter().all(|g| g.outcome == Outcome::Succeeded)
     }
 }
 
@@ -88,11 +170,11 @@ struct Active {
 
 impl Active {
     /// The goal's summary line, ending at `now_s`.
-    fn report(&self, now_s: f64, outcome: &str, reason: &str, replans: u32) -> GoalReport {
+    fn report(&self, now_s: f64, outcome: Outcome, reason: Reason, replans: u32) -> GoalReport {
         GoalReport {
             index: self.index,
-            outcome: outcome.into(),
-            reason: reason.into(),
+            outcome,
+            reason,
             time_s: now_s - self.started_s,
             path_length_m: self.driven_m,
             min_clearance_m: self.min_clearance_m,
@@ -222,8 +304,8 @@ impl NavSupervisor {
             if !goals.iter().any(|g| g.index == index) {
                 goals.push(GoalReport {
                     index,
-                    outcome: MissionState::Cancelled.name().into(),
-                    reason: AbortReason::None.name().into(),
+                    outcome: Outcome::Cancelled,
+                    reason: Reason::None,
                     time_s: 0.0,
                     path_length_m: 0.0,
                     min_clearance_m: f64::NAN,
@@ -259,10 +341,8 @@ impl NavSupervisor {
         let Ok(state) = m.state.get() else {
             return;
         };
-        let terminal = matches!(
-            state,
-            MissionState::Succeeded | MissionState::Aborted | MissionState::Cancelled
-        );
+        let outcome = Outcome::of(state);
+        let terminal = outcome.is_some();
         let new_goal = m.goal_id != 0
             && self.active.as_ref().is_none_or(|a| a.goal_id != m.goal_id)
             && !self
@@ -274,9 +354,9 @@ impl NavSupervisor {
                 // Its end was not seen; the mission's success count tells how it ended.
                 let succeeded = m.n_succeeded > old.n_succeeded_before;
                 let (outcome, reason) = if succeeded {
-                    ("succeeded", "none")
+                    (Outcome::Succeeded, Reason::None)
                 } else {
-                    ("aborted", "unknown")
+                    (Outcome::Aborted, Reason::Unknown)
                 };
                 self.reports
                     .push(old.report(now_s, outcome, reason, old.replans));
@@ -304,12 +384,12 @@ impl NavSupervisor {
                 "supervising goal"
             );
         }
-        if new_goal && terminal {
+        if let (true, Some(outcome)) = (new_goal, outcome) {
             // A goal that ended before we saw it running (aborted at once).
             self.reports.push(GoalReport {
                 index: m.goal_index,
-                outcome: state.name().into(),
-                reason: m.abort_reason.get().map_or("invalid", |r| r.name()).into(),
+                outcome,
+                reason: Reason::of(m.abort_reason.get()),
                 time_s: 0.0,
                 path_length_m: 0.0,
                 min_clearance_m: self.last_truth.map_or(f64::NAN, |t| t.clearance_m),
@@ -328,11 +408,11 @@ impl NavSupervisor {
                 a.recovering = false;
                 self.rules.recovered(now_s);
             }
-            if terminal {
+            if let Some(outcome) = outcome {
                 a.done = true;
-                let reason = m.abort_reason.get().map_or("invalid", |r| r.name());
+                let reason = Reason::of(m.abort_reason.get());
                 self.reports
-                    .push(a.report(now_s, state.name(), reason, m.replans));
+                    .push(a.report(now_s, outcome, reason, m.replans));
                 tracing::info!(
                     goal_id = a.goal_id,
                     outcome = state.name(),
