@@ -347,7 +347,7 @@ pub struct Cell {
 /// A path through the map (`path`, latched; also the body of a plan response).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/Path/v1")]
+#[type_name("strata/Path/v2")]
 #[serde(deny_unknown_fields)]
 pub struct Path {
     /// Stamp and sequence.
@@ -358,9 +358,8 @@ pub struct Path {
     pub plan_id: u64,
     /// Why there is no path, or `none`.
     pub failure: EnumField<PlanFailure>,
-    /// Padding, always 0.
-    #[serde(skip)]
-    pub reserved: u32,
+    /// The planner that produced it (never `default`: the planner names the one it used).
+    pub planner: EnumField<PlannerKind>,
     /// Length along the points, metres.
     pub length_m: f64,
     /// Way points in the map frame, start first.
@@ -407,7 +406,7 @@ impl PlanRequest {
 /// The planner's answer to a [`PlanRequest`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/PlanResponse/v1")]
+#[type_name("strata/PlanResponse/v2")]
 #[serde(deny_unknown_fields)]
 pub struct PlanResponse {
     /// Stamp and sequence.
@@ -593,10 +592,30 @@ int_enum! {
     }
 }
 
+int_enum! {
+    /// The local method behaviors drive with.
+    #[derive(Default)]
+    pub enum LocalMethod {
+        /// Not known (no behavior active).
+        #[default]
+        None = 0 => "none",
+        /// The dynamic window approach.
+        Dwa = 1 => "dwa",
+        /// VFH+.
+        Vfh = 2 => "vfh",
+        /// The potential field.
+        Potential = 3 => "potential",
+        /// Bug2.
+        Bug2 = 4 => "bug2",
+        /// Qu, Wang & Plaisted's analytic method for a car-like base.
+        Car = 5 => "car",
+    }
+}
+
 /// Progress and blockage of the active behavior (`behavior_status`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/BehaviorStatus/v1")]
+#[type_name("strata/BehaviorStatus/v2")]
 #[serde(deny_unknown_fields)]
 pub struct BehaviorStatus {
     /// Stamp and sequence.
@@ -609,6 +628,11 @@ pub struct BehaviorStatus {
     pub behavior: EnumField<BehaviorKind>,
     /// Its state.
     pub state: EnumField<BehaviorState>,
+    /// The local method driving.
+    pub method: EnumField<LocalMethod>,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: u32,
     /// Distance left along the path, metres.
     pub distance_remaining_m: f64,
     /// Where the path is blocked (valid when `state` is blocked).
@@ -734,6 +758,26 @@ int_enum! {
     }
 }
 
+int_enum! {
+    /// How a supervised process last ended.
+    #[derive(Default)]
+    pub enum ExitKind {
+        /// It has not ended yet.
+        #[default]
+        None = 0 => "none",
+        /// It exited with status 0.
+        Normal = 1 => "normal",
+        /// It exited with a non-zero status.
+        Error = 2 => "error",
+        /// A signal killed it (from outside the supervisor).
+        Signal = 3 => "signal",
+        /// It missed its heartbeat deadline and the supervisor killed it.
+        Hung = 4 => "hung",
+        /// It missed its startup deadline and the supervisor killed it.
+        StartupDeadline = 5 => "startup_deadline",
+    }
+}
+
 /// One supervised process, in [`DeploymentHealth`].
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
@@ -747,9 +791,8 @@ pub struct ProcessHealth {
     pub pid: u32,
     /// Restarts so far.
     pub n_restarts: u32,
-    /// Padding, always 0.
-    #[serde(skip)]
-    pub reserved: u32,
+    /// How it last ended.
+    pub last_exit: EnumField<ExitKind>,
     /// Deployment time of the last heartbeat (0 = none yet).
     pub last_heartbeat_ns: u64,
     /// Loop overruns, as last reported.
@@ -772,9 +815,8 @@ pub struct DeploymentHealth {
     pub deployment: Name,
     /// Supervisor's OS process id.
     pub supervisor_pid: u32,
-    /// Padding, always 0.
-    #[serde(skip)]
-    pub reserved: u32,
+    /// Dead nodes of an earlier run on this prefix that the supervisor cleaned at start.
+    pub n_dead_nodes_cleaned: u32,
     /// Every process of the manifest.
     pub processes: Bounded<ProcessHealth, { DeploymentHealth::MAX_PROCESSES }>,
 }
@@ -814,7 +856,7 @@ impl GridInfo {
 /// Simulator ground truth (`ground_truth`), for tests and viewers only; navigation never reads it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/GroundTruth/v1")]
+#[type_name("strata/GroundTruth/v2")]
 #[serde(deny_unknown_fields)]
 pub struct GroundTruth {
     /// Stamp and sequence.
@@ -833,9 +875,11 @@ pub struct GroundTruth {
     pub clearance_m: f64,
     /// Whether the footprint overlaps an obstacle now.
     pub in_collision: Flag,
+    /// Whether the motor driver's watchdog is braking the wheels (its command went stale).
+    pub watchdog_braking: Flag,
     /// Padding, always 0.
     #[serde(skip)]
-    pub reserved: [u8; 7],
+    pub reserved: [u8; 6],
 }
 
 int_enum! {

@@ -297,6 +297,7 @@ fn bench_motion_reports_the_control_period() {
 
 #[test]
 fn bench_paths_times_every_planner_on_a_world() {
+    let _serial = serial();
     let world = repo_root().join("deploy/worlds/arena.toml");
     let out = strata(
         &[

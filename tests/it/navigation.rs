@@ -189,6 +189,15 @@ fn settings_replace_or_add_their_line() {
     );
 }
 
+/// Every goal's report lists `name` among its `field` (`planners` or `local_methods`), and
+/// nothing else.
+#[track_caller]
+fn assert_every_goal_used(run: &Run, field: &str, name: &str) {
+    for g in goals(run) {
+        assert_eq!(g[field], serde_json::json!([name]), "{g}");
+    }
+}
+
 #[test]
 fn theta_star_paths_carry_out_the_default_mission() {
     let _serial = serial();
@@ -197,7 +206,7 @@ fn theta_star_paths_carry_out_the_default_mission() {
     });
     let run = run_mission("nav_theta", dir, &manifest);
     assert_all_succeeded(&run, 4);
-    assert!(run.log.contains("planner=theta_star"), "{}", run.log);
+    assert_every_goal_used(&run, "planners", "theta_star");
 }
 
 #[test]
@@ -208,7 +217,7 @@ fn visibility_graph_paths_carry_out_the_arena_mission() {
     });
     let run = run_mission("nav_visgraph", dir, &manifest);
     assert_all_succeeded(&run, 4);
-    assert!(run.log.contains("visibility roadmap built"), "{}", run.log);
+    assert_every_goal_used(&run, "planners", "visibility_graph");
 }
 
 #[test]
@@ -224,7 +233,7 @@ fn vfh_follows_the_office_mission_round_the_blocked_door() {
         "{}",
         run.summary
     );
-    assert!(run.log.contains("avoidance=vfh"), "{}", run.log);
+    assert_every_goal_used(&run, "local_methods", "vfh");
 }
 
 #[test]
@@ -235,7 +244,7 @@ fn the_potential_field_carries_out_the_default_mission() {
     });
     let run = run_mission("nav_potential", dir, &manifest);
     assert_all_succeeded(&run, 4);
-    assert!(run.log.contains("avoidance=potential"), "{}", run.log);
+    assert_every_goal_used(&run, "local_methods", "potential");
 }
 
 #[test]
@@ -246,7 +255,7 @@ fn bug2_carries_out_the_arena_mission() {
     });
     let run = run_mission("nav_bug2", dir, &manifest);
     assert_all_succeeded(&run, 4);
-    assert!(run.log.contains("avoidance=bug2"), "{}", run.log);
+    assert_every_goal_used(&run, "local_methods", "bug2");
 }
 
 #[test]
@@ -255,7 +264,7 @@ fn the_car_crosses_the_hall_round_the_pillar_and_past_the_people() {
     let (dir, manifest) = example("car", |t| t);
     let run = run_mission("nav_car", dir, &manifest);
     assert_all_succeeded(&run, 1);
-    assert!(run.log.contains("drive=car"), "{}", run.log);
+    assert_every_goal_used(&run, "local_methods", "car");
     // The planner's route bends round the pillar, about 10 m.
     let g = &goals(&run)[0];
     assert!(g["path_length_m"].as_f64().unwrap() > 10.0, "{g}");
@@ -273,8 +282,13 @@ fn a_door_blocked_on_the_way_makes_the_robot_replan_through_the_other() {
         "{first}\n{}",
         run.log
     );
-    assert!(run.log.contains("obstacle appeared"), "{}", run.log);
-    assert!(run.log.contains("trigger=Blocked"), "{}", run.log);
+    // The door that appeared blocked the path: the replan was the blockage's.
+    assert!(
+        first["replan_triggers"]["blocked"].as_u64().unwrap() >= 1,
+        "{first}"
+    );
+    assert_every_goal_used(&run, "planners", "a_star");
+    assert_every_goal_used(&run, "local_methods", "dwa");
     // Through door B, the detour is far longer than the 12 m straight through door A.
     assert!(first["path_length_m"].as_f64().unwrap() > 15.0, "{first}");
 }
@@ -323,9 +337,25 @@ fn goals_sent_with_strata_goal_run_and_strata_cancel_ends_them() {
         "{}",
         String::from_utf8_lossy(&bad.stderr)
     );
-    // Let it drive a little, then cancel everything.
+    // Once the mission reports the goal active (its latched status), cancel everything.
     let moving = strata_runtime::clock::wait_until(Duration::from_secs(30), || {
-        log().contains("supervising goal").then_some(())
+        let out = strata(
+            &[
+                "topic",
+                "echo",
+                "mission_status",
+                "--prefix",
+                &prefix,
+                "-n",
+                "1",
+                "--timeout-s",
+                "2",
+            ],
+            None,
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let status: serde_json::Value = serde_json::from_str(text.lines().next()?).ok()?;
+        (status["state"] == "active").then_some(())
     });
     assert!(moving.is_some(), "{}", log());
     let out = strata(&["cancel", "--prefix", &prefix], None);

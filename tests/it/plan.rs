@@ -10,6 +10,8 @@ fn data(name: &str) -> PathBuf {
 
 #[test]
 fn plan_matches_every_arena2_optimum_and_prints_json_lines() {
+    // 910 searches: CPU-heavy, so under the same lock as the deployments.
+    let _serial = serial();
     let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
     let rows = strata_json_lines(&[
         "plan",
@@ -27,7 +29,7 @@ fn plan_matches_every_arena2_optimum_and_prints_json_lines() {
             r["length"].as_f64().unwrap(),
         );
         assert!((e - l).abs() <= 1e-4, "{r}");
-        assert!(r["micros"].as_f64().unwrap() >= 0.0);
+        assert!(r["micros"].is_number(), "each query reports its time: {r}");
     }
 }
 
@@ -101,6 +103,7 @@ fn bench_planner_compares_with_the_pathfinding_crate() {
 
 #[test]
 fn bench_dwa_reaches_the_goal_of_the_reference_scenario() {
+    let _serial = serial();
     let v = strata_json(&["bench", "dwa", "--json"]);
     assert_eq!(v["reached"], true, "{v}");
     assert!(

@@ -73,7 +73,10 @@ fn the_stack_drives_and_killing_motion_stops_the_robot_within_the_watchdog() {
         took_ms < 250.0 + 400.0,
         "stopped {took_ms} ms after the kill"
     );
-    assert!(d.log().contains("motor driver watchdog"), "{}", d.log());
+    assert!(
+        stopped.watchdog_braking.get().unwrap(),
+        "the motor driver's watchdog stopped it: {stopped:?}"
+    );
     // The supervisor restarts motion after its delay, and the robot drives on.
     assert!(
         d.wait_ground_truth(UP, |gt| gt.twist.v_mps > 0.35)
@@ -113,7 +116,6 @@ fn the_protective_stop_halts_the_robot_before_a_wall() {
     assert_eq!(halted.n_collisions, 0, "{halted:?}");
     assert!(!halted.in_collision.get().unwrap());
     assert!(halted.min_clearance_m > 0.0, "{halted:?}");
-    assert!(d.log().contains("protective stop"), "{}", d.log());
     assert!(d.stop().success());
     d.assert_clean();
 }

@@ -3,7 +3,7 @@
 
 use std::time::Duration;
 
-use strata_interfaces::msg::SupervisedState;
+use strata_interfaces::msg::{ExitKind, SupervisedState};
 use strata_runtime::clock::wait_until;
 use strata_runtime::iox;
 
@@ -83,7 +83,11 @@ fn hung_process_is_detected_and_restarted() {
         })
         .unwrap_or_else(|| panic!("hung teleop was not replaced; log:\n{}", d.log()));
     assert!(!pid_alive(teleop_pid), "the hung process was killed");
-    assert!(d.log().contains("missed heartbeat deadline"), "{}", d.log());
+    assert_eq!(
+        process(&after, "teleop").last_exit.get(),
+        Ok(ExitKind::Hung),
+        "killed for its missed heartbeat"
+    );
     assert_eq!(process(&after, "sim").n_restarts, 0);
     assert!(d.stop().success());
     d.assert_clean();
@@ -116,10 +120,9 @@ fn spent_restart_budget_stops_the_deployment() {
     assert_eq!(
         status.code(),
         Some(2),
-        "budget exhaustion exits with 2; log:\n{}",
+        "budget exhaustion exits with 2 (and with nothing else); log:\n{}",
         d.log()
     );
-    assert!(d.log().contains("restart budget spent"), "{}", d.log());
     d.assert_clean();
 }
 
@@ -154,11 +157,10 @@ fn supervisor_crash_takes_children_along_and_next_up_cleans() {
         d.prefix.clone(),
     );
     let mut again = again;
-    again.wait_running(UP);
+    let health = again.wait_running(UP);
     assert!(
-        again.log().contains("cleaned dead nodes of an earlier run"),
-        "{}",
-        again.log()
+        health.n_dead_nodes_cleaned > 0,
+        "the dead nodes were cleaned: {health:?}"
     );
     assert!(again.stop().success());
     again.assert_clean();

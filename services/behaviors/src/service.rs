@@ -13,7 +13,7 @@ use strata_interfaces::catalogue::{
 };
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, LaserScan,
-    Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D, VelocityCommand,
+    LocalMethod, Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D, VelocityCommand,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::FileError;
@@ -466,11 +466,20 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             );
         }
         let (goal_id, behavior) = task.map_or((0, BehaviorKind::Idle), |t| (t.goal_id, t.behavior));
+        let method = match (task.is_some(), config.drive, config.avoidance) {
+            (false, ..) => LocalMethod::None,
+            (true, Drive::Car, _) => LocalMethod::Car,
+            (true, Drive::Differential, Avoidance::Dwa) => LocalMethod::Dwa,
+            (true, Drive::Differential, Avoidance::Vfh) => LocalMethod::Vfh,
+            (true, Drive::Differential, Avoidance::Potential) => LocalMethod::Potential,
+            (true, Drive::Differential, Avoidance::Bug2) => LocalMethod::Bug2,
+        };
         let _ = status_pub.publish(BehaviorStatus {
             goal_id,
             plan_id: nav.plan_id(),
             behavior: EnumField::new(behavior),
             state: EnumField::new(out.state),
+            method: EnumField::new(method),
             distance_remaining_m: out.remaining_m,
             blocked_at: Point2D {
                 x_m: out.blocked_at.0,

@@ -548,6 +548,7 @@ impl EpisodicPlanner {
             .map(|p| (p[1].x_m - p[0].x_m).hypot(p[1].y_m - p[0].y_m))
             .sum();
         path.plan_id = self.next_plan_id;
+        path.planner = EnumField::new(kind);
         self.next_plan_id += 1;
         path
     }

@@ -383,6 +383,7 @@ impl Simulation {
                 min_clearance_m: c.min_clearance_m.min(f64::MAX),
                 clearance_m: c.clearance_m.min(f64::MAX),
                 in_collision: Flag::new(c.in_contact),
+                watchdog_braking: Flag::new(!fresh && self.command_ns.is_some()),
                 ..Default::default()
             });
             sink.bumper(Bumper {

@@ -18,8 +18,8 @@ use strata_interfaces::catalogue::{
 };
 use strata_interfaces::msg::{
     AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, Cell, GridInfo, GroundTruth,
-    MissionState, MissionStatus, NavigationAction, NavigationEvent, Path, PlanFailure, PlanReason,
-    PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
+    LocalMethod, MissionState, MissionStatus, NavigationAction, NavigationEvent, Path, PlanFailure,
+    PlanReason, PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
 };
 use strata_interfaces::{EnumField, IntEnum};
 use strata_runtime::node::{PendingRequest, SliceSubscriber};
@@ -124,6 +124,23 @@ pub struct GoalReport {
     pub min_clearance_m: f64,
     /// Replans it needed.
     pub replans: u32,
+    /// The replans the supervisor asked for, by trigger.
+    pub replan_triggers: ReplanTriggers,
+    /// The planners whose paths it followed, in order of first use.
+    pub planners: Vec<&'static str>,
+    /// The local methods behaviors drove it with, in order of first use.
+    pub local_methods: Vec<&'static str>,
+}
+
+/// Replans asked for, by trigger.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub struct ReplanTriggers {
+    /// The path was blocked.
+    pub blocked: u32,
+    /// No progress along the path.
+    pub no_progress: u32,
+    /// The robot left the path.
+    pub deviation: u32,
 }
 
 /// The mission summary `strata up --exit-when-done` prints.
@@ -166,6 +183,15 @@ struct Active {
     replans: u32,
     done: bool,
     n_succeeded_before: u32,
+    triggers: ReplanTriggers,
+    planners: Vec<&'static str>,
+    methods: Vec<&'static str>,
+}
+
+fn note(list: &mut Vec<&'static str>, name: &'static str) {
+    if !list.contains(&name) {
+        list.push(name);
+    }
 }
 
 impl Active {
@@ -179,6 +205,9 @@ impl Active {
             path_length_m: self.driven_m,
             min_clearance_m: self.min_clearance_m,
             replans,
+            replan_triggers: self.triggers,
+            planners: self.planners.clone(),
+            local_methods: self.methods.clone(),
         }
     }
 }
@@ -310,6 +339,9 @@ impl NavSupervisor {
                     path_length_m: 0.0,
                     min_clearance_m: f64::NAN,
                     replans: 0,
+                    replan_triggers: ReplanTriggers::default(),
+                    planners: Vec::new(),
+                    local_methods: Vec::new(),
                 });
             }
         }
@@ -377,6 +409,9 @@ impl NavSupervisor {
                 replans: 0,
                 done: false,
                 n_succeeded_before: m.n_succeeded,
+                triggers: ReplanTriggers::default(),
+                planners: Vec::new(),
+                methods: Vec::new(),
             });
             tracing::info!(
                 goal_id = m.goal_id,
@@ -394,6 +429,9 @@ impl NavSupervisor {
                 path_length_m: 0.0,
                 min_clearance_m: self.last_truth.map_or(f64::NAN, |t| t.clearance_m),
                 replans: m.replans,
+                replan_triggers: ReplanTriggers::default(),
+                planners: Vec::new(),
+                local_methods: Vec::new(),
             });
         }
         if let Some(a) = self
@@ -452,6 +490,9 @@ impl NavSupervisor {
             }
         }
         a.plan_ids.push(p.plan_id);
+        if let Ok(kind) = p.planner.get() {
+            note(&mut a.planners, kind.name());
+        }
         a.path = pts.clone();
         self.track.paths.push(pts);
         let _ = self.rules.planned(now_s, Some(p.length_m));
@@ -465,6 +506,17 @@ impl NavSupervisor {
         match d {
             Decision::Replan { trigger, n } => {
                 let Some(start) = self.pose else {
+                    return;
+                };
+                if let Some(a) = self.active.as_mut() {
+                    let t = &mut a.triggers;
+                    match trigger {
+                        Trigger::Blocked => t.blocked += 1,
+                        Trigger::NoProgress => t.no_progress += 1,
+                        Trigger::Deviation => t.deviation += 1,
+                    }
+                }
+                let Some(a) = self.active.as_ref() else {
                     return;
                 };
                 let reason = match trigger {
@@ -549,6 +601,13 @@ impl NavSupervisor {
         }
         while let Ok(Some(s)) = self.behavior.receive() {
             let current = self.active.as_ref().is_some_and(|a| a.goal_id == s.goal_id);
+            if let (true, Ok(method)) = (current, s.method.get()) {
+                if method != LocalMethod::None {
+                    if let Some(a) = self.active.as_mut() {
+                        note(&mut a.methods, method.name());
+                    }
+                }
+            }
             if current && s.behavior.get() == Ok(BehaviorKind::FollowPath) {
                 self.last_status = Some(s);
             }

@@ -23,7 +23,8 @@ use iceoryx2::prelude::*;
 use strata_executive::replan::ReplanConfig;
 use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT};
 use strata_interfaces::msg::{
-    DeploymentHealth, EmergencyStop, Heartbeat, ProcessHealth, ProcessState, SupervisedState,
+    DeploymentHealth, EmergencyStop, ExitKind, Heartbeat, ProcessHealth, ProcessState,
+    SupervisedState,
 };
 use strata_interfaces::{EnumField, Flag, Name};
 use strata_runtime::clock::{monotonic_ns, Stopwatch};
@@ -90,6 +91,7 @@ struct Supervised {
     n_send_errors: u64,
     restart_at_ns: Option<u64>,
     last_exit_ok: bool,
+    last_exit: ExitKind,
 }
 
 impl Supervised {
@@ -107,6 +109,7 @@ impl Supervised {
             n_send_errors: 0,
             restart_at_ns: None,
             last_exit_ok: true,
+            last_exit: ExitKind::None,
         }
     }
 
@@ -122,6 +125,14 @@ fn describe_exit(status: ExitStatus) -> (String, bool) {
         (Some(code), _) => (format!("exited with status {code}"), false),
         (None, Some(sig)) => (format!("killed by signal {sig}"), false),
         _ => ("ended".into(), false),
+    }
+}
+
+fn exit_kind(status: ExitStatus) -> ExitKind {
+    match (status.code(), status.signal()) {
+        (Some(0), _) => ExitKind::Normal,
+        (Some(_), _) => ExitKind::Error,
+        _ => ExitKind::Signal,
     }
 }
 
@@ -253,6 +264,8 @@ struct Supervisor {
     exit_when_done: bool,
     /// What navigation did, for `--plot`.
     track: Option<Track>,
+    /// Dead nodes of an earlier run cleaned at start (reported in `health`).
+    n_dead_nodes_cleaned: u32,
 }
 
 impl Supervisor {
@@ -356,6 +369,11 @@ impl Supervisor {
                     }
                     p.child = None;
                     p.last_exit_ok = false;
+                    p.last_exit = if hung {
+                        ExitKind::Hung
+                    } else {
+                        ExitKind::StartupDeadline
+                    };
                     p.state = SupervisedState::Restarting;
                     p.restart_at_ns = None;
                 }
@@ -374,6 +392,7 @@ impl Supervisor {
                 }
                 p.child = None;
                 p.last_exit_ok = ok;
+                p.last_exit = exit_kind(status);
                 p.state = SupervisedState::Restarting;
                 p.restart_at_ns = None;
             }
@@ -439,6 +458,7 @@ impl Supervisor {
         let mut msg = DeploymentHealth {
             deployment: Name::new(&self.manifest.name).unwrap_or_default(),
             supervisor_pid: std::process::id(),
+            n_dead_nodes_cleaned: self.n_dead_nodes_cleaned,
             ..Default::default()
         };
         for p in &self.procs {
@@ -447,11 +467,11 @@ impl Supervisor {
                 state: EnumField::new(p.state),
                 pid: p.pid,
                 n_restarts: p.n_restarts,
+                last_exit: EnumField::new(p.last_exit),
                 last_heartbeat_ns: p.last_heartbeat_ns,
                 n_overruns: p.n_overruns,
                 n_stale_inputs: p.n_stale_inputs,
                 n_send_errors: p.n_send_errors,
-                ..Default::default()
             });
         }
         msg
@@ -583,6 +603,7 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         replan,
         exit_when_done: options.exit_when_done,
         track: None,
+        n_dead_nodes_cleaned: u32::try_from(cleanup.removed).unwrap_or(u32::MAX),
     };
     let result = run_loop(&mut sup);
     sup.stop_all();
