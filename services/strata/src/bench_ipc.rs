@@ -816,16 +816,14 @@ fn run_ping(options: &Options, iox: &IoxConfig) -> anyhow::Result<()> {
         };
         let all = phases(options);
         let mut results: BTreeMap<(Transport, usize), Vec<f64>> = BTreeMap::new();
-        for (k, phase) in all.iter().enumerate() {
-            if !options.json {
-                eprint!(
-                    "\rbench ipc: phase {}/{} ({} {} B)        ",
-                    k + 1,
-                    all.len(),
-                    phase.transport.name(),
-                    phase.size
-                );
-            }
+        let bar = crate::progress::bar(
+            all.len() as u64,
+            "bench ipc [{bar:40}] {pos}/{len} phases {msg}",
+            options.json,
+        );
+        for phase in &all {
+            bar.set_message(format!("{} {} B", phase.transport.name(), phase.size));
+            bar.inc(1);
             let rtts = run_phase(&mut res, phase, Side::Ping, options)
                 .with_context(|| format!("{} with {} B", phase.transport.name(), phase.size))?;
             results
@@ -833,9 +831,7 @@ fn run_ping(options: &Options, iox: &IoxConfig) -> anyhow::Result<()> {
                 .or_default()
                 .extend(rtts.iter().map(|&ns| ns as f64 / 2.0 / 1000.0));
         }
-        if !options.json {
-            eprintln!();
-        }
+        bar.finish_and_clear();
         Ok(results)
     })();
     let status = match &outcome {

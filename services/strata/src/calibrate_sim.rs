@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::time::Duration;
 
 use anyhow::{bail, Context};
-use indicatif::{ProgressBar, ProgressStyle};
+use indicatif::ProgressBar;
 use strata_interfaces::catalogue::{CMD_VEL, GROUND_TRUTH, ODOM};
 use strata_interfaces::msg::{GroundTruth, Odometry, Pose2D, Twist2D, VelocityCommand};
 use strata_motion::service::CalibrationFile;
@@ -308,69 +308,9 @@ fn run_trial(
     result
 }
 
-/// Draws the end points of `trials` (before, after) for CW and CCW, like Borenstein & Feng's figures.
-/// Colours: CW before red, CCW before blue, CW after orange, CCW after cyan; the cross is the
-/// origin, grid lines every 5 cm.
+/// Draws the end points before and after calibration, for CW and CCW, with their centroids.
 fn plot(path: &Path, before: &Runs, after: &Runs) -> anyhow::Result<()> {
-    let size = 640u32;
-    let mut img = image::RgbImage::from_pixel(size, size, image::Rgb([255, 255, 255]));
-    let all: Vec<(f64, f64)> = [&before.cw, &before.ccw, &after.cw, &after.ccw]
-        .iter()
-        .flat_map(|v| v.iter().copied())
-        .collect();
-    let extent = all
-        .iter()
-        .map(|(x, y)| x.abs().max(y.abs()))
-        .fold(0.05, f64::max)
-        * 1.15;
-    let to_px = |x: f64, y: f64| {
-        let s = f64::from(size) / (2.0 * extent);
-        (
-            (f64::from(size) / 2.0 + x * s).round() as i64,
-            (f64::from(size) / 2.0 - y * s).round() as i64,
-        )
-    };
-    let put = |img: &mut image::RgbImage, x: i64, y: i64, c: [u8; 3]| {
-        if x >= 0 && y >= 0 && x < i64::from(size) && y < i64::from(size) {
-            img.put_pixel(x as u32, y as u32, image::Rgb(c));
-        }
-    };
-    let mut g = -(extent / 0.05).floor() * 0.05;
-    while g <= extent {
-        let (gx, _) = to_px(g, 0.0);
-        let (_, gy) = to_px(0.0, g);
-        for k in 0..i64::from(size) {
-            put(&mut img, gx, k, [225, 225, 225]);
-            put(&mut img, k, gy, [225, 225, 225]);
-        }
-        g += 0.05;
-    }
-    let (ox, oy) = to_px(0.0, 0.0);
-    for k in -12..=12 {
-        put(&mut img, ox + k, oy, [0, 0, 0]);
-        put(&mut img, ox, oy + k, [0, 0, 0]);
-    }
-    let sets = [
-        (&before.cw, [220u8, 30, 30], false),
-        (&before.ccw, [30, 60, 220], false),
-        (&after.cw, [240, 150, 0], true),
-        (&after.ccw, [0, 180, 200], true),
-    ];
-    for (points, colour, filled) in sets {
-        for &(x, y) in points {
-            let (px, py) = to_px(x, y);
-            for dy in -6i64..=6 {
-                for dx in -6i64..=6 {
-                    let r2 = dx * dx + dy * dy;
-                    if (filled && r2 <= 25) || (!filled && (20..=36).contains(&r2)) {
-                        put(&mut img, px + dx, py + dy, colour);
-                    }
-                }
-            }
-        }
-    }
-    img.save(path)
-        .with_context(|| format!("cannot write {}", path.display()))
+    crate::plot::umbmark(path, (&before.cw, &before.ccw), (&after.cw, &after.ccw))
 }
 
 /// Runs `strata calibrate umbmark --sim`.
@@ -391,15 +331,11 @@ pub fn umbmark_sim(options: &SimOptions) -> anyhow::Result<()> {
     let dir = std::env::temp_dir().join(format!("strata-umbmark-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
     let total_runs = (2 * options.runs * (options.passes + 1)) as u64;
-    let bar = ProgressBar::new(total_runs);
-    bar.set_style(
-        ProgressStyle::with_template("{msg:>18} [{bar:40}] {pos}/{len} runs ({elapsed})")
-            .unwrap_or_else(|_| ProgressStyle::default_bar())
-            .progress_chars("=> "),
+    let bar = crate::progress::bar(
+        total_runs,
+        "{msg:>18} [{bar:40}] {pos}/{len} runs ({elapsed})",
+        options.json,
     );
-    if options.json {
-        bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-    }
     let result = (|| -> anyhow::Result<()> {
         bar.set_message("before calibration");
         let before = run_trial(&options, &dir, start_params, 0, &bar)?;

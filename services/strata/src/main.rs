@@ -12,6 +12,7 @@ mod child;
 mod navsup;
 mod plan;
 mod plot;
+mod progress;
 mod services;
 mod supervisor;
 mod tools;

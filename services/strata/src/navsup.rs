@@ -168,6 +168,10 @@ pub struct Track {
     pub trajectory: Vec<(f64, f64)>,
     /// Goals as they started.
     pub goals: Vec<(f64, f64)>,
+    /// Where the robot was (its pose estimate) when a replan was asked for.
+    pub replans: Vec<(f64, f64)>,
+    /// Deployment time of the last ground truth, seconds.
+    pub end_s: f64,
 }
 
 struct Active {
@@ -508,6 +512,7 @@ impl NavSupervisor {
                 let Some(start) = self.pose else {
                     return;
                 };
+                self.track.replans.push((start.x_m, start.y_m));
                 if let Some(a) = self.active.as_mut() {
                     let t = &mut a.triggers;
                     match trigger {
@@ -591,6 +596,7 @@ impl NavSupervisor {
                     self.track.trajectory.push(here);
                 }
             }
+            self.track.end_s = t.header.stamp_ns as f64 * 1e-9;
             self.last_truth = Some(t);
         }
         while let Ok(Some(m)) = self.mission.receive() {

@@ -608,7 +608,20 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
     let result = run_loop(&mut sup);
     sup.stop_all();
     if let (Some(out), Some(track)) = (&options.plot, &sup.track) {
-        match crate::plot::write(out, world.as_ref(), track) {
+        let (grid, movers) = match &world {
+            Some((grid, movers)) => (Some(grid), mover_tracks(movers, track.end_s)),
+            None => (None, Vec::new()),
+        };
+        let title = format!(
+            "{}: planned paths and the driven trajectory",
+            sup.manifest.name
+        );
+        let scene = crate::plot::Scene {
+            world: grid,
+            movers: &movers,
+            title: &title,
+        };
+        match crate::plot::mission(out, &scene, track) {
             Ok(()) => tracing::info!(file = %out.display(), "plot written"),
             Err(e) => tracing::warn!(error = %e, "no plot"),
         }
@@ -636,19 +649,41 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
     Ok(outcome)
 }
 
-/// The static world to draw: the simulator's, else the planner's map.
-fn plot_world(manifest: &Manifest) -> anyhow::Result<Option<strata_core::grid::OccupancyGrid>> {
-    if let Some(sim) = manifest.processes.iter().find(|p| p.service == "sim") {
-        let (_, world) = strata_sim::check_config(sim)?;
-        // A coarser raster for a world too large to draw at 2 cm.
-        let resolution_m = if world.raster_size(0.02).is_ok() {
-            0.02
-        } else {
-            0.5
-        };
-        return world.rasterize(resolution_m).map_err(anyhow::Error::msg);
-    }
-    Ok(None)
+/// The simulator's static world to draw, and its movers.
+type PlotWorld = (
+    strata_core::grid::OccupancyGrid,
+    Vec<strata_core::world::Mover>,
+);
+
+fn plot_world(manifest: &Manifest) -> anyhow::Result<Option<PlotWorld>> {
+    let Some(sim) = manifest.processes.iter().find(|p| p.service == "sim") else {
+        return Ok(None);
+    };
+    let (_, world) = strata_sim::check_config(sim)?;
+    // A coarser raster for a world too large to draw at 2 cm.
+    let resolution_m = if world.raster_size(0.02).is_ok() {
+        0.02
+    } else {
+        0.5
+    };
+    let grid = world.rasterize(resolution_m).map_err(anyhow::Error::msg)?;
+    Ok(grid.map(|g| (g, world.movers.clone())))
+}
+
+/// Each mover's position every 0.1 s from the start to `end_s`.
+fn mover_tracks(movers: &[strata_core::world::Mover], end_s: f64) -> Vec<Vec<(f64, f64)>> {
+    let n = (end_s.clamp(0.0, 3600.0) / 0.1) as usize;
+    movers
+        .iter()
+        .map(|m| {
+            (0..=n)
+                .map(|k| {
+                    let c = strata_core::world::mover_at(m, k as f64 * 0.1).centre;
+                    (c.x_m, c.y_m)
+                })
+                .collect()
+        })
+        .collect()
 }
 
 fn run_loop(sup: &mut Supervisor) -> anyhow::Result<Outcome> {
