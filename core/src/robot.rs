@@ -73,6 +73,25 @@ pub struct RobotDescription {
 }
 
 impl RobotDescription {
+    /// A small indoor differential-drive robot (0.25 m footprint, 5 cm wheels 0.35 m apart,
+    /// 1 m/s, laser at the centre): a starting point for examples and tests.
+    pub fn example() -> Self {
+        Self {
+            footprint_radius_m: 0.25,
+            wheel_radius_m: 0.05,
+            wheelbase_m: 0.35,
+            limits: MotionLimits {
+                max_speed_mps: 1.0,
+                max_reverse_speed_mps: 0.2,
+                max_yaw_rate_radps: 2.0,
+                max_accel_mps2: 1.0,
+                max_decel_mps2: 2.0,
+                max_yaw_accel_radps2: 4.0,
+            },
+            laser_mount: MountPose::default(),
+        }
+    }
+
     /// Checks every number. `Err` names the key (relative to `[robot]`) and the problem.
     pub fn check(&self) -> Result<(), (String, String)> {
         let positive = [

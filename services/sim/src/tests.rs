@@ -1,7 +1,7 @@
 //! Whole-simulator properties, on the shipped [`Simulation`]: determinism, command checks, the
 //! watchdog, bounded catch-up, and the laser seeing moving obstacles.
 
-use strata_core::robot::{MotionLimits, MountPose, RobotDescription};
+use strata_core::robot::{MountPose, RobotDescription};
 use strata_core::world::{Arena, Mover, World};
 use strata_interfaces::msg::{
     Bumper, GroundTruth, LaserScan, Point2D, Pose2D, PoseEstimate, Twist2D, WheelState,
@@ -62,22 +62,12 @@ impl Sink for Recorder {
 
 fn robot() -> RobotDescription {
     RobotDescription {
-        footprint_radius_m: 0.25,
-        wheel_radius_m: 0.05,
-        wheelbase_m: 0.35,
-        limits: MotionLimits {
-            max_speed_mps: 1.0,
-            max_reverse_speed_mps: 0.2,
-            max_yaw_rate_radps: 2.0,
-            max_accel_mps2: 1.0,
-            max_decel_mps2: 2.0,
-            max_yaw_accel_radps2: 4.0,
-        },
         laser_mount: MountPose {
             x_m: 0.1,
             y_m: 0.0,
             theta_rad: 0.0,
         },
+        ..RobotDescription::example()
     }
 }
 

@@ -1,23 +1,9 @@
 use proptest::prelude::*;
-use strata_core::robot::{MotionLimits, MountPose};
 
 use super::*;
 
 fn robot() -> RobotDescription {
-    RobotDescription {
-        footprint_radius_m: 0.25,
-        wheel_radius_m: 0.05,
-        wheelbase_m: 0.35,
-        limits: MotionLimits {
-            max_speed_mps: 1.0,
-            max_reverse_speed_mps: 0.2,
-            max_yaw_rate_radps: 2.0,
-            max_accel_mps2: 1.0,
-            max_decel_mps2: 2.0,
-            max_yaw_accel_radps2: 4.0,
-        },
-        laser_mount: MountPose::default(),
-    }
+    RobotDescription::example()
 }
 
 const MS: u64 = 1_000_000;
