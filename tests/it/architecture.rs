@@ -11,6 +11,7 @@ fn root() -> PathBuf {
 /// Files that wire an algorithm to its process (they may use the runtime and log).
 const WIRING: &[&str] = &[
     "services/behaviors/src/service.rs",
+    "services/bridge/src/service.rs",
     "services/executive/src/service.rs",
     "services/motion/src/service.rs",
     "services/planner/src/service.rs",
@@ -56,6 +57,7 @@ fn algorithm_modules_use_no_runtime_clock_logger_or_files() {
         "interfaces/src",
         "core/src",
         "services/behaviors/src",
+        "services/bridge/src",
         "services/executive/src",
         "services/motion/src",
         "services/planner/src",
@@ -104,6 +106,7 @@ fn no_service_depends_on_another_and_core_knows_no_runtime() {
     let root = root();
     let services = [
         "behaviors",
+        "bridge",
         "executive",
         "motion",
         "planner",

@@ -6,5 +6,6 @@ mod cli;
 mod harness;
 mod navigation;
 mod plan;
+mod remote;
 mod robot;
 mod supervision;

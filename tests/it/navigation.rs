@@ -138,7 +138,7 @@ fn the_default_mission_succeeds_without_a_collision() {
 }
 
 #[test]
-fn the_seed_001_arena_mission_succeeds() {
+fn the_unicycle_arena_mission_succeeds() {
     let _serial = serial();
     let (dir, manifest) = example("arena", |t| t);
     let run = run_mission("nav_arena", dir, &manifest);

@@ -139,12 +139,15 @@ enum TopicCommand {
         #[arg(long)]
         json: bool,
     },
-    /// Print a topic's messages as JSON lines.
+    /// Print a topic's messages as JSON lines (from a robot over Zenoh with `--remote`).
     Echo {
         /// The topic.
         topic: String,
         #[command(flatten)]
         target: tools::Target,
+        /// Read the topic from a robot's bridge over Zenoh instead.
+        #[command(flatten)]
+        remote: Option<tools::Remote>,
         /// Stop after this many messages.
         #[arg(long, short = 'n')]
         count: Option<u64>,
@@ -287,6 +290,18 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 TopicCommand::Echo {
                     topic,
                     target,
+                    remote: Some(remote),
+                    count,
+                    timeout_s,
+                } => {
+                    let _ = target;
+                    let timeout = timeout_s.map(|s| seconds(s, "--timeout-s")).transpose()?;
+                    tools::topic_echo_remote(&remote, &topic, count, timeout)?
+                }
+                TopicCommand::Echo {
+                    topic,
+                    target,
+                    remote: None,
                     count,
                     timeout_s,
                 } => {

@@ -74,6 +74,12 @@ pub const SERVICES: &[ServiceEntry] = &[
         run: strata_executive::service::run,
     },
     ServiceEntry {
+        name: "bridge",
+        summary: "bridge: the robot's topics on Zenoh (strata/<robot_id>/<topic>), latched state for late joiners",
+        check: |spec, _| strata_bridge::service::check_config(spec).map(|_| ()),
+        run: strata_bridge::service::run,
+    },
+    ServiceEntry {
         name: "teleop",
         summary: "scripted velocity commands (a square)",
         check: |spec, _| strata_teleop::check_config(spec).map(|_| ()),

@@ -460,3 +460,129 @@ pub fn topic_hz(target: &Target, topic: &str, window: Duration) -> anyhow::Resul
         deployment_hz,
     })
 }
+
+/// Where a remote tool finds a robot: its `robot_id` and the endpoints to connect to (none:
+/// multicast scouting on the LAN).
+#[derive(Debug, Clone, clap::Args)]
+pub struct Remote {
+    /// The robot's id (its bridge publishes `strata/<robot_id>/...`).
+    #[arg(long = "remote", value_name = "ROBOT_ID")]
+    pub robot_id: String,
+    /// Zenoh endpoints to connect to, such as `tcp/192.168.1.20:7447` (repeatable).
+    #[arg(long = "connect", value_name = "ENDPOINT")]
+    pub connect: Vec<String>,
+}
+
+impl Remote {
+    /// A Zenoh session of a remote tool: a peer that listens nowhere.
+    fn session(&self) -> anyhow::Result<zenoh::Session> {
+        use zenoh::Wait;
+        anyhow::ensure!(
+            strata_bridge::wire::valid_chunk(&self.robot_id),
+            "`{}` is not a robot id",
+            self.robot_id
+        );
+        let scouting = self.connect.is_empty();
+        let mut config = zenoh::Config::default();
+        let connect = serde_json::to_string(&self.connect)?;
+        for (key, value) in [
+            ("mode", "\"peer\"".to_string()),
+            ("listen/endpoints", "[]".to_string()),
+            ("connect/endpoints", connect),
+            ("scouting/multicast/enabled", scouting.to_string()),
+            ("scouting/gossip/enabled", "false".to_string()),
+        ] {
+            config
+                .insert_json5(key, &value)
+                .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
+        }
+        zenoh::open(config)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("cannot open a zenoh session: {e}"))
+    }
+}
+
+/// Prints one remote sample as a JSON line; a sample of an unknown type or version is refused
+/// (on standard error), never misread. Returns whether it was printed.
+fn print_remote(sample: &zenoh::sample::Sample, known: &[&str]) -> anyhow::Result<bool> {
+    let encoding = sample.encoding().to_string();
+    let payload = sample.payload().to_bytes();
+    match strata_bridge::wire::decode(&encoding, &payload, known) {
+        Ok(value) => {
+            let mut out = std::io::stdout().lock();
+            serde_json::to_writer(&mut out, &value)?;
+            writeln!(out)?;
+            Ok(true)
+        }
+        Err(e) => {
+            eprintln!("{}: {e}", sample.key_expr());
+            Ok(false)
+        }
+    }
+}
+
+/// `strata topic echo <topic> --remote <robot_id>`: the robot's topic over Zenoh, as JSON lines
+/// (latched state first, from the bridge's queryable).
+pub fn topic_echo_remote(
+    remote: &Remote,
+    topic: &str,
+    count: Option<u64>,
+    timeout: Option<Duration>,
+) -> anyhow::Result<()> {
+    use zenoh::Wait;
+    if !catalogue::TOPIC_NAMES.contains(&topic) {
+        bail!(
+            "unknown topic `{topic}`; the catalogue has: {}",
+            catalogue::TOPIC_NAMES.join(", ")
+        );
+    }
+    let rows = catalogue::topics();
+    let known: Vec<&str> = rows.iter().map(|r| r.type_name).collect();
+    let session = remote.session()?;
+    let key = strata_bridge::wire::key(&remote.robot_id, topic);
+    let z = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
+    let subscriber = session
+        .declare_subscriber(&key)
+        .with(zenoh::handlers::RingChannel::new(64))
+        .wait()
+        .map_err(z)?;
+    let mut n = 0u64;
+    let watch = Stopwatch::start();
+    // Latched state at once; never a blocking reply (a reply inherits the query's QoS).
+    let replies = session
+        .get(&key)
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .timeout(Duration::from_secs(2))
+        .wait()
+        .map_err(z)?;
+    for reply in replies {
+        if count.is_some_and(|c| n >= c) {
+            break;
+        }
+        if let Ok(sample) = reply.result() {
+            n += u64::from(print_remote(sample, &known)?);
+        }
+    }
+    while !signals::termination_requested()
+        && count.is_none_or(|c| n < c)
+        && timeout.is_none_or(|t| watch.elapsed() < t)
+    {
+        if let Some(sample) = subscriber
+            .recv_timeout(Duration::from_millis(100))
+            .map_err(z)?
+        {
+            n += u64::from(print_remote(&sample, &known)?);
+        }
+    }
+    drop(subscriber);
+    let _ = session.close().wait();
+    if count.is_some_and(|c| n < c) {
+        bail!(
+            "{n} of {} messages of `{topic}` from robot `{}` before the timeout; is its bridge \
+             reachable?",
+            count.unwrap_or(0),
+            remote.robot_id
+        );
+    }
+    Ok(())
+}

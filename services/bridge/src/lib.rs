@@ -1,0 +1,22 @@
+//! `strata-bridge`: a robot's topics on Zenoh, for remote viewers and tools.
+//!
+//! The bridge is a supervised process like every tier. It reads the local iceoryx2 topics its
+//! configuration names, encodes each sample once (the wire format of `docs/wire.md`), and puts
+//! it on Zenoh under `strata/<robot_id>/<topic>`. It never slows the robot: the iceoryx2 side
+//! only copies samples out into a bounded drop-oldest queue; a separate thread does the Zenoh
+//! puts, all with congestion control `Drop`.
+//!
+//! - [`wire`]: keys, the encoding (`application/json;strata/<Type>/vN`), and the check a reader
+//!   makes before decoding;
+//! - [`queue`]: the bounded drop-oldest queue between the two sides;
+//! - [`limit`]: per-topic rate limits and the per-robot byte budget (large streams drop first);
+//! - [`service`]: the process.
+//!
+//! Everything but [`service`] is pure.
+
+#![warn(missing_docs)]
+
+pub mod limit;
+pub mod queue;
+pub mod service;
+pub mod wire;

@@ -1,0 +1,534 @@
+//! The bridge process: iceoryx2 topics in, Zenoh puts out (`docs/wire.md`).
+//!
+//! Two sides, joined by one bounded drop-oldest queue:
+//! - the **robot side** (the process's work loop): at `rate_hz` it takes the newest sample of
+//!   every configured topic, applies the topic's rate limit and the robot's byte budget, encodes
+//!   it, and pushes it into the queue. It never waits on the network;
+//! - the **Zenoh side** (one thread): pops and puts, every publisher with congestion control
+//!   `Drop`. The newest sample of each latched topic (path, mission status, health, ...) is also
+//!   kept for a queryable on `strata/<robot_id>/**`, so a viewer that joins late gets the state at
+//!   once.
+//!
+//! The robot's presence is the liveliness token `strata/<robot_id>/alive`; a bridge refuses to
+//! start when a live robot on the network already holds it. Closing the Zenoh session is bounded
+//! (a stalled peer cannot hold up the deployment's stop).
+
+use std::collections::HashMap;
+use std::path::PathBuf;
+use std::sync::{Arc, Condvar, Mutex};
+use std::time::Duration;
+
+use serde::Deserialize;
+use strata_interfaces::catalogue::{self, Message, QosClass, SliceTopic, Topic, TopicVisitor};
+use strata_runtime::config::FileError;
+use strata_runtime::manifest::ProcessSpec;
+use strata_runtime::{Executor, Flow, Node, ProcessContext, Subscriber, Wake};
+use zenoh::Wait;
+
+use crate::limit::{ByteBudget, Class, RateLimit};
+use crate::queue::DropOldest;
+use crate::wire;
+
+/// One topic the bridge carries.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TopicConfig {
+    /// The catalogue's topic name.
+    pub name: String,
+    /// At most this many samples per second (none: every sample the loop sees).
+    #[serde(default)]
+    pub rate_hz: Option<f64>,
+}
+
+/// How the bridge's Zenoh session joins the network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Mode {
+    /// A peer: viewers connect to its `listen` endpoints (the default).
+    #[default]
+    Peer,
+    /// A client of a Zenoh router (`connect` names it).
+    Client,
+}
+
+/// `zenoh = { ... }` of a bridge process.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ZenohConfig {
+    /// Peer or client.
+    pub mode: Mode,
+    /// Endpoints to listen on. The default is loopback only: listening off the robot is a
+    /// decision the manifest makes (`tcp/0.0.0.0:7447`).
+    pub listen: Vec<String>,
+    /// Endpoints (routers, viewers) to connect to.
+    pub connect: Vec<String>,
+    /// Multicast and gossip scouting (off: explicit endpoints only).
+    pub scouting: bool,
+    /// Link lease, ms: how long a silent peer is kept before it counts as gone.
+    pub lease_ms: u64,
+    /// A Zenoh configuration file (JSON5) for anything else — authentication, access control,
+    /// TLS; the settings above are applied on top of it. Relative to the manifest.
+    pub config_file: Option<PathBuf>,
+}
+
+impl Default for ZenohConfig {
+    fn default() -> Self {
+        Self {
+            mode: Mode::Peer,
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            connect: Vec::new(),
+            scouting: false,
+            lease_ms: 3000,
+            config_file: None,
+        }
+    }
+}
+
+/// `[process.config]` of a bridge process.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// The topics carried.
+    pub topics: Vec<TopicConfig>,
+    /// The robot's byte budget, bytes per second (0: none). Over it, scans drop first and small
+    /// state last.
+    pub byte_budget_bps: u64,
+    /// Samples waiting for the network at most; the oldest is dropped when full.
+    pub queue_depth: usize,
+    /// How often the robot side looks for new samples, Hz (deployment time).
+    pub rate_hz: f64,
+    /// The Zenoh session.
+    pub zenoh: ZenohConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        let topic = |name: &str, rate_hz: Option<f64>| TopicConfig {
+            name: name.into(),
+            rate_hz,
+        };
+        Self {
+            topics: vec![
+                topic("pose", Some(10.0)),
+                topic("odom", Some(10.0)),
+                topic("scan", Some(5.0)),
+                topic("path", None),
+                topic("tracked_obstacles", Some(10.0)),
+                topic("mission_status", None),
+                topic("health", None),
+            ],
+            byte_budget_bps: 2_000_000,
+            queue_depth: 64,
+            rate_hz: 50.0,
+            zenoh: ZenohConfig::default(),
+        }
+    }
+}
+
+/// The class a topic's samples have when bytes are short.
+pub fn class_of(topic: &str, qos: QosClass) -> Class {
+    match (topic, qos) {
+        ("scan" | "map", _) => Class::Bulk,
+        (_, QosClass::Latched) => Class::State,
+        _ => Class::Stream,
+    }
+}
+
+/// Finds whether a catalogue topic can be carried.
+struct Carried {
+    found: Option<Result<(), String>>,
+}
+
+impl TopicVisitor for Carried {
+    fn visit<T: Message>(&mut self, _: Topic<T>) {
+        self.found = Some(Ok(()));
+    }
+    fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+        self.found = Some(Err(format!(
+            "topic `{}` is a slice topic, which the bridge does not carry yet",
+            topic.name
+        )));
+    }
+}
+
+impl Config {
+    fn validate(&self) -> Result<(), String> {
+        for t in &self.topics {
+            let mut carried = Carried { found: None };
+            catalogue::visit_topic(&t.name, &mut carried);
+            match carried.found {
+                None => {
+                    return Err(format!(
+                        "topic `{}` is not in the catalogue; it has: {}",
+                        t.name,
+                        catalogue::TOPIC_NAMES.join(", ")
+                    ))
+                }
+                Some(Err(e)) => return Err(e),
+                Some(Ok(())) => {}
+            }
+            if t.rate_hz.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
+                return Err(format!("topics: `{}` rate_hz must be positive", t.name));
+            }
+        }
+        if !(self.rate_hz.is_finite() && (1.0..=1000.0).contains(&self.rate_hz)) {
+            return Err("rate_hz must be between 1 and 1000".into());
+        }
+        if self.queue_depth == 0 || self.queue_depth > 100_000 {
+            return Err("queue_depth must be between 1 and 100000".into());
+        }
+        if !(500..=60_000).contains(&self.zenoh.lease_ms) {
+            return Err("zenoh.lease_ms must be between 500 and 60000".into());
+        }
+        if self.zenoh.mode == Mode::Client && self.zenoh.connect.is_empty() {
+            return Err("zenoh.mode = \"client\" needs zenoh.connect (the router)".into());
+        }
+        // Every endpoint must parse as Zenoh's own.
+        zenoh_config(&self.zenoh, None).map(|_| ())
+    }
+}
+
+/// The Zenoh configuration: the file's, if any, with the manifest's settings on top.
+pub fn zenoh_config(
+    z: &ZenohConfig,
+    file: Option<&std::path::Path>,
+) -> Result<zenoh::Config, String> {
+    let mut config = match file {
+        Some(path) => zenoh::Config::from_file(path)
+            .map_err(|e| format!("zenoh.config_file {}: {e}", path.display()))?,
+        None => zenoh::Config::default(),
+    };
+    let json = |v: &[String]| serde_json::to_string(v).unwrap_or_else(|_| "[]".into());
+    let mode = match z.mode {
+        Mode::Peer => "\"peer\"",
+        Mode::Client => "\"client\"",
+    };
+    let scouting = if z.scouting { "true" } else { "false" };
+    for (key, value) in [
+        ("mode", mode.to_string()),
+        ("listen/endpoints", json(&z.listen)),
+        ("connect/endpoints", json(&z.connect)),
+        ("scouting/multicast/enabled", scouting.to_string()),
+        ("scouting/gossip/enabled", scouting.to_string()),
+        ("transport/link/tx/lease", z.lease_ms.to_string()),
+    ] {
+        config
+            .insert_json5(key, &value)
+            .map_err(|e| format!("zenoh.{}: {e}", key.split('/').next().unwrap_or(key)))?;
+    }
+    Ok(config)
+}
+
+/// Parses and validates a bridge process's configuration.
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
+    let config: Config = spec.parse_checked(|c: &Config| c.validate())?;
+    if let Some(file) = &config.zenoh.config_file {
+        zenoh_config(&config.zenoh, Some(&spec.resolve(file))).map_err(|m| spec.config_error(m))?;
+    }
+    Ok(config)
+}
+
+/// A sample on its way to the network.
+#[derive(Debug, Clone)]
+struct Outgoing {
+    topic: usize,
+    payload: Vec<u8>,
+}
+
+/// What both sides share.
+struct Shared {
+    queue: DropOldest<Outgoing>,
+    /// The newest sample of each latched topic, for late joiners.
+    latched: HashMap<usize, Vec<u8>>,
+    stop: bool,
+}
+
+/// One carried topic on the robot side.
+struct Slot {
+    name: String,
+    type_name: &'static str,
+    class: Class,
+    latched: bool,
+    rate: RateLimit,
+    source: Box<dyn Source>,
+}
+
+/// The newest sample of a topic, encoded.
+trait Source {
+    fn take(&mut self) -> Option<Vec<u8>>;
+}
+
+struct Typed<T: Message> {
+    subscriber: Subscriber<T>,
+}
+
+impl<T: Message> Source for Typed<T> {
+    fn take(&mut self) -> Option<Vec<u8>> {
+        // A failed receive is a sample lost to the viewer, never a stop of the bridge.
+        let msg = self.subscriber.take_latest().ok().flatten()?;
+        Some(wire::encode(&msg))
+    }
+}
+
+/// Opens the subscriber of a catalogue topic as a [`Slot`].
+struct Opener<'a> {
+    node: &'a Node,
+    rate_hz: Option<f64>,
+    slot: Option<anyhow::Result<Slot>>,
+}
+
+impl TopicVisitor for Opener<'_> {
+    fn visit<T: Message>(&mut self, topic: Topic<T>) {
+        self.slot = Some(
+            self.node
+                .subscriber(topic)
+                .map_err(anyhow::Error::from)
+                .map(|subscriber| Slot {
+                    name: topic.name.to_string(),
+                    type_name: catalogue::topics()
+                        .iter()
+                        .find(|info| info.name == topic.name)
+                        .map_or("strata/unknown/v0", |info| info.type_name),
+                    class: class_of(topic.name, topic.qos.class),
+                    latched: topic.qos.class == QosClass::Latched,
+                    rate: RateLimit::new(self.rate_hz),
+                    source: Box::new(Typed { subscriber }),
+                }),
+        );
+    }
+    fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+        self.slot = Some(Err(anyhow::anyhow!(
+            "slice topic `{}` is not carried",
+            topic.name
+        )));
+    }
+}
+
+fn z(e: zenoh::Error) -> anyhow::Error {
+    anyhow::anyhow!("zenoh: {e}")
+}
+
+/// Runs the bridge until SIGTERM.
+pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
+    let config = check_config(&ctx.process)?;
+    let robot_id = ctx.manifest.robot_id.clone();
+    anyhow::ensure!(
+        wire::valid_chunk(&robot_id),
+        "robot_id `{robot_id}` cannot be a Zenoh key chunk (letters, digits, `_`, `-`)"
+    );
+    let file = config
+        .zenoh
+        .config_file
+        .as_ref()
+        .map(|f| ctx.process.resolve(f));
+    let zconfig = zenoh_config(&config.zenoh, file.as_deref()).map_err(anyhow::Error::msg)?;
+    let session = zenoh::open(zconfig).wait().map_err(z)?;
+
+    // One robot per id on a network: refuse to impersonate a live one.
+    let alive = wire::alive_key(&robot_id);
+    let existing = session
+        .liveliness()
+        .get(&alive)
+        .timeout(Duration::from_millis(500))
+        .wait()
+        .map_err(z)?;
+    if existing.into_iter().any(|reply| reply.result().is_ok()) {
+        close_bounded(session, ctx.manifest.supervisor.stop_timeout_ms);
+        anyhow::bail!("a live robot on the network already has robot_id `{robot_id}`");
+    }
+    let token = session
+        .liveliness()
+        .declare_token(&alive)
+        .wait()
+        .map_err(z)?;
+
+    let node = ctx.node()?;
+    let mut slots = Vec::new();
+    for t in &config.topics {
+        let mut opener = Opener {
+            node: &node,
+            rate_hz: t.rate_hz,
+            slot: None,
+        };
+        catalogue::visit_topic(&t.name, &mut opener);
+        let slot = opener
+            .slot
+            .unwrap_or_else(|| Err(anyhow::anyhow!("unknown topic `{}`", t.name)))?;
+        slots.push(slot);
+    }
+
+    let shared = Arc::new((
+        Mutex::new(Shared {
+            queue: DropOldest::new(config.queue_depth),
+            latched: HashMap::new(),
+            stop: false,
+        }),
+        Condvar::new(),
+    ));
+    let keys: Vec<String> = slots
+        .iter()
+        .map(|s| wire::key(&robot_id, &s.name))
+        .collect();
+    let encodings: Vec<String> = slots.iter().map(|s| wire::encoding(s.type_name)).collect();
+
+    // Late joiners: the newest sample of every latched topic, on request.
+    let queryable = {
+        let shared = Arc::clone(&shared);
+        let (keys, encodings) = (keys.clone(), encodings.clone());
+        session
+            .declare_queryable(format!("{}/{robot_id}/**", wire::ROOT))
+            .callback(move |query| {
+                let wanted = query.key_expr().clone();
+                let answers: Vec<(usize, Vec<u8>)> = {
+                    let Ok(s) = shared.0.lock() else { return };
+                    s.latched
+                        .iter()
+                        .filter(|(i, _)| {
+                            zenoh::key_expr::KeyExpr::try_from(keys[**i].as_str())
+                                .is_ok_and(|k| k.intersects(&wanted))
+                        })
+                        .map(|(i, p)| (*i, p.clone()))
+                        .collect()
+                };
+                for (i, payload) in answers {
+                    let reply = query
+                        .reply(keys[i].as_str(), payload)
+                        .encoding(zenoh::bytes::Encoding::from(encodings[i].as_str()))
+                        .wait();
+                    if let Err(e) = reply {
+                        tracing::debug!(error = %e, "reply not sent");
+                    }
+                }
+            })
+            .wait()
+            .map_err(z)?
+    };
+
+    // The Zenoh side.
+    let mut publishers = Vec::new();
+    for (i, slot) in slots.iter().enumerate() {
+        let priority = match slot.class {
+            Class::State => zenoh::qos::Priority::InteractiveHigh,
+            Class::Stream => zenoh::qos::Priority::Data,
+            Class::Bulk => zenoh::qos::Priority::DataLow,
+        };
+        publishers.push(
+            session
+                .declare_publisher(keys[i].clone())
+                .congestion_control(zenoh::qos::CongestionControl::Drop)
+                .priority(priority)
+                .encoding(zenoh::bytes::Encoding::from(encodings[i].as_str()))
+                .wait()
+                .map_err(z)?,
+        );
+    }
+    let sender = {
+        let shared = Arc::clone(&shared);
+        std::thread::Builder::new()
+            .name("bridge-zenoh".into())
+            .spawn(move || send_loop(&shared, &publishers))?
+    };
+
+    // The robot side.
+    let mut budget = ByteBudget::new(config.byte_budget_bps);
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
+    let (mut reported_drops, mut reported_ns) = (0u64, 0u64);
+    tracing::info!(
+        robot_id = %robot_id,
+        topics = slots.len(),
+        listen = ?config.zenoh.listen,
+        connect = ?config.zenoh.connect,
+        "bridge ready"
+    );
+    let result = exec.run(|wake| {
+        if let Wake::Tick { now_ns } = wake {
+            for (i, slot) in slots.iter_mut().enumerate() {
+                if !slot.rate.allow(now_ns) {
+                    continue;
+                }
+                let Some(payload) = slot.source.take() else {
+                    continue;
+                };
+                let latched = slot.latched.then(|| payload.clone());
+                let fits = budget.allow(now_ns, payload.len(), slot.class);
+                let Ok(mut s) = shared.0.lock() else {
+                    return Flow::Stop;
+                };
+                if let Some(p) = latched {
+                    s.latched.insert(i, p);
+                }
+                if fits {
+                    s.queue.push(Outgoing { topic: i, payload });
+                }
+                drop(s);
+                shared.1.notify_one();
+            }
+            // Drops are reported at most every 5 s (deployment time).
+            let dropped =
+                shared.0.lock().map(|s| s.queue.n_dropped()).unwrap_or(0) + budget.n_refused();
+            if dropped > reported_drops && now_ns.saturating_sub(reported_ns) >= 5_000_000_000 {
+                tracing::warn!(
+                    dropped,
+                    "bridge dropped samples (queue full or over the byte budget)"
+                );
+                (reported_drops, reported_ns) = (dropped, now_ns);
+            }
+        }
+        Flow::Continue
+    });
+    if let Ok(mut s) = shared.0.lock() {
+        s.stop = true;
+    }
+    shared.1.notify_all();
+    let _ = sender.join();
+    drop(queryable);
+    drop(token);
+    close_bounded(session, ctx.manifest.supervisor.stop_timeout_ms);
+    result?;
+    Ok(())
+}
+
+/// Pops and puts until told to stop. Every put is `Drop`: a slow or stalled peer costs samples,
+/// never a wait.
+fn send_loop(shared: &(Mutex<Shared>, Condvar), publishers: &[zenoh::pubsub::Publisher<'static>]) {
+    loop {
+        let next = {
+            let Ok(mut s) = shared.0.lock() else { return };
+            loop {
+                if s.stop {
+                    return;
+                }
+                if let Some(out) = s.queue.pop() {
+                    break out;
+                }
+                s = match shared.1.wait_timeout(s, Duration::from_millis(100)) {
+                    Ok((guard, _)) => guard,
+                    Err(_) => return,
+                };
+            }
+        };
+        if let Err(e) = publishers[next.topic].put(next.payload).wait() {
+            tracing::debug!(error = %e, "put failed");
+        }
+    }
+}
+
+/// Closes the session on a helper thread, waiting at most `timeout_ms`: a stalled peer makes
+/// Zenoh's own close take its full timeout (10 s), longer than a deployment may take to stop.
+fn close_bounded(session: zenoh::Session, timeout_ms: u64) {
+    let (done_tx, done_rx) = std::sync::mpsc::channel();
+    let spawned = std::thread::Builder::new()
+        .name("bridge-close".into())
+        .spawn(move || {
+            let _ = session.close().wait();
+            let _ = done_tx.send(());
+        });
+    if spawned.is_ok()
+        && done_rx
+            .recv_timeout(Duration::from_millis(timeout_ms.max(100) / 2))
+            .is_err()
+    {
+        tracing::warn!("zenoh session close timed out: leaving it to the exit");
+    }
+}

@@ -1,0 +1,136 @@
+//! The bridge: a deployment's topics read from another process over Zenoh (loopback only, a
+//! port of the test's own), latched state for late joiners, one robot per id.
+
+use std::time::Duration;
+
+use crate::harness::*;
+
+const UP: Duration = Duration::from_secs(30);
+
+/// A loopback port for this test process (17400–17499, by pid), so parallel test runs differ.
+fn port() -> u16 {
+    17400 + (std::process::id() % 100) as u16
+}
+
+fn bridge(port: u16) -> String {
+    format!(
+        r#"
+[[process]]
+name = "bridge"
+service = "bridge"
+depends_on = ["sim"]
+[process.config]
+topics = [{{ name = "ground_truth", rate_hz = 20.0 }}, {{ name = "health" }}]
+zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
+"#
+    )
+}
+
+fn echo(topic: &str, port: u16, count: &str) -> std::process::Output {
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    strata(
+        &[
+            "topic",
+            "echo",
+            topic,
+            "--remote",
+            "r1",
+            "--connect",
+            &endpoint,
+            "-n",
+            count,
+            "--timeout-s",
+            "20",
+        ],
+        None,
+    )
+}
+
+fn json_lines(out: &std::process::Output) -> Vec<serde_json::Value> {
+    String::from_utf8_lossy(&out.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect()
+}
+
+#[test]
+fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refused() {
+    let _serial = serial();
+    let port = port();
+    let processes = format!("{SIM_AND_TELEOP}{}", bridge(port));
+    let mut d = Deployment::start("bridge", 1.0, "", &processes);
+    d.wait_running(UP);
+
+    // A stream: ground truth, as JSON objects with their fields.
+    let out = echo("ground_truth", port, "3");
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        d.log()
+    );
+    let lines = json_lines(&out);
+    assert_eq!(lines.len(), 3);
+    assert!(lines[0]["pose"]["x_m"].is_number(), "{}", lines[0]);
+    let (t0, t2) = (
+        lines[0]["header"]["stamp_ns"].as_u64().unwrap(),
+        lines[2]["header"]["stamp_ns"].as_u64().unwrap(),
+    );
+    assert!(t2 > t0, "newer samples follow: {t0} then {t2}");
+
+    // Latched state reaches a late joiner at once, from the bridge's cache (health changes only
+    // when the deployment does, so waiting for the next change would take long).
+    let watch = strata_runtime::clock::Stopwatch::start();
+    let out = echo("health", port, "1");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let health = &json_lines(&out)[0];
+    let names: Vec<&str> = health["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["process"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["sim", "teleop", "bridge"], "{health}");
+    assert!(
+        watch.elapsed() < Duration::from_secs(10),
+        "latched state came at once"
+    );
+
+    // Another deployment whose bridge joins the first one's network: with the same robot_id it
+    // finds that robot live and refuses to start (the restart budget then ends the deployment);
+    // with another robot_id it runs.
+    let twin = |tag: &str, robot_id: &str| {
+        let prefix = unique(tag);
+        let dir = TempDir::new(&prefix);
+        let manifest = dir.0.join("manifest.toml");
+        let processes = format!("{SIM_AND_TELEOP}{}", bridge(port)).replace(
+            &format!("listen = [\"tcp/127.0.0.1:{port}\"]"),
+            &format!("listen = [], connect = [\"tcp/127.0.0.1:{port}\"]"),
+        );
+        let supervisor = "max_restarts = 1\nrestart_window_s = 600.0\nrestart_delay_ms = 10";
+        let text = manifest_text(tag, &prefix, 1.0, supervisor, &processes)
+            .replace("robot_id = \"r1\"", &format!("robot_id = \"{robot_id}\""));
+        std::fs::write(&manifest, text).unwrap();
+        Deployment::start_manifest(dir, manifest, prefix)
+    };
+    let mut same = twin("bridge_same", "r1");
+    let status = same.wait_exit(UP);
+    assert_eq!(status.code(), Some(2), "{}", same.log());
+    same.assert_clean();
+    let mut other = twin("bridge_other", "r2");
+    let health = other.wait_running(UP);
+    assert_eq!(
+        process(&health, "bridge").n_restarts,
+        0,
+        "another robot_id is welcome"
+    );
+    assert!(other.stop().success());
+    other.assert_clean();
+
+    assert!(d.stop().success());
+    d.assert_clean();
+}
