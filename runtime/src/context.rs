@@ -23,6 +23,11 @@ pub const ENV_EPOCH_NS: &str = "STRATA_EPOCH_NS";
 pub const ENV_TIME_SCALE: &str = "STRATA_TIME_SCALE";
 /// iceoryx2 prefix of the deployment.
 pub const ENV_PREFIX: &str = "STRATA_PREFIX";
+/// The robot id, when `strata up --robot-id` overrides the manifest's (optional).
+pub const ENV_ROBOT_ID: &str = "STRATA_ROBOT_ID";
+/// Zenoh endpoints to listen on, comma-separated, when `strata up --zenoh-listen` overrides
+/// the bridge's (optional).
+pub const ENV_ZENOH_LISTEN: &str = "STRATA_ZENOH_LISTEN";
 
 /// The process could not learn its context.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -68,6 +73,9 @@ pub struct ProcessContext {
     pub clock: Clock,
     /// The deployment's iceoryx2 config.
     pub iox: IoxConfig,
+    /// Zenoh endpoints the deployment's bridge listens on instead of its config's
+    /// (`strata up --zenoh-listen`).
+    pub zenoh_listen: Option<Vec<String>>,
 }
 
 fn env(name: &'static str) -> Result<String, ContextError> {
@@ -93,13 +101,20 @@ impl ProcessContext {
                 problem: format!("{e}"),
             })?;
         let prefix = env(ENV_PREFIX)?;
-        let manifest = Manifest::load(&manifest_path)?;
-        Self::new(
+        let mut manifest = Manifest::load(&manifest_path)?;
+        if let Ok(id) = std::env::var(ENV_ROBOT_ID) {
+            manifest.robot_id = id;
+        }
+        let mut ctx = Self::new(
             manifest,
             &process,
             Clock::with_epoch(epoch, scale)?,
             &prefix,
-        )
+        )?;
+        ctx.zenoh_listen = std::env::var(ENV_ZENOH_LISTEN)
+            .ok()
+            .map(|v| v.split(',').map(str::to_string).collect());
+        Ok(ctx)
     }
 
     /// The context of process `process` of `manifest`.
@@ -122,6 +137,7 @@ impl ProcessContext {
             manifest,
             process: spec,
             clock,
+            zenoh_listen: None,
         })
     }
 

@@ -157,9 +157,26 @@ impl Deployment {
     }
 
     pub fn start_manifest(dir: TempDir, manifest: PathBuf, prefix: String) -> Self {
+        // A bridge in the manifest listens on a free loopback port: tests never collide.
+        Self::start_manifest_with(
+            dir,
+            manifest,
+            prefix,
+            &["--zenoh-listen", "tcp/127.0.0.1:0"],
+        )
+    }
+
+    /// [`Deployment::start_manifest`] with `strata up` given `args` (and nothing else added).
+    pub fn start_manifest_with(
+        dir: TempDir,
+        manifest: PathBuf,
+        prefix: String,
+        args: &[&str],
+    ) -> Self {
         let log = std::fs::File::create(dir.0.join("up.log")).expect("log file");
         let child = Command::new(STRATA)
             .arg("up")
+            .args(args)
             .arg(&manifest)
             .arg("--prefix")
             .arg(&prefix)

@@ -39,6 +39,8 @@ fn start_mission(
     let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
     Command::new(STRATA)
         .arg("up")
+        // A bridge in the manifest listens on a free loopback port: tests never collide.
+        .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
         .arg(manifest)
         .args(["--prefix", prefix, "--time-scale", TIME_SCALE])
         .args(["--exit-when-done", "--json"])

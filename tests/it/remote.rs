@@ -58,7 +58,16 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
     let _serial = serial();
     let port = port();
     let processes = format!("{SIM_AND_TELEOP}{}", bridge(port));
-    let mut d = Deployment::start("bridge", 1.0, "", &processes);
+    let prefix = unique("bridge");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("manifest.toml");
+    std::fs::write(
+        &manifest,
+        manifest_text("bridge", &prefix, 1.0, "", &processes),
+    )
+    .unwrap();
+    // The bridge's own endpoint, as configured: the remote reader connects to it.
+    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &[]);
     d.wait_running(UP);
 
     // A stream: ground truth, as JSON objects with their fields.
@@ -115,7 +124,7 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
         let text = manifest_text(tag, &prefix, 1.0, supervisor, &processes)
             .replace("robot_id = \"r1\"", &format!("robot_id = \"{robot_id}\""));
         std::fs::write(&manifest, text).unwrap();
-        Deployment::start_manifest(dir, manifest, prefix)
+        Deployment::start_manifest_with(dir, manifest, prefix, &[])
     };
     let mut same = twin("bridge_same", "r1");
     let status = same.wait_exit(UP);

@@ -310,7 +310,10 @@ fn z(e: zenoh::Error) -> anyhow::Error {
 
 /// Runs the bridge until SIGTERM.
 pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
-    let config = check_config(&ctx.process)?;
+    let mut config = check_config(&ctx.process)?;
+    if let Some(listen) = &ctx.zenoh_listen {
+        config.zenoh.listen.clone_from(listen);
+    }
     let robot_id = ctx.manifest.robot_id.clone();
     anyhow::ensure!(
         wire::valid_chunk(&robot_id),

@@ -66,6 +66,9 @@ pub fn start(manifest: &Path, dir: &Path, prefix: &str) -> anyhow::Result<Runnin
         .arg(manifest)
         .arg("--prefix")
         .arg(prefix)
+        // An internal deployment: its bridge (if any) takes a free port, not the manifest's.
+        .arg("--zenoh-listen")
+        .arg("tcp/127.0.0.1:0")
         .stdin(Stdio::null())
         .stdout(file.try_clone()?)
         .stderr(file)

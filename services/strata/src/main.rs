@@ -53,6 +53,13 @@ enum Command {
         /// Draw the world, the planned paths and the driven trajectory into this PNG.
         #[arg(long)]
         plot: Option<PathBuf>,
+        /// Use this robot id instead of the manifest's (Zenoh keys strata/<robot_id>/...).
+        #[arg(long)]
+        robot_id: Option<String>,
+        /// The bridge listens on this Zenoh endpoint instead of its config's (repeatable;
+        /// `tcp/127.0.0.1:0` picks a free port).
+        #[arg(long)]
+        zenoh_listen: Vec<String>,
     },
     /// Validate a manifest and everything it references.
     Check {
@@ -145,9 +152,13 @@ enum TopicCommand {
         topic: String,
         #[command(flatten)]
         target: tools::Target,
-        /// Read the topic from a robot's bridge over Zenoh instead.
-        #[command(flatten)]
-        remote: Option<tools::Remote>,
+        /// Read the topic from this robot's bridge over Zenoh instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to, such as `tcp/192.168.1.20:7447`
+        /// (repeatable; none: multicast scouting on the LAN).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
         /// Stop after this many messages.
         #[arg(long, short = 'n')]
         count: Option<u64>,
@@ -236,6 +247,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             exit_when_done,
             json,
             plot,
+            robot_id,
+            zenoh_listen,
         } => {
             let outcome = supervisor::up(&supervisor::UpOptions {
                 manifest,
@@ -243,6 +256,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 time_scale,
                 exit_when_done,
                 plot,
+                robot_id,
+                zenoh_listen,
             })?;
             Ok(match outcome {
                 supervisor::Outcome::MissionDone { summary } => {
@@ -289,13 +304,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 TopicCommand::List { target, json } => tools::topic_list(&target, json)?,
                 TopicCommand::Echo {
                     topic,
-                    target,
-                    remote: Some(remote),
+                    remote: Some(robot_id),
+                    connect,
                     count,
                     timeout_s,
+                    ..
                 } => {
-                    let _ = target;
                     let timeout = timeout_s.map(|s| seconds(s, "--timeout-s")).transpose()?;
+                    let remote = tools::Remote { robot_id, connect };
                     tools::topic_echo_remote(&remote, &topic, count, timeout)?
                 }
                 TopicCommand::Echo {
@@ -304,6 +320,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     remote: None,
                     count,
                     timeout_s,
+                    ..
                 } => {
                     let timeout = timeout_s.map(|s| seconds(s, "--timeout-s")).transpose()?;
                     let result = tools::topic_echo(&target, &topic, count, timeout);

@@ -29,7 +29,8 @@ use strata_interfaces::msg::{
 use strata_interfaces::{EnumField, Flag, Name};
 use strata_runtime::clock::{monotonic_ns, Stopwatch};
 use strata_runtime::context::{
-    ENV_EPOCH_NS, ENV_MANIFEST, ENV_PREFIX, ENV_PROCESS, ENV_TIME_SCALE,
+    ENV_EPOCH_NS, ENV_MANIFEST, ENV_PREFIX, ENV_PROCESS, ENV_ROBOT_ID, ENV_TIME_SCALE,
+    ENV_ZENOH_LISTEN,
 };
 use strata_runtime::iox::{self, IoxConfig};
 use strata_runtime::manifest::{Manifest, ProcessSpec, RestartPolicy};
@@ -54,6 +55,10 @@ pub struct UpOptions {
     pub exit_when_done: bool,
     /// Draw the world, the planned paths and the driven trajectory here at the end.
     pub plot: Option<PathBuf>,
+    /// Overrides the manifest's robot id.
+    pub robot_id: Option<String>,
+    /// Overrides the endpoints the deployment's bridge listens on.
+    pub zenoh_listen: Vec<String>,
 }
 
 /// Why the deployment ended.
@@ -141,6 +146,7 @@ fn spawn(
     manifest_path: &Path,
     clock: &Clock,
     prefix: &str,
+    overrides: &[(&'static str, String)],
 ) -> anyhow::Result<Child> {
     let exe = std::env::current_exe().context("cannot find the strata executable")?;
     let supervisor_pid = std::process::id() as libc::pid_t;
@@ -153,6 +159,7 @@ fn spawn(
         .env(ENV_TIME_SCALE, clock.time_scale().to_string())
         .env(ENV_PREFIX, prefix)
         .env("STRATA_LOG_PLAIN", "1")
+        .envs(overrides.iter().map(|(k, v)| (*k, v.as_str())))
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
@@ -266,6 +273,8 @@ struct Supervisor {
     track: Option<Track>,
     /// Dead nodes of an earlier run cleaned at start (reported in `health`).
     n_dead_nodes_cleaned: u32,
+    /// Environment the children get for `--robot-id` and `--zenoh-listen`.
+    overrides: Vec<(&'static str, String)>,
 }
 
 impl Supervisor {
@@ -287,6 +296,7 @@ impl Supervisor {
             &self.manifest.path,
             &self.clock,
             self.iox.prefix(),
+            &self.overrides,
         )?;
         let p = &mut self.procs[i];
         p.pid = child.id();
@@ -535,6 +545,25 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
     let mut manifest = Manifest::load(&options.manifest)?;
     manifest.path = std::fs::canonicalize(&manifest.path)
         .with_context(|| format!("cannot resolve {}", manifest.path.display()))?;
+    let mut overrides = Vec::new();
+    if let Some(id) = &options.robot_id {
+        anyhow::ensure!(
+            strata_bridge::wire::valid_chunk(id),
+            "--robot-id `{id}`: letters, digits, `_` and `-` only"
+        );
+        manifest.robot_id = id.clone();
+        overrides.push((ENV_ROBOT_ID, id.clone()));
+    }
+    if !options.zenoh_listen.is_empty() {
+        anyhow::ensure!(
+            options
+                .zenoh_listen
+                .iter()
+                .all(|e| !e.is_empty() && !e.contains(',')),
+            "--zenoh-listen takes one endpoint each, such as tcp/127.0.0.1:7447"
+        );
+        overrides.push((ENV_ZENOH_LISTEN, options.zenoh_listen.join(",")));
+    }
     if let Some(prefix) = &options.prefix {
         strata_runtime::manifest::validate_prefix(prefix).map_err(anyhow::Error::msg)?;
         manifest.prefix = prefix.clone();
@@ -604,6 +633,7 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         exit_when_done: options.exit_when_done,
         track: None,
         n_dead_nodes_cleaned: u32::try_from(cleanup.removed).unwrap_or(u32::MAX),
+        overrides,
     };
     let result = run_loop(&mut sup);
     sup.stop_all();

@@ -463,13 +463,11 @@ pub fn topic_hz(target: &Target, topic: &str, window: Duration) -> anyhow::Resul
 
 /// Where a remote tool finds a robot: its `robot_id` and the endpoints to connect to (none:
 /// multicast scouting on the LAN).
-#[derive(Debug, Clone, clap::Args)]
+#[derive(Debug, Clone)]
 pub struct Remote {
     /// The robot's id (its bridge publishes `strata/<robot_id>/...`).
-    #[arg(long = "remote", value_name = "ROBOT_ID")]
     pub robot_id: String,
-    /// Zenoh endpoints to connect to, such as `tcp/192.168.1.20:7447` (repeatable).
-    #[arg(long = "connect", value_name = "ENDPOINT")]
+    /// Zenoh endpoints to connect to, such as `tcp/192.168.1.20:7447`.
     pub connect: Vec<String>,
 }
 
