@@ -258,6 +258,10 @@ catalogue! {
         CANCEL: Cancel = "cancel", event();
         /// Emergency stop engage / release.
         ESTOP: EmergencyStop = "estop", event();
+        /// The emergency stop as motion control holds it.
+        ESTOP_STATE: EstopState = "estop_state", latched();
+        /// The local trajectory behaviors chose.
+        LOCAL_TRAJECTORY: LocalTrajectory = "local_trajectory", stream();
         /// Mission progress, executive → supervisor, viewers.
         MISSION_STATUS: MissionStatus = "mission_status", latched();
         /// Behavior activation, executive → behaviors.
@@ -371,6 +375,8 @@ impl_message!(
     BehaviorStatus,
     NavigationEvent,
     EmergencyStop,
+    EstopState,
+    LocalTrajectory,
     Heartbeat,
     DeploymentHealth,
     GridInfo,

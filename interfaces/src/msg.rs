@@ -696,6 +696,48 @@ pub struct EmergencyStop {
     pub source: Name,
 }
 
+/// The emergency stop as motion control holds it (`estop_state`, latched): published when it
+/// changes and when motion starts.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/EstopState/v1")]
+#[serde(deny_unknown_fields)]
+pub struct EstopState {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Whether the stop is latched (the wheels are braked).
+    pub latched: Flag,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 7],
+    /// What engaged or released it last (`cli`, `bridge`, `bumper`, ...).
+    pub source: Name,
+}
+
+/// The local trajectory behaviors chose (`local_trajectory`): the arc its current command
+/// drives over the next `horizon_s`, from the pose it planned from.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/LocalTrajectory/v1")]
+#[serde(deny_unknown_fields)]
+pub struct LocalTrajectory {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The goal being served (0: none).
+    pub goal_id: u64,
+    /// The command.
+    pub command: Twist2D,
+    /// How far ahead the poses reach, seconds.
+    pub horizon_s: f64,
+    /// The poses along the arc, map frame, the first one step ahead.
+    pub poses: Bounded<Pose2D, { LocalTrajectory::MAX_POSES }>,
+}
+
+impl LocalTrajectory {
+    /// The most poses a trajectory holds.
+    pub const MAX_POSES: usize = 32;
+}
+
 int_enum! {
     /// A process's own view of itself.
     #[derive(Default)]

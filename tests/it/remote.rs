@@ -46,6 +46,22 @@ fn echo(topic: &str, port: u16, count: &str) -> std::process::Output {
     )
 }
 
+/// A viewer's Zenoh session, connected to the bridge on `port`.
+fn viewer_session(port: u16) -> zenoh::Session {
+    use zenoh::Wait;
+    let mut config = zenoh::Config::default();
+    for (key, value) in [
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", "[]".to_string()),
+        ("connect/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("scouting/gossip/enabled", "false".to_string()),
+    ] {
+        config.insert_json5(key, &value).unwrap();
+    }
+    zenoh::open(config).wait().unwrap()
+}
+
 fn json_lines(out: &std::process::Output) -> Vec<serde_json::Value> {
     String::from_utf8_lossy(&out.stdout)
         .lines()
@@ -108,6 +124,60 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
         watch.elapsed() < Duration::from_secs(10),
         "latched state came at once"
     );
+
+    // `status --remote` reads the same health over Zenoh.
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let out = strata(
+        &["status", "--remote", "r1", "--connect", &endpoint, "--json"],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let remote: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(remote["processes"].as_array().unwrap().len(), 3, "{remote}");
+
+    // One liveliness token per running process: a killed process's token goes, and comes back
+    // with its restart.
+    let session = viewer_session(port);
+    let live = |session: &zenoh::Session| -> Vec<String> {
+        use zenoh::Wait;
+        let replies = session
+            .liveliness()
+            .get("strata/r1/process/*")
+            .timeout(Duration::from_secs(2))
+            .wait()
+            .unwrap();
+        let mut names: Vec<String> = replies
+            .into_iter()
+            .filter_map(|r| r.result().ok().map(|s| s.key_expr().to_string()))
+            .collect();
+        names.sort();
+        names
+    };
+    let all = [
+        "strata/r1/process/bridge",
+        "strata/r1/process/sim",
+        "strata/r1/process/teleop",
+    ];
+    let appeared = strata_runtime::clock::wait_until(UP, || (live(&session) == all).then_some(()));
+    assert!(appeared.is_some(), "{:?}", live(&session));
+    let teleop = process(&d.wait_running(UP), "teleop").pid;
+    signal(teleop, libc::SIGKILL);
+    let restarted = d.wait_health(UP, |h| {
+        let t = process(h, "teleop");
+        t.pid != teleop && t.n_restarts == 1
+    });
+    assert!(restarted.is_some(), "{}", d.log());
+    let back = strata_runtime::clock::wait_until(UP, || (live(&session) == all).then_some(()));
+    assert!(
+        back.is_some(),
+        "teleop's token is back: {:?}",
+        live(&session)
+    );
+    drop(session);
 
     // Another deployment whose bridge joins the first one's network: with the same robot_id it
     // finds that robot live and refuses to start (the restart budget then ends the deployment);

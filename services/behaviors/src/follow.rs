@@ -1,6 +1,6 @@
 //! Pure pursuit and the polar goal-reaching controller. Pure.
 
-use strata_interfaces::msg::Pose2D;
+use strata_interfaces::msg::{Pose2D, Twist2D};
 
 fn wrap(a: f64) -> f64 {
     a.sin().atan2(a.cos())
@@ -53,6 +53,35 @@ pub fn polar_control(pose: Pose2D, goal: Pose2D, k: PolarGains) -> (f64, f64) {
     (k.k_rho * rho, k.k_alpha * alpha + k.k_beta * beta)
 }
 
+/// The poses a command `twist` reaches from `from` after each of `n` equal steps over
+/// `horizon_s` (exact circular arcs): the local trajectory the command stands for.
+pub fn arc(from: Pose2D, twist: Twist2D, horizon_s: f64, n: usize) -> Vec<Pose2D> {
+    let (v, w) = (twist.v_mps, twist.omega_radps);
+    if !(v.is_finite() && w.is_finite() && horizon_s.is_finite() && horizon_s > 0.0) || n == 0 {
+        return Vec::new();
+    }
+    (1..=n)
+        .map(|k| {
+            let t = horizon_s * k as f64 / n as f64;
+            let th = from.theta_rad + w * t;
+            let (dx, dy) = if w.abs() < 1e-9 {
+                (v * t * from.theta_rad.cos(), v * t * from.theta_rad.sin())
+            } else {
+                let r = v / w;
+                (
+                    r * (th.sin() - from.theta_rad.sin()),
+                    -r * (th.cos() - from.theta_rad.cos()),
+                )
+            };
+            Pose2D {
+                x_m: from.x_m + dx,
+                y_m: from.y_m + dy,
+                theta_rad: th,
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -99,5 +128,44 @@ mod tests {
         for (got, want) in rho_at.iter().zip([0.0779, 0.00399, 2.0e-4]) {
             assert!((got - want).abs() <= 0.05 * want, "{rho_at:?}");
         }
+    }
+
+    #[test]
+    fn arcs_of_a_command_are_exact() {
+        let origin = Pose2D::default();
+        let straight = arc(
+            origin,
+            Twist2D {
+                v_mps: 1.0,
+                omega_radps: 0.0,
+            },
+            2.0,
+            4,
+        );
+        let xs: Vec<f64> = straight.iter().map(|p| p.x_m).collect();
+        assert_eq!(xs, [0.5, 1.0, 1.5, 2.0]);
+        // A quarter circle of radius v/ω = 2/π in 1 s, ending at (r, r) heading π/2.
+        let w = std::f64::consts::FRAC_PI_2;
+        let quarter = arc(
+            origin,
+            Twist2D {
+                v_mps: 1.0,
+                omega_radps: w,
+            },
+            1.0,
+            8,
+        );
+        let end = quarter[7];
+        let r = 1.0 / w;
+        assert!(
+            (end.x_m - r).abs() < 1e-12 && (end.y_m - r).abs() < 1e-12,
+            "{end:?}"
+        );
+        assert!((end.theta_rad - w).abs() < 1e-12);
+        let nan = Twist2D {
+            v_mps: f64::NAN,
+            omega_radps: 0.0,
+        };
+        assert!(arc(origin, nan, 1.0, 4).is_empty());
     }
 }

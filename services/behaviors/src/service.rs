@@ -9,11 +9,13 @@ use serde::Deserialize;
 use strata_core::grid::{DistanceField, OccupancyGrid};
 use strata_core::robot::{MotionLimits, RobotDescription};
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, ODOM, PATH, POSE, SCAN, TRACKED_OBSTACLES,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, LOCAL_TRAJECTORY, ODOM, PATH, POSE, SCAN,
+    TRACKED_OBSTACLES,
 };
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, LaserScan,
-    LocalMethod, Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D, VelocityCommand,
+    LocalMethod, LocalTrajectory, Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D,
+    VelocityCommand,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::FileError;
@@ -264,6 +266,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     );
     let status_pub = node.publisher(BEHAVIOR_STATUS)?;
     let tracks_pub = node.publisher(TRACKED_OBSTACLES)?;
+    let trajectory_pub = node.publisher(LOCAL_TRAJECTORY)?;
     let commands = node.subscriber(BEHAVIOR_CMD)?;
     let paths = node.subscriber(PATH)?;
     let poses = node.subscriber(POSE)?;
@@ -466,6 +469,15 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             );
         }
         let (goal_id, behavior) = task.map_or((0, BehaviorKind::Idle), |t| (t.goal_id, t.behavior));
+        // The arc the chosen command drives over the next 2 s, for viewers.
+        let horizon_s = 2.0;
+        let arc = crate::follow::arc(here, out.twist, horizon_s, LocalTrajectory::MAX_POSES);
+        let _ = trajectory_pub.publish_with(|msg| {
+            msg.goal_id = goal_id;
+            msg.command = out.twist;
+            msg.horizon_s = horizon_s;
+            let _ = msg.poses.set(&arc);
+        });
         let method = match (task.is_some(), config.drive, config.avoidance) {
             (false, ..) => LocalMethod::None,
             (true, Drive::Car, _) => LocalMethod::Car,

@@ -20,6 +20,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_interfaces::catalogue::{self, Message, QosClass, SliceTopic, Topic, TopicVisitor};
+use strata_interfaces::msg::SupervisedState;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, Node, ProcessContext, Subscriber, Wake};
@@ -114,7 +115,9 @@ impl Default for Config {
                 topic("scan", Some(5.0)),
                 topic("path", None),
                 topic("tracked_obstacles", Some(10.0)),
+                topic("local_trajectory", Some(10.0)),
                 topic("mission_status", None),
+                topic("estop_state", None),
                 topic("health", None),
             ],
             byte_budget_bps: 2_000_000,
@@ -240,6 +243,8 @@ struct Shared {
     queue: DropOldest<Outgoing>,
     /// The newest sample of each latched topic, for late joiners.
     latched: HashMap<usize, Vec<u8>>,
+    /// The processes `health` last reported running, when it changed (for their liveliness).
+    running: Option<Vec<String>>,
     stop: bool,
 }
 
@@ -364,6 +369,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Mutex::new(Shared {
             queue: DropOldest::new(config.queue_depth),
             latched: HashMap::new(),
+            running: None,
             stop: false,
         }),
         Condvar::new(),
@@ -427,10 +433,18 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     }
     let sender = {
         let shared = Arc::clone(&shared);
+        let tokens = ProcessTokens {
+            session: session.clone(),
+            robot_id: robot_id.clone(),
+            live: HashMap::new(),
+        };
         std::thread::Builder::new()
             .name("bridge-zenoh".into())
-            .spawn(move || send_loop(&shared, &publishers))?
+            .spawn(move || send_loop(&shared, &publishers, tokens))?
     };
+    // Which processes run, for their liveliness tokens (whatever the topic list says).
+    let health = node.subscriber(catalogue::HEALTH)?;
+    let mut running_before: Vec<String> = Vec::new();
 
     // The robot side.
     let mut budget = ByteBudget::new(config.byte_budget_bps);
@@ -446,6 +460,23 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     );
     let result = exec.run(|wake| {
         if let Wake::Tick { now_ns } = wake {
+            if let Ok(Some(h)) = health.take_latest() {
+                let running: Vec<String> = h
+                    .processes
+                    .as_slice()
+                    .unwrap_or(&[])
+                    .iter()
+                    .filter(|p| p.state.get() == Ok(SupervisedState::Running))
+                    .filter_map(|p| p.process.as_str().ok().map(str::to_string))
+                    .collect();
+                if running != running_before {
+                    if let Ok(mut s) = shared.0.lock() {
+                        s.running = Some(running.clone());
+                    }
+                    shared.1.notify_one();
+                    running_before = running;
+                }
+            }
             for (i, slot) in slots.iter_mut().enumerate() {
                 if !slot.rate.allow(now_ns) {
                     continue;
@@ -492,15 +523,53 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// One liveliness token per running process: `strata/<robot_id>/process/<name>`.
+struct ProcessTokens {
+    session: zenoh::Session,
+    robot_id: String,
+    live: HashMap<String, zenoh::liveliness::LivelinessToken>,
+}
+
+impl ProcessTokens {
+    fn reconcile(&mut self, running: &[String]) {
+        self.live.retain(|name, _| running.contains(name));
+        for name in running {
+            if self.live.contains_key(name) || !wire::valid_chunk(name) {
+                continue;
+            }
+            let key = format!("{}/{}/process/{name}", wire::ROOT, self.robot_id);
+            match self.session.liveliness().declare_token(key).wait() {
+                Ok(token) => {
+                    self.live.insert(name.clone(), token);
+                }
+                Err(e) => tracing::debug!(error = %e, process = %name, "no liveliness token"),
+            }
+        }
+    }
+}
+
 /// Pops and puts until told to stop. Every put is `Drop`: a slow or stalled peer costs samples,
-/// never a wait.
-fn send_loop(shared: &(Mutex<Shared>, Condvar), publishers: &[zenoh::pubsub::Publisher<'static>]) {
+/// never a wait. Between puts it keeps the processes' liveliness tokens up to date.
+fn send_loop(
+    shared: &(Mutex<Shared>, Condvar),
+    publishers: &[zenoh::pubsub::Publisher<'static>],
+    mut tokens: ProcessTokens,
+) {
     loop {
         let next = {
             let Ok(mut s) = shared.0.lock() else { return };
             loop {
                 if s.stop {
                     return;
+                }
+                if let Some(running) = s.running.take() {
+                    drop(s);
+                    tokens.reconcile(&running);
+                    s = match shared.0.lock() {
+                        Ok(guard) => guard,
+                        Err(_) => return,
+                    };
+                    continue;
                 }
                 if let Some(out) = s.queue.pop() {
                     break out;

@@ -7,9 +7,10 @@ use std::time::Duration;
 use serde::Deserialize;
 use strata_core::robot::RobotDescription;
 use strata_interfaces::catalogue::{
-    BUMPER, CAR_CMD, CAR_DRIVE, CMD_VEL, ESTOP, ODOM, SCAN, WHEEL_CMD, WHEEL_STATE,
+    BUMPER, CAR_CMD, CAR_DRIVE, CMD_VEL, ESTOP, ESTOP_STATE, ODOM, SCAN, WHEEL_CMD, WHEEL_STATE,
 };
-use strata_interfaces::msg::{Odometry, Twist2D, WheelState};
+use strata_interfaces::msg::{EstopState, Odometry, Twist2D, WheelState};
+use strata_interfaces::{Flag, Name};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
@@ -150,6 +151,20 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Some(ControlEvent::ProtectiveEngaged { .. }) => {}
     };
 
+    // The e-stop as held here (latched): once at start, then on every change.
+    let estop_pub = node.publisher(ESTOP_STATE)?;
+    let publish_estop = |latched: bool, source: &str| {
+        let msg = EstopState {
+            latched: Flag::new(latched),
+            source: Name::new(source).unwrap_or_default(),
+            ..Default::default()
+        };
+        if let Err(e) = estop_pub.publish(msg) {
+            tracing::warn!(error = %e, "estop_state not published");
+        }
+    };
+    publish_estop(false, "start");
+    let mut next_estop_update_ns = 0u64;
     exec.run(|wake| {
         let now_ns = node.clock().now_ns();
         match wake {
@@ -174,6 +189,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     if let Some(event) = controller.estop(msg.engage.get()) {
                         tracing::info!(source, "emergency stop request");
                         report(Some(event), now_ns, &mut protective_logged_ns);
+                        publish_estop(controller.estop_latched(), source);
                     }
                 }
             }
@@ -182,6 +198,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     let event = controller.bumper(msg.any_pressed());
                     if event.is_some() {
                         tracing::warn!(bits = msg.contact_bits, "bumper contact");
+                        publish_estop(true, "bumper");
                     }
                     report(event, now_ns, &mut protective_logged_ns);
                 }
@@ -226,6 +243,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 controller.measured(0.0, 0.0);
             }
             Wake::Tick { now_ns } => {
+                // Subscribers that joined since get the held state (latched) within 100 ms.
+                if now_ns >= next_estop_update_ns {
+                    estop_pub.update_connections();
+                    next_estop_update_ns = now_ns + 100_000_000;
+                }
                 let (actuation, event) = controller.tick(now_ns);
                 report(event, now_ns, &mut protective_logged_ns);
                 let _ = match actuation {

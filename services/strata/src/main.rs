@@ -73,6 +73,12 @@ enum Command {
         /// Print one JSON object.
         #[arg(long)]
         json: bool,
+        /// Ask this robot's bridge over Zenoh instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
     },
     /// Inspect the topics of a running deployment.
     Topic {
@@ -294,8 +300,16 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Status { target, json } => {
-            tools::status(&target, json)?;
+        Command::Status {
+            target,
+            json,
+            remote,
+            connect,
+        } => {
+            match remote {
+                Some(robot_id) => tools::status_remote(&tools::Remote { robot_id, connect }, json)?,
+                None => tools::status(&target, json)?,
+            }
             Ok(ExitCode::SUCCESS)
         }
         Command::Topic { command } => {

@@ -204,8 +204,45 @@ pub fn cancel(target: &Target, goal_id: u64) -> anyhow::Result<()> {
 /// `strata status`.
 pub fn status(target: &Target, json: bool) -> anyhow::Result<()> {
     let health = read_health(target, Duration::from_secs(3))?;
+    print_health(&health, json)
+}
+
+/// `strata status --remote <robot_id>`: the robot's `health` from its bridge over Zenoh.
+pub fn status_remote(remote: &Remote, json: bool) -> anyhow::Result<()> {
+    use zenoh::Wait;
+    let rows = catalogue::topics();
+    let known: Vec<&str> = rows.iter().map(|r| r.type_name).collect();
+    let session = remote.session()?;
+    let key = strata_bridge::wire::key(&remote.robot_id, "health");
+    let replies = session
+        .get(&key)
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .timeout(Duration::from_secs(3))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+    let mut health = None;
+    for reply in replies {
+        if let Ok(sample) = reply.result() {
+            let encoding = sample.encoding().to_string();
+            let value =
+                strata_bridge::wire::decode(&encoding, &sample.payload().to_bytes(), &known)?;
+            health = Some(serde_json::from_value::<DeploymentHealth>(value)?);
+            break;
+        }
+    }
+    let _ = session.close().wait();
+    let Some(health) = health else {
+        bail!(
+            "no health from robot `{}`; is its bridge reachable and does it carry `health`?",
+            remote.robot_id
+        );
+    };
+    print_health(&health, json)
+}
+
+fn print_health(health: &DeploymentHealth, json: bool) -> anyhow::Result<()> {
     if json {
-        println!("{}", serde_json::to_string(&health)?);
+        println!("{}", serde_json::to_string(health)?);
         return Ok(());
     }
     let now_ns = health.header.stamp_ns;
