@@ -276,6 +276,10 @@ catalogue! {
             .with_buffer(DeploymentHealth::MAX_PROCESSES * 2);
         /// The supervisor's view of the deployment.
         HEALTH: DeploymentHealth = "health", latched();
+        /// Warn-and-above log lines of every process (one publisher each).
+        LOG: LogLine = "log", Qos::of(QosClass::Stream)
+            .with_publishers(DeploymentHealth::MAX_PROCESSES + 8)
+            .with_buffer(64);
         /// Hopper state.
         HOPPER_STATE: HopperState = "hopper_state", stream();
         /// Hopper command.
@@ -377,6 +381,7 @@ impl_message!(
     EmergencyStop,
     EstopState,
     LocalTrajectory,
+    LogLine,
     Heartbeat,
     DeploymentHealth,
     GridInfo,

@@ -244,67 +244,80 @@ impl<'de> Deserialize<'de> for Flag {
     }
 }
 
-/// A bounded UTF-8 string stored inline (process names, sources of an emergency stop).
+/// A bounded UTF-8 string of at most `N` bytes (`N` ≤ 255) stored inline.
 #[derive(Clone, Copy, PartialEq, Eq, ZeroCopySend)]
 #[repr(C)]
-pub struct Name {
+pub struct Text<const N: usize> {
     len: u8,
-    bytes: [u8; Name::CAPACITY],
+    bytes: [u8; N],
 }
 
-/// A name was too long, or its stored bytes are not valid.
+/// Process names, sources of an emergency stop: 47 bytes (48 with the length).
+pub type Name = Text<47>;
+
+/// A text was too long, or its stored bytes are not valid.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum InvalidName {
-    /// More than [`Name::CAPACITY`] bytes.
-    #[error("name is {0} bytes long, at most {cap} allowed", cap = Name::CAPACITY)]
-    TooLong(usize),
+    /// Longer than the capacity.
+    #[error("text is {0} bytes long, at most {1} allowed")]
+    TooLong(usize, usize),
     /// The stored length exceeds the capacity.
-    #[error("stored name length {0} exceeds the capacity")]
+    #[error("stored text length {0} exceeds the capacity")]
     BadLength(u8),
     /// The stored bytes are not UTF-8.
-    #[error("stored name is not valid UTF-8")]
+    #[error("stored text is not valid UTF-8")]
     NotUtf8,
 }
 
-impl Name {
-    /// The most bytes a name holds.
-    pub const CAPACITY: usize = 47;
-    /// The empty name.
-    pub const EMPTY: Name = Name {
-        len: 0,
-        bytes: [0; Name::CAPACITY],
+impl<const N: usize> Text<N> {
+    /// The most bytes it holds.
+    pub const CAPACITY: usize = N;
+    /// The empty text.
+    pub const EMPTY: Self = {
+        assert!(N <= 255, "a Text's length is one byte");
+        Self {
+            len: 0,
+            bytes: [0; N],
+        }
     };
 
-    /// A name holding `text`, or an error when it is longer than [`Name::CAPACITY`].
+    /// A text holding `text`, or an error when it is longer than the capacity.
     pub fn new(text: &str) -> Result<Self, InvalidName> {
-        if text.len() > Self::CAPACITY {
-            return Err(InvalidName::TooLong(text.len()));
+        if text.len() > N {
+            return Err(InvalidName::TooLong(text.len(), N));
         }
-        let mut bytes = [0; Self::CAPACITY];
-        bytes[..text.len()].copy_from_slice(text.as_bytes());
-        Ok(Self {
-            len: text.len() as u8,
-            bytes,
-        })
+        let mut out = Self::EMPTY;
+        out.bytes[..text.len()].copy_from_slice(text.as_bytes());
+        out.len = text.len() as u8;
+        Ok(out)
+    }
+
+    /// As much of `text` as fits, cut at a character boundary.
+    pub fn truncated(text: &str) -> Self {
+        let mut end = text.len().min(N);
+        while !text.is_char_boundary(end) {
+            end -= 1;
+        }
+        Self::new(&text[..end]).unwrap_or(Self::EMPTY)
     }
 
     /// The text, or an error when the stored bytes are invalid.
     pub fn as_str(&self) -> Result<&str, InvalidName> {
         let len = usize::from(self.len);
-        if len > Self::CAPACITY {
+        if len > N {
             return Err(InvalidName::BadLength(self.len));
         }
         core::str::from_utf8(&self.bytes[..len]).map_err(|_| InvalidName::NotUtf8)
     }
 }
 
-impl Default for Name {
+impl<const N: usize> Default for Text<N> {
     fn default() -> Self {
         Self::EMPTY
     }
 }
 
-impl fmt::Debug for Name {
+impl<const N: usize> fmt::Debug for Text<N> {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.as_str() {
             Ok(s) => write!(f, "{s:?}"),
@@ -313,16 +326,16 @@ impl fmt::Debug for Name {
     }
 }
 
-impl Serialize for Name {
+impl<const N: usize> Serialize for Text<N> {
     fn serialize<S: Serializer>(&self, serializer: S) -> Result<S::Ok, S::Error> {
         serializer.serialize_str(self.as_str().map_err(serde::ser::Error::custom)?)
     }
 }
 
-impl<'de> Deserialize<'de> for Name {
+impl<'de, const N: usize> Deserialize<'de> for Text<N> {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let text = String::deserialize(deserializer)?;
-        Name::new(&text).map_err(de::Error::custom)
+        Text::new(&text).map_err(de::Error::custom)
     }
 }
 

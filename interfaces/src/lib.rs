@@ -14,7 +14,7 @@ pub mod fields;
 pub mod msg;
 
 pub use catalogue::{Message, Qos, QosClass, RpcTopic, SliceTopic, Topic};
-pub use fields::{Bounded, EnumField, Flag, IntEnum, InvalidEnumValue, Name};
+pub use fields::{Bounded, EnumField, Flag, IntEnum, InvalidEnumValue, Name, Text};
 
 #[cfg(test)]
 mod tests;

@@ -7,7 +7,7 @@
 use iceoryx2::prelude::ZeroCopySend;
 use serde::{Deserialize, Serialize};
 
-use crate::fields::{Bounded, EnumField, Flag, Name};
+use crate::fields::{Bounded, EnumField, Flag, Name, Text};
 use crate::int_enum;
 
 /// Starts every message: when it was stamped and its sequence number on its topic.
@@ -736,6 +736,43 @@ pub struct LocalTrajectory {
 impl LocalTrajectory {
     /// The most poses a trajectory holds.
     pub const MAX_POSES: usize = 32;
+}
+
+int_enum! {
+    /// The level of a log line.
+    #[derive(Default)]
+    pub enum LogLevel {
+        /// Recovered trouble.
+        #[default]
+        Warn = 3 => "warn",
+        /// Failed, but still running.
+        Error = 4 => "error",
+    }
+}
+
+/// One warn-or-above log line of a process (`log`), from the runtime's bounded tracing layer.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/LogLine/v1")]
+#[serde(deny_unknown_fields)]
+pub struct LogLine {
+    /// Stamp and sequence (the stamp is when the line was published, deployment time).
+    pub header: Header,
+    /// Its level.
+    pub level: EnumField<LogLevel>,
+    /// Lines this process dropped before this one (its bounded queue was full).
+    pub n_dropped_before: u32,
+    /// The process that logged it.
+    pub process: Name,
+    /// The module that logged it.
+    pub target: Name,
+    /// The message and its fields (`key=value`), cut to fit.
+    pub message: Text<{ LogLine::MAX_MESSAGE }>,
+}
+
+impl LogLine {
+    /// The most bytes of a message.
+    pub const MAX_MESSAGE: usize = 199;
 }
 
 int_enum! {

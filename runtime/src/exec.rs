@@ -7,8 +7,8 @@
 use std::time::Duration;
 
 use iceoryx2::prelude::*;
-use strata_interfaces::catalogue::HEARTBEAT;
-use strata_interfaces::msg::{Heartbeat, ProcessState};
+use strata_interfaces::catalogue::{HEARTBEAT, LOG};
+use strata_interfaces::msg::{Heartbeat, LogLine, ProcessState};
 use strata_interfaces::{EnumField, Name};
 
 use crate::clock::monotonic_ns;
@@ -86,6 +86,7 @@ pub struct Executor<'a> {
     heartbeat_period: Duration,
     inputs: Vec<InputSlot<'a>>,
     heartbeat: Publisher<Heartbeat>,
+    log: Publisher<LogLine>,
     process: Name,
     stats: LoopStats,
 }
@@ -94,6 +95,7 @@ impl<'a> Executor<'a> {
     /// A loop for `node` that beats every `heartbeat_period` (deployment time).
     pub fn new(node: &'a Node, heartbeat_period: Duration) -> Result<Self, LoopError> {
         let heartbeat = node.publisher(HEARTBEAT)?;
+        let log = node.publisher(LOG)?;
         let process = Name::new(node.name()).unwrap_or_default();
         Ok(Self {
             node,
@@ -101,6 +103,7 @@ impl<'a> Executor<'a> {
             heartbeat_period,
             inputs: Vec::new(),
             heartbeat,
+            log,
             process,
             stats: LoopStats::default(),
         })
@@ -129,6 +132,7 @@ impl<'a> Executor<'a> {
     }
 
     fn beat(&self, state: ProcessState) {
+        crate::telemetry::publish_lines(&self.log, self.process);
         let msg = Heartbeat {
             process: self.process,
             state: EnumField::new(state),

@@ -20,7 +20,7 @@ name = "bridge"
 service = "bridge"
 depends_on = ["sim"]
 [process.config]
-topics = [{{ name = "ground_truth", rate_hz = 20.0 }}, {{ name = "health" }}]
+topics = [{{ name = "ground_truth", rate_hz = 20.0 }}, {{ name = "health" }}, {{ name = "log" }}]
 zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
 "#
     )
@@ -177,6 +177,38 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
         "teleop's token is back: {:?}",
         live(&session)
     );
+    // Warn-and-above lines reach the `log` topic from the runtime's tracing layer: the
+    // supervisor's report of a killed process arrives as a JSON line.
+    let log = {
+        use zenoh::Wait;
+        session
+            .declare_subscriber("strata/r1/log")
+            .with(zenoh::handlers::RingChannel::new(64))
+            .wait()
+            .unwrap()
+    };
+    let mut warned = None;
+    // At most three more kills: the default restart budget is 5 within 60 s.
+    for _ in 0..3 {
+        let pid = process(&d.wait_running(UP), "teleop").pid;
+        signal(pid, libc::SIGKILL);
+        warned = strata_runtime::clock::wait_until(Duration::from_secs(5), || {
+            let sample = log.try_recv().ok().flatten()?;
+            let v: serde_json::Value = serde_json::from_slice(&sample.payload().to_bytes()).ok()?;
+            (v["process"] == "supervisor").then(|| (sample.encoding().to_string(), v))
+        });
+        if warned.is_some() {
+            break;
+        }
+    }
+    let (encoding, line) = warned.expect("a supervisor warning on strata/r1/log");
+    assert_eq!(encoding, "application/json;strata/LogLine/v1");
+    assert_eq!(line["level"], "warn", "{line}");
+    assert!(
+        line["message"].as_str().unwrap().contains("teleop"),
+        "{line}"
+    );
+    drop(log);
     drop(session);
 
     // Another deployment whose bridge joins the first one's network: with the same robot_id it

@@ -119,6 +119,7 @@ impl Default for Config {
                 topic("mission_status", None),
                 topic("estop_state", None),
                 topic("health", None),
+                topic("log", None),
             ],
             byte_budget_bps: 2_000_000,
             queue_depth: 64,
@@ -132,6 +133,7 @@ impl Default for Config {
 pub fn class_of(topic: &str, qos: QosClass) -> Class {
     match (topic, qos) {
         ("scan" | "map", _) => Class::Bulk,
+        ("log", _) => Class::State,
         (_, QosClass::Latched) => Class::State,
         _ => Class::Stream,
     }
@@ -258,20 +260,27 @@ struct Slot {
     source: Box<dyn Source>,
 }
 
-/// The newest sample of a topic, encoded.
+/// What a topic has that is new, encoded: the newest sample of a stream or state, or every
+/// waiting sample of a topic where each one counts (`log`).
 trait Source {
-    fn take(&mut self) -> Option<Vec<u8>>;
+    fn take(&mut self) -> Vec<Vec<u8>>;
 }
 
 struct Typed<T: Message> {
     subscriber: Subscriber<T>,
+    every_sample: bool,
 }
 
 impl<T: Message> Source for Typed<T> {
-    fn take(&mut self) -> Option<Vec<u8>> {
+    fn take(&mut self) -> Vec<Vec<u8>> {
         // A failed receive is a sample lost to the viewer, never a stop of the bridge.
-        let msg = self.subscriber.take_latest().ok().flatten()?;
-        Some(wire::encode(&msg))
+        if self.every_sample {
+            let mut out = Vec::new();
+            let _ = self.subscriber.for_each(|m| out.push(wire::encode(m)));
+            return out;
+        }
+        let latest = self.subscriber.take_latest().ok().flatten();
+        latest.map(|m| vec![wire::encode(&m)]).unwrap_or_default()
     }
 }
 
@@ -297,7 +306,10 @@ impl TopicVisitor for Opener<'_> {
                     class: class_of(topic.name, topic.qos.class),
                     latched: topic.qos.class == QosClass::Latched,
                     rate: RateLimit::new(self.rate_hz),
-                    source: Box::new(Typed { subscriber }),
+                    source: Box::new(Typed {
+                        subscriber,
+                        every_sample: topic.name == "log",
+                    }),
                 }),
         );
     }
@@ -481,22 +493,21 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 if !slot.rate.allow(now_ns) {
                     continue;
                 }
-                let Some(payload) = slot.source.take() else {
-                    continue;
-                };
-                let latched = slot.latched.then(|| payload.clone());
-                let fits = budget.allow(now_ns, payload.len(), slot.class);
-                let Ok(mut s) = shared.0.lock() else {
-                    return Flow::Stop;
-                };
-                if let Some(p) = latched {
-                    s.latched.insert(i, p);
+                for payload in slot.source.take() {
+                    let latched = slot.latched.then(|| payload.clone());
+                    let fits = budget.allow(now_ns, payload.len(), slot.class);
+                    let Ok(mut s) = shared.0.lock() else {
+                        return Flow::Stop;
+                    };
+                    if let Some(p) = latched {
+                        s.latched.insert(i, p);
+                    }
+                    if fits {
+                        s.queue.push(Outgoing { topic: i, payload });
+                    }
+                    drop(s);
+                    shared.1.notify_one();
                 }
-                if fits {
-                    s.queue.push(Outgoing { topic: i, payload });
-                }
-                drop(s);
-                shared.1.notify_one();
             }
             // Drops are reported at most every 5 s (deployment time).
             let dropped =

@@ -21,7 +21,7 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use iceoryx2::prelude::*;
 use strata_executive::replan::ReplanConfig;
-use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT};
+use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT, LOG};
 use strata_interfaces::msg::{
     DeploymentHealth, EmergencyStop, ExitKind, Heartbeat, ProcessHealth, ProcessState,
     SupervisedState,
@@ -735,6 +735,8 @@ fn supervise(
     let heartbeats = node.subscriber(HEARTBEAT)?;
     let health = node.publisher(HEALTH)?;
     let estop = node.publisher(ESTOP)?;
+    let log = node.publisher(LOG)?;
+    let supervisor_name = Name::new("supervisor").unwrap_or_default();
     let waitset = WaitSetBuilder::new()
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<Ipc>()
@@ -788,6 +790,7 @@ fn supervise(
         if now.saturating_sub(last_health_ns) >= 100_000_000 {
             last_health_ns = now;
             let _ = health.publish(sup.health());
+            strata_runtime::telemetry::publish_lines(&log, supervisor_name);
         }
         if let Some(nav) = nav.as_deref_mut() {
             nav.poll(sup.clock.now_ns() as f64 * 1e-9);
