@@ -245,3 +245,174 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
     assert!(d.stop().success());
     d.assert_clean();
 }
+
+/// Sends `payload` as a `kind` command over `session` and returns the bridge's reply.
+fn command(session: &zenoh::Session, kind: &str, payload: &str) -> serde_json::Value {
+    use zenoh::Wait;
+    let replies = session
+        .get(format!("strata/arena1/cmd/{kind}"))
+        .payload(payload.to_string())
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .timeout(Duration::from_secs(5))
+        .wait()
+        .unwrap();
+    let sample = replies
+        .into_iter()
+        .find_map(|r| r.result().ok().cloned())
+        .unwrap_or_else(|| panic!("no reply to {kind} `{payload}`"));
+    assert_eq!(
+        sample.encoding().to_string(),
+        "application/json;strata/CommandReply/v1"
+    );
+    serde_json::from_slice(&sample.payload().to_bytes()).unwrap()
+}
+
+#[test]
+fn remote_commands_are_validated_answered_and_carried_out() {
+    let _serial = serial();
+    let port = port() + 50;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let text = deploy_manifest("arena");
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
+        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
+        &format!(
+            "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
+             command_rate_hz = 100.0\n\
+             zenoh = {{ listen = [\"{endpoint}\"] }}"
+        ),
+    );
+    assert!(
+        text.contains("estop_release"),
+        "the arena's bridge takes commands"
+    );
+    let prefix = unique("cmds");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("arena.toml");
+    std::fs::write(&manifest, text).unwrap();
+    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "3"]);
+    d.wait_running(UP);
+
+    // A goal from the command line: accepted once the planner's map is there.
+    let accepted = strata_runtime::clock::wait_until(UP, || {
+        let out = strata(
+            &[
+                "goal",
+                "--remote",
+                "arena1",
+                "--connect",
+                &endpoint,
+                "6.3",
+                "1.5",
+            ],
+            None,
+        );
+        out.status.success().then_some(out)
+    })
+    .unwrap_or_else(|| panic!("no goal accepted; log:\n{}", d.log()));
+    let reply: serde_json::Value = serde_json::from_slice(&accepted.stdout).unwrap();
+    assert_eq!(reply["outcome"], "accepted", "{reply}");
+    assert!(reply["goal_id"].as_u64().unwrap() > 0, "{reply}");
+
+    let session = viewer_session(port);
+    // A retry (same sender and number) gets the same reply and is not carried out again.
+    let first = command(
+        &session,
+        "goal",
+        r#"{"seq":7,"sender":"t","x_m":6.3,"y_m":1.5}"#,
+    );
+    let again = command(
+        &session,
+        "goal",
+        r#"{"seq":7,"sender":"t","x_m":6.3,"y_m":1.5}"#,
+    );
+    assert_eq!(first, again);
+
+    // Bad input of every kind is refused, with the reason.
+    let big = format!(r#"{{"seq":1,"sender":"{}"}}"#, "x".repeat(4000));
+    for (kind, payload, reason) in [
+        ("goal", "{not json", "malformed"),
+        (
+            "goal",
+            r#"{"seq":1,"sender":"t","x_m":1,"y_m":1,"speed":9}"#,
+            "unknown field",
+        ),
+        (
+            "goal",
+            r#"{"seq":1,"sender":"t","x_m":1e400,"y_m":1}"#,
+            "malformed",
+        ),
+        (
+            "goal",
+            r#"{"seq":8,"sender":"t","x_m":1000.0,"y_m":1.5}"#,
+            "outside the map",
+        ),
+        (
+            "goal",
+            r#"{"seq":6,"sender":"t","x_m":2.0,"y_m":2.0}"#,
+            "older",
+        ),
+        ("cancel", big.as_str(), "at most 1024"),
+        ("teleport", "{}", "unknown command"),
+    ] {
+        let reply = command(&session, kind, payload);
+        assert_eq!(reply["outcome"], "refused", "{kind} {payload}: {reply}");
+        assert!(
+            reply["reason"].as_str().unwrap().contains(reason),
+            "{kind}: {reply}"
+        );
+    }
+    // A flood of malformed commands: all refused, the bridge stays up.
+    for k in 0..200 {
+        let reply = command(
+            &session,
+            "estop",
+            &format!("{{\"seq\":{k},\"engage\":\"yes\"}}"),
+        );
+        assert_eq!(reply["outcome"], "refused");
+    }
+
+    // A remote e-stop is acknowledged once motion control holds it; its release is separate.
+    let stop = command(
+        &session,
+        "estop",
+        r#"{"seq":20,"sender":"t","engage":true}"#,
+    );
+    assert_eq!(stop["outcome"], "accepted", "{stop}");
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            "estop_state",
+            "--remote",
+            "arena1",
+            "--connect",
+            &endpoint,
+            "-n",
+            "1",
+        ],
+        None,
+    );
+    let state: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(state["latched"], true, "{state}");
+    assert_eq!(state["source"], "bridge:t", "{state}");
+    let release = command(
+        &session,
+        "estop",
+        r#"{"seq":21,"sender":"t","engage":false}"#,
+    );
+    assert_eq!(release["outcome"], "accepted", "{release}");
+    let cancel = command(&session, "cancel", r#"{"seq":22,"sender":"t"}"#);
+    assert_eq!(cancel["outcome"], "accepted", "{cancel}");
+
+    let health = d.wait_running(UP);
+    assert_eq!(
+        process(&health, "bridge").n_restarts,
+        0,
+        "the bridge never fell over"
+    );
+    drop(session);
+    assert!(d.stop().success());
+    d.assert_clean();
+}

@@ -9,6 +9,7 @@
 //! - [`wire`]: keys, the encoding (`application/json;strata/<Type>/vN`), and the check a reader
 //!   makes before decoding;
 //! - [`queue`]: the bounded drop-oldest queue between the two sides;
+//! - [`command`]: remote commands (goal, cancel, estop): parsing, validation, replies;
 //! - [`limit`]: per-topic rate limits and the per-robot byte budget (large streams drop first);
 //! - [`service`]: the process.
 //!
@@ -16,6 +17,7 @@
 
 #![warn(missing_docs)]
 
+pub mod command;
 pub mod limit;
 pub mod queue;
 pub mod service;

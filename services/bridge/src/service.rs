@@ -26,6 +26,7 @@ use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, Node, ProcessContext, Subscriber, Wake};
 use zenoh::Wait;
 
+use crate::command::{self, Command, Decided, Permission, Reply};
 use crate::limit::{ByteBudget, Class, RateLimit};
 use crate::queue::DropOldest;
 use crate::wire;
@@ -100,6 +101,11 @@ pub struct Config {
     pub rate_hz: f64,
     /// The Zenoh session.
     pub zenoh: ZenohConfig,
+    /// Remote commands this robot takes (`goal`, `cancel`, `estop`, `estop_release`); none by
+    /// default. Each is validated before it reaches a tier.
+    pub commands: Vec<Permission>,
+    /// At most this many commands of each kind per second; more are refused.
+    pub command_rate_hz: f64,
 }
 
 impl Default for Config {
@@ -125,6 +131,8 @@ impl Default for Config {
             queue_depth: 64,
             rate_hz: 50.0,
             zenoh: ZenohConfig::default(),
+            commands: Vec::new(),
+            command_rate_hz: 5.0,
         }
     }
 }
@@ -175,6 +183,9 @@ impl Config {
             if t.rate_hz.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
                 return Err(format!("topics: `{}` rate_hz must be positive", t.name));
             }
+        }
+        if !(self.command_rate_hz.is_finite() && (0.1..=100.0).contains(&self.command_rate_hz)) {
+            return Err("command_rate_hz must be between 0.1 and 100".into());
         }
         if !(self.rate_hz.is_finite() && (1.0..=1000.0).contains(&self.rate_hz)) {
             return Err("rate_hz must be between 1 and 1000".into());
@@ -458,6 +469,14 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let health = node.subscriber(catalogue::HEALTH)?;
     let mut running_before: Vec<String> = Vec::new();
 
+    // Remote commands: queries on strata/<robot_id>/cmd/<kind>, taken from a bounded channel by
+    // the robot side (never a callback that waits), answered with a `Reply`.
+    let mut commands = if config.commands.is_empty() {
+        None
+    } else {
+        Some(Commands::open(&session, &node, &robot_id, &config)?)
+    };
+
     // The robot side.
     let mut budget = ByteBudget::new(config.byte_budget_bps);
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
@@ -472,6 +491,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     );
     let result = exec.run(|wake| {
         if let Wake::Tick { now_ns } = wake {
+            if let Some(c) = commands.as_mut() {
+                c.poll(now_ns);
+            }
             if let Ok(Some(h)) = health.take_latest() {
                 let running: Vec<String> = h
                     .processes
@@ -613,5 +635,241 @@ fn close_bounded(session: zenoh::Session, timeout_ms: u64) {
             .is_err()
     {
         tracing::warn!("zenoh session close timed out: leaving it to the exit");
+    }
+}
+
+/// A command waiting for its effect before it is answered (an e-stop until motion reports it
+/// latched).
+struct Pending {
+    query: zenoh::query::Query,
+    sender: String,
+    seq: u64,
+    deadline_ns: u64,
+}
+
+/// The bridge's command side: the queryable, the ports to the tiers, and what was decided.
+struct Commands {
+    queries: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+    allowed: Vec<Permission>,
+    rates: HashMap<&'static str, RateLimit>,
+    rate_hz: f64,
+    decided: Decided,
+    goal: strata_runtime::Publisher<strata_interfaces::msg::Goal>,
+    cancel: strata_runtime::Publisher<strata_interfaces::msg::Cancel>,
+    estop: strata_runtime::Publisher<strata_interfaces::msg::EmergencyStop>,
+    estop_state: Subscriber<strata_interfaces::msg::EstopState>,
+    latched: Option<bool>,
+    map: strata_runtime::node::SliceSubscriber<strata_interfaces::msg::GridInfo>,
+    grid: Option<(strata_interfaces::msg::GridInfo, Vec<u8>)>,
+    pending: Vec<Pending>,
+    next_goal: u64,
+}
+
+const REPLY_ENCODING: &str = "application/json;strata/CommandReply/v1";
+
+impl Commands {
+    fn open(
+        session: &zenoh::Session,
+        node: &Node,
+        robot_id: &str,
+        config: &Config,
+    ) -> anyhow::Result<Self> {
+        let queries = session
+            .declare_queryable(format!("{}/{robot_id}/cmd/*", wire::ROOT))
+            .with(zenoh::handlers::FifoChannel::new(64))
+            .wait()
+            .map_err(z)?;
+        tracing::info!(allowed = ?config.commands, "remote commands on");
+        Ok(Self {
+            queries,
+            allowed: config.commands.clone(),
+            rates: HashMap::new(),
+            rate_hz: config.command_rate_hz,
+            decided: Decided::default(),
+            goal: node.publisher(catalogue::GOAL)?,
+            cancel: node.publisher(catalogue::CANCEL)?,
+            estop: node.publisher(catalogue::ESTOP)?,
+            estop_state: node.subscriber(catalogue::ESTOP_STATE)?,
+            latched: None,
+            map: node.slice_subscriber(catalogue::MAP)?,
+            grid: None,
+            pending: Vec::new(),
+            next_goal: (u64::from(std::process::id()) << 32) | 1,
+        })
+    }
+
+    /// Takes the waiting queries (a bounded number per tick) and answers what it can.
+    fn poll(&mut self, now_ns: u64) {
+        let _ = self
+            .map
+            .for_each(|info, cells| self.grid = Some((*info, cells.to_vec())));
+        if let Ok(Some(s)) = self.estop_state.take_latest() {
+            self.latched = s.latched.get().ok();
+        }
+        for _ in 0..32 {
+            let Ok(Some(query)) = self.queries.try_recv() else {
+                break;
+            };
+            self.handle(query, now_ns);
+        }
+        // E-stops are answered once motion control reports the state they asked for.
+        let pending = std::mem::take(&mut self.pending);
+        for p in pending {
+            let reply = if self.latched == Some(true) {
+                Reply::accepted(p.seq, None)
+            } else if now_ns >= p.deadline_ns {
+                Reply::refused(
+                    p.seq,
+                    "motion control did not report the stop latched within 2 s",
+                )
+            } else {
+                self.pending.push(p);
+                continue;
+            };
+            self.decided.record(&p.sender, p.seq, &reply);
+            respond(&p.query, &reply);
+        }
+    }
+
+    fn handle(&mut self, query: zenoh::query::Query, now_ns: u64) {
+        let kind = query
+            .key_expr()
+            .as_str()
+            .rsplit('/')
+            .next()
+            .unwrap_or("")
+            .to_string();
+        let payload = query
+            .payload()
+            .map(|p| p.to_bytes().to_vec())
+            .unwrap_or_default();
+        let command = match command::parse(&kind, &payload) {
+            Ok(c) => c,
+            Err(reply) => {
+                tracing::warn!(kind = %kind, reason = %reply.reason, "remote command refused");
+                return respond(&query, &reply);
+            }
+        };
+        let (sender, seq) = {
+            let (s, n) = command.id();
+            (s.to_string(), n)
+        };
+        if let Some(earlier) = self.decided.earlier(&sender, seq) {
+            return respond(&query, &earlier);
+        }
+        let decision = self.decide(&command, now_ns);
+        match decision {
+            Ok(None) => {
+                // An e-stop engage: answered once latched.
+                self.pending.push(Pending {
+                    query,
+                    sender,
+                    seq,
+                    deadline_ns: now_ns + 2_000_000_000,
+                });
+            }
+            Ok(Some(reply)) | Err(reply) => {
+                let accepted = reply.outcome == command::Outcome::Accepted;
+                if accepted {
+                    tracing::info!(kind = %kind, sender = %sender, seq, "remote command accepted");
+                } else {
+                    tracing::warn!(
+                        kind = %kind,
+                        sender = %sender,
+                        seq,
+                        reason = %reply.reason,
+                        "remote command refused"
+                    );
+                }
+                self.decided.record(&sender, seq, &reply);
+                respond(&query, &reply);
+            }
+        }
+    }
+
+    /// Carries the command out; `Ok(None)` when its answer must wait.
+    fn decide(&mut self, command: &Command, now_ns: u64) -> Result<Option<Reply>, Reply> {
+        use strata_interfaces::msg::{Cancel, EmergencyStop, Goal, GoalKind, Pose2D};
+        use strata_interfaces::{EnumField, Flag, Name};
+        let seq = command.id().1;
+        command::permitted(command, &self.allowed)?;
+        let kind = match command {
+            Command::Goal(_) => "goal",
+            Command::Cancel(_) => "cancel",
+            Command::Estop(_) => "estop",
+        };
+        let rate_hz = self.rate_hz;
+        if !self
+            .rates
+            .entry(kind)
+            .or_insert_with(|| RateLimit::new(Some(rate_hz)))
+            .allow(now_ns)
+        {
+            return Err(Reply::refused(
+                seq,
+                format!("over {rate_hz} {kind} commands a second"),
+            ));
+        }
+        let sent = |r: Result<usize, strata_runtime::node::SendError>| {
+            r.map_err(|e| Reply::refused(seq, format!("not delivered to the robot: {e}")))
+        };
+        match command {
+            Command::Goal(g) => {
+                let Some((info, cells)) = &self.grid else {
+                    return Err(Reply::refused(seq, "no map yet: the planner publishes it"));
+                };
+                command::goal_on_free_cell(info, cells, g.x_m, g.y_m)
+                    .map_err(|m| Reply::refused(seq, m))?;
+                let goal_id = self.next_goal;
+                self.next_goal += 1;
+                sent(self.goal.publish(Goal {
+                    goal_id,
+                    pose: Pose2D {
+                        x_m: g.x_m,
+                        y_m: g.y_m,
+                        theta_rad: g.theta_rad.unwrap_or(0.0),
+                    },
+                    tolerance_m: g.tolerance_m.unwrap_or(0.0),
+                    kind: EnumField::new(if g.theta_rad.is_some() {
+                        GoalKind::Pose
+                    } else {
+                        GoalKind::Position
+                    }),
+                    ..Default::default()
+                }))?;
+                Ok(Some(Reply::accepted(seq, Some(goal_id))))
+            }
+            Command::Cancel(c) => {
+                sent(self.cancel.publish(Cancel {
+                    goal_id: c.goal_id,
+                    ..Default::default()
+                }))?;
+                Ok(Some(Reply::accepted(seq, None)))
+            }
+            Command::Estop(e) => {
+                sent(self.estop.publish(EmergencyStop {
+                    engage: Flag::new(e.engage),
+                    source: Name::truncated(&format!("bridge:{}", e.sender)),
+                    ..Default::default()
+                }))?;
+                if e.engage {
+                    // Accepted only once motion control reports it held.
+                    Ok(None)
+                } else {
+                    Ok(Some(Reply::accepted(seq, None)))
+                }
+            }
+        }
+    }
+}
+
+fn respond(query: &zenoh::query::Query, reply: &Reply) {
+    let payload = serde_json::to_vec(reply).unwrap_or_default();
+    let sent = query
+        .reply(query.key_expr().clone(), payload)
+        .encoding(zenoh::bytes::Encoding::from(REPLY_ENCODING))
+        .wait();
+    if let Err(e) = sent {
+        tracing::debug!(error = %e, "command reply not sent");
     }
 }

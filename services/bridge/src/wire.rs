@@ -45,6 +45,11 @@ pub fn key(robot_id: &str, topic: &str) -> String {
     format!("{ROOT}/{robot_id}/{topic}")
 }
 
+/// The key a remote command of `kind` (`goal`, `cancel`, `estop`) is sent to, as a query.
+pub fn command_key(robot_id: &str, kind: &str) -> String {
+    format!("{ROOT}/{robot_id}/cmd/{kind}")
+}
+
 /// The robot's liveliness token.
 pub fn alive_key(robot_id: &str) -> String {
     format!("{ROOT}/{robot_id}/alive")

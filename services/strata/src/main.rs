@@ -93,6 +93,12 @@ enum Command {
         /// Release instead of engaging.
         #[arg(long)]
         release: bool,
+        /// Send it to this robot's bridge over Zenoh instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
     },
     /// Queue a navigation goal with a running deployment's executive.
     Goal {
@@ -110,6 +116,12 @@ enum Command {
         /// Position tolerance, metres (0: the executive's default).
         #[arg(long, default_value_t = 0.0)]
         tolerance: f64,
+        /// Send it to this robot's bridge over Zenoh instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
     },
     /// Cancel the current goal and the queue, or one goal by id.
     Cancel {
@@ -118,6 +130,12 @@ enum Command {
         /// The goal to cancel (default: the current goal and every queued one).
         #[arg(long, default_value_t = 0)]
         goal: u64,
+        /// Send it to this robot's bridge over Zenoh instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
     },
     /// Run every scenario of a Moving AI benchmark with the grid A*; fails on any length that
     /// differs from the published optimum.
@@ -363,20 +381,66 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Goal {
+            remote: Some(robot_id),
+            connect,
+            x,
+            y,
+            theta,
+            tolerance,
+            ..
+        } => {
+            let mut body = serde_json::Map::new();
+            body.insert("x_m".into(), x.into());
+            body.insert("y_m".into(), y.into());
+            if let Some(t) = theta {
+                body.insert("theta_rad".into(), t.into());
+            }
+            if tolerance > 0.0 {
+                body.insert("tolerance_m".into(), tolerance.into());
+            }
+            tools::remote_command(&tools::Remote { robot_id, connect }, "goal", body)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Goal {
             target,
             x,
             y,
             theta,
             tolerance,
+            ..
         } => {
             tools::goal(&target, x, y, theta, tolerance)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Cancel { target, goal } => {
+        Command::Cancel {
+            remote: Some(robot_id),
+            connect,
+            goal,
+            ..
+        } => {
+            let mut body = serde_json::Map::new();
+            body.insert("goal_id".into(), goal.into());
+            tools::remote_command(&tools::Remote { robot_id, connect }, "cancel", body)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Cancel { target, goal, .. } => {
             tools::cancel(&target, goal)?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Estop { target, release } => {
+        Command::Estop {
+            remote: Some(robot_id),
+            connect,
+            release,
+            ..
+        } => {
+            let mut body = serde_json::Map::new();
+            body.insert("engage".into(), (!release).into());
+            tools::remote_command(&tools::Remote { robot_id, connect }, "estop", body)?;
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Estop {
+            target, release, ..
+        } => {
             tools::estop(&target, !release)?;
             println!(
                 "emergency stop {}",

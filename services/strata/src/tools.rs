@@ -621,3 +621,53 @@ pub fn topic_echo_remote(
     }
     Ok(())
 }
+
+/// Sends a remote command (`goal`, `cancel`, `estop`) to a robot's bridge and waits for its
+/// reply, retrying with the same sequence number until one comes (the bridge answers a retry
+/// with its first reply, so nothing is carried out twice). Prints the reply as JSON; a refusal
+/// is an error.
+pub fn remote_command(
+    remote: &Remote,
+    kind: &str,
+    mut body: serde_json::Map<String, serde_json::Value>,
+) -> anyhow::Result<()> {
+    use zenoh::Wait;
+    let sender = format!("cli-{}", std::process::id());
+    body.insert("seq".into(), 1.into());
+    body.insert("sender".into(), sender.into());
+    let payload = serde_json::to_vec(&body)?;
+    let session = remote.session()?;
+    let key = strata_bridge::wire::command_key(&remote.robot_id, kind);
+    let watch = Stopwatch::start();
+    let reply = loop {
+        let replies = session
+            .get(&key)
+            .payload(payload.clone())
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .timeout(Duration::from_secs(3))
+            .wait()
+            .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+        let got = replies.into_iter().find_map(|r| {
+            let sample = r.result().ok()?;
+            serde_json::from_slice::<strata_bridge::command::Reply>(&sample.payload().to_bytes())
+                .ok()
+        });
+        if let Some(reply) = got {
+            break reply;
+        }
+        if watch.elapsed() > Duration::from_secs(10) {
+            bail!(
+                "no reply from robot `{}` to `{kind}`: is its bridge reachable and does it take \
+                 commands?",
+                remote.robot_id
+            );
+        }
+        strata_runtime::clock::pause(Duration::from_millis(300));
+    };
+    let _ = session.close().wait();
+    println!("{}", serde_json::to_string(&reply)?);
+    if reply.outcome == strata_bridge::command::Outcome::Refused {
+        bail!("`{kind}` refused: {}", reply.reason);
+    }
+    Ok(())
+}

@@ -1,0 +1,272 @@
+//! Remote commands: goal, cancel, estop. Parsing and validation, pure (`docs/wire.md`).
+//!
+//! A command is a Zenoh query on `strata/<robot_id>/cmd/<kind>` whose payload is one JSON
+//! object, at most [`MAX_COMMAND_BYTES`]. Every command carries the sender's id and a sequence
+//! number; the reply (the query's answer) names the outcome. A sender retries until it has a
+//! reply; a retry of a command already decided gets the same reply again and is not carried out
+//! twice. Nothing that fails here reaches a tier.
+
+use std::collections::HashMap;
+
+use serde::{Deserialize, Serialize};
+use strata_interfaces::msg::GridInfo;
+
+/// The largest command payload accepted, bytes.
+pub const MAX_COMMAND_BYTES: usize = 1024;
+
+/// A command kind, as named in the bridge's `commands` list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Permission {
+    /// Send goals.
+    Goal,
+    /// Cancel goals.
+    Cancel,
+    /// Engage the emergency stop.
+    Estop,
+    /// Release the emergency stop (a separate permission: off even where `estop` is on).
+    EstopRelease,
+}
+
+/// `strata/<robot_id>/cmd/goal`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalCommand {
+    /// Sequence number of the sender's commands.
+    pub seq: u64,
+    /// Who sends it (an id of the sender's choosing, logged).
+    pub sender: String,
+    /// Goal x, metres (map frame).
+    pub x_m: f64,
+    /// Goal y, metres.
+    pub y_m: f64,
+    /// Heading to reach, radians (none: position only).
+    #[serde(default)]
+    pub theta_rad: Option<f64>,
+    /// Position tolerance, metres (none: the executive's default).
+    #[serde(default)]
+    pub tolerance_m: Option<f64>,
+}
+
+/// `strata/<robot_id>/cmd/cancel`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CancelCommand {
+    /// Sequence number.
+    pub seq: u64,
+    /// Who sends it.
+    pub sender: String,
+    /// The goal to cancel (0 or none: the current goal and the queue).
+    #[serde(default)]
+    pub goal_id: u64,
+}
+
+/// `strata/<robot_id>/cmd/estop`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EstopCommand {
+    /// Sequence number.
+    pub seq: u64,
+    /// Who sends it.
+    pub sender: String,
+    /// True engages, false releases.
+    pub engage: bool,
+}
+
+/// A parsed, checked command.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// A goal.
+    Goal(GoalCommand),
+    /// A cancel.
+    Cancel(CancelCommand),
+    /// An emergency stop or its release.
+    Estop(EstopCommand),
+}
+
+impl Command {
+    /// Its sender and sequence number.
+    pub fn id(&self) -> (&str, u64) {
+        match self {
+            Command::Goal(c) => (&c.sender, c.seq),
+            Command::Cancel(c) => (&c.sender, c.seq),
+            Command::Estop(c) => (&c.sender, c.seq),
+        }
+    }
+
+    /// The permission it needs.
+    pub fn permission(&self) -> Permission {
+        match self {
+            Command::Goal(_) => Permission::Goal,
+            Command::Cancel(_) => Permission::Cancel,
+            Command::Estop(c) if c.engage => Permission::Estop,
+            Command::Estop(_) => Permission::EstopRelease,
+        }
+    }
+}
+
+/// The answer to a command.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Reply {
+    /// The command's sequence number (0 when it could not be read).
+    pub seq: u64,
+    /// `accepted` or `refused`.
+    pub outcome: Outcome,
+    /// Why it was refused (empty when accepted).
+    pub reason: String,
+    /// The goal id an accepted goal got.
+    pub goal_id: Option<u64>,
+}
+
+/// Accepted or refused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Outcome {
+    /// Carried out (for an e-stop: motion control reports it latched).
+    Accepted,
+    /// Not carried out; `reason` says why.
+    Refused,
+}
+
+impl Reply {
+    /// A refusal of command `seq`.
+    pub fn refused(seq: u64, reason: impl Into<String>) -> Self {
+        Self {
+            seq,
+            outcome: Outcome::Refused,
+            reason: reason.into(),
+            goal_id: None,
+        }
+    }
+
+    /// An acceptance of command `seq`.
+    pub fn accepted(seq: u64, goal_id: Option<u64>) -> Self {
+        Self {
+            seq,
+            outcome: Outcome::Accepted,
+            reason: String::new(),
+            goal_id,
+        }
+    }
+}
+
+fn finite(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !v.is_finite()) {
+        Some((k, _)) => Err(format!("{k} must be a finite number")),
+        None => Ok(()),
+    }
+}
+
+/// Reads and checks a command of `kind` (the key's last chunk). `Err` is the refusal to send.
+pub fn parse(kind: &str, payload: &[u8]) -> Result<Command, Reply> {
+    if payload.len() > MAX_COMMAND_BYTES {
+        return Err(Reply::refused(
+            0,
+            format!(
+                "command of {} bytes, at most {MAX_COMMAND_BYTES}",
+                payload.len()
+            ),
+        ));
+    }
+    let bad = |e: serde_json::Error| Reply::refused(0, format!("malformed {kind} command: {e}"));
+    let command = match kind {
+        "goal" => Command::Goal(serde_json::from_slice(payload).map_err(bad)?),
+        "cancel" => Command::Cancel(serde_json::from_slice(payload).map_err(bad)?),
+        "estop" => Command::Estop(serde_json::from_slice(payload).map_err(bad)?),
+        other => {
+            return Err(Reply::refused(
+                0,
+                format!("unknown command `{other}`; known: goal, cancel, estop"),
+            ))
+        }
+    };
+    let (sender, seq) = command.id();
+    if sender.is_empty() || sender.len() > 47 || sender.chars().any(char::is_control) {
+        return Err(Reply::refused(
+            seq,
+            "sender must be 1 to 47 bytes, no control characters",
+        ));
+    }
+    if let Command::Goal(g) = &command {
+        finite(&[("x_m", g.x_m), ("y_m", g.y_m)]).map_err(|m| Reply::refused(seq, m))?;
+        if g.theta_rad.is_some_and(|t| !t.is_finite()) {
+            return Err(Reply::refused(seq, "theta_rad must be a finite number"));
+        }
+        if g.tolerance_m
+            .is_some_and(|t| !(t.is_finite() && (0.0..=10.0).contains(&t)))
+        {
+            return Err(Reply::refused(seq, "tolerance_m must be between 0 and 10"));
+        }
+    }
+    Ok(command)
+}
+
+/// Whether `command` is allowed by the bridge's `commands` list.
+pub fn permitted(command: &Command, allowed: &[Permission]) -> Result<(), Reply> {
+    let needed = command.permission();
+    if allowed.contains(&needed) {
+        Ok(())
+    } else {
+        Err(Reply::refused(
+            command.id().1,
+            format!("{needed:?} is not allowed on this robot (the bridge's `commands`)"),
+        ))
+    }
+}
+
+/// Whether a goal at (`x_m`, `y_m`) lies on the map's free cells.
+pub fn goal_on_free_cell(info: &GridInfo, cells: &[u8], x_m: f64, y_m: f64) -> Result<(), String> {
+    let res = info.resolution_m;
+    let (w, h) = (info.width_cells as usize, info.height_cells as usize);
+    if !(res.is_finite() && res > 0.0) || cells.len() != w * h {
+        return Err("the map is not readable".into());
+    }
+    let c = ((x_m - info.origin.x_m) / res).floor();
+    let r = ((y_m - info.origin.y_m) / res).floor();
+    if !(c >= 0.0 && r >= 0.0 && (c as usize) < w && (r as usize) < h) {
+        return Err(format!("({x_m}, {y_m}) is outside the map"));
+    }
+    if cells[r as usize * w + c as usize] != GridInfo::FREE {
+        return Err(format!("({x_m}, {y_m}) is inside an obstacle"));
+    }
+    Ok(())
+}
+
+/// The replies already given, per sender: a retry gets the same reply, an older sequence number
+/// is refused.
+#[derive(Debug, Default)]
+pub struct Decided {
+    last: HashMap<String, (u64, Reply)>,
+}
+
+impl Decided {
+    /// The most senders remembered; the table is cleared past it (a sender then starts afresh).
+    pub const MAX_SENDERS: usize = 256;
+
+    /// The reply already given to this command, or a refusal when its number is older than the
+    /// sender's last; `None` when it is new.
+    pub fn earlier(&self, sender: &str, seq: u64) -> Option<Reply> {
+        let (last, reply) = self.last.get(sender)?;
+        if seq == *last {
+            Some(reply.clone())
+        } else if seq < *last {
+            Some(Reply::refused(
+                seq,
+                format!("sequence number {seq} is older than {last}, this sender's last"),
+            ))
+        } else {
+            None
+        }
+    }
+
+    /// Remembers the reply to a new command.
+    pub fn record(&mut self, sender: &str, seq: u64, reply: &Reply) {
+        if self.last.len() >= Self::MAX_SENDERS && !self.last.contains_key(sender) {
+            self.last.clear();
+        }
+        self.last.insert(sender.to_string(), (seq, reply.clone()));
+    }
+}
+
+#[cfg(test)]
+mod tests;

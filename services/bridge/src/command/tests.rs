@@ -1,0 +1,133 @@
+use proptest::prelude::*;
+use strata_interfaces::msg::{GridInfo, Pose2D};
+
+use super::*;
+
+const ALL: &[Permission] = &[
+    Permission::Goal,
+    Permission::Cancel,
+    Permission::Estop,
+    Permission::EstopRelease,
+];
+
+#[track_caller]
+fn refused(kind: &str, payload: &str, reason_part: &str) {
+    let reply = parse(kind, payload.as_bytes()).unwrap_err();
+    assert_eq!(reply.outcome, Outcome::Refused);
+    assert!(
+        reply.reason.contains(reason_part),
+        "`{payload}`: {}",
+        reply.reason
+    );
+}
+
+#[test]
+fn good_commands_parse() {
+    let goal = parse("goal", br#"{"seq":3,"sender":"op","x_m":1.5,"y_m":2.0}"#).unwrap();
+    assert_eq!(goal.id(), ("op", 3));
+    assert_eq!(goal.permission(), Permission::Goal);
+    let release = parse("estop", br#"{"seq":4,"sender":"op","engage":false}"#).unwrap();
+    assert_eq!(release.permission(), Permission::EstopRelease);
+    assert!(parse("cancel", br#"{"seq":5,"sender":"op"}"#).is_ok());
+}
+
+#[test]
+fn bad_commands_are_refused_with_their_reason() {
+    refused("goal", "{", "malformed goal command");
+    refused(
+        "goal",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2,"z":3}"#,
+        "unknown field",
+    );
+    refused(
+        "goal",
+        r#"{"seq":1,"sender":"op","x_m":"far","y_m":2}"#,
+        "invalid type",
+    );
+    refused(
+        "goal",
+        r#"{"seq":1,"sender":"op","x_m":1e400,"y_m":2}"#,
+        "malformed",
+    );
+    refused("goal", r#"{"seq":1,"sender":"","x_m":1,"y_m":2}"#, "sender");
+    refused(
+        "goal",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2,"tolerance_m":-1}"#,
+        "tolerance",
+    );
+    refused(
+        "estop",
+        r#"{"seq":1,"sender":"op"}"#,
+        "missing field `engage`",
+    );
+    refused("teleport", "{}", "unknown command");
+    let big = format!(r#"{{"seq":1,"sender":"{}"}}"#, "x".repeat(2000));
+    refused("cancel", &big, "at most 1024");
+}
+
+#[test]
+fn permissions_keep_release_apart_from_engage() {
+    let release = parse("estop", br#"{"seq":1,"sender":"op","engage":false}"#).unwrap();
+    let engage = parse("estop", br#"{"seq":2,"sender":"op","engage":true}"#).unwrap();
+    let only_estop = [Permission::Estop];
+    assert!(permitted(&engage, &only_estop).is_ok());
+    assert!(permitted(&release, &only_estop)
+        .unwrap_err()
+        .reason
+        .contains("EstopRelease"));
+    assert!(permitted(&release, ALL).is_ok());
+    assert!(permitted(&engage, &[]).is_err(), "off unless listed");
+}
+
+#[test]
+fn goals_must_fall_on_free_cells_of_the_map() {
+    // 4 × 2 cells of 0.5 m from (-1, 0); cell (2, 1) is an obstacle.
+    let info = GridInfo {
+        width_cells: 4,
+        height_cells: 2,
+        resolution_m: 0.5,
+        origin: Pose2D {
+            x_m: -1.0,
+            y_m: 0.0,
+            theta_rad: 0.0,
+        },
+        ..Default::default()
+    };
+    let mut cells = vec![GridInfo::FREE; 8];
+    cells[4 + 2] = GridInfo::OCCUPIED;
+    assert!(goal_on_free_cell(&info, &cells, -0.9, 0.1).is_ok());
+    assert!(goal_on_free_cell(&info, &cells, 0.2, 0.7)
+        .unwrap_err()
+        .contains("inside an obstacle"));
+    assert!(goal_on_free_cell(&info, &cells, 5.0, 0.1)
+        .unwrap_err()
+        .contains("outside the map"));
+    assert!(goal_on_free_cell(&info, &cells[..3], 0.0, 0.0).is_err());
+}
+
+#[test]
+fn a_retry_gets_the_same_reply_and_an_old_number_is_refused() {
+    let mut decided = Decided::default();
+    assert_eq!(decided.earlier("op", 5), None);
+    let reply = Reply::accepted(5, Some(42));
+    decided.record("op", 5, &reply);
+    assert_eq!(decided.earlier("op", 5), Some(reply));
+    assert_eq!(decided.earlier("op", 4).unwrap().outcome, Outcome::Refused);
+    assert_eq!(decided.earlier("op", 6), None);
+    assert_eq!(decided.earlier("other", 1), None);
+}
+
+proptest! {
+    /// Whatever bytes arrive, parsing never panics, and nothing that is not a well-formed
+    /// command of its kind is accepted.
+    #[test]
+    fn arbitrary_bytes_never_pass(bytes in proptest::collection::vec(any::<u8>(), 0..2048),
+                                  kind in "(goal|cancel|estop|[a-z]{1,8})") {
+        if let Ok(c) = parse(&kind, &bytes) {
+            let text = std::str::from_utf8(&bytes).expect("accepted commands are JSON");
+            let v: serde_json::Value = serde_json::from_str(text).unwrap();
+            prop_assert!(v.is_object());
+            prop_assert!(!c.id().0.is_empty());
+        }
+    }
+}
