@@ -358,3 +358,28 @@ pub fn strata_json_lines(args: &[&str]) -> Vec<serde_json::Value> {
         .map(|l| serde_json::from_str(l).expect("JSON line"))
         .collect()
 }
+
+/// The first message `strata topic echo <topic> --prefix <prefix>` prints within `timeout_s`, as
+/// JSON (panics with `context` when none comes).
+pub fn echo_one(topic: &str, prefix: &str, timeout_s: &str, context: &str) -> serde_json::Value {
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            topic,
+            "--prefix",
+            prefix,
+            "-n",
+            "1",
+            "--timeout-s",
+            timeout_s,
+        ],
+        None,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text
+        .lines()
+        .next()
+        .unwrap_or_else(|| panic!("no {topic} message; {context}"));
+    serde_json::from_str(line).expect("a JSON line")
+}

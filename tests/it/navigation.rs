@@ -361,28 +361,7 @@ fn goals_sent_with_strata_goal_run_and_strata_cancel_ends_them() {
     });
     assert!(moving.is_some(), "{}", log());
     // Behaviors publish the local trajectory they chose: the command's arc, ahead of the robot.
-    let out = strata(
-        &[
-            "topic",
-            "echo",
-            "local_trajectory",
-            "--prefix",
-            &prefix,
-            "-n",
-            "1",
-            "--timeout-s",
-            "10",
-        ],
-        None,
-    );
-    let line = String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .next()
-        .map(str::to_string);
-    let trajectory: serde_json::Value = serde_json::from_str(
-        &line.unwrap_or_else(|| panic!("no local_trajectory; log:\n{}", log())),
-    )
-    .unwrap();
+    let trajectory = echo_one("local_trajectory", &prefix, "10", &log());
     assert_eq!(
         trajectory["poses"].as_array().unwrap().len(),
         32,

@@ -133,27 +133,7 @@ fn the_emergency_stop_latches_until_released() {
     d.wait_ground_truth(UP, |gt| gt.twist.v_mps > 0.25)
         .expect("moving");
     // Motion control reports the stop it holds on `estop_state` (latched).
-    let estop_state = |d: &Deployment| {
-        let out = strata(
-            &[
-                "topic",
-                "echo",
-                "estop_state",
-                "--prefix",
-                &d.prefix,
-                "-n",
-                "1",
-                "--timeout-s",
-                "10",
-            ],
-            None,
-        );
-        let line = String::from_utf8_lossy(&out.stdout)
-            .lines()
-            .next()
-            .map(str::to_string);
-        serde_json::from_str::<serde_json::Value>(&line.expect("estop_state")).unwrap()
-    };
+    let estop_state = |d: &Deployment| echo_one("estop_state", &d.prefix, "10", &d.log());
     assert_eq!(estop_state(&d)["latched"], false);
     let out = strata(&["estop", "--prefix", &d.prefix], None);
     assert!(

@@ -115,14 +115,15 @@ pub fn protective_limit(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
 
     fn robot() -> RobotDescription {
         RobotDescription::example()
     }
 
-    fn scan_with_wall_at(d: f32) -> LaserScan {
+    /// A scan of 101 beams over ±0.5 rad from a wall `d` metres ahead.
+    pub(crate) fn scan_with_wall_at(d: f32) -> LaserScan {
         let mut s = LaserScan {
             angle_min_rad: -0.5,
             angle_increment_rad: 0.01,

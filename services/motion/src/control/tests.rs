@@ -40,21 +40,7 @@ fn wheels(a: &Actuation) -> (f64, f64) {
     }
 }
 
-/// A scan with a wall `d` metres ahead.
-fn wall_at(d: f32) -> LaserScan {
-    let mut s = LaserScan {
-        angle_min_rad: -0.5,
-        angle_increment_rad: 0.01,
-        range_min_m: 0.05,
-        range_max_m: 8.0,
-        ..Default::default()
-    };
-    for i in 0..101 {
-        let a = -0.5 + 0.01 * i as f32;
-        s.ranges_m.push(d / a.cos()).unwrap();
-    }
-    s
-}
+use crate::safety::tests::scan_with_wall_at as wall_at;
 
 #[test]
 fn commands_ramp_up_within_the_limits_and_the_dead_man_stops_the_robot() {
