@@ -262,6 +262,8 @@ catalogue! {
         ESTOP_STATE: EstopState = "estop_state", latched();
         /// The local trajectory behaviors chose.
         LOCAL_TRAJECTORY: LocalTrajectory = "local_trajectory", stream();
+        /// The recent goals and their outcomes, executive → viewers.
+        GOAL_HISTORY: GoalHistory = "goal_history", latched();
         /// Mission progress, executive → supervisor, viewers.
         MISSION_STATUS: MissionStatus = "mission_status", latched();
         /// Behavior activation, executive → behaviors.
@@ -375,6 +377,7 @@ impl_message!(
     Goal,
     Cancel,
     MissionStatus,
+    GoalHistory,
     BehaviorCommand,
     BehaviorStatus,
     NavigationEvent,

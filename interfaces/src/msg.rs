@@ -506,6 +506,43 @@ int_enum! {
     }
 }
 
+/// One goal of the mission and how it stands, in [`GoalHistory`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[serde(deny_unknown_fields)]
+pub struct GoalRecord {
+    /// The goal's id.
+    pub goal_id: u64,
+    /// Its index in the mission.
+    pub index: u32,
+    /// Replans it needed (so far).
+    pub replans: u32,
+    /// Its pose, map frame.
+    pub pose: Pose2D,
+    /// Where it stands: active, planning, recovering, or how it ended.
+    pub state: EnumField<MissionState>,
+    /// Why it was aborted (`none` otherwise).
+    pub abort_reason: EnumField<AbortReason>,
+}
+
+/// The recent goals and their outcomes, newest last (`goal_history`, latched), so a viewer that
+/// joins late sees what happened before it came.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/GoalHistory/v1")]
+#[serde(deny_unknown_fields)]
+pub struct GoalHistory {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The last goals, the current one included.
+    pub records: Bounded<GoalRecord, { GoalHistory::MAX_RECORDS }>,
+}
+
+impl GoalHistory {
+    /// The most goals it holds.
+    pub const MAX_RECORDS: usize = 16;
+}
+
 /// The mission as the executive sees it (`mission_status`, latched).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]

@@ -406,6 +406,37 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     let cancel = command(&session, "cancel", r#"{"seq":22,"sender":"t"}"#);
     assert_eq!(cancel["outcome"], "accepted", "{cancel}");
 
+    // A viewer joining now learns what became of the goals: the latched goal history.
+    let goal_id = reply["goal_id"].as_u64().unwrap();
+    let ended = strata_runtime::clock::wait_until(UP, || {
+        let out = strata(
+            &[
+                "topic",
+                "echo",
+                "goal_history",
+                "--remote",
+                "arena1",
+                "--connect",
+                &endpoint,
+                "-n",
+                "1",
+            ],
+            None,
+        );
+        let history: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+        let record = history["records"]
+            .as_array()?
+            .iter()
+            .find(|r| r["goal_id"].as_u64() == Some(goal_id))?
+            .clone();
+        (record["state"] == "cancelled").then_some(record)
+    });
+    assert!(
+        ended.is_some(),
+        "the cancelled goal in goal_history; log:\n{}",
+        d.log()
+    );
+
     let health = d.wait_running(UP);
     assert_eq!(
         process(&health, "bridge").n_restarts,

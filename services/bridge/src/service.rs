@@ -123,6 +123,7 @@ impl Default for Config {
                 topic("tracked_obstacles", Some(10.0)),
                 topic("local_trajectory", Some(10.0)),
                 topic("mission_status", None),
+                topic("goal_history", None),
                 topic("estop_state", None),
                 topic("health", None),
                 topic("log", None),

@@ -132,6 +132,11 @@ impl Mission {
         &self.outcomes
     }
 
+    /// The goal being carried out and its index, if any.
+    pub fn current_goal(&self) -> Option<(GoalSpec, u32)> {
+        self.current.map(|c| (c.goal, c.index))
+    }
+
     /// Whether nothing is active or queued.
     pub fn is_idle(&self) -> bool {
         self.current.is_none() && self.queue.is_empty()

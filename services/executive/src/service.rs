@@ -6,11 +6,12 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, MISSION_STATUS, NAVIGATION_EVENTS, PLAN, POSE,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, MISSION_STATUS, NAVIGATION_EVENTS,
+    PLAN, POSE,
 };
 use strata_interfaces::msg::{
-    BehaviorCommand, BehaviorKind, Goal, GoalKind, MissionState, MissionStatus, PlanReason,
-    PlanRequest, PlanResponse, PlannerKind, Pose2D,
+    BehaviorCommand, BehaviorKind, Goal, GoalHistory, GoalKind, GoalRecord, MissionState,
+    MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
 };
 use strata_interfaces::EnumField;
 use strata_runtime::config::FileError;
@@ -182,6 +183,36 @@ fn status_message(m: &Mission) -> MissionStatus {
     }
 }
 
+/// The last goals (ended ones, then the current one), at most `GoalHistory::MAX_RECORDS`.
+fn history_message(m: &Mission, status: &MissionStatus) -> GoalHistory {
+    let mut records: Vec<GoalRecord> = m
+        .outcomes()
+        .iter()
+        .map(|o| GoalRecord {
+            goal_id: o.goal.goal_id,
+            index: o.index,
+            replans: o.replans,
+            pose: o.goal.pose,
+            state: EnumField::new(o.state),
+            abort_reason: EnumField::new(o.reason),
+        })
+        .collect();
+    if let Some((goal, index)) = m.current_goal() {
+        records.push(GoalRecord {
+            goal_id: goal.goal_id,
+            index,
+            replans: status.replans,
+            pose: goal.pose,
+            state: status.state,
+            abort_reason: status.abort_reason,
+        });
+    }
+    let from = records.len().saturating_sub(GoalHistory::MAX_RECORDS);
+    let mut msg = GoalHistory::default();
+    let _ = msg.records.set(&records[from..]);
+    msg
+}
+
 /// Runs the executive process until SIGTERM.
 pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let config = check_config(&ctx.process)?;
@@ -189,6 +220,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let planner = node.client(PLAN)?;
     let commands = node.publisher(BEHAVIOR_CMD)?;
     let status_pub = node.publisher(MISSION_STATUS)?;
+    let history_pub = node.publisher(GOAL_HISTORY)?;
     let status_in = node.subscriber(MISSION_STATUS)?;
     let goals = node.subscriber(GOAL)?;
     let cancels = node.subscriber(CANCEL)?;
@@ -333,6 +365,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         let changed = last_status.is_none_or(|l| MissionStatus { header: l.header, ..status } != l);
         if changed || matches!(wake, Wake::Tick { .. }) {
             let _ = status_pub.publish(status);
+            let _ = history_pub.publish(history_message(&mission, &status));
             last_status = Some(status);
         }
         Flow::Continue
