@@ -35,6 +35,17 @@ fn start_mission(
     prefix: &str,
     extra: &[&std::ffi::OsStr],
 ) -> std::process::Child {
+    start_mission_at(dir, manifest, prefix, extra, TIME_SCALE)
+}
+
+/// [`start_mission`] at `time_scale`.
+fn start_mission_at(
+    dir: &TempDir,
+    manifest: &std::path::Path,
+    prefix: &str,
+    extra: &[&std::ffi::OsStr],
+    time_scale: &str,
+) -> std::process::Child {
     let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
     let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
     Command::new(STRATA)
@@ -42,7 +53,7 @@ fn start_mission(
         // A bridge in the manifest listens on a free loopback port: tests never collide.
         .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
         .arg(manifest)
-        .args(["--prefix", prefix, "--time-scale", TIME_SCALE])
+        .args(["--prefix", prefix, "--time-scale", time_scale])
         .args(["--exit-when-done", "--json"])
         .args(extra)
         .env("STRATA_LOG", "info")
@@ -73,13 +84,19 @@ fn with_goals(text: String, goals: &str) -> String {
 
 /// Runs the mission of `manifest` to its end.
 fn run_mission(tag: &str, dir: TempDir, manifest: &std::path::Path) -> Run {
+    run_mission_at(tag, dir, manifest, TIME_SCALE)
+}
+
+/// [`run_mission`] at `time_scale`.
+fn run_mission_at(tag: &str, dir: TempDir, manifest: &std::path::Path, time_scale: &str) -> Run {
     let prefix = unique(tag);
     let plot = dir.0.join("plot.png");
-    let mut child = start_mission(
+    let mut child = start_mission_at(
         &dir,
         manifest,
         &prefix,
         &["--plot".as_ref(), plot.as_os_str()],
+        time_scale,
     );
     let status = wait_exit(&mut child, Duration::from_secs(300));
     let Some(status) = status else {
@@ -264,7 +281,10 @@ fn bug2_carries_out_the_arena_mission() {
 fn the_car_crosses_the_hall_round_the_pillar_and_past_the_people() {
     let _serial = serial();
     let (dir, manifest) = example("car", |t| t);
-    let run = run_mission("nav_car", dir, &manifest);
+    // At 2×, not 3×: the car's crossing among people is the most timing-sensitive mission, and
+    // one run in about ten collided at 3× on this 2-core machine once every deployment also ran
+    // a bridge.
+    let run = run_mission_at("nav_car", dir, &manifest, "2");
     assert_all_succeeded(&run, 1);
     assert_every_goal_used(&run, "local_methods", "car");
     // The planner's route bends round the pillar, about 10 m.
