@@ -246,6 +246,25 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
     d.assert_clean();
 }
 
+/// The first message of the arena robot's `topic` that `strata topic echo --remote` prints.
+fn remote_one(topic: &str, endpoint: &str) -> Option<serde_json::Value> {
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            topic,
+            "--remote",
+            "arena1",
+            "--connect",
+            endpoint,
+            "-n",
+            "1",
+        ],
+        None,
+    );
+    serde_json::from_slice(&out.stdout).ok()
+}
+
 /// Sends `payload` as a `kind` command over `session` and returns the bridge's reply.
 fn command(session: &zenoh::Session, kind: &str, payload: &str) -> serde_json::Value {
     use zenoh::Wait;
@@ -380,21 +399,7 @@ fn remote_commands_are_validated_answered_and_carried_out() {
         r#"{"seq":20,"sender":"t","engage":true}"#,
     );
     assert_eq!(stop["outcome"], "accepted", "{stop}");
-    let out = strata(
-        &[
-            "topic",
-            "echo",
-            "estop_state",
-            "--remote",
-            "arena1",
-            "--connect",
-            &endpoint,
-            "-n",
-            "1",
-        ],
-        None,
-    );
-    let state: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let state = remote_one("estop_state", &endpoint).expect("estop_state");
     assert_eq!(state["latched"], true, "{state}");
     assert_eq!(state["source"], "bridge:t", "{state}");
     let release = command(
@@ -409,21 +414,7 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     // A viewer joining now learns what became of the goals: the latched goal history.
     let goal_id = reply["goal_id"].as_u64().unwrap();
     let ended = strata_runtime::clock::wait_until(UP, || {
-        let out = strata(
-            &[
-                "topic",
-                "echo",
-                "goal_history",
-                "--remote",
-                "arena1",
-                "--connect",
-                &endpoint,
-                "-n",
-                "1",
-            ],
-            None,
-        );
-        let history: serde_json::Value = serde_json::from_slice(&out.stdout).ok()?;
+        let history = remote_one("goal_history", &endpoint)?;
         let record = history["records"]
             .as_array()?
             .iter()
