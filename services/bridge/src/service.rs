@@ -408,6 +408,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let queryable = {
         let shared = Arc::clone(&shared);
         let (keys, encodings) = (keys.clone(), encodings.clone());
+        // Parsed once here, not for every query.
+        let exprs = keys
+            .iter()
+            .map(|k| zenoh::key_expr::KeyExpr::try_from(k.clone()).map_err(z))
+            .collect::<anyhow::Result<Vec<_>>>()?;
         session
             .declare_queryable(format!("{}/{robot_id}/**", wire::ROOT))
             .callback(move |query| {
@@ -416,10 +421,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     let Ok(s) = shared.0.lock() else { return };
                     s.latched
                         .iter()
-                        .filter(|(i, _)| {
-                            zenoh::key_expr::KeyExpr::try_from(keys[**i].as_str())
-                                .is_ok_and(|k| k.intersects(&wanted))
-                        })
+                        .filter(|(i, _)| exprs[**i].intersects(&wanted))
                         .map(|(i, p)| (*i, p.clone()))
                         .collect()
                 };

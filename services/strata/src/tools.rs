@@ -509,7 +509,8 @@ pub struct Remote {
 }
 
 impl Remote {
-    /// A Zenoh session of a remote tool: a peer that listens nowhere.
+    /// A Zenoh session of a remote tool: a peer that listens nowhere, built by the bridge's own
+    /// config helper (scouting the LAN when no endpoint is given).
     fn session(&self) -> anyhow::Result<zenoh::Session> {
         use zenoh::Wait;
         anyhow::ensure!(
@@ -517,20 +518,14 @@ impl Remote {
             "`{}` is not a robot id",
             self.robot_id
         );
-        let scouting = self.connect.is_empty();
-        let mut config = zenoh::Config::default();
-        let connect = serde_json::to_string(&self.connect)?;
-        for (key, value) in [
-            ("mode", "\"peer\"".to_string()),
-            ("listen/endpoints", "[]".to_string()),
-            ("connect/endpoints", connect),
-            ("scouting/multicast/enabled", scouting.to_string()),
-            ("scouting/gossip/enabled", "false".to_string()),
-        ] {
-            config
-                .insert_json5(key, &value)
-                .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
-        }
+        let z = strata_bridge::service::ZenohConfig {
+            listen: Vec::new(),
+            connect: self.connect.clone(),
+            scouting: self.connect.is_empty(),
+            ..Default::default()
+        };
+        let config = strata_bridge::service::zenoh_config(&z, None)
+            .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
         zenoh::open(config)
             .wait()
             .map_err(|e| anyhow::anyhow!("cannot open a zenoh session: {e}"))
