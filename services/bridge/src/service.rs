@@ -119,6 +119,7 @@ impl Default for Config {
                 topic("pose", Some(10.0)),
                 topic("odom", Some(10.0)),
                 topic("scan", Some(5.0)),
+                topic("map", None),
                 topic("path", None),
                 topic("tracked_obstacles", Some(10.0)),
                 topic("local_trajectory", Some(10.0)),
@@ -158,10 +159,14 @@ impl TopicVisitor for Carried {
         self.found = Some(Ok(()));
     }
     fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
-        self.found = Some(Err(format!(
-            "topic `{}` is a slice topic, which the bridge does not carry yet",
-            topic.name
-        )));
+        self.found = Some(if topic.name == catalogue::MAP.name {
+            Ok(())
+        } else {
+            Err(format!(
+                "topic `{}` is a slice topic, which the bridge does not carry (only `map`)",
+                topic.name
+            ))
+        });
     }
 }
 
@@ -296,6 +301,32 @@ impl<T: Message> Source for Typed<T> {
     }
 }
 
+/// The robot description from the manifest, put once (latched): viewers draw its footprint.
+struct Description {
+    payload: Option<Vec<u8>>,
+}
+
+impl Source for Description {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        self.payload.take().into_iter().collect()
+    }
+}
+
+/// The `map` slice topic, carried as [`wire::MapMessage`] (its newest grid).
+struct MapSource {
+    subscriber: strata_runtime::node::SliceSubscriber<strata_interfaces::msg::GridInfo>,
+}
+
+impl Source for MapSource {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let mut newest = None;
+        let _ = self
+            .subscriber
+            .for_each(|info, cells| newest = Some(wire::encode_map(info, cells)));
+        newest.into_iter().collect()
+    }
+}
+
 /// Opens the subscriber of a catalogue topic as a [`Slot`].
 struct Opener<'a> {
     node: &'a Node,
@@ -326,10 +357,26 @@ impl TopicVisitor for Opener<'_> {
         );
     }
     fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
-        self.slot = Some(Err(anyhow::anyhow!(
-            "slice topic `{}` is not carried",
-            topic.name
-        )));
+        if topic.name != catalogue::MAP.name {
+            self.slot = Some(Err(anyhow::anyhow!(
+                "slice topic `{}` is not carried",
+                topic.name
+            )));
+            return;
+        }
+        self.slot = Some(
+            self.node
+                .slice_subscriber(catalogue::MAP)
+                .map_err(anyhow::Error::from)
+                .map(|subscriber| Slot {
+                    name: topic.name.to_string(),
+                    type_name: wire::MAP_TYPE,
+                    class: Class::Bulk,
+                    latched: true,
+                    rate: RateLimit::new(self.rate_hz),
+                    source: Box::new(MapSource { subscriber }),
+                }),
+        );
     }
 }
 
@@ -388,6 +435,17 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             .unwrap_or_else(|| Err(anyhow::anyhow!("unknown topic `{}`", t.name)))?;
         slots.push(slot);
     }
+    // Always carried: the robot's description (footprint, limits, laser mount), once.
+    slots.push(Slot {
+        name: wire::ROBOT_TOPIC.to_string(),
+        type_name: wire::ROBOT_TYPE,
+        class: Class::State,
+        latched: true,
+        rate: RateLimit::new(None),
+        source: Box::new(Description {
+            payload: Some(wire::encode(ctx.robot())),
+        }),
+    });
 
     let shared = Arc::new((
         Mutex::new(Shared {
@@ -622,9 +680,10 @@ fn send_loop(
     }
 }
 
-/// Closes the session on a helper thread, waiting at most `timeout_ms`: a stalled peer makes
-/// Zenoh's own close take its full timeout (10 s), longer than a deployment may take to stop.
-fn close_bounded(session: zenoh::Session, timeout_ms: u64) {
+/// Closes a Zenoh session on a helper thread, waiting at most half of `timeout_ms`: a stalled
+/// peer makes Zenoh's own close take its full timeout (10 s), longer than a deployment may take
+/// to stop. Past that the session is left to the process's exit.
+pub fn close_bounded(session: zenoh::Session, timeout_ms: u64) {
     let (done_tx, done_rx) = std::sync::mpsc::channel();
     let spawned = std::thread::Builder::new()
         .name("bridge-close".into())

@@ -8,10 +8,76 @@
 //!   field names carry their units (`x_m`, `stamp_ns`), enumerations are their names
 //!   (`"active"`), flags are booleans, bounded lists are arrays of their valid elements.
 
-use serde::Serialize;
+use base64::Engine as _;
+use serde::{Deserialize, Serialize};
+use strata_interfaces::msg::GridInfo;
 
 /// The first chunk of every Strata key.
 pub const ROOT: &str = "strata";
+
+/// The key chunk of the robot's description (`strata/<robot_id>/robot`), put once, latched.
+pub const ROBOT_TOPIC: &str = "robot";
+
+/// The wire type of the robot's description: the manifest's `[robot]` table as JSON.
+pub const ROBOT_TYPE: &str = "strata/RobotDescription/v1";
+
+/// The wire type of the `map` topic: the `map` slice topic's [`GridInfo`] header and its cells.
+pub const MAP_TYPE: &str = "strata/Map/v1";
+
+/// The wire form of the `map` slice topic: `{"info": GridInfo, "cells_base64": "..."}`, the
+/// cells row-major from row 0 (the row at `info.origin`), one byte each (0 free, 100 occupied,
+/// 255 unknown), base64 (RFC 4648 standard alphabet, padded).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MapMessage {
+    /// The grid's size, resolution and origin.
+    pub info: GridInfo,
+    /// The cells, base64.
+    pub cells_base64: String,
+}
+
+/// The `map` topic's payload.
+pub fn encode_map(info: &GridInfo, cells: &[u8]) -> Vec<u8> {
+    encode(&MapMessage {
+        info: *info,
+        cells_base64: base64::engine::general_purpose::STANDARD.encode(cells),
+    })
+}
+
+/// Reads a `map` payload (already decoded as JSON) into its header and cells, checking that the
+/// cells are as many as the header says and no more than a grid may have.
+pub fn decode_map(value: serde_json::Value) -> Result<(GridInfo, Vec<u8>), WireError> {
+    let bad = |message: String| WireError::BadPayload {
+        type_name: MAP_TYPE.to_string(),
+        message,
+    };
+    let msg: MapMessage = serde_json::from_value(value).map_err(|e| bad(e.to_string()))?;
+    let (w, h) = (msg.info.width_cells, msg.info.height_cells);
+    strata_core::grid::check_size(f64::from(w), f64::from(h)).map_err(bad)?;
+    if !(msg.info.resolution_m.is_finite() && msg.info.resolution_m > 0.0) {
+        return Err(bad("resolution_m must be positive".into()));
+    }
+    let cells = base64::engine::general_purpose::STANDARD
+        .decode(msg.cells_base64.as_bytes())
+        .map_err(|e| bad(format!("cells_base64: {e}")))?;
+    if cells.len() != w as usize * h as usize {
+        return Err(bad(format!(
+            "{} cells for a {w} × {h} grid",
+            cells.len()
+        )));
+    }
+    Ok((msg.info, cells))
+}
+
+/// Every type name a Strata reader of this version knows: the catalogue's, and the map's.
+pub fn known_types() -> Vec<&'static str> {
+    let mut known: Vec<&'static str> = strata_interfaces::catalogue::topics()
+        .iter()
+        .map(|t| t.type_name)
+        .collect();
+    known.extend([MAP_TYPE, ROBOT_TYPE]);
+    known
+}
 
 /// Why a sample cannot be read.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -146,6 +212,31 @@ mod tests {
             decode("application/json;strata/Path/v2", b"{not json", KNOWN),
             Err(WireError::BadPayload { .. })
         ));
+    }
+
+    #[test]
+    fn a_map_round_trips_and_a_map_that_lies_about_its_size_is_refused() {
+        let info = GridInfo {
+            width_cells: 3,
+            height_cells: 2,
+            resolution_m: 0.5,
+            ..Default::default()
+        };
+        let cells = [0, 100, 255, 0, 0, 100];
+        let bytes = encode_map(&info, &cells);
+        let v = decode(&encoding(MAP_TYPE), &bytes, &known_types()).unwrap();
+        assert_eq!(decode_map(v.clone()).unwrap(), (info, cells.to_vec()));
+
+        let mut short = v.clone();
+        short["info"]["width_cells"] = 4.into();
+        assert!(decode_map(short).unwrap_err().to_string().contains("6 cells for a 4 × 2"));
+        let mut huge = v.clone();
+        huge["info"]["width_cells"] = 100_000.into();
+        huge["info"]["height_cells"] = 100_000.into();
+        assert!(decode_map(huge).is_err());
+        let mut garbled = v;
+        garbled["cells_base64"] = "***".into();
+        assert!(decode_map(garbled).unwrap_err().to_string().contains("cells_base64"));
     }
 
     #[test]

@@ -61,6 +61,30 @@ enum Command {
         #[arg(long)]
         zenoh_listen: Vec<String>,
     },
+    /// Watch robots from this machine: a web page and a Foxglove WebSocket server showing every
+    /// robot on the Zenoh network, with goals, cancel and e-stop where a robot takes commands.
+    View {
+        /// Zenoh endpoints to connect to: robots' bridges or a router, such as
+        /// `tcp/192.168.1.20:7447` (repeatable; none: multicast scouting on the LAN).
+        #[arg(long, value_name = "ENDPOINT")]
+        connect: Vec<String>,
+        /// Zenoh endpoints to listen on, for robots that connect to the viewer (repeatable).
+        #[arg(long, value_name = "ENDPOINT")]
+        listen: Vec<String>,
+        /// A Zenoh configuration file (JSON5) for authentication, access control or TLS.
+        #[arg(long, value_name = "FILE")]
+        zenoh_config: Option<PathBuf>,
+        /// Where the page is served (port 0: any free port).
+        #[arg(long, default_value = "127.0.0.1:8080")]
+        http: std::net::SocketAddr,
+        /// Where the Foxglove WebSocket server listens (port 0: any free port). It has no
+        /// authentication of its own: keep it on loopback, or behind a tunnel.
+        #[arg(long, default_value = "127.0.0.1:8765")]
+        foxglove: std::net::SocketAddr,
+        /// Print the addresses as one JSON object on stdout once both servers listen.
+        #[arg(long)]
+        json: bool,
+    },
     /// Validate a manifest and everything it references.
     Check {
         /// The deployment manifest.
@@ -301,6 +325,38 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 supervisor::Outcome::AllExited { success: false } => ExitCode::from(1),
                 supervisor::Outcome::BudgetExhausted { .. } => ExitCode::from(2),
             })
+        }
+        Command::View {
+            connect,
+            listen,
+            zenoh_config,
+            http,
+            foxglove,
+            json,
+        } => {
+            strata_runtime::signals::install()?;
+            let options = strata_viewer::service::Options {
+                connect,
+                listen,
+                config_file: zenoh_config,
+                http,
+                foxglove,
+            };
+            strata_viewer::service::run(
+                &options,
+                &strata_runtime::signals::termination_requested,
+                |ready| {
+                    if json {
+                        println!("{}", serde_json::to_string(ready).unwrap_or_default());
+                    } else {
+                        println!(
+                            "strata view: open {} (Foxglove: connect to {})",
+                            ready.http, ready.foxglove
+                        );
+                    }
+                },
+            )?;
+            Ok(ExitCode::SUCCESS)
         }
         Command::Check { manifest } => {
             let m = strata_runtime::Manifest::load(&manifest)?;
