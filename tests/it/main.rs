@@ -9,3 +9,4 @@ mod plan;
 mod remote;
 mod robot;
 mod supervision;
+mod view;

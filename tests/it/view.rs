@@ -1,0 +1,456 @@
+//! `strata view` end to end: a deployment with a bridge, a viewer connected to it, and a
+//! client of the Foxglove WebSocket protocol standing in for the Foxglove app (subscribe to
+//! every channel, check every message against its channel's schema, publish a goal). Then the
+//! page in a real headless Chromium (`tests/browser/page.py`), and a viewer killed and started
+//! again mid-mission.
+
+use std::collections::HashMap;
+use std::io::{BufRead, BufReader};
+use std::net::TcpStream;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use base64::Engine as _;
+use serde_json::{json, Value};
+use strata_runtime::clock::Stopwatch;
+use tungstenite::client::IntoClientRequest;
+use tungstenite::stream::MaybeTlsStream;
+use tungstenite::{Message, WebSocket};
+
+use crate::harness::*;
+
+const UP: Duration = Duration::from_secs(40);
+
+fn port() -> u16 {
+    17600 + (std::process::id() % 100) as u16
+}
+
+/// Checks `value` against the subset of JSON Schema the viewer's schemas use (`type`,
+/// `properties`, `required`, `items`, `contentEncoding: base64`). `Err` names the path.
+fn conforms(value: &Value, schema: &Value, path: &str) -> Result<(), String> {
+    let fits = match schema["type"].as_str() {
+        Some("object") => value.is_object(),
+        Some("array") => value.is_array(),
+        Some("number") => value.is_number(),
+        Some("integer") => value.is_i64() || value.is_u64(),
+        Some("string") => value.is_string(),
+        Some("boolean") => value.is_boolean(),
+        _ => true,
+    };
+    if !fits {
+        return Err(format!("{path}: {value} is not {}", schema["type"]));
+    }
+    if schema["contentEncoding"] == "base64" {
+        base64::engine::general_purpose::STANDARD
+            .decode(value.as_str().unwrap_or(""))
+            .map_err(|e| format!("{path}: not base64 ({e})"))?;
+    }
+    for key in schema["required"].as_array().into_iter().flatten() {
+        let key = key.as_str().unwrap_or("");
+        if value.get(key).is_none() {
+            return Err(format!("{path}: `{key}` is missing"));
+        }
+    }
+    if let Some(props) = schema["properties"].as_object() {
+        for (key, sub) in props {
+            if let Some(v) = value.get(key) {
+                conforms(v, sub, &format!("{path}.{key}"))?;
+            }
+        }
+    }
+    if let (Some(items), Some(list)) = (schema.get("items"), value.as_array()) {
+        for (i, v) in list.iter().enumerate() {
+            conforms(v, items, &format!("{path}[{i}]"))?;
+        }
+    }
+    Ok(())
+}
+
+/// A client of the Foxglove WebSocket protocol (`foxglove.sdk.v1`): what the Foxglove app does
+/// when it connects.
+struct FoxgloveClient {
+    ws: WebSocket<MaybeTlsStream<TcpStream>>,
+    /// Channel id → (topic, schema name, schema).
+    channels: HashMap<u64, (String, String, Value)>,
+    /// Subscription id → channel id.
+    subscriptions: HashMap<u32, u64>,
+    next_subscription: u32,
+    /// The newest message of each topic.
+    latest: HashMap<String, Value>,
+    /// Messages per schema name, every one checked against its schema.
+    n_checked: HashMap<String, u64>,
+    /// Client channels advertised: topic → id.
+    advertised: HashMap<String, u32>,
+}
+
+impl FoxgloveClient {
+    fn connect(url: &str) -> Self {
+        let mut request = url.into_client_request().unwrap();
+        request
+            .headers_mut()
+            .insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().unwrap());
+        let (ws, response) = tungstenite::connect(request).expect("connect to the viewer");
+        assert_eq!(
+            response.headers()["sec-websocket-protocol"],
+            "foxglove.sdk.v1"
+        );
+        if let MaybeTlsStream::Plain(s) = ws.get_ref() {
+            s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+        }
+        Self {
+            ws,
+            channels: HashMap::new(),
+            subscriptions: HashMap::new(),
+            next_subscription: 1,
+            latest: HashMap::new(),
+            n_checked: HashMap::new(),
+            advertised: HashMap::new(),
+        }
+    }
+
+    /// Reads what has arrived (up to 200 ms of waiting): subscribes to every channel the server
+    /// advertises, decodes every message, and checks it against its channel's schema.
+    fn pump(&mut self) {
+        let msg = match self.ws.read() {
+            Ok(m) => m,
+            Err(tungstenite::Error::Io(e))
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                return
+            }
+            Err(e) => panic!("viewer connection: {e}"),
+        };
+        match msg {
+            Message::Text(text) => {
+                let op: Value = serde_json::from_str(&text).unwrap();
+                if op["op"] == "advertise" {
+                    let mut subs = Vec::new();
+                    for c in op["channels"].as_array().unwrap() {
+                        let id = c["id"].as_u64().unwrap();
+                        assert_eq!(c["encoding"], "json", "{c}");
+                        assert_eq!(c["schemaEncoding"], "jsonschema", "{c}");
+                        let schema: Value =
+                            serde_json::from_str(c["schema"].as_str().unwrap()).unwrap();
+                        self.channels.insert(
+                            id,
+                            (
+                                c["topic"].as_str().unwrap().to_string(),
+                                c["schemaName"].as_str().unwrap().to_string(),
+                                schema,
+                            ),
+                        );
+                        let sub = self.next_subscription;
+                        self.next_subscription += 1;
+                        self.subscriptions.insert(sub, id);
+                        subs.push(json!({ "id": sub, "channelId": id }));
+                    }
+                    let subscribe = json!({ "op": "subscribe", "subscriptions": subs });
+                    self.ws
+                        .send(Message::text(subscribe.to_string()))
+                        .unwrap();
+                }
+            }
+            Message::Binary(bytes) => {
+                assert!(bytes.len() >= 13, "a message frame has a 13-byte header");
+                if bytes[0] != 1 {
+                    return;
+                }
+                let sub = u32::from_le_bytes(bytes[1..5].try_into().unwrap());
+                let channel = self.subscriptions[&sub];
+                let (topic, schema_name, schema) = &self.channels[&channel];
+                let value: Value = serde_json::from_slice(&bytes[13..])
+                    .unwrap_or_else(|e| panic!("{topic}: not JSON ({e})"));
+                if let Err(e) = conforms(&value, schema, topic) {
+                    panic!("{topic} ({schema_name}) does not match its schema: {e}\n{value}");
+                }
+                *self.n_checked.entry(schema_name.clone()).or_default() += 1;
+                self.latest.insert(topic.clone(), value);
+            }
+            _ => {}
+        }
+    }
+
+    /// Pumps until `condition` holds on the newest messages, or `timeout`.
+    fn wait<T>(
+        &mut self,
+        timeout: Duration,
+        mut condition: impl FnMut(&HashMap<String, Value>) -> Option<T>,
+    ) -> Option<T> {
+        let watch = Stopwatch::start();
+        loop {
+            if let Some(t) = condition(&self.latest) {
+                return Some(t);
+            }
+            if watch.elapsed() > timeout {
+                return None;
+            }
+            self.pump();
+        }
+    }
+
+    /// Client publish: advertises `topic` once, then sends `payload` on it.
+    fn publish(&mut self, topic: &str, schema_name: &str, payload: &Value) {
+        let next = self.advertised.len() as u32 + 1;
+        let id = *self.advertised.entry(topic.to_string()).or_insert(next);
+        if id == next {
+            let advertise = json!({ "op": "advertise", "channels": [
+                { "id": id, "topic": topic, "encoding": "json", "schemaName": schema_name }] });
+            self.ws.send(Message::text(advertise.to_string())).unwrap();
+        }
+        let mut frame = vec![1u8];
+        frame.extend_from_slice(&id.to_le_bytes());
+        frame.extend_from_slice(payload.to_string().as_bytes());
+        self.ws.send(Message::binary(frame)).unwrap();
+    }
+
+    /// Publishes and waits for the viewer's reply on `/<robot>/command_reply` (a new one).
+    fn command(&mut self, robot: &str, what: &str, schema: &str, payload: &Value) -> Value {
+        let replies = format!("/{robot}/command_reply");
+        let before = self.latest.get(&replies).cloned();
+        self.publish(&format!("/{robot}/{what}"), schema, payload);
+        self.wait(Duration::from_secs(15), |l| {
+            l.get(&replies).filter(|r| Some(*r) != before.as_ref()).cloned()
+        })
+        .unwrap_or_else(|| panic!("no reply to {what} {payload}"))
+    }
+}
+
+/// A running `strata view`, killed if the test fails before it stops it.
+struct Viewer(Option<Child>);
+
+impl Viewer {
+    fn id(&self) -> u32 {
+        self.0.as_ref().map_or(0, Child::id)
+    }
+}
+
+impl Drop for Viewer {
+    fn drop(&mut self) {
+        if let Some(mut c) = self.0.take() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+/// `strata view` on free ports, connected to `endpoint`, logging into `log`; returns it and
+/// its addresses.
+fn start_viewer(endpoint: &str, log: &std::path::Path) -> (Viewer, Value) {
+    let log = std::fs::File::create(log).expect("viewer log");
+    let mut child = Command::new(STRATA)
+        .args(["view", "--connect", endpoint, "--json"])
+        .args(["--http", "127.0.0.1:0", "--foxglove", "127.0.0.1:0"])
+        .env("STRATA_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(log)
+        .spawn()
+        .expect("start strata view");
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        let mut line = String::new();
+        let _ = BufReader::new(stdout).read_line(&mut line);
+        let _ = tx.send(line);
+    });
+    let line = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the viewer prints its addresses");
+    let ready: Value = serde_json::from_str(&line).expect("one JSON line");
+    (Viewer(Some(child)), ready)
+}
+
+fn stop_viewer(mut viewer: Viewer) {
+    let mut child = viewer.0.take().expect("a running viewer");
+    signal(child.id(), libc::SIGTERM);
+    let status = wait_exit(&mut child, Duration::from_secs(10)).expect("the viewer stops");
+    assert!(status.success(), "viewer exit: {status}");
+}
+
+/// The page, in Debian's headless Chromium driven by Selenium: `Some(report)`, or `None` when
+/// Chromium is not installed (then `STRATA_REQUIRE_BROWSER=1`, set by `.ci/run`, fails).
+fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Option<Value> {
+    let have = std::path::Path::new("/usr/bin/chromedriver").exists()
+        && std::path::Path::new("/usr/bin/chromium").exists();
+    if !have {
+        assert!(
+            std::env::var("STRATA_REQUIRE_BROWSER").is_err(),
+            "STRATA_REQUIRE_BROWSER is set but /usr/bin/chromium or chromedriver is missing"
+        );
+        eprintln!("view test: no Chromium here; the page check did not run");
+        return None;
+    }
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/browser/page.py");
+    let out = Command::new("/usr/bin/python3")
+        .arg(script)
+        .args(["--url", url, "--goal"])
+        .arg(format!("{},{}", goal.0, goal.1))
+        .arg("--screenshot")
+        .arg(screenshot)
+        .output()
+        .expect("run the browser check");
+    assert!(
+        out.status.success(),
+        "browser check failed:\n{}\n{}",
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(serde_json::from_slice(&out.stdout).expect("the browser check prints JSON"))
+}
+
+#[test]
+fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
+    let _serial = serial();
+    let port = port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let text = deploy_manifest("arena");
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
+        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
+        &format!(
+            "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
+             command_rate_hz = 50.0\n\
+             zenoh = {{ listen = [\"{endpoint}\"] }}"
+        ),
+    );
+    let prefix = unique("view");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("arena.toml");
+    std::fs::write(&manifest, text).unwrap();
+    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "2"]);
+    d.wait_running(UP);
+
+    let viewer_log = d.dir.0.join("view.log");
+    let (viewer, ready) = start_viewer(&endpoint, &viewer_log);
+    let mut client = FoxgloveClient::connect(ready["foxglove"].as_str().unwrap());
+
+    // The robot appears, with its map, pose, scan, footprint and state, all in Foxglove's
+    // schemas.
+    let fleet = client.wait(UP, |l| {
+        let f = l.get("/fleet")?;
+        let r = f["robots"].as_array()?.iter().find(|r| r["robot_id"] == "arena1")?;
+        (r["presence"] == "online").then(|| r.clone())
+    });
+    assert!(fleet.is_some(), "arena1 online; log:\n{}", d.log());
+    let have_all = client.wait(UP, |l| {
+        [
+            "/arena1/map",
+            "/arena1/tf",
+            "/arena1/pose",
+            "/arena1/scan",
+            "/arena1/footprint",
+            "/arena1/obstacles",
+            "/arena1/mission_status",
+            "/arena1/estop_state",
+            "/arena1/health",
+            "/arena1/robot",
+        ]
+        .iter()
+        .all(|t| l.contains_key(*t))
+        .then_some(())
+    });
+    assert!(
+        have_all.is_some(),
+        "topics so far: {:?}",
+        client.latest.keys().collect::<Vec<_>>()
+    );
+    let grid = &client.latest["/arena1/map"];
+    assert_eq!(grid["frame_id"], "arena1/map");
+    let cells = base64::engine::general_purpose::STANDARD
+        .decode(grid["data"].as_str().unwrap())
+        .unwrap();
+    let columns = grid["column_count"].as_u64().unwrap() as usize;
+    assert!(columns > 0 && cells.len() % columns == 0);
+    assert!(cells.contains(&100) && cells.contains(&0), "walls and floor");
+    for schema in [
+        "foxglove.Grid",
+        "foxglove.FrameTransform",
+        "foxglove.PoseInFrame",
+        "foxglove.LaserScan",
+        "foxglove.SceneUpdate",
+    ] {
+        assert!(client.n_checked.get(schema).copied().unwrap_or(0) > 0, "{schema}");
+    }
+
+    // A goal through client publish (as Foxglove's "publish pose" does): validated by the
+    // bridge, carried out by the robot.
+    let pose = json!({ "timestamp": { "sec": 0, "nsec": 0 }, "frame_id": "arena1/map",
+        "pose": { "position": { "x": 6.3, "y": 1.5, "z": 0.0 },
+                  "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 } } });
+    let reply = client.command("arena1", "goal", "foxglove.PoseInFrame", &pose);
+    assert_eq!(reply["outcome"], "accepted", "{reply}");
+    let goal_id = reply["goal_id"].as_u64().unwrap();
+    // One in an obstacle or off the map is refused by the bridge, with the reason.
+    let off = json!({ "point": { "x": 100.0, "y": 1.5, "z": 0.0 } });
+    let refused = client.command("arena1", "goal", "foxglove.Point3InFrame", &off);
+    assert_eq!(refused["outcome"], "refused", "{refused}");
+    assert!(refused["reason"].as_str().unwrap().contains("outside the map"));
+    let path = client.wait(UP, |l| {
+        let p = l.get("/arena1/path")?;
+        (p["poses"].as_array()?.len() >= 2).then(|| p.clone())
+    });
+    assert!(path.is_some(), "a path is planned; log:\n{}", d.log());
+
+    // The viewer is killed mid-mission and started again: a new client gets the map and the
+    // path at once (the bridge's latched state), and the mission goes on.
+    signal(viewer.id(), libc::SIGKILL);
+    drop(viewer);
+    let (viewer, ready) = start_viewer(&endpoint, &viewer_log);
+    let mut client = FoxgloveClient::connect(ready["foxglove"].as_str().unwrap());
+    let back = client.wait(Duration::from_secs(10), |l| {
+        (l.contains_key("/arena1/map") && l.contains_key("/arena1/path")).then_some(())
+    });
+    assert!(back.is_some(), "latched state after a restart");
+    let done = client.wait(UP, |l| {
+        let m = l.get("/arena1/mission_status")?;
+        (m["goal_id"].as_u64() == Some(goal_id) && m["state"] == "succeeded").then_some(())
+    });
+    assert!(done.is_some(), "the remote goal succeeded; log:\n{}", d.log());
+    // The goal's outcome on the map, from the goal history.
+    let label = client.wait(Duration::from_secs(10), |l| {
+        let e = l.get("/arena1/goals")?["entities"].as_array()?.clone();
+        let goal = e.iter().find(|e| e["id"] == format!("goal/{goal_id}"))?;
+        let text = goal["texts"][0]["text"].as_str()?.to_string();
+        text.contains("succeeded").then_some(text)
+    });
+    assert!(label.is_some(), "{:?}", client.latest.get("/arena1/goals"));
+
+    // The page in a real browser: drawn, a goal sent by clicking, carried out; the e-stop
+    // buttons engage and release it. A screenshot is saved.
+    let shot = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("strata-view.png");
+    if let Some(report) = browser(ready["http"].as_str().unwrap(), (1.0, 3.0), &shot) {
+        assert_eq!(report["goal_reply"]["outcome"], "accepted", "{report}");
+        assert_eq!(report["goal_state"], "succeeded", "{report}");
+        assert_eq!(report["estop_after_engage"], true, "{report}");
+        assert_eq!(report["estop_after_release"], false, "{report}");
+        assert!(shot.exists());
+    }
+
+    // E-stop and release through client publish.
+    let stop = client.command("arena1", "estop", "strata/estop", &json!({ "engage": true }));
+    assert_eq!(stop["outcome"], "accepted", "{stop}");
+    let latched = client.wait(Duration::from_secs(10), |l| {
+        (l.get("/arena1/estop_state")?["latched"] == true).then_some(())
+    });
+    assert!(latched.is_some());
+    let release = client.command("arena1", "estop", "strata/estop", &json!({ "engage": false }));
+    assert_eq!(release["outcome"], "accepted", "{release}");
+    // Nonsense from a client is refused by the viewer, with the reason, and reaches no robot.
+    let nonsense = client.command("arena1", "estop", "strata/estop", &json!({ "engage": "yes" }));
+    assert_eq!(nonsense["outcome"], "refused");
+    assert!(nonsense["reason"].as_str().unwrap().contains("engage"));
+
+    // A robot that goes away is shown offline, not frozen.
+    assert!(d.stop().success());
+    d.assert_clean();
+    let offline = client.wait(Duration::from_secs(15), |l| {
+        let r = l.get("/fleet")?["robots"].as_array()?.first()?.clone();
+        (r["presence"] == "offline").then_some(r)
+    });
+    assert!(offline.is_some(), "{:?}", client.latest.get("/fleet"));
+    stop_viewer(viewer);
+}
