@@ -17,6 +17,7 @@ const WIRING: &[&str] = &[
     "services/planner/src/service.rs",
     "services/sim/src/lib.rs",
     "services/teleop/src/lib.rs",
+    "viewer/src/service.rs",
 ];
 
 /// Readers of outside files (they may use `std::fs`, nothing else here).
@@ -63,6 +64,7 @@ fn algorithm_modules_use_no_runtime_clock_logger_or_files() {
         "services/planner/src",
         "services/sim/src",
         "services/teleop/src",
+        "viewer/src",
     ] {
         rust_files(&root.join(dir), &mut files);
     }

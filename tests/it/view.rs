@@ -95,7 +95,8 @@ impl FoxgloveClient {
             "foxglove.sdk.v1"
         );
         if let MaybeTlsStream::Plain(s) = ws.get_ref() {
-            s.set_read_timeout(Some(Duration::from_millis(200))).unwrap();
+            s.set_read_timeout(Some(Duration::from_millis(200)))
+                .unwrap();
         }
         Self {
             ws,
@@ -148,9 +149,7 @@ impl FoxgloveClient {
                         subs.push(json!({ "id": sub, "channelId": id }));
                     }
                     let subscribe = json!({ "op": "subscribe", "subscriptions": subs });
-                    self.ws
-                        .send(Message::text(subscribe.to_string()))
-                        .unwrap();
+                    self.ws.send(Message::text(subscribe.to_string())).unwrap();
                 }
             }
             Message::Binary(bytes) => {
@@ -212,7 +211,9 @@ impl FoxgloveClient {
         let before = self.latest.get(&replies).cloned();
         self.publish(&format!("/{robot}/{what}"), schema, payload);
         self.wait(Duration::from_secs(15), |l| {
-            l.get(&replies).filter(|r| Some(*r) != before.as_ref()).cloned()
+            l.get(&replies)
+                .filter(|r| Some(*r) != before.as_ref())
+                .cloned()
         })
         .unwrap_or_else(|| panic!("no reply to {what} {payload}"))
     }
@@ -332,7 +333,10 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
     // schemas.
     let fleet = client.wait(UP, |l| {
         let f = l.get("/fleet")?;
-        let r = f["robots"].as_array()?.iter().find(|r| r["robot_id"] == "arena1")?;
+        let r = f["robots"]
+            .as_array()?
+            .iter()
+            .find(|r| r["robot_id"] == "arena1")?;
         (r["presence"] == "online").then(|| r.clone())
     });
     assert!(fleet.is_some(), "arena1 online; log:\n{}", d.log());
@@ -364,8 +368,11 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
         .decode(grid["data"].as_str().unwrap())
         .unwrap();
     let columns = grid["column_count"].as_u64().unwrap() as usize;
-    assert!(columns > 0 && cells.len() % columns == 0);
-    assert!(cells.contains(&100) && cells.contains(&0), "walls and floor");
+    assert!(columns > 0 && cells.len().is_multiple_of(columns));
+    assert!(
+        cells.contains(&100) && cells.contains(&0),
+        "walls and floor"
+    );
     for schema in [
         "foxglove.Grid",
         "foxglove.FrameTransform",
@@ -373,7 +380,10 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
         "foxglove.LaserScan",
         "foxglove.SceneUpdate",
     ] {
-        assert!(client.n_checked.get(schema).copied().unwrap_or(0) > 0, "{schema}");
+        assert!(
+            client.n_checked.get(schema).copied().unwrap_or(0) > 0,
+            "{schema}"
+        );
     }
 
     // A goal through client publish (as Foxglove's "publish pose" does): validated by the
@@ -388,7 +398,10 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
     let off = json!({ "point": { "x": 100.0, "y": 1.5, "z": 0.0 } });
     let refused = client.command("arena1", "goal", "foxglove.Point3InFrame", &off);
     assert_eq!(refused["outcome"], "refused", "{refused}");
-    assert!(refused["reason"].as_str().unwrap().contains("outside the map"));
+    assert!(refused["reason"]
+        .as_str()
+        .unwrap()
+        .contains("outside the map"));
     let path = client.wait(UP, |l| {
         let p = l.get("/arena1/path")?;
         (p["poses"].as_array()?.len() >= 2).then(|| p.clone())
@@ -409,7 +422,11 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
         let m = l.get("/arena1/mission_status")?;
         (m["goal_id"].as_u64() == Some(goal_id) && m["state"] == "succeeded").then_some(())
     });
-    assert!(done.is_some(), "the remote goal succeeded; log:\n{}", d.log());
+    assert!(
+        done.is_some(),
+        "the remote goal succeeded; log:\n{}",
+        d.log()
+    );
     // The goal's outcome on the map, from the goal history.
     let label = client.wait(Duration::from_secs(10), |l| {
         let e = l.get("/arena1/goals")?["entities"].as_array()?.clone();
@@ -431,16 +448,31 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
     }
 
     // E-stop and release through client publish.
-    let stop = client.command("arena1", "estop", "strata/estop", &json!({ "engage": true }));
+    let stop = client.command(
+        "arena1",
+        "estop",
+        "strata/estop",
+        &json!({ "engage": true }),
+    );
     assert_eq!(stop["outcome"], "accepted", "{stop}");
     let latched = client.wait(Duration::from_secs(10), |l| {
         (l.get("/arena1/estop_state")?["latched"] == true).then_some(())
     });
     assert!(latched.is_some());
-    let release = client.command("arena1", "estop", "strata/estop", &json!({ "engage": false }));
+    let release = client.command(
+        "arena1",
+        "estop",
+        "strata/estop",
+        &json!({ "engage": false }),
+    );
     assert_eq!(release["outcome"], "accepted", "{release}");
     // Nonsense from a client is refused by the viewer, with the reason, and reaches no robot.
-    let nonsense = client.command("arena1", "estop", "strata/estop", &json!({ "engage": "yes" }));
+    let nonsense = client.command(
+        "arena1",
+        "estop",
+        "strata/estop",
+        &json!({ "engage": "yes" }),
+    );
     assert_eq!(nonsense["outcome"], "refused");
     assert!(nonsense["reason"].as_str().unwrap().contains("engage"));
 

@@ -224,9 +224,15 @@ mod tests {
         assert!(!f.on_alive("r1", false, S));
         let r = &f.report(S).robots[0];
         assert_eq!(r.presence, Presence::Offline);
-        assert!(r.topics["pose"].stale, "an offline robot's data is not live");
+        assert!(
+            r.topics["pose"].stale,
+            "an offline robot's data is not live"
+        );
         assert!(r.processes.is_empty());
-        assert!(f.on_alive("r1", true, 5 * S), "back: ask for its state again");
+        assert!(
+            f.on_alive("r1", true, 5 * S),
+            "back: ask for its state again"
+        );
         assert!(!f.on_alive("r1", true, 6 * S));
         assert_eq!(f.report(6 * S).robots[0].since_s, Some(1.0));
     }

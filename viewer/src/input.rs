@@ -55,7 +55,9 @@ fn heading(q: &Value) -> Result<Option<f64>, InputError> {
     let (x, y, z, w) = (get("x")?, get("y")?, get("z")?, get("w")?);
     let norm = (x * x + y * y + z * z + w * w).sqrt();
     if norm < 1e-9 {
-        return Err(InputError::Payload("orientation is a zero quaternion".into()));
+        return Err(InputError::Payload(
+            "orientation is a zero quaternion".into(),
+        ));
     }
     if (w / norm).abs() > 1.0 - 1e-12 {
         return Ok(None);
@@ -121,13 +123,25 @@ pub fn parse(topic: &str, payload: &[u8]) -> Result<Request, InputError> {
                     InputError::Payload("goal_id must be a non-negative integer".into())
                 })?,
             };
-            ("cancel", json!({ "goal_id": id }).as_object().cloned().unwrap_or_default())
+            (
+                "cancel",
+                json!({ "goal_id": id })
+                    .as_object()
+                    .cloned()
+                    .unwrap_or_default(),
+            )
         }
         "estop" => {
             let engage = v["engage"]
                 .as_bool()
                 .ok_or_else(|| InputError::Payload("engage must be true or false".into()))?;
-            ("estop", json!({ "engage": engage }).as_object().cloned().unwrap_or_default())
+            (
+                "estop",
+                json!({ "engage": engage })
+                    .as_object()
+                    .cloned()
+                    .unwrap_or_default(),
+            )
         }
         _ => return Err(InputError::Topic(topic.to_string())),
     };
@@ -163,7 +177,10 @@ mod tests {
         assert!(r.body.get("theta_rad").is_none(), "identity: position only");
 
         let r = parse("/r1/goal", br#"{"point":{"x":-1,"y":0.5,"z":0}}"#).unwrap();
-        assert_eq!((r.body["x_m"].as_f64(), r.body["y_m"].as_f64()), (Some(-1.0), Some(0.5)));
+        assert_eq!(
+            (r.body["x_m"].as_f64(), r.body["y_m"].as_f64()),
+            (Some(-1.0), Some(0.5))
+        );
 
         let r = parse("r2/goal", br#"{"x_m":1,"y_m":2,"tolerance_m":0.3}"#).unwrap();
         assert_eq!(r.robot_id, "r2");
@@ -186,18 +203,33 @@ mod tests {
             ("/r1/goal/x", b"{}", "not a command channel"),
             ("/r1/goal", b"[1,2]", "not a JSON object"),
             ("/r1/goal", b"{nope", "not JSON"),
-            ("/r1/goal", br#"{"x_m":"1","y_m":2}"#, "x_m must be a finite number"),
+            (
+                "/r1/goal",
+                br#"{"x_m":"1","y_m":2}"#,
+                "x_m must be a finite number",
+            ),
             ("/r1/goal", br#"{"point":{"x":1e999,"y":0}}"#, "not JSON"),
-            ("/r1/goal", br#"{"pose":{"position":{"x":1,"y":2},"orientation":{"x":0,"y":0,"z":0,"w":0}}}"#, "zero quaternion"),
+            (
+                "/r1/goal",
+                br#"{"pose":{"position":{"x":1,"y":2},"orientation":{"x":0,"y":0,"z":0,"w":0}}}"#,
+                "zero quaternion",
+            ),
             ("/r1/cancel", br#"{"goal_id":-3}"#, "goal_id"),
             ("/r1/estop", br#"{"engage":"yes"}"#, "engage must be"),
         ];
         for (topic, payload, why) in cases {
             let e = parse(topic, payload).unwrap_err().to_string();
-            assert!(e.contains(why), "{topic} {}: {e}", String::from_utf8_lossy(payload));
+            assert!(
+                e.contains(why),
+                "{topic} {}: {e}",
+                String::from_utf8_lossy(payload)
+            );
         }
         let big = vec![b' '; MAX_COMMAND_BYTES + 1];
-        assert_eq!(parse("/r1/goal", &big), Err(InputError::TooLarge(MAX_COMMAND_BYTES + 1)));
+        assert_eq!(
+            parse("/r1/goal", &big),
+            Err(InputError::TooLarge(MAX_COMMAND_BYTES + 1))
+        );
     }
 
     proptest! {

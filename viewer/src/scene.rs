@@ -318,7 +318,10 @@ pub fn log(l: &LogLine) -> Value {
     let text = |t: Result<&str, _>| t.unwrap_or("?").to_string();
     let mut message = text(l.message.as_str());
     if l.n_dropped_before > 0 {
-        message = format!("({} lines dropped before this one) {message}", l.n_dropped_before);
+        message = format!(
+            "({} lines dropped before this one) {message}",
+            l.n_dropped_before
+        );
     }
     json!({
         "timestamp": time(l.header.stamp_ns),
@@ -526,23 +529,25 @@ mod tests {
 
     #[test]
     fn obstacles_replace_the_previous_ones_and_show_their_velocity() {
-        let mut t = TrackedObstacles::default();
-        t.obstacles = Bounded::from_slice(&[
-            TrackedObstacle {
-                track_id: 7,
-                position: Point2D { x_m: 1.0, y_m: 1.0 },
-                vx_mps: 0.0,
-                vy_mps: 1.2,
-                radius_m: 0.3,
-                ..Default::default()
-            },
-            TrackedObstacle {
-                track_id: 8,
-                radius_m: 0.2,
-                ..Default::default()
-            },
-        ])
-        .unwrap();
+        let t = TrackedObstacles {
+            obstacles: Bounded::from_slice(&[
+                TrackedObstacle {
+                    track_id: 7,
+                    position: Point2D { x_m: 1.0, y_m: 1.0 },
+                    vx_mps: 0.0,
+                    vy_mps: 1.2,
+                    radius_m: 0.3,
+                    ..Default::default()
+                },
+                TrackedObstacle {
+                    track_id: 8,
+                    radius_m: 0.2,
+                    ..Default::default()
+                },
+            ])
+            .unwrap(),
+            ..Default::default()
+        };
         let v = obstacles("r1", &t);
         assert_eq!(v["deletions"][0]["type"], 1);
         let e = v["entities"].as_array().unwrap();

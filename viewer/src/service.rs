@@ -175,7 +175,8 @@ pub fn open_session(
         scouting: connect.is_empty() && listen.is_empty(),
         ..Default::default()
     };
-    let config = strata_bridge::service::zenoh_config(&z, config_file).map_err(anyhow::Error::msg)?;
+    let config =
+        strata_bridge::service::zenoh_config(&z, config_file).map_err(anyhow::Error::msg)?;
     zenoh::open(config)
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot open a zenoh session: {e}"))
@@ -191,7 +192,12 @@ async fn serve_page(listener: tokio::net::TcpListener, foxglove_port: u16) {
     let app = axum::Router::new()
         .route(
             "/",
-            get(|| async { ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], INDEX_HTML) }),
+            get(|| async {
+                (
+                    [(header::CONTENT_TYPE, "text/html; charset=utf-8")],
+                    INDEX_HTML,
+                )
+            }),
         )
         .route(
             "/config.json",
@@ -570,7 +576,11 @@ impl View {
                 let m = robot.laser_mount;
                 self.mounts
                     .insert(id.to_string(), (m.x_m, m.y_m, m.theta_rad));
-                self.log(id, "footprint", &scene::footprint(id, robot.footprint_radius_m));
+                self.log(
+                    id,
+                    "footprint",
+                    &scene::footprint(id, robot.footprint_radius_m),
+                );
                 self.log(id, "robot", &value);
             }
             // Carried but not drawn (odom, ground truth, ...): counted in the fleet report.
@@ -617,7 +627,11 @@ impl View {
                 robot_id,
                 kind,
                 reply,
-            } => self.log(&robot_id, "command_reply", &scene::command_reply(kind, &reply)),
+            } => self.log(
+                &robot_id,
+                "command_reply",
+                &scene::command_reply(kind, &reply),
+            ),
         }
     }
 

@@ -61,10 +61,7 @@ pub fn decode_map(value: serde_json::Value) -> Result<(GridInfo, Vec<u8>), WireE
         .decode(msg.cells_base64.as_bytes())
         .map_err(|e| bad(format!("cells_base64: {e}")))?;
     if cells.len() != w as usize * h as usize {
-        return Err(bad(format!(
-            "{} cells for a {w} × {h} grid",
-            cells.len()
-        )));
+        return Err(bad(format!("{} cells for a {w} × {h} grid", cells.len())));
     }
     Ok((msg.info, cells))
 }
@@ -229,14 +226,20 @@ mod tests {
 
         let mut short = v.clone();
         short["info"]["width_cells"] = 4.into();
-        assert!(decode_map(short).unwrap_err().to_string().contains("6 cells for a 4 × 2"));
+        assert!(decode_map(short)
+            .unwrap_err()
+            .to_string()
+            .contains("6 cells for a 4 × 2"));
         let mut huge = v.clone();
         huge["info"]["width_cells"] = 100_000.into();
         huge["info"]["height_cells"] = 100_000.into();
         assert!(decode_map(huge).is_err());
         let mut garbled = v;
         garbled["cells_base64"] = "***".into();
-        assert!(decode_map(garbled).unwrap_err().to_string().contains("cells_base64"));
+        assert!(decode_map(garbled)
+            .unwrap_err()
+            .to_string()
+            .contains("cells_base64"));
     }
 
     #[test]
