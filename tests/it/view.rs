@@ -362,6 +362,45 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
         "topics so far: {:?}",
         client.latest.keys().collect::<Vec<_>>()
     );
+    // The same from a terminal: what the bridge carries, its types and rates.
+    let rows = strata_json_lines(&[
+        "topic",
+        "list",
+        "--remote",
+        "arena1",
+        "--connect",
+        &endpoint,
+        "--json",
+    ]);
+    let keys: Vec<&str> = rows.iter().filter_map(|r| r["key"].as_str()).collect();
+    for key in [
+        "strata/arena1/pose",
+        "strata/arena1/map",
+        "strata/arena1/health",
+    ] {
+        assert!(keys.contains(&key), "{key} in {keys:?}");
+    }
+    let pose = rows
+        .iter()
+        .find(|r| r["key"] == "strata/arena1/pose")
+        .unwrap();
+    assert_eq!(pose["type_name"], "strata/PoseEstimate/v1", "{pose}");
+    let hz = strata_json(&[
+        "topic",
+        "hz",
+        "pose",
+        "--remote",
+        "arena1",
+        "--connect",
+        &endpoint,
+        "--window-s",
+        "2",
+        "--json",
+    ]);
+    // The bridge's pose rate limit: 10 Hz of deployment time.
+    let rate = hz["deployment_hz"].as_f64().unwrap();
+    assert!((7.0..=11.0).contains(&rate), "{hz}");
+
     let grid = &client.latest["/arena1/map"];
     assert_eq!(grid["frame_id"], "arena1/map");
     let cells = base64::engine::general_purpose::STANDARD

@@ -186,10 +186,16 @@ enum Command {
 
 #[derive(Debug, Subcommand)]
 enum TopicCommand {
-    /// List the deployment's topics.
+    /// List the deployment's topics (with `--remote`: what a robot's bridge carries, with rates).
     List {
         #[command(flatten)]
         target: tools::Target,
+        /// Over Zenoh, from this robot's bridge instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
         /// One JSON object per line.
         #[arg(long)]
         json: bool,
@@ -214,12 +220,18 @@ enum TopicCommand {
         #[arg(long)]
         timeout_s: Option<f64>,
     },
-    /// Measure a topic's rate.
+    /// Measure a topic's rate (with `--remote`: as it arrives over Zenoh).
     Hz {
         /// The topic.
         topic: String,
         #[command(flatten)]
         target: tools::Target,
+        /// Over Zenoh, from this robot's bridge instead (its `robot_id`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
         /// Measuring window, seconds.
         #[arg(long, default_value_t = 2.0)]
         window_s: f64,
@@ -389,7 +401,39 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Topic { command } => {
             strata_runtime::signals::install()?;
             match command {
-                TopicCommand::List { target, json } => tools::topic_list(&target, json)?,
+                TopicCommand::List {
+                    remote: Some(robot_id),
+                    connect,
+                    json,
+                    ..
+                } => tools::topic_list_remote(&tools::Remote { robot_id, connect }, json)?,
+                TopicCommand::List {
+                    target,
+                    json,
+                    remote: None,
+                    ..
+                } => tools::topic_list(&target, json)?,
+                TopicCommand::Hz {
+                    topic,
+                    remote: Some(robot_id),
+                    connect,
+                    window_s,
+                    json,
+                    ..
+                } => {
+                    let remote = tools::Remote { robot_id, connect };
+                    let window = seconds(window_s, "--window-s")?;
+                    let rate = tools::topic_hz_remote(&remote, &topic, window)?;
+                    if json {
+                        println!("{}", serde_json::to_string(&rate)?);
+                    } else {
+                        println!(
+                            "{topic}: {} messages, {:.2} Hz (wall), {:.2} Hz (deployment time), \
+                             {:.0} bytes/s",
+                            rate.messages, rate.wall_hz, rate.deployment_hz, rate.bytes_per_s
+                        );
+                    }
+                }
                 TopicCommand::Echo {
                     topic,
                     remote: Some(robot_id),
@@ -420,6 +464,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     target,
                     window_s,
                     json,
+                    remote: None,
+                    ..
                 } => {
                     let rate = tools::topic_hz(&target, &topic, seconds(window_s, "--window-s")?);
                     tools::cleanup_if_unused(&target);

@@ -532,6 +532,160 @@ impl Remote {
     }
 }
 
+/// `strata topic hz --remote`: one topic's rate as it arrives over Zenoh.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct RemoteRate {
+    /// The key listened to.
+    pub key: String,
+    /// The samples' type, from their encoding.
+    pub type_name: String,
+    /// Samples received in the window.
+    pub messages: u64,
+    /// Arrival rate, Hz (the viewer's clock).
+    pub wall_hz: f64,
+    /// Rate from the robot's stamps (deployment time), Hz.
+    pub deployment_hz: f64,
+    /// Payload bytes per second.
+    pub bytes_per_s: f64,
+}
+
+/// `strata topic hz <topic> --remote <robot_id>`.
+pub fn topic_hz_remote(
+    remote: &Remote,
+    topic: &str,
+    window: Duration,
+) -> anyhow::Result<RemoteRate> {
+    anyhow::ensure!(
+        strata_bridge::wire::valid_chunk(topic),
+        "`{topic}` is not a topic name"
+    );
+    let session = remote.session()?;
+    let key = strata_bridge::wire::key(&remote.robot_id, topic);
+    let rows = remote_rates(&session, &key, window);
+    strata_bridge::service::close_bounded(session, 2000);
+    Ok(rows?
+        .remove(&key)
+        .unwrap_or_else(|| RemoteRate::none(key, "")))
+}
+
+/// `strata topic list --remote <robot_id>`: every topic the robot's bridge carries, with its
+/// type and its rate over 2 s (latched topics from the bridge's queryable, so they show even
+/// when they do not change).
+pub fn topic_list_remote(remote: &Remote, json: bool) -> anyhow::Result<()> {
+    use std::collections::BTreeMap;
+    use zenoh::Wait;
+    let session = remote.session()?;
+    let all = format!("{}/{}/*", strata_bridge::wire::ROOT, remote.robot_id);
+    let window = Duration::from_secs(2);
+    let listen = std::thread::scope(|scope| {
+        let streams = scope.spawn(|| remote_rates(&session, &all, window));
+        let latched = session
+            .get(&all)
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .timeout(Duration::from_secs(2))
+            .wait()
+            .map(|replies| {
+                replies
+                    .into_iter()
+                    .filter_map(|r| r.result().ok().cloned())
+                    .map(|s| (s.key_expr().to_string(), s.encoding().to_string()))
+                    .collect::<Vec<_>>()
+            });
+        (streams.join(), latched)
+    });
+    strata_bridge::service::close_bounded(session, 2000);
+    let (streams, latched) = listen;
+    let mut rows: BTreeMap<String, RemoteRate> =
+        streams.map_err(|_| anyhow::anyhow!("the listening thread failed"))??;
+    for (key, encoding) in latched.map_err(|e| anyhow::anyhow!("zenoh: {e}"))? {
+        rows.entry(key.clone())
+            .or_insert_with(|| RemoteRate::none(key, &encoding));
+    }
+    if rows.is_empty() {
+        bail!(
+            "nothing from robot `{}` in 2 s: is its bridge reachable?",
+            remote.robot_id
+        );
+    }
+    for r in rows.values() {
+        if json {
+            println!("{}", serde_json::to_string(r)?);
+        } else {
+            println!(
+                "{:<40} {:<32} {:>7.2} Hz {:>10.0} B/s",
+                r.key, r.type_name, r.wall_hz, r.bytes_per_s
+            );
+        }
+    }
+    Ok(())
+}
+
+impl RemoteRate {
+    /// A key seen with no sample counted (yet).
+    fn none(key: String, encoding: &str) -> Self {
+        Self {
+            key,
+            type_name: encoding
+                .strip_prefix("application/json;")
+                .unwrap_or(encoding)
+                .to_string(),
+            messages: 0,
+            wall_hz: 0.0,
+            deployment_hz: 0.0,
+            bytes_per_s: 0.0,
+        }
+    }
+}
+
+/// Counts the samples of every key under `wildcard` for `window`: arrival rate, rate by the
+/// robot's stamps, bytes per second.
+fn remote_rates(
+    session: &zenoh::Session,
+    wildcard: &str,
+    window: Duration,
+) -> anyhow::Result<std::collections::BTreeMap<String, RemoteRate>> {
+    use zenoh::Wait;
+    let subscriber = session
+        .declare_subscriber(wildcard)
+        .with(zenoh::handlers::FifoChannel::new(100_000))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+    let watch = Stopwatch::start();
+    let mut rows: std::collections::BTreeMap<String, RemoteRate> = Default::default();
+    // Per key: the first and last robot stamps, and how many samples had one.
+    let mut stamps: std::collections::HashMap<String, (u64, u64, u64)> = Default::default();
+    while watch.elapsed() < window {
+        let Ok(Some(sample)) = subscriber.recv_timeout(Duration::from_millis(50)) else {
+            continue;
+        };
+        let key = sample.key_expr().to_string();
+        let encoding = sample.encoding().to_string();
+        let payload = sample.payload().to_bytes();
+        let row = rows
+            .entry(key.clone())
+            .or_insert_with(|| RemoteRate::none(key.clone(), &encoding));
+        row.messages += 1;
+        row.bytes_per_s += payload.len() as f64;
+        let stamp = serde_json::from_slice::<serde_json::Value>(&payload)
+            .ok()
+            .and_then(|v| v["header"]["stamp_ns"].as_u64());
+        if let Some(t) = stamp {
+            let e = stamps.entry(key).or_insert((t, t, 0));
+            (e.0, e.1, e.2) = (e.0.min(t), e.1.max(t), e.2 + 1);
+        }
+    }
+    for (key, row) in &mut rows {
+        row.wall_hz = row.messages as f64 / window.as_secs_f64();
+        row.bytes_per_s /= window.as_secs_f64();
+        if let Some(&(first, last, n)) = stamps.get(key) {
+            if last > first {
+                row.deployment_hz = (n - 1) as f64 / ((last - first) as f64 * 1e-9);
+            }
+        }
+    }
+    Ok(rows)
+}
+
 /// Prints one remote sample as a JSON line; a sample of an unknown type or version is refused
 /// (on standard error), never misread. Returns whether it was printed.
 fn print_remote(sample: &zenoh::sample::Sample, known: &[&str]) -> anyhow::Result<bool> {
