@@ -438,3 +438,184 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     assert!(d.stop().success());
     d.assert_clean();
 }
+
+/// The `k`th bad command of the flood: malformed, oversized, out of range, non-finite, of
+/// unknown fields or wrong types, for every kind.
+fn bad_command(k: u64) -> (&'static str, String) {
+    match k % 8 {
+        0 => ("goal", "{not json".to_string()),
+        1 => (
+            "goal",
+            format!(
+                r#"{{"seq":{k},"sender":"flood","pad":"{}"}}"#,
+                "x".repeat(1500)
+            ),
+        ),
+        2 => (
+            "goal",
+            format!(r#"{{"seq":{k},"sender":"flood","x_m":1000.0,"y_m":1.0}}"#),
+        ),
+        3 => (
+            "goal",
+            format!(r#"{{"seq":{k},"sender":"flood","x_m":1e400,"y_m":1.0}}"#),
+        ),
+        4 => (
+            "goal",
+            format!(r#"{{"seq":{k},"sender":"flood","x_m":1.0,"y_m":1.0,"speed":9}}"#),
+        ),
+        5 => ("cancel", format!(r#"{{"seq":"{k}","sender":"flood"}}"#)),
+        6 => (
+            "estop",
+            format!(r#"{{"seq":{k},"sender":"flood","engage":"yes"}}"#),
+        ),
+        _ => (
+            "estop",
+            format!(r#"{{"seq":{k},"sender":"flood","engage":false}}"#),
+        ),
+    }
+}
+
+#[test]
+fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::Arc;
+    use zenoh::Wait;
+    let _serial = serial();
+    let port = port() + 25;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let text = deploy_manifest("arena");
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    // The default command rate (5 per kind per second); no `estop_release`.
+    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
+        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
+        &format!(
+            "commands = [\"goal\", \"cancel\", \"estop\"]\nzenoh = {{ listen = [\"{endpoint}\"] }}"
+        ),
+    );
+    let prefix = unique("flood");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("arena.toml");
+    std::fs::write(&manifest, text).unwrap();
+    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "2"]);
+    d.wait_running(UP);
+    let session = viewer_session(port);
+
+    let valid = [(6.3, 1.5), (4.9, 3.0), (1.0, 3.0), (1.0, 1.0)];
+    let mut goal_ids = Vec::new();
+    let mut seq = 0;
+    let mut send_valid = |session: &zenoh::Session, i: usize| {
+        let (x, y) = valid[i];
+        // The first waits for the planner's map (each try a new number: a retry of the same
+        // number would get the same answer).
+        let reply = strata_runtime::clock::wait_until(UP, || {
+            seq += 1;
+            let payload = format!(r#"{{"seq":{seq},"sender":"operator","x_m":{x},"y_m":{y}}}"#);
+            let r = command(session, "goal", &payload);
+            (r["reason"] != "no map yet: the planner publishes it").then_some(r)
+        })
+        .expect("a reply once the map is there");
+        assert_eq!(reply["outcome"], "accepted", "valid goal {i}: {reply}");
+        goal_ids.push(reply["goal_id"].as_u64().unwrap());
+    };
+    send_valid(&session, 0);
+
+    // 10,000 bad commands in waves of 250 queries in flight, a valid goal between waves now and
+    // then (within the rate limit): every bad one is answered and refused, every valid one
+    // accepted.
+    let (replies, accepted) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
+    let total = 10_000u64;
+    let mut sent = 0u64;
+    let mut next_valid = 1;
+    while sent < total {
+        for _ in 0..250 {
+            let (kind, payload) = bad_command(sent);
+            let (replies, accepted) = (Arc::clone(&replies), Arc::clone(&accepted));
+            session
+                .get(format!("strata/arena1/cmd/{kind}"))
+                .payload(payload)
+                .congestion_control(zenoh::qos::CongestionControl::Drop)
+                .timeout(Duration::from_secs(20))
+                .callback(move |reply| {
+                    let Ok(sample) = reply.result() else { return };
+                    replies.fetch_add(1, Ordering::Relaxed);
+                    let v: serde_json::Value =
+                        serde_json::from_slice(&sample.payload().to_bytes()).unwrap_or_default();
+                    if v["outcome"] != "refused" {
+                        accepted.fetch_add(1, Ordering::Relaxed);
+                    }
+                })
+                .wait()
+                .unwrap();
+            sent += 1;
+        }
+        let answered = strata_runtime::clock::wait_until(Duration::from_secs(30), || {
+            (replies.load(Ordering::Relaxed) >= sent).then_some(())
+        });
+        assert!(
+            answered.is_some(),
+            "{} of {sent} answered; log:\n{}",
+            replies.load(Ordering::Relaxed),
+            d.log()
+        );
+        if sent % 2500 == 0 && next_valid < valid.len() {
+            send_valid(&session, next_valid);
+            next_valid += 1;
+        }
+    }
+    assert_eq!(replies.load(Ordering::Relaxed), total);
+    assert_eq!(
+        accepted.load(Ordering::Relaxed),
+        0,
+        "no bad command accepted"
+    );
+    while next_valid < valid.len() {
+        send_valid(&session, next_valid);
+        next_valid += 1;
+    }
+
+    // A burst of valid cancels (of a goal that does not exist) over the rate limit: only what
+    // the rate allows is accepted, the rest refused as over the rate.
+    let mut over = 0;
+    for k in 0..30 {
+        let r = command(
+            &session,
+            "cancel",
+            &format!(r#"{{"seq":{},"sender":"burst","goal_id":999999}}"#, k + 1),
+        );
+        if r["outcome"] == "refused" {
+            assert!(r["reason"].as_str().unwrap().starts_with("over "), "{r}");
+            over += 1;
+        }
+    }
+    assert!(over >= 20, "{over} of 30 refused as over the rate");
+
+    // The robot carries out the four valid goals.
+    let done = strata_runtime::clock::wait_until(Duration::from_secs(120), || {
+        let history = remote_one("goal_history", &endpoint)?;
+        let records = history["records"].as_array()?.clone();
+        goal_ids
+            .iter()
+            .all(|id| {
+                records
+                    .iter()
+                    .any(|r| r["goal_id"].as_u64() == Some(*id) && r["state"] == "succeeded")
+            })
+            .then_some(records)
+    });
+    assert!(
+        done.is_some(),
+        "goals {goal_ids:?} succeeded; history {:?}; log:\n{}",
+        remote_one("goal_history", &endpoint),
+        d.log()
+    );
+    let health = d.wait_running(UP);
+    assert_eq!(
+        process(&health, "bridge").n_restarts,
+        0,
+        "the bridge never fell over"
+    );
+    drop(session);
+    assert!(d.stop().success());
+    d.assert_clean();
+}

@@ -849,29 +849,31 @@ impl Commands {
         }
     }
 
+    /// The per-kind rate limit, counted over commands that passed every other check: a flood of
+    /// malformed or out-of-range commands cannot use up the rate of valid ones.
+    fn within_rate(&mut self, kind: &'static str, now_ns: u64, seq: u64) -> Result<(), Reply> {
+        let rate_hz = self.rate_hz;
+        let allowed = self
+            .rates
+            .entry(kind)
+            .or_insert_with(|| RateLimit::new(Some(rate_hz)))
+            .allow(now_ns);
+        if allowed {
+            Ok(())
+        } else {
+            Err(Reply::refused(
+                seq,
+                format!("over {rate_hz} {kind} commands a second"),
+            ))
+        }
+    }
+
     /// Carries the command out; `Ok(None)` when its answer must wait.
     fn decide(&mut self, command: &Command, now_ns: u64) -> Result<Option<Reply>, Reply> {
         use strata_interfaces::msg::{Cancel, EmergencyStop, Goal, GoalKind, Pose2D};
         use strata_interfaces::{EnumField, Flag, Name};
         let seq = command.id().1;
         command::permitted(command, &self.allowed)?;
-        let kind = match command {
-            Command::Goal(_) => "goal",
-            Command::Cancel(_) => "cancel",
-            Command::Estop(_) => "estop",
-        };
-        let rate_hz = self.rate_hz;
-        if !self
-            .rates
-            .entry(kind)
-            .or_insert_with(|| RateLimit::new(Some(rate_hz)))
-            .allow(now_ns)
-        {
-            return Err(Reply::refused(
-                seq,
-                format!("over {rate_hz} {kind} commands a second"),
-            ));
-        }
         let sent = |r: Result<usize, strata_runtime::node::SendError>| {
             r.map_err(|e| Reply::refused(seq, format!("not delivered to the robot: {e}")))
         };
@@ -882,6 +884,7 @@ impl Commands {
                 };
                 command::goal_on_free_cell(info, cells, g.x_m, g.y_m)
                     .map_err(|m| Reply::refused(seq, m))?;
+                self.within_rate("goal", now_ns, seq)?;
                 let goal_id = self.next_goal;
                 self.next_goal += 1;
                 sent(self.goal.publish(Goal {
@@ -902,6 +905,7 @@ impl Commands {
                 Ok(Some(Reply::accepted(seq, Some(goal_id))))
             }
             Command::Cancel(c) => {
+                self.within_rate("cancel", now_ns, seq)?;
                 sent(self.cancel.publish(Cancel {
                     goal_id: c.goal_id,
                     ..Default::default()
@@ -909,6 +913,7 @@ impl Commands {
                 Ok(Some(Reply::accepted(seq, None)))
             }
             Command::Estop(e) => {
+                self.within_rate("estop", now_ns, seq)?;
                 sent(self.estop.publish(EmergencyStop {
                     engage: Flag::new(e.engage),
                     source: Name::truncated(&format!("bridge:{}", e.sender)),
