@@ -558,7 +558,7 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
             replies.load(Ordering::Relaxed),
             d.log()
         );
-        if sent % 2500 == 0 && next_valid < valid.len() {
+        if sent.is_multiple_of(2500) && next_valid < valid.len() {
             send_valid(&session, next_valid);
             next_valid += 1;
         }
@@ -616,6 +616,156 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
         "the bridge never fell over"
     );
     drop(session);
+    assert!(d.stop().success());
+    d.assert_clean();
+}
+
+/// A Zenoh session connected to the bridge on `port`, as `user` with `password` (none: no
+/// authentication); `None` when Zenoh refuses to open it.
+fn session_as(port: u16, user: Option<(&str, &str)>) -> Option<zenoh::Session> {
+    use zenoh::Wait;
+    let mut config = zenoh::Config::default();
+    let mut settings = vec![
+        ("mode", "\"peer\"".to_string()),
+        ("listen/endpoints", "[]".to_string()),
+        ("connect/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
+        ("scouting/multicast/enabled", "false".to_string()),
+        ("scouting/gossip/enabled", "false".to_string()),
+    ];
+    if let Some((user, password)) = user {
+        settings.push((
+            "transport/auth/usrpwd",
+            format!(r#"{{ user: "{user}", password: "{password}" }}"#),
+        ));
+    }
+    for (key, value) in settings {
+        config.insert_json5(key, &value).unwrap();
+    }
+    zenoh::open(config).wait().ok()
+}
+
+/// What a session gets from robot r1 in 3 s: ground-truth samples, and whether a goal command
+/// is answered at all.
+fn what_it_gets(session: &zenoh::Session) -> (usize, bool) {
+    use zenoh::Wait;
+    let sub = session
+        .declare_subscriber("strata/r1/ground_truth")
+        .with(zenoh::handlers::FifoChannel::new(1000))
+        .wait()
+        .unwrap();
+    let watch = strata_runtime::clock::Stopwatch::start();
+    let replies = session
+        .get("strata/r1/cmd/goal")
+        .payload(r#"{"seq":1,"sender":"auth-test","x_m":1.0,"y_m":1.0}"#)
+        .congestion_control(zenoh::qos::CongestionControl::Drop)
+        .timeout(Duration::from_secs(3))
+        .wait()
+        .unwrap();
+    let answered = replies.into_iter().any(|r| r.result().is_ok());
+    // A query nobody can answer returns at once: listen the full 3 s either way.
+    strata_runtime::clock::pause(Duration::from_secs(3).saturating_sub(watch.elapsed()));
+    let mut n = 0;
+    while let Ok(Some(_)) = sub.try_recv() {
+        n += 1;
+    }
+    (n, answered)
+}
+
+#[test]
+fn with_authentication_and_access_control_only_known_users_see_and_only_operators_command() {
+    let _serial = serial();
+    let port = port() + 75;
+    let prefix = unique("auth");
+    let dir = TempDir::new(&prefix);
+    // The robot's Zenoh config file: user/password authentication against a dictionary, and
+    // an access-control list: viewers watch, operators also command.
+    let credentials = dir.0.join("credentials.txt");
+    std::fs::write(&credentials, "viewer:viewerpw\noperator:operatorpw\n").unwrap();
+    let zenoh_file = dir.0.join("zenoh.json5");
+    std::fs::write(
+        &zenoh_file,
+        format!(
+            r#"{{
+  transport: {{ auth: {{ usrpwd: {{ user: "r1", password: "robotpw", dictionary_file: "{}" }} }} }},
+  access_control: {{
+    enabled: true,
+    default_permission: "deny",
+    rules: [
+      {{ id: "watch", permission: "allow", flows: ["ingress", "egress"],
+        messages: ["put", "declare_subscriber", "query", "reply", "liveliness_token",
+                   "declare_liveliness_subscriber", "liveliness_query"],
+        key_exprs: ["strata/r1/*", "strata/r1/process/*"] }},
+      {{ id: "command", permission: "allow", flows: ["ingress", "egress"],
+        messages: ["query", "reply", "declare_queryable"],
+        key_exprs: ["strata/r1/cmd/*"] }},
+    ],
+    subjects: [
+      {{ id: "viewers", usernames: ["viewer", "operator"] }},
+      {{ id: "operators", usernames: ["operator"] }},
+    ],
+    policies: [
+      {{ rules: ["watch"], subjects: ["viewers"] }},
+      {{ rules: ["command"], subjects: ["operators"] }},
+    ],
+  }},
+}}"#,
+            credentials.display()
+        ),
+    )
+    .unwrap();
+    let processes = format!(
+        r#"{SIM_AND_TELEOP}
+[[process]]
+name = "bridge"
+service = "bridge"
+depends_on = ["sim"]
+[process.config]
+topics = [{{ name = "ground_truth", rate_hz = 20.0 }}]
+commands = ["goal"]
+zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
+"#,
+        zenoh_file.display()
+    );
+    let manifest = dir.0.join("manifest.toml");
+    std::fs::write(
+        &manifest,
+        manifest_text("auth", &prefix, 1.0, "", &processes),
+    )
+    .unwrap();
+    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &[]);
+    d.wait_running(UP);
+
+    // The operator sees the robot and is answered (the goal is refused for want of a map:
+    // there is no planner here, but the bridge heard it).
+    let operator = session_as(port, Some(("operator", "operatorpw"))).expect("operator session");
+    let seen = strata_runtime::clock::wait_until(UP, || {
+        let (n, answered) = what_it_gets(&operator);
+        (n > 0 && answered).then_some(n)
+    });
+    assert!(
+        seen.is_some(),
+        "the operator watches and commands; log:\n{}",
+        d.log()
+    );
+    // A viewer sees it but its commands reach nothing.
+    let viewer = session_as(port, Some(("viewer", "viewerpw"))).expect("viewer session");
+    let (n, answered) = what_it_gets(&viewer);
+    assert!(n > 0, "the viewer watches");
+    assert!(!answered, "a viewer's command is not even heard");
+    drop((operator, viewer));
+    // No password, or the wrong one: nothing in, nothing out.
+    for (who, user) in [
+        ("no password", None),
+        ("the wrong password", Some(("operator", "guess"))),
+        ("an unknown user", Some(("mallory", "operatorpw"))),
+    ] {
+        if let Some(s) = session_as(port, user) {
+            let (n, answered) = what_it_gets(&s);
+            assert_eq!((n, answered), (0, false), "{who}: nothing");
+        }
+    }
+    let health = d.wait_running(UP);
+    assert_eq!(process(&health, "bridge").n_restarts, 0);
     assert!(d.stop().success());
     d.assert_clean();
 }
