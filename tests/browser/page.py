@@ -12,6 +12,7 @@ translation, no metrics upload): it talks only to the viewer on loopback.
 import argparse
 import json
 import sys
+import tempfile
 
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
@@ -44,9 +45,11 @@ def main():
     a = p.parse_args()
     gx, gy = (float(v) for v in a.goal.split(","))
 
+    # A profile of its own, removed afterwards: nothing is left in /tmp.
+    profile = tempfile.TemporaryDirectory(prefix="strata-view-chromium-")
     options = webdriver.ChromeOptions()
     options.binary_location = "/usr/bin/chromium"
-    for flag in QUIET:
+    for flag in QUIET + [f"--user-data-dir={profile.name}"]:
         options.add_argument(flag)
     driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
     report = {}
@@ -94,6 +97,7 @@ def main():
         return 1
     finally:
         driver.quit()
+        profile.cleanup()
     print(json.dumps(report))
     return 0
 

@@ -285,7 +285,10 @@ fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Option<
         return None;
     }
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/browser/page.py");
+    // Chromium's profile and sockets go into a folder of the test's own, removed afterwards.
+    let tmp = TempDir::new(&unique("chromium"));
     let out = Command::new("/usr/bin/python3")
+        .env("TMPDIR", &tmp.0)
         .arg(script)
         .args(["--url", url, "--goal"])
         .arg(format!("{},{}", goal.0, goal.1))

@@ -2,6 +2,7 @@
 //! deployments, benchmarks — and every service as a subcommand (`strata service <name>`), so
 //! that one binary is all a robot computer needs.
 
+mod bench_bridge;
 mod bench_dwa;
 mod bench_ipc;
 mod bench_motion;
@@ -262,6 +263,10 @@ enum BenchCommand {
     Paths(bench_paths::Options),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
     Motion(bench_motion::Options),
+    /// The Zenoh leg of the remote side: N synthetic robots (the bridge's default topic set,
+    /// encoded and put as the bridge does) into one viewer: latency p50 / p99 of pose and scan,
+    /// delivered and dropped samples, bytes per second per robot, CPU.
+    Bridge(bench_bridge::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -566,6 +571,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Ipc(options) => bench_ipc::run(&options)?,
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
+                BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
                 BenchCommand::Planner(options) => plan::bench(&options)?,
                 BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
