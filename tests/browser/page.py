@@ -10,7 +10,9 @@ translation, no metrics upload): it talks only to the viewer on loopback.
 """
 
 import argparse
+import glob
 import json
+import shutil
 import sys
 import tempfile
 
@@ -45,11 +47,13 @@ def main():
     a = p.parse_args()
     gx, gy = (float(v) for v in a.goal.split(","))
 
-    # A profile of its own, removed afterwards: nothing is left in /tmp.
-    profile = tempfile.TemporaryDirectory(prefix="strata-view-chromium-")
+    # A profile of its own, removed afterwards, and the singleton-socket folder Chromium makes
+    # in /tmp whatever TMPDIR says: nothing is left behind.
+    sockets_before = set(glob.glob("/tmp/org.chromium.Chromium.*"))
+    profile = tempfile.mkdtemp(prefix="strata-view-chromium-")
     options = webdriver.ChromeOptions()
     options.binary_location = "/usr/bin/chromium"
-    for flag in QUIET + [f"--user-data-dir={profile.name}"]:
+    for flag in QUIET + [f"--user-data-dir={profile}"]:
         options.add_argument(flag)
     driver = webdriver.Chrome(service=Service("/usr/bin/chromedriver"), options=options)
     report = {}
@@ -97,7 +101,9 @@ def main():
         return 1
     finally:
         driver.quit()
-        profile.cleanup()
+        for folder in set(glob.glob("/tmp/org.chromium.Chromium.*")) - sockets_before:
+            shutil.rmtree(folder, ignore_errors=True)
+        shutil.rmtree(profile, ignore_errors=True)
     print(json.dumps(report))
     return 0
 

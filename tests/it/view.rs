@@ -285,7 +285,8 @@ fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Option<
         return None;
     }
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/browser/page.py");
-    // Chromium's profile and sockets go into a folder of the test's own, removed afterwards.
+    // Chromium's temporary files go into a folder of the test's own, removed afterwards (the
+    // script removes its profile and the singleton-socket folder Chromium makes in /tmp).
     let tmp = TempDir::new(&unique("chromium"));
     let out = Command::new("/usr/bin/python3")
         .env("TMPDIR", &tmp.0)
