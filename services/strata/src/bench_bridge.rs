@@ -88,7 +88,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
             pose: Pose2D {
                 x_m: 3.217,
                 y_m: 1.904,
-                theta_rad: 0.7071,
+                theta_rad: 0.6523,
             },
             sigma_xy_m: 0.02,
             sigma_theta_rad: 0.01,
