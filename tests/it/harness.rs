@@ -383,3 +383,17 @@ pub fn echo_one(topic: &str, prefix: &str, timeout_s: &str, context: &str) -> se
         .unwrap_or_else(|| panic!("no {topic} message; {context}"));
     serde_json::from_str(line).expect("a JSON line")
 }
+
+/// The arena's manifest with no goals of its own and a bridge on `endpoint` that takes remote
+/// commands: `bridge_settings` are added to its config (`commands = [...]`, rates).
+pub fn arena_taking_commands(endpoint: &str, bridge_settings: &str) -> String {
+    let text = deploy_manifest("arena");
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
+        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
+        &format!("{bridge_settings}\nzenoh = {{ listen = [\"{endpoint}\"] }}"),
+    );
+    assert!(text.contains(bridge_settings), "the arena's bridge config");
+    text
+}

@@ -291,20 +291,10 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     let _serial = serial();
     let port = port() + 50;
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let text = deploy_manifest("arena");
-    let start = text.find("goals = [").expect("goals");
-    let end = start + text[start..].find(']').expect("end of goals") + 1;
-    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
-        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
-        &format!(
-            "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
-             command_rate_hz = 100.0\n\
-             zenoh = {{ listen = [\"{endpoint}\"] }}"
-        ),
-    );
-    assert!(
-        text.contains("estop_release"),
-        "the arena's bridge takes commands"
+    let text = arena_taking_commands(
+        &endpoint,
+        "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
+         command_rate_hz = 100.0",
     );
     let prefix = unique("cmds");
     let dir = TempDir::new(&prefix);
@@ -483,16 +473,8 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
     let _serial = serial();
     let port = port() + 25;
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let text = deploy_manifest("arena");
-    let start = text.find("goals = [").expect("goals");
-    let end = start + text[start..].find(']').expect("end of goals") + 1;
     // The default command rate (5 per kind per second); no `estop_release`.
-    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
-        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
-        &format!(
-            "commands = [\"goal\", \"cancel\", \"estop\"]\nzenoh = {{ listen = [\"{endpoint}\"] }}"
-        ),
-    );
+    let text = arena_taking_commands(&endpoint, "commands = [\"goal\", \"cancel\", \"estop\"]");
     let prefix = unique("flood");
     let dir = TempDir::new(&prefix);
     let manifest = dir.0.join("arena.toml");

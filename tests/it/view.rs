@@ -311,16 +311,10 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
     let _serial = serial();
     let port = port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let text = deploy_manifest("arena");
-    let start = text.find("goals = [").expect("goals");
-    let end = start + text[start..].find(']').expect("end of goals") + 1;
-    let text = format!("{}goals = []{}", &text[..start], &text[end..]).replace(
-        "zenoh = { listen = [\"tcp/127.0.0.1:7449\"] }",
-        &format!(
-            "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
-             command_rate_hz = 50.0\n\
-             zenoh = {{ listen = [\"{endpoint}\"] }}"
-        ),
+    let text = arena_taking_commands(
+        &endpoint,
+        "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
+         command_rate_hz = 50.0",
     );
     let prefix = unique("view");
     let dir = TempDir::new(&prefix);

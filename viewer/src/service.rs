@@ -27,7 +27,7 @@ use serde_json::Value;
 use strata_bridge::command::Reply;
 use strata_bridge::wire;
 use strata_interfaces::catalogue;
-use strata_runtime::clock::{monotonic_ns, Stopwatch};
+use strata_runtime::clock::monotonic_ns;
 use zenoh::Wait;
 
 use crate::fleet::Fleet;
@@ -369,30 +369,17 @@ fn command_loop(
         body.insert("seq".into(), seq.into());
         body.insert("sender".into(), sender.into());
         let payload = serde_json::to_vec(&body).unwrap_or_default();
-        let key = wire::command_key(&request.robot_id, request.kind);
-        let watch = Stopwatch::start();
-        let reply = loop {
-            let got = session
-                .get(&key)
-                .payload(payload.clone())
-                .congestion_control(zenoh::qos::CongestionControl::Drop)
-                .timeout(Duration::from_secs(3))
-                .wait()
-                .ok()
-                .and_then(|replies| {
-                    replies.into_iter().find_map(|r| {
-                        let sample = r.result().ok()?;
-                        serde_json::from_slice::<Reply>(&sample.payload().to_bytes()).ok()
-                    })
-                });
-            if let Some(reply) = got {
-                break reply;
-            }
-            if watch.elapsed() > Duration::from_secs(10) || done.load(Ordering::Relaxed) {
-                break refused("no reply from the robot's bridge (unreachable, or no commands)");
-            }
-            strata_runtime::clock::pause(Duration::from_millis(200));
-        };
+        let reply = strata_bridge::service::send_command(
+            session,
+            &request.robot_id,
+            request.kind,
+            &payload,
+            Duration::from_secs(10),
+            &|| done.load(Ordering::Relaxed),
+        )
+        .unwrap_or_else(|| {
+            refused("no reply from the robot's bridge (unreachable, or no commands)")
+        });
         tracing::info!(
             robot_id = %request.robot_id,
             kind = request.kind,

@@ -680,6 +680,41 @@ fn send_loop(
     }
 }
 
+/// Sends a remote command (a query on `strata/<robot_id>/cmd/<kind>`) and waits for its reply,
+/// sending it again with the same payload — the same sequence number — until one comes (the
+/// bridge answers a retry with its first reply, so nothing is carried out twice), for at most
+/// `give_up` or until `stop` says so. `None`: no reply.
+pub fn send_command(
+    session: &zenoh::Session,
+    robot_id: &str,
+    kind: &str,
+    payload: &[u8],
+    give_up: Duration,
+    stop: &dyn Fn() -> bool,
+) -> Option<Reply> {
+    let key = wire::command_key(robot_id, kind);
+    let watch = strata_runtime::clock::Stopwatch::start();
+    loop {
+        let reply = session
+            .get(&key)
+            .payload(payload.to_vec())
+            .congestion_control(zenoh::qos::CongestionControl::Drop)
+            .timeout(Duration::from_secs(3))
+            .wait()
+            .ok()
+            .and_then(|replies| {
+                replies.into_iter().find_map(|r| {
+                    let sample = r.result().ok()?;
+                    serde_json::from_slice::<Reply>(&sample.payload().to_bytes()).ok()
+                })
+            });
+        if reply.is_some() || watch.elapsed() > give_up || stop() {
+            return reply;
+        }
+        strata_runtime::clock::pause(Duration::from_millis(200));
+    }
+}
+
 /// Closes a Zenoh session on a helper thread, waiting at most half of `timeout_ms`: a stalled
 /// peer makes Zenoh's own close take its full timeout (10 s), longer than a deployment may take
 /// to stop. Past that the session is left to the process's exit.

@@ -786,32 +786,20 @@ pub fn remote_command(
     body.insert("sender".into(), sender.into());
     let payload = serde_json::to_vec(&body)?;
     let session = remote.session()?;
-    let key = strata_bridge::wire::command_key(&remote.robot_id, kind);
-    let watch = Stopwatch::start();
-    let reply = loop {
-        let replies = session
-            .get(&key)
-            .payload(payload.clone())
-            .congestion_control(zenoh::qos::CongestionControl::Drop)
-            .timeout(Duration::from_secs(3))
-            .wait()
-            .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
-        let got = replies.into_iter().find_map(|r| {
-            let sample = r.result().ok()?;
-            serde_json::from_slice::<strata_bridge::command::Reply>(&sample.payload().to_bytes())
-                .ok()
-        });
-        if let Some(reply) = got {
-            break reply;
-        }
-        if watch.elapsed() > Duration::from_secs(10) {
-            bail!(
-                "no reply from robot `{}` to `{kind}`: is its bridge reachable and does it take \
-                 commands?",
-                remote.robot_id
-            );
-        }
-        strata_runtime::clock::pause(Duration::from_millis(300));
+    let reply = strata_bridge::service::send_command(
+        &session,
+        &remote.robot_id,
+        kind,
+        &payload,
+        Duration::from_secs(10),
+        &|| false,
+    );
+    let Some(reply) = reply else {
+        bail!(
+            "no reply from robot `{}` to `{kind}`: is its bridge reachable and does it take \
+             commands?",
+            remote.robot_id
+        );
     };
     let _ = session.close().wait();
     println!("{}", serde_json::to_string(&reply)?);
