@@ -281,10 +281,10 @@ fn bug2_carries_out_the_arena_mission() {
 fn the_car_crosses_the_hall_round_the_pillar_and_past_the_people() {
     let _serial = serial();
     let (dir, manifest) = example("car", |t| t);
-    // At 2×, not 3×: the car's crossing among people is the most timing-sensitive mission, and
-    // one run in about ten collided at 3× on this 2-core machine once every deployment also ran
-    // a bridge.
-    let run = run_mission_at("nav_car", dir, &manifest, "2");
+    // At 1×: the car's crossing among people is the most timing-sensitive mission (issue 13). At
+    // 3× one run in about ten collided on this 2-core machine once every deployment ran a
+    // bridge; at 2× one CI run in three collided with a walker once the viewer tests were added.
+    let run = run_mission_at("nav_car", dir, &manifest, "1");
     assert_all_succeeded(&run, 1);
     assert_every_goal_used(&run, "local_methods", "car");
     // The planner's route bends round the pillar, about 10 m.
