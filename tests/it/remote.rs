@@ -46,20 +46,9 @@ fn echo(topic: &str, port: u16, count: &str) -> std::process::Output {
     )
 }
 
-/// A viewer's Zenoh session, connected to the bridge on `port`.
+/// A viewer's Zenoh session, connected to the bridge on `port` (no authentication).
 fn viewer_session(port: u16) -> zenoh::Session {
-    use zenoh::Wait;
-    let mut config = zenoh::Config::default();
-    for (key, value) in [
-        ("mode", "\"peer\"".to_string()),
-        ("listen/endpoints", "[]".to_string()),
-        ("connect/endpoints", format!("[\"tcp/127.0.0.1:{port}\"]")),
-        ("scouting/multicast/enabled", "false".to_string()),
-        ("scouting/gossip/enabled", "false".to_string()),
-    ] {
-        config.insert_json5(key, &value).unwrap();
-    }
-    zenoh::open(config).wait().unwrap()
+    session_as(port, None).expect("a zenoh session")
 }
 
 fn json_lines(out: &std::process::Output) -> Vec<serde_json::Value> {
@@ -300,7 +289,7 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     let dir = TempDir::new(&prefix);
     let manifest = dir.0.join("arena.toml");
     std::fs::write(&manifest, text).unwrap();
-    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "3"]);
+    let d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "3"]);
     d.wait_running(UP);
 
     // A goal from the command line: accepted once the planner's map is there.
@@ -418,13 +407,18 @@ fn remote_commands_are_validated_answered_and_carried_out() {
         d.log()
     );
 
+    drop(session);
+    bridge_survived_and_stops(d);
+}
+
+/// The bridge never fell over; the deployment then stops cleanly.
+fn bridge_survived_and_stops(mut d: Deployment) {
     let health = d.wait_running(UP);
     assert_eq!(
         process(&health, "bridge").n_restarts,
         0,
         "the bridge never fell over"
     );
-    drop(session);
     assert!(d.stop().success());
     d.assert_clean();
 }
@@ -479,7 +473,7 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
     let dir = TempDir::new(&prefix);
     let manifest = dir.0.join("arena.toml");
     std::fs::write(&manifest, text).unwrap();
-    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "2"]);
+    let d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "2"]);
     d.wait_running(UP);
     let session = viewer_session(port);
 
@@ -591,15 +585,8 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
         remote_one("goal_history", &endpoint),
         d.log()
     );
-    let health = d.wait_running(UP);
-    assert_eq!(
-        process(&health, "bridge").n_restarts,
-        0,
-        "the bridge never fell over"
-    );
     drop(session);
-    assert!(d.stop().success());
-    d.assert_clean();
+    bridge_survived_and_stops(d);
 }
 
 /// A Zenoh session connected to the bridge on `port`, as `user` with `password` (none: no
@@ -714,7 +701,7 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
         manifest_text("auth", &prefix, 1.0, "", &processes),
     )
     .unwrap();
-    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &[]);
+    let d = Deployment::start_manifest_with(dir, manifest, prefix, &[]);
     d.wait_running(UP);
 
     // The operator sees the robot and is answered (the goal is refused for want of a map:
@@ -746,8 +733,5 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
             assert_eq!((n, answered), (0, false), "{who}: nothing");
         }
     }
-    let health = d.wait_running(UP);
-    assert_eq!(process(&health, "bridge").n_restarts, 0);
-    assert!(d.stop().success());
-    d.assert_clean();
+    bridge_survived_and_stops(d);
 }

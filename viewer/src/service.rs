@@ -409,6 +409,8 @@ struct View {
     /// Per robot: laser mount (x, y, θ).
     mounts: HashMap<String, (f64, f64, f64)>,
     known: Vec<&'static str>,
+    /// The type each topic must carry, by topic name (the catalogue's, the map's, the robot's).
+    expected: HashMap<&'static str, &'static str>,
     n_refused: u64,
     started_ns: u64,
 }
@@ -445,6 +447,14 @@ impl View {
             latest: HashMap::new(),
             mounts: HashMap::new(),
             known: wire::known_types(),
+            expected: catalogue::topics()
+                .iter()
+                .map(|t| (t.name, t.type_name))
+                .chain([
+                    ("map", wire::MAP_TYPE),
+                    (wire::ROBOT_TOPIC, wire::ROBOT_TYPE),
+                ])
+                .collect(),
             n_refused: 0,
             started_ns: monotonic_ns(),
         }
@@ -503,14 +513,7 @@ impl View {
             Ok(v) => v,
             Err(e) => return self.refuse(robot_id, topic, &e.to_string()),
         };
-        let expected = match topic {
-            "map" => Some(wire::MAP_TYPE),
-            t if t == wire::ROBOT_TOPIC => Some(wire::ROBOT_TYPE),
-            t => catalogue::topics()
-                .iter()
-                .find(|i| i.name == t)
-                .map(|i| i.type_name),
-        };
+        let expected = self.expected.get(topic).copied();
         let declared = encoding.strip_prefix("application/json;").unwrap_or("");
         if expected != Some(declared) {
             return self.refuse(robot_id, topic, &format!("`{declared}` on topic `{topic}`"));

@@ -236,16 +236,9 @@ fn z(e: zenoh::Error) -> anyhow::Error {
     anyhow::anyhow!("zenoh: {e}")
 }
 
+/// A session as the viewer opens one (scouting off: every session here names an endpoint).
 fn session(listen: &[String], connect: &[String]) -> anyhow::Result<zenoh::Session> {
-    let settings = strata_bridge::service::ZenohConfig {
-        listen: listen.to_vec(),
-        connect: connect.to_vec(),
-        scouting: false,
-        ..Default::default()
-    };
-    let config =
-        strata_bridge::service::zenoh_config(&settings, None).map_err(anyhow::Error::msg)?;
-    zenoh::open(config).wait().map_err(z)
+    strata_viewer::service::open_session(connect, listen, None)
 }
 
 #[derive(Default)]

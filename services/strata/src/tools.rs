@@ -509,26 +509,15 @@ pub struct Remote {
 }
 
 impl Remote {
-    /// A Zenoh session of a remote tool: a peer that listens nowhere, built by the bridge's own
-    /// config helper (scouting the LAN when no endpoint is given).
+    /// A Zenoh session of a remote tool: the viewer's, listening nowhere (scouting the LAN when
+    /// no endpoint is given).
     fn session(&self) -> anyhow::Result<zenoh::Session> {
-        use zenoh::Wait;
         anyhow::ensure!(
             strata_bridge::wire::valid_chunk(&self.robot_id),
             "`{}` is not a robot id",
             self.robot_id
         );
-        let z = strata_bridge::service::ZenohConfig {
-            listen: Vec::new(),
-            connect: self.connect.clone(),
-            scouting: self.connect.is_empty(),
-            ..Default::default()
-        };
-        let config = strata_bridge::service::zenoh_config(&z, None)
-            .map_err(|e| anyhow::anyhow!("--connect: {e}"))?;
-        zenoh::open(config)
-            .wait()
-            .map_err(|e| anyhow::anyhow!("cannot open a zenoh session: {e}"))
+        strata_viewer::service::open_session(&self.connect, &[], None)
     }
 }
 
