@@ -254,6 +254,8 @@ catalogue! {
         PATH: Path = "path", latched();
         /// Navigation goals (from the CLI, the bridge, the manifest).
         GOAL: Goal = "goal", event();
+        /// The executive's answer to each goal: taken (under which id) or refused and why.
+        GOAL_VERDICT: GoalVerdict = "goal_verdict", event();
         /// Goal cancellation.
         CANCEL: Cancel = "cancel", event();
         /// Emergency stop engage / release.
@@ -375,6 +377,7 @@ impl_message!(
     PlanRequest,
     PlanResponse,
     Goal,
+    GoalVerdict,
     Cancel,
     MissionStatus,
     GoalHistory,

@@ -452,6 +452,36 @@ pub struct Goal {
     pub reserved: u32,
 }
 
+/// The executive's answer to a goal it received (`goal_verdict`, event class): taken into the
+/// mission (with the id it runs under and how many goals are ahead of it) or refused and why.
+/// The bridge waits for it to answer a remote goal.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/GoalVerdict/v1")]
+#[serde(deny_unknown_fields)]
+pub struct GoalVerdict {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The id the goal was sent with (0: none asked for).
+    pub requested_id: u64,
+    /// The id it runs under (the requested one unless 0 or already used; 0 when refused).
+    pub goal_id: u64,
+    /// Goals ahead of it in the mission when it was taken (0: it is next, or current).
+    pub goals_ahead: u32,
+    /// Whether the executive took it.
+    pub accepted: Flag,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 3],
+    /// Why it was refused (empty when accepted), cut to fit.
+    pub reason: Text<{ GoalVerdict::MAX_REASON }>,
+}
+
+impl GoalVerdict {
+    /// The most bytes of a reason.
+    pub const MAX_REASON: usize = 95;
+}
+
 /// Cancels a goal (`cancel`, event class).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]

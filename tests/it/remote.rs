@@ -312,6 +312,14 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     let reply: serde_json::Value = serde_json::from_slice(&accepted.stdout).unwrap();
     assert_eq!(reply["outcome"], "accepted", "{reply}");
     assert!(reply["goal_id"].as_u64().unwrap() > 0, "{reply}");
+    // The executive's own verdict: taken, under the id the bridge gave it, first in line.
+    assert_eq!(reply["verdict"]["accepted"], true, "{reply}");
+    assert_eq!(reply["verdict"]["goal_id"], reply["goal_id"], "{reply}");
+    assert_eq!(reply["verdict"]["goals_ahead"], 0, "{reply}");
+    // Where it came from, as the bridge logged it: the CLI's session, a direct peer.
+    assert_eq!(reply["origin"]["direct_peer"], true, "{reply}");
+    assert!(reply["origin"]["zid"].as_str().is_some(), "{reply}");
+    assert_eq!(reply["origin"]["user"], "anyone (no authentication)");
 
     let session = viewer_session(port);
     // A retry (same sender and number) gets the same reply and is not carried out again.
@@ -326,6 +334,10 @@ fn remote_commands_are_validated_answered_and_carried_out() {
         r#"{"seq":7,"sender":"t","x_m":6.3,"y_m":1.5}"#,
     );
     assert_eq!(first, again);
+    // Queued behind the CLI's goal; this sender declared no session.
+    assert_eq!(first["verdict"]["goals_ahead"], 1, "{first}");
+    assert!(first["origin"]["zid"].is_null(), "{first}");
+    assert_eq!(first["origin"]["direct_peer"], false, "{first}");
 
     // Bad input of every kind is refused, with the reason.
     let big = format!(r#"{{"seq":1,"sender":"{}"}}"#, "x".repeat(4000));
@@ -613,9 +625,9 @@ fn session_as(port: u16, user: Option<(&str, &str)>) -> Option<zenoh::Session> {
     zenoh::open(config).wait().ok()
 }
 
-/// What a session gets from robot r1 in 3 s: ground-truth samples, and whether a goal command
-/// is answered at all.
-fn what_it_gets(session: &zenoh::Session) -> (usize, bool) {
+/// What a session gets from robot r1 in 3 s: ground-truth samples, and the reply to a goal
+/// command, if it is answered at all.
+fn what_it_gets(session: &zenoh::Session) -> (usize, Option<serde_json::Value>) {
     use zenoh::Wait;
     let sub = session
         .declare_subscriber("strata/r1/ground_truth")
@@ -630,7 +642,10 @@ fn what_it_gets(session: &zenoh::Session) -> (usize, bool) {
         .timeout(Duration::from_secs(3))
         .wait()
         .unwrap();
-    let answered = replies.into_iter().any(|r| r.result().is_ok());
+    let answered = replies.into_iter().find_map(|r| {
+        let sample = r.result().ok()?;
+        serde_json::from_slice(&sample.payload().to_bytes()).ok()
+    });
     // A query nobody can answer returns at once: listen the full 3 s either way.
     strata_runtime::clock::pause(Duration::from_secs(3).saturating_sub(watch.elapsed()));
     let mut n = 0;
@@ -709,18 +724,20 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
     let operator = session_as(port, Some(("operator", "operatorpw"))).expect("operator session");
     let seen = strata_runtime::clock::wait_until(UP, || {
         let (n, answered) = what_it_gets(&operator);
-        (n > 0 && answered).then_some(n)
+        answered.filter(|_| n > 0)
     });
-    assert!(
-        seen.is_some(),
-        "the operator watches and commands; log:\n{}",
-        d.log()
+    let reply =
+        seen.unwrap_or_else(|| panic!("the operator watches and commands; log:\n{}", d.log()));
+    // The bridge names who could have sent it, from its access-control list.
+    assert_eq!(
+        reply["origin"]["user"], "one of [operator] (by the access-control list)",
+        "{reply}"
     );
     // A viewer sees it but its commands reach nothing.
     let viewer = session_as(port, Some(("viewer", "viewerpw"))).expect("viewer session");
     let (n, answered) = what_it_gets(&viewer);
     assert!(n > 0, "the viewer watches");
-    assert!(!answered, "a viewer's command is not even heard");
+    assert!(answered.is_none(), "a viewer's command is not even heard");
     drop((operator, viewer));
     // No password, or the wrong one: nothing in, nothing out.
     for (who, user) in [
@@ -730,7 +747,7 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
     ] {
         if let Some(s) = session_as(port, user) {
             let (n, answered) = what_it_gets(&s);
-            assert_eq!((n, answered), (0, false), "{who}: nothing");
+            assert_eq!((n, answered), (0, None), "{who}: nothing");
         }
     }
     bridge_survived_and_stops(d);

@@ -150,12 +150,7 @@ impl ServerListener for Listener {
 }
 
 fn refused(reason: &str) -> Reply {
-    Reply {
-        seq: 0,
-        outcome: strata_bridge::command::Outcome::Refused,
-        reason: reason.to_string(),
-        goal_id: None,
-    }
+    Reply::refused(0, reason)
 }
 
 fn z(e: zenoh::Error) -> anyhow::Error {

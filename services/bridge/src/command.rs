@@ -116,6 +116,25 @@ pub struct Reply {
     pub reason: String,
     /// The goal id an accepted goal got.
     pub goal_id: Option<u64>,
+    /// For a goal: the executive's own answer, when it gave one in time.
+    #[serde(default)]
+    pub verdict: Option<Box<Verdict>>,
+    /// Where the bridge saw the command come from (as it logged it).
+    #[serde(default)]
+    pub origin: Option<Box<crate::origin::Origin>>,
+}
+
+/// The executive's answer to a goal (from its `goal_verdict` topic), in a goal's [`Reply`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Verdict {
+    /// Whether the executive took the goal into its mission.
+    pub accepted: bool,
+    /// The id the goal runs under.
+    pub goal_id: u64,
+    /// Goals ahead of it when it was taken (0: next or current).
+    pub goals_ahead: u32,
+    /// Why it was refused (empty when taken).
+    pub reason: String,
 }
 
 /// Accepted or refused.
@@ -136,6 +155,8 @@ impl Reply {
             outcome: Outcome::Refused,
             reason: reason.into(),
             goal_id: None,
+            verdict: None,
+            origin: None,
         }
     }
 
@@ -146,7 +167,30 @@ impl Reply {
             outcome: Outcome::Accepted,
             reason: String::new(),
             goal_id,
+            verdict: None,
+            origin: None,
         }
+    }
+}
+
+impl Reply {
+    /// The reply to goal command `seq` once the executive has judged the goal: accepted under
+    /// the id it runs as, or refused with the executive's reason.
+    pub fn from_verdict(seq: u64, v: &strata_interfaces::msg::GoalVerdict) -> Self {
+        let accepted = v.accepted.get() == Ok(true);
+        let reason = v.reason.as_str().unwrap_or("unreadable reason").to_string();
+        let mut reply = if accepted {
+            Reply::accepted(seq, Some(v.goal_id))
+        } else {
+            Reply::refused(seq, format!("the executive refused the goal: {reason}"))
+        };
+        reply.verdict = Some(Box::new(Verdict {
+            accepted,
+            goal_id: v.goal_id,
+            goals_ahead: v.goals_ahead,
+            reason,
+        }));
+        reply
     }
 }
 

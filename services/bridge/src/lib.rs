@@ -19,6 +19,7 @@
 
 pub mod command;
 pub mod limit;
+pub mod origin;
 pub mod queue;
 pub mod service;
 pub mod wire;

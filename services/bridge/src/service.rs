@@ -28,6 +28,7 @@ use zenoh::Wait;
 
 use crate::command::{self, Command, Decided, Permission, Reply};
 use crate::limit::{ByteBudget, Class, RateLimit};
+use crate::origin::{Access, Attachment, Origin};
 use crate::queue::DropOldest;
 use crate::wire;
 
@@ -401,6 +402,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         .as_ref()
         .map(|f| ctx.process.resolve(f));
     let zconfig = zenoh_config(&config.zenoh, file.as_deref()).map_err(anyhow::Error::msg)?;
+    let access = Access::of(&zconfig);
     let session = zenoh::open(zconfig).wait().map_err(z)?;
 
     // One robot per id on a network: refuse to impersonate a live one.
@@ -535,7 +537,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut commands = if config.commands.is_empty() {
         None
     } else {
-        Some(Commands::open(&session, &node, &robot_id, &config)?)
+        Some(Commands::open(&session, &node, &robot_id, &config, access)?)
     };
 
     // The robot side.
@@ -698,6 +700,7 @@ pub fn send_command(
         let reply = session
             .get(&key)
             .payload(payload.to_vec())
+            .attachment(Attachment::of(session))
             .congestion_control(zenoh::qos::CongestionControl::Drop)
             .timeout(Duration::from_secs(3))
             .wait()
@@ -735,14 +738,31 @@ pub fn close_bounded(session: zenoh::Session, timeout_ms: u64) {
     }
 }
 
-/// A command waiting for its effect before it is answered (an e-stop until motion reports it
-/// latched).
+/// A command waiting for its effect before it is answered.
 struct Pending {
     query: zenoh::query::Query,
+    kind: String,
+    origin: Origin,
     sender: String,
     seq: u64,
     deadline_ns: u64,
+    awaiting: Awaiting,
 }
+
+/// What a pending command waits for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Awaiting {
+    /// An e-stop engage: motion control reporting the stop latched.
+    Latched,
+    /// A goal: the executive's verdict on the goal sent under this id.
+    Verdict(u64),
+}
+
+/// How long a command waits for its effect (a latch, a verdict) before it is answered without.
+const AWAIT_NS: u64 = 2_000_000_000;
+
+/// Verdicts remembered for goals still waiting (a few: one per goal in flight).
+const MAX_VERDICTS: usize = 64;
 
 /// The bridge's command side: the queryable, the ports to the tiers, and what was decided.
 struct Commands {
@@ -758,8 +778,12 @@ struct Commands {
     latched: Option<bool>,
     map: strata_runtime::node::SliceSubscriber<strata_interfaces::msg::GridInfo>,
     grid: Option<(strata_interfaces::msg::GridInfo, Vec<u8>)>,
+    verdicts: Subscriber<strata_interfaces::msg::GoalVerdict>,
+    recent_verdicts: std::collections::VecDeque<strata_interfaces::msg::GoalVerdict>,
     pending: Vec<Pending>,
     next_goal: u64,
+    session: zenoh::Session,
+    access: Access,
 }
 
 const REPLY_ENCODING: &str = "application/json;strata/CommandReply/v1";
@@ -770,13 +794,14 @@ impl Commands {
         node: &Node,
         robot_id: &str,
         config: &Config,
+        access: Access,
     ) -> anyhow::Result<Self> {
         let queries = session
             .declare_queryable(format!("{}/{robot_id}/cmd/*", wire::ROOT))
             .with(zenoh::handlers::FifoChannel::new(64))
             .wait()
             .map_err(z)?;
-        tracing::info!(allowed = ?config.commands, "remote commands on");
+        tracing::info!(allowed = ?config.commands, authenticated = access.authenticated, "remote commands on");
         Ok(Self {
             queries,
             allowed: config.commands.clone(),
@@ -790,8 +815,12 @@ impl Commands {
             latched: None,
             map: node.slice_subscriber(catalogue::MAP)?,
             grid: None,
+            verdicts: node.subscriber(catalogue::GOAL_VERDICT)?,
+            recent_verdicts: std::collections::VecDeque::new(),
             pending: Vec::new(),
             next_goal: (u64::from(std::process::id()) << 32) | 1,
+            session: session.clone(),
+            access,
         })
     }
 
@@ -803,29 +832,56 @@ impl Commands {
         if let Ok(Some(s)) = self.estop_state.take_latest() {
             self.latched = s.latched.get().ok();
         }
+        while let Ok(Some(v)) = self.verdicts.receive() {
+            if self.recent_verdicts.len() >= MAX_VERDICTS {
+                self.recent_verdicts.pop_front();
+            }
+            self.recent_verdicts.push_back(v);
+        }
         for _ in 0..32 {
             let Ok(Some(query)) = self.queries.try_recv() else {
                 break;
             };
             self.handle(query, now_ns);
         }
-        // E-stops are answered once motion control reports the state they asked for.
+        // E-stops are answered once motion control reports the state they asked for; goals
+        // once the executive gives its verdict.
         let pending = std::mem::take(&mut self.pending);
         for p in pending {
-            let reply = if self.latched == Some(true) {
-                Reply::accepted(p.seq, None)
-            } else if now_ns >= p.deadline_ns {
-                Reply::refused(
+            let reply = match p.awaiting {
+                Awaiting::Latched if self.latched == Some(true) => Reply::accepted(p.seq, None),
+                Awaiting::Latched if now_ns >= p.deadline_ns => Reply::refused(
                     p.seq,
                     "motion control did not report the stop latched within 2 s",
-                )
-            } else {
-                self.pending.push(p);
-                continue;
+                ),
+                Awaiting::Verdict(goal_id) => match self.verdict_on(goal_id) {
+                    Some(verdict) => Reply::from_verdict(p.seq, verdict),
+                    None if now_ns >= p.deadline_ns => {
+                        let mut reply = Reply::accepted(p.seq, Some(goal_id));
+                        reply.reason = "delivered; the executive gave no verdict within 2 s".into();
+                        reply
+                    }
+                    None => {
+                        self.pending.push(p);
+                        continue;
+                    }
+                },
+                Awaiting::Latched => {
+                    self.pending.push(p);
+                    continue;
+                }
             };
+            let reply = finish(&p.kind, &p.sender, p.origin, reply);
             self.decided.record(&p.sender, p.seq, &reply);
             respond(&p.query, &reply);
         }
+    }
+
+    fn verdict_on(&self, goal_id: u64) -> Option<&strata_interfaces::msg::GoalVerdict> {
+        self.recent_verdicts
+            .iter()
+            .rev()
+            .find(|v| v.requested_id == goal_id)
     }
 
     fn handle(&mut self, query: zenoh::query::Query, now_ns: u64) {
@@ -840,10 +896,11 @@ impl Commands {
             .payload()
             .map(|p| p.to_bytes().to_vec())
             .unwrap_or_default();
+        let origin = self.origin_of(&query);
         let command = match command::parse(&kind, &payload) {
             Ok(c) => c,
             Err(reply) => {
-                tracing::warn!(kind = %kind, reason = %reply.reason, "remote command refused");
+                let reply = finish(&kind, "?", origin, reply);
                 return respond(&query, &reply);
             }
         };
@@ -856,31 +913,48 @@ impl Commands {
         }
         let decision = self.decide(&command, now_ns);
         match decision {
-            Ok(None) => {
-                // An e-stop engage: answered once latched.
+            Ok(Effect::Await(awaiting)) => {
                 self.pending.push(Pending {
                     query,
+                    kind,
+                    origin,
                     sender,
                     seq,
-                    deadline_ns: now_ns + 2_000_000_000,
+                    deadline_ns: now_ns + AWAIT_NS,
+                    awaiting,
                 });
             }
-            Ok(Some(reply)) | Err(reply) => {
-                let accepted = reply.outcome == command::Outcome::Accepted;
-                if accepted {
-                    tracing::info!(kind = %kind, sender = %sender, seq, "remote command accepted");
-                } else {
-                    tracing::warn!(
-                        kind = %kind,
-                        sender = %sender,
-                        seq,
-                        reason = %reply.reason,
-                        "remote command refused"
-                    );
-                }
+            Ok(Effect::Done(reply)) | Err(reply) => {
+                let reply = finish(&kind, &sender, origin, reply);
                 self.decided.record(&sender, seq, &reply);
                 respond(&query, &reply);
             }
+        }
+    }
+
+    /// Where a command query came from: the session it declares, whether that session is a
+    /// direct peer now, and who could have sent it.
+    fn origin_of(&self, query: &zenoh::query::Query) -> Origin {
+        let zid = query
+            .attachment()
+            .map(|a| Attachment::parse(&a.to_bytes()).map(|a| a.zid))
+            .transpose()
+            .unwrap_or_else(|e| {
+                tracing::debug!(error = %e, "command attachment ignored");
+                None
+            });
+        let direct_peer = zid.as_deref().is_some_and(|zid| {
+            self.session
+                .info()
+                .peers_zid()
+                .wait()
+                .chain(self.session.info().routers_zid().wait())
+                .any(|peer| peer.to_string() == zid)
+        });
+        Origin {
+            zid,
+            direct_peer,
+            user: self.access.who(query.key_expr().as_str()),
         }
     }
 
@@ -903,8 +977,8 @@ impl Commands {
         }
     }
 
-    /// Carries the command out; `Ok(None)` when its answer must wait.
-    fn decide(&mut self, command: &Command, now_ns: u64) -> Result<Option<Reply>, Reply> {
+    /// Carries the command out: its answer, or what the answer waits for.
+    fn decide(&mut self, command: &Command, now_ns: u64) -> Result<Effect, Reply> {
         use strata_interfaces::msg::{Cancel, EmergencyStop, Goal, GoalKind, Pose2D};
         use strata_interfaces::{EnumField, Flag, Name};
         let seq = command.id().1;
@@ -937,7 +1011,7 @@ impl Commands {
                     }),
                     ..Default::default()
                 }))?;
-                Ok(Some(Reply::accepted(seq, Some(goal_id))))
+                Ok(Effect::Await(Awaiting::Verdict(goal_id)))
             }
             Command::Cancel(c) => {
                 self.within_rate("cancel", now_ns, seq)?;
@@ -945,7 +1019,7 @@ impl Commands {
                     goal_id: c.goal_id,
                     ..Default::default()
                 }))?;
-                Ok(Some(Reply::accepted(seq, None)))
+                Ok(Effect::Done(Reply::accepted(seq, None)))
             }
             Command::Estop(e) => {
                 self.within_rate("estop", now_ns, seq)?;
@@ -956,13 +1030,41 @@ impl Commands {
                 }))?;
                 if e.engage {
                     // Accepted only once motion control reports it held.
-                    Ok(None)
+                    Ok(Effect::Await(Awaiting::Latched))
                 } else {
-                    Ok(Some(Reply::accepted(seq, None)))
+                    Ok(Effect::Done(Reply::accepted(seq, None)))
                 }
             }
         }
     }
+}
+
+/// What carrying a command out led to.
+enum Effect {
+    /// Its answer.
+    Done(Reply),
+    /// Answered once this is seen (or the wait runs out).
+    Await(Awaiting),
+}
+
+/// Logs a decided command with where it came from, and puts that in its reply.
+fn finish(kind: &str, sender: &str, origin: Origin, mut reply: Reply) -> Reply {
+    let zid = origin.zid.as_deref().unwrap_or("undeclared");
+    if reply.outcome == command::Outcome::Accepted {
+        tracing::info!(
+            kind, sender, zid, direct_peer = origin.direct_peer, user = %origin.user,
+            seq = reply.seq, goal_id = ?reply.goal_id, note = %reply.reason,
+            "remote command accepted"
+        );
+    } else {
+        tracing::warn!(
+            kind, sender, zid, direct_peer = origin.direct_peer, user = %origin.user,
+            seq = reply.seq, reason = %reply.reason,
+            "remote command refused"
+        );
+    }
+    reply.origin = Some(Box::new(origin));
+    reply
 }
 
 fn respond(query: &zenoh::query::Query, reply: &Reply) {

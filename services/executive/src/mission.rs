@@ -137,6 +137,11 @@ impl Mission {
         self.current.map(|c| (c.goal, c.index))
     }
 
+    /// Goals not finished yet: the current one and those queued.
+    pub fn unfinished(&self) -> usize {
+        self.queue.len() + usize::from(self.current.is_some())
+    }
+
     /// Whether nothing is active or queued.
     pub fn is_idle(&self) -> bool {
         self.current.is_none() && self.queue.is_empty()

@@ -6,14 +6,14 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, MISSION_STATUS, NAVIGATION_EVENTS,
-    PLAN, POSE,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, GOAL_VERDICT, MISSION_STATUS,
+    NAVIGATION_EVENTS, PLAN, POSE,
 };
 use strata_interfaces::msg::{
-    BehaviorCommand, BehaviorKind, Goal, GoalHistory, GoalKind, GoalRecord, MissionState,
-    MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
+    BehaviorCommand, BehaviorKind, Goal, GoalHistory, GoalKind, GoalRecord, GoalVerdict,
+    MissionState, MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
 };
-use strata_interfaces::EnumField;
+use strata_interfaces::{EnumField, Flag, Text};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::node::PendingRequest;
@@ -221,6 +221,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let commands = node.publisher(BEHAVIOR_CMD)?;
     let status_pub = node.publisher(MISSION_STATUS)?;
     let history_pub = node.publisher(GOAL_HISTORY)?;
+    let verdict_pub = node.publisher(GOAL_VERDICT)?;
     let status_in = node.subscriber(MISSION_STATUS)?;
     let goals = node.subscriber(GOAL)?;
     let cancels = node.subscriber(CANCEL)?;
@@ -273,12 +274,24 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             pose = Some(p.pose);
         }
         while let Ok(Some(g)) = goals.receive() {
+            let mut verdict = GoalVerdict {
+                requested_id: g.goal_id,
+                ..Default::default()
+            };
             match config.goal_from_message(&g) {
                 Ok(spec) => {
-                    let id = mission.push(spec);
-                    tracing::info!(goal_id = id, x_m = spec.pose.x_m, y_m = spec.pose.y_m, "goal queued");
+                    verdict.goals_ahead = mission.unfinished() as u32;
+                    verdict.goal_id = mission.push(spec);
+                    verdict.accepted = Flag::TRUE;
+                    tracing::info!(goal_id = verdict.goal_id, x_m = spec.pose.x_m, y_m = spec.pose.y_m, "goal queued");
                 }
-                Err(e) => tracing::warn!(error = %e, "goal refused"),
+                Err(e) => {
+                    tracing::warn!(error = %e, "goal refused");
+                    verdict.reason = Text::truncated(&e);
+                }
+            }
+            if let Err(e) = verdict_pub.publish(verdict) {
+                tracing::warn!(error = %e, "goal verdict not sent");
             }
         }
         while let Ok(Some(c)) = cancels.receive() {

@@ -117,6 +117,45 @@ fn a_retry_gets_the_same_reply_and_an_old_number_is_refused() {
     assert_eq!(decided.earlier("other", 1), None);
 }
 
+#[test]
+fn a_goal_reply_carries_the_executives_verdict() {
+    use strata_interfaces::msg::GoalVerdict;
+    use strata_interfaces::{Flag, Text};
+    let taken = GoalVerdict {
+        requested_id: 7,
+        goal_id: 9,
+        goals_ahead: 2,
+        accepted: Flag::TRUE,
+        ..Default::default()
+    };
+    let reply = Reply::from_verdict(3, &taken);
+    assert_eq!(
+        (reply.seq, reply.outcome, reply.goal_id),
+        (3, Outcome::Accepted, Some(9))
+    );
+    let v = reply.verdict.unwrap();
+    assert_eq!((v.accepted, v.goal_id, v.goals_ahead), (true, 9, 2));
+
+    let refused = GoalVerdict {
+        requested_id: 7,
+        reason: Text::truncated("goal tolerance must be finite and not negative"),
+        ..Default::default()
+    };
+    let reply = Reply::from_verdict(4, &refused);
+    assert_eq!(reply.outcome, Outcome::Refused);
+    assert_eq!(
+        reply.reason,
+        "the executive refused the goal: goal tolerance must be finite and not negative"
+    );
+    assert!(!reply.verdict.unwrap().accepted);
+    // A corrupt flag byte is not taken for acceptance.
+    let corrupt = GoalVerdict {
+        accepted: Flag::from_raw(7),
+        ..taken
+    };
+    assert_eq!(Reply::from_verdict(5, &corrupt).outcome, Outcome::Refused);
+}
+
 proptest! {
     /// Whatever bytes arrive, parsing never panics, and nothing that is not a well-formed
     /// command of its kind is accepted.
