@@ -1,6 +1,8 @@
 //! The bridge: a deployment's topics read from another process over Zenoh (loopback only, a
-//! port of the test's own), latched state for late joiners, one robot per id.
+//! port of the test's own), latched state for late joiners, one robot per id; commands;
+//! authentication; the loops' isolation from the remote side (in network namespaces).
 
+use std::process::Command;
 use std::time::Duration;
 
 use crate::harness::*;
@@ -751,4 +753,72 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
         }
     }
     bridge_survived_and_stops(d);
+}
+
+/// `strata bench isolation` in network namespaces it makes (root only: without root the test
+/// says so and passes, unless `STRATA_REQUIRE_NETNS=1`, set by `.ci/run`). The robot's loops
+/// run on in every state — no bridge, a viewer, a stopped viewer, a cut link — and once the link
+/// is back the viewer has the robot online within 2 s.
+#[test]
+fn the_loops_run_on_whatever_the_viewer_does_and_the_viewer_is_live_within_2_s_of_the_link() {
+    let _serial = serial();
+    // SAFETY: plain syscall.
+    let root = unsafe { libc::geteuid() } == 0;
+    let have_ip = Command::new("ip").arg("-V").output().is_ok();
+    if !(root && have_ip) {
+        assert!(
+            std::env::var("STRATA_REQUIRE_NETNS").is_err(),
+            "STRATA_REQUIRE_NETNS is set but this is not root with iproute2"
+        );
+        eprintln!("isolation test: needs root and `ip` for network namespaces; not run");
+        return;
+    }
+    let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/robot.toml");
+    let port = (port() + 95).to_string();
+    let v = strata_json(&[
+        "bench",
+        "isolation",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--seconds",
+        "4",
+        "--port",
+        &port,
+        "--json",
+    ]);
+    let states: Vec<&str> = v["states"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["state"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        states,
+        ["no_bridge", "viewer", "viewer_stopped", "link_cut"],
+        "{v}"
+    );
+    for s in v["states"].as_array().unwrap() {
+        for lp in ["motion", "behaviors"] {
+            let p = &s[lp];
+            // 4 s of a 200 Hz and a 20 Hz loop: most of their periods arrived.
+            let least = if lp == "motion" { 400 } else { 40 };
+            assert!(p["samples"].as_u64().unwrap() >= least, "{lp}: {s}");
+            let (p50, p99) = (p["p50_ms"].as_f64().unwrap(), p["p99_ms"].as_f64().unwrap());
+            assert!(p50 > 0.0 && p99 >= p50, "{s}");
+        }
+    }
+    // The cut was real: by its end the viewer no longer had the robot online.
+    let cut = &v["states"][3];
+    assert_ne!(cut["viewer_presence"], "online", "{cut}");
+    assert_eq!(v["states"][1]["viewer_presence"], "online", "{v}");
+    let back = v["link_back_online_s"]
+        .as_f64()
+        .unwrap_or_else(|| panic!("the viewer never came back: {v}"));
+    assert!(back <= 2.0, "online {back} s after the link came back");
+    // The namespaces are gone.
+    let left = Command::new("ip").args(["netns", "list"]).output().unwrap();
+    assert!(
+        !String::from_utf8_lossy(&left.stdout).contains("strata-iso-"),
+        "namespaces left behind"
+    );
 }

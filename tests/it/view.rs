@@ -240,9 +240,16 @@ impl Drop for Viewer {
 /// `strata view` on free ports, connected to `endpoint`, logging into `log`; returns it and
 /// its addresses.
 fn start_viewer(endpoint: &str, log: &std::path::Path) -> (Viewer, Value) {
+    start_viewer_of(&[endpoint], log)
+}
+
+/// `strata view` connected to every one of `endpoints`.
+fn start_viewer_of(endpoints: &[&str], log: &std::path::Path) -> (Viewer, Value) {
     let log = std::fs::File::create(log).expect("viewer log");
     let mut child = Command::new(STRATA)
-        .args(["view", "--connect", endpoint, "--json"])
+        .arg("view")
+        .args(endpoints.iter().flat_map(|e| ["--connect", e]))
+        .arg("--json")
         .args(["--http", "127.0.0.1:0", "--foxglove", "127.0.0.1:0"])
         .env("STRATA_LOG", "info")
         .stdin(Stdio::null())
@@ -252,10 +259,13 @@ fn start_viewer(endpoint: &str, log: &std::path::Path) -> (Viewer, Value) {
         .expect("start strata view");
     let stdout = child.stdout.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
+    // The first line is the addresses; the presence lines after it are read and passed on
+    // (the viewer never writes into a full pipe).
     std::thread::spawn(move || {
-        let mut line = String::new();
-        let _ = BufReader::new(stdout).read_line(&mut line);
-        let _ = tx.send(line);
+        for line in BufReader::new(stdout).lines() {
+            let Ok(line) = line else { break };
+            let _ = tx.send(line);
+        }
     });
     let line = rx
         .recv_timeout(Duration::from_secs(30))
@@ -522,4 +532,92 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
     });
     assert!(offline.is_some(), "{:?}", client.latest.get("/fleet"));
     stop_viewer(viewer);
+}
+
+#[test]
+fn two_deployments_on_one_machine_both_appear_in_one_viewer_and_each_goes_offline_alone() {
+    let _serial = serial();
+    let base = port() + 20;
+    let ids = ["fleet_a", "fleet_b"];
+    let endpoints: Vec<String> = (0..2)
+        .map(|k| format!("tcp/127.0.0.1:{}", base + k))
+        .collect();
+    // Two deployments of the same manifest, told apart by `--robot-id` and their own port.
+    let mut deployments: Vec<Deployment> = ids
+        .iter()
+        .zip(&endpoints)
+        .map(|(id, endpoint)| {
+            let processes = format!(
+                r#"{SIM_AND_TELEOP}
+[[process]]
+name = "bridge"
+service = "bridge"
+depends_on = ["sim"]
+[process.config]
+topics = [{{ name = "pose", rate_hz = 10.0 }}, {{ name = "health" }}]
+zenoh = {{ listen = ["{endpoint}"] }}
+"#
+            );
+            let prefix = unique(id);
+            let dir = TempDir::new(&prefix);
+            let manifest = dir.0.join("fleet.toml");
+            std::fs::write(
+                &manifest,
+                manifest_text("fleet", &prefix, 1.0, "", &processes),
+            )
+            .unwrap();
+            let d = Deployment::start_manifest_with(dir, manifest, prefix, &["--robot-id", id]);
+            d.wait_running(UP);
+            d
+        })
+        .collect();
+
+    let viewer_log = deployments[0].dir.0.join("view.log");
+    let refs: Vec<&str> = endpoints.iter().map(String::as_str).collect();
+    let (viewer, ready) = start_viewer_of(&refs, &viewer_log);
+    let mut client = FoxgloveClient::connect(ready["foxglove"].as_str().unwrap());
+    let presence = |l: &HashMap<String, Value>, id: &str| -> Option<String> {
+        l.get("/fleet")?["robots"]
+            .as_array()?
+            .iter()
+            .find(|r| r["robot_id"] == id)
+            .and_then(|r| r["presence"].as_str().map(String::from))
+    };
+    let both = client.wait(UP, |l| {
+        (ids.iter()
+            .all(|id| presence(l, id).as_deref() == Some("online"))
+            && l.contains_key("/fleet_a/pose")
+            && l.contains_key("/fleet_b/pose"))
+        .then_some(())
+    });
+    assert!(
+        both.is_some(),
+        "both robots online with their poses; fleet: {:?}; viewer log:\n{}",
+        client.latest.get("/fleet"),
+        std::fs::read_to_string(&viewer_log).unwrap_or_default()
+    );
+    // Each robot's data is its own: two different simulated robots.
+    let a = client.latest["/fleet_a/pose"].clone();
+    assert!(
+        a["frame_id"].as_str().unwrap().starts_with("fleet_a/"),
+        "{a}"
+    );
+
+    // The second goes away: it is offline, the first stays online.
+    let mut b = deployments.pop().unwrap();
+    assert!(b.stop().success());
+    let apart = client.wait(UP, |l| {
+        (presence(l, "fleet_b").as_deref() == Some("offline")
+            && presence(l, "fleet_a").as_deref() == Some("online"))
+        .then_some(())
+    });
+    assert!(
+        apart.is_some(),
+        "fleet_b offline, fleet_a online; fleet: {:?}",
+        client.latest.get("/fleet")
+    );
+    drop(client);
+    stop_viewer(viewer);
+    let mut a = deployments.pop().unwrap();
+    assert!(a.stop().success());
 }

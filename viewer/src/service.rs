@@ -30,7 +30,7 @@ use strata_interfaces::catalogue;
 use strata_runtime::clock::monotonic_ns;
 use zenoh::Wait;
 
-use crate::fleet::Fleet;
+use crate::fleet::{Fleet, Presence, RobotEntry};
 use crate::input::{self, Request};
 use crate::scene::{self, ChannelSpec, CHANNELS, FLEET_CHANNEL};
 
@@ -170,8 +170,18 @@ pub fn open_session(
         scouting: connect.is_empty() && listen.is_empty(),
         ..Default::default()
     };
-    let config =
+    let mut config =
         strata_bridge::service::zenoh_config(&z, config_file).map_err(anyhow::Error::msg)?;
+    if config_file.is_none() {
+        // Reconnect to a robot within a second of its link coming back (Zenoh's default backs
+        // off to 4 s); a viewer's attempts are cheap. A config file sets its own.
+        config
+            .insert_json5(
+                "connect/retry",
+                "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }",
+            )
+            .map_err(|e| anyhow::anyhow!("zenoh connect/retry: {e}"))?;
+    }
     zenoh::open(config)
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot open a zenoh session: {e}"))
@@ -217,6 +227,7 @@ pub fn run(
     options: &Options,
     stop: &dyn Fn() -> bool,
     ready: impl FnOnce(&Ready),
+    mut on_presence: impl FnMut(&RobotEntry),
 ) -> anyhow::Result<()> {
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .worker_threads(2)
@@ -312,7 +323,7 @@ pub fn run(
     ready(&address);
 
     let mut view = View::new(context, session.clone(), inbox.clone());
-    view_loop(&mut view, &rx, stop);
+    view_loop(&mut view, &rx, stop, &mut on_presence);
 
     drop(samples);
     drop(alive);
@@ -408,6 +419,8 @@ struct View {
     expected: HashMap<&'static str, &'static str>,
     n_refused: u64,
     started_ns: u64,
+    /// Each robot's presence as last reported.
+    presence: HashMap<String, Presence>,
 }
 
 fn build_channel(context: &Arc<Context>, topic: &str, spec: &ChannelSpec) -> Arc<RawChannel> {
@@ -452,6 +465,7 @@ impl View {
                 .collect(),
             n_refused: 0,
             started_ns: monotonic_ns(),
+            presence: HashMap::new(),
         }
     }
 
@@ -605,7 +619,7 @@ impl View {
                     c.log_to_sink(bytes, sink);
                 }
                 if channel == u64::from(self.fleet_channel.id()) {
-                    self.publish_fleet();
+                    let _ = self.publish_fleet();
                 }
             }
             Event::Reply {
@@ -620,8 +634,15 @@ impl View {
         }
     }
 
-    fn publish_fleet(&mut self) {
+    /// Publishes `/fleet`; returns the robots whose presence changed since the last time.
+    fn publish_fleet(&mut self) -> Vec<RobotEntry> {
         let report = self.fleet.report(self.now_ns());
+        let changed: Vec<RobotEntry> = report
+            .robots
+            .iter()
+            .filter(|r| self.presence.insert(r.robot_id.clone(), r.presence) != Some(r.presence))
+            .cloned()
+            .collect();
         let mut v = serde_json::to_value(&report).unwrap_or_default();
         if let Some(o) = v.as_object_mut() {
             o.insert("n_refused".into(), self.n_refused.into());
@@ -632,10 +653,16 @@ impl View {
         }
         self.fleet_channel
             .log(&serde_json::to_vec(&v).unwrap_or_default());
+        changed
     }
 }
 
-fn view_loop(view: &mut View, rx: &Receiver<Event>, stop: &dyn Fn() -> bool) {
+fn view_loop(
+    view: &mut View,
+    rx: &Receiver<Event>,
+    stop: &dyn Fn() -> bool,
+    on_presence: &mut dyn FnMut(&RobotEntry),
+) {
     let mut last_fleet_ns = 0u64;
     while !stop() {
         match rx.recv_timeout(Duration::from_millis(50)) {
@@ -646,7 +673,9 @@ fn view_loop(view: &mut View, rx: &Receiver<Event>, stop: &dyn Fn() -> bool) {
         let now = view.now_ns();
         if now.saturating_sub(last_fleet_ns) >= 250_000_000 {
             last_fleet_ns = now;
-            view.publish_fleet();
+            for robot in view.publish_fleet() {
+                on_presence(&robot);
+            }
         }
     }
 }

@@ -59,16 +59,37 @@ impl Drop for Running {
 
 /// Starts `strata up <manifest>` with its output in `dir`; `prefix` must be the manifest's.
 pub fn start(manifest: &Path, dir: &Path, prefix: &str) -> anyhow::Result<Running> {
+    // An internal deployment: its bridge (if any) takes a free port, not the manifest's.
+    start_in(manifest, dir, prefix, None, "tcp/127.0.0.1:0")
+}
+
+/// As [`start`], inside network namespace `netns` (`ip netns exec`) when given, with its
+/// bridge listening on `listen`.
+pub fn start_in(
+    manifest: &Path,
+    dir: &Path,
+    prefix: &str,
+    netns: Option<&str>,
+    listen: &str,
+) -> anyhow::Result<Running> {
     let log = dir.join(format!("{prefix}up.log"));
     let file = std::fs::File::create(&log)?;
-    let child = Command::new(std::env::current_exe()?)
+    let exe = std::env::current_exe()?;
+    let mut command = match netns {
+        Some(ns) => {
+            let mut c = Command::new("ip");
+            c.args(["netns", "exec", ns]).arg(&exe);
+            c
+        }
+        None => Command::new(&exe),
+    };
+    let child = command
         .arg("up")
         .arg(manifest)
         .arg("--prefix")
         .arg(prefix)
-        // An internal deployment: its bridge (if any) takes a free port, not the manifest's.
         .arg("--zenoh-listen")
-        .arg("tcp/127.0.0.1:0")
+        .arg(listen)
         .stdin(Stdio::null())
         .stdout(file.try_clone()?)
         .stderr(file)

@@ -5,6 +5,7 @@
 mod bench_bridge;
 mod bench_dwa;
 mod bench_ipc;
+mod bench_isolation;
 mod bench_motion;
 mod bench_paths;
 mod calibrate;
@@ -82,7 +83,8 @@ enum Command {
         /// authentication of its own: keep it on loopback, or behind a tunnel.
         #[arg(long, default_value = "127.0.0.1:8765")]
         foxglove: std::net::SocketAddr,
-        /// Print the addresses as one JSON object on stdout once both servers listen.
+        /// Print the addresses as one JSON object on stdout once both servers listen, then one
+        /// JSON object per change of a robot's presence (`{"robot_id", "presence"}`).
         #[arg(long)]
         json: bool,
     },
@@ -267,6 +269,10 @@ enum BenchCommand {
     /// encoded and put as the bridge does) into one viewer: latency p50 / p99 of pose and scan,
     /// delivered and dropped samples, bytes per second per robot, CPU.
     Bridge(bench_bridge::Options),
+    /// Whether the robot's loops notice the remote side: the motion period and the behaviors
+    /// cycle with no bridge, with a viewer, with the viewer SIGSTOPped and with its link cut
+    /// (network namespaces: needs root), and how soon the viewer is live after the link is back.
+    Isolation(bench_isolation::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -371,6 +377,24 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                             ready.http, ready.foxglove
                         );
                     }
+                },
+                |robot| {
+                    // One line per change of a robot's presence (online, stale, offline). A
+                    // closed stdout is no reason to stop viewing: write errors are ignored.
+                    use std::io::Write;
+                    let presence = serde_json::to_value(robot.presence).unwrap_or_default();
+                    let line = if json {
+                        serde_json::json!({ "robot_id": robot.robot_id, "presence": presence })
+                            .to_string()
+                    } else {
+                        format!(
+                            "robot {}: {}",
+                            robot.robot_id,
+                            presence.as_str().unwrap_or("?")
+                        )
+                    };
+                    let mut out = std::io::stdout().lock();
+                    let _ = writeln!(out, "{line}").and_then(|()| out.flush());
                 },
             )?;
             Ok(ExitCode::SUCCESS)
@@ -572,6 +596,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
                 BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
+                BenchCommand::Isolation(options) => bench_isolation::run(&options)?,
                 BenchCommand::Planner(options) => plan::bench(&options)?,
                 BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
