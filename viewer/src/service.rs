@@ -173,12 +173,12 @@ pub fn open_session(
     let mut config =
         strata_bridge::service::zenoh_config(&z, config_file).map_err(anyhow::Error::msg)?;
     if config_file.is_none() {
-        // Reconnect to a robot within a second of its link coming back (Zenoh's default backs
+        // Reconnect to a robot within half a second of its link coming back (Zenoh's default backs
         // off to 4 s); a viewer's attempts are cheap. A config file sets its own.
         config
             .insert_json5(
                 "connect/retry",
-                "{ period_init_ms: 250, period_max_ms: 1000, period_increase_factor: 2 }",
+                "{ period_init_ms: 250, period_max_ms: 500, period_increase_factor: 2 }",
             )
             .map_err(|e| anyhow::anyhow!("zenoh connect/retry: {e}"))?;
     }
