@@ -28,6 +28,8 @@ pub const ENV_ROBOT_ID: &str = "STRATA_ROBOT_ID";
 /// Zenoh endpoints to listen on, comma-separated, when `strata up --zenoh-listen` overrides
 /// the bridge's (optional).
 pub const ENV_ZENOH_LISTEN: &str = "STRATA_ZENOH_LISTEN";
+/// The deployment's state folder, as the supervisor chose it.
+pub const ENV_STATE_DIR: &str = "STRATA_STATE_DIR";
 
 /// The process could not learn its context.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -76,6 +78,8 @@ pub struct ProcessContext {
     /// Zenoh endpoints the deployment's bridge listens on instead of its config's
     /// (`strata up --zenoh-listen`).
     pub zenoh_listen: Option<Vec<String>>,
+    /// The deployment's state folder (the mission journal lives there).
+    pub state_dir: PathBuf,
 }
 
 fn env(name: &'static str) -> Result<String, ContextError> {
@@ -114,6 +118,9 @@ impl ProcessContext {
         ctx.zenoh_listen = std::env::var(ENV_ZENOH_LISTEN)
             .ok()
             .map(|v| v.split(',').map(str::to_string).collect());
+        if let Some(dir) = std::env::var_os(ENV_STATE_DIR).filter(|d| !d.is_empty()) {
+            ctx.state_dir = PathBuf::from(dir);
+        }
         Ok(ctx)
     }
 
@@ -134,6 +141,7 @@ impl ProcessContext {
                 })?;
         Ok(Self {
             iox: IoxConfig::for_prefix(prefix)?,
+            state_dir: manifest.state_dir_for(prefix),
             manifest,
             process: spec,
             clock,

@@ -14,6 +14,7 @@ pub mod iox;
 pub mod manifest;
 pub mod node;
 pub mod signals;
+pub mod state;
 pub mod telemetry;
 
 pub use clock::Clock;

@@ -43,6 +43,10 @@ pub struct RawDeployment {
     /// Deployment seconds per wall second (default 1.0).
     #[serde(default = "one")]
     pub time_scale: f64,
+    /// Where the deployment keeps what must outlive its processes (the executive's mission
+    /// journal); relative to the manifest. Default: a per-user state folder named after the
+    /// iceoryx2 prefix (see [`Manifest::state_dir_for`]).
+    pub state_dir: Option<PathBuf>,
 }
 
 fn one() -> f64 {
@@ -126,6 +130,8 @@ pub struct Manifest {
     pub prefix: String,
     /// Time scale.
     pub time_scale: f64,
+    /// `state_dir` as the manifest sets it (made absolute), if it does.
+    pub state_dir: Option<PathBuf>,
     /// The robot.
     pub robot: RobotDescription,
     /// Supervisor settings.
@@ -383,10 +389,32 @@ impl Manifest {
             robot_id: d.robot_id.clone(),
             prefix,
             time_scale: d.time_scale,
+            state_dir: d.state_dir.as_ref().map(|dir| base.join(dir)),
             robot: raw.robot,
             supervisor: raw.supervisor,
             processes,
         })
+    }
+
+    /// The deployment's state folder when it runs under iceoryx2 prefix `prefix`: the
+    /// manifest's `state_dir`, or `$XDG_STATE_HOME/strata/<prefix>` (`~/.local/state/strata/…`
+    /// without it; the temporary folder without a home). Named after the prefix, as two
+    /// deployments running at once never share one.
+    pub fn state_dir_for(&self, prefix: &str) -> PathBuf {
+        if let Some(dir) = &self.state_dir {
+            return dir.clone();
+        }
+        let name = prefix.trim_end_matches('_');
+        let base = std::env::var_os("XDG_STATE_HOME")
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+            .or_else(|| {
+                std::env::var_os("HOME")
+                    .filter(|v| !v.is_empty())
+                    .map(|h| PathBuf::from(h).join(".local/state"))
+            })
+            .unwrap_or_else(|| std::env::temp_dir().join("strata-state"));
+        base.join("strata").join(name)
     }
 
     /// The process named `name`.

@@ -407,3 +407,129 @@ fn goals_sent_with_strata_goal_run_and_strata_cancel_ends_them() {
     );
     assert_eq!(status.code(), Some(1));
 }
+
+/// The default mission with its state folder inside the test's folder, started at 3×.
+fn journalled_mission(tag: &str) -> (TempDir, std::path::PathBuf, String) {
+    let (dir, manifest) = example("robot", |t| {
+        t.replace("[deployment]", "[deployment]\nstate_dir = \"state\"")
+    });
+    (dir, manifest, unique(tag))
+}
+
+/// Waits until the mission drives goal `index`.
+fn wait_driving(prefix: &str, index: u64, log: &dyn Fn() -> String) {
+    let driving = strata_runtime::clock::wait_until(Duration::from_secs(60), || {
+        let out = strata(
+            &[
+                "topic",
+                "echo",
+                "mission_status",
+                "--prefix",
+                prefix,
+                "-n",
+                "1",
+                "--timeout-s",
+                "2",
+            ],
+            None,
+        );
+        let text = String::from_utf8_lossy(&out.stdout);
+        let status: serde_json::Value = serde_json::from_str(text.lines().next()?).ok()?;
+        (status["goal_index"] == index && status["state"] == "active").then_some(())
+    });
+    assert!(
+        driving.is_some(),
+        "goal {index} never active; log:\n{}",
+        log()
+    );
+}
+
+fn journal_in(dir: &TempDir) -> Option<serde_json::Value> {
+    let text = std::fs::read_to_string(dir.0.join("state/mission.json")).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+#[test]
+fn a_killed_executive_carries_the_mission_on_from_its_journal() {
+    let _serial = serial();
+    let (dir, manifest, prefix) = journalled_mission("journal_ex");
+    let mut up = start_mission(&dir, &manifest, &prefix, &[]);
+    let log = || log_of(&dir);
+    wait_driving(&prefix, 1, &log);
+    // The journal holds the first goal as ended, the other three pending.
+    let journal = journal_in(&dir).unwrap_or_else(|| panic!("no journal; log:\n{}", log()));
+    assert_eq!(journal["ended"].as_array().unwrap().len(), 1, "{journal}");
+    assert_eq!(journal["pending"].as_array().unwrap().len(), 3, "{journal}");
+    let health = echo_one("health", &prefix, "5", &log());
+    let executive = health["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["process"] == "executive")
+        .expect("an executive")["pid"]
+        .as_u64()
+        .unwrap() as u32;
+    signal(executive, libc::SIGKILL);
+
+    let status = wait_exit(&mut up, Duration::from_secs(300)).unwrap_or_else(|| {
+        signal(up.id(), libc::SIGKILL);
+        panic!("the mission did not end; log:\n{}", log())
+    });
+    let summary = summary_of(&dir);
+    // Each goal once, in order, all reached: the kill cost the mission only time.
+    let goals = summary["goals"].as_array().unwrap();
+    let indices: Vec<u64> = goals.iter().map(|g| g["index"].as_u64().unwrap()).collect();
+    assert_eq!(indices, [0, 1, 2, 3], "{summary}\n{}", log());
+    for g in goals {
+        assert_eq!(g["outcome"], "succeeded", "{g}\n{}", log());
+    }
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    assert!(status.success(), "exit {status:?}");
+    // A mission that ended leaves no journal behind.
+    assert!(journal_in(&dir).is_none() && !dir.0.join("state").exists());
+}
+
+#[test]
+fn after_strata_up_is_killed_the_next_up_resumes_the_mission_from_its_journal() {
+    let _serial = serial();
+    let (dir, manifest, prefix) = journalled_mission("journal_up");
+    let mut up = start_mission(&dir, &manifest, &prefix, &[]);
+    let log = || log_of(&dir);
+    wait_driving(&prefix, 1, &log);
+    // The supervisor dies at once (its children with it): nothing is cleaned, nothing written.
+    signal(up.id(), libc::SIGKILL);
+    let _ = up.wait();
+    let journal = journal_in(&dir).unwrap_or_else(|| panic!("no journal; log:\n{}", log()));
+    assert!(
+        !journal["ended"].as_array().unwrap().is_empty(),
+        "{journal}"
+    );
+
+    // The second life: the same manifest and prefix, as after a power cycle.
+    let mut up = start_mission(&dir, &manifest, &prefix, &[]);
+    let status = wait_exit(&mut up, Duration::from_secs(300)).unwrap_or_else(|| {
+        signal(up.id(), libc::SIGKILL);
+        panic!("the second life did not end; log:\n{}", log())
+    });
+    let summary = summary_of(&dir);
+    let goals = summary["goals"].as_array().unwrap();
+    let indices: Vec<u64> = goals.iter().map(|g| g["index"].as_u64().unwrap()).collect();
+    // The summary covers both lives: each goal once, none lost, none repeated, all reached;
+    // the goals the first life finished keep the figures it measured.
+    assert_eq!(indices, [0, 1, 2, 3], "{summary}\n{}", log());
+    for g in goals {
+        assert_eq!(g["outcome"], "succeeded", "{g}\n{}", log());
+        assert!(g["path_length_m"].as_f64().unwrap() > 0.5, "{g}");
+    }
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    assert!(status.success(), "exit {status:?}");
+    assert!(
+        !dir.0.join("state").exists(),
+        "the journal and record are gone once the mission is done"
+    );
+    let iox = strata_runtime::iox::IoxConfig::for_prefix(&prefix).expect("prefix");
+    assert!(
+        strata_runtime::iox::shm_files(&prefix).is_empty() && !iox.root_dir().exists(),
+        "shared memory left behind"
+    );
+}

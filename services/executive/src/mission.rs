@@ -37,6 +37,19 @@ pub struct Outcome {
     pub replans: u32,
 }
 
+/// A mission's state as [`Mission::snapshot`] takes it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Snapshot {
+    /// Goals ended so far, in order.
+    pub outcomes: Vec<Outcome>,
+    /// Goals not ended, in order (the current one first).
+    pub pending: Vec<GoalSpec>,
+    /// Goals in the mission so far.
+    pub n_goals: u32,
+    /// The next id to give a goal that asks for none.
+    pub next_id: u64,
+}
+
 /// What the process must do.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Action {
@@ -135,6 +148,33 @@ impl Mission {
     /// The goal being carried out and its index, if any.
     pub fn current_goal(&self) -> Option<(GoalSpec, u32)> {
         self.current.map(|c| (c.goal, c.index))
+    }
+
+    /// What a restarted executive needs to carry the mission on: the outcomes so far, the
+    /// goals not finished (the current one first), the goal count and the next free id.
+    /// Timers and phases are not kept: a resumed current goal is planned afresh.
+    pub fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            outcomes: self.outcomes.clone(),
+            pending: self
+                .current
+                .map(|c| c.goal)
+                .into_iter()
+                .chain(self.queue.iter().copied())
+                .collect(),
+            n_goals: self.n_goals,
+            next_id: self.next_id,
+        }
+    }
+
+    /// A mission carried on from `snapshot` (see [`Mission::snapshot`]).
+    pub fn resume(snapshot: Snapshot, plan_timeout_s: f64, plan_attempts: u32) -> Self {
+        let mut m = Self::new(plan_timeout_s, plan_attempts);
+        m.outcomes = snapshot.outcomes;
+        m.queue = snapshot.pending.into_iter().collect();
+        m.n_goals = snapshot.n_goals;
+        m.next_id = snapshot.next_id.max(1);
+        m
     }
 
     /// Goals not finished yet: the current one and those queued.
@@ -462,6 +502,40 @@ mod tests {
             abort_reason: EnumField::new(reason),
             ..Default::default()
         }
+    }
+
+    #[test]
+    fn a_resumed_mission_keeps_its_outcomes_and_replans_the_current_goal_under_its_index() {
+        let mut m = Mission::new(5.0, 2);
+        let ids: Vec<u64> = (1..=3).map(|k| m.push(goal(k as f64))).collect();
+        m.tick(0.0);
+        m.planned(&path(ids[0], 10, PlanFailure::None));
+        m.behavior(
+            1.0,
+            &status(ids[0], BehaviorKind::FollowPath, BehaviorState::Succeeded),
+        );
+        m.tick(2.0);
+        m.planned(&path(ids[1], 11, PlanFailure::None));
+        // The executive dies here, driving goal 2 of 3.
+        let snap = m.snapshot();
+        assert_eq!(snap.pending.len(), 2);
+        let mut r = Mission::resume(snap.clone(), 5.0, 2);
+        assert_eq!(r.snapshot(), snap, "nothing lost in the round trip");
+        assert_eq!(r.outcomes().len(), 1);
+        // Its current goal is planned again, under the same id and index.
+        match r.tick(10.0)[..] {
+            [Action::Plan { goal, reason }] => {
+                assert_eq!((goal.goal_id, reason), (ids[1], PlanReason::NewGoal));
+            }
+            ref other => panic!("{other:?}"),
+        }
+        let st = r.status();
+        assert_eq!(
+            (st.goal_id, st.goal_index, st.n_goals, st.n_succeeded),
+            (ids[1], 1, 3, 1)
+        );
+        // A new goal gets a fresh id, not one of the mission's.
+        assert_eq!(r.push(goal(9.0)), 4);
     }
 
     #[test]

@@ -4,14 +4,14 @@
 
 use std::time::Duration;
 
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use strata_interfaces::catalogue::{
     BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, GOAL_VERDICT, MISSION_STATUS,
     NAVIGATION_EVENTS, PLAN, POSE,
 };
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, Goal, GoalHistory, GoalKind, GoalRecord, GoalVerdict,
-    MissionState, MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
+    MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
 };
 use strata_interfaces::{EnumField, Flag, Text};
 use strata_runtime::config::FileError;
@@ -19,11 +19,12 @@ use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::node::PendingRequest;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
+use crate::journal::Journal;
 use crate::mission::{Action, GoalSpec, Mission};
 use crate::replan::ReplanConfig;
 
 /// One goal of the manifest's mission.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields)]
 pub struct GoalConfig {
     /// Target x, metres (map frame).
@@ -213,6 +214,59 @@ fn history_message(m: &Mission, status: &MissionStatus) -> GoalHistory {
     msg
 }
 
+/// The mission: from the journal at `path` when there is one for this manifest's mission,
+/// else the manifest's goals. A journal that cannot be read, or that belongs to another
+/// mission, is set aside (kept as `<path>.unreadable`) and the mission starts afresh.
+fn load_mission(config: &Config, path: &std::path::Path) -> Mission {
+    let fresh = || {
+        let mut m = Mission::new(config.plan_timeout_ms as f64 * 1e-3, config.plan_attempts);
+        for g in &config.goals {
+            m.push(config.goal_spec(g));
+        }
+        tracing::info!(goals = config.goals.len(), "mission loaded");
+        m
+    };
+    let bytes = match std::fs::read(path) {
+        Ok(b) => b,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return fresh(),
+        Err(e) => {
+            tracing::warn!(path = %path.display(), error = %e, "mission journal unreadable; starting the mission afresh");
+            return fresh();
+        }
+    };
+    let resumed = Journal::parse(&bytes).and_then(|j| {
+        if j.manifest_goals != config.goals {
+            return Err("it is of another mission (the manifest's goals changed)".into());
+        }
+        j.snapshot()
+    });
+    match resumed {
+        Ok(snapshot) => {
+            tracing::info!(
+                path = %path.display(),
+                ended = snapshot.outcomes.len(),
+                pending = snapshot.pending.len(),
+                "resuming the mission from its journal"
+            );
+            Mission::resume(
+                snapshot,
+                config.plan_timeout_ms as f64 * 1e-3,
+                config.plan_attempts,
+            )
+        }
+        Err(why) => {
+            let aside = strata_runtime::state::set_aside(path);
+            tracing::warn!(
+                path = %path.display(),
+                reason = %why,
+                set_aside = ?aside.as_ref().map(|p| p.display().to_string()),
+                "mission journal not used; starting the mission afresh"
+            );
+            fresh()
+        }
+    }
+}
+
 /// Runs the executive process until SIGTERM.
 pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let config = check_config(&ctx.process)?;
@@ -222,7 +276,6 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let status_pub = node.publisher(MISSION_STATUS)?;
     let history_pub = node.publisher(GOAL_HISTORY)?;
     let verdict_pub = node.publisher(GOAL_VERDICT)?;
-    let status_in = node.subscriber(MISSION_STATUS)?;
     let goals = node.subscriber(GOAL)?;
     let cancels = node.subscriber(CANCEL)?;
     let behavior = node.subscriber(BEHAVIOR_STATUS)?;
@@ -233,35 +286,12 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     exec.add_input(&goals, None);
     exec.add_input(&cancels, None);
 
-    let mut mission = Mission::new(config.plan_timeout_ms as f64 * 1e-3, config.plan_attempts);
-    // A restarted executive resumes where the mission was: goals its predecessor finished are
-    // not driven again.
-    let mut skip = 0usize;
-    // The latched status arrives within moments of opening the subscriber, if there is one.
-    let previous = strata_runtime::clock::wait_until(Duration::from_millis(300), || {
-        status_in.take_latest().ok().flatten()
-    });
-    drop(status_in);
-    if let Some(last) = previous {
-        let done = matches!(
-            last.state.get(),
-            Ok(MissionState::Succeeded | MissionState::Aborted | MissionState::Cancelled)
-        );
-        if last.n_goals > 0 {
-            skip = last.goal_index as usize + usize::from(done);
-            tracing::info!(
-                resumed_at = skip,
-                "resuming the mission of a previous executive"
-            );
-        }
-    }
-    for g in config.goals.iter().skip(skip) {
-        mission.push(config.goal_spec(g));
-    }
-    tracing::info!(
-        goals = config.goals.len() - skip.min(config.goals.len()),
-        "mission loaded"
-    );
+    // A restarted executive (or a restarted deployment, after its supervisor died) carries the
+    // mission on from its journal: ended goals stay ended and none is driven twice.
+    let journal_path = ctx.state_dir.join(strata_runtime::state::MISSION_JOURNAL);
+    let mut mission = load_mission(&config, &journal_path);
+    let mut written: Option<Journal> = None;
+    let mut journal_failing = false;
     let mut pose: Option<Pose2D> = None;
     let mut pending: Vec<PendingRequest<PlanRequest, PlanResponse>> = Vec::new();
     let mut last_status: Option<MissionStatus> = None;
@@ -380,6 +410,24 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             let _ = status_pub.publish(status);
             let _ = history_pub.publish(history_message(&mission, &status));
             last_status = Some(status);
+        }
+        let journal = Journal::of(&mission.snapshot(), &config.goals);
+        if written.as_ref() != Some(&journal) {
+            let bytes = serde_json::to_vec_pretty(&journal).unwrap_or_default();
+            match strata_runtime::state::write_atomic(&journal_path, &bytes) {
+                Ok(()) => {
+                    written = Some(journal);
+                    if std::mem::take(&mut journal_failing) {
+                        tracing::info!(path = %journal_path.display(), "mission journal written again");
+                    }
+                }
+                // Retried on the next cycle; said once, not every cycle.
+                Err(e) if !journal_failing => {
+                    journal_failing = true;
+                    tracing::warn!(path = %journal_path.display(), error = %e, "mission journal not written");
+                }
+                Err(_) => {}
+            }
         }
         Flow::Continue
     })?;

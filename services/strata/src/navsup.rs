@@ -8,7 +8,7 @@
 //! time, distance driven, closest approach and replans (from the simulator's ground truth,
 //! which navigation itself never reads), and the paths and trajectory for `--plot`.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use strata_behaviors::navigator::distance_to_path;
 use strata_executive::replan::{
     Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger,
@@ -26,7 +26,7 @@ use strata_runtime::node::{PendingRequest, SliceSubscriber};
 use strata_runtime::{Node, Publisher, Subscriber};
 
 /// How a goal ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Outcome {
     /// Reached.
@@ -59,7 +59,7 @@ impl Outcome {
 }
 
 /// Why a goal was aborted, in the summary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Reason {
     /// Not aborted.
@@ -108,7 +108,7 @@ impl Reason {
 }
 
 /// One goal's line in the summary.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoalReport {
     /// Index in the mission.
     pub index: u32,
@@ -120,20 +120,27 @@ pub struct GoalReport {
     pub time_s: f64,
     /// Distance driven, metres (ground truth).
     pub path_length_m: f64,
-    /// Smallest clearance between the footprint and any obstacle, metres (ground truth).
+    /// Smallest clearance between the footprint and any obstacle, metres (ground truth; null
+    /// in JSON when none was seen).
+    #[serde(deserialize_with = "nan_if_null")]
     pub min_clearance_m: f64,
     /// Replans it needed.
     pub replans: u32,
     /// The replans the supervisor asked for, by trigger.
     pub replan_triggers: ReplanTriggers,
     /// The planners whose paths it followed, in order of first use.
-    pub planners: Vec<&'static str>,
+    pub planners: Vec<String>,
     /// The local methods behaviors drove it with, in order of first use.
-    pub local_methods: Vec<&'static str>,
+    pub local_methods: Vec<String>,
+}
+
+/// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
 /// Replans asked for, by trigger.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct ReplanTriggers {
     /// The path was blocked.
     pub blocked: u32,
@@ -144,7 +151,7 @@ pub struct ReplanTriggers {
 }
 
 /// The mission summary `strata up --exit-when-done` prints.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct MissionSummary {
     /// Goals in order.
     pub goals: Vec<GoalReport>,
@@ -210,8 +217,8 @@ impl Active {
             min_clearance_m: self.min_clearance_m,
             replans,
             replan_triggers: self.triggers,
-            planners: self.planners.clone(),
-            local_methods: self.methods.clone(),
+            planners: self.planners.iter().map(|s| s.to_string()).collect(),
+            local_methods: self.methods.iter().map(|s| s.to_string()).collect(),
         }
     }
 }
@@ -235,6 +242,11 @@ pub struct NavSupervisor {
     last_truth: Option<GroundTruth>,
     last_eval_s: f64,
     reports: Vec<GoalReport>,
+    /// What earlier lives of the deployment recorded (after its supervisor died), and where
+    /// this life keeps its own record for the next.
+    earlier: MissionSummary,
+    record: Option<std::path::PathBuf>,
+    recorded: Option<MissionSummary>,
     n_goals: u32,
     mission_done: bool,
     track: Track,
@@ -297,9 +309,25 @@ fn abort_reason(f: Failure) -> AbortReason {
 }
 
 impl NavSupervisor {
-    /// Opens the ports on `node`.
-    pub fn new(node: &Node, config: ReplanConfig) -> anyhow::Result<Self> {
+    /// Opens the ports on `node`. With `record`, the summary so far is kept in that file (in
+    /// the deployment's state folder) and a mission resumed after the supervisor died starts
+    /// from what it says, so that the summary covers every life.
+    pub fn new(
+        node: &Node,
+        config: ReplanConfig,
+        record: Option<std::path::PathBuf>,
+    ) -> anyhow::Result<Self> {
+        let earlier = record
+            .as_deref()
+            .and_then(earlier_lives)
+            .unwrap_or(MissionSummary {
+                goals: Vec::new(),
+                collisions: 0,
+            });
         Ok(Self {
+            earlier,
+            record,
+            recorded: None,
             rules: ReplanRules::new(config),
             behavior: node.subscriber(BEHAVIOR_STATUS)?,
             mission: node.subscriber(MISSION_STATUS)?,
@@ -332,7 +360,7 @@ impl NavSupervisor {
     /// The summary so far. Goals the supervisor never saw running (cancelled while queued)
     /// are listed as cancelled.
     pub fn summary(&self) -> MissionSummary {
-        let mut goals = self.reports.clone();
+        let mut goals = self.recorded_goals();
         for index in 0..self.n_goals {
             if !goals.iter().any(|g| g.index == index) {
                 goals.push(GoalReport {
@@ -352,7 +380,48 @@ impl NavSupervisor {
         goals.sort_by_key(|g| g.index);
         MissionSummary {
             goals,
-            collisions: self.last_truth.map_or(0, |t| t.n_collisions),
+            collisions: self.collisions(),
+        }
+    }
+
+    /// The goals that ended, in this life and the earlier ones (a goal this life saw end
+    /// replaces an earlier life's line for it).
+    fn recorded_goals(&self) -> Vec<GoalReport> {
+        let mut goals: Vec<GoalReport> = self
+            .earlier
+            .goals
+            .iter()
+            .filter(|e| !self.reports.iter().any(|r| r.index == e.index))
+            .cloned()
+            .collect();
+        goals.extend(self.reports.iter().cloned());
+        goals
+    }
+
+    fn collisions(&self) -> u32 {
+        self.earlier.collisions + self.last_truth.map_or(0, |t| t.n_collisions)
+    }
+
+    /// Writes the record when it changed (a goal ended, a collision).
+    fn keep_record(&mut self) {
+        let Some(path) = &self.record else {
+            return;
+        };
+        let now = MissionSummary {
+            goals: self.recorded_goals(),
+            collisions: self.collisions(),
+        };
+        if self.recorded.as_ref() == Some(&now) {
+            return;
+        }
+        let bytes = serde_json::to_vec_pretty(&now).unwrap_or_default();
+        match strata_runtime::state::write_atomic(path, &bytes) {
+            Ok(()) => self.recorded = Some(now),
+            Err(e) => {
+                tracing::warn!(path = %path.display(), error = %e, "mission record not written");
+                // Not retried before the next change.
+                self.recorded = Some(now);
+            }
         }
     }
 
@@ -576,6 +645,11 @@ impl NavSupervisor {
 
     /// Reads everything new and applies the rules (at most every 100 ms).
     pub fn poll(&mut self, now_s: f64) {
+        self.read_and_apply(now_s);
+        self.keep_record();
+    }
+
+    fn read_and_apply(&mut self, now_s: f64) {
         let _ = self.map.for_each(|info, _| self.frame = Some(*info));
         if let Ok(Some(p)) = self.poses.take_latest() {
             self.pose = Some(p.pose);
@@ -663,6 +737,32 @@ impl NavSupervisor {
         };
         let d = self.rules.evaluate(now_s, obs);
         self.decide(d);
+    }
+}
+
+/// The record an earlier life of the deployment left at `path`, if the mission it belongs to is
+/// being resumed (its journal is still there); a record without a journal is stale and removed.
+fn earlier_lives(path: &std::path::Path) -> Option<MissionSummary> {
+    let bytes = std::fs::read(path).ok()?;
+    let journal = path.with_file_name(strata_runtime::state::MISSION_JOURNAL);
+    if !journal.exists() {
+        let _ = std::fs::remove_file(path);
+        return None;
+    }
+    match serde_json::from_slice::<MissionSummary>(&bytes) {
+        Ok(summary) => {
+            tracing::info!(
+                goals = summary.goals.len(),
+                collisions = summary.collisions,
+                "carrying on the mission record of an earlier life"
+            );
+            Some(summary)
+        }
+        Err(e) => {
+            tracing::warn!(path = %path.display(), error = %e, "mission record unreadable; set aside");
+            let _ = strata_runtime::state::set_aside(path);
+            None
+        }
     }
 }
 

@@ -275,6 +275,8 @@ struct Supervisor {
     n_dead_nodes_cleaned: u32,
     /// Environment the children get for `--robot-id` and `--zenoh-listen`.
     overrides: Vec<(&'static str, String)>,
+    /// The deployment's state folder (the mission journal and record).
+    state_dir: PathBuf,
 }
 
 impl Supervisor {
@@ -572,6 +574,13 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         manifest.time_scale = scale;
     }
     crate::services::check_manifest(&manifest)?;
+    // What must outlive the processes (the mission journal) lives here; the children learn it
+    // from the environment, as it follows `--prefix`.
+    let state_dir = manifest.state_dir_for(&manifest.prefix);
+    overrides.push((
+        strata_runtime::context::ENV_STATE_DIR,
+        state_dir.display().to_string(),
+    ));
     let replan = manifest
         .processes
         .iter()
@@ -634,8 +643,19 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         track: None,
         n_dead_nodes_cleaned: u32::try_from(cleanup.removed).unwrap_or(u32::MAX),
         overrides,
+        state_dir: state_dir.clone(),
     };
-    let result = run_loop(&mut sup);
+    // Whatever way the loop ends, a panic included, the children are stopped and the shared
+    // memory cleaned below.
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run_loop(&mut sup)))
+        .unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            Err(anyhow::anyhow!("the supervisor's loop panicked: {what}"))
+        });
     sup.stop_all();
     if let (Some(out), Some(track)) = (&options.plot, &sup.track) {
         let (grid, movers) = match &world {
@@ -673,6 +693,16 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         );
     } else if let Err(e) = iox::remove_all(&iox) {
         tracing::warn!(error = %e, "could not remove all shared memory of the deployment");
+    }
+    // A deployment that ended normally leaves no mission to resume; one that spent its restart
+    // budget or failed keeps its journal, so that the next `strata up` carries the mission on.
+    if matches!(
+        result,
+        Ok(Outcome::Stopped | Outcome::AllExited { .. } | Outcome::MissionDone { .. })
+    ) {
+        if let Err(e) = strata_runtime::state::clear(&state_dir) {
+            tracing::warn!(dir = %state_dir.display(), error = %e, "could not clear the state folder");
+        }
     }
     let outcome = result?;
     tracing::info!(?outcome, "deployment ended");
@@ -719,7 +749,11 @@ fn mover_tracks(movers: &[strata_core::world::Mover], end_s: f64) -> Vec<Vec<(f6
 fn run_loop(sup: &mut Supervisor) -> anyhow::Result<Outcome> {
     let node = Node::create(SUPERVISOR_NODE, &sup.iox, sup.clock)?;
     let mut nav = match sup.replan {
-        Some(config) => Some(NavSupervisor::new(&node, config)?),
+        Some(config) => Some(NavSupervisor::new(
+            &node,
+            config,
+            Some(sup.state_dir.join(strata_runtime::state::MISSION_RECORD)),
+        )?),
         None => None,
     };
     let result = supervise(sup, &node, nav.as_mut());

@@ -1,0 +1,102 @@
+//! What a deployment keeps on disk across the lives of its processes and of its supervisor:
+//! files in its state folder ([`crate::Manifest::state_dir_for`]), each written atomically.
+//!
+//! Today that is the executive's mission journal and the supervisor's record of the mission
+//! (for the summary over every life). The supervisor removes them when the
+//! deployment ends normally (stopped, or its mission done), so the next `strata up` starts
+//! afresh; after a crash or a SIGKILL it stays, and the next `strata up` resumes from it.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+/// The executive's mission journal, in the state folder.
+pub const MISSION_JOURNAL: &str = "mission.json";
+/// The supervisor's record of the mission (the summary so far, over every life).
+pub const MISSION_RECORD: &str = "mission-record.json";
+
+/// Writes `bytes` to `path` so that a reader (or the next life, after a crash or a power cut)
+/// finds either the old file or the new one whole: a temporary file beside it, flushed to disk,
+/// then renamed over it. Creates the folder if needed.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
+    let written = (|| {
+        let mut file = std::fs::File::create(&tmp)?;
+        file.write_all(bytes)?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        // The rename itself is durable once the folder is.
+        std::fs::File::open(dir)?.sync_all()
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written
+}
+
+/// Moves an unreadable file aside (`<name>.unreadable`), so it is neither used nor lost.
+pub fn set_aside(path: &Path) -> std::io::Result<PathBuf> {
+    let mut aside = path.as_os_str().to_owned();
+    aside.push(".unreadable");
+    let aside = PathBuf::from(aside);
+    std::fs::rename(path, &aside)?;
+    Ok(aside)
+}
+
+/// Removes what a normally ended deployment leaves in `dir` (the mission journal), and the
+/// folder itself if nothing else is in it. Missing files are not an error.
+pub fn clear(dir: &Path) -> std::io::Result<()> {
+    for name in [MISSION_JOURNAL, MISSION_RECORD] {
+        match std::fs::remove_file(dir.join(name)) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+            _ => {}
+        }
+    }
+    // Fails when the folder holds something else, or is already gone: both fine.
+    let _ = std::fs::remove_dir(dir);
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(tag: &str) -> PathBuf {
+        let dir =
+            std::env::temp_dir().join(format!("strata-state-test-{tag}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
+    #[test]
+    fn an_atomic_write_replaces_the_file_whole_and_leaves_no_temporary() {
+        let dir = scratch("write");
+        let path = dir.join(MISSION_JOURNAL);
+        write_atomic(&path, b"first").unwrap();
+        write_atomic(&path, b"second, longer").unwrap();
+        assert_eq!(std::fs::read(&path).unwrap(), b"second, longer");
+        let names: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().collect();
+        assert_eq!(names.len(), 1, "{names:?}");
+        clear(&dir).unwrap();
+        assert!(!dir.exists());
+        // Clearing twice is fine.
+        clear(&dir).unwrap();
+    }
+
+    #[test]
+    fn clearing_keeps_a_folder_that_holds_other_things_and_unreadable_files_are_set_aside() {
+        let dir = scratch("keep");
+        let path = dir.join(MISSION_JOURNAL);
+        write_atomic(&path, b"{ not json").unwrap();
+        let aside = set_aside(&path).unwrap();
+        assert!(aside.exists() && !path.exists());
+        clear(&dir).unwrap();
+        assert!(dir.exists(), "the set-aside file keeps the folder");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}
