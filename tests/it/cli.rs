@@ -296,6 +296,45 @@ fn bench_motion_reports_the_control_period() {
 }
 
 #[test]
+fn bench_updown_starts_and_stops_a_deployment_and_leaves_nothing_behind() {
+    let _serial = serial();
+    let manifest = repo_root().join("deploy/robot.toml");
+    let bad = strata(&["bench", "updown", "--cycles", "0"], None);
+    assert!(!bad.status.success());
+    assert!(
+        String::from_utf8_lossy(&bad.stderr).contains("--cycles must be between 1 and 100000"),
+        "{}",
+        String::from_utf8_lossy(&bad.stderr)
+    );
+    let v = strata_json(&[
+        "bench",
+        "updown",
+        "--manifest",
+        manifest.to_str().unwrap(),
+        "--cycles",
+        "3",
+        "--json",
+    ]);
+    assert_eq!(v["cycles"], 3, "{v}");
+    assert_eq!(v["processes"], 6, "{v}");
+    for leak in [
+        "unclean_stops",
+        "leaked_processes",
+        "leaked_shm_files",
+        "leaked_root_dirs",
+    ] {
+        assert_eq!(v[leak], 0, "{leak}: {v}");
+    }
+    for phase in ["ready", "stop", "cycle"] {
+        let (p50, p99) = (
+            v[phase]["p50_ms"].as_f64().unwrap(),
+            v[phase]["p99_ms"].as_f64().unwrap(),
+        );
+        assert!(p50 > 0.0 && p99 >= p50, "{phase}: {v}");
+    }
+}
+
+#[test]
 fn bench_paths_times_every_planner_on_a_world() {
     let _serial = serial();
     let world = repo_root().join("deploy/worlds/arena.toml");

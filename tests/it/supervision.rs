@@ -183,3 +183,63 @@ fn a_second_deployment_on_a_live_prefix_is_refused() {
     assert!(d.stop().success());
     d.assert_clean();
 }
+
+/// `strata up … 2>&1 | head -3`: the reader of the deployment's output goes away, and logging
+/// must not stop the robot. The deployment runs on, restarts what dies, and stops clean.
+#[test]
+fn a_closed_log_pipe_does_not_stop_the_deployment() {
+    use std::io::{BufRead, BufReader};
+    use std::process::{Command, Stdio};
+    let _serial = serial();
+    let prefix = unique("pipe");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("manifest.toml");
+    std::fs::write(
+        &manifest,
+        manifest_text("pipe", &prefix, 1.0, "", SIM_AND_TELEOP),
+    )
+    .unwrap();
+    // One pipe for both, as `2>&1 |` makes.
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    let up = Command::new(STRATA)
+        .arg("up")
+        .arg(&manifest)
+        .args(["--prefix", &prefix])
+        .env("STRATA_LOG", "info")
+        .stdin(Stdio::null())
+        .stdout(writer.try_clone().unwrap())
+        .stderr(writer)
+        .spawn()
+        .expect("start strata up");
+    let mut lines = BufReader::new(reader).lines();
+    for _ in 0..3 {
+        lines.next().expect("a line").expect("readable");
+    }
+    // `head` exits: nobody reads any more.
+    drop(lines);
+    let mut d = Deployment {
+        iox: strata_runtime::iox::IoxConfig::for_prefix(&prefix).unwrap(),
+        dir,
+        manifest,
+        prefix,
+        child: Some(up),
+    };
+    let health = d.wait_running(UP);
+    let teleop = process(&health, "teleop").pid;
+    // It still supervises (a restart logs plenty into the closed pipe) ...
+    signal(teleop, libc::SIGKILL);
+    let restarted = d.wait_health(UP, |h| {
+        let p = process(h, "teleop");
+        p.n_restarts == 1 && p.state.get() == Ok(SupervisedState::Running)
+    });
+    assert!(restarted.is_some(), "teleop was not restarted");
+    let up = d.child.as_mut().unwrap();
+    assert!(
+        wait_exit(up, Duration::from_secs(2)).is_none(),
+        "strata up died"
+    );
+    // ... and stops clean.
+    let status = d.stop();
+    assert!(status.success(), "exit {status:?}");
+    d.assert_clean();
+}

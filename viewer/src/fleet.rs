@@ -122,6 +122,23 @@ impl Fleet {
         }
     }
 
+    /// The robots whose token is present and that have not yet sent each of `topics`, with the
+    /// topics they lack.
+    pub fn lacking<'t>(&self, topics: &[&'t str]) -> Vec<(String, Vec<&'t str>)> {
+        self.robots
+            .iter()
+            .filter(|(_, r)| r.alive)
+            .filter_map(|(id, r)| {
+                let missing: Vec<&'t str> = topics
+                    .iter()
+                    .copied()
+                    .filter(|t| !r.arrivals.contains_key(*t))
+                    .collect();
+                (!missing.is_empty()).then(|| (id.clone(), missing))
+            })
+            .collect()
+    }
+
     /// Whether a robot is known.
     pub fn knows(&self, robot_id: &str) -> bool {
         self.robots.contains_key(robot_id)
@@ -246,5 +263,20 @@ mod tests {
         assert_eq!(ids, ["r1", "r2"]);
         // Seen but never alive: offline.
         assert_eq!(f.report(0).robots[1].presence, Presence::Offline);
+    }
+
+    #[test]
+    fn a_live_robot_lacking_latched_topics_is_listed_with_them() {
+        let mut f = Fleet::default();
+        f.on_alive("a", true, 0);
+        f.on_sample("a", "map", 0);
+        f.on_alive("gone", false, 0);
+        assert_eq!(
+            f.lacking(&["map", "path", "health"]),
+            vec![("a".to_string(), vec!["path", "health"])]
+        );
+        f.on_sample("a", "path", 1);
+        f.on_sample("a", "health", 1);
+        assert!(f.lacking(&["map", "path", "health"]).is_empty());
     }
 }

@@ -490,7 +490,19 @@ impl View {
 
     /// Asks a robot's bridge for its latched state (replies come back as samples).
     fn ask_latched(&self, robot_id: &str) {
-        for topic in LATCHED {
+        self.ask(robot_id, LATCHED);
+    }
+
+    /// Asks again for the latched topics a live robot has not sent yet: the first answer may
+    /// have come before the robot had them (a planner still loading its map), or been lost.
+    fn ask_lacking(&self) {
+        for (robot_id, topics) in self.fleet.lacking(LATCHED) {
+            self.ask(&robot_id, &topics);
+        }
+    }
+
+    fn ask(&self, robot_id: &str, topics: &[&str]) {
+        for topic in topics {
             let inbox = self.inbox.clone();
             let asked = self
                 .session
@@ -664,6 +676,7 @@ fn view_loop(
     on_presence: &mut dyn FnMut(&RobotEntry),
 ) {
     let mut last_fleet_ns = 0u64;
+    let mut last_ask_ns = 0u64;
     while !stop() {
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok(event) => view.on_event(event),
@@ -676,6 +689,10 @@ fn view_loop(
             for robot in view.publish_fleet() {
                 on_presence(&robot);
             }
+        }
+        if now.saturating_sub(last_ask_ns) >= 2_000_000_000 {
+            last_ask_ns = now;
+            view.ask_lacking();
         }
     }
 }

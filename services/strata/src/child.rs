@@ -27,7 +27,13 @@ impl Running {
     }
 
     /// Stops it with SIGINT (SIGKILL after 20 s).
-    pub fn stop(mut self) -> anyhow::Result<()> {
+    pub fn stop(self) -> anyhow::Result<()> {
+        self.stop_and_inspect().map(|_| ())
+    }
+
+    /// Stops it as [`Running::stop`] does, and says what it left behind before this cleans it
+    /// up: whether it exited by itself, and its shared-memory files and root folder.
+    pub fn stop_and_inspect(mut self) -> anyhow::Result<Leftovers> {
         // SAFETY: plain syscall.
         unsafe {
             libc::kill(self.child.id() as libc::pid_t, libc::SIGINT);
@@ -35,12 +41,28 @@ impl Running {
         let status = wait_until(Duration::from_secs(20), || {
             self.child.try_wait().ok().flatten()
         });
+        let exited = status.is_some_and(|s| s.success());
         if status.is_none() {
             let _ = self.child.kill();
             let _ = self.child.wait();
         }
-        Ok(())
+        Ok(Leftovers {
+            exited_cleanly: exited,
+            shm_files: iox::shm_files(self.iox.prefix()).len(),
+            root_dir: self.iox.root_dir().exists(),
+        })
     }
+}
+
+/// What a stopped deployment left behind (before [`Running`]'s own cleanup).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Leftovers {
+    /// `strata up` exited with status 0 within 20 s of SIGINT.
+    pub exited_cleanly: bool,
+    /// Its shared-memory files still in `/dev/shm`.
+    pub shm_files: usize,
+    /// Its iceoryx2 root folder still exists.
+    pub root_dir: bool,
 }
 
 impl Drop for Running {

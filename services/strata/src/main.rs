@@ -8,6 +8,7 @@ mod bench_ipc;
 mod bench_isolation;
 mod bench_motion;
 mod bench_paths;
+mod bench_updown;
 mod calibrate;
 mod calibrate_sim;
 mod child;
@@ -273,6 +274,9 @@ enum BenchCommand {
     /// cycle with no bridge, with a viewer, with the viewer SIGSTOPped and with its link cut
     /// (network namespaces: needs root), and how soon the viewer is live after the link is back.
     Isolation(bench_isolation::Options),
+    /// Start a deployment until every process is ready and stop it, N times: time to ready,
+    /// to stop and per cycle (p50 / p99 / max), and processes and shared memory left behind.
+    Updown(bench_updown::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -597,6 +601,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
                 BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
                 BenchCommand::Isolation(options) => bench_isolation::run(&options)?,
+                BenchCommand::Updown(options) => bench_updown::run(&options)?,
                 BenchCommand::Planner(options) => plan::bench(&options)?,
                 BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
