@@ -63,12 +63,24 @@ pub struct SupervisorConfig {
     pub heartbeat_timeout_ms: u64,
     /// How long a process gets to exit after SIGTERM before SIGKILL (wall time).
     pub stop_timeout_ms: u64,
-    /// Restarts allowed within `restart_window_s` before the supervisor gives up.
+    /// Restarts allowed per process within `restart_window_s`; one more is a crash loop and
+    /// the supervisor gives up (emergency stop, shutdown).
     pub max_restarts: u32,
+    /// Restarts allowed for the whole deployment within `restart_window_s` (default: three
+    /// times `max_restarts`); one more is a systemic fault and the supervisor gives up.
+    pub max_restarts_total: Option<u32>,
     /// The restart budget's window, deployment seconds.
     pub restart_window_s: f64,
     /// Wait before restarting a process, deployment time.
     pub restart_delay_ms: u64,
+}
+
+impl SupervisorConfig {
+    /// The deployment-wide restart budget: `max_restarts_total`, or three per-process budgets.
+    pub fn total_restarts(&self) -> u32 {
+        self.max_restarts_total
+            .unwrap_or(self.max_restarts.saturating_mul(3))
+    }
 }
 
 impl Default for SupervisorConfig {
@@ -78,6 +90,7 @@ impl Default for SupervisorConfig {
             heartbeat_timeout_ms: 1_000,
             stop_timeout_ms: 3_000,
             max_restarts: 5,
+            max_restarts_total: None,
             restart_window_s: 60.0,
             restart_delay_ms: 100,
         }

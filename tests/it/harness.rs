@@ -181,6 +181,8 @@ impl Deployment {
             .arg("--prefix")
             .arg(&prefix)
             .env("STRATA_LOG", "info")
+            // The default state folder (the mission journal) inside the test's own folder.
+            .env("XDG_STATE_HOME", dir.0.join("state-home"))
             .stdin(Stdio::null())
             .stdout(log.try_clone().expect("log"))
             .stderr(log)

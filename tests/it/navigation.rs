@@ -57,6 +57,8 @@ fn start_mission_at(
         .args(["--exit-when-done", "--json"])
         .args(extra)
         .env("STRATA_LOG", "info")
+        // The default state folder (the mission journal) inside the test's own folder.
+        .env("XDG_STATE_HOME", dir.0.join("state-home"))
         .stdin(Stdio::null())
         .stdout(stdout)
         .stderr(stderr)
@@ -444,6 +446,29 @@ fn wait_driving(prefix: &str, index: u64, log: &dyn Fn() -> String) {
     );
 }
 
+/// Waits for the mission to end and checks its summary: each goal of the four once, in order,
+/// all reached, nothing hit; and the state folder cleared (the mission is done).
+fn assert_whole_mission(up: &mut std::process::Child, dir: &TempDir) {
+    let status = wait_exit(up, Duration::from_secs(300)).unwrap_or_else(|| {
+        signal(up.id(), libc::SIGKILL);
+        panic!("the mission did not end; log:\n{}", log_of(dir))
+    });
+    let summary = summary_of(dir);
+    let goals = summary["goals"].as_array().unwrap();
+    let indices: Vec<u64> = goals.iter().map(|g| g["index"].as_u64().unwrap()).collect();
+    assert_eq!(indices, [0, 1, 2, 3], "{summary}\n{}", log_of(dir));
+    for g in goals {
+        assert_eq!(g["outcome"], "succeeded", "{g}\n{}", log_of(dir));
+        assert!(g["path_length_m"].as_f64().unwrap() > 0.5, "{g}");
+    }
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    assert!(status.success(), "exit {status:?}");
+    assert!(
+        !dir.0.join("state").exists(),
+        "the journal and record are gone once the mission is done"
+    );
+}
+
 fn journal_in(dir: &TempDir) -> Option<serde_json::Value> {
     let text = std::fs::read_to_string(dir.0.join("state/mission.json")).ok()?;
     serde_json::from_str(&text).ok()
@@ -471,22 +496,7 @@ fn a_killed_executive_carries_the_mission_on_from_its_journal() {
         .unwrap() as u32;
     signal(executive, libc::SIGKILL);
 
-    let status = wait_exit(&mut up, Duration::from_secs(300)).unwrap_or_else(|| {
-        signal(up.id(), libc::SIGKILL);
-        panic!("the mission did not end; log:\n{}", log())
-    });
-    let summary = summary_of(&dir);
-    // Each goal once, in order, all reached: the kill cost the mission only time.
-    let goals = summary["goals"].as_array().unwrap();
-    let indices: Vec<u64> = goals.iter().map(|g| g["index"].as_u64().unwrap()).collect();
-    assert_eq!(indices, [0, 1, 2, 3], "{summary}\n{}", log());
-    for g in goals {
-        assert_eq!(g["outcome"], "succeeded", "{g}\n{}", log());
-    }
-    assert_eq!(summary["collisions"], 0, "{summary}");
-    assert!(status.success(), "exit {status:?}");
-    // A mission that ended leaves no journal behind.
-    assert!(journal_in(&dir).is_none() && !dir.0.join("state").exists());
+    assert_whole_mission(&mut up, &dir);
 }
 
 #[test]
@@ -505,28 +515,10 @@ fn after_strata_up_is_killed_the_next_up_resumes_the_mission_from_its_journal() 
         "{journal}"
     );
 
-    // The second life: the same manifest and prefix, as after a power cycle.
+    // The second life: the same manifest and prefix, as after a power cycle. Its summary
+    // covers both lives: the goals the first one finished keep the figures it measured.
     let mut up = start_mission(&dir, &manifest, &prefix, &[]);
-    let status = wait_exit(&mut up, Duration::from_secs(300)).unwrap_or_else(|| {
-        signal(up.id(), libc::SIGKILL);
-        panic!("the second life did not end; log:\n{}", log())
-    });
-    let summary = summary_of(&dir);
-    let goals = summary["goals"].as_array().unwrap();
-    let indices: Vec<u64> = goals.iter().map(|g| g["index"].as_u64().unwrap()).collect();
-    // The summary covers both lives: each goal once, none lost, none repeated, all reached;
-    // the goals the first life finished keep the figures it measured.
-    assert_eq!(indices, [0, 1, 2, 3], "{summary}\n{}", log());
-    for g in goals {
-        assert_eq!(g["outcome"], "succeeded", "{g}\n{}", log());
-        assert!(g["path_length_m"].as_f64().unwrap() > 0.5, "{g}");
-    }
-    assert_eq!(summary["collisions"], 0, "{summary}");
-    assert!(status.success(), "exit {status:?}");
-    assert!(
-        !dir.0.join("state").exists(),
-        "the journal and record are gone once the mission is done"
-    );
+    assert_whole_mission(&mut up, &dir);
     let iox = strata_runtime::iox::IoxConfig::for_prefix(&prefix).expect("prefix");
     assert!(
         strata_runtime::iox::shm_files(&prefix).is_empty() && !iox.root_dir().exists(),

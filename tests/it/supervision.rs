@@ -127,6 +127,44 @@ fn spent_restart_budget_stops_the_deployment() {
 }
 
 #[test]
+fn independent_faults_in_different_processes_do_not_spend_the_budget() {
+    let _serial = serial();
+    // Two restarts per process: sim, teleop, sim, teleop is two each, not a crash loop (and
+    // four in all, under the deployment's default of three budgets).
+    let mut d = Deployment::start(
+        "faults",
+        2.0,
+        "max_restarts = 2\nrestart_window_s = 600.0\nrestart_delay_ms = 10",
+        SIM_AND_TELEOP,
+    );
+    let mut health = d.wait_running(UP);
+    for (round, name) in ["sim", "teleop", "sim", "teleop"].iter().enumerate() {
+        let before = *process(&health, name);
+        signal(before.pid, libc::SIGKILL);
+        health = d
+            .wait_health(UP, |h| {
+                let p = process(h, name);
+                p.n_restarts == before.n_restarts + 1
+                    && p.pid != before.pid
+                    && h.processes
+                        .as_slice()
+                        .unwrap()
+                        .iter()
+                        .all(|p| p.state.get() == Ok(SupervisedState::Running))
+            })
+            .unwrap_or_else(|| panic!("{name} not restarted in round {round}; log:\n{}", d.log()));
+    }
+    assert_eq!(process(&health, "sim").n_restarts, 2);
+    assert_eq!(process(&health, "teleop").n_restarts, 2);
+    assert!(
+        d.stop().success(),
+        "the deployment ran on; log:\n{}",
+        d.log()
+    );
+    d.assert_clean();
+}
+
+#[test]
 fn supervisor_crash_takes_children_along_and_next_up_cleans() {
     let _serial = serial();
     let mut d = Deployment::start("crash", 2.0, "", SIM_AND_TELEOP);

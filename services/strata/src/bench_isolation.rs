@@ -25,14 +25,13 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use iceoryx2::prelude::*;
 use serde::Serialize;
-use strata_interfaces::catalogue::{HEALTH, LOCAL_TRAJECTORY, WHEEL_CMD};
-use strata_interfaces::msg::SupervisedState;
+use strata_interfaces::catalogue::{LOCAL_TRAJECTORY, WHEEL_CMD};
 use strata_runtime::clock::{monotonic_ns, wait_until, Stopwatch};
 use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
 
 use crate::bench_ipc::percentile;
-use crate::child::{load_with_motion, start_in, Running};
+use crate::child::{load_with_motion, start_in, wait_all_running, Running};
 
 /// Options of `strata bench isolation`.
 #[derive(Debug, Clone, clap::Args)]
@@ -379,18 +378,7 @@ fn measure_state(
 }
 
 fn wait_up(node: &Node, running: &Running) -> anyhow::Result<()> {
-    let health = node.subscriber(HEALTH)?;
-    let up = wait_until(Duration::from_secs(30), || {
-        health.take_latest().ok().flatten().filter(|h| {
-            h.processes.as_slice().is_ok_and(|ps| {
-                !ps.is_empty()
-                    && ps
-                        .iter()
-                        .all(|p| p.state.get() == Ok(SupervisedState::Running))
-            })
-        })
-    });
-    if up.is_none() {
+    if wait_all_running(node, None, Duration::from_secs(30))?.is_none() {
         bail!(
             "the deployment did not come up; its log:\n{}",
             running.log_text()

@@ -69,16 +69,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         )?;
         let sub = node.subscriber(WHEEL_CMD)?;
         let health = node.subscriber(HEALTH)?;
-        let up = wait_until(Duration::from_secs(30), || {
-            health.take_latest().ok().flatten().filter(|h| {
-                h.processes.as_slice().is_ok_and(|ps| {
-                    !ps.is_empty()
-                        && ps.iter().all(|p| {
-                            p.state.get() == Ok(strata_interfaces::msg::SupervisedState::Running)
-                        })
-                })
-            })
-        });
+        let up = crate::child::wait_all_running(&node, None, Duration::from_secs(30))?;
         if up.is_none() {
             bail!(
                 "the deployment did not come up; its log:\n{}",

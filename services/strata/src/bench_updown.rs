@@ -8,13 +8,11 @@ use std::time::Duration;
 
 use anyhow::bail;
 use serde::Serialize;
-use strata_interfaces::catalogue::HEALTH;
-use strata_interfaces::msg::SupervisedState;
-use strata_runtime::clock::{wait_until, Stopwatch};
+use strata_runtime::clock::Stopwatch;
 use strata_runtime::{signals, Clock, Node};
 
 use crate::bench_ipc::percentile;
-use crate::child::start;
+use crate::child::{start, wait_all_running};
 
 /// Options of `strata bench updown`.
 #[derive(Debug, Clone, clap::Args)]
@@ -117,16 +115,11 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 &running.iox,
                 Clock::start(1.0)?,
             )?;
-            let health = node.subscriber(HEALTH)?;
-            let pids = wait_until(Duration::from_secs(60), || {
-                let h = health.take_latest().ok().flatten()?;
-                let ps = h.processes.as_slice().ok()?;
-                (ps.len() == manifest.processes.len()
-                    && ps
-                        .iter()
-                        .all(|p| p.state.get() == Ok(SupervisedState::Running)))
-                .then(|| ps.iter().map(|p| p.pid).collect::<Vec<u32>>())
-            });
+            let pids = wait_all_running(
+                &node,
+                Some(manifest.processes.len()),
+                Duration::from_secs(60),
+            )?;
             let Some(pids) = pids else {
                 bail!(
                     "the deployment did not come up; its log:\n{}",
@@ -135,7 +128,6 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             };
             let up = watch.elapsed();
             // Our node goes first, or the supervisor leaves the shared memory to it.
-            drop(health);
             drop(node);
             let left = running.stop_and_inspect()?;
             let total = watch.elapsed();

@@ -54,6 +54,27 @@ impl Running {
     }
 }
 
+/// Waits until the deployment's `health` lists `n` processes (any number when `None`), every
+/// one running; returns their pids.
+pub fn wait_all_running(
+    node: &strata_runtime::Node,
+    n: Option<usize>,
+    timeout: Duration,
+) -> anyhow::Result<Option<Vec<u32>>> {
+    use strata_interfaces::msg::SupervisedState;
+    let health = node.subscriber(strata_interfaces::catalogue::HEALTH)?;
+    Ok(wait_until(timeout, || {
+        let h = health.take_latest().ok().flatten()?;
+        let ps = h.processes.as_slice().ok()?;
+        (!ps.is_empty()
+            && n.is_none_or(|n| ps.len() == n)
+            && ps
+                .iter()
+                .all(|p| p.state.get() == Ok(SupervisedState::Running)))
+        .then(|| ps.iter().map(|p| p.pid).collect())
+    }))
+}
+
 /// What a stopped deployment left behind (before [`Running`]'s own cleanup).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Leftovers {
@@ -112,6 +133,8 @@ pub fn start_in(
         .arg(prefix)
         .arg("--zenoh-listen")
         .arg(listen)
+        // Its state folder (the mission journal) inside `dir`, which the caller removes.
+        .env("XDG_STATE_HOME", dir.join("state"))
         .stdin(Stdio::null())
         .stdout(file.try_clone()?)
         .stderr(file)

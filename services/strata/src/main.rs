@@ -9,6 +9,7 @@ mod bench_isolation;
 mod bench_motion;
 mod bench_paths;
 mod bench_updown;
+mod budget;
 mod calibrate;
 mod calibrate_sim;
 mod child;

@@ -11,7 +11,6 @@
 //!   groups, so a terminal's Ctrl-C reaches only the supervisor, which stops them in reverse
 //!   order and then removes everything the deployment left in shared memory.
 
-use std::collections::VecDeque;
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -37,6 +36,7 @@ use strata_runtime::manifest::{Manifest, ProcessSpec, RestartPolicy};
 use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
 
+use crate::budget::{RestartBudget, Spent};
 use crate::navsup::{MissionSummary, NavSupervisor, Track};
 
 /// The supervisor's iceoryx2 node name; one live node of this name marks a prefix in use.
@@ -265,7 +265,7 @@ struct Supervisor {
     clock: Clock,
     iox: IoxConfig,
     procs: Vec<Supervised>,
-    restart_times_ns: VecDeque<u64>,
+    budget: RestartBudget,
     /// The executive's replanning rules, when the deployment has an executive.
     replan: Option<ReplanConfig>,
     exit_when_done: bool,
@@ -339,18 +339,31 @@ impl Supervisor {
         }
     }
 
-    /// Records a restart; false when the budget is spent.
-    fn spend_restart(&mut self, now: u64) -> bool {
-        let window_ns = (self.manifest.supervisor.restart_window_s * 1e9) as u64;
-        while self
-            .restart_times_ns
-            .front()
-            .is_some_and(|&t| now.saturating_sub(t) > window_ns)
-        {
-            self.restart_times_ns.pop_front();
+    /// Records a restart of `process`; false when it spends the budget (said why).
+    fn spend_restart(&mut self, process: &str, now: u64) -> bool {
+        match self.budget.spend(process, now) {
+            Ok(()) => true,
+            Err(spent) => {
+                let s = &self.manifest.supervisor;
+                match spent {
+                    Spent::CrashLoop { restarts } => tracing::error!(
+                        process,
+                        restarts,
+                        max_restarts = s.max_restarts,
+                        window_s = s.restart_window_s,
+                        "crash loop: the process keeps failing"
+                    ),
+                    Spent::Systemic { restarts } => tracing::error!(
+                        process,
+                        restarts,
+                        max_restarts_total = s.total_restarts(),
+                        window_s = s.restart_window_s,
+                        "systemic fault: too many processes keep failing"
+                    ),
+                }
+                false
+            }
         }
-        self.restart_times_ns.push_back(now);
-        self.restart_times_ns.len() as u32 <= self.manifest.supervisor.max_restarts
     }
 
     /// Reaps exits, detects hangs and missed startup deadlines, schedules restarts.
@@ -426,7 +439,7 @@ impl Supervisor {
                     continue;
                 }
                 let name = p.spec.name.clone();
-                if !self.spend_restart(now) {
+                if !self.spend_restart(&name, now) {
                     self.procs[i].state = SupervisedState::Failed;
                     return Some(name);
                 }
@@ -632,12 +645,17 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         .cloned()
         .map(Supervised::new)
         .collect();
+    let budget = RestartBudget::new(
+        manifest.supervisor.max_restarts,
+        manifest.supervisor.total_restarts(),
+        (manifest.supervisor.restart_window_s * 1e9) as u64,
+    );
     let mut sup = Supervisor {
         manifest,
         clock,
         iox: iox.clone(),
         procs,
-        restart_times_ns: VecDeque::new(),
+        budget,
         replan,
         exit_when_done: options.exit_when_done,
         track: None,
@@ -807,8 +825,6 @@ fn supervise(
         if let Some(process) = sup.watch() {
             tracing::error!(
                 process = %process,
-                max_restarts = sup.manifest.supervisor.max_restarts,
-                window_s = sup.manifest.supervisor.restart_window_s,
                 "restart budget spent: engaging the emergency stop and shutting down"
             );
             let _ = estop.publish(EmergencyStop {
