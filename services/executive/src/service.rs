@@ -290,7 +290,8 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     // mission on from its journal: ended goals stay ended and none is driven twice.
     let journal_path = ctx.state_dir.join(strata_runtime::state::MISSION_JOURNAL);
     let mut mission = load_mission(&config, &journal_path);
-    let mut written: Option<Journal> = None;
+    // The mission as last written: the journal is rewritten only when it changes.
+    let mut written: Option<crate::mission::Snapshot> = None;
     let mut journal_failing = false;
     let mut pose: Option<Pose2D> = None;
     let mut pending: Vec<PendingRequest<PlanRequest, PlanResponse>> = Vec::new();
@@ -411,12 +412,13 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             let _ = history_pub.publish(history_message(&mission, &status));
             last_status = Some(status);
         }
-        let journal = Journal::of(&mission.snapshot(), &config.goals);
-        if written.as_ref() != Some(&journal) {
+        let snapshot = mission.snapshot();
+        if written.as_ref() != Some(&snapshot) {
+            let journal = Journal::of(&snapshot, &config.goals);
             let bytes = serde_json::to_vec_pretty(&journal).unwrap_or_default();
             match strata_runtime::state::write_atomic(&journal_path, &bytes) {
                 Ok(()) => {
-                    written = Some(journal);
+                    written = Some(snapshot);
                     if std::mem::take(&mut journal_failing) {
                         tracing::info!(path = %journal_path.display(), "mission journal written again");
                     }

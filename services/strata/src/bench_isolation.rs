@@ -51,9 +51,6 @@ pub struct Options {
     /// One JSON object.
     #[arg(long)]
     pub json: bool,
-    /// The manifest's time scale (read from it).
-    #[arg(skip = 1.0)]
-    pub time_scale: f64,
 }
 
 /// A loop's period over one window, milliseconds (deployment time).
@@ -160,10 +157,6 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     }
     signals::install()?;
     let (manifest, _, _, _) = load_with_motion(&options.manifest)?;
-    let options = &Options {
-        time_scale: manifest.time_scale,
-        ..options.clone()
-    };
     let bridge = manifest
         .processes
         .iter()
@@ -182,7 +175,6 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     let dir = std::env::temp_dir().join(format!("strata-bench-isolation-{pid}"));
     std::fs::create_dir_all(&dir)?;
     let net = Namespaces::create(pid)?;
-    let listen = format!("tcp/{}:{}", Namespaces::ROBOT_ADDR, options.port);
     let mut states = Vec::new();
     let mut back_online: Vec<Option<f64>> = Vec::new();
     let runs = (0..options.rounds).flat_map(|r| State::ALL.into_iter().map(move |s| (r, s)));
@@ -202,7 +194,15 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 .with_file_name(format!(".bench-isolation-{pid}-{k}.toml"));
             std::fs::write(&copy, toml::to_string(doc)?)?;
             let prefix = format!("benchiso{pid}_{k}_");
-            let measured = measure_state(state, &copy, &dir, &prefix, &net, &listen, options);
+            let measured = measure_state(
+                state,
+                &copy,
+                &dir,
+                &prefix,
+                &net,
+                options,
+                manifest.time_scale,
+            );
             let _ = std::fs::remove_file(&copy);
             let (mut report, online) = measured?;
             report.round = round;
@@ -312,10 +312,11 @@ fn measure_state(
     dir: &Path,
     prefix: &str,
     net: &Namespaces,
-    listen: &str,
     options: &Options,
+    scale: f64,
 ) -> anyhow::Result<(StateReport, Option<f64>)> {
-    let running = start_in(manifest, dir, prefix, Some(&net.robot), listen)?;
+    let listen = format!("tcp/{}:{}", Namespaces::ROBOT_ADDR, options.port);
+    let running = start_in(manifest, dir, prefix, Some(&net.robot), &listen)?;
     let node = Node::create(
         &format!("bench-isolation-{}", std::process::id()),
         &running.iox,
@@ -364,7 +365,6 @@ fn measure_state(
     let log = running.log_text();
     running.stop()?;
     let (motion, behaviors) = windows?;
-    let scale = options.time_scale;
     let report = StateReport {
         state: state.name(),
         round: 0,
