@@ -164,8 +164,8 @@ impl ProcessContext {
         Ok(Node::create(&self.process.name, &self.iox, self.clock)?)
     }
 
-    /// How often the work loop beats (deployment time): five beats per heartbeat timeout, at
-    /// most every 100 ms.
+    /// How often the work loop beats (wall time, as the supervisor's deadline): five beats per
+    /// heartbeat timeout, at most every 100 ms.
     pub fn heartbeat_period(&self) -> Duration {
         let timeout = Duration::from_millis(self.manifest.supervisor.heartbeat_timeout_ms);
         (timeout / 5).min(Duration::from_millis(100))

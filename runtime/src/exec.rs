@@ -92,7 +92,8 @@ pub struct Executor<'a> {
 }
 
 impl<'a> Executor<'a> {
-    /// A loop for `node` that beats every `heartbeat_period` (deployment time).
+    /// A loop for `node` that beats every `heartbeat_period` (wall time, as the supervisor's
+    /// hang deadline).
     pub fn new(node: &'a Node, heartbeat_period: Duration) -> Result<Self, LoopError> {
         let heartbeat = node.publisher(HEARTBEAT)?;
         let log = node.publisher(LOG)?;
@@ -166,7 +167,7 @@ impl<'a> Executor<'a> {
             .create::<Ipc>()
             .map_err(|e| ws_err(&e))?;
         let heartbeat_guard = waitset
-            .attach_interval(clock.to_wall(self.heartbeat_period))
+            .attach_interval(self.heartbeat_period)
             .map_err(|e| ws_err(&e))?;
         let tick_wall = self.tick.map(|t| clock.to_wall(t));
         let tick_guard = match tick_wall {

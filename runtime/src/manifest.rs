@@ -53,13 +53,17 @@ fn one() -> f64 {
     1.0
 }
 
-/// `[supervisor]`: deadlines and the default restart budget.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+/// `[supervisor]`: deadlines, the restart budget and the restart groups.
+///
+/// Every deadline here is wall time: a loaded machine stalls a process for the same wall time
+/// whatever the deployment's time scale, so a test at 3x sees no false hangs.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SupervisorConfig {
-    /// A started process must report ready within this (deployment) time.
+    /// A started process must report ready within this.
     pub startup_timeout_ms: u64,
-    /// A process whose last heartbeat is older than this (deployment time) is hung.
+    /// A process whose last heartbeat is older than this is hung. Processes beat five times
+    /// per timeout (at most every 100 ms).
     pub heartbeat_timeout_ms: u64,
     /// How long a process gets to exit after SIGTERM before SIGKILL (wall time).
     pub stop_timeout_ms: u64,
@@ -69,10 +73,39 @@ pub struct SupervisorConfig {
     /// Restarts allowed for the whole deployment within `restart_window_s` (default: three
     /// times `max_restarts`); one more is a systemic fault and the supervisor gives up.
     pub max_restarts_total: Option<u32>,
-    /// The restart budget's window, deployment seconds.
+    /// The restart budget's window, seconds.
     pub restart_window_s: f64,
-    /// Wait before restarting a process, deployment time.
+    /// Wait before restarting a process.
     pub restart_delay_ms: u64,
+    /// `[[supervisor.group]]`: processes restarted together. A process in no group is restarted
+    /// alone (`one_for_one`).
+    #[serde(rename = "group")]
+    pub groups: Vec<GroupConfig>,
+}
+
+/// `[[supervisor.group]]`: a restart group, as an Erlang/OTP supervisor's children.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroupConfig {
+    /// The group's name, for logs.
+    pub name: String,
+    /// What else restarts when one member fails.
+    pub strategy: Strategy,
+    /// Its members, by process name.
+    pub processes: Vec<String>,
+}
+
+/// What restarts with a failed process (Erlang/OTP's restart strategies).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Strategy {
+    /// Only the failed process.
+    #[default]
+    OneForOne,
+    /// The failed process and the group's members started after it.
+    RestForOne,
+    /// Every member of the group.
+    OneForAll,
 }
 
 impl SupervisorConfig {
@@ -87,12 +120,13 @@ impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
             startup_timeout_ms: 10_000,
-            heartbeat_timeout_ms: 1_000,
+            heartbeat_timeout_ms: 500,
             stop_timeout_ms: 3_000,
             max_restarts: 5,
             max_restarts_total: None,
             restart_window_s: 60.0,
-            restart_delay_ms: 100,
+            restart_delay_ms: 10,
+            groups: Vec::new(),
         }
     }
 }
@@ -386,6 +420,28 @@ impl Manifest {
                     )
                     .at_key(format!("process[{i}].depends_on"));
                     e.line = find_line(&format!("\"{dep}\""));
+                    return Err(e);
+                }
+            }
+        }
+        let mut grouped: HashMap<&str, &str> = HashMap::new();
+        for (g, group) in raw.supervisor.groups.iter().enumerate() {
+            let key = format!("supervisor.group[{g}].processes");
+            for member in &group.processes {
+                let mut e = FileError::new(path, String::new()).at_key(key.clone());
+                e.line = find_line(&format!("\"{member}\""));
+                if !index_of.contains_key(member.as_str()) {
+                    e.message = format!(
+                        "restart group `{}` names unknown process `{member}`",
+                        group.name
+                    );
+                    return Err(e);
+                }
+                if let Some(other) = grouped.insert(member, &group.name) {
+                    e.message = format!(
+                        "process `{member}` is in two restart groups, `{other}` and `{}`",
+                        group.name
+                    );
                     return Err(e);
                 }
             }

@@ -130,3 +130,46 @@ fn bad_values_are_refused() {
     assert!(err.message.contains("unknown variant `sometimes`"), "{err}");
     assert_eq!(err.key.as_deref(), Some("process[1].restart"), "{err}");
 }
+
+#[test]
+fn restart_groups_are_read_and_checked() {
+    let group = |strategy: &str, members: &str| {
+        format!(
+            "{GOOD}\n[[supervisor.group]]\nname = \"base\"\nstrategy = \"{strategy}\"\nprocesses = [{members}]\n"
+        )
+    };
+    let m = Manifest::from_str(
+        Path::new("m.toml"),
+        &(group("rest_for_one", "\"a\", \"b\"")),
+    )
+    .unwrap();
+    assert_eq!(
+        m.supervisor.groups,
+        vec![GroupConfig {
+            name: "base".into(),
+            strategy: Strategy::RestForOne,
+            processes: vec!["a".into(), "b".into()],
+        }]
+    );
+    check_err(
+        &(group("one_for_all", "\"a\", \"zz\"")),
+        "supervisor.group[0].processes",
+        "restart group `base` names unknown process `zz`",
+    );
+    let err =
+        Manifest::from_str(Path::new("m.toml"), &(group("some_for_one", "\"a\""))).unwrap_err();
+    assert!(
+        err.message.contains("unknown variant `some_for_one`"),
+        "{err}"
+    );
+    let twice = (group("one_for_all", "\"a\"")).replace(
+        "processes = [\"a\"]",
+        "processes = [\"a\"]\n[[supervisor.group]]\nname = \"again\"\nstrategy = \"one_for_one\"\nprocesses = [\"a\"]",
+    );
+    let err = Manifest::from_str(Path::new("m.toml"), &twice).unwrap_err();
+    assert!(
+        err.message
+            .contains("process `a` is in two restart groups, `base` and `again`"),
+        "{err}"
+    );
+}

@@ -9,17 +9,15 @@ mod bench_isolation;
 mod bench_motion;
 mod bench_paths;
 mod bench_updown;
-mod budget;
 mod calibrate;
 mod calibrate_sim;
 mod child;
-mod navsup;
 mod plan;
 mod plot;
 mod progress;
 mod services;
-mod supervisor;
 mod tools;
+mod up;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -290,7 +288,7 @@ fn seconds(s: f64, what: &str) -> anyhow::Result<Duration> {
     Ok(Duration::from_secs_f64(s))
 }
 
-fn print_summary(s: &navsup::MissionSummary) {
+fn print_summary(s: &strata_supervisor::navsup::MissionSummary) {
     println!(
         "{:>5}  {:<10} {:<12} {:>8} {:>9} {:>13} {:>7}",
         "goal", "outcome", "reason", "time_s", "driven_m", "clearance_m", "replans"
@@ -326,7 +324,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             robot_id,
             zenoh_listen,
         } => {
-            let outcome = supervisor::up(&supervisor::UpOptions {
+            let outcome = up::up(&up::UpOptions {
                 manifest,
                 prefix,
                 time_scale,
@@ -336,7 +334,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 zenoh_listen,
             })?;
             Ok(match outcome {
-                supervisor::Outcome::MissionDone { summary } => {
+                strata_supervisor::Outcome::MissionDone { summary } => {
                     if json {
                         println!("{}", serde_json::to_string(&summary)?);
                     } else {
@@ -348,10 +346,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         ExitCode::from(1)
                     }
                 }
-                supervisor::Outcome::Stopped => ExitCode::SUCCESS,
-                supervisor::Outcome::AllExited { success: true } => ExitCode::SUCCESS,
-                supervisor::Outcome::AllExited { success: false } => ExitCode::from(1),
-                supervisor::Outcome::BudgetExhausted { .. } => ExitCode::from(2),
+                strata_supervisor::Outcome::Stopped => ExitCode::SUCCESS,
+                strata_supervisor::Outcome::AllExited { success: true } => ExitCode::SUCCESS,
+                strata_supervisor::Outcome::AllExited { success: false } => ExitCode::from(1),
+                strata_supervisor::Outcome::BudgetExhausted { .. } => ExitCode::from(2),
             })
         }
         Command::View {

@@ -13,7 +13,7 @@ use plotters::coord::Shift;
 use plotters::prelude::*;
 use strata_core::grid::OccupancyGrid;
 
-use crate::navsup::Track;
+use strata_supervisor::navsup::Track;
 
 const FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
 

@@ -1,0 +1,568 @@
+//! The process layer of `strata up`: the loop that starts a deployment's processes, feeds the
+//! [`Policy`] their heartbeats and exits, carries out its commands, publishes `health`, runs
+//! the navigation duty, and stops everything at the end.
+//!
+//! Borrowed from Erlang/OTP and systemd:
+//! - children cannot outlive the supervisor (parent-death signal) and sit in their own process
+//!   groups, so a terminal's Ctrl-C reaches only the supervisor, which stops them last started
+//!   first and then removes everything the deployment left in shared memory;
+//! - a death is seen at the next turn of the loop (every 20 ms at most), a hang by a missed
+//!   heartbeat deadline (wall time);
+//! - under systemd (`Type=notify`) it reports ready once every process is, and feeds the
+//!   watchdog from the loop, so a hung supervisor is restarted by systemd.
+
+use std::path::PathBuf;
+use std::process::Child;
+use std::time::Duration;
+
+use anyhow::Context;
+use iceoryx2::prelude::*;
+use strata_executive::replan::ReplanConfig;
+use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT, LOG};
+use strata_interfaces::msg::{
+    DeploymentHealth, EmergencyStop, Heartbeat, ProcessHealth, ProcessState, SupervisedState,
+};
+use strata_interfaces::{EnumField, Flag, Name};
+use strata_runtime::clock::{monotonic_ns, Stopwatch};
+use strata_runtime::iox::{self, IoxConfig};
+use strata_runtime::manifest::{Manifest, ProcessSpec};
+use strata_runtime::node::{Input, Ipc};
+use strata_runtime::{signals, Clock, Node};
+
+use crate::budget::Spent;
+use crate::navsup::{MissionSummary, NavSupervisor, Track};
+use crate::notify::Notifier;
+use crate::policy::{Command, Event, Exit, KillReason, Policy};
+use crate::process::{self, describe, exit_of, kill_group};
+
+/// The supervisor's iceoryx2 node name; one live node of this name marks a prefix in use.
+pub const SUPERVISOR_NODE: &str = "supervisor";
+
+/// What [`run`] needs besides the validated manifest.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Environment every child gets on top of the deployment's own (`--robot-id`, …).
+    pub overrides: Vec<(&'static str, String)>,
+    /// The replanning rules, when the deployment has a mission.
+    pub replan: Option<ReplanConfig>,
+    /// End the deployment when the mission ends.
+    pub exit_when_done: bool,
+    /// The deployment's state folder (the mission journal and record).
+    pub state_dir: PathBuf,
+}
+
+/// Why the deployment ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// The mission ended (`--exit-when-done`).
+    MissionDone {
+        /// Each goal's outcome.
+        summary: MissionSummary,
+    },
+    /// SIGINT / SIGTERM.
+    Stopped,
+    /// Every process ended and none is to be restarted.
+    AllExited {
+        /// Whether every process exited successfully.
+        success: bool,
+    },
+    /// The restart budget was spent.
+    BudgetExhausted {
+        /// The process whose failure spent it.
+        process: String,
+    },
+}
+
+/// A child as the process layer knows it: its OS process and what its heartbeats report.
+struct Proc {
+    spec: ProcessSpec,
+    child: Option<Child>,
+    pid: u32,
+    last_heartbeat_ns: u64,
+    n_overruns: u64,
+    n_stale_inputs: u64,
+    n_send_errors: u64,
+}
+
+struct Supervisor {
+    manifest: Manifest,
+    clock: Clock,
+    iox: IoxConfig,
+    policy: Policy,
+    procs: Vec<Proc>,
+    options: RunOptions,
+    n_dead_nodes_cleaned: u32,
+    notifier: Option<Notifier>,
+    notified_ready: bool,
+}
+
+impl Supervisor {
+    /// Carries out the policy's commands, feeding back what they cause; `Some` when one
+    /// escalates.
+    fn execute(&mut self, mut commands: Vec<Command>) -> Option<(usize, Spent)> {
+        let mut escalation = None;
+        let mut k = 0;
+        while k < commands.len() {
+            let command = commands[k].clone();
+            k += 1;
+            let now = monotonic_ns();
+            match command {
+                Command::Spawn(i) => {
+                    let event = match self.spawn(i) {
+                        Ok(()) => Event::Spawned(i),
+                        Err(e) => {
+                            tracing::error!(process = %self.procs[i].spec.name, error = %format!("{e:#}"), "cannot start");
+                            Event::SpawnFailed(i)
+                        }
+                    };
+                    commands.extend(self.policy.on(event, now));
+                }
+                Command::Kill { child, reason } => {
+                    let p = &mut self.procs[child];
+                    let why = match reason {
+                        KillReason::Hung => "missed heartbeat deadline".to_string(),
+                        KillReason::StartupDeadline => "missed startup deadline".to_string(),
+                        KillReason::Sibling { failed } => format!(
+                            "restart group: `{}` failed",
+                            self.policy.specs()[failed].name
+                        ),
+                    };
+                    tracing::warn!(process = %p.spec.name, pid = p.pid, reason = %why, "killing process");
+                    kill_group(p.pid, libc::SIGKILL);
+                    let exit = match p.child.take().map(|mut c| c.wait()) {
+                        Some(Ok(status)) => exit_of(status),
+                        _ => Exit::Signal,
+                    };
+                    p.pid = 0;
+                    commands.extend(self.policy.on(Event::Exited { child, exit }, now));
+                }
+                Command::Escalate { child, spent } => {
+                    let s = &self.manifest.supervisor;
+                    let process = &self.policy.specs()[child].name;
+                    match spent {
+                        Spent::CrashLoop { restarts } => tracing::error!(
+                            process = %process,
+                            restarts,
+                            max_restarts = s.max_restarts,
+                            window_s = s.restart_window_s,
+                            "crash loop: the process keeps failing"
+                        ),
+                        Spent::Systemic { restarts } => tracing::error!(
+                            process = %process,
+                            restarts,
+                            max_restarts_total = s.total_restarts(),
+                            window_s = s.restart_window_s,
+                            "systemic fault: too many processes keep failing"
+                        ),
+                    }
+                    escalation.get_or_insert((child, spent));
+                }
+            }
+        }
+        escalation
+    }
+
+    fn spawn(&mut self, i: usize) -> anyhow::Result<()> {
+        let cleanup = iox::cleanup_dead_nodes(&self.iox);
+        if cleanup.removed > 0 {
+            tracing::info!(removed = cleanup.removed, "removed resources of dead nodes");
+        }
+        let child = process::spawn(
+            &self.procs[i].spec,
+            &self.manifest.path,
+            &self.clock,
+            self.iox.prefix(),
+            &self.options.overrides,
+        )?;
+        let restarts = self.policy.child(i).n_restarts;
+        let p = &mut self.procs[i];
+        p.pid = child.id();
+        p.child = Some(child);
+        p.last_heartbeat_ns = 0;
+        if restarts > 0 {
+            tracing::info!(process = %p.spec.name, pid = p.pid, restarts, "restarted");
+        } else {
+            tracing::info!(process = %p.spec.name, pid = p.pid, "started");
+        }
+        Ok(())
+    }
+
+    fn on_heartbeat(&mut self, hb: &Heartbeat) -> Vec<Command> {
+        let Ok(name) = hb.process.as_str() else {
+            return Vec::new();
+        };
+        let Some(i) = self
+            .procs
+            .iter()
+            .position(|p| p.spec.name == name && p.pid == hb.pid && p.child.is_some())
+        else {
+            return Vec::new();
+        };
+        let p = &mut self.procs[i];
+        p.last_heartbeat_ns = self.clock.now_ns();
+        p.n_overruns = hb.n_overruns;
+        p.n_stale_inputs = hb.n_stale_inputs;
+        p.n_send_errors = hb.n_send_errors;
+        let ready = matches!(
+            hb.state.get(),
+            Ok(ProcessState::Ready) | Ok(ProcessState::Degraded)
+        );
+        let was = self.policy.child(i).state;
+        let commands = self
+            .policy
+            .on(Event::Heartbeat { child: i, ready }, monotonic_ns());
+        let c = self.policy.child(i);
+        if was == SupervisedState::Starting && c.state == SupervisedState::Running {
+            let startup_ms = monotonic_ns().saturating_sub(c.started_ns) / 1_000_000;
+            tracing::info!(process = %self.procs[i].spec.name, startup_ms, "ready");
+        }
+        commands
+    }
+
+    /// Reaps every child that ended and tells the policy.
+    fn reap(&mut self) -> Vec<Command> {
+        let mut commands = Vec::new();
+        for i in 0..self.procs.len() {
+            let p = &mut self.procs[i];
+            let Some(Ok(Some(status))) = p.child.as_mut().map(|c| c.try_wait()) else {
+                continue;
+            };
+            let exit = exit_of(status);
+            if exit == Exit::Normal {
+                tracing::info!(process = %p.spec.name, pid = p.pid, "{}", describe(status));
+            } else {
+                tracing::warn!(process = %p.spec.name, pid = p.pid, "{}", describe(status));
+            }
+            p.child = None;
+            p.pid = 0;
+            commands.extend(
+                self.policy
+                    .on(Event::Exited { child: i, exit }, monotonic_ns()),
+            );
+        }
+        commands
+    }
+
+    fn health(&self) -> DeploymentHealth {
+        let mut msg = DeploymentHealth {
+            deployment: Name::new(&self.manifest.name).unwrap_or_default(),
+            supervisor_pid: std::process::id(),
+            n_dead_nodes_cleaned: self.n_dead_nodes_cleaned,
+            ..Default::default()
+        };
+        for (i, p) in self.procs.iter().enumerate() {
+            let c = self.policy.child(i);
+            let _ = msg.processes.push(ProcessHealth {
+                process: Name::new(&p.spec.name).unwrap_or_default(),
+                state: EnumField::new(c.state),
+                pid: p.pid,
+                n_restarts: c.n_restarts,
+                last_exit: EnumField::new(c.last_exit),
+                last_heartbeat_ns: p.last_heartbeat_ns,
+                n_overruns: p.n_overruns,
+                n_stale_inputs: p.n_stale_inputs,
+                n_send_errors: p.n_send_errors,
+            });
+        }
+        msg
+    }
+
+    fn notify(&self, message: &str) {
+        if let Some(n) = &self.notifier {
+            if let Err(e) = n.send(message) {
+                tracing::debug!(error = %e, "systemd notification not sent");
+            }
+        }
+    }
+
+    /// Tells systemd once every process is running for the first time.
+    fn notify_ready(&mut self) {
+        if self.notified_ready {
+            return;
+        }
+        let n = self.procs.len();
+        if (0..n).all(|i| self.policy.child(i).state == SupervisedState::Running) {
+            self.notified_ready = true;
+            self.notify(&format!("READY=1\nSTATUS=all {n} processes ready"));
+        }
+    }
+
+    /// Stops every live process, last started first: SIGTERM, then SIGKILL after the timeout.
+    fn stop_all(&mut self) {
+        let timeout = Duration::from_millis(self.manifest.supervisor.stop_timeout_ms);
+        for i in self.policy.stop() {
+            let p = &mut self.procs[i];
+            let Some(mut child) = p.child.take() else {
+                continue;
+            };
+            kill_group(p.pid, libc::SIGTERM);
+            let watch = Stopwatch::start();
+            let stopped = loop {
+                if process::has_exited(p.pid) {
+                    break true;
+                }
+                if watch.elapsed() >= timeout {
+                    break false;
+                }
+                #[allow(
+                    clippy::disallowed_methods,
+                    reason = "the SIGTERM grace period is wall time"
+                )]
+                strata_runtime::clock::pause(Duration::from_millis(5));
+            };
+            if !stopped {
+                tracing::warn!(process = %p.spec.name, pid = p.pid, "did not stop in time, killing");
+            }
+            // Still unreaped: whatever is left in its group (or the child itself) goes now.
+            kill_group(p.pid, libc::SIGKILL);
+            let exit = match child.wait() {
+                Ok(status) => {
+                    if stopped {
+                        tracing::info!(process = %p.spec.name, pid = p.pid, "stopped ({})", describe(status));
+                    }
+                    exit_of(status)
+                }
+                Err(e) => {
+                    tracing::warn!(process = %p.spec.name, error = %e, "cannot reap");
+                    Exit::Signal
+                }
+            };
+            p.pid = 0;
+            self.policy
+                .on(Event::Exited { child: i, exit }, monotonic_ns());
+        }
+    }
+}
+
+/// Runs a validated deployment until it is stopped; returns how it ended and, when it had a
+/// mission, what navigation did (for a plot).
+///
+/// Whatever way the loop ends — a signal, the mission's end, a spent budget, an error, a panic
+/// — the children are stopped and the deployment's shared memory is cleaned.
+pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, Option<Track>)> {
+    let iox = IoxConfig::for_prefix(&manifest.prefix)?;
+    let clock = Clock::start(manifest.time_scale)?;
+    signals::install().context("cannot install signal handlers")?;
+    let notifier = Notifier::from_env().map_err(anyhow::Error::msg)?;
+
+    // A crashed earlier run may have left dead nodes; a live supervisor means the prefix is in
+    // use. (Other live nodes may be tools already waiting for the deployment.)
+    let cleanup = iox::cleanup_dead_nodes(&iox);
+    if cleanup.removed > 0 {
+        tracing::info!(
+            removed = cleanup.removed,
+            "cleaned dead nodes of an earlier run"
+        );
+    }
+    let alive = iox::alive_nodes(&iox);
+    if alive.iter().any(|n| n == SUPERVISOR_NODE) {
+        anyhow::bail!(
+            "iceoryx2 prefix `{}` is in use by a running deployment (live nodes: {}); stop it or choose another prefix",
+            manifest.prefix,
+            alive.join(", ")
+        );
+    }
+    tracing::info!(
+        deployment = %manifest.name,
+        prefix = %manifest.prefix,
+        time_scale = manifest.time_scale,
+        processes = manifest.processes.len(),
+        "deployment starting"
+    );
+    let procs = manifest
+        .processes
+        .iter()
+        .cloned()
+        .map(|spec| Proc {
+            spec,
+            child: None,
+            pid: 0,
+            last_heartbeat_ns: 0,
+            n_overruns: 0,
+            n_stale_inputs: 0,
+            n_send_errors: 0,
+        })
+        .collect();
+    let state_dir = options.state_dir.clone();
+    let mut sup = Supervisor {
+        policy: Policy::for_manifest(&manifest),
+        manifest,
+        clock,
+        iox: iox.clone(),
+        procs,
+        options,
+        n_dead_nodes_cleaned: u32::try_from(cleanup.removed).unwrap_or(u32::MAX),
+        notifier,
+        notified_ready: false,
+    };
+    let mut track = None;
+    let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        run_loop(&mut sup, &mut track)
+    }))
+    .unwrap_or_else(|panic| {
+        let what = panic
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| panic.downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        Err(anyhow::anyhow!("the supervisor's loop panicked: {what}"))
+    });
+    sup.notify("STOPPING=1");
+    sup.stop_all();
+    // Everything of ours is gone now; our own node was dropped inside run_loop.
+    let cleanup = iox::cleanup_dead_nodes(&iox);
+    if cleanup.failed > 0 {
+        tracing::warn!(
+            failed = cleanup.failed,
+            "some dead nodes could not be cleaned"
+        );
+    }
+    let still_alive = iox::alive_nodes(&iox);
+    if !still_alive.is_empty() {
+        // Tools such as `strata topic echo` may still be attached; their memory stays theirs.
+        tracing::warn!(
+            nodes = %still_alive.join(", "),
+            "other nodes still use the prefix; leaving its shared memory to them"
+        );
+    } else if let Err(e) = iox::remove_all(&iox) {
+        tracing::warn!(error = %e, "could not remove all shared memory of the deployment");
+    }
+    // A deployment that ended normally leaves no mission to resume; one that spent its restart
+    // budget or failed keeps its journal, so that the next `strata up` carries the mission on.
+    if matches!(
+        result,
+        Ok(Outcome::Stopped | Outcome::AllExited { .. } | Outcome::MissionDone { .. })
+    ) {
+        if let Err(e) = strata_runtime::state::clear(&state_dir) {
+            tracing::warn!(dir = %state_dir.display(), error = %e, "could not clear the state folder");
+        }
+    }
+    let dropped = process::dropped_lines();
+    if dropped > 0 {
+        tracing::warn!(
+            lines = dropped,
+            "lines of the processes' output could not be written and were dropped"
+        );
+    }
+    let outcome = result?;
+    tracing::info!(?outcome, "deployment ended");
+    Ok((outcome, track))
+}
+
+fn run_loop(sup: &mut Supervisor, track: &mut Option<Track>) -> anyhow::Result<Outcome> {
+    let node = Node::create(SUPERVISOR_NODE, &sup.iox, sup.clock)?;
+    let mut nav = match sup.options.replan {
+        Some(config) => Some(NavSupervisor::new(
+            &node,
+            config,
+            Some(
+                sup.options
+                    .state_dir
+                    .join(strata_runtime::state::MISSION_RECORD),
+            ),
+        )?),
+        None => None,
+    };
+    let result = supervise(sup, &node, nav.as_mut());
+    *track = nav.map(|n| n.track().clone());
+    result
+}
+
+fn supervise(
+    sup: &mut Supervisor,
+    node: &Node,
+    mut nav: Option<&mut NavSupervisor>,
+) -> anyhow::Result<Outcome> {
+    let heartbeats = node.subscriber(HEARTBEAT)?;
+    let health = node.publisher(HEALTH)?;
+    let estop = node.publisher(ESTOP)?;
+    let log = node.publisher(LOG)?;
+    let supervisor_name = Name::new(SUPERVISOR_NODE).unwrap_or_default();
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let hb_guard = waitset
+        .attach_notification(heartbeats.listener())
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let _tick = waitset
+        .attach_interval(Duration::from_millis(20))
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let watchdog_every = sup
+        .notifier
+        .as_ref()
+        .and_then(Notifier::watchdog)
+        .map(|d| d.as_nanos() as u64 / 2);
+    let mut last_watchdog_ns = 0u64;
+    let mut last_health_ns = 0u64;
+    loop {
+        if signals::termination_requested() {
+            return Ok(Outcome::Stopped);
+        }
+        let mut got_heartbeat = false;
+        waitset
+            .wait_and_process_once_with_timeout(
+                |id| {
+                    if id.has_event_from(&hb_guard) {
+                        got_heartbeat = true;
+                    }
+                    CallbackProgression::Continue
+                },
+                Duration::from_millis(50),
+            )
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        if got_heartbeat {
+            heartbeats.drain_notifications();
+        }
+        let mut commands = Vec::new();
+        while let Some(hb) = heartbeats.receive()? {
+            commands.extend(sup.on_heartbeat(&hb));
+        }
+        commands.extend(sup.reap());
+        commands.extend(sup.policy.tick(monotonic_ns()));
+        if let Some((child, _)) = sup.execute(commands) {
+            let process = sup.policy.specs()[child].name.clone();
+            tracing::error!(
+                process = %process,
+                "restart budget spent: engaging the emergency stop and shutting down"
+            );
+            let _ = estop.publish(EmergencyStop {
+                engage: Flag::TRUE,
+                source: supervisor_name,
+                ..Default::default()
+            });
+            let _ = health.publish(sup.health());
+            return Ok(Outcome::BudgetExhausted { process });
+        }
+        sup.notify_ready();
+        let now = monotonic_ns();
+        if let Some(every) = watchdog_every {
+            if now.saturating_sub(last_watchdog_ns) >= every {
+                last_watchdog_ns = now;
+                sup.notify("WATCHDOG=1");
+            }
+        }
+        if now.saturating_sub(last_health_ns) >= 100_000_000 {
+            last_health_ns = now;
+            let _ = health.publish(sup.health());
+            strata_runtime::telemetry::publish_lines(&log, supervisor_name);
+        }
+        if let Some(nav) = nav.as_deref_mut() {
+            nav.poll(sup.clock.now_ns() as f64 * 1e-9);
+            if sup.options.exit_when_done && nav.mission_done() {
+                let summary = nav.summary();
+                tracing::info!(
+                    goals = summary.goals.len(),
+                    collisions = summary.collisions,
+                    success = summary.success(),
+                    "mission ended"
+                );
+                return Ok(Outcome::MissionDone { summary });
+            }
+        }
+        if let Some(success) = sup.policy.finished() {
+            let _ = health.publish(sup.health());
+            return Ok(Outcome::AllExited { success });
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! The Strata supervisor (`strata up`), in layers:
+//! - [`policy`]: pure — events in (spawned, beat, exited), commands out (spawn, kill,
+//!   escalate), time as an argument; restart types, the [`budget`], startup and heartbeat
+//!   deadlines, restart groups with OTP's strategies, stop order;
+//! - [`process`]: starting a child (`strata service <name>`), signals, reaping, its output;
+//! - [`deployment`]: the loop on iceoryx2 that feeds the policy heartbeats and exits, carries
+//!   its commands out, publishes `health` and tells systemd ([`notify`]);
+//! - [`navsup`]: the navigation duty (the replanning rules on what the tiers publish) and the
+//!   mission's ground-truth record for the summary and plot.
+//!
+//! No tier depends on this crate; it depends on the tiers only for their message helpers.
+
+pub mod budget;
+pub mod deployment;
+pub mod navsup;
+pub mod notify;
+pub mod policy;
+pub mod process;
+
+pub use deployment::{run, Outcome, RunOptions};
