@@ -29,6 +29,60 @@ fn every_shipped_manifest_checks() {
     assert!(n >= 1, "deploy/ holds manifests");
 }
 
+/// The shipped systemd unit is a notify service with a watchdog and no private /tmp, and
+/// `systemd-analyze verify` accepts it (with this build's binary and checkout put in).
+#[test]
+fn the_systemd_unit_is_a_notify_service_systemd_accepts() {
+    let unit = std::fs::read_to_string(repo_root().join("deploy/strata.service")).unwrap();
+    let keys: Vec<&str> = unit
+        .lines()
+        .filter(|l| !l.starts_with('#') && l.contains('='))
+        .collect();
+    for want in [
+        "Type=notify",
+        "NotifyAccess=main",
+        "PrivateTmp=no",
+        "RemoveIPC=no",
+    ] {
+        assert!(keys.contains(&want), "the unit sets {want}");
+    }
+    assert!(keys.iter().any(|k| k.starts_with("WatchdogSec=")));
+    let Ok(analyze) = which("systemd-analyze") else {
+        // Only where systemd is installed; the unit's keys are checked above either way.
+        eprintln!("systemd-analyze not installed: unit not verified");
+        return;
+    };
+    let root = std::fs::canonicalize(repo_root()).unwrap();
+    let local = unit
+        .replace("/usr/local/bin/strata", STRATA)
+        .replace("/opt/strata", root.to_str().unwrap())
+        .replace("User=strata", "");
+    let dir = TempDir::new(&unique("unit"));
+    let path = dir.0.join("strata.service");
+    std::fs::write(&path, local).unwrap();
+    let out = std::process::Command::new(analyze)
+        .arg("verify")
+        .arg(&path)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success() && !stderr.contains("strata.service:"),
+        "systemd-analyze verify: {}{stderr}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+}
+
+fn which(tool: &str) -> Result<std::path::PathBuf, ()> {
+    std::env::var_os("PATH")
+        .and_then(|paths| {
+            std::env::split_paths(&paths)
+                .map(|d| d.join(tool))
+                .find(|p| p.is_file())
+        })
+        .ok_or(())
+}
+
 #[track_caller]
 fn check_rejects(text: &str, expected: &[&str]) {
     let dir = TempDir::new(&unique("check"));

@@ -173,6 +173,17 @@ impl Deployment {
         prefix: String,
         args: &[&str],
     ) -> Self {
+        Self::start_manifest_env(dir, manifest, prefix, args, &[])
+    }
+
+    /// [`Deployment::start_manifest_with`], with `envs` added to `strata up`'s environment.
+    pub fn start_manifest_env(
+        dir: TempDir,
+        manifest: PathBuf,
+        prefix: String,
+        args: &[&str],
+        envs: &[(&str, String)],
+    ) -> Self {
         let log = std::fs::File::create(dir.0.join("up.log")).expect("log file");
         let child = Command::new(STRATA)
             .arg("up")
@@ -183,6 +194,7 @@ impl Deployment {
             .env("STRATA_LOG", "info")
             // The default state folder (the mission journal) inside the test's own folder.
             .env("XDG_STATE_HOME", dir.0.join("state-home"))
+            .envs(envs.iter().map(|(k, v)| (*k, v.as_str())))
             .stdin(Stdio::null())
             .stdout(log.try_clone().expect("log"))
             .stderr(log)

@@ -281,3 +281,78 @@ fn a_closed_log_pipe_does_not_stop_the_deployment() {
     assert!(status.success(), "exit {status:?}");
     d.assert_clean();
 }
+
+/// systemd's notify protocol against a socket of our own: `READY=1` only once every process
+/// runs, `WATCHDOG=1` within the period asked for, `STOPPING=1` at the end.
+#[test]
+fn systemd_hears_ready_watchdog_and_stopping() {
+    use std::os::unix::net::UnixDatagram;
+    let _serial = serial();
+    let prefix = unique("notify");
+    let dir = TempDir::new(&prefix);
+    let socket_path = dir.0.join("notify.sock");
+    let socket = UnixDatagram::bind(&socket_path).expect("bind the notify socket");
+    socket
+        .set_read_timeout(Some(Duration::from_millis(200)))
+        .expect("timeout");
+    let manifest = dir.0.join("manifest.toml");
+    std::fs::write(
+        &manifest,
+        manifest_text("notify", &prefix, 2.0, "", SIM_AND_TELEOP),
+    )
+    .expect("write manifest");
+    let mut d = Deployment::start_manifest_env(
+        dir,
+        manifest,
+        prefix,
+        &[],
+        &[
+            ("NOTIFY_SOCKET", socket_path.display().to_string()),
+            // A watchdog of 1 s: the supervisor must beat every 0.5 s.
+            ("WATCHDOG_USEC", "1000000".into()),
+        ],
+    );
+    let receive = |want: &str, timeout: Duration| -> Option<(String, Vec<String>)> {
+        let mut seen = Vec::new();
+        let found = wait_until(timeout, || {
+            let mut buf = [0u8; 512];
+            let len = socket.recv(&mut buf).ok()?;
+            let msg = String::from_utf8_lossy(&buf[..len]).into_owned();
+            seen.push(msg.clone());
+            msg.lines().any(|l| l == want).then_some(msg)
+        });
+        found.map(|m| (m, seen))
+    };
+    let (ready, before) =
+        receive("READY=1", UP).unwrap_or_else(|| panic!("no READY=1; log:\n{}", d.log()));
+    assert!(ready.contains("STATUS=all 2 processes ready"), "{ready}");
+    assert!(
+        before.iter().all(|m| !m.contains("READY=1") || m == &ready),
+        "READY once: {before:?}"
+    );
+    // At READY every process was running (health is published every 100 ms, so look now).
+    let health = d.wait_running(Duration::from_secs(5));
+    assert!(health
+        .processes
+        .as_slice()
+        .unwrap()
+        .iter()
+        .all(|p| p.n_restarts == 0));
+    for beat in 0..3 {
+        assert!(
+            receive("WATCHDOG=1", Duration::from_millis(900)).is_some(),
+            "watchdog beat {beat} missing; log:\n{}",
+            d.log()
+        );
+    }
+    let mut child = d.child.take().expect("running");
+    signal(child.id(), libc::SIGTERM);
+    assert!(
+        receive("STOPPING=1", Duration::from_secs(10)).is_some(),
+        "no STOPPING=1; log:\n{}",
+        d.log()
+    );
+    let status = wait_exit(&mut child, Duration::from_secs(20)).expect("strata up exits");
+    assert!(status.success(), "{status}");
+    d.assert_clean();
+}
