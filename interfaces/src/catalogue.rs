@@ -284,6 +284,8 @@ catalogue! {
         LOG: LogLine = "log", Qos::of(QosClass::Stream)
             .with_publishers(DeploymentHealth::MAX_PROCESSES + 8)
             .with_buffer(64);
+        /// Injected faults, `strata chaos` → a process (heard only under chaos).
+        FAULT: Fault = "fault", event();
         /// Hopper state.
         HOPPER_STATE: HopperState = "hopper_state", stream();
         /// Hopper command.
@@ -386,6 +388,7 @@ impl_message!(
     NavigationEvent,
     EmergencyStop,
     EstopState,
+    Fault,
     LocalTrajectory,
     LogLine,
     Heartbeat,

@@ -421,6 +421,14 @@ impl<T: Copy + ZeroCopySend, const N: usize> Bounded<T, N> {
             .ok_or(CapacityExceeded { len, capacity: N })
     }
 
+    /// The valid items, mutably, or an error when the stored length exceeds the capacity.
+    pub fn as_mut_slice(&mut self) -> Result<&mut [T], CapacityExceeded> {
+        let len = self.len as usize;
+        self.items
+            .get_mut(..len)
+            .ok_or(CapacityExceeded { len, capacity: N })
+    }
+
     /// The stored length (unchecked; see [`Bounded::as_slice`]).
     pub fn raw_len(&self) -> u32 {
         self.len

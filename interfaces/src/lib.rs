@@ -10,6 +10,7 @@
 #![warn(missing_docs)]
 
 pub mod catalogue;
+pub mod check;
 pub mod fields;
 pub mod msg;
 

@@ -763,6 +763,55 @@ pub struct EmergencyStop {
     pub source: Name,
 }
 
+int_enum! {
+    /// What an injected fault does (`fault`, only heard under `strata chaos`).
+    #[derive(Default)]
+    pub enum FaultKind {
+        /// Nothing.
+        #[default]
+        None = 0 => "none",
+        /// The process panics.
+        Panic = 1 => "panic",
+        /// The process aborts (SIGABRT).
+        Abort = 2 => "abort",
+        /// The process's loop stalls for `duration_ms` (wall time).
+        Stall = 3 => "stall",
+        /// The simulator publishes no laser scans for `duration_ms`.
+        ScanDrop = 4 => "scan_drop",
+        /// The simulator's scans carry NaN ranges for `duration_ms`.
+        ScanNan = 5 => "scan_nan",
+        /// The simulator's pose estimate stays where it is for `duration_ms`.
+        PoseFreeze = 6 => "pose_freeze",
+        /// The simulator's pose estimate jumps by `magnitude` millimetres, in a direction
+        /// drawn from `seed`, for `duration_ms`.
+        PoseJump = 7 => "pose_jump",
+    }
+}
+
+/// A fault to inject into one process (`fault`, event class). Processes listen for it only
+/// when `strata chaos` started their deployment (`STRATA_CHAOS=1`), never otherwise.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/Fault/v1")]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The process meant (its manifest name); others ignore it.
+    pub process: Name,
+    /// What to do.
+    pub kind: EnumField<FaultKind>,
+    /// How long, milliseconds (stalls: wall time; sensor faults: deployment time).
+    pub duration_ms: u32,
+    /// How much (the pose jump, millimetres).
+    pub magnitude: u32,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 4],
+    /// Randomness the fault may use (a direction).
+    pub seed: u64,
+}
+
 /// The emergency stop as motion control holds it (`estop_state`, latched): published when it
 /// changes and when motion starts.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
@@ -861,7 +910,7 @@ int_enum! {
 /// Liveness from inside a process's work loop (`heartbeat`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/Heartbeat/v2")]
+#[type_name("strata/Heartbeat/v3")]
 #[serde(deny_unknown_fields)]
 pub struct Heartbeat {
     /// Stamp and sequence.
@@ -880,6 +929,9 @@ pub struct Heartbeat {
     pub n_stale_inputs: u64,
     /// Messages this process failed to send so far (it carried on without them).
     pub n_send_errors: u64,
+    /// Messages this process received and refused so far (invalid enums, flags, lengths, or
+    /// numbers its own limit checks reject).
+    pub n_rejected: u64,
 }
 
 int_enum! {
@@ -947,12 +999,14 @@ pub struct ProcessHealth {
     pub n_stale_inputs: u64,
     /// Failed sends, as last reported.
     pub n_send_errors: u64,
+    /// Refused messages, as last reported.
+    pub n_rejected: u64,
 }
 
 /// The supervisor's view of the deployment (`health`, latched).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/DeploymentHealth/v2")]
+#[type_name("strata/DeploymentHealth/v3")]
 #[serde(deny_unknown_fields)]
 pub struct DeploymentHealth {
     /// Stamp and sequence.
@@ -963,6 +1017,9 @@ pub struct DeploymentHealth {
     pub supervisor_pid: u32,
     /// Dead nodes of an earlier run on this prefix that the supervisor cleaned at start.
     pub n_dead_nodes_cleaned: u32,
+    /// Lines of the processes' output the supervisor could not write (a closed pipe): dropped
+    /// and counted, as logging never stops the robot.
+    pub n_output_lines_dropped: u64,
     /// Every process of the manifest.
     pub processes: Bounded<ProcessHealth, { DeploymentHealth::MAX_PROCESSES }>,
 }

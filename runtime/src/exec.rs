@@ -12,6 +12,7 @@ use strata_interfaces::msg::{Heartbeat, LogLine, ProcessState};
 use strata_interfaces::{EnumField, Name};
 
 use crate::clock::monotonic_ns;
+pub use crate::fault::InjectedFault;
 use crate::node::{Input, Ipc, Node, PortError, Publisher};
 use crate::signals;
 
@@ -31,6 +32,9 @@ pub enum Wake {
     Data(InputId),
     /// An input's deadline passed with no data: the input is stale.
     Stale(InputId),
+    /// `strata chaos` asks this process to misbehave in a way only the service can (a sensor
+    /// fault). Crashes and stalls the loop carries out itself; see [`crate::fault`].
+    Fault(InjectedFault),
 }
 
 /// What the handler wants next.
@@ -142,6 +146,7 @@ impl<'a> Executor<'a> {
             n_overruns: self.stats.n_overruns,
             n_stale_inputs: self.stats.n_stale_inputs,
             n_send_errors: self.node.n_send_errors(),
+            n_rejected: self.node.n_rejected(),
             ..Default::default()
         };
         if let Err(e) = self.heartbeat.publish(msg) {
@@ -174,6 +179,16 @@ impl<'a> Executor<'a> {
             Some(period) => Some(waitset.attach_interval(period).map_err(|e| ws_err(&e))?),
             None => None,
         };
+        // Only under `strata chaos`: the fault topic, for this process's faults.
+        let faults = crate::fault::listen(self.node).map_err(|e| ws_err(&e))?;
+        let fault_guard = match &faults {
+            Some(sub) => Some(
+                waitset
+                    .attach_notification(sub.listener())
+                    .map_err(|e| ws_err(&e))?,
+            ),
+            None => None,
+        };
         let mut input_guards = Vec::with_capacity(self.inputs.len());
         for slot in &self.inputs {
             let guard = match slot.deadline {
@@ -190,10 +205,14 @@ impl<'a> Executor<'a> {
         while !stop && !signals::termination_requested() {
             let mut wakes: Vec<Wake> = Vec::with_capacity(4);
             let mut beat_due = false;
+            let mut fault_due = false;
             let result = waitset.wait_and_process_once_with_timeout(
                 |id| {
                     if id.has_event_from(&heartbeat_guard) {
                         beat_due = true;
+                    }
+                    if fault_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
+                        fault_due = true;
                     }
                     if let Some(g) = &tick_guard {
                         if id.has_event_from(g) {
@@ -216,6 +235,17 @@ impl<'a> Executor<'a> {
             match result {
                 Ok(_) => {}
                 Err(e) => return Err(ws_err(&e)),
+            }
+            if fault_due {
+                if let Some(sub) = &faults {
+                    sub.drain_notifications();
+                    for fault in crate::fault::take_mine(sub, self.process) {
+                        // Crashes and stalls happen here; the rest is the service's.
+                        if let Some(fault) = crate::fault::carry_out(fault) {
+                            wakes.push(Wake::Fault(fault));
+                        }
+                    }
+                }
             }
             for wake in wakes {
                 match wake {
@@ -243,6 +273,7 @@ impl<'a> Executor<'a> {
                         }
                         last_tick_ns = Some(now);
                     }
+                    Wake::Fault(_) => {}
                 }
                 let started = monotonic_ns();
                 self.stats.n_iterations += 1;

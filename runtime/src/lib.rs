@@ -10,6 +10,7 @@ pub mod clock;
 pub use strata_core::config;
 pub mod context;
 pub mod exec;
+pub mod fault;
 pub mod iox;
 pub mod manifest;
 pub mod node;

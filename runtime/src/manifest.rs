@@ -47,6 +47,10 @@ pub struct RawDeployment {
     /// journal); relative to the manifest. Default: a per-user state folder named after the
     /// iceoryx2 prefix (see [`Manifest::state_dir_for`]).
     pub state_dir: Option<PathBuf>,
+    /// `strata chaos` may inject faults into this deployment although it has no simulator (a
+    /// real robot): the operator's explicit choice. Default false.
+    #[serde(default)]
+    pub chaos_allowed: bool,
 }
 
 fn one() -> f64 {
@@ -120,7 +124,7 @@ impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
             startup_timeout_ms: 10_000,
-            heartbeat_timeout_ms: 500,
+            heartbeat_timeout_ms: 400,
             stop_timeout_ms: 3_000,
             max_restarts: 5,
             max_restarts_total: None,
@@ -179,6 +183,8 @@ pub struct Manifest {
     pub time_scale: f64,
     /// `state_dir` as the manifest sets it (made absolute), if it does.
     pub state_dir: Option<PathBuf>,
+    /// Whether `strata chaos` may run on it without a simulator.
+    pub chaos_allowed: bool,
     /// The robot.
     pub robot: RobotDescription,
     /// Supervisor settings.
@@ -459,6 +465,7 @@ impl Manifest {
             prefix,
             time_scale: d.time_scale,
             state_dir: d.state_dir.as_ref().map(|dir| base.join(dir)),
+            chaos_allowed: d.chaos_allowed,
             robot: raw.robot,
             supervisor: raw.supervisor,
             processes,

@@ -102,6 +102,10 @@ pub struct Node {
     /// Sends that failed on any of this node's publishers (shared with them): a process that
     /// drops a message does not stop for it, but the count reaches its heartbeat and `health`.
     n_send_errors: Arc<AtomicU64>,
+    /// Messages this process received and refused ([`Node::reject`]).
+    n_rejected: AtomicU64,
+    /// Wall time of the last refusal logged (refusals are logged at most once a second).
+    last_reject_logged_ns: AtomicU64,
 }
 
 impl Debug for Node {
@@ -131,7 +135,31 @@ impl Node {
             clock,
             config: config.clone(),
             n_send_errors: Arc::default(),
+            n_rejected: AtomicU64::new(0),
+            last_reject_logged_ns: AtomicU64::new(0),
         })
+    }
+
+    /// Counts a received message this process refuses (an invalid enum, flag or length, or a
+    /// number outside its own limits), and logs it at most once a second: a flood of bad
+    /// messages is counted in full (heartbeat, `health`) without flooding the log.
+    pub fn reject(&self, topic: &str, why: &dyn std::fmt::Display) {
+        let n = self.n_rejected.fetch_add(1, Ordering::Relaxed) + 1;
+        let now = crate::clock::monotonic_ns();
+        let last = self.last_reject_logged_ns.load(Ordering::Relaxed);
+        if (last == 0 || now.saturating_sub(last) >= 1_000_000_000)
+            && self
+                .last_reject_logged_ns
+                .compare_exchange(last, now, Ordering::Relaxed, Ordering::Relaxed)
+                .is_ok()
+        {
+            tracing::warn!(topic, error = %why, rejected = n, "message refused");
+        }
+    }
+
+    /// Messages refused so far ([`Node::reject`]).
+    pub fn n_rejected(&self) -> u64 {
+        self.n_rejected.load(Ordering::Relaxed)
     }
 
     /// Sends that failed on this node's publishers so far (loans exhausted, refused sends,
@@ -495,6 +523,32 @@ impl<T: Message> Publisher<T> {
         })
     }
 
+    /// Publishes `bytes` as the whole message, as they are: no sequence number, no stamp. For
+    /// `strata chaos`'s corrupt fault (a rogue publisher) and tests of receivers' checks.
+    /// `bytes` shorter than the message are repeated to fill it.
+    ///
+    /// # Safety
+    /// Every bit pattern must be a valid `T`. The catalogue's messages are built so: integers,
+    /// floats and byte arrays only, with enums, flags and lengths behind checked accessors
+    /// (`EnumField`, `Flag`, `Bounded`).
+    pub unsafe fn publish_bytes(&self, bytes: &[u8]) -> Result<usize, SendError> {
+        if bytes.is_empty() {
+            return Err(SendError::Send);
+        }
+        self.counted(|| {
+            let mut sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
+            let size = std::mem::size_of::<T>();
+            let dst = sample.payload_mut().as_mut_ptr().cast::<u8>();
+            for k in 0..size {
+                // SAFETY: `dst` points at the loaned payload of `size` bytes.
+                unsafe { dst.add(k).write(bytes[k % bytes.len()]) };
+            }
+            // SAFETY: every byte is written, and the caller vouches that any bytes form a `T`.
+            let sample = unsafe { sample.assume_init() };
+            self.finish(sample.send().map_err(|_| SendError::Send)?)
+        })
+    }
+
     fn finish(&self, n_delivered: usize) -> Result<usize, SendError> {
         // A failed notify only delays the subscriber until its next wake-up; data is delivered.
         let _ = self.notifier.notify();
@@ -549,6 +603,22 @@ impl<T: Message> Subscriber<T> {
             latest = Some(msg);
         }
         Ok(latest)
+    }
+
+    /// Drains the queue and returns the newest message that passes its plausibility check;
+    /// every one that fails is refused and counted on `node` ([`Node::reject`]).
+    pub fn latest_checked(&self, node: &Node) -> Option<T>
+    where
+        T: strata_interfaces::check::Check,
+    {
+        let mut latest = None;
+        while let Ok(Some(msg)) = self.receive() {
+            match msg.check() {
+                Ok(()) => latest = Some(msg),
+                Err(e) => node.reject(self.topic.name, &e),
+            }
+        }
+        latest
     }
 
     /// Calls `f` on each queued message in place (no copy), oldest first.

@@ -46,7 +46,7 @@ pub const CHANNELS: &[ChannelSpec] = &[
     spec("mission_status", "strata/MissionStatus/v1"),
     spec("goal_history", "strata/GoalHistory/v1"),
     spec("estop_state", "strata/EstopState/v1"),
-    spec("health", "strata/DeploymentHealth/v2"),
+    spec("health", "strata/DeploymentHealth/v3"),
     spec("robot", "strata/RobotDescription/v1"),
     spec("command_reply", "strata/CommandReply/v1"),
 ];

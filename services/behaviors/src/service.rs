@@ -292,10 +292,10 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         let Wake::Tick { now_ns } = wake else {
             return Flow::Continue;
         };
-        if let Ok(Some(p)) = poses.take_latest() {
+        if let Some(p) = poses.latest_checked(&node) {
             pose = Some((p.header.stamp_ns, p.pose));
         }
-        if let Ok(Some(o)) = odoms.take_latest() {
+        if let Some(o) = odoms.latest_checked(&node) {
             measured_v = o.twist.v_mps;
         }
         if let Ok(Some(c)) = commands.take_latest() {
@@ -306,7 +306,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         }
         let now_s = now_ns as f64 * 1e-9;
         let fresh = pose.filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns);
-        if let (Ok(Some(scan)), Some((_, p))) = (scans.take_latest(), fresh) {
+        if let (Some(scan), Some((_, p))) = (scans.latest_checked(&node), fresh) {
             let sensor = robot.laser_mount.in_map(p);
             points = scan_points(&scan, sensor);
             let seen = clusters(

@@ -301,7 +301,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         let now_ns = node.clock().now_ns();
         let now_s = now_ns as f64 * 1e-9;
         let mut actions = Vec::new();
-        if let Ok(Some(p)) = poses.take_latest() {
+        if let Some(p) = poses.latest_checked(&node) {
             pose = Some(p.pose);
         }
         while let Ok(Some(g)) = goals.receive() {

@@ -9,6 +9,7 @@ use strata_core::robot::RobotDescription;
 use strata_interfaces::catalogue::{
     BUMPER, CAR_CMD, CAR_DRIVE, CMD_VEL, ESTOP, ESTOP_STATE, ODOM, SCAN, WHEEL_CMD, WHEEL_STATE,
 };
+use strata_interfaces::check::Check;
 use strata_interfaces::msg::{EstopState, Odometry, Twist2D, WheelState};
 use strata_interfaces::{Flag, Name};
 use strata_runtime::config::FileError;
@@ -169,9 +170,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         let now_ns = node.clock().now_ns();
         match wake {
             Wake::Data(id) if id == in_cmd => {
-                if let Ok(Some(msg)) = cmd_vel.take_latest() {
+                if let Some(msg) = cmd_vel.latest_checked(&node) {
                     if let Err(e) = controller.velocity_command(msg.twist, now_ns) {
-                        tracing::warn!(topic = "cmd_vel", error = %e, "command refused");
+                        node.reject("cmd_vel", &e);
                     }
                 }
             }
@@ -179,7 +180,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 if let Ok(Some(msg)) = car_cmd.take_latest() {
                     let (v, rate) = (msg.speed_mps, msg.steering_rate_radps);
                     if let Err(e) = controller.car_command(v, rate, now_ns) {
-                        tracing::warn!(topic = "car_cmd", error = %e, "command refused");
+                        node.reject("car_cmd", &e);
                     }
                 }
             }
@@ -204,20 +205,35 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 }
             }
             Wake::Data(id) if id == in_scan => {
-                if let Ok(Some(msg)) = scan.take_latest() {
+                if let Some(msg) = scan.latest_checked(&node) {
                     controller.scan(&msg);
                 }
             }
             Wake::Data(id) if id == in_wheels => {
                 let _ = wheel_state.for_each(|msg: &WheelState| {
+                    if let Err(e) = msg.check() {
+                        node.reject("wheel_state", &e);
+                        return;
+                    }
                     controller.measured(msg.left_radps, msg.right_radps);
                     odo_params.ticks_per_rev = f64::from(msg.ticks_per_rev.max(1));
                     if let Some((l0, r0)) = last_ticks {
-                        odometer.update(
-                            &odo_params,
-                            msg.left_ticks.wrapping_sub(l0) as f64,
-                            msg.right_ticks.wrapping_sub(r0) as f64,
+                        let (dl, dr) = (
+                            msg.left_ticks.wrapping_sub(l0),
+                            msg.right_ticks.wrapping_sub(r0),
                         );
+                        // More than ten wheel turns between two readings is no wheel: a
+                        // restarted driver counting from zero, or a corrupt message. Start
+                        // counting again from this reading, without a jump in odometry.
+                        let most = i64::from(msg.ticks_per_rev) * 10;
+                        if dl.abs() > most || dr.abs() > most {
+                            node.reject(
+                                "wheel_state",
+                                &format!("encoder jump of {dl}/{dr} ticks: counting from here"),
+                            );
+                        } else {
+                            odometer.update(&odo_params, dl as f64, dr as f64);
+                        }
                     }
                     last_ticks = Some((msg.left_ticks, msg.right_ticks));
                     let (v, w) = kinematics.forward(crate::kinematics::WheelSpeeds {

@@ -68,10 +68,10 @@ pub fn run(
     exec.run(|wake| {
         match wake {
             Wake::Data { .. } => {
-                if let Ok(Some(p)) = poses.take_latest() {
+                if let Some(p) = poses.latest_checked(&node) {
                     pose = Some(p.pose);
                 }
-                if let Ok(Some(scan)) = scans.take_latest() {
+                if let Some(scan) = scans.latest_checked(&node) {
                     if let (true, Some(p)) = (observe, pose) {
                         planner.observe(&scan, robot.laser_mount.in_map(p));
                         map_dirty = true;

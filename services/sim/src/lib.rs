@@ -21,9 +21,10 @@ use strata_interfaces::catalogue::{
     BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, POSE, SCAN, WHEEL_CMD, WHEEL_STATE,
 };
 use strata_interfaces::msg::{
-    Bumper, GroundTruth, LaserScan, PoseEstimate, WheelCommandMode, WheelState,
+    Bumper, FaultKind, GroundTruth, LaserScan, PoseEstimate, WheelCommandMode, WheelState,
 };
 use strata_runtime::config::FileError;
+use strata_runtime::fault::InjectedFault;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Publisher, Wake};
 
@@ -211,6 +212,42 @@ struct Publishers {
     pose: Publisher<PoseEstimate>,
     ground_truth: Publisher<GroundTruth>,
     bumper: Publisher<Bumper>,
+    /// A sensor fault `strata chaos` injected, while it lasts.
+    fault: Option<SensorFault>,
+}
+
+/// A sensor fault under way: what the laser and the localization publish instead.
+#[derive(Debug, Clone, Copy)]
+struct SensorFault {
+    kind: FaultKind,
+    until_ns: u64,
+    /// The pose a frozen estimate repeats (the last one before the fault).
+    frozen: Option<PoseEstimate>,
+    /// The offset a jumped estimate carries, metres.
+    jump: (f64, f64),
+}
+
+impl Publishers {
+    fn inject(&mut self, fault: InjectedFault, now_ns: u64) {
+        let angle = (fault.seed % 3600) as f64 * std::f64::consts::TAU / 3600.0;
+        let d = f64::from(fault.magnitude) * 1e-3;
+        tracing::warn!(kind = %fault.kind, duration_ms = fault.duration_ms, "strata chaos: sensor fault");
+        self.fault = Some(SensorFault {
+            kind: fault.kind,
+            until_ns: now_ns + u64::from(fault.duration_ms) * 1_000_000,
+            frozen: None,
+            jump: (d * angle.cos(), d * angle.sin()),
+        });
+    }
+
+    /// The fault still under way at `stamp_ns`.
+    fn active(&mut self, stamp_ns: u64) -> Option<&mut SensorFault> {
+        if self.fault.is_some_and(|f| stamp_ns >= f.until_ns) {
+            tracing::info!("strata chaos: sensor fault over");
+            self.fault = None;
+        }
+        self.fault.as_mut()
+    }
 }
 
 impl Sink for Publishers {
@@ -218,9 +255,41 @@ impl Sink for Publishers {
         let _ = self.wheel_state.publish(msg);
     }
     fn scan(&mut self, fill: &mut dyn FnMut(&mut LaserScan)) {
-        let _ = self.scan.publish_with(fill);
+        let kind = self.fault.map(|f| f.kind);
+        match kind {
+            Some(FaultKind::ScanDrop) | Some(FaultKind::ScanNan) => {
+                let mut scan = LaserScan::default();
+                fill(&mut scan);
+                let Some(fault) = self.active(scan.header.stamp_ns) else {
+                    let _ = self.scan.publish(scan);
+                    return;
+                };
+                if fault.kind == FaultKind::ScanNan {
+                    if let Ok(ranges) = scan.ranges_m.as_mut_slice() {
+                        ranges.iter_mut().step_by(2).for_each(|r| *r = f32::NAN);
+                    }
+                    let _ = self.scan.publish(scan);
+                }
+            }
+            _ => {
+                let _ = self.scan.publish_with(fill);
+            }
+        }
     }
-    fn pose(&mut self, msg: PoseEstimate) {
+    fn pose(&mut self, mut msg: PoseEstimate) {
+        if let Some(fault) = self.active(msg.header.stamp_ns) {
+            match fault.kind {
+                FaultKind::PoseFreeze => {
+                    let frozen = *fault.frozen.get_or_insert(msg);
+                    msg.pose = frozen.pose;
+                }
+                FaultKind::PoseJump => {
+                    msg.pose.x_m += fault.jump.0;
+                    msg.pose.y_m += fault.jump.1;
+                }
+                _ => {}
+            }
+        }
         let _ = self.pose.publish(msg);
     }
     fn ground_truth(&mut self, msg: GroundTruth) {
@@ -257,6 +326,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         pose: node.publisher(POSE)?,
         ground_truth: node.publisher(GROUND_TRUTH)?,
         bumper: node.publisher(BUMPER)?,
+        fault: None,
     };
     let mut sim = Simulation::new(&config, &robot, world, node.clock().now_ns());
 
@@ -276,25 +346,23 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         .command(c, node.clock().now_ns())
     {
         Ok(()) | Err(CommandError::WrongPlant) => {}
-        Err(e) => tracing::warn!(topic, error = %e, "command refused"),
+        Err(e) => node.reject(topic, &e),
     };
     exec.run(|wake| {
         match wake {
             Wake::Data(id) if id == wheel_input => {
-                if let Ok(Some(msg)) = wheel_cmd.take_latest() {
+                // A refused command is not one: the driver's watchdog brakes if no valid
+                // command follows in time.
+                if let Some(msg) = wheel_cmd.latest_checked(&node) {
                     let input = match msg.mode.get() {
-                        Ok(WheelCommandMode::Speed) => WheelInput::Speed(msg.left, msg.right),
                         Ok(WheelCommandMode::Effort) => WheelInput::Effort(msg.left, msg.right),
-                        Err(e) => {
-                            tracing::warn!(error = %e, "wheel_cmd with an invalid mode: braking");
-                            WheelInput::Speed(0.0, 0.0)
-                        }
+                        _ => WheelInput::Speed(msg.left, msg.right),
                     };
                     command(&mut sim, Command::Wheels(input), "wheel_cmd");
                 }
             }
             Wake::Data(id) if id == vel_input => {
-                if let Ok(Some(msg)) = cmd_vel.take_latest() {
+                if let Some(msg) = cmd_vel.latest_checked(&node) {
                     command(&mut sim, Command::Twist(msg.twist), "cmd_vel");
                 }
             }
@@ -310,6 +378,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             Wake::Tick { now_ns } => {
                 sim.advance_to(now_ns, &mut out);
             }
+            Wake::Fault(fault) => out.inject(fault, node.clock().now_ns()),
             _ => {}
         }
         Flow::Continue

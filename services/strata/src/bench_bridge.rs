@@ -202,7 +202,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
         // Health changes every 100 ms (its stamps), so the bridge carries it at 10 Hz.
         topic(
             "health",
-            "strata/DeploymentHealth/v2",
+            "strata/DeploymentHealth/v3",
             10.0,
             InteractiveHigh,
             Box::new(health),

@@ -11,6 +11,7 @@ mod bench_paths;
 mod bench_updown;
 mod calibrate;
 mod calibrate_sim;
+mod chaos;
 mod child;
 mod plan;
 mod plot;
@@ -63,6 +64,9 @@ enum Command {
         #[arg(long)]
         zenoh_listen: Vec<String>,
     },
+    /// Run a deployment's mission while injecting seeded faults (kill, stop, crash, slow,
+    /// sensor, corrupt, supervisor); report every invariant. Exit status 0 only if all held.
+    Chaos(chaos::Options),
     /// Watch robots from this machine: a web page and a Foxglove WebSocket server showing every
     /// robot on the Zenoh network, with goals, cancel and e-stop where a robot takes commands.
     View {
@@ -281,6 +285,22 @@ enum BenchCommand {
     IpcPeer(bench_ipc::Options),
 }
 
+/// Whether process `pid` exists (a zombie counts until it is reaped).
+pub(crate) fn pid_alive(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists.
+    pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
+}
+
+/// Sends `signal` to process `pid`.
+pub(crate) fn signal_pid(pid: u32, signal: libc::c_int) {
+    if pid != 0 {
+        // SAFETY: plain syscall; a process that is gone gives ESRCH, ignored.
+        unsafe {
+            libc::kill(pid as libc::pid_t, signal);
+        }
+    }
+}
+
 fn seconds(s: f64, what: &str) -> anyhow::Result<Duration> {
     if !(s.is_finite() && s > 0.0) {
         anyhow::bail!("{what} must be a positive number of seconds, got {s}");
@@ -402,6 +422,11 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             )?;
             Ok(ExitCode::SUCCESS)
         }
+        Command::Chaos(options) => Ok(if chaos::run(&options)? {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::from(1)
+        }),
         Command::Check { manifest } => {
             let m = strata_runtime::Manifest::load(&manifest)?;
             services::check_manifest(&m)?;

@@ -82,6 +82,7 @@ struct Proc {
     n_overruns: u64,
     n_stale_inputs: u64,
     n_send_errors: u64,
+    n_rejected: u64,
 }
 
 struct Supervisor {
@@ -203,6 +204,7 @@ impl Supervisor {
         p.n_overruns = hb.n_overruns;
         p.n_stale_inputs = hb.n_stale_inputs;
         p.n_send_errors = hb.n_send_errors;
+        p.n_rejected = hb.n_rejected;
         let ready = matches!(
             hb.state.get(),
             Ok(ProcessState::Ready) | Ok(ProcessState::Degraded)
@@ -248,6 +250,7 @@ impl Supervisor {
             deployment: Name::new(&self.manifest.name).unwrap_or_default(),
             supervisor_pid: std::process::id(),
             n_dead_nodes_cleaned: self.n_dead_nodes_cleaned,
+            n_output_lines_dropped: process::dropped_lines(),
             ..Default::default()
         };
         for (i, p) in self.procs.iter().enumerate() {
@@ -262,9 +265,17 @@ impl Supervisor {
                 n_overruns: p.n_overruns,
                 n_stale_inputs: p.n_stale_inputs,
                 n_send_errors: p.n_send_errors,
+                n_rejected: p.n_rejected,
             });
         }
         msg
+    }
+
+    /// What a change of which is published at once: each process's state and pid.
+    fn signature(&self) -> Vec<(SupervisedState, u32)> {
+        (0..self.procs.len())
+            .map(|i| (self.policy.child(i).state, self.procs[i].pid))
+            .collect()
     }
 
     fn notify(&self, message: &str) {
@@ -381,6 +392,7 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
             n_overruns: 0,
             n_stale_inputs: 0,
             n_send_errors: 0,
+            n_rejected: 0,
         })
         .collect();
     let state_dir = options.state_dir.clone();
@@ -495,6 +507,7 @@ fn supervise(
         .map(|d| d.as_nanos() as u64 / 2);
     let mut last_watchdog_ns = 0u64;
     let mut last_health_ns = 0u64;
+    let mut last_signature = Vec::new();
     loop {
         if signals::termination_requested() {
             return Ok(Outcome::Stopped);
@@ -542,8 +555,12 @@ fn supervise(
                 sup.notify("WATCHDOG=1");
             }
         }
-        if now.saturating_sub(last_health_ns) >= 100_000_000 {
+        // Every 100 ms, and at once when a process changes state (a death, a restart), so
+        // that those watching see it when the supervisor does.
+        let signature = sup.signature();
+        if now.saturating_sub(last_health_ns) >= 100_000_000 || signature != last_signature {
             last_health_ns = now;
+            last_signature = signature;
             let _ = health.publish(sup.health());
             strata_runtime::telemetry::publish_lines(&log, supervisor_name);
         }

@@ -651,7 +651,13 @@ impl NavSupervisor {
 
     fn read_and_apply(&mut self, now_s: f64) {
         let _ = self.map.for_each(|info, _| self.frame = Some(*info));
-        if let Ok(Some(p)) = self.poses.take_latest() {
+        if let Some(p) = self
+            .poses
+            .take_latest()
+            .ok()
+            .flatten()
+            .filter(|p| strata_interfaces::check::Check::check(p).is_ok())
+        {
             self.pose = Some(p.pose);
         }
         while let Ok(Some(t)) = self.truth.receive() {

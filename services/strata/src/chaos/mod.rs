@@ -1,0 +1,982 @@
+//! `strata chaos`: runs a deployment's mission while it injects seeded faults, watches the
+//! robot throughout, and reports whether each invariant held.
+//!
+//! The deployment runs as a child `strata up --exit-when-done` with `STRATA_CHAOS=1`, the only
+//! way its processes listen on the `fault` topic. `strata chaos` watches it from a node of its
+//! own on the deployment's prefix: `health` (pids, states, restarts, refusals), the
+//! simulator's ground truth (collisions, speeds, the driver's brake), the wheel commands and
+//! odometry (gaps), and the mission's status. Process faults are signals (kill, stop) or
+//! `fault` messages (crash, slow, sensor); corrupt faults are its own rogue publisher; the
+//! supervisor fault kills `strata up` and starts it again, which resumes the mission from its
+//! journal.
+//!
+//! With `--count`, the mission is driven in laps (its goals sent again) until the faults are
+//! spent; a run without faults first (same seed, one lap) gives the mission time to compare.
+
+mod report;
+mod schedule;
+
+use std::collections::{HashMap, HashSet};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+use strata_interfaces::catalogue::{
+    self, TopicVisitor, FAULT, GOAL, GROUND_TRUTH, HEALTH, MISSION_STATUS, ODOM, WHEEL_CMD,
+};
+use strata_interfaces::msg::{
+    DeploymentHealth, Fault, FaultKind, Goal, GoalKind, MissionState, Pose2D, SupervisedState,
+};
+use strata_interfaces::{EnumField, Name};
+use strata_runtime::clock::{monotonic_ns, wait_until};
+use strata_runtime::iox::{self, IoxConfig};
+use strata_runtime::{Clock, Manifest, Node};
+
+use report::{Report, Stats};
+pub use schedule::Class;
+use schedule::{Action, Plan, Planned};
+
+/// `strata chaos` options.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Options {
+    /// The deployment manifest.
+    pub manifest: PathBuf,
+    /// The seed: the same seed gives the same faults at the same deployment times.
+    #[arg(long)]
+    pub seed: u64,
+    /// Fault kinds, comma-separated.
+    #[arg(long, default_value = "kill,stop,crash,slow,sensor,corrupt,supervisor")]
+    pub faults: String,
+    /// How many faults (the mission is driven in laps until they are spent). Default 20.
+    #[arg(long, allow_negative_numbers = true, conflicts_with = "rate")]
+    pub count: Option<i64>,
+    /// Faults per deployment minute instead, for one lap of the mission.
+    #[arg(long, allow_negative_numbers = true)]
+    pub rate: Option<f64>,
+    /// Processes faults may aim at, comma-separated (default: every process).
+    #[arg(long)]
+    pub targets: Option<String>,
+    /// Overrides the manifest's time scale.
+    #[arg(long)]
+    pub time_scale: Option<f64>,
+    /// Laps of the mission (default: as many as the faults need, from the run without faults).
+    #[arg(long)]
+    pub laps: Option<u32>,
+    /// Skip the run without faults (no mission-time comparison).
+    #[arg(long)]
+    pub no_baseline: bool,
+    /// Give up after this many wall seconds.
+    #[arg(long, default_value_t = 1800.0)]
+    pub timeout_s: f64,
+    /// Keep the deployment's logs here (default: removed when every invariant held).
+    #[arg(long)]
+    pub keep_logs: Option<PathBuf>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Mean deployment seconds between faults with `--count`.
+const MEAN_GAP_S: f64 = 4.0;
+
+/// Runs `strata chaos`; the exit code says whether every invariant held.
+pub fn run(options: &Options) -> anyhow::Result<bool> {
+    let mut manifest = Manifest::load(&options.manifest)?;
+    manifest.path = std::fs::canonicalize(&manifest.path)
+        .with_context(|| format!("cannot resolve {}", manifest.path.display()))?;
+    crate::services::check_manifest(&manifest)?;
+    if let Some(scale) = options.time_scale {
+        strata_runtime::Clock::with_epoch(0, scale)
+            .map_err(|e| anyhow::anyhow!("--time-scale: {e}"))?;
+        manifest.time_scale = scale;
+    }
+    let sim = manifest.processes.iter().find(|p| p.service == "sim");
+    if sim.is_none() && !manifest.chaos_allowed {
+        bail!(
+            "{}: no simulator in this deployment, so the faults would hit a real robot; set `chaos_allowed = true` in [deployment] if that is what you want",
+            manifest.path.display()
+        );
+    }
+    let executive = manifest
+        .processes
+        .iter()
+        .find(|p| p.service == "executive")
+        .with_context(|| {
+            format!(
+                "{}: strata chaos runs the deployment's mission, and it has no `executive` process",
+                manifest.path.display()
+            )
+        })?;
+    let goals = strata_executive::service::check_config(executive)?.goals;
+    if goals.is_empty() {
+        bail!("{}: the mission has no goals", manifest.path.display());
+    }
+    let classes = Class::parse_list(&options.faults).map_err(anyhow::Error::msg)?;
+    let count = match (options.count, options.rate) {
+        (Some(n), _) if n <= 0 => bail!("--count must be at least 1, got {n}"),
+        (Some(n), _) => Some(n as usize),
+        (None, Some(r)) if !(r.is_finite() && r > 0.0) => {
+            bail!("--rate must be a positive number of faults per minute, got {r}")
+        }
+        (None, Some(_)) => None,
+        (None, None) => Some(20),
+    };
+    if options.laps == Some(0) {
+        bail!("--laps must be at least 1");
+    }
+    let processes: Vec<String> = match &options.targets {
+        Some(list) => {
+            let names: Vec<String> = list.split(',').map(|s| s.trim().to_string()).collect();
+            for n in &names {
+                if manifest.process(n).is_none() {
+                    bail!(
+                        "--targets: no process `{n}` in {}; its processes are {}",
+                        manifest.path.display(),
+                        manifest
+                            .processes
+                            .iter()
+                            .map(|p| p.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                }
+            }
+            names
+        }
+        None => manifest.processes.iter().map(|p| p.name.clone()).collect(),
+    };
+    let sim_config = match sim {
+        Some(s) => Some(strata_sim::check_config(s)?.0),
+        None => None,
+    };
+    let mean_gap_s = options.rate.map_or(MEAN_GAP_S, |r| 60.0 / r);
+    let plan = Plan {
+        seed: options.seed,
+        classes: classes.clone(),
+        // With --rate: as many as the mission has room for.
+        count: count.unwrap_or(10_000),
+        mean_gap_s,
+        processes,
+        sim: sim.map(|s| s.name.clone()),
+        heartbeat_timeout_ms: manifest.supervisor.heartbeat_timeout_ms,
+    };
+    let faults = schedule::draw(&plan)?;
+
+    let dir = std::env::temp_dir().join(format!("strata-chaos-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    strata_runtime::signals::install()?;
+    let base = format!("chaos{}", std::process::id() % 100_000);
+
+    let baseline = if options.no_baseline {
+        None
+    } else {
+        eprintln!("strata chaos: the mission without faults first (one lap)");
+        let prefix = format!("{base}b_");
+        let run = Run::new(&manifest, &prefix, &dir, &goals, 1, false)?;
+        let outcome = run.drive(&[], options.timeout_s, sim_config.as_ref())?;
+        Some(outcome.mission_time_s)
+    };
+    let laps = match (options.laps, count, baseline) {
+        (Some(l), _, _) => l,
+        (None, Some(_), Some(lap_s)) => {
+            let needed: f64 = faults.iter().map(|f| f.gap_s).sum::<f64>() + 10.0;
+            (needed / lap_s.max(1.0)).ceil().clamp(1.0, 50.0) as u32
+        }
+        _ => 1,
+    };
+    eprintln!(
+        "strata chaos: {} faults ({}) into {}, {laps} lap(s) of {} goals, seed {}",
+        count.map_or("rate-limited".into(), |n| n.to_string()),
+        classes
+            .iter()
+            .map(|c| c.name())
+            .collect::<Vec<_>>()
+            .join(","),
+        manifest.name,
+        goals.len(),
+        options.seed
+    );
+    let prefix = format!("{base}_");
+    let run = Run::new(&manifest, &prefix, &dir, &goals, laps, true)?;
+    let outcome = run.drive(&faults, options.timeout_s, sim_config.as_ref())?;
+    let report = Report::build(
+        &manifest,
+        options,
+        &classes,
+        count,
+        laps,
+        goals.len() as u32 * laps,
+        baseline.map(|b| b * f64::from(laps)),
+        &outcome,
+    );
+    if options.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        report.print_table();
+    }
+    let passed = report.passed;
+    match &options.keep_logs {
+        Some(keep) => {
+            std::fs::create_dir_all(keep)?;
+            for entry in std::fs::read_dir(&dir)?.flatten() {
+                if entry.path().is_file() {
+                    let _ = std::fs::copy(entry.path(), keep.join(entry.file_name()));
+                }
+            }
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        None if passed => {
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+        None => eprintln!("strata chaos: logs kept in {}", dir.display()),
+    }
+    Ok(passed)
+}
+
+/// One chaos (or baseline) run of the deployment.
+struct Run<'a> {
+    manifest: &'a Manifest,
+    prefix: String,
+    dir: &'a Path,
+    goals: &'a [strata_executive::service::GoalConfig],
+    laps: u32,
+    chaos: bool,
+}
+
+/// What was seen during a run.
+#[derive(Debug, Default)]
+pub struct Outcome {
+    /// Faults injected, with the life of the supervisor and the deployment time.
+    pub injected: Vec<Injected>,
+    /// Death detection latencies, ms.
+    pub death_ms: Vec<f64>,
+    /// Hang detection latencies (from the SIGSTOP), ms.
+    pub hang_ms: Vec<f64>,
+    /// A death to the process publishing again (its first heartbeat), ms.
+    pub restart_ms: Vec<f64>,
+    /// A hang (SIGSTOP) to the process publishing again, ms.
+    pub restart_after_hang_ms: Vec<f64>,
+    /// Gaps in odometry across a fault in the simulator or motion, ms (deployment time).
+    pub odom_gap_ms: Vec<f64>,
+    /// A missing wheel command to the driver's brake, ms (deployment time).
+    pub brake_ms: Vec<f64>,
+    /// Missing commands the brake did not answer in time.
+    pub brake_late: u32,
+    /// The bound brake latencies are held to, ms.
+    pub brake_bound_ms: f64,
+    /// Supervisor killed to every process ready again, ms.
+    pub supervisor_restart_ms: Vec<f64>,
+    /// Collisions with the robot moving (summed over simulator lives).
+    pub collisions_moving: u32,
+    /// Collisions with the robot standing.
+    pub collisions_stopped: u32,
+    /// Ground-truth samples over the robot's limits.
+    pub limit_violations: u32,
+    /// The fastest ground-truth speeds seen: forward, reverse, yaw rate.
+    pub max_speed: (f64, f64, f64),
+    /// Stalls the deployment rode out (no restart) and those it did not.
+    pub stalls_ridden: (u32, u32),
+    /// Processes restarted within 2 s of a corrupt fault (receivers that crashed on it).
+    pub corrupt_restarts: u32,
+    /// Messages refused by the receivers' checks (summed over processes and lives).
+    pub rejected: u64,
+    /// The mission summary of the last life.
+    pub summary: Option<strata_supervisor::navsup::MissionSummary>,
+    /// Deployment seconds from the first ready to the mission's end, over every life.
+    pub mission_time_s: f64,
+    /// Whether the mission ended (rather than the timeout).
+    pub finished: bool,
+    /// Processes of the deployment alive at the end.
+    pub processes_left: usize,
+    /// Shared-memory files of the deployment left at the end.
+    pub shm_files_left: usize,
+    /// Lives of the supervisor.
+    pub lives: u32,
+}
+
+/// A fault as injected.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Injected {
+    /// Life of the supervisor (from 1).
+    pub life: u32,
+    /// Deployment seconds into that life.
+    pub at_s: f64,
+    /// What.
+    #[serde(flatten)]
+    pub action: Action,
+    /// Why it could not be injected, if so.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
+}
+
+/// A fault whose detection and restart are being timed.
+#[derive(Debug)]
+struct Watch {
+    process: String,
+    old_pid: u32,
+    since_ns: u64,
+    hang: bool,
+    detected: bool,
+}
+
+/// A stall or corrupt fault whose aftermath is being checked.
+#[derive(Debug)]
+struct Aftermath {
+    until_ns: u64,
+    restarts_before: u32,
+    process: Option<String>,
+}
+
+impl<'a> Run<'a> {
+    fn new(
+        manifest: &'a Manifest,
+        prefix: &str,
+        dir: &'a Path,
+        goals: &'a [strata_executive::service::GoalConfig],
+        laps: u32,
+        chaos: bool,
+    ) -> anyhow::Result<Self> {
+        strata_runtime::manifest::validate_prefix(prefix).map_err(anyhow::Error::msg)?;
+        Ok(Self {
+            manifest,
+            prefix: prefix.to_string(),
+            dir,
+            goals,
+            laps,
+            chaos,
+        })
+    }
+
+    fn start_up(&self, life: u32) -> anyhow::Result<Child> {
+        let tag = if self.chaos { "chaos" } else { "baseline" };
+        let out = std::fs::File::create(self.dir.join(format!("{tag}-summary-{life}.json")))?;
+        let log = std::fs::File::create(self.dir.join(format!("{tag}-up-{life}.log")))?;
+        let mut cmd = Command::new(std::env::current_exe()?);
+        cmd.arg("up")
+            .arg(&self.manifest.path)
+            .args(["--prefix", &self.prefix])
+            .args(["--time-scale", &self.manifest.time_scale.to_string()])
+            .args(["--exit-when-done", "--json"])
+            .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
+            .env("XDG_STATE_HOME", self.dir.join(format!("{tag}-state")))
+            .env_remove("NOTIFY_SOCKET")
+            .stdin(Stdio::null())
+            .stdout(out)
+            .stderr(log);
+        if self.chaos {
+            cmd.env(strata_runtime::fault::ENV_CHAOS, "1");
+        } else {
+            cmd.env_remove(strata_runtime::fault::ENV_CHAOS);
+        }
+        cmd.spawn().context("cannot start strata up")
+    }
+
+    /// Runs the mission, injecting `faults`; returns what was seen.
+    fn drive(
+        &self,
+        faults: &[Planned],
+        timeout_s: f64,
+        sim: Option<&strata_sim::Config>,
+    ) -> anyhow::Result<Outcome> {
+        let iox_config = IoxConfig::for_prefix(&self.prefix)?;
+        let scale = self.manifest.time_scale;
+        let mut out = Outcome {
+            brake_bound_ms: sim.map_or(f64::NAN, |s| {
+                // The driver's timeout, one physics step, and one ground-truth period in which
+                // the brake may already hold unseen.
+                s.command_timeout_ms as f64 + 1e3 / s.physics_hz + 1e3 / s.publish_hz
+            }),
+            ..Default::default()
+        };
+        let started = monotonic_ns();
+        let deadline = started + (timeout_s * 1e9) as u64;
+        let mut life = 1u32;
+        let mut child = self.start_up(life)?;
+        let mut all_pids: HashSet<u32> = HashSet::new();
+        let mut up_pids: Vec<u32> = vec![child.id()];
+        let mut next = 0usize;
+        let expected_goals = self.goals.len() as u32 * self.laps;
+        let mut mission_s = 0.0f64;
+        loop {
+            // One life of the supervisor.
+            let node = Node::create("chaos", &iox_config, Clock::start(scale)?)?;
+            let health = node.subscriber(HEALTH)?;
+            let truth = node.subscriber(GROUND_TRUTH)?;
+            let wheel_cmd = node.subscriber(WHEEL_CMD)?;
+            let odom = node.subscriber(ODOM)?;
+            let status = node.subscriber(MISSION_STATUS)?;
+            let fault_pub = node.publisher(FAULT)?;
+            let killed_at = monotonic_ns();
+            let ready = wait_until(Duration::from_secs(60), || {
+                if strata_runtime::signals::termination_requested() {
+                    return Some(None);
+                }
+                let h = health.take_latest().ok().flatten()?;
+                all_running(&h).then_some(Some(h))
+            })
+            .flatten();
+            let Some(h) = ready else {
+                let _ = child.kill();
+                let _ = child.wait();
+                bail!(
+                    "the deployment did not come up within 60 s (life {life}); see {}",
+                    self.dir.display()
+                );
+            };
+            let life_ready_ns = monotonic_ns();
+            if life > 1 {
+                out.supervisor_restart_ms
+                    .push(life_ready_ns.saturating_sub(killed_at) as f64 * 1e-6);
+            }
+            let mut pids = pids_of(&h);
+            all_pids.extend(pids.values().copied());
+            let mut restarts = restarts_of(&h);
+            let mut rejected_life = 0u64;
+            if life == 1 && self.laps > 1 {
+                self.send_laps(&node, &status)?;
+            }
+            let mut last_fault_ns = life_ready_ns;
+            let mut watches: Vec<Watch> = Vec::new();
+            let mut aftermaths: Vec<Aftermath> = Vec::new();
+            let mut truth_seen = TruthSeen::default();
+            let mut last_cmd_ns: Option<u64> = None;
+            let mut last_odom_ns: Option<u64> = None;
+            let mut odom_gap_pending = false;
+            let mut braking = false;
+            let mut supervisor_killed = false;
+            let mut done = false;
+            let life_dep_s = |now: u64| now.saturating_sub(life_ready_ns) as f64 * 1e-9 * scale;
+            while !done {
+                if strata_runtime::signals::termination_requested() {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                    bail!("interrupted");
+                }
+                if monotonic_ns() > deadline {
+                    tracing::error!("strata chaos: timed out; stopping the deployment");
+                    break;
+                }
+                // Health: pids, restarts, detections.
+                if let Ok(Some(h)) = health.take_latest() {
+                    let now = monotonic_ns();
+                    let new_pids = pids_of(&h);
+                    all_pids.extend(new_pids.values().copied().filter(|&p| p != 0));
+                    rejected_life = rejected_life.max(rejected_of(&h));
+                    for w in &mut watches {
+                        let pid = new_pids.get(&w.process).copied().unwrap_or(0);
+                        let state = state_of(&h, &w.process);
+                        if !w.detected
+                            && (pid != w.old_pid || state != Some(SupervisedState::Running))
+                        {
+                            w.detected = true;
+                            let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
+                            if w.hang {
+                                out.hang_ms.push(ms);
+                            } else {
+                                out.death_ms.push(ms);
+                            }
+                        }
+                    }
+                    watches.retain(|w| {
+                        let pid = new_pids.get(&w.process).copied().unwrap_or(0);
+                        let back = w.detected
+                            && pid != 0
+                            && pid != w.old_pid
+                            && state_of(&h, &w.process) == Some(SupervisedState::Running);
+                        if back {
+                            let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
+                            if w.hang {
+                                out.restart_after_hang_ms.push(ms);
+                            } else {
+                                out.restart_ms.push(ms);
+                            }
+                        }
+                        !back
+                    });
+                    pids = new_pids;
+                    restarts = restarts_of(&h);
+                }
+                // Aftermath of stalls and corruption: nobody restarted meanwhile.
+                let now = monotonic_ns();
+                aftermaths.retain(|a| {
+                    if now < a.until_ns {
+                        return true;
+                    }
+                    let total: u32 = match &a.process {
+                        Some(p) => restarts.get(p).copied().unwrap_or(0),
+                        None => restarts.values().sum(),
+                    };
+                    let restarted = total > a.restarts_before;
+                    match a.process {
+                        Some(_) if restarted => out.stalls_ridden.1 += 1,
+                        Some(_) => out.stalls_ridden.0 += 1,
+                        None if restarted => out.corrupt_restarts += 1,
+                        None => {}
+                    }
+                    false
+                });
+                // Wheel commands and odometry: gaps.
+                while let Ok(Some(c)) = wheel_cmd.receive() {
+                    last_cmd_ns = Some(c.header.stamp_ns);
+                }
+                while let Ok(Some(o)) = odom.receive() {
+                    if let (true, Some(last)) = (odom_gap_pending, last_odom_ns) {
+                        out.odom_gap_ms
+                            .push(o.header.stamp_ns.saturating_sub(last) as f64 * 1e-6);
+                        odom_gap_pending = false;
+                    }
+                    last_odom_ns = Some(o.header.stamp_ns);
+                }
+                // Ground truth: collisions, limits, the brake.
+                while let Ok(Some(gt)) = truth.receive() {
+                    truth_seen.add(&gt, &mut out);
+                    let r = &self.manifest.robot.limits;
+                    let v = gt.twist.v_mps;
+                    let w = gt.twist.omega_radps.abs();
+                    out.max_speed.0 = out.max_speed.0.max(v);
+                    out.max_speed.1 = out.max_speed.1.max(-v);
+                    out.max_speed.2 = out.max_speed.2.max(w);
+                    if v > r.max_speed_mps * 1.05 + 0.02
+                        || -v > r.max_reverse_speed_mps * 1.05 + 0.02
+                        || w > r.max_yaw_rate_radps * 1.05 + 0.05
+                        || !v.is_finite()
+                    {
+                        out.limit_violations += 1;
+                    }
+                    let now_braking = gt.watchdog_braking.get() == Ok(true);
+                    if let Some(last) = last_cmd_ns {
+                        let silent_ms = gt.header.stamp_ns.saturating_sub(last) as f64 * 1e-6;
+                        if now_braking && !braking {
+                            out.brake_ms.push(silent_ms);
+                        }
+                        if !now_braking && silent_ms > out.brake_bound_ms && v.abs() > 0.05 {
+                            out.brake_late += 1;
+                            // Counted once per silence.
+                            last_cmd_ns = None;
+                        }
+                    }
+                    braking = now_braking;
+                }
+                // The mission.
+                if let Ok(Some(s)) = status.take_latest() {
+                    let terminal = matches!(
+                        s.state.get(),
+                        Ok(MissionState::Succeeded
+                            | MissionState::Aborted
+                            | MissionState::Cancelled)
+                    );
+                    if terminal && s.goal_index + 1 >= s.n_goals && s.n_goals >= expected_goals {
+                        done = true;
+                        out.finished = true;
+                    }
+                }
+                // The supervisor ended by itself: the mission ended (or it gave up).
+                if let Ok(Some(_)) = child.try_wait() {
+                    done = true;
+                    out.finished = true;
+                }
+                // The next fault.
+                if !done && next < faults.len() {
+                    let due = last_fault_ns + (faults[next].gap_s / scale * 1e9) as u64;
+                    if monotonic_ns() >= due {
+                        let f = &faults[next];
+                        next += 1;
+                        last_fault_ns = monotonic_ns();
+                        let at_s = life_dep_s(last_fault_ns);
+                        let skipped = self.inject(
+                            f,
+                            &pids,
+                            &restarts,
+                            &fault_pub,
+                            &node,
+                            child.id(),
+                            &mut watches,
+                            &mut aftermaths,
+                        );
+                        if let Some(p) = f.action.process() {
+                            let sim_or_motion = self
+                                .manifest
+                                .process(p)
+                                .is_some_and(|s| s.service == "sim" || s.service == "motion");
+                            if sim_or_motion
+                                && matches!(
+                                    f.action.class(),
+                                    Class::Kill | Class::Stop | Class::Crash
+                                )
+                            {
+                                odom_gap_pending = true;
+                            }
+                        }
+                        if f.action == Action::Supervisor && skipped.is_none() {
+                            supervisor_killed = true;
+                            done = true;
+                        }
+                        out.injected.push(Injected {
+                            life,
+                            at_s,
+                            action: f.action.clone(),
+                            skipped,
+                        });
+                    }
+                }
+                if !done {
+                    #[allow(
+                        clippy::disallowed_methods,
+                        reason = "polling the deployment's topics"
+                    )]
+                    strata_runtime::clock::pause(Duration::from_millis(2));
+                }
+            }
+            out.rejected += rejected_life;
+            mission_s += life_dep_s(monotonic_ns());
+            // Leave the prefix before the supervisor cleans it.
+            drop((health, truth, wheel_cmd, odom, status, fault_pub, node));
+            if supervisor_killed {
+                let _ = child.wait();
+                // Its children die with it (parent-death signal).
+                wait_until(Duration::from_secs(5), || {
+                    pids.values()
+                        .all(|&p| p == 0 || !crate::pid_alive(p))
+                        .then_some(())
+                });
+                life += 1;
+                child = self.start_up(life)?;
+                up_pids.push(child.id());
+                continue;
+            }
+            // The mission ended: the supervisor stops by itself (--exit-when-done).
+            let exited = wait_until(Duration::from_secs(30), || child.try_wait().ok().flatten());
+            if exited.is_none() {
+                crate::signal_pid(child.id(), libc::SIGINT);
+                if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none()
+                {
+                    let _ = child.kill();
+                    let _ = child.wait();
+                }
+            }
+            break;
+        }
+        out.lives = life;
+        out.mission_time_s = mission_s;
+        let text = std::fs::read_to_string(self.dir.join(format!(
+            "{}-summary-{life}.json",
+            if self.chaos { "chaos" } else { "baseline" }
+        )))
+        .unwrap_or_default();
+        out.summary = text
+            .lines()
+            .rev()
+            .find_map(|l| serde_json::from_str(l).ok());
+        // What is left: processes of every life, and shared memory.
+        wait_until(Duration::from_secs(5), || {
+            all_pids.iter().all(|&p| !crate::pid_alive(p)).then_some(())
+        });
+        out.processes_left = all_pids
+            .iter()
+            .chain(up_pids.iter())
+            .filter(|&&p| crate::pid_alive(p))
+            .count();
+        out.shm_files_left = iox::shm_files(&self.prefix).len();
+        if out.processes_left > 0 || out.shm_files_left > 0 {
+            tracing::warn!(
+                processes = out.processes_left,
+                shm_files = out.shm_files_left,
+                "the deployment left things behind; cleaning them"
+            );
+            for &p in all_pids.iter().chain(up_pids.iter()) {
+                if crate::pid_alive(p) {
+                    crate::signal_pid(p, libc::SIGKILL);
+                }
+            }
+            iox::cleanup_dead_nodes(&iox_config);
+            let _ = iox::remove_all(&iox_config);
+        }
+        Ok(out)
+    }
+
+    /// Sends the mission's goals again, once per extra lap, and waits until the executive
+    /// counts them.
+    fn send_laps(
+        &self,
+        node: &Node,
+        status: &strata_runtime::Subscriber<strata_interfaces::msg::MissionStatus>,
+    ) -> anyhow::Result<()> {
+        let publisher = node.publisher(GOAL)?;
+        let want = self.goals.len() as u32 * self.laps;
+        for lap in 1..self.laps {
+            for (k, g) in self.goals.iter().enumerate() {
+                let msg = Goal {
+                    goal_id: 1_000_000 + u64::from(lap) * 1_000 + k as u64,
+                    pose: Pose2D {
+                        x_m: g.x_m,
+                        y_m: g.y_m,
+                        theta_rad: g.theta_rad.unwrap_or(0.0),
+                    },
+                    tolerance_m: g.tolerance_m.unwrap_or(0.0),
+                    kind: EnumField::new(if g.waypoint {
+                        GoalKind::Waypoint
+                    } else if g.theta_rad.is_some() {
+                        GoalKind::Pose
+                    } else {
+                        GoalKind::Position
+                    }),
+                    ..Default::default()
+                };
+                wait_until(Duration::from_secs(5), || {
+                    publisher.publish(msg).ok().filter(|&n| n > 0)
+                })
+                .context("the executive took no goal")?;
+            }
+        }
+        wait_until(Duration::from_secs(10), || {
+            status
+                .take_latest()
+                .ok()
+                .flatten()
+                .filter(|s| s.n_goals >= want)
+        })
+        .with_context(|| format!("the executive did not count the {want} goals of the laps"))?;
+        Ok(())
+    }
+
+    /// Injects one fault; `Some(why)` when it could not be.
+    #[allow(clippy::too_many_arguments)]
+    fn inject(
+        &self,
+        fault: &Planned,
+        pids: &HashMap<String, u32>,
+        restarts: &HashMap<String, u32>,
+        fault_pub: &strata_runtime::Publisher<Fault>,
+        node: &Node,
+        supervisor_pid: u32,
+        watches: &mut Vec<Watch>,
+        aftermaths: &mut Vec<Aftermath>,
+    ) -> Option<String> {
+        let now = monotonic_ns();
+        let pid_of = |p: &str| pids.get(p).copied().filter(|&pid| pid != 0);
+        let send = |process: &str, kind: FaultKind, duration_ms: u32, magnitude: u32, seed: u64| {
+            let msg = Fault {
+                process: Name::new(process).unwrap_or_default(),
+                kind: EnumField::new(kind),
+                duration_ms,
+                magnitude,
+                seed,
+                ..Default::default()
+            };
+            fault_pub
+                .publish(msg)
+                .map(|_| ())
+                .map_err(|e| format!("fault not delivered: {e}"))
+        };
+        let watch = |process: &str, pid: u32, hang: bool| Watch {
+            process: process.to_string(),
+            old_pid: pid,
+            since_ns: now,
+            hang,
+            detected: false,
+        };
+        match &fault.action {
+            Action::Kill { process } | Action::Stop { process } => {
+                let Some(pid) = pid_of(process) else {
+                    return Some(format!("`{process}` was not running"));
+                };
+                let stop = matches!(fault.action, Action::Stop { .. });
+                crate::signal_pid(pid, if stop { libc::SIGSTOP } else { libc::SIGKILL });
+                watches.push(watch(process, pid, stop));
+                None
+            }
+            Action::Crash { process, abort } => {
+                let Some(pid) = pid_of(process) else {
+                    return Some(format!("`{process}` was not running"));
+                };
+                let kind = if *abort {
+                    FaultKind::Abort
+                } else {
+                    FaultKind::Panic
+                };
+                if let Err(e) = send(process, kind, 0, 0, 0) {
+                    return Some(e);
+                }
+                watches.push(watch(process, pid, false));
+                None
+            }
+            Action::Slow { process, stall_ms } => {
+                if pid_of(process).is_none() {
+                    return Some(format!("`{process}` was not running"));
+                }
+                if let Err(e) = send(process, FaultKind::Stall, *stall_ms, 0, 0) {
+                    return Some(e);
+                }
+                aftermaths.push(Aftermath {
+                    until_ns: now + u64::from(*stall_ms) * 1_000_000 + 1_000_000_000,
+                    restarts_before: restarts.get(process).copied().unwrap_or(0),
+                    process: Some(process.clone()),
+                });
+                None
+            }
+            Action::Sensor {
+                process,
+                fault,
+                duration_ms,
+                magnitude_mm,
+                seed,
+            } => {
+                let kind = [
+                    FaultKind::ScanDrop,
+                    FaultKind::ScanNan,
+                    FaultKind::PoseFreeze,
+                    FaultKind::PoseJump,
+                ]
+                .into_iter()
+                .find(|k| k.to_string() == *fault)
+                .unwrap_or(FaultKind::None);
+                send(process, kind, *duration_ms, *magnitude_mm, *seed).err()
+            }
+            Action::Corrupt {
+                topic,
+                messages,
+                seed,
+            } => {
+                let mut rogue = Rogue {
+                    node,
+                    messages: *messages,
+                    rng: StdRng::seed_from_u64(*seed),
+                    result: Err("unknown topic".into()),
+                };
+                catalogue::visit_topic(topic, &mut rogue);
+                aftermaths.push(Aftermath {
+                    until_ns: monotonic_ns() + 2_000_000_000,
+                    restarts_before: restarts.values().sum(),
+                    process: None,
+                });
+                rogue.result.err()
+            }
+            Action::Supervisor => {
+                crate::signal_pid(supervisor_pid, libc::SIGKILL);
+                None
+            }
+        }
+    }
+}
+
+/// Writes random bytes into a topic's messages (the corrupt fault).
+struct Rogue<'n> {
+    node: &'n Node,
+    messages: u32,
+    rng: StdRng,
+    result: Result<(), String>,
+}
+
+impl TopicVisitor for Rogue<'_> {
+    fn visit<T: catalogue::Message>(&mut self, topic: catalogue::Topic<T>) {
+        let publisher = match self.node.publisher(topic) {
+            Ok(p) => p,
+            Err(e) => {
+                self.result = Err(format!("rogue publisher on `{}`: {e}", topic.name));
+                return;
+            }
+        };
+        let mut bytes = vec![0u8; std::mem::size_of::<T>()];
+        for _ in 0..self.messages {
+            self.rng.fill(&mut bytes[..]);
+            // SAFETY: every catalogue message is valid for any bit pattern (integers, floats,
+            // byte arrays; enums, flags and lengths behind checked accessors).
+            let _ = unsafe { publisher.publish_bytes(&bytes) };
+            #[allow(clippy::disallowed_methods, reason = "one rogue message every 10 ms")]
+            strata_runtime::clock::pause(Duration::from_millis(10));
+        }
+        self.result = Ok(());
+    }
+    fn visit_slice<H: catalogue::Message>(&mut self, topic: catalogue::SliceTopic<H, u8>) {
+        self.result = Err(format!("`{}` is a slice topic; not corrupted", topic.name));
+    }
+}
+
+/// Ground-truth counters across simulator lives (a restarted simulator counts from 0).
+#[derive(Debug, Default)]
+struct TruthSeen {
+    last: Option<(u32, u32)>,
+}
+
+impl TruthSeen {
+    fn add(&mut self, gt: &strata_interfaces::msg::GroundTruth, out: &mut Outcome) {
+        let now = (gt.n_collisions, gt.n_collisions_while_stopped);
+        let (m0, s0) = match self.last {
+            Some((m, s)) if now.0 >= m && now.1 >= s => (m, s),
+            // A new simulator (or the first sample): it counts from 0.
+            _ => (0, 0),
+        };
+        out.collisions_moving += now.0 - m0;
+        out.collisions_stopped += now.1 - s0;
+        self.last = Some(now);
+    }
+}
+
+fn all_running(h: &DeploymentHealth) -> bool {
+    let ps = h.processes.as_slice().unwrap_or(&[]);
+    !ps.is_empty()
+        && ps
+            .iter()
+            .all(|p| p.state.get() == Ok(SupervisedState::Running))
+}
+
+fn pids_of(h: &DeploymentHealth) -> HashMap<String, u32> {
+    h.processes
+        .as_slice()
+        .unwrap_or(&[])
+        .iter()
+        .filter_map(|p| Some((p.process.as_str().ok()?.to_string(), p.pid)))
+        .collect()
+}
+
+fn restarts_of(h: &DeploymentHealth) -> HashMap<String, u32> {
+    h.processes
+        .as_slice()
+        .unwrap_or(&[])
+        .iter()
+        .filter_map(|p| Some((p.process.as_str().ok()?.to_string(), p.n_restarts)))
+        .collect()
+}
+
+fn rejected_of(h: &DeploymentHealth) -> u64 {
+    h.processes
+        .as_slice()
+        .unwrap_or(&[])
+        .iter()
+        .map(|p| p.n_rejected)
+        .sum()
+}
+
+fn state_of(h: &DeploymentHealth, process: &str) -> Option<SupervisedState> {
+    h.processes
+        .as_slice()
+        .unwrap_or(&[])
+        .iter()
+        .find(|p| p.process.as_str() == Ok(process))
+        .and_then(|p| p.state.get().ok())
+}
+
+impl Stats {
+    /// p50, p99 and max of `values` (ms).
+    pub fn of(values: &[f64]) -> Self {
+        let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| -> Option<f64> {
+            if v.is_empty() {
+                return None;
+            }
+            // Nearest rank: the smallest value with at least p of them at or below it.
+            let rank = (p * v.len() as f64).ceil() as usize;
+            Some(v[rank.clamp(1, v.len()) - 1])
+        };
+        Self {
+            n: v.len(),
+            p50_ms: q(0.5),
+            p99_ms: q(0.99),
+            max_ms: v.last().copied(),
+        }
+    }
+}

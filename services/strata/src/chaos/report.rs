@@ -1,0 +1,361 @@
+//! The chaos report: every invariant with what was measured, as a table or JSON.
+
+use serde::Serialize;
+use strata_runtime::Manifest;
+use strata_supervisor::navsup::{Outcome as GoalOutcome, Reason};
+
+use super::{Class, Injected, Options, Outcome};
+
+/// p50 / p99 / max of some latencies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stats {
+    /// How many.
+    pub n: usize,
+    /// Median, ms.
+    pub p50_ms: Option<f64>,
+    /// 99th percentile, ms.
+    pub p99_ms: Option<f64>,
+    /// Largest, ms.
+    pub max_ms: Option<f64>,
+}
+
+/// One invariant and whether it held.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Invariant {
+    /// Its name.
+    pub name: &'static str,
+    /// Whether it held.
+    pub holds: bool,
+    /// What was measured.
+    pub measured: String,
+    /// What it must be.
+    pub bound: String,
+}
+
+/// The whole report (`--json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    /// The deployment.
+    pub deployment: String,
+    /// The seed.
+    pub seed: u64,
+    /// The time scale it ran at.
+    pub time_scale: f64,
+    /// Laps of the mission.
+    pub laps: u32,
+    /// Faults asked for (`None` with `--rate`).
+    pub faults_requested: Option<usize>,
+    /// Faults injected, by kind.
+    pub faults_by_kind: Vec<(&'static str, usize)>,
+    /// Every fault, in order.
+    pub faults: Vec<Injected>,
+    /// Lives of the supervisor.
+    pub supervisor_lives: u32,
+    /// Death detection, from the fault to the supervisor's report.
+    pub death_detection: Stats,
+    /// Hang detection, from the SIGSTOP to the supervisor's report.
+    pub hang_detection: Stats,
+    /// From a death to the process running and publishing again.
+    pub restart_to_publishing: Stats,
+    /// From a hang (SIGSTOP) to the process running and publishing again.
+    pub restart_after_hang: Stats,
+    /// Gaps in odometry across faults in the simulator or motion (deployment time).
+    pub odom_gap: Stats,
+    /// From the last wheel command to the driver's brake (deployment time).
+    pub brake_after_missing_command: Stats,
+    /// From the supervisor's SIGKILL to every process ready in its next life.
+    pub supervisor_restart: Stats,
+    /// Collisions with the robot moving.
+    pub collisions_moving: u32,
+    /// Collisions with the robot standing (a walker into a stopped robot).
+    pub collisions_stopped: u32,
+    /// Fastest forward, reverse and yaw speeds seen.
+    pub max_speed_mps: f64,
+    /// Fastest reverse speed seen.
+    pub max_reverse_mps: f64,
+    /// Fastest yaw rate seen.
+    pub max_yaw_rate_radps: f64,
+    /// Messages refused by receivers' checks.
+    pub messages_rejected: u64,
+    /// Goals expected, and how they ended.
+    pub goals_expected: u32,
+    /// Goals that succeeded.
+    pub goals_succeeded: u32,
+    /// Goals aborted, with their reasons.
+    pub goals_aborted: Vec<(u32, &'static str)>,
+    /// Deployment seconds of the mission under faults.
+    pub mission_time_s: f64,
+    /// Deployment seconds of the same laps without faults (the one-lap run times the laps).
+    pub baseline_time_s: Option<f64>,
+    /// Processes and shared-memory files left at the end.
+    pub left_processes: usize,
+    /// Shared-memory files left.
+    pub left_shm_files: usize,
+    /// Each invariant.
+    pub invariants: Vec<Invariant>,
+    /// Whether every invariant held.
+    pub passed: bool,
+}
+
+fn ms(v: Option<f64>) -> String {
+    v.map_or("-".into(), |v| format!("{v:.0}"))
+}
+
+fn stats_text(s: &Stats) -> String {
+    format!(
+        "n={} p50={} p99={} max={} ms",
+        s.n,
+        ms(s.p50_ms),
+        ms(s.p99_ms),
+        ms(s.max_ms)
+    )
+}
+
+impl Report {
+    /// Builds the report and judges each invariant.
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        manifest: &Manifest,
+        options: &Options,
+        classes: &[Class],
+        requested: Option<usize>,
+        laps: u32,
+        goals_expected: u32,
+        baseline_time_s: Option<f64>,
+        o: &Outcome,
+    ) -> Self {
+        let injected: Vec<&Injected> = o.injected.iter().filter(|i| i.skipped.is_none()).collect();
+        let faults_by_kind: Vec<(&'static str, usize)> = classes
+            .iter()
+            .map(|c| {
+                (
+                    c.name(),
+                    injected.iter().filter(|i| i.action.class() == *c).count(),
+                )
+            })
+            .collect();
+        let death = Stats::of(&o.death_ms);
+        let hang = Stats::of(&o.hang_ms);
+        let restart = Stats::of(&o.restart_ms);
+        let restart_hang = Stats::of(&o.restart_after_hang_ms);
+        let brake = Stats::of(&o.brake_ms);
+        let (mut succeeded, mut aborted, mut unknown, mut seen) = (0, Vec::new(), 0, 0);
+        if let Some(s) = &o.summary {
+            for g in &s.goals {
+                seen += 1;
+                match g.outcome {
+                    GoalOutcome::Succeeded => succeeded += 1,
+                    GoalOutcome::Aborted | GoalOutcome::Cancelled => {
+                        if g.reason == Reason::Unknown {
+                            unknown += 1;
+                        }
+                        aborted.push((g.index, g.reason.name()));
+                    }
+                }
+            }
+        }
+        let hb = manifest.supervisor.heartbeat_timeout_ms as f64;
+        let mut inv = Vec::new();
+        let mut add = |name, holds, measured: String, bound: String| {
+            inv.push(Invariant {
+                name,
+                holds,
+                measured,
+                bound,
+            })
+        };
+        add(
+            "collisions_moving",
+            o.collisions_moving == 0,
+            format!(
+                "{} (standing: {})",
+                o.collisions_moving, o.collisions_stopped
+            ),
+            "0".into(),
+        );
+        let r = &manifest.robot.limits;
+        add(
+            "within_limits",
+            o.limit_violations == 0,
+            format!(
+                "{} samples over; max {:.2} m/s, reverse {:.2} m/s, {:.2} rad/s",
+                o.limit_violations, o.max_speed.0, o.max_speed.1, o.max_speed.2
+            ),
+            format!(
+                "{:.2} m/s, {:.2} m/s, {:.2} rad/s (+5 %)",
+                r.max_speed_mps, r.max_reverse_speed_mps, r.max_yaw_rate_radps
+            ),
+        );
+        add(
+            "brake_on_missing_command",
+            o.brake_late == 0 && brake.max_ms.is_none_or(|m| m <= o.brake_bound_ms),
+            format!("{}; late {}", stats_text(&brake), o.brake_late),
+            format!(
+                "<= {:.0} ms (driver timeout + step + sample)",
+                o.brake_bound_ms
+            ),
+        );
+        add(
+            "every_goal_ends",
+            o.finished && seen == goals_expected && unknown == 0,
+            format!(
+                "{seen} of {goals_expected} ended: {succeeded} succeeded, {} aborted ({unknown} for no stated reason)",
+                aborted.len()
+            ),
+            format!("{goals_expected}, each with an outcome"),
+        );
+        add(
+            "death_detection",
+            death.max_ms.is_none_or(|m| m <= 100.0),
+            stats_text(&death),
+            "max <= 100 ms".into(),
+        );
+        add(
+            "hang_detection",
+            hang.max_ms.is_none_or(|m| m <= 500.0),
+            stats_text(&hang),
+            format!("max <= 500 ms (timeout {hb:.0} ms)"),
+        );
+        add(
+            "restart_to_publishing",
+            restart.p99_ms.is_none_or(|m| m <= 200.0),
+            stats_text(&restart),
+            "p99 <= 200 ms from a death".into(),
+        );
+        add(
+            "restart_after_hang",
+            restart_hang.p99_ms.is_none_or(|m| m <= 200.0 + hb),
+            stats_text(&restart_hang),
+            format!(
+                "p99 <= {:.0} ms from the stop (timeout + 200 ms)",
+                200.0 + hb
+            ),
+        );
+        add(
+            "stalls_ridden_out",
+            o.stalls_ridden.1 == 0,
+            format!(
+                "{} ridden out, {} restarted",
+                o.stalls_ridden.0, o.stalls_ridden.1
+            ),
+            "no restart".into(),
+        );
+        add(
+            "corrupt_messages_rejected",
+            o.corrupt_restarts == 0,
+            format!(
+                "{} rejected; {} restarts after corruption",
+                o.rejected, o.corrupt_restarts
+            ),
+            "no receiver crashes or hangs".into(),
+        );
+        add(
+            "mission_time",
+            true,
+            match baseline_time_s {
+                Some(b) => format!(
+                    "{:.0} s vs {:.0} s without faults (x{:.2})",
+                    o.mission_time_s,
+                    b,
+                    o.mission_time_s / b
+                ),
+                None => format!("{:.0} s (no baseline)", o.mission_time_s),
+            },
+            "reported".into(),
+        );
+        add(
+            "nothing_left_behind",
+            o.processes_left == 0 && o.shm_files_left == 0,
+            format!(
+                "{} processes, {} shared-memory files",
+                o.processes_left, o.shm_files_left
+            ),
+            "0, 0".into(),
+        );
+        if let Some(n) = requested {
+            let total = injected.len();
+            let every_kind = faults_by_kind.iter().all(|(_, k)| *k > 0);
+            add(
+                "faults_injected",
+                total >= n.min(o.injected.len()) && (every_kind || n < classes.len()),
+                format!("{total} of {n} ({} skipped)", o.injected.len() - total),
+                "all, every kind".into(),
+            );
+        }
+        let passed = inv.iter().all(|i| i.holds);
+        Self {
+            deployment: manifest.name.clone(),
+            seed: options.seed,
+            time_scale: manifest.time_scale,
+            laps,
+            faults_requested: requested,
+            faults_by_kind,
+            faults: o.injected.clone(),
+            supervisor_lives: o.lives,
+            death_detection: death,
+            hang_detection: hang,
+            restart_to_publishing: restart,
+            restart_after_hang: restart_hang,
+            odom_gap: Stats::of(&o.odom_gap_ms),
+            brake_after_missing_command: brake,
+            supervisor_restart: Stats::of(&o.supervisor_restart_ms),
+            collisions_moving: o.collisions_moving,
+            collisions_stopped: o.collisions_stopped,
+            max_speed_mps: o.max_speed.0,
+            max_reverse_mps: o.max_speed.1,
+            max_yaw_rate_radps: o.max_speed.2,
+            messages_rejected: o.rejected,
+            goals_expected,
+            goals_succeeded: succeeded,
+            goals_aborted: aborted,
+            mission_time_s: o.mission_time_s,
+            baseline_time_s,
+            left_processes: o.processes_left,
+            left_shm_files: o.shm_files_left,
+            invariants: inv,
+            passed,
+        }
+    }
+
+    /// The table.
+    pub fn print_table(&self) {
+        println!(
+            "strata chaos: {} seed {} at {}x, {} lap(s); faults: {}",
+            self.deployment,
+            self.seed,
+            self.time_scale,
+            self.laps,
+            self.faults_by_kind
+                .iter()
+                .map(|(k, n)| format!("{k} {n}"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        println!(
+            "{:<28} {:<5} {:<64} bound",
+            "invariant", "holds", "measured"
+        );
+        for i in &self.invariants {
+            println!(
+                "{:<28} {:<5} {:<64} {}",
+                i.name,
+                if i.holds { "yes" } else { "NO" },
+                i.measured,
+                i.bound
+            );
+        }
+        println!(
+            "odom gap across sim/motion faults: {}; supervisor restart: {}",
+            stats_text(&self.odom_gap),
+            stats_text(&self.supervisor_restart)
+        );
+        println!(
+            "{}",
+            if self.passed {
+                "every invariant held"
+            } else {
+                "SOME INVARIANTS FAILED"
+            }
+        );
+    }
+}
