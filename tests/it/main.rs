@@ -2,6 +2,7 @@
 
 mod architecture;
 mod calibrate;
+mod chaos;
 mod cli;
 mod harness;
 mod navigation;

@@ -95,6 +95,53 @@ struct Supervisor {
     n_dead_nodes_cleaned: u32,
     notifier: Option<Notifier>,
     notified_ready: bool,
+    cleaner: Cleaner,
+}
+
+/// Removes dead nodes' resources on a thread of its own, when asked.
+struct Cleaner {
+    requests: Option<std::sync::mpsc::Sender<()>>,
+    worker: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Cleaner {
+    fn start(iox: IoxConfig) -> anyhow::Result<Self> {
+        let (requests, rx) = std::sync::mpsc::channel::<()>();
+        let worker = std::thread::Builder::new()
+            .name("iox-cleanup".into())
+            .spawn(move || {
+                while rx.recv().is_ok() {
+                    // Requests that came meanwhile are served by this one round.
+                    while rx.try_recv().is_ok() {}
+                    let cleanup = iox::cleanup_dead_nodes(&iox);
+                    if cleanup.removed > 0 {
+                        tracing::info!(
+                            removed = cleanup.removed,
+                            "removed resources of dead nodes"
+                        );
+                    }
+                }
+            })
+            .context("cannot start the cleanup thread")?;
+        Ok(Self {
+            requests: Some(requests),
+            worker: Some(worker),
+        })
+    }
+
+    fn request(&self) {
+        if let Some(r) = &self.requests {
+            let _ = r.send(());
+        }
+    }
+
+    /// Lets a round under way end, and stops the thread.
+    fn finish(&mut self) {
+        self.requests = None;
+        if let Some(w) = self.worker.take() {
+            let _ = w.join();
+        }
+    }
 }
 
 impl Supervisor {
@@ -164,10 +211,6 @@ impl Supervisor {
     }
 
     fn spawn(&mut self, i: usize) -> anyhow::Result<()> {
-        let cleanup = iox::cleanup_dead_nodes(&self.iox);
-        if cleanup.removed > 0 {
-            tracing::info!(removed = cleanup.removed, "removed resources of dead nodes");
-        }
         let child = process::spawn(
             &self.procs[i].spec,
             &self.manifest.path,
@@ -176,6 +219,12 @@ impl Supervisor {
             &self.options.overrides,
         )?;
         let restarts = self.policy.child(i).n_restarts;
+        if restarts > 0 {
+            // The process it replaces left a dead node (ports holding slots in the topics it
+            // used). Removing them takes tens of milliseconds, so it happens beside the loop,
+            // while the new process starts; the topics have slots to spare for both.
+            self.cleaner.request();
+        }
         let p = &mut self.procs[i];
         p.pid = child.id();
         p.child = Some(child);
@@ -406,6 +455,7 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
         n_dead_nodes_cleaned: u32::try_from(cleanup.removed).unwrap_or(u32::MAX),
         notifier,
         notified_ready: false,
+        cleaner: Cleaner::start(iox.clone())?,
     };
     let mut track = None;
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
@@ -421,6 +471,7 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
     });
     sup.notify("STOPPING=1");
     sup.stop_all();
+    sup.cleaner.finish();
     // Everything of ours is gone now; our own node was dropped inside run_loop.
     let cleanup = iox::cleanup_dead_nodes(&iox);
     if cleanup.failed > 0 {

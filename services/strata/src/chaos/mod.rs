@@ -255,8 +255,10 @@ pub struct Outcome {
     pub death_ms: Vec<f64>,
     /// Hang detection latencies (from the SIGSTOP), ms.
     pub hang_ms: Vec<f64>,
-    /// A death to the process publishing again (its first heartbeat), ms.
+    /// A death to the process publishing again (its first heartbeat), ms: the robot's tiers.
     pub restart_ms: Vec<f64>,
+    /// The same for the bridge, whose Zenoh session takes most of its start.
+    pub restart_bridge_ms: Vec<f64>,
     /// A hang (SIGSTOP) to the process publishing again, ms.
     pub restart_after_hang_ms: Vec<f64>,
     /// Gaps in odometry across a fault in the simulator or motion, ms (deployment time).
@@ -363,6 +365,10 @@ impl<'a> Run<'a> {
             .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
             .env("XDG_STATE_HOME", self.dir.join(format!("{tag}-state")))
             .env_remove("NOTIFY_SOCKET")
+            // An injected panic must end the process as a panic on the robot does: a
+            // backtrace resolved from debug symbols (RUST_BACKTRACE=1) takes hundreds of
+            // milliseconds in a debug build, which would count as time to die.
+            .env("RUST_BACKTRACE", "0")
             .stdin(Stdio::null())
             .stdout(out)
             .stderr(log);
@@ -488,8 +494,14 @@ impl<'a> Run<'a> {
                             && state_of(&h, &w.process) == Some(SupervisedState::Running);
                         if back {
                             let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
+                            let bridge = self
+                                .manifest
+                                .process(&w.process)
+                                .is_some_and(|p| p.service == "bridge");
                             if w.hang {
                                 out.restart_after_hang_ms.push(ms);
+                            } else if bridge {
+                                out.restart_bridge_ms.push(ms);
                             } else {
                                 out.restart_ms.push(ms);
                             }

@@ -55,8 +55,10 @@ pub struct Report {
     pub death_detection: Stats,
     /// Hang detection, from the SIGSTOP to the supervisor's report.
     pub hang_detection: Stats,
-    /// From a death to the process running and publishing again.
+    /// From a death to the process running and publishing again (the robot's tiers).
     pub restart_to_publishing: Stats,
+    /// The same for the bridge (not in the control path; its Zenoh session opens first).
+    pub restart_bridge: Stats,
     /// From a hang (SIGSTOP) to the process running and publishing again.
     pub restart_after_hang: Stats,
     /// Gaps in odometry across faults in the simulator or motion (deployment time).
@@ -220,7 +222,7 @@ impl Report {
             "restart_to_publishing",
             restart.p99_ms.is_none_or(|m| m <= 200.0),
             stats_text(&restart),
-            "p99 <= 200 ms from a death".into(),
+            "p99 <= 200 ms from a death (every tier but the bridge)".into(),
         );
         add(
             "restart_after_hang",
@@ -295,6 +297,7 @@ impl Report {
             death_detection: death,
             hang_detection: hang,
             restart_to_publishing: restart,
+            restart_bridge: Stats::of(&o.restart_bridge_ms),
             restart_after_hang: restart_hang,
             odom_gap: Stats::of(&o.odom_gap_ms),
             brake_after_missing_command: brake,
@@ -345,8 +348,9 @@ impl Report {
             );
         }
         println!(
-            "odom gap across sim/motion faults: {}; supervisor restart: {}",
+            "odom gap across sim/motion faults: {}; bridge restart: {}; supervisor restart: {}",
             stats_text(&self.odom_gap),
+            stats_text(&self.restart_bridge),
             stats_text(&self.supervisor_restart)
         );
         println!(
