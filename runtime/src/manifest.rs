@@ -85,6 +85,9 @@ pub struct SupervisorConfig {
     /// alone (`one_for_one`).
     #[serde(rename = "group")]
     pub groups: Vec<GroupConfig>,
+    /// `replan = { ... }`: the supervisor's replanning rules (docs/replanning.md), read by the
+    /// supervisor crate; absent, its defaults.
+    pub replan: Option<toml::Table>,
 }
 
 /// `[[supervisor.group]]`: a restart group, as an Erlang/OTP supervisor's children.
@@ -131,6 +134,7 @@ impl Default for SupervisorConfig {
             restart_window_s: 60.0,
             restart_delay_ms: 10,
             groups: Vec::new(),
+            replan: None,
         }
     }
 }

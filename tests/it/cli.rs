@@ -97,6 +97,24 @@ fn check_rejects(text: &str, expected: &[&str]) {
 }
 
 #[test]
+fn check_refuses_bad_replanning_rules_and_the_old_place_for_them() {
+    let robot = deploy_manifest("robot");
+    let bad = robot.replace("nominal_speed_mps = 0.5", "nominal_speed_mps = 0.0");
+    assert_ne!(bad, robot);
+    check_rejects(
+        &bad,
+        &[
+            "bad.toml",
+            "supervisor.replan",
+            "nominal_speed_mps must be greater than 0",
+        ],
+    );
+    // The rules are the supervisor's now: in the executive's config they are an unknown key.
+    let old = robot.replace("goals = [", "replan = { deviation_m = 2.0 }\ngoals = [");
+    check_rejects(&old, &["bad.toml", "unknown field `replan`"]);
+}
+
+#[test]
 fn check_refuses_worlds_and_rates_that_would_crash_or_hang_the_processes() {
     // A 1e9 m arena rasterises to 4e20 cells: refused at check time, naming the setting.
     let dir = TempDir::new(&unique("huge"));

@@ -2,9 +2,8 @@
 //!
 //! - [`mission`]: the goal queue and each goal's life — planning, execution, recovery when the
 //!   supervisor asks for it, and the outcome (succeeded, aborted with a reason, cancelled);
-//! - [`replan`]: the rules of docs/replanning.md — debounced blockage, no progress, deviation,
-//!   minimum interval between replans, replanning budget, bounded recovery, goal timeout — as
-//!   one pure state machine. The supervisor runs it; the executive owns goals and outcomes;
+//!   (The replanning rules are the supervisor's: `strata_supervisor::replan`. The executive
+//!   owns goals and outcomes; the supervisor decides replans, recovery and aborts.)
 //! - [`journal`]: the mission kept on disk, so that it outlives the executive and the
 //!   supervisor;
 //! - [`service`]: the executive process.
@@ -13,5 +12,4 @@
 
 pub mod journal;
 pub mod mission;
-pub mod replan;
 pub mod service;

@@ -21,7 +21,6 @@ use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::journal::Journal;
 use crate::mission::{Action, GoalSpec, Mission};
-use crate::replan::ReplanConfig;
 
 /// One goal of the manifest's mission.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
@@ -56,8 +55,6 @@ pub struct Config {
     pub plan_timeout_ms: u64,
     /// Plan requests per goal before it is aborted as timed out.
     pub plan_attempts: u32,
-    /// The replanning rules the supervisor runs for this mission (docs/replanning.md).
-    pub replan: ReplanConfig,
 }
 
 impl Default for Config {
@@ -69,7 +66,6 @@ impl Default for Config {
             waypoint_tolerance_m: 0.3,
             plan_timeout_ms: 5000,
             plan_attempts: 3,
-            replan: ReplanConfig::default(),
         }
     }
 }
@@ -94,19 +90,6 @@ impl Config {
         ])?;
         if self.plan_timeout_ms == 0 || self.plan_attempts == 0 {
             return Err("plan_timeout_ms and plan_attempts must be positive".into());
-        }
-        let r = &self.replan;
-        strata_runtime::config::non_negative(&[
-            ("replan.debounce_s", r.debounce_s),
-            ("replan.min_interval_s", r.min_interval_s),
-            ("replan.budget_window_s", r.budget_window_s),
-            ("replan.no_progress_min_m", r.no_progress_min_m),
-            ("replan.no_progress_window_s", r.no_progress_window_s),
-            ("replan.deviation_m", r.deviation_m),
-            ("replan.timeout_margin_s", r.timeout_margin_s),
-        ])?;
-        if !(r.nominal_speed_mps.is_finite() && r.nominal_speed_mps > 0.0) {
-            return Err("replan.nominal_speed_mps must be greater than 0".into());
         }
         Ok(())
     }

@@ -189,6 +189,8 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
         };
         (service.check)(p, &manifest.robot)?;
     }
+    // The supervisor's own settings beyond what the manifest's schema checks.
+    strata_supervisor::replan::ReplanConfig::from_manifest(manifest)?;
     check_margins(manifest)
 }
 

@@ -67,7 +67,7 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         .processes
         .iter()
         .find(|p| p.service == "executive")
-        .map(|p| strata_executive::service::check_config(p).map(|c| c.replan))
+        .map(|_| strata_supervisor::replan::ReplanConfig::from_manifest(&manifest))
         .transpose()?;
     if options.exit_when_done && replan.is_none() {
         bail!(

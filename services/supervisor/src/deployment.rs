@@ -15,9 +15,9 @@ use std::path::PathBuf;
 use std::process::Child;
 use std::time::Duration;
 
+use crate::replan::ReplanConfig;
 use anyhow::Context;
 use iceoryx2::prelude::*;
-use strata_executive::replan::ReplanConfig;
 use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT, LOG};
 use strata_interfaces::msg::{
     DeploymentHealth, EmergencyStop, Heartbeat, ProcessHealth, ProcessState, SupervisedState,

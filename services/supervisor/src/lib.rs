@@ -5,6 +5,8 @@
 //! - [`process`]: starting a child (`strata service <name>`), signals, reaping, its output;
 //! - [`deployment`]: the loop on iceoryx2 that feeds the policy heartbeats and exits, carries
 //!   its commands out, publishes `health` and tells systemd ([`notify`]);
+//! - [`replan`]: the replanning rules (docs/replanning.md), pure, with their settings from the
+//!   manifest's `[supervisor] replan`;
 //! - [`navsup`]: the navigation duty (the replanning rules on what the tiers publish) and the
 //!   mission's ground-truth record for the summary and plot.
 //!
@@ -16,5 +18,6 @@ pub mod navsup;
 pub mod notify;
 pub mod policy;
 pub mod process;
+pub mod replan;
 
 pub use deployment::{run, Outcome, RunOptions};

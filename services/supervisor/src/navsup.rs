@@ -8,11 +8,9 @@
 //! time, distance driven, closest approach and replans (from the simulator's ground truth,
 //! which navigation itself never reads), and the paths and trajectory for `--plot`.
 
+use crate::replan::{Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger};
 use serde::{Deserialize, Serialize};
 use strata_behaviors::navigator::distance_to_path;
-use strata_executive::replan::{
-    Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger,
-};
 use strata_interfaces::catalogue::{
     BEHAVIOR_STATUS, GROUND_TRUTH, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
 };

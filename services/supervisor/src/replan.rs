@@ -1,7 +1,10 @@
 //! The replanning rules (docs/replanning.md) as one pure state machine: inputs and `now` in,
-//! one decision out. No clock, no IO.
+//! one decision out. No clock, no IO. Their settings are the manifest's `[supervisor] replan`
+//! table ([`ReplanConfig::from_manifest`]).
 
 use serde::Deserialize;
+use strata_runtime::config::FileError;
+use strata_runtime::manifest::Manifest;
 
 /// Rule parameters (the defaults are docs/replanning.md's).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -43,6 +46,38 @@ impl Default for ReplanConfig {
             timeout_margin_s: 30.0,
             max_recoveries: 1,
         }
+    }
+}
+
+impl ReplanConfig {
+    /// The manifest's `[supervisor] replan` table (the defaults without one), checked; errors
+    /// name the file and the key.
+    pub fn from_manifest(manifest: &Manifest) -> Result<Self, FileError> {
+        let Some(table) = &manifest.supervisor.replan else {
+            return Ok(Self::default());
+        };
+        let config: Self =
+            strata_runtime::config::from_table(&manifest.path, None, "supervisor.replan", table)?;
+        config.validate().map_err(|m| {
+            FileError::new(&manifest.path, m).at_key("supervisor.replan".to_string())
+        })?;
+        Ok(config)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        strata_runtime::config::non_negative(&[
+            ("debounce_s", self.debounce_s),
+            ("min_interval_s", self.min_interval_s),
+            ("budget_window_s", self.budget_window_s),
+            ("no_progress_min_m", self.no_progress_min_m),
+            ("no_progress_window_s", self.no_progress_window_s),
+            ("deviation_m", self.deviation_m),
+            ("timeout_margin_s", self.timeout_margin_s),
+        ])?;
+        if !(self.nominal_speed_mps.is_finite() && self.nominal_speed_mps > 0.0) {
+            return Err("nominal_speed_mps must be greater than 0".into());
+        }
+        Ok(())
     }
 }
 
