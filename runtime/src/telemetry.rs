@@ -14,6 +14,31 @@ use tracing_subscriber::layer::SubscriberExt;
 use tracing_subscriber::util::SubscriberInitExt;
 use tracing_subscriber::{EnvFilter, Layer};
 
+/// Log lines this process could not write to standard error (a closed pipe, a full disk).
+static STDERR_FAILURES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+/// How many writes to standard error failed so far: each was dropped, and counted here, since
+/// logging must never stop the robot.
+pub fn stderr_failures() -> u64 {
+    STDERR_FAILURES.load(std::sync::atomic::Ordering::Relaxed)
+}
+
+/// Standard error that drops and counts a failed write instead of reporting it.
+struct CountingStderr;
+
+impl std::io::Write for CountingStderr {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        if std::io::stderr().lock().write_all(buf).is_err() {
+            STDERR_FAILURES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        }
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        let _ = std::io::stderr().flush();
+        Ok(())
+    }
+}
+
 /// The filter used when neither `STRATA_LOG` nor `RUST_LOG` is set.
 pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=warn,zenoh=warn";
 
@@ -29,7 +54,7 @@ pub fn init() {
     let ansi = !plain && std::io::IsTerminal::is_terminal(&std::io::stderr());
     let fmt = tracing_subscriber::fmt::layer()
         .with_ansi(ansi)
-        .with_writer(std::io::stderr)
+        .with_writer(|| CountingStderr)
         .with_target(false);
     let fmt = if plain {
         fmt.without_time().boxed()

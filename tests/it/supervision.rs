@@ -271,6 +271,9 @@ fn a_closed_log_pipe_does_not_stop_the_deployment() {
         p.n_restarts == 1 && p.state.get() == Ok(SupervisedState::Running)
     });
     assert!(restarted.is_some(), "teleop was not restarted");
+    // The lines nobody could read were dropped and counted.
+    let counted = d.wait_health(UP, |h| h.n_output_lines_dropped > 0);
+    assert!(counted.is_some(), "dropped lines are counted in health");
     let up = d.child.as_mut().unwrap();
     assert!(
         wait_exit(up, Duration::from_secs(2)).is_none(),

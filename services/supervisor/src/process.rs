@@ -20,9 +20,10 @@ use crate::policy::Exit;
 /// dropped, and counted here, as logging must never stop the robot.
 static DROPPED_LINES: AtomicU64 = AtomicU64::new(0);
 
-/// How many lines of the children's output were dropped so far.
+/// How many lines of output were dropped so far: the children's that could not be forwarded,
+/// and the supervisor's own log lines that could not be written.
 pub fn dropped_lines() -> u64 {
-    DROPPED_LINES.load(Ordering::Relaxed)
+    DROPPED_LINES.load(Ordering::Relaxed) + strata_runtime::telemetry::stderr_failures()
 }
 
 /// Starts `spec` as `strata service <service>`, in its own process group, dying with us.
