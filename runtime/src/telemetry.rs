@@ -40,7 +40,11 @@ impl std::io::Write for CountingStderr {
 }
 
 /// The filter used when neither `STRATA_LOG` nor `RUST_LOG` is set.
-pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=warn,zenoh=warn";
+///
+/// iceoryx2 logs at error only: its warnings are mostly the expected cleanup of a restarted
+/// process's dead node, several kilobytes each (`IOX2_LOG_LEVEL=warn` with
+/// `STRATA_LOG=info,iceoryx2_bb_loggers=warn` shows them).
+pub const DEFAULT_FILTER: &str = "info,iceoryx2_bb_loggers=error,zenoh=warn";
 
 /// Installs the process's tracing subscriber. Safe to call more than once (later calls do
 /// nothing). Log lines carry no timestamps when `STRATA_LOG_PLAIN` is set (the supervisor adds
@@ -66,7 +70,7 @@ pub fn init() {
         .with(fmt.with_filter(env_filter))
         .with(LogTap.with_filter(LevelFilter::WARN))
         .try_init();
-    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Warn);
+    iceoryx2::prelude::set_log_level_from_env_or(iceoryx2::prelude::LogLevel::Error);
 }
 
 /// How many lines wait at most for the process's loop to publish them; older ones are dropped.

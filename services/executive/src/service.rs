@@ -331,6 +331,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         let ended = actions.contains(&Action::Idle);
         if matches!(wake, Wake::Tick { .. }) && !ended {
             actions.extend(mission.tick(now_s));
+            // A behaviors process that joined since (restarted) gets the latched command now,
+            // not only at the next change: the goal under way carries on once it is back.
+            commands.update_connections();
         }
         for a in actions {
             match a {

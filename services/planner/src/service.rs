@@ -54,9 +54,12 @@ pub fn run(
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.add_input(&server, None);
     exec.add_input(&scans, None);
-    exec.tick_every(Duration::from_secs(1));
+    // Every 100 ms: a subscriber that joined since (a restarted behaviors) gets the latched
+    // path; the map goes out at most once a second, when it changed.
+    exec.tick_every(Duration::from_millis(100));
     let mut pose: Option<Pose2D> = None;
     let mut map_dirty = true;
+    let mut next_map_ns = 0u64;
     let (w, h) = planner.size();
     tracing::info!(
         width = w,
@@ -112,11 +115,15 @@ pub fn run(
                     tracing::warn!(error = %e, "plan requests not served");
                 }
             }
-            Wake::Tick { .. } if map_dirty => {
-                map_dirty = false;
-                let (info, bytes) = planner.map_message();
-                if let Err(e) = map_pub.publish(info, &bytes) {
-                    tracing::warn!(error = %e, "map not published");
+            Wake::Tick { now_ns } => {
+                path_pub.update_connections();
+                if map_dirty && now_ns >= next_map_ns {
+                    map_dirty = false;
+                    next_map_ns = now_ns + 1_000_000_000;
+                    let (info, bytes) = planner.map_message();
+                    if let Err(e) = map_pub.publish(info, &bytes) {
+                        tracing::warn!(error = %e, "map not published");
+                    }
                 }
             }
             _ => {}

@@ -6,7 +6,7 @@
 //! - children cannot outlive the supervisor (parent-death signal) and sit in their own process
 //!   groups, so a terminal's Ctrl-C reaches only the supervisor, which stops them last started
 //!   first and then removes everything the deployment left in shared memory;
-//! - a death is seen at the next turn of the loop (every 20 ms at most), a hang by a missed
+//! - a death is seen at the next turn of the loop (every 5 ms at most), a hang by a missed
 //!   heartbeat deadline (wall time);
 //! - under systemd (`Type=notify`) it reports ready once every process is, and feeds the
 //!   watchdog from the loop, so a hung supervisor is restarted by systemd.
@@ -549,7 +549,7 @@ fn supervise(
         .attach_notification(heartbeats.listener())
         .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
     let _tick = waitset
-        .attach_interval(Duration::from_millis(20))
+        .attach_interval(Duration::from_millis(5))
         .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
     let watchdog_every = sup
         .notifier

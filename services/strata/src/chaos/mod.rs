@@ -10,8 +10,9 @@
 //! supervisor fault kills `strata up` and starts it again, which resumes the mission from its
 //! journal.
 //!
-//! With `--count`, the mission is driven in laps (its goals sent again) until the faults are
-//! spent; a run without faults first (same seed, one lap) gives the mission time to compare.
+//! With `--count`, the mission is driven in laps (its goals sent again as it nears its end)
+//! until the faults are spent; a run without faults first (same seed, one lap) gives the
+//! mission time to compare.
 
 mod report;
 mod schedule;
@@ -62,7 +63,8 @@ pub struct Options {
     /// Overrides the manifest's time scale.
     #[arg(long)]
     pub time_scale: Option<f64>,
-    /// Laps of the mission (default: as many as the faults need, from the run without faults).
+    /// Laps of the mission, sent at the start (default with `--count`: another lap whenever the
+    /// mission nears its end and faults remain).
     #[arg(long)]
     pub laps: Option<u32>,
     /// Skip the run without faults (no mission-time comparison).
@@ -179,16 +181,14 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         let outcome = run.drive(&[], options.timeout_s, sim_config.as_ref())?;
         Some(outcome.mission_time_s)
     };
-    let laps = match (options.laps, count, baseline) {
-        (Some(l), _, _) => l,
-        (None, Some(_), Some(lap_s)) => {
-            let needed: f64 = faults.iter().map(|f| f.gap_s).sum::<f64>() + 10.0;
-            (needed / lap_s.max(1.0)).ceil().clamp(1.0, 50.0) as u32
-        }
-        _ => 1,
+    // With --count and no --laps, laps are added while faults remain.
+    let (laps, more_laps) = match (options.laps, count) {
+        (Some(l), _) => (l, false),
+        (None, Some(_)) => (1, true),
+        (None, None) => (1, false),
     };
     eprintln!(
-        "strata chaos: {} faults ({}) into {}, {laps} lap(s) of {} goals, seed {}",
+        "strata chaos: {} faults ({}) into {}, laps of {} goals, seed {}",
         count.map_or("rate-limited".into(), |n| n.to_string()),
         classes
             .iter()
@@ -200,8 +200,10 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         options.seed
     );
     let prefix = format!("{base}_");
-    let run = Run::new(&manifest, &prefix, &dir, &goals, laps, true)?;
+    let mut run = Run::new(&manifest, &prefix, &dir, &goals, laps, true)?;
+    run.more_laps = more_laps;
     let outcome = run.drive(&faults, options.timeout_s, sim_config.as_ref())?;
+    let laps = outcome.laps;
     let report = Report::build(
         &manifest,
         options,
@@ -243,6 +245,8 @@ struct Run<'a> {
     dir: &'a Path,
     goals: &'a [strata_executive::service::GoalConfig],
     laps: u32,
+    /// Send another lap whenever the mission nears its end and faults remain.
+    more_laps: bool,
     chaos: bool,
 }
 
@@ -297,6 +301,8 @@ pub struct Outcome {
     pub shm_files_left: usize,
     /// Lives of the supervisor.
     pub lives: u32,
+    /// Laps of the mission driven.
+    pub laps: u32,
 }
 
 /// A fault as injected.
@@ -348,6 +354,7 @@ impl<'a> Run<'a> {
             dir,
             goals,
             laps,
+            more_laps: false,
             chaos,
         })
     }
@@ -397,6 +404,8 @@ impl<'a> Run<'a> {
             }),
             ..Default::default()
         };
+        // Whatever way this ends, the prefix is left clean (after our own node is gone).
+        let _clean = PrefixGuard(iox_config.clone());
         let started = monotonic_ns();
         let deadline = started + (timeout_s * 1e9) as u64;
         let mut life = 1u32;
@@ -404,7 +413,7 @@ impl<'a> Run<'a> {
         let mut all_pids: HashSet<u32> = HashSet::new();
         let mut up_pids: Vec<u32> = vec![child.id()];
         let mut next = 0usize;
-        let expected_goals = self.goals.len() as u32 * self.laps;
+        let mut laps_sent = self.laps;
         let mut mission_s = 0.0f64;
         loop {
             // One life of the supervisor.
@@ -415,6 +424,7 @@ impl<'a> Run<'a> {
             let odom = node.subscriber(ODOM)?;
             let status = node.subscriber(MISSION_STATUS)?;
             let fault_pub = node.publisher(FAULT)?;
+            let goal_pub = node.publisher(GOAL)?;
             let killed_at = monotonic_ns();
             let ready = wait_until(Duration::from_secs(60), || {
                 if strata_runtime::signals::termination_requested() {
@@ -425,8 +435,7 @@ impl<'a> Run<'a> {
             })
             .flatten();
             let Some(h) = ready else {
-                let _ = child.kill();
-                let _ = child.wait();
+                stop_up(&mut child);
                 bail!(
                     "the deployment did not come up within 60 s (life {life}); see {}",
                     self.dir.display()
@@ -442,7 +451,20 @@ impl<'a> Run<'a> {
             let mut restarts = restarts_of(&h);
             let mut rejected_life = 0u64;
             if life == 1 && self.laps > 1 {
-                self.send_laps(&node, &status)?;
+                for lap in 1..self.laps {
+                    self.send_lap(&goal_pub, lap)?;
+                }
+                let want = self.goals.len() as u32 * self.laps;
+                wait_until(Duration::from_secs(10), || {
+                    status
+                        .take_latest()
+                        .ok()
+                        .flatten()
+                        .filter(|s| s.n_goals >= want)
+                })
+                .with_context(|| {
+                    format!("the executive did not count the {want} goals of the laps")
+                })?;
             }
             let mut last_fault_ns = life_ready_ns;
             let mut watches: Vec<Watch> = Vec::new();
@@ -457,8 +479,7 @@ impl<'a> Run<'a> {
             let life_dep_s = |now: u64| now.saturating_sub(life_ready_ns) as f64 * 1e-9 * scale;
             while !done {
                 if strata_runtime::signals::termination_requested() {
-                    let _ = child.kill();
-                    let _ = child.wait();
+                    stop_up(&mut child);
                     bail!("interrupted");
                 }
                 if monotonic_ns() > deadline {
@@ -574,6 +595,18 @@ impl<'a> Run<'a> {
                 }
                 // The mission.
                 if let Ok(Some(s)) = status.take_latest() {
+                    let expected_goals = self.goals.len() as u32 * laps_sent;
+                    // Faults remain and the mission nears its end: one more lap.
+                    if self.more_laps
+                        && next < faults.len()
+                        && laps_sent < 50
+                        && s.n_goals >= expected_goals
+                        && s.n_goals.saturating_sub(s.goal_index) <= 2
+                    {
+                        self.send_lap(&goal_pub, laps_sent)?;
+                        laps_sent += 1;
+                    }
+                    let expected_goals = self.goals.len() as u32 * laps_sent;
                     let terminal = matches!(
                         s.state.get(),
                         Ok(MissionState::Succeeded
@@ -645,7 +678,9 @@ impl<'a> Run<'a> {
             out.rejected += rejected_life;
             mission_s += life_dep_s(monotonic_ns());
             // Leave the prefix before the supervisor cleans it.
-            drop((health, truth, wheel_cmd, odom, status, fault_pub, node));
+            drop((
+                health, truth, wheel_cmd, odom, status, fault_pub, goal_pub, node,
+            ));
             if supervisor_killed {
                 let _ = child.wait();
                 // Its children die with it (parent-death signal).
@@ -672,6 +707,7 @@ impl<'a> Run<'a> {
             break;
         }
         out.lives = life;
+        out.laps = laps_sent;
         out.mission_time_s = mission_s;
         let text = std::fs::read_to_string(self.dir.join(format!(
             "{}-summary-{life}.json",
@@ -709,48 +745,35 @@ impl<'a> Run<'a> {
         Ok(out)
     }
 
-    /// Sends the mission's goals again, once per extra lap, and waits until the executive
-    /// counts them.
-    fn send_laps(
+    /// Sends the mission's goals again, as lap `lap` (from 1; lap 0 is the manifest's).
+    fn send_lap(
         &self,
-        node: &Node,
-        status: &strata_runtime::Subscriber<strata_interfaces::msg::MissionStatus>,
+        publisher: &strata_runtime::Publisher<Goal>,
+        lap: u32,
     ) -> anyhow::Result<()> {
-        let publisher = node.publisher(GOAL)?;
-        let want = self.goals.len() as u32 * self.laps;
-        for lap in 1..self.laps {
-            for (k, g) in self.goals.iter().enumerate() {
-                let msg = Goal {
-                    goal_id: 1_000_000 + u64::from(lap) * 1_000 + k as u64,
-                    pose: Pose2D {
-                        x_m: g.x_m,
-                        y_m: g.y_m,
-                        theta_rad: g.theta_rad.unwrap_or(0.0),
-                    },
-                    tolerance_m: g.tolerance_m.unwrap_or(0.0),
-                    kind: EnumField::new(if g.waypoint {
-                        GoalKind::Waypoint
-                    } else if g.theta_rad.is_some() {
-                        GoalKind::Pose
-                    } else {
-                        GoalKind::Position
-                    }),
-                    ..Default::default()
-                };
-                wait_until(Duration::from_secs(5), || {
-                    publisher.publish(msg).ok().filter(|&n| n > 0)
-                })
-                .context("the executive took no goal")?;
-            }
+        for (k, g) in self.goals.iter().enumerate() {
+            let msg = Goal {
+                goal_id: 1_000_000 + u64::from(lap) * 1_000 + k as u64,
+                pose: Pose2D {
+                    x_m: g.x_m,
+                    y_m: g.y_m,
+                    theta_rad: g.theta_rad.unwrap_or(0.0),
+                },
+                tolerance_m: g.tolerance_m.unwrap_or(0.0),
+                kind: EnumField::new(if g.waypoint {
+                    GoalKind::Waypoint
+                } else if g.theta_rad.is_some() {
+                    GoalKind::Pose
+                } else {
+                    GoalKind::Position
+                }),
+                ..Default::default()
+            };
+            wait_until(Duration::from_secs(5), || {
+                publisher.publish(msg).ok().filter(|&n| n > 0)
+            })
+            .context("the executive took no goal")?;
         }
-        wait_until(Duration::from_secs(10), || {
-            status
-                .take_latest()
-                .ok()
-                .flatten()
-                .filter(|s| s.n_goals >= want)
-        })
-        .with_context(|| format!("the executive did not count the {want} goals of the laps"))?;
         Ok(())
     }
 
@@ -870,6 +893,30 @@ impl<'a> Run<'a> {
                 crate::signal_pid(supervisor_pid, libc::SIGKILL);
                 None
             }
+        }
+    }
+}
+
+/// Stops a `strata up` child: SIGINT (it stops its processes and cleans up), SIGKILL after 20 s.
+fn stop_up(child: &mut Child) {
+    crate::signal_pid(child.id(), libc::SIGINT);
+    if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
+        let _ = child.kill();
+        let _ = child.wait();
+    }
+}
+
+/// Cleans a prefix on drop, once no node is alive on it.
+struct PrefixGuard(IoxConfig);
+
+impl Drop for PrefixGuard {
+    fn drop(&mut self) {
+        wait_until(Duration::from_secs(5), || {
+            iox::alive_nodes(&self.0).is_empty().then_some(())
+        });
+        if iox::alive_nodes(&self.0).is_empty() {
+            iox::cleanup_dead_nodes(&self.0);
+            let _ = iox::remove_all(&self.0);
         }
     }
 }

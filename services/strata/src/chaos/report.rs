@@ -279,7 +279,7 @@ impl Report {
             let every_kind = faults_by_kind.iter().all(|(_, k)| *k > 0);
             add(
                 "faults_injected",
-                total >= n.min(o.injected.len()) && (every_kind || n < classes.len()),
+                total >= n && (every_kind || n < classes.len()),
                 format!("{total} of {n} ({} skipped)", o.injected.len() - total),
                 "all, every kind".into(),
             );
