@@ -238,6 +238,8 @@ pub struct NavSupervisor {
     last_status: Option<BehaviorStatus>,
     pose: Option<Pose2D>,
     last_truth: Option<GroundTruth>,
+    /// Collisions counted by simulators that have since restarted (each counts from 0).
+    collisions_of_past_sims: u32,
     last_eval_s: f64,
     reports: Vec<GoalReport>,
     /// What earlier lives of the deployment recorded (after its supervisor died), and where
@@ -341,6 +343,7 @@ impl NavSupervisor {
             last_status: None,
             pose: None,
             last_truth: None,
+            collisions_of_past_sims: 0,
             last_eval_s: f64::NEG_INFINITY,
             reports: Vec::new(),
             n_goals: 0,
@@ -397,7 +400,9 @@ impl NavSupervisor {
     }
 
     fn collisions(&self) -> u32 {
-        self.earlier.collisions + self.last_truth.map_or(0, |t| t.n_collisions)
+        self.earlier.collisions
+            + self.collisions_of_past_sims
+            + self.last_truth.map_or(0, |t| t.n_collisions)
     }
 
     /// Writes the record when it changed (a goal ended, a collision).
@@ -662,7 +667,12 @@ impl NavSupervisor {
             let here = (t.pose.x_m, t.pose.y_m);
             if let Some(a) = self.active.as_mut().filter(|a| !a.done) {
                 if let Some(prev) = self.last_truth {
-                    a.driven_m += (here.0 - prev.pose.x_m).hypot(here.1 - prev.pose.y_m);
+                    let step = (here.0 - prev.pose.x_m).hypot(here.1 - prev.pose.y_m);
+                    // More than a metre between two samples is a restarted simulator putting
+                    // the robot back at its start, not driving.
+                    if step < 1.0 {
+                        a.driven_m += step;
+                    }
                 }
                 a.min_clearance_m = a.min_clearance_m.min(t.clearance_m);
                 if self
@@ -675,6 +685,10 @@ impl NavSupervisor {
                 }
             }
             self.track.end_s = t.header.stamp_ns as f64 * 1e-9;
+            if let Some(prev) = self.last_truth.filter(|p| t.n_collisions < p.n_collisions) {
+                // A restarted simulator counts from 0 again: keep what the last one counted.
+                self.collisions_of_past_sims += prev.n_collisions;
+            }
             self.last_truth = Some(t);
         }
         while let Ok(Some(m)) = self.mission.receive() {
