@@ -7,8 +7,9 @@
 //!   its commands out, publishes `health` and tells systemd ([`notify`]);
 //! - [`replan`]: the replanning rules (docs/replanning.md), pure, with their settings from the
 //!   manifest's `[supervisor] replan`;
-//! - [`navsup`]: the navigation duty (the replanning rules on what the tiers publish) and the
-//!   mission's ground-truth record for the summary and plot.
+//! - [`navsup`]: the navigation duty (the replanning rules on what the tiers publish);
+//! - [`record`]: the mission's ground-truth record for the summary and plot, apart from the
+//!   decisions.
 //!
 //! No tier depends on this crate; it depends on the tiers only for their message helpers.
 
@@ -18,6 +19,7 @@ pub mod navsup;
 pub mod notify;
 pub mod policy;
 pub mod process;
+pub mod record;
 pub mod replan;
 
 pub use deployment::{run, Outcome, RunOptions};

@@ -4,221 +4,35 @@
 //! marked), there is no progress or the robot left the path; tells the executive to recover
 //! when the replanning budget is spent and to abort when planning or recovery fails.
 //!
-//! It also keeps the mission's record for `strata up --exit-when-done`: each goal's outcome,
-//! time, distance driven, closest approach and replans (from the simulator's ground truth,
-//! which navigation itself never reads), and the paths and trajectory for `--plot`.
+//! What it decides is written down by [`MissionRecord`] (the summary, the plot), which alone
+//! reads the simulator's ground truth; no decision here depends on it.
 
+use crate::record::MissionRecord;
+pub use crate::record::{GoalReport, MissionSummary, Outcome, Reason, ReplanTriggers, Track};
 use crate::replan::{Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger};
-use serde::{Deserialize, Serialize};
 use strata_behaviors::navigator::distance_to_path;
 use strata_interfaces::catalogue::{
-    BEHAVIOR_STATUS, GROUND_TRUTH, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
+    BEHAVIOR_STATUS, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
 };
 use strata_interfaces::msg::{
-    AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, Cell, GridInfo, GroundTruth,
-    LocalMethod, MissionState, MissionStatus, NavigationAction, NavigationEvent, Path, PlanFailure,
-    PlanReason, PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
+    AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, Cell, GridInfo, LocalMethod,
+    MissionState, MissionStatus, NavigationAction, NavigationEvent, Path, PlanFailure, PlanReason,
+    PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
 };
 use strata_interfaces::{EnumField, IntEnum};
 use strata_runtime::node::{PendingRequest, SliceSubscriber};
 use strata_runtime::{Node, Publisher, Subscriber};
 
-/// How a goal ended.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Outcome {
-    /// Reached.
-    Succeeded,
-    /// Given up; the report's reason says why.
-    Aborted,
-    /// Cancelled by a command.
-    Cancelled,
-}
-
-impl Outcome {
-    /// The outcome a terminal mission state stands for (`None` while the goal runs).
-    pub fn of(state: MissionState) -> Option<Self> {
-        match state {
-            MissionState::Succeeded => Some(Outcome::Succeeded),
-            MissionState::Aborted => Some(Outcome::Aborted),
-            MissionState::Cancelled => Some(Outcome::Cancelled),
-            _ => None,
-        }
-    }
-
-    /// Its name in the summary.
-    pub fn name(self) -> &'static str {
-        match self {
-            Outcome::Succeeded => "succeeded",
-            Outcome::Aborted => "aborted",
-            Outcome::Cancelled => "cancelled",
-        }
-    }
-}
-
-/// Why a goal was aborted, in the summary.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Reason {
-    /// Not aborted.
-    None,
-    /// The planner found no path.
-    NoPath,
-    /// Stuck after recovery.
-    Stuck,
-    /// The goal timed out.
-    Timeout,
-    /// Outside the map or in an obstacle.
-    InvalidGoal,
-    /// An emergency stop or a failed process stopped the mission.
-    SafetyStop,
-    /// The goal's end was not seen (the executive restarted meanwhile), or its status was
-    /// unreadable.
-    Unknown,
-}
-
-impl Reason {
-    /// The reason an `abort_reason` field holds; an unreadable one is [`Reason::Unknown`].
-    pub fn of<E>(reason: Result<AbortReason, E>) -> Self {
-        match reason {
-            Ok(AbortReason::None) => Reason::None,
-            Ok(AbortReason::NoPath) => Reason::NoPath,
-            Ok(AbortReason::Stuck) => Reason::Stuck,
-            Ok(AbortReason::Timeout) => Reason::Timeout,
-            Ok(AbortReason::InvalidGoal) => Reason::InvalidGoal,
-            Ok(AbortReason::SafetyStop) => Reason::SafetyStop,
-            Err(_) => Reason::Unknown,
-        }
-    }
-
-    /// Its name in the summary.
-    pub fn name(self) -> &'static str {
-        match self {
-            Reason::None => "none",
-            Reason::NoPath => "no_path",
-            Reason::Stuck => "stuck",
-            Reason::Timeout => "timeout",
-            Reason::InvalidGoal => "invalid_goal",
-            Reason::SafetyStop => "safety_stop",
-            Reason::Unknown => "unknown",
-        }
-    }
-}
-
-/// One goal's line in the summary.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct GoalReport {
-    /// Index in the mission.
-    pub index: u32,
-    /// How it ended.
-    pub outcome: Outcome,
-    /// Why it was aborted (`none` otherwise).
-    pub reason: Reason,
-    /// Deployment seconds from its start to its end.
-    pub time_s: f64,
-    /// Distance driven, metres (ground truth).
-    pub path_length_m: f64,
-    /// Smallest clearance between the footprint and any obstacle, metres (ground truth; null
-    /// in JSON when none was seen).
-    #[serde(deserialize_with = "nan_if_null")]
-    pub min_clearance_m: f64,
-    /// Replans it needed.
-    pub replans: u32,
-    /// The replans the supervisor asked for, by trigger.
-    pub replan_triggers: ReplanTriggers,
-    /// The planners whose paths it followed, in order of first use.
-    pub planners: Vec<String>,
-    /// The local methods behaviors drove it with, in order of first use.
-    pub local_methods: Vec<String>,
-}
-
-/// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN.
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
-/// Replans asked for, by trigger.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
-pub struct ReplanTriggers {
-    /// The path was blocked.
-    pub blocked: u32,
-    /// No progress along the path.
-    pub no_progress: u32,
-    /// The robot left the path.
-    pub deviation: u32,
-}
-
-/// The mission summary `strata up --exit-when-done` prints.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MissionSummary {
-    /// Goals in order.
-    pub goals: Vec<GoalReport>,
-    /// Collisions in which the robot moved (ground truth).
-    pub collisions: u32,
-}
-
-impl MissionSummary {
-    /// Every goal succeeded and nothing was hit.
-    pub fn success(&self) -> bool {
-        self.collisions == 0 && self.goals.iter().all(|g| g.outcome == Outcome::Succeeded)
-    }
-}
-
-/// What `--plot` draws.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Track {
-    /// Every path planned, in order.
-    pub paths: Vec<Vec<(f64, f64)>>,
-    /// The driven trajectory (ground truth).
-    pub trajectory: Vec<(f64, f64)>,
-    /// Goals as they started.
-    pub goals: Vec<(f64, f64)>,
-    /// Where the robot was (its pose estimate) when a replan was asked for.
-    pub replans: Vec<(f64, f64)>,
-    /// Deployment time of the last ground truth, seconds.
-    pub end_s: f64,
-}
-
 struct Active {
     goal_id: u64,
-    index: u32,
     goal: Pose2D,
     started_s: f64,
-    driven_m: f64,
-    min_clearance_m: f64,
     recovering: bool,
     plan_ids: Vec<u64>,
     path: Vec<(f64, f64)>,
     replans: u32,
     done: bool,
     n_succeeded_before: u32,
-    triggers: ReplanTriggers,
-    planners: Vec<&'static str>,
-    methods: Vec<&'static str>,
-}
-
-fn note(list: &mut Vec<&'static str>, name: &'static str) {
-    if !list.contains(&name) {
-        list.push(name);
-    }
-}
-
-impl Active {
-    /// The goal's summary line, ending at `now_s`.
-    fn report(&self, now_s: f64, outcome: Outcome, reason: Reason, replans: u32) -> GoalReport {
-        GoalReport {
-            index: self.index,
-            outcome,
-            reason,
-            time_s: now_s - self.started_s,
-            path_length_m: self.driven_m,
-            min_clearance_m: self.min_clearance_m,
-            replans,
-            replan_triggers: self.triggers,
-            planners: self.planners.iter().map(|s| s.to_string()).collect(),
-            local_methods: self.methods.iter().map(|s| s.to_string()).collect(),
-        }
-    }
 }
 
 /// The navigation supervisor's state and ports.
@@ -228,7 +42,6 @@ pub struct NavSupervisor {
     mission: Subscriber<MissionStatus>,
     poses: Subscriber<strata_interfaces::msg::PoseEstimate>,
     paths: Subscriber<Path>,
-    truth: Subscriber<GroundTruth>,
     map: SliceSubscriber<GridInfo>,
     planner: strata_runtime::node::Client<PlanRequest, PlanResponse>,
     events: Publisher<NavigationEvent>,
@@ -237,19 +50,11 @@ pub struct NavSupervisor {
     pending: Option<(PendingRequest<PlanRequest, PlanResponse>, u32)>,
     last_status: Option<BehaviorStatus>,
     pose: Option<Pose2D>,
-    last_truth: Option<GroundTruth>,
-    /// Collisions counted by simulators that have since restarted (each counts from 0).
-    collisions_of_past_sims: u32,
     last_eval_s: f64,
-    reports: Vec<GoalReport>,
-    /// What earlier lives of the deployment recorded (after its supervisor died), and where
-    /// this life keeps its own record for the next.
-    earlier: MissionSummary,
-    record: Option<std::path::PathBuf>,
-    recorded: Option<MissionSummary>,
+    /// What happened, for the summary and plot.
+    record: MissionRecord,
     n_goals: u32,
     mission_done: bool,
-    track: Track,
 }
 
 /// The cells of `frame` within `radius_m` of `centre`, nearest first, at most `max`.
@@ -317,23 +122,13 @@ impl NavSupervisor {
         config: ReplanConfig,
         record: Option<std::path::PathBuf>,
     ) -> anyhow::Result<Self> {
-        let earlier = record
-            .as_deref()
-            .and_then(earlier_lives)
-            .unwrap_or(MissionSummary {
-                goals: Vec::new(),
-                collisions: 0,
-            });
         Ok(Self {
-            earlier,
-            record,
-            recorded: None,
+            record: MissionRecord::open(node, record)?,
             rules: ReplanRules::new(config),
             behavior: node.subscriber(BEHAVIOR_STATUS)?,
             mission: node.subscriber(MISSION_STATUS)?,
             poses: node.subscriber(POSE)?,
             paths: node.subscriber(PATH)?,
-            truth: node.subscriber(GROUND_TRUTH)?,
             map: node.slice_subscriber(MAP)?,
             planner: node.client(PLAN)?,
             events: node.publisher(NAVIGATION_EVENTS)?,
@@ -342,13 +137,9 @@ impl NavSupervisor {
             pending: None,
             last_status: None,
             pose: None,
-            last_truth: None,
-            collisions_of_past_sims: 0,
             last_eval_s: f64::NEG_INFINITY,
-            reports: Vec::new(),
             n_goals: 0,
             mission_done: false,
-            track: Track::default(),
         })
     }
 
@@ -361,76 +152,12 @@ impl NavSupervisor {
     /// The summary so far. Goals the supervisor never saw running (cancelled while queued)
     /// are listed as cancelled.
     pub fn summary(&self) -> MissionSummary {
-        let mut goals = self.recorded_goals();
-        for index in 0..self.n_goals {
-            if !goals.iter().any(|g| g.index == index) {
-                goals.push(GoalReport {
-                    index,
-                    outcome: Outcome::Cancelled,
-                    reason: Reason::None,
-                    time_s: 0.0,
-                    path_length_m: 0.0,
-                    min_clearance_m: f64::NAN,
-                    replans: 0,
-                    replan_triggers: ReplanTriggers::default(),
-                    planners: Vec::new(),
-                    local_methods: Vec::new(),
-                });
-            }
-        }
-        goals.sort_by_key(|g| g.index);
-        MissionSummary {
-            goals,
-            collisions: self.collisions(),
-        }
-    }
-
-    /// The goals that ended, in this life and the earlier ones (a goal this life saw end
-    /// replaces an earlier life's line for it).
-    fn recorded_goals(&self) -> Vec<GoalReport> {
-        let mut goals: Vec<GoalReport> = self
-            .earlier
-            .goals
-            .iter()
-            .filter(|e| !self.reports.iter().any(|r| r.index == e.index))
-            .cloned()
-            .collect();
-        goals.extend(self.reports.iter().cloned());
-        goals
-    }
-
-    fn collisions(&self) -> u32 {
-        self.earlier.collisions
-            + self.collisions_of_past_sims
-            + self.last_truth.map_or(0, |t| t.n_collisions)
-    }
-
-    /// Writes the record when it changed (a goal ended, a collision).
-    fn keep_record(&mut self) {
-        let Some(path) = &self.record else {
-            return;
-        };
-        let now = MissionSummary {
-            goals: self.recorded_goals(),
-            collisions: self.collisions(),
-        };
-        if self.recorded.as_ref() == Some(&now) {
-            return;
-        }
-        let bytes = serde_json::to_vec_pretty(&now).unwrap_or_default();
-        match strata_runtime::state::write_atomic(path, &bytes) {
-            Ok(()) => self.recorded = Some(now),
-            Err(e) => {
-                tracing::warn!(path = %path.display(), error = %e, "mission record not written");
-                // Not retried before the next change.
-                self.recorded = Some(now);
-            }
-        }
+        self.record.summary(self.n_goals)
     }
 
     /// What `--plot` draws.
     pub fn track(&self) -> &Track {
-        &self.track
+        self.record.track()
     }
 
     fn send(&self, goal_id: u64, action: NavigationAction, f: impl FnOnce(&mut NavigationEvent)) {
@@ -453,10 +180,7 @@ impl NavSupervisor {
         let terminal = outcome.is_some();
         let new_goal = m.goal_id != 0
             && self.active.as_ref().is_none_or(|a| a.goal_id != m.goal_id)
-            && !self
-                .reports
-                .iter()
-                .any(|r| r.index == m.goal_index && terminal);
+            && !(terminal && self.record.has_report(m.goal_index));
         if new_goal && !terminal {
             if let Some(old) = self.active.as_ref().filter(|a| !a.done) {
                 // Its end was not seen; the mission's success count tells how it ended.
@@ -466,29 +190,23 @@ impl NavSupervisor {
                 } else {
                     (Outcome::Aborted, Reason::Unknown)
                 };
-                self.reports
-                    .push(old.report(now_s, outcome, reason, old.replans));
+                self.record.goal_ended(now_s, outcome, reason, old.replans);
             }
             self.rules.new_goal(now_s);
             self.pending = None;
             self.last_status = None;
             self.active = Some(Active {
                 goal_id: m.goal_id,
-                index: m.goal_index,
                 goal: Pose2D::default(),
                 started_s: now_s,
-                driven_m: 0.0,
-                min_clearance_m: f64::INFINITY,
                 recovering: false,
                 plan_ids: Vec::new(),
                 path: Vec::new(),
                 replans: 0,
                 done: false,
                 n_succeeded_before: m.n_succeeded,
-                triggers: ReplanTriggers::default(),
-                planners: Vec::new(),
-                methods: Vec::new(),
             });
+            self.record.goal_started(m.goal_index, now_s);
             tracing::info!(
                 goal_id = m.goal_id,
                 index = m.goal_index,
@@ -497,18 +215,12 @@ impl NavSupervisor {
         }
         if let (true, Some(outcome)) = (new_goal, outcome) {
             // A goal that ended before we saw it running (aborted at once).
-            self.reports.push(GoalReport {
-                index: m.goal_index,
+            self.record.goal_ended_unseen(
+                m.goal_index,
                 outcome,
-                reason: Reason::of(m.abort_reason.get()),
-                time_s: 0.0,
-                path_length_m: 0.0,
-                min_clearance_m: self.last_truth.map_or(f64::NAN, |t| t.clearance_m),
-                replans: m.replans,
-                replan_triggers: ReplanTriggers::default(),
-                planners: Vec::new(),
-                local_methods: Vec::new(),
-            });
+                Reason::of(m.abort_reason.get()),
+                m.replans,
+            );
         }
         if let Some(a) = self
             .active
@@ -525,8 +237,7 @@ impl NavSupervisor {
             if let Some(outcome) = outcome {
                 a.done = true;
                 let reason = Reason::of(m.abort_reason.get());
-                self.reports
-                    .push(a.report(now_s, outcome, reason, m.replans));
+                self.record.goal_ended(now_s, outcome, reason, m.replans);
                 tracing::info!(
                     goal_id = a.goal_id,
                     outcome = state.name(),
@@ -555,22 +266,20 @@ impl NavSupervisor {
         if a.plan_ids.contains(&p.plan_id) || p.failure.get() != Ok(PlanFailure::None) {
             return;
         }
-        if a.plan_ids.is_empty() {
+        let first = a.plan_ids.is_empty();
+        if first {
             if let Some(&g) = pts.last() {
                 a.goal = Pose2D {
                     x_m: g.0,
                     y_m: g.1,
                     theta_rad: 0.0,
                 };
-                self.track.goals.push(g);
             }
         }
         a.plan_ids.push(p.plan_id);
-        if let Ok(kind) = p.planner.get() {
-            note(&mut a.planners, kind.name());
-        }
         a.path = pts.clone();
-        self.track.paths.push(pts);
+        self.record
+            .path_planned(pts, first, p.planner.get().ok().map(|k| k.name()));
         let _ = self.rules.planned(now_s, Some(p.length_m));
     }
 
@@ -584,15 +293,7 @@ impl NavSupervisor {
                 let Some(start) = self.pose else {
                     return;
                 };
-                self.track.replans.push((start.x_m, start.y_m));
-                if let Some(a) = self.active.as_mut() {
-                    let t = &mut a.triggers;
-                    match trigger {
-                        Trigger::Blocked => t.blocked += 1,
-                        Trigger::NoProgress => t.no_progress += 1,
-                        Trigger::Deviation => t.deviation += 1,
-                    }
-                }
+                self.record.replan_asked(trigger, (start.x_m, start.y_m));
                 let Some(a) = self.active.as_ref() else {
                     return;
                 };
@@ -648,8 +349,9 @@ impl NavSupervisor {
 
     /// Reads everything new and applies the rules (at most every 100 ms).
     pub fn poll(&mut self, now_s: f64) {
+        self.record.read_truth();
         self.read_and_apply(now_s);
-        self.keep_record();
+        self.record.keep();
     }
 
     fn read_and_apply(&mut self, now_s: f64) {
@@ -663,34 +365,6 @@ impl NavSupervisor {
         {
             self.pose = Some(p.pose);
         }
-        while let Ok(Some(t)) = self.truth.receive() {
-            let here = (t.pose.x_m, t.pose.y_m);
-            if let Some(a) = self.active.as_mut().filter(|a| !a.done) {
-                if let Some(prev) = self.last_truth {
-                    let step = (here.0 - prev.pose.x_m).hypot(here.1 - prev.pose.y_m);
-                    // More than a metre between two samples is a restarted simulator putting
-                    // the robot back at its start, not driving.
-                    if step < 1.0 {
-                        a.driven_m += step;
-                    }
-                }
-                a.min_clearance_m = a.min_clearance_m.min(t.clearance_m);
-                if self
-                    .track
-                    .trajectory
-                    .last()
-                    .is_none_or(|l| (l.0 - here.0).hypot(l.1 - here.1) > 0.02)
-                {
-                    self.track.trajectory.push(here);
-                }
-            }
-            self.track.end_s = t.header.stamp_ns as f64 * 1e-9;
-            if let Some(prev) = self.last_truth.filter(|p| t.n_collisions < p.n_collisions) {
-                // A restarted simulator counts from 0 again: keep what the last one counted.
-                self.collisions_of_past_sims += prev.n_collisions;
-            }
-            self.last_truth = Some(t);
-        }
         while let Ok(Some(m)) = self.mission.receive() {
             self.on_mission(now_s, &m);
         }
@@ -701,9 +375,7 @@ impl NavSupervisor {
             let current = self.active.as_ref().is_some_and(|a| a.goal_id == s.goal_id);
             if let (true, Ok(method)) = (current, s.method.get()) {
                 if method != LocalMethod::None {
-                    if let Some(a) = self.active.as_mut() {
-                        note(&mut a.methods, method.name());
-                    }
+                    self.record.method_used(method.name());
                 }
             }
             if current && s.behavior.get() == Ok(BehaviorKind::FollowPath) {
@@ -755,32 +427,6 @@ impl NavSupervisor {
         };
         let d = self.rules.evaluate(now_s, obs);
         self.decide(d);
-    }
-}
-
-/// The record an earlier life of the deployment left at `path`, if the mission it belongs to is
-/// being resumed (its journal is still there); a record without a journal is stale and removed.
-fn earlier_lives(path: &std::path::Path) -> Option<MissionSummary> {
-    let bytes = std::fs::read(path).ok()?;
-    let journal = path.with_file_name(strata_runtime::state::MISSION_JOURNAL);
-    if !journal.exists() {
-        let _ = std::fs::remove_file(path);
-        return None;
-    }
-    match serde_json::from_slice::<MissionSummary>(&bytes) {
-        Ok(summary) => {
-            tracing::info!(
-                goals = summary.goals.len(),
-                collisions = summary.collisions,
-                "carrying on the mission record of an earlier life"
-            );
-            Some(summary)
-        }
-        Err(e) => {
-            tracing::warn!(path = %path.display(), error = %e, "mission record unreadable; set aside");
-            let _ = strata_runtime::state::set_aside(path);
-            None
-        }
     }
 }
 
