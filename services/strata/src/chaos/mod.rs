@@ -1023,18 +1023,11 @@ impl Stats {
     pub fn of(values: &[f64]) -> Self {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
-        let q = |p: f64| -> Option<f64> {
-            if v.is_empty() {
-                return None;
-            }
-            // Nearest rank: the smallest value with at least p of them at or below it.
-            let rank = (p * v.len() as f64).ceil() as usize;
-            Some(v[rank.clamp(1, v.len()) - 1])
-        };
+        let q = |p: f64| (!v.is_empty()).then(|| crate::bench_ipc::percentile(&v, p));
         Self {
             n: v.len(),
-            p50_ms: q(0.5),
-            p99_ms: q(0.99),
+            p50_ms: q(50.0),
+            p99_ms: q(99.0),
             max_ms: v.last().copied(),
         }
     }
