@@ -17,6 +17,7 @@
 
 pub mod config;
 pub mod grid;
+pub mod hopper;
 pub mod robot;
 pub mod world;
 
