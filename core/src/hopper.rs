@@ -171,6 +171,17 @@ pub enum Phase {
     Extension,
 }
 
+/// The message's phase for the model's.
+pub fn phase_message(phase: Phase) -> strata_interfaces::msg::HopperPhase {
+    use strata_interfaces::msg::HopperPhase;
+    match phase {
+        Phase::Ascent => HopperPhase::Ascent,
+        Phase::Descent => HopperPhase::Descent,
+        Phase::Compression => HopperPhase::Compression,
+        Phase::Extension => HopperPhase::Extension,
+    }
+}
+
 impl Phase {
     /// Whether the foot is on the ground.
     pub fn stance(self) -> bool {

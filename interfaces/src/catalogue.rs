@@ -286,10 +286,19 @@ catalogue! {
             .with_buffer(64);
         /// Injected faults, `strata chaos` → a process (heard only under chaos).
         FAULT: Fault = "fault", event();
-        /// Hopper state.
-        HOPPER_STATE: HopperState = "hopper_state", stream();
-        /// Hopper command.
+        /// A process declares the deployment's job done, → supervisor.
+        JOB_DONE: JobDone = "job_done", event();
+        /// The hopper's sensors, sim → hopper_control, 1 kHz.
+        HOPPER_SENSORS: HopperSensors = "hopper_sensors", stream();
+        /// The hopper's actuator command, hopper_control → sim, one per sensor sample.
         HOPPER_CMD: HopperCommand = "hopper_cmd", setpoint();
+        /// The hopper's ground truth, sim → tests, tools, supervisor (1 kHz, queued so that
+        /// tools draining it now and then miss nothing).
+        HOPPER_STATE: HopperState = "hopper_state", Qos::of(QosClass::Stream).with_buffer(256);
+        /// The hopper controller's state.
+        HOPPER_STATUS: HopperStatus = "hopper_status", latched();
+        /// A wanted apex height, → hopper_control.
+        HOPPER_TARGET: HopperTarget = "hopper_target", latched();
     }
     slices {
         /// The static occupancy grid (one byte per cell, row-major; see [`GridInfo`]).
@@ -395,8 +404,12 @@ impl_message!(
     DeploymentHealth,
     GridInfo,
     GroundTruth,
-    HopperState,
+    JobDone,
+    HopperSensors,
     HopperCommand,
+    HopperState,
+    HopperStatus,
+    HopperTarget,
     BenchHeader,
 );
 

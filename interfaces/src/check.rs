@@ -7,7 +7,8 @@
 //! it (`Node::reject`), and carries on with the last good one.
 
 use crate::msg::{
-    LaserScan, Odometry, Pose2D, PoseEstimate, Twist2D, VelocityCommand, WheelCommand, WheelState,
+    HopperCommand, HopperSensors, HopperTarget, LaserScan, Odometry, Pose2D, PoseEstimate,
+    Twist2D, VelocityCommand, WheelCommand, WheelState,
 };
 
 /// Farther than this from the map's origin is no pose (metres).
@@ -47,6 +48,36 @@ fn pose(p: &Pose2D) -> Result<(), Implausible> {
 fn twist(t: &Twist2D) -> Result<(), Implausible> {
     finite_within("v_mps", t.v_mps, MAX_SPEED)?;
     finite_within("omega_radps", t.omega_radps, MAX_SPEED)
+}
+
+/// Longer than this is no leg, higher than this no hop (metres).
+pub const MAX_HOPPER_LENGTH_M: f64 = 10.0;
+/// More than this is no accelerometer reading (m/s², about 100 g).
+pub const MAX_ACCEL_MPS2: f64 = 1000.0;
+/// More than this is no leg actuator's force (newtons).
+pub const MAX_LEG_FORCE_N: f64 = 1.0e5;
+
+impl Check for HopperSensors {
+    fn check(&self) -> Result<(), Implausible> {
+        finite_within("leg_length_m", self.leg_length_m, MAX_HOPPER_LENGTH_M)?;
+        finite_within("accel_mps2", self.accel_mps2, MAX_ACCEL_MPS2)?;
+        self.contact
+            .get()
+            .map_err(|e| Implausible(format!("contact: {e}")))?;
+        Ok(())
+    }
+}
+
+impl Check for HopperCommand {
+    fn check(&self) -> Result<(), Implausible> {
+        finite_within("leg_force_n", self.leg_force_n, MAX_LEG_FORCE_N)
+    }
+}
+
+impl Check for HopperTarget {
+    fn check(&self) -> Result<(), Implausible> {
+        finite_within("apex_m", self.apex_m, MAX_HOPPER_LENGTH_M)
+    }
 }
 
 impl Check for PoseEstimate {

@@ -1089,57 +1089,166 @@ int_enum! {
     /// Phase of the hopper's hop cycle (Harbick & Sukhatme 2001).
     #[derive(Default)]
     pub enum HopperPhase {
-        /// In the air.
+        /// Not known (a controller that has not yet seen enough of the cycle).
         #[default]
-        Flight = 0 => "flight",
-        /// Foot on the ground, leg compressing.
-        Compression = 1 => "compression",
-        /// Foot on the ground, leg thrusting.
-        Thrust = 2 => "thrust",
+        Unknown = 0 => "unknown",
+        /// Lift-off to apex.
+        Ascent = 1 => "ascent",
+        /// Apex to touchdown.
+        Descent = 2 => "descent",
+        /// Touchdown to the bottom of the stance.
+        Compression = 3 => "compression",
+        /// Bottom to lift-off.
+        Extension = 4 => "extension",
     }
 }
 
-/// State of the one-legged hopper (`hopper_state`).
+/// The hopper's sensors, sampled together (`hopper_sensors`, 1 kHz): what a controller knows.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/HopperState/v1")]
+#[type_name("strata/HopperSensors/v1")]
+#[serde(deny_unknown_fields)]
+pub struct HopperSensors {
+    /// `stamp_ns`: when the sample was taken; `seq`: the sample's number.
+    pub header: Header,
+    /// Leg potentiometer: leg length, metres.
+    pub leg_length_m: f64,
+    /// Body accelerometer: specific force along the vertical (0 in free fall, +g standing),
+    /// m/s², with the sensor's bias and noise.
+    pub accel_mps2: f64,
+    /// Foot contact switch.
+    pub contact: Flag,
+    /// Whether the actuator's watchdog holds the leg (no fresh command).
+    pub actuator_holding: Flag,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 6],
+}
+
+/// The hopper controller's actuator command (`hopper_cmd`), one per sensor sample.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/HopperCommand/v2")]
+#[serde(deny_unknown_fields)]
+pub struct HopperCommand {
+    /// Stamp and sequence of the command.
+    pub header: Header,
+    /// Force of the leg actuator on the lower leg, newtons (positive: lengthens the leg).
+    pub leg_force_n: f64,
+    /// The sensor sample this command answers (`HopperSensors::header.seq`).
+    pub sensor_seq: u64,
+    /// That sample's stamp.
+    pub sensor_stamp_ns: u64,
+}
+
+/// The hopper's ground truth and its actuator's record (`hopper_state`, sim → tests and tools;
+/// no controller reads it).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/HopperState/v2")]
 #[serde(deny_unknown_fields)]
 pub struct HopperState {
     /// Stamp and sequence.
     pub header: Header,
-    /// Horizontal position of the body, metres.
-    pub x_m: f64,
-    /// Height of the body, metres.
-    pub z_m: f64,
-    /// Horizontal speed, m/s.
-    pub vx_mps: f64,
-    /// Vertical speed, m/s.
-    pub vz_mps: f64,
-    /// Body pitch, radians.
-    pub body_pitch_rad: f64,
-    /// Leg angle from vertical, radians.
-    pub leg_angle_rad: f64,
+    /// Body height, metres.
+    pub height_m: f64,
+    /// Body speed, m/s (up positive).
+    pub speed_mps: f64,
     /// Leg length, metres.
     pub leg_length_m: f64,
-    /// Hop phase.
+    /// The last apex's height, metres (0 before the first).
+    pub last_apex_m: f64,
+    /// Deployment time of the last apex.
+    pub last_apex_ns: u64,
+    /// Apexes so far.
+    pub n_apexes: u64,
+    /// Commands applied so far.
+    pub n_commands: u64,
+    /// Sensor samples that went out before the command answering the one before had arrived
+    /// (counted only while the controller commands).
+    pub n_missed_deadlines: u64,
+    /// The last applied command's latency: its sensor sample's stamp to its application, ns.
+    pub last_latency_ns: u64,
+    /// Stances that hit the leg's lower stop.
+    pub n_bottomed_out: u64,
+    /// Phase.
     pub phase: EnumField<HopperPhase>,
+    /// Whether the actuator's watchdog holds the leg.
+    pub actuator_holding: Flag,
     /// Padding, always 0.
     #[serde(skip)]
-    pub reserved: u32,
+    pub reserved: [u8; 3],
 }
 
-/// Command to the hopper's controller (`hopper_cmd`).
+/// The hopper controller's state (`hopper_status`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/HopperCommand/v1")]
+#[type_name("strata/HopperStatus/v1")]
 #[serde(deny_unknown_fields)]
-pub struct HopperCommand {
+pub struct HopperStatus {
     /// Stamp and sequence.
     pub header: Header,
-    /// Desired forward speed, m/s.
-    pub speed_mps: f64,
-    /// Desired hop height, metres.
-    pub hop_height_m: f64,
+    /// The apex height the coming touchdown's setting aims at, metres.
+    pub target_apex_m: f64,
+    /// The apex height the flight under way was planned for, metres (0: not planned by this
+    /// controller, such as the first flight after a start).
+    pub flight_target_m: f64,
+    /// The leg setting for the coming touchdown, metres.
+    pub leg_set_m: f64,
+    /// The apex the last lift-off reaches, predicted from the sensors, metres.
+    pub predicted_apex_m: f64,
+    /// The last lift-off speed, estimated from the sensors, m/s.
+    pub liftoff_speed_mps: f64,
+    /// Lift-offs seen.
+    pub n_liftoffs: u64,
+    /// The height profile's step the next lift-off plans for (0-based).
+    pub profile_step: u32,
+    /// Lift-offs planned under the profile.
+    pub profile_hops_planned: u32,
+    /// Apexes flown on settings the profile planned.
+    pub profile_hops_flown: u32,
+    /// The phase, estimated from the sensors only.
+    pub phase: EnumField<HopperPhase>,
+    /// Whether the last setting hit the allowed range's bound.
+    pub saturated: Flag,
+    /// Whether the profile has ended.
+    pub profile_done: Flag,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 6],
+}
+
+/// A wanted apex height (`hopper_target`): `strata hop`, the bridge or an executive → the
+/// hopper controller, which then leaves its profile.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/HopperTarget/v1")]
+#[serde(deny_unknown_fields)]
+pub struct HopperTarget {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The apex height, metres.
+    pub apex_m: f64,
+    /// Who asked (`cli`, `bridge`, ...).
+    pub source: Name,
+}
+
+/// A process declares the deployment's job done (`job_done`): `strata up --exit-when-done`
+/// ends the deployment on it.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/JobDone/v1")]
+#[serde(deny_unknown_fields)]
+pub struct JobDone {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The process.
+    pub process: Name,
+    /// Whether the job succeeded.
+    pub success: Flag,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 7],
 }
 
 /// Header of the IPC benchmark's slice payload: the round trip's sequence number and the

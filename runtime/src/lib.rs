@@ -14,6 +14,7 @@ pub mod fault;
 pub mod iox;
 pub mod manifest;
 pub mod node;
+pub mod realtime;
 pub mod signals;
 pub mod state;
 pub mod telemetry;

@@ -9,6 +9,7 @@
 
 #![warn(missing_docs)]
 
+pub mod hopper;
 pub mod plant;
 pub mod sensors;
 pub mod simulation;
@@ -18,10 +19,13 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
-    BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, POSE, SCAN, WHEEL_CMD, WHEEL_STATE,
+    BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, HOPPER_CMD, HOPPER_SENSORS, HOPPER_STATE, POSE,
+    SCAN, WHEEL_CMD, WHEEL_STATE,
 };
+use strata_interfaces::check::Check;
 use strata_interfaces::msg::{
-    Bumper, FaultKind, GroundTruth, LaserScan, PoseEstimate, WheelCommandMode, WheelState,
+    Bumper, FaultKind, GroundTruth, HopperSensors, HopperState, LaserScan, PoseEstimate,
+    WheelCommandMode, WheelState,
 };
 use strata_runtime::config::FileError;
 use strata_runtime::fault::InjectedFault;
@@ -45,6 +49,9 @@ pub enum PlantKind {
     Unicycle,
     /// Car-like robot (Qu, Wang & Plaisted 2004) driven by `car_drive` (speed, steering rate) from motion.
     Car,
+    /// The one-legged hopper (Harbick & Sukhatme 2001), driven by `hopper_cmd` (see
+    /// [`hopper`]); its settings are the `hopper` table.
+    Hopper,
 }
 
 /// Systematic errors of the simulated robot relative to the robot description.
@@ -105,6 +112,10 @@ pub struct Config {
     pub localization: Localization,
     /// Car-like plant parameters.
     pub car: CarParams,
+    /// The hopper plant's settings (`plant = "hopper"`).
+    pub hopper: hopper::HopperConfig,
+    /// Real-time scheduling (applied by the hopper plant's loop).
+    pub realtime: strata_runtime::realtime::RealtimeConfig,
 }
 
 impl Default for Config {
@@ -130,6 +141,8 @@ impl Default for Config {
             laser: LaserConfig::default(),
             localization: Localization::default(),
             car: CarParams::default(),
+            hopper: hopper::HopperConfig::default(),
+            realtime: Default::default(),
         }
     }
 }
@@ -185,6 +198,10 @@ pub fn check_config(spec: &ProcessSpec) -> Result<(Config, World), FileError> {
             "ticks_per_rev must be positive and encoder_noise_ticks not negative",
         ));
     }
+    if config.plant == PlantKind::Hopper {
+        config.hopper.validate().map_err(|m| bad(&m))?;
+    }
+    config.realtime.validate().map_err(|m| bad(&m))?;
     config.laser.validate().map_err(|m| bad(&m))?;
     config.localization.validate().map_err(|m| bad(&m))?;
     let world = match &config.world {
@@ -315,6 +332,9 @@ impl Sink for Publishers {
 /// Runs the sim process until SIGTERM.
 pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let (config, world) = check_config(&ctx.process)?;
+    if config.plant == PlantKind::Hopper {
+        return run_hopper(ctx, &config);
+    }
     let robot = *ctx.robot();
     let node = ctx.node()?;
     let wheel_cmd = node.subscriber(WHEEL_CMD)?;
@@ -379,6 +399,84 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 sim.advance_to(now_ns, &mut out);
             }
             Wake::Fault(fault) => out.inject(fault, node.clock().now_ns()),
+            _ => {}
+        }
+        Flow::Continue
+    })?;
+    Ok(())
+}
+
+/// Publishes what the hopper plant produces.
+struct HopperPublishers {
+    sensors: Publisher<HopperSensors>,
+    state: Publisher<HopperState>,
+}
+
+impl hopper::HopperSink for HopperPublishers {
+    fn sensors(&mut self, msg: HopperSensors) {
+        let _ = self.sensors.publish(msg);
+    }
+    fn state(&mut self, msg: HopperState) {
+        let _ = self.state.publish(msg);
+    }
+    fn event(&mut self, event: hopper::HopperEvent) {
+        match event {
+            hopper::HopperEvent::WatchdogHolding => {
+                tracing::warn!("leg actuator watchdog: no fresh command, holding the leg")
+            }
+            hopper::HopperEvent::WatchdogReleased => tracing::info!("leg actuator commanded again"),
+            hopper::HopperEvent::BottomedOut => {
+                tracing::warn!("the hopper's leg hit its lower stop")
+            }
+        }
+    }
+}
+
+/// The hopper plant's loop: physics to now and a sensor sample at every tick (`sensor_hz`),
+/// each command applied the moment it arrives.
+fn run_hopper(ctx: ProcessContext, config: &Config) -> anyhow::Result<()> {
+    let node = ctx.node()?;
+    let commands = node.subscriber(HOPPER_CMD)?;
+    let mut out = HopperPublishers {
+        sensors: node.publisher(HOPPER_SENSORS)?,
+        state: node.publisher(HOPPER_STATE)?,
+    };
+    let mut plant = hopper::HopperPlant::new(&config.hopper, config.seed, node.clock().now_ns());
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    exec.tick_every(Duration::from_nanos(plant.sample_period_ns()));
+    let command_input = exec.add_input(&commands, None);
+    strata_runtime::realtime::apply(&config.realtime);
+    tracing::info!(
+        physics_hz = config.hopper.physics_hz,
+        sensor_hz = config.hopper.sensor_hz,
+        "hopper simulation running"
+    );
+    let apply = |plant: &mut hopper::HopperPlant, out: &mut HopperPublishers| {
+        let now = node.clock().now_ns();
+        plant.advance_to(now, out);
+        while let Ok(Some(cmd)) = commands.receive() {
+            if let Err(e) = cmd.check() {
+                node.reject("hopper_cmd", &e);
+                continue;
+            }
+            if let Err(e) = plant.command(&cmd, now, out) {
+                node.reject("hopper_cmd", &e);
+            }
+        }
+        now
+    };
+    exec.run(|wake| {
+        match wake {
+            Wake::Data(id) if id == command_input => {
+                apply(&mut plant, &mut out);
+            }
+            Wake::Tick { .. } => {
+                // A command that arrived with the tick (one wake-up) is applied before the
+                // sample, as it arrived first.
+                let now = apply(&mut plant, &mut out);
+                plant.advance_to(now, &mut out);
+                plant.sample(&mut out);
+            }
             _ => {}
         }
         Flow::Continue

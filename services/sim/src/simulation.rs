@@ -228,7 +228,9 @@ impl Simulation {
                 config.motor,
                 start,
             )),
-            PlantKind::Unicycle => Plant::Uni(
+            // The hopper runs on its own plant (`hopper::HopperPlant`), never on this one; a
+            // Simulation made for its configuration is a unicycle standing still.
+            PlantKind::Unicycle | PlantKind::Hopper => Plant::Uni(
                 Unicycle::at(start.x_m, start.y_m, start.theta_rad),
                 robot.limits,
             ),

@@ -751,14 +751,7 @@ fn spawn_peer(options: &Options) -> anyhow::Result<Child> {
     cmd.spawn().context("cannot start the benchmark peer")
 }
 
-/// Percentile (nearest rank) of sorted values.
-pub(crate) fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((p / 100.0) * sorted.len() as f64).ceil() as usize;
-    sorted[rank.clamp(1, sorted.len()) - 1]
-}
+pub(crate) use strata_core::stats::percentile;
 
 /// `strata bench ipc`.
 pub fn run(options: &Options) -> anyhow::Result<()> {

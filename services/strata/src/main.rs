@@ -46,8 +46,9 @@ enum Command {
         /// Use this time scale instead of the manifest's.
         #[arg(long)]
         time_scale: Option<f64>,
-        /// Exit when the mission ends: status 0 only if every goal succeeded without a
-        /// collision; prints a summary.
+        /// Exit when the mission ends (status 0 only if every goal succeeded without a
+        /// collision) or a process declares the job done (the hopper: status 0 only if every
+        /// step of its profile settled within 5 hops); prints a summary.
         #[arg(long)]
         exit_when_done: bool,
         /// Print the summary as one JSON object on stdout (logs go to stderr).
@@ -332,6 +333,27 @@ fn print_summary(s: &strata_supervisor::navsup::MissionSummary) {
     );
 }
 
+fn print_hopper(h: &strata_supervisor::hopper::HopperSummary) {
+    println!("{:>4}  {:>8}  {:>8}  {:>9}", "hop", "apex m", "target m", "error mm");
+    for (i, hop) in h.hops.iter().enumerate() {
+        match (hop.target_m, hop.error_mm) {
+            (Some(t), Some(e)) => println!("{i:>4}  {:>8.5}  {t:>8.3}  {e:>9.3}", hop.apex_m),
+            _ => println!("{i:>4}  {:>8.5}  {:>8}  {:>9}", hop.apex_m, "-", "-"),
+        }
+    }
+    for s in &h.steps {
+        let settled = s
+            .settled_after_hops
+            .map_or("never".to_string(), |n| format!("after {n} hops"));
+        println!("target {:.3} m: {} hops, within 1 mm {settled}", s.target_m, s.hops);
+    }
+    let l = &h.loop_latency;
+    println!(
+        "loop latency (sample to command applied): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {} commands; {} missed deadlines",
+        l.p50_us, l.p99_us, l.max_us, l.n, h.n_missed_deadlines
+    );
+}
+
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Up {
@@ -361,6 +383,31 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                         print_summary(&summary);
                     }
                     if summary.success() {
+                        ExitCode::SUCCESS
+                    } else {
+                        ExitCode::from(1)
+                    }
+                }
+                strata_supervisor::Outcome::JobDone {
+                    process,
+                    success,
+                    hopper,
+                    ..
+                } => {
+                    let ok = success && hopper.as_ref().is_none_or(|h| h.success());
+                    if json {
+                        let report = serde_json::json!({
+                            "job_done": process,
+                            "success": ok,
+                            "hopper": hopper,
+                        });
+                        println!("{report}");
+                    } else if let Some(h) = &hopper {
+                        print_hopper(h);
+                    } else {
+                        println!("{process} declared the job done");
+                    }
+                    if ok {
                         ExitCode::SUCCESS
                     } else {
                         ExitCode::from(1)

@@ -1,6 +1,6 @@
 //! Plots drawn with `plotters`: the mission plot of `strata up --plot` (the world, the planned
 //! paths, the driven trajectory, the movers' tracks, the replan points and the goals, axes in
-//! metres) and the UMBmark plot of `strata calibrate umbmark --sim` (end points before and after
+//! metres), the hopper plot (body height against time, targets and apexes) and the UMBmark plot of `strata calibrate umbmark --sim` (end points before and after
 //! calibration with their centroids, axes in millimetres, as in Borenstein & Feng's figures).
 //!
 //! Text is drawn with DejaVu Sans, built into the binary (`assets/fonts`, Bitstream Vera
@@ -287,6 +287,79 @@ pub fn umbmark(
     drawing(root.present())
 }
 
+/// The hopper plot of `strata up deploy/hopper.toml --plot`: body height against time, each
+/// apex marked, the target each flight was planned for as a step line.
+pub fn hopper(
+    out: &Path,
+    title: &str,
+    trace: &[(f64, f64)],
+    hops: &[strata_supervisor::hopper::Hop],
+) -> anyhow::Result<()> {
+    font()?;
+    anyhow::ensure!(trace.len() >= 2, "no height trace to plot");
+    let (t0, t1) = (trace[0].0, trace[trace.len() - 1].0);
+    let top = trace.iter().map(|p| p.1).fold(0.0, f64::max).max(0.1) * 1.08;
+    let root = BitMapBackend::new(out, (1400, 600)).into_drawing_area();
+    drawing(root.fill(&WHITE))?;
+    let mut chart = drawing(
+        ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 22))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(60)
+            .build_cartesian_2d(t0..t1, 0.0..top),
+    )?;
+    drawing(
+        chart
+            .configure_mesh()
+            .x_desc("deployment time (s)")
+            .y_desc("body height (m)")
+            .light_line_style(RGBColor(235, 235, 235))
+            .draw(),
+    )?;
+    drawing(chart.draw_series(LineSeries::new(trace.iter().copied(), PATH.stroke_width(1))))?
+        .label("body height")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], PATH.stroke_width(2)));
+    // The target in force, hop by hop: from each apex to the next.
+    let mut target_line = Vec::new();
+    for (k, h) in hops.iter().enumerate() {
+        if let Some(t) = h.target_m {
+            let end = hops.get(k + 1).map_or(t1, |n| n.t_s);
+            let start = if k == 0 { t0 } else { hops[k - 1].t_s };
+            target_line.push((start, t));
+            target_line.push((end, t));
+        }
+    }
+    if !target_line.is_empty() {
+        drawing(chart.draw_series(LineSeries::new(target_line, GOAL.stroke_width(2))))?
+            .label("target apex")
+            .legend(|(x, y)| PathElement::new([(x, y), (x + 20, y)], GOAL.stroke_width(2)));
+    }
+    let (on, off): (Vec<&strata_supervisor::hopper::Hop>, Vec<_>) = hops.iter().partition(|h| {
+        h.error_mm
+            .is_some_and(|e| e.abs() <= strata_supervisor::hopper::ON_TARGET_M * 1e3)
+    });
+    drawing(chart.draw_series(on.iter().map(|h| Circle::new((h.t_s, h.apex_m), 4, GOAL.filled()))))?
+        .label("apex within 1 mm of its target")
+        .legend(|(x, y)| Circle::new((x + 10, y), 4, GOAL.filled()));
+    drawing(chart.draw_series(
+        off.iter()
+            .map(|h| Cross::new((h.t_s, h.apex_m), 6, DRIVEN.stroke_width(2))),
+    ))?
+    .label("apex off target (or not planned)")
+    .legend(|(x, y)| Cross::new((x + 10, y), 5, DRIVEN.stroke_width(2)));
+    drawing(
+        chart
+            .configure_series_labels()
+            .position(SeriesLabelPosition::LowerRight)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 13))
+            .draw(),
+    )?;
+    drawing(root.present())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -342,6 +415,18 @@ mod tests {
         let ccw = [(0.05, 0.2), (0.06, 0.18)];
         umbmark(&out, (&cw, &ccw), (&[(0.01, 0.0)], &[(-0.01, 0.005)])).unwrap();
         assert_eq!(png_size(&out), (800, 800));
+        let out = dir.join("hopper.png");
+        let trace: Vec<_> = (0..500).map(|k| (k as f64 * 0.01, 0.6 + 0.2 * (k as f64 * 0.1).sin().abs())).collect();
+        let hop = |t_s: f64, apex_m: f64, target: Option<f64>| strata_supervisor::hopper::Hop {
+            t_s,
+            apex_m,
+            target_m: target,
+            error_mm: target.map(|t| (apex_m - t) * 1e3),
+        };
+        let hops = [hop(0.5, 0.79, None), hop(1.0, 0.8, Some(0.8)), hop(1.5, 0.85, Some(0.9))];
+        hopper(&out, "hop", &trace, &hops).unwrap();
+        assert_eq!(png_size(&out), (1400, 600));
+        assert!(hopper(&out, "hop", &[], &hops).is_err(), "nothing to plot");
         let _ = std::fs::remove_dir_all(&dir);
     }
 }

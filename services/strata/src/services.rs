@@ -80,6 +80,12 @@ pub const SERVICES: &[ServiceEntry] = &[
         run: strata_bridge::service::run,
     },
     ServiceEntry {
+        name: "hopper_control",
+        summary: "hopper controller at 1 kHz: phase from the sensors, flight leg servo, apex height (Harbick & Sukhatme)",
+        check: |spec, _| strata_hopper::check_config(spec).map(|_| ()),
+        run: strata_hopper::service::run,
+    },
+    ServiceEntry {
         name: "teleop",
         summary: "scripted velocity commands (a square)",
         check: |spec, _| strata_teleop::check_config(spec).map(|_| ()),

@@ -17,7 +17,8 @@ pub struct UpOptions {
     pub prefix: Option<String>,
     /// Overrides the manifest's time scale.
     pub time_scale: Option<f64>,
-    /// End the deployment when the mission ends (needs an executive process).
+    /// End the deployment when the mission ends (an executive) or a process declares the job
+    /// done (a hopper controller).
     pub exit_when_done: bool,
     /// Draw the world, the planned paths and the driven trajectory here at the end.
     pub plot: Option<PathBuf>,
@@ -26,6 +27,9 @@ pub struct UpOptions {
     /// Overrides the endpoints the deployment's bridge listens on.
     pub zenoh_listen: Vec<String>,
 }
+
+/// Services whose processes declare the deployment's job done (`job_done`).
+pub const DECLARES_DONE: &[&str] = &["hopper_control"];
 
 /// Runs a deployment until it is stopped; returns how it ended.
 pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
@@ -69,13 +73,20 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         .find(|p| p.service == "executive")
         .map(|_| strata_supervisor::replan::ReplanConfig::from_manifest(&manifest))
         .transpose()?;
-    if options.exit_when_done && replan.is_none() {
+    let hopper = manifest
+        .processes
+        .iter()
+        .any(|p| DECLARES_DONE.contains(&p.service.as_str()));
+    if options.exit_when_done && replan.is_none() && !hopper {
         bail!(
-            "--exit-when-done needs a mission: {} has no process running the `executive` service",
-            manifest.path.display()
+            "--exit-when-done needs a job that ends: {} has no process running the `executive` \
+             service (a mission) or one that declares its job done ({})",
+            manifest.path.display(),
+            DECLARES_DONE.join(", ")
         );
     }
     let world = match &options.plot {
+        Some(_) if hopper => None,
         Some(_) => plot_world(&manifest)?,
         None => None,
     };
@@ -86,9 +97,19 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
             overrides,
             replan,
             exit_when_done: options.exit_when_done,
+            hopper,
             state_dir,
         },
     )?;
+    if let (Some(out), Outcome::JobDone { hopper: Some(summary), trace, .. }) =
+        (&options.plot, &outcome)
+    {
+        let title = format!("{name}: body height, apexes and targets");
+        match crate::plot::hopper(out, &title, &trace.0, &summary.hops) {
+            Ok(()) => tracing::info!(file = %out.display(), "plot written"),
+            Err(e) => tracing::warn!(error = %e, "no plot"),
+        }
+    }
     if let (Some(out), Some(track)) = (&options.plot, &track) {
         let (grid, movers) = match &world {
             Some((grid, movers)) => (Some(grid), mover_tracks(movers, track.end_s)),

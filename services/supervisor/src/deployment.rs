@@ -18,7 +18,7 @@ use std::time::Duration;
 use crate::replan::ReplanConfig;
 use anyhow::Context;
 use iceoryx2::prelude::*;
-use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT, LOG};
+use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT, JOB_DONE, LOG};
 use strata_interfaces::msg::{
     DeploymentHealth, EmergencyStop, Heartbeat, ProcessHealth, ProcessState, SupervisedState,
 };
@@ -45,8 +45,11 @@ pub struct RunOptions {
     pub overrides: Vec<(&'static str, String)>,
     /// The replanning rules, when the deployment has a mission.
     pub replan: Option<ReplanConfig>,
-    /// End the deployment when the mission ends.
+    /// End the deployment when the mission ends, or when a process declares the job done
+    /// (`job_done`).
     pub exit_when_done: bool,
+    /// Keep the hopper's record (a deployment with a hopper controller).
+    pub hopper: bool,
     /// The deployment's state folder (the mission journal and record).
     pub state_dir: PathBuf,
 }
@@ -58,6 +61,17 @@ pub enum Outcome {
     MissionDone {
         /// Each goal's outcome.
         summary: MissionSummary,
+    },
+    /// A process declared the deployment's job done (`--exit-when-done`).
+    JobDone {
+        /// The process.
+        process: String,
+        /// Whether it said the job succeeded.
+        success: bool,
+        /// The hopper's record, for a hopper deployment.
+        hopper: Option<crate::hopper::HopperSummary>,
+        /// The hopper's body height over time, for the plot.
+        trace: crate::hopper::Trace,
     },
     /// SIGINT / SIGTERM.
     Stopped,
@@ -494,7 +508,10 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
     // budget or failed keeps its journal, so that the next `strata up` carries the mission on.
     if matches!(
         result,
-        Ok(Outcome::Stopped | Outcome::AllExited { .. } | Outcome::MissionDone { .. })
+        Ok(Outcome::Stopped
+            | Outcome::AllExited { .. }
+            | Outcome::MissionDone { .. }
+            | Outcome::JobDone { .. })
     ) {
         if let Err(e) = strata_runtime::state::clear(&state_dir) {
             tracing::warn!(dir = %state_dir.display(), error = %e, "could not clear the state folder");
@@ -537,6 +554,11 @@ fn supervise(
     mut nav: Option<&mut NavSupervisor>,
 ) -> anyhow::Result<Outcome> {
     let heartbeats = node.subscriber(HEARTBEAT)?;
+    let job_done = node.subscriber(JOB_DONE)?;
+    let mut hopper = match sup.options.hopper {
+        true => Some(crate::hopper::HopperRecord::new(node)?),
+        false => None,
+    };
     let health = node.publisher(HEALTH)?;
     let estop = node.publisher(ESTOP)?;
     let log = node.publisher(LOG)?;
@@ -626,6 +648,28 @@ fn supervise(
                     "mission ended"
                 );
                 return Ok(Outcome::MissionDone { summary });
+            }
+        }
+        if let Some(record) = hopper.as_mut() {
+            record.poll();
+        }
+        while let Ok(Some(done)) = job_done.receive() {
+            let process = done.process.as_str().unwrap_or("?").to_string();
+            let success = done.success.get().unwrap_or(false);
+            tracing::info!(process = %process, success, "the job is done");
+            if sup.options.exit_when_done {
+                // What the plant published up to now belongs in the record.
+                if let Some(record) = hopper.as_mut() {
+                    record.poll();
+                }
+                return Ok(Outcome::JobDone {
+                    process,
+                    success,
+                    hopper: hopper.as_ref().map(|r| r.summary()),
+                    trace: crate::hopper::Trace(
+                        hopper.as_ref().map(|r| r.trace().to_vec()).unwrap_or_default(),
+                    ),
+                });
             }
         }
         if let Some(success) = sup.policy.finished() {

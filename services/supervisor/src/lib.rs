@@ -9,12 +9,14 @@
 //!   manifest's `[supervisor] replan`;
 //! - [`navsup`]: the navigation duty (the replanning rules on what the tiers publish);
 //! - [`record`]: the mission's ground-truth record for the summary and plot, apart from the
-//!   decisions.
+//!   decisions;
+//! - [`hopper`]: the hopper's record (apexes against targets, loop latency, missed deadlines).
 //!
 //! No tier depends on this crate; it depends on the tiers only for their message helpers.
 
 pub mod budget;
 pub mod deployment;
+pub mod hopper;
 pub mod navsup;
 pub mod notify;
 pub mod policy;

@@ -1,0 +1,143 @@
+//! The hopper_control process: a sample in, a command out, on the same wake-up.
+
+use strata_interfaces::catalogue::{
+    HOPPER_CMD, HOPPER_SENSORS, HOPPER_STATUS, HOPPER_TARGET, JOB_DONE,
+};
+use strata_interfaces::msg::{HopperCommand, HopperStatus, JobDone};
+use strata_interfaces::{EnumField, Flag, Name};
+use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+use strata_core::hopper::phase_message;
+use strata_interfaces::check::Check;
+
+use crate::controller::HopperController;
+use crate::estimator::{Sample, Transition};
+use crate::{check_config, check_target};
+
+/// Runs the controller until SIGTERM.
+pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
+    let config = check_config(&ctx.process)?;
+    let node = ctx.node()?;
+    let sensors = node.subscriber(HOPPER_SENSORS)?;
+    let targets = node.subscriber(HOPPER_TARGET)?;
+    let own_status = node.subscriber(HOPPER_STATUS)?;
+    let commands = node.publisher(HOPPER_CMD)?;
+    let status = node.publisher(HOPPER_STATUS)?;
+    let job_done = node.publisher(JOB_DONE)?;
+    let mut controller = HopperController::new(config.params, config.variant, config.profile);
+    // A previous life's progress through the profile (the status is latched).
+    if let Ok(Some(last)) = own_status.take_latest() {
+        if last.profile_done.get() == Ok(false) && last.profile_hops_flown > 0 {
+            controller.resume(last.profile_hops_flown);
+            tracing::info!(flown = last.profile_hops_flown, "resuming the profile");
+        }
+    }
+    drop(own_status);
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    let sensor_input = exec.add_input(&sensors, None);
+    let target_input = exec.add_input(&targets, None);
+    strata_runtime::realtime::apply(&config.realtime);
+    let name = Name::new(&ctx.process.name).unwrap_or_default();
+    let mut declared_done = false;
+    tracing::info!(
+        variant = ?config.variant,
+        hops = controller.profile_hops(),
+        "hopper controller running; estimating the phase before commanding"
+    );
+    let publish_status = |controller: &HopperController, stamp_ns: u64| {
+        let plan = controller.last_plan();
+        let (planned, flown) = controller.profile_progress();
+        let msg = HopperStatus {
+            target_apex_m: controller.target_m(),
+            flight_target_m: controller.flight_target_m().unwrap_or(0.0),
+            leg_set_m: controller.leg_set_m(),
+            predicted_apex_m: plan.map_or(0.0, |p| p.predicted_apex_m),
+            liftoff_speed_mps: controller.last_liftoff_speed(),
+            n_liftoffs: controller.n_liftoffs(),
+            profile_step: controller.profile_step() as u32,
+            profile_hops_planned: planned,
+            profile_hops_flown: flown,
+            phase: EnumField::new(
+                controller
+                    .estimator()
+                    .phase()
+                    .map_or(strata_interfaces::msg::HopperPhase::Unknown, phase_message),
+            ),
+            saturated: Flag::new(plan.is_some_and(|p| p.saturated)),
+            profile_done: Flag::new(controller.profile_done()),
+            ..Default::default()
+        };
+        let mut msg = msg;
+        msg.header.stamp_ns = stamp_ns;
+        let _ = status.publish(msg);
+    };
+    publish_status(&controller, node.clock().now_ns());
+    exec.run(|wake| {
+        match wake {
+            Wake::Data(id) if id == sensor_input => {
+                // Every queued sample feeds the estimate; the newest one is answered.
+                let mut newest = None;
+                let mut changed = false;
+                while let Ok(Some(msg)) = sensors.receive() {
+                    if let Err(e) = msg.check() {
+                        node.reject("hopper_sensors", &e);
+                        continue;
+                    }
+                    let sample = Sample {
+                        t_s: msg.header.stamp_ns as f64 * 1e-9,
+                        leg_m: msg.leg_length_m,
+                        accel_mps2: msg.accel_mps2,
+                        contact: msg.contact.get().unwrap_or(false),
+                    };
+                    let out = controller.step(sample);
+                    if let Some(t) = out.transition {
+                        changed = true;
+                        if let Transition::LiftOff { .. } = t {
+                            if let Some(p) = out.plan {
+                                tracing::debug!(leg_set_m = p.leg_set_m, predicted_apex_m = p.predicted_apex_m, "lift-off");
+                            }
+                        }
+                    }
+                    newest = Some((msg.header, out.force_n));
+                }
+                if let Some((header, Some(force))) = newest {
+                    let _ = commands.publish(HopperCommand {
+                        leg_force_n: force,
+                        sensor_seq: header.seq,
+                        sensor_stamp_ns: header.stamp_ns,
+                        ..Default::default()
+                    });
+                }
+                if changed {
+                    let now = node.clock().now_ns();
+                    publish_status(&controller, now);
+                    if controller.profile_done() && !declared_done {
+                        declared_done = true;
+                        tracing::info!("height profile hopped: the job is done");
+                        let mut done = JobDone {
+                            process: name,
+                            success: Flag::TRUE,
+                            ..Default::default()
+                        };
+                        done.header.stamp_ns = now;
+                        let _ = job_done.publish(done);
+                    }
+                }
+            }
+            Wake::Data(id) if id == target_input => {
+                if let Some(msg) = targets.latest_checked(&node) {
+                    match check_target(&config.params, msg.apex_m) {
+                        Ok(()) => {
+                            tracing::info!(apex_m = msg.apex_m, source = msg.source.as_str().unwrap_or("?"), "new apex target; the profile is over");
+                            controller.set_target(msg.apex_m);
+                            publish_status(&controller, node.clock().now_ns());
+                        }
+                        Err(e) => node.reject("hopper_target", &e),
+                    }
+                }
+            }
+            _ => {}
+        }
+        Flow::Continue
+    })?;
+    Ok(())
+}

@@ -1,0 +1,264 @@
+//! The hopper's record: each apex against the target its flight was planned for, how many hops
+//! each step of the profile took to settle, and the control loop's latency and missed
+//! deadlines, from the plant's ground truth (`hopper_state`, which the controller never reads)
+//! and the controller's `hopper_status`. Like [`crate::record`], it decides nothing.
+
+use serde::Serialize;
+use strata_core::stats::percentile;
+use strata_interfaces::catalogue::{HOPPER_STATE, HOPPER_STATUS};
+use strata_interfaces::msg::{HopperState, HopperStatus};
+use strata_runtime::{Node, Subscriber};
+
+/// An apex within this of its target is on target, metres.
+pub const ON_TARGET_M: f64 = 1.0e-3;
+/// A step must be on target within this many hops.
+pub const SETTLE_HOPS: u32 = 5;
+
+/// One apex.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Hop {
+    /// When, deployment seconds.
+    pub t_s: f64,
+    /// The body's height, metres.
+    pub apex_m: f64,
+    /// The target its flight was planned for (`None`: a flight no controller planned, such as
+    /// the first, or one after a controller restart).
+    pub target_m: Option<f64>,
+    /// Apex minus target, millimetres.
+    pub error_mm: Option<f64>,
+}
+
+/// How one step of targets went.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Step {
+    /// The target, metres.
+    pub target_m: f64,
+    /// Its first hop's index in `hops`.
+    pub first_hop: usize,
+    /// Hops flown at it.
+    pub hops: u32,
+    /// The hop (1-based within the step) from which every apex of the step was within 1 mm;
+    /// `None`: never.
+    pub settled_after_hops: Option<u32>,
+    /// The largest error from then on, millimetres.
+    pub max_error_after_settling_mm: Option<f64>,
+}
+
+/// Latency quantiles, microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Latency {
+    /// Commands measured.
+    pub n: usize,
+    /// Median.
+    pub p50_us: f64,
+    /// 99th percentile.
+    pub p99_us: f64,
+    /// Largest.
+    pub max_us: f64,
+}
+
+/// The hopper's summary for `strata up --exit-when-done`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct HopperSummary {
+    /// Every apex.
+    pub hops: Vec<Hop>,
+    /// Every step of targets.
+    pub steps: Vec<Step>,
+    /// Sensor sample to command applied in the plant.
+    pub loop_latency: Latency,
+    /// Commands applied.
+    pub n_commands: u64,
+    /// Samples sent before the previous one was answered, while commanded.
+    pub n_missed_deadlines: u64,
+    /// Times the actuator's watchdog took the leg over (the first hold, before any command,
+    /// included).
+    pub n_watchdog_holds: u64,
+    /// Stances that hit the leg's lower stop.
+    pub n_bottomed_out: u64,
+}
+
+impl HopperSummary {
+    /// Every step settled within [`SETTLE_HOPS`] hops and the leg never bottomed out.
+    pub fn success(&self) -> bool {
+        !self.steps.is_empty()
+            && self.n_bottomed_out == 0
+            && self
+                .steps
+                .iter()
+                .all(|s| s.settled_after_hops.is_some_and(|n| n <= SETTLE_HOPS))
+    }
+}
+
+/// Groups hops into steps of equal target and finds where each settled.
+pub fn steps(hops: &[Hop]) -> Vec<Step> {
+    let mut steps: Vec<Step> = Vec::new();
+    for (i, hop) in hops.iter().enumerate() {
+        let Some(target) = hop.target_m else { continue };
+        match steps.last_mut() {
+            Some(s) if (s.target_m - target).abs() < 1e-9 => s.hops += 1,
+            _ => steps.push(Step {
+                target_m: target,
+                first_hop: i,
+                hops: 1,
+                settled_after_hops: None,
+                max_error_after_settling_mm: None,
+            }),
+        }
+    }
+    for s in &mut steps {
+        let errors: Vec<f64> = hops[s.first_hop..]
+            .iter()
+            .filter(|h| h.target_m.is_some_and(|t| (t - s.target_m).abs() < 1e-9))
+            .take(s.hops as usize)
+            .map(|h| (h.apex_m - s.target_m).abs())
+            .collect();
+        // The first hop from which all the rest are on target.
+        let settled = (0..errors.len()).find(|&k| errors[k..].iter().all(|e| *e <= ON_TARGET_M));
+        if let Some(k) = settled {
+            s.settled_after_hops = Some(k as u32 + 1);
+            s.max_error_after_settling_mm =
+                Some(errors[k..].iter().fold(0.0f64, |a, e| a.max(*e)) * 1e3);
+        }
+    }
+    steps
+}
+
+/// The body's height over time: (deployment seconds, metres). Its `Debug` gives the length only.
+#[derive(Clone, PartialEq, Default)]
+pub struct Trace(pub Vec<(f64, f64)>);
+
+impl std::fmt::Debug for Trace {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "Trace({} points)", self.0.len())
+    }
+}
+
+/// The record, fed from the supervisor's loop.
+pub struct HopperRecord {
+    state: Subscriber<HopperState>,
+    status: Subscriber<HopperStatus>,
+    flight_target_m: Option<f64>,
+    n_apexes: u64,
+    n_commands: u64,
+    latencies_us: Vec<f64>,
+    hops: Vec<Hop>,
+    last: HopperState,
+    holding: bool,
+    n_holds: u64,
+    /// Body height every 2 ms, for the plot: (deployment seconds, metres).
+    trace: Vec<(f64, f64)>,
+    last_trace_ns: u64,
+}
+
+impl HopperRecord {
+    /// Subscribes to the plant's ground truth and the controller's status.
+    pub fn new(node: &Node) -> anyhow::Result<Self> {
+        Ok(Self {
+            state: node.subscriber(HOPPER_STATE)?,
+            status: node.subscriber(HOPPER_STATUS)?,
+            flight_target_m: None,
+            n_apexes: 0,
+            n_commands: 0,
+            latencies_us: Vec::new(),
+            hops: Vec::new(),
+            last: HopperState::default(),
+            holding: false,
+            n_holds: 0,
+            trace: Vec::new(),
+            last_trace_ns: 0,
+        })
+    }
+
+    /// Takes what arrived.
+    pub fn poll(&mut self) {
+        while let Ok(Some(s)) = self.status.receive() {
+            self.flight_target_m = (s.flight_target_m > 0.0).then_some(s.flight_target_m);
+        }
+        while let Ok(Some(s)) = self.state.receive() {
+            if s.n_commands > self.n_commands {
+                self.n_commands = s.n_commands;
+                self.latencies_us.push(s.last_latency_ns as f64 * 1e-3);
+            }
+            if s.n_apexes > self.n_apexes {
+                self.n_apexes = s.n_apexes;
+                let target = self.flight_target_m;
+                self.hops.push(Hop {
+                    t_s: s.last_apex_ns as f64 * 1e-9,
+                    apex_m: s.last_apex_m,
+                    target_m: target,
+                    error_mm: target.map(|t| (s.last_apex_m - t) * 1e3),
+                });
+            }
+            let holding = s.actuator_holding.get().unwrap_or(false);
+            if holding && !self.holding {
+                self.n_holds += 1;
+            }
+            self.holding = holding;
+            if s.header.stamp_ns >= self.last_trace_ns + 2_000_000 {
+                self.last_trace_ns = s.header.stamp_ns;
+                self.trace.push((s.header.stamp_ns as f64 * 1e-9, s.height_m));
+            }
+            self.last = s;
+        }
+    }
+
+    /// The body's height over time.
+    pub fn trace(&self) -> &[(f64, f64)] {
+        &self.trace
+    }
+
+    /// The summary so far.
+    pub fn summary(&self) -> HopperSummary {
+        let mut sorted = self.latencies_us.clone();
+        sorted.sort_by(f64::total_cmp);
+        HopperSummary {
+            steps: steps(&self.hops),
+            hops: self.hops.clone(),
+            loop_latency: Latency {
+                n: sorted.len(),
+                p50_us: percentile(&sorted, 50.0),
+                p99_us: percentile(&sorted, 99.0),
+                max_us: sorted.last().copied().unwrap_or(f64::NAN),
+            },
+            n_commands: self.last.n_commands,
+            n_missed_deadlines: self.last.n_missed_deadlines,
+            n_watchdog_holds: self.n_holds,
+            n_bottomed_out: self.last.n_bottomed_out,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn hop(apex_m: f64, target: f64) -> Hop {
+        Hop {
+            t_s: 0.0,
+            apex_m,
+            target_m: Some(target),
+            error_mm: Some((apex_m - target) * 1e3),
+        }
+    }
+
+    #[test]
+    fn a_step_settles_at_the_first_hop_after_which_all_are_on_target() {
+        let mut hops = vec![Hop {
+            t_s: 0.0,
+            apex_m: 0.79,
+            target_m: None,
+            error_mm: None,
+        }];
+        hops.extend([hop(0.798, 0.8), hop(0.8, 0.8), hop(0.8003, 0.8)]);
+        hops.extend([hop(0.85, 0.9), hop(0.9, 0.9), hop(0.8985, 0.9), hop(0.9, 0.9)]);
+        let steps = steps(&hops);
+        assert_eq!(steps.len(), 2);
+        assert_eq!((steps[0].first_hop, steps[0].hops), (1, 3));
+        assert_eq!(steps[0].settled_after_hops, Some(2));
+        assert!((steps[0].max_error_after_settling_mm.unwrap() - 0.3).abs() < 1e-6);
+        // 0.8985 is off by 1.5 mm: settled only from the fourth hop.
+        assert_eq!(steps[1].settled_after_hops, Some(4));
+        let never = super::steps(&[hop(0.8, 0.8), hop(0.81, 0.8)]);
+        assert_eq!(never[0].settled_after_hops, None);
+    }
+}
