@@ -219,7 +219,7 @@ impl Deployment {
 
     /// A short-lived node of our own under the deployment's prefix (dropped right after use, so
     /// it never keeps the deployment's shared memory alive).
-    fn with_node<T>(&self, f: impl FnOnce(&Node) -> Option<T>) -> Option<T> {
+    pub fn with_node<T>(&self, f: impl FnOnce(&Node) -> Option<T>) -> Option<T> {
         let node = Node::create(
             &format!("it-{}", std::process::id()),
             &self.iox,

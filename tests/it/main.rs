@@ -5,6 +5,7 @@ mod calibrate;
 mod chaos;
 mod cli;
 mod harness;
+mod hopper;
 mod navigation;
 mod plan;
 mod remote;
