@@ -134,7 +134,9 @@ impl HopperParams {
 
     /// Body speed at touchdown with leg `l_td` after an apex at `apex_m` (negative, down).
     pub fn touchdown_speed(&self, apex_m: f64, l_td: f64) -> f64 {
-        -(2.0 * self.gravity_mps2 * (apex_m - l_td - self.hip_offset_m)).max(0.0).sqrt()
+        -(2.0 * self.gravity_mps2 * (apex_m - l_td - self.hip_offset_m))
+            .max(0.0)
+            .sqrt()
     }
 
     /// The lift-off speed (before the stop's impact) that reaches `apex_m`.

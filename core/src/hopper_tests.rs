@@ -56,8 +56,10 @@ fn close(what: &str, got: f64, want: f64, tol: f64) {
 
 #[test]
 fn the_frictionless_closed_form_gives_the_worked_settings_and_the_simulator_settles_on_them() {
-    let mut p = HopperParams::default();
-    p.damping_nspm = 0.0;
+    let p = HopperParams {
+        damping_nspm: 0.0,
+        ..Default::default()
+    };
     for (apex, want) in [(0.75, 0.48430), (0.80, 0.47895), (0.90, 0.46806)] {
         let l = frictionless_leg_setting(&p, apex).expect("a root");
         close(&format!("closed form at {apex}"), l, want, TOL);
@@ -92,11 +94,26 @@ fn the_damped_steady_hop_at_080_has_the_worked_numbers() {
     }
     close("touchdown speed", v_td.unwrap(), -2.2224, TOL);
     close("bottom leg", bottom.unwrap(), 0.2958, TOL);
-    close("lift-off speed before the stop", v_minus.unwrap(), 2.1790, TOL);
-    close("lift-off speed after the stop", v_plus.unwrap(), 1.9809, TOL);
+    close(
+        "lift-off speed before the stop",
+        v_minus.unwrap(),
+        2.1790,
+        TOL,
+    );
+    close(
+        "lift-off speed after the stop",
+        v_plus.unwrap(),
+        1.9809,
+        TOL,
+    );
     for (apex, want) in [(0.90, 0.41182), (0.75, 0.46420)] {
         let (_, legs) = hops(&p, Variant::Bisection, apex, 0.45, &[apex], 5);
-        close(&format!("steady l_set at {apex}"), *legs.last().unwrap(), want, TOL);
+        close(
+            &format!("steady l_set at {apex}"),
+            *legs.last().unwrap(),
+            want,
+            TOL,
+        );
     }
 }
 
@@ -134,7 +151,10 @@ fn the_papers_variant_ripples_with_period_two() {
     }
     // It keeps rippling where the bisection has settled.
     let (apexes, _) = hops(&p, Variant::Paper, 0.80, 0.45, &[0.80], 12);
-    let ripple = apexes[8..].iter().map(|a| (a - 0.80).abs()).fold(0.0, f64::max);
+    let ripple = apexes[8..]
+        .iter()
+        .map(|a| (a - 0.80).abs())
+        .fold(0.0, f64::max);
     assert!(ripple > 1e-3, "the paper's variant settled: {ripple}");
 }
 
@@ -145,9 +165,15 @@ fn the_papers_variant_diverges_at_075() {
     let (apexes, _) = hops(&p, Variant::Paper, 0.75, 0.4642, &[0.75], 30);
     let error = |a: &[f64]| a.iter().map(|a| (a - 0.75).abs()).fold(0.0, f64::max);
     let (early, late) = (error(&apexes[..4]), error(&apexes[26..]));
-    assert!(late > 5e-4 && late > 50.0 * early, "early {early}, late {late}: {apexes:?}");
+    assert!(
+        late > 5e-4 && late > 50.0 * early,
+        "early {early}, late {late}: {apexes:?}"
+    );
     let (apexes, _) = hops(&p, Variant::Bisection, 0.75, 0.4642, &[0.75], 30);
-    assert!(apexes[2..].iter().all(|a| (a - 0.75).abs() < TOL), "{apexes:?}");
+    assert!(
+        apexes[2..].iter().all(|a| (a - 0.75).abs() < TOL),
+        "{apexes:?}"
+    );
 }
 
 #[test]
@@ -171,11 +197,15 @@ fn the_flight_servo_has_the_worked_poles_and_residuals() {
 
 #[test]
 fn bad_parameters_are_refused_by_name() {
-    let mut p = HopperParams::default();
-    p.body_mass_kg = f64::NAN;
+    let p = HopperParams {
+        body_mass_kg: f64::NAN,
+        ..Default::default()
+    };
     assert!(p.validate().unwrap_err().contains("body_mass_kg"));
-    let mut p = HopperParams::default();
-    p.leg_set_max_m = 0.6;
+    let p = HopperParams {
+        leg_set_max_m: 0.6,
+        ..Default::default()
+    };
     assert!(p.validate().unwrap_err().contains("leg_set_max_m"));
     assert!(HopperParams::default().validate().is_ok());
 }

@@ -7,8 +7,8 @@
 //! it (`Node::reject`), and carries on with the last good one.
 
 use crate::msg::{
-    HopperCommand, HopperSensors, HopperTarget, LaserScan, Odometry, Pose2D, PoseEstimate,
-    Twist2D, VelocityCommand, WheelCommand, WheelState,
+    HopperCommand, HopperSensors, HopperTarget, LaserScan, Odometry, Pose2D, PoseEstimate, Twist2D,
+    VelocityCommand, WheelCommand, WheelState,
 };
 
 /// Farther than this from the map's origin is no pose (metres).

@@ -99,9 +99,26 @@ pub fn apply(config: &RealtimeConfig) -> RealtimeReport {
     ] {
         match result {
             Some(Ok(())) => tracing::info!(what, "real-time setting applied"),
-            Some(Err(e)) => tracing::warn!(what, error = %e, "real-time setting refused; running without it"),
+            Some(Err(e)) => {
+                tracing::warn!(what, error = %e, "real-time setting refused; running without it")
+            }
             None => {}
         }
     }
     report
+}
+
+/// Puts the calling thread back on the normal scheduler, free to run on any CPU: for a helper
+/// thread of a real-time process that must never hold up its loop.
+pub fn demote_current_thread() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: a valid sched_param for the calling thread (pid 0); a full CPU set.
+    unsafe {
+        libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        for cpu in 0..libc::CPU_SETSIZE as usize {
+            libc::CPU_SET(cpu, &mut set);
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
 }

@@ -60,7 +60,10 @@ fn the_hopper_regulates_its_apex_to_each_target_of_the_profile() {
         .unwrap_or_else(|e| panic!("report `{text}` is not JSON ({e}); log:\n{}", log()));
     let hopper = &report["hopper"];
     let steps = hopper["steps"].as_array().expect("steps");
-    let targets: Vec<f64> = steps.iter().map(|s| s["target_m"].as_f64().unwrap()).collect();
+    let targets: Vec<f64> = steps
+        .iter()
+        .map(|s| s["target_m"].as_f64().unwrap())
+        .collect();
     assert_eq!(targets, [0.80, 0.90, 0.75], "{report}");
     for s in steps {
         assert_eq!(s["hops"], 7, "{s}");
@@ -72,15 +75,28 @@ fn the_hopper_regulates_its_apex_to_each_target_of_the_profile() {
         assert!(s["max_error_after_settling_mm"].as_f64().unwrap() <= 1.0);
     }
     // The step down saturates the leg setting: §7's noise-free sequence is on target on hop 3.
-    assert!(steps[2]["settled_after_hops"].as_u64().unwrap() >= 2, "{report}");
+    assert!(
+        steps[2]["settled_after_hops"].as_u64().unwrap() >= 2,
+        "{report}"
+    );
     assert_eq!(hopper["n_bottomed_out"], 0);
-    assert!(hopper["loop_latency"]["n"].as_u64().unwrap() > 10_000, "{report}");
+    assert!(
+        hopper["loop_latency"]["n"].as_u64().unwrap() > 10_000,
+        "{report}"
+    );
     assert_eq!(report["job_done"], "hopper_control");
     assert_eq!(report["success"], true);
-    assert!(status.success(), "strata up exit: {status}; log:\n{}", log());
+    assert!(
+        status.success(),
+        "strata up exit: {status}; log:\n{}",
+        log()
+    );
     let img = image::open(&plot).expect("the plot is a PNG");
     assert_eq!((img.width(), img.height()), (1400, 600));
-    assert!(iox::shm_files(&prefix).is_empty(), "shared memory left behind");
+    assert!(
+        iox::shm_files(&prefix).is_empty(),
+        "shared memory left behind"
+    );
 }
 
 #[test]
@@ -95,17 +111,19 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
     let seen = d.with_node(|node| {
         let truth = node.subscriber(HOPPER_STATE).ok()?;
         let mut last = None;
-        let mut next = |timeout: Duration, cond: &mut dyn FnMut(&strata_interfaces::msg::HopperState) -> bool| {
-            wait_until(timeout, || {
-                while let Ok(Some(s)) = truth.receive() {
-                    last = Some(s);
-                    if cond(&s) {
-                        return Some(s);
+        let mut next =
+            |timeout: Duration,
+             cond: &mut dyn FnMut(&strata_interfaces::msg::HopperState) -> bool| {
+                wait_until(timeout, || {
+                    while let Ok(Some(s)) = truth.receive() {
+                        last = Some(s);
+                        if cond(&s) {
+                            return Some(s);
+                        }
                     }
-                }
-                None
-            })
-        };
+                    None
+                })
+            };
         // Hopping under control, on target, then killed in the descent.
         let on_target = next(UP, &mut |s| {
             s.n_apexes >= 6
@@ -115,11 +133,15 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
         next(UP, &mut |s| s.phase.get() == Ok(HopperPhase::Descent))?;
         signal(controller, libc::SIGKILL);
         let killed = Stopwatch::start();
-        let held = next(Duration::from_secs(2), &mut |s| s.actuator_holding.get() == Ok(true))?;
+        let held = next(Duration::from_secs(2), &mut |s| {
+            s.actuator_holding.get() == Ok(true)
+        })?;
         let hold_ms = killed.elapsed().as_secs_f64() * 1e3;
         // The restarted controller commands nothing until it has seen a touchdown: the
         // actuator is released in stance.
-        let released = next(Duration::from_secs(20), &mut |s| s.actuator_holding.get() == Ok(false))?;
+        let released = next(Duration::from_secs(20), &mut |s| {
+            s.actuator_holding.get() == Ok(false)
+        })?;
         let apexes_at_release = released.n_apexes;
         let back = next(Duration::from_secs(30), &mut |s| {
             s.n_apexes >= apexes_at_release + 6 && (s.last_apex_m - 0.85).abs() < 1e-3
@@ -128,7 +150,10 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
     });
     let (_, held, hold_ms, released, back, last) =
         seen.unwrap_or_else(|| panic!("the hopper never did what was expected; log:\n{}", d.log()));
-    assert!(hold_ms < 500.0, "the watchdog took {hold_ms} ms to hold the leg");
+    assert!(
+        hold_ms < 500.0,
+        "the watchdog took {hold_ms} ms to hold the leg"
+    );
     assert!(held.n_bottomed_out == 0);
     assert!(
         matches!(
@@ -137,7 +162,11 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
         ),
         "the restarted controller commanded before a touchdown: {released:?}"
     );
-    assert!(back.is_some(), "the hop did not recover its target: {last:?}\n{}", d.log());
+    assert!(
+        back.is_some(),
+        "the hop did not recover its target: {last:?}\n{}",
+        d.log()
+    );
     let last = last.unwrap();
     assert_eq!(last.n_bottomed_out, 0, "{last:?}");
     let health = d
@@ -145,6 +174,10 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
         .expect("one restart");
     assert_eq!(process(&health, "sim").n_restarts, 0);
     let status = d.stop();
-    assert!(status.success(), "strata up exit: {status}; log:\n{}", d.log());
+    assert!(
+        status.success(),
+        "strata up exit: {status}; log:\n{}",
+        d.log()
+    );
     d.assert_clean();
 }

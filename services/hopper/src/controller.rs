@@ -26,6 +26,40 @@ enum Source {
     Manual(f64),
 }
 
+/// What the height controller is asked at a lift-off.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanRequest {
+    /// The estimated lift-off speed before the stop's impact, m/s.
+    pub liftoff_speed_mps: f64,
+    /// The apex the next lift-off should reach, metres.
+    pub target_m: f64,
+    /// The last touchdown's leg length, metres.
+    pub previous_leg_m: f64,
+}
+
+impl PlanRequest {
+    /// Solves it (milliseconds of work: off the 1 kHz loop in the service).
+    pub fn solve(&self, params: &HopperParams, variant: Variant) -> LiftOffPlan {
+        plan_liftoff(
+            params,
+            variant,
+            self.liftoff_speed_mps,
+            self.target_m,
+            self.previous_leg_m,
+        )
+    }
+}
+
+/// How plans are made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Planning {
+    /// In [`HopperController::step`] (tests, the in-process benchmark).
+    Inline,
+    /// By the caller: `step` hands out a [`PlanRequest`] and [`HopperController::apply_plan`]
+    /// takes the answer; until it comes the leg stays at full length.
+    Deferred,
+}
+
 /// What one cycle decided.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Output {
@@ -33,8 +67,10 @@ pub struct Output {
     pub force_n: Option<f64>,
     /// What the sample revealed.
     pub transition: Option<Transition>,
-    /// The plan, at a lift-off.
+    /// The plan, at a lift-off ([`Planning::Inline`]).
     pub plan: Option<LiftOffPlan>,
+    /// The plan to make, at a lift-off ([`Planning::Deferred`]).
+    pub plan_request: Option<PlanRequest>,
 }
 
 /// The hopper controller.
@@ -57,6 +93,9 @@ pub struct HopperController {
     last_plan: Option<LiftOffPlan>,
     last_liftoff_speed: f64,
     n_liftoffs: u64,
+    planning: Planning,
+    /// A deferred plan not yet applied.
+    plan_pending: bool,
 }
 
 impl HopperController {
@@ -77,7 +116,23 @@ impl HopperController {
             last_plan: None,
             last_liftoff_speed: 0.0,
             n_liftoffs: 0,
+            planning: Planning::Inline,
+            plan_pending: false,
         }
+    }
+
+    /// The same, with plans made as `planning` says.
+    pub fn with_planning(mut self, planning: Planning) -> Self {
+        self.planning = planning;
+        self
+    }
+
+    /// Takes a deferred plan's answer.
+    pub fn apply_plan(&mut self, plan: LiftOffPlan) {
+        self.estimator.expect_apex(plan.predicted_apex_m);
+        self.leg_set_m = plan.leg_set_m;
+        self.last_plan = Some(plan);
+        self.plan_pending = false;
     }
 
     /// The profile's total hops.
@@ -101,10 +156,10 @@ impl HopperController {
     pub fn target_m(&self) -> f64 {
         match self.source {
             Source::Manual(t) => t,
-            Source::Profile => self.profile.get(self.profile_step()).map_or(
-                self.params.apex_after_liftoff(0.0),
-                |s| s.apex_m,
-            ),
+            Source::Profile => self
+                .profile
+                .get(self.profile_step())
+                .map_or(self.params.apex_after_liftoff(0.0), |s| s.apex_m),
         }
     }
 
@@ -164,30 +219,36 @@ impl HopperController {
     pub fn step(&mut self, sample: Sample) -> Output {
         let transition = self.estimator.update(sample);
         let mut plan = None;
+        let mut plan_request = None;
         match transition {
             Some(Transition::Touchdown { leg_m }) => self.last_touchdown_leg_m = leg_m,
             Some(Transition::LiftOff {
                 speed_minus_mps, ..
             }) => {
                 let target = self.target_m();
-                let p = plan_liftoff(
-                    &self.params,
-                    self.variant,
-                    speed_minus_mps,
-                    target,
-                    self.last_touchdown_leg_m,
-                );
-                self.estimator.expect_apex(p.predicted_apex_m);
+                let request = PlanRequest {
+                    liftoff_speed_mps: speed_minus_mps,
+                    target_m: target,
+                    previous_leg_m: self.last_touchdown_leg_m,
+                };
                 // The flight now starting was planned at the previous lift-off.
                 self.flight_target_m = self.next_target_m.replace(target);
                 if self.source == Source::Profile && self.planned < self.profile_hops() {
                     self.planned += 1;
                 }
-                self.leg_set_m = p.leg_set_m;
                 self.last_liftoff_speed = speed_minus_mps;
-                self.last_plan = Some(p);
                 self.n_liftoffs += 1;
-                plan = Some(p);
+                match self.planning {
+                    Planning::Inline => {
+                        let p = request.solve(&self.params, self.variant);
+                        self.apply_plan(p);
+                        plan = Some(p);
+                    }
+                    Planning::Deferred => {
+                        self.plan_pending = true;
+                        plan_request = Some(request);
+                    }
+                }
             }
             Some(Transition::Apex) => {
                 if self.source == Source::Profile
@@ -204,6 +265,7 @@ impl HopperController {
         let force_n = self.estimator.phase().map(|phase| match phase {
             // Held at full length to the apex, then to the setting until touchdown.
             Phase::Ascent => p.servo_force(p.leg_max_m, leg, rate),
+            Phase::Descent if self.plan_pending => p.servo_force(p.leg_max_m, leg, rate),
             Phase::Descent => p.servo_force(self.leg_set_m, leg, rate),
             // Stance is passive: the air spring alone.
             Phase::Compression | Phase::Extension => 0.0,
@@ -212,6 +274,7 @@ impl HopperController {
             force_n,
             transition,
             plan,
+            plan_request,
         }
     }
 }

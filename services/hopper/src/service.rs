@@ -1,15 +1,15 @@
 //! The hopper_control process: a sample in, a command out, on the same wake-up.
 
+use strata_core::hopper::phase_message;
 use strata_interfaces::catalogue::{
     HOPPER_CMD, HOPPER_SENSORS, HOPPER_STATUS, HOPPER_TARGET, JOB_DONE,
 };
+use strata_interfaces::check::Check;
 use strata_interfaces::msg::{HopperCommand, HopperStatus, JobDone};
 use strata_interfaces::{EnumField, Flag, Name};
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
-use strata_core::hopper::phase_message;
-use strata_interfaces::check::Check;
 
-use crate::controller::HopperController;
+use crate::controller::{HopperController, PlanRequest, Planning};
 use crate::estimator::{Sample, Transition};
 use crate::{check_config, check_target};
 
@@ -23,7 +23,8 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let commands = node.publisher(HOPPER_CMD)?;
     let status = node.publisher(HOPPER_STATUS)?;
     let job_done = node.publisher(JOB_DONE)?;
-    let mut controller = HopperController::new(config.params, config.variant, config.profile);
+    let mut controller = HopperController::new(config.params, config.variant, config.profile)
+        .with_planning(Planning::Deferred);
     // A previous life's progress through the profile (the status is latched).
     if let Ok(Some(last)) = own_status.take_latest() {
         if last.profile_done.get() == Ok(false) && last.profile_hops_flown > 0 {
@@ -36,6 +37,22 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let sensor_input = exec.add_input(&sensors, None);
     let target_input = exec.add_input(&targets, None);
     strata_runtime::realtime::apply(&config.realtime);
+    // The height controller's solve takes milliseconds: it runs on a thread of its own, on the
+    // normal scheduler, and its answer is wanted only at the apex, some 200 ms later. The 1 kHz
+    // loop never waits for it.
+    let (requests, request_rx) = std::sync::mpsc::channel::<PlanRequest>();
+    let (plans_tx, plans) = std::sync::mpsc::channel();
+    let (params, variant) = (config.params, config.variant);
+    std::thread::Builder::new()
+        .name("height-plan".into())
+        .spawn(move || {
+            strata_runtime::realtime::demote_current_thread();
+            while let Ok(request) = request_rx.recv() {
+                if plans_tx.send(request.solve(&params, variant)).is_err() {
+                    break;
+                }
+            }
+        })?;
     let name = Name::new(&ctx.process.name).unwrap_or_default();
     let mut declared_done = false;
     tracing::info!(
@@ -88,13 +105,21 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         accel_mps2: msg.accel_mps2,
                         contact: msg.contact.get().unwrap_or(false),
                     };
+                    if let Ok(plan) = plans.try_recv() {
+                        controller.apply_plan(plan);
+                        changed = true;
+                    }
                     let out = controller.step(sample);
+                    if let Some(request) = out.plan_request {
+                        let _ = requests.send(request);
+                    }
                     if let Some(t) = out.transition {
                         changed = true;
-                        if let Transition::LiftOff { .. } = t {
-                            if let Some(p) = out.plan {
-                                tracing::debug!(leg_set_m = p.leg_set_m, predicted_apex_m = p.predicted_apex_m, "lift-off");
-                            }
+                        if let Transition::LiftOff {
+                            speed_minus_mps, ..
+                        } = t
+                        {
+                            tracing::debug!(speed_minus_mps, "lift-off");
                         }
                     }
                     newest = Some((msg.header, out.force_n));
@@ -127,7 +152,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 if let Some(msg) = targets.latest_checked(&node) {
                     match check_target(&config.params, msg.apex_m) {
                         Ok(()) => {
-                            tracing::info!(apex_m = msg.apex_m, source = msg.source.as_str().unwrap_or("?"), "new apex target; the profile is over");
+                            tracing::info!(
+                                apex_m = msg.apex_m,
+                                source = msg.source.as_str().unwrap_or("?"),
+                                "new apex target; the profile is over"
+                            );
                             controller.set_target(msg.apex_m);
                             publish_status(&controller, node.clock().now_ns());
                         }

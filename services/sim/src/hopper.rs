@@ -157,7 +157,10 @@ impl HopperConfig {
             && pot.noise_m.is_finite()
             && pot.noise_m >= 0.0)
         {
-            return Err("hopper.potentiometer: range_m above leg_max_m, bits 8 to 24, noise_m not negative".into());
+            return Err(
+                "hopper.potentiometer: range_m above leg_max_m, bits 8 to 24, noise_m not negative"
+                    .into(),
+            );
         }
         let acc = &self.accelerometer;
         if ![acc.bias_mps2, acc.bias_walk_mps2, acc.noise_mps2]
@@ -367,7 +370,10 @@ impl HopperPlant {
         }
         self.force_n = cmd.leg_force_n;
         self.last_command_ns = Some(self.now_ns);
-        self.answered = Some(self.answered.map_or(cmd.sensor_seq, |a| a.max(cmd.sensor_seq)));
+        self.answered = Some(
+            self.answered
+                .map_or(cmd.sensor_seq, |a| a.max(cmd.sensor_seq)),
+        );
         self.n_commands += 1;
         self.last_latency_ns = now_ns.saturating_sub(cmd.sensor_stamp_ns);
         if self.holding {

@@ -19,8 +19,8 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_interfaces::catalogue::{
-    BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, HOPPER_CMD, HOPPER_SENSORS, HOPPER_STATE, POSE,
-    SCAN, WHEEL_CMD, WHEEL_STATE,
+    BUMPER, CAR_DRIVE, CMD_VEL, GROUND_TRUTH, HOPPER_CMD, HOPPER_SENSORS, HOPPER_STATE, POSE, SCAN,
+    WHEEL_CMD, WHEEL_STATE,
 };
 use strata_interfaces::check::Check;
 use strata_interfaces::msg::{
@@ -445,6 +445,8 @@ fn run_hopper(ctx: ProcessContext, config: &Config) -> anyhow::Result<()> {
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.tick_every(Duration::from_nanos(plant.sample_period_ns()));
     let command_input = exec.add_input(&commands, None);
+    let period = plant.sample_period_ns();
+    let mut next_sample_ns = node.clock().now_ns();
     strata_runtime::realtime::apply(&config.realtime);
     tracing::info!(
         physics_hz = config.hopper.physics_hz,
@@ -474,8 +476,15 @@ fn run_hopper(ctx: ProcessContext, config: &Config) -> anyhow::Result<()> {
                 // A command that arrived with the tick (one wake-up) is applied before the
                 // sample, as it arrived first.
                 let now = apply(&mut plant, &mut out);
-                plant.advance_to(now, &mut out);
-                plant.sample(&mut out);
+                // Samples keep their period: a tick that comes early (a late one's catch-up)
+                // takes none, so a sample is never followed within microseconds by the next.
+                if now + period / 2 >= next_sample_ns {
+                    plant.sample(&mut out);
+                    next_sample_ns += period;
+                    if next_sample_ns < now {
+                        next_sample_ns = now + period;
+                    }
+                }
             }
             _ => {}
         }

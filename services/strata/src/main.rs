@@ -4,6 +4,7 @@
 
 mod bench_bridge;
 mod bench_dwa;
+mod bench_hopper;
 mod bench_ipc;
 mod bench_isolation;
 mod bench_motion;
@@ -281,6 +282,9 @@ enum BenchCommand {
     /// Start a deployment until every process is ready and stop it, N times: time to ready,
     /// to stop and per cycle (p50 / p99 / max), and processes and shared memory left behind.
     Updown(bench_updown::Options),
+    /// The hopper's 1 kHz loop across processes (with and without real-time scheduling)
+    /// against the same controller in one process: loop latency, missed deadlines, apex error.
+    Hopper(bench_hopper::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -334,7 +338,10 @@ fn print_summary(s: &strata_supervisor::navsup::MissionSummary) {
 }
 
 fn print_hopper(h: &strata_supervisor::hopper::HopperSummary) {
-    println!("{:>4}  {:>8}  {:>8}  {:>9}", "hop", "apex m", "target m", "error mm");
+    println!(
+        "{:>4}  {:>8}  {:>8}  {:>9}",
+        "hop", "apex m", "target m", "error mm"
+    );
     for (i, hop) in h.hops.iter().enumerate() {
         match (hop.target_m, hop.error_mm) {
             (Some(t), Some(e)) => println!("{i:>4}  {:>8.5}  {t:>8.3}  {e:>9.3}", hop.apex_m),
@@ -345,7 +352,10 @@ fn print_hopper(h: &strata_supervisor::hopper::HopperSummary) {
         let settled = s
             .settled_after_hops
             .map_or("never".to_string(), |n| format!("after {n} hops"));
-        println!("target {:.3} m: {} hops, within 1 mm {settled}", s.target_m, s.hops);
+        println!(
+            "target {:.3} m: {} hops, within 1 mm {settled}",
+            s.target_m, s.hops
+        );
     }
     let l = &h.loop_latency;
     println!(
@@ -673,6 +683,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
                 BenchCommand::Isolation(options) => bench_isolation::run(&options)?,
                 BenchCommand::Updown(options) => bench_updown::run(&options)?,
+                BenchCommand::Hopper(options) => bench_hopper::run(&options)?,
                 BenchCommand::Planner(options) => plan::bench(&options)?,
                 BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,

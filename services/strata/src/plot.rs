@@ -339,13 +339,20 @@ pub fn hopper(
         h.error_mm
             .is_some_and(|e| e.abs() <= strata_supervisor::hopper::ON_TARGET_M * 1e3)
     });
-    drawing(chart.draw_series(on.iter().map(|h| Circle::new((h.t_s, h.apex_m), 4, GOAL.filled()))))?
-        .label("apex within 1 mm of its target")
-        .legend(|(x, y)| Circle::new((x + 10, y), 4, GOAL.filled()));
-    drawing(chart.draw_series(
-        off.iter()
-            .map(|h| Cross::new((h.t_s, h.apex_m), 6, DRIVEN.stroke_width(2))),
-    ))?
+    drawing(
+        chart.draw_series(
+            on.iter()
+                .map(|h| Circle::new((h.t_s, h.apex_m), 4, GOAL.filled())),
+        ),
+    )?
+    .label("apex within 1 mm of its target")
+    .legend(|(x, y)| Circle::new((x + 10, y), 4, GOAL.filled()));
+    drawing(
+        chart.draw_series(
+            off.iter()
+                .map(|h| Cross::new((h.t_s, h.apex_m), 6, DRIVEN.stroke_width(2))),
+        ),
+    )?
     .label("apex off target (or not planned)")
     .legend(|(x, y)| Cross::new((x + 10, y), 5, DRIVEN.stroke_width(2)));
     drawing(
@@ -416,14 +423,20 @@ mod tests {
         umbmark(&out, (&cw, &ccw), (&[(0.01, 0.0)], &[(-0.01, 0.005)])).unwrap();
         assert_eq!(png_size(&out), (800, 800));
         let out = dir.join("hopper.png");
-        let trace: Vec<_> = (0..500).map(|k| (k as f64 * 0.01, 0.6 + 0.2 * (k as f64 * 0.1).sin().abs())).collect();
+        let trace: Vec<_> = (0..500)
+            .map(|k| (k as f64 * 0.01, 0.6 + 0.2 * (k as f64 * 0.1).sin().abs()))
+            .collect();
         let hop = |t_s: f64, apex_m: f64, target: Option<f64>| strata_supervisor::hopper::Hop {
             t_s,
             apex_m,
             target_m: target,
             error_mm: target.map(|t| (apex_m - t) * 1e3),
         };
-        let hops = [hop(0.5, 0.79, None), hop(1.0, 0.8, Some(0.8)), hop(1.5, 0.85, Some(0.9))];
+        let hops = [
+            hop(0.5, 0.79, None),
+            hop(1.0, 0.8, Some(0.8)),
+            hop(1.5, 0.85, Some(0.9)),
+        ];
         hopper(&out, "hop", &trace, &hops).unwrap();
         assert_eq!(png_size(&out), (1400, 600));
         assert!(hopper(&out, "hop", &[], &hops).is_err(), "nothing to plot");

@@ -101,8 +101,14 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
             state_dir,
         },
     )?;
-    if let (Some(out), Outcome::JobDone { hopper: Some(summary), trace, .. }) =
-        (&options.plot, &outcome)
+    if let (
+        Some(out),
+        Outcome::JobDone {
+            hopper: Some(summary),
+            trace,
+            ..
+        },
+    ) = (&options.plot, &outcome)
     {
         let title = format!("{name}: body height, apexes and targets");
         match crate::plot::hopper(out, &title, &trace.0, &summary.hops) {

@@ -667,7 +667,10 @@ fn supervise(
                     success,
                     hopper: hopper.as_ref().map(|r| r.summary()),
                     trace: crate::hopper::Trace(
-                        hopper.as_ref().map(|r| r.trace().to_vec()).unwrap_or_default(),
+                        hopper
+                            .as_ref()
+                            .map(|r| r.trace().to_vec())
+                            .unwrap_or_default(),
                     ),
                 });
             }

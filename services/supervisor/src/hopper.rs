@@ -196,7 +196,8 @@ impl HopperRecord {
             self.holding = holding;
             if s.header.stamp_ns >= self.last_trace_ns + 2_000_000 {
                 self.last_trace_ns = s.header.stamp_ns;
-                self.trace.push((s.header.stamp_ns as f64 * 1e-9, s.height_m));
+                self.trace
+                    .push((s.header.stamp_ns as f64 * 1e-9, s.height_m));
             }
             self.last = s;
         }
@@ -250,7 +251,12 @@ mod tests {
             error_mm: None,
         }];
         hops.extend([hop(0.798, 0.8), hop(0.8, 0.8), hop(0.8003, 0.8)]);
-        hops.extend([hop(0.85, 0.9), hop(0.9, 0.9), hop(0.8985, 0.9), hop(0.9, 0.9)]);
+        hops.extend([
+            hop(0.85, 0.9),
+            hop(0.9, 0.9),
+            hop(0.8985, 0.9),
+            hop(0.9, 0.9),
+        ]);
         let steps = steps(&hops);
         assert_eq!(steps.len(), 2);
         assert_eq!((steps[0].first_hop, steps[0].hops), (1, 3));
