@@ -133,6 +133,13 @@ enum Command {
         #[arg(long, value_name = "ENDPOINT", requires = "remote")]
         connect: Vec<String>,
     },
+    /// Give a running hopper deployment's controller a new apex height (it leaves its profile).
+    Hop {
+        #[command(flatten)]
+        target: tools::Target,
+        /// The apex height, metres.
+        apex_m: f64,
+    },
     /// Queue a navigation goal with a running deployment's executive.
     Goal {
         #[command(flatten)]
@@ -594,6 +601,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     }
                 }
             }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Hop { target, apex_m } => {
+            tools::hop(&target, apex_m)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Goal {

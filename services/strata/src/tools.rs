@@ -102,6 +102,41 @@ pub fn estop(target: &Target, engage: bool) -> anyhow::Result<()> {
     )
 }
 
+/// `strata hop`: gives the hopper controller a new apex target and waits until it takes it.
+pub fn hop(target: &Target, apex_m: f64) -> anyhow::Result<()> {
+    use strata_interfaces::catalogue::{HOPPER_STATUS, HOPPER_TARGET};
+    if !apex_m.is_finite() {
+        bail!("the apex height must be a finite number");
+    }
+    let node = target.node("hop")?;
+    let status = node.subscriber(HOPPER_STATUS)?;
+    let publisher = node.publisher(HOPPER_TARGET)?;
+    let msg = strata_interfaces::msg::HopperTarget {
+        apex_m,
+        source: strata_interfaces::Name::new("cli").unwrap_or_default(),
+        ..Default::default()
+    };
+    // Sent until the controller's status shows the target (its first sends may precede the
+    // connection), for at most 3 s.
+    let taken = wait_until(Duration::from_secs(3), || {
+        let _ = publisher.publish(msg);
+        strata_runtime::clock::pause(Duration::from_millis(50));
+        status
+            .take_latest()
+            .ok()
+            .flatten()
+            .filter(|s| (s.target_apex_m - apex_m).abs() < 1e-9)
+    });
+    drop(publisher);
+    drop(status);
+    drop(node);
+    cleanup_if_unused(target);
+    taken.map(|_| ()).context(
+        "the hopper controller did not take the target (is hopper_control running under this \
+         prefix, and is the height within its range? its log says why it refused)",
+    )
+}
+
 /// `strata goal`: queues a goal with the executive and waits until the mission counts it.
 pub fn goal(
     target: &Target,
