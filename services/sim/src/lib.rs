@@ -446,7 +446,7 @@ fn run_hopper(ctx: ProcessContext, config: &Config) -> anyhow::Result<()> {
     exec.tick_every(Duration::from_nanos(plant.sample_period_ns()));
     let command_input = exec.add_input(&commands, None);
     let period = plant.sample_period_ns();
-    let mut next_sample_ns = node.clock().now_ns();
+    let mut last_sample_ns: Option<u64> = None;
     strata_runtime::realtime::apply(&config.realtime);
     tracing::info!(
         physics_hz = config.hopper.physics_hz,
@@ -476,14 +476,12 @@ fn run_hopper(ctx: ProcessContext, config: &Config) -> anyhow::Result<()> {
                 // A command that arrived with the tick (one wake-up) is applied before the
                 // sample, as it arrived first.
                 let now = apply(&mut plant, &mut out);
-                // Samples keep their period: a tick that comes early (a late one's catch-up)
-                // takes none, so a sample is never followed within microseconds by the next.
-                if now + period / 2 >= next_sample_ns {
+                // The interval keeps a fixed grid, so a late tick is followed at once by the
+                // next: that one takes no sample (samples stay at least half a period apart,
+                // and the controller has time to answer each).
+                if last_sample_ns.is_none_or(|last| now >= last + period / 2) {
                     plant.sample(&mut out);
-                    next_sample_ns += period;
-                    if next_sample_ns < now {
-                        next_sample_ns = now + period;
-                    }
+                    last_sample_ns = Some(now);
                 }
             }
             _ => {}
