@@ -411,3 +411,43 @@ pub fn arena_taking_commands(endpoint: &str, bridge_settings: &str) -> String {
     assert!(text.contains(bridge_settings), "the arena's bridge config");
     text
 }
+
+/// Starts `strata up <manifest> --exit-when-done --json` at `time_scale` with `extra`
+/// arguments; its summary goes to `dir/summary.json`, its log to `dir/up.log`.
+pub fn start_mission_at(
+    dir: &TempDir,
+    manifest: &std::path::Path,
+    prefix: &str,
+    extra: &[&std::ffi::OsStr],
+    time_scale: &str,
+) -> std::process::Child {
+    let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
+    let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
+    Command::new(STRATA)
+        .arg("up")
+        // A bridge in the manifest listens on a free loopback port: tests never collide.
+        .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
+        .arg(manifest)
+        .args(["--prefix", prefix, "--time-scale", time_scale])
+        .args(["--exit-when-done", "--json"])
+        .args(extra)
+        .env("STRATA_LOG", "info")
+        // The default state folder (the mission journal) inside the test's own folder.
+        .env("XDG_STATE_HOME", dir.0.join("state-home"))
+        .stdin(Stdio::null())
+        .stdout(stdout)
+        .stderr(stderr)
+        .spawn()
+        .expect("start strata up")
+}
+
+pub fn log_of(dir: &TempDir) -> String {
+    std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default()
+}
+
+/// The summary `strata up` printed (panics with the log when it is not one JSON object).
+pub fn summary_of(dir: &TempDir) -> serde_json::Value {
+    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
+    serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("summary `{text}` is not JSON ({e}); log:\n{}", log_of(dir)))
+}

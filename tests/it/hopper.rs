@@ -2,7 +2,6 @@
 //! judged by the hopper record `strata up --exit-when-done --json` prints and by the plant's
 //! ground truth (`hopper_state`). Real time (time scale 1): the loop's period is the point.
 
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use strata_interfaces::catalogue::HOPPER_STATE;
@@ -35,29 +34,22 @@ fn the_hopper_regulates_its_apex_to_each_target_of_the_profile() {
         "[{ apex_m = 0.80, hops = 7 }, { apex_m = 0.90, hops = 7 }, { apex_m = 0.75, hops = 7 }]",
     );
     let plot = dir.0.join("hopper.png");
-    let out = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
-    let log = std::fs::File::create(dir.0.join("up.log")).expect("log file");
-    let mut child = Command::new(STRATA)
-        .args(["up", "--zenoh-listen", "tcp/127.0.0.1:0"])
-        .arg(&manifest)
-        .args(["--prefix", &prefix, "--exit-when-done", "--json", "--plot"])
-        .arg(&plot)
-        .env("STRATA_LOG", "info")
-        .env("XDG_STATE_HOME", dir.0.join("state-home"))
-        .stdin(Stdio::null())
-        .stdout(out)
-        .stderr(log)
-        .spawn()
-        .expect("start strata up");
-    let log = || std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default();
+    let mut child = start_mission_at(
+        &dir,
+        &manifest,
+        &prefix,
+        &["--plot".as_ref(), plot.as_os_str()],
+        "1",
+    );
     let status = wait_exit(&mut child, Duration::from_secs(120)).unwrap_or_else(|| {
         signal(child.id(), libc::SIGKILL);
         let _ = child.wait();
-        panic!("the profile did not end within 120 s; log:\n{}", log())
+        panic!(
+            "the profile did not end within 120 s; log:\n{}",
+            log_of(&dir)
+        )
     });
-    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
-    let report: serde_json::Value = serde_json::from_str(&text)
-        .unwrap_or_else(|e| panic!("report `{text}` is not JSON ({e}); log:\n{}", log()));
+    let report = summary_of(&dir);
     let hopper = &report["hopper"];
     let steps = hopper["steps"].as_array().expect("steps");
     let targets: Vec<f64> = steps
@@ -89,7 +81,7 @@ fn the_hopper_regulates_its_apex_to_each_target_of_the_profile() {
     assert!(
         status.success(),
         "strata up exit: {status}; log:\n{}",
-        log()
+        log_of(&dir)
     );
     let img = image::open(&plot).expect("the plot is a PNG");
     assert_eq!((img.width(), img.height()), (1400, 600));

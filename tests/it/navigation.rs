@@ -2,7 +2,7 @@
 //! processes, judged by the mission summary of `strata up --exit-when-done --json` (which the
 //! supervisor builds from the simulator's ground truth). Deployment time runs at 3× real time.
 
-use std::process::{Command, ExitStatus, Stdio};
+use std::process::ExitStatus;
 use std::time::Duration;
 
 use crate::harness::*;
@@ -36,45 +36,6 @@ fn start_mission(
     extra: &[&std::ffi::OsStr],
 ) -> std::process::Child {
     start_mission_at(dir, manifest, prefix, extra, TIME_SCALE)
-}
-
-/// [`start_mission`] at `time_scale`.
-fn start_mission_at(
-    dir: &TempDir,
-    manifest: &std::path::Path,
-    prefix: &str,
-    extra: &[&std::ffi::OsStr],
-    time_scale: &str,
-) -> std::process::Child {
-    let stdout = std::fs::File::create(dir.0.join("summary.json")).expect("summary file");
-    let stderr = std::fs::File::create(dir.0.join("up.log")).expect("log file");
-    Command::new(STRATA)
-        .arg("up")
-        // A bridge in the manifest listens on a free loopback port: tests never collide.
-        .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
-        .arg(manifest)
-        .args(["--prefix", prefix, "--time-scale", time_scale])
-        .args(["--exit-when-done", "--json"])
-        .args(extra)
-        .env("STRATA_LOG", "info")
-        // The default state folder (the mission journal) inside the test's own folder.
-        .env("XDG_STATE_HOME", dir.0.join("state-home"))
-        .stdin(Stdio::null())
-        .stdout(stdout)
-        .stderr(stderr)
-        .spawn()
-        .expect("start strata up")
-}
-
-fn log_of(dir: &TempDir) -> String {
-    std::fs::read_to_string(dir.0.join("up.log")).unwrap_or_default()
-}
-
-/// The summary `strata up` printed (panics with the log when it is not one JSON object).
-fn summary_of(dir: &TempDir) -> serde_json::Value {
-    let text = std::fs::read_to_string(dir.0.join("summary.json")).unwrap_or_default();
-    serde_json::from_str(&text)
-        .unwrap_or_else(|e| panic!("summary `{text}` is not JSON ({e}); log:\n{}", log_of(dir)))
 }
 
 /// A manifest's text with its executive's `goals = [...]` replaced by `goals`.

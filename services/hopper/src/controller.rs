@@ -20,7 +20,7 @@ pub struct ProfileStep {
 /// Where the targets come from.
 #[derive(Debug, Clone, PartialEq)]
 enum Source {
-    /// The profile; `planned[i]` counts the lift-offs planned for step `i`.
+    /// The profile.
     Profile,
     /// A target from `hopper_target`: the profile is over.
     Manual(f64),

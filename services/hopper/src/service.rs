@@ -63,7 +63,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let publish_status = |controller: &HopperController, stamp_ns: u64| {
         let plan = controller.last_plan();
         let (planned, flown) = controller.profile_progress();
-        let msg = HopperStatus {
+        let mut msg = HopperStatus {
             target_apex_m: controller.target_m(),
             flight_target_m: controller.flight_target_m().unwrap_or(0.0),
             leg_set_m: controller.leg_set_m(),
@@ -83,7 +83,6 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             profile_done: Flag::new(controller.profile_done()),
             ..Default::default()
         };
-        let mut msg = msg;
         msg.header.stamp_ns = stamp_ns;
         let _ = status.publish(msg);
     };

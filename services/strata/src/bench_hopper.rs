@@ -12,13 +12,13 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 use anyhow::{bail, Context};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use strata_hopper::controller::HopperController;
 use strata_hopper::estimator::Sample;
 use strata_interfaces::msg::{HopperCommand, HopperSensors, HopperState};
 use strata_runtime::manifest::Manifest;
 use strata_sim::hopper::{HopperEvent, HopperPlant, HopperSink};
-use strata_supervisor::hopper::{Hop, HopperSummary};
+use strata_supervisor::hopper::{step_errors_mm, Hop, HopperLog, HopperSummary};
 
 /// Options of `strata bench hopper`.
 #[derive(Debug, Clone, clap::Args)]
@@ -56,6 +56,10 @@ pub struct RunFigures {
     pub latency_p99_us: Option<f64>,
     /// Largest.
     pub latency_max_us: Option<f64>,
+    /// Sensor sample period, 99th percentile, µs.
+    pub sample_period_p99_us: Option<f64>,
+    /// Longest.
+    pub sample_period_max_us: Option<f64>,
     /// Commands applied.
     pub n_commands: u64,
     /// Samples sent before the previous one was answered.
@@ -68,17 +72,10 @@ pub struct RunFigures {
 
 /// The steady-hop error of a hop list.
 fn apex_error(hops: &[Hop]) -> ApexError {
-    let steps = strata_supervisor::hopper::steps(hops);
-    let mut errors = Vec::new();
-    for s in &steps {
-        let step: Vec<f64> = hops[s.first_hop..]
-            .iter()
-            .filter(|h| h.target_m == Some(s.target_m))
-            .take(s.hops as usize)
-            .filter_map(|h| h.error_mm)
-            .collect();
-        errors.extend(step.into_iter().skip(2));
-    }
+    let errors: Vec<f64> = strata_supervisor::hopper::steps(hops)
+        .iter()
+        .flat_map(|s| step_errors_mm(hops, s).into_iter().skip(2))
+        .collect();
     let n = errors.len();
     ApexError {
         n,
@@ -105,8 +102,8 @@ impl HopperSink for Capture {
 }
 
 /// The manifest's plant and controller in one loop, a millisecond per cycle, commands applied
-/// the instant they are computed.
-pub fn in_process(manifest: &Manifest) -> anyhow::Result<(Vec<Hop>, u64)> {
+/// the instant they are computed; recorded as the supervisor records a deployment.
+pub fn in_process(manifest: &Manifest) -> anyhow::Result<HopperSummary> {
     let find = |service: &str| {
         manifest
             .processes
@@ -124,8 +121,7 @@ pub fn in_process(manifest: &Manifest) -> anyhow::Result<(Vec<Hop>, u64)> {
     let mut controller = HopperController::new(control.params, control.variant, control.profile);
     let period = plant.sample_period_ns();
     let mut out = Capture::default();
-    let mut hops = Vec::new();
-    let (mut n_apexes, mut flight_target, mut n_commands) = (0, None, 0);
+    let mut log = HopperLog::default();
     let mut t = 0u64;
     // Ten simulated minutes at most.
     while !controller.profile_done() && t < 600_000_000_000 {
@@ -135,6 +131,7 @@ pub fn in_process(manifest: &Manifest) -> anyhow::Result<(Vec<Hop>, u64)> {
         let (Some(s), Some(truth)) = (out.sensors.take(), out.state.take()) else {
             bail!("the plant published no sample");
         };
+        log.on_state(&truth);
         let o = controller.step(Sample {
             t_s: s.header.stamp_ns as f64 * 1e-9,
             leg_m: s.leg_length_m,
@@ -142,17 +139,7 @@ pub fn in_process(manifest: &Manifest) -> anyhow::Result<(Vec<Hop>, u64)> {
             contact: s.contact.get().unwrap_or(false),
         });
         if o.plan.is_some() {
-            flight_target = controller.flight_target_m();
-        }
-        n_commands = truth.n_commands;
-        if truth.n_apexes > n_apexes {
-            n_apexes = truth.n_apexes;
-            hops.push(Hop {
-                t_s: truth.last_apex_ns as f64 * 1e-9,
-                apex_m: truth.last_apex_m,
-                target_m: flight_target,
-                error_mm: flight_target.map(|f| (truth.last_apex_m - f) * 1e3),
-            });
+            log.set_flight_target(controller.flight_target_m());
         }
         if let Some(force) = o.force_n {
             let cmd = HopperCommand {
@@ -164,7 +151,7 @@ pub fn in_process(manifest: &Manifest) -> anyhow::Result<(Vec<Hop>, u64)> {
             plant.command(&cmd, t, &mut out)?;
         }
     }
-    Ok((hops, n_commands))
+    Ok(log.summary())
 }
 
 /// The manifest with real-time settings for the plant and the controller.
@@ -209,45 +196,18 @@ fn deployment(manifest: &Path, tag: &str) -> anyhow::Result<HopperSummary> {
     let hopper = report
         .get("hopper")
         .context("the report has no hopper record")?;
-    summary_from_json(hopper)
+    Ok(HopperSummary::deserialize(hopper)?)
 }
 
-fn summary_from_json(v: &serde_json::Value) -> anyhow::Result<HopperSummary> {
-    let f = |v: &serde_json::Value| v.as_f64();
-    let hops = v["hops"]
-        .as_array()
-        .context("no hops")?
-        .iter()
-        .map(|h| Hop {
-            t_s: f(&h["t_s"]).unwrap_or(0.0),
-            apex_m: f(&h["apex_m"]).unwrap_or(f64::NAN),
-            target_m: f(&h["target_m"]),
-            error_mm: f(&h["error_mm"]),
-        })
-        .collect::<Vec<_>>();
-    let l = &v["loop_latency"];
-    Ok(HopperSummary {
-        steps: strata_supervisor::hopper::steps(&hops),
-        hops,
-        loop_latency: strata_supervisor::hopper::Latency {
-            n: l["n"].as_u64().unwrap_or(0) as usize,
-            p50_us: f(&l["p50_us"]).unwrap_or(f64::NAN),
-            p99_us: f(&l["p99_us"]).unwrap_or(f64::NAN),
-            max_us: f(&l["max_us"]).unwrap_or(f64::NAN),
-        },
-        n_commands: v["n_commands"].as_u64().unwrap_or(0),
-        n_missed_deadlines: v["n_missed_deadlines"].as_u64().unwrap_or(0),
-        n_watchdog_holds: v["n_watchdog_holds"].as_u64().unwrap_or(0),
-        n_bottomed_out: v["n_bottomed_out"].as_u64().unwrap_or(0),
-    })
-}
-
-fn figures(run: &'static str, s: &HopperSummary) -> RunFigures {
+fn figures(run: &'static str, s: &HopperSummary, latency: bool) -> RunFigures {
+    let l = &s.loop_latency;
     RunFigures {
         run,
-        latency_p50_us: Some(s.loop_latency.p50_us),
-        latency_p99_us: Some(s.loop_latency.p99_us),
-        latency_max_us: Some(s.loop_latency.max_us),
+        latency_p50_us: latency.then_some(l.p50_us),
+        latency_p99_us: latency.then_some(l.p99_us),
+        latency_max_us: latency.then_some(l.max_us),
+        sample_period_p99_us: latency.then_some(s.sample_period.p99_us),
+        sample_period_max_us: latency.then_some(s.sample_period.max_us),
         n_commands: s.n_commands,
         n_missed_deadlines: s.n_missed_deadlines,
         apex_error: apex_error(&s.hops),
@@ -259,45 +219,48 @@ fn figures(run: &'static str, s: &HopperSummary) -> RunFigures {
 pub fn run(options: &Options) -> anyhow::Result<()> {
     let manifest = Manifest::load(&options.manifest)?;
     crate::services::check_manifest(&manifest)?;
-    let (hops, n_commands) = in_process(&manifest)?;
-    let mut runs = vec![RunFigures {
-        run: "in_process",
-        latency_p50_us: None,
-        latency_p99_us: None,
-        latency_max_us: None,
-        n_commands,
-        n_missed_deadlines: 0,
-        apex_error: apex_error(&hops),
-        settled_after_hops: strata_supervisor::hopper::steps(&hops)
-            .iter()
-            .map(|s| s.settled_after_hops)
-            .collect(),
-    }];
-    runs.push(figures("processes", &deployment(&options.manifest, "n")?));
+    // In one process the command is applied at its sample's stamp: no latency to report.
+    let mut runs = vec![figures("in_process", &in_process(&manifest)?, false)];
+    runs.push(figures(
+        "processes",
+        &deployment(&options.manifest, "n")?,
+        true,
+    ));
     if !options.no_realtime {
         let dir = std::env::temp_dir().join(format!("strata-bench-hopper-{}", std::process::id()));
         std::fs::create_dir_all(&dir)?;
         let rt = realtime_manifest(&options.manifest, &dir)?;
         let result = deployment(&rt, "r");
         let _ = std::fs::remove_dir_all(&dir);
-        runs.push(figures("processes_realtime", &result?));
+        runs.push(figures("processes_realtime", &result?, true));
     }
     if options.json {
         println!("{}", serde_json::to_string(&runs)?);
         return Ok(());
     }
     println!(
-        "{:<20} {:>9} {:>9} {:>9} {:>9} {:>7} {:>12} {:>12}  settled after",
-        "run", "p50 µs", "p99 µs", "max µs", "commands", "missed", "apex rms mm", "apex max mm"
+        "{:<20} {:>9} {:>9} {:>9} {:>11} {:>11} {:>9} {:>7} {:>12} {:>12}  settled after",
+        "run",
+        "p50 µs",
+        "p99 µs",
+        "max µs",
+        "period p99",
+        "period max",
+        "commands",
+        "missed",
+        "apex rms mm",
+        "apex max mm"
     );
     let us = |v: Option<f64>| v.map_or("-".to_string(), |v| format!("{v:.0}"));
     for r in &runs {
         println!(
-            "{:<20} {:>9} {:>9} {:>9} {:>9} {:>7} {:>12.3} {:>12.3}  {:?}",
+            "{:<20} {:>9} {:>9} {:>9} {:>11} {:>11} {:>9} {:>7} {:>12.3} {:>12.3}  {:?}",
             r.run,
             us(r.latency_p50_us),
             us(r.latency_p99_us),
             us(r.latency_max_us),
+            us(r.sample_period_p99_us),
+            us(r.sample_period_max_us),
             r.n_commands,
             r.n_missed_deadlines,
             r.apex_error.rms_mm,
@@ -316,13 +279,14 @@ mod tests {
     fn in_process_the_noisy_hopper_settles_every_step_of_the_profile_within_a_millimetre() {
         let root = concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy/hopper.toml");
         let manifest = Manifest::load(Path::new(root)).unwrap();
-        let (hops, n_commands) = in_process(&manifest).unwrap();
-        let steps = strata_supervisor::hopper::steps(&hops);
+        let summary = in_process(&manifest).unwrap();
+        let steps = &summary.steps;
         assert_eq!(steps.len(), 3, "{steps:?}");
-        for s in &steps {
+        for s in steps {
             assert!(s.settled_after_hops.is_some_and(|n| n <= 5), "{s:?}");
         }
-        assert!(apex_error(&hops).max_mm < 1.0);
+        assert!(apex_error(&summary.hops).max_mm < 1.0);
+        let n_commands = summary.n_commands;
         assert!(n_commands > 10_000);
     }
 }

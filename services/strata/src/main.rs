@@ -369,6 +369,11 @@ fn print_hopper(h: &strata_supervisor::hopper::HopperSummary) {
         "loop latency (sample to command applied): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {} commands; {} missed deadlines",
         l.p50_us, l.p99_us, l.max_us, l.n, h.n_missed_deadlines
     );
+    let p = &h.sample_period;
+    println!(
+        "sensor sample period: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        p.p50_us, p.p99_us, p.max_us
+    );
 }
 
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {

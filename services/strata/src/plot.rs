@@ -32,6 +32,30 @@ fn drawing<T, E: std::fmt::Display>(r: Result<T, E>) -> anyhow::Result<T> {
     r.map_err(|e| anyhow::anyhow!("drawing failed: {e}"))
 }
 
+/// A metre or second chart.
+type Chart<'a, 'b> = ChartContext<
+    'a,
+    BitMapBackend<'b>,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The series' legend, boxed, at `position`.
+fn legend<'a, 'b: 'a>(
+    chart: &mut Chart<'a, 'b>,
+    position: SeriesLabelPosition,
+    font_px: u32,
+) -> anyhow::Result<()> {
+    drawing(
+        chart
+            .configure_series_labels()
+            .position(position)
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", font_px))
+            .draw(),
+    )
+}
+
 /// What the mission plot draws besides the navigation track.
 pub struct Scene<'a> {
     /// The static obstacles.
@@ -194,15 +218,7 @@ fn draw_mission(
         .label("goals")
         .legend(|(x, y)| Circle::new((x + 8, y), 5, GOAL.filled()));
     }
-    drawing(
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 14))
-            .draw(),
-    )
+    legend(&mut chart, SeriesLabelPosition::UpperRight, 14)
 }
 
 /// End errors (x, y) of one direction's runs, metres.
@@ -275,15 +291,7 @@ pub fn umbmark(
                 .legend(move |(x, y)| Cross::new((x + 8, y), 6, colour.stroke_width(2)));
         }
     }
-    drawing(
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperLeft)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw(),
-    )?;
+    legend(&mut chart, SeriesLabelPosition::UpperLeft, 13)?;
     drawing(root.present())
 }
 
@@ -355,15 +363,7 @@ pub fn hopper(
     )?
     .label("apex off target (or not planned)")
     .legend(|(x, y)| Cross::new((x + 10, y), 5, DRIVEN.stroke_width(2)));
-    drawing(
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::LowerRight)
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .label_font(("sans-serif", 13))
-            .draw(),
-    )?;
+    legend(&mut chart, SeriesLabelPosition::LowerRight, 13)?;
     drawing(root.present())
 }
 

@@ -73,11 +73,14 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         .find(|p| p.service == "executive")
         .map(|_| strata_supervisor::replan::ReplanConfig::from_manifest(&manifest))
         .transpose()?;
-    let hopper = manifest
-        .processes
-        .iter()
-        .any(|p| DECLARES_DONE.contains(&p.service.as_str()));
-    if options.exit_when_done && replan.is_none() && !hopper {
+    let has = |services: &[&str]| {
+        manifest
+            .processes
+            .iter()
+            .any(|p| services.contains(&p.service.as_str()))
+    };
+    let hopper = has(&["hopper_control"]);
+    if options.exit_when_done && replan.is_none() && !has(DECLARES_DONE) {
         bail!(
             "--exit-when-done needs a job that ends: {} has no process running the `executive` \
              service (a mission) or one that declares its job done ({})",

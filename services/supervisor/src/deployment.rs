@@ -665,13 +665,11 @@ fn supervise(
                 return Ok(Outcome::JobDone {
                     process,
                     success,
-                    hopper: hopper.as_ref().map(|r| r.summary()),
-                    trace: crate::hopper::Trace(
-                        hopper
-                            .as_ref()
-                            .map(|r| r.trace().to_vec())
-                            .unwrap_or_default(),
-                    ),
+                    hopper: hopper.as_ref().map(|r| r.log().summary()),
+                    trace: hopper
+                        .as_ref()
+                        .map(|r| r.log().trace().clone())
+                        .unwrap_or_default(),
                 });
             }
         }

@@ -3,7 +3,7 @@
 //! deadlines, from the plant's ground truth (`hopper_state`, which the controller never reads)
 //! and the controller's `hopper_status`. Like [`crate::record`], it decides nothing.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use strata_core::stats::percentile;
 use strata_interfaces::catalogue::{HOPPER_STATE, HOPPER_STATUS};
 use strata_interfaces::msg::{HopperState, HopperStatus};
@@ -15,7 +15,7 @@ pub const ON_TARGET_M: f64 = 1.0e-3;
 pub const SETTLE_HOPS: u32 = 5;
 
 /// One apex.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Hop {
     /// When, deployment seconds.
     pub t_s: f64,
@@ -29,7 +29,7 @@ pub struct Hop {
 }
 
 /// How one step of targets went.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Step {
     /// The target, metres.
     pub target_m: f64,
@@ -44,10 +44,10 @@ pub struct Step {
     pub max_error_after_settling_mm: Option<f64>,
 }
 
-/// Latency quantiles, microseconds.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Latency {
-    /// Commands measured.
+/// Quantiles of a duration, microseconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quantiles {
+    /// Values.
     pub n: usize,
     /// Median.
     pub p50_us: f64,
@@ -57,15 +57,31 @@ pub struct Latency {
     pub max_us: f64,
 }
 
+impl Quantiles {
+    /// The quantiles of `values` (NaN for none).
+    pub fn of(values: &[f64]) -> Self {
+        let mut sorted = values.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        Quantiles {
+            n: sorted.len(),
+            p50_us: percentile(&sorted, 50.0),
+            p99_us: percentile(&sorted, 99.0),
+            max_us: sorted.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
 /// The hopper's summary for `strata up --exit-when-done`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct HopperSummary {
     /// Every apex.
     pub hops: Vec<Hop>,
     /// Every step of targets.
     pub steps: Vec<Step>,
     /// Sensor sample to command applied in the plant.
-    pub loop_latency: Latency,
+    pub loop_latency: Quantiles,
+    /// Between consecutive sensor samples.
+    pub sample_period: Quantiles,
     /// Commands applied.
     pub n_commands: u64,
     /// Samples sent before the previous one was answered, while commanded.
@@ -106,11 +122,9 @@ pub fn steps(hops: &[Hop]) -> Vec<Step> {
         }
     }
     for s in &mut steps {
-        let errors: Vec<f64> = hops[s.first_hop..]
+        let errors: Vec<f64> = step_errors_mm(hops, s)
             .iter()
-            .filter(|h| h.target_m.is_some_and(|t| (t - s.target_m).abs() < 1e-9))
-            .take(s.hops as usize)
-            .map(|h| (h.apex_m - s.target_m).abs())
+            .map(|e| e.abs() * 1e-3)
             .collect();
         // The first hop from which all the rest are on target.
         let settled = (0..errors.len()).find(|&k| errors[k..].iter().all(|e| *e <= ON_TARGET_M));
@@ -133,21 +147,104 @@ impl std::fmt::Debug for Trace {
     }
 }
 
-/// The record, fed from the supervisor's loop.
-pub struct HopperRecord {
-    state: Subscriber<HopperState>,
-    status: Subscriber<HopperStatus>,
+/// The signed apex errors of a step's hops, in order, millimetres.
+pub fn step_errors_mm(hops: &[Hop], step: &Step) -> Vec<f64> {
+    hops[step.first_hop..]
+        .iter()
+        .filter(|h| h.target_m.is_some_and(|t| (t - step.target_m).abs() < 1e-9))
+        .take(step.hops as usize)
+        .map(|h| (h.apex_m - step.target_m) * 1e3)
+        .collect()
+}
+
+/// The record's bookkeeping, pure: fed the plant's ground truth and the target of the flight
+/// under way (the supervisor's [`HopperRecord`] from the topics, `strata bench hopper` from its
+/// in-process loop).
+#[derive(Debug, Clone, Default)]
+pub struct HopperLog {
     flight_target_m: Option<f64>,
     n_apexes: u64,
     n_commands: u64,
     latencies_us: Vec<f64>,
+    periods_us: Vec<f64>,
     hops: Vec<Hop>,
-    last: HopperState,
+    last: Option<HopperState>,
     holding: bool,
     n_holds: u64,
-    /// Body height every 2 ms, for the plot: (deployment seconds, metres).
-    trace: Vec<(f64, f64)>,
+    /// Body height every 2 ms, for the plot.
+    trace: Trace,
     last_trace_ns: u64,
+}
+
+impl HopperLog {
+    /// The target the flight under way was planned for (`None`: planned by nobody).
+    pub fn set_flight_target(&mut self, target_m: Option<f64>) {
+        self.flight_target_m = target_m;
+    }
+
+    /// One ground-truth sample.
+    pub fn on_state(&mut self, s: &HopperState) {
+        if s.n_commands > self.n_commands {
+            self.n_commands = s.n_commands;
+            self.latencies_us.push(s.last_latency_ns as f64 * 1e-3);
+        }
+        if let Some(prev) = &self.last {
+            // Consecutive samples only (none lost in the queue).
+            if s.header.seq == prev.header.seq + 1 {
+                self.periods_us
+                    .push(s.header.stamp_ns.saturating_sub(prev.header.stamp_ns) as f64 * 1e-3);
+            }
+        }
+        if s.n_apexes > self.n_apexes {
+            self.n_apexes = s.n_apexes;
+            let target = self.flight_target_m;
+            self.hops.push(Hop {
+                t_s: s.last_apex_ns as f64 * 1e-9,
+                apex_m: s.last_apex_m,
+                target_m: target,
+                error_mm: target.map(|t| (s.last_apex_m - t) * 1e3),
+            });
+        }
+        let holding = s.actuator_holding.get().unwrap_or(false);
+        if holding && !self.holding {
+            self.n_holds += 1;
+        }
+        self.holding = holding;
+        if s.header.stamp_ns >= self.last_trace_ns + 2_000_000 {
+            self.last_trace_ns = s.header.stamp_ns;
+            self.trace
+                .0
+                .push((s.header.stamp_ns as f64 * 1e-9, s.height_m));
+        }
+        self.last = Some(*s);
+    }
+
+    /// The body's height over time.
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+
+    /// The summary so far.
+    pub fn summary(&self) -> HopperSummary {
+        let last = self.last.unwrap_or_default();
+        HopperSummary {
+            steps: steps(&self.hops),
+            hops: self.hops.clone(),
+            loop_latency: Quantiles::of(&self.latencies_us),
+            sample_period: Quantiles::of(&self.periods_us),
+            n_commands: last.n_commands,
+            n_missed_deadlines: last.n_missed_deadlines,
+            n_watchdog_holds: self.n_holds,
+            n_bottomed_out: last.n_bottomed_out,
+        }
+    }
+}
+
+/// The record, fed from the supervisor's loop.
+pub struct HopperRecord {
+    state: Subscriber<HopperState>,
+    status: Subscriber<HopperStatus>,
+    log: HopperLog,
 }
 
 impl HopperRecord {
@@ -156,76 +253,24 @@ impl HopperRecord {
         Ok(Self {
             state: node.subscriber(HOPPER_STATE)?,
             status: node.subscriber(HOPPER_STATUS)?,
-            flight_target_m: None,
-            n_apexes: 0,
-            n_commands: 0,
-            latencies_us: Vec::new(),
-            hops: Vec::new(),
-            last: HopperState::default(),
-            holding: false,
-            n_holds: 0,
-            trace: Vec::new(),
-            last_trace_ns: 0,
+            log: HopperLog::default(),
         })
     }
 
     /// Takes what arrived.
     pub fn poll(&mut self) {
         while let Ok(Some(s)) = self.status.receive() {
-            self.flight_target_m = (s.flight_target_m > 0.0).then_some(s.flight_target_m);
+            self.log
+                .set_flight_target((s.flight_target_m > 0.0).then_some(s.flight_target_m));
         }
         while let Ok(Some(s)) = self.state.receive() {
-            if s.n_commands > self.n_commands {
-                self.n_commands = s.n_commands;
-                self.latencies_us.push(s.last_latency_ns as f64 * 1e-3);
-            }
-            if s.n_apexes > self.n_apexes {
-                self.n_apexes = s.n_apexes;
-                let target = self.flight_target_m;
-                self.hops.push(Hop {
-                    t_s: s.last_apex_ns as f64 * 1e-9,
-                    apex_m: s.last_apex_m,
-                    target_m: target,
-                    error_mm: target.map(|t| (s.last_apex_m - t) * 1e3),
-                });
-            }
-            let holding = s.actuator_holding.get().unwrap_or(false);
-            if holding && !self.holding {
-                self.n_holds += 1;
-            }
-            self.holding = holding;
-            if s.header.stamp_ns >= self.last_trace_ns + 2_000_000 {
-                self.last_trace_ns = s.header.stamp_ns;
-                self.trace
-                    .push((s.header.stamp_ns as f64 * 1e-9, s.height_m));
-            }
-            self.last = s;
+            self.log.on_state(&s);
         }
     }
 
-    /// The body's height over time.
-    pub fn trace(&self) -> &[(f64, f64)] {
-        &self.trace
-    }
-
-    /// The summary so far.
-    pub fn summary(&self) -> HopperSummary {
-        let mut sorted = self.latencies_us.clone();
-        sorted.sort_by(f64::total_cmp);
-        HopperSummary {
-            steps: steps(&self.hops),
-            hops: self.hops.clone(),
-            loop_latency: Latency {
-                n: sorted.len(),
-                p50_us: percentile(&sorted, 50.0),
-                p99_us: percentile(&sorted, 99.0),
-                max_us: sorted.last().copied().unwrap_or(f64::NAN),
-            },
-            n_commands: self.last.n_commands,
-            n_missed_deadlines: self.last.n_missed_deadlines,
-            n_watchdog_holds: self.n_holds,
-            n_bottomed_out: self.last.n_bottomed_out,
-        }
+    /// What it has recorded.
+    pub fn log(&self) -> &HopperLog {
+        &self.log
     }
 }
 
