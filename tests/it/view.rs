@@ -621,3 +621,41 @@ zenoh = {{ listen = ["{endpoint}"] }}
     let mut a = deployments.pop().unwrap();
     assert!(a.stop().success());
 }
+
+#[test]
+fn the_viewer_shows_the_hoppers_height_and_its_controllers_targets() {
+    let _serial = serial();
+    let endpoint = format!("tcp/127.0.0.1:{}", port() + 30);
+    let prefix = unique("viewhop");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("hopper.toml");
+    std::fs::write(&manifest, deploy_manifest("hopper")).unwrap();
+    let mut d =
+        Deployment::start_manifest_with(dir, manifest, prefix, &["--zenoh-listen", &endpoint]);
+    d.wait_running(UP);
+    let viewer_log = d.dir.0.join("view.log");
+    let (viewer, ready) = start_viewer(&endpoint, &viewer_log);
+    let mut client = FoxgloveClient::connect(ready["foxglove"].as_str().unwrap());
+    // The body drawn at its height (a hop goes from the ground contact near 0.4 m to the apex
+    // near 0.8 m), the ground truth and the controller's status passed on as they are.
+    let seen = client.wait(UP, |l| {
+        let z = l.get("/hopper1/hopper")?["entities"][0]["cubes"][0]["pose"]["position"]["z"]
+            .as_f64()?;
+        let state = l.get("/hopper1/hopper_state")?;
+        let status = l.get("/hopper1/hopper_status")?;
+        (z > 0.3 && z < 1.0 && status["target_apex_m"].as_f64()? > 0.6)
+            .then(|| (z, state["height_m"].as_f64(), status.clone()))
+    });
+    let (z, height, status) = seen.unwrap_or_else(|| {
+        panic!(
+            "no hopper in the viewer; latest: {:?}; viewer log:\n{}",
+            client.latest.keys().collect::<Vec<_>>(),
+            std::fs::read_to_string(&viewer_log).unwrap_or_default()
+        )
+    });
+    assert!(height.is_some_and(|h| h > 0.3 && h < 1.0), "{z} {height:?}");
+    assert_eq!(status["target_apex_m"], 0.8, "{status}");
+    stop_viewer(viewer);
+    assert!(d.stop().success(), "{}", d.log());
+    d.assert_clean();
+}

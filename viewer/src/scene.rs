@@ -10,7 +10,7 @@ use base64::Engine as _;
 use serde_json::{json, Value};
 use strata_bridge::command::Reply;
 use strata_interfaces::msg::{
-    GoalHistory, GridInfo, LaserScan, LocalTrajectory, LogLine, Path, PoseEstimate,
+    GoalHistory, GridInfo, HopperState, LaserScan, LocalTrajectory, LogLine, Path, PoseEstimate,
     TrackedObstacles,
 };
 use strata_interfaces::msg::{LogLevel, MissionState};
@@ -49,6 +49,9 @@ pub const CHANNELS: &[ChannelSpec] = &[
     spec("health", "strata/DeploymentHealth/v3"),
     spec("robot", "strata/RobotDescription/v1"),
     spec("command_reply", "strata/CommandReply/v1"),
+    spec("hopper", "foxglove.SceneUpdate"),
+    spec("hopper_state", "strata/HopperState/v2"),
+    spec("hopper_status", "strata/HopperStatus/v1"),
 ];
 
 /// The viewer's own channel: every robot it knows, online or not, and how fresh its data is.
@@ -223,6 +226,32 @@ pub fn footprint(robot_id: &str, radius_m: f64) -> Value {
         }]),
     );
     replace_all(0, vec![Value::Object(e)])
+}
+
+/// The hopper seen from the side in its map frame (x along, z up): the body a cube at its
+/// height, the leg a line down from it to the foot, the last apex a tick.
+pub fn hopper(robot_id: &str, s: &HopperState) -> Value {
+    let at = |z: f64| json!({ "position": { "x": 0.0, "y": 0.0, "z": z }, "orientation": quaternion(0.0) });
+    let stamp = s.header.stamp_ns;
+    let mut e = entity(stamp, map_frame(robot_id), "hopper".into());
+    let foot = (s.height_m - s.leg_length_m).max(0.0);
+    e.insert(
+        "cubes".into(),
+        json!([{ "pose": at(s.height_m), "size": { "x": 0.2, "y": 0.2, "z": 0.1 },
+                 "color": color(0.1, 0.4, 0.9, 1.0) }]),
+    );
+    e.insert(
+        "lines".into(),
+        json!([
+            { "type": 0, "pose": at(0.0), "thickness": 0.02, "scale_invariant": false,
+              "points": [{ "x": 0.0, "y": 0.0, "z": s.height_m }, { "x": 0.0, "y": 0.0, "z": foot }],
+              "color": color(0.2, 0.2, 0.2, 1.0), "colors": [], "indices": [] },
+            { "type": 0, "pose": at(0.0), "thickness": 0.01, "scale_invariant": false,
+              "points": [{ "x": -0.2, "y": 0.0, "z": s.last_apex_m }, { "x": 0.2, "y": 0.0, "z": s.last_apex_m }],
+              "color": color(0.1, 0.6, 0.2, 1.0), "colors": [], "indices": [] },
+        ]),
+    );
+    replace_all(stamp, vec![Value::Object(e)])
 }
 
 /// Tracked obstacles as cylinders with their velocity as arrows (one second's travel).
@@ -557,6 +586,23 @@ mod tests {
         assert_eq!(e[0]["arrows"][0]["shaft_length"], 1.2);
         // Standing still: no arrow.
         assert_eq!(e[1]["arrows"], json!([]));
+    }
+
+    #[test]
+    fn the_hopper_is_a_body_at_its_height_on_its_leg() {
+        let s = HopperState {
+            height_m: 0.7,
+            leg_length_m: 0.45,
+            last_apex_m: 0.8,
+            ..Default::default()
+        };
+        let v = hopper("h1", &s);
+        let e = &v["entities"][0];
+        assert_eq!(e["frame_id"], "h1/map");
+        assert_eq!(e["cubes"][0]["pose"]["position"]["z"], 0.7);
+        let leg = &e["lines"][0]["points"];
+        assert_eq!(leg[1]["z"].as_f64().unwrap(), 0.7 - 0.45);
+        assert_eq!(e["lines"][1]["points"][0]["z"], 0.8);
     }
 
     #[test]

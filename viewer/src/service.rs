@@ -582,6 +582,11 @@ impl View {
             "mission_status" => self.log(id, "mission_status", &value),
             "estop_state" => self.log(id, "estop_state", &value),
             "health" => self.log(id, "health", &value),
+            "hopper_state" => {
+                self.log(id, "hopper", &scene::hopper(id, &typed(value.clone())?));
+                self.log(id, "hopper_state", &value);
+            }
+            "hopper_status" => self.log(id, "hopper_status", &value),
             t if t == wire::ROBOT_TOPIC => {
                 let robot: strata_core::robot::RobotDescription = typed(value.clone())?;
                 let m = robot.laser_mount;
