@@ -23,6 +23,76 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
+/// A periodic timer with nanosecond resolution on `CLOCK_MONOTONIC` (a Linux timerfd), to
+/// attach to a WaitSet. Its own `attach_interval` rounds every wait up to a whole millisecond,
+/// which stretches a 1 ms period to about 1.15 ms; the timer keeps an exact grid.
+#[derive(Debug)]
+pub struct PeriodicTimer {
+    fd: iceoryx2_bb_posix::file_descriptor::FileDescriptor,
+}
+
+impl PeriodicTimer {
+    /// A timer firing every `period` (wall time) from now.
+    pub fn new(period: Duration) -> std::io::Result<Self> {
+        if period.is_zero() {
+            return Err(std::io::Error::from(std::io::ErrorKind::InvalidInput));
+        }
+        // SAFETY: plain syscalls on a descriptor we own; `spec` is a valid itimerspec.
+        unsafe {
+            let fd = libc::timerfd_create(
+                libc::CLOCK_MONOTONIC,
+                libc::TFD_NONBLOCK | libc::TFD_CLOEXEC,
+            );
+            if fd < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            let ts = libc::timespec {
+                tv_sec: period.as_secs() as libc::time_t,
+                tv_nsec: period.subsec_nanos() as libc::c_long,
+            };
+            let spec = libc::itimerspec {
+                it_interval: ts,
+                it_value: ts,
+            };
+            if libc::timerfd_settime(fd, 0, &spec, std::ptr::null_mut()) != 0 {
+                let e = std::io::Error::last_os_error();
+                libc::close(fd);
+                return Err(e);
+            }
+            // Owned: closed when the timer is dropped.
+            Ok(Self {
+                fd: iceoryx2_bb_posix::file_descriptor::FileDescriptor::new_unchecked(fd),
+            })
+        }
+    }
+
+    /// The periods that ended since the last call (0: none), consumed.
+    pub fn take_expirations(&self) -> u64 {
+        let mut n = 0u64;
+        // SAFETY: reads 8 bytes into `n` from our non-blocking timerfd.
+        let rc = unsafe {
+            libc::read(
+                self.fd.native_handle(),
+                (&mut n as *mut u64).cast(),
+                std::mem::size_of::<u64>(),
+            )
+        };
+        if rc == 8 {
+            n
+        } else {
+            0
+        }
+    }
+}
+
+impl iceoryx2_bb_posix::file_descriptor::FileDescriptorBased for PeriodicTimer {
+    fn file_descriptor(&self) -> &iceoryx2_bb_posix::file_descriptor::FileDescriptor {
+        &self.fd
+    }
+}
+
+impl iceoryx2_bb_posix::file_descriptor_set::SynchronousMultiplexing for PeriodicTimer {}
+
 /// A time scale was not a finite number in (0, 1000].
 #[derive(Debug, Clone, Copy, PartialEq, thiserror::Error)]
 #[error("time scale {0} must be a finite number greater than 0 and at most 1000")]

@@ -167,6 +167,19 @@ impl<'a> Executor<'a> {
     pub fn run(&mut self, mut handler: impl FnMut(Wake) -> Flow) -> Result<LoopExit, LoopError> {
         let ws_err = |e: &dyn std::fmt::Debug| LoopError::WaitSet(format!("{e:?}"));
         let clock = *self.node.clock();
+        let tick_wall = self.tick.map(|t| clock.to_wall(t));
+        // Ticks come from a timerfd on an exact grid (the WaitSet's own interval rounds each
+        // wait up to a millisecond); from the WaitSet's interval if no timer can be made.
+        let timer = match tick_wall {
+            Some(period) => match crate::clock::PeriodicTimer::new(period) {
+                Ok(t) => Some(t),
+                Err(e) => {
+                    tracing::warn!(error = %e, "no precise timer; ticking on the WaitSet's interval");
+                    None
+                }
+            },
+            None => None,
+        };
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
@@ -174,10 +187,13 @@ impl<'a> Executor<'a> {
         let heartbeat_guard = waitset
             .attach_interval(self.heartbeat_period)
             .map_err(|e| ws_err(&e))?;
-        let tick_wall = self.tick.map(|t| clock.to_wall(t));
-        let tick_guard = match tick_wall {
-            Some(period) => Some(waitset.attach_interval(period).map_err(|e| ws_err(&e))?),
+        let timer_guard = match &timer {
+            Some(t) => Some(waitset.attach_notification(t).map_err(|e| ws_err(&e))?),
             None => None,
+        };
+        let interval_guard = match (tick_wall, &timer) {
+            (Some(period), None) => Some(waitset.attach_interval(period).map_err(|e| ws_err(&e))?),
+            _ => None,
         };
         // Only under `strata chaos`: the fault topic, for this process's faults.
         let faults = crate::fault::listen(self.node).map_err(|e| ws_err(&e))?;
@@ -214,12 +230,21 @@ impl<'a> Executor<'a> {
                     if fault_guard.as_ref().is_some_and(|g| id.has_event_from(g)) {
                         fault_due = true;
                     }
-                    if let Some(g) = &tick_guard {
-                        if id.has_event_from(g) {
-                            wakes.push(Wake::Tick {
-                                now_ns: clock.now_ns(),
-                            });
+                    let timer_fired = timer_guard.as_ref().is_some_and(|g| id.has_event_from(g));
+                    if timer_fired {
+                        // Consumed, or the WaitSet reports the timer again at once.
+                        if let Some(t) = &timer {
+                            t.take_expirations();
                         }
+                    }
+                    if timer_fired
+                        || interval_guard
+                            .as_ref()
+                            .is_some_and(|g| id.has_event_from(g))
+                    {
+                        wakes.push(Wake::Tick {
+                            now_ns: clock.now_ns(),
+                        });
                     }
                     for (i, g) in input_guards.iter().enumerate() {
                         if id.has_event_from(g) {
