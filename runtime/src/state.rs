@@ -1,8 +1,8 @@
 //! What a deployment keeps on disk across the lives of its processes and of its supervisor:
 //! files in its state folder ([`crate::Manifest::state_dir_for`]), each written atomically.
 //!
-//! Today that is the executive's mission journal and the supervisor's record of the mission
-//! (for the summary over every life). The supervisor removes them when the
+//! Today that is the executive's mission journal, the supervisor's record of the mission
+//! (for the summary over every life) and the hopper controller's progress through its profile. The supervisor removes them when the
 //! deployment ends normally (stopped, or its mission done), so the next `strata up` starts
 //! afresh; after a crash or a SIGKILL it stays, and the next `strata up` resumes from it.
 
@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 pub const MISSION_JOURNAL: &str = "mission.json";
 /// The supervisor's record of the mission (the summary so far, over every life).
 pub const MISSION_RECORD: &str = "mission-record.json";
+/// The hopper controller's progress through its height profile (hops flown, as a number).
+pub const HOPPER_PROGRESS: &str = "hopper-progress";
 
 /// Writes `bytes` to `path` so that a reader (or the next life, after a crash or a power cut)
 /// finds either the old file or the new one whole: a temporary file beside it, flushed to disk,
@@ -51,7 +53,7 @@ pub fn set_aside(path: &Path) -> std::io::Result<PathBuf> {
 /// Removes what a normally ended deployment leaves in `dir` (the mission journal), and the
 /// folder itself if nothing else is in it. Missing files are not an error.
 pub fn clear(dir: &Path) -> std::io::Result<()> {
-    for name in [MISSION_JOURNAL, MISSION_RECORD] {
+    for name in [MISSION_JOURNAL, MISSION_RECORD, HOPPER_PROGRESS] {
         match std::fs::remove_file(dir.join(name)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
             _ => {}

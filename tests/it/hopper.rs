@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use strata_interfaces::catalogue::HOPPER_STATE;
+use strata_interfaces::catalogue::{HOPPER_STATE, HOPPER_STATUS};
 use strata_interfaces::msg::HopperPhase;
 use strata_runtime::clock::{wait_until, Stopwatch};
 use strata_runtime::iox;
@@ -102,6 +102,7 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
     let controller = process(&health, "hopper_control").pid;
     let seen = d.with_node(|node| {
         let truth = node.subscriber(HOPPER_STATE).ok()?;
+        let status = node.subscriber(HOPPER_STATUS).ok()?;
         let mut last = None;
         let mut next =
             |timeout: Duration,
@@ -123,6 +124,10 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
                 && (s.last_apex_m - 0.85).abs() < 1e-3
         })?;
         next(UP, &mut |s| s.phase.get() == Ok(HopperPhase::Descent))?;
+        let mut flown_before = 0;
+        while let Ok(Some(s)) = status.receive() {
+            flown_before = s.profile_hops_flown;
+        }
         signal(controller, libc::SIGKILL);
         let killed = Stopwatch::start();
         let held = next(Duration::from_secs(2), &mut |s| {
@@ -134,19 +139,47 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
         let released = next(Duration::from_secs(20), &mut |s| {
             s.actuator_holding.get() == Ok(false)
         })?;
+        // The successor (its first status: no lift-off seen yet) carried on the profile where
+        // its predecessor was.
+        let resumed = wait_until(Duration::from_secs(5), || {
+            let mut flown = None;
+            while let Ok(Some(s)) = status.receive() {
+                if s.n_liftoffs == 0 {
+                    flown = Some(s.profile_hops_flown);
+                }
+            }
+            flown
+        });
         let apexes_at_release = released.n_apexes;
         let back = next(Duration::from_secs(30), &mut |s| {
             s.n_apexes >= apexes_at_release + 6 && (s.last_apex_m - 0.85).abs() < 1e-3
         });
-        Some((on_target, held, hold_ms, released, back, last))
+        Some((
+            on_target,
+            held,
+            hold_ms,
+            released,
+            back,
+            last,
+            flown_before,
+            resumed,
+        ))
     });
-    let (_, held, hold_ms, released, back, last) =
+    let (_, held, hold_ms, released, back, last, flown_before, resumed) =
         seen.unwrap_or_else(|| panic!("the hopper never did what was expected; log:\n{}", d.log()));
     assert!(
         hold_ms < 500.0,
         "the watchdog took {hold_ms} ms to hold the leg"
     );
     assert!(held.n_bottomed_out == 0);
+    assert!(
+        flown_before >= 5,
+        "hops flown before the kill: {flown_before}"
+    );
+    assert!(
+        resumed.is_some_and(|f| f >= flown_before),
+        "the restarted controller did not resume the profile: {flown_before} flown before, {resumed:?} after"
+    );
     assert!(
         matches!(
             released.phase.get(),

@@ -19,20 +19,17 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let node = ctx.node()?;
     let sensors = node.subscriber(HOPPER_SENSORS)?;
     let targets = node.subscriber(HOPPER_TARGET)?;
-    let own_status = node.subscriber(HOPPER_STATUS)?;
     let commands = node.publisher(HOPPER_CMD)?;
     let status = node.publisher(HOPPER_STATUS)?;
     let job_done = node.publisher(JOB_DONE)?;
     let mut controller = HopperController::new(config.params, config.variant, config.profile)
         .with_planning(Planning::Deferred);
-    // A previous life's progress through the profile (the status is latched).
-    if let Ok(Some(last)) = own_status.take_latest() {
-        if last.profile_done.get() == Ok(false) && last.profile_hops_flown > 0 {
-            controller.resume(last.profile_hops_flown);
-            tracing::info!(flown = last.profile_hops_flown, "resuming the profile");
-        }
+    // A previous life's progress through the profile, from the state folder.
+    let progress_path = ctx.state_dir.join(strata_runtime::state::HOPPER_PROGRESS);
+    if let Some(flown) = read_progress(&progress_path) {
+        controller.resume(flown);
+        tracing::info!(flown, "resuming the profile");
     }
-    drop(own_status);
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     let sensor_input = exec.add_input(&sensors, None);
     let target_input = exec.add_input(&targets, None);
@@ -40,19 +37,34 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     // The height controller's solve takes milliseconds: it runs on a thread of its own, on the
     // normal scheduler, and its answer is wanted only at the apex, some 200 ms later. The 1 kHz
     // loop never waits for it.
-    let (requests, request_rx) = std::sync::mpsc::channel::<PlanRequest>();
+    // The progress file is written there too: a write that waits for the disk has no place
+    // in the loop either.
+    let (requests, request_rx) = std::sync::mpsc::channel::<Job>();
     let (plans_tx, plans) = std::sync::mpsc::channel();
     let (params, variant) = (config.params, config.variant);
     std::thread::Builder::new()
         .name("height-plan".into())
         .spawn(move || {
             strata_runtime::realtime::demote_current_thread();
-            while let Ok(request) = request_rx.recv() {
-                if plans_tx.send(request.solve(&params, variant)).is_err() {
-                    break;
+            while let Ok(job) = request_rx.recv() {
+                match job {
+                    Job::Plan(request) => {
+                        if plans_tx.send(request.solve(&params, variant)).is_err() {
+                            break;
+                        }
+                    }
+                    Job::Save(flown) => {
+                        let text = flown.to_string();
+                        if let Err(e) =
+                            strata_runtime::state::write_atomic(&progress_path, text.as_bytes())
+                        {
+                            tracing::warn!(error = %e, "the profile's progress could not be written");
+                        }
+                    }
                 }
             }
         })?;
+    let mut saved_flown = controller.profile_progress().1;
     let name = Name::new(&ctx.process.name).unwrap_or_default();
     let mut declared_done = false;
     tracing::info!(
@@ -110,7 +122,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     }
                     let out = controller.step(sample);
                     if let Some(request) = out.plan_request {
-                        let _ = requests.send(request);
+                        let _ = requests.send(Job::Plan(request));
                     }
                     if let Some(t) = out.transition {
                         changed = true;
@@ -130,6 +142,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         sensor_stamp_ns: header.stamp_ns,
                         ..Default::default()
                     });
+                }
+                let flown = controller.profile_progress().1;
+                if flown != saved_flown {
+                    saved_flown = flown;
+                    let _ = requests.send(Job::Save(flown));
                 }
                 if changed {
                     let now = node.clock().now_ns();
@@ -168,4 +185,25 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// Work for the helper thread.
+enum Job {
+    /// Solve a lift-off's plan.
+    Plan(PlanRequest),
+    /// Write the profile's progress (hops flown).
+    Save(u32),
+}
+
+/// The hops flown that a previous life wrote; `None` for none. An unreadable file is set aside.
+fn read_progress(path: &std::path::Path) -> Option<u32> {
+    let text = std::fs::read_to_string(path).ok()?;
+    match text.trim().parse() {
+        Ok(flown) => Some(flown),
+        Err(_) => {
+            tracing::warn!(path = %path.display(), "the profile's progress file is unreadable; starting the profile afresh");
+            let _ = strata_runtime::state::set_aside(path);
+            None
+        }
+    }
 }
