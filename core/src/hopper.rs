@@ -70,7 +70,7 @@ pub const LEG_MIN_FRACTION: f64 = 0.3;
 impl HopperParams {
     /// Checks the parameters; `Err` names the key.
     pub fn validate(&self) -> Result<(), String> {
-        let positive = [
+        crate::config::positive(&[
             ("gravity_mps2", self.gravity_mps2),
             ("body_mass_kg", self.body_mass_kg),
             ("foot_mass_kg", self.foot_mass_kg),
@@ -79,20 +79,11 @@ impl HopperParams {
             ("pressure_pa", self.pressure_pa),
             ("servo_kp_npm", self.servo_kp_npm),
             ("servo_kd_nspm", self.servo_kd_nspm),
-        ];
-        for (key, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{key} must be a finite number above 0, got {v}"));
-            }
-        }
-        for (key, v) in [
+        ])?;
+        crate::config::non_negative(&[
             ("hip_offset_m", self.hip_offset_m),
             ("damping_nspm", self.damping_nspm),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{key} must be a finite number, 0 or more, got {v}"));
-            }
-        }
+        ])?;
         let lo = self.leg_max_m * LEG_MIN_FRACTION;
         if !(self.leg_set_min_m > lo
             && self.leg_set_min_m < self.leg_set_max_m
