@@ -63,6 +63,14 @@ pub struct Mover {
     pub cycle: bool,
     /// Constant velocity `[vx, vy]` from `waypoints[0]`, m/s (instead of following waypoints).
     pub velocity_mps: Option<[f64; 2]>,
+    /// A pause at every waypoint reached (a person stopping to look, or turning back at the
+    /// end of a lane), seconds. The first waypoint's pause comes when it is reached again.
+    #[serde(default)]
+    pub dwell_s: f64,
+    /// Where along its walk the mover is at time 0: as if it had set off `phase_s` earlier,
+    /// seconds (so walkers on one lane pattern need not start together).
+    #[serde(default)]
+    pub phase_s: f64,
 }
 
 fn yes() -> bool {
@@ -448,6 +456,12 @@ impl World {
             {
                 return Err(format!("mover {i}: speed_mps must be positive"));
             }
+            if !(m.dwell_s.is_finite() && m.dwell_s >= 0.0) {
+                return Err(format!("mover {i}: dwell_s must be zero or more"));
+            }
+            if !(m.phase_s.is_finite() && m.phase_s >= 0.0) {
+                return Err(format!("mover {i}: phase_s must be zero or more"));
+            }
         }
         for (i, a) in self.appearing.iter().enumerate() {
             if a.trigger.at_s.is_none() && a.trigger.robot_near.is_none() {
@@ -631,6 +645,7 @@ impl World {
 
 /// Where a mover is at `t_s`.
 pub fn mover_at(m: &Mover, t_s: f64) -> DynamicCircle {
+    let t_s = t_s.max(0.0) + m.phase_s;
     let start = Point2D {
         x_m: m.waypoints[0][0],
         y_m: m.waypoints[0][1],
@@ -661,25 +676,30 @@ pub fn mover_at(m: &Mover, t_s: f64) -> DynamicCircle {
     if m.cycle {
         legs.push((pts[pts.len() - 1], pts[0]));
     }
-    let lengths: Vec<f64> = legs
+    let still = |centre| DynamicCircle {
+        centre,
+        radius_m: m.radius_m,
+        velocity: (0.0, 0.0),
+    };
+    // Each leg is walked, then its end waited at for the dwell.
+    let durations: Vec<(f64, f64)> = legs
         .iter()
-        .map(|(a, b)| (b.x_m - a.x_m).hypot(b.y_m - a.y_m))
+        .map(|(a, b)| ((b.x_m - a.x_m).hypot(b.y_m - a.y_m), m.dwell_s))
         .collect();
-    let total: f64 = lengths.iter().sum();
-    let mut s = m.speed_mps * t_s.max(0.0);
+    let total: f64 = durations
+        .iter()
+        .map(|(len, dwell)| len / m.speed_mps + dwell)
+        .sum();
+    let mut t = t_s.max(0.0);
     if m.cycle && total > 0.0 {
-        s = s.rem_euclid(total);
-    } else if s >= total {
-        let end = pts[pts.len() - 1];
-        return DynamicCircle {
-            centre: end,
-            radius_m: m.radius_m,
-            velocity: (0.0, 0.0),
-        };
+        t = t.rem_euclid(total);
+    } else if t >= total {
+        return still(pts[pts.len() - 1]);
     }
-    for ((a, b), len) in legs.iter().zip(&lengths) {
-        if s <= *len && *len > 0.0 {
-            let f = s / len;
+    for ((a, b), (len, dwell)) in legs.iter().zip(&durations) {
+        let walk = len / m.speed_mps;
+        if t < walk && *len > 0.0 {
+            let f = t / walk;
             let (ux, uy) = ((b.x_m - a.x_m) / len, (b.y_m - a.y_m) / len);
             return DynamicCircle {
                 centre: Point2D {
@@ -690,13 +710,13 @@ pub fn mover_at(m: &Mover, t_s: f64) -> DynamicCircle {
                 velocity: (ux * m.speed_mps, uy * m.speed_mps),
             };
         }
-        s -= len;
+        t -= walk;
+        if t < *dwell {
+            return still(*b);
+        }
+        t -= dwell;
     }
-    DynamicCircle {
-        centre: start,
-        radius_m: m.radius_m,
-        velocity: (0.0, 0.0),
-    }
+    still(start)
 }
 
 /// Distance to the nearest blocked cell's boundary, searched within `window_m`.
@@ -857,6 +877,8 @@ mod tests {
             speed_mps: 1.0,
             cycle: true,
             velocity_mps: None,
+            dwell_s: 0.0,
+            phase_s: 0.0,
         };
         assert!((mover_at(&m, 1.0).centre.x_m - 1.0).abs() < 1e-12);
         assert!(
@@ -869,6 +891,44 @@ mod tests {
             ..m
         };
         assert!((mover_at(&c, 2.0).centre.x_m - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_dwelling_mover_pauses_at_each_waypoint_then_turns_back() {
+        let m = Mover {
+            radius_m: 0.2,
+            waypoints: vec![[0.0, 0.0], [2.0, 0.0]],
+            speed_mps: 1.0,
+            cycle: true,
+            velocity_mps: None,
+            dwell_s: 1.5,
+            phase_s: 0.0,
+        };
+        // Out in 2 s, 1.5 s at the far end, back in 2 s, 1.5 s at the start: a 7 s cycle.
+        let at = |t: f64| mover_at(&m, t);
+        assert!((at(1.0).centre.x_m - 1.0).abs() < 1e-12);
+        assert!((at(2.5).centre.x_m - 2.0).abs() < 1e-12);
+        assert_eq!(at(2.5).velocity, (0.0, 0.0), "standing at the far end");
+        assert!((at(4.5).centre.x_m - 1.0).abs() < 1e-12, "on the way back");
+        assert!((at(4.5).velocity.0 + 1.0).abs() < 1e-12);
+        assert_eq!(at(6.0).centre.x_m, 0.0);
+        assert_eq!(at(6.0).velocity, (0.0, 0.0), "standing at the start");
+        assert!((at(8.0).centre.x_m - 1.0).abs() < 1e-12, "the next cycle");
+        // Without cycling it ends at the last waypoint.
+        let once = Mover {
+            cycle: false,
+            ..m.clone()
+        };
+        assert_eq!(mover_at(&once, 100.0).centre.x_m, 2.0);
+        // Set off 4.5 s earlier: at time 0 it is where the other is at 4.5 s.
+        let late = Mover {
+            phase_s: 4.5,
+            ..m.clone()
+        };
+        assert_eq!(mover_at(&late, 0.0), at(4.5));
+        let mut w = World::open_space();
+        w.movers.push(Mover { dwell_s: -1.0, ..m });
+        assert!(w.validate().unwrap_err().contains("dwell_s"));
     }
 
     #[test]

@@ -1059,7 +1059,7 @@ impl GridInfo {
 /// Simulator ground truth (`ground_truth`), for tests and viewers only; navigation never reads it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/GroundTruth/v2")]
+#[type_name("strata/GroundTruth/v3")]
 #[serde(deny_unknown_fields)]
 pub struct GroundTruth {
     /// Stamp and sequence.
@@ -1068,12 +1068,15 @@ pub struct GroundTruth {
     pub pose: Pose2D,
     /// True body velocity.
     pub twist: Twist2D,
-    /// Collisions so far in which the robot was moving.
+    /// Collisions so far in which the robot was moving (faster than 0.05 m/s at contact).
     pub n_collisions: u32,
     /// Collisions so far in which a moving obstacle ran into the standing robot.
     pub n_collisions_while_stopped: u32,
     /// Smallest distance between footprint and any obstacle so far, metres.
     pub min_clearance_m: f64,
+    /// Smallest distance between footprint and any mover (a walker) so far, metres; `f64::MAX`
+    /// in a world without movers.
+    pub min_mover_clearance_m: f64,
     /// Clearance now (same measure), metres.
     pub clearance_m: f64,
     /// Whether the footprint overlaps an obstacle now.

@@ -215,6 +215,8 @@ pub struct ContactMonitor {
     pub n_collisions_while_stopped: u32,
     /// Smallest clearance so far, metres.
     pub min_clearance_m: f64,
+    /// Smallest clearance from a mover so far, metres.
+    pub min_mover_clearance_m: f64,
     /// Clearance at the latest update, metres.
     pub clearance_m: f64,
     /// Whether the footprint overlaps an obstacle now.
@@ -231,11 +233,16 @@ impl ContactMonitor {
             n_collisions: 0,
             n_collisions_while_stopped: 0,
             min_clearance_m: f64::INFINITY,
+            min_mover_clearance_m: f64::INFINITY,
             clearance_m: f64::INFINITY,
             in_contact: false,
             bumper_bits: 0,
         }
     }
+
+    /// Above this speed at contact the robot ran into something, m/s (crowd-navigation
+    /// benchmarks count a walker running into a standing robot apart).
+    pub const MOVING_MPS: f64 = 0.05;
 
     /// Updates with the robot at `pose` moving with `twist`.
     pub fn update(
@@ -262,10 +269,18 @@ impl ContactMonitor {
             );
         let clearance = static_d.min(dyn_d) - self.radius_m;
         self.min_clearance_m = self.min_clearance_m.min(clearance);
+        // The movers come first in `dynamic` (see [`dynamic_obstacles`]).
+        let mover_d = dynamic
+            .iter()
+            .take(world.movers.len())
+            .map(|c| (centre.x_m - c.centre.x_m).hypot(centre.y_m - c.centre.y_m) - c.radius_m)
+            .fold(f64::INFINITY, f64::min);
+        self.min_mover_clearance_m = self.min_mover_clearance_m.min(mover_d - self.radius_m);
         self.clearance_m = clearance;
         let touching = clearance < 0.0;
         if touching && !self.in_contact {
-            let robot_still = twist.v_mps.abs() < 0.01 && twist.omega_radps.abs() < 0.01;
+            // A round footprint turning in place sweeps nothing: only its speed counts.
+            let robot_still = twist.v_mps.abs() <= Self::MOVING_MPS;
             if robot_still && dyn_d <= static_d && dyn_moving {
                 self.n_collisions_while_stopped += 1;
             } else {

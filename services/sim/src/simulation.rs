@@ -383,6 +383,7 @@ impl Simulation {
                 n_collisions: c.n_collisions,
                 n_collisions_while_stopped: c.n_collisions_while_stopped,
                 min_clearance_m: c.min_clearance_m.min(f64::MAX),
+                min_mover_clearance_m: c.min_mover_clearance_m.min(f64::MAX),
                 clearance_m: c.clearance_m.min(f64::MAX),
                 in_collision: Flag::new(c.in_contact),
                 watchdog_braking: Flag::new(!fresh && self.command_ns.is_some()),

@@ -24,6 +24,8 @@ fn world() -> World {
         speed_mps: 0.5,
         cycle: true,
         velocity_mps: None,
+        dwell_s: 0.0,
+        phase_s: 0.0,
     });
     w
 }
@@ -249,6 +251,7 @@ fn a_mover_hitting_the_standing_robot_is_counted_apart() {
     assert_eq!(contact.n_collisions, 0);
     assert_eq!(contact.n_collisions_while_stopped, 1, "{contact:?}");
     assert!(contact.min_clearance_m < 0.0);
+    assert!(contact.min_mover_clearance_m < 0.0, "the mover's clearance");
     // A robot driving into a wall is a collision of its own.
     let mut drive = ContactMonitor::new(0.25);
     let moving = strata_interfaces::msg::Twist2D {
@@ -269,6 +272,7 @@ fn a_mover_hitting_the_standing_robot_is_counted_apart() {
         (drive.n_collisions, drive.n_collisions_while_stopped),
         (1, 0)
     );
+    assert_eq!(drive.min_mover_clearance_m, f64::INFINITY, "no mover there");
     assert_ne!(
         drive.bumper_bits & strata_interfaces::msg::Bumper::FRONT,
         0,

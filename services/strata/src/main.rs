@@ -3,6 +3,7 @@
 //! that one binary is all a robot computer needs.
 
 mod bench_bridge;
+mod bench_crowd;
 mod bench_dwa;
 mod bench_hopper;
 mod bench_ipc;
@@ -14,6 +15,7 @@ mod calibrate;
 mod calibrate_sim;
 mod chaos;
 mod child;
+mod crowd;
 mod plan;
 mod plot;
 mod progress;
@@ -292,6 +294,10 @@ enum BenchCommand {
     /// The hopper's 1 kHz loop across processes (with and without real-time scheduling)
     /// against the same controller in one process: loop latency, missed deadlines, apex error.
     Hopper(bench_hopper::Options),
+    /// Navigation among walkers over seeded halls and corridors, with the real processes:
+    /// success, collisions (robot moving / standing), closest approach, time and path
+    /// efficiency against the same route alone, replans.
+    Crowd(bench_crowd::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -703,6 +709,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Planner(options) => plan::bench(&options)?,
                 BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
+                BenchCommand::Crowd(options) => bench_crowd::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -146,6 +146,13 @@ pub struct MissionSummary {
     pub goals: Vec<GoalReport>,
     /// Collisions in which the robot moved (ground truth).
     pub collisions: u32,
+    /// Collisions in which a walker ran into the standing robot (ground truth).
+    #[serde(default)]
+    pub collisions_while_stopped: u32,
+    /// Smallest clearance between the footprint and any walker (a world's mover), metres
+    /// (ground truth; null without walkers).
+    #[serde(default)]
+    pub min_walker_clearance_m: Option<f64>,
 }
 
 impl MissionSummary {
@@ -194,6 +201,10 @@ pub struct MissionRecord {
     last_truth: Option<GroundTruth>,
     /// Collisions counted by simulators that have since restarted (each counts from 0).
     collisions_of_past_sims: u32,
+    /// The same for collisions with the robot standing.
+    stopped_collisions_of_past_sims: u32,
+    /// Smallest walker clearance any simulator reported.
+    min_walker_clearance_m: f64,
     goal: Option<GoalLog>,
     reports: Vec<GoalReport>,
     /// What earlier lives of the deployment recorded (after its supervisor died), and where
@@ -214,11 +225,15 @@ impl MissionRecord {
             .unwrap_or(MissionSummary {
                 goals: Vec::new(),
                 collisions: 0,
+                collisions_while_stopped: 0,
+                min_walker_clearance_m: None,
             });
         Ok(Self {
             truth: node.subscriber(GROUND_TRUTH)?,
             last_truth: None,
             collisions_of_past_sims: 0,
+            stopped_collisions_of_past_sims: 0,
+            min_walker_clearance_m: f64::INFINITY,
             goal: None,
             reports: Vec::new(),
             earlier,
@@ -252,10 +267,15 @@ impl MissionRecord {
                 }
             }
             self.track.end_s = t.header.stamp_ns as f64 * 1e-9;
-            if let Some(prev) = self.last_truth.filter(|p| t.n_collisions < p.n_collisions) {
+            if let Some(prev) = self.last_truth.filter(|p| {
+                t.n_collisions < p.n_collisions
+                    || t.n_collisions_while_stopped < p.n_collisions_while_stopped
+            }) {
                 // A restarted simulator counts from 0 again: keep what the last one counted.
                 self.collisions_of_past_sims += prev.n_collisions;
+                self.stopped_collisions_of_past_sims += prev.n_collisions_while_stopped;
             }
+            self.min_walker_clearance_m = self.min_walker_clearance_m.min(t.min_mover_clearance_m);
             self.last_truth = Some(t);
         }
     }
@@ -382,6 +402,8 @@ impl MissionRecord {
         MissionSummary {
             goals,
             collisions: self.collisions(),
+            collisions_while_stopped: self.collisions_while_stopped(),
+            min_walker_clearance_m: self.min_walker_clearance(),
         }
     }
 
@@ -405,6 +427,22 @@ impl MissionRecord {
             + self.last_truth.map_or(0, |t| t.n_collisions)
     }
 
+    fn collisions_while_stopped(&self) -> u32 {
+        self.earlier.collisions_while_stopped
+            + self.stopped_collisions_of_past_sims
+            + self.last_truth.map_or(0, |t| t.n_collisions_while_stopped)
+    }
+
+    /// The smallest walker clearance in this life and the earlier ones (`None` without walkers:
+    /// the simulator reports `f64::MAX`).
+    fn min_walker_clearance(&self) -> Option<f64> {
+        let here = (self.min_walker_clearance_m < 1e300).then_some(self.min_walker_clearance_m);
+        match (here, self.earlier.min_walker_clearance_m) {
+            (Some(a), Some(b)) => Some(a.min(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
     /// Writes the record when it changed (a goal ended, a collision).
     pub fn keep(&mut self) {
         let Some(path) = &self.file else {
@@ -413,6 +451,8 @@ impl MissionRecord {
         let now = MissionSummary {
             goals: self.recorded_goals(),
             collisions: self.collisions(),
+            collisions_while_stopped: self.collisions_while_stopped(),
+            min_walker_clearance_m: self.min_walker_clearance(),
         };
         if self.recorded.as_ref() == Some(&now) {
             return;
