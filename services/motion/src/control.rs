@@ -4,7 +4,9 @@
 //!
 //! The order of authority, highest first:
 //! 1. the **emergency stop**: latched by the `estop` topic or a bumper, released only by the
-//!    topic; while latched the output is zero at once (the wheels are braked), whatever else says;
+//!    topic; while latched the output is zero at once (the wheels are braked), whatever else says.
+//!    With `bumper.mode = "hold"` a bumper stops the robot the same way only while pressed and
+//!    for `hold_ms` after;
 //! 2. the **dead-man**: a command older than `cmd_timeout_ms` is replaced by zero, reached at the
 //!    braking limit (a controlled stop);
 //! 3. the **protective stop**: forward speed is capped so that the robot can brake before what
@@ -66,6 +68,38 @@ impl Default for ProtectiveStop {
     }
 }
 
+/// What a bumper contact does (`bumper = { mode = ..., hold_ms = ... }`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum BumperMode {
+    /// Latch the emergency stop, released only by the `estop` topic (an operator).
+    #[default]
+    Latch,
+    /// Stop at once, and stay stopped while pressed and for `hold_ms` after the contact
+    /// clears; then drive again (a protective stop that resets itself, as a robot among people
+    /// needs when someone walks into it).
+    Hold,
+}
+
+/// `[bumper]`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BumperStop {
+    /// Latch or hold.
+    pub mode: BumperMode,
+    /// With `hold`: how long the robot stays stopped after the contact cleared, ms.
+    pub hold_ms: u64,
+}
+
+impl Default for BumperStop {
+    fn default() -> Self {
+        Self {
+            mode: BumperMode::Latch,
+            hold_ms: 1000,
+        }
+    }
+}
+
 /// `[process.config]` of a motion process.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -90,6 +124,8 @@ pub struct Config {
     pub odometry: Integration,
     /// Laser-based protective stop.
     pub protective_stop: ProtectiveStop,
+    /// What a bumper contact does.
+    pub bumper: BumperStop,
 }
 
 impl Default for Config {
@@ -110,6 +146,7 @@ impl Default for Config {
             calibration_file: None,
             odometry: Integration::ExactArc,
             protective_stop: ProtectiveStop::default(),
+            bumper: BumperStop::default(),
         }
     }
 }
@@ -132,6 +169,10 @@ pub enum ControlEvent {
     EstopReleased,
     /// A bumper latched the emergency stop.
     BumperEngaged,
+    /// A bumper stopped the robot until the contact clears (`hold`).
+    BumperHeld,
+    /// The contact cleared and the hold time passed: driving again.
+    BumperCleared,
     /// The command went stale: controlled stop.
     CommandStale,
     /// The protective stop engaged (`n`-th time).
@@ -161,6 +202,9 @@ pub struct MotionController {
     command_ns: Option<u64>,
     stale_reported: bool,
     estop_latched: bool,
+    /// `hold`: pressed now, or stopped until this deployment time after it cleared.
+    bumper_pressed: bool,
+    bumper_hold_until_ns: Option<u64>,
     scan: Option<LaserScan>,
     measured_radps: (f64, f64),
     protective_active: bool,
@@ -186,6 +230,8 @@ impl MotionController {
             command_ns: None,
             stale_reported: false,
             estop_latched: false,
+            bumper_pressed: false,
+            bumper_hold_until_ns: None,
             scan: None,
             measured_radps: (0.0, 0.0),
             protective_active: false,
@@ -252,13 +298,32 @@ impl MotionController {
         })
     }
 
-    /// A bumper reading: any contact latches the emergency stop (released only by `estop`).
-    pub fn bumper(&mut self, pressed: bool) -> Option<ControlEvent> {
-        if pressed && !self.estop_latched {
-            self.estop_latched = true;
-            return Some(ControlEvent::BumperEngaged);
+    /// A bumper reading at `now_ns`. `latch`: any contact latches the emergency stop (released
+    /// only by `estop`). `hold`: the robot stops while pressed and for `hold_ms` after.
+    pub fn bumper(&mut self, pressed: bool, now_ns: u64) -> Option<ControlEvent> {
+        match self.config.bumper.mode {
+            BumperMode::Latch => {
+                if pressed && !self.estop_latched {
+                    self.estop_latched = true;
+                    return Some(ControlEvent::BumperEngaged);
+                }
+                None
+            }
+            BumperMode::Hold => {
+                let was_stopped = self.bumper_stopped(now_ns);
+                if !pressed && self.bumper_pressed {
+                    let hold = self.config.bumper.hold_ms.saturating_mul(1_000_000);
+                    self.bumper_hold_until_ns = Some(now_ns.saturating_add(hold));
+                }
+                self.bumper_pressed = pressed;
+                (pressed && !was_stopped).then_some(ControlEvent::BumperHeld)
+            }
         }
-        None
+    }
+
+    /// Whether a `hold` bumper stop holds the robot at `now_ns`.
+    fn bumper_stopped(&self, now_ns: u64) -> bool {
+        self.bumper_pressed || self.bumper_hold_until_ns.is_some_and(|t| now_ns < t)
     }
 
     /// The newest laser scan, for the protective stop.
@@ -282,7 +347,12 @@ impl MotionController {
             self.stale_reported = true;
             event = Some(ControlEvent::CommandStale);
         }
-        let driving = fresh && !self.estop_latched;
+        if !self.bumper_pressed && self.bumper_hold_until_ns.is_some_and(|t| now_ns >= t) {
+            self.bumper_hold_until_ns = None;
+            event = event.or(Some(ControlEvent::BumperCleared));
+        }
+        let held = self.bumper_stopped(now_ns);
+        let driving = fresh && !self.estop_latched && !held;
         let mut target = if driving {
             self.command
         } else {
@@ -309,7 +379,7 @@ impl MotionController {
                 target.v_mps = limited;
             }
         }
-        let out = if self.estop_latched {
+        let out = if self.estop_latched || held {
             self.limiter.stop_now()
         } else {
             self.limiter.step(target, self.dt_s)
@@ -342,7 +412,7 @@ impl MotionController {
                     && out.omega_radps == 0.0
                     && measured.0.abs() < 0.05
                     && measured.1.abs() < 0.05;
-                if self.estop_latched || at_rest {
+                if self.estop_latched || held || at_rest {
                     self.pids.0.reset();
                     self.pids.1.reset();
                 }

@@ -139,6 +139,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Some(ControlEvent::BumperEngaged) => {
             tracing::warn!("bumper pressed: emergency stop engaged")
         }
+        Some(ControlEvent::BumperHeld) => {
+            tracing::warn!("bumper pressed: stopped until the contact clears")
+        }
+        Some(ControlEvent::BumperCleared) => tracing::info!("bumper clear: driving again"),
         Some(ControlEvent::CommandStale) => tracing::warn!("cmd_vel stale: controlled stop"),
         Some(ControlEvent::ProtectiveEngaged { n })
             if logged.is_none_or(|t| now_ns.saturating_sub(t) >= 5_000_000_000) =>
@@ -196,9 +200,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             }
             Wake::Data(id) if id == in_bumper => {
                 if let Ok(Some(msg)) = bumper.take_latest() {
-                    let event = controller.bumper(msg.any_pressed());
+                    let event = controller.bumper(msg.any_pressed(), now_ns);
                     if event.is_some() {
                         tracing::warn!(bits = msg.contact_bits, "bumper contact");
+                    }
+                    if event == Some(ControlEvent::BumperEngaged) {
                         publish_estop(true, "bumper");
                     }
                     report(event, now_ns, &mut protective_logged_ns);

@@ -318,6 +318,24 @@ impl Sink for Publishers {
     fn event(&mut self, event: SimEvent) {
         match event {
             SimEvent::Appeared { index } => tracing::info!(obstacle = index, "obstacle appeared"),
+            SimEvent::Collision(c) => {
+                let (ox, oy, ovx, ovy) = c.obstacle.map_or((f64::NAN, f64::NAN, 0.0, 0.0), |o| {
+                    (o.centre.x_m, o.centre.y_m, o.velocity.0, o.velocity.1)
+                });
+                // Bearing of the obstacle from the robot's heading, degrees (0: ahead).
+                let bearing = (oy - c.robot.y_m).atan2(ox - c.robot.x_m) - c.robot.theta_rad;
+                tracing::warn!(
+                    robot_moving = c.robot_moving,
+                    x_m = c.robot.x_m,
+                    y_m = c.robot.y_m,
+                    speed_mps = c.speed_mps,
+                    mover = c.mover.map_or(-1, |k| k as i64),
+                    bearing_deg = bearing.sin().atan2(bearing.cos()).to_degrees(),
+                    obstacle_vx_mps = ovx,
+                    obstacle_vy_mps = ovy,
+                    "collision"
+                )
+            }
             SimEvent::WatchdogTripped => {
                 tracing::warn!("motor driver watchdog: command stale, braking")
             }

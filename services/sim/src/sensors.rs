@@ -205,6 +205,21 @@ pub fn dynamic_obstacles(world: &World, t_s: f64, appeared: &[bool]) -> Vec<Dyna
     out
 }
 
+/// A new contact between the footprint and an obstacle.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// The robot's true pose.
+    pub robot: Pose2D,
+    /// Its speed, m/s.
+    pub speed_mps: f64,
+    /// Whether it counts as the robot's collision (it was moving), else a walker's.
+    pub robot_moving: bool,
+    /// The mover touched (its index in the world file), if the nearest obstacle is one.
+    pub mover: Option<usize>,
+    /// The nearest dynamic obstacle then (position and velocity), if it was the one touched.
+    pub obstacle: Option<DynamicCircle>,
+}
+
 /// Tracks contact between the footprint and obstacles: collisions, clearance, bumpers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ContactMonitor {
@@ -244,29 +259,31 @@ impl ContactMonitor {
     /// benchmarks count a walker running into a standing robot apart).
     pub const MOVING_MPS: f64 = 0.05;
 
-    /// Updates with the robot at `pose` moving with `twist`.
+    /// Updates with the robot at `pose` moving with `twist`; a new contact is returned.
     pub fn update(
         &mut self,
         world: &World,
         pose: Pose2D,
         twist: Twist2D,
         dynamic: &[DynamicCircle],
-    ) {
+    ) -> Option<Contact> {
         let centre = Point2D {
             x_m: pose.x_m,
             y_m: pose.y_m,
         };
         let static_d = world.static_distance(centre);
-        let (dyn_d, dyn_moving) = dynamic
+        let (dyn_d, nearest) = dynamic
             .iter()
-            .map(|c| {
+            .enumerate()
+            .map(|(k, c)| {
                 let d = (centre.x_m - c.centre.x_m).hypot(centre.y_m - c.centre.y_m) - c.radius_m;
-                (d, c.velocity.0 != 0.0 || c.velocity.1 != 0.0)
+                (d, Some(k))
             })
-            .fold(
-                (f64::INFINITY, false),
-                |best, x| if x.0 < best.0 { x } else { best },
-            );
+            .fold((f64::INFINITY, None), |best, x| if x.0 < best.0 { x } else { best });
+        let dyn_moving = nearest.is_some_and(|k| {
+            let v = dynamic[k].velocity;
+            v.0 != 0.0 || v.1 != 0.0
+        });
         let clearance = static_d.min(dyn_d) - self.radius_m;
         self.min_clearance_m = self.min_clearance_m.min(clearance);
         // The movers come first in `dynamic` (see [`dynamic_obstacles`]).
@@ -278,14 +295,24 @@ impl ContactMonitor {
         self.min_mover_clearance_m = self.min_mover_clearance_m.min(mover_d - self.radius_m);
         self.clearance_m = clearance;
         let touching = clearance < 0.0;
+        let mut contact = None;
         if touching && !self.in_contact {
             // A round footprint turning in place sweeps nothing: only its speed counts.
             let robot_still = twist.v_mps.abs() <= Self::MOVING_MPS;
-            if robot_still && dyn_d <= static_d && dyn_moving {
+            let dynamic_hit = dyn_d <= static_d;
+            if robot_still && dynamic_hit && dyn_moving {
                 self.n_collisions_while_stopped += 1;
             } else {
                 self.n_collisions += 1;
             }
+            let hit = nearest.filter(|_| dynamic_hit);
+            contact = Some(Contact {
+                robot: pose,
+                speed_mps: twist.v_mps,
+                robot_moving: !(robot_still && dynamic_hit && dyn_moving),
+                mover: hit.filter(|&k| k < world.movers.len()),
+                obstacle: hit.map(|k| dynamic[k]),
+            });
         }
         self.in_contact = touching;
         self.bumper_bits = 0;
@@ -314,5 +341,6 @@ impl ContactMonitor {
                 }
             }
         }
+        contact
     }
 }

@@ -76,6 +76,8 @@ pub enum SimEvent {
     },
     /// The last command is older than the timeout: the motor driver brakes.
     WatchdogTripped,
+    /// The footprint touched an obstacle (a new contact).
+    Collision(sensors::Contact),
     /// The process fell behind by more than [`MAX_CATCH_UP_NS`]: this much deployment time was
     /// skipped (the world jumped forward, the robot did not move in it).
     Skipped {
@@ -337,8 +339,12 @@ impl Simulation {
             }
         }
         let dynamic = sensors::dynamic_obstacles(&self.world, t_s, &self.appeared);
-        self.contact
-            .update(&self.world, truth, self.plant.twist(), &dynamic);
+        if let Some(contact) = self
+            .contact
+            .update(&self.world, truth, self.plant.twist(), &dynamic)
+        {
+            sink.event(SimEvent::Collision(contact));
+        }
         let header = Header {
             stamp_ns: sim_ns,
             seq: 0,

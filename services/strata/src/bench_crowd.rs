@@ -41,7 +41,7 @@ pub struct Options {
     /// Skip the runs without walkers (no time or path efficiency).
     #[arg(long)]
     pub no_baseline: bool,
-    /// Keep every run's world, manifest, summary and log in this folder.
+    /// Keep every run's world, manifest, summary, log and plot in this folder.
     #[arg(long)]
     pub keep: Option<PathBuf>,
     /// Only write the worlds' files into `--keep` (or the current folder), run nothing.
@@ -335,8 +335,13 @@ fn drive(
     )?;
     let out = std::fs::File::create(dir.join(format!("summary-{tag}.json")))?;
     let log = std::fs::File::create(dir.join(format!("up-{tag}.log")))?;
-    let mut child = Command::new(std::env::current_exe()?)
-        .arg("up")
+    let mut command = Command::new(std::env::current_exe()?);
+    if options.keep.is_some() {
+        command.arg("up").arg("--plot").arg(dir.join(format!("plot-{tag}.png")));
+    } else {
+        command.arg("up");
+    }
+    let mut child = command
         .arg(&manifest)
         .args(["--exit-when-done", "--json"])
         .args(["--zenoh-listen", "tcp/127.0.0.1:0"])

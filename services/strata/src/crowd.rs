@@ -158,7 +158,13 @@ pub fn generate(seed: u64, index: usize, mix: Mix) -> CrowdWorld {
             }
         }
     }
-    let n = rng.random_range(1..=6);
+    // A corridor holds fewer people, and at most one walking its length (two pacing it end to
+    // end at different offsets would leave the robot no way past for good).
+    let n = match shape {
+        Shape::Hall => rng.random_range(1..=6),
+        Shape::Corridor => rng.random_range(1..=3),
+    };
+    let mut along = 0;
     let (v_lo, v_hi) = mix.speeds();
     let mut walkers = Vec::new();
     let mut tries = 0;
@@ -197,7 +203,7 @@ pub fn generate(seed: u64, index: usize, mix: Mix) -> CrowdWorld {
                 )
             }
         };
-        if dist(from, to) < 1.0 {
+        if dist(from, to) < 1.0 || (lane == Lane::Along && shape == Shape::Corridor && along > 0) {
             continue;
         }
         let clear_of_ends = [start, goal]
@@ -208,6 +214,9 @@ pub fn generate(seed: u64, index: usize, mix: Mix) -> CrowdWorld {
             .all(|p| segment_distance(p.centre, from, to) >= p.radius_m + radius_m + 0.1);
         if !(clear_of_ends && clear_of_pillars) {
             continue;
+        }
+        if lane == Lane::Along {
+            along += 1;
         }
         let speed_mps = rng.random_range(v_lo..=v_hi);
         let dwell_s = if rng.random_bool(0.4) {
@@ -299,6 +308,10 @@ mod tests {
             let mix = if k % 2 == 0 { Mix::Easy } else { Mix::Fast };
             let c = generate(1, k, mix);
             assert!((1..=6).contains(&c.walkers.len()), "{c:?}");
+            if c.shape == Shape::Corridor {
+                assert!(c.walkers.len() <= 3);
+                assert!(c.walkers.iter().filter(|w| w.lane == Lane::Along).count() <= 1);
+            }
             shapes.insert(format!("{:?}", c.shape));
             let path = dir.join(format!("w{k}.toml"));
             std::fs::write(&path, c.world_toml(true)).unwrap();

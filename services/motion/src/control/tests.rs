@@ -81,9 +81,51 @@ fn the_estop_latches_through_commands_until_released() {
     run(&mut c, 150 * 5 * MS, 100, Some(FORWARD));
     assert!(c.current().v_mps > 0.5, "drives again: {:?}", c.current());
     // A bumper latches it too; only the topic releases it.
-    assert_eq!(c.bumper(true), Some(ControlEvent::BumperEngaged));
-    assert_eq!(c.bumper(false), None);
+    assert_eq!(c.bumper(true, 0), Some(ControlEvent::BumperEngaged));
+    assert_eq!(c.bumper(false, 0), None);
     assert!(c.estop_latched());
+}
+
+#[test]
+fn a_hold_bumper_stops_while_pressed_and_for_the_hold_time_then_drives_again() {
+    let mut config = Config {
+        control: Control::Speed,
+        bumper: BumperStop {
+            mode: BumperMode::Hold,
+            hold_ms: 500,
+        },
+        ..Config::default()
+    };
+    config.protective_stop.enabled = false;
+    let mut c = MotionController::new(&config, &RobotDescription::example());
+    let mut now = 0;
+    let mut drive = |c: &mut MotionController, ms: u64, now: &mut u64| {
+        let mut events = Vec::new();
+        for _ in 0..ms / 5 {
+            *now += 5 * MS;
+            c.velocity_command(FORWARD, *now).unwrap();
+            if let (_, Some(e)) = c.tick(*now) {
+                events.push(e);
+            }
+        }
+        events
+    };
+    drive(&mut c, 1000, &mut now);
+    assert!(c.current().v_mps > 0.5);
+    assert_eq!(c.bumper(true, now), Some(ControlEvent::BumperHeld));
+    c.tick(now);
+    assert_eq!(c.current().v_mps, 0.0, "stopped at once");
+    assert!(!c.estop_latched(), "not the emergency stop");
+    drive(&mut c, 300, &mut now);
+    assert_eq!(c.current().v_mps, 0.0, "still pressed");
+    assert_eq!(c.bumper(true, now), None, "pressed again: one event");
+    assert_eq!(c.bumper(false, now), None);
+    let events = drive(&mut c, 450, &mut now);
+    assert_eq!(c.current().v_mps, 0.0, "within the hold time");
+    assert!(events.is_empty(), "{events:?}");
+    let events = drive(&mut c, 100, &mut now);
+    assert_eq!(events, vec![ControlEvent::BumperCleared]);
+    assert!(c.current().v_mps > 0.0, "driving again");
 }
 
 #[test]
@@ -161,7 +203,7 @@ proptest! {
             match kind {
                 0 => { let _ = c.velocity_command(Twist2D { v_mps: a, omega_radps: b }, now); }
                 1 => { c.estop::<()>(Ok(a > 0.0)); }
-                2 => { c.bumper(a > 4.0); }
+                2 => { c.bumper(a > 4.0, 0); }
                 3 => c.scan(&wall_at(d)),
                 4 => {
                     measured = (a * 10.0, b * 10.0);
