@@ -62,6 +62,14 @@ pub struct NavParams {
     pub mover_margin_m: f64,
     /// The local method that follows the path.
     pub avoidance: Avoidance,
+    /// Passive safety: the fastest a person near the robot is assumed to walk, in any
+    /// direction, m/s.
+    pub person_speed_mps: f64,
+    /// The least radius a person is given (the laser sees only their near side), metres.
+    pub person_radius_m: f64,
+    /// How old what the robot knows of people may be when its command takes effect (scan
+    /// period, tracking, one control cycle), seconds.
+    pub reaction_s: f64,
 }
 
 impl Default for NavParams {
@@ -91,6 +99,9 @@ impl Default for NavParams {
             sweep_s: 2.0,
             mover_margin_m: 0.1,
             avoidance: Avoidance::Dwa,
+            person_speed_mps: 0.7,
+            person_radius_m: 0.25,
+            reaction_s: 0.2,
         }
     }
 }
@@ -121,6 +132,9 @@ pub struct Inputs<'a> {
     pub points: &'a [(f64, f64)],
     /// Tracked obstacles (moving or not), map frame.
     pub tracks: &'a [MovingDisc],
+    /// People: tracks that move or have moved (a walker who paused is one), map frame. The
+    /// robot keeps passively safe from them: see [`Navigator::passive_limit`].
+    pub people: &'a [MovingDisc],
 }
 
 /// The navigator's output for one cycle.
@@ -165,7 +179,10 @@ pub struct Navigator {
 
 /// How fast the uncertainty of a mover's predicted position grows, m/s: its tracked velocity
 /// lags when it turns (a person pacing a lane reverses at each end).
-const MOVER_SPREAD_MPS: f64 = 0.0;
+const MOVER_SPREAD_MPS: f64 = 0.15;
+
+/// At or below this speed the robot counts as standing (a contact then is the walker's), m/s.
+pub const STANDING_MPS: f64 = 0.04;
 
 /// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s, each
 /// grown by the prediction's uncertainty at its time.
@@ -433,6 +450,7 @@ impl Navigator {
         } else {
             self.local(inp.pose, q, remaining, &near, &avoid)
         };
+        let twist = self.passive_limit(inp.pose, twist, inp.people);
         self.last = twist;
 
         let now = inp.now_s;
@@ -592,6 +610,90 @@ impl Navigator {
             }
         }
         self.ramp(best.1)
+    }
+
+    /// Passive safety (Fraichard & Asama 2004; Bouraine, Fraichard & Salhi 2012): if the robot
+    /// is hit, it is standing. A command is kept only if, driven for one cycle and then braked
+    /// along the same arc, the robot is down to [`STANDING_MPS`] before any person could reach
+    /// its footprint: each person is a disc round where it was last seen, growing at
+    /// [`NavParams::person_speed_mps`] from [`NavParams::reaction_s`] ago, whichever way it
+    /// walks (so a walker turning round, or setting off from a pause, is covered without
+    /// trusting its tracked velocity). Otherwise the speed is lowered, on the same heading
+    /// change, until it is kept; when no speed is, the robot brakes as hard as it can.
+    pub fn passive_limit(&self, pose: Pose2D, twist: Twist2D, people: &[MovingDisc]) -> Twist2D {
+        if people.is_empty() || self.passively_safe(pose, twist.v_mps, people) {
+            return twist;
+        }
+        for k in (0..8).rev() {
+            let v = twist.v_mps * f64::from(k) / 8.0;
+            if self.passively_safe(pose, v, people) {
+                return Twist2D {
+                    v_mps: v,
+                    omega_radps: twist.omega_radps,
+                };
+            }
+        }
+        let p = &self.params;
+        let brake = p.limits.max_decel_mps2 * p.dt_s;
+        Twist2D {
+            v_mps: if self.last.v_mps > 0.0 {
+                (self.last.v_mps - brake).max(0.0)
+            } else {
+                (self.last.v_mps + brake).min(0.0)
+            },
+            omega_radps: twist.omega_radps,
+        }
+    }
+
+    /// Whether speed `v` (from the current speed, held one cycle, then braked) is passively safe
+    /// from `people` (see [`Self::passive_limit`]). The arc's curvature is the last command's,
+    /// and a circle turning in place sweeps nothing.
+    fn passively_safe(&self, pose: Pose2D, v: f64, people: &[MovingDisc]) -> bool {
+        let p = &self.params;
+        // Plan with 80 % of the braking limit: the wheels' loop lags the command.
+        let decel = 0.8 * p.limits.max_decel_mps2;
+        // The speed held over the next cycle is at least what the robot has now (it cannot shed
+        // more than one cycle's braking).
+        let start = if v.abs() < self.last.v_mps.abs() {
+            let floor = (self.last.v_mps.abs() - p.limits.max_decel_mps2 * p.dt_s).max(0.0);
+            v.abs().max(floor)
+        } else {
+            v.abs()
+        };
+        if start <= STANDING_MPS {
+            return true;
+        }
+        let direction = if v != 0.0 {
+            v.signum()
+        } else {
+            self.last.v_mps.signum()
+        };
+        let kappa = if self.last.v_mps.abs() > 1e-3 {
+            (self.last.omega_radps / self.last.v_mps.abs()).clamp(-10.0, 10.0)
+        } else {
+            0.0
+        };
+        let brake_s = (start - STANDING_MPS) / decel;
+        let horizon = p.dt_s + brake_s;
+        let step = 0.02;
+        let n = (horizon / step).ceil() as usize;
+        (0..=n).all(|k| {
+            let t = (k as f64 * step).min(horizon);
+            // Arc length driven by `t`: held for one cycle, then braking.
+            let s = if t <= p.dt_s {
+                start * t
+            } else {
+                let tb = t - p.dt_s;
+                start * p.dt_s + start * tb - 0.5 * decel * tb * tb
+            };
+            let q = dwa::arc_pose(pose, direction, kappa, s);
+            people.iter().all(|m| {
+                let reach = p.radius_m
+                    + m.radius_m.max(p.person_radius_m)
+                    + p.person_speed_mps * (t + p.reaction_s);
+                dist((q.x_m, q.y_m), m.position) > reach
+            })
+        })
     }
 
     /// The margin from movers beyond which the escape prefers progress, metres.

@@ -387,6 +387,16 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 radius_m: t.radius_m,
             })
             .collect();
+        let people: Vec<MovingDisc> = tracker
+            .tracks()
+            .iter()
+            .filter(|t| t.moved)
+            .map(|t| MovingDisc {
+                position: t.position,
+                velocity: t.velocity,
+                radius_m: t.radius_m,
+            })
+            .collect();
         let out = if is_car {
             let here3 = (here.x_m, here.y_m, here.theta_rad);
             let obstacles: Vec<CarObstacle> = tracks
@@ -444,6 +454,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 pose: here,
                 points: &points,
                 tracks: &tracks,
+                people: &people,
             });
             if let Err(e) = cmd_vel.publish(VelocityCommand {
                 twist: out.twist,

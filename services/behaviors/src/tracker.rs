@@ -17,6 +17,13 @@ pub struct TrackerParams {
     pub alpha: f64,
     /// Velocity gain of the alpha-beta filter.
     pub beta: f64,
+    /// A residual larger than this is a manoeuvre (a walker turning round or stopping), metres:
+    /// the velocity then follows with [`TrackerParams::manoeuvre_beta`].
+    pub manoeuvre_m: f64,
+    /// Velocity gain during a manoeuvre.
+    pub manoeuvre_beta: f64,
+    /// A track faster than this after three updates has moved (it is a person), m/s.
+    pub moved_mps: f64,
     /// A track not seen for this long is dropped, seconds.
     pub max_age_s: f64,
 }
@@ -29,6 +36,9 @@ impl Default for TrackerParams {
             gate_m: 0.6,
             alpha: 0.5,
             beta: 0.3,
+            manoeuvre_m: 0.08,
+            manoeuvre_beta: 0.7,
+            moved_mps: 0.15,
             max_age_s: 1.0,
         }
     }
@@ -58,6 +68,8 @@ pub struct Track {
     pub seen_s: f64,
     /// Updates so far.
     pub n_updates: u32,
+    /// Whether it has been seen moving (a person, also while pausing).
+    pub moved: bool,
 }
 
 /// Clusters of the scan's points that `static_distance` does not explain.
@@ -90,20 +102,40 @@ pub fn clusters(
         }
         current.clear();
     };
-    for (i, &r) in ranges.iter().enumerate() {
-        let r = f64::from(r);
-        if !(r.is_finite() && r < f64::from(scan.range_max_m) && r >= f64::from(scan.range_min_m)) {
+    // Each beam's unexplained hit, if it has one.
+    let unexplained: Vec<Option<(f64, f64)>> = ranges
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| {
+            let r = f64::from(r);
+            if !(r.is_finite()
+                && r < f64::from(scan.range_max_m)
+                && r >= f64::from(scan.range_min_m))
+            {
+                return None;
+            }
+            let a = sensor.theta_rad
+                + f64::from(scan.angle_min_rad)
+                + f64::from(scan.angle_increment_rad) * i as f64;
+            let q = (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin());
+            (static_distance(q.0, q.1) > p.unexplained_m).then_some(q)
+        })
+        .collect();
+    // A full circle has no first beam: start after a beam without an unexplained hit, so a
+    // person right behind the robot is one cluster, not two halves at the seam.
+    let n = unexplained.len();
+    let full_circle =
+        f64::from(scan.angle_increment_rad).abs() * n as f64 >= std::f64::consts::TAU - 1e-3;
+    let first = if full_circle {
+        unexplained.iter().position(Option::is_none).unwrap_or(0)
+    } else {
+        0
+    };
+    for k in 0..n {
+        let Some(q) = unexplained[(first + k) % n] else {
             flush(&mut current, &mut out);
             continue;
-        }
-        let a = sensor.theta_rad
-            + f64::from(scan.angle_min_rad)
-            + f64::from(scan.angle_increment_rad) * i as f64;
-        let q = (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin());
-        if static_distance(q.0, q.1) <= p.unexplained_m {
-            flush(&mut current, &mut out);
-            continue;
-        }
+        };
         if let Some(last) = current.last() {
             if (last.0 - q.0).hypot(last.1 - q.1) > p.cluster_gap_m {
                 flush(&mut current, &mut out);
@@ -128,44 +160,61 @@ impl Tracker {
         &self.tracks
     }
 
-    /// Updates with the clusters seen at `now_s`.
+    /// Updates with the clusters seen at `now_s`. Clusters go to tracks by global nearest
+    /// neighbour: every (track, cluster) pair within the gate of the track's prediction, closest
+    /// first, so two walkers passing close keep their own tracks whatever the tracks' order.
     pub fn update(&mut self, now_s: f64, seen: &[Cluster], p: &TrackerParams) {
-        let mut used = vec![false; seen.len()];
-        for track in &mut self.tracks {
-            let predicted = (
-                track.position.0 + track.velocity.0 * (now_s - track.seen_s),
-                track.position.1 + track.velocity.1 * (now_s - track.seen_s),
-            );
-            let best = seen
-                .iter()
-                .enumerate()
-                .filter(|(k, _)| !used[*k])
-                .map(|(k, c)| {
-                    (
-                        k,
-                        (c.centre.0 - predicted.0).hypot(c.centre.1 - predicted.1),
-                    )
+        let predicted: Vec<(f64, f64)> = self
+            .tracks
+            .iter()
+            .map(|t| {
+                (
+                    t.position.0 + t.velocity.0 * (now_s - t.seen_s),
+                    t.position.1 + t.velocity.1 * (now_s - t.seen_s),
+                )
+            })
+            .collect();
+        let mut pairs: Vec<(f64, usize, usize)> = predicted
+            .iter()
+            .enumerate()
+            .flat_map(|(i, q)| {
+                seen.iter().enumerate().filter_map(move |(k, c)| {
+                    let d = (c.centre.0 - q.0).hypot(c.centre.1 - q.1);
+                    (d <= p.gate_m).then_some((d, i, k))
                 })
-                .filter(|&(_, d)| d <= p.gate_m)
-                .min_by(|a, b| a.1.total_cmp(&b.1));
-            if let Some((k, _)) = best {
-                used[k] = true;
-                let c = seen[k];
-                let since = now_s - track.seen_s;
-                let residual = (c.centre.0 - predicted.0, c.centre.1 - predicted.1);
-                track.position = (
-                    predicted.0 + p.alpha * residual.0,
-                    predicted.1 + p.alpha * residual.1,
+            })
+            .collect();
+        pairs.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let mut used = vec![false; seen.len()];
+        let mut updated = vec![false; self.tracks.len()];
+        for (_, i, k) in pairs {
+            if used[k] || updated[i] {
+                continue;
+            }
+            used[k] = true;
+            updated[i] = true;
+            let track = &mut self.tracks[i];
+            let c = seen[k];
+            let since = now_s - track.seen_s;
+            let q = predicted[i];
+            let residual = (c.centre.0 - q.0, c.centre.1 - q.1);
+            track.position = (q.0 + p.alpha * residual.0, q.1 + p.alpha * residual.1);
+            if since > 0.0 {
+                let beta = if residual.0.hypot(residual.1) > p.manoeuvre_m {
+                    p.manoeuvre_beta
+                } else {
+                    p.beta
+                };
+                track.velocity = (
+                    track.velocity.0 + beta * residual.0 / since,
+                    track.velocity.1 + beta * residual.1 / since,
                 );
-                if since > 0.0 {
-                    track.velocity = (
-                        track.velocity.0 + p.beta * residual.0 / since,
-                        track.velocity.1 + p.beta * residual.1 / since,
-                    );
-                }
-                track.radius_m = 0.8 * track.radius_m + 0.2 * c.radius_m;
-                track.seen_s = now_s;
-                track.n_updates += 1;
+            }
+            track.radius_m = 0.8 * track.radius_m + 0.2 * c.radius_m;
+            track.seen_s = now_s;
+            track.n_updates += 1;
+            if track.n_updates >= 3 && track.velocity.0.hypot(track.velocity.1) >= p.moved_mps {
+                track.moved = true;
             }
         }
         self.tracks.retain(|t| now_s - t.seen_s <= p.max_age_s);
@@ -178,6 +227,7 @@ impl Tracker {
                     radius_m: c.radius_m,
                     seen_s: now_s,
                     n_updates: 1,
+                    moved: false,
                 });
                 self.next_id = self.next_id.wrapping_add(1);
             }
@@ -242,6 +292,99 @@ mod tests {
             "{t:?}"
         );
         assert_eq!(t.id, 0, "one stable track");
+    }
+
+    #[test]
+    fn a_walker_turning_round_at_close_range_keeps_its_track_and_its_velocity_follows() {
+        let p = TrackerParams::default();
+        let wall = |x: f64, _y: f64| (10.0 - x).abs();
+        let mut tracker = Tracker::default();
+        let sensor = Pose2D::default();
+        // 1.2 m ahead, walking across at 0.6 m/s, turning round at t = 2 s.
+        let y_at = |t: f64| {
+            if t <= 2.0 {
+                -0.6 + 0.6 * t
+            } else {
+                0.6 - 0.6 * (t - 2.0)
+            }
+        };
+        let mut vy_after = Vec::new();
+        for k in 0..40 {
+            let t = f64::from(k) * 0.1;
+            let found = clusters(&scan_of(sensor, (1.2, y_at(t)), 0.25), sensor, wall, &p);
+            tracker.update(t, &found, &p);
+            assert_eq!(tracker.tracks().len(), 1, "t = {t}: {:?}", tracker.tracks());
+            assert_eq!(tracker.tracks()[0].id, 0, "one track throughout");
+            if t > 2.0 {
+                vy_after.push((t, tracker.tracks()[0].velocity.1));
+            }
+        }
+        // Within 0.4 s of the turn the velocity points the new way at over half the speed
+        // (with the plain gain alone it takes about twice as long).
+        let (t, vy) = vy_after
+            .iter()
+            .copied()
+            .find(|&(_, vy)| vy < -0.3)
+            .expect("follows");
+        assert!(t <= 2.45, "velocity {vy} only at {t}");
+        assert!(tracker.tracks()[0].moved);
+    }
+
+    #[test]
+    fn two_walkers_passing_close_keep_their_own_tracks() {
+        let p = TrackerParams::default();
+        let mut tracker = Tracker::default();
+        // Head-on along x, 0.45 m apart sideways; the second track is listed first after the
+        // first update swaps their order, so a per-track greedy choice would take the wrong one.
+        let at = |t: f64| [(-2.0 + 0.6 * t, 0.0), (2.0 - 0.6 * t, 0.45)];
+        let mut ids = None;
+        for k in 0..70 {
+            let t = f64::from(k) * 0.1;
+            let seen: Vec<Cluster> = at(t)
+                .iter()
+                .map(|&centre| Cluster {
+                    centre,
+                    radius_m: 0.15,
+                })
+                .collect();
+            tracker.update(t, &seen, &p);
+            let by_side = |y: f64| {
+                tracker
+                    .tracks()
+                    .iter()
+                    .find(|tr| (tr.position.1 - y).abs() < 0.2)
+                    .map(|tr| (tr.id, tr.velocity.0))
+            };
+            let (a, b) = (by_side(0.0).expect("first"), by_side(0.45).expect("second"));
+            assert_eq!(tracker.tracks().len(), 2, "t = {t}");
+            if k >= 5 {
+                assert!(a.1 > 0.3 && b.1 < -0.3, "t = {t}: velocities {a:?} {b:?}");
+            }
+            let now = (a.0, b.0);
+            assert_eq!(*ids.get_or_insert(now), now, "t = {t}: tracks swapped");
+        }
+    }
+
+    #[test]
+    fn a_person_behind_a_full_circle_laser_is_one_cluster() {
+        let p = TrackerParams::default();
+        let n = 360;
+        let mut s = LaserScan {
+            angle_min_rad: -std::f32::consts::PI,
+            angle_increment_rad: std::f32::consts::TAU / n as f32,
+            range_min_m: 0.05,
+            range_max_m: 8.0,
+            ..Default::default()
+        };
+        // Something 1 m behind, seen by the beams round ±180°.
+        for i in 0..n {
+            let a = -std::f64::consts::PI + std::f64::consts::TAU * i as f64 / n as f64;
+            let behind = std::f64::consts::PI - a.abs() < 0.2;
+            let _ = s.ranges_m.push(if behind { 1.0 } else { 9.0 });
+        }
+        let found = clusters(&s, Pose2D::default(), |_, _| f64::INFINITY, &p);
+        assert_eq!(found.len(), 1, "{found:?}");
+        assert!((found[0].centre.0 + 1.0).abs() < 0.05, "{found:?}");
     }
 
     #[test]

@@ -279,7 +279,10 @@ impl ContactMonitor {
                 let d = (centre.x_m - c.centre.x_m).hypot(centre.y_m - c.centre.y_m) - c.radius_m;
                 (d, Some(k))
             })
-            .fold((f64::INFINITY, None), |best, x| if x.0 < best.0 { x } else { best });
+            .fold(
+                (f64::INFINITY, None),
+                |best, x| if x.0 < best.0 { x } else { best },
+            );
         let dyn_moving = nearest.is_some_and(|k| {
             let v = dynamic[k].velocity;
             v.0 != 0.0 || v.1 != 0.0

@@ -337,7 +337,10 @@ fn drive(
     let log = std::fs::File::create(dir.join(format!("up-{tag}.log")))?;
     let mut command = Command::new(std::env::current_exe()?);
     if options.keep.is_some() {
-        command.arg("up").arg("--plot").arg(dir.join(format!("plot-{tag}.png")));
+        command
+            .arg("up")
+            .arg("--plot")
+            .arg(dir.join(format!("plot-{tag}.png")));
     } else {
         command.arg("up");
     }

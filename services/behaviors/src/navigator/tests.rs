@@ -23,6 +23,7 @@ fn drive(
             pose,
             points: &visible,
             tracks: &[],
+            people: &[],
         });
         let Twist2D { v_mps, omega_radps } = out.twist;
         assert!(
@@ -165,12 +166,14 @@ fn a_crossing_mover_is_not_a_blockage() {
         pose: Pose2D::default(),
         points: &points,
         tracks: &[mover],
+        people: &[],
     });
     let later = nav.step(&Inputs {
         now_s: 1.0,
         pose: Pose2D::default(),
         points: &points,
         tracks: &[mover],
+        people: &[],
     });
     assert_eq!(out.state, BehaviorState::Running);
     assert_eq!(later.state, BehaviorState::Running);
@@ -202,6 +205,7 @@ fn back_off_seeing(nav: &mut Navigator, front: &[(f64, f64)]) -> f64 {
             pose,
             points: front,
             tracks: &[],
+            people: &[],
         });
         if out.state == BehaviorState::Succeeded {
             return pose.x_m;
@@ -252,6 +256,7 @@ fn a_pose_goal_ends_aligned() {
             pose,
             points: &[],
             tracks: &[],
+            people: &[],
         });
         if out.state == BehaviorState::Succeeded {
             last = Some(pose);
@@ -287,6 +292,7 @@ fn closest_to_a_walker(start: Pose2D, x0: f64, y0: f64, speed: f64, steps: u32) 
             pose,
             points: &[],
             tracks: &[mover],
+            people: &[],
         });
         pose.theta_rad += out.twist.omega_radps * 0.05;
         pose.x_m += out.twist.v_mps * pose.theta_rad.cos() * 0.05;
@@ -360,7 +366,7 @@ mod properties {
                 .collect();
             let mut pose = Pose2D { x_m: x, y_m: y, theta_rad: th };
             for k in 0..40 {
-                let out = nav.step(&Inputs { now_s: k as f64 * p.dt_s, pose, points: &pts, tracks: &tracks });
+                let out = nav.step(&Inputs { now_s: k as f64 * p.dt_s, pose, points: &pts, tracks: &tracks , people: &[]});
                 let t = out.twist;
                 prop_assert!(t.v_mps.is_finite() && t.omega_radps.is_finite());
                 prop_assert!(t.v_mps <= p.limits.max_speed_mps + 1e-9 && t.v_mps >= -0.1 - 1e-9);
@@ -372,4 +378,112 @@ mod properties {
             }
         }
     }
+}
+
+/// A walker on a lane across the robot's path at `speed`, turning round `turn_at` seconds
+/// into its walk (possibly right in front of the robot), `phase` seconds on at t = 0.
+fn walker_at(t: f64, speed: f64, phase: f64, turn_at: f64) -> ((f64, f64), (f64, f64)) {
+    let s = t + phase;
+    let (y, vy) = if s < turn_at {
+        (-2.0 + speed * s, speed)
+    } else {
+        (-2.0 + speed * turn_at - speed * (s - turn_at), -speed)
+    };
+    ((2.5, y), (0.0, vy))
+}
+
+#[test]
+fn a_walker_that_turns_round_in_the_robots_way_only_ever_meets_it_standing() {
+    // Passive safety over many timings: the walker crosses the path 2.5 m ahead at 0.6 m/s and
+    // turns round at various points; it is blind, so it may walk into the robot, but only
+    // while the robot stands. The robot knows where the walker is (as the tracker would) and
+    // its velocity only as it was before the turn: the turn itself is not foreseen.
+    let p = NavParams::default();
+    let mut reached = 0;
+    for case in 0..48 {
+        let phase = f64::from(case % 8) * 0.5;
+        let turn_at = 2.5 + f64::from(case / 8) * 0.4;
+        let mut nav = Navigator::new(p);
+        nav.set_task(Some(follow((6.0, 0.0))));
+        nav.set_path(1, &[(0.0, 0.0), (6.0, 0.0)]);
+        let mut pose = Pose2D::default();
+        let mut v_now: f64 = 0.0;
+        for k in 0..400 {
+            let t = f64::from(k) * p.dt_s;
+            let (c, v) = walker_at(t, 0.6, phase, turn_at);
+            // The tracked velocity lags the turn by 0.3 s.
+            let (_, v_seen) = walker_at((t - 0.3).max(0.0), 0.6, phase, turn_at);
+            let disc = MovingDisc {
+                position: c,
+                velocity: v_seen,
+                radius_m: 0.15,
+            };
+            // The laser sees the near side of the walker's body (radius 0.25).
+            let points: Vec<(f64, f64)> = (0..12)
+                .map(|i| {
+                    let a = std::f64::consts::TAU * f64::from(i) / 12.0;
+                    (c.0 + 0.25 * a.cos(), c.1 + 0.25 * a.sin())
+                })
+                .collect();
+            let out = nav.step(&Inputs {
+                now_s: t,
+                pose,
+                points: &points,
+                tracks: &[disc],
+                people: &[disc],
+            });
+            let gap = dist(c, (pose.x_m, pose.y_m)) - 0.25 - p.radius_m;
+            assert!(
+                gap > 0.0 || v_now.abs() <= STANDING_MPS + 1e-9,
+                "case {case}: contact at t = {t:.2} with the robot at {v_now:.3} m/s (walker {v:?})"
+            );
+            if out.state == BehaviorState::Succeeded {
+                reached += 1;
+                break;
+            }
+            // The base follows the command within its braking limit.
+            let dv = p.limits.max_decel_mps2 * p.dt_s;
+            v_now += (out.twist.v_mps - v_now).clamp(-dv, dv);
+            pose.theta_rad += out.twist.omega_radps * p.dt_s;
+            pose.x_m += v_now * pose.theta_rad.cos() * p.dt_s;
+            pose.y_m += v_now * pose.theta_rad.sin() * p.dt_s;
+        }
+    }
+    assert!(reached >= 40, "the robot got past in {reached} of 48");
+}
+
+#[test]
+fn passive_safety_slows_the_robot_near_people_and_not_far_from_them() {
+    let p = NavParams::default();
+    let mut nav = Navigator::new(p);
+    let fast = Twist2D {
+        v_mps: 0.6,
+        omega_radps: 0.0,
+    };
+    nav.last = fast;
+    let person = |x: f64| MovingDisc {
+        position: (x, 0.0),
+        velocity: (0.0, 0.0),
+        radius_m: 0.2,
+    };
+    let here = Pose2D::default();
+    assert_eq!(
+        nav.passive_limit(here, fast, &[person(3.0)]),
+        fast,
+        "far away"
+    );
+    let near = nav.passive_limit(here, fast, &[person(1.0)]);
+    assert!(near.v_mps < 0.6, "slower near a person: {near:?}");
+    // Right beside the robot it brakes as hard as it can.
+    let beside = nav.passive_limit(here, fast, &[person(0.55)]);
+    assert!(
+        (beside.v_mps - (0.6 - p.limits.max_decel_mps2 * p.dt_s)).abs() < 1e-9,
+        "{beside:?}"
+    );
+    // Behind the robot, driving away from it, is safe.
+    let behind = MovingDisc {
+        position: (-0.9, 0.0),
+        ..person(0.0)
+    };
+    assert_eq!(nav.passive_limit(here, fast, &[behind]), fast);
 }
