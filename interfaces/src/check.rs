@@ -7,8 +7,8 @@
 //! it (`Node::reject`), and carries on with the last good one.
 
 use crate::msg::{
-    HopperCommand, HopperSensors, HopperTarget, LaserScan, Odometry, Pose2D, PoseEstimate, Twist2D,
-    VelocityCommand, WheelCommand, WheelState,
+    HopperCommand, HopperSensors, HopperTarget, LaserScan, Odometry, Pose2D, PoseEstimate,
+    TrackedObstacles, Twist2D, VelocityCommand, WheelCommand, WheelState,
 };
 
 /// Farther than this from the map's origin is no pose (metres).
@@ -155,11 +155,57 @@ impl Check for LaserScan {
     }
 }
 
+impl Check for TrackedObstacles {
+    fn check(&self) -> Result<(), Implausible> {
+        let list = self
+            .obstacles
+            .as_slice()
+            .map_err(|e| Implausible(format!("obstacles: {e}")))?;
+        for (i, o) in list.iter().enumerate() {
+            let at = |what: &str| format!("obstacles[{i}].{what}");
+            finite_within(&at("x_m"), o.position.x_m, MAX_COORDINATE_M)?;
+            finite_within(&at("y_m"), o.position.y_m, MAX_COORDINATE_M)?;
+            finite_within(&at("vx_mps"), o.vx_mps, MAX_SPEED)?;
+            finite_within(&at("vy_mps"), o.vy_mps, MAX_SPEED)?;
+            if !(o.radius_m.is_finite() && (0.0..=100.0).contains(&o.radius_m)) {
+                return Err(Implausible(format!("{} = {}", at("radius_m"), o.radius_m)));
+            }
+            o.person
+                .get()
+                .map_err(|e| Implausible(format!("{}: {e}", at("person"))))?;
+        }
+        Ok(())
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::msg::WheelCommandMode;
     use crate::EnumField;
+
+    #[test]
+    fn tracked_obstacles_with_bad_numbers_or_flags_are_refused_by_name() {
+        use crate::msg::TrackedObstacle;
+        let good = TrackedObstacle {
+            radius_m: 0.2,
+            person: crate::Flag::new(true),
+            ..Default::default()
+        };
+        let mut t = TrackedObstacles {
+            obstacles: crate::Bounded::from_slice(&[good, good]).unwrap(),
+            ..Default::default()
+        };
+        assert_eq!(t.check(), Ok(()));
+        let mut bad = good;
+        bad.vy_mps = f64::INFINITY;
+        t.obstacles = crate::Bounded::from_slice(&[good, bad]).unwrap();
+        assert!(t.check().unwrap_err().0.contains("obstacles[1].vy_mps"));
+        bad = good;
+        bad.radius_m = -1.0;
+        t.obstacles = crate::Bounded::from_slice(&[bad]).unwrap();
+        assert!(t.check().unwrap_err().0.contains("obstacles[0].radius_m"));
+    }
 
     #[test]
     fn good_messages_pass_and_bad_numbers_are_named() {

@@ -243,9 +243,12 @@ impl Bumper {
 pub struct TrackedObstacle {
     /// Track identifier, stable while the track lives.
     pub track_id: u32,
+    /// Whether it moves or has moved (a person, also while pausing): the planner leaves people
+    /// out of its map.
+    pub person: Flag,
     /// Padding, always 0.
     #[serde(skip)]
-    pub reserved: u32,
+    pub reserved: [u8; 3],
     /// Position in the map frame.
     pub position: Point2D,
     /// Velocity in the map frame, m/s.
@@ -259,7 +262,7 @@ pub struct TrackedObstacle {
 /// Moving obstacles found in the laser scan (`tracked_obstacles`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/TrackedObstacles/v1")]
+#[type_name("strata/TrackedObstacles/v2")]
 #[serde(deny_unknown_fields)]
 pub struct TrackedObstacles {
     /// Stamp and sequence.
@@ -1077,6 +1080,9 @@ pub struct GroundTruth {
     /// Smallest distance between footprint and any mover (a walker) so far, metres; `f64::MAX`
     /// in a world without movers.
     pub min_mover_clearance_m: f64,
+    /// Deployment time at which the latest appearing obstacle appeared, nanoseconds (0: none
+    /// yet), for the replanning latencies in the mission summary.
+    pub appeared_ns: u64,
     /// Clearance now (same measure), metres.
     pub clearance_m: f64,
     /// Whether the footprint overlaps an obstacle now.

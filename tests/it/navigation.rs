@@ -295,6 +295,36 @@ fn a_door_blocked_on_the_way_makes_the_robot_replan_through_the_other() {
 }
 
 #[test]
+fn the_robot_drives_through_a_standard_door_and_a_gap_narrower_than_it_is_no_path() {
+    let _serial = serial();
+    // deploy/worlds/doors.toml: a 0.8 m door (0.15 m to spare each side of the 0.5 m robot),
+    // then a 0.45 m gap. The footprint alone is lethal for the planner; behaviors take the door
+    // slowly instead of refusing it.
+    let (dir, manifest) = example("robot", |t| {
+        with_goals(
+            t.replace("worlds/default.toml", "worlds/doors.toml"),
+            "[{ x_m = 6.0, y_m = 2.5 }, { x_m = 10.0, y_m = 2.5 }]",
+        )
+    });
+    let run = run_mission("nav_doors", dir, &manifest);
+    let goals = goals(&run);
+    assert_eq!(goals.len(), 2, "{}", run.summary);
+    assert_eq!(
+        goals[0]["outcome"], "succeeded",
+        "{}\n{}",
+        goals[0], run.log
+    );
+    assert!(
+        goals[0]["min_clearance_m"].as_f64().unwrap() > 0.0,
+        "{}",
+        goals[0]
+    );
+    assert_eq!(goals[1]["outcome"], "aborted", "{}", goals[1]);
+    assert_eq!(goals[1]["reason"], "no_path", "{}", goals[1]);
+    assert_eq!(run.summary["collisions"], 0, "{}", run.summary);
+}
+
+#[test]
 fn an_unreachable_goal_is_aborted_with_its_reason_and_the_mission_goes_on() {
     let _serial = serial();
     // First a goal inside the closed store room, then one back near the start.

@@ -181,6 +181,13 @@ pub struct Navigator {
 /// lags when it turns (a person pacing a lane reverses at each end).
 const MOVER_SPREAD_MPS: f64 = 0.15;
 
+/// In a tight place (a door with little to spare), the least clearance the dynamic window keeps
+/// from what the laser sees, metres: the safety margin gives way to it at [`TIGHT_SPEED_MPS`].
+pub const TIGHT_MARGIN_M: f64 = 0.03;
+
+/// The speed through a tight place, m/s.
+pub const TIGHT_SPEED_MPS: f64 = 0.15;
+
 /// At or below this speed the robot counts as standing (a contact then is the walker's), m/s.
 pub const STANDING_MPS: f64 = 0.04;
 
@@ -416,7 +423,8 @@ impl Navigator {
         let ahead = self
             .route
             .samples(q, p.blocked_lookahead_m.min(remaining), 0.1);
-        let clear_m = p.radius_m + p.safety_margin_m;
+        // A point blocks where the footprint cannot pass it even slowly.
+        let clear_m = p.radius_m + TIGHT_MARGIN_M;
         let blocking: Vec<(f64, f64)> = near
             .iter()
             .copied()
@@ -836,8 +844,11 @@ impl Navigator {
         (twist, found)
     }
 
-    /// The dynamic window towards the carrot. Returns the command and whether any admissible
-    /// command other than stopping existed.
+    /// The dynamic window towards the carrot, keeping the safety margin; where no way forward
+    /// keeps it (a tight place, such as a door with 0.15 m to spare each side), again
+    /// keeping only [`TIGHT_MARGIN_M`] at no more than [`TIGHT_SPEED_MPS`]: slow through, not
+    /// refused. Returns the command and whether any admissible command other than stopping
+    /// existed.
     fn window(
         &self,
         pose: Pose2D,
@@ -848,6 +859,36 @@ impl Navigator {
     ) -> (Twist2D, bool) {
         let p = &self.params;
         let (carrot, v_max) = self.carrot_and_speed(pose, q, remaining);
+        let roomy = self.window_keeping(pose, carrot, v_max, p.safety_margin_m, near, moving);
+        if roomy.0.v_mps > 1e-3 || p.safety_margin_m <= TIGHT_MARGIN_M {
+            return roomy;
+        }
+        let tight = self.window_keeping(
+            pose,
+            carrot,
+            v_max.min(TIGHT_SPEED_MPS),
+            TIGHT_MARGIN_M,
+            near,
+            moving,
+        );
+        if tight.0.v_mps > 1e-3 {
+            tight
+        } else {
+            roomy
+        }
+    }
+
+    /// [`Self::window`] keeping `margin_m` at no more than `v_max`.
+    fn window_keeping(
+        &self,
+        pose: Pose2D,
+        carrot: (f64, f64),
+        v_max: f64,
+        margin_m: f64,
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> (Twist2D, bool) {
+        let p = &self.params;
         let dt = p.dt_s;
         let limits = DwaLimits {
             // Forward only, capped per cycle; the window also brakes at the acceleration
@@ -864,7 +905,7 @@ impl Navigator {
             v_resolution_mps: (p.limits.max_accel_mps2 * dt / 2.0).max(0.005),
             omega_resolution_radps: (p.limits.max_yaw_accel_radps2 * dt / 4.0).max(0.01),
             horizon_s: 2.0,
-            radius_m: p.radius_m + p.safety_margin_m,
+            radius_m: p.radius_m + margin_m,
         };
         let objective = Objective::Normalised {
             alpha: 1.0,

@@ -17,7 +17,7 @@ use strata_interfaces::msg::{
     LocalMethod, LocalTrajectory, Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D,
     VelocityCommand,
 };
-use strata_interfaces::EnumField;
+use strata_interfaces::{EnumField, Flag};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
@@ -324,6 +324,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 .take(TrackedObstacles::MAX_OBSTACLES)
                 .map(|t| TrackedObstacle {
                     track_id: t.id,
+                    person: Flag::new(t.moved),
                     position: Point2D {
                         x_m: t.position.0,
                         y_m: t.position.1,

@@ -44,15 +44,20 @@ pub struct Config {
     /// The planner used when a request asks for the default: `a_star`, `nf1`, `theta_star`
     /// (any-angle) or `visibility_graph` (polygon worlds only).
     pub planner: DefaultPlanner,
-    /// Added to the robot's footprint radius for the lethal inflation, metres. Keep it at least
-    /// the behaviors' `safety_margin_m`, or paths run where the local planner will not drive.
+    /// Added to the robot's footprint radius for the lethal inflation, metres. 0 (the default)
+    /// keeps only the footprint lethal, as Nav2's inscribed radius: a passage the robot fits
+    /// through (a 0.8 m door for a 0.5 m robot) is planned through, and the clearance beyond the
+    /// footprint is a cost (`clearance_gradient_m`, `clearance_weight`) and the smoothing's
+    /// extra clearance, not a wall.
     pub inflation_margin_m: f64,
     /// Width of the clearance-cost band beyond the inflation, metres.
     pub clearance_gradient_m: f64,
     /// Weight of the clearance cost: a step next to the inflation costs `1 + weight` times its
     /// length.
     pub clearance_weight: f64,
-    /// Extra clearance the smoothed path keeps where the A* path had it, metres.
+    /// Extra clearance beyond the lethal inflation the smoothed path keeps where the A* path had
+    /// it, metres. With `inflation_margin_m` it must cover behaviors' `safety_margin_m` (`strata
+    /// check` refuses otherwise), so that paths keep the margin wherever the map leaves room.
     pub smoothing_clearance_m: f64,
     /// Add obstacles the laser observes to the costmap (cleared again by later beams).
     pub observe_obstacles: bool,
@@ -70,10 +75,10 @@ impl Default for Config {
             map: None,
             resolution_m: 0.05,
             planner: DefaultPlanner::AStar,
-            inflation_margin_m: 0.15,
+            inflation_margin_m: 0.0,
             clearance_gradient_m: 0.5,
             clearance_weight: 3.0,
-            smoothing_clearance_m: 0.1,
+            smoothing_clearance_m: 0.15,
             observe_obstacles: true,
             start_escape_m: 0.5,
             max_expansions: 4_000_000,
@@ -184,10 +189,15 @@ impl EpisodicPlanner {
         self
     }
 
-    /// How far the visibility graph grows obstacles: the lethal inflation plus one cell, as
-    /// the grid's inflation is measured between cell centres.
+    /// How far the visibility graph grows obstacles: the lethal inflation and the clearance
+    /// smoothed grid paths keep (its shortest paths graze what it grows, so it keeps their
+    /// clearance from the start), plus one cell, as the grid's inflation is measured between
+    /// cell centres.
     fn growth_m(&self) -> f64 {
-        self.robot_radius_m + self.config.inflation_margin_m + self.frame().resolution_m
+        self.robot_radius_m
+            + self.config.inflation_margin_m
+            + self.config.smoothing_clearance_m
+            + self.frame().resolution_m
     }
 
     /// The roadmap over the grown static shapes, built on first use.
@@ -276,6 +286,14 @@ impl EpisodicPlanner {
 
     /// Adds a laser scan taken from `sensor` (the laser's map-frame pose) to the costmap.
     pub fn observe(&mut self, scan: &LaserScan, sensor: Pose2D) {
+        self.observe_around(scan, sensor, &[]);
+    }
+
+    /// [`Self::observe`], leaving out of the map what the laser sees of `people` (discs
+    /// `(x, y, radius)` in the map frame, from the tracker): a person is not an obstacle to plan
+    /// round (they move on; behaviors avoid them), and one standing in a corridor would close it
+    /// for the planner. Their beams still clear the cells they cross.
+    pub fn observe_around(&mut self, scan: &LaserScan, sensor: Pose2D, people: &[(f64, f64, f64)]) {
         let Ok(ranges) = scan.ranges_m.as_slice() else {
             return;
         };
@@ -291,12 +309,21 @@ impl EpisodicPlanner {
                 + f64::from(scan.angle_min_rad)
                 + f64::from(scan.angle_increment_rad) * i as f64;
             let end = (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin());
-            changed |= self.costmap.add_beam((sensor.x_m, sensor.y_m), end, hit);
+            let on_person = people.iter().any(|&(x, y, radius)| {
+                (end.0 - x).hypot(end.1 - y) <= radius + Self::PERSON_BERTH_M
+            });
+            changed |= self
+                .costmap
+                .add_beam((sensor.x_m, sensor.y_m), end, hit && !on_person);
         }
         if changed || self.costmap.n_observed() != before {
             self.cache = None;
         }
     }
+
+    /// How far round a tracked person laser hits are taken for theirs, metres (the tracked
+    /// centre is their near side's, the radius short).
+    const PERSON_BERTH_M: f64 = 0.3;
 
     fn derived(&mut self) -> &Derived {
         if self.cache.is_none() {
@@ -606,12 +633,19 @@ mod tests {
 
     /// A 6 m × 3 m room (0.05 m cells) with a wall at x = 3 m and a door at y ∈ [1.0, 2.0].
     fn room() -> OccupancyGrid {
+        door_room(1.0)
+    }
+
+    /// Two rooms 6 m × 3 m in all, split at x = 3 by a 0.2 m wall with a door of `door_m`
+    /// centred at y = 1.5.
+    fn door_room(door_m: f64) -> OccupancyGrid {
         let (w, h, res) = (120usize, 60usize, 0.05);
+        let (lo, hi) = (1.5 - door_m / 2.0, 1.5 + door_m / 2.0);
         let mut blocked = vec![false; w * h];
         for r in 0..h {
             for c in 0..w {
                 let (x, y) = ((c as f64 + 0.5) * res, (r as f64 + 0.5) * res);
-                let wall = (2.9..3.1).contains(&x) && !(1.0..2.0).contains(&y);
+                let wall = (2.9..3.1).contains(&x) && !(lo..hi).contains(&y);
                 let edge = r == 0 || c == 0 || r == h - 1 || c == w - 1;
                 blocked[r * w + c] = wall || edge;
             }
@@ -681,6 +715,53 @@ mod tests {
         assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
     }
 
+    #[test]
+    fn a_standard_door_is_planned_through_and_one_narrower_than_the_robot_is_not() {
+        // A 0.8 m interior door leaves a 0.5 m robot 0.15 m each side: only the footprint is
+        // lethal, so the door is open, and the path goes through its middle.
+        let map = door_room(0.8);
+        let field = map.distance_field();
+        let mut p = EpisodicPlanner::new(Config::default(), 0.25, &map);
+        let path = p.plan(&request(1.0, 0.6, 5.0, 2.4));
+        assert_eq!(path.failure.get(), Ok(PlanFailure::None));
+        let pts = path.points.as_slice().unwrap();
+        assert_clear(&field, pts, 0.25);
+        let mut in_door = Vec::new();
+        for s in pts.windows(2) {
+            for k in 0..=50 {
+                let t = k as f64 / 50.0;
+                let (x, y) = (
+                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
+                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
+                );
+                if (2.9..3.1).contains(&x) {
+                    in_door.push(y);
+                }
+            }
+        }
+        assert!(!in_door.is_empty());
+        assert!(
+            in_door.iter().all(|y| (y - 1.5).abs() <= 0.15 + 1e-9),
+            "through the door's free middle: {in_door:?}"
+        );
+        // 0.45 m: narrower than the footprint.
+        let mut narrow = EpisodicPlanner::new(Config::default(), 0.25, &door_room(0.45));
+        assert_eq!(
+            narrow.plan(&request(1.0, 0.6, 5.0, 2.4)).failure.get(),
+            Ok(PlanFailure::NoPath)
+        );
+        // With the margin made lethal, as before, the 0.8 m door was closed.
+        let lethal_margin = Config {
+            inflation_margin_m: 0.15,
+            ..Config::default()
+        };
+        let mut old = EpisodicPlanner::new(lethal_margin, 0.25, &map);
+        assert_eq!(
+            old.plan(&request(1.0, 0.6, 5.0, 2.4)).failure.get(),
+            Ok(PlanFailure::NoPath)
+        );
+    }
+
     fn assert_clear(field: &strata_core::grid::DistanceField, pts: &[Point2D], min_m: f64) {
         for s in pts.windows(2) {
             for k in 0..=50 {
@@ -719,7 +800,8 @@ mod tests {
         assert!(pts.len() <= 5, "{pts:?}");
         assert_eq!((pts[0].x_m, pts[0].y_m), (1.0, 1.2));
         assert_eq!(pts.last().map(|q| (q.x_m, q.y_m)), Some((5.0, 1.8)));
-        // Grown by the radius, the margin and a cell: 0.45 m from the walls everywhere.
+        // Grown by the radius, the smoothing's clearance and a cell: 0.45 m from the walls
+        // everywhere.
         assert_clear(&field, pts, 0.25 + 0.15);
         assert!(
             path.length_m < 4.3 && path.length_m >= (16.0f64 + 0.36).sqrt(),
@@ -859,6 +941,13 @@ mod tests {
         for kind in kinds {
             assert_eq!(plan(&mut p, kind), Ok(PlanFailure::None), "{kind:?}");
         }
+        // The same hits on a tracked person standing in the door are left out of the map.
+        scan.ranges_m.set(&ranges).unwrap();
+        p.observe_around(&scan, sensor, &[(3.0, 1.5, 0.25)]);
+        assert_eq!(plan(&mut p, PlannerKind::AStar), Ok(PlanFailure::None));
+        // A person elsewhere does not hide them.
+        p.observe_around(&scan, sensor, &[(4.5, 0.5, 0.25)]);
+        assert_eq!(plan(&mut p, PlannerKind::AStar), Ok(PlanFailure::NoPath));
     }
 
     mod properties {

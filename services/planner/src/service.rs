@@ -6,7 +6,7 @@
 use std::time::Duration;
 
 use strata_core::grid::OccupancyGrid;
-use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN};
+use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN, TRACKED_OBSTACLES};
 use strata_interfaces::msg::{PlanFailure, PlanResponse, PlannerKind, Pose2D};
 use strata_runtime::clock::Stopwatch;
 use strata_runtime::config::FileError;
@@ -51,6 +51,8 @@ pub fn run(
     let map_pub = node.slice_publisher(MAP)?;
     let scans = node.subscriber(SCAN)?;
     let poses = node.subscriber(POSE)?;
+    let tracked = node.subscriber(TRACKED_OBSTACLES)?;
+    let mut people: Vec<(f64, f64, f64)> = Vec::new();
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.add_input(&server, None);
     exec.add_input(&scans, None);
@@ -74,9 +76,19 @@ pub fn run(
                 if let Some(p) = poses.latest_checked(&node) {
                     pose = Some(p.pose);
                 }
+                if let Some(t) = tracked.latest_checked(&node) {
+                    people = t
+                        .obstacles
+                        .as_slice()
+                        .unwrap_or_default()
+                        .iter()
+                        .filter(|o| o.person.get() == Ok(true))
+                        .map(|o| (o.position.x_m, o.position.y_m, o.radius_m))
+                        .collect();
+                }
                 if let Some(scan) = scans.latest_checked(&node) {
                     if let (true, Some(p)) = (observe, pose) {
-                        planner.observe(&scan, robot.laser_mount.in_map(p));
+                        planner.observe_around(&scan, robot.laser_mount.in_map(p), &people);
                         map_dirty = true;
                     }
                 }

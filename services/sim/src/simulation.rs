@@ -198,6 +198,8 @@ pub struct Simulation {
     encoders: Encoders,
     contact: ContactMonitor,
     appeared: Vec<bool>,
+    /// When the latest appearing obstacle appeared (deployment time, ns; 0: none yet).
+    appeared_ns: u64,
     laser: sensors::LaserConfig,
     localization: sensors::Localization,
     laser_mount: MountPose,
@@ -241,6 +243,7 @@ impl Simulation {
         let command = plant.brake();
         Self {
             appeared: vec![false; world.appearing.len()],
+            appeared_ns: 0,
             world,
             plant,
             rng: StdRng::seed_from_u64(config.seed),
@@ -335,6 +338,7 @@ impl Simulation {
         for (index, a) in self.world.appearing.iter().enumerate() {
             if !self.appeared[index] && sensors::triggered(&a.trigger, t_s, truth) {
                 self.appeared[index] = true;
+                self.appeared_ns = sim_ns;
                 sink.event(SimEvent::Appeared { index });
             }
         }
@@ -390,6 +394,7 @@ impl Simulation {
                 n_collisions_while_stopped: c.n_collisions_while_stopped,
                 min_clearance_m: c.min_clearance_m.min(f64::MAX),
                 min_mover_clearance_m: c.min_mover_clearance_m.min(f64::MAX),
+                appeared_ns: self.appeared_ns,
                 clearance_m: c.clearance_m.min(f64::MAX),
                 in_collision: Flag::new(c.in_contact),
                 watchdog_braking: Flag::new(!fresh && self.command_ns.is_some()),

@@ -187,7 +187,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
         topic("scan", "strata/LaserScan/v1", 5.0, DataLow, Box::new(scan)),
         topic(
             "tracked_obstacles",
-            "strata/TrackedObstacles/v1",
+            "strata/TrackedObstacles/v2",
             10.0,
             Data,
             Box::new(obstacles),

@@ -200,24 +200,30 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
     check_margins(manifest)
 }
 
-/// The planner must not plan closer to obstacles than behaviors will drive.
+/// The planner's paths keep behaviors' safety margin wherever the map leaves room: its lethal
+/// inflation (beyond the footprint) plus the clearance its smoothing keeps must cover the
+/// margin. Narrower passages the footprint fits through are still planned through, and
+/// behaviors take them slowly.
 fn check_margins(manifest: &Manifest) -> Result<(), FileError> {
     let find = |service: &str| manifest.processes.iter().find(|p| p.service == service);
     let (Some(planner), Some(behaviors)) = (find("planner"), find("behaviors")) else {
         return Ok(());
     };
-    let inflation = strata_planner::service::check_config(planner)?.inflation_margin_m;
+    let config = strata_planner::service::check_config(planner)?;
+    let kept = config.inflation_margin_m + config.smoothing_clearance_m;
     let margin =
         strata_behaviors::service::check_config(behaviors, &manifest.robot)?.safety_margin_m;
-    if inflation + 1e-9 < margin {
+    if kept + 1e-9 < margin {
         let mut e = FileError::new(
             &planner.config_source,
             format!(
-                "inflation_margin_m {inflation} is smaller than behaviors' safety_margin_m {margin}: \
-                 the planner would plan where behaviors refuse to drive"
+                "inflation_margin_m {} + smoothing_clearance_m {} = {kept} is smaller than \
+                 behaviors' safety_margin_m {margin}: paths would run closer to obstacles than \
+                 behaviors keep where there is room",
+                config.inflation_margin_m, config.smoothing_clearance_m
             ),
         )
-        .at_key(format!("{}.inflation_margin_m", planner.config_key));
+        .at_key(format!("{}.smoothing_clearance_m", planner.config_key));
         e.line = planner.config_line;
         return Err(e);
     }

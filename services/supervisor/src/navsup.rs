@@ -49,6 +49,8 @@ pub struct NavSupervisor {
     active: Option<Active>,
     pending: Option<(PendingRequest<PlanRequest, PlanResponse>, u32)>,
     last_status: Option<BehaviorStatus>,
+    /// When behaviors first reported the current blockage (deployment seconds).
+    blocked_since_s: Option<f64>,
     pose: Option<Pose2D>,
     last_eval_s: f64,
     /// What happened, for the summary and plot.
@@ -136,6 +138,7 @@ impl NavSupervisor {
             active: None,
             pending: None,
             last_status: None,
+            blocked_since_s: None,
             pose: None,
             last_eval_s: f64::NEG_INFINITY,
             n_goals: 0,
@@ -283,7 +286,7 @@ impl NavSupervisor {
         let _ = self.rules.planned(now_s, Some(p.length_m));
     }
 
-    fn decide(&mut self, d: Decision) {
+    fn decide(&mut self, now_s: f64, d: Decision) {
         let Some(a) = self.active.as_ref().filter(|a| !a.done) else {
             return;
         };
@@ -293,7 +296,9 @@ impl NavSupervisor {
                 let Some(start) = self.pose else {
                     return;
                 };
-                self.record.replan_asked(trigger, (start.x_m, start.y_m));
+                let reported = self.blocked_since_s.filter(|_| trigger == Trigger::Blocked);
+                self.record
+                    .replan_asked(trigger, (start.x_m, start.y_m), now_s, reported);
                 let Some(a) = self.active.as_ref() else {
                     return;
                 };
@@ -379,6 +384,13 @@ impl NavSupervisor {
                 }
             }
             if current && s.behavior.get() == Ok(BehaviorKind::FollowPath) {
+                let stamp_s = s.header.stamp_ns as f64 * 1e-9;
+                if s.state.get() == Ok(BehaviorState::Blocked) {
+                    self.blocked_since_s.get_or_insert(stamp_s);
+                } else {
+                    self.blocked_since_s = None;
+                }
+                self.record.plan_followed(s.plan_id, stamp_s);
                 self.last_status = Some(s);
             }
         }
@@ -389,6 +401,7 @@ impl NavSupervisor {
                     self.pending = None;
                     let goal_id = r.path.goal_id;
                     if r.path.failure.get() == Ok(PlanFailure::None) {
+                        self.record.replan_answered(r.path.plan_id, r.compute_us);
                         self.send(goal_id, NavigationAction::Replanned, |e| {
                             e.plan_id = r.path.plan_id;
                             e.replans = n;
@@ -398,7 +411,7 @@ impl NavSupervisor {
                         self.on_path(now_s, &r.path);
                     } else {
                         let d = self.rules.planned(now_s, None);
-                        self.decide(d);
+                        self.decide(now_s, d);
                     }
                 }
                 Ok(None) if !p.is_connected() => self.pending = None,
@@ -426,7 +439,7 @@ impl NavSupervisor {
             goal_reached: false,
         };
         let d = self.rules.evaluate(now_s, obs);
-        self.decide(d);
+        self.decide(now_s, d);
     }
 }
 

@@ -96,6 +96,44 @@ impl Reason {
     }
 }
 
+/// How long one replan took, deployment time (at time scale 1, wall time).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplanTiming {
+    /// What asked for it: `blocked`, `no_progress` or `deviation`.
+    pub trigger: String,
+    /// When the supervisor decided to replan, deployment seconds.
+    pub at_s: f64,
+    /// From an appearing obstacle's appearance (the simulator's ground truth) to behaviors'
+    /// first blockage report, ms; null when no obstacle had appeared before it.
+    pub appeared_to_report_ms: Option<f64>,
+    /// From behaviors' first blockage report to the supervisor's decision (the blockage
+    /// confirmed: behaviors' and the rules' debounce), ms.
+    pub report_to_decision_ms: Option<f64>,
+    /// The planner's compute time for the new path, ms.
+    pub compute_ms: Option<f64>,
+    /// From the decision to behaviors' first command on the new path, ms: the confirmed
+    /// blockage to the robot on its new path.
+    pub decision_to_new_path_ms: Option<f64>,
+}
+
+impl ReplanTiming {
+    fn new(trigger: Trigger, at_s: f64) -> Self {
+        Self {
+            trigger: match trigger {
+                Trigger::Blocked => "blocked",
+                Trigger::NoProgress => "no_progress",
+                Trigger::Deviation => "deviation",
+            }
+            .to_string(),
+            at_s,
+            appeared_to_report_ms: None,
+            report_to_decision_ms: None,
+            compute_ms: None,
+            decision_to_new_path_ms: None,
+        }
+    }
+}
+
 /// One goal's line in the summary.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GoalReport {
@@ -117,6 +155,9 @@ pub struct GoalReport {
     pub replans: u32,
     /// The replans the supervisor asked for, by trigger.
     pub replan_triggers: ReplanTriggers,
+    /// Each replan's latencies, in order.
+    #[serde(default)]
+    pub replan_timings: Vec<ReplanTiming>,
     /// The planners whose paths it followed, in order of first use.
     pub planners: Vec<String>,
     /// The local methods behaviors drove it with, in order of first use.
@@ -185,6 +226,9 @@ struct GoalLog {
     driven_m: f64,
     min_clearance_m: f64,
     triggers: ReplanTriggers,
+    timings: Vec<ReplanTiming>,
+    /// The replan under way: the plan it made, once answered.
+    replan_plan_id: Option<u64>,
     planners: Vec<&'static str>,
     methods: Vec<&'static str>,
 }
@@ -293,6 +337,8 @@ impl MissionRecord {
             driven_m: 0.0,
             min_clearance_m: f64::INFINITY,
             triggers: ReplanTriggers::default(),
+            timings: Vec::new(),
+            replan_plan_id: None,
             planners: Vec::new(),
             methods: Vec::new(),
         });
@@ -312,6 +358,7 @@ impl MissionRecord {
             min_clearance_m: g.min_clearance_m,
             replans,
             replan_triggers: g.triggers,
+            replan_timings: g.timings,
             planners: g.planners.iter().map(|s| s.to_string()).collect(),
             local_methods: g.methods.iter().map(|s| s.to_string()).collect(),
         });
@@ -334,6 +381,7 @@ impl MissionRecord {
             min_clearance_m: self.last_truth.map_or(f64::NAN, |t| t.clearance_m),
             replans,
             replan_triggers: ReplanTriggers::default(),
+            replan_timings: Vec::new(),
             planners: Vec::new(),
             local_methods: Vec::new(),
         });
@@ -359,14 +407,59 @@ impl MissionRecord {
     }
 
     /// A replan was asked for by `trigger`, with the robot (its estimate) at `at`.
-    pub fn replan_asked(&mut self, trigger: Trigger, at: (f64, f64)) {
+    /// A replan asked for at `now_s` with the robot at `at`; `reported_s` is when behaviors
+    /// first reported the blockage it confirms (for a blockage).
+    pub fn replan_asked(
+        &mut self,
+        trigger: Trigger,
+        at: (f64, f64),
+        now_s: f64,
+        reported_s: Option<f64>,
+    ) {
         self.track.replans.push(at);
+        let appeared_s = self
+            .last_truth
+            .map(|t| t.appeared_ns)
+            .filter(|&ns| ns > 0)
+            .map(|ns| ns as f64 * 1e-9);
         if let Some(g) = self.goal.as_mut() {
             let t = &mut g.triggers;
             match trigger {
                 Trigger::Blocked => t.blocked += 1,
                 Trigger::NoProgress => t.no_progress += 1,
                 Trigger::Deviation => t.deviation += 1,
+            }
+            let mut timing = ReplanTiming::new(trigger, now_s);
+            if let Some(r) = reported_s {
+                timing.report_to_decision_ms = Some((now_s - r) * 1e3);
+                // An obstacle that appeared during this goal, before the report.
+                timing.appeared_to_report_ms = appeared_s
+                    .filter(|&a| a >= g.started_s && a <= r)
+                    .map(|a| (r - a) * 1e3);
+            }
+            g.timings.push(timing);
+            g.replan_plan_id = None;
+        }
+    }
+
+    /// The replan under way was answered with plan `plan_id`, computed in `compute_us`.
+    pub fn replan_answered(&mut self, plan_id: u64, compute_us: u64) {
+        if let Some(g) = self.goal.as_mut() {
+            if let Some(t) = g.timings.last_mut() {
+                t.compute_ms = Some(compute_us as f64 * 1e-3);
+                g.replan_plan_id = Some(plan_id);
+            }
+        }
+    }
+
+    /// Behaviors followed plan `plan_id` in its cycle at `stamp_s`.
+    pub fn plan_followed(&mut self, plan_id: u64, stamp_s: f64) {
+        if let Some(g) = self.goal.as_mut() {
+            if g.replan_plan_id == Some(plan_id) {
+                g.replan_plan_id = None;
+                if let Some(t) = g.timings.last_mut() {
+                    t.decision_to_new_path_ms = Some((stamp_s - t.at_s) * 1e3);
+                }
             }
         }
     }
@@ -393,6 +486,7 @@ impl MissionRecord {
                     min_clearance_m: f64::NAN,
                     replans: 0,
                     replan_triggers: ReplanTriggers::default(),
+                    replan_timings: Vec::new(),
                     planners: Vec::new(),
                     local_methods: Vec::new(),
                 });
