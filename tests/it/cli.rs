@@ -97,6 +97,22 @@ fn check_rejects(text: &str, expected: &[&str]) {
 }
 
 #[test]
+fn check_refuses_a_planner_keeping_less_than_behaviors_margin_where_there_is_room() {
+    let robot = deploy_manifest("robot");
+    // Behaviors keep 0.12 m; the planner's smoothing keeps 0.15 m beyond the footprint.
+    let bad = robot.replace("safety_margin_m = 0.12", "safety_margin_m = 0.2");
+    assert_ne!(bad, robot);
+    check_rejects(
+        &bad,
+        &[
+            "bad.toml",
+            "smoothing_clearance_m",
+            "smaller than behaviors' safety_margin_m 0.2",
+        ],
+    );
+}
+
+#[test]
 fn check_refuses_bad_replanning_rules_and_the_old_place_for_them() {
     let robot = deploy_manifest("robot");
     let bad = robot.replace("nominal_speed_mps = 0.5", "nominal_speed_mps = 0.0");

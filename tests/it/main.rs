@@ -4,6 +4,7 @@ mod architecture;
 mod calibrate;
 mod chaos;
 mod cli;
+mod crowd;
 mod harness;
 mod hopper;
 mod navigation;

@@ -288,6 +288,23 @@ fn a_door_blocked_on_the_way_makes_the_robot_replan_through_the_other() {
         first["replan_triggers"]["blocked"].as_u64().unwrap() >= 1,
         "{first}"
     );
+    // Its latencies are in the summary: the obstacle's appearance to the report, the report
+    // to the confirmed decision, the compute, and the decision to the robot on its new path.
+    let timings = first["replan_timings"].as_array().expect("replan_timings");
+    let blocked = timings
+        .iter()
+        .find(|t| t["trigger"] == "blocked")
+        .unwrap_or_else(|| panic!("no blocked replan timed: {first}"));
+    let ms = |key: &str| {
+        blocked[key]
+            .as_f64()
+            .unwrap_or_else(|| panic!("{key} missing: {blocked}"))
+    };
+    assert!(ms("appeared_to_report_ms") > 0.0, "{blocked}");
+    assert!(ms("report_to_decision_ms") >= 0.0, "{blocked}");
+    assert!(ms("compute_ms") > 0.0, "{blocked}");
+    let to_path = ms("decision_to_new_path_ms");
+    assert!(to_path > 0.0 && to_path < 2000.0, "{blocked}");
     assert_every_goal_used(&run, "planners", "a_star");
     assert_every_goal_used(&run, "local_methods", "dwa");
     // Through door B, the detour is far longer than the 12 m straight through door A.

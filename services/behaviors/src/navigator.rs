@@ -442,10 +442,17 @@ impl Navigator {
         let swept = sweep(&moving, p.sweep_s);
         // The window avoids both where movers will be along each arc and where they will be
         // soon (standing discs): it must not stop in a mover's way either.
+        // A standing disc the robot is already in says nothing about where to go (it cannot
+        // help being there): left out, or it would freeze the robot in a walker's lane, where
+        // the walker then runs into it. Getting out of the way is the escape's.
         let avoid: Vec<MovingDisc> = moving
             .iter()
             .copied()
-            .chain(sweep(&moving, p.sweep_s * 0.75))
+            .chain(
+                sweep(&moving, p.sweep_s * 0.75)
+                    .into_iter()
+                    .filter(|d| dist(d.position, here) > d.radius_m + p.radius_m + p.safety_margin_m),
+            )
             .collect();
         let threatened = swept
             .iter()
@@ -629,12 +636,24 @@ impl Navigator {
     /// trusting its tracked velocity). Otherwise the speed is lowered, on the same heading
     /// change, until it is kept; when no speed is, the robot brakes as hard as it can.
     pub fn passive_limit(&self, pose: Pose2D, twist: Twist2D, people: &[MovingDisc]) -> Twist2D {
-        if people.is_empty() || self.passively_safe(pose, twist.v_mps, people) {
+        self.passive_limit_from(self.last, pose, twist, people)
+    }
+
+    /// [`Self::passive_limit`] for a robot whose last command was `last` (the car's, which
+    /// this navigator does not drive).
+    pub fn passive_limit_from(
+        &self,
+        last: Twist2D,
+        pose: Pose2D,
+        twist: Twist2D,
+        people: &[MovingDisc],
+    ) -> Twist2D {
+        if people.is_empty() || self.passively_safe(last, pose, twist.v_mps, people) {
             return twist;
         }
         for k in (0..8).rev() {
             let v = twist.v_mps * f64::from(k) / 8.0;
-            if self.passively_safe(pose, v, people) {
+            if self.passively_safe(last, pose, v, people) {
                 return Twist2D {
                     v_mps: v,
                     omega_radps: twist.omega_radps,
@@ -644,10 +663,10 @@ impl Navigator {
         let p = &self.params;
         let brake = p.limits.max_decel_mps2 * p.dt_s;
         Twist2D {
-            v_mps: if self.last.v_mps > 0.0 {
-                (self.last.v_mps - brake).max(0.0)
+            v_mps: if last.v_mps > 0.0 {
+                (last.v_mps - brake).max(0.0)
             } else {
-                (self.last.v_mps + brake).min(0.0)
+                (last.v_mps + brake).min(0.0)
             },
             omega_radps: twist.omega_radps,
         }
@@ -656,14 +675,14 @@ impl Navigator {
     /// Whether speed `v` (from the current speed, held one cycle, then braked) is passively safe
     /// from `people` (see [`Self::passive_limit`]). The arc's curvature is the last command's,
     /// and a circle turning in place sweeps nothing.
-    fn passively_safe(&self, pose: Pose2D, v: f64, people: &[MovingDisc]) -> bool {
+    fn passively_safe(&self, last: Twist2D, pose: Pose2D, v: f64, people: &[MovingDisc]) -> bool {
         let p = &self.params;
         // Plan with 80 % of the braking limit: the wheels' loop lags the command.
         let decel = 0.8 * p.limits.max_decel_mps2;
         // The speed held over the next cycle is at least what the robot has now (it cannot shed
         // more than one cycle's braking).
-        let start = if v.abs() < self.last.v_mps.abs() {
-            let floor = (self.last.v_mps.abs() - p.limits.max_decel_mps2 * p.dt_s).max(0.0);
+        let start = if v.abs() < last.v_mps.abs() {
+            let floor = (last.v_mps.abs() - p.limits.max_decel_mps2 * p.dt_s).max(0.0);
             v.abs().max(floor)
         } else {
             v.abs()
@@ -674,10 +693,10 @@ impl Navigator {
         let direction = if v != 0.0 {
             v.signum()
         } else {
-            self.last.v_mps.signum()
+            last.v_mps.signum()
         };
-        let kappa = if self.last.v_mps.abs() > 1e-3 {
-            (self.last.omega_radps / self.last.v_mps.abs()).clamp(-10.0, 10.0)
+        let kappa = if last.v_mps.abs() > 1e-3 {
+            (last.omega_radps / last.v_mps.abs()).clamp(-10.0, 10.0)
         } else {
             0.0
         };

@@ -256,6 +256,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     let cmd_vel = node.publisher(CMD_VEL)?;
     let car_cmd = node.publisher(CAR_CMD)?;
     let is_car = config.drive == Drive::Car;
+    let mut last_car_speed = 0.0;
     let mut car_nav = CarNavigator::new(
         config.car.axle_distance_m,
         robot.footprint_radius_m,
@@ -410,7 +411,25 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 })
                 .collect();
             let tolerance = task.map_or(config.default_tolerance_m, |t| t.tolerance_m);
-            let car = car_nav.step(now_s, here3, &obstacles, &points, tolerance.max(0.15));
+            let mut car = car_nav.step(now_s, here3, &obstacles, &points, tolerance.max(0.15));
+            // Passive safety as for the differential drive: the car's braking path is taken
+            // as straight (short at its speeds).
+            let limited = nav.passive_limit_from(
+                Twist2D {
+                    v_mps: last_car_speed,
+                    omega_radps: 0.0,
+                },
+                here,
+                Twist2D {
+                    v_mps: car.speed_mps,
+                    omega_radps: 0.0,
+                },
+                &people,
+            );
+            if limited.v_mps.abs() < car.speed_mps.abs() {
+                car.speed_mps = limited.v_mps;
+            }
+            last_car_speed = car.speed_mps;
             let _ = car_cmd.publish(CarCommand {
                 speed_mps: car.speed_mps,
                 steering_rate_radps: car.steering_rate_radps,

@@ -171,7 +171,11 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             temp.0.clone()
         }
     };
-    let worlds: Vec<CrowdWorld> = (options.first..options.first + options.runs)
+    let end = options
+        .first
+        .checked_add(options.runs)
+        .context("--first + --runs is too large")?;
+    let worlds: Vec<CrowdWorld> = (options.first..end)
         .map(|k| {
             let mix = options
                 .mix
@@ -366,6 +370,15 @@ fn drive(
         if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
             let _ = child.kill();
             let _ = child.wait();
+            // Its processes die with it (PR_SET_PDEATHSIG); what they left in shared memory
+            // goes here.
+            if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(&prefix) {
+                wait_until(Duration::from_secs(2), || {
+                    strata_runtime::iox::alive_nodes(&iox).is_empty().then_some(())
+                });
+                strata_runtime::iox::cleanup_dead_nodes(&iox);
+                let _ = strata_runtime::iox::remove_all(&iox);
+            }
         }
     }
     let text = std::fs::read_to_string(dir.join(format!("summary-{tag}.json"))).unwrap_or_default();
@@ -506,5 +519,43 @@ impl TempDir {
 impl Drop for TempDir {
     fn drop(&mut self) {
         let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_base_manifest_gets_the_world_route_and_prefix_and_loses_its_bridge() {
+        let deploy = std::fs::canonicalize(concat!(env!("CARGO_MANIFEST_DIR"), "/../../deploy"))
+            .expect("deploy folder");
+        let base = std::fs::read_to_string(deploy.join("robot.toml")).expect("robot.toml");
+        let w = crowd::generate(1, 3, Mix::Fast);
+        let world = Path::new("/tmp/some-world.toml");
+        let text = manifest_for(&base, &deploy, world, &w, "scrowd_t_", 3.0).expect("edited");
+        let m = strata_runtime::Manifest::from_str(&deploy.join("crowd.toml"), &text)
+            .unwrap_or_else(|e| panic!("{e}\n{text}"));
+        assert_eq!((m.prefix.as_str(), m.time_scale), ("scrowd_t_", 3.0));
+        assert!(m.processes.iter().all(|p| p.service != "bridge"));
+        let config = |service: &str| {
+            &m.processes
+                .iter()
+                .find(|p| p.service == service)
+                .unwrap_or_else(|| panic!("{service}"))
+                .config
+        };
+        let sim = config("sim");
+        assert_eq!(sim["world"].as_str(), Some("/tmp/some-world.toml"));
+        assert_eq!(sim["start_x_m"].as_float(), Some(w.start[0]));
+        assert_eq!(config("planner")["map"].as_str(), Some("/tmp/some-world.toml"));
+        assert_eq!(config("behaviors")["map"].as_str(), Some("/tmp/some-world.toml"));
+        let goals = config("executive")["goals"].as_array().expect("goals");
+        assert_eq!(goals.len(), 1);
+        assert_eq!(goals[0]["x_m"].as_float(), Some(w.goal[0]));
+        // motion's config file, relative in the base manifest, is found from anywhere.
+        let motion = m.processes.iter().find(|p| p.service == "motion").unwrap();
+        assert!(motion.config_source.is_absolute(), "{:?}", motion.config_source);
+        assert!(motion.config_source.exists());
     }
 }
