@@ -15,13 +15,22 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
         "/../../deploy/robot.toml"
     ))
     .expect("deploy/robot.toml");
-    // Worlds 1, 11, 13 and 15 of seed 1: fast walkers (0.4–0.6 m/s), a corridor and three
-    // halls of five or six, where walkers come within reach of the robot and some walk into it.
+    // Worlds 1, 15, 19 and 77 of seed 1: fast walkers (0.4–0.6 m/s), a corridor with three and
+    // halls with five or six, where walkers come within reach of the robot and walk into it.
     let mut runs = Vec::new();
-    for first in [1, 11, 13, 15] {
+    for first in [1, 15, 19, 77] {
         let out = dir.0.join(format!("crowd-{first}.json"));
         let mut child = Command::new(STRATA)
-            .args(["bench", "crowd", "--seed", "1", "--runs", "1", "--no-baseline", "--json"])
+            .args([
+                "bench",
+                "crowd",
+                "--seed",
+                "1",
+                "--runs",
+                "1",
+                "--no-baseline",
+                "--json",
+            ])
             .args(["--first", &first.to_string(), "--time-scale", "3"])
             .arg("--manifest")
             .arg(&manifest)
@@ -46,7 +55,10 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
         runs.push(report["runs"][0].clone());
     }
     for r in &runs {
-        assert_eq!(r["collisions_moving"], 0, "a collision with the robot moving: {r}");
+        assert_eq!(
+            r["collisions_moving"], 0,
+            "a collision with the robot moving: {r}"
+        );
     }
     let succeeded = runs.iter().filter(|r| r["success"] == true).count();
     assert!(succeeded >= 3, "{succeeded} of 4 succeeded: {runs:?}");
@@ -54,7 +66,11 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
     // footprint in at least two worlds.
     let close = runs
         .iter()
-        .filter(|r| r["min_walker_clearance_m"].as_f64().is_some_and(|c| c < 0.5))
+        .filter(|r| {
+            r["min_walker_clearance_m"]
+                .as_f64()
+                .is_some_and(|c| c < 0.5)
+        })
         .count();
     assert!(close >= 2, "{runs:?}");
 }

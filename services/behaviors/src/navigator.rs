@@ -445,15 +445,14 @@ impl Navigator {
         // A standing disc the robot is already in says nothing about where to go (it cannot
         // help being there): left out, or it would freeze the robot in a walker's lane, where
         // the walker then runs into it. Getting out of the way is the escape's.
-        let avoid: Vec<MovingDisc> = moving
-            .iter()
-            .copied()
-            .chain(
-                sweep(&moving, p.sweep_s * 0.75)
-                    .into_iter()
-                    .filter(|d| dist(d.position, here) > d.radius_m + p.radius_m + p.safety_margin_m),
-            )
-            .collect();
+        let avoid: Vec<MovingDisc> =
+            moving
+                .iter()
+                .copied()
+                .chain(sweep(&moving, p.sweep_s * 0.75).into_iter().filter(|d| {
+                    dist(d.position, here) > d.radius_m + p.radius_m + p.safety_margin_m
+                }))
+                .collect();
         let threatened = swept
             .iter()
             .any(|d| dist(d.position, here) < d.radius_m + p.radius_m + p.safety_margin_m / 2.0);

@@ -374,7 +374,9 @@ fn drive(
             // goes here.
             if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(&prefix) {
                 wait_until(Duration::from_secs(2), || {
-                    strata_runtime::iox::alive_nodes(&iox).is_empty().then_some(())
+                    strata_runtime::iox::alive_nodes(&iox)
+                        .is_empty()
+                        .then_some(())
                 });
                 strata_runtime::iox::cleanup_dead_nodes(&iox);
                 let _ = strata_runtime::iox::remove_all(&iox);
@@ -548,14 +550,24 @@ mod tests {
         let sim = config("sim");
         assert_eq!(sim["world"].as_str(), Some("/tmp/some-world.toml"));
         assert_eq!(sim["start_x_m"].as_float(), Some(w.start[0]));
-        assert_eq!(config("planner")["map"].as_str(), Some("/tmp/some-world.toml"));
-        assert_eq!(config("behaviors")["map"].as_str(), Some("/tmp/some-world.toml"));
+        assert_eq!(
+            config("planner")["map"].as_str(),
+            Some("/tmp/some-world.toml")
+        );
+        assert_eq!(
+            config("behaviors")["map"].as_str(),
+            Some("/tmp/some-world.toml")
+        );
         let goals = config("executive")["goals"].as_array().expect("goals");
         assert_eq!(goals.len(), 1);
         assert_eq!(goals[0]["x_m"].as_float(), Some(w.goal[0]));
         // motion's config file, relative in the base manifest, is found from anywhere.
         let motion = m.processes.iter().find(|p| p.service == "motion").unwrap();
-        assert!(motion.config_source.is_absolute(), "{:?}", motion.config_source);
+        assert!(
+            motion.config_source.is_absolute(),
+            "{:?}",
+            motion.config_source
+        );
         assert!(motion.config_source.exists());
     }
 }

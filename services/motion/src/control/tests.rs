@@ -99,7 +99,7 @@ fn a_hold_bumper_stops_while_pressed_and_for_the_hold_time_then_drives_again() {
     config.protective_stop.enabled = false;
     let mut c = MotionController::new(&config, &RobotDescription::example());
     let mut now = 0;
-    let mut drive = |c: &mut MotionController, ms: u64, now: &mut u64| {
+    let drive = |c: &mut MotionController, ms: u64, now: &mut u64| {
         let mut events = Vec::new();
         for _ in 0..ms / 5 {
             *now += 5 * MS;
