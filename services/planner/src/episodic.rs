@@ -690,16 +690,7 @@ mod tests {
         assert!(pts.len() < 30, "smoothed: {} points", pts.len());
         // Every segment stays out of the lethal inflation.
         let field = map.distance_field();
-        for s in pts.windows(2) {
-            for k in 0..=50 {
-                let t = k as f64 / 50.0;
-                let (x, y) = (
-                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
-                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
-                );
-                assert!(field.distance(x, y) >= 0.25, "({x:.2}, {y:.2}) too close");
-            }
-        }
+        assert_clear(&field, pts, 0.25);
         assert!((path.length_m - 4.0).abs() < 0.2, "{}", path.length_m);
         // NF1 finds a path too.
         let mut req = request(1.0, 1.5, 5.0, 1.5);
@@ -726,19 +717,11 @@ mod tests {
         assert_eq!(path.failure.get(), Ok(PlanFailure::None));
         let pts = path.points.as_slice().unwrap();
         assert_clear(&field, pts, 0.25);
-        let mut in_door = Vec::new();
-        for s in pts.windows(2) {
-            for k in 0..=50 {
-                let t = k as f64 / 50.0;
-                let (x, y) = (
-                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
-                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
-                );
-                if (2.9..3.1).contains(&x) {
-                    in_door.push(y);
-                }
-            }
-        }
+        let in_door: Vec<f64> = along(pts)
+            .into_iter()
+            .filter(|(x, _)| (2.9..3.1).contains(x))
+            .map(|(_, y)| y)
+            .collect();
         assert!(!in_door.is_empty());
         assert!(
             in_door.iter().all(|y| (y - 1.5).abs() <= 0.15 + 1e-9),
@@ -762,16 +745,24 @@ mod tests {
         );
     }
 
+    /// Points every fiftieth of each segment of a path.
+    fn along(pts: &[Point2D]) -> Vec<(f64, f64)> {
+        pts.windows(2)
+            .flat_map(|s| {
+                (0..=50).map(move |k| {
+                    let t = f64::from(k) / 50.0;
+                    (
+                        s[0].x_m + (s[1].x_m - s[0].x_m) * t,
+                        s[0].y_m + (s[1].y_m - s[0].y_m) * t,
+                    )
+                })
+            })
+            .collect()
+    }
+
     fn assert_clear(field: &strata_core::grid::DistanceField, pts: &[Point2D], min_m: f64) {
-        for s in pts.windows(2) {
-            for k in 0..=50 {
-                let t = f64::from(k) / 50.0;
-                let (x, y) = (
-                    s[0].x_m + (s[1].x_m - s[0].x_m) * t,
-                    s[0].y_m + (s[1].y_m - s[0].y_m) * t,
-                );
-                assert!(field.distance(x, y) >= min_m, "({x:.2}, {y:.2}) too close");
-            }
+        for (x, y) in along(pts) {
+            assert!(field.distance(x, y) >= min_m, "({x:.2}, {y:.2}) too close");
         }
     }
 
