@@ -379,26 +379,16 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             let _ = cmd_vel.publish(VelocityCommand::default());
             return Flow::Continue;
         };
-        let tracks: Vec<MovingDisc> = tracker
-            .tracks()
-            .iter()
-            .filter(|t| t.n_updates >= 3)
-            .map(|t| MovingDisc {
-                position: t.position,
-                velocity: t.velocity,
-                radius_m: t.radius_m,
-            })
-            .collect();
-        let people: Vec<MovingDisc> = tracker
-            .tracks()
-            .iter()
-            .filter(|t| t.moved)
-            .map(|t| MovingDisc {
-                position: t.position,
-                velocity: t.velocity,
-                radius_m: t.radius_m,
-            })
-            .collect();
+        let discs = |keep: fn(&crate::tracker::Track) -> bool| -> Vec<MovingDisc> {
+            tracker
+                .tracks()
+                .iter()
+                .filter(|t| keep(t))
+                .map(|t| t.disc())
+                .collect()
+        };
+        let tracks = discs(|t| t.n_updates >= 3);
+        let people = discs(|t| t.moved);
         let out = if is_car {
             let here3 = (here.x_m, here.y_m, here.theta_rad);
             let obstacles: Vec<CarObstacle> = tracks

@@ -72,6 +72,17 @@ pub struct Track {
     pub moved: bool,
 }
 
+impl Track {
+    /// The track as a disc moving at its velocity, for prediction.
+    pub fn disc(&self) -> crate::dwa::MovingDisc {
+        crate::dwa::MovingDisc {
+            position: self.position,
+            velocity: self.velocity,
+            radius_m: self.radius_m,
+        }
+    }
+}
+
 /// Clusters of the scan's points that `static_distance` does not explain.
 pub fn clusters(
     scan: &LaserScan,

@@ -303,7 +303,8 @@ impl ContactMonitor {
             // A round footprint turning in place sweeps nothing: only its speed counts.
             let robot_still = twist.v_mps.abs() <= Self::MOVING_MPS;
             let dynamic_hit = dyn_d <= static_d;
-            if robot_still && dynamic_hit && dyn_moving {
+            let walked_into = robot_still && dynamic_hit && dyn_moving;
+            if walked_into {
                 self.n_collisions_while_stopped += 1;
             } else {
                 self.n_collisions += 1;
@@ -312,7 +313,7 @@ impl ContactMonitor {
             contact = Some(Contact {
                 robot: pose,
                 speed_mps: twist.v_mps,
-                robot_moving: !(robot_still && dynamic_hit && dyn_moving),
+                robot_moving: !walked_into,
                 mover: hit.filter(|&k| k < world.movers.len()),
                 obstacle: hit.map(|k| dynamic[k]),
             });

@@ -373,13 +373,7 @@ fn drive(
             // Its processes die with it (PR_SET_PDEATHSIG); what they left in shared memory
             // goes here.
             if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(&prefix) {
-                wait_until(Duration::from_secs(2), || {
-                    strata_runtime::iox::alive_nodes(&iox)
-                        .is_empty()
-                        .then_some(())
-                });
-                strata_runtime::iox::cleanup_dead_nodes(&iox);
-                let _ = strata_runtime::iox::remove_all(&iox);
+                crate::child::clean_up(&iox);
             }
         }
     }

@@ -92,12 +92,18 @@ impl Drop for Running {
             let _ = self.child.kill();
             let _ = self.child.wait();
         }
-        wait_until(Duration::from_secs(2), || {
-            iox::alive_nodes(&self.iox).is_empty().then_some(())
-        });
-        iox::cleanup_dead_nodes(&self.iox);
-        let _ = iox::remove_all(&self.iox);
+        clean_up(&self.iox);
     }
+}
+
+/// What a deployment that ended (or was killed) left in shared memory, removed: its processes
+/// get 2 s to go (they die with their supervisor), then dead nodes and the root folder go.
+pub fn clean_up(iox: &IoxConfig) {
+    wait_until(Duration::from_secs(2), || {
+        iox::alive_nodes(iox).is_empty().then_some(())
+    });
+    iox::cleanup_dead_nodes(iox);
+    let _ = iox::remove_all(iox);
 }
 
 /// Starts `strata up <manifest>` with its output in `dir`; `prefix` must be the manifest's.
