@@ -487,3 +487,74 @@ fn passive_safety_slows_the_robot_near_people_and_not_far_from_them() {
     };
     assert_eq!(nav.passive_limit(here, fast, &[behind]), fast);
 }
+
+#[test]
+fn only_a_scan_that_covers_the_back_sees_behind() {
+    use std::f64::consts::PI;
+    let full = 2.0 * PI / 480.0;
+    assert!(scan_sees_behind(-PI, full, 480, 0.0), "360° lidar");
+    // A front laser of 270° or 180° does not.
+    let wide = 1.5 * PI / 359.0;
+    assert!(!scan_sees_behind(-0.75 * PI, wide, 360, 0.0));
+    assert!(!scan_sees_behind(-0.5 * PI, PI / 180.0, 181, 0.0));
+    // Mounted facing backwards, a 180° laser does.
+    assert!(scan_sees_behind(-0.5 * PI, PI / 180.0, 181, PI));
+    // Nonsense geometry sees nothing.
+    assert!(!scan_sees_behind(-PI, f64::NAN, 480, 0.0));
+    assert!(!scan_sees_behind(-PI, full, 1, 0.0));
+}
+
+/// In a corridor too narrow to step aside, someone walks straight at the standing robot: with a
+/// laser that sees behind, it backs out of their way, still facing it; without, it never
+/// reverses (it turns round to flee, and keeps less room).
+#[test]
+fn seeing_behind_it_backs_out_of_a_walkers_way() {
+    let walls: Vec<(f64, f64)> = (-60..=60)
+        .flat_map(|i| {
+            let x = f64::from(i) * 0.05;
+            [(x, 0.42), (x, -0.42)]
+        })
+        .collect();
+    let run = |sees_behind: bool| {
+        let p = NavParams::default();
+        let mut nav = Navigator::new(p);
+        nav.set_sees_behind(sees_behind);
+        nav.set_task(Some(follow((3.0, 0.0))));
+        nav.set_path(1, &[(0.0, 0.0), (3.0, 0.0)]);
+        let mut pose = Pose2D::default();
+        let (mut closest, mut least_v) = (f64::INFINITY, 0.0f64);
+        for k in 0..80 {
+            let t = f64::from(k) * p.dt_s;
+            let walker = MovingDisc {
+                position: (1.4 - 0.25 * t, 0.0),
+                velocity: (-0.25, 0.0),
+                radius_m: 0.25,
+            };
+            let out = nav.step(&Inputs {
+                now_s: t,
+                pose,
+                points: &walls,
+                tracks: &[walker],
+                people: &[walker],
+            });
+            least_v = least_v.min(out.twist.v_mps);
+            pose.theta_rad += out.twist.omega_radps * p.dt_s;
+            pose.x_m += out.twist.v_mps * pose.theta_rad.cos() * p.dt_s;
+            pose.y_m += out.twist.v_mps * pose.theta_rad.sin() * p.dt_s;
+            closest = closest.min(dist(walker.position, (pose.x_m, pose.y_m)) - 0.5);
+            assert!(
+                walls.iter().all(|&w| dist(w, (pose.x_m, pose.y_m)) > p.radius_m),
+                "into the wall at {pose:?}"
+            );
+        }
+        (closest, least_v, pose)
+    };
+    let (closest, least_v, pose) = run(true);
+    assert!(closest > 0.0, "kept clear: {closest} (at {pose:?})");
+    assert!(least_v < -0.1 && pose.x_m < -0.3, "backed: {least_v} to {pose:?}");
+    assert!(pose.theta_rad.abs() < 0.3, "still facing the way: {pose:?}");
+    // Blind behind, it must turn round first, and keeps less room.
+    let (closest_blind, least_v, _) = run(false);
+    assert!(least_v >= 0.0, "never reverses blind: {least_v}");
+    assert!(closest > closest_blind, "{closest} against {closest_blind}");
+}
