@@ -171,9 +171,6 @@ pub struct Navigator {
     /// Laser points seen while rotating in place (5 cm cells, map frame): the laser does not
     /// see behind the robot, so backing off checks against what the turn showed.
     seen_around: std::collections::BTreeSet<(i64, i64)>,
-    /// Whether the laser covers what is behind the robot (a 360° lidar): the escape may then
-    /// back out of a walker's way.
-    sees_behind: bool,
     /// VFH+'s hysteresis, when it is the local method.
     vfh: VfhSteering,
     /// Bug2's boundary walk, when it is the local method.
@@ -193,27 +190,6 @@ pub const TIGHT_SPEED_MPS: f64 = 0.15;
 
 /// At or below this speed the robot counts as standing (a contact then is the walker's), m/s.
 pub const STANDING_MPS: f64 = 0.04;
-
-/// Whether a scan of `beams` beams from `angle_min_rad` every `increment_rad`, from a laser
-/// turned `mount_theta_rad` from the robot's heading, covers the sector straight behind the
-/// robot (±30°).
-pub fn scan_sees_behind(
-    angle_min_rad: f64,
-    increment_rad: f64,
-    beams: usize,
-    mount_theta_rad: f64,
-) -> bool {
-    if beams < 2 || !(increment_rad.is_finite() && increment_rad > 0.0) {
-        return false;
-    }
-    let span = increment_rad * (beams - 1) as f64;
-    let tau = std::f64::consts::TAU;
-    let covered = |a: f64| (a - mount_theta_rad - angle_min_rad).rem_euclid(tau) <= span + 1e-9;
-    let back = std::f64::consts::PI;
-    [-0.5236, -0.25, 0.0, 0.25, 0.5236]
-        .iter()
-        .all(|&d| covered(back + d))
-}
 
 /// The discs `movers` sweep over the next `horizon_s`, as standing discs every 0.25 s, each
 /// grown by the prediction's uncertainty at its time.
@@ -253,7 +229,6 @@ impl Navigator {
             last_yaw: None,
             back_off_from: None,
             seen_around: Default::default(),
-            sees_behind: false,
             vfh: VfhSteering::new(params.radius_m, params.safety_margin_m),
             bug: Bug2Sensor::new(
                 params.radius_m + params.safety_margin_m + 0.1,
@@ -270,11 +245,6 @@ impl Navigator {
     /// The plan being followed.
     pub fn plan_id(&self) -> u64 {
         self.plan_id
-    }
-
-    /// Tells the navigator whether its laser sees behind the robot (see [`scan_sees_behind`]).
-    pub fn set_sees_behind(&mut self, sees: bool) {
-        self.sees_behind = sees;
     }
 
     /// Caps the window's starting speed at what odometry measures (plus a little), so the
@@ -588,7 +558,7 @@ impl Navigator {
     }
 
     /// Out of a moving obstacle's way: among target commands over the whole forward velocity
-    /// range (and backwards, when the laser sees behind), each reached from the current one at the acceleration limits and held, the one
+    /// range, each reached from the current one at the acceleration limits and held, the one
     /// whose simulated motion keeps the largest distance from the movers over the sweep horizon
     /// without running into a static point; the command steps towards it. (Judging only what is
     /// reachable in one cycle and held would see no way out from a standstill.)
@@ -603,14 +573,9 @@ impl Navigator {
         let step = 0.1;
         let steps = (p.sweep_s / step).ceil() as usize;
         let mut best = (f64::NEG_INFINITY, self.last);
-        // Backwards only where the laser sees what is behind: half and full reverse speed.
-        let reverse = if self.sees_behind { -2 } else { 0 };
-        for i in reverse..=4 {
-            let v_target = if i < 0 {
-                p.limits.max_reverse_speed_mps * f64::from(i) / 2.0
-            } else {
-                p.limits.max_speed_mps * f64::from(i) / 4.0
-            };
+        for i in 0..=4 {
+            // Forward only: the laser does not see behind the robot.
+            let v_target = p.limits.max_speed_mps * f64::from(i) / 4.0;
             for j in 0..=8 {
                 let w_target = p.limits.max_yaw_rate_radps * (f64::from(j) / 4.0 - 1.0);
                 let (mut q, mut v, mut w) = (pose, self.last.v_mps, self.last.omega_radps);

@@ -25,7 +25,7 @@ use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 use crate::chained::{CarNavigator, Obstacle as CarObstacle};
 use crate::dwa::MovingDisc;
 use crate::local::Avoidance;
-use crate::navigator::{scan_sees_behind, Inputs, NavParams, Navigator, Output, Task};
+use crate::navigator::{Inputs, NavParams, Navigator, Output, Task};
 use crate::tracker::{clusters, Tracker, TrackerParams};
 
 /// `[process.config]` of a behaviors process.
@@ -310,12 +310,6 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         if let (Some(scan), Some((_, p))) = (scans.latest_checked(&node), fresh) {
             let sensor = robot.laser_mount.in_map(p);
             points = scan_points(&scan, sensor);
-            nav.set_sees_behind(scan_sees_behind(
-                f64::from(scan.angle_min_rad),
-                f64::from(scan.angle_increment_rad),
-                scan.ranges_m.as_slice().map_or(0, <[f32]>::len),
-                robot.laser_mount.theta_rad,
-            ));
             let seen = clusters(
                 &scan,
                 sensor,
