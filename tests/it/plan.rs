@@ -80,7 +80,7 @@ fn plan_fails_when_a_length_differs() {
 }
 
 #[test]
-fn bench_planner_compares_with_the_pathfinding_crate() {
+fn bench_planner_compares_jps_and_a_star_with_the_pathfinding_crate() {
     let _serial = serial();
     let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
     let rows = strata_json_lines(&[
@@ -92,10 +92,13 @@ fn bench_planner_compares_with_the_pathfinding_crate() {
         scen.to_str().unwrap(),
         "--json",
     ]);
-    assert_eq!(rows.len(), 2);
-    assert_eq!(rows[0]["impl"], "strata");
-    assert_eq!(rows[1]["impl"], "pathfinding");
+    assert_eq!(rows.len(), 3);
+    assert_eq!(rows[0]["impl"], "jps");
+    assert_eq!(rows[1]["impl"], "a_star");
+    assert_eq!(rows[2]["impl"], "pathfinding");
     for r in &rows {
+        assert_eq!(r["map"], "arena2.map");
+        assert_eq!(r["family"], "game");
         assert!(r["queries"].as_u64().unwrap() > 900);
         assert!(r["p50_us"].as_f64().unwrap() <= r["p99_us"].as_f64().unwrap());
     }
@@ -104,8 +107,10 @@ fn bench_planner_compares_with_the_pathfinding_crate() {
 #[test]
 fn bench_dwa_reaches_the_goal_of_the_reference_scenario() {
     let _serial = serial();
-    let v = strata_json(&["bench", "dwa", "--json"]);
+    let v = strata_json(&["bench", "dwa", "--rounds", "1", "--json"]);
     assert_eq!(v["reached"], true, "{v}");
+    assert_eq!(v["same_commands_as_plain"], true, "{v}");
+    assert!(v["steps"].as_u64().unwrap() > 0, "{v}");
     assert!(
         v["closest_approach_m"].as_f64().unwrap() > 0.0,
         "no contact: {v}"

@@ -216,7 +216,8 @@ pub fn evaluate(
 }
 
 /// [`evaluate`] with moving obstacles predicted at constant velocity (clearance of the
-/// normalised objective only; the cost form is the reference scenario's, with static points).
+/// normalised objective only; the cost form is the reference scenario's, with static points:
+/// see [`evaluate_cost`]).
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_among(
     l: &DwaLimits,
@@ -228,79 +229,267 @@ pub fn evaluate_among(
     obstacles: &[(f64, f64)],
     movers: &[MovingDisc],
 ) -> Vec<Candidate> {
+    let (alpha, beta, gamma, dist_cap_m, heading_after_s) = match *objective {
+        Objective::Normalised {
+            alpha,
+            beta,
+            gamma,
+            dist_cap_m,
+            heading_after_s,
+        } => (alpha, beta, gamma, dist_cap_m, heading_after_s),
+        Objective::Cost {
+            goal: kg,
+            speed: ks,
+            obstacle: ko,
+        } => return evaluate_cost(l, [kg, ks, ko], pose, v, w, goal, obstacles),
+    };
     let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
     let mut out = Vec::new();
     for &cv in &samples(v_lo, v_hi, l.v_resolution_mps) {
         for &cw in &samples(w_lo, w_hi, l.omega_resolution_radps) {
-            let cand = match *objective {
-                Objective::Normalised {
-                    alpha,
-                    beta,
-                    gamma,
-                    dist_cap_m,
-                    heading_after_s,
-                } => {
-                    let dist = free_arc_length_among(
-                        pose, cv, cw, obstacles, movers, l.radius_m, dist_cap_m,
-                    );
-                    if cv > (2.0 * dist * l.motion.max_decel_mps2).sqrt() + 1e-12 {
-                        continue; // cannot brake in time
-                    }
-                    let q = arc_pose(pose, cv, cw, heading_after_s);
-                    let bearing = (goal.1 - q.y_m).atan2(goal.0 - q.x_m);
-                    let heading = (std::f64::consts::PI - wrap(bearing - q.theta_rad).abs())
-                        / std::f64::consts::PI;
-                    let vel = if l.motion.max_speed_mps > 0.0 {
-                        cv / l.motion.max_speed_mps
-                    } else {
-                        0.0
-                    };
-                    Candidate {
-                        v_mps: cv,
-                        omega_radps: cw,
-                        dist_m: dist,
-                        score: alpha * heading + beta * dist / dist_cap_m + gamma * vel,
-                    }
-                }
-                Objective::Cost {
-                    goal: kg,
-                    speed: ks,
-                    obstacle: ko,
-                } => {
-                    // Predict the horizon at the control period and track the closest approach.
-                    let n = (l.horizon_s / l.dt_s).round() as usize;
-                    let mut q = pose;
-                    let mut min_d = f64::INFINITY;
-                    for _ in 0..n {
-                        q = Pose2D {
-                            theta_rad: q.theta_rad + cw * l.dt_s,
-                            ..q
-                        };
-                        q.x_m += cv * q.theta_rad.cos() * l.dt_s;
-                        q.y_m += cv * q.theta_rad.sin() * l.dt_s;
-                        for &(ox, oy) in obstacles {
-                            min_d = min_d.min((ox - q.x_m).hypot(oy - q.y_m));
-                        }
-                    }
-                    if min_d <= l.radius_m {
-                        continue;
-                    }
-                    let bearing = (goal.1 - q.y_m).atan2(goal.0 - q.x_m);
-                    let cost = kg * wrap(bearing - q.theta_rad).abs()
-                        + ks * (l.motion.max_speed_mps - cv)
-                        + ko / min_d;
-                    Candidate {
-                        v_mps: cv,
-                        omega_radps: cw,
-                        dist_m: min_d - l.radius_m,
-                        score: -cost,
-                    }
-                }
+            let dist =
+                free_arc_length_among(pose, cv, cw, obstacles, movers, l.radius_m, dist_cap_m);
+            if cv > (2.0 * dist * l.motion.max_decel_mps2).sqrt() + 1e-12 {
+                continue; // cannot brake in time
+            }
+            let q = arc_pose(pose, cv, cw, heading_after_s);
+            let bearing = (goal.1 - q.y_m).atan2(goal.0 - q.x_m);
+            let heading =
+                (std::f64::consts::PI - wrap(bearing - q.theta_rad).abs()) / std::f64::consts::PI;
+            let vel = if l.motion.max_speed_mps > 0.0 {
+                cv / l.motion.max_speed_mps
+            } else {
+                0.0
             };
-            out.push(cand);
+            out.push(Candidate {
+                v_mps: cv,
+                omega_radps: cw,
+                dist_m: dist,
+                score: alpha * heading + beta * dist / dist_cap_m + gamma * vel,
+            });
         }
     }
     out
+}
+
+/// The cost form's score of one predicted trajectory: `end` its last pose, `min_d` its closest
+/// approach to an obstacle point; `None` on contact.
+fn cost_candidate(
+    l: &DwaLimits,
+    [kg, ks, ko]: [f64; 3],
+    (cv, cw): (f64, f64),
+    end: Pose2D,
+    min_d: f64,
+    goal: (f64, f64),
+) -> Option<Candidate> {
+    if min_d <= l.radius_m {
+        return None;
+    }
+    let bearing = (goal.1 - end.y_m).atan2(goal.0 - end.x_m);
+    let cost =
+        kg * wrap(bearing - end.theta_rad).abs() + ks * (l.motion.max_speed_mps - cv) + ko / min_d;
+    Some(Candidate {
+        v_mps: cv,
+        omega_radps: cw,
+        dist_m: min_d - l.radius_m,
+        score: -cost,
+    })
+}
+
+/// The cost form of the reference scenario, evaluated as it is written: each candidate's
+/// horizon is integrated at the control period (heading first, then position) and every
+/// predicted position is measured against every obstacle point. [`evaluate_cost`] gives the
+/// same candidates faster; this is its yardstick (tests and `strata bench dwa`).
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_cost_plain(
+    l: &DwaLimits,
+    gains: [f64; 3],
+    pose: Pose2D,
+    v: f64,
+    w: f64,
+    goal: (f64, f64),
+    obstacles: &[(f64, f64)],
+) -> Vec<Candidate> {
+    let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
+    let n = (l.horizon_s / l.dt_s).round() as usize;
+    let mut out = Vec::new();
+    for &cv in &samples(v_lo, v_hi, l.v_resolution_mps) {
+        for &cw in &samples(w_lo, w_hi, l.omega_resolution_radps) {
+            let mut q = pose;
+            let mut min_d = f64::INFINITY;
+            for _ in 0..n {
+                q.theta_rad += cw * l.dt_s;
+                q.x_m += cv * q.theta_rad.cos() * l.dt_s;
+                q.y_m += cv * q.theta_rad.sin() * l.dt_s;
+                for &(ox, oy) in obstacles {
+                    min_d = min_d.min((ox - q.x_m).hypot(oy - q.y_m));
+                }
+            }
+            out.extend(cost_candidate(l, gains, (cv, cw), q, min_d, goal));
+        }
+    }
+    out
+}
+
+/// The cost form of the reference scenario (see [`Objective::Cost`]; `gains` are its goal,
+/// speed and obstacle gains), with the candidates and order of [`evaluate_cost_plain`] and
+/// the same scores to rounding, in a fraction of the time:
+/// - a candidate's positions over the horizon are `pose + v · U_k`, where `U_k` depends on the
+///   yaw rate alone: the headings, their sines and cosines, are computed once per yaw rate (by
+///   rotation, one `sin_cos` per yaw rate) and shared by every speed;
+/// - the closest approach skips every obstacle point and group of positions that a bound
+///   proves farther than the closest pair found so far ([`closest_approach`]): the obstacles are
+///   sorted by their distance from the pose once per cycle.
+#[allow(clippy::too_many_arguments)]
+pub fn evaluate_cost(
+    l: &DwaLimits,
+    gains: [f64; 3],
+    pose: Pose2D,
+    v: f64,
+    w: f64,
+    goal: (f64, f64),
+    obstacles: &[(f64, f64)],
+) -> Vec<Candidate> {
+    let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
+    let n = (l.horizon_s / l.dt_s).round() as usize;
+    let speeds = samples(v_lo, v_hi, l.v_resolution_mps);
+    let rates = samples(w_lo, w_hi, l.omega_resolution_radps);
+    // Per yaw rate: the unit-speed displacements U_1..U_n and the final heading.
+    let mut unit = vec![(0.0, 0.0); rates.len() * n];
+    let mut heading = Vec::with_capacity(rates.len());
+    for (i, &cw) in rates.iter().enumerate() {
+        let step = cw * l.dt_s;
+        let (ds, dc) = step.sin_cos();
+        let (mut s, mut c) = (pose.theta_rad + step).sin_cos();
+        let (mut ux, mut uy) = (0.0, 0.0);
+        let mut th = pose.theta_rad;
+        for u in &mut unit[i * n..(i + 1) * n] {
+            th += step;
+            ux += c * l.dt_s;
+            uy += s * l.dt_s;
+            *u = (ux, uy);
+            (c, s) = (c * dc - s * ds, s * dc + c * ds);
+        }
+        heading.push(th);
+    }
+    let mut points = vec![(0.0, 0.0); n];
+    let mut out = Vec::with_capacity(speeds.len() * rates.len());
+    let sorted = by_distance((pose.x_m, pose.y_m), obstacles);
+    for &cv in &speeds {
+        // Every step moves |v|·Δt: no position is farther from the pose than the horizon's run.
+        let reach = grown(cv.abs() * l.dt_s * n as f64);
+        for (i, &cw) in rates.iter().enumerate() {
+            for (q, u) in points.iter_mut().zip(&unit[i * n..(i + 1) * n]) {
+                *q = (pose.x_m + cv * u.0, pose.y_m + cv * u.1);
+            }
+            let min_d = closest_approach_sorted(&points, &sorted, reach, l.radius_m);
+            let end = match points.last() {
+                Some(&(x_m, y_m)) => Pose2D {
+                    x_m,
+                    y_m,
+                    theta_rad: heading[i],
+                },
+                None => pose,
+            };
+            out.extend(cost_candidate(l, gains, (cv, cw), end, min_d, goal));
+        }
+    }
+    out
+}
+
+/// Points per group in [`closest_approach`].
+const GROUP: usize = 6;
+
+fn d2(a: (f64, f64), b: (f64, f64)) -> f64 {
+    let (dx, dy) = (a.0 - b.0, a.1 - b.1);
+    dx * dx + dy * dy
+}
+
+/// The least distance between any of `points` and any of `obstacles` (infinite when either is
+/// empty), as the pairwise minimum gives it (to rounding); or, as soon as one pair is within
+/// `floor`, that pair's distance (the caller only needs to know there is contact).
+///
+/// The obstacles are taken nearest first from the first point, and the points in groups of
+/// [`GROUP`] consecutive ones, each bounded by a disc round its middle point; see
+/// [`closest_approach_sorted`].
+pub fn closest_approach(points: &[(f64, f64)], obstacles: &[(f64, f64)], floor: f64) -> f64 {
+    let Some(&origin) = points.first() else {
+        return f64::INFINITY;
+    };
+    let reach = points
+        .iter()
+        .map(|&p| d2(p, origin))
+        .fold(0.0, f64::max)
+        .sqrt();
+    closest_approach_sorted(points, &by_distance(origin, obstacles), grown(reach), floor)
+}
+
+/// A distance bound grown by a hair, so that rounding never makes a lower bound too high.
+fn grown(d: f64) -> f64 {
+    d * (1.0 + 1e-9) + 1e-12
+}
+
+/// `obstacles` with their distances from `origin`, nearest first.
+fn by_distance(origin: (f64, f64), obstacles: &[(f64, f64)]) -> Vec<((f64, f64), f64)> {
+    let mut v: Vec<((f64, f64), f64)> = obstacles
+        .iter()
+        .map(|&o| (o, d2(o, origin).sqrt()))
+        .collect();
+    v.sort_by(|a, b| a.1.total_cmp(&b.1));
+    v
+}
+
+/// [`closest_approach`] with the obstacles given nearest first from an origin that every one
+/// of `points` lies within `reach` of, with their distances from it. Two bounds skip work that
+/// cannot beat the closest pair found so far (which starts at the closest pair of any group's
+/// middle point): an obstacle farther from the origin than that plus `reach` ends the list, and
+/// a group is measured against an obstacle only when its disc's distance is no farther.
+fn closest_approach_sorted(
+    points: &[(f64, f64)],
+    obstacles: &[((f64, f64), f64)],
+    reach: f64,
+    floor: f64,
+) -> f64 {
+    let centre = |g: &[(f64, f64)]| g[g.len() / 2];
+    let mut best2 = f64::INFINITY;
+    let mut best = f64::INFINITY;
+    for g in points.chunks(GROUP) {
+        let c = centre(g);
+        for &(o, r) in obstacles {
+            if r - reach > best {
+                break;
+            }
+            let d = d2(c, o);
+            if d < best2 {
+                best2 = d;
+                best = d.sqrt();
+            }
+        }
+    }
+    for g in points.chunks(GROUP) {
+        if best <= floor {
+            break;
+        }
+        let c = centre(g);
+        let radius = grown(g.iter().map(|&p| d2(p, c)).fold(0.0, f64::max).sqrt());
+        for &(o, r) in obstacles {
+            if r - reach > best {
+                break;
+            }
+            let within = best + radius;
+            if d2(c, o) > within * within {
+                continue;
+            }
+            for &p in g {
+                let d = d2(p, o);
+                if d < best2 {
+                    best2 = d;
+                    best = d.sqrt();
+                }
+            }
+        }
+    }
+    best
 }
 
 /// The best candidate, or `None` when none is admissible (stop).
@@ -309,6 +498,157 @@ pub fn choose(candidates: &[Candidate]) -> Option<Candidate> {
         .iter()
         .copied()
         .max_by(|a, b| a.score.total_cmp(&b.score))
+}
+
+/// The classic reference scenario of the dynamic window approach, as PythonRobotics'
+/// `dynamic_window_approach.py` sets it up: a disc robot of radius 1 m from (0, 0) heading
+/// π/8 to (10, 10) among 15 point obstacles, with the cost form of the objective. It is the
+/// yardstick of `strata bench dwa` and of the tests that hold [`evaluate_cost`] to
+/// [`evaluate_cost_plain`].
+pub mod reference {
+    use super::{Candidate, DwaLimits};
+    use strata_core::robot::MotionLimits;
+    use strata_interfaces::msg::Pose2D;
+
+    /// The obstacle points.
+    pub const OBSTACLES: [(f64, f64); 15] = [
+        (-1.0, -1.0),
+        (0.0, 2.0),
+        (4.0, 2.0),
+        (5.0, 4.0),
+        (5.0, 5.0),
+        (5.0, 6.0),
+        (5.0, 9.0),
+        (8.0, 9.0),
+        (7.0, 9.0),
+        (8.0, 10.0),
+        (9.0, 11.0),
+        (12.0, 13.0),
+        (12.0, 12.0),
+        (15.0, 15.0),
+        (13.0, 13.0),
+    ];
+
+    /// The goal; it is reached within 1 m.
+    pub const GOAL: (f64, f64) = (10.0, 10.0);
+
+    /// The cost form's goal, speed and obstacle gains.
+    pub const GAINS: [f64; 3] = [0.15, 1.0, 1.0];
+
+    /// At most this many control cycles (200 s).
+    pub const MAX_CYCLES: usize = 2000;
+
+    /// The robot and the window's sampling.
+    pub fn limits() -> DwaLimits {
+        DwaLimits {
+            motion: MotionLimits {
+                max_speed_mps: 1.0,
+                max_reverse_speed_mps: 0.5,
+                max_yaw_rate_radps: 40f64.to_radians(),
+                max_accel_mps2: 0.2,
+                max_decel_mps2: 0.2,
+                max_yaw_accel_radps2: 40f64.to_radians(),
+            },
+            dt_s: 0.1,
+            v_resolution_mps: 0.01,
+            omega_resolution_radps: 0.1f64.to_radians(),
+            horizon_s: 3.0,
+            radius_m: 1.0,
+        }
+    }
+
+    /// Where the robot starts.
+    pub fn start() -> Pose2D {
+        Pose2D {
+            x_m: 0.0,
+            y_m: 0.0,
+            theta_rad: std::f64::consts::FRAC_PI_8,
+        }
+    }
+
+    /// An evaluation of the window: limits, gains, pose, current (v, ω), goal, obstacles.
+    pub type Evaluate =
+        fn(&DwaLimits, [f64; 3], Pose2D, f64, f64, (f64, f64), &[(f64, f64)]) -> Vec<Candidate>;
+
+    /// One control cycle.
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct Cycle {
+        /// The command chosen, m/s and rad/s.
+        pub command: (f64, f64),
+        /// The pose it drove to.
+        pub pose: Pose2D,
+        /// Wall time the evaluation and choice took, nanoseconds.
+        pub compute_ns: u64,
+    }
+
+    /// A whole run.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct Run {
+        /// Every cycle.
+        pub cycles: Vec<Cycle>,
+        /// The goal was reached.
+        pub reached: bool,
+        /// Deployment time to the goal (or to the last cycle), seconds.
+        pub time_s: f64,
+        /// Distance driven, metres.
+        pub path_length_m: f64,
+        /// Closest approach of the robot's rim to an obstacle point, metres.
+        pub closest_m: f64,
+    }
+
+    /// Drives the scenario with `evaluate`, each cycle advancing the robot by the control
+    /// period on the chosen command (the reference's rule against standing still facing an
+    /// obstacle included: it then turns). `clock_ns` times each evaluation (a monotonic clock in
+    /// nanoseconds; the algorithm reads no clock itself).
+    pub fn run(evaluate: Evaluate, clock_ns: fn() -> u64) -> Run {
+        let l = limits();
+        let mut pose = start();
+        let (mut v, mut w) = (0.0f64, 0.0f64);
+        let mut out = Run {
+            cycles: Vec::new(),
+            reached: false,
+            time_s: 0.0,
+            path_length_m: 0.0,
+            closest_m: f64::INFINITY,
+        };
+        for _ in 0..MAX_CYCLES {
+            let t0 = clock_ns();
+            let candidates = evaluate(&l, GAINS, pose, v, w, GOAL, &OBSTACLES);
+            let best = super::choose(&candidates);
+            let compute_ns = clock_ns().saturating_sub(t0);
+            (v, w) = match best {
+                Some(c) if c.v_mps.abs() < 1e-3 && v.abs() < 1e-3 => {
+                    (c.v_mps, -l.motion.max_yaw_accel_radps2 * l.dt_s)
+                }
+                Some(c) => (c.v_mps, c.omega_radps),
+                None => (0.0, 0.0),
+            };
+            pose.theta_rad += w * l.dt_s;
+            let (dx, dy) = (
+                v * pose.theta_rad.cos() * l.dt_s,
+                v * pose.theta_rad.sin() * l.dt_s,
+            );
+            pose.x_m += dx;
+            pose.y_m += dy;
+            out.path_length_m += dx.hypot(dy);
+            out.time_s += l.dt_s;
+            for &(ox, oy) in &OBSTACLES {
+                out.closest_m = out
+                    .closest_m
+                    .min((ox - pose.x_m).hypot(oy - pose.y_m) - l.radius_m);
+            }
+            out.cycles.push(Cycle {
+                command: (v, w),
+                pose,
+                compute_ns,
+            });
+            if (GOAL.0 - pose.x_m).hypot(GOAL.1 - pose.y_m) <= 1.0 {
+                out.reached = true;
+                break;
+            }
+        }
+        out
+    }
 }
 
 #[cfg(test)]

@@ -12,9 +12,10 @@ use strata_interfaces::msg::{
 };
 use strata_interfaces::EnumField;
 
-use crate::astar::{AStar, SearchError};
+use crate::astar::SearchError;
 use crate::costmap::{Costmap, Frame};
 use crate::grid::{Cell, Grid};
+use crate::search::{GridSearch, Method};
 use crate::visgraph::{self, Roadmap};
 use crate::{nf1, smooth, thetastar};
 
@@ -143,7 +144,7 @@ pub struct EpisodicPlanner {
     width: usize,
     height: usize,
     cache: Option<Derived>,
-    astar: AStar,
+    search: GridSearch,
     next_plan_id: u64,
 }
 
@@ -151,6 +152,8 @@ struct Derived {
     lethal: Grid,
     comfort: Grid,
     costs: Vec<f64>,
+    /// The grid search the costs call for (jump point search where they are all zero).
+    method: Method,
 }
 
 impl EpisodicPlanner {
@@ -166,7 +169,7 @@ impl EpisodicPlanner {
             origin_y_m: map.origin.y_m,
             resolution_m: map.resolution_m,
         };
-        let astar = AStar::new(&grid);
+        let search = GridSearch::new(&grid);
         Self {
             config,
             robot_radius_m,
@@ -174,7 +177,7 @@ impl EpisodicPlanner {
             width: map.width,
             height: map.height,
             cache: None,
-            astar,
+            search,
             next_plan_id: 1,
             shapes: None,
             roadmap: None,
@@ -356,10 +359,12 @@ impl EpisodicPlanner {
                     costs[r * self.width + c] = wgt * (1.0 - d / g).max(0.0);
                 }
             }
+            let method = Method::for_costs(Some(&costs));
             self.cache = Some(Derived {
                 lethal,
                 comfort,
                 costs,
+                method,
             });
         }
         self.cache.as_ref().expect("just built")
@@ -455,7 +460,7 @@ impl EpisodicPlanner {
         let escape_cells =
             (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
         let (w, h) = (self.width, self.height);
-        let (comfort, costs) = (&derived.comfort, derived.costs.as_slice());
+        let (comfort, costs, method) = (&derived.comfort, derived.costs.as_slice(), derived.method);
         // The request's blocked cells that lie on the grid.
         let blocked: Vec<Cell> = blocked
             .iter()
@@ -525,8 +530,8 @@ impl EpisodicPlanner {
                         .map(|p| p.cells)
                 }
                 _ => self
-                    .astar
-                    .search_bounded(lethal, Some(costs), entry, goal, budget)
+                    .search
+                    .search_bounded(lethal, Some(costs), method, entry, goal, budget)
                     .map(|p| p.cells),
             };
             let cells = match cells {

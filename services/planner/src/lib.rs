@@ -5,7 +5,10 @@
 //!   clearance costs;
 //! - [`episodic`]: the episodic planner, `EpisodicPlanner`: costmap, planners, smoothing, failures;
 //! - [`grid`]: occupancy grids and inflation by the robot radius;
-//! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting;
+//! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting, with
+//!   per-cell costs;
+//! - [`jps`]: jump point search under the same rules, for uniform grids;
+//! - [`search`]: one interface over both, the request's costs picking the method;
 //! - [`nf1`]: the NF1 wavefront;
 //! - [`smooth`]: line-of-sight path smoothing, so the followed path is not a staircase;
 //! - [`thetastar`]: Theta*, any-angle A* on the grid (with the same clearance costs);
@@ -22,8 +25,10 @@ pub mod astar;
 pub mod costmap;
 pub mod episodic;
 pub mod grid;
+pub mod jps;
 pub mod movingai;
 pub mod nf1;
+pub mod search;
 pub mod service;
 pub mod smooth;
 pub mod thetastar;

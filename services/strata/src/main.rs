@@ -16,6 +16,7 @@ mod calibrate_sim;
 mod chaos;
 mod child;
 mod crowd;
+mod mapgen;
 mod plan;
 mod plot;
 mod progress;
@@ -182,6 +183,11 @@ enum Command {
     /// Run every scenario of a Moving AI benchmark with the grid A*; fails on any length that
     /// differs from the published optimum.
     Plan(plan::PlanOptions),
+    /// Grid maps for planning benchmarks.
+    Map {
+        #[command(subcommand)]
+        command: MapCommand,
+    },
     /// Calibrate the robot (UMBmark odometry calibration).
     Calibrate {
         #[command(subcommand)]
@@ -267,14 +273,22 @@ enum CalibrateCommand {
 }
 
 #[derive(Debug, Subcommand)]
+enum MapCommand {
+    /// Write a seeded maze, rooms or streets map in the Moving AI format, with a scenario file
+    /// whose optimal lengths come from the `pathfinding` crate's Dijkstra.
+    Generate(mapgen::Options),
+}
+
+#[derive(Debug, Subcommand)]
 enum BenchCommand {
     /// Cross-process ping-pong latency: Strata topics, raw iceoryx2, Zenoh over TCP, a Unix socket.
     Ipc(bench_ipc::Options),
     /// The dynamic window approach on the classic reference scenario: compute per cycle, time
     /// to the goal, path length, closest approach.
     Dwa(bench_dwa::Options),
-    /// Grid A* per query: ours against the `pathfinding` crate's, same grid and rules.
-    Planner(plan::PlanOptions),
+    /// Grid search per query and map: the jump point search and our A* against the
+    /// `pathfinding` crate's A*, same grids and rules.
+    Planner(plan::BenchOptions),
     /// The planner process's planning step on a world, per planner (A*, NF1, Theta*, the
     /// visibility graph): compute per query (p50 / p99), paths found, mean length.
     Paths(bench_paths::Options),
@@ -691,6 +705,12 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         } else {
             ExitCode::from(1)
         }),
+        Command::Map { command } => {
+            match command {
+                MapCommand::Generate(options) => mapgen::run(&options)?,
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Calibrate { command } => {
             match command {
                 CalibrateCommand::Umbmark(options) => calibrate::umbmark(&options)?,

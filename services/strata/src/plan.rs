@@ -1,5 +1,5 @@
-//! `strata plan` (Moving AI scenarios with the grid A*) and `strata bench planner` (our A*
-//! against the `pathfinding` crate's on the same grid and rules).
+//! `strata plan` (Moving AI scenarios with the grid A*) and `strata bench planner` (the jump
+//! point search and our A* against the `pathfinding` crate's, on the same grids and rules).
 
 use std::path::PathBuf;
 
@@ -8,6 +8,7 @@ use ordered_float::OrderedFloat;
 use strata_planner::astar::{octile, AStar};
 use strata_planner::grid::Grid;
 use strata_planner::movingai::{self, Scenario};
+use strata_planner::search::GridSearch;
 use strata_runtime::clock::monotonic_ns;
 
 use crate::bench_ipc::percentile;
@@ -77,42 +78,49 @@ pub fn plan(options: &PlanOptions) -> anyhow::Result<bool> {
 
 const SQRT2: f64 = std::f64::consts::SQRT_2;
 
+/// The moves from `(x, y)` under the benchmarks' rules (8-connected, 1 and √2, no corner
+/// cutting), for the `pathfinding` crate's searches.
+pub(crate) fn moves(
+    grid: &Grid,
+    (x, y): (usize, usize),
+) -> Vec<((usize, usize), OrderedFloat<f64>)> {
+    let (w, h) = (grid.width(), grid.height());
+    let mut out = Vec::with_capacity(8);
+    let free = |xx: usize, yy: usize| grid.passable((xx, yy));
+    let left = x > 0 && free(x - 1, y);
+    let right = x + 1 < w && free(x + 1, y);
+    let up = y > 0 && free(x, y - 1);
+    let down = y + 1 < h && free(x, y + 1);
+    if left {
+        out.push(((x - 1, y), OrderedFloat(1.0)));
+    }
+    if right {
+        out.push(((x + 1, y), OrderedFloat(1.0)));
+    }
+    if up {
+        out.push(((x, y - 1), OrderedFloat(1.0)));
+    }
+    if down {
+        out.push(((x, y + 1), OrderedFloat(1.0)));
+    }
+    if left && up && free(x - 1, y - 1) {
+        out.push(((x - 1, y - 1), OrderedFloat(SQRT2)));
+    }
+    if right && up && free(x + 1, y - 1) {
+        out.push(((x + 1, y - 1), OrderedFloat(SQRT2)));
+    }
+    if left && down && free(x - 1, y + 1) {
+        out.push(((x - 1, y + 1), OrderedFloat(SQRT2)));
+    }
+    if right && down && free(x + 1, y + 1) {
+        out.push(((x + 1, y + 1), OrderedFloat(SQRT2)));
+    }
+    out
+}
+
 /// The `pathfinding` crate's A* under the same rules (8-connected, no corner cutting, octile).
 fn reference_astar(grid: &Grid, start: (usize, usize), goal: (usize, usize)) -> Option<f64> {
-    let (w, h) = (grid.width(), grid.height());
-    let successors = |&(x, y): &(usize, usize)| {
-        let mut out: Vec<((usize, usize), OrderedFloat<f64>)> = Vec::with_capacity(8);
-        let free = |xx: usize, yy: usize| grid.passable((xx, yy));
-        let left = x > 0 && free(x - 1, y);
-        let right = x + 1 < w && free(x + 1, y);
-        let up = y > 0 && free(x, y - 1);
-        let down = y + 1 < h && free(x, y + 1);
-        if left {
-            out.push(((x - 1, y), OrderedFloat(1.0)));
-        }
-        if right {
-            out.push(((x + 1, y), OrderedFloat(1.0)));
-        }
-        if up {
-            out.push(((x, y - 1), OrderedFloat(1.0)));
-        }
-        if down {
-            out.push(((x, y + 1), OrderedFloat(1.0)));
-        }
-        if left && up && free(x - 1, y - 1) {
-            out.push(((x - 1, y - 1), OrderedFloat(SQRT2)));
-        }
-        if right && up && free(x + 1, y - 1) {
-            out.push(((x + 1, y - 1), OrderedFloat(SQRT2)));
-        }
-        if left && down && free(x - 1, y + 1) {
-            out.push(((x - 1, y + 1), OrderedFloat(SQRT2)));
-        }
-        if right && down && free(x + 1, y + 1) {
-            out.push(((x + 1, y + 1), OrderedFloat(SQRT2)));
-        }
-        out
-    };
+    let successors = |&c: &(usize, usize)| moves(grid, c);
     if !grid.passable(start) || !grid.passable(goal) {
         return None;
     }
@@ -125,51 +133,130 @@ fn reference_astar(grid: &Grid, start: (usize, usize), goal: (usize, usize)) -> 
     .map(|(_, cost)| cost.0)
 }
 
-/// `strata bench planner`.
-pub fn bench(options: &PlanOptions) -> anyhow::Result<()> {
-    let (grid, scen) = load(options)?;
-    let mut astar = AStar::new(&grid);
-    let (mut ours, mut theirs) = (Vec::new(), Vec::new());
-    let mut n_disagree = 0;
-    // Interleave the two implementations query by query so machine noise hits both alike.
-    for s in &scen {
-        let t0 = monotonic_ns();
-        let a = astar.search(&grid, s.start, s.goal).map(|p| p.length);
-        let t1 = monotonic_ns();
-        let b = reference_astar(&grid, s.start, s.goal);
-        let t2 = monotonic_ns();
-        ours.push((t1 - t0) as f64 / 1000.0);
-        theirs.push((t2 - t1) as f64 / 1000.0);
-        let same = match (a, b) {
-            (Some(x), Some(y)) => (x - y).abs() < 1e-9,
-            (None, None) => true,
-            _ => false,
-        };
-        if !same || !a.is_some_and(|l| movingai::matches(l, s.optimal)) {
-            n_disagree += 1;
-        }
+/// Options of `strata bench planner`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct BenchOptions {
+    /// One Moving AI `.map` file; without it, every `.map` in `--dir`.
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Its `.scen` file (default: the map's name with `.scen` added).
+    #[arg(long)]
+    pub scen: Option<PathBuf>,
+    /// Where the maps are when `--map` is not given.
+    #[arg(long, default_value = "data/movingai")]
+    pub dir: PathBuf,
+    /// One JSON object per line: one per map and implementation.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The Moving AI family a map belongs to, from its file name.
+fn family(name: &str) -> &'static str {
+    if name.starts_with("maze") {
+        "maze"
+    } else if name.contains("room") {
+        "rooms"
+    } else if name.starts_with("random") {
+        "random"
+    } else if name.starts_with("streets") {
+        "streets"
+    } else {
+        "game"
     }
-    ours.sort_by(|a, b| a.total_cmp(b));
-    theirs.sort_by(|a, b| a.total_cmp(b));
-    let rows = [("strata", &ours), ("pathfinding", &theirs)];
-    for (name, times) in rows {
-        let (p50, p99) = (percentile(times, 50.0), percentile(times, 99.0));
-        if options.json {
-            println!(
-                "{}",
-                serde_json::json!({"impl": name, "p50_us": p50, "p99_us": p99, "queries": times.len()})
-            );
-        } else {
-            println!(
-                "{name:<12} p50 {p50:>10.1} us   p99 {p99:>10.1} us   ({} queries)",
-                times.len()
-            );
+}
+
+/// The maps to run: `(map, scen)` pairs.
+fn bench_maps(options: &BenchOptions) -> anyhow::Result<Vec<(PathBuf, PathBuf)>> {
+    let with_scen = |m: PathBuf| {
+        let s = PathBuf::from(format!("{}.scen", m.display()));
+        (m, s)
+    };
+    if let Some(map) = &options.map {
+        let (m, s) = with_scen(map.clone());
+        return Ok(vec![(m, options.scen.clone().unwrap_or(s))]);
+    }
+    if options.scen.is_some() {
+        bail!("--scen needs --map");
+    }
+    let entries = std::fs::read_dir(&options.dir)
+        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", options.dir.display()))?;
+    let mut maps: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|x| x == "map"))
+        .collect();
+    maps.sort();
+    if maps.is_empty() {
+        bail!("{} holds no .map files", options.dir.display());
+    }
+    Ok(maps.into_iter().map(with_scen).collect())
+}
+
+/// `strata bench planner`: per map, the jump point search (what the planner uses on a uniform
+/// grid), our A* and the `pathfinding` crate's A*, query by query interleaved.
+pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
+    let mut n_disagree = 0;
+    for (map, scen_path) in bench_maps(options)? {
+        let (grid, scen) = load(&PlanOptions {
+            map: map.clone(),
+            scen: scen_path,
+            json: false,
+        })?;
+        let name = map
+            .file_name()
+            .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+        let mut search = GridSearch::new(&grid);
+        let mut astar = AStar::new(&grid);
+        let (mut jps, mut ours, mut theirs) = (Vec::new(), Vec::new(), Vec::new());
+        // Interleave the implementations query by query so machine noise hits them alike.
+        for s in &scen {
+            let t0 = monotonic_ns();
+            let j = search.shortest(&grid, s.start, s.goal).map(|p| p.length);
+            let t1 = monotonic_ns();
+            let a = astar.search(&grid, s.start, s.goal).map(|p| p.length);
+            let t2 = monotonic_ns();
+            let b = reference_astar(&grid, s.start, s.goal);
+            let t3 = monotonic_ns();
+            jps.push((t1 - t0) as f64 / 1000.0);
+            ours.push((t2 - t1) as f64 / 1000.0);
+            theirs.push((t3 - t2) as f64 / 1000.0);
+            let optimal = |l: Option<f64>| l.is_some_and(|l| movingai::matches(l, s.optimal));
+            let agree = match (a, b) {
+                (Some(x), Some(y)) => (x - y).abs() < 1e-9,
+                _ => false,
+            };
+            if !(agree && optimal(j) && optimal(a)) {
+                n_disagree += 1;
+            }
+        }
+        for v in [&mut jps, &mut ours, &mut theirs] {
+            v.sort_by(|a, b| a.total_cmp(b));
+        }
+        let reference_p50 = percentile(&theirs, 50.0);
+        let rows = [("jps", &jps), ("a_star", &ours), ("pathfinding", &theirs)];
+        for (implementation, times) in rows {
+            let (p50, p99) = (percentile(times, 50.0), percentile(times, 99.0));
+            if options.json {
+                println!(
+                    "{}",
+                    serde_json::json!({
+                        "map": name, "family": family(&name), "impl": implementation,
+                        "p50_us": p50, "p99_us": p99, "queries": times.len(),
+                        "speedup_p50": reference_p50 / p50,
+                    })
+                );
+            } else {
+                println!(
+                    "{name:<24} {:<8} {implementation:<12} p50 {p50:>10.1} us   p99 {p99:>10.1} us   {:>6.2}x   ({} queries)",
+                    family(&name),
+                    reference_p50 / p50,
+                    times.len()
+                );
+            }
         }
     }
     if !options.json {
         println!(
-            "speed-up at p50: {:.2}x; lengths {}",
-            percentile(&theirs, 50.0) / percentile(&ours, 50.0),
+            "speed-ups are the pathfinding crate's p50 over each; lengths {}",
             if n_disagree == 0 {
                 "identical and optimal".to_string()
             } else {

@@ -105,3 +105,92 @@ fn a_crossing_mover_is_avoided_where_it_will_be_not_where_it_is() {
     let slow = free_arc_length_among(p, 0.5, 0.0, &[], &[m], 0.3, 0.9);
     assert_eq!(slow, 0.9);
 }
+
+/// The fast cost evaluation chooses what the evaluation as written chooses, cycle by cycle over
+/// the whole reference run, and scores every candidate alike on the way.
+#[test]
+fn the_fast_cost_evaluation_drives_the_reference_run_as_written() {
+    let plain = reference::run(evaluate_cost_plain, || 0);
+    let fast = reference::run(evaluate_cost, || 0);
+    assert!(plain.reached, "the reference run reaches its goal");
+    assert_eq!(fast.cycles.len(), plain.cycles.len());
+    let l = reference::limits();
+    let mut pose = reference::start();
+    let mut command = (0.0, 0.0);
+    for (k, (a, b)) in plain.cycles.iter().zip(&fast.cycles).enumerate() {
+        assert_eq!(a.command, b.command, "cycle {k}");
+        assert_eq!(a.pose, b.pose, "cycle {k}");
+        if k % 25 == 0 {
+            let args = (pose, command.0, command.1, reference::GOAL);
+            let ca = evaluate_cost_plain(
+                &l,
+                reference::GAINS,
+                args.0,
+                args.1,
+                args.2,
+                args.3,
+                &reference::OBSTACLES,
+            );
+            let cb = evaluate_cost(
+                &l,
+                reference::GAINS,
+                args.0,
+                args.1,
+                args.2,
+                args.3,
+                &reference::OBSTACLES,
+            );
+            assert_eq!(ca.len(), cb.len(), "cycle {k}");
+            for (x, y) in ca.iter().zip(&cb) {
+                assert_eq!(
+                    (x.v_mps, x.omega_radps),
+                    (y.v_mps, y.omega_radps),
+                    "cycle {k}"
+                );
+                assert!((x.score - y.score).abs() < 1e-9, "cycle {k}: {x:?} {y:?}");
+                assert!((x.dist_m - y.dist_m).abs() < 1e-9, "cycle {k}: {x:?} {y:?}");
+            }
+        }
+        pose = a.pose;
+        command = a.command;
+    }
+}
+
+mod closest {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn brute(points: &[(f64, f64)], obstacles: &[(f64, f64)]) -> f64 {
+        points
+            .iter()
+            .flat_map(|&(x, y)| {
+                obstacles
+                    .iter()
+                    .map(move |&(ox, oy)| (ox - x).hypot(oy - y))
+            })
+            .fold(f64::INFINITY, f64::min)
+    }
+
+    #[test]
+    fn empty_sets_are_infinitely_far() {
+        assert_eq!(closest_approach(&[], &[(1.0, 1.0)], 0.0), f64::INFINITY);
+        assert_eq!(closest_approach(&[(1.0, 1.0)], &[], 0.0), f64::INFINITY);
+    }
+
+    proptest! {
+        /// The bounds never skip the closest pair: the pairwise minimum, to rounding; with a
+        /// floor above it, some pair within the floor.
+        #[test]
+        fn it_is_the_pairwise_minimum(
+            points in proptest::collection::vec((-5.0..5.0f64, -5.0..5.0f64), 1..40),
+            obstacles in proptest::collection::vec((-8.0..8.0f64, -8.0..8.0f64), 1..20),
+        ) {
+            let exact = brute(&points, &obstacles);
+            let got = closest_approach(&points, &obstacles, 0.0);
+            prop_assert!((got - exact).abs() <= 1e-12 * exact.max(1.0), "{got} against {exact}");
+            let floor = exact + 0.5;
+            let early = closest_approach(&points, &obstacles, floor);
+            prop_assert!(early <= floor && early >= exact - 1e-12);
+        }
+    }
+}

@@ -1,0 +1,631 @@
+//! Jump point search (Harabor & Grastien 2011) on uniform-cost grids, under the rules of
+//! [`crate::astar`]: 8-connected, step cost 1 / √2, no corner cutting, octile heuristic. Its
+//! paths are as short as A*'s; it expands only jump points, found by scanning straight and
+//! diagonal runs of cells. Pure.
+//!
+//! Without corner cutting a diagonal step needs both cells beside it free, so a cell reached
+//! diagonally has no forced neighbours; a cell reached straight has one on a side whose cell is
+//! free while the cell diagonally behind it is blocked (the way round the corner then runs
+//! through this cell). A diagonal run stops where a straight run from it finds a jump point.
+//!
+//! [`Jps`] keeps its buffers between queries and resets them by generation stamps, as
+//! [`crate::astar::AStar`] does.
+
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+
+use crate::astar::{octile, GridPath, SearchError};
+use crate::grid::{Cell, Grid};
+
+const SQRT2: f64 = std::f64::consts::SQRT_2;
+
+/// A reusable jump point search over grids of one size.
+///
+/// It works on a copy of the grid with a blocked border, so that a scan needs no bounds
+/// checks: a cell is an index into it, a direction an index offset. The copy is refreshed
+/// whenever a query's grid differs from it.
+#[derive(Debug, Clone)]
+pub struct Jps {
+    width: usize,
+    height: usize,
+    /// The grid's cells as last copied.
+    copied: Vec<bool>,
+    /// `(width + 2) × (height + 2)`, row-major: 1 free, 0 blocked (the border too).
+    padded: Vec<u8>,
+    /// The same as bitsets.
+    lines: Lines,
+    /// Per padded cell: one record, so that touching a node costs one cache line.
+    nodes: Vec<Node>,
+    generation: u32,
+    /// Open jump points by f, ties to the larger g (the one nearer the goal), then index.
+    heap: BinaryHeap<Reverse<(u64, u64, u32)>>,
+}
+
+/// What a search knows of a cell.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    /// Cost from the start.
+    g: f64,
+    /// The jump point it was reached from (`u32::MAX`: none, the start).
+    parent: u32,
+    /// `generation << 1`, plus 1 once expanded: stale records are from earlier queries.
+    stamp: u32,
+    /// The direction it was reached in.
+    dir: (i8, i8),
+}
+
+impl Default for Node {
+    fn default() -> Self {
+        Self {
+            g: f64::INFINITY,
+            parent: u32::MAX,
+            stamp: 0,
+            dir: (0, 0),
+        }
+    }
+}
+
+/// One query's scans over the padded grid: cells are indices, directions `(dx, dy)` with
+/// their index offsets.
+struct Scan<'a> {
+    free: &'a [u8],
+    /// Row stride of the padded grid.
+    stride: isize,
+    goal: usize,
+    lines: &'a Lines,
+}
+
+/// The padded grid as bitsets, 1 for blocked (the border and the bits past it too): every row
+/// (bit = column) and every column (bit = row), for scanning runs a word at a time.
+#[derive(Debug, Clone, Default)]
+struct Lines {
+    rows: Vec<u64>,
+    row_words: usize,
+    cols: Vec<u64>,
+    col_words: usize,
+}
+
+impl Lines {
+    fn new(padded: &[u8], stride: usize, padded_height: usize) -> Self {
+        let row_words = stride.div_ceil(64);
+        let col_words = padded_height.div_ceil(64);
+        let mut rows = vec![u64::MAX; padded_height * row_words];
+        let mut cols = vec![u64::MAX; stride * col_words];
+        for y in 0..padded_height {
+            for x in 0..stride {
+                if padded[y * stride + x] != 0 {
+                    rows[y * row_words + x / 64] &= !(1u64 << (x % 64));
+                    cols[x * col_words + y / 64] &= !(1u64 << (y % 64));
+                }
+            }
+        }
+        Self {
+            rows,
+            row_words,
+            cols,
+            col_words,
+        }
+    }
+}
+
+#[inline]
+fn bit(line: &[u64], i: usize) -> bool {
+    line[i / 64] >> (i % 64) & 1 == 1
+}
+
+/// Word `k` of the stops of a run going up the line (increasing bit index): blocked cells, and
+/// cells with a neighbour line free there but blocked one cell back.
+#[inline]
+fn stops_forward(this: &[u64], left: &[u64], right: &[u64], k: usize) -> u64 {
+    let back = |a: &[u64]| (a[k] << 1) | if k > 0 { a[k - 1] >> 63 } else { 1 };
+    this[k] | (!left[k] & back(left)) | (!right[k] & back(right))
+}
+
+/// Word `k` of the stops of a run going down the line: as [`stops_forward`], one cell back
+/// being one bit up.
+#[inline]
+fn stops_backward(this: &[u64], left: &[u64], right: &[u64], k: usize) -> u64 {
+    let n = this.len();
+    let back = |a: &[u64]| (a[k] >> 1) | if k + 1 < n { a[k + 1] << 63 } else { 1 << 63 };
+    this[k] | (!left[k] & back(left)) | (!right[k] & back(right))
+}
+
+/// The first stop at or after bit `from` (there is one: the border is blocked).
+#[inline]
+fn first_stop_forward(this: &[u64], left: &[u64], right: &[u64], from: usize) -> usize {
+    let mut k = from / 64;
+    let mut word = stops_forward(this, left, right, k) & (u64::MAX << (from % 64));
+    while word == 0 {
+        k += 1;
+        word = stops_forward(this, left, right, k);
+    }
+    k * 64 + word.trailing_zeros() as usize
+}
+
+/// The last stop at or before bit `from`.
+#[inline]
+fn first_stop_backward(this: &[u64], left: &[u64], right: &[u64], from: usize) -> usize {
+    let mut k = from / 64;
+    let keep = if from % 64 == 63 {
+        u64::MAX
+    } else {
+        (1u64 << (from % 64 + 1)) - 1
+    };
+    let mut word = stops_backward(this, left, right, k) & keep;
+    while word == 0 {
+        k -= 1;
+        word = stops_backward(this, left, right, k);
+    }
+    k * 64 + 63 - word.leading_zeros() as usize
+}
+
+impl Scan<'_> {
+    #[inline]
+    fn free(&self, p: isize) -> bool {
+        self.free[p as usize] != 0
+    }
+
+    #[inline]
+    fn offset(&self, dx: isize, dy: isize) -> isize {
+        dx + dy * self.stride
+    }
+
+    /// Whether the straight run entering `p` going `(dx, dy)` (one of them 0) has a forced
+    /// neighbour there: a side cell free while the cell diagonally behind it is blocked (the
+    /// rule [`Self::jump_straight`] applies a word at a time, cell by cell for the tests).
+    #[cfg(test)]
+    fn forced_straight(&self, p: isize, dx: isize, dy: isize) -> bool {
+        let (side, back) = if dx != 0 {
+            (self.stride, -dx)
+        } else {
+            (1, -dy * self.stride)
+        };
+        (self.free(p - side) && !self.free(p - side + back))
+            || (self.free(p + side) && !self.free(p + side + back))
+    }
+
+    /// The first jump point of the straight run that enters `p` going `(dx, dy)`: the first
+    /// cell on the run that is blocked (none), the goal or has a forced neighbour, found a
+    /// word (64 cells) at a time in the rows' or columns' bitsets.
+    #[inline]
+    fn jump_straight(&self, p: isize, dx: isize, dy: isize) -> Option<(isize, usize)> {
+        if !self.free(p) {
+            return None;
+        }
+        let stride = self.stride as usize;
+        let (px, py) = (p as usize % stride, p as usize / stride);
+        let (gx, gy) = (self.goal % stride, self.goal / stride);
+        let l = self.lines;
+        // Along a row (horizontal) or a column (vertical): the line, its two neighbours, the
+        // position on it, the goal's position when it is on this line.
+        let (set, words, at, line, goal_at) = if dy == 0 {
+            (&l.rows, l.row_words, px, py, (gy == py).then_some(gx))
+        } else {
+            (&l.cols, l.col_words, py, px, (gx == px).then_some(gy))
+        };
+        let get = |k: usize| &set[k * words..(k + 1) * words];
+        let (this, left, right) = (get(line), get(line - 1), get(line + 1));
+        let forward = dx + dy > 0;
+        let stop = if forward {
+            first_stop_forward(this, left, right, at)
+        } else {
+            first_stop_backward(this, left, right, at)
+        };
+        let to_index = |i: usize| {
+            if dy == 0 {
+                (line * stride + i) as isize
+            } else {
+                (i * stride + line) as isize
+            }
+        };
+        if let Some(g) = goal_at {
+            if (forward && g >= at && g <= stop) || (!forward && g <= at && g >= stop) {
+                return Some((to_index(g), g.abs_diff(at)));
+            }
+        }
+        if bit(this, stop) {
+            None
+        } else {
+            Some((to_index(stop), stop.abs_diff(at)))
+        }
+    }
+
+    /// The first jump point of the run that enters `p` going `(dx, dy)`, and how many cells
+    /// past `p` it is.
+    fn jump(&self, mut p: isize, dx: isize, dy: isize) -> Option<(isize, usize)> {
+        if dx == 0 || dy == 0 {
+            return self.jump_straight(p, dx, dy);
+        }
+        let (h, v) = (dx, dy * self.stride);
+        let mut past = 0;
+        loop {
+            if !self.free(p) {
+                return None;
+            }
+            if p as usize == self.goal
+                || self.jump_straight(p + h, dx, 0).is_some()
+                || self.jump_straight(p + v, 0, dy).is_some()
+            {
+                return Some((p, past));
+            }
+            // The next diagonal step needs both cells beside it.
+            if !(self.free(p + h) && self.free(p + v)) {
+                return None;
+            }
+            p += h + v;
+            past += 1;
+        }
+    }
+
+    /// The directions worth scanning from `p`, reached going `(dx, dy)` (or from the start,
+    /// `(0, 0)`): at most 8.
+    fn directions(&self, p: isize, dx: isize, dy: isize, out: &mut Vec<(isize, isize)>) {
+        out.clear();
+        let diagonal_ok =
+            |ddx: isize, ddy: isize| self.free(p + ddx) && self.free(p + ddy * self.stride);
+        if (dx, dy) == (0, 0) {
+            out.extend([(1, 0), (-1, 0), (0, 1), (0, -1)]);
+            for d in [(1, 1), (1, -1), (-1, 1), (-1, -1)] {
+                if diagonal_ok(d.0, d.1) {
+                    out.push(d);
+                }
+            }
+        } else if dx != 0 && dy != 0 {
+            out.push((dx, 0));
+            out.push((0, dy));
+            if diagonal_ok(dx, dy) {
+                out.push((dx, dy));
+            }
+        } else {
+            out.push((dx, dy));
+            // The sides: a forced neighbour there, and the diagonal past it.
+            let sides = if dx != 0 {
+                [(0, -1), (0, 1)]
+            } else {
+                [(-1, 0), (1, 0)]
+            };
+            for (sx, sy) in sides {
+                let side = p + self.offset(sx, sy);
+                if self.free(side) && !self.free(side - self.offset(dx, dy)) {
+                    out.push((sx, sy));
+                    if diagonal_ok(dx + sx, dy + sy) {
+                        out.push((dx + sx, dy + sy));
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl Jps {
+    /// Buffers for grids of `grid`'s size.
+    pub fn new(grid: &Grid) -> Self {
+        let n = (grid.width() + 2) * (grid.height() + 2);
+        let mut j = Self {
+            width: grid.width(),
+            height: grid.height(),
+            copied: Vec::new(),
+            padded: vec![0; n],
+            lines: Lines::default(),
+            nodes: vec![Node::default(); n],
+            generation: 0,
+            heap: BinaryHeap::new(),
+        };
+        j.copy(grid);
+        j
+    }
+
+    fn copy(&mut self, grid: &Grid) {
+        let stride = self.width + 2;
+        for (y, row) in grid.cells().chunks(self.width.max(1)).enumerate() {
+            let at = (y + 1) * stride + 1;
+            for (cell, &free) in self.padded[at..at + row.len()].iter_mut().zip(row) {
+                *cell = u8::from(free);
+            }
+        }
+        self.copied.clear();
+        self.copied.extend_from_slice(grid.cells());
+        self.lines = Lines::new(&self.padded, stride, self.height + 2);
+    }
+
+    /// The padded index of a cell.
+    fn index(&self, (x, y): Cell) -> usize {
+        (y + 1) * (self.width + 2) + x + 1
+    }
+
+    /// The cell of a padded index.
+    fn cell(&self, p: usize) -> Cell {
+        let stride = self.width + 2;
+        (p % stride - 1, p / stride - 1)
+    }
+
+    /// The shortest path from `start` to `goal`, or `None` when there is none (or either end is
+    /// blocked). [`GridPath::cells`] lists every cell, as A*'s does; [`GridPath::expanded`]
+    /// counts jump points.
+    pub fn search(&mut self, grid: &Grid, start: Cell, goal: Cell) -> Option<GridPath> {
+        self.search_bounded(grid, start, goal, usize::MAX).ok()
+    }
+
+    /// [`Jps::search`] that expands at most `max_expansions` jump points.
+    pub fn search_bounded(
+        &mut self,
+        grid: &Grid,
+        start: Cell,
+        goal: Cell,
+        max_expansions: usize,
+    ) -> Result<GridPath, SearchError> {
+        assert_eq!(
+            (grid.width(), grid.height()),
+            (self.width, self.height),
+            "grid size changed"
+        );
+        if !grid.passable(start) || !grid.passable(goal) {
+            return Err(SearchError::NoPath);
+        }
+        if grid.cells() != self.copied.as_slice() {
+            self.copy(grid);
+        }
+        // Stamps hold the generation shifted by one: 2^31 queries before a reset.
+        self.generation = (self.generation + 1) & (u32::MAX >> 1);
+        if self.generation == 0 {
+            self.nodes.fill(Node::default());
+            self.generation = 1;
+        }
+        let (seen, closed) = (self.generation << 1, (self.generation << 1) | 1);
+        let stride = self.width + 2;
+        let (s, t) = (self.index(start), self.index(goal));
+        let goal_at = (goal.0 + 1, goal.1 + 1);
+        let padded = std::mem::take(&mut self.padded);
+        let lines = std::mem::take(&mut self.lines);
+        let scan = Scan {
+            free: &padded,
+            stride: stride as isize,
+            goal: t,
+            lines: &lines,
+        };
+        self.heap.clear();
+        self.nodes[s] = Node {
+            g: 0.0,
+            parent: u32::MAX,
+            stamp: seen,
+            dir: (0, 0),
+        };
+        self.heap.push(Reverse((
+            octile(start, goal).to_bits(),
+            !0.0f64.to_bits(),
+            s as u32,
+        )));
+        let mut expanded = 0;
+        let mut dirs = Vec::with_capacity(8);
+        let mut result = Err(SearchError::NoPath);
+        while let Some(Reverse((_, _, n))) = self.heap.pop() {
+            let ni = n as usize;
+            let node = self.nodes[ni];
+            if node.stamp == closed {
+                continue;
+            }
+            if expanded == max_expansions {
+                result = Err(SearchError::BudgetExhausted);
+                break;
+            }
+            self.nodes[ni].stamp = closed;
+            expanded += 1;
+            if ni == t {
+                result = Ok(self.path(ni, expanded));
+                break;
+            }
+            let (x, y) = (ni % stride, ni / stride);
+            let (dx, dy) = (isize::from(node.dir.0), isize::from(node.dir.1));
+            scan.directions(ni as isize, dx, dy, &mut dirs);
+            for &(ddx, ddy) in &dirs {
+                let Some((j, past)) = scan.jump(ni as isize + scan.offset(ddx, ddy), ddx, ddy)
+                else {
+                    continue;
+                };
+                let m = j as usize;
+                let old = self.nodes[m];
+                if old.stamp == closed {
+                    continue;
+                }
+                let k = past + 1;
+                let step = if ddx != 0 && ddy != 0 { SQRT2 } else { 1.0 };
+                let ng = node.g + k as f64 * step;
+                if old.stamp != seen || ng < old.g {
+                    self.nodes[m] = Node {
+                        g: ng,
+                        parent: n,
+                        stamp: seen,
+                        dir: (ddx as i8, ddy as i8),
+                    };
+                    let there = (
+                        x.wrapping_add_signed(ddx * k as isize),
+                        y.wrapping_add_signed(ddy * k as isize),
+                    );
+                    self.heap.push(Reverse((
+                        (ng + octile(there, goal_at)).to_bits(),
+                        !ng.to_bits(),
+                        m as u32,
+                    )));
+                }
+            }
+        }
+        self.padded = padded;
+        self.lines = lines;
+        result
+    }
+
+    /// The path to `goal` through its jump points, every cell between them filled in.
+    fn path(&self, goal: usize, expanded: usize) -> GridPath {
+        let mut jumps = Vec::new();
+        let mut n = goal as u32;
+        while n != u32::MAX {
+            let (x, y) = self.cell(n as usize);
+            jumps.push((x as isize, y as isize));
+            n = self.nodes[n as usize].parent;
+        }
+        jumps.reverse();
+        let mut cells = vec![(jumps[0].0 as usize, jumps[0].1 as usize)];
+        let mut length = 0.0;
+        for pair in jumps.windows(2) {
+            let (mut x, mut y) = pair[0];
+            let (dx, dy) = ((pair[1].0 - x).signum(), (pair[1].1 - y).signum());
+            let step = if dx != 0 && dy != 0 { SQRT2 } else { 1.0 };
+            while (x, y) != pair[1] {
+                x += dx;
+                y += dy;
+                length += step;
+                cells.push((x as usize, y as usize));
+            }
+        }
+        GridPath {
+            cells,
+            length,
+            expanded,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::astar::AStar;
+    use proptest::prelude::*;
+
+    #[test]
+    fn case_m1_the_same_length_as_a_star() {
+        let g = crate::m1();
+        let p = Jps::new(&g).search(&g, (0, 7), (9, 0)).unwrap();
+        assert!((p.length - 14.242641).abs() < 1e-6, "{}", p.length);
+        let inflated = g.inflated(1.0);
+        let p = Jps::new(&inflated)
+            .search(&inflated, (0, 7), (9, 0))
+            .unwrap();
+        assert!((p.length - 14.828427).abs() < 1e-6, "{}", p.length);
+    }
+
+    #[test]
+    fn an_open_room_takes_few_expansions() {
+        let g = Grid::new(64, 64, vec![true; 64 * 64]);
+        let mut j = Jps::new(&g);
+        let p = j.search(&g, (0, 0), (63, 40)).unwrap();
+        assert!((p.length - octile((0, 0), (63, 40))).abs() < 1e-9);
+        assert!(p.expanded <= 4, "{} jump points", p.expanded);
+        let a = AStar::new(&g).search(&g, (0, 0), (63, 40)).unwrap();
+        assert!(a.expanded > 10 * p.expanded);
+    }
+
+    #[test]
+    fn walls_corners_and_blocked_ends() {
+        let g = Grid::from_rows(&["..#..", "..#..", "..#.."]);
+        let mut j = Jps::new(&g);
+        assert!(j.search(&g, (0, 0), (4, 0)).is_none());
+        assert!(j.search(&g, (2, 0), (4, 0)).is_none(), "start blocked");
+        assert_eq!(j.search(&g, (0, 0), (1, 2)).unwrap().length, 1.0 + SQRT2);
+        let g = Grid::from_rows(&[".#", "#."]);
+        assert!(
+            Jps::new(&g).search(&g, (0, 0), (1, 1)).is_none(),
+            "no corner cutting"
+        );
+        let g = Grid::from_rows(&["..."]);
+        let p = Jps::new(&g).search(&g, (1, 0), (1, 0)).unwrap();
+        assert_eq!((p.cells, p.length), (vec![(1, 0)], 0.0));
+    }
+
+    #[test]
+    fn the_budget_bounds_the_work() {
+        let g = crate::m1();
+        let mut j = Jps::new(&g);
+        assert_eq!(
+            j.search_bounded(&g, (0, 7), (9, 0), 1),
+            Err(SearchError::BudgetExhausted)
+        );
+        assert!(j.search_bounded(&g, (0, 7), (9, 0), 10_000).is_ok());
+    }
+
+    /// The straight run as the rules say it, cell by cell.
+    fn jump_straight_by_cells(
+        scan: &Scan,
+        mut p: isize,
+        dx: isize,
+        dy: isize,
+    ) -> Option<(isize, usize)> {
+        let mut past = 0;
+        loop {
+            if !scan.free(p) {
+                return None;
+            }
+            if p as usize == scan.goal || scan.forced_straight(p, dx, dy) {
+                return Some((p, past));
+            }
+            p += scan.offset(dx, dy);
+            past += 1;
+        }
+    }
+
+    fn random_grid() -> impl Strategy<Value = (Grid, Cell, Cell)> {
+        (3usize..24, 3usize..24, 0.55f64..0.95).prop_flat_map(|(w, h, p)| {
+            (
+                proptest::collection::vec(proptest::bool::weighted(p), w * h),
+                (0..w, 0..h),
+                (0..w, 0..h),
+            )
+                .prop_map(move |(cells, s, t)| (Grid::new(w, h, cells), s, t))
+        })
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+
+        /// The word-at-a-time scan stops where the cell-by-cell one does, from every cell each
+        /// way (grids wider and taller than a word, so runs cross words).
+        #[test]
+        fn bitset_runs_stop_where_the_rules_say(
+            (w, h) in (1usize..140, 1usize..140),
+            seed in any::<u64>(),
+            goal in any::<(usize, usize)>(),
+        ) {
+            use rand::{Rng, SeedableRng};
+            let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+            let cells: Vec<bool> = (0..w * h).map(|_| rng.random_bool(0.8)).collect();
+            let g = Grid::new(w, h, cells);
+            let j = Jps::new(&g);
+            // A search's goal is free (it checks before it scans).
+            let goal = (goal.0 % w, goal.1 % h);
+            let goal = if g.passable(goal) { j.index(goal) } else { usize::MAX };
+            let scan = Scan { free: &j.padded, stride: (w + 2) as isize, goal, lines: &j.lines };
+            for y in 0..h {
+                for x in 0..w {
+                    let p = j.index((x, y)) as isize;
+                    for (dx, dy) in [(1, 0), (-1, 0), (0, 1), (0, -1)] {
+                        prop_assert_eq!(
+                            scan.jump_straight(p, dx, dy),
+                            jump_straight_by_cells(&scan, p, dx, dy),
+                            "({}, {}) going ({}, {})", x, y, dx, dy
+                        );
+                    }
+                }
+            }
+        }
+
+        /// As short as A*'s, found exactly when A* finds one, and a valid chain of steps.
+        #[test]
+        fn it_agrees_with_a_star((g, s, t) in random_grid()) {
+            let a = AStar::new(&g).search(&g, s, t);
+            let j = Jps::new(&g).search(&g, s, t);
+            prop_assert_eq!(a.is_some(), j.is_some());
+            if let (Some(a), Some(j)) = (a, j) {
+                prop_assert!((a.length - j.length).abs() < 1e-9, "{} against {}", j.length, a.length);
+                prop_assert_eq!(j.cells.first(), Some(&s));
+                prop_assert_eq!(j.cells.last(), Some(&t));
+                for w in j.cells.windows(2) {
+                    prop_assert!(g.passable(w[0]) && g.passable(w[1]));
+                    let (dx, dy) = (w[0].0.abs_diff(w[1].0), w[0].1.abs_diff(w[1].1));
+                    prop_assert!(dx <= 1 && dy <= 1 && dx + dy > 0);
+                    if dx == 1 && dy == 1 {
+                        prop_assert!(g.passable((w[1].0, w[0].1)) && g.passable((w[0].0, w[1].1)));
+                    }
+                }
+            }
+        }
+    }
+}
