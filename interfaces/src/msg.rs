@@ -311,6 +311,8 @@ int_enum! {
         VisibilityGraph = 3 => "visibility_graph",
         /// Theta* (any-angle).
         ThetaStar = 4 => "theta_star",
+        /// The generalised Voronoi diagram: the roadmap of maximal clearance.
+        Voronoi = 5 => "voronoi",
     }
 }
 

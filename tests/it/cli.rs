@@ -175,7 +175,7 @@ fn check_refuses_an_unknown_planner_or_avoidance_and_lists_the_known_ones() {
             "bad.toml:",
             ".planner",
             "unknown variant `rrt`",
-            "`a_star`, `nf1`, `theta_star`, `visibility_graph`",
+            "`a_star`, `nf1`, `theta_star`, `visibility_graph`, `voronoi`",
         ],
     );
 }
@@ -451,7 +451,25 @@ fn bench_paths_times_every_planner_on_a_world() {
         .iter()
         .map(|v| v["planner"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["a_star", "nf1", "theta_star", "visibility_graph"]);
+    assert_eq!(
+        names,
+        ["a_star", "nf1", "theta_star", "voronoi", "visibility_graph"]
+    );
+    // The Voronoi roadmap keeps more clearance than the grid searches (Theta*, any-angle with
+    // clearance costs, comes close to it on this world and beats it by 0.02-0.04 m).
+    let clearance = |name: &str| {
+        lines.iter().find(|v| v["planner"] == name).unwrap()["mean_clearance_m"]
+            .as_f64()
+            .unwrap()
+    };
+    for other in ["a_star", "nf1"] {
+        assert!(
+            clearance("voronoi") > clearance(other),
+            "voronoi {} against {other} {}",
+            clearance("voronoi"),
+            clearance(other)
+        );
+    }
     for v in &lines {
         assert_eq!(v["queries"], 12);
         let (p50, p99) = (v["p50_us"].as_f64().unwrap(), v["p99_us"].as_f64().unwrap());
@@ -459,7 +477,8 @@ fn bench_paths_times_every_planner_on_a_world() {
         assert!(v["found"].as_u64().unwrap() > 0, "{v}");
         assert!(v["mean_length_m"].as_f64().unwrap() > 1.0, "{v}");
     }
-    // A grid world (Moving AI, 1 m cells) has no shapes: no visibility graph.
+    // A grid world (Moving AI, 1 m cells) has no shapes: no visibility graph (the four grid
+    // planners).
     let map = repo_root().join("data/movingai/arena2.map");
     let out = strata(
         &[
@@ -480,5 +499,5 @@ fn bench_paths_times_every_planner_on_a_world() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 3);
+    assert_eq!(String::from_utf8_lossy(&out.stdout).lines().count(), 4);
 }

@@ -192,6 +192,17 @@ fn theta_star_paths_carry_out_the_default_mission() {
 }
 
 #[test]
+fn voronoi_paths_carry_out_the_default_mission() {
+    let _serial = serial();
+    let (dir, manifest) = example("robot", |t| {
+        with_setting(t, "planner", "planner", "voronoi")
+    });
+    let run = run_mission("nav_voronoi", dir, &manifest);
+    assert_all_succeeded(&run, 4);
+    assert_every_goal_used(&run, "planners", "voronoi");
+}
+
+#[test]
 fn visibility_graph_paths_carry_out_the_arena_mission() {
     let _serial = serial();
     let (dir, manifest) = example("arena", |t| {

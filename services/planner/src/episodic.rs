@@ -17,6 +17,7 @@ use crate::costmap::{Costmap, Frame};
 use crate::grid::{Cell, Grid};
 use crate::search::{GridSearch, Method};
 use crate::visgraph::{self, Roadmap};
+use crate::voronoi::{self, Voronoi};
 use crate::{nf1, smooth, thetastar};
 
 /// The planner a process uses when a request names none (`planner = "..."`).
@@ -32,6 +33,8 @@ pub enum DefaultPlanner {
     ThetaStar,
     /// The visibility graph over grown polygons (polygon worlds only).
     VisibilityGraph,
+    /// The generalised Voronoi diagram: as far from obstacles as the free space allows.
+    Voronoi,
 }
 
 /// `[process.config]` of a planner process.
@@ -43,7 +46,8 @@ pub struct Config {
     /// Costmap cell size, metres.
     pub resolution_m: f64,
     /// The planner used when a request asks for the default: `a_star`, `nf1`, `theta_star`
-    /// (any-angle) or `visibility_graph` (polygon worlds only).
+    /// (any-angle), `visibility_graph` (polygon worlds only) or `voronoi` (the generalised
+    /// Voronoi diagram: the most clearance).
     pub planner: DefaultPlanner,
     /// Added to the robot's footprint radius for the lethal inflation, metres. 0 (the default)
     /// keeps only the footprint lethal, as Nav2's inscribed radius: a passage the robot fits
@@ -95,6 +99,7 @@ impl Config {
             DefaultPlanner::Nf1 => PlannerKind::Nf1,
             DefaultPlanner::ThetaStar => PlannerKind::ThetaStar,
             DefaultPlanner::VisibilityGraph => PlannerKind::VisibilityGraph,
+            DefaultPlanner::Voronoi => PlannerKind::Voronoi,
         }
     }
 
@@ -154,6 +159,8 @@ struct Derived {
     costs: Vec<f64>,
     /// The grid search the costs call for (jump point search where they are all zero).
     method: Method,
+    /// The Voronoi roadmap of `lethal`, built at the first request for it.
+    voronoi: std::cell::OnceCell<Voronoi>,
 }
 
 impl EpisodicPlanner {
@@ -365,6 +372,7 @@ impl EpisodicPlanner {
                 comfort,
                 costs,
                 method,
+                voronoi: std::cell::OnceCell::new(),
             });
         }
         self.cache.as_ref().expect("just built")
@@ -529,6 +537,25 @@ impl EpisodicPlanner {
                     thetastar::search_bounded(lethal, Some(costs), entry, goal, budget)
                         .map(|p| p.cells)
                 }
+                // Along the diagram, straightened only where it keeps its clearance.
+                // Up the clearance to the diagram, along it, and down to the goal; only the
+                // stretch along it is straightened.
+                PlannerKind::Voronoi => {
+                    let v = derived.voronoi.get_or_init(|| Voronoi::new(lethal, costs));
+                    let steps = w + h;
+                    let up = voronoi::ascent(&v.diagram, lethal, entry, steps);
+                    let mut down = voronoi::ascent(&v.diagram, lethal, goal, steps);
+                    down.reverse();
+                    let (on, off) = (*up.last().unwrap_or(&entry), down[0]);
+                    self.search
+                        .search_bounded(lethal, Some(&v.costs), Method::AStar, on, off, budget)
+                        .map(|p| {
+                            let mut cells = up[..up.len() - 1].to_vec();
+                            cells.extend(voronoi::simplify(&v.diagram, &p.cells));
+                            cells.extend_from_slice(&down[1..]);
+                            cells
+                        })
+                }
                 _ => self
                     .search
                     .search_bounded(lethal, Some(costs), method, entry, goal, budget)
@@ -541,8 +568,9 @@ impl EpisodicPlanner {
             };
             // Smooth where the path keeps the extra clearance; where it runs through a passage
             // narrower than that, line of sight fails and the A* cells stay. Theta*'s corners
-            // are already in sight of each other.
-            let corners = if kind == PlannerKind::ThetaStar {
+            // are already in sight of each other, and the Voronoi path is straightened by its own
+            // rule (keeping its clearance).
+            let corners = if matches!(kind, PlannerKind::ThetaStar | PlannerKind::Voronoi) {
                 cells
             } else {
                 smooth::smooth(comfort, &cells)

@@ -13,6 +13,7 @@
 //! - [`smooth`]: line-of-sight path smoothing, so the followed path is not a staircase;
 //! - [`thetastar`]: Theta*, any-angle A* on the grid (with the same clearance costs);
 //! - [`visgraph`]: the visibility graph over polygons;
+//! - [`voronoi`]: the generalised Voronoi diagram on the grid, the roadmap of maximal clearance;
 //! - [`movingai`]: Moving AI `.map` and `.scen` files.
 //!
 //! - [`service`]: the planner process — plan requests in, paths out, on a costmap fed by the laser.
@@ -33,6 +34,7 @@ pub mod service;
 pub mod smooth;
 pub mod thetastar;
 pub mod visgraph;
+pub mod voronoi;
 
 /// Map M1 of docs/planning.md (8 rows × 10 columns, row 0 on top; S = (0, 7), G = (9, 0)).
 #[cfg(test)]

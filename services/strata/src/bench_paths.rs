@@ -1,8 +1,8 @@
 //! `strata bench paths`: the planner process's planning step on a world, per planner. Random
 //! start/goal pairs in the world's free space (a fixed seed, so every run asks the same
 //! questions) are planned with each planner the world allows, on the same `EpisodicPlanner` the
-//! process runs (static map, inflation, clearance costs, smoothing); each query's compute time
-//! and path length are recorded.
+//! process runs (static map, inflation, clearance costs, smoothing); each query's compute time,
+//! path length and clearance are recorded.
 
 use std::path::PathBuf;
 use strata_runtime::clock::Stopwatch;
@@ -49,6 +49,12 @@ struct Figures {
     p99_us: f64,
     /// Mean length over the pairs every planner found a path for.
     mean_length_m: f64,
+    /// Over the same pairs, the mean of each path's clearance (the least distance from the
+    /// footprint to the world's obstacles along it, leaving out 0.5 m at each end, where the
+    /// start and goal set it whatever the planner), metres.
+    mean_clearance_m: f64,
+    /// The least of those clearances, metres.
+    min_clearance_m: f64,
     /// Why the others failed: start occupied, goal occupied, no path, other.
     failures: [usize; 4],
 }
@@ -80,6 +86,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         (PlannerKind::AStar, "a_star"),
         (PlannerKind::Nf1, "nf1"),
         (PlannerKind::ThetaStar, "theta_star"),
+        (PlannerKind::Voronoi, "voronoi"),
     ];
     if let Some(shapes) = crate::services::shape_map(&world) {
         planner = planner.with_shapes(shapes);
@@ -115,9 +122,11 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     }
     let mut all = Vec::new();
     let mut lengths: Vec<Vec<Option<f64>>> = Vec::new();
+    let mut clearances: Vec<Vec<Option<f64>>> = Vec::new();
     for (kind, name) in kinds {
         let mut times = Vec::with_capacity(pairs.len());
         let mut found = Vec::with_capacity(pairs.len());
+        let mut clear = Vec::with_capacity(pairs.len());
         let mut failures = [0; 4];
         for (i, &(start, goal)) in pairs.iter().enumerate() {
             let request = PlanRequest {
@@ -132,6 +141,16 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             times.push(watch.elapsed().as_secs_f64() * 1e6);
             let failure = path.failure.get();
             found.push((failure == Ok(PlanFailure::None)).then_some(path.length_m));
+            clear.push(
+                (failure == Ok(PlanFailure::None))
+                    .then(|| {
+                        path.points
+                            .as_slice()
+                            .ok()
+                            .and_then(|p| clearance(&world, p, options.radius_m))
+                    })
+                    .flatten(),
+            );
             match failure {
                 Ok(PlanFailure::None) => {}
                 Ok(PlanFailure::StartOccupied) => failures[0] += 1,
@@ -148,17 +167,23 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             p50_us: percentile(&times, 50.0),
             p99_us: percentile(&times, 99.0),
             mean_length_m: f64::NAN,
+            mean_clearance_m: f64::NAN,
+            min_clearance_m: f64::NAN,
             failures,
         });
         lengths.push(found);
+        clearances.push(clear);
     }
     // Lengths compare on the pairs every planner solved.
     let common: Vec<usize> = (0..pairs.len())
         .filter(|&i| lengths.iter().all(|l| l[i].is_some()))
         .collect();
-    for (f, l) in all.iter_mut().zip(&lengths) {
+    for ((f, l), c) in all.iter_mut().zip(&lengths).zip(&clearances) {
         let sum: f64 = common.iter().filter_map(|&i| l[i]).sum();
         f.mean_length_m = sum / common.len().max(1) as f64;
+        let c: Vec<f64> = common.iter().filter_map(|&i| c[i]).collect();
+        f.mean_clearance_m = c.iter().sum::<f64>() / c.len().max(1) as f64;
+        f.min_clearance_m = c.iter().copied().fold(f64::INFINITY, f64::min);
     }
     if options.json {
         for f in &all {
@@ -175,19 +200,62 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             options.radius_m
         );
         println!(
-            "{:<17} {:>6} {:>10} {:>10} {:>10}  failures (start, goal occupied, no path, other)",
-            "planner", "found", "p50 µs", "p99 µs", "length m"
+            "{:<17} {:>6} {:>10} {:>10} {:>10} {:>11} {:>10}  failures (start, goal occupied, no path, other)",
+            "planner", "found", "p50 µs", "p99 µs", "length m", "clearance m", "least m"
         );
         for f in &all {
             println!(
-                "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2}  {:?}",
-                f.planner, f.found, f.p50_us, f.p99_us, f.mean_length_m, f.failures
+                "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2} {:>11.3} {:>10.3}  {:?}",
+                f.planner,
+                f.found,
+                f.p50_us,
+                f.p99_us,
+                f.mean_length_m,
+                f.mean_clearance_m,
+                f.min_clearance_m,
+                f.failures
             );
         }
         println!(
-            "(lengths: mean over the {} pairs every planner solved)",
+            "(lengths and clearances: over the {} pairs every planner solved; clearance leaves out 0.5 m at each end)",
             common.len()
         );
     }
     Ok(())
+}
+
+/// The least distance from a footprint of `radius_m` to `world`'s static obstacles along the
+/// polyline `points` (every 1 cm), leaving out 0.5 m at each end; `None` for a path too short to
+/// have a middle.
+fn clearance(
+    world: &strata_core::world::World,
+    points: &[strata_interfaces::msg::Point2D],
+    radius_m: f64,
+) -> Option<f64> {
+    let total: f64 = points
+        .windows(2)
+        .map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m))
+        .sum();
+    let (from, to) = (0.5, total - 0.5);
+    let mut least = None::<f64>;
+    let mut along = 0.0;
+    for w in points.windows(2) {
+        let len = (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m);
+        let n = (len / 0.01).ceil().max(1.0) as usize;
+        for k in 0..n {
+            let s = along + len * k as f64 / n as f64;
+            if s < from || s > to {
+                continue;
+            }
+            let t = k as f64 / n as f64;
+            let p = strata_interfaces::msg::Point2D {
+                x_m: w[0].x_m + (w[1].x_m - w[0].x_m) * t,
+                y_m: w[0].y_m + (w[1].y_m - w[0].y_m) * t,
+            };
+            let d = world.static_distance(p) - radius_m;
+            least = Some(least.map_or(d, |l| l.min(d)));
+        }
+        along += len;
+    }
+    least
 }
