@@ -20,6 +20,18 @@ use std::collections::BinaryHeap;
 
 use crate::grid::{Cell, Grid};
 
+/// The 8-neighbourhood.
+const NEIGHBOURS: [(i64, i64); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
 /// The diagram over one grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Diagram {
@@ -59,16 +71,7 @@ impl Diagram {
             }
             let (x, y) = ((i % pw) as i64, (i / pw) as i64);
             let s = site[i];
-            for (dx, dy) in [
-                (1, 0),
-                (-1, 0),
-                (0, 1),
-                (0, -1),
-                (1, 1),
-                (1, -1),
-                (-1, 1),
-                (-1, -1),
-            ] {
+            for (dx, dy) in NEIGHBOURS {
                 let (nx, ny) = (x + dx, y + dy);
                 if nx < 1 || ny < 1 || nx > w as i64 || ny > h as i64 {
                     continue;
@@ -185,16 +188,7 @@ pub fn ascent(d: &Diagram, grid: &Grid, from: Cell, max_steps: usize) -> Vec<Cel
         }
         let (x, y) = (here.0 as i64, here.1 as i64);
         let mut best = (d.clearance(here), here);
-        for (dx, dy) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
+        for (dx, dy) in NEIGHBOURS {
             let (nx, ny) = (x + dx, y + dy);
             if nx < 0 || ny < 0 {
                 continue;

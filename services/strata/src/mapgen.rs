@@ -74,16 +74,16 @@ impl Canvas {
     }
 }
 
-/// A perfect maze: a depth-first spanning tree over a lattice of `w`-wide cells at pitch w + 1.
-fn maze(size: usize, w: usize, rng: &mut StdRng) -> Canvas {
-    let mut c = Canvas::new(size, false);
-    let pitch = w + 1;
-    let n = (size.saturating_sub(1)) / pitch;
-    let origin = |i: usize| 1 + i * pitch;
+/// A random spanning tree of the `n` × `n` lattice, grown depth first from (0, 0): its edges
+/// (from, to) in the order it grew.
+fn spanning_tree(n: usize, rng: &mut StdRng) -> Vec<((usize, usize), (usize, usize))> {
+    let mut edges = Vec::with_capacity((n * n).saturating_sub(1));
+    if n == 0 {
+        return edges;
+    }
     let mut visited = vec![false; n * n];
     let mut stack = vec![(0usize, 0usize)];
     visited[0] = true;
-    c.fill((origin(0), origin(0)), (origin(0) + w, origin(0) + w), true);
     while let Some(&(i, j)) = stack.last() {
         let mut next = Vec::with_capacity(4);
         if i > 0 && !visited[j * n + i - 1] {
@@ -104,11 +104,24 @@ fn maze(size: usize, w: usize, rng: &mut StdRng) -> Canvas {
         }
         let (a, b) = next[rng.random_range(0..next.len())];
         visited[b * n + a] = true;
+        edges.push(((i, j), (a, b)));
+        stack.push((a, b));
+    }
+    edges
+}
+
+/// A perfect maze: a depth-first spanning tree over a lattice of `w`-wide cells at pitch w + 1.
+fn maze(size: usize, w: usize, rng: &mut StdRng) -> Canvas {
+    let mut c = Canvas::new(size, false);
+    let pitch = w + 1;
+    let n = (size.saturating_sub(1)) / pitch;
+    let origin = |i: usize| 1 + i * pitch;
+    c.fill((origin(0), origin(0)), (origin(0) + w, origin(0) + w), true);
+    for ((i, j), (a, b)) in spanning_tree(n, rng) {
         // Open the cell and the wall between.
         let (x0, y0) = (origin(i.min(a)), origin(j.min(b)));
         let (x1, y1) = (origin(i.max(a)) + w, origin(j.max(b)) + w);
         c.fill((x0, y0), (x1, y1), true);
-        stack.push((a, b));
     }
     c
 }
@@ -126,33 +139,10 @@ fn rooms(size: usize, r: usize, rng: &mut StdRng) -> Canvas {
             c.fill((origin(i), origin(j)), (origin(i) + r, origin(j) + r), true);
         }
     }
-    let mut tree = std::collections::BTreeSet::new();
-    let mut visited = vec![false; n * n];
-    let mut stack = vec![(0usize, 0usize)];
-    visited[0] = true;
-    while let Some(&(i, j)) = stack.last() {
-        let mut next = Vec::with_capacity(4);
-        if i > 0 && !visited[j * n + i - 1] {
-            next.push((i - 1, j));
-        }
-        if i + 1 < n && !visited[j * n + i + 1] {
-            next.push((i + 1, j));
-        }
-        if j > 0 && !visited[(j - 1) * n + i] {
-            next.push((i, j - 1));
-        }
-        if j + 1 < n && !visited[(j + 1) * n + i] {
-            next.push((i, j + 1));
-        }
-        if next.is_empty() {
-            stack.pop();
-            continue;
-        }
-        let (a, b) = next[rng.random_range(0..next.len())];
-        visited[b * n + a] = true;
-        tree.insert(((i, j).min((a, b)), (i, j).max((a, b))));
-        stack.push((a, b));
-    }
+    let tree: std::collections::BTreeSet<_> = spanning_tree(n, rng)
+        .into_iter()
+        .map(|(p, q)| (p.min(q), p.max(q)))
+        .collect();
     for j in 0..n {
         for i in 0..n {
             for (a, b) in [(i + 1, j), (i, j + 1)] {
