@@ -202,6 +202,15 @@ pub fn window(l: &DwaLimits, v: f64, w: f64) -> ((f64, f64), (f64, f64)) {
     )
 }
 
+/// The sampled speeds and yaw rates of the window around (v, ω).
+fn window_samples(l: &DwaLimits, v: f64, w: f64) -> (Vec<f64>, Vec<f64>) {
+    let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
+    (
+        samples(v_lo, v_hi, l.v_resolution_mps),
+        samples(w_lo, w_hi, l.omega_resolution_radps),
+    )
+}
+
 /// Every admissible candidate in the window, scored.
 pub fn evaluate(
     l: &DwaLimits,
@@ -243,10 +252,10 @@ pub fn evaluate_among(
             obstacle: ko,
         } => return evaluate_cost(l, [kg, ks, ko], pose, v, w, goal, obstacles),
     };
-    let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
+    let (speeds, rates) = window_samples(l, v, w);
     let mut out = Vec::new();
-    for &cv in &samples(v_lo, v_hi, l.v_resolution_mps) {
-        for &cw in &samples(w_lo, w_hi, l.omega_resolution_radps) {
+    for &cv in &speeds {
+        for &cw in &rates {
             let dist =
                 free_arc_length_among(pose, cv, cw, obstacles, movers, l.radius_m, dist_cap_m);
             if cv > (2.0 * dist * l.motion.max_decel_mps2).sqrt() + 1e-12 {
@@ -310,11 +319,11 @@ pub fn evaluate_cost_plain(
     goal: (f64, f64),
     obstacles: &[(f64, f64)],
 ) -> Vec<Candidate> {
-    let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
+    let (speeds, rates) = window_samples(l, v, w);
     let n = (l.horizon_s / l.dt_s).round() as usize;
     let mut out = Vec::new();
-    for &cv in &samples(v_lo, v_hi, l.v_resolution_mps) {
-        for &cw in &samples(w_lo, w_hi, l.omega_resolution_radps) {
+    for &cv in &speeds {
+        for &cw in &rates {
             let mut q = pose;
             let mut min_d = f64::INFINITY;
             for _ in 0..n {
@@ -350,10 +359,8 @@ pub fn evaluate_cost(
     goal: (f64, f64),
     obstacles: &[(f64, f64)],
 ) -> Vec<Candidate> {
-    let ((v_lo, v_hi), (w_lo, w_hi)) = window(l, v, w);
+    let (speeds, rates) = window_samples(l, v, w);
     let n = (l.horizon_s / l.dt_s).round() as usize;
-    let speeds = samples(v_lo, v_hi, l.v_resolution_mps);
-    let rates = samples(w_lo, w_hi, l.omega_resolution_radps);
     // Per yaw rate: the unit-speed displacements U_1..U_n and the final heading.
     let mut unit = vec![(0.0, 0.0); rates.len() * n];
     let mut heading = Vec::with_capacity(rates.len());

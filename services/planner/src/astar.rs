@@ -34,6 +34,20 @@ pub enum SearchError {
     BudgetExhausted,
 }
 
+/// The length of a chain of 8-connected steps: 1 straight, √2 diagonal, summed in path order.
+pub fn cells_length(cells: &[Cell]) -> f64 {
+    cells
+        .windows(2)
+        .map(|p| {
+            if p[0].0 != p[1].0 && p[0].1 != p[1].1 {
+                SQRT2
+            } else {
+                1.0
+            }
+        })
+        .sum()
+}
+
 /// Octile distance.
 pub fn octile(a: Cell, b: Cell) -> f64 {
     let dx = a.0.abs_diff(b.0) as f64;
@@ -207,16 +221,7 @@ impl AStar {
         cells.reverse();
         debug_assert_eq!(cells.first(), Some(&start));
         // The length from the cell sequence (the same sum of 1 and √2 as g, in path order).
-        let length = cells
-            .windows(2)
-            .map(|p| {
-                if p[0].0 != p[1].0 && p[0].1 != p[1].1 {
-                    SQRT2
-                } else {
-                    1.0
-                }
-            })
-            .sum();
+        let length = cells_length(&cells);
         GridPath {
             cells,
             length,

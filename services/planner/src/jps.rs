@@ -14,7 +14,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::astar::{octile, GridPath, SearchError};
+use crate::astar::{cells_length, octile, GridPath, SearchError};
 use crate::grid::{Cell, Grid};
 
 const SQRT2: f64 = std::f64::consts::SQRT_2;
@@ -465,21 +465,18 @@ impl Jps {
         }
         jumps.reverse();
         let mut cells = vec![(jumps[0].0 as usize, jumps[0].1 as usize)];
-        let mut length = 0.0;
         for pair in jumps.windows(2) {
             let (mut x, mut y) = pair[0];
             let (dx, dy) = ((pair[1].0 - x).signum(), (pair[1].1 - y).signum());
-            let step = if dx != 0 && dy != 0 { SQRT2 } else { 1.0 };
             while (x, y) != pair[1] {
                 x += dx;
                 y += dy;
-                length += step;
                 cells.push((x as usize, y as usize));
             }
         }
         GridPath {
+            length: cells_length(&cells),
             cells,
-            length,
             expanded,
         }
     }
