@@ -150,6 +150,8 @@ impl FoxgloveClient {
                     }
                     let subscribe = json!({ "op": "subscribe", "subscriptions": subs });
                     self.ws.send(Message::text(subscribe.to_string())).unwrap();
+                } else if op["op"] == "status" {
+                    self.resubscribe_refused(op["message"].as_str().unwrap_or_default());
                 }
             }
             Message::Binary(bytes) => {
@@ -170,6 +172,28 @@ impl FoxgloveClient {
             }
             _ => {}
         }
+    }
+
+    /// foxglove 0.30.3 sends a channel's advertisement before it files the channel as
+    /// advertised, so a subscription sent back at once can be refused with "Unknown channel ID".
+    /// A channel the server did advertise is then subscribed again under a new subscription id.
+    fn resubscribe_refused(&mut self, status: &str) {
+        let Some(channel) = status
+            .strip_prefix("Unknown channel ID: ")
+            .and_then(|id| id.trim().parse::<u64>().ok())
+        else {
+            return;
+        };
+        if !self.channels.contains_key(&channel) {
+            return;
+        }
+        self.subscriptions.retain(|_, c| *c != channel);
+        let sub = self.next_subscription;
+        self.next_subscription += 1;
+        self.subscriptions.insert(sub, channel);
+        let subscribe =
+            json!({ "op": "subscribe", "subscriptions": [{ "id": sub, "channelId": channel }] });
+        self.ws.send(Message::text(subscribe.to_string())).unwrap();
     }
 
     /// Pumps until `condition` holds on the newest messages, or `timeout`.
