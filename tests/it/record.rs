@@ -285,3 +285,49 @@ fn replay_and_info_refuse_bad_files_by_name_and_leave_them_alone() {
     assert!(err.contains("not an MCAP file"), "{err}");
     assert_eq!(std::fs::read(&bad).unwrap(), b"this is not a recording");
 }
+
+#[test]
+fn bench_record_measures_the_motion_loop_with_the_recorder_off_and_on() {
+    let _serial = serial();
+    let out = strata(
+        &[
+            "bench",
+            "record",
+            "--manifest",
+            "deploy/robot.toml",
+            "--seconds",
+            "2",
+            "--rounds",
+            "1",
+            "--json",
+        ],
+        Some(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../..")
+                .as_path(),
+        ),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let settings = report["settings"].as_array().unwrap();
+    let names: Vec<&str> = settings
+        .iter()
+        .map(|s| s["recorder"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["off", "zstd", "lz4", "none"]);
+    for s in settings {
+        assert!(s["period_p99_ms"].as_f64().unwrap() > 0.0, "{s}");
+        if s["recorder"] != "off" {
+            assert!(s["throughput_mb_s"].as_f64().unwrap() > 0.0, "{s}");
+            assert!(s["mb_per_minute"].as_f64().unwrap() > 0.0, "{s}");
+            assert!(s["recorder_cpu"].as_f64().is_some(), "{s}");
+        }
+    }
+    // Uncompressed is the largest.
+    let size = |k: usize| settings[k]["mb_per_minute"].as_f64().unwrap();
+    assert!(size(3) > size(1) && size(3) > size(2), "{report}");
+}
