@@ -68,30 +68,7 @@ pub struct Renderer {
     mounts: HashMap<String, (f64, f64, f64)>,
 }
 
-/// The topics [`Renderer::render`] draws; every other topic gives no Foxglove message.
-pub const RENDERED_TOPICS: &[&str] = &[
-    "map",
-    "pose",
-    "scan",
-    "path",
-    "local_trajectory",
-    "tracked_obstacles",
-    "goal_history",
-    "log",
-    "mission_status",
-    "estop_state",
-    "health",
-    "hopper_state",
-    "hopper_status",
-    wire::ROBOT_TOPIC,
-];
-
 impl Renderer {
-    /// Whether `topic` has a Foxglove view (a caller may skip decoding the others).
-    pub fn draws(topic: &str) -> bool {
-        RENDERED_TOPICS.contains(&topic)
-    }
-
     /// The Foxglove messages (channel suffix, message) of one sample of robot `id`'s `topic`;
     /// none for a topic that is carried but not drawn (odom, ground truth, ...). An error names
     /// what in the sample does not read as its type.
@@ -146,10 +123,7 @@ impl Renderer {
                     ("robot", value),
                 ]
             }
-            _ => {
-                debug_assert!(!Self::draws(topic), "{topic} is listed as drawn");
-                Vec::new()
-            }
+            _ => Vec::new(),
         })
     }
 }
@@ -591,37 +565,6 @@ mod tests {
     use super::*;
     use strata_interfaces::fields::Bounded;
     use strata_interfaces::msg::{Header, Point2D, Pose2D, TrackedObstacle};
-
-    #[test]
-    fn the_topics_listed_as_drawn_are_the_ones_drawn() {
-        use strata_interfaces::catalogue::{self, Message, SliceTopic, Topic, TopicVisitor};
-        struct Sample(Option<Value>);
-        impl TopicVisitor for Sample {
-            fn visit<T: Message>(&mut self, _: Topic<T>) {
-                self.0 = serde_json::to_value(T::default()).ok();
-            }
-            fn visit_slice<H: Message>(&mut self, _: SliceTopic<H, u8>) {}
-        }
-        let mut renderer = Renderer::default();
-        let mut n_drawn = 0;
-        for name in catalogue::TOPIC_NAMES {
-            let mut sample = Sample(None);
-            catalogue::visit_topic(name, &mut sample);
-            let Some(value) = sample.0 else { continue };
-            let out = renderer.render("r", name, value);
-            if Renderer::draws(name) {
-                // A default message may be refused, never silently dropped.
-                assert!(
-                    out.as_ref().map_or(true, |v| !v.is_empty()),
-                    "{name}: {out:?}"
-                );
-                n_drawn += 1;
-            } else {
-                assert_eq!(out, Ok(Vec::new()), "{name}");
-            }
-        }
-        assert!(n_drawn >= 10);
-    }
 
     #[test]
     fn a_map_becomes_a_grid_with_one_byte_per_cell() {

@@ -10,7 +10,6 @@ mod bench_ipc;
 mod bench_isolation;
 mod bench_motion;
 mod bench_paths;
-mod bench_record;
 mod bench_updown;
 mod calibrate;
 mod calibrate_sim;
@@ -334,9 +333,6 @@ enum BenchCommand {
     Paths(bench_paths::Options),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
     Motion(bench_motion::Options),
-    /// What recording costs and writes: the motion loop's period with the recorder off and on
-    /// (per compression), the recorder's CPU, MB/s, MB per minute, drops.
-    Record(bench_record::Options),
     /// The Zenoh leg of the remote side: N synthetic robots (the bridge's default topic set,
     /// encoded and put as the bridge does) into one viewer: latency p50 / p99 of pose and scan,
     /// delivered and dropped samples, bytes per second per robot, CPU.
@@ -775,7 +771,6 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Ipc(options) => bench_ipc::run(&options)?,
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
-                BenchCommand::Record(options) => bench_record::run(&options)?,
                 BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
                 BenchCommand::Isolation(options) => bench_isolation::run(&options)?,
                 BenchCommand::Updown(options) => bench_updown::run(&options)?,

@@ -380,9 +380,6 @@ fn write_loop(
                    payload: &[u8]|
      -> anyhow::Result<()> {
         writer.write_strata(topic, type_name, log_time, publish_time, payload)?;
-        if !Renderer::draws(topic) {
-            return Ok(());
-        }
         let Ok(value) = serde_json::from_slice(payload) else {
             return Ok(());
         };
