@@ -357,7 +357,6 @@ pub trait Message:
     + core::fmt::Debug
     + serde::Serialize
     + for<'de> serde::Deserialize<'de>
-    + Send
     + 'static
 {
     /// The header.

@@ -23,23 +23,6 @@ pub fn monotonic_ns() -> u64 {
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 
-/// Nanoseconds of `CLOCK_REALTIME` since the Unix epoch: wall-clock time, for records that
-/// other tools read (a recording's `log_time`). Never for durations: it can jump.
-pub fn wall_unix_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: `ts` is a valid out-pointer; CLOCK_REALTIME always exists on Linux.
-    #[allow(
-        clippy::disallowed_methods,
-        reason = "the one place that reads the OS clock"
-    )]
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_REALTIME, &mut ts) };
-    assert_eq!(rc, 0, "CLOCK_REALTIME is always available");
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
-}
-
 /// A periodic timer with nanosecond resolution on `CLOCK_MONOTONIC` (a Linux timerfd), to
 /// attach to a WaitSet. Its own `attach_interval` rounds every wait up to a whole millisecond,
 /// which stretches a 1 ms period to about 1.15 ms; the timer keeps an exact grid.

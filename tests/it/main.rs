@@ -9,7 +9,6 @@ mod harness;
 mod hopper;
 mod navigation;
 mod plan;
-mod record;
 mod remote;
 mod robot;
 mod supervision;
