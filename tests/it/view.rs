@@ -128,7 +128,7 @@ impl FoxgloveClient {
             Message::Text(text) => {
                 let op: Value = serde_json::from_str(&text).unwrap();
                 if op["op"] == "advertise" {
-                    let mut subs = Vec::new();
+                    let mut ids = Vec::new();
                     for c in op["channels"].as_array().unwrap() {
                         let id = c["id"].as_u64().unwrap();
                         assert_eq!(c["encoding"], "json", "{c}");
@@ -143,13 +143,9 @@ impl FoxgloveClient {
                                 schema,
                             ),
                         );
-                        let sub = self.next_subscription;
-                        self.next_subscription += 1;
-                        self.subscriptions.insert(sub, id);
-                        subs.push(json!({ "id": sub, "channelId": id }));
+                        ids.push(id);
                     }
-                    let subscribe = json!({ "op": "subscribe", "subscriptions": subs });
-                    self.ws.send(Message::text(subscribe.to_string())).unwrap();
+                    self.subscribe(&ids);
                 } else if op["op"] == "status" {
                     self.resubscribe_refused(op["message"].as_str().unwrap_or_default());
                 }
@@ -188,11 +184,19 @@ impl FoxgloveClient {
             return;
         }
         self.subscriptions.retain(|_, c| *c != channel);
-        let sub = self.next_subscription;
-        self.next_subscription += 1;
-        self.subscriptions.insert(sub, channel);
-        let subscribe =
-            json!({ "op": "subscribe", "subscriptions": [{ "id": sub, "channelId": channel }] });
+        self.subscribe(&[channel]);
+    }
+
+    /// Subscribes to `channels`, each under a new subscription id.
+    fn subscribe(&mut self, channels: &[u64]) {
+        let mut subs = Vec::new();
+        for &id in channels {
+            let sub = self.next_subscription;
+            self.next_subscription += 1;
+            self.subscriptions.insert(sub, id);
+            subs.push(json!({ "id": sub, "channelId": id }));
+        }
+        let subscribe = json!({ "op": "subscribe", "subscriptions": subs });
         self.ws.send(Message::text(subscribe.to_string())).unwrap();
     }
 
