@@ -357,6 +357,7 @@ pub trait Message:
     + core::fmt::Debug
     + serde::Serialize
     + for<'de> serde::Deserialize<'de>
+    + Send
     + 'static
 {
     /// The header.

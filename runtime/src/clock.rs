@@ -9,17 +9,30 @@ use std::time::Duration;
 
 /// Nanoseconds of `CLOCK_MONOTONIC`, the same in every process on the machine.
 pub fn monotonic_ns() -> u64 {
+    clock_ns(libc::CLOCK_MONOTONIC)
+}
+
+/// Nanoseconds of `CLOCK_REALTIME` since the Unix epoch: wall-clock time, for records that
+/// other tools read (a recording's `log_time`). Never for durations: it can jump.
+pub fn wall_unix_ns() -> u64 {
+    clock_ns(libc::CLOCK_REALTIME)
+}
+
+fn clock_ns(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // SAFETY: `ts` is a valid out-pointer; CLOCK_MONOTONIC always exists on Linux.
+    // SAFETY: `ts` is a valid out-pointer; both clocks used here always exist on Linux.
     #[allow(
         clippy::disallowed_methods,
         reason = "the one place that reads the OS clock"
     )]
-    let rc = unsafe { libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts) };
-    assert_eq!(rc, 0, "CLOCK_MONOTONIC is always available");
+    let rc = unsafe { libc::clock_gettime(clock, &mut ts) };
+    assert_eq!(
+        rc, 0,
+        "CLOCK_MONOTONIC and CLOCK_REALTIME are always available"
+    );
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }
 

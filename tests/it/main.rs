@@ -9,6 +9,7 @@ mod harness;
 mod hopper;
 mod navigation;
 mod plan;
+mod record;
 mod remote;
 mod robot;
 mod supervision;

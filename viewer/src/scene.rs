@@ -6,9 +6,12 @@
 //! `/<id>/tf` transform from its pose. Times are the robot's deployment time (`stamp_ns`): a
 //! robot's clock is not the viewer's, so they are comparable within one robot only.
 
+use std::collections::HashMap;
+
 use base64::Engine as _;
 use serde_json::{json, Value};
 use strata_bridge::command::Reply;
+use strata_bridge::wire;
 use strata_interfaces::msg::{
     GoalHistory, GridInfo, HopperState, LaserScan, LocalTrajectory, LogLine, Path, PoseEstimate,
     TrackedObstacles,
@@ -56,6 +59,100 @@ pub const CHANNELS: &[ChannelSpec] = &[
 
 /// The viewer's own channel: every robot it knows, online or not, and how fresh its data is.
 pub const FLEET_CHANNEL: ChannelSpec = spec("fleet", "strata/Fleet/v1");
+
+/// Turns robots' samples (wire JSON, `docs/wire.md`) into their Foxglove messages, keeping what
+/// later samples need: each robot's laser mount, from its description. One renderer serves the
+/// viewer and the recorder, so a recording shows what the viewer shows.
+#[derive(Debug, Default)]
+pub struct Renderer {
+    mounts: HashMap<String, (f64, f64, f64)>,
+}
+
+/// The topics [`Renderer::render`] draws; every other topic gives no Foxglove message.
+pub const RENDERED_TOPICS: &[&str] = &[
+    "map",
+    "pose",
+    "scan",
+    "path",
+    "local_trajectory",
+    "tracked_obstacles",
+    "goal_history",
+    "log",
+    "mission_status",
+    "estop_state",
+    "health",
+    "hopper_state",
+    "hopper_status",
+    wire::ROBOT_TOPIC,
+];
+
+impl Renderer {
+    /// Whether `topic` has a Foxglove view (a caller may skip decoding the others).
+    pub fn draws(topic: &str) -> bool {
+        RENDERED_TOPICS.contains(&topic)
+    }
+
+    /// The Foxglove messages (channel suffix, message) of one sample of robot `id`'s `topic`;
+    /// none for a topic that is carried but not drawn (odom, ground truth, ...). An error names
+    /// what in the sample does not read as its type.
+    pub fn render(
+        &mut self,
+        id: &str,
+        topic: &str,
+        value: Value,
+    ) -> Result<Vec<(&'static str, Value)>, String> {
+        fn typed<T: serde::de::DeserializeOwned>(v: Value) -> Result<T, String> {
+            serde_json::from_value(v).map_err(|e| e.to_string())
+        }
+        Ok(match topic {
+            "map" => {
+                let (info, cells) = wire::decode_map(value).map_err(|e| e.to_string())?;
+                vec![("map", grid(id, &info, &cells))]
+            }
+            "pose" => {
+                let p = typed(value)?;
+                vec![("tf", transform(id, &p)), ("pose", pose_in_frame(id, &p))]
+            }
+            "scan" => {
+                let s = typed(value)?;
+                let mount = self.mounts.get(id).copied().unwrap_or_default();
+                vec![("scan", laser_scan(id, &s, mount))]
+            }
+            "path" => vec![("path", path(id, &typed(value)?))],
+            "local_trajectory" => {
+                vec![("local_trajectory", local_trajectory(id, &typed(value)?))]
+            }
+            "tracked_obstacles" => vec![("obstacles", obstacles(id, &typed(value)?))],
+            "goal_history" => {
+                let h = typed(value.clone())?;
+                vec![("goals", goals(id, &h)), ("goal_history", value)]
+            }
+            "log" => vec![("log", log(&typed(value)?))],
+            "mission_status" => vec![("mission_status", value)],
+            "estop_state" => vec![("estop_state", value)],
+            "health" => vec![("health", value)],
+            "hopper_state" => {
+                let h = typed(value.clone())?;
+                vec![("hopper", hopper(id, &h)), ("hopper_state", value)]
+            }
+            "hopper_status" => vec![("hopper_status", value)],
+            t if t == wire::ROBOT_TOPIC => {
+                let robot: strata_core::robot::RobotDescription = typed(value.clone())?;
+                let m = robot.laser_mount;
+                self.mounts
+                    .insert(id.to_string(), (m.x_m, m.y_m, m.theta_rad));
+                vec![
+                    ("footprint", footprint(id, robot.footprint_radius_m)),
+                    ("robot", value),
+                ]
+            }
+            _ => {
+                debug_assert!(!Self::draws(topic), "{topic} is listed as drawn");
+                Vec::new()
+            }
+        })
+    }
+}
 
 /// A Foxglove time (`{sec, nsec}`) from nanoseconds.
 pub fn time(ns: u64) -> Value {
@@ -494,6 +591,37 @@ mod tests {
     use super::*;
     use strata_interfaces::fields::Bounded;
     use strata_interfaces::msg::{Header, Point2D, Pose2D, TrackedObstacle};
+
+    #[test]
+    fn the_topics_listed_as_drawn_are_the_ones_drawn() {
+        use strata_interfaces::catalogue::{self, Message, SliceTopic, Topic, TopicVisitor};
+        struct Sample(Option<Value>);
+        impl TopicVisitor for Sample {
+            fn visit<T: Message>(&mut self, _: Topic<T>) {
+                self.0 = serde_json::to_value(T::default()).ok();
+            }
+            fn visit_slice<H: Message>(&mut self, _: SliceTopic<H, u8>) {}
+        }
+        let mut renderer = Renderer::default();
+        let mut n_drawn = 0;
+        for name in catalogue::TOPIC_NAMES {
+            let mut sample = Sample(None);
+            catalogue::visit_topic(name, &mut sample);
+            let Some(value) = sample.0 else { continue };
+            let out = renderer.render("r", name, value);
+            if Renderer::draws(name) {
+                // A default message may be refused, never silently dropped.
+                assert!(
+                    out.as_ref().map_or(true, |v| !v.is_empty()),
+                    "{name}: {out:?}"
+                );
+                n_drawn += 1;
+            } else {
+                assert_eq!(out, Ok(Vec::new()), "{name}");
+            }
+        }
+        assert!(n_drawn >= 10);
+    }
 
     #[test]
     fn a_map_becomes_a_grid_with_one_byte_per_cell() {

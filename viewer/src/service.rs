@@ -315,6 +315,8 @@ pub fn run(
             .spawn(move || command_loop(&session, &sender_id, &command_rx, &inbox, &done))?
     };
 
+    // The fleet channel exists before the first client can connect.
+    let mut view = View::new(context, session.clone(), inbox.clone());
     let address = Ready {
         http: format!("http://{http_addr}/"),
         foxglove: format!("ws://{}:{foxglove_port}", options.foxglove.ip()),
@@ -322,7 +324,6 @@ pub fn run(
     tracing::info!(page = %address.http, foxglove = %address.foxglove, "viewer ready");
     ready(&address);
 
-    let mut view = View::new(context, session.clone(), inbox.clone());
     view_loop(&mut view, &rx, stop, &mut on_presence);
 
     drop(samples);
@@ -413,7 +414,7 @@ struct View {
     /// The newest message of every channel, by channel id, for clients that subscribe late.
     latest: HashMap<u64, (Arc<RawChannel>, Vec<u8>)>,
     /// Per robot: laser mount (x, y, θ).
-    mounts: HashMap<String, (f64, f64, f64)>,
+    renderer: scene::Renderer,
     known: Vec<&'static str>,
     /// The type each topic must carry, by topic name (the catalogue's, the map's, the robot's).
     expected: HashMap<&'static str, &'static str>,
@@ -453,7 +454,7 @@ impl View {
             fleet_channel,
             channels: HashMap::new(),
             latest: HashMap::new(),
-            mounts: HashMap::new(),
+            renderer: scene::Renderer::default(),
             known: wire::known_types(),
             expected: catalogue::topics()
                 .iter()
@@ -547,60 +548,10 @@ impl View {
         }
     }
 
-    /// One sample as its Foxglove messages.
+    /// One sample as its Foxglove messages ([`scene::Renderer`]), logged on the robot's channels.
     fn render(&mut self, id: &str, topic: &str, value: Value) -> Result<(), String> {
-        fn typed<T: serde::de::DeserializeOwned>(v: Value) -> Result<T, String> {
-            serde_json::from_value(v).map_err(|e| e.to_string())
-        }
-        match topic {
-            "map" => {
-                let (info, cells) = wire::decode_map(value).map_err(|e| e.to_string())?;
-                self.log(id, "map", &scene::grid(id, &info, &cells));
-            }
-            "pose" => {
-                let p = typed(value)?;
-                self.log(id, "tf", &scene::transform(id, &p));
-                self.log(id, "pose", &scene::pose_in_frame(id, &p));
-            }
-            "scan" => {
-                let s = typed(value)?;
-                let mount = self.mounts.get(id).copied().unwrap_or_default();
-                self.log(id, "scan", &scene::laser_scan(id, &s, mount));
-            }
-            "path" => self.log(id, "path", &scene::path(id, &typed(value)?)),
-            "local_trajectory" => {
-                let t = typed(value)?;
-                self.log(id, "local_trajectory", &scene::local_trajectory(id, &t));
-            }
-            "tracked_obstacles" => self.log(id, "obstacles", &scene::obstacles(id, &typed(value)?)),
-            "goal_history" => {
-                let h = typed(value.clone())?;
-                self.log(id, "goals", &scene::goals(id, &h));
-                self.log(id, "goal_history", &value);
-            }
-            "log" => self.log(id, "log", &scene::log(&typed(value)?)),
-            "mission_status" => self.log(id, "mission_status", &value),
-            "estop_state" => self.log(id, "estop_state", &value),
-            "health" => self.log(id, "health", &value),
-            "hopper_state" => {
-                self.log(id, "hopper", &scene::hopper(id, &typed(value.clone())?));
-                self.log(id, "hopper_state", &value);
-            }
-            "hopper_status" => self.log(id, "hopper_status", &value),
-            t if t == wire::ROBOT_TOPIC => {
-                let robot: strata_core::robot::RobotDescription = typed(value.clone())?;
-                let m = robot.laser_mount;
-                self.mounts
-                    .insert(id.to_string(), (m.x_m, m.y_m, m.theta_rad));
-                self.log(
-                    id,
-                    "footprint",
-                    &scene::footprint(id, robot.footprint_radius_m),
-                );
-                self.log(id, "robot", &value);
-            }
-            // Carried but not drawn (odom, ground truth, ...): counted in the fleet report.
-            _ => {}
+        for (suffix, message) in self.renderer.render(id, topic, value)? {
+            self.log(id, suffix, &message);
         }
         Ok(())
     }

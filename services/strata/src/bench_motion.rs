@@ -59,72 +59,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         .manifest
         .with_file_name(format!(".bench-motion-{}.toml", std::process::id()));
     std::fs::write(&copy, text)?;
-    let running = start(&copy, &dir, &prefix);
-    let result = (|| -> anyhow::Result<()> {
-        let running = running?;
-        let node = Node::create(
-            &format!("bench-motion-{}", std::process::id()),
-            &running.iox,
-            Clock::start(1.0)?,
-        )?;
-        let sub = node.subscriber(WHEEL_CMD)?;
-        let health = node.subscriber(HEALTH)?;
-        let up = crate::child::wait_all_running(&node, None, Duration::from_secs(30))?;
-        if up.is_none() {
-            bail!(
-                "the deployment did not come up; its log:\n{}",
-                running.log_text()
-            );
-        }
-        let waitset = WaitSetBuilder::new()
-            .signal_handling_mode(SignalHandlingMode::Disabled)
-            .create::<Ipc>()
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let _guard = waitset
-            .attach_notification(sub.listener())
-            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-        let _ = sub.take_latest()?;
-        let mut arrivals =
-            Vec::with_capacity((options.seconds * config.rate_hz * 2.0 / scale.min(1.0)) as usize);
-        let watch = Stopwatch::start();
-        let window = Duration::from_secs_f64(options.seconds);
-        while watch.elapsed() < window && !signals::termination_requested() {
-            waitset
-                .wait_and_process_once_with_timeout(
-                    |_| CallbackProgression::Continue,
-                    Duration::from_millis(100),
-                )
-                .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
-            sub.drain_notifications();
-            let now = monotonic_ns();
-            sub.for_each(|_| arrivals.push(now))?;
-        }
-        let report = wait_until(Duration::from_secs(2), || {
-            health.take_latest().ok().flatten()
-        });
-        let overruns = report
-            .and_then(|h| {
-                h.processes.as_slice().ok().and_then(|ps| {
-                    ps.iter()
-                        .find(|p| p.process.as_str() == Ok(motion.name.as_str()))
-                        .map(|p| p.n_overruns)
-                })
-            })
-            .unwrap_or(0);
-        drop(_guard);
-        drop(waitset);
-        drop(sub);
-        drop(health);
-        drop(node);
-        running.stop()?;
-        if arrivals.len() < 10 {
-            bail!("only {} wheel commands arrived", arrivals.len());
-        }
-        let mut periods: Vec<f64> = arrivals
-            .windows(2)
-            .map(|w| (w[1] - w[0]) as f64 * 1e-6 * scale)
-            .collect();
-        periods.sort_by(|a, b| a.total_cmp(b));
+    let result = measure(&copy, &dir, &prefix, options.seconds, scale, config.rate_hz, &motion.name, None)
+        .map(|m| {
+        let (periods, overruns) = (m.periods_ms, m.overruns);
         let expected_ms = 1000.0 / config.rate_hz;
         let (p50, p99, max) = (
             percentile(&periods, 50.0),
@@ -157,9 +94,136 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             );
             println!("  {} periods, {late} longer than 1.5x expected; motion reports {overruns} overruns", periods.len());
         }
-        Ok(())
-    })();
+    });
     let _ = std::fs::remove_file(&copy);
     let _ = std::fs::remove_dir_all(&dir);
     result
+}
+
+/// What one measuring window gave.
+pub struct Measured {
+    /// Periods between `wheel_cmd` arrivals, deployment-time ms, sorted.
+    pub periods_ms: Vec<f64>,
+    /// Late or long ticks motion control counted.
+    pub overruns: u64,
+    /// CPU time of the process named in `cpu_of` per wall second of the window.
+    pub cpu_share: Option<f64>,
+}
+
+/// User plus system CPU seconds of process `pid` so far (`/proc/<pid>/stat`).
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are the 14th and 15th.
+    let rest = stat.rsplit_once(')')?.1;
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    (hz > 0.0).then(|| ticks / hz)
+}
+
+#[allow(
+    clippy::too_many_arguments,
+    reason = "the window's settings, each named"
+)]
+/// Starts the deployment of `manifest` (prefix `prefix`, files in `dir`), measures the motion
+/// loop's period for `seconds` of wall time as another process sees it, and stops it.
+pub fn measure(
+    manifest: &std::path::Path,
+    dir: &std::path::Path,
+    prefix: &str,
+    seconds: f64,
+    scale: f64,
+    rate_hz: f64,
+    motion: &str,
+    cpu_of: Option<&str>,
+) -> anyhow::Result<Measured> {
+    let running = start(manifest, dir, prefix);
+    let running = running?;
+    let node = Node::create(
+        &format!("bench-motion-{}", std::process::id()),
+        &running.iox,
+        Clock::start(1.0)?,
+    )?;
+    let sub = node.subscriber(WHEEL_CMD)?;
+    let health = node.subscriber(HEALTH)?;
+    let up = crate::child::wait_all_running(&node, None, Duration::from_secs(30))?;
+    if up.is_none() {
+        bail!(
+            "the deployment did not come up; its log:\n{}",
+            running.log_text()
+        );
+    }
+    let cpu_pid = match cpu_of {
+        Some(name) => {
+            let h = node.subscriber(HEALTH)?;
+            wait_until(Duration::from_secs(2), || {
+                let report = h.take_latest().ok().flatten()?;
+                let ps = report.processes.as_slice().ok()?;
+                ps.iter()
+                    .find(|p| p.process.as_str() == Ok(name))
+                    .map(|p| p.pid)
+            })
+        }
+        None => None,
+    };
+    let cpu_before = cpu_pid.and_then(cpu_seconds);
+    let waitset = WaitSetBuilder::new()
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<Ipc>()
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let _guard = waitset
+        .attach_notification(sub.listener())
+        .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+    let _ = sub.take_latest()?;
+    let mut arrivals = Vec::with_capacity((seconds * rate_hz * 2.0 / scale.min(1.0)) as usize);
+    let watch = Stopwatch::start();
+    let window = Duration::from_secs_f64(seconds);
+    while watch.elapsed() < window && !signals::termination_requested() {
+        waitset
+            .wait_and_process_once_with_timeout(
+                |_| CallbackProgression::Continue,
+                Duration::from_millis(100),
+            )
+            .map_err(|e| anyhow::anyhow!("waitset: {e:?}"))?;
+        sub.drain_notifications();
+        let now = monotonic_ns();
+        sub.for_each(|_| arrivals.push(now))?;
+    }
+    let cpu_s = cpu_pid
+        .and_then(cpu_seconds)
+        .zip(cpu_before)
+        .map(|(after, before)| after - before);
+    let wall_s = watch.elapsed().as_secs_f64();
+    let report = wait_until(Duration::from_secs(2), || {
+        health.take_latest().ok().flatten()
+    });
+    let overruns = report
+        .and_then(|h| {
+            h.processes.as_slice().ok().and_then(|ps| {
+                ps.iter()
+                    .find(|p| p.process.as_str() == Ok(motion))
+                    .map(|p| p.n_overruns)
+            })
+        })
+        .unwrap_or(0);
+    drop(_guard);
+    drop(waitset);
+    drop(sub);
+    drop(health);
+    drop(node);
+    running.stop()?;
+    if arrivals.len() < 10 {
+        bail!("only {} wheel commands arrived", arrivals.len());
+    }
+    let mut periods: Vec<f64> = arrivals
+        .windows(2)
+        .map(|w| (w[1] - w[0]) as f64 * 1e-6 * scale)
+        .collect();
+    periods.sort_by(|a, b| a.total_cmp(b));
+    Ok(Measured {
+        periods_ms: periods,
+        overruns,
+        cpu_share: cpu_s.map(|c| c / wall_s),
+    })
 }

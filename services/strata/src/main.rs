@@ -10,6 +10,7 @@ mod bench_ipc;
 mod bench_isolation;
 mod bench_motion;
 mod bench_paths;
+mod bench_record;
 mod bench_updown;
 mod calibrate;
 mod calibrate_sim;
@@ -20,6 +21,7 @@ mod mapgen;
 mod plan;
 mod plot;
 mod progress;
+mod record;
 mod services;
 mod tools;
 mod up;
@@ -97,6 +99,40 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Replay a recording into a fresh deployment of a manifest, in place of the processes it
+    /// replaces (`--replace sim`: the recorded scans and poses, the planner and behaviors live;
+    /// none: every process but bridges and recorders). Timed by deployment time.
+    Replay {
+        /// The recording (`strata record`, or a `recorder` process).
+        file: PathBuf,
+        /// The deployment's manifest.
+        #[arg(long)]
+        manifest: PathBuf,
+        /// Processes the recording stands in for, comma-separated.
+        #[arg(long, value_delimiter = ',')]
+        replace: Vec<String>,
+        /// Replay at this time scale (the deployment's, so live processes keep pace).
+        #[arg(long)]
+        speed: Option<f64>,
+        /// Start again at the end, until Ctrl-C.
+        #[arg(long = "loop")]
+        repeat: bool,
+        /// Skip the recording's first seconds.
+        #[arg(long, default_value_t = 0.0)]
+        start: f64,
+        /// Use this iceoryx2 prefix instead of the manifest's.
+        #[arg(long)]
+        prefix: Option<String>,
+        /// Exit when the mission ends, as `strata up --exit-when-done`.
+        #[arg(long)]
+        exit_when_done: bool,
+        /// Print the summary as one JSON object.
+        #[arg(long)]
+        json: bool,
+        /// The bridge listens on this Zenoh endpoint instead of its config's (repeatable).
+        #[arg(long, value_name = "ENDPOINT")]
+        zenoh_listen: Vec<String>,
+    },
     /// Validate a manifest and everything it references.
     Check {
         /// The deployment manifest.
@@ -116,6 +152,10 @@ enum Command {
         #[arg(long, value_name = "ENDPOINT", requires = "remote")]
         connect: Vec<String>,
     },
+    /// Record a running deployment's topics into an MCAP file until Ctrl-C or `--duration`
+    /// (`strata record info FILE`: what a recording holds; `--recover FILE`: rewrite a cut-off
+    /// recording whole). For recording from the start, add a `recorder` process to the manifest.
+    Record(RecordArgs),
     /// Inspect the topics of a running deployment.
     Topic {
         #[command(subcommand)]
@@ -294,6 +334,9 @@ enum BenchCommand {
     Paths(bench_paths::Options),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
     Motion(bench_motion::Options),
+    /// What recording costs and writes: the motion loop's period with the recorder off and on
+    /// (per compression), the recorder's CPU, MB/s, MB per minute, drops.
+    Record(bench_record::Options),
     /// The Zenoh leg of the remote side: N synthetic robots (the bridge's default topic set,
     /// encoded and put as the bridge does) into one viewer: latency p50 / p99 of pose and scan,
     /// delivered and dropped samples, bytes per second per robot, CPU.
@@ -417,49 +460,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 robot_id,
                 zenoh_listen,
             })?;
-            Ok(match outcome {
-                strata_supervisor::Outcome::MissionDone { summary } => {
-                    if json {
-                        println!("{}", serde_json::to_string(&summary)?);
-                    } else {
-                        print_summary(&summary);
-                    }
-                    if summary.success() {
-                        ExitCode::SUCCESS
-                    } else {
-                        ExitCode::from(1)
-                    }
-                }
-                strata_supervisor::Outcome::JobDone {
-                    process,
-                    success,
-                    hopper,
-                    ..
-                } => {
-                    let ok = success && hopper.as_ref().is_none_or(|h| h.success());
-                    if json {
-                        let report = serde_json::json!({
-                            "job_done": process,
-                            "success": ok,
-                            "hopper": hopper,
-                        });
-                        println!("{report}");
-                    } else if let Some(h) = &hopper {
-                        print_hopper(h);
-                    } else {
-                        println!("{process} declared the job done");
-                    }
-                    if ok {
-                        ExitCode::SUCCESS
-                    } else {
-                        ExitCode::from(1)
-                    }
-                }
-                strata_supervisor::Outcome::Stopped => ExitCode::SUCCESS,
-                strata_supervisor::Outcome::AllExited { success: true } => ExitCode::SUCCESS,
-                strata_supervisor::Outcome::AllExited { success: false } => ExitCode::from(1),
-                strata_supervisor::Outcome::BudgetExhausted { .. } => ExitCode::from(2),
-            })
+            report_outcome(outcome, json)
         }
         Command::View {
             connect,
@@ -543,6 +544,58 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 None => tools::status(&target, json)?,
             }
             Ok(ExitCode::SUCCESS)
+        }
+        Command::Record(args) => record_command(args),
+        Command::Replay {
+            file,
+            manifest,
+            replace,
+            speed,
+            repeat,
+            start,
+            prefix,
+            exit_when_done,
+            json,
+            zenoh_listen,
+        } => {
+            anyhow::ensure!(
+                start.is_finite() && start >= 0.0,
+                "--start must be a non-negative number of seconds"
+            );
+            let file = std::fs::canonicalize(&file)
+                .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", file.display()))?;
+            // Read it now: a bad file is refused before anything starts.
+            record::file::info(&file)?;
+            let text = std::fs::read_to_string(&manifest)
+                .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", manifest.display()))?;
+            let derived = record::replay::replay_manifest(
+                &text,
+                &file,
+                &replace,
+                &services::published_by,
+                repeat,
+                start,
+            )?;
+            // Beside the original, so that its relative paths (worlds, configs) still resolve.
+            let stem = manifest
+                .file_stem()
+                .and_then(|s| s.to_str())
+                .unwrap_or("manifest");
+            let replay_path =
+                manifest.with_file_name(format!(".{stem}.replay-{}.toml", std::process::id()));
+            std::fs::write(&replay_path, derived)
+                .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", replay_path.display()))?;
+            let outcome = up::up(&up::UpOptions {
+                manifest: replay_path.clone(),
+                prefix,
+                time_scale: speed,
+                exit_when_done,
+                plot: None,
+                robot_id: None,
+                zenoh_listen,
+            });
+            let _ = std::fs::remove_file(&replay_path);
+            report_outcome(outcome?, json)
         }
         Command::Topic { command } => {
             strata_runtime::signals::install()?;
@@ -722,6 +775,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Ipc(options) => bench_ipc::run(&options)?,
                 BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
                 BenchCommand::Motion(options) => bench_motion::run(&options)?,
+                BenchCommand::Record(options) => bench_record::run(&options)?,
                 BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
                 BenchCommand::Isolation(options) => bench_isolation::run(&options)?,
                 BenchCommand::Updown(options) => bench_updown::run(&options)?,
@@ -763,4 +817,197 @@ fn main() -> ExitCode {
             ExitCode::from(1)
         }
     }
+}
+
+/// `strata record`'s arguments.
+#[derive(Debug, clap::Args)]
+#[command(args_conflicts_with_subcommands = true)]
+struct RecordArgs {
+    #[command(subcommand)]
+    command: Option<RecordCommand>,
+    /// The running deployment's manifest (its iceoryx2 prefix, robot id and configuration go
+    /// into the file).
+    #[arg(long, required_unless_present = "recover")]
+    manifest: Option<PathBuf>,
+    /// The deployment's iceoryx2 prefix, if it was started with `--prefix`.
+    #[arg(long)]
+    prefix: Option<String>,
+    /// Topics to record, comma-separated (default: every catalogue topic but heartbeat and
+    /// fault).
+    #[arg(long, value_delimiter = ',')]
+    topics: Vec<String>,
+    /// The file to write.
+    #[arg(short = 'o', long, default_value = "strata.mcap")]
+    output: PathBuf,
+    /// Stop after this many seconds (wall time).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Chunk compression.
+    #[arg(long, value_enum, default_value_t)]
+    compression: record::Compression,
+    /// Rewrite this cut-off or damaged recording whole into `--output` (the input is only read).
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["manifest", "topics", "duration"])]
+    recover: Option<PathBuf>,
+    /// Print the totals as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Subcommand)]
+enum RecordCommand {
+    /// What a recording holds: topics, counts, rates, duration, drops, attachments.
+    Info {
+        /// The MCAP file.
+        file: PathBuf,
+        /// Print one JSON object.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+fn record_command(args: RecordArgs) -> anyhow::Result<ExitCode> {
+    if let Some(RecordCommand::Info { file, json }) = &args.command {
+        let info = record::file::info(file)?;
+        if *json {
+            println!("{}", serde_json::to_string(&info)?);
+        } else {
+            print_record_info(&info);
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(input) = &args.recover {
+        let (n, damage) = record::file::recover(input, &args.output)?;
+        println!(
+            "{}: {n} messages recovered into {}{}",
+            input.display(),
+            args.output.display(),
+            damage.map_or(String::new(), |d| format!(" (reading stopped at: {d})"))
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let Some(manifest_path) = &args.manifest else {
+        anyhow::bail!("name the deployment with --manifest <file>");
+    };
+    if let Some(d) = args.duration {
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be a positive number of seconds"
+        );
+    }
+    let mut manifest = strata_runtime::Manifest::load(manifest_path)?;
+    if let Some(prefix) = &args.prefix {
+        strata_runtime::manifest::validate_prefix(prefix).map_err(anyhow::Error::msg)?;
+        manifest.prefix = prefix.clone();
+    }
+    let config = record::RecordConfig {
+        output: args.output.clone(),
+        topics: args.topics.clone(),
+        compression: args.compression,
+        ..Default::default()
+    };
+    config.validate().map_err(anyhow::Error::msg)?;
+    strata_runtime::signals::install()?;
+    let iox = strata_runtime::iox::IoxConfig::for_prefix(&manifest.prefix)?;
+    let node = strata_runtime::Node::create(
+        &format!("record-{}", std::process::id()),
+        &iox,
+        strata_runtime::Clock::start(1.0)?,
+    )?;
+    let totals = record::record_running(
+        &node,
+        &manifest,
+        &config,
+        args.duration.map(std::time::Duration::from_secs_f64),
+    )?;
+    if args.json {
+        println!("{}", serde_json::to_string(&totals)?);
+    } else {
+        let recorded: u64 = totals.recorded.values().sum();
+        let dropped: u64 = totals.dropped.values().sum();
+        println!(
+            "{}: {recorded} samples recorded, {dropped} dropped",
+            totals.file
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn print_record_info(info: &record::file::Info) {
+    println!(
+        "{}: {} bytes, {} messages over {:.1} s{}",
+        info.file,
+        info.bytes,
+        info.messages,
+        info.duration_s,
+        if info.complete {
+            ""
+        } else {
+            " (cut off: no summary section; `strata record --recover` rewrites it whole)"
+        }
+    );
+    for (k, v) in &info.deployment {
+        println!("  {k}: {v}");
+    }
+    println!(
+        "  {:<28} {:<28} {:>8} {:>9}",
+        "topic", "schema", "messages", "rate_hz"
+    );
+    for c in &info.channels {
+        println!(
+            "  {:<28} {:<28} {:>8} {:>9.2}",
+            c.topic, c.schema, c.messages, c.rate_hz
+        );
+    }
+    match &info.drops {
+        Some(d) => println!("  dropped: {}", d.values().sum::<u64>()),
+        None => println!("  dropped: unknown (the recorder did not finish)"),
+    }
+    println!("  attachments: {}", info.attachments.join(", "));
+}
+
+/// Prints how a deployment ended and turns it into the exit status of `strata up`.
+fn report_outcome(outcome: strata_supervisor::Outcome, json: bool) -> anyhow::Result<ExitCode> {
+    Ok(match outcome {
+        strata_supervisor::Outcome::MissionDone { summary } => {
+            if json {
+                println!("{}", serde_json::to_string(&summary)?);
+            } else {
+                print_summary(&summary);
+            }
+            if summary.success() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        strata_supervisor::Outcome::JobDone {
+            process,
+            success,
+            hopper,
+            ..
+        } => {
+            let ok = success && hopper.as_ref().is_none_or(|h| h.success());
+            if json {
+                let report = serde_json::json!({
+                    "job_done": process,
+                    "success": ok,
+                    "hopper": hopper,
+                });
+                println!("{report}");
+            } else if let Some(h) = &hopper {
+                print_hopper(h);
+            } else {
+                println!("{process} declared the job done");
+            }
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        strata_supervisor::Outcome::Stopped => ExitCode::SUCCESS,
+        strata_supervisor::Outcome::AllExited { success: true } => ExitCode::SUCCESS,
+        strata_supervisor::Outcome::AllExited { success: false } => ExitCode::from(1),
+        strata_supervisor::Outcome::BudgetExhausted { .. } => ExitCode::from(2),
+    })
 }

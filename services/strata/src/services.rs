@@ -74,6 +74,18 @@ pub const SERVICES: &[ServiceEntry] = &[
         run: strata_executive::service::run,
     },
     ServiceEntry {
+        name: "recorder",
+        summary: "recorder: chosen topics into an MCAP file, with their Foxglove view (strata record)",
+        check: |spec, _| crate::record::check_config(spec).map(|_| ()),
+        run: crate::record::run,
+    },
+    ServiceEntry {
+        name: "replayer",
+        summary: "replayer: a recording's topics published on deployment time (strata replay)",
+        check: |spec, _| crate::record::replay::check_config(spec).map(|_| ()),
+        run: crate::record::replay::run,
+    },
+    ServiceEntry {
         name: "bridge",
         summary: "bridge: the robot's topics on Zenoh (strata/<robot_id>/<topic>), latched state for late joiners",
         check: |spec, _| strata_bridge::service::check_config(spec).map(|_| ()),
@@ -228,4 +240,39 @@ fn check_margins(manifest: &Manifest) -> Result<(), FileError> {
         return Err(e);
     }
     Ok(())
+}
+
+/// The topics a service publishes that a recording can stand in for (`strata replay
+/// --replace`); `None` for a name that is no service.
+pub fn published_by(service: &str) -> Option<&'static [&'static str]> {
+    Some(match service {
+        "sim" => &[
+            "wheel_state",
+            "scan",
+            "pose",
+            "ground_truth",
+            "bumper",
+            "hopper_sensors",
+            "hopper_state",
+        ],
+        "motion" => &["wheel_cmd", "odom", "car_drive", "estop_state"],
+        "planner" => &["path", "map"],
+        "behaviors" => &[
+            "cmd_vel",
+            "car_cmd",
+            "behavior_status",
+            "tracked_obstacles",
+            "local_trajectory",
+        ],
+        "executive" => &[
+            "behavior_cmd",
+            "mission_status",
+            "goal_history",
+            "goal_verdict",
+        ],
+        "hopper_control" => &["hopper_cmd", "hopper_status", "job_done"],
+        "teleop" => &["cmd_vel"],
+        "bridge" | "recorder" | "replayer" => &[],
+        _ => return None,
+    })
 }

@@ -1,0 +1,225 @@
+//! `strata bench record`: what recording costs the robot and what it writes.
+//!
+//! Runs the deployment (by default `deploy/robot.toml`) once per setting and round — without a
+//! recorder, then with one per compression — interleaved, so the settings share the machine's
+//! noise. Each run measures the motion loop's period as `strata bench motion` does; with a
+//! recorder it also reads the recorder's CPU time (`/proc`) and the file (`strata record info`):
+//! throughput, size per minute of deployment time, drops.
+
+use std::path::PathBuf;
+
+use anyhow::bail;
+use serde::Serialize;
+
+use crate::bench_ipc::percentile;
+use crate::child::load_with_motion;
+use crate::record::Compression;
+
+/// Options of `strata bench record`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct Options {
+    /// The deployment to record (needs a motion process).
+    #[arg(long, default_value = "deploy/robot.toml")]
+    pub manifest: PathBuf,
+    /// Measuring time per run, wall seconds.
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Rounds over the settings.
+    #[arg(long, default_value_t = 2)]
+    pub rounds: u32,
+    /// Time scale (default: the manifest's).
+    #[arg(long)]
+    pub time_scale: Option<f64>,
+    /// One JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// One setting's figures over every round.
+#[derive(Debug, Clone, Serialize)]
+pub struct Setting {
+    /// `off`, or the recorder's compression.
+    pub recorder: String,
+    /// Motion loop period (deployment time), median over rounds of each round's p50, ms.
+    pub period_p50_ms: f64,
+    /// Median over rounds of each round's p99, ms.
+    pub period_p99_ms: f64,
+    /// Motion control's overruns, summed.
+    pub overruns: u64,
+    /// The recorder's CPU per wall second (1.0: one core), median.
+    pub recorder_cpu: Option<f64>,
+    /// File bytes per wall second of recording, MB/s, median.
+    pub throughput_mb_s: Option<f64>,
+    /// File size per minute of deployment time, MB, median.
+    pub mb_per_minute: Option<f64>,
+    /// Messages written per wall second, median.
+    pub messages_per_s: Option<f64>,
+    /// Samples the recorder dropped, summed.
+    pub dropped: Option<u64>,
+}
+
+#[derive(Default)]
+struct Rounds {
+    p50: Vec<f64>,
+    p99: Vec<f64>,
+    overruns: u64,
+    cpu: Vec<f64>,
+    mb_s: Vec<f64>,
+    mb_min: Vec<f64>,
+    msg_s: Vec<f64>,
+    dropped: u64,
+}
+
+fn median(mut v: Vec<f64>) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f64::total_cmp);
+    Some(percentile(&v, 50.0))
+}
+
+/// Runs `strata bench record`.
+pub fn run(options: &Options) -> anyhow::Result<()> {
+    if !(options.seconds.is_finite() && options.seconds > 0.0) || options.rounds == 0 {
+        bail!("--seconds must be positive and --rounds at least 1");
+    }
+    strata_runtime::signals::install()?;
+    let (manifest, motion, config, _) = load_with_motion(&options.manifest)?;
+    let scale = options.time_scale.unwrap_or(manifest.time_scale);
+    let dir = std::env::temp_dir().join(format!("strata-bench-record-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let mut doc: toml::Table = toml::from_str(&std::fs::read_to_string(&options.manifest)?)?;
+    if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
+        d.insert("time_scale".into(), scale.into());
+    }
+    let settings: [Option<Compression>; 4] = [
+        None,
+        Some(Compression::Zstd),
+        Some(Compression::Lz4),
+        Some(Compression::None),
+    ];
+    let mut figures: Vec<Rounds> = settings.iter().map(|_| Rounds::default()).collect();
+    // Beside the original so its relative paths (worlds) still resolve.
+    let copy = options
+        .manifest
+        .with_file_name(format!(".bench-record-{}.toml", std::process::id()));
+    let result = (|| -> anyhow::Result<()> {
+        for round in 0..options.rounds {
+            for (k, setting) in settings.iter().enumerate() {
+                if strata_runtime::signals::termination_requested() {
+                    bail!("interrupted");
+                }
+                let mut run_doc = doc.clone();
+                let file = dir.join(format!("run-{round}-{k}.mcap"));
+                if let Some(c) = setting {
+                    let mut cfg = toml::Table::new();
+                    cfg.insert("output".into(), file.display().to_string().into());
+                    let name = serde_json::to_value(c)?
+                        .as_str()
+                        .unwrap_or("zstd")
+                        .to_string();
+                    cfg.insert("compression".into(), name.into());
+                    let mut entry = toml::Table::new();
+                    entry.insert("name".into(), "recorder".into());
+                    entry.insert("service".into(), "recorder".into());
+                    entry.insert("config".into(), toml::Value::Table(cfg));
+                    if let Some(toml::Value::Array(ps)) = run_doc.get_mut("process") {
+                        ps.push(toml::Value::Table(entry));
+                    }
+                }
+                std::fs::write(&copy, toml::to_string(&run_doc)?)?;
+                let prefix = format!("benchr{}_{round}{k}", std::process::id());
+                let m = crate::bench_motion::measure(
+                    &copy,
+                    &dir,
+                    &prefix,
+                    options.seconds,
+                    scale,
+                    config.rate_hz,
+                    &motion.name,
+                    setting.map(|_| "recorder"),
+                )?;
+                let f = &mut figures[k];
+                f.p50.push(percentile(&m.periods_ms, 50.0));
+                f.p99.push(percentile(&m.periods_ms, 99.0));
+                f.overruns += m.overruns;
+                if setting.is_some() {
+                    let info = crate::record::file::info(&file)?;
+                    let wall = info.duration_s.max(1e-9);
+                    f.cpu.extend(m.cpu_share);
+                    f.mb_s.push(info.bytes as f64 / wall / 1e6);
+                    f.mb_min
+                        .push(info.bytes as f64 / (wall * scale) * 60.0 / 1e6);
+                    f.msg_s.push(info.messages as f64 / wall);
+                    f.dropped += info.drops.map_or(0, |d| d.values().sum());
+                    let _ = std::fs::remove_file(&file);
+                }
+            }
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_file(&copy);
+    let _ = std::fs::remove_dir_all(&dir);
+    result?;
+    let rows: Vec<Setting> = settings
+        .iter()
+        .zip(figures)
+        .map(|(s, f)| Setting {
+            recorder: s.map_or("off".into(), |c| {
+                serde_json::to_value(c)
+                    .ok()
+                    .and_then(|v| v.as_str().map(String::from))
+                    .unwrap_or_default()
+            }),
+            period_p50_ms: median(f.p50).unwrap_or(0.0),
+            period_p99_ms: median(f.p99).unwrap_or(0.0),
+            overruns: f.overruns,
+            recorder_cpu: median(f.cpu),
+            throughput_mb_s: median(f.mb_s),
+            mb_per_minute: median(f.mb_min),
+            messages_per_s: median(f.msg_s),
+            dropped: s.map(|_| f.dropped),
+        })
+        .collect();
+    if options.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "manifest": options.manifest.display().to_string(),
+                "time_scale": scale,
+                "seconds": options.seconds,
+                "rounds": options.rounds,
+                "motion_rate_hz": config.rate_hz,
+                "settings": rows,
+            })
+        );
+        return Ok(());
+    }
+    println!(
+        "recording {} at time scale {scale}: {} rounds of {} s per setting, interleaved; motion loop at {} Hz",
+        options.manifest.display(),
+        options.rounds,
+        options.seconds,
+        config.rate_hz
+    );
+    println!(
+        "  {:<9} {:>9} {:>9} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8}",
+        "recorder", "p50_ms", "p99_ms", "overrun", "cpu", "MB/s", "MB/min", "msg/s", "dropped"
+    );
+    let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
+    for r in &rows {
+        println!(
+            "  {:<9} {:>9.3} {:>9.3} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8}",
+            r.recorder,
+            r.period_p50_ms,
+            r.period_p99_ms,
+            r.overruns,
+            opt(r.recorder_cpu, 3),
+            opt(r.throughput_mb_s, 3),
+            opt(r.mb_per_minute, 2),
+            opt(r.messages_per_s, 0),
+            r.dropped.map_or("-".into(), |d| d.to_string())
+        );
+    }
+    Ok(())
+}

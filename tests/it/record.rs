@@ -1,0 +1,333 @@
+//! Recording and replay: the default mission recorded by a supervised `recorder`, read back by
+//! `strata record info` and the `mcap` crate, and replayed with `--replace sim` into a live
+//! planner and behaviors.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use serde_json::Value;
+
+use crate::harness::*;
+
+/// The default example with a recorder writing `run.mcap` beside the manifest.
+fn recorded_example(dir: &TempDir) -> std::path::PathBuf {
+    let text = format!(
+        "{}\n[[process]]\nname = \"recorder\"\nservice = \"recorder\"\n[process.config]\noutput = \"run.mcap\"\n",
+        deploy_manifest("robot")
+    );
+    let path = dir.0.join("robot.toml");
+    std::fs::write(&path, text).expect("write manifest");
+    path
+}
+
+fn info(file: &std::path::Path) -> Value {
+    strata_json(&["record", "info", file.to_str().unwrap(), "--json"])
+}
+
+/// The pose stream of a recording's Strata channel, stamps left out.
+fn poses(file: &std::path::Path) -> Vec<(f64, f64, f64)> {
+    let bytes = std::fs::read(file).expect("recording");
+    mcap::MessageStream::new(&bytes)
+        .expect("an MCAP file")
+        .map(|m| m.expect("a whole message"))
+        .filter(|m| m.channel.topic == "pose")
+        .map(|m| {
+            let v: Value = serde_json::from_slice(&m.data).expect("wire JSON");
+            let p = &v["pose"];
+            (
+                p["x_m"].as_f64().unwrap(),
+                p["y_m"].as_f64().unwrap(),
+                p["theta_rad"].as_f64().unwrap(),
+            )
+        })
+        .collect()
+}
+
+/// Reads a recording with Python's `mcap` package: every message (JSON), the summary's
+/// statistics and the attachments, printed as one JSON object.
+const PYTHON_READER: &str = r#"
+import json, sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    summary = reader.get_summary()
+    counts = {}
+    for schema, channel, message in reader.iter_messages():
+        assert schema.encoding == "jsonschema", schema.encoding
+        json.loads(message.data)
+        counts[channel.topic] = counts.get(channel.topic, 0) + 1
+    names = [a.name for a in reader.iter_attachments()]
+print(json.dumps({"messages": summary.statistics.message_count, "counts": counts,
+                  "attachments": names}))
+"#;
+
+#[test]
+fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation() {
+    let _serial = serial();
+    let dir = TempDir::new(&unique("record"));
+    let manifest = recorded_example(&dir);
+    let prefix = unique("rec");
+    let mut child = start_mission_at(&dir, &manifest, &prefix, &[], "3");
+    let status = wait_exit(&mut child, Duration::from_secs(300));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the recorded mission: {status:?}\n{}",
+        log_of(&dir)
+    );
+    let file = dir.0.join("run.mcap");
+    let recorded = info(&file);
+    assert_eq!(recorded["complete"], true, "{recorded}");
+    assert_eq!(
+        recorded["deployment"]["prefix"],
+        prefix.as_str(),
+        "{recorded}"
+    );
+    assert_eq!(recorded["deployment"]["time_scale"], "3", "{recorded}");
+    let channel = |i: &Value, topic: &str| -> u64 {
+        i["channels"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["topic"] == topic)
+            .and_then(|c| c["messages"].as_u64())
+            .unwrap_or(0)
+    };
+    // Strata's own channels and the Foxglove view of the same data.
+    for topic in [
+        "pose",
+        "scan",
+        "path",
+        "map",
+        "cmd_vel",
+        "health",
+        "robot",
+        "mission_status",
+    ] {
+        assert!(channel(&recorded, topic) > 0, "{topic}: {recorded}");
+    }
+    for topic in [
+        "/robot1/scan",
+        "/robot1/tf",
+        "/robot1/map",
+        "/robot1/path",
+        "/robot1/footprint",
+    ] {
+        assert!(channel(&recorded, topic) > 0, "{topic}: {recorded}");
+    }
+    let attachments = recorded["attachments"].as_array().unwrap();
+    assert!(
+        attachments.iter().any(|a| a == "manifest.toml"),
+        "{recorded}"
+    );
+    assert!(
+        attachments.iter().any(|a| a == "config/planner.toml"),
+        "{recorded}"
+    );
+    // Every sample taken is written or counted as dropped (a loaded machine drops; the robot
+    // never waits for the recorder).
+    let (drops, taken) = (&recorded["drops"], &recorded["taken"]);
+    for (topic, n) in taken.as_object().expect("totals of a finished recording") {
+        let written = channel(&recorded, topic);
+        assert_eq!(
+            written + drops[topic].as_u64().unwrap(),
+            n.as_u64().unwrap(),
+            "{topic}: {recorded}"
+        );
+    }
+
+    // Python's `mcap` package, an independent reader (`.ci/run` installs it and names it).
+    if let Ok(python) = std::env::var("STRATA_MCAP_PYTHON") {
+        let out = Command::new(python)
+            .args(["-c", PYTHON_READER])
+            .arg(&file)
+            .output()
+            .expect("run Python");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let read: Value = serde_json::from_slice(&out.stdout).expect("the reader's JSON");
+        assert_eq!(read["messages"], recorded["messages"], "{read}");
+        for c in recorded["channels"].as_array().unwrap() {
+            assert_eq!(
+                read["counts"][c["topic"].as_str().unwrap()],
+                c["messages"],
+                "{read}"
+            );
+        }
+        assert!(read["attachments"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .any(|a| a == "manifest.toml"));
+    } else {
+        eprintln!("STRATA_MCAP_PYTHON unset: the Python reader's check is left to .ci/run");
+    }
+
+    // The Foxglove view decodes against the schemas the file carries.
+    let bytes = std::fs::read(&file).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
+    assert!(!summary.chunk_indexes.is_empty());
+    let mut n_view = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m
+            .channel
+            .schema
+            .as_ref()
+            .expect("every channel has a schema");
+        assert_eq!(schema.encoding, "jsonschema");
+        let schema: Value = serde_json::from_slice(&schema.data).unwrap();
+        let value: Value = serde_json::from_slice(&m.data).unwrap();
+        if m.channel.topic.starts_with('/') {
+            for (key, _) in schema["properties"].as_object().into_iter().flatten() {
+                assert!(
+                    value.get(key).is_some(),
+                    "{}: no `{key}` in {value}",
+                    m.channel.topic
+                );
+            }
+            n_view += 1;
+        }
+    }
+    assert!(n_view > 100);
+
+    // Replayed in place of the simulator: the planner and behaviors run live on the recorded
+    // scans and poses, and a recorder in the replay keeps what they did.
+    let replay_prefix = unique("rep");
+    let out = std::fs::File::create(dir.0.join("replay.json")).unwrap();
+    let err = std::fs::File::create(dir.0.join("replay.log")).unwrap();
+    let mut replay = Command::new(STRATA)
+        .arg("replay")
+        .arg(&file)
+        .arg("--manifest")
+        .arg(&manifest)
+        .args([
+            "--replace",
+            "sim",
+            "--speed",
+            "3",
+            "--prefix",
+            &replay_prefix,
+        ])
+        .args([
+            "--zenoh-listen",
+            "tcp/127.0.0.1:0",
+            "--exit-when-done",
+            "--json",
+        ])
+        .env("STRATA_LOG", "info")
+        .env("XDG_STATE_HOME", dir.0.join("state-replay"))
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .expect("start strata replay");
+    let replay_log = || std::fs::read_to_string(dir.0.join("replay.log")).unwrap_or_default();
+    let status = wait_exit(&mut replay, Duration::from_secs(300));
+    if status.is_none() {
+        signal(replay.id(), libc::SIGKILL);
+        let _ = replay.wait();
+    }
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the replayed mission: {status:?}\n{}",
+        replay_log()
+    );
+    let replayed_file = dir.0.join("run.replay.mcap");
+    let replayed = info(&replayed_file);
+    assert!(channel(&replayed, "cmd_vel") > 50, "{replayed}");
+    assert!(channel(&replayed, "path") > 0, "{replayed}");
+    // The poses the live tiers saw are the recorded ones, value for value.
+    let bits = |p: &(f64, f64, f64)| (p.0.to_bits(), p.1.to_bits(), p.2.to_bits());
+    let (a, b) = (poses(&file), poses(&replayed_file));
+    let recorded_poses: std::collections::HashSet<_> = a.iter().map(bits).collect();
+    assert!(b.len() > a.len() / 2, "{} of {} poses", b.len(), a.len());
+    assert!(b.iter().all(|p| recorded_poses.contains(&bits(p))));
+    // Nothing of either deployment is left behind, and the derived manifest is gone.
+    for p in [&prefix, &replay_prefix] {
+        assert!(
+            strata_runtime::iox::shm_files(p).is_empty(),
+            "{p} left shared memory"
+        );
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&dir.0)
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| e.file_name().to_string_lossy().contains(".replay-"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+#[test]
+fn replay_and_info_refuse_bad_files_by_name_and_leave_them_alone() {
+    let dir = TempDir::new(&unique("recbad"));
+    let bad = dir.0.join("bad.mcap");
+    std::fs::write(&bad, b"this is not a recording").unwrap();
+    let out = strata(&["record", "info", bad.to_str().unwrap()], None);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not an MCAP file"), "{err}");
+    let manifest = dir.0.join("robot.toml");
+    std::fs::write(&manifest, deploy_manifest("robot")).unwrap();
+    let out = strata(
+        &[
+            "replay",
+            bad.to_str().unwrap(),
+            "--manifest",
+            manifest.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("not an MCAP file"), "{err}");
+    assert_eq!(std::fs::read(&bad).unwrap(), b"this is not a recording");
+}
+
+#[test]
+fn bench_record_measures_the_motion_loop_with_the_recorder_off_and_on() {
+    let _serial = serial();
+    let out = strata(
+        &[
+            "bench",
+            "record",
+            "--manifest",
+            "deploy/robot.toml",
+            "--seconds",
+            "2",
+            "--rounds",
+            "1",
+            "--json",
+        ],
+        Some(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("../..")
+                .as_path(),
+        ),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let settings = report["settings"].as_array().unwrap();
+    let names: Vec<&str> = settings
+        .iter()
+        .map(|s| s["recorder"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["off", "zstd", "lz4", "none"]);
+    for s in settings {
+        assert!(s["period_p99_ms"].as_f64().unwrap() > 0.0, "{s}");
+        if s["recorder"] != "off" {
+            assert!(s["throughput_mb_s"].as_f64().unwrap() > 0.0, "{s}");
+            assert!(s["mb_per_minute"].as_f64().unwrap() > 0.0, "{s}");
+            assert!(s["recorder_cpu"].as_f64().is_some(), "{s}");
+        }
+    }
+    // Uncompressed is the largest.
+    let size = |k: usize| settings[k]["mb_per_minute"].as_f64().unwrap();
+    assert!(size(3) > size(1) && size(3) > size(2), "{report}");
+}
