@@ -317,6 +317,18 @@ pub const PLAN: RpcTopic<PlanRequest, PlanResponse> = RpcTopic {
     kind: PhantomData,
 };
 
+/// Lock-step replay: the replayer asks behaviors to run one cycle at a replay time and waits for
+/// the answer (`strata replay --step`).
+pub const REPLAY_STEP: RpcTopic<ReplayStep, StepDone> = RpcTopic {
+    name: "replay_step",
+    request_events: "replay_step/requests",
+    response_events: "replay_step/responses",
+    max_active_requests: 2,
+    max_clients: 2,
+    max_servers: 2,
+    kind: PhantomData,
+};
+
 /// What a topic carries, for tools that handle topics by name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum TopicKind {
@@ -412,6 +424,8 @@ impl_message!(
     HopperStatus,
     HopperTarget,
     BenchHeader,
+    ReplayStep,
+    StepDone,
 );
 
 /// Every catalogue row.
@@ -446,6 +460,13 @@ pub fn topics() -> Vec<TopicInfo> {
         name: PLAN.name,
         // SAFETY: as above.
         type_name: unsafe { <PlanRequest as iceoryx2::prelude::ZeroCopySend>::type_name() },
+        class: None,
+        kind: TopicKind::Rpc,
+    });
+    out.0.push(TopicInfo {
+        name: REPLAY_STEP.name,
+        // SAFETY: as above.
+        type_name: unsafe { <ReplayStep as iceoryx2::prelude::ZeroCopySend>::type_name() },
         class: None,
         kind: TopicKind::Rpc,
     });

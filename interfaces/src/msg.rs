@@ -1262,6 +1262,41 @@ pub struct JobDone {
     pub reserved: [u8; 7],
 }
 
+/// A lock-step replay's request (request-response `replay_step`, replayer → behaviors): run one
+/// cycle at replay time `now_ns`, on the inputs published so far, and answer when it is done.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/ReplayStep/v1")]
+#[serde(deny_unknown_fields)]
+pub struct ReplayStep {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The replay time of the cycle, ns (deployment time of the recording).
+    pub now_ns: u64,
+    /// The step's number, from 0.
+    pub step: u64,
+}
+
+/// The answer to a [`ReplayStep`]: the cycle ran (and published what it publishes) or was
+/// refused.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/StepDone/v1")]
+#[serde(deny_unknown_fields)]
+pub struct StepDone {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The step's replay time, echoed.
+    pub now_ns: u64,
+    /// The step's number, echoed.
+    pub step: u64,
+    /// False when the step was refused: its time was before the last one's.
+    pub accepted: Flag,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: [u8; 7],
+}
+
 /// Header of the IPC benchmark's slice payload: the round trip's sequence number and the
 /// sender's monotonic send time in `header`.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]

@@ -173,6 +173,54 @@ impl Clock {
     }
 }
 
+/// A replay clock went backwards: a step at `requested_ns` came after one at `now_ns`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("replay time {requested_ns} ns is before the clock's {now_ns} ns")]
+pub struct ReplayClockWentBack {
+    /// The clock's time.
+    pub now_ns: u64,
+    /// The refused time.
+    pub requested_ns: u64,
+}
+
+/// Replay time for lock-step replays (`strata replay --step`): it stands still until the
+/// replayer advances it, and never goes backwards, so a process that takes its `now` from it
+/// computes the same thing from the same inputs however fast or slow the machine is.
+///
+/// The replayer advances its own to each step's recorded time and sends that time with the
+/// step; a lock-step process advances its copy to the time it was sent and refuses a step that
+/// would take it back.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReplayClock {
+    now_ns: Option<u64>,
+}
+
+impl ReplayClock {
+    /// A clock that has not been advanced yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Replay time now, ns (None before the first step).
+    pub fn now_ns(&self) -> Option<u64> {
+        self.now_ns
+    }
+
+    /// Moves the clock to `t_ns` (the same time again is allowed: a step sent twice).
+    pub fn advance_to(&mut self, t_ns: u64) -> Result<u64, ReplayClockWentBack> {
+        match self.now_ns {
+            Some(now) if t_ns < now => Err(ReplayClockWentBack {
+                now_ns: now,
+                requested_ns: t_ns,
+            }),
+            _ => {
+                self.now_ns = Some(t_ns);
+                Ok(t_ns)
+            }
+        }
+    }
+}
+
 /// A wall-clock stopwatch, for timeouts in tools and tests.
 #[derive(Debug, Clone, Copy)]
 pub struct Stopwatch {
@@ -250,6 +298,28 @@ mod tests {
             assert!(now >= last);
             last = now;
         }
+    }
+
+    #[test]
+    fn the_replay_clock_moves_only_forward_when_advanced() {
+        let mut clock = ReplayClock::new();
+        assert_eq!(clock.now_ns(), None);
+        assert_eq!(clock.advance_to(50_000_000), Ok(50_000_000));
+        assert_eq!(
+            clock.advance_to(50_000_000),
+            Ok(50_000_000),
+            "a step sent twice"
+        );
+        assert_eq!(clock.now_ns(), Some(50_000_000));
+        assert_eq!(
+            clock.advance_to(49_999_999),
+            Err(ReplayClockWentBack {
+                now_ns: 50_000_000,
+                requested_ns: 49_999_999
+            })
+        );
+        assert_eq!(clock.now_ns(), Some(50_000_000), "a refused step leaves it");
+        assert_eq!(clock.advance_to(100_000_000), Ok(100_000_000));
     }
 
     #[test]

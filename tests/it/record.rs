@@ -1,6 +1,6 @@
 //! Recording and replay: the default mission recorded by a supervised `recorder`, read back by
-//! `strata record info` and the `mcap` crate, and replayed with `--replace sim` into a live
-//! planner and behaviors.
+//! `strata record info` and the `mcap` crate, replayed with `--replace sim` into a live
+//! planner and behaviors, and in lock-step twice with the same commands.
 
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -60,6 +60,51 @@ with open(sys.argv[1], "rb") as f:
 print(json.dumps({"messages": summary.statistics.message_count, "counts": counts,
                   "attachments": names}))
 "#;
+
+/// Runs `strata replay FILE --manifest M ARGS --exit-when-done --json` to its end, logs in
+/// `{label}.log`; returns its JSON outcome.
+fn replay(
+    dir: &TempDir,
+    file: &std::path::Path,
+    manifest: &std::path::Path,
+    args: &[&str],
+    label: &str,
+) -> Value {
+    let out = std::fs::File::create(dir.0.join(format!("{label}.json"))).unwrap();
+    let err = std::fs::File::create(dir.0.join(format!("{label}.log"))).unwrap();
+    let mut child = Command::new(STRATA)
+        .arg("replay")
+        .arg(file)
+        .arg("--manifest")
+        .arg(manifest)
+        .args(args)
+        .args([
+            "--zenoh-listen",
+            "tcp/127.0.0.1:0",
+            "--exit-when-done",
+            "--json",
+        ])
+        .env("STRATA_LOG", "info")
+        .env("XDG_STATE_HOME", dir.0.join(format!("state-{label}")))
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err)
+        .spawn()
+        .expect("start strata replay");
+    let log = || std::fs::read_to_string(dir.0.join(format!("{label}.log"))).unwrap_or_default();
+    let status = wait_exit(&mut child, Duration::from_secs(300));
+    if status.is_none() {
+        signal(child.id(), libc::SIGKILL);
+        let _ = child.wait();
+    }
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{label}: {status:?}\n{}",
+        log()
+    );
+    let text = std::fs::read_to_string(dir.0.join(format!("{label}.json"))).unwrap();
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{label}: {e}: {text}\n{}", log()))
+}
 
 #[test]
 fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation() {
@@ -196,44 +241,19 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
     // Replayed in place of the simulator: the planner and behaviors run live on the recorded
     // scans and poses, and a recorder in the replay keeps what they did.
     let replay_prefix = unique("rep");
-    let out = std::fs::File::create(dir.0.join("replay.json")).unwrap();
-    let err = std::fs::File::create(dir.0.join("replay.log")).unwrap();
-    let mut replay = Command::new(STRATA)
-        .arg("replay")
-        .arg(&file)
-        .arg("--manifest")
-        .arg(&manifest)
-        .args([
+    replay(
+        &dir,
+        &file,
+        &manifest,
+        &[
             "--replace",
             "sim",
             "--speed",
             "3",
             "--prefix",
             &replay_prefix,
-        ])
-        .args([
-            "--zenoh-listen",
-            "tcp/127.0.0.1:0",
-            "--exit-when-done",
-            "--json",
-        ])
-        .env("STRATA_LOG", "info")
-        .env("XDG_STATE_HOME", dir.0.join("state-replay"))
-        .stdin(Stdio::null())
-        .stdout(out)
-        .stderr(err)
-        .spawn()
-        .expect("start strata replay");
-    let replay_log = || std::fs::read_to_string(dir.0.join("replay.log")).unwrap_or_default();
-    let status = wait_exit(&mut replay, Duration::from_secs(300));
-    if status.is_none() {
-        signal(replay.id(), libc::SIGKILL);
-        let _ = replay.wait();
-    }
-    assert!(
-        status.is_some_and(|s| s.success()),
-        "the replayed mission: {status:?}\n{}",
-        replay_log()
+        ],
+        "replay",
     );
     let replayed_file = dir.0.join("run.replay.mcap");
     let replayed = info(&replayed_file);
@@ -245,8 +265,60 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
     let recorded_poses: std::collections::HashSet<_> = a.iter().map(bits).collect();
     assert!(b.len() > a.len() / 2, "{} of {} poses", b.len(), a.len());
     assert!(b.iter().all(|p| recorded_poses.contains(&bits(p))));
-    // Nothing of either deployment is left behind, and the derived manifest is gone.
-    for p in [&prefix, &replay_prefix] {
+
+    // Lock-step, twice, with every input of behaviors from the recording: behaviors compute
+    // the same commands, bit for bit, however the machine's load moved the two runs.
+    let step_prefix = unique("stp");
+    let mut streams = Vec::new();
+    for run in ["step1", "step2"] {
+        let commands = dir.0.join(format!("{run}.jsonl"));
+        let outcome = replay(
+            &dir,
+            &file,
+            &manifest,
+            &[
+                "--replace",
+                "sim,motion,planner,executive",
+                "--step",
+                "--commands",
+                commands.to_str().unwrap(),
+                "--prefix",
+                &step_prefix,
+            ],
+            run,
+        );
+        assert_eq!(outcome["job_done"], "replay", "{outcome}");
+        assert_eq!(outcome["success"], true, "{outcome}");
+        streams.push(std::fs::read_to_string(&commands).expect("the steps' commands"));
+    }
+    assert!(streams[0] == streams[1], "two lock-step replays differ");
+    let steps: Vec<Value> = streams[0]
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("a JSON line"))
+        .collect();
+    // A step per command behaviors gave in the recording, each answered with one.
+    assert_eq!(steps.len() as u64, channel(&recorded, "cmd_vel"));
+    let mut moving = 0;
+    for (k, step) in steps.iter().enumerate() {
+        let replayed = &step["command"]["cmd_vel"];
+        assert_eq!(replayed["header"]["seq"], k as u64, "{step}");
+        assert_eq!(replayed["header"]["stamp_ns"], step["now_ns"], "{step}");
+        assert_eq!(
+            step["recorded"]["cmd_vel"]["header"]["stamp_ns"],
+            step["now_ns"]
+        );
+        if replayed["twist"]["v_mps"].as_f64().unwrap() > 0.1 {
+            moving += 1;
+        }
+    }
+    assert!(
+        moving > steps.len() / 4,
+        "{moving} of {} steps drove",
+        steps.len()
+    );
+
+    // Nothing of any deployment is left behind, and the derived manifests are gone.
+    for p in [&prefix, &replay_prefix, &step_prefix] {
         assert!(
             strata_runtime::iox::shm_files(p).is_empty(),
             "{p} left shared memory"

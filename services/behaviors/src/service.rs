@@ -9,15 +9,16 @@ use serde::Deserialize;
 use strata_core::grid::{DistanceField, OccupancyGrid};
 use strata_core::robot::{MotionLimits, RobotDescription};
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, LOCAL_TRAJECTORY, ODOM, PATH, POSE, SCAN,
-    TRACKED_OBSTACLES,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, LOCAL_TRAJECTORY, ODOM, PATH, POSE,
+    REPLAY_STEP, SCAN, TRACKED_OBSTACLES,
 };
 use strata_interfaces::msg::{
-    BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, LaserScan,
-    LocalMethod, LocalTrajectory, Point2D, Pose2D, TrackedObstacle, TrackedObstacles, Twist2D,
-    VelocityCommand,
+    BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, Header,
+    LaserScan, LocalMethod, LocalTrajectory, Point2D, Pose2D, StepDone, TrackedObstacle,
+    TrackedObstacles, Twist2D, VelocityCommand,
 };
 use strata_interfaces::{EnumField, Flag};
+use strata_runtime::clock::ReplayClock;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
@@ -64,6 +65,9 @@ pub struct Config {
     pub drive: Drive,
     /// The car's parameters, for `drive = "car"`.
     pub car: CarConfig,
+    /// Lock-step replay (`strata replay --step`): no clock of its own; one cycle per
+    /// `replay_step` request, at the request's replay time, answered when it is done.
+    pub lockstep: bool,
 }
 
 /// Which base behaviors drive, and so which navigator runs.
@@ -137,6 +141,7 @@ impl Default for Config {
             default_tolerance_m: 0.1,
             drive: Drive::Differential,
             car: CarConfig::default(),
+            lockstep: false,
         }
     }
 }
@@ -273,8 +278,21 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     let poses = node.subscriber(POSE)?;
     let odoms = node.subscriber(ODOM)?;
     let scans = node.subscriber(SCAN)?;
+    // Lock-step: the step server opens after every subscriber, so a replayer that reaches it
+    // knows the inputs it publishes are heard.
+    let steps = match config.lockstep {
+        true => Some(node.server(REPLAY_STEP)?),
+        false => None,
+    };
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
-    exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
+    match &steps {
+        Some(server) => {
+            exec.add_input(server, None);
+        }
+        None => {
+            exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
+        }
+    }
     let pose_timeout_ns = config.pose_timeout_ms * 1_000_000;
     let mut pose: Option<(u64, Pose2D)> = None;
     let mut points: Vec<(f64, f64)> = Vec::new();
@@ -289,9 +307,12 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         avoidance = config.avoidance.name(),
         "behaviors ready"
     );
-    exec.run(|wake| {
-        let Wake::Tick { now_ns } = wake else {
-            return Flow::Continue;
+    // One control cycle at deployment time `now_ns`; what it publishes is stamped `stamp_ns`
+    // (0: the publisher stamps it with the deployment clock).
+    let mut cycle = |now_ns: u64, stamp_ns: u64| {
+        let header = Header {
+            stamp_ns,
+            ..Default::default()
         };
         if let Some(p) = poses.latest_checked(&node) {
             pose = Some((p.header.stamp_ns, p.pose));
@@ -317,7 +338,10 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 &tracker_params,
             );
             tracker.update(now_s, &seen, &tracker_params);
-            let mut msg = TrackedObstacles::default();
+            let mut msg = TrackedObstacles {
+                header,
+                ..Default::default()
+            };
             let list: Vec<TrackedObstacle> = tracker
                 .tracks()
                 .iter()
@@ -376,8 +400,11 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         }
         let Some((_, here)) = fresh else {
             // No current pose: hold still.
-            let _ = cmd_vel.publish(VelocityCommand::default());
-            return Flow::Continue;
+            let _ = cmd_vel.publish(VelocityCommand {
+                header,
+                ..Default::default()
+            });
+            return;
         };
         let discs = |keep: fn(&crate::tracker::Track) -> bool| -> Vec<MovingDisc> {
             tracker
@@ -421,6 +448,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             }
             last_car_speed = car.speed_mps;
             let _ = car_cmd.publish(CarCommand {
+                header,
                 speed_mps: car.speed_mps,
                 steering_rate_radps: car.steering_rate_radps,
                 ..Default::default()
@@ -467,6 +495,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 people: &people,
             });
             if let Err(e) = cmd_vel.publish(VelocityCommand {
+                header,
                 twist: out.twist,
                 ..Default::default()
             }) {
@@ -494,6 +523,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         let horizon_s = 2.0;
         let arc = crate::follow::arc(here, out.twist, horizon_s, LocalTrajectory::MAX_POSES);
         let _ = trajectory_pub.publish_with(|msg| {
+            msg.header = header;
             msg.goal_id = goal_id;
             msg.command = out.twist;
             msg.horizon_s = horizon_s;
@@ -508,6 +538,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             (true, Drive::Differential, Avoidance::Bug2) => LocalMethod::Bug2,
         };
         let _ = status_pub.publish(BehaviorStatus {
+            header,
             goal_id,
             plan_id: nav.plan_id(),
             behavior: EnumField::new(behavior),
@@ -521,6 +552,47 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             blocked_radius_m: out.blocked_radius_m,
             ..Default::default()
         });
+    };
+    let Some(steps) = &steps else {
+        exec.run(|wake| {
+            if let Wake::Tick { now_ns } = wake {
+                cycle(now_ns, 0);
+            }
+            Flow::Continue
+        })?;
+        return Ok(());
+    };
+    // Lock-step: a cycle per step the replayer asks for, at the step's replay time, answered
+    // once everything it publishes is out.
+    let mut replay_clock = ReplayClock::new();
+    exec.run(|wake| {
+        if let Wake::Data(_) = wake {
+            let served = steps.serve(|req| {
+                let accepted = match replay_clock.advance_to(req.now_ns) {
+                    Ok(now_ns) => {
+                        cycle(now_ns, now_ns);
+                        true
+                    }
+                    Err(e) => {
+                        tracing::warn!(step = req.step, error = %e, "lock-step request refused");
+                        false
+                    }
+                };
+                StepDone {
+                    header: Header {
+                        stamp_ns: req.now_ns.max(1),
+                        ..Default::default()
+                    },
+                    now_ns: req.now_ns,
+                    step: req.step,
+                    accepted: Flag::new(accepted),
+                    ..Default::default()
+                }
+            });
+            if let Err(e) = served {
+                tracing::warn!(error = %e, "lock-step requests not served");
+            }
+        }
         Flow::Continue
     })?;
     Ok(())

@@ -120,6 +120,16 @@ enum Command {
         /// Skip the recording's first seconds.
         #[arg(long, default_value_t = 0.0)]
         start: f64,
+        /// Lock-step: behaviors run one cycle per command they gave in the recording, at its
+        /// recorded time, each finished before the next step's inputs go out; the replay ends
+        /// at the recording's end. Deterministic when every input of behaviors is replayed
+        /// (`--replace sim,motion,planner,executive`).
+        #[arg(long)]
+        step: bool,
+        /// Lock-step: write each step's command (and the recorded one) here, a JSON object per
+        /// line.
+        #[arg(long, value_name = "FILE", requires = "step")]
+        commands: Option<PathBuf>,
         /// Use this iceoryx2 prefix instead of the manifest's.
         #[arg(long)]
         prefix: Option<String>,
@@ -553,6 +563,8 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             speed,
             repeat,
             start,
+            step,
+            commands,
             prefix,
             exit_when_done,
             json,
@@ -568,13 +580,22 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             record::file::info(&file)?;
             let text = std::fs::read_to_string(&manifest)
                 .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", manifest.display()))?;
+            // Relative to where the command runs, as a user expects of an output path.
+            let commands = match &commands {
+                Some(c) if c.is_relative() => Some(std::env::current_dir()?.join(c)),
+                c => c.clone(),
+            };
             let derived = record::replay::replay_manifest(
                 &text,
-                &file,
-                &replace,
+                &record::replay::ReplayOptions {
+                    file: &file,
+                    replace: &replace,
+                    repeat,
+                    start_s: start,
+                    step,
+                    commands_out: commands.as_deref(),
+                },
                 &services::published_by,
-                repeat,
-                start,
             )?;
             // Beside the original, so that its relative paths (worlds, configs) still resolve.
             let stem = manifest

@@ -28,8 +28,9 @@ pub struct UpOptions {
     pub zenoh_listen: Vec<String>,
 }
 
-/// Services whose processes declare the deployment's job done (`job_done`).
-pub const DECLARES_DONE: &[&str] = &["hopper_control"];
+/// Services whose processes declare the deployment's job done (`job_done`): the hopper's
+/// controller at the end of its profile, the replayer at the end of its recording.
+pub const DECLARES_DONE: &[&str] = &["hopper_control", "replayer"];
 
 /// Runs a deployment until it is stopped; returns how it ended.
 pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {

@@ -36,6 +36,13 @@ pub struct ReplayConfig {
     /// Start again at the end, for ever.
     #[serde(default, rename = "loop")]
     pub repeat: bool,
+    /// Lock-step: behaviors run one cycle per step, at the recorded times of their commands,
+    /// each answered before the next step's inputs go out (behaviors must run `lockstep`).
+    #[serde(default)]
+    pub step: bool,
+    /// Lock-step: where to write each step's command, one JSON object per line.
+    #[serde(default)]
+    pub commands_out: Option<PathBuf>,
 }
 
 /// Checks the `replayer` service's configuration (not the file: that is read at start).
@@ -46,6 +53,12 @@ pub fn check_config(spec: &ProcessSpec) -> Result<ReplayConfig, FileError> {
         }
         if c.topics.is_empty() {
             return Err("topics: name at least one topic to publish".into());
+        }
+        if c.step && c.repeat {
+            return Err("step and loop cannot go together: replay time would go back".into());
+        }
+        if c.commands_out.is_some() && !c.step {
+            return Err("commands_out is written in lock-step only (step = true)".into());
         }
         Ok(())
     })
@@ -134,21 +147,27 @@ impl TopicVisitor for Opener<'_> {
 /// Checks that a payload of the `usize`-th topic decodes as its type.
 type PayloadCheck<'a> = dyn Fn(usize, &[u8]) -> Result<(), String> + 'a;
 
-/// The recorded messages of `topics`, in stamp order, as offsets from the first one at or after
-/// `start_s`; and the recording's span from there, ns. Errors name the file and what is wrong:
-/// a topic the catalogue lacks, one the file does not hold, a type this version does not know,
-/// a payload that does not decode.
-fn load(
-    path: &Path,
-    topics: &[String],
-    start_s: f64,
-    check: &PayloadCheck<'_>,
-) -> anyhow::Result<(Vec<Due>, u64)> {
+/// The recording's messages, up to any damage (said in the log).
+fn read_records(path: &Path) -> anyhow::Result<Vec<file::Record>> {
     let bytes = file::read(path)?;
     let (records, damage) = file::messages(&bytes);
     if let Some(d) = &damage {
         tracing::warn!(file = %path.display(), error = %d, "replaying up to the damage");
     }
+    Ok(records)
+}
+
+/// The recorded messages of `topics`, in stamp order, as offsets from the first one at or after
+/// `start_s`; the recording's span from there, and the stamp the offsets count from, ns. Errors
+/// name the file and what is wrong: a topic the catalogue lacks, one the file does not hold, a
+/// type this version does not know, a payload that does not decode.
+fn load(
+    path: &Path,
+    records: Vec<file::Record>,
+    topics: &[String],
+    start_s: f64,
+    check: &PayloadCheck<'_>,
+) -> anyhow::Result<(Vec<Due>, u64, u64)> {
     let known = wire::known_types();
     let expected: BTreeMap<&str, &str> = catalogue::topics()
         .iter()
@@ -223,7 +242,79 @@ fn load(
         );
     }
     let span = due.last().map_or(0, |d| d.at_ns) + 1;
-    Ok((due, span))
+    Ok((due, span, first))
+}
+
+/// One lock-step: the recorded time behaviors ran, and the command they gave then.
+#[derive(Debug, Clone, PartialEq)]
+struct Step {
+    at_ns: u64,
+    recorded: Command,
+}
+
+/// A behaviors command, as recorded or as replayed.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+enum Command {
+    CmdVel(strata_interfaces::msg::VelocityCommand),
+    CarCmd(strata_interfaces::msg::CarCommand),
+}
+
+impl Command {
+    /// The same motion asked for (stamps and sequence numbers aside), bit for bit.
+    fn same_motion(&self, other: &Command) -> bool {
+        let bits = |c: &Command| match c {
+            Command::CmdVel(m) => (0, m.twist.v_mps.to_bits(), m.twist.omega_radps.to_bits()),
+            Command::CarCmd(m) => (1, m.speed_mps.to_bits(), m.steering_rate_radps.to_bits()),
+        };
+        bits(self) == bits(other)
+    }
+}
+
+/// The lock-steps of a recording: every `cmd_vel` and `car_cmd` behaviors published at or after
+/// `first_ns`, in stamp order (one per cycle they ran). Pure.
+fn steps_of(path: &Path, records: &[file::Record], first_ns: u64) -> anyhow::Result<Vec<Step>> {
+    let mut steps = Vec::new();
+    for r in records.iter().filter(|r| r.type_name.is_some()) {
+        let recorded = match r.topic.as_str() {
+            "cmd_vel" => serde_json::from_slice(&r.data).map(Command::CmdVel),
+            "car_cmd" => serde_json::from_slice(&r.data).map(Command::CarCmd),
+            _ => continue,
+        }
+        .map_err(|e| {
+            anyhow::anyhow!(
+                "{}: a `{}` message stamped {} ns does not decode: {e}",
+                path.display(),
+                r.topic,
+                r.publish_time
+            )
+        })?;
+        if r.publish_time >= first_ns {
+            steps.push(Step {
+                at_ns: r.publish_time,
+                recorded,
+            });
+        }
+    }
+    steps.sort_by_key(|s| s.at_ns);
+    anyhow::ensure!(
+        !steps.is_empty(),
+        "{}: lock-step needs the recording's `cmd_vel` or `car_cmd` (when behaviors ran), and it has none",
+        path.display()
+    );
+    Ok(steps)
+}
+
+/// What one lock-step gave, a line of `commands_out`.
+#[derive(Debug, serde::Serialize)]
+struct StepLine {
+    step: u64,
+    now_ns: u64,
+    /// What behaviors published in the step (None: nothing).
+    command: Option<Command>,
+    recorded: Command,
+    /// `command` asks for the recorded motion, bit for bit.
+    same_as_recorded: bool,
 }
 
 /// The `replayer` service.
@@ -245,15 +336,36 @@ pub fn run(ctx: strata_runtime::ProcessContext) -> anyhow::Result<()> {
                 .with_context(|| format!("publishing `{t}`"))?,
         );
     }
-    let (due, span) = load(&path, &config.topics, config.start_s, &|k, p| {
-        outlets[k].check(p)
-    })?;
+    let records = read_records(&path)?;
+    let check = |k: usize, p: &[u8]| outlets[k].check(p);
+    if config.step {
+        let (first_ns, steps) = {
+            let mut probe = records.clone();
+            // The steps count from the first replayed message, as the replay does.
+            probe.retain(|r| r.type_name.is_some() && config.topics.contains(&r.topic));
+            let first = probe.iter().map(|r| r.publish_time).min().unwrap_or(0)
+                + (config.start_s * 1e9) as u64;
+            (first, steps_of(&path, &records, first)?)
+        };
+        let (due, _, first) = load(&path, records, &config.topics, config.start_s, &check)?;
+        debug_assert_eq!(first, first_ns);
+        return lockstep(&ctx, &node, &config, &outlets, &due, first, &steps);
+    }
+    let (due, span, _) = load(&path, records, &config.topics, config.start_s, &check)?;
     tracing::info!(file = %path.display(), messages = due.len(), "replaying");
     let mut exec = strata_runtime::Executor::new(&node, ctx.heartbeat_period())?;
     exec.tick_every(Duration::from_millis(1));
     let base = node.clock().now_ns();
     let (mut next, mut lap) = (0usize, 0u64);
     let mut n_failed = 0u64;
+    // A live executive's mission ends the deployment; without one, the recording's end does.
+    let job_done = node.publisher(catalogue::JOB_DONE)?;
+    let mission_live = ctx
+        .manifest
+        .processes
+        .iter()
+        .any(|p| p.service == "executive");
+    let mut declared = false;
     exec.run(|wake| {
         let strata_runtime::Wake::Tick { now_ns } = wake else {
             return strata_runtime::Flow::Continue;
@@ -261,6 +373,11 @@ pub fn run(ctx: strata_runtime::ProcessContext) -> anyhow::Result<()> {
         loop {
             if next == due.len() {
                 if !config.repeat {
+                    if !mission_live && !declared {
+                        declared = true;
+                        tracing::info!(messages = due.len(), "the recording has been replayed");
+                        let _ = job_done.publish(done_message(&ctx.process.name, true));
+                    }
                     return strata_runtime::Flow::Continue;
                 }
                 next = 0;
@@ -285,17 +402,219 @@ pub fn run(ctx: strata_runtime::ProcessContext) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The lock-step replay: for each step, the recorded messages up to its time go out with their
+/// recorded stamps, then behaviors are asked to run a cycle at that time, and the next step
+/// waits for their answer. Nothing depends on how fast either side runs, so two replays of one
+/// file give the same commands. At the end the job is declared done.
+fn lockstep(
+    ctx: &strata_runtime::ProcessContext,
+    node: &Node,
+    config: &ReplayConfig,
+    outlets: &[Box<dyn Outlet>],
+    due: &[Due],
+    first_ns: u64,
+    steps: &[Step],
+) -> anyhow::Result<()> {
+    use strata_interfaces::msg::ReplayStep;
+    use strata_runtime::clock::{ReplayClock, Stopwatch};
+
+    let client = node.client(catalogue::REPLAY_STEP)?;
+    let cmd_vel = node.subscriber(catalogue::CMD_VEL)?;
+    let car_cmd = node.subscriber(catalogue::CAR_CMD)?;
+    let job_done = node.publisher(catalogue::JOB_DONE)?;
+    let mut exec = strata_runtime::Executor::new(node, ctx.heartbeat_period())?;
+    exec.tick_every(Duration::from_millis(1));
+    exec.add_input(&client, None);
+    tracing::info!(
+        steps = steps.len(),
+        messages = due.len(),
+        "replaying in lock-step"
+    );
+    let mut clock = ReplayClock::new();
+    let (mut k, mut next) = (0usize, 0usize);
+    let mut pending: Option<(
+        strata_runtime::node::PendingRequest<ReplayStep, strata_interfaces::msg::StepDone>,
+        Stopwatch,
+    )> = None;
+    let mut lines: Vec<StepLine> = Vec::with_capacity(steps.len());
+    let (mut n_failed, mut n_refused, mut n_resent) = (0u64, 0u64, 0u64);
+    let mut done = false;
+    let mut result: anyhow::Result<()> = Ok(());
+    exec.run(|_| {
+        while !done {
+            if let Some((p, sent)) = &pending {
+                match p.try_response() {
+                    Ok(Some(answer)) if answer.step == k as u64 => {
+                        if answer.accepted.get() != Ok(true) {
+                            n_refused += 1;
+                        }
+                        let stamp = steps[k].at_ns;
+                        let command = match (cmd_vel.take_latest(), car_cmd.take_latest()) {
+                            (_, Ok(Some(c))) if c.header.stamp_ns == stamp => {
+                                Some(Command::CarCmd(c))
+                            }
+                            (Ok(Some(c)), _) if c.header.stamp_ns == stamp => {
+                                Some(Command::CmdVel(c))
+                            }
+                            _ => None,
+                        };
+                        let recorded = steps[k].recorded;
+                        lines.push(StepLine {
+                            step: k as u64,
+                            now_ns: stamp,
+                            same_as_recorded: command.is_some_and(|c| c.same_motion(&recorded)),
+                            command,
+                            recorded,
+                        });
+                        pending = None;
+                        k += 1;
+                    }
+                    // An answer to an earlier sending of a step: the latest is awaited.
+                    Ok(Some(_)) => {}
+                    Ok(None) | Err(_) => {
+                        // No server yet (behaviors starting, or restarted): ask again.
+                        let lost = !p.is_connected() && sent.elapsed() > Duration::from_millis(100);
+                        if !(lost || sent.elapsed() > Duration::from_secs(10)) {
+                            break;
+                        }
+                        n_resent += 1;
+                        pending = None;
+                    }
+                }
+                if pending.is_some() {
+                    break;
+                }
+            }
+            if k == steps.len() {
+                done = true;
+                let same = lines.iter().filter(|l| l.same_as_recorded).count();
+                let missing = lines.iter().filter(|l| l.command.is_none()).count();
+                tracing::info!(
+                    steps = lines.len(),
+                    same_as_recorded = same,
+                    without_command = missing,
+                    refused = n_refused,
+                    resent = n_resent,
+                    "lock-step replay done"
+                );
+                if let Some(out) = &config.commands_out {
+                    let out = ctx.process.resolve(out);
+                    result = write_lines(&out, &lines);
+                }
+                let success = result.is_ok() && n_refused == 0 && missing == 0;
+                let _ = job_done.publish(done_message(&ctx.process.name, success));
+                break;
+            }
+            // The step's inputs, with their recorded stamps, then the step itself.
+            let at = steps[k].at_ns;
+            while next < due.len() && first_ns + due[next].at_ns <= at {
+                let d = &due[next];
+                if let Err(e) = outlets[d.topic].publish(&d.payload, first_ns + d.at_ns) {
+                    n_failed += 1;
+                    tracing::debug!(topic = %config.topics[d.topic], error = %e, "not published");
+                }
+                next += 1;
+            }
+            let now_ns = match clock.advance_to(at) {
+                Ok(t) => t,
+                Err(e) => {
+                    result = Err(e.into());
+                    done = true;
+                    break;
+                }
+            };
+            match client.request(ReplayStep {
+                now_ns,
+                step: k as u64,
+                ..Default::default()
+            }) {
+                Ok(p) => pending = Some((p, Stopwatch::start())),
+                Err(e) => {
+                    tracing::debug!(error = %e, "step not sent; trying again");
+                    break;
+                }
+            }
+            break;
+        }
+        if done && result.is_err() {
+            return strata_runtime::Flow::Stop;
+        }
+        strata_runtime::Flow::Continue
+    })?;
+    if n_failed > 0 {
+        tracing::debug!(n_failed, "replayed messages nobody heard");
+    }
+    result
+}
+
+/// The replayer's `job_done`.
+fn done_message(process: &str, success: bool) -> strata_interfaces::msg::JobDone {
+    strata_interfaces::msg::JobDone {
+        process: strata_interfaces::Name::new(process).unwrap_or_default(),
+        success: strata_interfaces::Flag::new(success),
+        ..Default::default()
+    }
+}
+
+/// Writes one JSON object per line, through a temporary file renamed into place.
+fn write_lines(path: &Path, lines: &[StepLine]) -> anyhow::Result<()> {
+    let mut text = String::new();
+    for l in lines {
+        text.push_str(&serde_json::to_string(l)?);
+        text.push('\n');
+    }
+    let tmp = path.with_extension("partial");
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    tracing::info!(file = %path.display(), "lock-step commands written");
+    Ok(())
+}
+
+/// How a recording is replayed into a deployment.
+#[derive(Debug, Clone, Copy)]
+pub struct ReplayOptions<'a> {
+    /// The recording.
+    pub file: &'a Path,
+    /// The processes it stands in for (none: every one but bridges and recorders).
+    pub replace: &'a [String],
+    /// Start again at the end.
+    pub repeat: bool,
+    /// Skip the recording's first seconds.
+    pub start_s: f64,
+    /// Lock-step: behaviors run a cycle per recorded command, on replay time.
+    pub step: bool,
+    /// Lock-step: where the replayer writes each step's command.
+    pub commands_out: Option<&'a Path>,
+}
+
+/// The topics behaviors take in; lock-step replays are deterministic when all come from the
+/// recording.
+pub const BEHAVIOR_INPUTS: [&str; 5] = ["pose", "odom", "scan", "path", "behavior_cmd"];
+
 /// The manifest text of the replay's deployment: `manifest_text` without the replaced
 /// processes, with a `replay` process publishing what they published, which their dependants
 /// now depend on. Pure.
 pub fn replay_manifest(
     manifest_text: &str,
-    file: &Path,
-    replace: &[String],
+    options: &ReplayOptions<'_>,
     published_by: &dyn Fn(&str) -> Option<&'static [&'static str]>,
-    repeat: bool,
-    start_s: f64,
 ) -> anyhow::Result<String> {
+    let ReplayOptions {
+        file,
+        replace,
+        repeat,
+        start_s,
+        step,
+        commands_out,
+    } = *options;
+    anyhow::ensure!(
+        !(step && repeat),
+        "--step and --loop cannot go together: replay time would go back"
+    );
+    anyhow::ensure!(
+        commands_out.is_none() || step,
+        "--commands is written in lock-step only (--step)"
+    );
     let mut doc: toml::Table = toml::from_str(manifest_text).context("the manifest")?;
     let Some(toml::Value::Array(processes)) = doc.get_mut("process") else {
         bail!("the manifest has no [[process]]");
@@ -333,6 +652,42 @@ pub fn replay_manifest(
     }
     topics.sort();
     topics.dedup();
+    if step {
+        // The recording's end is the replay's: the recorded mission's end would stop the
+        // deployment before the last steps.
+        topics.retain(|t| t != "mission_status");
+        let live: Vec<&str> = BEHAVIOR_INPUTS
+            .into_iter()
+            .filter(|t| !topics.iter().any(|r| r == t))
+            .collect();
+        if !live.is_empty() {
+            tracing::warn!(
+                live = %live.join(", "),
+                "lock-step with behaviors' inputs published live: replays may differ"
+            );
+        }
+        let mut n_behaviors = 0;
+        for p in processes.iter_mut() {
+            let kept = name_of(p).is_none_or(|n| !replaced.contains(&n));
+            if !kept || service_of(p).as_deref() != Some("behaviors") {
+                continue;
+            }
+            n_behaviors += 1;
+            let Some(table) = p.as_table_mut() else {
+                continue;
+            };
+            let config = table
+                .entry("config")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(c) = config {
+                c.insert("lockstep".into(), true.into());
+            }
+        }
+        anyhow::ensure!(
+            n_behaviors == 1,
+            "--step needs exactly one live behaviors process; the replay would have {n_behaviors}"
+        );
+    }
     anyhow::ensure!(
         !topics.is_empty(),
         "the replaced processes ({}) publish nothing to replay",
@@ -394,6 +749,10 @@ pub fn replay_manifest(
     );
     config.insert("start_s".into(), start_s.into());
     config.insert("loop".into(), repeat.into());
+    config.insert("step".into(), step.into());
+    if let Some(out) = commands_out {
+        config.insert("commands_out".into(), out.display().to_string().into());
+    }
     let mut entry = toml::Table::new();
     entry.insert("name".into(), "replay".into());
     entry.insert("service".into(), "replayer".into());
@@ -420,6 +779,17 @@ service = "motion"
 depends_on = ["sim"]
 
 [[process]]
+name = "executive"
+service = "executive"
+
+[[process]]
+name = "behaviors"
+service = "behaviors"
+depends_on = ["motion"]
+[process.config]
+rate_hz = 10.0
+
+[[process]]
 name = "bridge"
 service = "bridge"
 "#;
@@ -428,58 +798,197 @@ service = "bridge"
         match service {
             "sim" => Some(&["scan", "pose"]),
             "motion" => Some(&["odom"]),
+            "executive" => Some(&["behavior_cmd", "mission_status"]),
+            "behaviors" => Some(&["cmd_vel"]),
             "bridge" => Some(&["goal"]),
             _ => None,
         }
     }
 
+    fn options<'a>(file: &'a Path, replace: &'a [String]) -> ReplayOptions<'a> {
+        ReplayOptions {
+            file,
+            replace,
+            repeat: false,
+            start_s: 0.0,
+            step: false,
+            commands_out: None,
+        }
+    }
+
+    fn names(text: &str) -> Vec<String> {
+        let doc: toml::Table = toml::from_str(text).unwrap();
+        doc["process"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["name"].as_str().unwrap().to_string())
+            .collect()
+    }
+
     #[test]
     fn replacing_a_process_puts_the_replayer_in_its_place() {
+        let replace = ["sim".to_string()];
         let text = replay_manifest(
             MANIFEST,
-            Path::new("/r/run.mcap"),
-            &["sim".into()],
+            &ReplayOptions {
+                start_s: 2.5,
+                ..options(Path::new("/r/run.mcap"), &replace)
+            },
             &published,
-            false,
-            2.5,
         )
         .unwrap();
         let doc: toml::Table = toml::from_str(&text).unwrap();
         let processes = doc["process"].as_array().unwrap();
-        let names: Vec<&str> = processes
-            .iter()
-            .map(|p| p["name"].as_str().unwrap())
-            .collect();
-        assert_eq!(names, ["replay", "motion", "bridge"]);
+        assert_eq!(
+            names(&text),
+            ["replay", "motion", "executive", "behaviors", "bridge"]
+        );
         let replay = &processes[0]["config"];
         assert_eq!(replay["topics"].as_array().unwrap().len(), 2);
         assert_eq!(replay["start_s"].as_float(), Some(2.5));
         assert_eq!(replay["file"].as_str(), Some("/r/run.mcap"));
+        assert_eq!(replay["step"].as_bool(), Some(false));
         let deps = processes[1]["depends_on"].as_array().unwrap();
         assert_eq!(deps, &vec![toml::Value::String("replay".into())]);
+        assert!(
+            processes[3]["config"].get("lockstep").is_none(),
+            "behaviors untouched"
+        );
     }
 
     #[test]
     fn without_replace_everything_but_bridges_is_replayed_and_unknown_names_are_refused() {
-        let text = replay_manifest(MANIFEST, Path::new("f"), &[], &published, true, 0.0).unwrap();
-        let doc: toml::Table = toml::from_str(&text).unwrap();
-        let names: Vec<&str> = doc["process"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| p["name"].as_str().unwrap())
-            .collect();
-        assert_eq!(names, ["replay", "bridge"]);
+        let text = replay_manifest(
+            MANIFEST,
+            &ReplayOptions {
+                repeat: true,
+                ..options(Path::new("f"), &[])
+            },
+            &published,
+        )
+        .unwrap();
+        assert_eq!(names(&text), ["replay", "bridge"]);
         let e = replay_manifest(
             MANIFEST,
-            Path::new("f"),
-            &["planner".into()],
+            &options(Path::new("f"), &["planner".into()]),
             &published,
-            false,
-            0.0,
         )
         .unwrap_err()
         .to_string();
         assert!(e.contains("no process `planner`"), "{e}");
+    }
+
+    #[test]
+    fn lock_step_puts_behaviors_in_lock_step_and_leaves_the_mission_end_to_the_replay() {
+        let replace = ["sim", "motion", "executive"].map(String::from);
+        let out = Path::new("/r/steps.jsonl");
+        let text = replay_manifest(
+            MANIFEST,
+            &ReplayOptions {
+                step: true,
+                commands_out: Some(out),
+                ..options(Path::new("/r/run.mcap"), &replace)
+            },
+            &published,
+        )
+        .unwrap();
+        assert_eq!(names(&text), ["replay", "behaviors", "bridge"]);
+        let doc: toml::Table = toml::from_str(&text).unwrap();
+        let processes = doc["process"].as_array().unwrap();
+        let replay = &processes[0]["config"];
+        assert_eq!(replay["step"].as_bool(), Some(true));
+        assert_eq!(replay["commands_out"].as_str(), Some("/r/steps.jsonl"));
+        let topics: Vec<&str> = replay["topics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_str().unwrap())
+            .collect();
+        assert_eq!(
+            topics,
+            ["behavior_cmd", "odom", "pose", "scan"],
+            "mission_status left out"
+        );
+        assert_eq!(processes[1]["config"]["lockstep"].as_bool(), Some(true));
+        assert_eq!(processes[1]["config"]["rate_hz"].as_float(), Some(10.0));
+    }
+
+    #[test]
+    fn lock_step_refuses_a_loop_a_replay_without_behaviors_and_commands_without_steps() {
+        let replace = ["sim".to_string()];
+        let cases = [
+            (
+                ReplayOptions {
+                    step: true,
+                    repeat: true,
+                    ..options(Path::new("f"), &replace)
+                },
+                "cannot go together",
+            ),
+            (
+                ReplayOptions {
+                    step: true,
+                    ..options(Path::new("f"), &[])
+                },
+                "exactly one live behaviors process",
+            ),
+            (
+                ReplayOptions {
+                    commands_out: Some(Path::new("c.jsonl")),
+                    ..options(Path::new("f"), &replace)
+                },
+                "lock-step only",
+            ),
+        ];
+        for (o, want) in cases {
+            let e = replay_manifest(MANIFEST, &o, &published)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(want), "{e}");
+        }
+    }
+
+    #[test]
+    fn the_steps_are_the_recorded_commands_from_the_first_replayed_message() {
+        let record = |topic: &str, t: u64, data: &str| file::Record {
+            topic: topic.into(),
+            type_name: Some("t".into()),
+            log_time: t,
+            publish_time: t,
+            data: data.as_bytes().to_vec(),
+        };
+        let cmd = |v: f64| {
+            serde_json::to_string(&strata_interfaces::msg::VelocityCommand {
+                twist: strata_interfaces::msg::Twist2D {
+                    v_mps: v,
+                    omega_radps: 0.0,
+                },
+                ..Default::default()
+            })
+            .unwrap()
+        };
+        let records = vec![
+            record("cmd_vel", 300, &cmd(0.3)),
+            record("pose", 100, "{}"),
+            record("cmd_vel", 50, &cmd(0.1)),
+            record("cmd_vel", 200, &cmd(0.2)),
+        ];
+        let steps = steps_of(Path::new("r.mcap"), &records, 100).unwrap();
+        let at: Vec<u64> = steps.iter().map(|s| s.at_ns).collect();
+        assert_eq!(at, [200, 300]);
+        assert!(steps[0]
+            .recorded
+            .same_motion(&Command::CmdVel(serde_json::from_str(&cmd(0.2)).unwrap())));
+        assert!(!steps[0].recorded.same_motion(&steps[1].recorded));
+        let e = steps_of(Path::new("r.mcap"), &records[1..2], 0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("needs the recording's `cmd_vel`"), "{e}");
+        let bad = [record("cmd_vel", 5, "{\"twist\": 3}")];
+        let e = steps_of(Path::new("r.mcap"), &bad, 0)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("does not decode"), "{e}");
     }
 }
