@@ -402,7 +402,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             // No current pose: hold still.
             let _ = cmd_vel.publish(VelocityCommand {
                 header,
-                ..Default::default()
+                twist: Twist2D::default(),
             });
             return;
         };
@@ -451,7 +451,6 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 header,
                 speed_mps: car.speed_mps,
                 steering_rate_radps: car.steering_rate_radps,
-                ..Default::default()
             });
             // A car cannot turn in place; its recovery manoeuvres end at once (it stands).
             let recovery = task.is_some_and(|t| {
@@ -497,7 +496,6 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             if let Err(e) = cmd_vel.publish(VelocityCommand {
                 header,
                 twist: out.twist,
-                ..Default::default()
             }) {
                 tracing::warn!(error = %e, "cmd_vel not sent");
             }

@@ -441,7 +441,11 @@ fn lockstep(
     let mut done = false;
     let mut result: anyhow::Result<()> = Ok(());
     exec.run(|_| {
-        while !done {
+        // At most one answer taken and one step sent per wake: the loop keeps beating.
+        'wake: {
+            if done {
+                break 'wake;
+            }
             if let Some((p, sent)) = &pending {
                 match p.try_response() {
                     Ok(Some(answer)) if answer.step == k as u64 => {
@@ -475,14 +479,14 @@ fn lockstep(
                         // No server yet (behaviors starting, or restarted): ask again.
                         let lost = !p.is_connected() && sent.elapsed() > Duration::from_millis(100);
                         if !(lost || sent.elapsed() > Duration::from_secs(10)) {
-                            break;
+                            break 'wake;
                         }
                         n_resent += 1;
                         pending = None;
                     }
                 }
                 if pending.is_some() {
-                    break;
+                    break 'wake;
                 }
             }
             if k == steps.len() {
@@ -503,7 +507,7 @@ fn lockstep(
                 }
                 let success = result.is_ok() && n_refused == 0 && missing == 0;
                 let _ = job_done.publish(done_message(&ctx.process.name, success));
-                break;
+                break 'wake;
             }
             // The step's inputs, with their recorded stamps, then the step itself.
             let at = steps[k].at_ns;
@@ -520,7 +524,7 @@ fn lockstep(
                 Err(e) => {
                     result = Err(e.into());
                     done = true;
-                    break;
+                    break 'wake;
                 }
             };
             match client.request(ReplayStep {
@@ -531,10 +535,9 @@ fn lockstep(
                 Ok(p) => pending = Some((p, Stopwatch::start())),
                 Err(e) => {
                     tracing::debug!(error = %e, "step not sent; trying again");
-                    break;
+                    break 'wake;
                 }
             }
-            break;
         }
         if done && result.is_err() {
             return strata_runtime::Flow::Stop;
