@@ -126,7 +126,8 @@ fn unknown_json_fields_are_refused() {
 #[test]
 fn catalogue_is_complete_and_consistent() {
     let rows = catalogue::topics();
-    assert_eq!(rows.len(), TOPIC_NAMES.len() + 1);
+    // Every publish-subscribe topic, and the two request-response services (plan, replay_step).
+    assert_eq!(rows.len(), TOPIC_NAMES.len() + 2);
     let mut names: Vec<_> = rows.iter().map(|r| r.name).collect();
     names.sort_unstable();
     names.dedup();
