@@ -28,7 +28,14 @@ pub struct RawManifest {
     /// `[[process]]` entries.
     #[serde(default, rename = "process")]
     pub processes: Vec<RawProcess>,
+    /// `[record]`, optional: record the deployment from its start, as a process named
+    /// [`RECORDER_PROCESS`] running the `recorder` service with this table as its
+    /// configuration would.
+    pub record: Option<toml::Spanned<toml::Table>>,
 }
+
+/// The name of the process a manifest's `[record]` table adds.
+pub const RECORDER_PROCESS: &str = "recorder";
 
 /// `[deployment]`.
 #[derive(Debug, Clone, Deserialize)]
@@ -301,7 +308,30 @@ impl Manifest {
 
     /// Validates the manifest text `text`, read from `path`.
     pub fn from_str(path: &Path, text: &str) -> Result<Self, FileError> {
-        let raw: RawManifest = config::from_str(path, text)?;
+        let mut raw: RawManifest = config::from_str(path, text)?;
+        let from_record = raw.record.is_some();
+        if let Some(record) = raw.record.take() {
+            if raw.processes.iter().any(|p| p.name == RECORDER_PROCESS) {
+                let mut e = FileError::new(
+                    path,
+                    format!(
+                        "`[record]` adds a process named `{RECORDER_PROCESS}`, and the manifest \
+                         already has one; keep one of the two"
+                    ),
+                )
+                .at_key("record");
+                e.line = Some(line_of(text, record.span().start));
+                return Err(e);
+            }
+            raw.processes.push(RawProcess {
+                name: RECORDER_PROCESS.into(),
+                service: "recorder".into(),
+                depends_on: Vec::new(),
+                restart: RestartPolicy::default(),
+                config: Some(record),
+                config_file: None,
+            });
+        }
         let find_line = |needle: &str| text.find(needle).map(|offset| line_of(text, offset));
         let err_at = |key: &str, needle: &str, message: String| {
             let mut err = FileError::new(path, message).at_key(key);
@@ -420,6 +450,12 @@ impl Manifest {
                 config_line,
                 config_key,
             });
+        }
+        if from_record {
+            // Its configuration's errors name the table the user wrote.
+            if let Some(recorder) = specs.last_mut() {
+                recorder.config_key = "record".into();
+            }
         }
         for (i, p) in specs.iter().enumerate() {
             for dep in &p.depends_on {

@@ -9,10 +9,11 @@ use serde_json::Value;
 
 use crate::harness::*;
 
-/// The default example with a recorder writing `run.mcap` beside the manifest.
+/// The default example recording itself from the start (`[record]`: a supervised `recorder`
+/// process) to `run.mcap` beside the manifest.
 fn recorded_example(dir: &TempDir) -> std::path::PathBuf {
     let text = format!(
-        "{}\n[[process]]\nname = \"recorder\"\nservice = \"recorder\"\n[process.config]\noutput = \"run.mcap\"\n",
+        "{}\n[record]\noutput = \"run.mcap\"\n",
         deploy_manifest("robot")
     );
     let path = dir.0.join("robot.toml");

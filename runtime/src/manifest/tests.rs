@@ -173,3 +173,22 @@ fn restart_groups_are_read_and_checked() {
         "{err}"
     );
 }
+
+#[test]
+fn a_record_table_adds_a_recorder_process_and_its_errors_name_the_table() {
+    let text = format!("{GOOD}\n[record]\noutput = \"run.mcap\"\ntopics = [\"pose\"]\n");
+    let m = Manifest::from_str(Path::new("m.toml"), &text).unwrap();
+    let recorder = m.process(RECORDER_PROCESS).expect("a recorder process");
+    assert_eq!(recorder.service, "recorder");
+    assert_eq!(recorder.config["output"].as_str(), Some("run.mcap"));
+    assert_eq!(recorder.config_line, Some(31), "the `[record]` line");
+    #[derive(Debug, serde::Deserialize)]
+    #[allow(dead_code)]
+    struct Cfg {
+        output: u32,
+    }
+    let err = recorder.parse_config::<Cfg>().unwrap_err();
+    assert_eq!(err.key.as_deref(), Some("record.output"), "{err}");
+    let twice = format!("{text}\n[[process]]\nname = \"recorder\"\nservice = \"recorder\"\n");
+    check_err(&twice, "record", "keep one of the two");
+}

@@ -707,25 +707,31 @@ pub fn replay_manifest(
         }
     }
     // A recorder kept live records the replay beside the original, never over the file read.
+    let replay_output = |t: &mut toml::Table| {
+        let output = t
+            .get("output")
+            .and_then(toml::Value::as_str)
+            .unwrap_or("strata.mcap")
+            .to_string();
+        let replayed = Path::new(&output).with_extension("replay.mcap");
+        t.insert("output".into(), replayed.display().to_string().into());
+    };
     for p in processes.iter_mut() {
         if service_of(p).as_deref() != Some("recorder") {
             continue;
         }
-        if let Some(toml::Value::Table(t)) = p.get_mut("config") {
-            let output = t
-                .get("output")
-                .and_then(toml::Value::as_str)
-                .unwrap_or("strata.mcap")
-                .to_string();
-            let replayed = Path::new(&output).with_extension("replay.mcap");
-            t.insert("output".into(), replayed.display().to_string().into());
-        } else {
-            let mut t = toml::Table::new();
-            t.insert("output".into(), "strata.replay.mcap".into());
-            if let Some(table) = p.as_table_mut() {
-                table.insert("config".into(), toml::Value::Table(t));
+        if let Some(table) = p.as_table_mut() {
+            let config = table
+                .entry("config")
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(t) = config {
+                replay_output(t);
             }
         }
+    }
+    // So does a `[record]` table's.
+    if let Some(toml::Value::Table(t)) = doc.get_mut("record") {
+        replay_output(t);
     }
     // Restart groups name the replayer where they named what it replaces.
     if let Some(toml::Value::Array(groups)) =
@@ -915,6 +921,32 @@ service = "bridge"
         );
         assert_eq!(processes[1]["config"]["lockstep"].as_bool(), Some(true));
         assert_eq!(processes[1]["config"]["rate_hz"].as_float(), Some(10.0));
+    }
+
+    #[test]
+    fn a_recorder_in_the_replay_never_writes_over_the_recording() {
+        let manifest = format!(
+            "{MANIFEST}\n[[process]]\nname = \"rec\"\nservice = \"recorder\"\n\n[record]\noutput = \"logs/run.mcap\"\n"
+        );
+        let replace = ["sim".to_string()];
+        let text = replay_manifest(
+            &manifest,
+            &options(Path::new("r.mcap"), &replace),
+            &published,
+        )
+        .unwrap();
+        let doc: toml::Table = toml::from_str(&text).unwrap();
+        assert_eq!(
+            doc["record"]["output"].as_str(),
+            Some("logs/run.replay.mcap")
+        );
+        let rec = doc["process"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|p| p["name"].as_str() == Some("rec"))
+            .unwrap();
+        assert_eq!(rec["config"]["output"].as_str(), Some("strata.replay.mcap"));
     }
 
     #[test]
