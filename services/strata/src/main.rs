@@ -866,8 +866,12 @@ struct RecordArgs {
     /// Chunk compression.
     #[arg(long, value_enum, default_value_t)]
     compression: record::Compression,
+    /// Start a new file once the current one reaches this size (`1GiB`, `512MiB`): the
+    /// output, then `<stem>_001.mcap`, `<stem>_002.mcap` ..., each whole on its own.
+    #[arg(long, value_name = "SIZE")]
+    split_size: Option<record::ByteSize>,
     /// Rewrite this cut-off or damaged recording whole into `--output` (the input is only read).
-    #[arg(long, value_name = "FILE", conflicts_with_all = ["manifest", "topics", "duration"])]
+    #[arg(long, value_name = "FILE", conflicts_with_all = ["manifest", "topics", "duration", "split_size"])]
     recover: Option<PathBuf>,
     /// Print the totals as one JSON object.
     #[arg(long)]
@@ -924,6 +928,7 @@ fn record_command(args: RecordArgs) -> anyhow::Result<ExitCode> {
         output: args.output.clone(),
         topics: args.topics.clone(),
         compression: args.compression,
+        split_size: args.split_size,
         ..Default::default()
     };
     config.validate().map_err(anyhow::Error::msg)?;
@@ -947,7 +952,7 @@ fn record_command(args: RecordArgs) -> anyhow::Result<ExitCode> {
         let dropped: u64 = totals.dropped.values().sum();
         println!(
             "{}: {recorded} samples recorded, {dropped} dropped",
-            totals.file
+            totals.files.join(", ")
         );
     }
     Ok(ExitCode::SUCCESS)

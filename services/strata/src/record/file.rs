@@ -209,12 +209,32 @@ impl RecordWriter {
         self.writer.flush().map_err(self.failed("flush"))
     }
 
+    /// The file's size on disk: what has been written out (call after [`Self::flush`] for
+    /// everything so far).
+    pub fn bytes_written(&self) -> u64 {
+        std::fs::metadata(&self.path).map_or(0, |m| m.len())
+    }
+
     /// Writes the summary section (indexes, statistics) and closes the file.
     pub fn finish(mut self) -> anyhow::Result<()> {
         self.writer.finish().map_err(self.failed("summary"))?;
         let mut out = self.writer.into_inner();
         std::io::Write::flush(&mut out).with_context(|| format!("{}", self.path.display()))
     }
+}
+
+/// File `part` of a recording split by size: `run.mcap` itself for part 0, then
+/// `run_001.mcap`, `run_002.mcap` ...
+pub fn part_path(base: &Path, part: u32) -> PathBuf {
+    if part == 0 {
+        return base.to_path_buf();
+    }
+    let stem = base.file_stem().unwrap_or_default().to_string_lossy();
+    let name = match base.extension() {
+        Some(ext) => format!("{stem}_{part:03}.{}", ext.to_string_lossy()),
+        None => format!("{stem}_{part:03}"),
+    };
+    base.with_file_name(name)
 }
 
 /// What `strata record info` prints.
