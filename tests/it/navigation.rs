@@ -246,7 +246,11 @@ fn bug2_carries_out_the_arena_mission() {
     let (dir, manifest) = example("arena", |t| {
         with_setting(t, "behaviors", "avoidance", "bug2")
     });
-    let run = run_mission("nav_bug2", dir, &manifest);
+    // At 2x, not 3x: bug2 follows walls off the path, and a loaded machine at 3x (the simulator
+    // falling behind) made it stray far enough for deviation replans that restart its
+    // boundary following; goal 3 then timed out (one fresh-clone CI run on 2026-12-20; five
+    // runs alone passed).
+    let run = run_mission_at("nav_bug2", dir, &manifest, "2");
     assert_all_succeeded(&run, 4);
     assert_every_goal_used(&run, "local_methods", "bug2");
 }
