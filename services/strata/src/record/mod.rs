@@ -484,6 +484,10 @@ impl Preamble {
     }
 }
 
+/// Writes one message (topic, type, log time, publish time, wire payload) and its view.
+type PutFn<'a> =
+    dyn FnMut(&mut file::RecordWriter, &str, &str, u64, u64, &[u8]) -> anyhow::Result<()> + 'a;
+
 /// The writer thread: encodes each queued sample, writes it (and its Foxglove view), closes a
 /// chunk every second, and when the file reaches the split size starts the next one with the
 /// robot and the last message of each latched topic, so each file stands alone. Returns the
@@ -536,15 +540,7 @@ fn write_loop(
     };
     let (path, mut writer) = first;
     let mut files = vec![path];
-    let robot = |writer: &mut file::RecordWriter,
-                 put: &mut dyn FnMut(
-        &mut file::RecordWriter,
-        &str,
-        &str,
-        u64,
-        u64,
-        &[u8],
-    ) -> anyhow::Result<()>| {
+    let robot = |writer: &mut file::RecordWriter, put: &mut PutFn<'_>| {
         put(
             writer,
             wire::ROBOT_TOPIC,
@@ -736,8 +732,7 @@ mod tests {
             publish_time: k,
             sample,
         };
-        tx.send(entry(0, 0, Box::new(EstopState::default())))
-            .unwrap();
+        tx.send(entry(0, 0, Box::<EstopState>::default())).unwrap();
         for k in 1..=3000u64 {
             let mut cmd = VelocityCommand::default();
             cmd.header.seq = k;
