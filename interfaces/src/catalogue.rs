@@ -303,6 +303,9 @@ catalogue! {
     slices {
         /// The static occupancy grid (one byte per cell, row-major; see [`GridInfo`]).
         MAP: GridInfo = "map", latched(), 512 * 512;
+        /// Camera images (see [`ImageInfo`]); 4 MiB preallocated per sample, few samples: they
+        /// are large.
+        IMAGE: ImageInfo = "image", Qos::of(QosClass::Stream).with_subscribers(4).with_buffer(2), 4 << 20;
     }
 }
 
@@ -416,6 +419,7 @@ impl_message!(
     Heartbeat,
     DeploymentHealth,
     GridInfo,
+    ImageInfo,
     GroundTruth,
     JobDone,
     HopperSensors,

@@ -1061,6 +1061,41 @@ impl GridInfo {
     pub const UNKNOWN: u8 = 255;
 }
 
+/// Describes an image's pixels (the user header of the `image` slice topic): `height_px` rows
+/// top to bottom, `step_bytes` bytes each, pixels as `encoding` names them (`rgba8`, `rgb8`,
+/// `mono8`, as Foxglove's `RawImage` and ROS's `sensor_msgs/Image`).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/ImageInfo/v1")]
+#[serde(deny_unknown_fields)]
+pub struct ImageInfo {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// Columns.
+    pub width_px: u32,
+    /// Rows.
+    pub height_px: u32,
+    /// Bytes per row.
+    pub step_bytes: u32,
+    /// Padding, always 0.
+    #[serde(skip)]
+    pub reserved: u32,
+    /// Pixel encoding.
+    pub encoding: Name,
+}
+
+impl ImageInfo {
+    /// Bytes per pixel of `encoding`, if this version knows it.
+    pub fn bytes_per_pixel(encoding: &str) -> Option<u32> {
+        match encoding {
+            "mono8" => Some(1),
+            "rgb8" | "bgr8" => Some(3),
+            "rgba8" | "bgra8" => Some(4),
+            _ => None,
+        }
+    }
+}
+
 /// Simulator ground truth (`ground_truth`), for tests and viewers only; navigation never reads it.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]

@@ -391,16 +391,31 @@ fn bench_record_measures_the_motion_loop_with_the_recorder_off_and_on() {
         .iter()
         .map(|s| s["recorder"].as_str().unwrap())
         .collect();
-    assert_eq!(names, ["off", "zstd", "lz4", "none"]);
+    assert_eq!(
+        names,
+        [
+            "off",
+            "zstd",
+            "lz4",
+            "none",
+            "off+image",
+            "zstd+image",
+            "none+image"
+        ]
+    );
     for s in settings {
         assert!(s["period_p99_ms"].as_f64().unwrap() > 0.0, "{s}");
-        if s["recorder"] != "off" {
+        if !s["recorder"].as_str().unwrap().starts_with("off") {
             assert!(s["throughput_mb_s"].as_f64().unwrap() > 0.0, "{s}");
             assert!(s["mb_per_minute"].as_f64().unwrap() > 0.0, "{s}");
             assert!(s["recorder_cpu"].as_f64().is_some(), "{s}");
         }
     }
-    // Uncompressed is the largest.
+    // Uncompressed is the largest; the camera's frames are recorded, and weigh.
     let size = |k: usize| settings[k]["mb_per_minute"].as_f64().unwrap();
     assert!(size(3) > size(1) && size(3) > size(2), "{report}");
+    assert!(size(5) > size(1) && size(6) > size(3), "{report}");
+    for k in [5, 6] {
+        assert!(settings[k]["image_fps"].as_f64().unwrap() > 0.0, "{report}");
+    }
 }

@@ -461,6 +461,7 @@ impl View {
                 .map(|t| (t.name, t.type_name))
                 .chain([
                     ("map", wire::MAP_TYPE),
+                    ("image", wire::IMAGE_TYPE),
                     (wire::ROBOT_TOPIC, wire::ROBOT_TYPE),
                 ])
                 .collect(),

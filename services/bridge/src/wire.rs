@@ -10,7 +10,7 @@
 
 use base64::Engine as _;
 use serde::{Deserialize, Serialize};
-use strata_interfaces::msg::GridInfo;
+use strata_interfaces::msg::{GridInfo, ImageInfo};
 
 /// The first chunk of every Strata key.
 pub const ROOT: &str = "strata";
@@ -66,13 +66,72 @@ pub fn decode_map(value: serde_json::Value) -> Result<(GridInfo, Vec<u8>), WireE
     Ok((msg.info, cells))
 }
 
+/// The wire type of the `image` topic: the `image` slice topic's [`ImageInfo`] header and its
+/// bytes.
+pub const IMAGE_TYPE: &str = "strata/Image/v1";
+
+/// The wire form of the `image` slice topic: `{"info": ImageInfo, "data_base64": "..."}`, the
+/// rows top to bottom, `info.step_bytes` each, base64 (standard alphabet, padded).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImageMessage {
+    /// Size and encoding.
+    pub info: ImageInfo,
+    /// The bytes, base64.
+    pub data_base64: String,
+}
+
+/// An `image` sample's wire payload.
+pub fn encode_image(info: &ImageInfo, data: &[u8]) -> Vec<u8> {
+    encode(&ImageMessage {
+        info: *info,
+        data_base64: base64::engine::general_purpose::STANDARD.encode(data),
+    })
+}
+
+/// Reads an `image` payload (already decoded as JSON) into its header and bytes, checking the
+/// encoding, that a row holds its pixels and that the bytes are the rows the header says.
+pub fn decode_image(value: serde_json::Value) -> Result<(ImageInfo, Vec<u8>), WireError> {
+    let bad = |message: String| WireError::BadPayload {
+        type_name: IMAGE_TYPE.to_string(),
+        message,
+    };
+    let msg: ImageMessage = serde_json::from_value(value).map_err(|e| bad(e.to_string()))?;
+    let info = msg.info;
+    let encoding = info.encoding.as_str().unwrap_or("");
+    let Some(bpp) = ImageInfo::bytes_per_pixel(encoding) else {
+        return Err(bad(format!(
+            "unknown encoding `{encoding}` (mono8, rgb8, bgr8, rgba8, bgra8)"
+        )));
+    };
+    if u64::from(info.step_bytes) < u64::from(info.width_px) * u64::from(bpp) {
+        return Err(bad(format!(
+            "step_bytes {} is shorter than a row of {} {encoding} pixels",
+            info.step_bytes, info.width_px
+        )));
+    }
+    let data = base64::engine::general_purpose::STANDARD
+        .decode(msg.data_base64.as_bytes())
+        .map_err(|e| bad(format!("data_base64: {e}")))?;
+    let want = u64::from(info.step_bytes) * u64::from(info.height_px);
+    if data.len() as u64 != want {
+        return Err(bad(format!(
+            "{} bytes for {} rows of {} bytes",
+            data.len(),
+            info.height_px,
+            info.step_bytes
+        )));
+    }
+    Ok((info, data))
+}
+
 /// Every type name a Strata reader of this version knows: the catalogue's, and the map's.
 pub fn known_types() -> Vec<&'static str> {
     let mut known: Vec<&'static str> = strata_interfaces::catalogue::topics()
         .iter()
         .map(|t| t.type_name)
         .collect();
-    known.extend([MAP_TYPE, ROBOT_TYPE]);
+    known.extend([MAP_TYPE, IMAGE_TYPE, ROBOT_TYPE]);
     known
 }
 
@@ -250,5 +309,35 @@ mod tests {
         }
         assert_eq!(key("r1", "pose"), "strata/r1/pose");
         assert_eq!(alive_key("r1"), "strata/r1/alive");
+    }
+
+    #[test]
+    fn an_image_goes_over_the_wire_and_bad_ones_are_refused_by_name() {
+        let info = ImageInfo {
+            width_px: 3,
+            height_px: 2,
+            step_bytes: 10,
+            encoding: strata_interfaces::Name::new("rgb8").unwrap(),
+            ..Default::default()
+        };
+        let data: Vec<u8> = (0..20).collect();
+        let value: serde_json::Value = serde_json::from_slice(&encode_image(&info, &data)).unwrap();
+        assert_eq!(decode_image(value.clone()), Ok((info, data.clone())));
+        let refused = |info: ImageInfo, data: &[u8], want: &str| {
+            let v: serde_json::Value = serde_json::from_slice(&encode_image(&info, data)).unwrap();
+            let e = decode_image(v).unwrap_err().to_string();
+            assert!(e.contains(want), "{e}");
+        };
+        refused(info, &data[..19], "19 bytes for 2 rows of 10 bytes");
+        let narrow = ImageInfo {
+            step_bytes: 8,
+            ..info
+        };
+        refused(narrow, &data[..16], "shorter than a row");
+        let odd = ImageInfo {
+            encoding: strata_interfaces::Name::new("yuv422").unwrap(),
+            ..info
+        };
+        refused(odd, &data, "unknown encoding `yuv422`");
     }
 }

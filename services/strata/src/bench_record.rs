@@ -1,8 +1,8 @@
 //! `strata bench record`: what recording costs the robot and what it writes.
 //!
 //! Runs the deployment (by default `deploy/robot.toml`) once per setting and round — without a
-//! recorder, then with one per compression — interleaved, so the settings share the machine's
-//! noise. Each run measures the motion loop's period as `strata bench motion` does; with a
+//! recorder, then with one per compression, then with a `camera` publishing 4 MiB frames at
+//! 30 Hz without and with a recorder — interleaved, so the settings share the machine's noise. Each run measures the motion loop's period as `strata bench motion` does; with a
 //! recorder it also reads the recorder's CPU time (`/proc`) and the file (`strata record info`):
 //! throughput, size per minute of deployment time, drops.
 
@@ -38,7 +38,7 @@ pub struct Options {
 /// One setting's figures over every round.
 #[derive(Debug, Clone, Serialize)]
 pub struct Setting {
-    /// `off`, or the recorder's compression.
+    /// `off`, or the recorder's compression; `+image` with the camera's 4 MiB frames at 30 Hz.
     pub recorder: String,
     /// Motion loop period (deployment time), median over rounds of each round's p50, ms.
     pub period_p50_ms: f64,
@@ -56,6 +56,8 @@ pub struct Setting {
     pub messages_per_s: Option<f64>,
     /// Samples the recorder dropped, summed.
     pub dropped: Option<u64>,
+    /// `image` frames written per wall second, median (the camera publishes 30).
+    pub image_fps: Option<f64>,
 }
 
 #[derive(Default)]
@@ -67,6 +69,7 @@ struct Rounds {
     mb_s: Vec<f64>,
     mb_min: Vec<f64>,
     msg_s: Vec<f64>,
+    fps: Vec<f64>,
     dropped: u64,
 }
 
@@ -92,11 +95,15 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
         d.insert("time_scale".into(), scale.into());
     }
-    let settings: [Option<Compression>; 4] = [
-        None,
-        Some(Compression::Zstd),
-        Some(Compression::Lz4),
-        Some(Compression::None),
+    // (the recorder's compression, or none; a camera publishing 4 MiB frames at 30 Hz).
+    let settings: [(Option<Compression>, bool); 7] = [
+        (None, false),
+        (Some(Compression::Zstd), false),
+        (Some(Compression::Lz4), false),
+        (Some(Compression::None), false),
+        (None, true),
+        (Some(Compression::Zstd), true),
+        (Some(Compression::None), true),
     ];
     let mut figures: Vec<Rounds> = settings.iter().map(|_| Rounds::default()).collect();
     // Beside the original so its relative paths (worlds) still resolve.
@@ -105,12 +112,20 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         .with_file_name(format!(".bench-record-{}.toml", std::process::id()));
     let result = (|| -> anyhow::Result<()> {
         for round in 0..options.rounds {
-            for (k, setting) in settings.iter().enumerate() {
+            for (k, (setting, image)) in settings.iter().enumerate() {
                 if strata_runtime::signals::termination_requested() {
                     bail!("interrupted");
                 }
                 let mut run_doc = doc.clone();
                 let file = dir.join(format!("run-{round}-{k}.mcap"));
+                if *image {
+                    let mut entry = toml::Table::new();
+                    entry.insert("name".into(), "camera".into());
+                    entry.insert("service".into(), "camera".into());
+                    if let Some(toml::Value::Array(ps)) = run_doc.get_mut("process") {
+                        ps.push(toml::Value::Table(entry));
+                    }
+                }
                 if let Some(c) = setting {
                     let mut cfg = toml::Table::new();
                     cfg.insert("output".into(), file.display().to_string().into());
@@ -151,6 +166,14 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                     f.mb_min
                         .push(info.bytes as f64 / (wall * scale) * 60.0 / 1e6);
                     f.msg_s.push(info.messages as f64 / wall);
+                    if *image {
+                        let frames = info
+                            .channels
+                            .iter()
+                            .find(|c| c.topic == "image")
+                            .map_or(0, |c| c.messages);
+                        f.fps.push(frames as f64 / wall);
+                    }
                     f.dropped += info.drops.map_or(0, |d| d.values().sum());
                     let _ = std::fs::remove_file(&file);
                 }
@@ -164,13 +187,17 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     let rows: Vec<Setting> = settings
         .iter()
         .zip(figures)
-        .map(|(s, f)| Setting {
-            recorder: s.map_or("off".into(), |c| {
-                serde_json::to_value(c)
-                    .ok()
-                    .and_then(|v| v.as_str().map(String::from))
-                    .unwrap_or_default()
-            }),
+        .map(|((s, image), f)| Setting {
+            recorder: format!(
+                "{}{}",
+                s.map_or("off".into(), |c| {
+                    serde_json::to_value(c)
+                        .ok()
+                        .and_then(|v| v.as_str().map(String::from))
+                        .unwrap_or_default()
+                }),
+                if *image { "+image" } else { "" }
+            ),
             period_p50_ms: median(f.p50).unwrap_or(0.0),
             period_p99_ms: median(f.p99).unwrap_or(0.0),
             overruns: f.overruns,
@@ -179,6 +206,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             mb_per_minute: median(f.mb_min),
             messages_per_s: median(f.msg_s),
             dropped: s.map(|_| f.dropped),
+            image_fps: median(f.fps),
         })
         .collect();
     if options.json {
@@ -203,13 +231,22 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         config.rate_hz
     );
     println!(
-        "  {:<9} {:>9} {:>9} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8}",
-        "recorder", "p50_ms", "p99_ms", "overrun", "cpu", "MB/s", "MB/min", "msg/s", "dropped"
+        "  {:<10} {:>9} {:>9} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8} {:>9}",
+        "recorder",
+        "p50_ms",
+        "p99_ms",
+        "overrun",
+        "cpu",
+        "MB/s",
+        "MB/min",
+        "msg/s",
+        "dropped",
+        "image/s"
     );
     let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
     for r in &rows {
         println!(
-            "  {:<9} {:>9.3} {:>9.3} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8}",
+            "  {:<10} {:>9.3} {:>9.3} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8} {:>9}",
             r.recorder,
             r.period_p50_ms,
             r.period_p99_ms,
@@ -218,7 +255,8 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             opt(r.throughput_mb_s, 3),
             opt(r.mb_per_minute, 2),
             opt(r.messages_per_s, 0),
-            r.dropped.map_or("-".into(), |d| d.to_string())
+            r.dropped.map_or("-".into(), |d| d.to_string()),
+            opt(r.image_fps, 1)
         );
     }
     Ok(())

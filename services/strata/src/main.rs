@@ -14,6 +14,7 @@ mod bench_record;
 mod bench_updown;
 mod calibrate;
 mod calibrate_sim;
+mod camera;
 mod chaos;
 mod child;
 mod crowd;
@@ -164,7 +165,7 @@ enum Command {
     },
     /// Record a running deployment's topics into an MCAP file until Ctrl-C or `--duration`
     /// (`strata record info FILE`: what a recording holds; `--recover FILE`: rewrite a cut-off
-    /// recording whole). For recording from the start, add a `recorder` process to the manifest.
+    /// recording whole). For recording from the start, add a `[record]` table to the manifest.
     Record(RecordArgs),
     /// Inspect the topics of a running deployment.
     Topic {

@@ -98,6 +98,12 @@ pub const SERVICES: &[ServiceEntry] = &[
         run: strata_hopper::service::run,
     },
     ServiceEntry {
+        name: "camera",
+        summary: "synthetic camera: a moving test pattern on `image` (4 MiB RGBA at 30 Hz by default)",
+        check: |spec, _| crate::camera::check_config(spec).map(|_| ()),
+        run: crate::camera::run,
+    },
+    ServiceEntry {
         name: "teleop",
         summary: "scripted velocity commands (a square)",
         check: |spec, _| strata_teleop::check_config(spec).map(|_| ()),
@@ -272,6 +278,7 @@ pub fn published_by(service: &str) -> Option<&'static [&'static str]> {
         ],
         "hopper_control" => &["hopper_cmd", "hopper_status", "job_done"],
         "teleop" => &["cmd_vel"],
+        "camera" => &["image"],
         "bridge" | "recorder" | "replayer" => &[],
         _ => return None,
     })

@@ -184,6 +184,34 @@ impl Captured for MapSample {
     }
 }
 
+struct ImageSample {
+    info: strata_interfaces::msg::ImageInfo,
+    data: Vec<u8>,
+}
+
+impl Captured for ImageSample {
+    fn encode(&self) -> Vec<u8> {
+        wire::encode_image(&self.info, &self.data)
+    }
+}
+
+struct ImageTap(SliceSubscriber<strata_interfaces::msg::ImageInfo>);
+
+impl Tap for ImageTap {
+    fn drain(&mut self, push: &mut dyn FnMut(u64, Box<dyn Captured>)) -> Result<(), String> {
+        self.0
+            .for_each(|info, data| {
+                let sample = ImageSample {
+                    info: *info,
+                    data: data.to_vec(),
+                };
+                push(info.header.stamp_ns, Box::new(sample));
+            })
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+}
+
 struct Entry {
     topic: usize,
     log_time: u64,
@@ -247,6 +275,11 @@ impl TopicVisitor for Opener<'_> {
             self.node
                 .slice_subscriber(catalogue::MAP)
                 .map(|s| (Box::new(MapTap(s)) as Box<dyn Tap>, wire::MAP_TYPE))
+                .map_err(anyhow::Error::from)
+        } else if topic.name == catalogue::IMAGE.name {
+            self.node
+                .slice_subscriber(catalogue::IMAGE)
+                .map(|s| (Box::new(ImageTap(s)) as Box<dyn Tap>, wire::IMAGE_TYPE))
                 .map_err(anyhow::Error::from)
         } else {
             Err(anyhow::anyhow!(

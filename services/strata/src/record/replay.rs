@@ -115,6 +115,26 @@ impl Outlet for MapOutlet {
     }
 }
 
+struct ImageOutlet(SlicePublisher<strata_interfaces::msg::ImageInfo>);
+
+impl Outlet for ImageOutlet {
+    fn check(&self, payload: &[u8]) -> Result<(), String> {
+        let value = serde_json::from_slice(payload).map_err(|e| e.to_string())?;
+        wire::decode_image(value)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+    fn publish(&self, payload: &[u8], stamp_ns: u64) -> Result<(), String> {
+        let value = serde_json::from_slice(payload).map_err(|e| e.to_string())?;
+        let (mut info, data) = wire::decode_image(value).map_err(|e| e.to_string())?;
+        info.header.stamp_ns = stamp_ns.max(1);
+        self.0
+            .publish(info, &data)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    }
+}
+
 struct Opener<'a> {
     node: &'a Node,
     outlet: Option<anyhow::Result<Box<dyn Outlet>>>,
@@ -134,6 +154,11 @@ impl TopicVisitor for Opener<'_> {
             self.node
                 .slice_publisher(catalogue::MAP)
                 .map(|p| Box::new(MapOutlet(p)) as Box<dyn Outlet>)
+                .map_err(anyhow::Error::from)
+        } else if topic.name == catalogue::IMAGE.name {
+            self.node
+                .slice_publisher(catalogue::IMAGE)
+                .map(|p| Box::new(ImageOutlet(p)) as Box<dyn Outlet>)
                 .map_err(anyhow::Error::from)
         } else {
             Err(anyhow::anyhow!(
@@ -172,7 +197,7 @@ fn load(
     let expected: BTreeMap<&str, &str> = catalogue::topics()
         .iter()
         .map(|t| (t.name, t.type_name))
-        .chain([("map", wire::MAP_TYPE)])
+        .chain([("map", wire::MAP_TYPE), ("image", wire::IMAGE_TYPE)])
         .collect();
     for t in topics {
         let Some(type_name) = expected.get(t.as_str()) else {
