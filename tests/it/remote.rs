@@ -521,10 +521,13 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
         for _ in 0..250 {
             let (kind, payload) = bad_command(sent);
             let (replies, accepted) = (Arc::clone(&replies), Arc::clone(&accepted));
+            // Block, not Drop: a reply inherits its query's congestion control, and with Drop
+            // Zenoh may drop replies when 250 come back at once on a loaded machine (one CI run
+            // on 2026-12-20: 1473 of 1500 answered). This test counts every answer.
             session
                 .get(format!("strata/arena1/cmd/{kind}"))
                 .payload(payload)
-                .congestion_control(zenoh::qos::CongestionControl::Drop)
+                .congestion_control(zenoh::qos::CongestionControl::Block)
                 .timeout(Duration::from_secs(20))
                 .callback(move |reply| {
                     let Ok(sample) = reply.result() else { return };
