@@ -425,11 +425,7 @@ fn periods(arrivals: &[u64], scale: f64) -> anyhow::Result<Periods> {
     if arrivals.len() < 10 {
         bail!("only {} samples arrived", arrivals.len());
     }
-    let mut p: Vec<f64> = arrivals
-        .windows(2)
-        .map(|w| (w[1] - w[0]) as f64 * 1e-6 * scale)
-        .collect();
-    p.sort_by(|a, b| a.total_cmp(b));
+    let p = crate::bench_motion::sorted_periods_ms(arrivals, scale);
     Ok(Periods {
         samples: p.len(),
         p50_ms: percentile(&p, 50.0),

@@ -216,14 +216,20 @@ pub fn measure(
     if arrivals.len() < 10 {
         bail!("only {} wheel commands arrived", arrivals.len());
     }
+    Ok(Measured {
+        periods_ms: sorted_periods_ms(&arrivals, scale),
+        overruns,
+        cpu_share: cpu_s.map(|c| c / wall_s),
+    })
+}
+
+/// The gaps between successive arrival times (monotonic ns), in deployment ms at time scale
+/// `scale`, sorted ascending for `percentile`.
+pub fn sorted_periods_ms(arrivals: &[u64], scale: f64) -> Vec<f64> {
     let mut periods: Vec<f64> = arrivals
         .windows(2)
         .map(|w| (w[1] - w[0]) as f64 * 1e-6 * scale)
         .collect();
     periods.sort_by(|a, b| a.total_cmp(b));
-    Ok(Measured {
-        periods_ms: periods,
-        overruns,
-        cpu_share: cpu_s.map(|c| c / wall_s),
-    })
+    periods
 }

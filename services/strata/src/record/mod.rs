@@ -173,45 +173,6 @@ impl<T: Message + Send> Captured for T {
     }
 }
 
-struct MapSample {
-    info: strata_interfaces::msg::GridInfo,
-    cells: Vec<u8>,
-}
-
-impl Captured for MapSample {
-    fn encode(&self) -> Vec<u8> {
-        wire::encode_map(&self.info, &self.cells)
-    }
-}
-
-struct ImageSample {
-    info: strata_interfaces::msg::ImageInfo,
-    data: Vec<u8>,
-}
-
-impl Captured for ImageSample {
-    fn encode(&self) -> Vec<u8> {
-        wire::encode_image(&self.info, &self.data)
-    }
-}
-
-struct ImageTap(SliceSubscriber<strata_interfaces::msg::ImageInfo>);
-
-impl Tap for ImageTap {
-    fn drain(&mut self, push: &mut dyn FnMut(u64, Box<dyn Captured>)) -> Result<(), String> {
-        self.0
-            .for_each(|info, data| {
-                let sample = ImageSample {
-                    info: *info,
-                    data: data.to_vec(),
-                };
-                push(info.header.stamp_ns, Box::new(sample));
-            })
-            .map(|_| ())
-            .map_err(|e| e.to_string())
-    }
-}
-
 struct Entry {
     topic: usize,
     log_time: u64,
@@ -235,17 +196,35 @@ impl<T: Message + Send> Tap for TypedTap<T> {
     }
 }
 
-struct MapTap(SliceSubscriber<strata_interfaces::msg::GridInfo>);
+/// A slice topic's sample (`map`, `image`): its header and bytes, and how they go on the wire.
+struct SliceSample<H> {
+    header: H,
+    bytes: Vec<u8>,
+    encode: fn(&H, &[u8]) -> Vec<u8>,
+}
 
-impl Tap for MapTap {
+impl<H: Send> Captured for SliceSample<H> {
+    fn encode(&self) -> Vec<u8> {
+        (self.encode)(&self.header, &self.bytes)
+    }
+}
+
+struct SliceTap<H: Message> {
+    subscriber: SliceSubscriber<H>,
+    encode: fn(&H, &[u8]) -> Vec<u8>,
+}
+
+impl<H: Message + Send> Tap for SliceTap<H> {
     fn drain(&mut self, push: &mut dyn FnMut(u64, Box<dyn Captured>)) -> Result<(), String> {
-        self.0
-            .for_each(|info, cells| {
-                let sample = MapSample {
-                    info: *info,
-                    cells: cells.to_vec(),
+        let encode = self.encode;
+        self.subscriber
+            .for_each(|header, bytes| {
+                let sample = SliceSample {
+                    header: *header,
+                    bytes: bytes.to_vec(),
+                    encode,
                 };
-                push(info.header.stamp_ns, Box::new(sample));
+                push(header.header().stamp_ns, Box::new(sample));
             })
             .map(|_| ())
             .map_err(|e| e.to_string())
@@ -271,16 +250,24 @@ impl TopicVisitor for Opener<'_> {
         );
     }
     fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+        fn open<H: Message + Send>(
+            node: &Node,
+            topic: SliceTopic<H, u8>,
+            encode: fn(&H, &[u8]) -> Vec<u8>,
+            type_name: &'static str,
+        ) -> anyhow::Result<(Box<dyn Tap>, &'static str)> {
+            let subscriber = node.slice_subscriber(topic)?;
+            Ok((Box::new(SliceTap { subscriber, encode }), type_name))
+        }
         self.tap = Some(if topic.name == catalogue::MAP.name {
-            self.node
-                .slice_subscriber(catalogue::MAP)
-                .map(|s| (Box::new(MapTap(s)) as Box<dyn Tap>, wire::MAP_TYPE))
-                .map_err(anyhow::Error::from)
+            open(self.node, catalogue::MAP, wire::encode_map, wire::MAP_TYPE)
         } else if topic.name == catalogue::IMAGE.name {
-            self.node
-                .slice_subscriber(catalogue::IMAGE)
-                .map(|s| (Box::new(ImageTap(s)) as Box<dyn Tap>, wire::IMAGE_TYPE))
-                .map_err(anyhow::Error::from)
+            open(
+                self.node,
+                catalogue::IMAGE,
+                wire::encode_image,
+                wire::IMAGE_TYPE,
+            )
         } else {
             Err(anyhow::anyhow!(
                 "slice topic `{}` cannot be recorded",

@@ -95,41 +95,31 @@ impl<T: Message> Outlet for TypedOutlet<T> {
     }
 }
 
-struct MapOutlet(SlicePublisher<strata_interfaces::msg::GridInfo>);
+/// Reads a slice topic's wire JSON into its header and bytes (`wire::decode_map`, ...).
+type Decode<H> = fn(serde_json::Value) -> Result<(H, Vec<u8>), wire::WireError>;
 
-impl Outlet for MapOutlet {
-    fn check(&self, payload: &[u8]) -> Result<(), String> {
+/// A slice topic's publisher from its wire JSON (`map`, `image`).
+struct SliceOutlet<H: Message> {
+    publisher: SlicePublisher<H>,
+    decode: Decode<H>,
+}
+
+impl<H: Message> SliceOutlet<H> {
+    fn decoded(&self, payload: &[u8]) -> Result<(H, Vec<u8>), String> {
         let value = serde_json::from_slice(payload).map_err(|e| e.to_string())?;
-        wire::decode_map(value)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
-    }
-    fn publish(&self, payload: &[u8], stamp_ns: u64) -> Result<(), String> {
-        let value = serde_json::from_slice(payload).map_err(|e| e.to_string())?;
-        let (mut info, cells) = wire::decode_map(value).map_err(|e| e.to_string())?;
-        info.header.stamp_ns = stamp_ns.max(1);
-        self.0
-            .publish(info, &cells)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
+        (self.decode)(value).map_err(|e| e.to_string())
     }
 }
 
-struct ImageOutlet(SlicePublisher<strata_interfaces::msg::ImageInfo>);
-
-impl Outlet for ImageOutlet {
+impl<H: Message> Outlet for SliceOutlet<H> {
     fn check(&self, payload: &[u8]) -> Result<(), String> {
-        let value = serde_json::from_slice(payload).map_err(|e| e.to_string())?;
-        wire::decode_image(value)
-            .map(|_| ())
-            .map_err(|e| e.to_string())
+        self.decoded(payload).map(|_| ())
     }
     fn publish(&self, payload: &[u8], stamp_ns: u64) -> Result<(), String> {
-        let value = serde_json::from_slice(payload).map_err(|e| e.to_string())?;
-        let (mut info, data) = wire::decode_image(value).map_err(|e| e.to_string())?;
-        info.header.stamp_ns = stamp_ns.max(1);
-        self.0
-            .publish(info, &data)
+        let (mut header, bytes) = self.decoded(payload)?;
+        header.header_mut().stamp_ns = stamp_ns.max(1);
+        self.publisher
+            .publish(header, &bytes)
             .map(|_| ())
             .map_err(|e| e.to_string())
     }
@@ -150,16 +140,18 @@ impl TopicVisitor for Opener<'_> {
         );
     }
     fn visit_slice<H: Message>(&mut self, topic: SliceTopic<H, u8>) {
+        fn open<H: Message>(
+            node: &Node,
+            topic: SliceTopic<H, u8>,
+            decode: Decode<H>,
+        ) -> anyhow::Result<Box<dyn Outlet>> {
+            let publisher = node.slice_publisher(topic)?;
+            Ok(Box::new(SliceOutlet { publisher, decode }))
+        }
         self.outlet = Some(if topic.name == catalogue::MAP.name {
-            self.node
-                .slice_publisher(catalogue::MAP)
-                .map(|p| Box::new(MapOutlet(p)) as Box<dyn Outlet>)
-                .map_err(anyhow::Error::from)
+            open(self.node, catalogue::MAP, wire::decode_map)
         } else if topic.name == catalogue::IMAGE.name {
-            self.node
-                .slice_publisher(catalogue::IMAGE)
-                .map(|p| Box::new(ImageOutlet(p)) as Box<dyn Outlet>)
-                .map_err(anyhow::Error::from)
+            open(self.node, catalogue::IMAGE, wire::decode_image)
         } else {
             Err(anyhow::anyhow!(
                 "slice topic `{}` cannot be replayed",
@@ -364,16 +356,19 @@ pub fn run(ctx: strata_runtime::ProcessContext) -> anyhow::Result<()> {
     let records = read_records(&path)?;
     let check = |k: usize, p: &[u8]| outlets[k].check(p);
     if config.step {
-        let (first_ns, steps) = {
-            let mut probe = records.clone();
-            // The steps count from the first replayed message, as the replay does.
-            probe.retain(|r| r.type_name.is_some() && config.topics.contains(&r.topic));
-            let first = probe.iter().map(|r| r.publish_time).min().unwrap_or(0)
-                + (config.start_s * 1e9) as u64;
-            (first, steps_of(&path, &records, first)?)
-        };
+        let every_step = steps_of(&path, &records, 0)?;
         let (due, _, first) = load(&path, records, &config.topics, config.start_s, &check)?;
-        debug_assert_eq!(first, first_ns);
+        // The steps count from the first replayed message, as the replay does.
+        let steps: Vec<Step> = every_step
+            .into_iter()
+            .filter(|s| s.at_ns >= first)
+            .collect();
+        anyhow::ensure!(
+            !steps.is_empty(),
+            "{}: behaviors gave no command after --start {} s",
+            path.display(),
+            config.start_s
+        );
         return lockstep(&ctx, &node, &config, &outlets, &due, first, &steps);
     }
     let (due, span, _) = load(&path, records, &config.topics, config.start_s, &check)?;
