@@ -563,11 +563,15 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     // Lock-step: a cycle per step the replayer asks for, at the step's replay time, answered
     // once everything it publishes is out.
     let mut replay_clock = ReplayClock::new();
+    let mut last_step: Option<u64> = None;
     exec.run(|wake| {
         if let Wake::Data(_) = wake {
             let served = steps.serve(|req| {
                 let accepted = match replay_clock.advance_to(req.now_ns) {
+                    // A step sent again (its answer was late) has run: it runs once.
+                    Ok(_) if last_step == Some(req.step) => true,
                     Ok(now_ns) => {
+                        last_step = Some(req.step);
                         cycle(now_ns, now_ns);
                         true
                     }
