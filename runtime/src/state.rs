@@ -50,13 +50,39 @@ pub fn set_aside(path: &Path) -> std::io::Result<PathBuf> {
     Ok(aside)
 }
 
-/// Removes what a normally ended deployment leaves in `dir` (the mission journal), and the
-/// folder itself if nothing else is in it. Missing files are not an error.
+/// The files of the state folder this module knows.
+const KNOWN: [&str; 3] = [MISSION_JOURNAL, MISSION_RECORD, HOPPER_PROGRESS];
+
+/// Whether `name` is a temporary that [`write_atomic`] leaves behind when its writer is killed
+/// between creating it and renaming it (`.<known name>.<pid>.tmp`).
+fn is_leftover_temporary(name: &str) -> bool {
+    KNOWN.iter().any(|known| {
+        name.strip_prefix('.')
+            .and_then(|rest| rest.strip_prefix(known))
+            .and_then(|rest| rest.strip_prefix('.'))
+            .and_then(|rest| rest.strip_suffix(".tmp"))
+            .is_some_and(|pid| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+    })
+}
+
+/// Removes what a normally ended deployment leaves in `dir` (the mission journal, and the
+/// temporaries of writers killed mid-write in an earlier life), and the folder itself if
+/// nothing else is in it. Missing files are not an error.
 pub fn clear(dir: &Path) -> std::io::Result<()> {
-    for name in [MISSION_JOURNAL, MISSION_RECORD, HOPPER_PROGRESS] {
+    for name in KNOWN {
         match std::fs::remove_file(dir.join(name)) {
             Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
             _ => {}
+        }
+    }
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for entry in entries.flatten() {
+            if is_leftover_temporary(&entry.file_name().to_string_lossy()) {
+                match std::fs::remove_file(entry.path()) {
+                    Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(e),
+                    _ => {}
+                }
+            }
         }
     }
     // Fails when the folder holds something else, or is already gone: both fine.
@@ -88,6 +114,26 @@ mod tests {
         assert!(!dir.exists());
         // Clearing twice is fine.
         clear(&dir).unwrap();
+    }
+
+    #[test]
+    fn clearing_removes_the_temporaries_of_writers_killed_mid_write_and_nothing_else() {
+        let dir = scratch("leftover");
+        write_atomic(&dir.join(MISSION_JOURNAL), b"{}").unwrap();
+        // What a writer killed between create and rename leaves, in two earlier lives.
+        std::fs::write(dir.join(".mission.json.4646.tmp"), b"{ half").unwrap();
+        std::fs::write(dir.join(".mission-record.json.17.tmp"), b"").unwrap();
+        clear(&dir).unwrap();
+        assert!(!dir.exists(), "leftover temporaries keep no folder");
+
+        // Files that only look alike are the user's and keep the folder.
+        for name in [".mission.json.tmp", ".mission.json.12x.tmp", ".other.1.tmp"] {
+            write_atomic(&dir.join(MISSION_JOURNAL), b"{}").unwrap();
+            std::fs::write(dir.join(name), b"mine").unwrap();
+            clear(&dir).unwrap();
+            assert!(dir.join(name).exists(), "{name} was removed");
+            std::fs::remove_dir_all(&dir).unwrap();
+        }
     }
 
     #[test]

@@ -246,10 +246,8 @@ fn bug2_carries_out_the_arena_mission() {
     let (dir, manifest) = example("arena", |t| {
         with_setting(t, "behaviors", "avoidance", "bug2")
     });
-    // At 2x, not 3x: bug2 follows walls off the path, and a loaded machine at 3x (the simulator
-    // falling behind) made it stray far enough for deviation replans that restart its
-    // boundary following; goal 3 then timed out (one fresh-clone CI run on 2026-12-20; five
-    // runs alone passed).
+    // At 2x: goal 3 goes through the 1 m gap between the box and the circle, where Bug2 once
+    // turned round at each switch between the two boundaries and timed out (docs/local-avoidance.md).
     let run = run_mission_at("nav_bug2", dir, &manifest, "2");
     assert_all_succeeded(&run, 4);
     assert_every_goal_used(&run, "local_methods", "bug2");
@@ -502,9 +500,17 @@ fn assert_whole_mission(up: &mut std::process::Child, dir: &TempDir) {
     }
     assert_eq!(summary["collisions"], 0, "{summary}");
     assert!(status.success(), "exit {status:?}");
+    let left: Vec<String> = std::fs::read_dir(dir.0.join("state"))
+        .map(|entries| {
+            entries
+                .flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .collect()
+        })
+        .unwrap_or_default();
     assert!(
         !dir.0.join("state").exists(),
-        "the journal and record are gone once the mission is done"
+        "the journal and record are gone once the mission is done; left: {left:?}"
     );
 }
 

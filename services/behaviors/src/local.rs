@@ -188,6 +188,29 @@ pub fn potential_heading(
     (fx.hypot(fy) > 0.05).then(|| fy.atan2(fx))
 }
 
+/// How far left of the M-line the closest obstacle point must lie for Bug2 to keep the
+/// boundary on its left, metres: an obstacle square across the line keeps the classic turn.
+const BUG2_SIDE_DEAD_BAND_M: f64 = 0.05;
+
+/// Points within this of the boundary point followed last cycle belong to the same boundary,
+/// metres: laser points along one outline are centimetres apart, and the followed point moves
+/// by the distance driven in a cycle.
+const BUG2_SAME_BOUNDARY_M: f64 = 0.25;
+
+/// Bug2 leaves the boundary it follows for another only when that one is this much closer
+/// (its distance below this fraction of the followed one's).
+const BUG2_SWITCH_RATIO: f64 = 0.7;
+
+/// The point of `points` closest to `here`.
+fn closest_to(
+    here: (f64, f64),
+    points: impl IntoIterator<Item = (f64, f64)>,
+) -> Option<(f64, f64)> {
+    points
+        .into_iter()
+        .min_by(|a, b| dist(*a, here).total_cmp(&dist(*b, here)))
+}
+
 /// Bug2 while following an obstacle's boundary.
 #[derive(Debug, Clone, Copy, PartialEq)]
 struct Following {
@@ -200,6 +223,12 @@ struct Following {
     /// Distance driven since the hit, metres.
     travelled_m: f64,
     last: (f64, f64),
+    /// Which side the boundary is kept on: +1 on the right (turning left at the hit, the
+    /// classic direction), −1 on the left.
+    side: f64,
+    /// The boundary point followed last cycle: the walk stays on that boundary (see
+    /// [`BUG2_SAME_BOUNDARY_M`]) rather than jumping to whichever obstacle is closest.
+    boundary: (f64, f64),
 }
 
 /// What Bug2 decided this cycle.
@@ -215,9 +244,10 @@ pub struct Bug2Step {
 }
 
 /// Bug2 on the laser (Lumelsky & Stepanov; docs/local-avoidance.md): head for the target along the
-/// M-line; at an obstacle in the way, follow its boundary keeping it on the right (turning left,
-/// clockwise round it) at a fixed standoff; leave at the first M-line point closer to the target
-/// than the hit point from which the way to the target is clear.
+/// M-line; at an obstacle in the way, follow its boundary at a fixed standoff, keeping it on the
+/// right (turning left, clockwise round it) unless it lies clearly on the M-line's left, then on
+/// the left (the short way round, the way a planned route bends); leave at the first M-line
+/// point closer to the target than the hit point from which the way to the target is clear.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Bug2Sensor {
     /// Standoff kept from the boundary (centre to obstacle), metres.
@@ -295,15 +325,18 @@ impl Bug2Sensor {
             if Self::way_clear(here, target, points, self.clear_m, probe) {
                 return straight;
             }
-            let f = Following {
+            let mut f = Following {
                 hit: here,
                 target: far_target,
                 hit_distance_m: dist(here, far_target),
                 travelled_m: 0.0,
                 last: here,
+                side: Self::side_at_hit(here, far_target, points),
+                boundary: closest_to(here, points.iter().copied()).unwrap_or(here),
             };
+            let out = self.follow(pose, &mut f, points);
             self.following = Some(f);
-            return self.follow(pose, f, points);
+            return out;
         };
         f.travelled_m += dist(f.last, here);
         f.last = here;
@@ -319,33 +352,66 @@ impl Bug2Sensor {
             self.following = None;
             return straight;
         }
+        let mut out = self.follow(pose, &mut f, points);
         self.following = Some(f);
-        let mut out = self.follow(pose, f, points);
         out.trapped = (f.travelled_m > 2.0 && dist(here, f.hit) < 0.25)
             || f.travelled_m > self.max_boundary_m;
         out
     }
 
-    /// Boundary following: tangent to the closest point with it on the right, steered to keep
-    /// the standoff.
-    fn follow(&self, pose: Pose2D, f: Following, points: &[(f64, f64)]) -> Bug2Step {
+    /// The side to keep the boundary on from a hit at `here` on the way to `target`: where the
+    /// closest obstacle point lies clearly left of the M-line, on the left (round it the way the
+    /// M-line already bends: a route drawn round an obstacle cuts its corner on the obstacle's
+    /// side); otherwise on the right, the classic Bug2 turn.
+    fn side_at_hit(here: (f64, f64), target: (f64, f64), points: &[(f64, f64)]) -> f64 {
+        let Some(closest) = closest_to(here, points.iter().copied()) else {
+            return 1.0;
+        };
+        let d = dist(here, target).max(1e-9);
+        // Signed distance of the closest point from the M-line, positive on its left.
+        let lateral = ((target.0 - here.0) * (closest.1 - here.1)
+            - (target.1 - here.1) * (closest.0 - here.0))
+            / d;
+        if lateral > BUG2_SIDE_DEAD_BAND_M {
+            -1.0
+        } else {
+            1.0
+        }
+    }
+
+    /// Boundary following: tangent to the closest point of the boundary being followed, with it
+    /// on the chosen side, steered to keep the standoff. Between two obstacles (a gap), the
+    /// closest point alternates between them; with a fixed side that would turn the robot round
+    /// at each switch, so the walk keeps to the boundary it follows unless another comes much
+    /// closer (an obstacle ahead).
+    fn follow(&self, pose: Pose2D, f: &mut Following, points: &[(f64, f64)]) -> Bug2Step {
         let here = (pose.x_m, pose.y_m);
-        let Some(&closest) = points
-            .iter()
-            .min_by(|a, b| dist(**a, here).total_cmp(&dist(**b, here)))
-        else {
+        let followed = closest_to(
+            here,
+            points
+                .iter()
+                .copied()
+                .filter(|&p| dist(p, f.boundary) <= BUG2_SAME_BOUNDARY_M),
+        );
+        let any = closest_to(here, points.iter().copied());
+        let chosen = match (followed, any) {
+            (Some(b), Some(a)) if dist(a, here) >= BUG2_SWITCH_RATIO * dist(b, here) => Some(b),
+            (_, a) => a,
+        };
+        let Some(closest) = chosen else {
             return Bug2Step {
                 heading_rad: (f.target.1 - here.1).atan2(f.target.0 - here.0),
                 following: true,
                 trapped: false,
             };
         };
+        f.boundary = closest;
         let d = dist(closest, here);
         let normal = (closest.1 - here.1).atan2(closest.0 - here.0);
         // Too far: turn towards the boundary; too close: away from it.
         let correction = (1.5 * (d - self.standoff_m)).clamp(-FRAC_PI_3, FRAC_PI_3);
         Bug2Step {
-            heading_rad: wrap(normal + FRAC_PI_2 - correction),
+            heading_rad: wrap(normal + f.side * (FRAC_PI_2 - correction)),
             following: true,
             trapped: false,
         }
@@ -493,6 +559,54 @@ mod tests {
         let length: f64 = trace.windows(2).map(|w| dist(w[0], w[1])).sum();
         assert!((5.5..8.5).contains(&length), "{length}");
         assert!(!bug.following());
+    }
+
+    #[test]
+    fn bug2_keeps_an_obstacle_left_of_the_m_line_on_its_left_the_short_way_round() {
+        // The box reaches 0.1 m across the M-line from its left: the way is blocked (the
+        // clearance is 0.3 m), and the short way round is below it, not over its 1.5 m top.
+        let pts = square(2.0, 3.0, 0.1, 1.5);
+        let mut bug = Bug2Sensor::new(0.4, 0.3);
+        let (trace, arrived) = drive_bug(&mut bug, (0.0, 0.0), (5.0, 0.0), &pts);
+        assert!(arrived, "{trace:?}");
+        assert!(trace.iter().any(|p| p.1 < -0.2), "below the box");
+        assert!(trace.iter().all(|p| p.1 < 0.3), "never over the top");
+        let length: f64 = trace.windows(2).map(|w| dist(w[0], w[1])).sum();
+        assert!(length < 6.0, "{length}");
+        assert!(!bug.following());
+    }
+
+    #[test]
+    fn bug2_in_a_gap_keeps_to_the_boundary_it_follows_when_the_other_side_is_a_little_closer() {
+        // Following the lower wall (on the right) east through a gap whose upper wall is 3 cm
+        // closer: the closest point alone would make the upper wall the boundary and, kept on
+        // the right, turn the robot round to the west.
+        let lower: Vec<(f64, f64)> = (0..=40)
+            .map(|k| (1.5 + 0.05 * f64::from(k), -0.5))
+            .collect();
+        let upper: Vec<(f64, f64)> = (0..=40)
+            .map(|k| (1.5 + 0.05 * f64::from(k), 0.47))
+            .collect();
+        let pts: Vec<(f64, f64)> = lower.iter().chain(&upper).copied().collect();
+        let mut bug = Bug2Sensor::new(0.4, 0.3);
+        bug.following = Some(Following {
+            // An M-line 1 m off, so the walk does not end here.
+            hit: (1.0, 1.0),
+            target: (5.0, 1.0),
+            hit_distance_m: 4.0,
+            travelled_m: 1.5,
+            last: (2.5, 0.0),
+            side: 1.0,
+            boundary: (2.5, -0.5),
+        });
+        let step = bug.step(pose(2.5, 0.0, 0.0), (5.0, 1.0), (5.0, 1.0), &pts);
+        assert!(step.following);
+        assert!(step.heading_rad.abs() < FRAC_PI_3, "{}", step.heading_rad);
+        // An obstacle much closer than the followed wall (one ahead) does take over.
+        let mut pts = pts;
+        pts.push((2.7, 0.0));
+        let step = bug.step(pose(2.5, 0.0, 0.0), (5.0, 1.0), (5.0, 1.0), &pts);
+        assert!(step.heading_rad > FRAC_PI_3, "{}", step.heading_rad);
     }
 
     #[test]
