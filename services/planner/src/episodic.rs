@@ -64,6 +64,10 @@ pub struct Config {
     /// it, metres. With `inflation_margin_m` it must cover behaviors' `safety_margin_m` (`strata
     /// check` refuses otherwise), so that paths keep the margin wherever the map leaves room.
     pub smoothing_clearance_m: f64,
+    /// How far the visibility graph pushes its vertices off the grown corners where there is
+    /// room (at most half the way to the next obstacle), metres: its shortest paths run from
+    /// corner to corner, so this is the clearance they keep beyond the growth there.
+    pub visgraph_push_m: f64,
     /// Add obstacles the laser observes to the costmap (cleared again by later beams).
     pub observe_obstacles: bool,
     /// How far a start inside the inflation may be moved to the nearest free cell, metres.
@@ -84,6 +88,7 @@ impl Default for Config {
             clearance_gradient_m: 0.5,
             clearance_weight: 3.0,
             smoothing_clearance_m: 0.15,
+            visgraph_push_m: 0.15,
             observe_obstacles: true,
             start_escape_m: 0.5,
             max_expansions: 4_000_000,
@@ -117,6 +122,7 @@ impl Config {
             ("clearance_gradient_m", self.clearance_gradient_m),
             ("clearance_weight", self.clearance_weight),
             ("smoothing_clearance_m", self.smoothing_clearance_m),
+            ("visgraph_push_m", self.visgraph_push_m),
             ("start_escape_m", self.start_escape_m),
         ])?;
         if self.max_expansions == 0 {
@@ -227,7 +233,11 @@ impl EpisodicPlanner {
                     .map(|&(c, radius)| visgraph::circumscribed(c, radius + r, 12)),
             );
             let ((x0, y0), (x1, y1)) = shapes.bounds;
-            let map = Roadmap::new(pieces, ((x0 + r, y0 + r), (x1 - r, y1 - r)));
+            let map = Roadmap::new(
+                pieces,
+                ((x0 + r, y0 + r), (x1 - r, y1 - r)),
+                self.config.visgraph_push_m,
+            );
             self.roadmap = Some(map);
         }
         self.roadmap.as_ref()

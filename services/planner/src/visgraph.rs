@@ -166,22 +166,26 @@ pub fn grow(poly: &[P], radius: f64, sides: usize) -> Vec<Vec<P>> {
 pub struct Roadmap {
     pieces: Vec<Vec<P>>,
     bounds: (P, P),
+    push_m: f64,
     nodes: Vec<P>,
     edges: Vec<(usize, usize)>,
 }
 
 impl Roadmap {
-    /// The roadmap among `pieces`, for paths inside the rectangle `bounds` (lower-left,
-    /// upper-right; already shrunk by the growth radius). Vertices outside it or strictly inside
+    /// The roadmap among `pieces` (convex, counter-clockwise, as [`grow`] and [`circumscribed`]
+    /// make them), for paths inside the rectangle `bounds` (lower-left, upper-right; already
+    /// shrunk by the growth radius). Its nodes are the pieces' vertices pushed off their corners
+    /// by up to `push_m` ([`Roadmap::push_off`]); vertices outside the bounds or strictly inside
     /// another piece are no nodes.
-    pub fn new(pieces: Vec<Vec<P>>, bounds: (P, P)) -> Self {
+    pub fn new(pieces: Vec<Vec<P>>, bounds: (P, P), push_m: f64) -> Self {
         let mut map = Self {
             pieces,
             bounds,
+            push_m,
             nodes: Vec::new(),
             edges: Vec::new(),
         };
-        let nodes: Vec<P> = map.pieces.iter().flatten().copied().collect();
+        let nodes = map.push_off(&map.pieces, &[]);
         map.nodes = nodes.into_iter().filter(|&v| map.free(v, &[])).collect();
         for i in 0..map.nodes.len() {
             for j in (i + 1)..map.nodes.len() {
@@ -196,6 +200,65 @@ impl Roadmap {
     /// Nodes of the fixed roadmap.
     pub fn n_nodes(&self) -> usize {
         self.nodes.len()
+    }
+
+    /// The vertices of `of`, each pushed outwards along its corner's bisector, so that shortest
+    /// paths, which run from corner to corner, keep more than the growth from the obstacle
+    /// where there is room: by `push_m`, but no more than half the way to the nearest other
+    /// piece (fixed or `extra`; a narrow passage keeps its middle free) and only to a
+    /// [`Roadmap::free`] point; else the vertex stays where it is.
+    fn push_off(&self, of: &[Vec<P>], extra: &[Vec<P>]) -> Vec<P> {
+        let mut out = Vec::with_capacity(of.iter().map(Vec::len).sum());
+        for piece in of {
+            let n = piece.len();
+            for i in 0..n {
+                let v = piece[i];
+                if self.push_m <= 0.0 || n < 3 {
+                    out.push(v);
+                    continue;
+                }
+                let outward = |a: P, b: P| {
+                    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+                    let len = dx.hypot(dy).max(1e-12);
+                    (dy / len, -dx / len)
+                };
+                let (n1, n2) = (
+                    outward(piece[(i + n - 1) % n], v),
+                    outward(v, piece[(i + 1) % n]),
+                );
+                let (bx, by) = (n1.0 + n2.0, n1.1 + n2.1);
+                let blen = bx.hypot(by);
+                if blen < 1e-9 {
+                    out.push(v);
+                    continue;
+                }
+                let room = self
+                    .pieces
+                    .iter()
+                    .chain(extra)
+                    .filter(|other| !std::ptr::eq(*other, piece))
+                    .map(|other| {
+                        if strictly_inside(v, other) {
+                            0.0
+                        } else {
+                            (0..other.len())
+                                .map(|k| {
+                                    segment_distance(v, other[k], other[(k + 1) % other.len()])
+                                })
+                                .fold(f64::INFINITY, f64::min)
+                        }
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                let t = self.push_m.min(room / 2.0);
+                let q = (v.0 + t * bx / blen, v.1 + t * by / blen);
+                out.push(if t > 1e-3 && self.free(q, extra) {
+                    q
+                } else {
+                    v
+                });
+            }
+        }
+        out
     }
 
     /// Whether `p` is inside the bounds and not strictly inside a piece (fixed or `extra`).
@@ -237,10 +300,8 @@ impl Roadmap {
         nodes.extend_from_slice(&self.nodes);
         let fixed = nodes.len();
         nodes.extend(
-            extra
-                .iter()
-                .flatten()
-                .copied()
+            self.push_off(extra, extra)
+                .into_iter()
                 .filter(|&v| self.free(v, extra)),
         );
         let mut edges: Vec<(usize, usize)> = self
@@ -411,7 +472,7 @@ mod tests {
     fn the_roadmap_answers_the_worked_case_and_routes_round_extra_pieces() {
         let rect = vec![(2.0, -1.0), (4.0, -1.0), (4.0, 2.0), (2.0, 2.0)];
         let tri = vec![(6.0, -2.0), (8.0, -2.0), (7.0, 1.0)];
-        let map = Roadmap::new(vec![rect, tri], ((-5.0, -5.0), (15.0, 5.0)));
+        let map = Roadmap::new(vec![rect, tri], ((-5.0, -5.0), (15.0, 5.0)), 0.0);
         assert_eq!(map.n_nodes(), 7);
         let (path, length) = map.shortest_path((0.0, 0.0), (10.0, 0.0), &[]).unwrap();
         assert!((length - 11.003897).abs() < 1e-6, "{length} via {path:?}");
@@ -431,6 +492,54 @@ mod tests {
         assert!(map.shortest_path((3.0, 0.0), (10.0, 0.0), &[]).is_none());
     }
 
+    #[test]
+    fn roadmap_vertices_are_pushed_off_their_corners_where_there_is_room() {
+        // A lone box: each corner node moves out along its bisector by the whole push, and the
+        // path round it keeps that much more than the growth at the corners.
+        let square = vec![(4.0, -1.0), (6.0, -1.0), (6.0, 1.0), (4.0, 1.0)];
+        let map = Roadmap::new(vec![square.clone()], ((-5.0, -5.0), (15.0, 5.0)), 0.2);
+        assert_eq!(map.n_nodes(), 4);
+        let (path, length) = map.shortest_path((0.0, 0.0), (10.0, 0.0), &[]).unwrap();
+        for &corner in &path[1..path.len() - 1] {
+            let d = square_distance(corner, &square);
+            assert!((d - 0.2).abs() < 1e-9, "{corner:?} at {d}");
+        }
+        let unpushed = Roadmap::new(vec![square.clone()], ((-5.0, -5.0), (15.0, 5.0)), 0.0);
+        let (_, shortest) = unpushed
+            .shortest_path((0.0, 0.0), (10.0, 0.0), &[])
+            .unwrap();
+        assert!(
+            length > shortest && length < shortest + 0.5,
+            "{length} {shortest}"
+        );
+
+        // Two boxes 0.2 apart: the corners facing the gap move by half of it, the outer
+        // corners by the whole push.
+        let other = vec![(4.0, 1.2), (6.0, 1.2), (6.0, 3.0), (4.0, 3.0)];
+        let map = Roadmap::new(
+            vec![square.clone(), other.clone()],
+            ((-5.0, -5.0), (15.0, 5.0)),
+            0.2,
+        );
+        let node_at = |corner: P| {
+            *map.nodes
+                .iter()
+                .min_by(|a, b| dist(**a, corner).total_cmp(&dist(**b, corner)))
+                .unwrap()
+        };
+        let facing = node_at((4.0, 1.0));
+        assert!(
+            (square_distance(facing, &square) - 0.1).abs() < 1e-9,
+            "{facing:?}"
+        );
+        assert!(square_distance(facing, &other) > 0.1, "{facing:?}");
+        let outer = node_at((4.0, -1.0));
+        assert!(
+            (square_distance(outer, &square) - 0.2).abs() < 1e-9,
+            "{outer:?}"
+        );
+    }
+
     mod properties {
         use super::*;
         use proptest::prelude::*;
@@ -444,6 +553,7 @@ mod tests {
             fn roadmap_paths_cross_no_piece(
                 boxes in proptest::collection::vec((1.0..9.0f64, 1.0..5.0f64, 0.2..1.5f64, 0.2..1.5f64), 0..6),
                 gy in 0.5..5.5f64,
+                push in prop_oneof![Just(0.0), 0.0..0.3f64],
             ) {
                 let pieces: Vec<Vec<P>> = boxes
                     .iter()
@@ -451,7 +561,7 @@ mod tests {
                         grow(&[(x, y), (x + w, y), (x + w, y + h), (x, y + h)], 0.3, 8)
                     })
                     .collect();
-                let map = Roadmap::new(pieces.clone(), ((0.0, 0.0), (10.0, 6.0)));
+                let map = Roadmap::new(pieces.clone(), ((0.0, 0.0), (10.0, 6.0)), push);
                 let (start, goal) = ((0.2, 3.0), (9.8, gy));
                 if let Some((path, length)) = map.shortest_path(start, goal, &[]) {
                     prop_assert_eq!(path.first(), Some(&start));

@@ -340,8 +340,9 @@ enum BenchCommand {
     /// Grid search per query and map: the jump point search and our A* against the
     /// `pathfinding` crate's A*, same grids and rules.
     Planner(plan::BenchOptions),
-    /// The planner process's planning step on a world, per planner (A*, NF1, Theta*, the
-    /// visibility graph): compute per query (p50 / p99), paths found, mean length.
+    /// The planner process's planning step on a world, per planner (A*, NF1, Theta*, Voronoi,
+    /// the visibility graph): compute per query (p50 / p99), paths found, mean length and
+    /// clearance.
     Paths(bench_paths::Options),
     /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
     Motion(bench_motion::Options),
