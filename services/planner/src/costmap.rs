@@ -97,8 +97,13 @@ impl Costmap {
         changed
     }
 
-    /// The grid to plan on: static and observed obstacles, inflated by `radius_m`.
+    /// The grid to plan on: static and observed obstacles, inflated by `radius_m`. Outside the
+    /// map counts as an obstacle, as it does for the clearance costs and the Voronoi diagram (an
+    /// arena's edge is its wall; beyond a site map is unknown): the cells whose centre lies
+    /// within the radius of an outside cell's centre are blocked too, so no plan puts the
+    /// footprint over the edge.
     pub fn planning_grid(&self, radius_m: f64) -> Grid {
+        let (w, h) = (self.static_map.width(), self.static_map.height());
         let passable = self
             .static_map
             .cells()
@@ -106,8 +111,23 @@ impl Costmap {
             .zip(&self.observed)
             .map(|(&free, &obs)| free && !obs)
             .collect();
-        Grid::new(self.static_map.width(), self.static_map.height(), passable)
-            .inflated(radius_m / self.frame.resolution_m)
+        let radius_cells = radius_m / self.frame.resolution_m;
+        let inflated = Grid::new(w, h, passable).inflated(radius_cells);
+        // An outside cell next to column 0 has its centre one cell left of column 0's, so
+        // columns 0 ..= R − 1 lie within R of it (the same tolerance as `Grid::inflated`).
+        let edge = (radius_cells.max(0.0) + 1e-9).floor() as usize;
+        if edge == 0 {
+            return inflated;
+        }
+        let mut cells = inflated.cells().to_vec();
+        for y in 0..h {
+            for x in 0..w {
+                if x < edge || y < edge || x + edge >= w || y + edge >= h {
+                    cells[y * w + x] = false;
+                }
+            }
+        }
+        Grid::new(w, h, cells)
     }
 
     /// Extra traversal cost per cell in [0, 1]: 1 next to the inflated obstacles, falling
@@ -158,6 +178,28 @@ mod tests {
     }
 
     #[test]
+    fn the_planning_grid_keeps_the_footprint_off_the_edge_of_the_map() {
+        // 0.3 m on 0.1 m cells: the three cells along each edge are blocked, the fourth (its
+        // centre 0.35 m in) is free; no inflation leaves the edge alone.
+        let map = open(50, 20);
+        let g = map.planning_grid(0.3);
+        for (cell, passable) in [
+            ((2, 10), false),
+            ((3, 10), true),
+            ((47, 10), false),
+            ((46, 10), true),
+            ((25, 2), false),
+            ((25, 3), true),
+            ((25, 17), false),
+            ((25, 16), true),
+        ] {
+            assert_eq!(g.passable(cell), passable, "{cell:?}");
+        }
+        assert_eq!(g.n_blocked(), 50 * 20 - 44 * 14);
+        assert_eq!(map.planning_grid(0.0).n_blocked(), 0);
+    }
+
+    #[test]
     fn an_observed_obstacle_blocks_until_a_beam_passes_through_it() {
         let mut map = open(50, 20);
         // A wall of observed points across the corridor at x = 2.5 m.
@@ -185,8 +227,9 @@ mod tests {
     fn inflation_and_gradient_follow_the_radius() {
         let mut map = open(41, 41);
         map.add_beam((0.05, 1.05), (1.05, 1.05), true);
-        // Radius 0.2 m = 2 cells: the disc footprint of 13 cells.
-        assert_eq!(map.planning_grid(0.2).n_blocked(), 13);
+        // Radius 0.2 m = 2 cells: the disc footprint of 13 cells, and the two cells along each
+        // edge (41² − 37²).
+        assert_eq!(map.planning_grid(0.2).n_blocked(), 13 + 41 * 41 - 37 * 37);
         let costs = map.clearance_costs(0.2, 0.5);
         let at = |x: usize, y: usize| costs[y * 41 + x];
         assert_eq!(at(10, 10), 0.0, "blocked cells carry no traversal cost");
@@ -195,6 +238,7 @@ mod tests {
             "falls with distance"
         );
         assert_eq!(at(18, 10), 0.0, "beyond the gradient");
-        assert_eq!(at(0, 30), 1.0, "the map's edge counts as an obstacle");
+        assert_eq!(at(0, 30), 0.0, "the edge band is blocked");
+        assert_eq!(at(2, 30), 1.0, "the map's edge counts as an obstacle");
     }
 }

@@ -623,17 +623,22 @@ impl EpisodicPlanner {
         path
     }
 
-    /// Whether the segment a–b crosses only passable cells of `grid` (sampled every quarter
-    /// cell).
+    /// Whether the segment a–b crosses only passable cells of `grid` (every cell it passes
+    /// through, exactly: [`cells_on_segment`]).
     fn segment_clear(&self, grid: &Grid, a: Point2D, b: Point2D) -> bool {
-        let res = self.frame().resolution_m;
-        let n = ((b.x_m - a.x_m).hypot(b.y_m - a.y_m) / (res / 4.0))
-            .ceil()
-            .max(1.0) as usize;
-        (0..=n).all(|k| {
-            let t = k as f64 / n as f64;
-            self.cell_of(a.x_m + (b.x_m - a.x_m) * t, a.y_m + (b.y_m - a.y_m) * t)
-                .is_some_and(|c| grid.passable(c))
+        let f = self.frame();
+        let to_cells = |p: Point2D| {
+            (
+                (p.x_m - f.origin_x_m) / f.resolution_m,
+                (p.y_m - f.origin_y_m) / f.resolution_m,
+            )
+        };
+        cells_on_segment(to_cells(a), to_cells(b)).all(|(x, y)| {
+            x >= 0
+                && y >= 0
+                && (x as usize) < self.width
+                && (y as usize) < self.height
+                && grid.passable((x as usize, y as usize))
         })
     }
 
@@ -667,6 +672,61 @@ impl EpisodicPlanner {
             .collect();
         (info, bytes)
     }
+}
+
+/// Every cell the segment from `a` to `b` (in cell units: cell (i, j) spans [i, i + 1) ×
+/// [j, j + 1)) passes through, exactly (Amanatides & Woo's traversal); where it passes through a
+/// corner, both cells beside the corner too, so a segment never slips between two blocked
+/// cells that touch at a corner.
+fn cells_on_segment(a: (f64, f64), b: (f64, f64)) -> impl Iterator<Item = (i64, i64)> {
+    let mut out = Vec::new();
+    let (mut x, mut y) = (a.0.floor() as i64, a.1.floor() as i64);
+    let (end_x, end_y) = (b.0.floor() as i64, b.1.floor() as i64);
+    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+    let (step_x, step_y) = (if dx > 0.0 { 1 } else { -1 }, if dy > 0.0 { 1 } else { -1 });
+    let t_delta = |d: f64| {
+        if d == 0.0 {
+            f64::INFINITY
+        } else {
+            1.0 / d.abs()
+        }
+    };
+    let first = |p: f64, cell: i64, d: f64| {
+        if d > 0.0 {
+            (cell as f64 + 1.0 - p) / d
+        } else if d < 0.0 {
+            (p - cell as f64) / -d
+        } else {
+            f64::INFINITY
+        }
+    };
+    let (delta_x, delta_y) = (t_delta(dx), t_delta(dy));
+    let (mut t_x, mut t_y) = (first(a.0, x, dx), first(a.1, y, dy));
+    out.push((x, y));
+    // At most one step per cell boundary crossed.
+    let steps = (end_x - x).abs() + (end_y - y).abs();
+    for _ in 0..steps {
+        if (t_x - t_y).abs() < 1e-12 {
+            // Through a corner: the two cells beside it, then the diagonal one.
+            out.push((x + step_x, y));
+            out.push((x, y + step_y));
+            x += step_x;
+            y += step_y;
+            t_x += delta_x;
+            t_y += delta_y;
+        } else if t_x < t_y {
+            x += step_x;
+            t_x += delta_x;
+        } else {
+            y += step_y;
+            t_y += delta_y;
+        }
+        out.push((x, y));
+        if (x, y) == (end_x, end_y) {
+            break;
+        }
+    }
+    out.into_iter()
 }
 
 #[cfg(test)]
@@ -982,6 +1042,30 @@ mod tests {
         // A person elsewhere does not hide them.
         p.observe_around(&scan, sensor, &[(4.5, 0.5, 0.25)]);
         assert_eq!(plan(&mut p, PlannerKind::AStar), Ok(PlanFailure::NoPath));
+    }
+
+    #[test]
+    fn a_segment_passes_through_every_cell_it_touches_even_a_clipped_corner() {
+        let cells = |a, b| cells_on_segment(a, b).collect::<Vec<_>>();
+        // Rises through y = 1 at x = 2.42: cell (2, 0), then (2, 1).
+        assert_eq!(
+            cells((0.5, 0.5), (2.5, 1.02)),
+            [(0, 0), (1, 0), (2, 0), (2, 1)]
+        );
+        // Clips the corner of cell (1, 1) for 4 % of a cell (x from 1.96): a sample every
+        // quarter cell, as before, could step over it.
+        assert_eq!(
+            cells((0.0, 0.0), (2.0, 1.02)),
+            [(0, 0), (1, 0), (1, 1), (2, 1)]
+        );
+        // Exactly through the corner between (0, 0) and (1, 1): both cells beside it too.
+        assert_eq!(
+            cells((0.5, 0.5), (1.5, 1.5)),
+            [(0, 0), (1, 0), (0, 1), (1, 1)]
+        );
+        // Backwards and within one cell.
+        assert_eq!(cells((2.5, 0.5), (0.5, 0.5)), [(2, 0), (1, 0), (0, 0)]);
+        assert_eq!(cells((0.2, 0.2), (0.8, 0.9)), [(0, 0)]);
     }
 
     mod properties {

@@ -211,22 +211,35 @@ pub fn ascent(d: &Diagram, grid: &Grid, from: Cell, max_steps: usize) -> Vec<Cel
     out
 }
 
-/// Whether every cell the segment between the centres of `a` and `b` touches keeps at least
-/// `floor` cells of clearance.
+/// Whether the segment between the centres of `a` and `b` keeps, at each point, at least
+/// `floor` cells of clearance, or near an end with less, the clearance rising from that end's
+/// by [`ASCENT_SLOPE`] per cell away from it.
 fn keeps(d: &Diagram, a: Cell, b: Cell, floor: f64) -> bool {
     let (x0, y0) = (a.0 as f64 + 0.5, a.1 as f64 + 0.5);
     let (dx, dy) = (b.0 as f64 - a.0 as f64, b.1 as f64 - a.1 as f64);
+    let length = dx.hypot(dy);
+    let (ca, cb) = (d.clearance(a), d.clearance(b));
     let steps = (dx.abs().max(dy.abs()) * 4.0).ceil().max(1.0) as usize;
     (0..=steps).all(|k| {
         let t = k as f64 / steps as f64;
         let (x, y) = (x0 + dx * t, y0 + dy * t);
-        x >= 0.0 && y >= 0.0 && d.clearance((x as usize, y as usize)) >= floor
+        let need = floor
+            .min(ca + ASCENT_SLOPE * t * length)
+            .min(cb + ASCENT_SLOPE * (1.0 - t) * length)
+            - 0.5;
+        x >= 0.0 && y >= 0.0 && d.clearance((x as usize, y as usize)) >= need
     })
 }
 
+/// How fast a straightened segment must gain clearance leaving an end that has less than the
+/// cells it replaces (cells of clearance per cell along it): a segment from a cell near a wall
+/// must move away from the wall, not run along it at the end's clearance.
+const ASCENT_SLOPE: f64 = 0.5;
+
 /// The cell path straightened: from each kept cell, the furthest later cell reachable by a
-/// segment whose cells keep the least clearance of the cells it replaces (less half a cell), so
-/// no stretch of the path comes nearer an obstacle than the diagram's path did there.
+/// segment that keeps the least clearance of the cells it replaces (less half a cell), except
+/// near its ends where their own clearance is less ([`keeps`]); so no stretch of the path comes
+/// nearer an obstacle than the diagram's path did there.
 pub fn simplify(d: &Diagram, cells: &[Cell]) -> Vec<Cell> {
     let Some(&first) = cells.first() else {
         return Vec::new();
@@ -235,15 +248,15 @@ pub fn simplify(d: &Diagram, cells: &[Cell]) -> Vec<Cell> {
     let mut i = 0;
     let mut least = Vec::with_capacity(cells.len());
     while i + 1 < cells.len() {
-        // The least clearance of cells[i..=j], for every j.
+        // The least clearance of the cells between cells[i] and cells[j], for every j.
         least.clear();
         let mut m = f64::INFINITY;
-        for &c in &cells[i..] {
-            m = m.min(d.clearance(c));
+        for &c in &cells[i + 1..] {
             least.push(m);
+            m = m.min(d.clearance(c));
         }
         let mut j = cells.len() - 1;
-        while j > i + 1 && !keeps(d, cells[i], cells[j], least[j - i] - 0.5) {
+        while j > i + 1 && !keeps(d, cells[i], cells[j], least[j - i - 1]) {
             j -= 1;
         }
         out.push(cells[j]);
