@@ -538,10 +538,16 @@ impl EpisodicPlanner {
             points
         } else {
             let cells = match kind {
-                // The wavefront visits each cell once: bounded by the (bounded) map.
+                // The wavefront visits each cell once: bounded by the (bounded) map. NF1 knows
+                // no costs, so on the lethal grid alone it would run along the walls at the
+                // footprint; it descends the wavefront of the comfort grid (the lethal one plus
+                // the smoothing's clearance) as soon as it reaches a cell that one reaches, and
+                // the lethal one where a tight place leaves no other way.
                 PlannerKind::Nf1 => {
                     let values = nf1::wavefront(lethal, goal);
-                    nf1::descend(lethal, &values, entry).ok_or(SearchError::NoPath)
+                    let preferred = nf1::wavefront(comfort, goal);
+                    nf1::descend_preferring(lethal, &values, &preferred, entry)
+                        .ok_or(SearchError::NoPath)
                 }
                 PlannerKind::ThetaStar => {
                     thetastar::search_bounded(lethal, Some(costs), entry, goal, budget)

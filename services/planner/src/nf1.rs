@@ -56,10 +56,72 @@ pub fn descend(grid: &Grid, values: &[Option<u32>], start: Cell) -> Option<Vec<C
     Some(path)
 }
 
+/// [`descend`] on `values` from `start` until a cell that `preferred` (the wavefront of a grid
+/// with less free space, such as one that keeps a clearance) reaches, then on `preferred` to
+/// the goal: the path leaves the band `preferred` leaves out as the wavefront leads and keeps
+/// out of it from there. Where `preferred` reaches no cell on the way, plain [`descend`].
+pub fn descend_preferring(
+    grid: &Grid,
+    values: &[Option<u32>],
+    preferred: &[Option<u32>],
+    start: Cell,
+) -> Option<Vec<Cell>> {
+    let w = grid.width();
+    let whole = descend(grid, values, start)?;
+    let Some(k) = whole
+        .iter()
+        .position(|&(x, y)| preferred.get(y * w + x).copied().flatten().is_some())
+    else {
+        return Some(whole);
+    };
+    let mut path = whole[..k].to_vec();
+    path.extend(descend(grid, preferred, whole[k])?);
+    Some(path)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::m1;
+
+    #[test]
+    fn a_preferred_wavefront_keeps_the_path_out_of_its_band_once_it_is_left() {
+        // An open 12 × 7 grid; the preferred one leaves out the two cells along every edge.
+        let (w, h) = (12, 7);
+        let open = Grid::new(w, h, vec![true; w * h]);
+        let inner = Grid::new(
+            w,
+            h,
+            (0..w * h)
+                .map(|i| (2..w - 2).contains(&(i % w)) && (2..h - 2).contains(&(i / w)))
+                .collect(),
+        );
+        let goal = (9, 3);
+        let (values, preferred) = (wavefront(&open, goal), wavefront(&inner, goal));
+        // From the corner: along the bottom edge on the open grid alone.
+        let plain = descend(&open, &values, (0, 0)).unwrap();
+        assert!(
+            plain.iter().filter(|c| !inner.passable(**c)).count() > 5,
+            "{plain:?}"
+        );
+        let path = descend_preferring(&open, &values, &preferred, (0, 0)).unwrap();
+        assert_eq!(path.first(), Some(&(0, 0)));
+        assert_eq!(path.last(), Some(&goal));
+        let first_in = path.iter().position(|c| inner.passable(*c)).unwrap();
+        assert!(
+            path[first_in..].iter().all(|c| inner.passable(*c)),
+            "{path:?}"
+        );
+        assert!(path
+            .windows(2)
+            .all(|p| p[0].0.abs_diff(p[1].0) + p[0].1.abs_diff(p[1].1) == 1));
+        // Where the preferred grid reaches nothing (the goal in the band), plain descent.
+        let none = wavefront(&inner, (0, 3));
+        assert_eq!(
+            descend_preferring(&open, &values, &none, (0, 0)),
+            Some(plain)
+        );
+    }
 
     #[test]
     fn case_m1_wavefront() {
