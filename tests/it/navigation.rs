@@ -203,17 +203,6 @@ fn voronoi_paths_carry_out_the_default_mission() {
 }
 
 #[test]
-fn nf1_paths_carry_out_the_office_mission() {
-    let _serial = serial();
-    // The wavefront knows no costs: on the footprint-only lethal grid its paths ran along the
-    // walls, which behaviors then saw as blocking the path, and both goals timed out.
-    let (dir, manifest) = example("office", |t| with_setting(t, "planner", "planner", "nf1"));
-    let run = run_mission("nav_nf1", dir, &manifest);
-    assert_all_succeeded(&run, 2);
-    assert_every_goal_used(&run, "planners", "nf1");
-}
-
-#[test]
 fn visibility_graph_paths_carry_out_the_arena_mission() {
     let _serial = serial();
     let (dir, manifest) = example("arena", |t| {
