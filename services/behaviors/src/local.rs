@@ -325,14 +325,15 @@ impl Bug2Sensor {
             if Self::way_clear(here, target, points, self.clear_m, probe) {
                 return straight;
             }
+            let closest = closest_to(here, points.iter().copied());
             let mut f = Following {
                 hit: here,
                 target: far_target,
                 hit_distance_m: dist(here, far_target),
                 travelled_m: 0.0,
                 last: here,
-                side: Self::side_at_hit(here, far_target, points),
-                boundary: closest_to(here, points.iter().copied()).unwrap_or(here),
+                side: Self::side_at_hit(here, far_target, closest),
+                boundary: closest.unwrap_or(here),
             };
             let out = self.follow(pose, &mut f, points);
             self.following = Some(f);
@@ -360,11 +361,11 @@ impl Bug2Sensor {
     }
 
     /// The side to keep the boundary on from a hit at `here` on the way to `target`: where the
-    /// closest obstacle point lies clearly left of the M-line, on the left (round it the way the
+    /// `closest` obstacle point lies clearly left of the M-line, on the left (round it the way the
     /// M-line already bends: a route drawn round an obstacle cuts its corner on the obstacle's
     /// side); otherwise on the right, the classic Bug2 turn.
-    fn side_at_hit(here: (f64, f64), target: (f64, f64), points: &[(f64, f64)]) -> f64 {
-        let Some(closest) = closest_to(here, points.iter().copied()) else {
+    fn side_at_hit(here: (f64, f64), target: (f64, f64), closest: Option<(f64, f64)>) -> f64 {
+        let Some(closest) = closest else {
             return 1.0;
         };
         let d = dist(here, target).max(1e-9);

@@ -103,7 +103,6 @@ impl Costmap {
     /// within the radius of an outside cell's centre are blocked too, so no plan puts the
     /// footprint over the edge.
     pub fn planning_grid(&self, radius_m: f64) -> Grid {
-        let (w, h) = (self.static_map.width(), self.static_map.height());
         let passable = self
             .static_map
             .cells()
@@ -111,23 +110,8 @@ impl Costmap {
             .zip(&self.observed)
             .map(|(&free, &obs)| free && !obs)
             .collect();
-        let radius_cells = radius_m / self.frame.resolution_m;
-        let inflated = Grid::new(w, h, passable).inflated(radius_cells);
-        // An outside cell next to column 0 has its centre one cell left of column 0's, so
-        // columns 0 ..= R − 1 lie within R of it (the same tolerance as `Grid::inflated`).
-        let edge = (radius_cells.max(0.0) + 1e-9).floor() as usize;
-        if edge == 0 {
-            return inflated;
-        }
-        let mut cells = inflated.cells().to_vec();
-        for y in 0..h {
-            for x in 0..w {
-                if x < edge || y < edge || x + edge >= w || y + edge >= h {
-                    cells[y * w + x] = false;
-                }
-            }
-        }
-        Grid::new(w, h, cells)
+        Grid::new(self.static_map.width(), self.static_map.height(), passable)
+            .inflated_with_edge(radius_m / self.frame.resolution_m)
     }
 
     /// Extra traversal cost per cell in [0, 1]: 1 next to the inflated obstacles, falling

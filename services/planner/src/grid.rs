@@ -62,6 +62,17 @@ impl Grid {
     /// within the radius of a blocked cell's centre is blocked (`di² + dj² ≤ R²`, with a small
     /// tolerance so that 0.3 / 0.1 counts as 3).
     pub fn inflated(&self, radius_cells: f64) -> Grid {
+        self.inflate(radius_cells, false)
+    }
+
+    /// [`Grid::inflated`], with the outside of the grid counted as blocked cells too: the
+    /// `R` rows and columns along each edge are blocked as well (an outside cell's centre lies
+    /// one cell beyond the edge cell's).
+    pub fn inflated_with_edge(&self, radius_cells: f64) -> Grid {
+        self.inflate(radius_cells, true)
+    }
+
+    fn inflate(&self, radius_cells: f64, edge: bool) -> Grid {
         let r = radius_cells.max(0.0);
         let reach = (r + 1e-9).floor() as i64;
         let r2 = r * r + 1e-9;
@@ -84,6 +95,16 @@ impl Grid {
                         {
                             out[ny as usize * self.width + nx as usize] = false;
                         }
+                    }
+                }
+            }
+        }
+        if edge {
+            let e = reach as usize;
+            for y in 0..self.height {
+                for x in 0..self.width {
+                    if x < e || y < e || x + e >= self.width || y + e >= self.height {
+                        out[y * self.width + x] = false;
                     }
                 }
             }
