@@ -421,13 +421,24 @@ fn print_summary(s: &strata_supervisor::navsup::MissionSummary) {
 
 fn print_hopper(h: &strata_supervisor::hopper::HopperSummary) {
     println!(
-        "{:>4}  {:>8}  {:>8}  {:>9}",
-        "hop", "apex m", "target m", "error mm"
+        "{:>4}  {:>8}  {:>8}  {:>9}  {:>6}  {:>4}  {:>8}",
+        "hop", "apex m", "target m", "error mm", "missed", "held", "stall ms"
     );
     for (i, hop) in h.hops.iter().enumerate() {
+        let (missed, held, stall) = (
+            hop.missed_deadlines,
+            hop.watchdog_holds,
+            hop.longest_stall_ms,
+        );
         match (hop.target_m, hop.error_mm) {
-            (Some(t), Some(e)) => println!("{i:>4}  {:>8.5}  {t:>8.3}  {e:>9.3}", hop.apex_m),
-            _ => println!("{i:>4}  {:>8.5}  {:>8}  {:>9}", hop.apex_m, "-", "-"),
+            (Some(t), Some(e)) => println!(
+                "{i:>4}  {:>8.5}  {t:>8.3}  {e:>9.3}  {missed:>6}  {held:>4}  {stall:>8.1}",
+                hop.apex_m
+            ),
+            _ => println!(
+                "{i:>4}  {:>8.5}  {:>8}  {:>9}  {missed:>6}  {held:>4}  {stall:>8.1}",
+                hop.apex_m, "-", "-"
+            ),
         }
     }
     for s in &h.steps {

@@ -26,6 +26,15 @@ pub struct Hop {
     pub target_m: Option<f64>,
     /// Apex minus target, millimetres.
     pub error_mm: Option<f64>,
+    /// Deadlines the loop missed since the previous apex (samples sent before the one before
+    /// was answered, while commanded).
+    pub missed_deadlines: u64,
+    /// Times since the previous apex the actuator's watchdog took the leg over because no
+    /// command came for its timeout.
+    pub watchdog_holds: u64,
+    /// The longest the loop was held up since the previous apex, ms: the longest time between
+    /// consecutive samples or from a sample to its command applied.
+    pub longest_stall_ms: f64,
 }
 
 /// How one step of targets went.
@@ -171,6 +180,12 @@ pub struct HopperLog {
     last: Option<HopperState>,
     holding: bool,
     n_holds: u64,
+    /// The plant's missed deadlines at the previous apex.
+    missed_at_apex: u64,
+    /// The watchdog's holds at the previous apex.
+    holds_at_apex: u64,
+    /// The longest stall since the previous apex, ns.
+    stall_since_apex_ns: u64,
     /// Body height every 2 ms, for the plot.
     trace: Trace,
     last_trace_ns: u64,
@@ -187,12 +202,14 @@ impl HopperLog {
         if s.n_commands > self.n_commands {
             self.n_commands = s.n_commands;
             self.latencies_us.push(s.last_latency_ns as f64 * 1e-3);
+            self.stall_since_apex_ns = self.stall_since_apex_ns.max(s.last_latency_ns);
         }
         if let Some(prev) = &self.last {
             // Consecutive samples only (none lost in the queue).
             if s.header.seq == prev.header.seq + 1 {
-                self.periods_us
-                    .push(s.header.stamp_ns.saturating_sub(prev.header.stamp_ns) as f64 * 1e-3);
+                let period_ns = s.header.stamp_ns.saturating_sub(prev.header.stamp_ns);
+                self.periods_us.push(period_ns as f64 * 1e-3);
+                self.stall_since_apex_ns = self.stall_since_apex_ns.max(period_ns);
             }
         }
         if s.n_apexes > self.n_apexes {
@@ -203,7 +220,13 @@ impl HopperLog {
                 apex_m: s.last_apex_m,
                 target_m: target,
                 error_mm: target.map(|t| (s.last_apex_m - t) * 1e3),
+                missed_deadlines: s.n_missed_deadlines.saturating_sub(self.missed_at_apex),
+                watchdog_holds: self.n_holds - self.holds_at_apex,
+                longest_stall_ms: self.stall_since_apex_ns as f64 * 1e-6,
             });
+            self.missed_at_apex = s.n_missed_deadlines;
+            self.holds_at_apex = self.n_holds;
+            self.stall_since_apex_ns = 0;
         }
         let holding = s.actuator_holding.get().unwrap_or(false);
         if holding && !self.holding {
@@ -277,6 +300,7 @@ impl HopperRecord {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use strata_interfaces::fields::Flag;
 
     fn hop(apex_m: f64, target: f64) -> Hop {
         Hop {
@@ -284,6 +308,9 @@ mod tests {
             apex_m,
             target_m: Some(target),
             error_mm: Some((apex_m - target) * 1e3),
+            missed_deadlines: 0,
+            watchdog_holds: 0,
+            longest_stall_ms: 0.0,
         }
     }
 
@@ -294,6 +321,9 @@ mod tests {
             apex_m: 0.79,
             target_m: None,
             error_mm: None,
+            missed_deadlines: 0,
+            watchdog_holds: 0,
+            longest_stall_ms: 0.0,
         }];
         hops.extend([hop(0.798, 0.8), hop(0.8, 0.8), hop(0.8003, 0.8)]);
         hops.extend([
@@ -311,5 +341,37 @@ mod tests {
         assert_eq!(steps[1].settled_after_hops, Some(4));
         let never = super::steps(&[hop(0.8, 0.8), hop(0.81, 0.8)]);
         assert_eq!(never[0].settled_after_hops, None);
+    }
+
+    #[test]
+    fn each_hop_carries_the_loops_missed_deadlines_holds_and_longest_stall_since_the_last() {
+        let mut log = HopperLog::default();
+        let mut state = HopperState::default();
+        log.set_flight_target(Some(0.8));
+        let mut feed = |seq: u64, stamp_us: u64, apexes: u64, missed: u64, holding: bool| {
+            state.header.seq = seq;
+            state.header.stamp_ns = stamp_us * 1_000;
+            state.n_apexes = apexes;
+            state.n_missed_deadlines = missed;
+            state.n_commands = seq;
+            state.last_latency_ns = 80_000;
+            state.last_apex_m = 0.8;
+            state.actuator_holding = Flag::new(holding);
+            log.on_state(&state);
+        };
+        // 1 ms samples; before the first apex a 25 ms gap, 2 missed deadlines and a hold.
+        feed(0, 0, 0, 0, false);
+        feed(1, 1_000, 0, 0, false);
+        feed(2, 26_000, 0, 2, true);
+        feed(3, 27_000, 1, 2, false);
+        // A clean second hop.
+        feed(4, 28_000, 1, 2, false);
+        feed(5, 29_000, 2, 2, false);
+        let hops = log.summary().hops;
+        assert_eq!((hops[0].missed_deadlines, hops[0].watchdog_holds), (2, 1));
+        assert!((hops[0].longest_stall_ms - 25.0).abs() < 1e-9);
+        assert_eq!((hops[1].missed_deadlines, hops[1].watchdog_holds), (0, 0));
+        assert!((hops[1].longest_stall_ms - 1.0).abs() < 1e-9);
+        assert_eq!(log.summary().n_watchdog_holds, 1);
     }
 }

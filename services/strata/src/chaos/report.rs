@@ -30,6 +30,16 @@ pub struct Invariant {
     pub measured: String,
     /// What it must be.
     pub bound: String,
+    /// A latency on this machine's wall clock (detection, restart): the figure a loaded
+    /// machine can miss with nothing wrong in the deployment, unlike the rest (collisions,
+    /// limits, goals, what is left behind), which no load excuses.
+    pub wall_clock: bool,
+    /// For a wall-clock invariant: the bound in ms, for whoever judges the figure.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub bound_ms: Option<f64>,
+    /// For a wall-clock invariant: the measured value the bound is on (max or p99), ms.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub measured_ms: Option<f64>,
 }
 
 /// The whole report (`--json`).
@@ -158,14 +168,22 @@ impl Report {
         }
         let hb = manifest.supervisor.heartbeat_timeout_ms as f64;
         let mut inv = Vec::new();
-        let mut add = |name, holds, measured: String, bound: String| {
-            inv.push(Invariant {
-                name,
-                holds,
-                measured,
-                bound,
-            })
-        };
+        let mut add =
+            |name, holds, measured: String, bound: String, timed: Option<(f64, Option<f64>)>| {
+                let (wall_clock, bound_ms, measured_ms) = match timed {
+                    Some((b, m)) => (true, Some(b), m),
+                    None => (false, None, None),
+                };
+                inv.push(Invariant {
+                    name,
+                    holds,
+                    measured,
+                    bound,
+                    wall_clock,
+                    bound_ms,
+                    measured_ms,
+                })
+            };
         add(
             "collisions_moving",
             o.collisions_moving == 0,
@@ -174,6 +192,7 @@ impl Report {
                 o.collisions_moving, o.collisions_stopped
             ),
             "0".into(),
+            None,
         );
         let r = &manifest.robot.limits;
         add(
@@ -187,6 +206,7 @@ impl Report {
                 "{:.2} m/s, {:.2} m/s, {:.2} rad/s (+5 %)",
                 r.max_speed_mps, r.max_reverse_speed_mps, r.max_yaw_rate_radps
             ),
+            None,
         );
         add(
             "brake_on_missing_command",
@@ -196,6 +216,7 @@ impl Report {
                 "<= {:.0} ms (driver timeout + step + sample)",
                 o.brake_bound_ms
             ),
+            None,
         );
         add(
             "every_goal_ends",
@@ -205,24 +226,28 @@ impl Report {
                 aborted.len()
             ),
             format!("{goals_expected}, each with an outcome"),
+            None,
         );
         add(
             "death_detection",
             death.max_ms.is_none_or(|m| m <= 100.0),
             stats_text(&death),
             "max <= 100 ms".into(),
+            Some((100.0, death.max_ms)),
         );
         add(
             "hang_detection",
             hang.max_ms.is_none_or(|m| m <= 500.0),
             stats_text(&hang),
             format!("max <= 500 ms (timeout {hb:.0} ms)"),
+            Some((500.0, hang.max_ms)),
         );
         add(
             "restart_to_publishing",
             restart.p99_ms.is_none_or(|m| m <= 200.0),
             stats_text(&restart),
             "p99 <= 200 ms from a death (every tier but the bridge)".into(),
+            Some((200.0, restart.p99_ms)),
         );
         add(
             "restart_after_hang",
@@ -232,6 +257,7 @@ impl Report {
                 "p99 <= {:.0} ms from the stop (timeout + 200 ms)",
                 200.0 + hb
             ),
+            Some((200.0 + hb, restart_hang.p99_ms)),
         );
         add(
             "stalls_ridden_out",
@@ -241,6 +267,7 @@ impl Report {
                 o.stalls_ridden.0, o.stalls_ridden.1
             ),
             "no restart".into(),
+            None,
         );
         add(
             "corrupt_messages_rejected",
@@ -250,6 +277,7 @@ impl Report {
                 o.rejected, o.corrupt_restarts
             ),
             "no receiver crashes or hangs".into(),
+            None,
         );
         add(
             "mission_time",
@@ -264,6 +292,7 @@ impl Report {
                 None => format!("{:.0} s (no baseline)", o.mission_time_s),
             },
             "reported".into(),
+            None,
         );
         add(
             "nothing_left_behind",
@@ -273,6 +302,7 @@ impl Report {
                 o.processes_left, o.shm_files_left
             ),
             "0, 0".into(),
+            None,
         );
         if let Some(n) = requested {
             let total = injected.len();
@@ -282,6 +312,7 @@ impl Report {
                 total >= n && (every_kind || n < classes.len()),
                 format!("{total} of {n} ({} skipped)", o.injected.len() - total),
                 "all, every kind".into(),
+                None,
             );
         }
         let passed = inv.iter().all(|i| i.holds);
@@ -340,11 +371,12 @@ impl Report {
         );
         for i in &self.invariants {
             println!(
-                "{:<28} {:<5} {:<64} {}",
+                "{:<28} {:<5} {:<64} {}{}",
                 i.name,
                 if i.holds { "yes" } else { "NO" },
                 i.measured,
-                i.bound
+                i.bound,
+                if i.wall_clock { " (wall clock)" } else { "" }
             );
         }
         println!(
