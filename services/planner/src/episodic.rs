@@ -538,16 +538,12 @@ impl EpisodicPlanner {
             points
         } else {
             let cells = match kind {
-                // The wavefront visits each cell once: bounded by the (bounded) map. NF1 knows
-                // no costs, so on the lethal grid alone it would run along the walls at the
-                // footprint; it descends the wavefront of the comfort grid (the lethal one plus
-                // the smoothing's clearance) as soon as it reaches a cell that one reaches, and
-                // the lethal one where a tight place leaves no other way.
+                // The wavefront settles each cell once: bounded by the (bounded) map. Its steps
+                // are weighted by the clearance costs A* uses (NF1's values where they are
+                // zero), so its paths keep off the walls where there is room.
                 PlannerKind::Nf1 => {
-                    let values = nf1::wavefront(lethal, goal);
-                    let preferred = nf1::wavefront(comfort, goal);
-                    nf1::descend_preferring(lethal, &values, &preferred, entry)
-                        .ok_or(SearchError::NoPath)
+                    let values = nf1::weighted_wavefront(lethal, Some(costs), goal);
+                    nf1::descend_weighted(lethal, &values, entry).ok_or(SearchError::NoPath)
                 }
                 PlannerKind::ThetaStar => {
                     thetastar::search_bounded(lethal, Some(costs), entry, goal, budget)

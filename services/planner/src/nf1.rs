@@ -1,7 +1,10 @@
 //! The NF1 wavefront (docs/planning.md): breadth-first from the goal over free cells with
-//! 4-connectivity; the path descends the values. Pure.
+//! 4-connectivity; the path descends the values. [`weighted_wavefront`] is the same navigation
+//! function with each step weighted by the cell it enters (the costmap's clearance costs, as
+//! A* weighs them): with no costs it gives NF1's values. Pure.
 
-use std::collections::VecDeque;
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, VecDeque};
 
 use crate::grid::{Cell, Grid};
 
@@ -32,6 +35,79 @@ pub fn wavefront(grid: &Grid, goal: Cell) -> Vec<Option<u32>> {
     value
 }
 
+/// The 4-connected neighbours of `c` on `grid`, north, east, south, west.
+fn neighbours(grid: &Grid, (x, y): Cell) -> impl Iterator<Item = Cell> + '_ {
+    [(0i64, -1i64), (1, 0), (0, 1), (-1, 0)]
+        .into_iter()
+        .filter_map(move |(dx, dy)| {
+            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+            (nx >= 0 && ny >= 0 && (nx as usize) < grid.width() && (ny as usize) < grid.height())
+                .then_some((nx as usize, ny as usize))
+        })
+}
+
+/// The navigation function with weighted steps: Dijkstra's algorithm from the goal over the
+/// passable cells, 4-connected, a step into cell `m` costing `1 + costs[m]` (`costs` ≥ 0, one
+/// per cell; `None`: all zero, and the values are [`wavefront`]'s). Unreachable cells get
+/// infinity. A cost-free grid's values are whole numbers, exactly NF1's.
+pub fn weighted_wavefront(grid: &Grid, costs: Option<&[f64]>, goal: Cell) -> Vec<f64> {
+    let w = grid.width();
+    let mut value = vec![f64::INFINITY; w * grid.height()];
+    if !grid.passable(goal) {
+        return value;
+    }
+    let mut open = BinaryHeap::new();
+    value[goal.1 * w + goal.0] = 0.0;
+    open.push(Reverse((0u64, goal.1 * w + goal.0)));
+    while let Some(Reverse((bits, i))) = open.pop() {
+        let v = f64::from_bits(bits);
+        if v > value[i] {
+            continue;
+        }
+        for n in neighbours(grid, (i % w, i / w)) {
+            let m = n.1 * w + n.0;
+            if !grid.passable(n) {
+                continue;
+            }
+            let nv = v + 1.0 + costs.map_or(0.0, |c| c[m].max(0.0));
+            if nv < value[m] {
+                value[m] = nv;
+                // Non-negative floats order as their bits.
+                open.push(Reverse((nv.to_bits(), m)));
+            }
+        }
+    }
+    value
+}
+
+/// Steepest descent from `start` on [`weighted_wavefront`]'s `values`: each step to the
+/// lowest neighbour (ties N, E, S, W), which is lower than the cell itself wherever the goal is
+/// reachable, so the descent ends at the goal; `None` if the start is unreachable.
+pub fn descend_weighted(grid: &Grid, values: &[f64], start: Cell) -> Option<Vec<Cell>> {
+    let w = grid.width();
+    let mut v = *values.get(start.1 * w + start.0)?;
+    if !v.is_finite() {
+        return None;
+    }
+    let mut path = vec![start];
+    let mut at = start;
+    while v > 0.0 {
+        let (next, nv) = neighbours(grid, at)
+            .map(|n| (n, values[n.1 * w + n.0]))
+            .fold(None, |best: Option<(Cell, f64)>, (n, nv)| match best {
+                Some((_, bv)) if bv <= nv => best,
+                _ => Some((n, nv)),
+            })?;
+        if nv >= v {
+            return None;
+        }
+        path.push(next);
+        at = next;
+        v = nv;
+    }
+    Some(path)
+}
+
 /// Steepest descent from `start` on `values` (tie-break N, E, S, W); `None` if unreachable.
 pub fn descend(grid: &Grid, values: &[Option<u32>], start: Cell) -> Option<Vec<Cell>> {
     let w = grid.width();
@@ -56,71 +132,41 @@ pub fn descend(grid: &Grid, values: &[Option<u32>], start: Cell) -> Option<Vec<C
     Some(path)
 }
 
-/// [`descend`] on `values` from `start` until a cell that `preferred` (the wavefront of a grid
-/// with less free space, such as one that keeps a clearance) reaches, then on `preferred` to
-/// the goal: the path leaves the band `preferred` leaves out as the wavefront leads and keeps
-/// out of it from there. Where `preferred` reaches no cell on the way, plain [`descend`].
-pub fn descend_preferring(
-    grid: &Grid,
-    values: &[Option<u32>],
-    preferred: &[Option<u32>],
-    start: Cell,
-) -> Option<Vec<Cell>> {
-    let w = grid.width();
-    let whole = descend(grid, values, start)?;
-    let Some(k) = whole
-        .iter()
-        .position(|&(x, y)| preferred.get(y * w + x).copied().flatten().is_some())
-    else {
-        return Some(whole);
-    };
-    let mut path = whole[..k].to_vec();
-    path.extend(descend(grid, preferred, whole[k])?);
-    Some(path)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::m1;
 
     #[test]
-    fn a_preferred_wavefront_keeps_the_path_out_of_its_band_once_it_is_left() {
-        // An open 12 × 7 grid; the preferred one leaves out the two cells along every edge.
-        let (w, h) = (12, 7);
-        let open = Grid::new(w, h, vec![true; w * h]);
-        let inner = Grid::new(
-            w,
-            h,
-            (0..w * h)
-                .map(|i| (2..w - 2).contains(&(i % w)) && (2..h - 2).contains(&(i / w)))
-                .collect(),
-        );
-        let goal = (9, 3);
-        let (values, preferred) = (wavefront(&open, goal), wavefront(&inner, goal));
-        // From the corner: along the bottom edge on the open grid alone.
-        let plain = descend(&open, &values, (0, 0)).unwrap();
-        assert!(
-            plain.iter().filter(|c| !inner.passable(**c)).count() > 5,
-            "{plain:?}"
-        );
-        let path = descend_preferring(&open, &values, &preferred, (0, 0)).unwrap();
-        assert_eq!(path.first(), Some(&(0, 0)));
-        assert_eq!(path.last(), Some(&goal));
-        let first_in = path.iter().position(|c| inner.passable(*c)).unwrap();
-        assert!(
-            path[first_in..].iter().all(|c| inner.passable(*c)),
-            "{path:?}"
-        );
-        assert!(path
-            .windows(2)
-            .all(|p| p[0].0.abs_diff(p[1].0) + p[0].1.abs_diff(p[1].1) == 1));
-        // Where the preferred grid reaches nothing (the goal in the band), plain descent.
-        let none = wavefront(&inner, (0, 3));
-        assert_eq!(
-            descend_preferring(&open, &values, &none, (0, 0)),
-            Some(plain)
-        );
+    fn the_weighted_wavefront_without_costs_is_nf1_and_with_costs_keeps_off_the_walls() {
+        let g = m1();
+        let plain = wavefront(&g, (9, 0));
+        let weighted = weighted_wavefront(&g, None, (9, 0));
+        for (p, q) in plain.iter().zip(&weighted) {
+            assert_eq!(p.map(f64::from).unwrap_or(f64::INFINITY), *q);
+        }
+        let path = descend_weighted(&g, &weighted, (0, 7)).unwrap();
+        assert_eq!(path, descend(&g, &plain, (0, 7)).unwrap());
+        // A 16 × 5 corridor whose outer rows cost 3 and middle row 0: from one end of the top
+        // row to the other end of it, the path steps into the middle row, runs along it and
+        // steps back, 2 + 15 + 2 moves, rather than along the costly top row.
+        let open = Grid::new(16, 5, vec![true; 80]);
+        let costs: Vec<f64> = (0..80)
+            .map(|i| if i / 16 == 2 { 0.0 } else { 3.0 })
+            .collect();
+        let values = weighted_wavefront(&open, Some(&costs), (15, 0));
+        let path = descend_weighted(&open, &values, (0, 0)).unwrap();
+        assert_eq!((path[0], *path.last().unwrap()), ((0, 0), (15, 0)));
+        assert_eq!(path.len(), 20, "{path:?}");
+        assert_eq!(path.iter().filter(|c| c.1 == 2).count(), 16, "{path:?}");
+        // From the goal: into (15, 1) 4, (15, 2) 1, the middle row's other 15 cells 15, (0, 1)
+        // 4 and the start 4: 28, against 15 × 4 = 60 along the top row.
+        assert_eq!(values[0], 28.0);
+        // Unreachable cells stay infinite and give no path.
+        let walled = crate::grid::Grid::from_rows(&["..#..", "..#.."]);
+        let v = weighted_wavefront(&walled, None, (0, 0));
+        assert!(v[4].is_infinite());
+        assert!(descend_weighted(&walled, &v, (4, 1)).is_none());
     }
 
     #[test]
