@@ -203,6 +203,18 @@ fn voronoi_paths_carry_out_the_default_mission() {
 }
 
 #[test]
+fn nf1_paths_carry_out_the_office_mission() {
+    let _serial = serial();
+    // An unweighted wavefront's paths ran along the walls at the footprint, which behaviors saw
+    // as blocking the path (both goals timed out, and later the first after door B's
+    // blockage); NF1's steps are now weighted by the clearance costs.
+    let (dir, manifest) = example("office", |t| with_setting(t, "planner", "planner", "nf1"));
+    let run = run_mission("nav_nf1", dir, &manifest);
+    assert_all_succeeded(&run, 2);
+    assert_every_goal_used(&run, "planners", "nf1");
+}
+
+#[test]
 fn visibility_graph_paths_carry_out_the_arena_mission() {
     let _serial = serial();
     let (dir, manifest) = example("arena", |t| {
