@@ -37,30 +37,35 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     // The height controller's solve takes milliseconds: it runs on a thread of its own, on the
     // normal scheduler, and its answer is wanted only at the apex, some 200 ms later. The 1 kHz
     // loop never waits for it.
-    // The progress file is written there too: a write that waits for the disk has no place
-    // in the loop either.
-    let (requests, request_rx) = std::sync::mpsc::channel::<Job>();
+    let (requests, request_rx) = std::sync::mpsc::channel::<PlanRequest>();
     let (plans_tx, plans) = std::sync::mpsc::channel();
     let (params, variant) = (config.params, config.variant);
     std::thread::Builder::new()
         .name("height-plan".into())
         .spawn(move || {
             strata_runtime::realtime::demote_current_thread();
-            while let Ok(job) = request_rx.recv() {
-                match job {
-                    Job::Plan(request) => {
-                        if plans_tx.send(request.solve(&params, variant)).is_err() {
-                            break;
-                        }
-                    }
-                    Job::Save(flown) => {
-                        let text = flown.to_string();
-                        if let Err(e) =
-                            strata_runtime::state::write_atomic(&progress_path, text.as_bytes())
-                        {
-                            tracing::warn!(error = %e, "the profile's progress could not be written");
-                        }
-                    }
+            while let Ok(request) = request_rx.recv() {
+                if plans_tx.send(request.solve(&params, variant)).is_err() {
+                    break;
+                }
+            }
+        })?;
+    // The progress file is written on a thread of its own as well: a write that waits for the
+    // disk has no place in the loop, and none behind a solve either (a successor would resume a
+    // hop behind). Only the newest count queued is written.
+    let (saves, save_rx) = std::sync::mpsc::channel::<u32>();
+    std::thread::Builder::new()
+        .name("progress".into())
+        .spawn(move || {
+            strata_runtime::realtime::demote_current_thread();
+            while let Ok(mut flown) = save_rx.recv() {
+                while let Ok(newer) = save_rx.try_recv() {
+                    flown = newer;
+                }
+                let text = flown.to_string();
+                if let Err(e) = strata_runtime::state::write_atomic(&progress_path, text.as_bytes())
+                {
+                    tracing::warn!(error = %e, "the profile's progress could not be written");
                 }
             }
         })?;
@@ -122,7 +127,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     }
                     let out = controller.step(sample);
                     if let Some(request) = out.plan_request {
-                        let _ = requests.send(Job::Plan(request));
+                        let _ = requests.send(request);
                     }
                     if let Some(t) = out.transition {
                         changed = true;
@@ -146,7 +151,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 let flown = controller.profile_progress().1;
                 if flown != saved_flown {
                     saved_flown = flown;
-                    let _ = requests.send(Job::Save(flown));
+                    let _ = saves.send(flown);
                 }
                 if changed {
                     let now = node.clock().now_ns();
@@ -185,14 +190,6 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Flow::Continue
     })?;
     Ok(())
-}
-
-/// Work for the helper thread.
-enum Job {
-    /// Solve a lift-off's plan.
-    Plan(PlanRequest),
-    /// Write the profile's progress (hops flown).
-    Save(u32),
 }
 
 /// The hops flown that a previous life wrote; `None` for none. An unreadable file is set aside.
