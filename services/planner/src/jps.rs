@@ -230,33 +230,6 @@ impl Scan<'_> {
         }
     }
 
-    /// The first jump point of the run that enters `p` going `(dx, dy)`, and how many cells
-    /// past `p` it is.
-    fn jump(&self, mut p: isize, dx: isize, dy: isize) -> Option<(isize, usize)> {
-        if dx == 0 || dy == 0 {
-            return self.jump_straight(p, dx, dy);
-        }
-        let (h, v) = (dx, dy * self.stride);
-        let mut past = 0;
-        loop {
-            if !self.free(p) {
-                return None;
-            }
-            if p as usize == self.goal
-                || self.jump_straight(p + h, dx, 0).is_some()
-                || self.jump_straight(p + v, 0, dy).is_some()
-            {
-                return Some((p, past));
-            }
-            // The next diagonal step needs both cells beside it.
-            if !(self.free(p + h) && self.free(p + v)) {
-                return None;
-            }
-            p += h + v;
-            past += 1;
-        }
-    }
-
     /// The directions worth scanning from `p`, reached going `(dx, dy)` (or from the start,
     /// `(0, 0)`): at most 8.
     fn directions(&self, p: isize, dx: isize, dy: isize, out: &mut Vec<(isize, isize)>) {
@@ -414,38 +387,63 @@ impl Jps {
                 result = Ok(self.path(ni, expanded));
                 break;
             }
-            let (x, y) = (ni % stride, ni / stride);
             let (dx, dy) = (isize::from(node.dir.0), isize::from(node.dir.1));
             scan.directions(ni as isize, dx, dy, &mut dirs);
-            for &(ddx, ddy) in &dirs {
-                let Some((j, past)) = scan.jump(ni as isize + scan.offset(ddx, ddy), ddx, ddy)
-                else {
-                    continue;
-                };
-                let m = j as usize;
+            // A successor: jump point `m`, `straight` cells and `diagonal` steps from `n`
+            // (diagonal steps first), entered going `dir`.
+            let mut reach = |m: usize, diagonal: usize, straight: usize, dir: (isize, isize)| {
                 let old = self.nodes[m];
                 if old.stamp == closed {
-                    continue;
+                    return;
                 }
-                let k = past + 1;
-                let step = if ddx != 0 && ddy != 0 { SQRT2 } else { 1.0 };
-                let ng = node.g + k as f64 * step;
+                let ng = node.g + diagonal as f64 * SQRT2 + straight as f64;
                 if old.stamp != seen || ng < old.g {
                     self.nodes[m] = Node {
                         g: ng,
                         parent: n,
                         stamp: seen,
-                        dir: (ddx as i8, ddy as i8),
+                        dir: (dir.0 as i8, dir.1 as i8),
                     };
-                    let there = (
-                        x.wrapping_add_signed(ddx * k as isize),
-                        y.wrapping_add_signed(ddy * k as isize),
-                    );
+                    let there = (m % stride, m / stride);
                     self.heap.push(Reverse((
                         (ng + octile(there, goal_at)).to_bits(),
                         !ng.to_bits(),
                         m as u32,
                     )));
+                }
+            };
+            for &(ddx, ddy) in &dirs {
+                let first = ni as isize + scan.offset(ddx, ddy);
+                if ddx == 0 || ddy == 0 {
+                    if let Some((j, past)) = scan.jump_straight(first, ddx, ddy) {
+                        reach(j as usize, 0, past + 1, (ddx, ddy));
+                    }
+                    continue;
+                }
+                // Diagonal: the cells of the run are not made jump points; what its straight
+                // sub-runs find is a successor of `n` itself (Harabor & Grastien 2014's
+                // intermediate pruning), so each sub-run is scanned once, and the run goes on
+                // past them until it is blocked.
+                let (h, v) = (ddx, ddy * scan.stride);
+                let mut p = first;
+                let mut k = 1;
+                while scan.free(p) {
+                    if p as usize == t {
+                        reach(t, k, 0, (ddx, ddy));
+                        break;
+                    }
+                    if let Some((j, past)) = scan.jump_straight(p + h, ddx, 0) {
+                        reach(j as usize, k, past + 1, (ddx, 0));
+                    }
+                    if let Some((j, past)) = scan.jump_straight(p + v, 0, ddy) {
+                        reach(j as usize, k, past + 1, (0, ddy));
+                    }
+                    // The next diagonal step needs both cells beside it.
+                    if !(scan.free(p + h) && scan.free(p + v)) {
+                        break;
+                    }
+                    p += h + v;
+                    k += 1;
                 }
             }
         }
@@ -465,12 +463,13 @@ impl Jps {
         }
         jumps.reverse();
         let mut cells = vec![(jumps[0].0 as usize, jumps[0].1 as usize)];
+        // Between jump points: diagonal steps first, then straight ones (a successor found by
+        // a diagonal run's straight sub-run).
         for pair in jumps.windows(2) {
             let (mut x, mut y) = pair[0];
-            let (dx, dy) = ((pair[1].0 - x).signum(), (pair[1].1 - y).signum());
             while (x, y) != pair[1] {
-                x += dx;
-                y += dy;
+                x += (pair[1].0 - x).signum();
+                y += (pair[1].1 - y).signum();
                 cells.push((x as usize, y as usize));
             }
         }
