@@ -47,10 +47,14 @@ fn failed_invariants(report: &serde_json::Value) -> Vec<String> {
                         .as_f64()
                         .is_none_or(|m| m > WALL_CLOCK_ALLOWANCE * bound)
                 })
-                .map(|i| format!("{}: {} (bound {})", i["name"], i["measured"], i["bound"]))
+                .map(describe)
                 .collect()
         })
         .unwrap_or_else(|| vec!["no report".into()])
+}
+
+fn describe(i: &serde_json::Value) -> String {
+    format!("{}: {} (bound {})", i["name"], i["measured"], i["bound"])
 }
 
 /// The wall-clock invariants that missed their bound (within the allowance), for the output.
@@ -60,7 +64,7 @@ fn late_invariants(report: &serde_json::Value) -> Vec<String> {
         .map(|a| {
             a.iter()
                 .filter(|i| i["holds"] != true && i["wall_clock"] == true)
-                .map(|i| format!("{}: {} (bound {})", i["name"], i["measured"], i["bound"]))
+                .map(describe)
                 .collect()
         })
         .unwrap_or_default()

@@ -243,13 +243,11 @@ impl Scan<'_> {
                     out.push(d);
                 }
             }
-        } else if dx != 0 && dy != 0 {
-            out.push((dx, 0));
-            out.push((0, dy));
-            if diagonal_ok(dx, dy) {
-                out.push((dx, dy));
-            }
         } else {
+            // Every node expanded but the start was entered straight: a diagonal run's finds
+            // are reached straight, and the goal, the only cell a run itself reaches, ends the
+            // search.
+            debug_assert!(dx == 0 || dy == 0, "expanded a node entered diagonally");
             out.push((dx, dy));
             // The sides: a forced neighbour there, and the diagonal past it.
             let sides = if dx != 0 {

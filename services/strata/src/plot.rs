@@ -431,9 +431,7 @@ mod tests {
             apex_m,
             target_m: target,
             error_mm: target.map(|t| (apex_m - t) * 1e3),
-            missed_deadlines: 0,
-            watchdog_holds: 0,
-            longest_stall_ms: 1.0,
+            ..Default::default()
         };
         let hops = [
             hop(0.5, 0.79, None),

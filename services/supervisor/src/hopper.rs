@@ -15,7 +15,7 @@ pub const ON_TARGET_M: f64 = 1.0e-3;
 pub const SETTLE_HOPS: u32 = 5;
 
 /// One apex.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Hop {
     /// When, deployment seconds.
     pub t_s: f64,
@@ -308,9 +308,7 @@ mod tests {
             apex_m,
             target_m: Some(target),
             error_mm: Some((apex_m - target) * 1e3),
-            missed_deadlines: 0,
-            watchdog_holds: 0,
-            longest_stall_ms: 0.0,
+            ..Default::default()
         }
     }
 
@@ -319,11 +317,7 @@ mod tests {
         let mut hops = vec![Hop {
             t_s: 0.0,
             apex_m: 0.79,
-            target_m: None,
-            error_mm: None,
-            missed_deadlines: 0,
-            watchdog_holds: 0,
-            longest_stall_ms: 0.0,
+            ..Default::default()
         }];
         hops.extend([hop(0.798, 0.8), hop(0.8, 0.8), hop(0.8003, 0.8)]);
         hops.extend([

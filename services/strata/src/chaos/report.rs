@@ -42,6 +42,41 @@ pub struct Invariant {
     pub measured_ms: Option<f64>,
 }
 
+impl Invariant {
+    /// An invariant judged by `holds`, not on the wall clock.
+    fn new(name: &'static str, holds: bool, measured: String, bound: String) -> Self {
+        Self {
+            name,
+            holds,
+            measured,
+            bound,
+            wall_clock: false,
+            bound_ms: None,
+            measured_ms: None,
+        }
+    }
+
+    /// A wall-clock latency: it holds when `measured_ms` (from `stats`; none measured holds) is
+    /// at most `bound_ms`.
+    fn wall_clock(
+        name: &'static str,
+        stats: &Stats,
+        measured_ms: Option<f64>,
+        bound_ms: f64,
+        bound: String,
+    ) -> Self {
+        Self {
+            name,
+            holds: measured_ms.is_none_or(|m| m <= bound_ms),
+            measured: stats_text(stats),
+            bound,
+            wall_clock: true,
+            bound_ms: Some(bound_ms),
+            measured_ms,
+        }
+    }
+}
+
 /// The whole report (`--json`).
 #[derive(Debug, Clone, Serialize)]
 pub struct Report {
@@ -168,23 +203,7 @@ impl Report {
         }
         let hb = manifest.supervisor.heartbeat_timeout_ms as f64;
         let mut inv = Vec::new();
-        let mut add =
-            |name, holds, measured: String, bound: String, timed: Option<(f64, Option<f64>)>| {
-                let (wall_clock, bound_ms, measured_ms) = match timed {
-                    Some((b, m)) => (true, Some(b), m),
-                    None => (false, None, None),
-                };
-                inv.push(Invariant {
-                    name,
-                    holds,
-                    measured,
-                    bound,
-                    wall_clock,
-                    bound_ms,
-                    measured_ms,
-                })
-            };
-        add(
+        inv.push(Invariant::new(
             "collisions_moving",
             o.collisions_moving == 0,
             format!(
@@ -192,10 +211,9 @@ impl Report {
                 o.collisions_moving, o.collisions_stopped
             ),
             "0".into(),
-            None,
-        );
+        ));
         let r = &manifest.robot.limits;
-        add(
+        inv.push(Invariant::new(
             "within_limits",
             o.limit_violations == 0,
             format!(
@@ -206,9 +224,8 @@ impl Report {
                 "{:.2} m/s, {:.2} m/s, {:.2} rad/s (+5 %)",
                 r.max_speed_mps, r.max_reverse_speed_mps, r.max_yaw_rate_radps
             ),
-            None,
-        );
-        add(
+        ));
+        inv.push(Invariant::new(
             "brake_on_missing_command",
             o.brake_late == 0 && brake.max_ms.is_none_or(|m| m <= o.brake_bound_ms),
             format!("{}; late {}", stats_text(&brake), o.brake_late),
@@ -216,9 +233,8 @@ impl Report {
                 "<= {:.0} ms (driver timeout + step + sample)",
                 o.brake_bound_ms
             ),
-            None,
-        );
-        add(
+        ));
+        inv.push(Invariant::new(
             "every_goal_ends",
             o.finished && seen == goals_expected && unknown == 0,
             format!(
@@ -226,40 +242,39 @@ impl Report {
                 aborted.len()
             ),
             format!("{goals_expected}, each with an outcome"),
-            None,
-        );
-        add(
+        ));
+        inv.push(Invariant::wall_clock(
             "death_detection",
-            death.max_ms.is_none_or(|m| m <= 100.0),
-            stats_text(&death),
+            &death,
+            death.max_ms,
+            100.0,
             "max <= 100 ms".into(),
-            Some((100.0, death.max_ms)),
-        );
-        add(
+        ));
+        inv.push(Invariant::wall_clock(
             "hang_detection",
-            hang.max_ms.is_none_or(|m| m <= 500.0),
-            stats_text(&hang),
+            &hang,
+            hang.max_ms,
+            500.0,
             format!("max <= 500 ms (timeout {hb:.0} ms)"),
-            Some((500.0, hang.max_ms)),
-        );
-        add(
+        ));
+        inv.push(Invariant::wall_clock(
             "restart_to_publishing",
-            restart.p99_ms.is_none_or(|m| m <= 200.0),
-            stats_text(&restart),
+            &restart,
+            restart.p99_ms,
+            200.0,
             "p99 <= 200 ms from a death (every tier but the bridge)".into(),
-            Some((200.0, restart.p99_ms)),
-        );
-        add(
+        ));
+        inv.push(Invariant::wall_clock(
             "restart_after_hang",
-            restart_hang.p99_ms.is_none_or(|m| m <= 200.0 + hb),
-            stats_text(&restart_hang),
+            &restart_hang,
+            restart_hang.p99_ms,
+            200.0 + hb,
             format!(
                 "p99 <= {:.0} ms from the stop (timeout + 200 ms)",
                 200.0 + hb
             ),
-            Some((200.0 + hb, restart_hang.p99_ms)),
-        );
-        add(
+        ));
+        inv.push(Invariant::new(
             "stalls_ridden_out",
             o.stalls_ridden.1 == 0,
             format!(
@@ -267,9 +282,8 @@ impl Report {
                 o.stalls_ridden.0, o.stalls_ridden.1
             ),
             "no restart".into(),
-            None,
-        );
-        add(
+        ));
+        inv.push(Invariant::new(
             "corrupt_messages_rejected",
             o.corrupt_restarts == 0,
             format!(
@@ -277,9 +291,8 @@ impl Report {
                 o.rejected, o.corrupt_restarts
             ),
             "no receiver crashes or hangs".into(),
-            None,
-        );
-        add(
+        ));
+        inv.push(Invariant::new(
             "mission_time",
             true,
             match baseline_time_s {
@@ -292,9 +305,8 @@ impl Report {
                 None => format!("{:.0} s (no baseline)", o.mission_time_s),
             },
             "reported".into(),
-            None,
-        );
-        add(
+        ));
+        inv.push(Invariant::new(
             "nothing_left_behind",
             o.processes_left == 0 && o.shm_files_left == 0,
             format!(
@@ -302,18 +314,16 @@ impl Report {
                 o.processes_left, o.shm_files_left
             ),
             "0, 0".into(),
-            None,
-        );
+        ));
         if let Some(n) = requested {
             let total = injected.len();
             let every_kind = faults_by_kind.iter().all(|(_, k)| *k > 0);
-            add(
+            inv.push(Invariant::new(
                 "faults_injected",
                 total >= n && (every_kind || n < classes.len()),
                 format!("{total} of {n} ({} skipped)", o.injected.len() - total),
                 "all, every kind".into(),
-                None,
-            );
+            ));
         }
         let passed = inv.iter().all(|i| i.holds);
         Self {
