@@ -9,13 +9,16 @@
 //! through this cell). A diagonal run stops where a straight run from it finds a jump point.
 //!
 //! [`Jps`] keeps its buffers between queries and resets them by generation stamps, as
-//! [`crate::astar::AStar`] does.
+//! [`crate::astar::AStar`] does. Given [`Landmarks`] for its map ([`Jps::with_landmarks`]), it
+//! orders its jump points by their differential heuristic instead of the octile distance alone:
+//! the same paths, far fewer expansions where the way winds (mazes).
 
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use crate::astar::{cells_length, octile, GridPath, SearchError};
 use crate::grid::{Cell, Grid};
+use crate::landmarks::Landmarks;
 
 const SQRT2: f64 = std::f64::consts::SQRT_2;
 
@@ -39,6 +42,8 @@ pub struct Jps {
     generation: u32,
     /// Open jump points by f, ties to the larger g (the one nearer the goal), then index.
     heap: BinaryHeap<Reverse<(u64, u64, u32)>>,
+    /// The differential heuristic, while it is valid for the grid searched.
+    landmarks: Option<Landmarks>,
 }
 
 /// What a search knows of a cell.
@@ -281,9 +286,25 @@ impl Jps {
             nodes: vec![Node::default(); n],
             generation: 0,
             heap: BinaryHeap::new(),
+            landmarks: None,
         };
         j.copy(grid);
         j
+    }
+
+    /// Orders later searches by `landmarks`' differential heuristic (see [`Landmarks::new`]
+    /// for their cost), or by the octile distance alone with `None`; returns the landmarks
+    /// used before. They serve every query on a grid that blocks at least what theirs blocked
+    /// (obstacles added); they are dropped, and searches go on with the octile distance, when
+    /// the last grid searched or a later query's grid frees a cell theirs had blocked.
+    pub fn set_landmarks(&mut self, landmarks: Option<Landmarks>) -> Option<Landmarks> {
+        let valid = landmarks.filter(|l| l.covers(&self.copied));
+        std::mem::replace(&mut self.landmarks, valid)
+    }
+
+    /// The landmarks in use, if any.
+    pub fn landmarks(&self) -> Option<&Landmarks> {
+        self.landmarks.as_ref()
     }
 
     fn copy(&mut self, grid: &Grid) {
@@ -335,6 +356,22 @@ impl Jps {
         }
         if grid.cells() != self.copied.as_slice() {
             self.copy(grid);
+            if self.landmarks.as_ref().is_some_and(|l| !l.valid_for(grid)) {
+                self.landmarks = None;
+            }
+        }
+        let width = self.width;
+        let landmarks = self.landmarks.as_ref();
+        let goal_cell = goal.1 * width + goal.0;
+        // The heuristic at padded `(x, y)`: the octile distance, raised by the landmarks.
+        let heuristic = |(x, y): Cell| {
+            let h = octile((x, y), (goal.0 + 1, goal.1 + 1));
+            landmarks.map_or(h, |l| h.max(l.bound((y - 1) * width + x - 1, goal_cell)))
+        };
+        let h_start = heuristic((start.0 + 1, start.1 + 1));
+        if h_start.is_infinite() {
+            // The landmarks put the ends in different components.
+            return Err(SearchError::NoPath);
         }
         // Stamps hold the generation shifted by one: 2^31 queries before a reset.
         self.generation = (self.generation + 1) & (u32::MAX >> 1);
@@ -345,7 +382,6 @@ impl Jps {
         let (seen, closed) = (self.generation << 1, (self.generation << 1) | 1);
         let stride = self.width + 2;
         let (s, t) = (self.index(start), self.index(goal));
-        let goal_at = (goal.0 + 1, goal.1 + 1);
         let padded = std::mem::take(&mut self.padded);
         let lines = std::mem::take(&mut self.lines);
         let scan = Scan {
@@ -361,11 +397,8 @@ impl Jps {
             stamp: seen,
             dir: (0, 0),
         };
-        self.heap.push(Reverse((
-            octile(start, goal).to_bits(),
-            !0.0f64.to_bits(),
-            s as u32,
-        )));
+        self.heap
+            .push(Reverse((h_start.to_bits(), !0.0f64.to_bits(), s as u32)));
         let mut expanded = 0;
         let mut dirs = Vec::with_capacity(8);
         let mut result = Err(SearchError::NoPath);
@@ -402,12 +435,9 @@ impl Jps {
                         stamp: seen,
                         dir: (dir.0 as i8, dir.1 as i8),
                     };
-                    let there = (m % stride, m / stride);
-                    self.heap.push(Reverse((
-                        (ng + octile(there, goal_at)).to_bits(),
-                        !ng.to_bits(),
-                        m as u32,
-                    )));
+                    let h = heuristic((m % stride, m / stride));
+                    self.heap
+                        .push(Reverse(((ng + h).to_bits(), !ng.to_bits(), m as u32)));
                 }
             };
             for &(ddx, ddy) in &dirs {
@@ -536,6 +566,46 @@ mod tests {
         assert!(j.search_bounded(&g, (0, 7), (9, 0), 10_000).is_ok());
     }
 
+    #[test]
+    fn landmarks_cut_a_mazes_expansions_and_go_when_a_cell_is_freed() {
+        // A comb: teeth hang from the top corridor towards the goal, in the bottom corridor,
+        // but end at a wall; the only way down is at the right end.
+        let rows = [
+            ".....................",
+            ".#.#.#.#.#.#.#.#.#.#.",
+            ".#.#.#.#.#.#.#.#.#.#.",
+            ".#.#.#.#.#.#.#.#.#.#.",
+            "####################.",
+            ".....................",
+        ];
+        let g = Grid::from_rows(&rows);
+        let (s, t) = ((10, 0), (10, 5));
+        let plain = Jps::new(&g).search(&g, s, t).unwrap();
+        let mut guided = Jps::new(&g);
+        assert!(guided.set_landmarks(Some(Landmarks::new(&g, 2))).is_none());
+        let p = guided.search(&g, s, t).unwrap();
+        assert_eq!((p.length, plain.length), (25.0, 25.0));
+        assert!(
+            p.expanded < plain.expanded,
+            "{} against {}",
+            p.expanded,
+            plain.expanded
+        );
+        // A wall across the bottom corridor: the landmarks still hold; there is no way now.
+        let mut walled = g.cells().to_vec();
+        walled[5 * 21 + 15] = false;
+        let walled = Grid::new(21, 6, walled);
+        assert!(guided.search(&walled, s, t).is_none());
+        assert!(guided.landmarks().is_some());
+        // A gap opened under the middle tooth: the landmarks' bound no longer holds; they go.
+        let mut opened = g.cells().to_vec();
+        opened[4 * 21 + 10] = true;
+        let opened = Grid::new(21, 6, opened);
+        let p = guided.search(&opened, s, t).unwrap();
+        assert!(guided.landmarks().is_none());
+        assert_eq!(p.length, 5.0, "straight down through the gap");
+    }
+
     /// The straight run as the rules say it, cell by cell.
     fn jump_straight_by_cells(
         scan: &Scan,
@@ -601,11 +671,14 @@ mod tests {
             }
         }
 
-        /// As short as A*'s, found exactly when A* finds one, and a valid chain of steps.
+        /// As short as A*'s, found exactly when A* finds one, and a valid chain of steps; with
+        /// landmarks too (`k` of them, 0 for none).
         #[test]
-        fn it_agrees_with_a_star((g, s, t) in random_grid()) {
+        fn it_agrees_with_a_star((g, s, t) in random_grid(), k in 0usize..4) {
             let a = AStar::new(&g).search(&g, s, t);
-            let j = Jps::new(&g).search(&g, s, t);
+            let mut search = Jps::new(&g);
+            search.set_landmarks((k > 0).then(|| Landmarks::new(&g, k)));
+            let j = search.search(&g, s, t);
             prop_assert_eq!(a.is_some(), j.is_some());
             if let (Some(a), Some(j)) = (a, j) {
                 prop_assert!((a.length - j.length).abs() < 1e-9, "{} against {}", j.length, a.length);

@@ -8,6 +8,7 @@
 //! - [`astar`]: A* on the grid, 8-connected, octile heuristic, no corner cutting, with
 //!   per-cell costs;
 //! - [`jps`]: jump point search under the same rules, for uniform grids;
+//! - [`landmarks`]: differential heuristics, exact distances from a few landmarks per map;
 //! - [`search`]: one interface over both, the request's costs picking the method;
 //! - [`nf1`]: the NF1 wavefront;
 //! - [`smooth`]: line-of-sight path smoothing, so the followed path is not a staircase;
@@ -27,6 +28,7 @@ pub mod costmap;
 pub mod episodic;
 pub mod grid;
 pub mod jps;
+pub mod landmarks;
 pub mod movingai;
 pub mod nf1;
 pub mod search;

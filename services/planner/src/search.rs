@@ -6,6 +6,7 @@
 use crate::astar::{AStar, GridPath, SearchError};
 use crate::grid::{Cell, Grid};
 use crate::jps::Jps;
+use crate::landmarks::Landmarks;
 
 /// How a request is searched.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -41,6 +42,12 @@ impl GridSearch {
             astar: AStar::new(grid),
             jps: Jps::new(grid),
         }
+    }
+
+    /// Orders the jump point search by `landmarks`' differential heuristic, or not with
+    /// `None` ([`Jps::set_landmarks`]); returns those used before.
+    pub fn set_landmarks(&mut self, landmarks: Option<Landmarks>) -> Option<Landmarks> {
+        self.jps.set_landmarks(landmarks)
     }
 
     /// The cheapest path from `start` to `goal` under `costs` (see

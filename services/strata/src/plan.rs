@@ -7,6 +7,7 @@ use anyhow::bail;
 use ordered_float::OrderedFloat;
 use strata_planner::astar::{octile, AStar};
 use strata_planner::grid::Grid;
+use strata_planner::landmarks::Landmarks;
 use strata_planner::movingai::{self, Scenario};
 use strata_planner::search::GridSearch;
 use strata_runtime::clock::monotonic_ns;
@@ -145,6 +146,10 @@ pub struct BenchOptions {
     /// Where the maps are when `--map` is not given.
     #[arg(long, default_value = "data/movingai")]
     pub dir: PathBuf,
+    /// Landmarks for the jump point search's differential heuristic (the `jps_landmarks`
+    /// row, computed once per map and timed apart); 0 leaves the row out.
+    #[arg(long, default_value_t = 4)]
+    pub landmarks: usize,
     /// One JSON object per line: one per map and implementation.
     #[arg(long)]
     pub json: bool,
@@ -192,8 +197,15 @@ fn bench_maps(options: &BenchOptions) -> anyhow::Result<Vec<(PathBuf, PathBuf)>>
 }
 
 /// `strata bench planner`: per map, the jump point search (what the planner uses on a uniform
-/// grid), our A* and the `pathfinding` crate's A*, query by query interleaved.
+/// grid), the same with landmarks, our A* and the `pathfinding` crate's A*, query by query
+/// interleaved.
 pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
+    if options.landmarks > 64 {
+        bail!(
+            "--landmarks {} is too many: at most 64 (each costs 8 bytes per cell)",
+            options.landmarks
+        );
+    }
     let mut n_disagree = 0;
     for (map, scen_path) in bench_maps(options)? {
         let (grid, scen) = load(&PlanOptions {
@@ -205,18 +217,37 @@ pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
             .file_name()
             .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
         let mut search = GridSearch::new(&grid);
+        let t_prepare = monotonic_ns();
+        // Handed to the search for its own row of each query, so both rows share its buffers.
+        let mut landmarks =
+            (options.landmarks > 0).then(|| Landmarks::new(&grid, options.landmarks));
+        let prepare_ms = (monotonic_ns() - t_prepare) as f64 / 1e6;
+        let table_mib = landmarks
+            .as_ref()
+            .map_or(0.0, |l| l.table_bytes() as f64 / (1u64 << 20) as f64);
         let mut astar = AStar::new(&grid);
-        let (mut jps, mut ours, mut theirs) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut jps, mut jps_l, mut ours, mut theirs) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         // Interleave the implementations query by query so machine noise hits them alike.
         for s in &scen {
             let t0 = monotonic_ns();
             let j = search.shortest(&grid, s.start, s.goal).map(|p| p.length);
+            jps.push((monotonic_ns() - t0) as f64 / 1000.0);
+            if landmarks.is_some() {
+                search.set_landmarks(landmarks.take());
+                let t = monotonic_ns();
+                let l = search.shortest(&grid, s.start, s.goal).map(|p| p.length);
+                jps_l.push((monotonic_ns() - t) as f64 / 1000.0);
+                landmarks = search.set_landmarks(None);
+                if !l.is_some_and(|l| movingai::matches(l, s.optimal)) {
+                    n_disagree += 1;
+                }
+            }
             let t1 = monotonic_ns();
             let a = astar.search(&grid, s.start, s.goal).map(|p| p.length);
             let t2 = monotonic_ns();
             let b = reference_astar(&grid, s.start, s.goal);
             let t3 = monotonic_ns();
-            jps.push((t1 - t0) as f64 / 1000.0);
             ours.push((t2 - t1) as f64 / 1000.0);
             theirs.push((t3 - t2) as f64 / 1000.0);
             let optimal = |l: Option<f64>| l.is_some_and(|l| movingai::matches(l, s.optimal));
@@ -228,25 +259,45 @@ pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
                 n_disagree += 1;
             }
         }
-        for v in [&mut jps, &mut ours, &mut theirs] {
+        for v in [&mut jps, &mut jps_l, &mut ours, &mut theirs] {
             v.sort_by(|a, b| a.total_cmp(b));
         }
         let reference_p50 = percentile(&theirs, 50.0);
-        let rows = [("jps", &jps), ("a_star", &ours), ("pathfinding", &theirs)];
+        let rows = [
+            ("jps", &jps),
+            ("jps_landmarks", &jps_l),
+            ("a_star", &ours),
+            ("pathfinding", &theirs),
+        ];
         for (implementation, times) in rows {
+            if times.is_empty() {
+                continue;
+            }
+            let prepared = implementation == "jps_landmarks";
             let (p50, p99) = (percentile(times, 50.0), percentile(times, 99.0));
             if options.json {
-                println!(
-                    "{}",
-                    serde_json::json!({
-                        "map": name, "family": family(&name), "impl": implementation,
-                        "p50_us": p50, "p99_us": p99, "queries": times.len(),
-                        "speedup_p50": reference_p50 / p50,
-                    })
-                );
+                let mut row = serde_json::json!({
+                    "map": name, "family": family(&name), "impl": implementation,
+                    "p50_us": p50, "p99_us": p99, "queries": times.len(),
+                    "speedup_p50": reference_p50 / p50,
+                });
+                if prepared {
+                    row["landmarks"] = options.landmarks.into();
+                    row["prepare_ms"] = prepare_ms.into();
+                    row["table_mib"] = table_mib.into();
+                }
+                println!("{row}");
             } else {
+                let prepare = if prepared {
+                    format!(
+                        "   {} landmarks: {prepare_ms:.0} ms once, {table_mib:.1} MiB",
+                        options.landmarks
+                    )
+                } else {
+                    String::new()
+                };
                 println!(
-                    "{name:<24} {:<8} {implementation:<12} p50 {p50:>10.1} us   p99 {p99:>10.1} us   {:>6.2}x   ({} queries)",
+                    "{name:<24} {:<8} {implementation:<14} p50 {p50:>10.1} us   p99 {p99:>10.1} us   {:>6.2}x   ({} queries){prepare}",
                     family(&name),
                     reference_p50 / p50,
                     times.len()
