@@ -80,7 +80,7 @@ fn plan_fails_when_a_length_differs() {
 }
 
 #[test]
-fn bench_planner_compares_jps_and_a_star_with_the_pathfinding_crate() {
+fn bench_planner_compares_jps_with_and_without_landmarks_and_a_star_with_the_pathfinding_crate() {
     let _serial = serial();
     let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
     let rows = strata_json_lines(&[
@@ -92,16 +92,38 @@ fn bench_planner_compares_jps_and_a_star_with_the_pathfinding_crate() {
         scen.to_str().unwrap(),
         "--json",
     ]);
-    assert_eq!(rows.len(), 3);
+    assert_eq!(rows.len(), 4);
     assert_eq!(rows[0]["impl"], "jps");
-    assert_eq!(rows[1]["impl"], "a_star");
-    assert_eq!(rows[2]["impl"], "pathfinding");
+    assert_eq!(rows[1]["impl"], "jps_landmarks");
+    assert_eq!(rows[2]["impl"], "a_star");
+    assert_eq!(rows[3]["impl"], "pathfinding");
+    assert_eq!(rows[1]["landmarks"], 4);
+    assert!(rows[1]["prepare_ms"].as_f64().unwrap() > 0.0);
+    // arena2 is 281 x 209 cells: 8 bytes per cell per landmark.
+    let mib = rows[1]["table_mib"].as_f64().unwrap();
+    assert!(
+        (mib - (281.0 * 209.0 * 32.0) / 1048576.0).abs() < 0.01,
+        "{mib}"
+    );
     for r in &rows {
         assert_eq!(r["map"], "arena2.map");
         assert_eq!(r["family"], "game");
         assert!(r["queries"].as_u64().unwrap() > 900);
         assert!(r["p50_us"].as_f64().unwrap() <= r["p99_us"].as_f64().unwrap());
     }
+    let too_many = strata(
+        &[
+            "bench",
+            "planner",
+            "--map",
+            map.to_str().unwrap(),
+            "--landmarks",
+            "65",
+        ],
+        None,
+    );
+    assert_eq!(too_many.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&too_many.stderr).contains("--landmarks 65 is too many"));
 }
 
 #[test]
