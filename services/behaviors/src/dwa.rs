@@ -348,7 +348,9 @@ pub fn evaluate_cost_plain(
 ///   rotation, one `sin_cos` per yaw rate) and shared by every speed;
 /// - the closest approach skips every obstacle point and group of positions that a bound
 ///   proves farther than the closest pair found so far ([`closest_approach`]): the obstacles are
-///   sorted by their distance from the pose once per cycle.
+///   sorted by their distance from the pose once per cycle, the groups' radii at unit speed
+///   computed once per yaw rate, and the closest pair of each candidate is where the next one's
+///   search starts.
 #[allow(clippy::too_many_arguments)]
 pub fn evaluate_cost(
     l: &DwaLimits,
@@ -379,9 +381,20 @@ pub fn evaluate_cost(
         }
         heading.push(th);
     }
+    // Per yaw rate and group of positions, the group's radius at unit speed: positions scale
+    // with the speed, so a candidate's group radii are these times |v|.
+    let groups = n.div_ceil(GROUP);
+    let mut unit_radii = Vec::with_capacity(rates.len() * groups);
+    for i in 0..rates.len() {
+        unit_radii.extend(group_radii(&unit[i * n..(i + 1) * n]));
+    }
     let mut points = vec![(0.0, 0.0); n];
+    let mut radii = vec![0.0; groups];
     let mut out = Vec::with_capacity(speeds.len() * rates.len());
     let sorted = by_distance((pose.x_m, pose.y_m), obstacles);
+    // The closest pair of the candidate before: neighbouring yaw rates' horizons nearly
+    // coincide, so it is a tight first bound for the next one.
+    let mut hint = None;
     for &cv in &speeds {
         // Every step moves |v|·Δt: no position is farther from the pose than the horizon's run.
         let reach = grown(cv.abs() * l.dt_s * n as f64);
@@ -389,7 +402,15 @@ pub fn evaluate_cost(
             for (q, u) in points.iter_mut().zip(&unit[i * n..(i + 1) * n]) {
                 *q = (pose.x_m + cv * u.0, pose.y_m + cv * u.1);
             }
-            let min_d = closest_approach_sorted(&points, &sorted, reach, l.radius_m);
+            for (r, &u) in radii
+                .iter_mut()
+                .zip(&unit_radii[i * groups..(i + 1) * groups])
+            {
+                *r = grown(cv.abs() * u);
+            }
+            let (min_d, pair) =
+                closest_approach_sorted(&points, &radii, &sorted, reach, l.radius_m, hint);
+            hint = pair;
             let end = match points.last() {
                 Some(&(x_m, y_m)) => Pose2D {
                     x_m,
@@ -405,7 +426,7 @@ pub fn evaluate_cost(
 }
 
 /// Points per group in [`closest_approach`].
-const GROUP: usize = 6;
+const GROUP: usize = 10;
 
 fn d2(a: (f64, f64), b: (f64, f64)) -> f64 {
     let (dx, dy) = (a.0 - b.0, a.1 - b.1);
@@ -428,7 +449,17 @@ pub fn closest_approach(points: &[(f64, f64)], obstacles: &[(f64, f64)], floor: 
         .map(|&p| d2(p, origin))
         .fold(0.0, f64::max)
         .sqrt();
-    closest_approach_sorted(points, &by_distance(origin, obstacles), grown(reach), floor)
+    let radii: Vec<f64> = group_radii(points).map(grown).collect();
+    let sorted = by_distance(origin, obstacles);
+    closest_approach_sorted(points, &radii, &sorted, grown(reach), floor, None).0
+}
+
+/// The radius of each group of [`GROUP`] consecutive points round its middle point.
+fn group_radii(points: &[(f64, f64)]) -> impl Iterator<Item = f64> + '_ {
+    points.chunks(GROUP).map(|g| {
+        let c = g[g.len() / 2];
+        g.iter().map(|&p| d2(p, c)).fold(0.0, f64::max).sqrt()
+    })
 }
 
 /// A distance bound grown by a hair, so that rounding never makes a lower bound too high.
@@ -447,39 +478,54 @@ fn by_distance(origin: (f64, f64), obstacles: &[(f64, f64)]) -> Vec<((f64, f64),
 }
 
 /// [`closest_approach`] with the obstacles given nearest first from an origin that every one
-/// of `points` lies within `reach` of, with their distances from it. Two bounds skip work that
-/// cannot beat the closest pair found so far (which starts at the closest pair of any group's
-/// middle point): an obstacle farther from the origin than that plus `reach` ends the list, and
-/// a group is measured against an obstacle only when its disc's distance is no farther.
+/// of `points` lies within `reach` of, with their distances from it, and each group's radius
+/// round its middle point (`radii`, no smaller than the true ones). Two bounds skip work that
+/// cannot beat the closest pair found so far: an obstacle farther from the origin than that
+/// plus `reach` ends the list, and a group is measured against an obstacle only when its disc's
+/// distance is no farther. The closest pair found so far starts at `hint` (a point's and an
+/// obstacle's index, e.g. the closest pair of a similar set of points) or else at the closest
+/// pair of any group's middle point. Also returns the closest pair found, for the next hint.
 fn closest_approach_sorted(
     points: &[(f64, f64)],
+    radii: &[f64],
     obstacles: &[((f64, f64), f64)],
     reach: f64,
     floor: f64,
-) -> f64 {
+    hint: Option<(usize, usize)>,
+) -> (f64, Option<(usize, usize)>) {
     let centre = |g: &[(f64, f64)]| g[g.len() / 2];
     let mut best2 = f64::INFINITY;
     let mut best = f64::INFINITY;
-    for g in points.chunks(GROUP) {
-        let c = centre(g);
-        for &(o, r) in obstacles {
-            if r - reach > best {
-                break;
-            }
-            let d = d2(c, o);
-            if d < best2 {
-                best2 = d;
-                best = d.sqrt();
+    let mut pair = None;
+    match hint.filter(|&(p, o)| p < points.len() && o < obstacles.len()) {
+        Some((p, o)) => {
+            best2 = d2(points[p], obstacles[o].0);
+            best = best2.sqrt();
+            pair = Some((p, o));
+        }
+        None => {
+            for (k, g) in points.chunks(GROUP).enumerate() {
+                let c = centre(g);
+                for (j, &(o, r)) in obstacles.iter().enumerate() {
+                    if r - reach > best {
+                        break;
+                    }
+                    let d = d2(c, o);
+                    if d < best2 {
+                        best2 = d;
+                        best = d.sqrt();
+                        pair = Some((k * GROUP + g.len() / 2, j));
+                    }
+                }
             }
         }
     }
-    for g in points.chunks(GROUP) {
+    for ((k, g), &radius) in points.chunks(GROUP).enumerate().zip(radii) {
         if best <= floor {
             break;
         }
         let c = centre(g);
-        let radius = grown(g.iter().map(|&p| d2(p, c)).fold(0.0, f64::max).sqrt());
-        for &(o, r) in obstacles {
+        for (j, &(o, r)) in obstacles.iter().enumerate() {
             if r - reach > best {
                 break;
             }
@@ -487,16 +533,17 @@ fn closest_approach_sorted(
             if d2(c, o) > within * within {
                 continue;
             }
-            for &p in g {
+            for (m, &p) in g.iter().enumerate() {
                 let d = d2(p, o);
                 if d < best2 {
                     best2 = d;
                     best = d.sqrt();
+                    pair = Some((k * GROUP + m, j));
                 }
             }
         }
     }
-    best
+    (best, pair)
 }
 
 /// The best candidate, or `None` when none is admissible (stop).

@@ -192,5 +192,25 @@ mod closest {
             let early = closest_approach(&points, &obstacles, floor);
             prop_assert!(early <= floor && early >= exact - 1e-12);
         }
+
+        /// A first bound from any pair (or an index out of range, ignored) changes nothing,
+        /// and the pair returned is the closest one.
+        #[test]
+        fn a_hint_only_saves_work(
+            points in proptest::collection::vec((-5.0..5.0f64, -5.0..5.0f64), 1..40),
+            obstacles in proptest::collection::vec((-8.0..8.0f64, -8.0..8.0f64), 1..20),
+            hint in (0usize..45, 0usize..25),
+        ) {
+            let exact = brute(&points, &obstacles);
+            let origin = points[0];
+            let sorted = by_distance(origin, &obstacles);
+            let reach = points.iter().map(|&p| d2(p, origin)).fold(0.0, f64::max).sqrt();
+            let radii: Vec<f64> = group_radii(&points).map(grown).collect();
+            let (got, pair) =
+                closest_approach_sorted(&points, &radii, &sorted, grown(reach), 0.0, Some(hint));
+            prop_assert!((got - exact).abs() <= 1e-12 * exact.max(1.0), "{got} against {exact}");
+            let (p, o) = pair.unwrap();
+            prop_assert_eq!(d2(points[p], sorted[o].0).sqrt(), got);
+        }
     }
 }
