@@ -559,8 +559,19 @@ impl EpisodicPlanner {
                     let mut down = voronoi::ascent(&v.diagram, lethal, goal, steps);
                     down.reverse();
                     let (on, off) = (*up.last().unwrap_or(&entry), down[0]);
+                    // Along the widest way there is: cells narrower than its bottleneck are
+                    // closed, so a shorter way through a narrower gap is not taken.
+                    let open = voronoi::widest(&v.diagram, lethal, on, off)
+                        .map(|b| v.diagram.narrower_than(lethal, b - voronoi::WIDEST_SLACK));
                     self.search
-                        .search_bounded(lethal, Some(&v.costs), Method::AStar, on, off, budget)
+                        .search_bounded(
+                            open.as_ref().unwrap_or(lethal),
+                            Some(&v.costs),
+                            Method::AStar,
+                            on,
+                            off,
+                            budget,
+                        )
                         .map(|p| {
                             let mut cells = up[..up.len() - 1].to_vec();
                             cells.extend(voronoi::simplify(&v.diagram, &p.cells));

@@ -135,6 +135,17 @@ impl Diagram {
         }
     }
 
+    /// `grid` (the diagram's) with every cell of clearance below `least` (cells) blocked too.
+    pub fn narrower_than(&self, grid: &Grid, least: f64) -> Grid {
+        let cells = grid
+            .cells()
+            .iter()
+            .zip(&self.clearance)
+            .map(|(&free, &c)| free && c >= least)
+            .collect();
+        Grid::new(grid.width(), grid.height(), cells)
+    }
+
     /// Cells on the diagram.
     pub fn len(&self) -> usize {
         self.on.iter().filter(|o| **o).count()
@@ -145,6 +156,10 @@ impl Diagram {
         self.len() == 0
     }
 }
+
+/// How much narrower than the widest way's bottleneck a cell may be and still be open to the
+/// route (cells): routes whose bottlenecks differ by less are told apart by length.
+pub const WIDEST_SLACK: f64 = 0.5;
 
 /// How much more a step off the diagram costs than one on it (the A* cost `1 + OFF`).
 pub const OFF_DIAGRAM_COST: f64 = 4.0;
@@ -209,6 +224,61 @@ pub fn ascent(d: &Diagram, grid: &Grid, from: Cell, max_steps: usize) -> Vec<Cel
         out.push(here);
     }
     out
+}
+
+/// The widest way between `from` and `to`: the largest clearance `b` such that some path of
+/// free cells (8-connected, no corner cutting) joins them with every cell at `b` or more, the
+/// cells beside a diagonal step included (so a search on [`Diagram::narrower_than`]`(b)` finds it)
+/// (a bottleneck, "maximin" search: Dijkstra's order by the best bottleneck so far, widest
+/// first); `None` when they are not joined. Cells of clearance below it are closed to a route
+/// that is to keep the most clearance there is ([`Diagram::narrower_than`]).
+pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell) -> Option<f64> {
+    let (w, h) = (grid.width(), grid.height());
+    if !grid.passable(from) || !grid.passable(to) {
+        return None;
+    }
+    let index = |(x, y): Cell| y * w + x;
+    let mut best = vec![f64::NEG_INFINITY; w * h];
+    let mut heap = BinaryHeap::new();
+    best[index(from)] = d.clearance(from);
+    heap.push((d.clearance(from).to_bits(), from));
+    while let Some((bits, here)) = heap.pop() {
+        let b = f64::from_bits(bits);
+        if b < best[index(here)] {
+            continue;
+        }
+        if here == to {
+            return Some(b);
+        }
+        let (x, y) = (here.0 as i64, here.1 as i64);
+        for (dx, dy) in NEIGHBOURS {
+            let (nx, ny) = (x + dx, y + dy);
+            if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
+                continue;
+            }
+            let n = (nx as usize, ny as usize);
+            // A diagonal step needs both cells beside it (no corner cutting), so they are on
+            // the way too.
+            let (beside_x, beside_y) = ((nx as usize, y as usize), (x as usize, ny as usize));
+            let diagonal = dx != 0 && dy != 0;
+            if !grid.passable(n)
+                || (diagonal && !(grid.passable(beside_x) && grid.passable(beside_y)))
+            {
+                continue;
+            }
+            let mut through = b.min(d.clearance(n));
+            if diagonal {
+                through = through
+                    .min(d.clearance(beside_x))
+                    .min(d.clearance(beside_y));
+            }
+            if through > best[index(n)] {
+                best[index(n)] = through;
+                heap.push((through.to_bits(), n));
+            }
+        }
+    }
+    None
 }
 
 /// Whether the segment between the centres of `a` and `b` keeps, at each point, at least
@@ -309,6 +379,64 @@ mod tests {
         let above = (0..9).any(|y| d.on((15, y)));
         let below = (12..21).any(|y| d.on((15, y)));
         assert!(above && below, "{} cells on the diagram", d.len());
+    }
+
+    #[test]
+    fn the_widest_way_goes_round_a_narrow_gap() {
+        // A wall across a room with a 1-cell gap near the ends' side, and an 8-cell one far
+        // off (columns 22..30, the map's edge beyond): the shortest way takes the narrow gap,
+        // the widest the far one.
+        let mut rows = vec!["..............................".to_string(); 30];
+        rows[15] = "###.##################........".to_string();
+        let rows: Vec<&str> = rows.iter().map(String::as_str).collect();
+        let g = Grid::from_rows(&rows);
+        let d = Diagram::new(&g);
+        let (s, t) = ((3, 5), (3, 25));
+        let b = widest(&d, &g, s, t).unwrap();
+        assert!(b > d.clearance((3, 15)), "{b}");
+        let open = d.narrower_than(&g, b - WIDEST_SLACK);
+        assert!(!open.passable((3, 15)), "the narrow gap is closed");
+        let mut a = AStar::new(&g);
+        let shortest = a.search(&g, s, t).unwrap();
+        let wide = a.search(&open, s, t).unwrap();
+        assert!(shortest.cells.contains(&(3, 15)));
+        assert!(wide.cells.iter().any(|&(x, y)| y == 15 && x >= 22));
+        assert!(wide.length > shortest.length);
+        assert!(wide
+            .cells
+            .iter()
+            .all(|&c| d.clearance(c) >= b - WIDEST_SLACK));
+        // Not joined: none.
+        let mut closed = rows.iter().map(|r| r.to_string()).collect::<Vec<_>>();
+        closed[15] = "##############################".to_string();
+        let closed: Vec<&str> = closed.iter().map(String::as_str).collect();
+        let g = Grid::from_rows(&closed);
+        assert_eq!(widest(&Diagram::new(&g), &g, s, t), None);
+    }
+
+    proptest::proptest! {
+        /// Whatever the grid, the widest way's bottleneck leaves the ends joined on the grid
+        /// narrowed to it, and nothing wider does.
+        #[test]
+        fn a_search_on_the_grid_narrowed_to_the_bottleneck_finds_a_way(
+            (w, h) in (3usize..25, 3usize..25),
+            cells in proptest::collection::vec(proptest::bool::weighted(0.75), 625),
+            s in (0usize..25, 0usize..25),
+            t in (0usize..25, 0usize..25),
+        ) {
+            let g = Grid::new(w, h, cells[..w * h].to_vec());
+            let (s, t) = ((s.0 % w, s.1 % h), (t.0 % w, t.1 % h));
+            let d = Diagram::new(&g);
+            let mut a = AStar::new(&g);
+            match widest(&d, &g, s, t) {
+                Some(b) => {
+                    proptest::prop_assert!(a.search(&d.narrower_than(&g, b), s, t).is_some());
+                    let wider = d.narrower_than(&g, b + 1e-6);
+                    proptest::prop_assert!(a.search(&wider, s, t).is_none());
+                }
+                None => proptest::prop_assert!(a.search(&g, s, t).is_none()),
+            }
+        }
     }
 
     #[test]
