@@ -38,15 +38,16 @@ pub struct Landmarks {
 }
 
 impl Landmarks {
-    /// `k` landmarks picked farthest first (Goldberg & Harrelson's "farthest" selection): the
-    /// first is the cell farthest from the grid's first free cell, each next one the cell
-    /// farthest from those picked so far. Costs `k + 1` Dijkstra runs over the map. Fewer are
-    /// picked when the component has fewer cells; none on a grid with no free cell.
+    /// `k` landmarks picked farthest first (Goldberg & Harrelson's "farthest" selection) in
+    /// the grid's largest connected region: the first is the cell farthest from a cell of it,
+    /// each next one the cell farthest from those picked so far. Costs `k + 1` Dijkstra runs
+    /// over the map. Fewer are picked when the region has fewer cells; none on a grid with no
+    /// free cell. Queries in smaller regions get the octile distance alone.
     pub fn new(grid: &Grid, k: usize) -> Self {
         let n = grid.cells().len();
         let mut cells = Vec::with_capacity(k);
         let mut columns: Vec<Vec<f64>> = Vec::with_capacity(k);
-        if let Some(seed) = grid.cells().iter().position(|&free| free) {
+        if let Some(seed) = largest_region_cell(grid) {
             let seed = (seed % grid.width(), seed / grid.width());
             // The nearest landmark's distance, per cell: the next one is where it is largest.
             let mut nearest = distances(grid, seed);
@@ -137,6 +138,51 @@ impl Landmarks {
         let index = |(x, y): Cell| y * self.width + x;
         octile(a, b).max(self.bound(index(a), index(b)))
     }
+}
+
+/// A cell of the grid's largest connected region (the first in row-major order), if any.
+/// Without corner cutting a diagonal step needs both cells beside it, so regions are those of
+/// the 4-neighbourhood.
+fn largest_region_cell(grid: &Grid) -> Option<usize> {
+    let (w, h) = (grid.width(), grid.height());
+    let cells = grid.cells();
+    let mut seen = vec![false; cells.len()];
+    let mut stack = Vec::new();
+    let mut best: Option<(usize, usize)> = None;
+    for first in 0..cells.len() {
+        if !cells[first] || seen[first] {
+            continue;
+        }
+        seen[first] = true;
+        stack.push(first);
+        let mut size = 0;
+        while let Some(c) = stack.pop() {
+            size += 1;
+            let (x, y) = (c % w, c / w);
+            let mut visit = |m: usize| {
+                if cells[m] && !seen[m] {
+                    seen[m] = true;
+                    stack.push(m);
+                }
+            };
+            if x > 0 {
+                visit(c - 1);
+            }
+            if x + 1 < w {
+                visit(c + 1);
+            }
+            if y > 0 {
+                visit(c - w);
+            }
+            if y + 1 < h {
+                visit(c + w);
+            }
+        }
+        if best.is_none_or(|(_, s)| size > s) {
+            best = Some((first, size));
+        }
+    }
+    best.map(|(c, _)| c)
 }
 
 /// The index of the largest finite value, if any.
@@ -252,18 +298,20 @@ mod tests {
 
     #[test]
     fn different_components_are_told_apart_and_blocking_keeps_the_bound_valid() {
-        let g = Grid::from_rows(&["...#...", "...#..."]);
+        // The right region is the larger: the landmark is there, though the left comes first.
+        let g = Grid::from_rows(&["..#....", "..#...."]);
         let l = Landmarks::new(&g, 1);
-        let landmark_side = l.cells()[0].0 > 3;
-        let (near, far) = if landmark_side {
-            ((5, 0), (1, 0))
-        } else {
-            ((1, 0), (5, 0))
-        };
+        assert!(l.cells()[0].0 > 2, "{:?}", l.cells());
+        let (near, far) = ((5, 0), (1, 0));
         assert!(l.heuristic(near, far).is_infinite());
         assert_eq!(l.heuristic(far, far), 0.0);
         let mut blocked = g.cells().to_vec();
         blocked[1] = false;
+        assert_eq!(
+            l.heuristic((0, 0), (1, 0)),
+            1.0,
+            "no landmark there: octile"
+        );
         assert!(l.valid_for(&Grid::new(7, 2, blocked)));
         assert!(
             !l.valid_for(&Grid::new(7, 2, vec![true; 14])),
