@@ -9,7 +9,7 @@
 //! through this cell). A diagonal run stops where a straight run from it finds a jump point.
 //!
 //! [`Jps`] keeps its buffers between queries and resets them by generation stamps, as
-//! [`crate::astar::AStar`] does. Given [`Landmarks`] for its map ([`Jps::with_landmarks`]), it
+//! [`crate::astar::AStar`] does. Given [`Landmarks`] for its map ([`Jps::set_landmarks`]), it
 //! orders its jump points by their differential heuristic instead of the octile distance alone:
 //! the same paths, far fewer expansions where the way winds (mazes).
 

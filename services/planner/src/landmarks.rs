@@ -47,7 +47,7 @@ impl Landmarks {
         let n = grid.cells().len();
         let mut cells = Vec::with_capacity(k);
         let mut columns: Vec<Vec<f64>> = Vec::with_capacity(k);
-        if let Some(seed) = largest_region_cell(grid) {
+        if let Some(seed) = largest_region_cell(grid).filter(|_| k > 0) {
             let seed = (seed % grid.width(), seed / grid.width());
             // The nearest landmark's distance, per cell: the next one is where it is largest.
             let mut nearest = distances(grid, seed);
