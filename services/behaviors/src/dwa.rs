@@ -389,7 +389,6 @@ pub fn evaluate_cost(
         unit_radii.extend(group_radii(&unit[i * n..(i + 1) * n]));
     }
     let mut points = vec![(0.0, 0.0); n];
-    let mut radii = vec![0.0; groups];
     let mut out = Vec::with_capacity(speeds.len() * rates.len());
     let sorted = by_distance((pose.x_m, pose.y_m), obstacles);
     // The closest pair of the candidate before: neighbouring yaw rates' horizons nearly
@@ -402,14 +401,15 @@ pub fn evaluate_cost(
             for (q, u) in points.iter_mut().zip(&unit[i * n..(i + 1) * n]) {
                 *q = (pose.x_m + cv * u.0, pose.y_m + cv * u.1);
             }
-            for (r, &u) in radii
-                .iter_mut()
-                .zip(&unit_radii[i * groups..(i + 1) * groups])
-            {
-                *r = grown(cv.abs() * u);
-            }
-            let (min_d, pair) =
-                closest_approach_sorted(&points, &radii, &sorted, reach, l.radius_m, hint);
+            let radii = &unit_radii[i * groups..(i + 1) * groups];
+            let (min_d, pair) = closest_approach_sorted(
+                &points,
+                (radii, cv.abs()),
+                &sorted,
+                reach,
+                l.radius_m,
+                hint,
+            );
             hint = pair;
             let end = match points.last() {
                 Some(&(x_m, y_m)) => Pose2D {
@@ -449,9 +449,9 @@ pub fn closest_approach(points: &[(f64, f64)], obstacles: &[(f64, f64)], floor: 
         .map(|&p| d2(p, origin))
         .fold(0.0, f64::max)
         .sqrt();
-    let radii: Vec<f64> = group_radii(points).map(grown).collect();
+    let radii: Vec<f64> = group_radii(points).collect();
     let sorted = by_distance(origin, obstacles);
-    closest_approach_sorted(points, &radii, &sorted, grown(reach), floor, None).0
+    closest_approach_sorted(points, (&radii, 1.0), &sorted, grown(reach), floor, None).0
 }
 
 /// The radius of each group of [`GROUP`] consecutive points round its middle point.
@@ -479,7 +479,8 @@ fn by_distance(origin: (f64, f64), obstacles: &[(f64, f64)]) -> Vec<((f64, f64),
 
 /// [`closest_approach`] with the obstacles given nearest first from an origin that every one
 /// of `points` lies within `reach` of, with their distances from it, and each group's radius
-/// round its middle point (`radii`, no smaller than the true ones). Two bounds skip work that
+/// round its middle point (`radii`: radii and a scale to multiply them by, their product no
+/// smaller than the true ones but for rounding, which is allowed for). Two bounds skip work that
 /// cannot beat the closest pair found so far: an obstacle farther from the origin than that
 /// plus `reach` ends the list, and a group is measured against an obstacle only when its disc's
 /// distance is no farther. The closest pair found so far starts at `hint` (a point's and an
@@ -487,7 +488,7 @@ fn by_distance(origin: (f64, f64), obstacles: &[(f64, f64)]) -> Vec<((f64, f64),
 /// pair of any group's middle point. Also returns the closest pair found, for the next hint.
 fn closest_approach_sorted(
     points: &[(f64, f64)],
-    radii: &[f64],
+    (radii, scale): (&[f64], f64),
     obstacles: &[((f64, f64), f64)],
     reach: f64,
     floor: f64,
@@ -524,6 +525,7 @@ fn closest_approach_sorted(
         if best <= floor {
             break;
         }
+        let radius = grown(scale * radius);
         let c = centre(g);
         for (j, &(o, r)) in obstacles.iter().enumerate() {
             if r - reach > best {

@@ -3,6 +3,17 @@
 /// A cell by column (x) and row (y).
 pub type Cell = (usize, usize);
 
+/// One move of [`Grid::steps`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Step {
+    /// The cell moved to.
+    pub to: Cell,
+    /// 1 straight, √2 diagonal.
+    pub length: f64,
+    /// For a diagonal move, the two cells beside it (both passable).
+    pub beside: Option<(Cell, Cell)>,
+}
+
 /// A grid of passable and blocked cells, row-major, row 0 first.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Grid {
@@ -51,6 +62,52 @@ impl Grid {
     /// Row-major passability.
     pub fn cells(&self) -> &[bool] {
         &self.passable
+    }
+
+    /// The in-bounds 4-neighbours of `(x, y)` (passable or not): north, east, south, west.
+    pub fn neighbours4(&self, (x, y): Cell) -> impl Iterator<Item = Cell> + '_ {
+        [(0i64, -1i64), (1, 0), (0, 1), (-1, 0)]
+            .into_iter()
+            .filter_map(move |(dx, dy)| self.offset((x, y), dx, dy))
+    }
+
+    /// The moves from `(x, y)` under the planners' rules: to a passable 8-neighbour, a
+    /// diagonal one only when both cells beside it are passable (no corner cutting). Straight
+    /// moves first (east, west, south, north), then the diagonals.
+    pub fn steps(&self, (x, y): Cell) -> impl Iterator<Item = Step> + '_ {
+        const MOVES: [(i64, i64); 8] = [
+            (1, 0),
+            (-1, 0),
+            (0, 1),
+            (0, -1),
+            (1, 1),
+            (1, -1),
+            (-1, 1),
+            (-1, -1),
+        ];
+        MOVES.into_iter().filter_map(move |(dx, dy)| {
+            let to = self.offset((x, y), dx, dy).filter(|&c| self.passable(c))?;
+            if dx == 0 || dy == 0 {
+                return Some(Step {
+                    to,
+                    length: 1.0,
+                    beside: None,
+                });
+            }
+            let beside = ((to.0, y), (x, to.1));
+            (self.passable(beside.0) && self.passable(beside.1)).then_some(Step {
+                to,
+                length: std::f64::consts::SQRT_2,
+                beside: Some(beside),
+            })
+        })
+    }
+
+    /// `(x + dx, y + dy)` when it is inside.
+    fn offset(&self, (x, y): Cell, dx: i64, dy: i64) -> Option<Cell> {
+        let (nx, ny) = (x as i64 + dx, y as i64 + dy);
+        (nx >= 0 && ny >= 0 && (nx as usize) < self.width && (ny as usize) < self.height)
+            .then_some((nx as usize, ny as usize))
     }
 
     /// Blocked cells count.

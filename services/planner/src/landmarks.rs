@@ -22,8 +22,6 @@ use std::collections::BinaryHeap;
 use crate::astar::octile;
 use crate::grid::{Cell, Grid};
 
-const SQRT2: f64 = std::f64::consts::SQRT_2;
-
 /// Exact distances from `k` landmarks to every cell of one grid.
 #[derive(Debug, Clone)]
 pub struct Landmarks {
@@ -144,7 +142,7 @@ impl Landmarks {
 /// Without corner cutting a diagonal step needs both cells beside it, so regions are those of
 /// the 4-neighbourhood.
 fn largest_region_cell(grid: &Grid) -> Option<usize> {
-    let (w, h) = (grid.width(), grid.height());
+    let w = grid.width();
     let cells = grid.cells();
     let mut seen = vec![false; cells.len()];
     let mut stack = Vec::new();
@@ -154,28 +152,15 @@ fn largest_region_cell(grid: &Grid) -> Option<usize> {
             continue;
         }
         seen[first] = true;
-        stack.push(first);
+        stack.push((first % w, first / w));
         let mut size = 0;
         while let Some(c) = stack.pop() {
             size += 1;
-            let (x, y) = (c % w, c / w);
-            let mut visit = |m: usize| {
-                if cells[m] && !seen[m] {
-                    seen[m] = true;
-                    stack.push(m);
+            for n in grid.neighbours4(c) {
+                if grid.passable(n) && !seen[n.1 * w + n.0] {
+                    seen[n.1 * w + n.0] = true;
+                    stack.push(n);
                 }
-            };
-            if x > 0 {
-                visit(c - 1);
-            }
-            if x + 1 < w {
-                visit(c + 1);
-            }
-            if y > 0 {
-                visit(c - w);
-            }
-            if y + 1 < h {
-                visit(c + w);
             }
         }
         if best.is_none_or(|(_, s)| size > s) {
@@ -198,59 +183,25 @@ fn farthest(values: &[f64]) -> Option<usize> {
 /// Exact distances from `from` to every cell (infinite where unreachable or blocked):
 /// Dijkstra under [`crate::astar`]'s rules.
 pub fn distances(grid: &Grid, from: Cell) -> Vec<f64> {
-    let (w, h) = (grid.width(), grid.height());
-    let cells = grid.cells();
-    let mut dist = vec![f64::INFINITY; cells.len()];
+    let w = grid.width();
+    let mut dist = vec![f64::INFINITY; grid.cells().len()];
     if !grid.passable(from) {
         return dist;
     }
     let mut heap = BinaryHeap::new();
-    let s = from.1 * w + from.0;
-    dist[s] = 0.0;
-    heap.push(Reverse((0.0f64.to_bits(), s as u32)));
-    while let Some(Reverse((bits, n))) = heap.pop() {
-        let n = n as usize;
+    dist[from.1 * w + from.0] = 0.0;
+    heap.push(Reverse((0.0f64.to_bits(), from)));
+    while let Some(Reverse((bits, here))) = heap.pop() {
         let d = f64::from_bits(bits);
-        if d > dist[n] {
+        if d > dist[here.1 * w + here.0] {
             continue;
         }
-        let (x, y) = (n % w, n / w);
-        let free = |xx: usize, yy: usize| cells[yy * w + xx];
-        let left = x > 0 && free(x - 1, y);
-        let right = x + 1 < w && free(x + 1, y);
-        let up = y > 0 && free(x, y - 1);
-        let down = y + 1 < h && free(x, y + 1);
-        let mut relax = |m: usize, step: f64| {
-            let nd = d + step;
+        for step in grid.steps(here) {
+            let (m, nd) = (step.to.1 * w + step.to.0, d + step.length);
             if nd < dist[m] {
                 dist[m] = nd;
-                heap.push(Reverse((nd.to_bits(), m as u32)));
+                heap.push(Reverse((nd.to_bits(), step.to)));
             }
-        };
-        if left {
-            relax(n - 1, 1.0);
-        }
-        if right {
-            relax(n + 1, 1.0);
-        }
-        if up {
-            relax(n - w, 1.0);
-        }
-        if down {
-            relax(n + w, 1.0);
-        }
-        // Diagonals only when both orthogonal neighbours are free (no corner cutting).
-        if left && up && free(x - 1, y - 1) {
-            relax(n - w - 1, SQRT2);
-        }
-        if right && up && free(x + 1, y - 1) {
-            relax(n - w + 1, SQRT2);
-        }
-        if left && down && free(x - 1, y + 1) {
-            relax(n + w - 1, SQRT2);
-        }
-        if right && down && free(x + 1, y + 1) {
-            relax(n + w + 1, SQRT2);
         }
     }
     dist

@@ -7,17 +7,6 @@ use std::collections::BinaryHeap;
 
 use crate::grid::{Cell, Grid};
 
-/// The 4-connected neighbours of `c` on `grid`, north, east, south, west.
-fn neighbours(grid: &Grid, (x, y): Cell) -> impl Iterator<Item = Cell> + '_ {
-    [(0i64, -1i64), (1, 0), (0, 1), (-1, 0)]
-        .into_iter()
-        .filter_map(move |(dx, dy)| {
-            let (nx, ny) = (x as i64 + dx, y as i64 + dy);
-            (nx >= 0 && ny >= 0 && (nx as usize) < grid.width() && (ny as usize) < grid.height())
-                .then_some((nx as usize, ny as usize))
-        })
-}
-
 /// The navigation function with weighted steps: Dijkstra's algorithm from the goal over the
 /// passable cells, 4-connected, a step into cell `m` costing `1 + costs[m]` (`costs` ≥ 0, one
 /// per cell; `None`: all zero, and the values are NF1's, whole numbers of steps). Unreachable
@@ -36,7 +25,7 @@ pub fn weighted_wavefront(grid: &Grid, costs: Option<&[f64]>, goal: Cell) -> Vec
         if v > value[i] {
             continue;
         }
-        for n in neighbours(grid, (i % w, i / w)) {
+        for n in grid.neighbours4((i % w, i / w)) {
             let m = n.1 * w + n.0;
             if !grid.passable(n) {
                 continue;
@@ -64,7 +53,8 @@ pub fn descend_weighted(grid: &Grid, values: &[f64], start: Cell) -> Option<Vec<
     let mut path = vec![start];
     let mut at = start;
     while v > 0.0 {
-        let (next, nv) = neighbours(grid, at)
+        let (next, nv) = grid
+            .neighbours4(at)
             .map(|n| (n, values[n.1 * w + n.0]))
             .fold(None, |best: Option<(Cell, f64)>, (n, nv)| match best {
                 Some((_, bv)) if bv <= nv => best,

@@ -201,20 +201,10 @@ pub fn ascent(d: &Diagram, grid: &Grid, from: Cell, max_steps: usize) -> Vec<Cel
         if d.on(here) {
             break;
         }
-        let (x, y) = (here.0 as i64, here.1 as i64);
         let mut best = (d.clearance(here), here);
-        for (dx, dy) in NEIGHBOURS {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 {
-                continue;
-            }
-            let n = (nx as usize, ny as usize);
-            let corner_ok = dx == 0
-                || dy == 0
-                || (grid.passable((nx as usize, y as usize))
-                    && grid.passable((x as usize, ny as usize)));
-            if grid.passable(n) && corner_ok && d.clearance(n) > best.0 {
-                best = (d.clearance(n), n);
+        for step in grid.steps(here) {
+            if d.clearance(step.to) > best.0 {
+                best = (d.clearance(step.to), step.to);
             }
         }
         if best.1 == here {
@@ -250,28 +240,14 @@ pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell) -> Option<f64> {
         if here == to {
             return Some(b);
         }
-        let (x, y) = (here.0 as i64, here.1 as i64);
-        for (dx, dy) in NEIGHBOURS {
-            let (nx, ny) = (x + dx, y + dy);
-            if nx < 0 || ny < 0 || nx as usize >= w || ny as usize >= h {
-                continue;
-            }
-            let n = (nx as usize, ny as usize);
+        for step in grid.steps(here) {
+            let n = step.to;
             // A diagonal step needs both cells beside it (no corner cutting), so they are on
             // the way too.
-            let (beside_x, beside_y) = ((nx as usize, y as usize), (x as usize, ny as usize));
-            let diagonal = dx != 0 && dy != 0;
-            if !grid.passable(n)
-                || (diagonal && !(grid.passable(beside_x) && grid.passable(beside_y)))
-            {
-                continue;
-            }
-            let mut through = b.min(d.clearance(n));
-            if diagonal {
-                through = through
-                    .min(d.clearance(beside_x))
-                    .min(d.clearance(beside_y));
-            }
+            let beside = step
+                .beside
+                .map_or(f64::INFINITY, |(a, c)| d.clearance(a).min(d.clearance(c)));
+            let through = b.min(d.clearance(n)).min(beside);
             if through > best[index(n)] {
                 best[index(n)] = through;
                 heap.push((through.to_bits(), n));

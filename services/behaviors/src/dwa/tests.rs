@@ -205,9 +205,15 @@ mod closest {
             let origin = points[0];
             let sorted = by_distance(origin, &obstacles);
             let reach = points.iter().map(|&p| d2(p, origin)).fold(0.0, f64::max).sqrt();
-            let radii: Vec<f64> = group_radii(&points).map(grown).collect();
-            let (got, pair) =
-                closest_approach_sorted(&points, &radii, &sorted, grown(reach), 0.0, Some(hint));
+            let radii: Vec<f64> = group_radii(&points).collect();
+            let (got, pair) = closest_approach_sorted(
+                &points,
+                (&radii, 1.0),
+                &sorted,
+                grown(reach),
+                0.0,
+                Some(hint),
+            );
             prop_assert!((got - exact).abs() <= 1e-12 * exact.max(1.0), "{got} against {exact}");
             let (p, o) = pair.unwrap();
             prop_assert_eq!(d2(points[p], sorted[o].0).sqrt(), got);
