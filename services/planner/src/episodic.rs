@@ -161,11 +161,15 @@ pub struct EpisodicPlanner {
 
 struct Derived {
     lethal: Grid,
+    /// The obstacles as they are (no inflation): what the Voronoi diagram measures clearance
+    /// from, so that its clearances are the footprint's to the obstacles' edges (the lethal
+    /// inflation rounds corners about cell centres).
+    raw: Grid,
     comfort: Grid,
     costs: Vec<f64>,
     /// The grid search the costs call for (jump point search where they are all zero).
     method: Method,
-    /// The Voronoi roadmap of `lethal`, built at the first request for it.
+    /// The Voronoi roadmap of `raw`, built at the first request for it.
     voronoi: std::cell::OnceCell<Voronoi>,
 }
 
@@ -379,6 +383,7 @@ impl EpisodicPlanner {
             let method = Method::for_costs(Some(&costs));
             self.cache = Some(Derived {
                 lethal,
+                raw: self.costmap.planning_grid(0.0),
                 comfort,
                 costs,
                 method,
@@ -553,16 +558,26 @@ impl EpisodicPlanner {
                 // Up the clearance to the diagram, along it, and down to the goal; only the
                 // stretch along it is straightened.
                 PlannerKind::Voronoi => {
-                    let v = derived.voronoi.get_or_init(|| Voronoi::new(lethal, costs));
+                    // The diagram of the obstacles as they are, not of this request's grid:
+                    // cells a request blocks as well are closed to the search below.
+                    let v = derived
+                        .voronoi
+                        .get_or_init(|| Voronoi::new(&derived.raw, costs));
                     let steps = w + h;
                     let up = voronoi::ascent(&v.diagram, lethal, entry, steps);
                     let mut down = voronoi::ascent(&v.diagram, lethal, goal, steps);
                     down.reverse();
                     let (on, off) = (*up.last().unwrap_or(&entry), down[0]);
                     // Along the widest way there is: cells narrower than its bottleneck are
-                    // closed, so a shorter way through a narrower gap is not taken.
-                    let open = voronoi::widest(&v.diagram, lethal, on, off)
-                        .map(|b| v.diagram.narrower_than(lethal, b - voronoi::WIDEST_SLACK));
+                    // closed, so a shorter way through a narrower gap is not taken. The ends'
+                    // own surroundings (a footprint's width round each) are theirs whichever
+                    // way is taken, so they are neither measured nor closed.
+                    let ends = voronoi::Ends {
+                        at: [entry, goal],
+                        radius: 2.0 * self.robot_radius_m / self.costmap.frame().resolution_m,
+                    };
+                    let open = voronoi::widest(&v.diagram, lethal, on, off, ends)
+                        .map(|b| v.diagram.narrower_than(lethal, b, ends));
                     self.search
                         .search_bounded(
                             open.as_ref().unwrap_or(lethal),
@@ -574,7 +589,7 @@ impl EpisodicPlanner {
                         )
                         .map(|p| {
                             let mut cells = up[..up.len() - 1].to_vec();
-                            cells.extend(voronoi::simplify(&v.diagram, &p.cells));
+                            cells.extend(voronoi::simplify(&v.diagram, &p.cells, ends));
                             cells.extend_from_slice(&down[1..]);
                             cells
                         })

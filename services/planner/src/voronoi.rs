@@ -42,6 +42,11 @@ pub struct Diagram {
     clearance: Vec<f64>,
     /// Cells on the diagram.
     on: Vec<bool>,
+    /// Each cell's nearest obstacle cell (its own for a blocked cell; -1 or the width/height
+    /// for the outside).
+    site: Vec<(i32, i32)>,
+    /// Each cell centre's [`Diagram::clearance_at`].
+    edge: Vec<f64>,
 }
 
 impl Diagram {
@@ -88,10 +93,12 @@ impl Diagram {
         let at = |c: Cell| (c.1 + 1) * pw + c.0 + 1;
         let mut on = vec![false; w * h];
         let mut clearance = vec![0.0; w * h];
+        let mut sites = vec![(0, 0); w * h];
         for y in 0..h {
             for x in 0..w {
                 let i = at((x, y));
                 clearance[y * w + x] = (best[i] as f64).sqrt();
+                sites[y * w + x] = (site[i].0 as i32 - 1, site[i].1 as i32 - 1);
                 if best[i] == 0 {
                     continue;
                 }
@@ -113,12 +120,18 @@ impl Diagram {
                 on[y * w + x] = ridge;
             }
         }
-        Self {
+        let mut d = Self {
             width: w,
             height: h,
             clearance,
             on,
-        }
+            site: sites,
+            edge: Vec::new(),
+        };
+        d.edge = (0..w * h)
+            .map(|i| d.clearance_at((i % w) as f64 + 0.5, (i / w) as f64 + 0.5))
+            .collect();
+        d
     }
 
     /// Whether `c` is on the diagram.
@@ -135,13 +148,53 @@ impl Diagram {
         }
     }
 
-    /// `grid` (the diagram's) with every cell of clearance below `least` (cells) blocked too.
-    pub fn narrower_than(&self, grid: &Grid, least: f64) -> Grid {
+    /// Distance from the point `(x, y)` (cells; a cell's centre is at its index plus a half) to
+    /// the nearest obstacle: the least distance to the squares of the sites of the cell it is
+    /// in and of that cell's neighbours (0 in a blocked cell or outside the grid). Measured to
+    /// the obstacle cells' edges, not their centres, so that a point diagonal to an obstacle's
+    /// corner is not counted farther from it than one square to its side; between cell centres
+    /// it keeps the ridge a diagram runs along, where interpolating cells' clearances would
+    /// flatten it.
+    pub fn clearance_at(&self, x: f64, y: f64) -> f64 {
+        if !(x >= 0.0 && y >= 0.0) {
+            return 0.0;
+        }
+        let (cx, cy) = (x as usize, y as usize);
+        if cx >= self.width || cy >= self.height || self.clearance[cy * self.width + cx] == 0.0 {
+            return 0.0;
+        }
+        let mut least = f64::INFINITY;
+        for ny in cy.saturating_sub(1)..(cy + 2).min(self.height) {
+            for nx in cx.saturating_sub(1)..(cx + 2).min(self.width) {
+                let (sx, sy) = self.site[ny * self.width + nx];
+                let dx = ((x - (f64::from(sx) + 0.5)).abs() - 0.5).max(0.0);
+                let dy = ((y - (f64::from(sy) + 0.5)).abs() - 0.5).max(0.0);
+                least = least.min(dx.hypot(dy));
+            }
+        }
+        least
+    }
+
+    /// [`Diagram::clearance_at`] the centre of `c`: the distance to the nearest obstacle
+    /// cell's edge (0 outside the grid).
+    pub fn clearance_of(&self, (x, y): Cell) -> f64 {
+        if x < self.width && y < self.height {
+            self.edge[y * self.width + x]
+        } else {
+            0.0
+        }
+    }
+
+    /// `grid` (the diagram's) with every cell of clearance ([`Diagram::clearance_of`]) below
+    /// `least` (cells) blocked too, but for those near `ends`.
+    pub fn narrower_than(&self, grid: &Grid, least: f64, ends: Ends) -> Grid {
+        let w = grid.width();
         let cells = grid
             .cells()
             .iter()
-            .zip(&self.clearance)
-            .map(|(&free, &c)| free && c >= least)
+            .zip(&self.edge)
+            .enumerate()
+            .map(|(i, (&free, &c))| free && (c >= least || ends.near((i % w, i / w))))
             .collect();
         Grid::new(grid.width(), grid.height(), cells)
     }
@@ -157,9 +210,34 @@ impl Diagram {
     }
 }
 
-/// How much narrower than the widest way's bottleneck a cell may be and still be open to the
-/// route (cells): routes whose bottlenecks differ by less are told apart by length.
-pub const WIDEST_SLACK: f64 = 0.5;
+/// A route's ends and how far round them the clearance is the ends' own, not the route's
+/// (cells): a robot that starts or stops beside an obstacle is near it whichever way it takes,
+/// so there the widest way is not measured and no cell is closed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ends {
+    /// The start and the goal.
+    pub at: [Cell; 2],
+    /// How far round each, cells (0: only the cells themselves).
+    pub radius: f64,
+}
+
+impl Ends {
+    /// Ends whose surroundings count like anywhere else.
+    pub fn bare(from: Cell, to: Cell) -> Self {
+        Self {
+            at: [from, to],
+            radius: 0.0,
+        }
+    }
+
+    /// Whether `c` is within the radius of an end.
+    pub fn near(&self, c: Cell) -> bool {
+        self.at.iter().any(|e| {
+            let (dx, dy) = (e.0 as f64 - c.0 as f64, e.1 as f64 - c.1 as f64);
+            dx.hypot(dy) <= self.radius
+        })
+    }
+}
 
 /// How much more a step off the diagram costs than one on it (the A* cost `1 + OFF`).
 pub const OFF_DIAGRAM_COST: f64 = 4.0;
@@ -216,13 +294,21 @@ pub fn ascent(d: &Diagram, grid: &Grid, from: Cell, max_steps: usize) -> Vec<Cel
     out
 }
 
-/// The widest way between `from` and `to`: the largest clearance `b` such that some path of
-/// free cells (8-connected, no corner cutting) joins them with every cell at `b` or more, the
-/// cells beside a diagonal step included (so a search on [`Diagram::narrower_than`]`(b)` finds it)
-/// (a bottleneck, "maximin" search: Dijkstra's order by the best bottleneck so far, widest
-/// first); `None` when they are not joined. Cells of clearance below it are closed to a route
-/// that is to keep the most clearance there is ([`Diagram::narrower_than`]).
-pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell) -> Option<f64> {
+/// The widest way between `from` and `to`: the largest clearance `b` such that some path of free cells
+/// (8-connected, no corner cutting) joins them with every cell at `b` or more
+/// ([`Diagram::clearance_of`]), the cells beside a diagonal step included, those near the ends
+/// left out (so a search on [`Diagram::narrower_than`]`(b, ends)` finds it): a bottleneck,
+/// "maximin" search, Dijkstra's order by the best bottleneck so far, widest first. `None` when
+/// they are not joined; infinite when every way stays near them. Cells of clearance below it
+/// are closed to a route that is to keep the most clearance there is.
+pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell, ends: Ends) -> Option<f64> {
+    let wide = |c: Cell| {
+        if ends.near(c) {
+            f64::INFINITY
+        } else {
+            d.clearance_of(c)
+        }
+    };
     let (w, h) = (grid.width(), grid.height());
     if !grid.passable(from) || !grid.passable(to) {
         return None;
@@ -230,8 +316,8 @@ pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell) -> Option<f64> {
     let index = |(x, y): Cell| y * w + x;
     let mut best = vec![f64::NEG_INFINITY; w * h];
     let mut heap = BinaryHeap::new();
-    best[index(from)] = d.clearance(from);
-    heap.push((d.clearance(from).to_bits(), from));
+    best[index(from)] = wide(from);
+    heap.push((wide(from).to_bits(), from));
     while let Some((bits, here)) = heap.pop() {
         let b = f64::from_bits(bits);
         if b < best[index(here)] {
@@ -246,8 +332,8 @@ pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell) -> Option<f64> {
             // the way too.
             let beside = step
                 .beside
-                .map_or(f64::INFINITY, |(a, c)| d.clearance(a).min(d.clearance(c)));
-            let through = b.min(d.clearance(n)).min(beside);
+                .map_or(f64::INFINITY, |(a, c)| wide(a).min(wide(c)));
+            let through = b.min(wide(n)).min(beside);
             if through > best[index(n)] {
                 best[index(n)] = through;
                 heap.push((through.to_bits(), n));
@@ -258,51 +344,87 @@ pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell) -> Option<f64> {
 }
 
 /// Whether the segment between the centres of `a` and `b` keeps, at each point, at least
-/// `floor` cells of clearance, or near an end with less, the clearance rising from that end's
-/// by [`ASCENT_SLOPE`] per cell away from it.
+/// `floor` cells of clearance ([`Diagram::clearance_at`], the point's own, not its cell's), or
+/// near an end with less, the clearance rising from that end's by [`ASCENT_SLOPE`] per cell
+/// away from it.
 fn keeps(d: &Diagram, a: Cell, b: Cell, floor: f64) -> bool {
     let (x0, y0) = (a.0 as f64 + 0.5, a.1 as f64 + 0.5);
     let (dx, dy) = (b.0 as f64 - a.0 as f64, b.1 as f64 - a.1 as f64);
     let length = dx.hypot(dy);
-    let (ca, cb) = (d.clearance(a), d.clearance(b));
+    let (ca, cb) = (d.clearance_of(a), d.clearance_of(b));
     let steps = (dx.abs().max(dy.abs()) * 4.0).ceil().max(1.0) as usize;
     (0..=steps).all(|k| {
         let t = k as f64 / steps as f64;
-        let (x, y) = (x0 + dx * t, y0 + dy * t);
         let need = floor
             .min(ca + ASCENT_SLOPE * t * length)
-            .min(cb + ASCENT_SLOPE * (1.0 - t) * length)
-            - 0.5;
-        x >= 0.0 && y >= 0.0 && d.clearance((x as usize, y as usize)) >= need
+            .min(cb + ASCENT_SLOPE * (1.0 - t) * length);
+        d.clearance_at(x0 + dx * t, y0 + dy * t) >= need - KEEP_TOLERANCE
     })
 }
 
 /// How fast a straightened segment must gain clearance leaving an end that has less than the
 /// cells it replaces (cells of clearance per cell along it): a segment from a cell near a wall
-/// must move away from the wall, not run along it at the end's clearance.
-const ASCENT_SLOPE: f64 = 0.5;
+/// must move away from the wall, not run along it at the end's clearance. Just under `1/√2`,
+/// the rate along a corner's bisector, the most a corner allows: a path out of a corner leaves
+/// along the bisector.
+const ASCENT_SLOPE: f64 = 0.7;
+
+/// How much less clearance than asked a point of a straightened segment may have (cells):
+/// rounding only.
+const KEEP_TOLERANCE: f64 = 0.01;
 
 /// The cell path straightened: from each kept cell, the furthest later cell reachable by a
-/// segment that keeps the least clearance of the cells it replaces (less half a cell), except
-/// near its ends where their own clearance is less ([`keeps`]); so no stretch of the path comes
-/// nearer an obstacle than the diagram's path did there.
-pub fn simplify(d: &Diagram, cells: &[Cell]) -> Vec<Cell> {
+/// segment that keeps the least clearance of the cells it replaces, except near its ends, where
+/// it must climb from the end's clearance by [`ASCENT_SLOPE`] ([`keeps`]); so no stretch of the
+/// path comes nearer an obstacle than the diagram's path did there. The cells that only climb
+/// from an end (each clearer than the one before it) do not set the least: a path that starts
+/// by a wall and climbs away from it must go on climbing, not run along the wall at the
+/// clearance of its first step. Nor do the cells near `ends` ([`Ends`]).
+pub fn simplify(d: &Diagram, cells: &[Cell], ends: Ends) -> Vec<Cell> {
     let Some(&first) = cells.first() else {
         return Vec::new();
     };
+    let n = cells.len();
+    let clear: Vec<f64> = cells.iter().map(|&c| d.clearance_of(c)).collect();
+    // climb_to[k]: the first index of the run of cells, each clearer than the one before it,
+    // that ends at k (k itself when the cell before is no less clear).
+    let mut climb_to = vec![0; n];
+    for k in 1..n {
+        climb_to[k] = if clear[k - 1] < clear[k] {
+            climb_to[k - 1]
+        } else {
+            k
+        };
+    }
     let mut out = vec![first];
     let mut i = 0;
-    let mut least = Vec::with_capacity(cells.len());
-    while i + 1 < cells.len() {
-        // The least clearance of the cells between cells[i] and cells[j], for every j.
+    let mut least = Vec::with_capacity(n);
+    while i + 1 < n {
+        // The cells clearer than each before them from cells[i] on climb from it.
+        let mut from = i + 1;
+        while from < n && clear[from] > clear[from - 1] {
+            from += 1;
+        }
+        // least[k - from]: the least clearance of cells[from..=k].
         least.clear();
         let mut m = f64::INFINITY;
-        for &c in &cells[i + 1..] {
+        for (&c, &cell) in clear[from.min(n)..].iter().zip(&cells[from.min(n)..]) {
+            if !ends.near(cell) {
+                m = m.min(c);
+            }
             least.push(m);
-            m = m.min(d.clearance(c));
         }
-        let mut j = cells.len() - 1;
-        while j > i + 1 && !keeps(d, cells[i], cells[j], least[j - i - 1]) {
+        let floor = |j: usize| {
+            // Between the climb from cells[i] and the climb to cells[j].
+            let to = climb_to[j].min(j);
+            if to > from {
+                least[to - 1 - from]
+            } else {
+                f64::INFINITY
+            }
+        };
+        let mut j = n - 1;
+        while j > i + 1 && !keeps(d, cells[i], cells[j], floor(j)) {
             j -= 1;
         }
         out.push(cells[j]);
@@ -329,6 +451,15 @@ mod tests {
         }
         assert_eq!(d.clearance((10, 4)), 5.0);
         assert_eq!(d.clearance((10, 0)), 1.0);
+        // Measured to the obstacles' edges, at any point: the centre row's centre is 4.5 from
+        // the outside (beyond row 0's lower edge and row 8's upper one), a point on the edge
+        // between rows 4 and 5 is 4 from the upper side, a blocked point none.
+        assert_eq!(d.clearance_of((10, 4)), 4.5);
+        assert_eq!(d.clearance_at(10.3, 4.5), 4.5);
+        assert_eq!(d.clearance_at(10.3, 5.0), 4.0);
+        assert_eq!(d.clearance_at(10.0, 0.25), 0.25);
+        assert_eq!(d.clearance_at(-0.1, 4.5), 0.0);
+        assert_eq!(d.clearance_at(10.0, 9.5), 0.0);
     }
 
     #[test]
@@ -368,9 +499,9 @@ mod tests {
         let g = Grid::from_rows(&rows);
         let d = Diagram::new(&g);
         let (s, t) = ((3, 5), (3, 25));
-        let b = widest(&d, &g, s, t).unwrap();
-        assert!(b > d.clearance((3, 15)), "{b}");
-        let open = d.narrower_than(&g, b - WIDEST_SLACK);
+        let b = widest(&d, &g, s, t, Ends::bare(s, t)).unwrap();
+        assert!(b > d.clearance_of((3, 15)), "{b}");
+        let open = d.narrower_than(&g, b, Ends::bare(s, t));
         assert!(!open.passable((3, 15)), "the narrow gap is closed");
         let mut a = AStar::new(&g);
         let shortest = a.search(&g, s, t).unwrap();
@@ -378,37 +509,41 @@ mod tests {
         assert!(shortest.cells.contains(&(3, 15)));
         assert!(wide.cells.iter().any(|&(x, y)| y == 15 && x >= 22));
         assert!(wide.length > shortest.length);
-        assert!(wide
-            .cells
-            .iter()
-            .all(|&c| d.clearance(c) >= b - WIDEST_SLACK));
+        assert!(wide.cells.iter().all(|&c| d.clearance_of(c) >= b));
         // Not joined: none.
         let mut closed = rows.iter().map(|r| r.to_string()).collect::<Vec<_>>();
         closed[15] = "##############################".to_string();
         let closed: Vec<&str> = closed.iter().map(String::as_str).collect();
         let g = Grid::from_rows(&closed);
-        assert_eq!(widest(&Diagram::new(&g), &g, s, t), None);
+        assert_eq!(widest(&Diagram::new(&g), &g, s, t, Ends::bare(s, t)), None);
     }
 
     proptest::proptest! {
-        /// Whatever the grid, the widest way's bottleneck leaves the ends joined on the grid
-        /// narrowed to it, and nothing wider does.
+        /// Whatever the grid and however far round the ends is left out, the widest way's
+        /// bottleneck leaves the ends joined on the grid narrowed to it, and nothing wider
+        /// does.
         #[test]
         fn a_search_on_the_grid_narrowed_to_the_bottleneck_finds_a_way(
             (w, h) in (3usize..25, 3usize..25),
             cells in proptest::collection::vec(proptest::bool::weighted(0.75), 625),
             s in (0usize..25, 0usize..25),
             t in (0usize..25, 0usize..25),
+            radius in 0.0f64..4.0,
         ) {
             let g = Grid::new(w, h, cells[..w * h].to_vec());
             let (s, t) = ((s.0 % w, s.1 % h), (t.0 % w, t.1 % h));
+            let ends = Ends { at: [s, t], radius };
             let d = Diagram::new(&g);
             let mut a = AStar::new(&g);
-            match widest(&d, &g, s, t) {
+            match widest(&d, &g, s, t, ends) {
                 Some(b) => {
-                    proptest::prop_assert!(a.search(&d.narrower_than(&g, b), s, t).is_some());
-                    let wider = d.narrower_than(&g, b + 1e-6);
-                    proptest::prop_assert!(a.search(&wider, s, t).is_none());
+                    proptest::prop_assert!(
+                        a.search(&d.narrower_than(&g, b, ends), s, t).is_some()
+                    );
+                    if b.is_finite() {
+                        let wider = d.narrower_than(&g, b + 1e-6, ends);
+                        proptest::prop_assert!(a.search(&wider, s, t).is_none());
+                    }
                 }
                 None => proptest::prop_assert!(a.search(&g, s, t).is_none()),
             }
@@ -438,37 +573,42 @@ mod tests {
         };
         assert!(least(&roadmap.cells) > least(&shortest.cells) + 1.0);
         // Straightened, it keeps that clearance and gets far fewer points.
-        let straight = simplify(&v.diagram, &roadmap.cells);
+        let straight = simplify(&v.diagram, &roadmap.cells, Ends::bare(s, t));
         assert!(
-            straight.len() < roadmap.cells.len() / 4,
+            straight.len() < roadmap.cells.len() / 3,
             "{}",
             straight.len()
         );
         assert_eq!(straight.first(), Some(&s));
         assert_eq!(straight.last(), Some(&t));
-        let everywhere = |cells: &[Cell]| {
-            cells
-                .iter()
-                .map(|&c| v.diagram.clearance(c))
-                .fold(f64::INFINITY, f64::min)
-        };
-        let kept = everywhere(&straight_cells(&straight));
-        assert!(kept >= everywhere(&roadmap.cells) - 0.5, "{kept}");
-    }
-
-    /// Every cell the segments of a corner list pass through (their centres, sampled).
-    fn straight_cells(corners: &[Cell]) -> Vec<Cell> {
-        let mut out = Vec::new();
-        for w in corners.windows(2) {
-            let (dx, dy) = (w[1].0 as f64 - w[0].0 as f64, w[1].1 as f64 - w[0].1 as f64);
-            let n = (dx.abs().max(dy.abs()) * 4.0).ceil().max(1.0) as usize;
-            for k in 0..=n {
-                let t = k as f64 / n as f64;
-                let (x, y) = (w[0].0 as f64 + 0.5 + dx * t, w[0].1 as f64 + 0.5 + dy * t);
-                out.push((x as usize, y as usize));
+        // No point of it, three cells or more from the ends, is nearer an obstacle than the
+        // roadmap's cells are there (measured at the points themselves).
+        let roadmap_least = roadmap.cells[3..roadmap.cells.len() - 3]
+            .iter()
+            .map(|&c| v.diagram.clearance_of(c))
+            .fold(f64::INFINITY, f64::min);
+        let mut kept = f64::INFINITY;
+        for w in straight.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            for k in 0..=100 {
+                let f = k as f64 / 100.0;
+                let x = a.0 as f64 + 0.5 + (b.0 as f64 - a.0 as f64) * f;
+                let y = a.1 as f64 + 0.5 + (b.1 as f64 - a.1 as f64) * f;
+                let from_ends = [s, t]
+                    .iter()
+                    .map(|e| (x - e.0 as f64 - 0.5).hypot(y - e.1 as f64 - 0.5))
+                    .fold(f64::INFINITY, f64::min);
+                if from_ends >= 3.0 {
+                    kept = kept.min(v.diagram.clearance_at(x, y));
+                }
             }
         }
-        out
+        assert!(
+            kept >= roadmap_least - KEEP_TOLERANCE,
+            "{kept} against {roadmap_least}"
+        );
+        // Out of the corner it starts in along the bisector.
+        assert!(straight[1].0 == straight[1].1, "{straight:?}");
     }
 
     #[test]
@@ -476,6 +616,9 @@ mod tests {
         let g = Grid::new(5, 5, vec![false; 25]);
         let d = Diagram::new(&g);
         assert!(d.is_empty());
-        assert_eq!(simplify(&d, &[]), Vec::<Cell>::new());
+        assert_eq!(
+            simplify(&d, &[], Ends::bare((0, 0), (0, 0))),
+            Vec::<Cell>::new()
+        );
     }
 }
