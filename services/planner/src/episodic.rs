@@ -161,15 +161,13 @@ pub struct EpisodicPlanner {
 
 struct Derived {
     lethal: Grid,
-    /// The obstacles as they are (no inflation): what the Voronoi diagram measures clearance
-    /// from, so that its clearances are the footprint's to the obstacles' edges (the lethal
-    /// inflation rounds corners about cell centres).
-    raw: Grid,
     comfort: Grid,
     costs: Vec<f64>,
     /// The grid search the costs call for (jump point search where they are all zero).
     method: Method,
-    /// The Voronoi roadmap of `raw`, built at the first request for it.
+    /// The Voronoi roadmap of the obstacles as they are (no inflation, so that its clearances
+    /// are to the obstacles' edges: the lethal inflation rounds corners about cell centres),
+    /// built at the first request for it.
     voronoi: std::cell::OnceCell<Voronoi>,
 }
 
@@ -383,7 +381,6 @@ impl EpisodicPlanner {
             let method = Method::for_costs(Some(&costs));
             self.cache = Some(Derived {
                 lethal,
-                raw: self.costmap.planning_grid(0.0),
                 comfort,
                 costs,
                 method,
@@ -562,7 +559,7 @@ impl EpisodicPlanner {
                     // cells a request blocks as well are closed to the search below.
                     let v = derived
                         .voronoi
-                        .get_or_init(|| Voronoi::new(&derived.raw, costs));
+                        .get_or_init(|| Voronoi::new(&self.costmap.planning_grid(0.0), costs));
                     let steps = w + h;
                     let up = voronoi::ascent(&v.diagram, lethal, entry, steps);
                     let mut down = voronoi::ascent(&v.diagram, lethal, goal, steps);

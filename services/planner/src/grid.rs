@@ -3,6 +3,19 @@
 /// A cell by column (x) and row (y).
 pub type Cell = (usize, usize);
 
+/// The 8-neighbourhood's offsets: straight moves first (east, west, south, north), then the
+/// diagonals.
+pub const MOVES: [(i64, i64); 8] = [
+    (1, 0),
+    (-1, 0),
+    (0, 1),
+    (0, -1),
+    (1, 1),
+    (1, -1),
+    (-1, 1),
+    (-1, -1),
+];
+
 /// One move of [`Grid::steps`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Step {
@@ -72,19 +85,9 @@ impl Grid {
     }
 
     /// The moves from `(x, y)` under the planners' rules: to a passable 8-neighbour, a
-    /// diagonal one only when both cells beside it are passable (no corner cutting). Straight
-    /// moves first (east, west, south, north), then the diagonals.
+    /// diagonal one only when both cells beside it are passable (no corner cutting), in the
+    /// order of [`MOVES`].
     pub fn steps(&self, (x, y): Cell) -> impl Iterator<Item = Step> + '_ {
-        const MOVES: [(i64, i64); 8] = [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ];
         MOVES.into_iter().filter_map(move |(dx, dy)| {
             let to = self.offset((x, y), dx, dy).filter(|&c| self.passable(c))?;
             if dx == 0 || dy == 0 {

@@ -11,7 +11,7 @@ use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
 use crate::astar::SearchError;
-use crate::grid::{Cell, Grid};
+use crate::grid::{Cell, Grid, MOVES};
 
 /// An any-angle path.
 #[derive(Debug, Clone, PartialEq)]
@@ -156,16 +156,7 @@ pub fn search_bounded(
             });
         }
         let pu = parent[u];
-        for (ox, oy) in [
-            (1, 0),
-            (-1, 0),
-            (0, 1),
-            (0, -1),
-            (1, 1),
-            (1, -1),
-            (-1, 1),
-            (-1, -1),
-        ] {
+        for (ox, oy) in MOVES {
             let (x, y) = (cu.0 as i64 + ox, cu.1 as i64 + oy);
             if x < 0 || y < 0 || x as usize >= w || y as usize >= h {
                 continue;

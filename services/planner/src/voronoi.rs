@@ -18,19 +18,7 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
-use crate::grid::{Cell, Grid};
-
-/// The 8-neighbourhood.
-const NEIGHBOURS: [(i64, i64); 8] = [
-    (1, 0),
-    (-1, 0),
-    (0, 1),
-    (0, -1),
-    (1, 1),
-    (1, -1),
-    (-1, 1),
-    (-1, -1),
-];
+use crate::grid::{Cell, Grid, MOVES};
 
 /// The diagram over one grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -76,7 +64,7 @@ impl Diagram {
             }
             let (x, y) = ((i % pw) as i64, (i / pw) as i64);
             let s = site[i];
-            for (dx, dy) in NEIGHBOURS {
+            for (dx, dy) in MOVES {
                 let (nx, ny) = (x + dx, y + dy);
                 if nx < 1 || ny < 1 || nx > w as i64 || ny > h as i64 {
                     continue;
@@ -234,7 +222,7 @@ impl Ends {
     pub fn near(&self, c: Cell) -> bool {
         self.at.iter().any(|e| {
             let (dx, dy) = (e.0 as f64 - c.0 as f64, e.1 as f64 - c.1 as f64);
-            dx.hypot(dy) <= self.radius
+            dx * dx + dy * dy <= self.radius * self.radius
         })
     }
 }
@@ -408,7 +396,7 @@ pub fn simplify(d: &Diagram, cells: &[Cell], ends: Ends) -> Vec<Cell> {
         // least[k - from]: the least clearance of cells[from..=k].
         least.clear();
         let mut m = f64::INFINITY;
-        for (&c, &cell) in clear[from.min(n)..].iter().zip(&cells[from.min(n)..]) {
+        for (&c, &cell) in clear[from..].iter().zip(&cells[from..]) {
             if !ends.near(cell) {
                 m = m.min(c);
             }
@@ -416,7 +404,7 @@ pub fn simplify(d: &Diagram, cells: &[Cell], ends: Ends) -> Vec<Cell> {
         }
         let floor = |j: usize| {
             // Between the climb from cells[i] and the climb to cells[j].
-            let to = climb_to[j].min(j);
+            let to = climb_to[j];
             if to > from {
                 least[to - 1 - from]
             } else {

@@ -217,14 +217,18 @@ pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
             .file_name()
             .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
         let mut search = GridSearch::new(&grid);
-        let t_prepare = monotonic_ns();
-        // Handed to the search for its own row of each query, so both rows share its buffers.
-        let mut landmarks =
-            (options.landmarks > 0).then(|| Landmarks::new(&grid, options.landmarks));
-        let prepare_ms = (monotonic_ns() - t_prepare) as f64 / 1e6;
-        let table_mib = landmarks
-            .as_ref()
-            .map_or(0.0, |l| l.table_bytes() as f64 / (1u64 << 20) as f64);
+        // The guided search has its own buffers, its landmarks handed over once.
+        let mut guided = None;
+        let (mut prepare_ms, mut table_mib) = (0.0, 0.0);
+        if options.landmarks > 0 {
+            let t_prepare = monotonic_ns();
+            let landmarks = Landmarks::new(&grid, options.landmarks);
+            prepare_ms = (monotonic_ns() - t_prepare) as f64 / 1e6;
+            table_mib = landmarks.table_bytes() as f64 / (1u64 << 20) as f64;
+            let mut g = GridSearch::new(&grid);
+            g.set_landmarks(Some(landmarks));
+            guided = Some(g);
+        }
         let mut astar = AStar::new(&grid);
         let (mut jps, mut jps_l, mut ours, mut theirs) =
             (Vec::new(), Vec::new(), Vec::new(), Vec::new());
@@ -233,12 +237,10 @@ pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
             let t0 = monotonic_ns();
             let j = search.shortest(&grid, s.start, s.goal).map(|p| p.length);
             jps.push((monotonic_ns() - t0) as f64 / 1000.0);
-            if landmarks.is_some() {
-                search.set_landmarks(landmarks.take());
+            if let Some(guided) = guided.as_mut() {
                 let t = monotonic_ns();
-                let l = search.shortest(&grid, s.start, s.goal).map(|p| p.length);
+                let l = guided.shortest(&grid, s.start, s.goal).map(|p| p.length);
                 jps_l.push((monotonic_ns() - t) as f64 / 1000.0);
-                landmarks = search.set_landmarks(None);
                 if !l.is_some_and(|l| movingai::matches(l, s.optimal)) {
                     n_disagree += 1;
                 }
