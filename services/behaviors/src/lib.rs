@@ -10,6 +10,8 @@
 //!   their worked cases;
 //! - [`local`]: those three as local methods on the laser — each a heading to drive;
 //! - [`route`]: progress along a path and the point ahead.
+//! - [`lanes`]: where people have walked lately, and holding short of a busy lane across the
+//!   route;
 //! - [`chained`]: Qu, Wang & Plaisted's moving-obstacle method for the car-like robot: chained
 //!   form, the polynomial family, time and geometric criteria, the choice of a6, steering;
 //! - [`navigator`]: one control cycle of the active behavior — path following with the
@@ -25,6 +27,7 @@ pub mod chained;
 pub mod dwa;
 pub mod follow;
 mod geom;
+pub mod lanes;
 pub mod local;
 pub mod navigator;
 pub mod potential;

@@ -19,6 +19,7 @@ use crate::follow::{polar_control, pure_pursuit_curvature, PolarGains};
 use crate::geom::{dist, wrap};
 use strata_core::robot::MotionLimits;
 
+use crate::lanes::Lanes;
 use crate::local::{self, Avoidance, Bug2Sensor, VfhSteering};
 pub use crate::route::distance_to_path;
 use crate::route::Route;
@@ -70,6 +71,11 @@ pub struct NavParams {
     /// How old what the robot knows of people may be when its command takes effect (scan
     /// period, tracking, one control cycle), seconds.
     pub reaction_s: f64,
+    /// Passive safety for a person walking on where people have walked ([`Lanes::walks_on`]):
+    /// the most they change velocity per second, any way, m/s².
+    pub person_accel_mps2: f64,
+    /// ... and how far off their tracked velocity may be, m/s.
+    pub person_velocity_error_mps: f64,
 }
 
 impl Default for NavParams {
@@ -102,6 +108,8 @@ impl Default for NavParams {
             person_speed_mps: 0.7,
             person_radius_m: 0.25,
             reaction_s: 0.2,
+            person_accel_mps2: 1.5,
+            person_velocity_error_mps: 0.2,
         }
     }
 }
@@ -175,6 +183,8 @@ pub struct Navigator {
     vfh: VfhSteering,
     /// Bug2's boundary walk, when it is the local method.
     bug: Bug2Sensor,
+    /// Where people have walked lately: who among them walks on predictably.
+    lanes: Lanes,
 }
 
 /// How fast the uncertainty of a mover's predicted position grows, m/s: its tracked velocity
@@ -234,6 +244,7 @@ impl Navigator {
                 params.radius_m + params.safety_margin_m + 0.1,
                 params.radius_m + params.safety_margin_m,
             ),
+            lanes: Lanes::default(),
         }
     }
 
@@ -301,6 +312,7 @@ impl Navigator {
 
     /// One control cycle.
     pub fn step(&mut self, inp: &Inputs) -> Output {
+        self.lanes.observe(inp.now_s, inp.people);
         let Some(task) = self.task else {
             return self.stop(BehaviorState::Idle, 0.0);
         };
@@ -456,6 +468,7 @@ impl Navigator {
         let threatened = swept
             .iter()
             .any(|d| dist(d.position, here) < d.radius_m + p.radius_m + p.safety_margin_m / 2.0);
+
         let (twist, admissible) = if threatened {
             let goal_ward = self.route.ahead_of(q, p.lookahead_m);
             (self.escape(inp.pose, goal_ward, &near, &moving), true)
@@ -464,7 +477,17 @@ impl Navigator {
         } else {
             self.local(inp.pose, q, remaining, &near, &avoid)
         };
-        let twist = self.passive_limit(inp.pose, twist, inp.people);
+        let mut twist = self.passive_limit(inp.pose, twist, inp.people);
+        if threatened && twist.v_mps.abs() <= STANDING_MPS {
+            // Held standing where the escape wanted to move: turning round gets nobody out of
+            // the way, and leaves the robot facing off its path when the way clears.
+            let ahead = self.route.ahead_of(q, p.lookahead_m);
+            let bearing = (ahead.1 - inp.pose.y_m).atan2(ahead.0 - inp.pose.x_m);
+            let w_max = 0.6 * p.limits.max_yaw_rate_radps;
+            let dw = p.limits.max_yaw_accel_radps2 * p.dt_s;
+            let w = (2.0 * wrap(bearing - inp.pose.theta_rad)).clamp(-w_max, w_max);
+            twist.omega_radps = w.clamp(self.last.omega_radps - dw, self.last.omega_radps + dw);
+        }
         self.last = twist;
 
         let now = inp.now_s;
@@ -632,8 +655,10 @@ impl Navigator {
     /// its footprint: each person is a disc round where it was last seen, growing at
     /// [`NavParams::person_speed_mps`] from [`NavParams::reaction_s`] ago, whichever way it
     /// walks (so a walker turning round, or setting off from a pause, is covered without
-    /// trusting its tracked velocity). Otherwise the speed is lowered, on the same heading
-    /// change, until it is kept; when no speed is, the robot brakes as hard as it can.
+    /// trusting its tracked velocity) — unless it walks on where people have walked the same
+    /// way, with no end of a walk within reach (see [`Self::passively_safe`] and
+    /// [`crate::lanes`]). Otherwise the speed is lowered, on the same heading change, until it
+    /// is kept; when no speed is, the robot brakes as hard as it can.
     pub fn passive_limit(&self, pose: Pose2D, twist: Twist2D, people: &[MovingDisc]) -> Twist2D {
         self.passive_limit_from(self.last, pose, twist, people)
     }
@@ -674,6 +699,12 @@ impl Navigator {
     /// Whether speed `v` (from the current speed, held one cycle, then braked) is passively safe
     /// from `people` (see [`Self::passive_limit`]). The arc's curvature is the last command's,
     /// and a circle turning in place sweeps nothing.
+    ///
+    /// A person walking on where people have walked the same way, with no end of a walk
+    /// within reach ([`Lanes::walks_on`]), cannot be everywhere the all-round disc reaches: from
+    /// where their tracked velocity takes them, they reach at most
+    /// [`NavParams::person_velocity_error_mps`]·t + ½·[`NavParams::person_accel_mps2`]·t²
+    /// farther. A place is unsafe only when both discs reach it.
     fn passively_safe(&self, last: Twist2D, pose: Pose2D, v: f64, people: &[MovingDisc]) -> bool {
         let p = &self.params;
         // Plan with 80 % of the braking limit: the wheels' loop lags the command.
@@ -701,6 +732,16 @@ impl Navigator {
         };
         let brake_s = (start - STANDING_MPS) / decel;
         let horizon = p.dt_s + brake_s;
+        // Who walks on predictably over the whole horizon (with what is not known of them
+        // yet: the reaction time, and a margin for their own width).
+        let walking_on: Vec<bool> = people
+            .iter()
+            .map(|m| {
+                let speed = m.velocity.0.hypot(m.velocity.1);
+                self.lanes
+                    .walks_on(m, speed * (horizon + p.reaction_s) + p.person_radius_m)
+            })
+            .collect();
         let step = 0.02;
         let n = (horizon / step).ceil() as usize;
         (0..=n).all(|k| {
@@ -713,11 +754,22 @@ impl Navigator {
                 start * p.dt_s + start * tb - 0.5 * decel * tb * tb
             };
             let q = dwa::arc_pose(pose, direction, kappa, s);
-            people.iter().all(|m| {
-                let reach = p.radius_m
-                    + m.radius_m.max(p.person_radius_m)
-                    + p.person_speed_mps * (t + p.reaction_s);
-                dist((q.x_m, q.y_m), m.position) > reach
+            let at = (q.x_m, q.y_m);
+            let ahead = t + p.reaction_s;
+            people.iter().zip(&walking_on).all(|(m, &on)| {
+                let bodies = p.radius_m + m.radius_m.max(p.person_radius_m);
+                if dist(at, m.position) > bodies + p.person_speed_mps * ahead {
+                    return true;
+                }
+                on && {
+                    let c = (
+                        m.position.0 + m.velocity.0 * ahead,
+                        m.position.1 + m.velocity.1 * ahead,
+                    );
+                    let spread = p.person_velocity_error_mps * ahead
+                        + 0.5 * p.person_accel_mps2 * ahead * ahead;
+                    dist(at, c) > bodies + spread
+                }
             })
         })
     }

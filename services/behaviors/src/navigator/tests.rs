@@ -487,3 +487,51 @@ fn passive_safety_slows_the_robot_near_people_and_not_far_from_them() {
     };
     assert_eq!(nav.passive_limit(here, fast, &[behind]), fast);
 }
+
+#[test]
+fn behind_a_walker_walking_on_along_a_walked_lane_the_robot_may_drive_on() {
+    let p = NavParams::default();
+    let slow = Twist2D {
+        v_mps: 0.3,
+        omega_radps: 0.0,
+    };
+    // A walker 0.75 m to the robot's left, walking away from its path at 0.5 m/s.
+    let walker = MovingDisc {
+        position: (0.0, 0.75),
+        velocity: (0.0, 0.5),
+        radius_m: 0.2,
+    };
+    let here = Pose2D::default();
+    // Never seen walking here: anywhere a person could walk to is kept clear of.
+    let mut nav = Navigator::new(p);
+    nav.last = slow;
+    assert!(nav.passive_limit(here, slow, &[walker]).v_mps < 0.3);
+    // Someone walked this lane this way before, on to y = 3: the walker cannot turn round in
+    // the time the robot needs to stop, so it may drive on.
+    let walk = |nav: &mut Navigator, to_y: f64| {
+        let n = ((to_y + 1.0) / 0.1).round() as i32;
+        for k in 0..=n {
+            let on_lane = MovingDisc {
+                position: (0.0, -1.0 + 0.1 * f64::from(k)),
+                ..walker
+            };
+            nav.lanes.observe(0.2 * f64::from(k), &[on_lane]);
+        }
+    };
+    walk(&mut nav, 3.0);
+    assert_eq!(nav.passive_limit(here, slow, &[walker]), slow);
+    // That walk ended at y = 1.2, within the walker's reach of where it is: it may turn there.
+    let mut nav = Navigator::new(p);
+    nav.last = slow;
+    walk(&mut nav, 1.2);
+    assert!(nav.passive_limit(here, slow, &[walker]).v_mps < 0.3);
+    // Coming towards the robot along the lane: the all-round limit again.
+    let mut nav = Navigator::new(p);
+    nav.last = slow;
+    walk(&mut nav, 3.0);
+    let coming = MovingDisc {
+        velocity: (0.0, -0.5),
+        ..walker
+    };
+    assert!(nav.passive_limit(here, slow, &[coming]).v_mps < 0.3);
+}
