@@ -468,9 +468,8 @@ impl Navigator {
         let threatened = swept
             .iter()
             .any(|d| dist(d.position, here) < d.radius_m + p.radius_m + p.safety_margin_m / 2.0);
-
+        let goal_ward = self.route.ahead_of(q, p.lookahead_m);
         let (twist, admissible) = if threatened {
-            let goal_ward = self.route.ahead_of(q, p.lookahead_m);
             (self.escape(inp.pose, goal_ward, &near, &moving), true)
         } else if remaining.min(to_goal) <= p.approach_radius_m {
             (self.approach(inp.pose, task, to_goal, &near, &avoid), true)
@@ -481,8 +480,7 @@ impl Navigator {
         if threatened && twist.v_mps.abs() <= STANDING_MPS {
             // Held standing where the escape wanted to move: turning round gets nobody out of
             // the way, and leaves the robot facing off its path when the way clears.
-            let ahead = self.route.ahead_of(q, p.lookahead_m);
-            let bearing = (ahead.1 - inp.pose.y_m).atan2(ahead.0 - inp.pose.x_m);
+            let bearing = (goal_ward.1 - inp.pose.y_m).atan2(goal_ward.0 - inp.pose.x_m);
             let w_max = 0.6 * p.limits.max_yaw_rate_radps;
             let dw = p.limits.max_yaw_accel_radps2 * p.dt_s;
             let w = (2.0 * wrap(bearing - inp.pose.theta_rad)).clamp(-w_max, w_max);
