@@ -103,7 +103,8 @@ pub struct MovingDisc {
 }
 
 impl MovingDisc {
-    fn at(&self, t_s: f64) -> (f64, f64) {
+    /// Where its velocity takes its centre in `t_s` seconds.
+    pub fn at(&self, t_s: f64) -> (f64, f64) {
         (
             self.position.0 + self.velocity.0 * t_s,
             self.position.1 + self.velocity.1 * t_s,

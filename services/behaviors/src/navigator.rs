@@ -211,10 +211,7 @@ fn sweep(movers: &[MovingDisc], horizon_s: f64) -> Vec<MovingDisc> {
             (0..=n).map(move |k| {
                 let t = horizon_s * k as f64 / n.max(1) as f64;
                 MovingDisc {
-                    position: (
-                        m.position.0 + m.velocity.0 * t,
-                        m.position.1 + m.velocity.1 * t,
-                    ),
+                    position: m.at(t),
                     velocity: (0.0, 0.0),
                     radius_m: m.radius_m + MOVER_SPREAD_MPS * t,
                 }
@@ -482,9 +479,14 @@ impl Navigator {
             // the way, and leaves the robot facing off its path when the way clears.
             let bearing = (goal_ward.1 - inp.pose.y_m).atan2(goal_ward.0 - inp.pose.x_m);
             let w_max = 0.6 * p.limits.max_yaw_rate_radps;
-            let dw = p.limits.max_yaw_accel_radps2 * p.dt_s;
             let w = (2.0 * wrap(bearing - inp.pose.theta_rad)).clamp(-w_max, w_max);
-            twist.omega_radps = w.clamp(self.last.omega_radps - dw, self.last.omega_radps + dw);
+            // Ramped from the last turn rate as every command is.
+            twist.omega_radps = self
+                .ramp(Twist2D {
+                    omega_radps: w,
+                    ..self.last
+                })
+                .omega_radps;
         }
         self.last = twist;
 
@@ -621,11 +623,7 @@ impl Navigator {
                     }
                     let t = step * k as f64;
                     for m in moving {
-                        let c = (
-                            m.position.0 + m.velocity.0 * t,
-                            m.position.1 + m.velocity.1 * t,
-                        );
-                        margin = margin.min(dist(c, here) - m.radius_m - p.radius_m);
+                        margin = margin.min(dist(m.at(t), here) - m.radius_m - p.radius_m);
                     }
                 }
                 // Enough margin is enough: among the candidates that keep it, the one that
@@ -731,15 +729,14 @@ impl Navigator {
         let brake_s = (start - STANDING_MPS) / decel;
         let horizon = p.dt_s + brake_s;
         // Who walks on predictably over the whole horizon (with what is not known of them
-        // yet: the reaction time, and a margin for their own width).
-        let walking_on: Vec<bool> = people
-            .iter()
-            .map(|m| {
-                let speed = m.velocity.0.hypot(m.velocity.1);
-                self.lanes
-                    .walks_on(m, speed * (horizon + p.reaction_s) + p.person_radius_m)
-            })
-            .collect();
+        // yet: the reaction time, and a margin for their own width), asked of the lane memory
+        // only for someone the all-round disc reaches.
+        let mut walking_on: Vec<Option<bool>> = vec![None; people.len()];
+        let walks_on = |m: &MovingDisc| {
+            let speed = m.velocity.0.hypot(m.velocity.1);
+            self.lanes
+                .walks_on(m, speed * (horizon + p.reaction_s) + p.person_radius_m)
+        };
         let step = 0.02;
         let n = (horizon / step).ceil() as usize;
         (0..=n).all(|k| {
@@ -754,19 +751,15 @@ impl Navigator {
             let q = dwa::arc_pose(pose, direction, kappa, s);
             let at = (q.x_m, q.y_m);
             let ahead = t + p.reaction_s;
-            people.iter().zip(&walking_on).all(|(m, &on)| {
+            people.iter().zip(walking_on.iter_mut()).all(|(m, on)| {
                 let bodies = p.radius_m + m.radius_m.max(p.person_radius_m);
                 if dist(at, m.position) > bodies + p.person_speed_mps * ahead {
                     return true;
                 }
-                on && {
-                    let c = (
-                        m.position.0 + m.velocity.0 * ahead,
-                        m.position.1 + m.velocity.1 * ahead,
-                    );
+                *on.get_or_insert_with(|| walks_on(m)) && {
                     let spread = p.person_velocity_error_mps * ahead
                         + 0.5 * p.person_accel_mps2 * ahead * ahead;
-                    dist(at, c) > bodies + spread
+                    dist(at, m.at(ahead)) > bodies + spread
                 }
             })
         })
