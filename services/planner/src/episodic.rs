@@ -551,45 +551,20 @@ impl EpisodicPlanner {
                     thetastar::search_bounded(lethal, Some(costs), entry, goal, budget)
                         .map(|p| p.cells)
                 }
-                // Along the diagram, straightened only where it keeps its clearance.
-                // Up the clearance to the diagram, along it, and down to the goal; only the
-                // stretch along it is straightened.
+                // The widest way there is, along the diagram, straightened only where it
+                // keeps its clearance; the ends' own surroundings (a footprint's width round
+                // each) are theirs whichever way is taken, so they are left and reached by a
+                // straight segment (`voronoi::route`).
                 PlannerKind::Voronoi => {
                     // The diagram of the obstacles as they are, not of this request's grid:
-                    // cells a request blocks as well are closed to the search below.
+                    // cells a request blocks as well are closed to the search.
                     let v = derived
                         .voronoi
                         .get_or_init(|| Voronoi::new(&self.costmap.planning_grid(0.0), costs));
-                    let steps = w + h;
-                    let up = voronoi::ascent(&v.diagram, lethal, entry, steps);
-                    let mut down = voronoi::ascent(&v.diagram, lethal, goal, steps);
-                    down.reverse();
-                    let (on, off) = (*up.last().unwrap_or(&entry), down[0]);
-                    // Along the widest way there is: cells narrower than its bottleneck are
-                    // closed, so a shorter way through a narrower gap is not taken. The ends'
-                    // own surroundings (a footprint's width round each) are theirs whichever
-                    // way is taken, so they are neither measured nor closed.
-                    let ends = voronoi::Ends {
-                        at: [entry, goal],
-                        radius: 2.0 * self.robot_radius_m / self.costmap.frame().resolution_m,
-                    };
-                    let open = voronoi::widest(&v.diagram, lethal, on, off, ends)
-                        .map(|b| v.diagram.narrower_than(lethal, b, ends));
-                    self.search
-                        .search_bounded(
-                            open.as_ref().unwrap_or(lethal),
-                            Some(&v.costs),
-                            Method::AStar,
-                            on,
-                            off,
-                            budget,
-                        )
-                        .map(|p| {
-                            let mut cells = up[..up.len() - 1].to_vec();
-                            cells.extend(voronoi::simplify(&v.diagram, &p.cells, ends));
-                            cells.extend_from_slice(&down[1..]);
-                            cells
-                        })
+                    let radius = 2.0 * self.robot_radius_m / self.costmap.frame().resolution_m;
+                    let from = voronoi::Reach::new(&v.diagram, lethal, entry, radius);
+                    let to = voronoi::Reach::new(&v.diagram, lethal, goal, radius);
+                    voronoi::route(&v.diagram, lethal, &v.costs, &from, &to, budget)
                 }
                 _ => self
                     .search

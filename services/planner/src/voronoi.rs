@@ -18,7 +18,9 @@
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 
+use crate::astar::SearchError;
 use crate::grid::{Cell, Grid, MOVES};
+use crate::smooth::line_of_sight;
 
 /// The diagram over one grid.
 #[derive(Debug, Clone, PartialEq)]
@@ -173,16 +175,14 @@ impl Diagram {
         }
     }
 
-    /// `grid` (the diagram's) with every cell of clearance ([`Diagram::clearance_of`]) below
-    /// `least` (cells) blocked too, but for those near `ends`.
-    pub fn narrower_than(&self, grid: &Grid, least: f64, ends: Ends) -> Grid {
-        let w = grid.width();
+    /// `grid` with every cell of clearance ([`Diagram::clearance_of`]) below `least` (cells)
+    /// blocked too.
+    pub fn narrower_than(&self, grid: &Grid, least: f64) -> Grid {
         let cells = grid
             .cells()
             .iter()
             .zip(&self.edge)
-            .enumerate()
-            .map(|(i, (&free, &c))| free && (c >= least || ends.near((i % w, i / w))))
+            .map(|(&free, &c)| free && c >= least)
             .collect();
         Grid::new(grid.width(), grid.height(), cells)
     }
@@ -198,32 +198,55 @@ impl Diagram {
     }
 }
 
-/// A route's ends and how far round them the clearance is the ends' own, not the route's
-/// (cells): a robot that starts or stops beside an obstacle is near it whichever way it takes,
-/// so there the widest way is not measured and no cell is closed.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Ends {
-    /// The start and the goal.
-    pub at: [Cell; 2],
-    /// How far round each, cells (0: only the cells themselves).
-    pub radius: f64,
+/// A route's end and the cells a robot standing there reaches in a straight line within a
+/// radius (a footprint's width): near an obstacle, the robot is near it whichever way it
+/// leaves, so there the route is not measured cell by cell; it leaves by a straight segment to
+/// the reached cell from which the widest way goes on (see [`route`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Reach {
+    /// The end.
+    pub end: Cell,
+    /// The free cells within the radius that a straight segment from the end's centre reaches
+    /// without crossing a blocked cell of the grid or coming nearer an obstacle than both its
+    /// ends are ([`Diagram::clearance_at`]); the end itself first.
+    pub cells: Vec<Cell>,
 }
 
-impl Ends {
-    /// Ends whose surroundings count like anywhere else.
-    pub fn bare(from: Cell, to: Cell) -> Self {
-        Self {
-            at: [from, to],
-            radius: 0.0,
+impl Reach {
+    /// The cells of `grid` within `radius` cells of `end` reached from it ([`Reach::cells`]);
+    /// none when `end` is blocked.
+    pub fn new(d: &Diagram, grid: &Grid, end: Cell, radius: f64) -> Self {
+        let mut cells = Vec::new();
+        if grid.passable(end) {
+            cells.push(end);
+            let r = radius.max(0.0);
+            let span = r.floor() as i64;
+            for dy in -span..=span {
+                for dx in -span..=span {
+                    let (x, y) = (end.0 as i64 + dx, end.1 as i64 + dy);
+                    if (dx == 0 && dy == 0)
+                        || x < 0
+                        || y < 0
+                        || ((dx * dx + dy * dy) as f64) > r * r
+                    {
+                        continue;
+                    }
+                    let c = (x as usize, y as usize);
+                    if grid.passable(c) && line_of_sight(grid, end, c) && hop_keeps(d, end, c) {
+                        cells.push(c);
+                    }
+                }
+            }
         }
+        Self { end, cells }
     }
 
-    /// Whether `c` is within the radius of an end.
-    pub fn near(&self, c: Cell) -> bool {
-        self.at.iter().any(|e| {
-            let (dx, dy) = (e.0 as f64 - c.0 as f64, e.1 as f64 - c.1 as f64);
-            dx * dx + dy * dy <= self.radius * self.radius
-        })
+    /// Only `end` itself: a route measured all the way to it.
+    pub fn bare(end: Cell) -> Self {
+        Self {
+            end,
+            cells: vec![end],
+        }
     }
 }
 
@@ -257,78 +280,208 @@ impl Voronoi {
     }
 }
 
-/// The way from `from` up to the diagram: steepest ascent of clearance over the 8-neighbourhood
-/// (free cells of `grid`, no corner cutting) until a cell on the diagram, or one no neighbour
-/// beats, or `max_steps`. The first cell is `from`.
-pub fn ascent(d: &Diagram, grid: &Grid, from: Cell, max_steps: usize) -> Vec<Cell> {
-    let mut out = vec![from];
-    let mut here = from;
-    for _ in 0..max_steps {
-        if d.on(here) {
-            break;
-        }
-        let mut best = (d.clearance(here), here);
-        for step in grid.steps(here) {
-            if d.clearance(step.to) > best.0 {
-                best = (d.clearance(step.to), step.to);
-            }
-        }
-        if best.1 == here {
-            break;
-        }
-        here = best.1;
-        out.push(here);
-    }
-    out
-}
-
-/// The widest way between `from` and `to`: the largest clearance `b` such that some path of free cells
-/// (8-connected, no corner cutting) joins them with every cell at `b` or more
-/// ([`Diagram::clearance_of`]), the cells beside a diagonal step included, those near the ends
-/// left out (so a search on [`Diagram::narrower_than`]`(b, ends)` finds it): a bottleneck,
-/// "maximin" search, Dijkstra's order by the best bottleneck so far, widest first. `None` when
-/// they are not joined; infinite when every way stays near them. Cells of clearance below it
-/// are closed to a route that is to keep the most clearance there is.
-pub fn widest(d: &Diagram, grid: &Grid, from: Cell, to: Cell, ends: Ends) -> Option<f64> {
-    let wide = |c: Cell| {
-        if ends.near(c) {
-            f64::INFINITY
-        } else {
-            d.clearance_of(c)
-        }
-    };
+/// The widest way between two ends: the largest clearance `b` such that a cell `from` reaches
+/// is joined to one `to` reaches by a path of free cells (8-connected, no corner cutting) with
+/// every cell at `b` or more ([`Diagram::clearance_of`]), those two and the cells beside a
+/// diagonal step included — so a search on [`Diagram::narrower_than`]`(b)` joins them. A
+/// bottleneck ("maximin") flood from `to`'s cells in Dijkstra's order, widest first, until
+/// every cell of `from` is settled. `None` when no two are joined.
+pub fn widest(d: &Diagram, grid: &Grid, from: &Reach, to: &Reach) -> Option<f64> {
     let (w, h) = (grid.width(), grid.height());
-    if !grid.passable(from) || !grid.passable(to) {
-        return None;
-    }
     let index = |(x, y): Cell| y * w + x;
     let mut best = vec![f64::NEG_INFINITY; w * h];
+    let mut wanted = vec![false; w * h];
+    let mut left = 0;
+    for &c in &from.cells {
+        if !wanted[index(c)] {
+            wanted[index(c)] = true;
+            left += 1;
+        }
+    }
     let mut heap = BinaryHeap::new();
-    best[index(from)] = wide(from);
-    heap.push((wide(from).to_bits(), from));
+    for &c in &to.cells {
+        let b = d.clearance_of(c);
+        if b > best[index(c)] {
+            best[index(c)] = b;
+            heap.push((b.to_bits(), c));
+        }
+    }
+    let mut widest = None::<f64>;
     while let Some((bits, here)) = heap.pop() {
         let b = f64::from_bits(bits);
         if b < best[index(here)] {
             continue;
         }
-        if here == to {
-            return Some(b);
+        if wanted[index(here)] {
+            // Settled in decreasing order: the first is the widest.
+            widest.get_or_insert(b);
+            wanted[index(here)] = false;
+            left -= 1;
+            if left == 0 {
+                break;
+            }
         }
         for step in grid.steps(here) {
             let n = step.to;
             // A diagonal step needs both cells beside it (no corner cutting), so they are on
             // the way too.
-            let beside = step
-                .beside
-                .map_or(f64::INFINITY, |(a, c)| wide(a).min(wide(c)));
-            let through = b.min(wide(n)).min(beside);
+            let beside = step.beside.map_or(f64::INFINITY, |(a, c)| {
+                d.clearance_of(a).min(d.clearance_of(c))
+            });
+            let through = b.min(d.clearance_of(n)).min(beside);
             if through > best[index(n)] {
                 best[index(n)] = through;
                 heap.push((through.to_bits(), n));
             }
         }
     }
-    None
+    widest
+}
+
+/// The route of the most clearance from `from`'s end to `to`'s (cells, the ends included):
+/// a straight segment from the start to a cell it reaches, the cheapest way (by `costs`, one
+/// per cell, the A* cost `length × (1 + cost)` of entering a cell) on the grid narrowed to the
+/// widest way's bottleneck ([`widest`]) to a cell the goal reaches, straightened where it keeps
+/// its clearance ([`simplify`]), and a straight segment to the goal. Of the reached cells the
+/// widest way leaves from, the one with the cheapest way on (the segment costed like cells
+/// along it) is taken: a start by a wall is left straight towards the open side the route goes
+/// on from, not along the wall. At most `max_expansions` cells are settled in the search.
+pub fn route(
+    d: &Diagram,
+    grid: &Grid,
+    costs: &[f64],
+    from: &Reach,
+    to: &Reach,
+    max_expansions: usize,
+) -> Result<Vec<Cell>, SearchError> {
+    let b = widest(d, grid, from, to).ok_or(SearchError::NoPath)?;
+    let open = d.narrower_than(grid, b);
+    let (w, h) = (grid.width(), grid.height());
+    let index = |(x, y): Cell| y * w + x;
+    let cost = |c: Cell| costs.get(index(c)).copied().unwrap_or(0.0);
+    // Cheapest from each cell to the goal, backwards from the cells the goal reaches (each
+    // starting at its segment's cost); `next` is the way on.
+    // How much less clear than `b + EXIT_MARGIN` a cell the route leaves from or arrives at
+    // is: the less (the two ends' together), the better, before the cost.
+    let short = |c: Cell| (b + EXIT_MARGIN - d.clearance_of(c)).max(0.0);
+    // (the shortfall of the reached cell it ends at, the cost) of the cheapest way from each
+    // cell to the goal, backwards from the cells the goal reaches (each starting at its
+    // segment's cost); `next` is the way on.
+    let mut g = vec![(f64::INFINITY, f64::INFINITY); w * h];
+    let mut next = vec![usize::MAX; w * h];
+    let mut wanted = vec![false; w * h];
+    let mut left = 0;
+    for &c in &from.cells {
+        if open.passable(c) && !wanted[index(c)] {
+            wanted[index(c)] = true;
+            left += 1;
+        }
+    }
+    let mut heap = BinaryHeap::new();
+    for &c in &to.cells {
+        let label = (short(c), hop_cost(costs, w, c, to.end));
+        if open.passable(c) && label < g[index(c)] {
+            g[index(c)] = label;
+            heap.push(Reverse((label.0.to_bits(), label.1.to_bits(), index(c))));
+        }
+    }
+    let mut settled = 0;
+    while let Some(Reverse((a, k, i))) = heap.pop() {
+        let (a, k) = (f64::from_bits(a), f64::from_bits(k));
+        if (a, k) > g[i] {
+            continue;
+        }
+        settled += 1;
+        if settled > max_expansions {
+            return Err(SearchError::BudgetExhausted);
+        }
+        if wanted[i] {
+            wanted[i] = false;
+            left -= 1;
+            if left == 0 {
+                break;
+            }
+        }
+        let here = (i % w, i / w);
+        for step in open.steps(here) {
+            // Backwards: the step from `step.to` enters `here`.
+            let n = index(step.to);
+            let through = (a, k + step.length * (1.0 + cost(here)));
+            if through < g[n] {
+                g[n] = through;
+                next[n] = i;
+                heap.push(Reverse((through.0.to_bits(), through.1.to_bits(), n)));
+            }
+        }
+    }
+    let key = |x: Cell| {
+        let (a, k) = g[index(x)];
+        (a + short(x), hop_cost(costs, w, from.end, x) + k)
+    };
+    let exit = from
+        .cells
+        .iter()
+        .copied()
+        .filter(|&c| g[index(c)].1.is_finite())
+        .min_by(|&a, &c| {
+            key(a)
+                .partial_cmp(&key(c))
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .ok_or(SearchError::NoPath)?;
+    let mut way = vec![exit];
+    let mut i = index(exit);
+    while next[i] != usize::MAX {
+        i = next[i];
+        way.push((i % w, i / w));
+    }
+    let mut cells = vec![from.end];
+    cells.extend(simplify(d, &way));
+    cells.push(to.end);
+    cells.dedup();
+    Ok(cells)
+}
+
+/// How much clearer than the widest way's bottleneck the cells a route leaves from and arrives
+/// at should be where a start or goal allows (cells; [`route`]): about the rounding between a
+/// grid's clearances and the world's, so that where the ends are tight, the segments to them
+/// leave as clear as the ends allow rather than at the bottleneck, and elsewhere it changes
+/// nothing.
+const EXIT_MARGIN: f64 = 1.0;
+
+/// What a straight segment between the centres of `a` and `b` costs by the A* rule: its length
+/// times one plus the mean cost of the cells it passes (sampled every quarter cell).
+fn hop_cost(costs: &[f64], width: usize, a: Cell, b: Cell) -> f64 {
+    let (dx, dy) = (b.0 as f64 - a.0 as f64, b.1 as f64 - a.1 as f64);
+    let length = dx.hypot(dy);
+    if length == 0.0 {
+        return 0.0;
+    }
+    let n = (length * 4.0).ceil() as usize;
+    let sum: f64 = (0..n)
+        .map(|k| {
+            let t = (k as f64 + 0.5) / n as f64;
+            let (x, y) = (a.0 as f64 + 0.5 + dx * t, a.1 as f64 + 0.5 + dy * t);
+            costs
+                .get(y as usize * width + x as usize)
+                .copied()
+                .unwrap_or(0.0)
+        })
+        .sum();
+    length * (1.0 + sum / n as f64)
+}
+
+/// Whether no point of the segment between the centres of `a` and `b` is nearer an obstacle
+/// ([`Diagram::clearance_at`]) than both of them are.
+fn hop_keeps(d: &Diagram, a: Cell, b: Cell) -> bool {
+    let floor = d.clearance_of(a).min(d.clearance_of(b));
+    let (x0, y0) = (a.0 as f64 + 0.5, a.1 as f64 + 0.5);
+    let (dx, dy) = (b.0 as f64 - a.0 as f64, b.1 as f64 - a.1 as f64);
+    let steps = (dx.abs().max(dy.abs()) * 4.0).ceil().max(1.0) as usize;
+    (0..=steps).all(|k| {
+        let t = k as f64 / steps as f64;
+        d.clearance_at(x0 + dx * t, y0 + dy * t) >= floor - KEEP_TOLERANCE
+    })
 }
 
 /// Whether the segment between the centres of `a` and `b` keeps, at each point, at least
@@ -367,8 +520,8 @@ const KEEP_TOLERANCE: f64 = 0.01;
 /// path comes nearer an obstacle than the diagram's path did there. The cells that only climb
 /// from an end (each clearer than the one before it) do not set the least: a path that starts
 /// by a wall and climbs away from it must go on climbing, not run along the wall at the
-/// clearance of its first step. Nor do the cells near `ends` ([`Ends`]).
-pub fn simplify(d: &Diagram, cells: &[Cell], ends: Ends) -> Vec<Cell> {
+/// clearance of its first step.
+pub fn simplify(d: &Diagram, cells: &[Cell]) -> Vec<Cell> {
     let Some(&first) = cells.first() else {
         return Vec::new();
     };
@@ -396,10 +549,8 @@ pub fn simplify(d: &Diagram, cells: &[Cell], ends: Ends) -> Vec<Cell> {
         // least[k - from]: the least clearance of cells[from..=k].
         least.clear();
         let mut m = f64::INFINITY;
-        for (&c, &cell) in clear[from..].iter().zip(&cells[from..]) {
-            if !ends.near(cell) {
-                m = m.min(c);
-            }
+        for &c in &clear[from..] {
+            m = m.min(c);
             least.push(m);
         }
         let floor = |j: usize| {
@@ -450,15 +601,121 @@ mod tests {
         assert_eq!(d.clearance_at(10.0, 9.5), 0.0);
     }
 
-    #[test]
-    fn the_ascent_climbs_straight_to_the_diagram() {
-        let g = Grid::new(30, 9, vec![true; 30 * 9]);
+    /// Rows of text as a grid and its diagram.
+    fn world(rows: &[String]) -> (Grid, Diagram) {
+        let rows: Vec<&str> = rows.iter().map(String::as_str).collect();
+        let g = Grid::from_rows(&rows);
         let d = Diagram::new(&g);
-        let up = ascent(&d, &g, (12, 0), 100);
-        assert_eq!(up.first(), Some(&(12, 0)));
-        assert!(d.on(*up.last().unwrap()), "{up:?}");
-        assert_eq!(up.len(), 5, "four steps up to the centre row: {up:?}");
-        assert_eq!(ascent(&d, &g, (12, 4), 100), vec![(12, 4)], "already on it");
+        (g, d)
+    }
+
+    /// Whether some cell of `a` is joined to some cell of `b` on `grid` (the planners' moves).
+    fn joined(grid: &Grid, a: &[Cell], b: &[Cell]) -> bool {
+        let mut seen = vec![false; grid.width() * grid.height()];
+        let mut stack: Vec<Cell> = a.iter().copied().filter(|&c| grid.passable(c)).collect();
+        while let Some(c) = stack.pop() {
+            let i = c.1 * grid.width() + c.0;
+            if std::mem::replace(&mut seen[i], true) {
+                continue;
+            }
+            if b.contains(&c) {
+                return true;
+            }
+            stack.extend(grid.steps(c).map(|s| s.to));
+        }
+        false
+    }
+
+    #[test]
+    fn an_end_reaches_the_cells_in_sight_within_its_radius_but_none_behind_a_wall() {
+        // A wall two cells to the right of the end, rows 2..9; the end by the bottom edge.
+        let mut rows = vec!["...............".to_string(); 12];
+        for r in rows.iter_mut().take(9).skip(2) {
+            r.replace_range(7..8, "#");
+        }
+        let (g, d) = world(&rows);
+        let end = (5, 0);
+        let reach = Reach::new(&d, &g, end, 4.0);
+        assert_eq!(reach.cells.first(), Some(&end));
+        for &(x, y) in &reach.cells {
+            let (dx, dy) = (x as f64 - 5.0, y as f64);
+            assert!(dx * dx + dy * dy <= 16.0, "({x}, {y}) beyond the radius");
+            assert!(x < 7 || y < 2, "({x}, {y}) is behind the wall");
+        }
+        assert!(reach.cells.contains(&(5, 4)) && reach.cells.contains(&(8, 1)));
+        assert!(
+            !reach.cells.contains(&(9, 3)),
+            "behind the wall's end, out of sight"
+        );
+        // Along the edge the segment stays as near it as the end is: reached; a blocked end
+        // reaches nothing.
+        assert!(reach.cells.contains(&(1, 0)));
+        let mut blocked = rows.clone();
+        blocked[0].replace_range(5..6, "#");
+        let (g, d) = world(&blocked);
+        assert!(Reach::new(&d, &g, end, 4.0).cells.is_empty());
+        assert_eq!(Reach::bare((3, 3)).cells, vec![(3, 3)]);
+    }
+
+    #[test]
+    fn a_route_leaves_a_corner_along_its_bisector_to_the_edge_of_the_reach() {
+        // An open room; the start in its lower left corner, the goal in the open.
+        let rows = vec!["..............................".to_string(); 30];
+        let (g, d) = world(&rows);
+        let (s, t) = ((0, 0), (20, 25));
+        let (from, to) = (Reach::new(&d, &g, s, 6.0), Reach::new(&d, &g, t, 6.0));
+        let cells = route(&d, &g, &[], &from, &to, usize::MAX).unwrap();
+        assert_eq!(cells.first(), Some(&s));
+        assert_eq!(cells.last(), Some(&t));
+        // The clearest cell 6 from the corner is on the diagonal: (4, 4), 4.5 clear.
+        assert_eq!(cells[1], (4, 4), "{cells:?}");
+        // Every corner but the ends is at least as clear as the way's bottleneck.
+        let b = widest(&d, &g, &from, &to).unwrap();
+        assert!(cells[1..cells.len() - 1]
+            .iter()
+            .all(|&c| d.clearance_of(c) >= b));
+    }
+
+    #[test]
+    fn a_route_from_beside_a_wall_climbs_away_from_it_first() {
+        // A 40 × 21 hall; the start by the bottom wall, the goal by the bottom wall too, far to
+        // the right. The shortest way runs along the wall; the route leaves it straight away
+        // for the hall's middle and comes back to it at the end.
+        let rows = vec!["........................................".to_string(); 21];
+        let (g, d) = world(&rows);
+        let (s, t) = ((2, 0), (37, 0));
+        let radius = 5.0;
+        let cells = route(
+            &d,
+            &g,
+            &[],
+            &Reach::new(&d, &g, s, radius),
+            &Reach::new(&d, &g, t, radius),
+            usize::MAX,
+        )
+        .unwrap();
+        let (first, last) = (cells[1], cells[cells.len() - 2]);
+        assert!(
+            d.clearance_of(first) >= d.clearance_of(s) + 4.0,
+            "{first:?} in {cells:?}"
+        );
+        assert!(d.clearance_of(last) >= d.clearance_of(t) + 4.0, "{cells:?}");
+        // Nothing in between comes back to the wall.
+        assert!(cells[1..cells.len() - 1]
+            .iter()
+            .all(|&c| d.clearance_of(c) >= 4.5));
+    }
+
+    #[test]
+    fn a_route_keeps_to_the_expansion_budget() {
+        let rows = vec!["..............................".to_string(); 30];
+        let (g, d) = world(&rows);
+        let (from, to) = (Reach::bare((1, 1)), Reach::bare((28, 28)));
+        assert_eq!(
+            route(&d, &g, &[], &from, &to, 10),
+            Err(SearchError::BudgetExhausted)
+        );
+        assert!(route(&d, &g, &[], &from, &to, 900).is_ok());
     }
 
     #[test]
@@ -487,9 +744,9 @@ mod tests {
         let g = Grid::from_rows(&rows);
         let d = Diagram::new(&g);
         let (s, t) = ((3, 5), (3, 25));
-        let b = widest(&d, &g, s, t, Ends::bare(s, t)).unwrap();
+        let b = widest(&d, &g, &Reach::bare(s), &Reach::bare(t)).unwrap();
         assert!(b > d.clearance_of((3, 15)), "{b}");
-        let open = d.narrower_than(&g, b, Ends::bare(s, t));
+        let open = d.narrower_than(&g, b);
         assert!(!open.passable((3, 15)), "the narrow gap is closed");
         let mut a = AStar::new(&g);
         let shortest = a.search(&g, s, t).unwrap();
@@ -503,15 +760,22 @@ mod tests {
         closed[15] = "##############################".to_string();
         let closed: Vec<&str> = closed.iter().map(String::as_str).collect();
         let g = Grid::from_rows(&closed);
-        assert_eq!(widest(&Diagram::new(&g), &g, s, t, Ends::bare(s, t)), None);
+        let d = Diagram::new(&g);
+        assert_eq!(widest(&d, &g, &Reach::bare(s), &Reach::bare(t)), None);
+        assert_eq!(
+            route(&d, &g, &[], &Reach::bare(s), &Reach::bare(t), usize::MAX),
+            Err(SearchError::NoPath)
+        );
     }
 
     proptest::proptest! {
-        /// Whatever the grid and however far round the ends is left out, the widest way's
-        /// bottleneck leaves the ends joined on the grid narrowed to it, and nothing wider
-        /// does.
+        /// Whatever the grid and the radius round the ends, the widest way's bottleneck leaves
+        /// a cell the start reaches joined to one the goal reaches on the grid narrowed to it,
+        /// and nothing wider does; the route is there exactly when they are joined, runs from
+        /// the start to the goal through cells at the bottleneck or more, and leaves and
+        /// arrives by straight segments to cells the ends reach (or from an end on the way).
         #[test]
-        fn a_search_on_the_grid_narrowed_to_the_bottleneck_finds_a_way(
+        fn the_route_keeps_the_widest_way_s_bottleneck(
             (w, h) in (3usize..25, 3usize..25),
             cells in proptest::collection::vec(proptest::bool::weighted(0.75), 625),
             s in (0usize..25, 0usize..25),
@@ -520,20 +784,35 @@ mod tests {
         ) {
             let g = Grid::new(w, h, cells[..w * h].to_vec());
             let (s, t) = ((s.0 % w, s.1 % h), (t.0 % w, t.1 % h));
-            let ends = Ends { at: [s, t], radius };
             let d = Diagram::new(&g);
-            let mut a = AStar::new(&g);
-            match widest(&d, &g, s, t, ends) {
+            let (from, to) = (Reach::new(&d, &g, s, radius), Reach::new(&d, &g, t, radius));
+            let found = route(&d, &g, &[], &from, &to, usize::MAX);
+            match widest(&d, &g, &from, &to) {
                 Some(b) => {
-                    proptest::prop_assert!(
-                        a.search(&d.narrower_than(&g, b, ends), s, t).is_some()
-                    );
-                    if b.is_finite() {
-                        let wider = d.narrower_than(&g, b + 1e-6, ends);
-                        proptest::prop_assert!(a.search(&wider, s, t).is_none());
+                    let open = d.narrower_than(&g, b);
+                    proptest::prop_assert!(joined(&open, &from.cells, &to.cells));
+                    let wider = d.narrower_than(&g, b + 1e-6);
+                    proptest::prop_assert!(!joined(&wider, &from.cells, &to.cells));
+                    let cells = found.unwrap();
+                    proptest::prop_assert_eq!(cells.first(), Some(&s));
+                    proptest::prop_assert_eq!(cells.last(), Some(&t));
+                    // (Unless the end itself is on the way: then the way starts or ends there.)
+                    if cells.len() > 2 {
+                        proptest::prop_assert!(
+                            from.cells.contains(&cells[1]) || d.clearance_of(s) >= b
+                        );
+                        proptest::prop_assert!(
+                            to.cells.contains(&cells[cells.len() - 2]) || d.clearance_of(t) >= b
+                        );
+                    }
+                    for &c in &cells[1..cells.len() - 1] {
+                        proptest::prop_assert!(d.clearance_of(c) >= b);
                     }
                 }
-                None => proptest::prop_assert!(a.search(&g, s, t).is_none()),
+                None => {
+                    proptest::prop_assert!(!joined(&g, &from.cells, &to.cells));
+                    proptest::prop_assert_eq!(found, Err(SearchError::NoPath));
+                }
             }
         }
     }
@@ -561,7 +840,7 @@ mod tests {
         };
         assert!(least(&roadmap.cells) > least(&shortest.cells) + 1.0);
         // Straightened, it keeps that clearance and gets far fewer points.
-        let straight = simplify(&v.diagram, &roadmap.cells, Ends::bare(s, t));
+        let straight = simplify(&v.diagram, &roadmap.cells);
         assert!(
             straight.len() < roadmap.cells.len() / 3,
             "{}",
@@ -604,9 +883,6 @@ mod tests {
         let g = Grid::new(5, 5, vec![false; 25]);
         let d = Diagram::new(&g);
         assert!(d.is_empty());
-        assert_eq!(
-            simplify(&d, &[], Ends::bare((0, 0), (0, 0))),
-            Vec::<Cell>::new()
-        );
+        assert_eq!(simplify(&d, &[]), Vec::<Cell>::new());
     }
 }

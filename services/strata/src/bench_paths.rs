@@ -55,8 +55,18 @@ struct Figures {
     mean_clearance_m: f64,
     /// The least of those clearances, metres.
     min_clearance_m: f64,
+    /// The query whose path has that least clearance: its index, start and goal (x, y metres).
+    least_at: Option<Query>,
     /// Why the others failed: start occupied, goal occupied, no path, other.
     failures: [usize; 4],
+}
+
+/// One start/goal pair, by its index among the run's queries.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+struct Query {
+    index: usize,
+    start: (f64, f64),
+    goal: (f64, f64),
 }
 
 /// Runs `strata bench paths`.
@@ -169,6 +179,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             mean_length_m: f64::NAN,
             mean_clearance_m: f64::NAN,
             min_clearance_m: f64::NAN,
+            least_at: None,
             failures,
         });
         lengths.push(found);
@@ -181,9 +192,21 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     for ((f, l), c) in all.iter_mut().zip(&lengths).zip(&clearances) {
         let sum: f64 = common.iter().filter_map(|&i| l[i]).sum();
         f.mean_length_m = sum / common.len().max(1) as f64;
-        let c: Vec<f64> = common.iter().filter_map(|&i| c[i]).collect();
-        f.mean_clearance_m = c.iter().sum::<f64>() / c.len().max(1) as f64;
-        f.min_clearance_m = c.iter().copied().fold(f64::INFINITY, f64::min);
+        let c: Vec<(usize, f64)> = common
+            .iter()
+            .filter_map(|&i| c[i].map(|c| (i, c)))
+            .collect();
+        f.mean_clearance_m = c.iter().map(|&(_, c)| c).sum::<f64>() / c.len().max(1) as f64;
+        let least = c.iter().copied().min_by(|a, b| a.1.total_cmp(&b.1));
+        f.min_clearance_m = least.map_or(f64::INFINITY, |(_, c)| c);
+        f.least_at = least.map(|(i, _)| {
+            let (start, goal) = pairs[i];
+            Query {
+                index: i,
+                start: (start.x_m, start.y_m),
+                goal: (goal.x_m, goal.y_m),
+            }
+        });
     }
     if options.json {
         for f in &all {
@@ -225,37 +248,88 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
 }
 
 /// The least distance from a footprint of `radius_m` to `world`'s static obstacles along the
-/// polyline `points` (every 1 cm), leaving out 0.5 m at each end; `None` for a path too short to
-/// have a middle.
+/// polyline `points`, leaving out 0.5 m at each end: measured every centimetre of arc length
+/// from 0.5 m on and at 0.5 m before the end, so that where the measure starts and ends does
+/// not depend on where the path's corners fall. `None` for a path too short to have a middle.
 fn clearance(
     world: &strata_core::world::World,
     points: &[strata_interfaces::msg::Point2D],
     radius_m: f64,
 ) -> Option<f64> {
-    let total: f64 = points
+    const END_M: f64 = 0.5;
+    const STEP_M: f64 = 0.01;
+    let lengths: Vec<f64> = points
         .windows(2)
         .map(|w| (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m))
-        .sum();
-    let (from, to) = (0.5, total - 0.5);
-    let mut least = None::<f64>;
-    let mut along = 0.0;
-    for w in points.windows(2) {
-        let len = (w[1].x_m - w[0].x_m).hypot(w[1].y_m - w[0].y_m);
-        let n = (len / 0.01).ceil().max(1.0) as usize;
-        for k in 0..n {
-            let s = along + len * k as f64 / n as f64;
-            if s < from || s > to {
-                continue;
-            }
-            let t = k as f64 / n as f64;
-            let p = strata_interfaces::msg::Point2D {
-                x_m: w[0].x_m + (w[1].x_m - w[0].x_m) * t,
-                y_m: w[0].y_m + (w[1].y_m - w[0].y_m) * t,
-            };
-            let d = world.static_distance(p) - radius_m;
-            least = Some(least.map_or(d, |l| l.min(d)));
-        }
-        along += len;
+        .collect();
+    let total: f64 = lengths.iter().sum();
+    let (from, to) = (END_M, total - END_M);
+    if to.is_nan() || to < from {
+        return None;
     }
-    least
+    let n = ((to - from) / STEP_M).ceil() as usize;
+    let mut least = f64::INFINITY;
+    // The segment the next arc length falls in, and the arc length at its start.
+    let (mut segment, mut start) = (0, 0.0);
+    for k in 0..=n {
+        let s = (from + k as f64 * STEP_M).min(to);
+        while segment + 1 < lengths.len() && start + lengths[segment] < s {
+            start += lengths[segment];
+            segment += 1;
+        }
+        let (a, b) = (points[segment], points[segment + 1]);
+        let t = if lengths[segment] > 0.0 {
+            ((s - start) / lengths[segment]).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        let p = strata_interfaces::msg::Point2D {
+            x_m: a.x_m + (b.x_m - a.x_m) * t,
+            y_m: a.y_m + (b.y_m - a.y_m) * t,
+        };
+        least = least.min(world.static_distance(p) - radius_m);
+    }
+    Some(least)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use strata_core::world::{Circle, World};
+    use strata_interfaces::msg::Point2D;
+
+    fn point(x_m: f64, y_m: f64) -> Point2D {
+        Point2D { x_m, y_m }
+    }
+
+    #[test]
+    fn the_clearance_leaves_out_half_a_metre_at_each_end_wherever_the_corners_are() {
+        // A pillar of 0.5 m radius at the origin; a path straight away from it, from its edge
+        // out to 3 m. The footprint (0.25 m) is 0.5 − 0.25 = 0.25 m clear 0.5 m from the start.
+        let mut world = World::open_space();
+        world.circles.push(Circle {
+            x_m: 0.0,
+            y_m: 0.0,
+            radius_m: 0.5,
+        });
+        let one = clearance(&world, &[point(0.5, 0.0), point(3.0, 0.0)], 0.25).unwrap();
+        assert!((one - 0.25).abs() < 1e-9, "{one}");
+        // The same line with its corner just short of 0.5 m, and one just past it: the same.
+        for corner in [0.995, 1.004, 1.3] {
+            let bent = [point(0.5, 0.0), point(corner, 0.0), point(3.0, 0.0)];
+            let c = clearance(&world, &bent, 0.25).unwrap();
+            assert!(
+                (c - one).abs() < 1e-9,
+                "corner at {corner}: {c} against {one}"
+            );
+        }
+        // Towards the pillar at the end: the least is 0.5 m before it.
+        let back = clearance(&world, &[point(3.0, 0.0), point(0.5, 0.0)], 0.25).unwrap();
+        assert!((back - 0.25).abs() < 1e-9, "{back}");
+        // Too short to have a middle.
+        assert_eq!(
+            clearance(&world, &[point(0.5, 0.0), point(1.4, 0.0)], 0.25),
+            None
+        );
+    }
 }
