@@ -284,42 +284,32 @@ impl Voronoi {
 /// is joined to one `to` reaches by a path of free cells (8-connected, no corner cutting) with
 /// every cell at `b` or more ([`Diagram::clearance_of`]), those two and the cells beside a
 /// diagonal step included — so a search on [`Diagram::narrower_than`]`(b)` joins them. A
-/// bottleneck ("maximin") flood from `to`'s cells in Dijkstra's order, widest first, until
-/// every cell of `from` is settled. `None` when no two are joined.
+/// bottleneck ("maximin") flood from `to`'s cells in Dijkstra's order, widest first, until a
+/// cell of `from` is settled. `None` when no two are joined.
 pub fn widest(d: &Diagram, grid: &Grid, from: &Reach, to: &Reach) -> Option<f64> {
     let (w, h) = (grid.width(), grid.height());
     let index = |(x, y): Cell| y * w + x;
-    let mut best = vec![f64::NEG_INFINITY; w * h];
     let mut wanted = vec![false; w * h];
-    let mut left = 0;
-    for &c in &from.cells {
-        if !wanted[index(c)] {
-            wanted[index(c)] = true;
-            left += 1;
-        }
+    for &c in from.cells.iter().filter(|&&c| grid.passable(c)) {
+        wanted[index(c)] = true;
     }
+    let mut best = vec![f64::NEG_INFINITY; w * h];
     let mut heap = BinaryHeap::new();
-    for &c in &to.cells {
+    for &c in to.cells.iter().filter(|&&c| grid.passable(c)) {
         let b = d.clearance_of(c);
         if b > best[index(c)] {
             best[index(c)] = b;
             heap.push((b.to_bits(), c));
         }
     }
-    let mut widest = None::<f64>;
     while let Some((bits, here)) = heap.pop() {
         let b = f64::from_bits(bits);
         if b < best[index(here)] {
             continue;
         }
+        // Settled in decreasing order: the first of `from`'s is the widest.
         if wanted[index(here)] {
-            // Settled in decreasing order: the first is the widest.
-            widest.get_or_insert(b);
-            wanted[index(here)] = false;
-            left -= 1;
-            if left == 0 {
-                break;
-            }
+            return Some(b);
         }
         for step in grid.steps(here) {
             let n = step.to;
@@ -335,7 +325,7 @@ pub fn widest(d: &Diagram, grid: &Grid, from: &Reach, to: &Reach) -> Option<f64>
             }
         }
     }
-    widest
+    None
 }
 
 /// The route of the most clearance from `from`'s end to `to`'s (cells, the ends included):
@@ -805,7 +795,7 @@ mod tests {
                             to.cells.contains(&cells[cells.len() - 2]) || d.clearance_of(t) >= b
                         );
                     }
-                    for &c in &cells[1..cells.len() - 1] {
+                    for &c in cells.iter().skip(1).take(cells.len().saturating_sub(2)) {
                         proptest::prop_assert!(d.clearance_of(c) >= b);
                     }
                 }

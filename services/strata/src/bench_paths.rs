@@ -223,12 +223,12 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             options.radius_m
         );
         println!(
-            "{:<17} {:>6} {:>10} {:>10} {:>10} {:>11} {:>10}  failures (start, goal occupied, no path, other)",
-            "planner", "found", "p50 µs", "p99 µs", "length m", "clearance m", "least m"
+            "{:<17} {:>6} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8}  failures (start, goal occupied, no path, other)",
+            "planner", "found", "p50 µs", "p99 µs", "length m", "clearance m", "least m", "at query"
         );
         for f in &all {
             println!(
-                "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2} {:>11.3} {:>10.3}  {:?}",
+                "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2} {:>11.3} {:>10.3} {:>8}  {:?}",
                 f.planner,
                 f.found,
                 f.p50_us,
@@ -236,11 +236,14 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 f.mean_length_m,
                 f.mean_clearance_m,
                 f.min_clearance_m,
+                f.least_at
+                    .as_ref()
+                    .map_or_else(|| "-".to_string(), |q| q.index.to_string()),
                 f.failures
             );
         }
         println!(
-            "(lengths and clearances: over the {} pairs every planner solved; clearance leaves out 0.5 m at each end)",
+            "(lengths and clearances: over the {} pairs every planner solved; clearance leaves out 0.5 m at each end; `--json` gives each least's start and goal)",
             common.len()
         );
     }
