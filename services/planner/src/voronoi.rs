@@ -9,9 +9,13 @@
 //!   from its own site than both `2√2` cells and its own clearance, so that the neighbouring
 //!   sites of one straight wall do not count. Of the two cells across a ridge, the one no nearer
 //!   an obstacle is marked, so the diagram is about one cell thick.
-//! - [`Voronoi`] turns it into per-cell costs for the cost-aware A*: free on the diagram, dear
-//!   off it, so that a path goes to the diagram, along it, and leaves it for the goal; where the
-//!   diagram breaks (at a passage as narrow as a cell or two), the path bridges the gap.
+//! - [`Voronoi`] turns it into per-cell costs: free on the diagram, dear off it, so that a path
+//!   goes to the diagram, along it, and leaves it for the goal; where the diagram breaks (at a
+//!   passage as narrow as a cell or two), the path bridges the gap.
+//! - [`route`] leaves the start and reaches the goal by straight segments to cells within a
+//!   footprint's width of them ([`Reach`]) and between them takes the cheapest way by those
+//!   costs along the widest way there is ([`widest`]: cells narrower than its bottleneck are
+//!   closed).
 //! - [`simplify`] straightens the cell path only where a segment keeps the clearance of the
 //!   cells it replaces, so the path's clearance survives.
 
@@ -332,10 +336,12 @@ pub fn widest(d: &Diagram, grid: &Grid, from: &Reach, to: &Reach) -> Option<f64>
 /// a straight segment from the start to a cell it reaches, the cheapest way (by `costs`, one
 /// per cell, the A* cost `length × (1 + cost)` of entering a cell) on the grid narrowed to the
 /// widest way's bottleneck ([`widest`]) to a cell the goal reaches, straightened where it keeps
-/// its clearance ([`simplify`]), and a straight segment to the goal. Of the reached cells the
-/// widest way leaves from, the one with the cheapest way on (the segment costed like cells
-/// along it) is taken: a start by a wall is left straight towards the open side the route goes
-/// on from, not along the wall. At most `max_expansions` cells are settled in the search.
+/// its clearance ([`simplify`]), and a straight segment to the goal. Of the reached cells on
+/// the narrowed grid, the pair (one the start reaches, one the goal reaches) falling least
+/// short of [`EXIT_MARGIN`] above the bottleneck together is taken, then the cheapest way (the
+/// segments costed like the cells along them): where an end is tight, the route leaves it for
+/// the clearest place in reach (a corner along its bisector), not along the wall; in the open
+/// the cheapest way on decides. At most `max_expansions` cells are settled in the search.
 pub fn route(
     d: &Diagram,
     grid: &Grid,
@@ -349,8 +355,6 @@ pub fn route(
     let (w, h) = (grid.width(), grid.height());
     let index = |(x, y): Cell| y * w + x;
     let cost = |c: Cell| costs.get(index(c)).copied().unwrap_or(0.0);
-    // Cheapest from each cell to the goal, backwards from the cells the goal reaches (each
-    // starting at its segment's cost); `next` is the way on.
     // How much less clear than `b + EXIT_MARGIN` a cell the route leaves from or arrives at
     // is: the less (the two ends' together), the better, before the cost.
     let short = |c: Cell| (b + EXIT_MARGIN - d.clearance_of(c)).max(0.0);
