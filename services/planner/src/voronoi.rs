@@ -236,7 +236,10 @@ impl Reach {
                         continue;
                     }
                     let c = (x as usize, y as usize);
-                    if grid.passable(c) && line_of_sight(grid, end, c) && hop_keeps(d, end, c) {
+                    if grid.passable(c)
+                        && line_of_sight(grid, end, c)
+                        && keeps(d, end, c, d.clearance_of(end).min(d.clearance_of(c)))
+                    {
                         cells.push(c);
                     }
                 }
@@ -408,20 +411,16 @@ pub fn route(
             }
         }
     }
-    let key = |x: Cell| {
-        let (a, k) = g[index(x)];
-        (a + short(x), hop_cost(costs, w, from.end, x) + k)
-    };
-    let exit = from
+    // Each candidate's (shortfall, cost) once; the first of the least.
+    let (_, exit) = from
         .cells
         .iter()
-        .copied()
-        .filter(|&c| g[index(c)].1.is_finite())
-        .min_by(|&a, &c| {
-            key(a)
-                .partial_cmp(&key(c))
-                .unwrap_or(std::cmp::Ordering::Equal)
+        .filter(|&&c| g[index(c)].1.is_finite())
+        .map(|&c| {
+            let (a, k) = g[index(c)];
+            ((a + short(c), hop_cost(costs, w, from.end, c) + k), c)
         })
+        .min_by(|a, b| a.0.partial_cmp(&b.0).unwrap_or(std::cmp::Ordering::Equal))
         .ok_or(SearchError::NoPath)?;
     let mut way = vec![exit];
     let mut i = index(exit);
@@ -463,19 +462,6 @@ fn hop_cost(costs: &[f64], width: usize, a: Cell, b: Cell) -> f64 {
         })
         .sum();
     length * (1.0 + sum / n as f64)
-}
-
-/// Whether no point of the segment between the centres of `a` and `b` is nearer an obstacle
-/// ([`Diagram::clearance_at`]) than both of them are.
-fn hop_keeps(d: &Diagram, a: Cell, b: Cell) -> bool {
-    let floor = d.clearance_of(a).min(d.clearance_of(b));
-    let (x0, y0) = (a.0 as f64 + 0.5, a.1 as f64 + 0.5);
-    let (dx, dy) = (b.0 as f64 - a.0 as f64, b.1 as f64 - a.1 as f64);
-    let steps = (dx.abs().max(dy.abs()) * 4.0).ceil().max(1.0) as usize;
-    (0..=steps).all(|k| {
-        let t = k as f64 / steps as f64;
-        d.clearance_at(x0 + dx * t, y0 + dy * t) >= floor - KEEP_TOLERANCE
-    })
 }
 
 /// Whether the segment between the centres of `a` and `b` keeps, at each point, at least

@@ -15,6 +15,7 @@ use strata_runtime::clock::wait_until;
 use strata_supervisor::record::{MissionSummary, Outcome};
 
 use crate::crowd::{self, CrowdWorld, Mix};
+use crate::temp::TempDir;
 
 /// Options of `strata bench crowd`.
 #[derive(Debug, Clone, clap::Args)]
@@ -167,8 +168,8 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         }
         (None, true) => PathBuf::from("."),
         (None, false) => {
-            temp = TempDir::new()?;
-            temp.0.clone()
+            temp = TempDir::new("crowd")?;
+            temp.path().to_path_buf()
         }
     };
     let end = options
@@ -498,23 +499,6 @@ fn print_report(r: &Report) {
             opt(t.mean_path_efficiency, 2),
             t.replans
         );
-    }
-}
-
-/// A folder removed on drop.
-struct TempDir(PathBuf);
-
-impl TempDir {
-    fn new() -> anyhow::Result<Self> {
-        let dir = std::env::temp_dir().join(format!("strata-crowd-{}", std::process::id()));
-        std::fs::create_dir_all(&dir)?;
-        Ok(Self(dir))
-    }
-}
-
-impl Drop for TempDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
     }
 }
 

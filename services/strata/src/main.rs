@@ -24,6 +24,7 @@ mod plot;
 mod progress;
 mod record;
 mod services;
+mod temp;
 mod tools;
 mod up;
 

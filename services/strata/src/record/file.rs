@@ -526,27 +526,11 @@ pub fn recover(input: &Path, output: &Path) -> anyhow::Result<(u64, Option<Strin
 mod tests {
     use super::*;
 
-    /// A test's own folder, removed when the test ends, passed or not.
-    struct Temp(PathBuf);
+    use crate::temp::TempDir;
 
-    impl Temp {
-        fn new(name: &str) -> Self {
-            let dir =
-                std::env::temp_dir().join(format!("strata-mcap-{}-{name}", std::process::id()));
-            std::fs::create_dir_all(&dir).unwrap();
-            Self(dir)
-        }
-
-        /// `run.mcap` in it.
-        fn run(&self) -> PathBuf {
-            self.0.join("run.mcap")
-        }
-    }
-
-    impl Drop for Temp {
-        fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
-        }
+    /// `run.mcap` in a test's own folder (removed when `dir` is dropped, passed or not).
+    fn run(dir: &TempDir) -> PathBuf {
+        dir.path().join("run.mcap")
     }
 
     fn write_sample(path: &Path, compression: Compression, n: u64) {
@@ -592,8 +576,8 @@ mod tests {
     #[test]
     fn a_recording_reads_back_whole_with_the_mcap_crate_and_its_summary() {
         for compression in [Compression::Zstd, Compression::Lz4, Compression::None] {
-            let dir = Temp::new(&format!("{compression:?}"));
-            let path = dir.run();
+            let dir = TempDir::new(&format!("mcap-{compression:?}")).unwrap();
+            let path = run(&dir);
             write_sample(&path, compression, 200);
             let bytes = std::fs::read(&path).unwrap();
             // The independent reader's summary and indexes.
@@ -632,8 +616,8 @@ mod tests {
 
     #[test]
     fn a_cut_off_recording_reads_to_its_last_chunk_and_recovers_into_a_whole_file() {
-        let dir = Temp::new("cut");
-        let path = dir.run();
+        let dir = TempDir::new("mcap-cut").unwrap();
+        let path = run(&dir);
         write_sample(&path, Compression::Zstd, 200);
         let bytes = std::fs::read(&path).unwrap();
         // Killed mid-run: no summary, and the last chunk half written.
@@ -671,8 +655,8 @@ mod tests {
 
     #[test]
     fn what_is_not_mcap_is_refused_by_name() {
-        let dir = Temp::new("bad");
-        let path = dir.run();
+        let dir = TempDir::new("mcap-bad").unwrap();
+        let path = run(&dir);
         std::fs::write(&path, b"not an mcap file at all").unwrap();
         let e = info(&path).unwrap_err().to_string();
         assert!(e.contains("not an MCAP file"), "{e}");
