@@ -999,9 +999,9 @@ mod tests {
     }
 
     #[test]
-    fn the_shipped_moving_ai_maps_load() {
-        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/movingai");
-        for name in ["arena2.map", "random512-10-0.map"] {
+    fn the_generated_maps_in_the_moving_ai_format_load() {
+        let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/../data/maps");
+        for name in ["maze512-8-0.map", "streets512-0.map"] {
             let w = load(&Path::new(dir).join(name)).unwrap();
             let g = w.grid.unwrap();
             assert!(g.width > 0 && g.blocked.iter().any(|b| !b));

@@ -5,10 +5,7 @@ use std::path::PathBuf;
 use crate::harness::*;
 
 fn optiodom() -> PathBuf {
-    PathBuf::from(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/../../data/odometry/optiodom"
-    ))
+    reference_data("odometry/optiodom")
 }
 
 /// (dataset folder, b_cal_m, Dr_cal_m, Dl_cal_m) from umbmark_answers.csv.
@@ -29,7 +26,8 @@ fn answers() -> Vec<(String, f64, f64, f64)> {
 }
 
 #[test]
-fn recorded_runs_reproduce_the_published_calibration() {
+#[ignore = "needs STRATA_REFERENCE_DATA"]
+fn reference_recorded_runs_reproduce_the_published_calibration() {
     let answers = answers();
     assert_eq!(answers.len(), 2);
     for (id, b, dr, dl) in answers {

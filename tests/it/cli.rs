@@ -477,9 +477,9 @@ fn bench_paths_times_every_planner_on_a_world() {
         assert!(v["found"].as_u64().unwrap() > 0, "{v}");
         assert!(v["mean_length_m"].as_f64().unwrap() > 1.0, "{v}");
     }
-    // A grid world (Moving AI, 1 m cells) has no shapes: no visibility graph (the four grid
-    // planners).
-    let map = repo_root().join("data/movingai/arena2.map");
+    // A grid world (Moving AI's format, 1 m cells) has no shapes: no visibility graph (the four
+    // grid planners).
+    let map = generated_map("rooms512-32-0.map");
     let out = strata(
         &[
             "bench",

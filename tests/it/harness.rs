@@ -25,6 +25,29 @@ pub fn serial() -> MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|e| e.into_inner())
 }
 
+/// `$STRATA_REFERENCE_DATA/<sub>`: the outside data a reference check reads (Moving AI's maps,
+/// the OptiOdom runs, Carmen logs; README, "Reference data"). Such tests are `#[ignore]`d, so a
+/// run that asks for them and has no data is a failure that says what is missing, not a skip.
+pub fn reference_data(sub: &str) -> PathBuf {
+    let root = std::env::var_os("STRATA_REFERENCE_DATA").unwrap_or_else(|| {
+        panic!("STRATA_REFERENCE_DATA is not set: point it at the reference data folder (README, \"Reference data\")")
+    });
+    let dir = PathBuf::from(root).join(sub);
+    assert!(
+        dir.is_dir(),
+        "STRATA_REFERENCE_DATA has no {sub}/ folder: {} is missing",
+        dir.display()
+    );
+    dir
+}
+
+/// The repository's own generated maps (`data/maps`, Moving AI's format).
+pub fn generated_map(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../data/maps")
+        .join(name)
+}
+
 /// A fresh name for prefixes and folders.
 pub fn unique(tag: &str) -> String {
     format!(

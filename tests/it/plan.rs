@@ -1,18 +1,12 @@
 //! `strata plan` and `strata bench planner` on the Moving AI benchmarks.
 
-use std::path::PathBuf;
+use std::path::Path;
 
 use crate::harness::*;
 
-fn data(name: &str) -> PathBuf {
-    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/movingai")).join(name)
-}
-
-#[test]
-fn plan_matches_every_arena2_optimum_and_prints_json_lines() {
-    // 910 searches: CPU-heavy, so under the same lock as the deployments.
-    let _serial = serial();
-    let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
+/// `strata plan --json` on one map and its scenarios: every row's computed length matches its
+/// optimum; returns the number of rows.
+fn plan_matches_every_optimum(map: &Path, scen: &Path) -> usize {
     let rows = strata_json_lines(&[
         "plan",
         "--map",
@@ -21,22 +15,45 @@ fn plan_matches_every_arena2_optimum_and_prints_json_lines() {
         scen.to_str().unwrap(),
         "--json",
     ]);
-    assert!(rows.len() > 900);
     for (i, r) in rows.iter().enumerate() {
         assert_eq!(r["index"], i);
         let (e, l) = (
             r["expected"].as_f64().unwrap(),
             r["length"].as_f64().unwrap(),
         );
-        assert!((e - l).abs() <= 1e-4, "{r}");
+        assert!((e - l).abs() <= 1e-4, "{}: {r}", map.display());
         assert!(r["micros"].is_number(), "each query reports its time: {r}");
     }
+    rows.len()
+}
+
+/// All 2,690 problems of Moving AI's two published maps, against their published optima.
+#[test]
+#[ignore = "needs STRATA_REFERENCE_DATA"]
+fn reference_plan_matches_every_published_optimum_of_arena2_and_random512() {
+    // 2,690 searches: CPU-heavy, so under the same lock as the deployments.
+    let _serial = serial();
+    let dir = reference_data("movingai");
+    for (name, problems) in [("arena2.map", 910), ("random512-10-0.map", 1780)] {
+        let map = dir.join(name);
+        let scen = dir.join(format!("{name}.scen"));
+        assert_eq!(plan_matches_every_optimum(&map, &scen), problems, "{name}");
+    }
+}
+
+#[test]
+fn plan_matches_every_optimum_of_a_generated_map_and_prints_json_lines() {
+    let _serial = serial();
+    let map = generated_map("rooms512-32-0.map");
+    let scen = generated_map("rooms512-32-0.map.scen");
+    assert_eq!(plan_matches_every_optimum(&map, &scen), 100);
 }
 
 #[test]
 fn plan_fails_when_a_length_differs() {
     let dir = TempDir::new(&unique("scen"));
-    let text = std::fs::read_to_string(data("arena2.map.scen")).unwrap();
+    let map = generated_map("rooms512-32-0.map");
+    let text = std::fs::read_to_string(generated_map("rooms512-32-0.map.scen")).unwrap();
     // Claim a shorter optimum for the last scenario.
     let mut lines: Vec<String> = text.lines().map(String::from).collect();
     let last = lines.pop().unwrap();
@@ -49,7 +66,7 @@ fn plan_fails_when_a_length_differs() {
         &[
             "plan",
             "--map",
-            data("arena2.map").to_str().unwrap(),
+            map.to_str().unwrap(),
             "--scen",
             bad.to_str().unwrap(),
         ],
@@ -68,7 +85,7 @@ fn plan_fails_when_a_length_differs() {
         &[
             "plan",
             "--map",
-            data("arena2.map").to_str().unwrap(),
+            map.to_str().unwrap(),
             "--scen",
             other.to_str().unwrap(),
         ],
@@ -82,7 +99,10 @@ fn plan_fails_when_a_length_differs() {
 #[test]
 fn bench_planner_compares_jps_with_and_without_landmarks_and_a_star_with_the_pathfinding_crate() {
     let _serial = serial();
-    let (map, scen) = (data("arena2.map"), data("arena2.map.scen"));
+    let (map, scen) = (
+        generated_map("rooms512-32-0.map"),
+        generated_map("rooms512-32-0.map.scen"),
+    );
     let rows = strata_json_lines(&[
         "bench",
         "planner",
@@ -99,16 +119,16 @@ fn bench_planner_compares_jps_with_and_without_landmarks_and_a_star_with_the_pat
     assert_eq!(rows[3]["impl"], "pathfinding");
     assert_eq!(rows[1]["landmarks"], 4);
     assert!(rows[1]["prepare_ms"].as_f64().unwrap() > 0.0);
-    // arena2 is 281 x 209 cells: 8 bytes per cell per landmark.
+    // 512 x 512 cells: 8 bytes per cell per landmark.
     let mib = rows[1]["table_mib"].as_f64().unwrap();
     assert!(
-        (mib - (281.0 * 209.0 * 32.0) / 1048576.0).abs() < 0.01,
+        (mib - (512.0 * 512.0 * 32.0) / 1048576.0).abs() < 0.01,
         "{mib}"
     );
     for r in &rows {
-        assert_eq!(r["map"], "arena2.map");
-        assert_eq!(r["family"], "game");
-        assert!(r["queries"].as_u64().unwrap() > 900);
+        assert_eq!(r["map"], "rooms512-32-0.map");
+        assert_eq!(r["family"], "rooms");
+        assert_eq!(r["queries"], 100);
         assert!(r["p50_us"].as_f64().unwrap() <= r["p99_us"].as_f64().unwrap());
     }
     let too_many = strata(

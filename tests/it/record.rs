@@ -181,36 +181,6 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
         );
     }
 
-    // Python's `mcap` package, an independent reader (`.ci/run` installs it and names it).
-    if let Ok(python) = std::env::var("STRATA_MCAP_PYTHON") {
-        let out = Command::new(python)
-            .args(["-c", PYTHON_READER])
-            .arg(&file)
-            .output()
-            .expect("run Python");
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let read: Value = serde_json::from_slice(&out.stdout).expect("the reader's JSON");
-        assert_eq!(read["messages"], recorded["messages"], "{read}");
-        for c in recorded["channels"].as_array().unwrap() {
-            assert_eq!(
-                read["counts"][c["topic"].as_str().unwrap()],
-                c["messages"],
-                "{read}"
-            );
-        }
-        assert!(read["attachments"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .any(|a| a == "manifest.toml"));
-    } else {
-        eprintln!("STRATA_MCAP_PYTHON unset: the Python reader's check is left to .ci/run");
-    }
-
     // The Foxglove view decodes against the schemas the file carries.
     let bytes = std::fs::read(&file).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a summary");
@@ -331,6 +301,52 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
         .filter(|e| e.file_name().to_string_lossy().contains(".replay-"))
         .collect();
     assert!(leftovers.is_empty(), "{leftovers:?}");
+}
+
+/// Python's `mcap` package, an independent reader (`.ci/run` installs it in a venv and names its
+/// interpreter in `STRATA_MCAP_PYTHON`), reads a recording of the default mission as
+/// `strata record info` does: the same messages per channel and the manifest attached.
+#[test]
+#[ignore = "needs STRATA_MCAP_PYTHON, a Python with the mcap package"]
+fn python_mcap_reads_a_recording_as_strata_does() {
+    let python = std::env::var("STRATA_MCAP_PYTHON")
+        .expect("STRATA_MCAP_PYTHON names a Python interpreter with the `mcap` package");
+    let _serial = serial();
+    let dir = TempDir::new(&unique("recpy"));
+    let manifest = recorded_example(&dir);
+    let mut child = start_mission_at(&dir, &manifest, &unique("rpy"), &[], "3");
+    let status = wait_exit(&mut child, Duration::from_secs(300));
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the recorded mission: {status:?}\n{}",
+        log_of(&dir)
+    );
+    let file = dir.0.join("run.mcap");
+    let recorded = info(&file);
+    let out = Command::new(python)
+        .args(["-c", PYTHON_READER])
+        .arg(&file)
+        .output()
+        .expect("run Python");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let read: Value = serde_json::from_slice(&out.stdout).expect("the reader's JSON");
+    assert_eq!(read["messages"], recorded["messages"], "{read}");
+    for c in recorded["channels"].as_array().unwrap() {
+        assert_eq!(
+            read["counts"][c["topic"].as_str().unwrap()],
+            c["messages"],
+            "{read}"
+        );
+    }
+    assert!(read["attachments"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|a| a == "manifest.toml"));
 }
 
 #[test]

@@ -758,24 +758,21 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
     bridge_survived_and_stops(d);
 }
 
-/// `strata bench isolation` in network namespaces it makes (root only: without root the test
-/// says so and passes, unless `STRATA_REQUIRE_NETNS=1`, set by `.ci/run`). The robot's loops
+/// `strata bench isolation` in network namespaces it makes (root with iproute2, as `.ci/run`
+/// has; ignored elsewhere, and a failure, not a skip, when asked for without them). The robot's loops
 /// run on in every state — no bridge, a viewer, a stopped viewer, a cut link — and once the link
 /// is back the viewer has the robot online within 2 s.
 #[test]
+#[ignore = "needs root and iproute2 (network namespaces)"]
 fn the_loops_run_on_whatever_the_viewer_does_and_the_viewer_is_live_within_2_s_of_the_link() {
     let _serial = serial();
     // SAFETY: plain syscall.
     let root = unsafe { libc::geteuid() } == 0;
     let have_ip = Command::new("ip").arg("-V").output().is_ok();
-    if !(root && have_ip) {
-        assert!(
-            std::env::var("STRATA_REQUIRE_NETNS").is_err(),
-            "STRATA_REQUIRE_NETNS is set but this is not root with iproute2"
-        );
-        eprintln!("isolation test: needs root and `ip` for network namespaces; not run");
-        return;
-    }
+    assert!(
+        root && have_ip,
+        "network namespaces need root (root: {root}) and iproute2's `ip` (found: {have_ip})"
+    );
     let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/robot.toml");
     let port = (port() + 95).to_string();
     let v = strata_json(&[

@@ -1,8 +1,8 @@
 //! `strata view` end to end: a deployment with a bridge, a viewer connected to it, and a
 //! client of the Foxglove WebSocket protocol standing in for the Foxglove app (subscribe to
-//! every channel, check every message against its channel's schema, publish a goal). Then the
-//! page in a real headless Chromium (`tests/browser/page.py`), and a viewer killed and started
-//! again mid-mission.
+//! every channel, check every message against its channel's schema, publish a goal), and a viewer
+//! killed and started again mid-mission. The page in a real headless Chromium
+//! (`tests/browser/page.py`) is a test of its own, ignored where Chromium is not installed.
 
 use std::collections::HashMap;
 use std::io::{BufRead, BufReader};
@@ -309,18 +309,15 @@ fn stop_viewer(mut viewer: Viewer) {
     assert!(status.success(), "viewer exit: {status}");
 }
 
-/// The page, in Debian's headless Chromium driven by Selenium: `Some(report)`, or `None` when
-/// Chromium is not installed (then `STRATA_REQUIRE_BROWSER=1`, set by `.ci/run`, fails).
-fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Option<Value> {
-    let have = std::path::Path::new("/usr/bin/chromedriver").exists()
-        && std::path::Path::new("/usr/bin/chromium").exists();
-    if !have {
+/// The page, in Debian's headless Chromium driven by Selenium (`tests/browser/page.py`): its
+/// JSON report. Chromium, its driver and Selenium must be there (`.ci/run` installs them); the
+/// test that calls this is ignored without them.
+fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Value {
+    for tool in ["/usr/bin/chromium", "/usr/bin/chromedriver"] {
         assert!(
-            std::env::var("STRATA_REQUIRE_BROWSER").is_err(),
-            "STRATA_REQUIRE_BROWSER is set but /usr/bin/chromium or chromedriver is missing"
+            std::path::Path::new(tool).exists(),
+            "{tool} is missing: install Debian's chromium, chromium-driver and python3-selenium"
         );
-        eprintln!("view test: no Chromium here; the page check did not run");
-        return None;
     }
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/browser/page.py");
     // Chromium's temporary files go into a folder of the test's own, removed afterwards (the
@@ -341,25 +338,60 @@ fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Option<
         String::from_utf8_lossy(&out.stdout),
         String::from_utf8_lossy(&out.stderr)
     );
-    Some(serde_json::from_slice(&out.stdout).expect("the browser check prints JSON"))
+    serde_json::from_slice(&out.stdout).expect("the browser check prints JSON")
 }
 
-#[test]
-fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
-    let _serial = serial();
-    let port = port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+/// The arena deployment taking remote goals and e-stops, with a bridge on `endpoint`.
+fn arena_with_commands(endpoint: &str, tag: &str) -> Deployment {
     let text = arena_taking_commands(
-        &endpoint,
+        endpoint,
         "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
          command_rate_hz = 50.0",
     );
-    let prefix = unique("view");
+    let prefix = unique(tag);
     let dir = TempDir::new(&prefix);
     let manifest = dir.0.join("arena.toml");
     std::fs::write(&manifest, text).unwrap();
-    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "2"]);
+    let d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "2"]);
     d.wait_running(UP);
+    d
+}
+
+/// The page in a real browser: drawn, a goal sent by clicking and carried out; the e-stop
+/// buttons engage and release it. A screenshot is saved.
+#[test]
+#[ignore = "needs Debian's chromium, chromium-driver and python3-selenium"]
+fn the_page_in_headless_chromium_sends_a_goal_and_engages_and_releases_the_estop() {
+    let _serial = serial();
+    let port = port() + 50;
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut d = arena_with_commands(&endpoint, "page");
+    let (viewer, ready) = start_viewer(&endpoint, &d.dir.0.join("view.log"));
+    let mut client = FoxgloveClient::connect(ready["foxglove"].as_str().unwrap());
+    let map = client.wait(UP, |l| l.contains_key("/arena1/map").then_some(()));
+    assert!(
+        map.is_some(),
+        "the map reaches the viewer; log:\n{}",
+        d.log()
+    );
+    let shot = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("strata-view.png");
+    let report = browser(ready["http"].as_str().unwrap(), (1.0, 3.0), &shot);
+    assert_eq!(report["goal_reply"]["outcome"], "accepted", "{report}");
+    assert_eq!(report["goal_state"], "succeeded", "{report}");
+    assert_eq!(report["estop_after_engage"], true, "{report}");
+    assert_eq!(report["estop_after_release"], false, "{report}");
+    assert!(shot.exists());
+    assert!(d.stop().success());
+    d.assert_clean();
+    stop_viewer(viewer);
+}
+
+#[test]
+fn the_viewer_serves_foxglove_and_carries_goals_and_estops_back() {
+    let _serial = serial();
+    let port = port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let mut d = arena_with_commands(&endpoint, "view");
 
     let viewer_log = d.dir.0.join("view.log");
     let (viewer, ready) = start_viewer(&endpoint, &viewer_log);
@@ -510,17 +542,6 @@ fn the_viewer_serves_foxglove_and_a_page_and_carries_goals_and_estops_back() {
         text.contains("succeeded").then_some(text)
     });
     assert!(label.is_some(), "{:?}", client.latest.get("/arena1/goals"));
-
-    // The page in a real browser: drawn, a goal sent by clicking, carried out; the e-stop
-    // buttons engage and release it. A screenshot is saved.
-    let shot = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("strata-view.png");
-    if let Some(report) = browser(ready["http"].as_str().unwrap(), (1.0, 3.0), &shot) {
-        assert_eq!(report["goal_reply"]["outcome"], "accepted", "{report}");
-        assert_eq!(report["goal_state"], "succeeded", "{report}");
-        assert_eq!(report["estop_after_engage"], true, "{report}");
-        assert_eq!(report["estop_after_release"], false, "{report}");
-        assert!(shot.exists());
-    }
 
     // E-stop and release through client publish.
     let stop = client.command(

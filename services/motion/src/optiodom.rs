@@ -1,4 +1,5 @@
-//! Reads a recorded UMBmark test in the OptiOdom format (`data/odometry/optiodom`).
+//! Reads a recorded UMBmark test in the OptiOdom format (the public OptiOdom data set; Strata's
+//! reference sets are read from `$STRATA_REFERENCE_DATA/odometry/optiodom`, never committed).
 //!
 //! A folder `<id>/` holds `<id>_metadata.csv` (gear ratio, encoder resolution, nominal wheelbase
 //! and diameters, number of runs — first half clockwise — and the square's side) and

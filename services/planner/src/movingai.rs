@@ -123,7 +123,7 @@ mod tests {
     use crate::astar::AStar;
 
     fn data(name: &str) -> PathBuf {
-        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/movingai")).join(name)
+        PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../../data/maps")).join(name)
     }
 
     #[track_caller]
@@ -147,14 +147,17 @@ mod tests {
         n
     }
 
+    // Strata's own generated maps, whose optima come from the `pathfinding` crate's Dijkstra
+    // (Moving AI's published maps are outside data: the process tests check those through
+    // STRATA_REFERENCE_DATA).
     #[test]
-    fn every_arena2_problem_has_the_published_optimum() {
-        assert!(check_benchmark("arena2.map", 1) > 100);
+    fn every_problem_of_the_generated_rooms_map_has_its_optimum() {
+        assert_eq!(check_benchmark("rooms512-32-0.map", 1), 100);
     }
 
     #[test]
-    fn a_sample_of_random512_problems_has_the_published_optimum() {
-        assert!(check_benchmark("random512-10-0.map", 37) > 20);
+    fn a_sample_of_the_generated_maze_problems_has_its_optimum() {
+        assert!(check_benchmark("maze512-8-0.map", 7) >= 14);
     }
 
     #[test]

@@ -23,6 +23,7 @@ mod plan;
 mod plot;
 mod progress;
 mod record;
+mod reference;
 mod services;
 mod temp;
 mod tools;

@@ -143,9 +143,11 @@ pub struct BenchOptions {
     /// Its `.scen` file (default: the map's name with `.scen` added).
     #[arg(long)]
     pub scen: Option<PathBuf>,
-    /// Where the maps are when `--map` is not given.
-    #[arg(long, default_value = "data/movingai")]
-    pub dir: PathBuf,
+    /// Folders of maps to run when `--map` is not given (repeatable). Default: Strata's own
+    /// generated maps in `data/maps`, and Moving AI's published maps in
+    /// `$STRATA_REFERENCE_DATA/movingai` when that variable is set.
+    #[arg(long)]
+    pub dir: Vec<PathBuf>,
     /// Landmarks for the jump point search's differential heuristic (the `jps_landmarks`
     /// row, computed once per map and timed apart); 0 leaves the row out.
     #[arg(long, default_value_t = 4)]
@@ -183,15 +185,33 @@ fn bench_maps(options: &BenchOptions) -> anyhow::Result<Vec<(PathBuf, PathBuf)>>
     if options.scen.is_some() {
         bail!("--scen needs --map");
     }
-    let entries = std::fs::read_dir(&options.dir)
-        .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", options.dir.display()))?;
-    let mut maps: Vec<PathBuf> = entries
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|x| x == "map"))
-        .collect();
-    maps.sort();
-    if maps.is_empty() {
-        bail!("{} holds no .map files", options.dir.display());
+    let dirs = if options.dir.is_empty() {
+        let mut dirs = vec![PathBuf::from("data/maps")];
+        match crate::reference::dir("movingai") {
+            Some(d) => dirs.push(d),
+            None => eprintln!(
+                "note: {} is not set: Moving AI's published maps (arena2, random512-10-0) are left \
+                 out (README, \"Reference data\", says where to get them)",
+                crate::reference::VAR
+            ),
+        }
+        dirs
+    } else {
+        options.dir.clone()
+    };
+    let mut maps = Vec::new();
+    for dir in &dirs {
+        let entries = std::fs::read_dir(dir)
+            .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", dir.display()))?;
+        let mut here: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "map"))
+            .collect();
+        if here.is_empty() {
+            bail!("{} holds no .map files", dir.display());
+        }
+        here.sort();
+        maps.extend(here);
     }
     Ok(maps.into_iter().map(with_scen).collect())
 }
