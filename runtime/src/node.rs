@@ -253,6 +253,13 @@ impl Node {
         })
     }
 
+    /// How many publishers `topic` has now (a dead process's port counts until it is cleaned
+    /// up): tools and tests check a topic's ownership with it.
+    pub fn publisher_count<T: Message>(&self, topic: Topic<T>) -> Result<usize, PortError> {
+        let service = self.pubsub_service(&topic)?;
+        Ok(service.dynamic_config().number_of_publishers())
+    }
+
     /// Opens a subscriber on `topic`.
     pub fn subscriber<T: Message>(&self, topic: Topic<T>) -> Result<Subscriber<T>, PortError> {
         let service = self.pubsub_service(&topic)?;

@@ -13,6 +13,7 @@ const WIRING: &[&str] = &[
     "services/behaviors/src/service.rs",
     "services/bridge/src/service.rs",
     "services/executive/src/service.rs",
+    "services/localization/src/service.rs",
     "services/motion/src/service.rs",
     "services/planner/src/service.rs",
     "services/sim/src/lib.rs",
@@ -60,6 +61,7 @@ fn algorithm_modules_use_no_runtime_clock_logger_or_files() {
         "services/behaviors/src",
         "services/bridge/src",
         "services/executive/src",
+        "services/localization/src",
         "services/motion/src",
         "services/planner/src",
         "services/sim/src",
@@ -110,6 +112,7 @@ fn no_service_depends_on_another_and_core_knows_no_runtime() {
         "behaviors",
         "bridge",
         "executive",
+        "localization",
         "motion",
         "planner",
         "sim",
@@ -129,4 +132,38 @@ fn no_service_depends_on_another_and_core_knows_no_runtime() {
     for dep in ["strata-runtime", "iceoryx2", "zenoh", "tracing"] {
         assert!(!core.contains(dep), "core depends on {dep}");
     }
+}
+
+/// Navigation never reads the simulator's ground truth: not the tiers that estimate, plan,
+/// decide and drive, nor the supervisor's navigation rules (only its record, which judges the
+/// mission, and tools do).
+#[test]
+fn navigation_never_reads_ground_truth() {
+    let root = root();
+    let mut files = Vec::new();
+    for dir in [
+        "services/localization/src",
+        "services/planner/src",
+        "services/behaviors/src",
+        "services/executive/src",
+        "services/motion/src",
+        "services/bridge/src",
+    ] {
+        rust_files(&root.join(dir), &mut files);
+    }
+    for f in ["navsup.rs", "replan.rs", "deployment.rs", "policy.rs"] {
+        files.push(root.join("services/supervisor/src").join(f));
+    }
+    let mut offences = Vec::new();
+    for file in &files {
+        for (n, line) in code_lines(file) {
+            for word in ["GROUND_TRUTH", "GroundTruth", "ground_truth"] {
+                if line.contains(word) {
+                    offences.push(format!("{}:{n}: {}", file.display(), line.trim()));
+                }
+            }
+        }
+    }
+    assert!(files.len() > 30, "found the sources: {}", files.len());
+    assert!(offences.is_empty(), "{}", offences.join("\n"));
 }

@@ -7,6 +7,7 @@ mod cli;
 mod crowd;
 mod harness;
 mod hopper;
+mod localization;
 mod navigation;
 mod plan;
 mod record;

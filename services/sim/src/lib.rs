@@ -74,6 +74,19 @@ impl Default for Errors {
     }
 }
 
+/// Where the `pose` topic comes from in a simulated deployment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PoseSource {
+    /// The simulator publishes the ground truth plus white noise (`localization`): an oracle
+    /// no real robot has, for tests of the other tiers.
+    #[default]
+    Oracle,
+    /// The simulator publishes no pose, as a robot's drivers do not: a `localization`
+    /// process estimates it from `odom` and `scan`.
+    None,
+}
+
 /// `[process.config]` of a sim process.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -108,7 +121,10 @@ pub struct Config {
     pub errors: Errors,
     /// Laser.
     pub laser: LaserConfig,
-    /// Localization stand-in.
+    /// Whether the simulator publishes the oracle pose (`"oracle"`) or none (`"none"`: a
+    /// `localization` process does).
+    pub pose_source: PoseSource,
+    /// The oracle pose's noise and rate (`pose_source = "oracle"`).
     pub localization: Localization,
     /// Car-like plant parameters.
     pub car: CarParams,
@@ -139,6 +155,7 @@ impl Default for Config {
             encoder_noise_ticks: 0.5,
             errors: Errors::default(),
             laser: LaserConfig::default(),
+            pose_source: PoseSource::Oracle,
             localization: Localization::default(),
             car: CarParams::default(),
             hopper: hopper::HopperConfig::default(),
@@ -226,7 +243,8 @@ pub fn actual_geometry(robot: &RobotDescription, e: &Errors) -> DiffDriveGeometr
 struct Publishers {
     wheel_state: Publisher<WheelState>,
     scan: Publisher<LaserScan>,
-    pose: Publisher<PoseEstimate>,
+    /// The oracle pose; `None` with `pose_source = "none"`.
+    pose: Option<Publisher<PoseEstimate>>,
     ground_truth: Publisher<GroundTruth>,
     bumper: Publisher<Bumper>,
     /// A sensor fault `strata chaos` injected, while it lasts.
@@ -307,7 +325,9 @@ impl Sink for Publishers {
                 _ => {}
             }
         }
-        let _ = self.pose.publish(msg);
+        if let Some(p) = &self.pose {
+            let _ = p.publish(msg);
+        }
     }
     fn ground_truth(&mut self, msg: GroundTruth) {
         let _ = self.ground_truth.publish(msg);
@@ -361,7 +381,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut out = Publishers {
         wheel_state: node.publisher(WHEEL_STATE)?,
         scan: node.publisher(SCAN)?,
-        pose: node.publisher(POSE)?,
+        pose: match config.pose_source {
+            PoseSource::Oracle => Some(node.publisher(POSE)?),
+            PoseSource::None => None,
+        },
         ground_truth: node.publisher(GROUND_TRUTH)?,
         bumper: node.publisher(BUMPER)?,
         fault: None,

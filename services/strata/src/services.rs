@@ -51,6 +51,23 @@ pub const SERVICES: &[ServiceEntry] = &[
         },
     },
     ServiceEntry {
+        name: "localization",
+        summary: "localization: Monte Carlo localization on odom and scan against the static map, pose out",
+        check: |spec, _| {
+            let config = strata_localization::service::check_config(spec)?;
+            static_map(spec, Some(&config.map), config.resolution_m, "resolution_m").map(|_| ())
+        },
+        run: |ctx| {
+            let config = strata_localization::service::check_config(&ctx.process)?;
+            let world = static_world(&ctx.process, Some(&config.map))?;
+            let map = raster(&ctx.process, world.as_ref(), config.resolution_m, "resolution_m")?
+                .ok_or_else(|| {
+                    anyhow::anyhow!("the localization's map is open space: nothing to localize on")
+                })?;
+            strata_localization::service::run(ctx, config, map)
+        },
+    },
+    ServiceEntry {
         name: "behaviors",
         summary:
             "behaviors: path following (DWA, VFH+, potential field, Bug2; the car: Qu, Wang & Plaisted), goal reaching, blockage, tracker",
@@ -215,7 +232,34 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
     }
     // The supervisor's own settings beyond what the manifest's schema checks.
     strata_supervisor::replan::ReplanConfig::from_manifest(manifest)?;
+    check_pose_publishers(manifest)?;
     check_margins(manifest)
+}
+
+/// `pose` has one publisher: a simulator's oracle or a localization process, never both.
+fn check_pose_publishers(manifest: &Manifest) -> Result<(), FileError> {
+    let Some(localizer) = manifest
+        .processes
+        .iter()
+        .find(|p| p.service == "localization")
+    else {
+        return Ok(());
+    };
+    for p in manifest.processes.iter().filter(|p| p.service == "sim") {
+        let (config, _) = strata_sim::check_config(p)?;
+        if config.pose_source == strata_sim::PoseSource::Oracle
+            && config.plant != strata_sim::PlantKind::Hopper
+        {
+            return Err(p
+                .config_error(format!(
+                    "sim publishes the oracle pose but process `{}` localizes: set \
+                     pose_source = \"none\" (pose has one publisher)",
+                    localizer.name
+                ))
+                .at_key(format!("{}.pose_source", p.config_key)));
+        }
+    }
+    Ok(())
 }
 
 /// The planner's paths keep behaviors' safety margin wherever the map leaves room: its lethal
@@ -263,6 +307,7 @@ pub fn published_by(service: &str) -> Option<&'static [&'static str]> {
         ],
         "motion" => &["wheel_cmd", "odom", "car_drive", "estop_state"],
         "planner" => &["path", "map"],
+        "localization" => &["pose"],
         "behaviors" => &[
             "cmd_vel",
             "car_cmd",

@@ -20,6 +20,7 @@ pub mod hopper;
 pub mod navsup;
 pub mod notify;
 pub mod policy;
+pub mod pose_error;
 pub mod process;
 pub mod record;
 pub mod replan;

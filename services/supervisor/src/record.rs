@@ -8,10 +8,12 @@
 //! gets a summary covering every life.
 
 use serde::{Deserialize, Serialize};
-use strata_interfaces::catalogue::GROUND_TRUTH;
-use strata_interfaces::msg::{AbortReason, GroundTruth, MissionState};
+use strata_interfaces::catalogue::{GROUND_TRUTH, POSE};
+use strata_interfaces::check::Check;
+use strata_interfaces::msg::{AbortReason, GroundTruth, MissionState, PoseEstimate};
 use strata_runtime::{Node, Subscriber};
 
+use crate::pose_error::{PoseErrorSummary, PoseErrors};
 use crate::replan::Trigger;
 
 /// How a goal ended.
@@ -194,6 +196,11 @@ pub struct MissionSummary {
     /// (ground truth; null without walkers).
     #[serde(default)]
     pub min_walker_clearance_m: Option<f64>,
+    /// The error of the pose navigation used (`pose`, the localizer's or the simulator's
+    /// oracle) against the ground truth at each estimate's stamp, in this supervisor's life
+    /// (null before any estimate was compared).
+    #[serde(default)]
+    pub pose_error: Option<PoseErrorSummary>,
 }
 
 impl MissionSummary {
@@ -242,6 +249,9 @@ fn note(list: &mut Vec<&'static str>, name: &'static str) {
 /// The mission's record, across the lives of the supervisor.
 pub struct MissionRecord {
     truth: Subscriber<GroundTruth>,
+    /// The pose navigation used, judged against the ground truth.
+    poses: Subscriber<PoseEstimate>,
+    pose_errors: PoseErrors,
     last_truth: Option<GroundTruth>,
     /// Collisions counted by simulators that have since restarted (each counts from 0).
     collisions_of_past_sims: u32,
@@ -271,9 +281,12 @@ impl MissionRecord {
                 collisions: 0,
                 collisions_while_stopped: 0,
                 min_walker_clearance_m: None,
+                pose_error: None,
             });
         Ok(Self {
             truth: node.subscriber(GROUND_TRUTH)?,
+            poses: node.subscriber(POSE)?,
+            pose_errors: PoseErrors::default(),
             last_truth: None,
             collisions_of_past_sims: 0,
             stopped_collisions_of_past_sims: 0,
@@ -321,6 +334,12 @@ impl MissionRecord {
             }
             self.min_walker_clearance_m = self.min_walker_clearance_m.min(t.min_mover_clearance_m);
             self.last_truth = Some(t);
+            self.pose_errors.truth(t.header.stamp_ns, t.pose);
+        }
+        while let Ok(Some(p)) = self.poses.receive() {
+            if p.check().is_ok() {
+                self.pose_errors.estimate(p.header.stamp_ns, p.pose);
+            }
         }
     }
 
@@ -498,6 +517,7 @@ impl MissionRecord {
             collisions: self.collisions(),
             collisions_while_stopped: self.collisions_while_stopped(),
             min_walker_clearance_m: self.min_walker_clearance(),
+            pose_error: self.pose_errors.summary(),
         }
     }
 
@@ -547,6 +567,8 @@ impl MissionRecord {
             collisions: self.collisions(),
             collisions_while_stopped: self.collisions_while_stopped(),
             min_walker_clearance_m: self.min_walker_clearance(),
+            // Each life judges its own poses; the file keeps goals and collisions.
+            pose_error: None,
         };
         if self.recorded.as_ref() == Some(&now) {
             return;

@@ -1,0 +1,29 @@
+//! `strata-localization`: where the robot is, from its own odometry and laser against the
+//! static map — RoboX's Localization module. The methods, their sources and the worked numbers
+//! the tests check are in `docs/localization.md`.
+//!
+//! - [`field`]: the likelihood field's exact distance table, once per map;
+//! - [`motion`]: the sampled odometry motion model;
+//! - [`kld`]: KLD-sampling's bound on the particle count;
+//! - [`mcl`]: Monte Carlo localization (`Mcl`): predict, weigh, resample, recover, estimate;
+//! - [`localizer`]: the filter between odometry and map: the `map → odom` correction, scans
+//!   placed at their stamps, odometry resets, the status;
+//! - [`frames`]: `map → odom → base_link`, composed and inverted.
+//!
+//! - [`service`]: the localization process — `odom` and `scan` in, `pose` out.
+//!
+//! Everything but [`service::run`] is pure: maps, odometry, scans and a seeded generator in,
+//! estimates out.
+
+#![warn(missing_docs)]
+
+pub mod field;
+pub mod frames;
+pub mod kld;
+pub mod localizer;
+pub mod mcl;
+pub mod motion;
+pub mod service;
+
+#[cfg(test)]
+mod mcl_tests;

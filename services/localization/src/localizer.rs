@@ -1,0 +1,429 @@
+//! The localizer: the filter between the odometry and the map. It keeps the `map → odom`
+//! correction, composes it with every odometry sample into the map pose, updates the filter on
+//! scans (with the odometry interpolated to the scan's stamp), notices an odometry reset (a
+//! restarted motion control or driver counts from zero again) and says how sure it is.
+//!
+//! Pure: samples and stamps in, poses and status out.
+
+use std::collections::VecDeque;
+
+use rand::rngs::StdRng;
+use rand::SeedableRng;
+use strata_interfaces::msg::Pose2D;
+
+use crate::field::LikelihoodField;
+use crate::frames::{compose, correction, wrap};
+use crate::mcl::{Beams, Estimate, Mcl, MclConfig, ScanView};
+use crate::motion::OdometryDelta;
+
+/// How sure the localizer is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum State {
+    /// Not localized yet (started, or given a new initial pose).
+    Initializing,
+    /// The estimate is one tight cluster and the scans fit the map there.
+    Localized,
+    /// It was localized, but the scans fit worse or no update came for a while.
+    Degraded,
+    /// The scans no longer fit: the pose is not to be trusted.
+    Lost,
+}
+
+impl State {
+    /// The state's name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            State::Initializing => "initializing",
+            State::Localized => "localized",
+            State::Degraded => "degraded",
+            State::Lost => "lost",
+        }
+    }
+}
+
+/// When the localizer calls itself localized, degraded or lost.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StatusRules {
+    /// A beam fits the map when its endpoint lies this near a wall, metres.
+    pub match_distance_m: f64,
+    /// Localized needs at least this share of the beams fitting…
+    pub localized_match: f64,
+    /// …the best cluster holding this share of the weight…
+    pub localized_cluster: f64,
+    /// …and its position standard deviation (√((σx² + σy²)/2)) at most this, metres.
+    pub localized_sigma_m: f64,
+    /// Below this share of fitting beams for `lost_updates` updates in a row: lost.
+    pub lost_match: f64,
+    /// Consecutive poor updates before lost.
+    pub lost_updates: u32,
+    /// No filter update for this long: degraded, nanoseconds of deployment time.
+    pub stale_ns: u64,
+}
+
+impl Default for StatusRules {
+    fn default() -> Self {
+        Self {
+            match_distance_m: 0.1,
+            localized_match: 0.5,
+            localized_cluster: 0.6,
+            localized_sigma_m: 0.25,
+            lost_match: 0.25,
+            lost_updates: 3,
+            stale_ns: 2_000_000_000,
+        }
+    }
+}
+
+/// One odometry sample (`odom → base_link`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct OdomSample {
+    /// Its stamp, deployment nanoseconds.
+    pub stamp_ns: u64,
+    /// The publisher's sequence number.
+    pub seq: u64,
+    /// The pose in the odom frame.
+    pub pose: Pose2D,
+    /// Distance travelled since the odometry started, metres.
+    pub distance_m: f64,
+}
+
+/// What a scan did to the filter.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ScanOutcome {
+    /// No odometry yet, or no particles: nothing to do.
+    NotReady,
+    /// The robot moved too little since the last update (and the filter is settled).
+    Skipped,
+    /// The filter updated.
+    Updated {
+        /// Beams weighed.
+        beams: usize,
+        /// Whether it resampled.
+        resampled: bool,
+        /// Random particles injected.
+        injected: usize,
+    },
+}
+
+/// The localizer's status, for `localization_status` and reports.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Status {
+    /// The state.
+    pub state: State,
+    /// Particles held.
+    pub particles: usize,
+    /// Effective sample size.
+    pub n_eff: f64,
+    /// Share of the last update's beams that fit the map at the estimate.
+    pub match_score: f64,
+    /// Deployment time since the last filter update, seconds (∞ before the first).
+    pub correction_age_s: f64,
+    /// The `map → odom` correction.
+    pub correction: Pose2D,
+    /// Odometry resets noticed.
+    pub odom_resets: u64,
+    /// Odometry samples ignored as not finite.
+    pub bad_odometry: u64,
+    /// Scan beams ignored as not finite.
+    pub bad_ranges: u64,
+}
+
+/// Odometry kept for interpolating to scan stamps.
+const HISTORY: usize = 512;
+
+/// The localizer on one map.
+#[derive(Debug)]
+pub struct Localizer {
+    mcl: Mcl,
+    field: LikelihoodField,
+    rules: StatusRules,
+    rng: StdRng,
+    correction: Pose2D,
+    odom_ref: Option<Pose2D>,
+    history: VecDeque<OdomSample>,
+    last: Option<OdomSample>,
+    state: State,
+    estimate: Option<Estimate>,
+    match_score: f64,
+    poor_updates: u32,
+    last_update_ns: Option<u64>,
+    odom_resets: u64,
+    bad_odometry: u64,
+    bad_ranges: u64,
+}
+
+impl Localizer {
+    /// A localizer on `field` with no particles yet: give it [`Localizer::set_pose`] or
+    /// [`Localizer::start_global`].
+    pub fn new(
+        config: MclConfig,
+        field: LikelihoodField,
+        rules: StatusRules,
+        seed: u64,
+    ) -> Result<Self, String> {
+        Ok(Self {
+            mcl: Mcl::new(config)?,
+            field,
+            rules,
+            rng: StdRng::seed_from_u64(seed),
+            correction: Pose2D::default(),
+            odom_ref: None,
+            history: VecDeque::with_capacity(HISTORY),
+            last: None,
+            state: State::Initializing,
+            estimate: None,
+            match_score: 0.0,
+            poor_updates: 0,
+            last_update_ns: None,
+            odom_resets: 0,
+            bad_odometry: 0,
+            bad_ranges: 0,
+        })
+    }
+
+    /// The map's field.
+    pub fn field(&self) -> &LikelihoodField {
+        &self.field
+    }
+
+    /// Checks an initial pose: on the map and in a free cell; the error names the nearest
+    /// free cell.
+    pub fn check_pose(&self, pose: Pose2D) -> Result<(), String> {
+        if !(pose.x_m.is_finite() && pose.y_m.is_finite() && pose.theta_rad.is_finite()) {
+            return Err("the initial pose must hold finite numbers".into());
+        }
+        if self.field.is_free(pose.x_m, pose.y_m) {
+            return Ok(());
+        }
+        let (x, y) = self.field.nearest_free(pose.x_m, pose.y_m);
+        let (x0, y0, x1, y1) = self.field.bounds();
+        let where_ = if pose.x_m < x0 || pose.y_m < y0 || pose.x_m >= x1 || pose.y_m >= y1 {
+            "off the map"
+        } else {
+            "inside an obstacle"
+        };
+        Err(format!(
+            "the initial pose ({:.2}, {:.2}) is {where_}; the nearest free cell is at ({x:.2}, {y:.2})",
+            pose.x_m, pose.y_m
+        ))
+    }
+
+    /// Particles around `pose` (refused off the map or in an obstacle); the state starts again
+    /// at `initializing`.
+    pub fn set_pose(
+        &mut self,
+        pose: Pose2D,
+        sigma_xy_m: f64,
+        sigma_theta_rad: f64,
+    ) -> Result<(), String> {
+        self.check_pose(pose)?;
+        self.mcl
+            .init_pose(pose, sigma_xy_m, sigma_theta_rad, &mut self.rng);
+        self.restart(pose);
+        Ok(())
+    }
+
+    /// Particles over the whole free space (global localization).
+    pub fn start_global(&mut self) {
+        self.mcl.init_global(&self.field, &mut self.rng);
+        self.state = State::Initializing;
+        self.estimate = None;
+        self.odom_ref = self.last.map(|s| s.pose);
+        self.poor_updates = 0;
+    }
+
+    fn restart(&mut self, pose: Pose2D) {
+        self.state = State::Initializing;
+        self.poor_updates = 0;
+        self.estimate = self.mcl.estimate();
+        // The pose holds from now: the odometry so far maps onto it.
+        if let Some(s) = self.last {
+            self.correction = correction(pose, s.pose);
+            self.odom_ref = Some(s.pose);
+        } else {
+            self.correction = pose;
+        }
+    }
+
+    /// One odometry sample: the map pose it gives (`None` while the localizer has no estimate
+    /// or the sample is not finite).
+    pub fn odometry(&mut self, s: OdomSample) -> Option<Pose2D> {
+        let finite = s.pose.x_m.is_finite()
+            && s.pose.y_m.is_finite()
+            && s.pose.theta_rad.is_finite()
+            && s.distance_m.is_finite();
+        if !finite {
+            self.bad_odometry += 1;
+            return None;
+        }
+        if let Some(last) = self.last {
+            // A restarted odometry counts from zero again: a new sequence or a shorter
+            // distance. The map pose holds across it.
+            if s.seq < last.seq || s.distance_m + 1e-9 < last.distance_m {
+                self.odom_resets += 1;
+                if let Some(r) = self.odom_ref {
+                    let d = OdometryDelta::between(r, last.pose);
+                    self.mcl.predict(&d, &mut self.rng);
+                }
+                let map = compose(self.correction, last.pose);
+                self.correction = correction(map, s.pose);
+                self.odom_ref = Some(s.pose);
+                self.history.clear();
+            } else if s.stamp_ns < last.stamp_ns {
+                // Out of order: not kept for interpolation.
+                self.last = Some(last);
+                return self
+                    .has_estimate()
+                    .then(|| compose(self.correction, s.pose));
+            }
+        } else if self.odom_ref.is_none() {
+            self.odom_ref = Some(s.pose);
+            if self.estimate.is_some() {
+                // A pose set before any odometry came: the first sample maps onto it.
+                self.correction = correction(self.correction, s.pose);
+            }
+        }
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back(s);
+        self.last = Some(s);
+        self.has_estimate()
+            .then(|| compose(self.correction, s.pose))
+    }
+
+    fn has_estimate(&self) -> bool {
+        self.estimate.is_some()
+    }
+
+    /// The odometry pose at `stamp_ns`, interpolated between the samples around it.
+    pub fn odom_at(&self, stamp_ns: u64) -> Option<Pose2D> {
+        let h = &self.history;
+        let last = h.back()?;
+        if stamp_ns >= last.stamp_ns {
+            return Some(last.pose);
+        }
+        let i = h.partition_point(|s| s.stamp_ns <= stamp_ns);
+        if i == 0 {
+            return Some(h[0].pose);
+        }
+        let (a, b) = (h[i - 1], h[i]);
+        let span = (b.stamp_ns - a.stamp_ns) as f64;
+        let t = if span > 0.0 {
+            (stamp_ns - a.stamp_ns) as f64 / span
+        } else {
+            1.0
+        };
+        Some(Pose2D {
+            x_m: a.pose.x_m + t * (b.pose.x_m - a.pose.x_m),
+            y_m: a.pose.y_m + t * (b.pose.y_m - a.pose.y_m),
+            theta_rad: wrap(a.pose.theta_rad + t * wrap(b.pose.theta_rad - a.pose.theta_rad)),
+        })
+    }
+
+    /// The map pose at `stamp_ns` (a scan's), from the odometry then and the current correction.
+    pub fn pose_at(&self, stamp_ns: u64) -> Option<Pose2D> {
+        let o = self.odom_at(stamp_ns)?;
+        self.has_estimate().then(|| compose(self.correction, o))
+    }
+
+    /// One scan stamped `stamp_ns`: a filter update when the robot moved enough since the
+    /// last one, or always while initializing, degraded or lost (a standing robot must still
+    /// find itself).
+    pub fn scan(&mut self, stamp_ns: u64, scan: &ScanView<'_>) -> ScanOutcome {
+        let Some(odom) = self.odom_at(stamp_ns) else {
+            return ScanOutcome::NotReady;
+        };
+        if self.mcl.particles().is_empty() {
+            return ScanOutcome::NotReady;
+        }
+        let reference = self.odom_ref.unwrap_or(odom);
+        let delta = OdometryDelta::between(reference, odom);
+        let settled = self.state == State::Localized;
+        let recent = self
+            .last_update_ns
+            .is_some_and(|t| stamp_ns.saturating_sub(t) < self.rules.stale_ns);
+        if settled && !self.mcl.moved_enough(&delta) && recent {
+            return ScanOutcome::Skipped;
+        }
+        let beams = Beams::select(scan, self.mcl.config().laser_max_beams);
+        self.bad_ranges += beams.non_finite as u64;
+        self.mcl.predict(&delta, &mut self.rng);
+        self.odom_ref = Some(odom);
+        let report = self.mcl.update(&self.field, &beams, &mut self.rng);
+        self.last_update_ns = Some(stamp_ns);
+        let Some(estimate) = self.mcl.estimate() else {
+            return ScanOutcome::NotReady;
+        };
+        self.correction = correction(estimate.pose, odom);
+        self.estimate = Some(estimate);
+        self.match_score = self.match_share(&beams, estimate.pose);
+        self.assess(&estimate, beams.endpoints.is_empty());
+        ScanOutcome::Updated {
+            beams: report.beams,
+            resampled: report.resampled,
+            injected: report.injected,
+        }
+    }
+
+    fn match_share(&self, beams: &Beams, pose: Pose2D) -> f64 {
+        if beams.endpoints.is_empty() {
+            return 0.0;
+        }
+        let (s, c) = pose.theta_rad.sin_cos();
+        let fit = beams
+            .endpoints
+            .iter()
+            .filter(|&&(bx, by)| {
+                self.field
+                    .distance(pose.x_m + c * bx - s * by, pose.y_m + s * bx + c * by)
+                    <= self.rules.match_distance_m
+            })
+            .count();
+        fit as f64 / beams.endpoints.len() as f64
+    }
+
+    fn assess(&mut self, e: &Estimate, no_beams: bool) {
+        let r = &self.rules;
+        let sigma = (0.5 * (e.covariance[0] + e.covariance[4])).max(0.0).sqrt();
+        let good = !no_beams
+            && self.match_score >= r.localized_match
+            && e.cluster_weight >= r.localized_cluster
+            && sigma <= r.localized_sigma_m;
+        let poor = no_beams || self.match_score < r.lost_match;
+        self.poor_updates = if poor { self.poor_updates + 1 } else { 0 };
+        self.state = match (self.state, good) {
+            (_, true) => State::Localized,
+            (State::Initializing, false) => State::Initializing,
+            (_, false) if self.poor_updates >= r.lost_updates => State::Lost,
+            (State::Lost, false) => State::Lost,
+            (_, false) => State::Degraded,
+        };
+    }
+
+    /// The status at deployment time `now_ns` (a localized filter with no update for a while
+    /// reads as degraded).
+    pub fn status(&self, now_ns: u64) -> Status {
+        let age_ns = self.last_update_ns.map(|t| now_ns.saturating_sub(t));
+        let mut state = self.state;
+        if state == State::Localized && age_ns.is_some_and(|a| a > self.rules.stale_ns) {
+            state = State::Degraded;
+        }
+        Status {
+            state,
+            particles: self.mcl.particles().len(),
+            n_eff: self.mcl.n_eff(),
+            match_score: self.match_score,
+            correction_age_s: age_ns.map_or(f64::INFINITY, |a| a as f64 * 1e-9),
+            correction: self.correction,
+            odom_resets: self.odom_resets,
+            bad_odometry: self.bad_odometry,
+            bad_ranges: self.bad_ranges,
+        }
+    }
+
+    /// The filter's latest estimate.
+    pub fn estimate(&self) -> Option<&Estimate> {
+        self.estimate.as_ref()
+    }
+}

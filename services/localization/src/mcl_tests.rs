@@ -1,0 +1,387 @@
+//! The filter on small synthetic maps, with scans ray-cast on the same grid.
+
+use rand::SeedableRng;
+use strata_core::grid::OccupancyGrid;
+use strata_interfaces::msg::{Point2D, Pose2D};
+
+use crate::field::LikelihoodField;
+use crate::frames::wrap;
+use crate::mcl::{Beams, Mcl, MclConfig, ScanView};
+use crate::motion::{OdometryDelta, OdometryNoise};
+
+const RES: f64 = 0.05;
+
+/// A `w × h` metre room with walls one cell thick and the given blocked boxes
+/// `(x0, y0, x1, y1)`.
+fn room(w: f64, h: f64, boxes: &[(f64, f64, f64, f64)]) -> OccupancyGrid {
+    let (cw, ch) = ((w / RES).round() as usize, (h / RES).round() as usize);
+    let mut blocked = vec![false; cw * ch];
+    for r in 0..ch {
+        for c in 0..cw {
+            let (x, y) = ((c as f64 + 0.5) * RES, (r as f64 + 0.5) * RES);
+            let wall = c == 0 || r == 0 || c == cw - 1 || r == ch - 1;
+            let boxed = boxes
+                .iter()
+                .any(|&(x0, y0, x1, y1)| x >= x0 && x <= x1 && y >= y0 && y <= y1);
+            blocked[r * cw + c] = wall || boxed;
+        }
+    }
+    OccupancyGrid {
+        origin: Point2D { x_m: 0.0, y_m: 0.0 },
+        width: cw,
+        height: ch,
+        resolution_m: RES,
+        blocked,
+    }
+}
+
+/// 180 beams over 360° from `pose`, cast on `grid` in 1 cm steps, up to 8 m.
+fn cast(grid: &OccupancyGrid, pose: Pose2D) -> Vec<f32> {
+    (0..180)
+        .map(|i| {
+            let a =
+                pose.theta_rad - std::f64::consts::PI + i as f64 * (std::f64::consts::TAU / 180.0);
+            let mut r = 0.0;
+            while r < 8.0 {
+                r += 0.01;
+                if grid.blocked_at(pose.x_m + r * a.cos(), pose.y_m + r * a.sin()) {
+                    return r as f32;
+                }
+            }
+            8.0
+        })
+        .collect()
+}
+
+fn view(ranges: &[f32]) -> ScanView<'_> {
+    ScanView {
+        ranges_m: ranges,
+        angle_min_rad: -std::f64::consts::PI,
+        angle_increment_rad: std::f64::consts::TAU / 180.0,
+        range_min_m: 0.05,
+        range_max_m: 8.0,
+        mount: Pose2D::default(),
+    }
+}
+
+fn pose(x: f64, y: f64, t: f64) -> Pose2D {
+    Pose2D {
+        x_m: x,
+        y_m: y,
+        theta_rad: t,
+    }
+}
+
+fn error(a: Pose2D, b: Pose2D) -> (f64, f64) {
+    (
+        (a.x_m - b.x_m).hypot(a.y_m - b.y_m),
+        wrap(a.theta_rad - b.theta_rad).abs(),
+    )
+}
+
+const QUIET: OdometryNoise = OdometryNoise {
+    alpha1: 0.0,
+    alpha2: 0.0,
+    alpha3: 0.0,
+    alpha4: 0.0,
+};
+
+#[test]
+fn one_particle_with_noise_free_odometry_stays_one_particle_on_the_odometry() {
+    // docs/localization.md, case L1: the set is one point at (1, 1, 0); odometry (0, 0, 0) →
+    // (0.5, 0.5, π/2) moves it to (1.5, 1.5, π/2) exactly; a fixed count of one keeps it one.
+    let grid = room(4.0, 3.0, &[]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut mcl = Mcl::new(MclConfig {
+        fixed_particles: Some(1),
+        min_particles: 1,
+        max_particles: 1,
+        alpha1: 0.0,
+        alpha2: 0.0,
+        alpha3: 0.0,
+        alpha4: 0.0,
+        ..MclConfig::default()
+    })
+    .unwrap();
+    mcl.init_particles(&[pose(1.0, 1.0, 0.0)]);
+    let mut rng = rand::rngs::StdRng::seed_from_u64(3);
+    let d = OdometryDelta::between(
+        pose(0.0, 0.0, 0.0),
+        pose(0.5, 0.5, std::f64::consts::FRAC_PI_2),
+    );
+    mcl.predict(&d, &mut rng);
+    let ranges = cast(&grid, pose(1.5, 1.5, std::f64::consts::FRAC_PI_2));
+    let beams = Beams::select(&view(&ranges), 60);
+    let report = mcl.update(&field, &beams, &mut rng);
+    assert_eq!(report.particles, 1);
+    mcl.resample(&field, &mut rng);
+    let e = mcl.estimate().unwrap();
+    assert_eq!(e.particles, 1);
+    let (dp, dt) = error(e.pose, pose(1.5, 1.5, std::f64::consts::FRAC_PI_2));
+    assert!(dp < 1e-12 && dt < 1e-12, "{e:?}");
+    assert!(e.covariance.iter().all(|c| c.abs() < 1e-20));
+}
+
+#[test]
+fn beams_are_spread_evenly_and_bad_readings_counted() {
+    let mut r = vec![1.0_f32; 10];
+    r[0] = f32::NAN;
+    r[3] = f32::INFINITY;
+    r[9] = 8.0;
+    let beams = Beams::select(&view(&r), 4);
+    // Beams 0, 3, 6, 9: one NaN, one infinite, one at the maximum (a no-return), one used.
+    assert_eq!(
+        (beams.non_finite, beams.no_return, beams.endpoints.len()),
+        (2, 1, 1)
+    );
+    let all = Beams::select(&view(&r), 60);
+    assert_eq!(all.endpoints.len(), 7);
+}
+
+#[test]
+fn a_wrong_pose_is_less_likely_than_the_right_one() {
+    let grid = room(6.0, 4.0, &[(2.0, 2.5, 2.6, 4.0)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut mcl = Mcl::new(MclConfig::default()).unwrap();
+    let truth = pose(4.0, 1.5, 0.3);
+    let ranges = cast(&grid, truth);
+    let beams = Beams::select(&view(&ranges), 60);
+    let right = mcl.log_likelihood(&field, &beams, truth);
+    for wrong in [
+        pose(4.2, 1.5, 0.3),
+        pose(4.0, 1.5, 0.4),
+        pose(1.0, 1.0, 0.3),
+    ] {
+        assert!(mcl.log_likelihood(&field, &beams, wrong) < right - 1.0);
+    }
+}
+
+/// Drives the filter along `truth` (straight segments), its odometry from `odom_error` (a scale
+/// on translation and rotation), updating on every step; returns the last estimate's errors.
+fn track(
+    mcl: &mut Mcl,
+    grid: &OccupancyGrid,
+    field: &LikelihoodField,
+    truth: &[Pose2D],
+    odom_scale: f64,
+    rng: &mut rand::rngs::StdRng,
+) -> Vec<(f64, f64)> {
+    let mut errors = Vec::new();
+    let mut odom = truth[0];
+    for w in truth.windows(2) {
+        let d = OdometryDelta::between(w[0], w[1]);
+        let scaled = OdometryDelta {
+            rot1: d.rot1 * odom_scale,
+            trans: d.trans * odom_scale,
+            rot2: d.rot2 * odom_scale,
+        };
+        let next = QUIET.sample(odom, &scaled, rng);
+        mcl.predict(&OdometryDelta::between(odom, next), rng);
+        odom = next;
+        let ranges = cast(grid, w[1]);
+        let beams = Beams::select(&view(&ranges), 60);
+        mcl.update(field, &beams, rng);
+        let e = mcl.estimate().unwrap();
+        errors.push(error(e.pose, w[1]));
+    }
+    errors
+}
+
+fn straight(from: Pose2D, to: (f64, f64), steps: usize) -> Vec<Pose2D> {
+    let heading = (to.1 - from.y_m).atan2(to.0 - from.x_m);
+    (0..=steps)
+        .map(|i| {
+            let s = i as f64 / steps as f64;
+            pose(
+                from.x_m + s * (to.0 - from.x_m),
+                from.y_m + s * (to.1 - from.y_m),
+                heading,
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn it_converges_from_a_rough_initial_pose_and_tracks_biased_odometry() {
+    let grid = room(8.0, 5.0, &[(3.0, 3.5, 3.6, 5.0), (6.0, 0.0, 6.4, 1.2)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(11);
+    let mut mcl = Mcl::new(MclConfig {
+        update_min_d: 0.0,
+        update_min_a: 0.0,
+        ..MclConfig::default()
+    })
+    .unwrap();
+    let truth = straight(pose(1.0, 2.0, 0.0), (7.0, 2.5), 60);
+    // Initial guess 0.3 m and 0.15 rad off, with a spread that covers it.
+    mcl.init_pose(pose(1.25, 1.8, 0.15), 0.3, 0.2, &mut rng);
+    // Odometry reads 3 % long.
+    let errors = track(&mut mcl, &grid, &field, &truth, 1.03, &mut rng);
+    let tail = &errors[20..];
+    let rmse = (tail.iter().map(|e| e.0 * e.0).sum::<f64>() / tail.len() as f64).sqrt();
+    assert!(rmse < 0.05, "position RMSE {rmse}: {errors:?}");
+    assert!(tail.iter().all(|e| e.1 < 3f64.to_radians()), "{errors:?}");
+    // Converged, KLD-sampling lets the count fall towards its minimum.
+    let e = mcl.estimate().unwrap();
+    assert!(e.particles < 1500, "{e:?}");
+}
+
+#[test]
+fn a_symmetric_corridor_keeps_two_modes_until_a_feature_breaks_the_symmetry() {
+    // docs/localization.md, case L5: a 12 × 2 m corridor, the same turned by 180° about (6, 1)
+    // (an alcove at each end, on opposite walls), with a pillar only at the east end, beyond
+    // the laser's reach of the start. A robot at (3, 1) facing east and one at (9, 1) facing
+    // west see the same scans.
+    let symmetric = [(0.0, 1.6, 1.0, 2.0), (11.0, 0.0, 12.0, 0.4)];
+    let mut with_pillar = symmetric.to_vec();
+    with_pillar.push((10.5, 0.0, 10.8, 0.4));
+    let grid = room(12.0, 2.0, &with_pillar);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(5);
+    let mut mcl = Mcl::new(MclConfig {
+        update_min_d: 0.0,
+        update_min_a: 0.0,
+        min_particles: 1000,
+        max_particles: 4000,
+        // The test's ranges are exact to the centimetre: a likelihood as sharp as the
+        // simulator's laser (σ = 0.01 m) warrants.
+        sigma_hit: 0.05,
+        recovery_alpha_fast: 0.0,
+        recovery_alpha_slow: 0.0,
+        alpha1: 0.05,
+        alpha2: 0.05,
+        alpha3: 0.05,
+        alpha4: 0.05,
+        ..MclConfig::default()
+    })
+    .unwrap();
+    // Half the particles at each mirror pose.
+    let mut poses = Vec::new();
+    for i in 0..2000 {
+        let j = (i % 20) as f64 * 0.01 - 0.1;
+        poses.push(if i % 2 == 0 {
+            pose(3.0 + j, 1.0 - j, j)
+        } else {
+            pose(9.0 - j, 1.0 + j, std::f64::consts::PI + j)
+        });
+    }
+    mcl.init_particles(&poses);
+    let cast_short = |p: Pose2D| -> Vec<f32> {
+        // A laser of 2.5 m range: the pillar is out of sight from either start.
+        cast(&grid, p).into_iter().map(|r| r.min(2.5)).collect()
+    };
+    fn short_view(r: &[f32]) -> ScanView<'_> {
+        ScanView {
+            range_max_m: 2.5,
+            ..view(r)
+        }
+    }
+    let mut truth = pose(3.0, 1.0, 0.0);
+    // The true mode faces east, the turned one west.
+    let share = |mcl: &Mcl| -> (f64, f64) {
+        let (mut east, mut west) = (0.0, 0.0);
+        for p in mcl.particles() {
+            if p.pose.theta_rad.cos() > 0.0 {
+                east += p.weight;
+            } else {
+                west += p.weight;
+            }
+        }
+        (east, west)
+    };
+    // 2 m east: still symmetric; both modes keep weight.
+    for _ in 0..10 {
+        let next = pose(truth.x_m + 0.2, 1.0, 0.0);
+        mcl.predict(&OdometryDelta::between(truth, next), &mut rng);
+        truth = next;
+        let r = cast_short(truth);
+        mcl.update(&field, &Beams::select(&short_view(&r), 60), &mut rng);
+    }
+    let (a, b) = share(&mcl);
+    assert!(a > 0.2 && b > 0.2, "two modes while symmetric: {a} / {b}");
+    assert!(mcl.estimate().unwrap().clusters >= 2);
+    // Then on to x = 9.4, the pillar at x = 10.5 in view of the true mode from x = 8 on (the
+    // turned mode, at x = 2.6 facing west, sees plain corridor where the pillar's image would be).
+    for _ in 0..22 {
+        let next = pose(truth.x_m + 0.2, 1.0, 0.0);
+        mcl.predict(&OdometryDelta::between(truth, next), &mut rng);
+        truth = next;
+        let r = cast_short(truth);
+        mcl.update(&field, &Beams::select(&short_view(&r), 60), &mut rng);
+    }
+    let (a, b) = share(&mcl);
+    assert!(a > 0.95, "the feature decides it: {a} / {b}");
+    // Along a corridor the scans fix y and the heading well and x only near its features.
+    let (dp, dt) = error(mcl.estimate().unwrap().pose, truth);
+    assert!(dp < 0.25 && dt < 0.05, "{dp} m, {dt} rad");
+}
+
+#[test]
+fn global_localization_finds_the_robot_in_an_asymmetric_room() {
+    let grid = room(6.0, 4.0, &[(2.0, 2.5, 2.6, 4.0), (4.5, 0.0, 6.0, 0.8)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(21);
+    let mut mcl = Mcl::new(MclConfig {
+        update_min_d: 0.0,
+        update_min_a: 0.0,
+        max_particles: 5000,
+        ..MclConfig::default()
+    })
+    .unwrap();
+    mcl.init_global(&field, &mut rng);
+    let truth = straight(pose(1.0, 1.0, 0.0), (4.0, 1.6), 30);
+    let errors = track(&mut mcl, &grid, &field, &truth, 1.0, &mut rng);
+    let last = errors.last().unwrap();
+    assert!(last.0 < 0.2 && last.1 < 0.1, "{errors:?}");
+}
+
+#[test]
+fn a_kidnapped_robot_brings_random_particles_in() {
+    let grid = room(6.0, 4.0, &[(2.0, 2.5, 2.6, 4.0), (4.5, 0.0, 6.0, 0.8)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut rng = rand::rngs::StdRng::seed_from_u64(8);
+    let mut mcl = Mcl::new(MclConfig {
+        update_min_d: 0.0,
+        update_min_a: 0.0,
+        ..MclConfig::default()
+    })
+    .unwrap();
+    let here = pose(1.0, 1.0, 0.0);
+    mcl.init_pose(here, 0.05, 0.05, &mut rng);
+    let r = cast(&grid, here);
+    for _ in 0..20 {
+        mcl.update(&field, &Beams::select(&view(&r), 60), &mut rng);
+    }
+    // Carried to the other side of the room, turned: the scans no longer fit.
+    let there = pose(4.0, 2.0, 2.0);
+    let r = cast(&grid, there);
+    let mut injected = 0;
+    for _ in 0..40 {
+        injected += mcl
+            .update(&field, &Beams::select(&view(&r), 60), &mut rng)
+            .injected;
+    }
+    assert!(injected > 0);
+    let (dp, _) = error(mcl.estimate().unwrap().pose, there);
+    assert!(dp < 0.3, "relocalized: {dp}");
+}
+
+#[test]
+fn bad_parameters_are_named() {
+    let bad = |c: MclConfig| Mcl::new(c).unwrap_err();
+    assert!(bad(MclConfig {
+        min_particles: 0,
+        ..MclConfig::default()
+    })
+    .contains("min_particles"));
+    assert!(bad(MclConfig {
+        sigma_hit: f64::NAN,
+        ..MclConfig::default()
+    })
+    .contains("sigma_hit"));
+    assert!(bad(MclConfig {
+        alpha3: -1.0,
+        ..MclConfig::default()
+    })
+    .contains("alpha3"));
+}

@@ -1,0 +1,250 @@
+//! The localization process: `odom` and `scan` in, `pose` (`map → base_link`) out at the
+//! odometry's rate, on the static map the planner uses.
+//!
+//! [`Localizer`] (in `crate::localizer`) is the pure part; [`run`] wires it to iceoryx2.
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use serde::Deserialize;
+use strata_core::grid::OccupancyGrid;
+use strata_interfaces::catalogue::{ODOM, POSE, SCAN};
+use strata_interfaces::check::Check;
+use strata_interfaces::msg::{Pose2D, PoseEstimate};
+use strata_runtime::config::FileError;
+use strata_runtime::manifest::ProcessSpec;
+use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+
+use crate::field::LikelihoodField;
+use crate::localizer::{Localizer, OdomSample, ScanOutcome, State, StatusRules};
+use crate::mcl::{MclConfig, ScanView};
+
+/// The localization method.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Monte Carlo localization.
+    #[default]
+    Mcl,
+}
+
+/// Where the robot starts, as the manifest says it.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialPose {
+    /// x, metres.
+    pub x_m: f64,
+    /// y, metres.
+    pub y_m: f64,
+    /// Heading, radians.
+    #[serde(default)]
+    pub theta_rad: f64,
+    /// Standard deviation of x and y, metres.
+    #[serde(default = "default_sigma_xy")]
+    pub sigma_xy_m: f64,
+    /// Standard deviation of the heading, radians.
+    #[serde(default = "default_sigma_theta")]
+    pub sigma_theta_rad: f64,
+}
+
+fn default_sigma_xy() -> f64 {
+    0.1
+}
+
+fn default_sigma_theta() -> f64 {
+    0.1
+}
+
+fn default_resolution() -> f64 {
+    0.05
+}
+
+fn default_seed() -> u64 {
+    1
+}
+
+/// A localization process's configuration.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    /// The static map: any world or map file the planner reads (laser-marked obstacles are
+    /// not part of it).
+    pub map: PathBuf,
+    /// The map's cell size when a polygon world is rasterised, metres.
+    #[serde(default = "default_resolution")]
+    pub resolution_m: f64,
+    /// The method.
+    #[serde(default)]
+    pub method: Method,
+    /// Where the robot starts; without it, the particles spread over the free space (global
+    /// localization).
+    #[serde(default)]
+    pub initial_pose: Option<InitialPose>,
+    /// The filter's random seed.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+    /// Monte Carlo localization's parameters (Nav2 AMCL's names).
+    #[serde(default)]
+    pub mcl: MclConfig,
+}
+
+impl Config {
+    /// Checks the values (the map is checked when it is loaded).
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) {
+            return Err("resolution_m must be a positive number".into());
+        }
+        if let Some(p) = &self.initial_pose {
+            let finite = [p.x_m, p.y_m, p.theta_rad].iter().all(|v| v.is_finite());
+            let sigmas = [p.sigma_xy_m, p.sigma_theta_rad]
+                .iter()
+                .all(|v| v.is_finite() && *v >= 0.0);
+            if !(finite && sigmas) {
+                return Err("initial_pose must hold finite numbers and non-negative sigmas".into());
+            }
+        }
+        self.mcl.validate().map_err(|e| format!("mcl.{e}"))
+    }
+}
+
+/// Parses and validates a localization process's configuration.
+pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
+    spec.parse_checked(|c: &Config| c.validate())
+}
+
+/// The localizer for `config` on `map`, its initial pose set or its particles spread; the
+/// error names what is wrong with the map or the pose.
+pub fn localizer(config: &Config, map: &OccupancyGrid) -> Result<Localizer, String> {
+    let field = LikelihoodField::new(map, config.mcl.laser_likelihood_max_dist)
+        .map_err(|e| e.to_string())?;
+    let mut localizer = Localizer::new(config.mcl, field, StatusRules::default(), config.seed)?;
+    match config.initial_pose {
+        Some(p) => localizer.set_pose(
+            Pose2D {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                theta_rad: p.theta_rad,
+            },
+            p.sigma_xy_m,
+            p.sigma_theta_rad,
+        )?,
+        None => localizer.start_global(),
+    }
+    Ok(localizer)
+}
+
+/// Runs the localization process with its checked `config` on the static `map` until SIGTERM.
+pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::Result<()> {
+    let mount = ctx.robot().laser_mount;
+    let mount = Pose2D {
+        x_m: mount.x_m,
+        y_m: mount.y_m,
+        theta_rad: mount.theta_rad,
+    };
+    let mut localizer = localizer(&config, &map).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let node = ctx.node()?;
+    let pose_pub = node.publisher(POSE)?;
+    let odoms = node.subscriber(ODOM)?;
+    let scans = node.subscriber(SCAN)?;
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    let in_odom = exec.add_input(&odoms, None);
+    let in_scan = exec.add_input(&scans, None);
+    exec.tick_every(Duration::from_secs(1));
+    tracing::info!(
+        width = map.width,
+        height = map.height,
+        free_cells = localizer.field().free_cells(),
+        global = config.initial_pose.is_none(),
+        "localization ready"
+    );
+    let mut state = State::Initializing;
+    exec.run(|wake| {
+        match wake {
+            Wake::Data(id) if id == in_odom => {
+                let _ = odoms.for_each(|msg| {
+                    if let Err(e) = msg.check() {
+                        node.reject(ODOM.name, &e);
+                        return;
+                    }
+                    let sample = OdomSample {
+                        stamp_ns: msg.header.stamp_ns,
+                        seq: msg.header.seq,
+                        pose: msg.pose,
+                        distance_m: msg.distance_m,
+                    };
+                    if let Some(pose) = localizer.odometry(sample) {
+                        let (sxy, st) = sigmas(&localizer);
+                        let out = PoseEstimate {
+                            header: strata_interfaces::msg::Header {
+                                stamp_ns: msg.header.stamp_ns.max(1),
+                                seq: 0,
+                            },
+                            pose,
+                            sigma_xy_m: sxy,
+                            sigma_theta_rad: st,
+                        };
+                        if let Err(e) = pose_pub.publish(out) {
+                            tracing::warn!(error = %e, "pose not published");
+                        }
+                    }
+                });
+            }
+            Wake::Data(id) if id == in_scan => {
+                if let Some(scan) = scans.latest_checked(&node) {
+                    let Ok(ranges) = scan.ranges_m.as_slice() else {
+                        return Flow::Continue;
+                    };
+                    let view = ScanView {
+                        ranges_m: ranges,
+                        angle_min_rad: f64::from(scan.angle_min_rad),
+                        angle_increment_rad: f64::from(scan.angle_increment_rad),
+                        range_min_m: f64::from(scan.range_min_m),
+                        range_max_m: f64::from(scan.range_max_m),
+                        mount,
+                    };
+                    let outcome = localizer.scan(scan.header.stamp_ns, &view);
+                    let status = localizer.status(scan.header.stamp_ns);
+                    if status.state != state {
+                        tracing::info!(
+                            from = state.name(),
+                            to = status.state.name(),
+                            match_score = status.match_score,
+                            particles = status.particles,
+                            "localization state"
+                        );
+                        state = status.state;
+                    }
+                    if let ScanOutcome::Updated { injected, .. } = outcome {
+                        if injected > 0 {
+                            tracing::debug!(injected, "random particles injected");
+                        }
+                    }
+                }
+            }
+            Wake::Tick { now_ns } => {
+                let status = localizer.status(now_ns);
+                if status.state != state {
+                    tracing::info!(
+                        from = state.name(),
+                        to = status.state.name(),
+                        "localization state"
+                    );
+                    state = status.state;
+                }
+            }
+            _ => {}
+        }
+        Flow::Continue
+    })?;
+    Ok(())
+}
+
+/// The pose's standard deviations from the filter's covariance.
+fn sigmas(localizer: &Localizer) -> (f64, f64) {
+    localizer.estimate().map_or((0.0, 0.0), |e| {
+        (
+            (0.5 * (e.covariance[0] + e.covariance[4])).max(0.0).sqrt(),
+            e.covariance[8].max(0.0).sqrt(),
+        )
+    })
+}

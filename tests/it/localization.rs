@@ -1,0 +1,95 @@
+//! The localization tier in the loop: the default mission with a simulator that gives no pose,
+//! navigated on what the localizer makes of odometry and laser alone.
+
+use std::time::Duration;
+
+use strata_interfaces::catalogue::{HEALTH, POSE};
+use strata_interfaces::msg::SupervisedState;
+use strata_runtime::clock::wait_until;
+use strata_runtime::iox::IoxConfig;
+use strata_runtime::{Clock, Node};
+
+use crate::harness::*;
+
+/// The default deployment with `sim`'s pose off and a `localization` process on the same map,
+/// started where the simulator puts the robot.
+fn localized_robot(dir: &TempDir) -> std::path::PathBuf {
+    let text = deploy_manifest("robot");
+    let oracle = "localization = { sigma_xy_m = 0.01, sigma_theta_rad = 0.005, rate_hz = 20.0 }\n";
+    assert!(text.contains(oracle), "the default manifest's oracle pose");
+    let world = text
+        .lines()
+        .find_map(|l| l.strip_prefix("world = "))
+        .expect("the sim's world")
+        .to_string();
+    let localizer = format!(
+        "[[process]]\nname = \"localization\"\nservice = \"localization\"\n\
+         depends_on = [\"motion\"]\n[process.config]\nmap = {world}\n\
+         initial_pose = {{ x_m = 1.0, y_m = 1.0, theta_rad = 0.0 }}\n\
+         mcl = {{ sigma_hit = 0.05, alpha1 = 0.05, alpha2 = 0.05, alpha3 = 0.05, alpha4 = 0.05, \
+         update_min_d = 0.1, update_min_a = 0.1 }}\n\n"
+    );
+    let planner = text
+        .find("# The episodic planner")
+        .expect("the planner's section");
+    let text = format!(
+        "{}{localizer}{}",
+        &text[..planner].replace(oracle, "pose_source = \"none\"\n"),
+        &text[planner..]
+    );
+    let path = dir.0.join("robot.toml");
+    std::fs::write(&path, text).expect("write manifest");
+    path
+}
+
+#[test]
+fn the_default_mission_succeeds_on_the_localizers_pose_alone() {
+    let _serial = serial();
+    let dir = TempDir::new(&unique("loc"));
+    let manifest = localized_robot(&dir);
+    let prefix = unique("loc");
+    let mut child = start_mission_at(&dir, &manifest, &prefix, &[], "3");
+    // While the mission runs, `pose` has one publisher: the localizer (the simulator opens no
+    // pose port).
+    let node = Node::create(
+        &format!("it-loc-{}", std::process::id()),
+        &IoxConfig::for_prefix(&prefix).expect("prefix"),
+        Clock::start(1.0).expect("clock"),
+    )
+    .expect("node");
+    let health = node.subscriber(HEALTH).expect("health");
+    let running = wait_until(Duration::from_secs(60), || {
+        health.take_latest().ok().flatten().filter(|h| {
+            let procs = h.processes.as_slice().unwrap_or(&[]);
+            procs
+                .iter()
+                .any(|p| p.process.as_str() == Ok("localization"))
+                && procs
+                    .iter()
+                    .all(|p| p.state.get() == Ok(SupervisedState::Running))
+        })
+    });
+    assert!(running.is_some(), "deployment up; log:\n{}", log_of(&dir));
+    assert_eq!(node.publisher_count(POSE).expect("pose service"), 1);
+    drop(health);
+    drop(node);
+    let status = wait_exit(&mut child, Duration::from_secs(300));
+    let summary = summary_of(&dir);
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{summary}\n{}",
+        log_of(&dir)
+    );
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    // Judged against the ground truth at each estimate's stamp.
+    let e = &summary["pose_error"];
+    assert!(e["samples"].as_u64().unwrap() > 1000, "{e}");
+    let rmse = e["position_rmse_m"].as_f64().unwrap();
+    let max = e["position_max_m"].as_f64().unwrap();
+    let heading = e["heading_rmse_deg"].as_f64().unwrap();
+    assert!(rmse <= 0.06 && max <= 0.2 && heading <= 1.0, "{e}");
+    assert!(
+        strata_runtime::iox::shm_files(&prefix).is_empty(),
+        "{prefix} left shared memory"
+    );
+}
