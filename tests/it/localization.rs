@@ -93,3 +93,36 @@ fn the_default_mission_succeeds_on_the_localizers_pose_alone() {
         "{prefix} left shared memory"
     );
 }
+
+/// `strata check` refuses what would break localization before anything starts: an oracle pose
+/// beside a localizer, bad filter parameters, unknown keys. (An initial pose inside an obstacle
+/// is refused when the localizer loads its map: `localizer::tests`.)
+#[test]
+fn check_refuses_two_pose_publishers_and_bad_localizer_settings_by_name() {
+    let dir = TempDir::new(&unique("locbad"));
+    let good = std::fs::read_to_string(localized_robot(&dir)).unwrap();
+    let check = |text: &str| {
+        let path = dir.0.join("bad.toml");
+        std::fs::write(&path, text).unwrap();
+        let out = strata(&["check", path.to_str().unwrap()], None);
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).to_string(),
+        )
+    };
+    assert_eq!(check(&good).0, Some(0), "{}", check(&good).1);
+    let (code, err) = check(&good.replace("pose_source = \"none\"\n", ""));
+    assert_eq!(code, Some(1));
+    assert!(
+        err.contains("pose_source") && err.contains("pose has one publisher"),
+        "{err}"
+    );
+    let (code, err) = check(&good.replace("sigma_hit = 0.05", "sigma_hit = -1.0"));
+    assert_eq!(code, Some(1));
+    assert!(err.contains("mcl.sigma_hit"), "{err}");
+    // An unknown key in the filter's table.
+    let (code, err) =
+        check(&good.replace("update_min_a = 0.1 }", "update_min_a = 0.1, beams = 3 }"));
+    assert_eq!(code, Some(1));
+    assert!(err.contains("beams"), "{err}");
+}

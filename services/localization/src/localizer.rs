@@ -394,6 +394,8 @@ impl Localizer {
         self.poor_updates = if poor { self.poor_updates + 1 } else { 0 };
         self.state = match (self.state, good) {
             (_, true) => State::Localized,
+            // Nothing usable at all, whatever the state: lost.
+            (_, false) if no_beams && self.poor_updates >= r.lost_updates => State::Lost,
             (State::Initializing, false) => State::Initializing,
             (_, false) if self.poor_updates >= r.lost_updates => State::Lost,
             (State::Lost, false) => State::Lost,
@@ -425,5 +427,133 @@ impl Localizer {
     /// The filter's latest estimate.
     pub fn estimate(&self) -> Option<&Estimate> {
         self.estimate.as_ref()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use strata_core::grid::OccupancyGrid;
+    use strata_interfaces::msg::Point2D;
+
+    /// A 4 × 3 m room of 0.1 m cells, walls one cell thick, a 1 m block in its middle.
+    fn localizer() -> Localizer {
+        let (w, h) = (40, 30);
+        let blocked = (0..w * h)
+            .map(|i| {
+                let (c, r) = (i % w, i / w);
+                c == 0
+                    || r == 0
+                    || c == w - 1
+                    || r == h - 1
+                    || ((15..25).contains(&c) && (10..20).contains(&r))
+            })
+            .collect();
+        let grid = OccupancyGrid {
+            origin: Point2D { x_m: 0.0, y_m: 0.0 },
+            width: w,
+            height: h,
+            resolution_m: 0.1,
+            blocked,
+        };
+        let field = LikelihoodField::new(&grid, 2.0).unwrap();
+        Localizer::new(MclConfig::default(), field, StatusRules::default(), 1).unwrap()
+    }
+
+    fn pose(x: f64, y: f64, t: f64) -> Pose2D {
+        Pose2D {
+            x_m: x,
+            y_m: y,
+            theta_rad: t,
+        }
+    }
+
+    fn sample(stamp_s: f64, seq: u64, p: Pose2D, distance_m: f64) -> OdomSample {
+        OdomSample {
+            stamp_ns: (stamp_s * 1e9) as u64,
+            seq,
+            pose: p,
+            distance_m,
+        }
+    }
+
+    #[test]
+    fn an_initial_pose_off_the_map_or_in_an_obstacle_is_refused_with_the_nearest_free_cell() {
+        let mut l = localizer();
+        let e = l.set_pose(pose(2.0, 1.1, 0.0), 0.1, 0.1).unwrap_err();
+        // The block spans x 1.5–2.5, y 1.0–2.0: from (2.0, 1.1) the nearest free cell is the
+        // one below it, centred at (1.95, 0.95) or (2.05, 0.95).
+        assert!(e.contains("inside an obstacle"), "{e}");
+        assert!(
+            e.contains("nearest free cell is at (1.95, 0.95)") || e.contains("(2.05, 0.95)"),
+            "{e}"
+        );
+        let e = l.set_pose(pose(9.0, 1.02, 0.0), 0.1, 0.1).unwrap_err();
+        assert!(
+            e.contains("off the map") && e.contains("(3.85, 1.05)"),
+            "{e}"
+        );
+        assert!(l.set_pose(pose(f64::NAN, 1.0, 0.0), 0.1, 0.1).is_err());
+        assert!(l.set_pose(pose(0.5, 0.5, 0.0), 0.1, 0.1).is_ok());
+    }
+
+    #[test]
+    fn the_map_pose_follows_the_odometry_under_the_correction_and_holds_across_a_reset() {
+        let mut l = localizer();
+        l.set_pose(pose(1.0, 1.0, 0.0), 0.0, 0.0).unwrap();
+        // Odometry starts at its own origin: the first sample maps onto the initial pose.
+        let p = l
+            .odometry(sample(0.0, 0, pose(0.0, 0.0, 0.0), 0.0))
+            .unwrap();
+        assert!((p.x_m - 1.0).abs() < 1e-12 && (p.y_m - 1.0).abs() < 1e-12);
+        let p = l
+            .odometry(sample(1.0, 1, pose(0.5, 0.0, 0.0), 0.5))
+            .unwrap();
+        assert!((p.x_m - 1.5).abs() < 1e-12);
+        // Half-way between the two samples: odometry (0.25, 0), map (1.25, 1).
+        let mid = l.pose_at(500_000_000).unwrap();
+        assert!((mid.x_m - 1.25).abs() < 1e-12 && (mid.y_m - 1.0).abs() < 1e-12);
+        // A restarted motion control counts from zero: the map pose stays at (1.5, 1), and
+        // later motion adds to it.
+        let p = l
+            .odometry(sample(1.1, 0, pose(0.0, 0.0, 0.0), 0.0))
+            .unwrap();
+        assert!(
+            (p.x_m - 1.5).abs() < 1e-12 && (p.y_m - 1.0).abs() < 1e-12,
+            "{p:?}"
+        );
+        let p = l
+            .odometry(sample(1.2, 1, pose(0.2, 0.0, 0.0), 0.2))
+            .unwrap();
+        assert!((p.x_m - 1.7).abs() < 1e-12, "{p:?}");
+        let s = l.status(1_200_000_000);
+        assert_eq!((s.odom_resets, s.state), (1, State::Initializing));
+        // Not finite: ignored and counted.
+        assert!(l
+            .odometry(sample(1.3, 2, pose(f64::NAN, 0.0, 0.0), 0.3))
+            .is_none());
+        assert_eq!(l.status(0).bad_odometry, 1);
+    }
+
+    #[test]
+    fn a_localizer_that_gets_only_bad_ranges_goes_lost() {
+        let mut l = localizer();
+        l.set_pose(pose(0.5, 0.5, 0.0), 0.05, 0.05).unwrap();
+        l.odometry(sample(0.0, 0, pose(0.0, 0.0, 0.0), 0.0));
+        let ranges = vec![f32::NAN; 90];
+        let view = ScanView {
+            ranges_m: &ranges,
+            angle_min_rad: -std::f64::consts::PI,
+            angle_increment_rad: std::f64::consts::TAU / 90.0,
+            range_min_m: 0.05,
+            range_max_m: 8.0,
+            mount: Pose2D::default(),
+        };
+        for k in 0..4 {
+            l.scan(k * 100_000_000, &view);
+        }
+        let s = l.status(400_000_000);
+        assert_eq!(s.state, State::Lost);
+        assert_eq!(s.bad_ranges, 4 * 60);
     }
 }
