@@ -240,8 +240,9 @@ catalogue! {
         WHEEL_STATE: WheelState = "wheel_state", stream();
         /// Wheel odometry, motion → everyone.
         ODOM: Odometry = "odom", stream();
-        /// Map-frame pose estimate, localization → navigation.
-        POSE: PoseEstimate = "pose", stream();
+        /// Map-frame pose estimate, localization → navigation (at the odometry's rate; queued
+        /// deep enough that a reader places a scan with the pose of its stamp).
+        POSE: PoseEstimate = "pose", Qos::of(QosClass::Stream).with_buffer(32);
         /// Laser scans.
         SCAN: LaserScan = "scan", stream();
         /// Bumper contacts.

@@ -2,7 +2,8 @@
 //! files in its state folder ([`crate::Manifest::state_dir_for`]), each written atomically.
 //!
 //! Today that is the executive's mission journal, the supervisor's record of the mission
-//! (for the summary over every life) and the hopper controller's progress through its profile. The supervisor removes them when the
+//! (for the summary over every life), the hopper controller's progress through its profile and
+//! the localizer's last correction. The supervisor removes them when the
 //! deployment ends normally (stopped, or its mission done), so the next `strata up` starts
 //! afresh; after a crash or a SIGKILL it stays, and the next `strata up` resumes from it.
 
@@ -15,6 +16,11 @@ pub const MISSION_JOURNAL: &str = "mission.json";
 pub const MISSION_RECORD: &str = "mission-record.json";
 /// The hopper controller's progress through its height profile (hops flown, as a number).
 pub const HOPPER_PROGRESS: &str = "hopper-progress";
+/// The localizer's last correction and pose, so that a restarted localizer carries on.
+pub const LOCALIZATION_POSE: &str = "localization-pose.json";
+/// Where the simulated robot stands, so that a restarted simulator (a restarted driver) finds
+/// the robot where it was: the world does not move when a process restarts.
+pub const SIM_POSE: &str = "sim-pose.json";
 
 /// Writes `bytes` to `path` so that a reader (or the next life, after a crash or a power cut)
 /// finds either the old file or the new one whole: a temporary file beside it, flushed to disk,
@@ -51,7 +57,13 @@ pub fn set_aside(path: &Path) -> std::io::Result<PathBuf> {
 }
 
 /// The files of the state folder this module knows.
-const KNOWN: [&str; 3] = [MISSION_JOURNAL, MISSION_RECORD, HOPPER_PROGRESS];
+const KNOWN: [&str; 5] = [
+    MISSION_JOURNAL,
+    MISSION_RECORD,
+    HOPPER_PROGRESS,
+    LOCALIZATION_POSE,
+    SIM_POSE,
+];
 
 /// Whether `name` is a temporary that [`write_atomic`] leaves behind when its writer is killed
 /// between creating it and renaming it (`.<known name>.<pid>.tmp`).

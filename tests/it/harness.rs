@@ -90,12 +90,14 @@ max_yaw_accel_radps2 = 4.0
 laser_mount = { x_m = 0.12, y_m = 0.0, theta_rad = 0.0 }
 "#;
 
-/// sim + teleop, the smallest deployment that moves.
+/// sim + teleop, the smallest deployment that moves. Tools are tested on its `pose`: the
+/// simulator's oracle (no localizer runs here).
 pub const SIM_AND_TELEOP: &str = r#"
 [[process]]
 name = "sim"
 service = "sim"
 [process.config]
+pose_source = "oracle"
 plant = "unicycle"
 command_timeout_ms = 250
 

@@ -1,4 +1,4 @@
-//! The localization tier in the loop: the default mission with a simulator that gives no pose,
+//! The localization tier in the loop: the default mission, whose simulator gives no pose,
 //! navigated on what the localizer makes of odometry and laser alone.
 
 use std::time::Duration;
@@ -11,31 +11,13 @@ use strata_runtime::{Clock, Node};
 
 use crate::harness::*;
 
-/// The default deployment with `sim`'s pose off and a `localization` process on the same map,
-/// started where the simulator puts the robot.
+/// The default deployment as shipped: the simulator gives no pose, a `localization` process
+/// estimates it.
 fn localized_robot(dir: &TempDir) -> std::path::PathBuf {
     let text = deploy_manifest("robot");
-    let oracle = "localization = { sigma_xy_m = 0.01, sigma_theta_rad = 0.005, rate_hz = 20.0 }\n";
-    assert!(text.contains(oracle), "the default manifest's oracle pose");
-    let world = text
-        .lines()
-        .find_map(|l| l.strip_prefix("world = "))
-        .expect("the sim's world")
-        .to_string();
-    let localizer = format!(
-        "[[process]]\nname = \"localization\"\nservice = \"localization\"\n\
-         depends_on = [\"motion\"]\n[process.config]\nmap = {world}\n\
-         initial_pose = {{ x_m = 1.0, y_m = 1.0, theta_rad = 0.0 }}\n\
-         mcl = {{ sigma_hit = 0.05, alpha1 = 0.05, alpha2 = 0.05, alpha3 = 0.05, alpha4 = 0.05, \
-         update_min_d = 0.1, update_min_a = 0.1 }}\n\n"
-    );
-    let planner = text
-        .find("# The episodic planner")
-        .expect("the planner's section");
-    let text = format!(
-        "{}{localizer}{}",
-        &text[..planner].replace(oracle, "pose_source = \"none\"\n"),
-        &text[planner..]
+    assert!(
+        text.contains("pose_source = \"none\""),
+        "the default manifest localizes"
     );
     let path = dir.0.join("robot.toml");
     std::fs::write(&path, text).expect("write manifest");
@@ -111,7 +93,7 @@ fn check_refuses_two_pose_publishers_and_bad_localizer_settings_by_name() {
         )
     };
     assert_eq!(check(&good).0, Some(0), "{}", check(&good).1);
-    let (code, err) = check(&good.replace("pose_source = \"none\"\n", ""));
+    let (code, err) = check(&good.replace("pose_source = \"none\"", "pose_source = \"oracle\""));
     assert_eq!(code, Some(1));
     assert!(
         err.contains("pose_source") && err.contains("pose has one publisher"),

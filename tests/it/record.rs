@@ -209,8 +209,8 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
     }
     assert!(n_view > 100);
 
-    // Replayed in place of the simulator: the planner and behaviors run live on the recorded
-    // scans and poses, and a recorder in the replay keeps what they did.
+    // Replayed in place of the simulator and the localizer: the planner and behaviors run live
+    // on the recorded scans and poses, and a recorder in the replay keeps what they did.
     let replay_prefix = unique("rep");
     replay(
         &dir,
@@ -218,7 +218,7 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
         &manifest,
         &[
             "--replace",
-            "sim",
+            "sim,localization",
             "--speed",
             "3",
             "--prefix",
@@ -249,7 +249,7 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
             &manifest,
             &[
                 "--replace",
-                "sim,motion,planner,executive",
+                "sim,motion,localization,planner,executive",
                 "--step",
                 "--commands",
                 commands.to_str().unwrap(),

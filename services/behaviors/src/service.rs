@@ -12,6 +12,7 @@ use strata_interfaces::catalogue::{
     BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, LOCAL_TRAJECTORY, ODOM, PATH, POSE,
     REPLAY_STEP, SCAN, TRACKED_OBSTACLES,
 };
+use strata_interfaces::check::Check;
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, Header,
     LaserScan, LocalMethod, LocalTrajectory, Point2D, Pose2D, StepDone, TrackedObstacle,
@@ -295,6 +296,9 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     }
     let pose_timeout_ns = config.pose_timeout_ms * 1_000_000;
     let mut pose: Option<(u64, Pose2D)> = None;
+    // Scans are placed with the pose of their stamp (the localizer publishes at the odometry's
+    // rate; the pose topic queues enough of it to reach back one scan period).
+    let mut history = strata_core::pose_history::PoseHistory::new(64);
     let mut points: Vec<(f64, f64)> = Vec::new();
     let mut command: Option<BehaviorCommand> = None;
     let mut path: Option<strata_interfaces::msg::Path> = None;
@@ -314,8 +318,14 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             stamp_ns,
             ..Default::default()
         };
-        if let Some(p) = poses.latest_checked(&node) {
-            pose = Some((p.header.stamp_ns, p.pose));
+        while let Ok(Some(p)) = poses.receive() {
+            match p.check() {
+                Ok(()) => history.push(p.header.stamp_ns, p.pose),
+                Err(e) => node.reject(POSE.name, &e),
+            }
+        }
+        if let Some(latest) = history.latest() {
+            pose = Some(latest);
         }
         if let Some(o) = odoms.latest_checked(&node) {
             measured_v = o.twist.v_mps;
@@ -329,7 +339,8 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         let now_s = now_ns as f64 * 1e-9;
         let fresh = pose.filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns);
         if let (Some(scan), Some((_, p))) = (scans.latest_checked(&node), fresh) {
-            let sensor = robot.laser_mount.in_map(p);
+            let then = history.at(scan.header.stamp_ns).unwrap_or(p);
+            let sensor = robot.laser_mount.in_map(then);
             points = scan_points(&scan, sensor);
             let seen = clusters(
                 &scan,

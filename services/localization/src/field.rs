@@ -1,7 +1,8 @@
 //! The likelihood field's distance table: for every cell of the static map, the Euclidean
 //! distance to the nearest occupied cell, computed once per map (*Probabilistic Robotics*,
 //! Table 6.3, precomputes exactly this), measured to the occupied cell's edge (its centre less
-//! half a cell), where a beam ends. The transform is exact — Felzenszwalb & Huttenlocher's
+//! half a cell), where a beam ends. Outside the grid counts as occupied: a world's arena ends at
+//! its edge, and a beam that leaves a building's map has hit something there. The transform is exact — Felzenszwalb & Huttenlocher's
 //! lower envelope of parabolas, one pass along the columns and one along the rows — and capped
 //! at `max_distance_m` (Nav2's `laser_likelihood_max_dist`): beyond it a beam's endpoint is as
 //! unlikely as anywhere far from a wall.
@@ -100,7 +101,7 @@ fn envelope_1d(f: &[f64], d: &mut [f64], v: &mut [usize], z: &mut [f64]) {
 
 impl LikelihoodField {
     /// The field of `grid`, distances capped at `max_distance_m`. Outside the grid counts as
-    /// free space far from any wall (a beam may end beyond the map's edge).
+    /// occupied: the map's edge is a wall.
     pub fn new(grid: &OccupancyGrid, max_distance_m: f64) -> Result<Self, FieldError> {
         let (w, h) = (grid.width, grid.height);
         if w == 0 || h == 0 {
@@ -131,35 +132,44 @@ impl LikelihoodField {
                 height: h,
             });
         }
-        // Squared distances in cells; "far" is beyond every real distance and the cap, and
-        // finite and small enough that the envelope's arithmetic stays exact.
-        let far = (w * w + h * h) as f64 + (max_distance_m / grid.resolution_m + 1.0).powi(2);
-        let mut sq: Vec<f64> = grid
-            .blocked
-            .iter()
-            .map(|&b| if b { 0.0 } else { far })
-            .collect();
-        let n = w.max(h);
+        // Squared distances in cells on the grid with a border of occupied cells around it:
+        // outside the map is a wall (a world's arena ends at its edge; a building's map has
+        // nothing beyond it). "far" is beyond every real distance and the cap, and finite and
+        // small enough that the envelope's arithmetic stays exact.
+        let (pw, ph) = (w + 2, h + 2);
+        let far = (pw * pw + ph * ph) as f64 + (max_distance_m / grid.resolution_m + 1.0).powi(2);
+        let mut sq = vec![0.0; pw * ph];
+        for r in 0..h {
+            for c in 0..w {
+                if !grid.blocked[r * w + c] {
+                    sq[(r + 1) * pw + c + 1] = far;
+                }
+            }
+        }
+        let n = pw.max(ph);
         let (mut f, mut d, mut v, mut z) = (
             vec![0.0; n],
             vec![0.0; n],
             vec![0usize; n],
             vec![0.0; n + 1],
         );
-        for c in 0..w {
-            for r in 0..h {
-                f[r] = sq[r * w + c];
+        for c in 0..pw {
+            for r in 0..ph {
+                f[r] = sq[r * pw + c];
             }
-            envelope_1d(&f[..h], &mut d[..h], &mut v, &mut z);
-            for r in 0..h {
-                sq[r * w + c] = d[r];
+            envelope_1d(&f[..ph], &mut d[..ph], &mut v, &mut z);
+            for r in 0..ph {
+                sq[r * pw + c] = d[r];
             }
         }
-        for r in 0..h {
-            f[..w].copy_from_slice(&sq[r * w..(r + 1) * w]);
-            envelope_1d(&f[..w], &mut d[..w], &mut v, &mut z);
-            sq[r * w..(r + 1) * w].copy_from_slice(&d[..w]);
+        for r in 0..ph {
+            f[..pw].copy_from_slice(&sq[r * pw..(r + 1) * pw]);
+            envelope_1d(&f[..pw], &mut d[..pw], &mut v, &mut z);
+            sq[r * pw..(r + 1) * pw].copy_from_slice(&d[..pw]);
         }
+        let sq: Vec<f64> = (0..h)
+            .flat_map(|r| sq[(r + 1) * pw + 1..(r + 1) * pw + 1 + w].to_vec())
+            .collect();
         // To the occupied cell's edge, where a beam ends, not its centre: half a cell less.
         let half = 0.5 * grid.resolution_m;
         let distance_m = sq
@@ -185,14 +195,14 @@ impl LikelihoodField {
 
     /// The distance from map point (x, y) to the nearest occupied cell, metres: from the
     /// point's cell centre to the occupied cell's centre less half a cell (0 in occupied cells),
-    /// capped; the cap outside the grid.
+    /// capped; 0 outside the grid (the map's edge is a wall).
     pub fn distance(&self, x_m: f64, y_m: f64) -> f64 {
         let c = ((x_m - self.origin.0) / self.resolution_m).floor();
         let r = ((y_m - self.origin.1) / self.resolution_m).floor();
         if c >= 0.0 && r >= 0.0 && c < self.width as f64 && r < self.height as f64 {
             f64::from(self.distance_m[r as usize * self.width + c as usize])
         } else {
-            self.max_distance_m
+            0.0
         }
     }
 
@@ -277,19 +287,21 @@ mod tests {
 
     #[test]
     fn one_wall_cell_gives_euclidean_distances() {
-        // 5 x 5 cells of 0.1 m, the centre cell (2, 2) occupied.
-        let mut b = vec![false; 25];
-        b[2 * 5 + 2] = true;
-        let f = LikelihoodField::new(&grid(5, 5, b), 2.0).unwrap();
-        assert_eq!(f.distance(0.25, 0.25), 0.0);
-        // Cell (4, 2): two cells east, 0.2 m between centres, 0.15 m to the edge; cell (0, 0):
-        // √8 cells, 0.2828 − 0.05 m.
-        assert!((f.distance(0.45, 0.25) - 0.15).abs() < 1e-6);
-        assert!((f.distance(0.05, 0.05) - (0.08_f64.sqrt() - 0.05)).abs() < 1e-6);
-        // Outside the grid: the cap.
-        assert_eq!(f.distance(-1.0, 0.0), 2.0);
-        assert_eq!(f.free_cells(), 24);
-        assert!(!f.is_free(0.25, 0.25) && f.is_free(0.05, 0.05));
+        // 9 x 9 cells of 0.1 m, the centre cell (4, 4) occupied; the grid's edge is a wall too.
+        let mut b = vec![false; 81];
+        b[4 * 9 + 4] = true;
+        let f = LikelihoodField::new(&grid(9, 9, b), 2.0).unwrap();
+        assert_eq!(f.distance(0.45, 0.45), 0.0);
+        // Cell (6, 4): two cells east of the centre (and three from the edge), 0.2 m between
+        // centres, 0.15 m to the occupied cell's edge; cell (3, 3): √2 cells, 0.1414 − 0.05 m.
+        assert!((f.distance(0.65, 0.45) - 0.15).abs() < 1e-6);
+        assert!((f.distance(0.35, 0.35) - (0.02_f64.sqrt() - 0.05)).abs() < 1e-6);
+        // Cell (0, 4), by the west edge: one cell from the wall beyond it, 0.05 m.
+        assert!((f.distance(0.05, 0.45) - 0.05).abs() < 1e-6);
+        // Outside the grid: a wall.
+        assert_eq!(f.distance(-1.0, 0.0), 0.0);
+        assert_eq!(f.free_cells(), 80);
+        assert!(!f.is_free(0.45, 0.45) && f.is_free(0.05, 0.05));
     }
 
     #[test]
@@ -310,9 +322,11 @@ mod tests {
             Err(FieldError::Shape { cells: 3, .. })
         ));
         assert!(LikelihoodField::new(&grid(2, 2, vec![false; 4]), f64::NAN).is_err());
-        // No obstacle at all: every distance is the cap.
+        // No obstacle at all: distances to the edge, capped (0.05 m beside it, at most 1.5 m).
         let f = LikelihoodField::new(&grid(2, 2, vec![false; 4]), 1.5).unwrap();
-        assert_eq!(f.distance(0.05, 0.05), 1.5);
+        assert!((f.distance(0.05, 0.05) - 0.05).abs() < 1e-6);
+        let big = LikelihoodField::new(&grid(60, 60, vec![false; 3600]), 1.5).unwrap();
+        assert_eq!(big.distance(3.0, 3.0), 1.5);
     }
 
     proptest! {
@@ -324,12 +338,15 @@ mod tests {
             let g = grid(8, 6, blocked.clone());
             let f = LikelihoodField::new(&g, 10.0).unwrap();
             for i in 0..48 {
-                let (c, r) = (i % 8, i / 8);
+                let (c, r) = (i as i64 % 8, i as i64 / 8);
                 let mut best = f64::INFINITY;
-                for (j, &b) in blocked.iter().enumerate() {
-                    if b {
-                        let (cj, rj) = (j % 8, j / 8);
-                        best = best.min(((c as f64 - cj as f64).powi(2) + (r as f64 - rj as f64).powi(2)).sqrt());
+                // The occupied cells and the ring of cells around the grid.
+                for rj in -1..=6_i64 {
+                    for cj in -1..=8_i64 {
+                        let outside = cj < 0 || rj < 0 || cj >= 8 || rj >= 6;
+                        if outside || blocked[(rj * 8 + cj) as usize] {
+                            best = best.min(((c - cj) as f64).hypot((r - rj) as f64));
+                        }
                     }
                 }
                 let want = if best == 0.0 { 0.0 } else { (best * 0.1 - 0.05).min(10.0) };

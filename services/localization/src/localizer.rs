@@ -128,6 +128,22 @@ pub struct Status {
     pub bad_ranges: u64,
 }
 
+/// What a localizer leaves for the next life of its process: enough to carry on without a
+/// jump when the odometry ran on meanwhile, and the map pose when it did not.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Resume {
+    /// The `map → odom` correction.
+    pub correction: Pose2D,
+    /// The odometry's distance travelled when it was written, metres.
+    pub odom_distance_m: f64,
+    /// The map pose then.
+    pub pose: Pose2D,
+    /// The estimate's position standard deviation then, metres.
+    pub sigma_xy_m: f64,
+    /// Its heading standard deviation, radians.
+    pub sigma_theta_rad: f64,
+}
+
 /// Odometry kept for interpolating to scan stamps.
 const HISTORY: usize = 512;
 
@@ -147,6 +163,8 @@ pub struct Localizer {
     match_score: f64,
     poor_updates: u32,
     last_update_ns: Option<u64>,
+    /// A previous life's state, applied at the first odometry sample.
+    resume: Option<Resume>,
     odom_resets: u64,
     bad_odometry: u64,
     bad_ranges: u64,
@@ -175,6 +193,7 @@ impl Localizer {
             match_score: 0.0,
             poor_updates: 0,
             last_update_ns: None,
+            resume: None,
             odom_resets: 0,
             bad_odometry: 0,
             bad_ranges: 0,
@@ -223,6 +242,27 @@ impl Localizer {
         Ok(())
     }
 
+    /// Carries on from a previous life of the process: at the first odometry sample, the pose
+    /// is the old correction composed with it (the same odometry ran on: its distance did not
+    /// shrink) or the old map pose (the odometry restarted too), and the particles are drawn
+    /// around it. The state is `initializing` until the scans confirm it.
+    pub fn resume(&mut self, resume: Resume) {
+        self.resume = Some(resume);
+        self.state = State::Initializing;
+    }
+
+    /// What the next life needs to carry on ([`Localizer::resume`]); `None` before an estimate.
+    pub fn to_resume(&self) -> Option<Resume> {
+        let (e, last) = (self.estimate.as_ref()?, self.last?);
+        Some(Resume {
+            correction: self.correction,
+            odom_distance_m: last.distance_m,
+            pose: compose(self.correction, last.pose),
+            sigma_xy_m: (0.5 * (e.covariance[0] + e.covariance[4])).max(0.0).sqrt(),
+            sigma_theta_rad: e.covariance[8].max(0.0).sqrt(),
+        })
+    }
+
     /// Particles over the whole free space (global localization).
     pub fn start_global(&mut self) {
         self.mcl.init_global(&self.field, &mut self.rng);
@@ -255,6 +295,25 @@ impl Localizer {
         if !finite {
             self.bad_odometry += 1;
             return None;
+        }
+        if let Some(r) = self.resume.take() {
+            let pose = if s.distance_m + 1e-9 >= r.odom_distance_m {
+                compose(r.correction, s.pose)
+            } else {
+                r.pose
+            };
+            // At least a few centimetres and degrees of spread: the scans settle it.
+            self.mcl.init_pose(
+                pose,
+                r.sigma_xy_m.max(0.05),
+                r.sigma_theta_rad.max(0.05),
+                &mut self.rng,
+            );
+            self.last = Some(s);
+            self.restart(pose);
+            self.history.clear();
+            self.history.push_back(s);
+            return Some(compose(self.correction, s.pose));
         }
         if let Some(last) = self.last {
             // A restarted odometry counts from zero again: a new sequence or a shorter
@@ -533,6 +592,34 @@ mod tests {
             .odometry(sample(1.3, 2, pose(f64::NAN, 0.0, 0.0), 0.3))
             .is_none());
         assert_eq!(l.status(0).bad_odometry, 1);
+    }
+
+    #[test]
+    fn a_restarted_localizer_carries_on_from_the_odometry_or_from_its_last_pose() {
+        let mut l = localizer();
+        l.set_pose(pose(1.0, 1.0, 0.0), 0.0, 0.0).unwrap();
+        l.odometry(sample(0.0, 0, pose(0.0, 0.0, 0.0), 0.0));
+        l.odometry(sample(1.0, 1, pose(0.5, 0.0, 0.0), 0.5));
+        let saved = l.to_resume().unwrap();
+        assert!((saved.pose.x_m - 1.5).abs() < 1e-12);
+        // The same odometry ran on to (0.8, 0): the new life puts the robot at (1.8, 1).
+        let mut next = localizer();
+        next.resume(saved);
+        let p = next
+            .odometry(sample(2.0, 5, pose(0.8, 0.0, 0.0), 0.8))
+            .unwrap();
+        assert!(
+            (p.x_m - 1.8).abs() < 1e-12 && (p.y_m - 1.0).abs() < 1e-12,
+            "{p:?}"
+        );
+        assert_eq!(next.status(0).state, State::Initializing);
+        // The odometry restarted as well: the last map pose holds.
+        let mut other = localizer();
+        other.resume(saved);
+        let p = other
+            .odometry(sample(2.0, 0, pose(0.0, 0.0, 0.0), 0.0))
+            .unwrap();
+        assert!((p.x_m - 1.5).abs() < 1e-12, "{p:?}");
     }
 
     #[test]

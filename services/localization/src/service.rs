@@ -16,7 +16,7 @@ use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::field::LikelihoodField;
-use crate::localizer::{Localizer, OdomSample, ScanOutcome, State, StatusRules};
+use crate::localizer::{Localizer, OdomSample, Resume, ScanOutcome, State, StatusRules};
 use crate::mcl::{MclConfig, ScanView};
 
 /// The localization method.
@@ -142,6 +142,16 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
         theta_rad: mount.theta_rad,
     };
     let mut localizer = localizer(&config, &map).map_err(|e| anyhow::anyhow!("{e}"))?;
+    // A previous life of this process (killed, crashed) left its correction: carry on from it.
+    let resume_path = ctx.state_dir.join(strata_runtime::state::LOCALIZATION_POSE);
+    if let Some(r) = read_resume(&resume_path) {
+        tracing::info!(
+            x_m = r.pose.x_m,
+            y_m = r.pose.y_m,
+            "carrying on from the last correction"
+        );
+        localizer.resume(r);
+    }
     let node = ctx.node()?;
     let pose_pub = node.publisher(POSE)?;
     let odoms = node.subscriber(ODOM)?;
@@ -222,6 +232,12 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
                 }
             }
             Wake::Tick { now_ns } => {
+                if let Some(r) = localizer.to_resume() {
+                    let bytes = serde_json::to_vec(&r).unwrap_or_default();
+                    if let Err(e) = strata_runtime::state::write_atomic(&resume_path, &bytes) {
+                        tracing::warn!(path = %resume_path.display(), error = %e, "correction not kept");
+                    }
+                }
                 let status = localizer.status(now_ns);
                 if status.state != state {
                     tracing::info!(
@@ -237,6 +253,25 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// The correction a previous life kept, if any; an unreadable file is set aside and named.
+fn read_resume(path: &std::path::Path) -> Option<Resume> {
+    let bytes = std::fs::read(path).ok()?;
+    match serde_json::from_slice::<Resume>(&bytes) {
+        Ok(r)
+            if [r.pose.x_m, r.pose.y_m, r.correction.x_m, r.correction.y_m]
+                .iter()
+                .all(|v| v.is_finite()) =>
+        {
+            Some(r)
+        }
+        _ => {
+            let aside = strata_runtime::state::set_aside(path);
+            tracing::warn!(path = %path.display(), aside = ?aside, "unreadable correction set aside");
+            None
+        }
+    }
 }
 
 /// The pose's standard deviations from the filter's covariance.

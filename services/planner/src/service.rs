@@ -7,6 +7,7 @@ use std::time::Duration;
 
 use strata_core::grid::OccupancyGrid;
 use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN, TRACKED_OBSTACLES};
+use strata_interfaces::check::Check;
 use strata_interfaces::msg::{PlanFailure, PlanResponse, PlannerKind, Pose2D};
 use strata_runtime::clock::Stopwatch;
 use strata_runtime::config::FileError;
@@ -60,6 +61,8 @@ pub fn run(
     // path; the map goes out at most once a second, when it changed.
     exec.tick_every(Duration::from_millis(100));
     let mut pose: Option<Pose2D> = None;
+    // Each scan is placed with the pose of its stamp, not the latest.
+    let mut history = strata_core::pose_history::PoseHistory::new(64);
     let mut map_dirty = true;
     let mut next_map_ns = 0u64;
     let (w, h) = planner.size();
@@ -73,8 +76,14 @@ pub fn run(
     exec.run(|wake| {
         match wake {
             Wake::Data { .. } => {
-                if let Some(p) = poses.latest_checked(&node) {
-                    pose = Some(p.pose);
+                while let Ok(Some(p)) = poses.receive() {
+                    match p.check() {
+                        Ok(()) => history.push(p.header.stamp_ns, p.pose),
+                        Err(e) => node.reject(POSE.name, &e),
+                    }
+                }
+                if let Some((_, latest)) = history.latest() {
+                    pose = Some(latest);
                 }
                 if let Some(t) = tracked.latest_checked(&node) {
                     people = t
@@ -88,7 +97,8 @@ pub fn run(
                 }
                 if let Some(scan) = scans.latest_checked(&node) {
                     if let (true, Some(p)) = (observe, pose) {
-                        planner.observe_around(&scan, robot.laser_mount.in_map(p), &people);
+                        let then = history.at(scan.header.stamp_ns).unwrap_or(p);
+                        planner.observe_around(&scan, robot.laser_mount.in_map(then), &people);
                         map_dirty = true;
                     }
                 }

@@ -24,7 +24,7 @@ use strata_interfaces::catalogue::{
 };
 use strata_interfaces::check::Check;
 use strata_interfaces::msg::{
-    Bumper, FaultKind, GroundTruth, HopperSensors, HopperState, LaserScan, PoseEstimate,
+    Bumper, FaultKind, GroundTruth, HopperSensors, HopperState, LaserScan, Pose2D, PoseEstimate,
     WheelCommandMode, WheelState,
 };
 use strata_runtime::config::FileError;
@@ -79,11 +79,12 @@ impl Default for Errors {
 #[serde(rename_all = "snake_case")]
 pub enum PoseSource {
     /// The simulator publishes the ground truth plus white noise (`localization`): an oracle
-    /// no real robot has, for tests of the other tiers.
-    #[default]
+    /// no real robot has, for tests of other tiers that need a perfect pose. Never the default
+    /// and in no example manifest.
     Oracle,
     /// The simulator publishes no pose, as a robot's drivers do not: a `localization`
     /// process estimates it from `odom` and `scan`.
+    #[default]
     None,
 }
 
@@ -155,7 +156,7 @@ impl Default for Config {
             encoder_noise_ticks: 0.5,
             errors: Errors::default(),
             laser: LaserConfig::default(),
-            pose_source: PoseSource::Oracle,
+            pose_source: PoseSource::None,
             localization: Localization::default(),
             car: CarParams::default(),
             hopper: hopper::HopperConfig::default(),
@@ -249,15 +250,26 @@ struct Publishers {
     bumper: Publisher<Bumper>,
     /// A sensor fault `strata chaos` injected, while it lasts.
     fault: Option<SensorFault>,
+    /// Wheel radius, metres: a pose jump without an oracle pose is a wheel slip this far.
+    wheel_radius_m: f64,
+    /// Encoder counts the wheels slipped by (pose jumps on a deployment that localizes),
+    /// added to every reading from the slip on: odometry does not get them back.
+    slip_ticks: i64,
 }
 
-/// A sensor fault under way: what the laser and the localization publish instead.
+/// A sensor fault under way: what the laser and the localization publish instead. Where the
+/// simulator gives no pose (a `localization` process estimates it), the pose faults act on
+/// that estimate's inputs: a frozen pose is frozen encoders, a jump a wheel slip.
 #[derive(Debug, Clone, Copy)]
 struct SensorFault {
     kind: FaultKind,
     until_ns: u64,
     /// The pose a frozen estimate repeats (the last one before the fault).
     frozen: Option<PoseEstimate>,
+    /// The encoder reading frozen encoders repeat.
+    frozen_wheels: Option<WheelState>,
+    /// Whether this jump's slip was applied.
+    slipped: bool,
     /// The offset a jumped estimate carries, metres.
     jump: (f64, f64),
 }
@@ -271,6 +283,8 @@ impl Publishers {
             kind: fault.kind,
             until_ns: now_ns + u64::from(fault.duration_ms) * 1_000_000,
             frozen: None,
+            frozen_wheels: None,
+            slipped: false,
             jump: (d * angle.cos(), d * angle.sin()),
         });
     }
@@ -286,7 +300,31 @@ impl Publishers {
 }
 
 impl Sink for Publishers {
-    fn wheel_state(&mut self, msg: WheelState) {
+    fn wheel_state(&mut self, mut msg: WheelState) {
+        let oracle = self.pose.is_some();
+        let radius = self.wheel_radius_m;
+        let mut slip = 0;
+        if let (false, Some(fault)) = (oracle, self.active(msg.header.stamp_ns)) {
+            match fault.kind {
+                FaultKind::PoseFreeze => {
+                    let frozen = *fault.frozen_wheels.get_or_insert(msg);
+                    msg.left_ticks = frozen.left_ticks;
+                    msg.right_ticks = frozen.right_ticks;
+                    msg.left_radps = 0.0;
+                    msg.right_radps = 0.0;
+                }
+                FaultKind::PoseJump if !fault.slipped => {
+                    fault.slipped = true;
+                    let d = fault.jump.0.hypot(fault.jump.1);
+                    let revs = d / (std::f64::consts::TAU * radius.max(1e-3));
+                    slip = (revs * f64::from(msg.ticks_per_rev)).round() as i64;
+                }
+                _ => {}
+            }
+        }
+        self.slip_ticks += slip;
+        msg.left_ticks += self.slip_ticks;
+        msg.right_ticks += self.slip_ticks;
         let _ = self.wheel_state.publish(msg);
     }
     fn scan(&mut self, fill: &mut dyn FnMut(&mut LaserScan)) {
@@ -388,8 +426,29 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         ground_truth: node.publisher(GROUND_TRUTH)?,
         bumper: node.publisher(BUMPER)?,
         fault: None,
+        wheel_radius_m: robot.wheel_radius_m,
+        slip_ticks: 0,
     };
+    // A restarted simulator finds the robot where the last one left it (a real robot does not
+    // move when its driver restarts); a new deployment's state folder has no such file.
+    let pose_path = ctx.state_dir.join(strata_runtime::state::SIM_POSE);
+    let mut config = config;
+    if let Some(p) = std::fs::read(&pose_path)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<Pose2D>(&b).ok())
+        .filter(|p| p.x_m.is_finite() && p.y_m.is_finite() && p.theta_rad.is_finite())
+    {
+        tracing::info!(
+            x_m = p.x_m,
+            y_m = p.y_m,
+            "the robot stands where the last simulator left it"
+        );
+        config.start_x_m = p.x_m;
+        config.start_y_m = p.y_m;
+        config.start_theta_rad = p.theta_rad;
+    }
     let mut sim = Simulation::new(&config, &robot, world, node.clock().now_ns());
+    let mut next_pose_write_ns = 0u64;
 
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     // Wake every 2 ms of wall time and run as many physics steps as deployment time advanced.
@@ -438,6 +497,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             }
             Wake::Tick { now_ns } => {
                 sim.advance_to(now_ns, &mut out);
+                if now_ns >= next_pose_write_ns {
+                    next_pose_write_ns = now_ns + 100_000_000;
+                    keep_pose(&pose_path, sim.pose());
+                }
             }
             Wake::Fault(fault) => out.inject(fault, node.clock().now_ns()),
             _ => {}
@@ -445,6 +508,28 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// Writes where the robot stands for the next simulator's life: a temporary file renamed over
+/// the last (no sync: a power cut ends the simulation anyway).
+fn keep_pose(path: &std::path::Path, pose: Pose2D) {
+    let Ok(bytes) = serde_json::to_vec(&pose) else {
+        return;
+    };
+    // Named as the state folder's temporaries are, so a killed writer's is cleaned up.
+    let tmp = path.with_file_name(format!(
+        ".{}.{}.tmp",
+        strata_runtime::state::SIM_POSE,
+        std::process::id()
+    ));
+    let written = path
+        .parent()
+        .map_or(Ok(()), std::fs::create_dir_all)
+        .and_then(|()| std::fs::write(&tmp, bytes))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = written {
+        tracing::debug!(path = %path.display(), error = %e, "robot pose not kept");
+    }
 }
 
 /// Publishes what the hopper plant produces.

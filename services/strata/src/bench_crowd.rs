@@ -291,6 +291,14 @@ fn manifest_for(
             "planner" | "behaviors" => {
                 config.insert("map".into(), world.clone());
             }
+            "localization" => {
+                config.insert("map".into(), world.clone());
+                let mut start = toml::Table::new();
+                start.insert("x_m".into(), w.start[0].into());
+                start.insert("y_m".into(), w.start[1].into());
+                start.insert("theta_rad".into(), heading.into());
+                config.insert("initial_pose".into(), toml::Value::Table(start));
+            }
             "executive" => {
                 let mut goal = toml::Table::new();
                 goal.insert("x_m".into(), w.goal[0].into());
@@ -535,6 +543,12 @@ mod tests {
         assert_eq!(
             config("behaviors")["map"].as_str(),
             Some("/tmp/some-world.toml")
+        );
+        let localizer = config("localization");
+        assert_eq!(localizer["map"].as_str(), Some("/tmp/some-world.toml"));
+        assert_eq!(
+            localizer["initial_pose"]["x_m"].as_float(),
+            Some(w.start[0])
         );
         let goals = config("executive")["goals"].as_array().expect("goals");
         assert_eq!(goals.len(), 1);

@@ -675,6 +675,16 @@ pub fn replay_manifest(
     }
     topics.sort();
     topics.dedup();
+    // What a process kept live publishes is not replayed as well: a topic has one publisher
+    // (a simulator that gave no pose leaves `pose` to the live localizer).
+    for p in processes.iter() {
+        if name_of(p).is_some_and(|n| replaced.contains(&n)) {
+            continue;
+        }
+        if let Some(live) = service_of(p).as_deref().and_then(published_by) {
+            topics.retain(|t| !live.contains(&t.as_str()));
+        }
+    }
     if step {
         // The recording's end is the replay's: the recorded mission's end would stop the
         // deployment before the last steps.
