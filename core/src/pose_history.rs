@@ -13,7 +13,8 @@ pub struct PoseHistory {
     capacity: usize,
 }
 
-fn wrap(a: f64) -> f64 {
+/// `a` wrapped to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
     let t = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
     if t <= -std::f64::consts::PI {
         t + std::f64::consts::TAU
@@ -65,7 +66,7 @@ impl PoseHistory {
         Some(Pose2D {
             x_m: a.x_m + s * (b.x_m - a.x_m),
             y_m: a.y_m + s * (b.y_m - a.y_m),
-            theta_rad: wrap(a.theta_rad + s * wrap(b.theta_rad - a.theta_rad)),
+            theta_rad: wrap_angle(a.theta_rad + s * wrap_angle(b.theta_rad - a.theta_rad)),
         })
     }
 }
@@ -92,7 +93,7 @@ mod tests {
         let m = h.at(150).unwrap();
         assert!((m.x_m - 1.5).abs() < 1e-12);
         assert!(
-            (wrap(m.theta_rad - std::f64::consts::PI)).abs() < 1e-9,
+            (wrap_angle(m.theta_rad - std::f64::consts::PI)).abs() < 1e-9,
             "{m:?}"
         );
         assert_eq!(h.at(50).unwrap().x_m, 1.0);

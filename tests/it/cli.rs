@@ -404,7 +404,7 @@ fn bench_updown_starts_and_stops_a_deployment_and_leaves_nothing_behind() {
         "--json",
     ]);
     assert_eq!(v["cycles"], 3, "{v}");
-    assert_eq!(v["processes"], 6, "{v}");
+    assert_eq!(v["processes"], 7, "{v}");
     for leak in [
         "unclean_stops",
         "leaked_processes",

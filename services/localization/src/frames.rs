@@ -5,14 +5,7 @@
 use strata_interfaces::msg::Pose2D;
 
 /// `a` wrapped to (−π, π].
-pub fn wrap(a: f64) -> f64 {
-    let t = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    if t <= -std::f64::consts::PI {
-        t + std::f64::consts::TAU
-    } else {
-        t
-    }
-}
+pub use strata_core::pose_history::wrap_angle as wrap;
 
 /// `a ⊕ b`: the pose `b`, given in `a`'s frame, expressed in the frame `a` is given in.
 pub fn compose(a: Pose2D, b: Pose2D) -> Pose2D {

@@ -297,16 +297,18 @@ impl Localizer {
             return None;
         }
         if let Some(r) = self.resume.take() {
-            let pose = if s.distance_m + 1e-9 >= r.odom_distance_m {
-                compose(r.correction, s.pose)
+            // The same odometry ran on: the pose is exact up to the filter's own spread. It
+            // restarted too: the robot may have moved since the pose was kept, so the
+            // particles spread wider.
+            let (pose, sigma_xy, sigma_theta) = if s.distance_m + 1e-9 >= r.odom_distance_m {
+                (compose(r.correction, s.pose), 0.05, 0.05)
             } else {
-                r.pose
+                (r.pose, 0.3, 0.2)
             };
-            // At least a few centimetres and degrees of spread: the scans settle it.
             self.mcl.init_pose(
                 pose,
-                r.sigma_xy_m.max(0.05),
-                r.sigma_theta_rad.max(0.05),
+                r.sigma_xy_m.max(sigma_xy),
+                r.sigma_theta_rad.max(sigma_theta),
                 &mut self.rng,
             );
             self.last = Some(s);

@@ -213,6 +213,11 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
                         mount,
                     };
                     let outcome = localizer.scan(scan.header.stamp_ns, &view);
+                    // The correction for the next life, at every update.
+                    if let (ScanOutcome::Updated { .. }, Some(r)) = (outcome, localizer.to_resume())
+                    {
+                        keep(&resume_path, &r);
+                    }
                     let status = localizer.status(scan.header.stamp_ns);
                     if status.state != state {
                         tracing::info!(
@@ -232,12 +237,6 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
                 }
             }
             Wake::Tick { now_ns } => {
-                if let Some(r) = localizer.to_resume() {
-                    let bytes = serde_json::to_vec(&r).unwrap_or_default();
-                    if let Err(e) = strata_runtime::state::write_atomic(&resume_path, &bytes) {
-                        tracing::warn!(path = %resume_path.display(), error = %e, "correction not kept");
-                    }
-                }
                 let status = localizer.status(now_ns);
                 if status.state != state {
                     tracing::info!(
@@ -253,6 +252,16 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// Keeps the correction for the next life of the process.
+fn keep(path: &std::path::Path, resume: &Resume) {
+    let written = serde_json::to_vec(resume)
+        .map_err(std::io::Error::other)
+        .and_then(|bytes| strata_runtime::state::write_replace(path, &bytes));
+    if let Err(e) = written {
+        tracing::warn!(path = %path.display(), error = %e, "correction not kept");
+    }
 }
 
 /// The correction a previous life kept, if any; an unreadable file is set aside and named.

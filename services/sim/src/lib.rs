@@ -259,15 +259,17 @@ struct Publishers {
 
 /// A sensor fault under way: what the laser and the localization publish instead. Where the
 /// simulator gives no pose (a `localization` process estimates it), the pose faults act on
-/// that estimate's inputs: a frozen pose is frozen encoders, a jump a wheel slip.
-#[derive(Debug, Clone, Copy)]
+/// that estimate's inputs: a frozen pose is a laser that repeats its last scan (a stuck
+/// driver), a jump a wheel slip (the odometry jumps; the wheels' speed loop is not fooled for
+/// longer than one reading).
+#[derive(Debug, Clone)]
 struct SensorFault {
     kind: FaultKind,
     until_ns: u64,
     /// The pose a frozen estimate repeats (the last one before the fault).
     frozen: Option<PoseEstimate>,
-    /// The encoder reading frozen encoders repeat.
-    frozen_wheels: Option<WheelState>,
+    /// The scan a stuck laser repeats (with new stamps).
+    frozen_scan: Option<Box<LaserScan>>,
     /// Whether this jump's slip was applied.
     slipped: bool,
     /// The offset a jumped estimate carries, metres.
@@ -283,7 +285,7 @@ impl Publishers {
             kind: fault.kind,
             until_ns: now_ns + u64::from(fault.duration_ms) * 1_000_000,
             frozen: None,
-            frozen_wheels: None,
+            frozen_scan: None,
             slipped: false,
             jump: (d * angle.cos(), d * angle.sin()),
         });
@@ -291,7 +293,7 @@ impl Publishers {
 
     /// The fault still under way at `stamp_ns`.
     fn active(&mut self, stamp_ns: u64) -> Option<&mut SensorFault> {
-        if self.fault.is_some_and(|f| stamp_ns >= f.until_ns) {
+        if self.fault.as_ref().is_some_and(|f| stamp_ns >= f.until_ns) {
             tracing::info!("strata chaos: sensor fault over");
             self.fault = None;
         }
@@ -305,21 +307,11 @@ impl Sink for Publishers {
         let radius = self.wheel_radius_m;
         let mut slip = 0;
         if let (false, Some(fault)) = (oracle, self.active(msg.header.stamp_ns)) {
-            match fault.kind {
-                FaultKind::PoseFreeze => {
-                    let frozen = *fault.frozen_wheels.get_or_insert(msg);
-                    msg.left_ticks = frozen.left_ticks;
-                    msg.right_ticks = frozen.right_ticks;
-                    msg.left_radps = 0.0;
-                    msg.right_radps = 0.0;
-                }
-                FaultKind::PoseJump if !fault.slipped => {
-                    fault.slipped = true;
-                    let d = fault.jump.0.hypot(fault.jump.1);
-                    let revs = d / (std::f64::consts::TAU * radius.max(1e-3));
-                    slip = (revs * f64::from(msg.ticks_per_rev)).round() as i64;
-                }
-                _ => {}
+            if fault.kind == FaultKind::PoseJump && !fault.slipped {
+                fault.slipped = true;
+                let d = fault.jump.0.hypot(fault.jump.1);
+                let revs = d / (std::f64::consts::TAU * radius.max(1e-3));
+                slip = (revs * f64::from(msg.ticks_per_rev)).round() as i64;
             }
         }
         self.slip_ticks += slip;
@@ -328,8 +320,22 @@ impl Sink for Publishers {
         let _ = self.wheel_state.publish(msg);
     }
     fn scan(&mut self, fill: &mut dyn FnMut(&mut LaserScan)) {
-        let kind = self.fault.map(|f| f.kind);
+        let kind = self.fault.as_ref().map(|f| f.kind);
+        let oracle = self.pose.is_some();
         match kind {
+            Some(FaultKind::PoseFreeze) if !oracle => {
+                let mut scan = LaserScan::default();
+                fill(&mut scan);
+                let header = scan.header;
+                let Some(fault) = self.active(header.stamp_ns) else {
+                    let _ = self.scan.publish(scan);
+                    return;
+                };
+                let frozen = fault.frozen_scan.get_or_insert_with(|| Box::new(scan));
+                let mut stuck = **frozen;
+                stuck.header = header;
+                let _ = self.scan.publish(stuck);
+            }
             Some(FaultKind::ScanDrop) | Some(FaultKind::ScanNan) => {
                 let mut scan = LaserScan::default();
                 fill(&mut scan);
@@ -510,23 +516,11 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// Writes where the robot stands for the next simulator's life: a temporary file renamed over
-/// the last (no sync: a power cut ends the simulation anyway).
+/// Writes where the robot stands for the next simulator's life.
 fn keep_pose(path: &std::path::Path, pose: Pose2D) {
-    let Ok(bytes) = serde_json::to_vec(&pose) else {
-        return;
-    };
-    // Named as the state folder's temporaries are, so a killed writer's is cleaned up.
-    let tmp = path.with_file_name(format!(
-        ".{}.{}.tmp",
-        strata_runtime::state::SIM_POSE,
-        std::process::id()
-    ));
-    let written = path
-        .parent()
-        .map_or(Ok(()), std::fs::create_dir_all)
-        .and_then(|()| std::fs::write(&tmp, bytes))
-        .and_then(|()| std::fs::rename(&tmp, path));
+    let written = serde_json::to_vec(&pose)
+        .map_err(std::io::Error::other)
+        .and_then(|bytes| strata_runtime::state::write_replace(path, &bytes));
     if let Err(e) = written {
         tracing::debug!(path = %path.display(), error = %e, "robot pose not kept");
     }

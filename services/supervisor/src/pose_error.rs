@@ -4,6 +4,7 @@
 use std::collections::VecDeque;
 
 use serde::{Deserialize, Serialize};
+use strata_core::pose_history::wrap_angle as wrap;
 use strata_core::stats::percentile;
 use strata_interfaces::msg::Pose2D;
 
@@ -30,15 +31,6 @@ const TRUTH_KEPT: usize = 256;
 const PENDING_KEPT: usize = 256;
 /// Position errors kept for the percentile (beyond, every other one is dropped).
 const ERRORS_KEPT: usize = 1 << 20;
-
-fn wrap(a: f64) -> f64 {
-    let t = (a + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) - std::f64::consts::PI;
-    if t <= -std::f64::consts::PI {
-        t + std::f64::consts::TAU
-    } else {
-        t
-    }
-}
 
 /// Estimates against the truth.
 #[derive(Debug, Clone, Default)]
