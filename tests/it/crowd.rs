@@ -29,6 +29,10 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
                 "--runs",
                 "1",
                 "--no-baseline",
+                // A test of behaviors among walkers, on a perfect pose: the localizer's own
+                // figures among people are `bench crowd --pose localizer`'s to measure.
+                "--pose",
+                "oracle",
                 "--json",
             ])
             .args(["--first", &first.to_string(), "--time-scale", "3"])

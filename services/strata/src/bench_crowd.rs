@@ -17,6 +17,16 @@ use strata_supervisor::record::{MissionSummary, Outcome};
 use crate::crowd::{self, CrowdWorld, Mix};
 use crate::temp::TempDir;
 
+/// Where the robot's pose comes from in the bench's deployments.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PoseArg {
+    /// The manifest's localizer (as shipped).
+    Localizer,
+    /// The simulator's oracle (ground truth plus noise) and no localizer: the same seeds with a
+    /// perfect pose, to compare navigation among people with and without localization.
+    Oracle,
+}
+
 /// Options of `strata bench crowd`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
@@ -42,6 +52,9 @@ pub struct Options {
     /// Skip the runs without walkers (no time or path efficiency).
     #[arg(long)]
     pub no_baseline: bool,
+    /// The pose navigation drives on.
+    #[arg(long, value_enum, default_value = "localizer")]
+    pub pose: PoseArg,
     /// Keep every run's world, manifest, summary, log and plot in this folder.
     #[arg(long)]
     pub keep: Option<PathBuf>,
@@ -249,6 +262,7 @@ fn manifest_for(
     w: &CrowdWorld,
     prefix: &str,
     time_scale: f64,
+    pose: PoseArg,
 ) -> anyhow::Result<String> {
     let mut doc: toml::Table = base_text.parse().context("base manifest")?;
     let deployment = doc
@@ -265,6 +279,10 @@ fn manifest_for(
         .and_then(toml::Value::as_array_mut)
         .context("the base manifest has no [[process]]")?;
     processes.retain(|p| p.get("service").and_then(toml::Value::as_str) != Some("bridge"));
+    if pose == PoseArg::Oracle {
+        processes
+            .retain(|p| p.get("service").and_then(toml::Value::as_str) != Some("localization"));
+    }
     let world = toml::Value::from(world_file.display().to_string());
     let heading = (w.goal[1] - w.start[1]).atan2(w.goal[0] - w.start[0]);
     for p in processes.iter_mut() {
@@ -283,6 +301,9 @@ fn manifest_for(
         };
         match service.as_str() {
             "sim" => {
+                if pose == PoseArg::Oracle {
+                    config.insert("pose_source".into(), "oracle".into());
+                }
                 config.insert("world".into(), world.clone());
                 config.insert("start_x_m".into(), w.start[0].into());
                 config.insert("start_y_m".into(), w.start[1].into());
@@ -344,6 +365,7 @@ fn drive(
             w,
             &prefix,
             options.time_scale,
+            options.pose,
         )?,
     )?;
     let out = std::fs::File::create(dir.join(format!("summary-{tag}.json")))?;
@@ -521,7 +543,16 @@ mod tests {
         let base = std::fs::read_to_string(deploy.join("robot.toml")).expect("robot.toml");
         let w = crowd::generate(1, 3, Mix::Fast);
         let world = Path::new("/tmp/some-world.toml");
-        let text = manifest_for(&base, &deploy, world, &w, "scrowd_t_", 3.0).expect("edited");
+        let text = manifest_for(
+            &base,
+            &deploy,
+            world,
+            &w,
+            "scrowd_t_",
+            3.0,
+            PoseArg::Localizer,
+        )
+        .expect("edited");
         let m = strata_runtime::Manifest::from_str(&deploy.join("crowd.toml"), &text)
             .unwrap_or_else(|e| panic!("{e}\n{text}"));
         assert_eq!((m.prefix.as_str(), m.time_scale), ("scrowd_t_", 3.0));
@@ -544,6 +575,20 @@ mod tests {
             config("behaviors")["map"].as_str(),
             Some("/tmp/some-world.toml")
         );
+        // On the oracle: no localizer, and the simulator publishes the pose.
+        let oracle = {
+            let text = manifest_for(&base, &deploy, world, &w, "scrowd_o_", 3.0, PoseArg::Oracle)
+                .expect("edited");
+            strata_runtime::Manifest::from_str(&deploy.join("crowd.toml"), &text)
+                .expect("a valid manifest")
+        };
+        assert!(oracle.processes.iter().all(|p| p.service != "localization"));
+        let sim = oracle
+            .processes
+            .iter()
+            .find(|p| p.service == "sim")
+            .unwrap();
+        assert_eq!(sim.config["pose_source"].as_str(), Some("oracle"));
         let localizer = config("localization");
         assert_eq!(localizer["map"].as_str(), Some("/tmp/some-world.toml"));
         assert_eq!(
