@@ -178,6 +178,12 @@ pub struct RosMapYaml {
 /// Reads a ROS map_server map (YAML + PGM). Cells that are neither free nor occupied (unknown)
 /// count as blocked: the robot must not drive into unmapped space.
 pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, FileError> {
+    load_ros_map_layers(yaml_path).map(|(grid, _)| grid)
+}
+
+/// Reads a ROS map_server map as [`load_ros_map`] does, with its unknown cells (neither free
+/// nor occupied) marked apart: a localizer treats them as no wall.
+pub fn load_ros_map_layers(yaml_path: &Path) -> Result<(Grid, Vec<bool>), FileError> {
     let text = std::fs::read_to_string(yaml_path)
         .map_err(|e| FileError::at(yaml_path, None, format!("cannot read: {e}")))?;
     let meta: RosMapYaml = serde_yaml::from_str(&text)
@@ -216,6 +222,7 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, FileError> {
     let (width, height) = crate::grid::check_size(f64::from(img.width()), f64::from(img.height()))
         .map_err(|m| FileError::at(&image_path, None, m))?;
     let mut blocked = vec![true; width * height];
+    let mut unknown = vec![false; width * height];
     for (x, y, px) in img.enumerate_pixels() {
         let value = f64::from(px.0[0]) / 255.0;
         let occupancy = if meta.negate == 1 { value } else { 1.0 - value };
@@ -223,8 +230,9 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, FileError> {
         // Image row 0 is the top of the map.
         let row = height - 1 - y as usize;
         blocked[row * width + x as usize] = !free;
+        unknown[row * width + x as usize] = !free && occupancy <= meta.occupied_thresh;
     }
-    Ok(Grid {
+    let grid = Grid {
         origin: Point2D {
             x_m: meta.origin[0],
             y_m: meta.origin[1],
@@ -233,7 +241,8 @@ pub fn load_ros_map(yaml_path: &Path) -> Result<Grid, FileError> {
         height,
         resolution_m: meta.resolution,
         blocked,
-    })
+    };
+    Ok((grid, unknown))
 }
 
 /// The static part of a world plus its dynamic obstacles.

@@ -243,6 +243,8 @@ catalogue! {
         /// Map-frame pose estimate, localization → navigation (at the odometry's rate; queued
         /// deep enough that a reader places a scan with the pose of its stamp).
         POSE: PoseEstimate = "pose", Qos::of(QosClass::Stream).with_buffer(32);
+        /// How sure localization is, and its `map → odom` correction (latched).
+        LOCALIZATION_STATUS: LocalizationStatus = "localization_status", latched();
         /// Laser scans.
         SCAN: LaserScan = "scan", stream();
         /// Bumper contacts.
@@ -395,6 +397,7 @@ impl_message!(
     VelocityCommand,
     Odometry,
     PoseEstimate,
+    LocalizationStatus,
     WheelCommand,
     WheelState,
     CarCommand,

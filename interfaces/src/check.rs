@@ -7,8 +7,8 @@
 //! it (`Node::reject`), and carries on with the last good one.
 
 use crate::msg::{
-    HopperCommand, HopperSensors, HopperTarget, LaserScan, Odometry, Pose2D, PoseEstimate,
-    TrackedObstacles, Twist2D, VelocityCommand, WheelCommand, WheelState,
+    HopperCommand, HopperSensors, HopperTarget, LaserScan, LocalizationStatus, Odometry, Pose2D,
+    PoseEstimate, TrackedObstacles, Twist2D, VelocityCommand, WheelCommand, WheelState,
 };
 
 /// Farther than this from the map's origin is no pose (metres).
@@ -83,9 +83,43 @@ impl Check for HopperTarget {
 impl Check for PoseEstimate {
     fn check(&self) -> Result<(), Implausible> {
         pose(&self.pose)?;
-        let usable = |s: f64| s >= 0.0 && s.is_finite();
-        if !(usable(self.sigma_xy_m) && usable(self.sigma_theta_rad)) {
-            return Err(Implausible("sigmas must be finite and not negative".into()));
+        let c = &self.covariance;
+        if let Some(i) = c.iter().position(|v| !v.is_finite()) {
+            return Err(Implausible(format!("covariance[{i}] = {}", c[i])));
+        }
+        if let Some(i) = [0, 4, 8].into_iter().find(|&i| c[i] < 0.0) {
+            return Err(Implausible(format!(
+                "covariance[{i}] = {}: a variance is not negative",
+                c[i]
+            )));
+        }
+        for (a, b) in [(1, 3), (2, 6), (5, 7)] {
+            if (c[a] - c[b]).abs() > 1e-9 * (1.0 + c[a].abs()) {
+                return Err(Implausible(format!(
+                    "covariance[{a}] = {} but covariance[{b}] = {}: not symmetric",
+                    c[a], c[b]
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
+impl Check for LocalizationStatus {
+    fn check(&self) -> Result<(), Implausible> {
+        self.state
+            .get()
+            .map_err(|e| Implausible(format!("state: {e}")))?;
+        self.method
+            .get()
+            .map_err(|e| Implausible(format!("method: {e}")))?;
+        pose(&self.map_to_odom)?;
+        for (what, v) in [
+            ("n_eff", self.n_eff),
+            ("match_score", self.match_score),
+            ("correction_age_s", self.correction_age_s),
+        ] {
+            finite_within(what, v, 1.0e9)?;
         }
         Ok(())
     }
@@ -215,6 +249,16 @@ mod tests {
         assert!(p.check().unwrap_err().0.contains("x_m = NaN"));
         p.pose.x_m = 2.0e5;
         assert!(p.check().is_err());
+        p.pose.x_m = 1.0;
+        p.covariance = PoseEstimate::diagonal(0.1, 0.05);
+        assert_eq!(p.check(), Ok(()));
+        p.covariance[8] = -1.0;
+        assert!(p.check().unwrap_err().0.contains("covariance[8] = -1"));
+        p.covariance[8] = 0.0;
+        p.covariance[1] = 0.01;
+        assert!(p.check().unwrap_err().0.contains("not symmetric"));
+        p.covariance[1] = f64::INFINITY;
+        assert!(p.check().unwrap_err().0.contains("covariance[1] = inf"));
 
         let mut c = VelocityCommand::default();
         c.twist.v_mps = 0.5;

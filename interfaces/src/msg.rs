@@ -84,20 +84,39 @@ pub struct Odometry {
     pub distance_m: f64,
 }
 
-/// The map-frame pose estimate (`pose`) that localization publishes.
+/// The map-frame pose estimate (`pose`, `map → base_link`) that localization publishes.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
 #[repr(C)]
-#[type_name("strata/PoseEstimate/v1")]
+#[type_name("strata/PoseEstimate/v2")]
 #[serde(deny_unknown_fields)]
 pub struct PoseEstimate {
     /// Stamp and sequence.
     pub header: Header,
     /// Estimated pose in the map frame.
     pub pose: Pose2D,
-    /// Standard deviation of x and y, metres.
-    pub sigma_xy_m: f64,
-    /// Standard deviation of the heading, radians.
-    pub sigma_theta_rad: f64,
+    /// Covariance of (x, y, θ), row-major: m², m·rad, rad².
+    pub covariance: [f64; 9],
+}
+
+impl PoseEstimate {
+    /// A covariance with standard deviation `sigma_xy_m` in x and y and `sigma_theta_rad` in
+    /// the heading, uncorrelated.
+    pub fn diagonal(sigma_xy_m: f64, sigma_theta_rad: f64) -> [f64; 9] {
+        let (xy, t) = (sigma_xy_m * sigma_xy_m, sigma_theta_rad * sigma_theta_rad);
+        [xy, 0.0, 0.0, 0.0, xy, 0.0, 0.0, 0.0, t]
+    }
+
+    /// The position's standard deviation, √((σx² + σy²)/2), metres.
+    pub fn sigma_xy_m(&self) -> f64 {
+        (0.5 * (self.covariance[0] + self.covariance[4]))
+            .max(0.0)
+            .sqrt()
+    }
+
+    /// The heading's standard deviation, radians.
+    pub fn sigma_theta_rad(&self) -> f64 {
+        self.covariance[8].max(0.0).sqrt()
+    }
 }
 
 int_enum! {
@@ -538,6 +557,8 @@ int_enum! {
         InvalidGoal = 4 => "invalid_goal",
         /// An emergency stop or a failed process stopped the mission.
         SafetyStop = 5 => "safety_stop",
+        /// Localization stayed lost longer than the supervisor's budget.
+        LocalizationLost = 6 => "localization_lost",
     }
 }
 
@@ -815,6 +836,67 @@ pub struct Fault {
     pub reserved: [u8; 4],
     /// Randomness the fault may use (a direction).
     pub seed: u64,
+}
+
+int_enum! {
+    /// How sure localization is of the pose.
+    #[derive(Default)]
+    pub enum LocalizationState {
+        /// Not localized yet: started, or given a new initial pose.
+        #[default]
+        Initializing = 0 => "initializing",
+        /// One tight estimate, and the scans fit the map there.
+        Localized = 1 => "localized",
+        /// It was localized, but the scans fit worse or no correction came for a while.
+        Degraded = 2 => "degraded",
+        /// The scans no longer fit: the pose is not to be trusted.
+        Lost = 3 => "lost",
+    }
+}
+
+int_enum! {
+    /// How localization estimates the pose.
+    #[derive(Default)]
+    pub enum LocalizationMethod {
+        /// Monte Carlo localization (a particle filter on a likelihood field).
+        #[default]
+        Mcl = 0 => "mcl",
+        /// Line features matched to the map's segments, an extended Kalman filter.
+        EkfLines = 1 => "ekf_lines",
+    }
+}
+
+/// What localization makes of its pose (`localization_status`, latched): published on every
+/// change of state and once a second.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, ZeroCopySend)]
+#[repr(C)]
+#[type_name("strata/LocalizationStatus/v1")]
+#[serde(deny_unknown_fields)]
+pub struct LocalizationStatus {
+    /// Stamp and sequence.
+    pub header: Header,
+    /// The state.
+    pub state: EnumField<LocalizationState>,
+    /// The method.
+    pub method: EnumField<LocalizationMethod>,
+    /// Particles held (MCL).
+    pub particles: u32,
+    /// Features matched in the last update (EKF); 0 for MCL.
+    pub matched_features: u32,
+    /// Effective sample size of the particles' weights.
+    pub n_eff: f64,
+    /// Share of the last update's beams that fit the map at the estimate, 0–1.
+    pub match_score: f64,
+    /// Deployment time since the last correction, seconds (−1: none yet).
+    pub correction_age_s: f64,
+    /// The `map → odom` correction.
+    pub map_to_odom: Pose2D,
+    /// Odometry resets noticed (a restarted motion control counts from zero again).
+    pub odom_resets: u64,
+    /// Odometry samples ignored as not finite.
+    pub bad_odometry: u64,
+    /// Scan beams ignored as not finite.
+    pub bad_ranges: u64,
 }
 
 /// The emergency stop as motion control holds it (`estop_state`, latched): published when it

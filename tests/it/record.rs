@@ -129,6 +129,66 @@ fn the_default_mission_is_recorded_read_back_and_replayed_into_live_navigation()
         "{recorded}"
     );
     assert_eq!(recorded["deployment"]["time_scale"], "3", "{recorded}");
+
+    // Offline: the localizer on the recording itself, and on its Carmen export, read back by
+    // the same reader as Radish's logs; a map built from the export's true poses.
+    let world = std::fs::canonicalize(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../deploy/worlds/default.toml"
+    ))
+    .unwrap();
+    let carmen = dir.0.join("run.log");
+    let out = strata(
+        &[
+            "record",
+            "export",
+            file.to_str().unwrap(),
+            "--carmen",
+            carmen.to_str().unwrap(),
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for log in [&file, &carmen] {
+        let lines = strata_json_lines(&[
+            "localize",
+            "run",
+            "--map",
+            world.to_str().unwrap(),
+            "--log",
+            log.to_str().unwrap(),
+            "--truth-from-log",
+            "--initial-pose-from-log",
+            // The shipped manifests' settings.
+            "--mcl",
+            "alpha1 = 0.05, alpha2 = 0.05, alpha3 = 0.05, alpha4 = 0.05, sigma_hit = 0.05, update_min_d = 0.1, update_min_a = 0.1",
+            "--json",
+        ]);
+        assert!(
+            lines.len() > 50,
+            "{}: {} estimates",
+            log.display(),
+            lines.len()
+        );
+        let errors: Vec<f64> = lines.iter().filter_map(|l| l["error_m"].as_f64()).collect();
+        let rmse = (errors.iter().map(|e| e * e).sum::<f64>() / errors.len() as f64).sqrt();
+        assert!(rmse <= 0.10, "{}: RMSE {rmse} m", log.display());
+    }
+    let built = strata_json(&[
+        "map",
+        "from-log",
+        "--log",
+        carmen.to_str().unwrap(),
+        "--out",
+        dir.0.join("built.yaml").to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(built["occupied_cells"].as_u64().unwrap() > 100, "{built}");
+    assert!(dir.0.join("built.pgm").exists());
     let channel = |i: &Value, topic: &str| -> u64 {
         i["channels"]
             .as_array()

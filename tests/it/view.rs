@@ -452,7 +452,7 @@ fn the_viewer_serves_foxglove_and_carries_goals_and_estops_back() {
         .iter()
         .find(|r| r["key"] == "strata/arena1/pose")
         .unwrap();
-    assert_eq!(pose["type_name"], "strata/PoseEstimate/v1", "{pose}");
+    assert_eq!(pose["type_name"], "strata/PoseEstimate/v2", "{pose}");
     let hz = strata_json(&[
         "topic",
         "hz",

@@ -9,14 +9,14 @@ use serde::Deserialize;
 use strata_core::grid::{DistanceField, OccupancyGrid};
 use strata_core::robot::{MotionLimits, RobotDescription};
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, LOCAL_TRAJECTORY, ODOM, PATH, POSE,
-    REPLAY_STEP, SCAN, TRACKED_OBSTACLES,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CAR_CMD, CMD_VEL, LOCALIZATION_STATUS, LOCAL_TRAJECTORY, ODOM,
+    PATH, POSE, REPLAY_STEP, SCAN, TRACKED_OBSTACLES,
 };
 use strata_interfaces::check::Check;
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, BehaviorState, BehaviorStatus, CarCommand, GoalKind, Header,
-    LaserScan, LocalMethod, LocalTrajectory, Point2D, Pose2D, StepDone, TrackedObstacle,
-    TrackedObstacles, Twist2D, VelocityCommand,
+    LaserScan, LocalMethod, LocalTrajectory, LocalizationState, Point2D, Pose2D, StepDone,
+    TrackedObstacle, TrackedObstacles, Twist2D, VelocityCommand,
 };
 use strata_interfaces::{EnumField, Flag};
 use strata_runtime::clock::ReplayClock;
@@ -277,6 +277,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     let commands = node.subscriber(BEHAVIOR_CMD)?;
     let paths = node.subscriber(PATH)?;
     let poses = node.subscriber(POSE)?;
+    let localization = node.subscriber(LOCALIZATION_STATUS)?;
     let odoms = node.subscriber(ODOM)?;
     let scans = node.subscriber(SCAN)?;
     // Lock-step: the step server opens after every subscriber, so a replayer that reaches it
@@ -296,6 +297,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     }
     let pose_timeout_ns = config.pose_timeout_ms * 1_000_000;
     let mut pose: Option<(u64, Pose2D)> = None;
+    let mut localization_state: Option<LocalizationState> = None;
     // Scans are placed with the pose of their stamp (the localizer publishes at the odometry's
     // rate; the pose topic queues enough of it to reach back one scan period).
     let mut history = strata_core::pose_history::PoseHistory::new(64);
@@ -336,8 +338,23 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         if let Ok(Some(p)) = paths.take_latest() {
             path = Some(p);
         }
+        if let Some(s) = localization.latest_checked(&node) {
+            let state = s.state.get().ok();
+            if state != localization_state {
+                tracing::info!(state = ?state, "localization");
+                localization_state = state;
+            }
+        }
         let now_s = now_ns as f64 * 1e-9;
-        let fresh = pose.filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns);
+        // A pose the localizer does not trust (lost, or starting over after a restart) is no
+        // pose: the robot holds where it is.
+        let trusted = !matches!(
+            localization_state,
+            Some(LocalizationState::Lost | LocalizationState::Initializing)
+        );
+        let fresh = pose
+            .filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns)
+            .filter(|_| trusted);
         if let (Some(scan), Some((_, p))) = (scans.latest_checked(&node), fresh) {
             let then = history.at(scan.header.stamp_ns).unwrap_or(p);
             let sensor = robot.laser_mount.in_map(then);

@@ -3,7 +3,7 @@
 //! - Key: `strata/<robot_id>/<topic>` (topic names as in the catalogue: `pose`, `scan`, ...);
 //!   the bridge's presence is the liveliness token `strata/<robot_id>/alive`.
 //! - Encoding: `application/json;<type name>`, the type name being the message's versioned
-//!   iceoryx2 name (`strata/PoseEstimate/v1`). A reader refuses a type name it does not know.
+//!   iceoryx2 name (`strata/PoseEstimate/v2`). A reader refuses a type name it does not know.
 //! - Payload: the message as one JSON object (UTF-8), exactly as `strata topic echo` prints it:
 //!   field names carry their units (`x_m`, `stamp_ns`), enumerations are their names
 //!   (`"active"`), flags are booleans, bounded lists are arrays of their valid elements.
@@ -229,7 +229,7 @@ mod tests {
     use super::*;
     use strata_interfaces::msg::{Pose2D, PoseEstimate};
 
-    const KNOWN: &[&str] = &["strata/PoseEstimate/v1", "strata/Path/v2"];
+    const KNOWN: &[&str] = &["strata/PoseEstimate/v2", "strata/Path/v2"];
 
     #[test]
     fn a_message_round_trips_with_its_type_in_the_encoding() {
@@ -242,8 +242,8 @@ mod tests {
             ..Default::default()
         };
         let bytes = encode(&msg);
-        let enc = encoding("strata/PoseEstimate/v1");
-        assert_eq!(enc, "application/json;strata/PoseEstimate/v1");
+        let enc = encoding("strata/PoseEstimate/v2");
+        assert_eq!(enc, "application/json;strata/PoseEstimate/v2");
         let v = decode(&enc, &bytes, KNOWN).unwrap();
         assert_eq!(v["pose"]["x_m"], 1.5);
         let back: PoseEstimate = serde_json::from_value(v).unwrap();

@@ -182,6 +182,11 @@ impl Mission {
         self.queue.len() + usize::from(self.current.is_some())
     }
 
+    /// Whether a goal is under way (planning, active or recovering).
+    pub fn has_current(&self) -> bool {
+        self.current.is_some()
+    }
+
     /// Whether nothing is active or queued.
     pub fn is_idle(&self) -> bool {
         self.current.is_none() && self.queue.is_empty()

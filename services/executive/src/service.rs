@@ -6,12 +6,12 @@ use std::time::Duration;
 
 use serde::{Deserialize, Serialize};
 use strata_interfaces::catalogue::{
-    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, GOAL_VERDICT, MISSION_STATUS,
-    NAVIGATION_EVENTS, PLAN, POSE,
+    BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, GOAL_VERDICT, LOCALIZATION_STATUS,
+    MISSION_STATUS, NAVIGATION_EVENTS, PLAN, POSE,
 };
 use strata_interfaces::msg::{
     BehaviorCommand, BehaviorKind, Goal, GoalHistory, GoalKind, GoalRecord, GoalVerdict,
-    MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
+    LocalizationState, MissionStatus, PlanReason, PlanRequest, PlanResponse, PlannerKind, Pose2D,
 };
 use strata_interfaces::{EnumField, Flag, Text};
 use strata_runtime::config::FileError;
@@ -264,6 +264,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let behavior = node.subscriber(BEHAVIOR_STATUS)?;
     let navigation = node.subscriber(NAVIGATION_EVENTS)?;
     let poses = node.subscriber(POSE)?;
+    let localization = node.subscriber(LOCALIZATION_STATUS)?;
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
     exec.add_input(&goals, None);
@@ -277,6 +278,10 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut written: Option<crate::mission::Snapshot> = None;
     let mut journal_failing = false;
     let mut pose: Option<Pose2D> = None;
+    // The localizer's state, where one publishes it (none with an oracle pose).
+    let mut localized: Option<LocalizationState> = None;
+    let mut started_any = false;
+    let mut waiting_said = false;
     let mut pending: Vec<PendingRequest<PlanRequest, PlanResponse>> = Vec::new();
     let mut last_status: Option<MissionStatus> = None;
 
@@ -286,6 +291,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         let mut actions = Vec::new();
         if let Some(p) = poses.latest_checked(&node) {
             pose = Some(p.pose);
+        }
+        if let Some(s) = localization.latest_checked(&node) {
+            localized = s.state.get().ok();
         }
         while let Ok(Some(g)) = goals.receive() {
             let mut verdict = GoalVerdict {
@@ -329,8 +337,22 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         });
         // A goal that just ended is reported for one cycle before the next one starts.
         let ended = actions.contains(&Action::Idle);
-        if matches!(wake, Wake::Tick { .. }) && !ended {
+        // A goal starts on a pose the localizer trusts: the first once it is localized, later
+        // ones unless it is lost or starting over.
+        let trusted = match localized {
+            None | Some(LocalizationState::Localized) => true,
+            Some(LocalizationState::Degraded) => started_any,
+            Some(LocalizationState::Initializing | LocalizationState::Lost) => false,
+        };
+        let hold = !trusted && !mission.has_current();
+        if hold && !waiting_said && mission.unfinished() > 0 {
+            waiting_said = true;
+            tracing::info!(state = ?localized, "the next goal waits for localization");
+        }
+        if matches!(wake, Wake::Tick { .. }) && !ended && !hold {
+            waiting_said = false;
             actions.extend(mission.tick(now_s));
+            started_any |= mission.has_current();
             // A behaviors process that joined since (restarted) gets the latched command now,
             // not only at the next change: the goal under way carries on once it is back.
             commands.update_connections();

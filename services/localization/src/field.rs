@@ -53,6 +53,7 @@ pub struct LikelihoodField {
     max_distance_m: f64,
     distance_m: Vec<f32>,
     free: Vec<u32>,
+    is_free: Vec<bool>,
 }
 
 /// The squared distance transform of one line (Felzenszwalb & Huttenlocher 2012, §2.1): `f`
@@ -103,7 +104,29 @@ impl LikelihoodField {
     /// The field of `grid`, distances capped at `max_distance_m`. Outside the grid counts as
     /// occupied: the map's edge is a wall.
     pub fn new(grid: &OccupancyGrid, max_distance_m: f64) -> Result<Self, FieldError> {
+        Self::with_unknown(grid, None, max_distance_m)
+    }
+
+    /// The field of a map with unknown cells (a map_server map's neither-free-nor-occupied):
+    /// `unknown[i]` marks them. They are no place for the robot, but no wall either: a beam
+    /// that ends in one (through a door, past the mapped area) is as far from any wall as the
+    /// field reaches.
+    pub fn with_unknown(
+        grid: &OccupancyGrid,
+        unknown: Option<&[bool]>,
+        max_distance_m: f64,
+    ) -> Result<Self, FieldError> {
         let (w, h) = (grid.width, grid.height);
+        if let Some(u) = unknown {
+            if u.len() != w * h {
+                return Err(FieldError::Shape {
+                    cells: u.len(),
+                    width: w,
+                    height: h,
+                });
+            }
+        }
+        let is_unknown = |i: usize| unknown.is_some_and(|u| u[i]);
         if w == 0 || h == 0 {
             return Err(FieldError::Empty);
         }
@@ -141,7 +164,8 @@ impl LikelihoodField {
         let mut sq = vec![0.0; pw * ph];
         for r in 0..h {
             for c in 0..w {
-                if !grid.blocked[r * w + c] {
+                let i = r * w + c;
+                if !grid.blocked[i] || is_unknown(i) {
                     sq[(r + 1) * pw + c + 1] = far;
                 }
             }
@@ -174,8 +198,11 @@ impl LikelihoodField {
         let half = 0.5 * grid.resolution_m;
         let distance_m = sq
             .iter()
-            .map(|&s| {
-                if s == 0.0 {
+            .enumerate()
+            .map(|(i, &s)| {
+                if is_unknown(i) {
+                    max_distance_m as f32
+                } else if s == 0.0 {
                     0.0
                 } else {
                     (s.sqrt() * grid.resolution_m - half).min(max_distance_m) as f32
@@ -190,6 +217,7 @@ impl LikelihoodField {
             max_distance_m,
             distance_m,
             free,
+            is_free: grid.blocked.iter().map(|b| !b).collect(),
         })
     }
 
@@ -213,8 +241,7 @@ impl LikelihoodField {
 
     /// Whether map point (x, y) lies in a free cell of the map.
     pub fn is_free(&self, x_m: f64, y_m: f64) -> bool {
-        self.cell(x_m, y_m)
-            .is_some_and(|i| self.distance_m[i] > 0.0)
+        self.cell(x_m, y_m).is_some_and(|i| self.is_free[i])
     }
 
     fn cell(&self, x_m: f64, y_m: f64) -> Option<usize> {
@@ -272,6 +299,28 @@ impl LikelihoodField {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unknown_cells_are_no_wall_and_no_place() {
+        // A row of five 1 m cells: free, free, unknown, free, occupied.
+        let grid = OccupancyGrid {
+            origin: strata_interfaces::msg::Point2D { x_m: 0.0, y_m: 0.0 },
+            width: 5,
+            height: 1,
+            resolution_m: 1.0,
+            blocked: vec![false, false, true, false, true],
+        };
+        let unknown = [false, false, true, false, false];
+        let f = LikelihoodField::with_unknown(&grid, Some(&unknown), 10.0).unwrap();
+        // The unknown cell reads the cap, not 0; free cells measure to the occupied one (and
+        // the map's edge, 0.5 m from the first cell's centre).
+        assert_eq!(f.distance(2.5, 0.5), 10.0);
+        assert_eq!(f.distance(3.5, 0.5), 0.5);
+        assert!(!f.is_free(2.5, 0.5) && f.is_free(1.5, 0.5));
+        assert_eq!(f.free_cells(), 3);
+        let as_wall = LikelihoodField::new(&grid, 10.0).unwrap();
+        assert_eq!(as_wall.distance(2.5, 0.5), 0.0);
+    }
     use proptest::prelude::*;
     use strata_interfaces::msg::Point2D;
 

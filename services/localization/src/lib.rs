@@ -8,7 +8,10 @@
 //! - [`mcl`]: Monte Carlo localization (`Mcl`): predict, weigh, resample, recover, estimate;
 //! - [`localizer`]: the filter between odometry and map: the `map → odom` correction, scans
 //!   placed at their stamps, odometry resets, the status;
-//! - [`frames`]: `map → odom → base_link`, composed and inverted.
+//! - [`frames`]: `map → odom → base_link`, composed and inverted;
+//! - [`carmen`]: Carmen laser logs (Radish's format), read and written;
+//! - [`offline`]: the localizer over a recorded log, and odometry errors for tests;
+//! - [`mapping`]: occupancy grid mapping with known poses, to map_server's PGM + YAML.
 //!
 //! - [`service`]: the localization process — `odom` and `scan` in, `pose` out.
 //!
@@ -17,12 +20,15 @@
 
 #![warn(missing_docs)]
 
+pub mod carmen;
 pub mod field;
 pub mod frames;
 pub mod kld;
 pub mod localizer;
+pub mod mapping;
 pub mod mcl;
 pub mod motion;
+pub mod offline;
 pub mod service;
 
 #[cfg(test)]

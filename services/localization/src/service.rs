@@ -8,15 +8,18 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_core::grid::OccupancyGrid;
-use strata_interfaces::catalogue::{ODOM, POSE, SCAN};
+use strata_interfaces::catalogue::{LOCALIZATION_STATUS, ODOM, POSE, SCAN};
 use strata_interfaces::check::Check;
-use strata_interfaces::msg::{Pose2D, PoseEstimate};
+use strata_interfaces::fields::EnumField;
+use strata_interfaces::msg::{
+    Header, LocalizationMethod, LocalizationState, LocalizationStatus, Pose2D, PoseEstimate,
+};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
 use crate::field::LikelihoodField;
-use crate::localizer::{Localizer, OdomSample, Resume, ScanOutcome, State, StatusRules};
+use crate::localizer::{Localizer, OdomSample, Resume, ScanOutcome, State, Status, StatusRules};
 use crate::mcl::{MclConfig, ScanView};
 
 /// The localization method.
@@ -112,10 +115,15 @@ pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
     spec.parse_checked(|c: &Config| c.validate())
 }
 
-/// The localizer for `config` on `map`, its initial pose set or its particles spread; the
-/// error names what is wrong with the map or the pose.
-pub fn localizer(config: &Config, map: &OccupancyGrid) -> Result<Localizer, String> {
-    let field = LikelihoodField::new(map, config.mcl.laser_likelihood_max_dist)
+/// The localizer for `config` on `map` (with its unknown cells marked, for a map_server
+/// map), its initial pose set or its particles spread; the error names what is wrong with the
+/// map or the pose.
+pub fn localizer(
+    config: &Config,
+    map: &OccupancyGrid,
+    unknown: Option<&[bool]>,
+) -> Result<Localizer, String> {
+    let field = LikelihoodField::with_unknown(map, unknown, config.mcl.laser_likelihood_max_dist)
         .map_err(|e| e.to_string())?;
     let mut localizer = Localizer::new(config.mcl, field, StatusRules::default(), config.seed)?;
     match config.initial_pose {
@@ -134,14 +142,20 @@ pub fn localizer(config: &Config, map: &OccupancyGrid) -> Result<Localizer, Stri
 }
 
 /// Runs the localization process with its checked `config` on the static `map` until SIGTERM.
-pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::Result<()> {
+pub fn run(
+    ctx: ProcessContext,
+    config: Config,
+    map: OccupancyGrid,
+    unknown: Option<Vec<bool>>,
+) -> anyhow::Result<()> {
     let mount = ctx.robot().laser_mount;
     let mount = Pose2D {
         x_m: mount.x_m,
         y_m: mount.y_m,
         theta_rad: mount.theta_rad,
     };
-    let mut localizer = localizer(&config, &map).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut localizer =
+        localizer(&config, &map, unknown.as_deref()).map_err(|e| anyhow::anyhow!("{e}"))?;
     // A previous life of this process (killed, crashed) left its correction: carry on from it.
     let resume_path = ctx.state_dir.join(strata_runtime::state::LOCALIZATION_POSE);
     if let Some(r) = read_resume(&resume_path) {
@@ -154,6 +168,13 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
     }
     let node = ctx.node()?;
     let pose_pub = node.publisher(POSE)?;
+    let status_pub = node.publisher(LOCALIZATION_STATUS)?;
+    let publish_status = |status: &Status, now_ns: u64| {
+        if let Err(e) = status_pub.publish(status_message(status, config.method, now_ns)) {
+            tracing::warn!(error = %e, "localization status not published");
+        }
+    };
+    publish_status(&localizer.status(0), 0);
     let odoms = node.subscriber(ODOM)?;
     let scans = node.subscriber(SCAN)?;
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
@@ -183,15 +204,13 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
                         distance_m: msg.distance_m,
                     };
                     if let Some(pose) = localizer.odometry(sample) {
-                        let (sxy, st) = sigmas(&localizer);
                         let out = PoseEstimate {
                             header: strata_interfaces::msg::Header {
                                 stamp_ns: msg.header.stamp_ns.max(1),
                                 seq: 0,
                             },
                             pose,
-                            sigma_xy_m: sxy,
-                            sigma_theta_rad: st,
+                            covariance: covariance(&localizer),
                         };
                         if let Err(e) = pose_pub.publish(out) {
                             tracing::warn!(error = %e, "pose not published");
@@ -228,6 +247,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
                             "localization state"
                         );
                         state = status.state;
+                        publish_status(&status, scan.header.stamp_ns);
                     }
                     if let ScanOutcome::Updated { injected, .. } = outcome {
                         if injected > 0 {
@@ -246,6 +266,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: OccupancyGrid) -> anyhow::R
                     );
                     state = status.state;
                 }
+                publish_status(&status, now_ns);
             }
             _ => {}
         }
@@ -283,12 +304,61 @@ fn read_resume(path: &std::path::Path) -> Option<Resume> {
     }
 }
 
-/// The pose's standard deviations from the filter's covariance.
-fn sigmas(localizer: &Localizer) -> (f64, f64) {
-    localizer.estimate().map_or((0.0, 0.0), |e| {
-        (
-            (0.5 * (e.covariance[0] + e.covariance[4])).max(0.0).sqrt(),
-            e.covariance[8].max(0.0).sqrt(),
-        )
-    })
+/// The filter's covariance, made exactly symmetric with non-negative variances (summing the
+/// particles leaves rounding).
+fn covariance(localizer: &Localizer) -> [f64; 9] {
+    let Some(e) = localizer.estimate() else {
+        return [0.0; 9];
+    };
+    let c = e.covariance;
+    let mut out = [0.0; 9];
+    for r in 0..3 {
+        for k in 0..3 {
+            out[r * 3 + k] = if r == k {
+                c[r * 3 + k].max(0.0)
+            } else {
+                0.5 * (c[r * 3 + k] + c[k * 3 + r])
+            };
+        }
+    }
+    if out.iter().all(|v| v.is_finite()) {
+        out
+    } else {
+        [0.0; 9]
+    }
+}
+
+/// The status as the `localization_status` message.
+pub fn status_message(status: &Status, method: Method, now_ns: u64) -> LocalizationStatus {
+    let state = match status.state {
+        State::Initializing => LocalizationState::Initializing,
+        State::Localized => LocalizationState::Localized,
+        State::Degraded => LocalizationState::Degraded,
+        State::Lost => LocalizationState::Lost,
+    };
+    let method = match method {
+        Method::Mcl => LocalizationMethod::Mcl,
+    };
+    let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+    LocalizationStatus {
+        header: Header {
+            stamp_ns: now_ns,
+            seq: 0,
+        },
+        state: EnumField::new(state),
+        method: EnumField::new(method),
+        particles: u32::try_from(status.particles).unwrap_or(u32::MAX),
+        matched_features: 0,
+        n_eff: finite(status.n_eff),
+        match_score: finite(status.match_score),
+        correction_age_s: if status.correction_age_s.is_finite() {
+            status.correction_age_s
+        } else {
+            -1.0
+        },
+        map_to_odom: status.correction,
+        odom_resets: status.odom_resets,
+        bad_odometry: status.bad_odometry,
+        bad_ranges: status.bad_ranges,
+    }
 }

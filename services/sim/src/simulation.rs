@@ -380,8 +380,10 @@ impl Simulation {
             sink.pose(PoseEstimate {
                 header,
                 pose: self.localization.estimate(truth, &mut self.rng),
-                sigma_xy_m: self.localization.sigma_xy_m,
-                sigma_theta_rad: self.localization.sigma_theta_rad,
+                covariance: PoseEstimate::diagonal(
+                    self.localization.sigma_xy_m,
+                    self.localization.sigma_theta_rad,
+                ),
             });
         }
         if self.truth.due(sim_ns) {

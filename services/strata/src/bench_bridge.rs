@@ -90,8 +90,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
                 y_m: 1.904,
                 theta_rad: 0.6523,
             },
-            sigma_xy_m: 0.02,
-            sigma_theta_rad: 0.01,
+            covariance: PoseEstimate::diagonal(0.02, 0.01),
         })
     };
     let odom = |t| {
@@ -182,7 +181,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
             }
         };
     vec![
-        topic("pose", "strata/PoseEstimate/v1", 10.0, Data, Box::new(pose)),
+        topic("pose", "strata/PoseEstimate/v2", 10.0, Data, Box::new(pose)),
         topic("odom", "strata/Odometry/v1", 10.0, Data, Box::new(odom)),
         topic("scan", "strata/LaserScan/v1", 5.0, DataLow, Box::new(scan)),
         topic(

@@ -18,6 +18,7 @@ mod camera;
 mod chaos;
 mod child;
 mod crowd;
+mod localize;
 mod mapgen;
 mod plan;
 mod plot;
@@ -236,7 +237,12 @@ enum Command {
     /// Run every scenario of a Moving AI benchmark with the grid A*; fails on any length that
     /// differs from the published optimum.
     Plan(plan::PlanOptions),
-    /// Grid maps for planning benchmarks.
+    /// Localize on a recorded log (Carmen or MCAP), offline.
+    Localize {
+        #[command(subcommand)]
+        command: LocalizeCommand,
+    },
+    /// Maps: generated grid maps for planning benchmarks, and maps built from logs.
     Map {
         #[command(subcommand)]
         command: MapCommand,
@@ -330,6 +336,15 @@ enum MapCommand {
     /// Write a seeded maze, rooms or streets map in the Moving AI format, with a scenario file
     /// whose optimal lengths come from the `pathfinding` crate's Dijkstra.
     Generate(mapgen::Options),
+    /// Build a map_server map (PGM + YAML) from a log whose poses are right (a corrected
+    /// Carmen log, or a recording with its ground truth): occupancy mapping with known poses.
+    FromLog(localize::FromLogOptions),
+}
+
+#[derive(Debug, Subcommand)]
+enum LocalizeCommand {
+    /// Run the localizer over a log, one estimate per scan.
+    Run(localize::RunOptions),
 }
 
 #[derive(Debug, Subcommand)]
@@ -797,6 +812,13 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Map { command } => {
             match command {
                 MapCommand::Generate(options) => mapgen::run(&options)?,
+                MapCommand::FromLog(options) => localize::from_log(&options)?,
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Localize { command } => {
+            match command {
+                LocalizeCommand::Run(options) => localize::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -903,6 +925,15 @@ enum RecordCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Write a recording in another format.
+    Export {
+        /// The MCAP file.
+        file: PathBuf,
+        /// As a Carmen log: `scan` as ROBOTLASER1 lines with the ground truth as the robot
+        /// pose (a corrected log), `odom` as ODOM lines.
+        #[arg(long, value_name = "OUT")]
+        carmen: PathBuf,
+    },
 }
 
 fn record_command(args: RecordArgs) -> anyhow::Result<ExitCode> {
@@ -913,6 +944,15 @@ fn record_command(args: RecordArgs) -> anyhow::Result<ExitCode> {
         } else {
             print_record_info(&info);
         }
+        return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(RecordCommand::Export { file, carmen }) = &args.command {
+        let (scans, odometry) = localize::export_carmen(file, carmen)?;
+        println!(
+            "{}: {scans} scans and {odometry} odometry samples written to {}",
+            file.display(),
+            carmen.display()
+        );
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(input) = &args.recover {

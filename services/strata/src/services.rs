@@ -59,12 +59,18 @@ pub const SERVICES: &[ServiceEntry] = &[
         },
         run: |ctx| {
             let config = strata_localization::service::check_config(&ctx.process)?;
+            // A map_server map is used on its own grid, its unknown cells apart.
+            let path = ctx.process.resolve(&config.map);
+            if path.extension().is_some_and(|e| e == "yaml" || e == "yml") {
+                let (map, unknown) = strata_core::world::load_ros_map_layers(&path)?;
+                return strata_localization::service::run(ctx, config, map, Some(unknown));
+            }
             let world = static_world(&ctx.process, Some(&config.map))?;
             let map = raster(&ctx.process, world.as_ref(), config.resolution_m, "resolution_m")?
                 .ok_or_else(|| {
                     anyhow::anyhow!("the localization's map is open space: nothing to localize on")
                 })?;
-            strata_localization::service::run(ctx, config, map)
+            strata_localization::service::run(ctx, config, map, None)
         },
     },
     ServiceEntry {

@@ -12,12 +12,13 @@ pub use crate::record::{GoalReport, MissionSummary, Outcome, Reason, ReplanTrigg
 use crate::replan::{Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger};
 use strata_behaviors::navigator::distance_to_path;
 use strata_interfaces::catalogue::{
-    BEHAVIOR_STATUS, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
+    BEHAVIOR_STATUS, LOCALIZATION_STATUS, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
 };
 use strata_interfaces::msg::{
     AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, Cell, GridInfo, LocalMethod,
-    MissionState, MissionStatus, NavigationAction, NavigationEvent, Path, PlanFailure, PlanReason,
-    PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
+    LocalizationState, LocalizationStatus, MissionState, MissionStatus, NavigationAction,
+    NavigationEvent, Path, PlanFailure, PlanReason, PlanRequest, PlanResponse, PlannerKind,
+    Point2D, Pose2D,
 };
 use strata_interfaces::{EnumField, IntEnum};
 use strata_runtime::node::{PendingRequest, SliceSubscriber};
@@ -41,6 +42,9 @@ pub struct NavSupervisor {
     behavior: Subscriber<BehaviorStatus>,
     mission: Subscriber<MissionStatus>,
     poses: Subscriber<strata_interfaces::msg::PoseEstimate>,
+    localization: Subscriber<LocalizationStatus>,
+    /// Since when localization has not trusted the pose (deployment seconds).
+    untrusted_since_s: Option<f64>,
     paths: Subscriber<Path>,
     map: SliceSubscriber<GridInfo>,
     planner: strata_runtime::node::Client<PlanRequest, PlanResponse>,
@@ -112,6 +116,7 @@ fn abort_reason(f: Failure) -> AbortReason {
         Failure::NoPath => AbortReason::NoPath,
         Failure::Stuck => AbortReason::Stuck,
         Failure::Timeout => AbortReason::Timeout,
+        Failure::LocalizationLost => AbortReason::LocalizationLost,
     }
 }
 
@@ -130,6 +135,8 @@ impl NavSupervisor {
             behavior: node.subscriber(BEHAVIOR_STATUS)?,
             mission: node.subscriber(MISSION_STATUS)?,
             poses: node.subscriber(POSE)?,
+            localization: node.subscriber(LOCALIZATION_STATUS)?,
+            untrusted_since_s: None,
             paths: node.subscriber(PATH)?,
             map: node.slice_subscriber(MAP)?,
             planner: node.client(PLAN)?,
@@ -429,6 +436,35 @@ impl NavSupervisor {
         else {
             return;
         };
+        if let Some(s) = self
+            .localization
+            .take_latest()
+            .ok()
+            .flatten()
+            .filter(|s| strata_interfaces::check::Check::check(s).is_ok())
+        {
+            let untrusted = matches!(
+                s.state.get(),
+                Ok(LocalizationState::Lost | LocalizationState::Initializing)
+            );
+            self.untrusted_since_s = match (untrusted, self.untrusted_since_s) {
+                (true, None) => {
+                    tracing::warn!(goal_id = a.goal_id, state = ?s.state.get(), "localization does not trust the pose: the robot holds");
+                    Some(now_s)
+                }
+                (true, since) => since,
+                (false, Some(_)) => {
+                    tracing::info!(goal_id = a.goal_id, "localization trusts the pose again");
+                    None
+                }
+                (false, None) => None,
+            };
+        }
+        if let Some(since) = self.untrusted_since_s {
+            let d = self.rules.pose_untrusted(now_s, since);
+            self.decide(now_s, d);
+            return;
+        }
         let status = self.last_status;
         let obs = Observation {
             blocked: status.is_some_and(|s| s.state.get() == Ok(BehaviorState::Blocked)),

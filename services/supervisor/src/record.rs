@@ -65,6 +65,8 @@ pub enum Reason {
     InvalidGoal,
     /// An emergency stop or a failed process stopped the mission.
     SafetyStop,
+    /// Localization stayed lost longer than the budget.
+    LocalizationLost,
     /// The goal's end was not seen (the executive restarted meanwhile), or its status was
     /// unreadable.
     Unknown,
@@ -80,6 +82,7 @@ impl Reason {
             Ok(AbortReason::Timeout) => Reason::Timeout,
             Ok(AbortReason::InvalidGoal) => Reason::InvalidGoal,
             Ok(AbortReason::SafetyStop) => Reason::SafetyStop,
+            Ok(AbortReason::LocalizationLost) => Reason::LocalizationLost,
             Err(_) => Reason::Unknown,
         }
     }
@@ -93,6 +96,7 @@ impl Reason {
             Reason::Timeout => "timeout",
             Reason::InvalidGoal => "invalid_goal",
             Reason::SafetyStop => "safety_stop",
+            Reason::LocalizationLost => "localization_lost",
             Reason::Unknown => "unknown",
         }
     }

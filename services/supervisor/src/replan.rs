@@ -30,6 +30,9 @@ pub struct ReplanConfig {
     pub timeout_margin_s: f64,
     /// Recoveries allowed per goal; the next need for one fails the goal as stuck.
     pub max_recoveries: u32,
+    /// Localization lost (or starting over) this long fails the goal as
+    /// `localization_lost`, seconds; meanwhile the robot holds and the other rules pause.
+    pub localization_lost_s: f64,
 }
 
 impl Default for ReplanConfig {
@@ -45,6 +48,7 @@ impl Default for ReplanConfig {
             nominal_speed_mps: 0.5,
             timeout_margin_s: 30.0,
             max_recoveries: 1,
+            localization_lost_s: 30.0,
         }
     }
 }
@@ -101,6 +105,8 @@ pub enum Failure {
     Stuck,
     /// The goal timeout passed.
     Timeout,
+    /// Localization stayed lost beyond `localization_lost_s`.
+    LocalizationLost,
 }
 
 /// What to do now.
@@ -158,6 +164,8 @@ pub struct ReplanRules {
     replan_times_s: Vec<f64>,
     progress_ref: (f64, f64),
     recoveries: u32,
+    /// The last evaluation at which the pose was not to be trusted.
+    untrusted_at_s: Option<f64>,
 }
 
 impl ReplanRules {
@@ -172,6 +180,7 @@ impl ReplanRules {
             replan_times_s: Vec::new(),
             progress_ref: (0.0, f64::INFINITY),
             recoveries: 0,
+            untrusted_at_s: None,
         }
     }
 
@@ -211,8 +220,31 @@ impl ReplanRules {
         self.deadline_s
     }
 
+    /// Localization has not trusted the pose since `since_s` (lost, or starting over): the
+    /// robot holds, so the other rules pause — the no-progress window restarts, the timeout
+    /// moves on by the time held — and past `localization_lost_s` the goal fails.
+    pub fn pose_untrusted(&mut self, now_s: f64, since_s: f64) -> Decision {
+        if matches!(self.phase, Phase::Idle | Phase::Done) {
+            return Decision::Continue;
+        }
+        if now_s - since_s >= self.config.localization_lost_s - 1e-9 {
+            self.phase = Phase::Done;
+            return Decision::Fail(Failure::LocalizationLost);
+        }
+        if let Some(prev) = self.untrusted_at_s {
+            if self.deadline_s.is_finite() {
+                self.deadline_s += now_s - prev;
+            }
+        }
+        self.untrusted_at_s = Some(now_s);
+        self.progress_ref.0 = now_s;
+        self.blocked_since_s = None;
+        Decision::Continue
+    }
+
     /// Evaluates the rules at `now_s` (call at 2 Hz or faster).
     pub fn evaluate(&mut self, now_s: f64, obs: Observation) -> Decision {
+        self.untrusted_at_s = None;
         if matches!(self.phase, Phase::Idle | Phase::Done) {
             return Decision::Continue;
         }

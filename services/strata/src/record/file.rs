@@ -4,7 +4,7 @@
 //! A recording has two kinds of channels:
 //! - **Strata's own**, one per recorded topic, named as in the catalogue (`pose`, `scan`,
 //!   `map`, `robot`): message encoding `json`, the payload exactly the wire form of
-//!   `docs/wire.md`, the schema named by the versioned type (`strata/PoseEstimate/v1`, channel
+//!   `docs/wire.md`, the schema named by the versioned type (`strata/PoseEstimate/v2`, channel
 //!   metadata `strata.type`). Replay reads these, and they decode to the very message recorded.
 //! - **The Foxglove view**, `/<robot_id>/<suffix>` as `strata view` names them (`/r1/scan` as
 //!   `foxglove.LaserScan`, `/r1/tf`, `/r1/map` ...), so that Foxglove shows the map, the robot,
@@ -342,6 +342,15 @@ fn read_messages(bytes: &[u8], out: &mut Vec<Record>) -> Option<String> {
     None
 }
 
+/// The data of the attachment named `name`, if the recording has one.
+pub fn attachment(bytes: &[u8], name: &str) -> Option<Vec<u8>> {
+    extras(bytes)
+        .0
+        .into_iter()
+        .find(|a| a.name == name)
+        .map(|a| a.data.into_owned())
+}
+
 /// Top-level attachments and metadata records, up to the first damage.
 fn extras(bytes: &[u8]) -> (Vec<mcap::Attachment<'static>>, Vec<mcap::records::Metadata>) {
     guarded(|| read_extras(bytes)).unwrap_or_default()
@@ -547,7 +556,7 @@ mod tests {
             let payload = format!("{{\"k\":{k}}}");
             w.write_strata(
                 "pose",
-                "strata/PoseEstimate/v1",
+                "strata/PoseEstimate/v2",
                 1_000 + k,
                 k * 10,
                 payload.as_bytes(),
@@ -599,7 +608,7 @@ mod tests {
             assert_eq!(pose.len(), 200);
             assert_eq!(pose[7].data, b"{\"k\":7}");
             assert_eq!(pose[7].publish_time, 70);
-            assert_eq!(pose[7].type_name.as_deref(), Some("strata/PoseEstimate/v1"));
+            assert_eq!(pose[7].type_name.as_deref(), Some("strata/PoseEstimate/v2"));
             let info = info(&path).unwrap();
             assert!(info.complete);
             assert_eq!(info.messages, 400);

@@ -160,3 +160,53 @@ fn a_second_spent_budget_fails_as_stuck() {
     rules.planned(4.0, Some(5.0));
     assert_eq!(rules.evaluate(5.0, blocked), Decision::Fail(Failure::Stuck));
 }
+
+#[test]
+fn a_lost_pose_pauses_the_rules_and_fails_the_goal_after_its_budget() {
+    let mut rules = ReplanRules::new(ReplanConfig::default());
+    rules.new_goal(0.0);
+    // A 10 m path: timeout 2 · 10 / 0.5 + 30 = 70 s after the plan.
+    rules.planned(0.0, Some(10.0));
+    assert_eq!(rules.deadline_s(), 70.0);
+    // Lost from 5 s, evaluated every 0.5 s: the robot holds, and no rule fires on it.
+    let mut t = 5.0;
+    while t < 34.9 {
+        assert_eq!(rules.pose_untrusted(t, 5.0), Decision::Continue, "{t}");
+        t += 0.5;
+    }
+    // The timeout moved on by the 29.5 s held.
+    assert!(
+        (rules.deadline_s() - 99.5).abs() < 1e-9,
+        "{}",
+        rules.deadline_s()
+    );
+    // 30 s lost: the goal fails as localization_lost.
+    assert_eq!(
+        rules.pose_untrusted(35.0, 5.0),
+        Decision::Fail(Failure::LocalizationLost)
+    );
+}
+
+#[test]
+fn a_pose_trusted_again_restarts_the_no_progress_window() {
+    let mut rules = ReplanRules::new(ReplanConfig::default());
+    rules.new_goal(0.0);
+    rules.planned(0.0, Some(10.0));
+    for k in 0..20 {
+        rules.pose_untrusted(1.0 + 0.5 * k as f64, 1.0);
+    }
+    // Trusted again at 11 s with no progress made: the 10 s window starts at the last
+    // untrusted evaluation (10.5 s), so nothing fires before 20.5 s.
+    let still = Observation {
+        blocked: false,
+        remaining_m: 10.0,
+        cross_track_m: 0.0,
+        goal_reached: false,
+    };
+    assert_eq!(rules.evaluate(11.0, still), Decision::Continue);
+    assert_eq!(rules.evaluate(20.0, still), Decision::Continue);
+    assert!(matches!(
+        rules.evaluate(20.6, still),
+        Decision::Replan { .. }
+    ));
+}
