@@ -243,6 +243,9 @@ catalogue! {
         /// Map-frame pose estimate, localization → navigation (at the odometry's rate; queued
         /// deep enough that a reader places a scan with the pose of its stamp).
         POSE: PoseEstimate = "pose", Qos::of(QosClass::Stream).with_buffer(32);
+        /// A pose to localize from (the CLI's `localize set-pose`, an operator), to the
+        /// localizer: its covariance sets the particles' spread.
+        INITIAL_POSE: PoseEstimate = "initial_pose", event();
         /// How sure localization is, and its `map → odom` correction (latched).
         LOCALIZATION_STATUS: LocalizationStatus = "localization_status", latched();
         /// Laser scans.

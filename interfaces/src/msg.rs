@@ -883,6 +883,10 @@ pub struct LocalizationStatus {
     pub particles: u32,
     /// Features matched in the last update (EKF); 0 for MCL.
     pub matched_features: u32,
+    /// Initial poses taken from `initial_pose` since the process started.
+    pub poses_set: u32,
+    /// Initial poses refused (off the map, in an obstacle, not finite).
+    pub poses_refused: u32,
     /// Effective sample size of the particles' weights.
     pub n_eff: f64,
     /// Share of the last update's beams that fit the map at the estimate, 0–1.

@@ -55,6 +55,29 @@ fn the_default_mission_succeeds_on_the_localizers_pose_alone() {
     assert_eq!(node.publisher_count(POSE).expect("pose service"), 1);
     drop(health);
     drop(node);
+    // The localizer's status, latched: how sure it is and its map → odom correction.
+    let status = echo_one(
+        "localization_status",
+        &prefix,
+        "10",
+        "the localizer's status",
+    );
+    assert_eq!(status["method"], "mcl", "{status}");
+    assert!(status["particles"].as_u64().unwrap() >= 500, "{status}");
+    assert!(status["map_to_odom"]["x_m"].is_number(), "{status}");
+    // An initial pose off the map or inside a shelf is refused by name; the mission goes on.
+    for (x, y) in [("40", "3"), ("4.5", "2.4")] {
+        let out = strata(
+            &["localize", "set-pose", "--prefix", &prefix, x, y, "0"],
+            None,
+        );
+        let said = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !out.status.success() && said.contains("refused"),
+            "({x}, {y}): {said}"
+        );
+    }
+
     let status = wait_exit(&mut child, Duration::from_secs(300));
     let summary = summary_of(&dir);
     assert!(
@@ -197,4 +220,167 @@ fn reference_real_carmen_logs_are_mapped_and_localized_on_corrupted_odometry() {
             assert!(l["state"].is_string(), "{l}");
         }
     }
+}
+
+/// A building-sized grid map (1600 × 800 cells at 0.05 m: 80 × 40 m, about Freiburg 101's size,
+/// five times what the `map` topic held before): the planner publishes it whole, the localizer
+/// localizes on it and the mission plans and drives across it.
+#[test]
+fn a_building_sized_map_publishes_localizes_and_plans() {
+    let _serial = serial();
+    let dir = TempDir::new(&unique("bigmap"));
+    let (w, h) = (1600usize, 800usize);
+    let mut rows = vec![vec![b'.'; w]; h];
+    // Walls around the map, and a block and a shelf near the start for the laser to see. Cell
+    // (c, r) of the file covers x ∈ [0.05 c, 0.05 (c + 1)), y from the top (file row 0 at
+    // y = 40 m).
+    let mut wall = |x0: f64, y0: f64, x1: f64, y1: f64| {
+        let (c0, c1) = ((x0 / 0.05) as usize, (x1 / 0.05) as usize);
+        let (r0, r1) = ((y0 / 0.05) as usize, (y1 / 0.05) as usize);
+        for r in r0..r1.min(h) {
+            rows[h - 1 - r][c0..c1.min(w)].fill(b'@');
+        }
+    };
+    wall(0.0, 0.0, 80.0, 0.1);
+    wall(0.0, 39.9, 80.0, 40.0);
+    wall(0.0, 0.0, 0.1, 40.0);
+    wall(79.9, 0.0, 80.0, 40.0);
+    wall(5.0, 3.5, 6.0, 5.5);
+    wall(2.0, 7.0, 12.0, 7.3);
+    wall(9.0, 0.0, 9.3, 2.0);
+    let mut text = format!("type octile\nheight {h}\nwidth {w}\nmap\n");
+    for r in &rows {
+        text.push_str(std::str::from_utf8(r).unwrap());
+        text.push('\n');
+    }
+    std::fs::write(dir.0.join("big.map"), text).unwrap();
+    let world = dir.0.join("big.toml");
+    std::fs::write(
+        &world,
+        "[grid_map]\nfile = \"big.map\"\nresolution_m = 0.05\n",
+    )
+    .unwrap();
+    let deploy_world = std::fs::canonicalize(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../deploy/worlds/default.toml"
+    ))
+    .unwrap();
+    let text = deploy_manifest("robot")
+        .replace(
+            &format!("\"{}\"", deploy_world.display()),
+            &format!("\"{}\"", world.display()),
+        )
+        .replace("start_x_m = 1.0", "start_x_m = 2.0")
+        .replace("start_y_m = 1.0", "start_y_m = 2.0")
+        .replace(
+            "initial_pose = { x_m = 1.0, y_m = 1.0, theta_rad = 0.0 }",
+            "initial_pose = { x_m = 2.0, y_m = 2.0, theta_rad = 0.0 }",
+        );
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    let text = format!(
+        "{}goals = [{{ x_m = 11.0, y_m = 4.0 }}, {{ x_m = 3.0, y_m = 5.0 }}]{}",
+        &text[..start],
+        &text[end..]
+    );
+    assert!(
+        !text.contains("default.toml\""),
+        "every tier on the big map"
+    );
+    let manifest = dir.0.join("big.toml.manifest.toml");
+    std::fs::write(&manifest, &text).unwrap();
+    let prefix = unique("bigmap");
+    let mut child = start_mission_at(&dir, &manifest, &prefix, &[], "2");
+    // The planner's map, whole, on the `map` topic.
+    let map = echo_one("map", &prefix, "60", &log_of(&dir));
+    assert_eq!(map["header"]["width_cells"], 1600, "{map}");
+    assert_eq!(map["header"]["height_cells"], 800, "{map}");
+    assert_eq!(map["payload_bytes"], 1600 * 800, "{map}");
+    let status = wait_exit(&mut child, Duration::from_secs(400));
+    let summary = summary_of(&dir);
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{summary}\n{}",
+        log_of(&dir)
+    );
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    let e = &summary["pose_error"];
+    assert!(e["position_rmse_m"].as_f64().unwrap() <= 0.1, "{e}");
+    assert!(
+        strata_runtime::iox::shm_files(&prefix).is_empty(),
+        "{prefix} left shared memory"
+    );
+}
+
+/// `strata localize set-pose` on a running deployment: the localizer takes the pose, starts
+/// again around it (`initializing`; the robot holds) and is localized again; a goal sent after
+/// it succeeds.
+#[test]
+fn a_pose_set_from_the_cli_is_taken_and_the_robot_localizes_again() {
+    let _serial = serial();
+    let dir = TempDir::new(&unique("setpose"));
+    let text = deploy_manifest("arena");
+    let start = text.find("goals = [").expect("goals");
+    let end = start + text[start..].find(']').expect("end of goals") + 1;
+    let text = format!("{}goals = []{}", &text[..start], &text[end..]);
+    let manifest = dir.0.join("arena.toml");
+    std::fs::write(&manifest, text).unwrap();
+    let prefix = unique("setpose");
+    let mut child = start_mission_at(&dir, &manifest, &prefix, &[], "2");
+    let state = |want: &str| {
+        wait_until(Duration::from_secs(30), || {
+            let s = echo_one("localization_status", &prefix, "5", &log_of(&dir));
+            (s["state"] == want).then_some(s)
+        })
+    };
+    let first = state("localized").unwrap_or_else(|| panic!("never localized:\n{}", log_of(&dir)));
+    assert_eq!(first["poses_set"], 0, "{first}");
+    // Where the robot stands (the arena's start), a little unsure.
+    let out = strata(
+        &[
+            "localize",
+            "set-pose",
+            "--prefix",
+            &prefix,
+            "1.0",
+            "1.0",
+            "0.0",
+            "--sigma-xy",
+            "0.1",
+            "--sigma-theta",
+            "0.05",
+        ],
+        None,
+    );
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        log_of(&dir)
+    );
+    assert!(String::from_utf8_lossy(&out.stdout).contains("taken"));
+    let again =
+        state("localized").unwrap_or_else(|| panic!("not localized again:\n{}", log_of(&dir)));
+    assert_eq!(again["poses_set"], 1, "{again}");
+    let queued = wait_until(Duration::from_secs(30), || {
+        let out = strata(&["goal", "--prefix", &prefix, "4.9", "3.0"], None);
+        out.status.success().then_some(out)
+    });
+    assert!(
+        queued.is_some(),
+        "goal never acknowledged:\n{}",
+        log_of(&dir)
+    );
+    let status = wait_exit(&mut child, Duration::from_secs(200));
+    let summary = summary_of(&dir);
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "{summary}\n{}",
+        log_of(&dir)
+    );
+    assert_eq!(summary["collisions"], 0, "{summary}");
+    assert!(
+        strata_runtime::iox::shm_files(&prefix).is_empty(),
+        "{prefix} left shared memory"
+    );
 }

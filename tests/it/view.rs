@@ -418,6 +418,7 @@ fn the_viewer_serves_foxglove_and_carries_goals_and_estops_back() {
             "/arena1/obstacles",
             "/arena1/mission_status",
             "/arena1/estop_state",
+            "/arena1/localization_status",
             "/arena1/health",
             "/arena1/robot",
         ]

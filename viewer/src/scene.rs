@@ -49,6 +49,7 @@ pub const CHANNELS: &[ChannelSpec] = &[
     spec("mission_status", "strata/MissionStatus/v1"),
     spec("goal_history", "strata/GoalHistory/v1"),
     spec("estop_state", "strata/EstopState/v1"),
+    spec("localization_status", "strata/LocalizationStatus/v1"),
     spec("health", "strata/DeploymentHealth/v3"),
     spec("robot", "strata/RobotDescription/v1"),
     spec("command_reply", "strata/CommandReply/v1"),
@@ -80,6 +81,7 @@ pub const RENDERED_TOPICS: &[&str] = &[
     "log",
     "mission_status",
     "estop_state",
+    "localization_status",
     "health",
     "hopper_state",
     "hopper_status",
@@ -130,6 +132,7 @@ impl Renderer {
             "log" => vec![("log", log(&typed(value)?))],
             "mission_status" => vec![("mission_status", value)],
             "estop_state" => vec![("estop_state", value)],
+            "localization_status" => vec![("localization_status", value)],
             "health" => vec![("health", value)],
             "hopper_state" => {
                 let h = typed(value.clone())?;

@@ -58,6 +58,7 @@ const LATCHED: &[&str] = &[
     "mission_status",
     "goal_history",
     "estop_state",
+    "localization_status",
     "health",
 ];
 

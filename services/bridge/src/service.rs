@@ -127,6 +127,7 @@ impl Default for Config {
                 topic("mission_status", None),
                 topic("goal_history", None),
                 topic("estop_state", None),
+                topic("localization_status", None),
                 topic("health", None),
                 topic("log", None),
             ],

@@ -439,22 +439,6 @@ impl<'a> Fields<'a> {
     }
 }
 
-/// Decompresses a gzip'd log (`.gz`), or passes plain text through; the error names the file.
-pub fn read_text(path: &std::path::Path) -> Result<String, String> {
-    use std::io::Read as _;
-    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
-    let text = if bytes.starts_with(&[0x1f, 0x8b]) {
-        let mut out = String::new();
-        flate2::read::MultiGzDecoder::new(&bytes[..])
-            .read_to_string(&mut out)
-            .map_err(|e| format!("{}: not a readable gzip'd text log: {e}", path.display()))?;
-        out
-    } else {
-        String::from_utf8(bytes).map_err(|e| format!("{}: not a text log: {e}", path.display()))?
-    };
-    Ok(text)
-}
-
 /// One robot laser scan to write.
 #[derive(Debug, Clone, Copy)]
 pub struct WriteScan<'a> {

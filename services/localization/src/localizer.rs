@@ -236,6 +236,8 @@ impl Localizer {
         sigma_theta_rad: f64,
     ) -> Result<(), String> {
         self.check_pose(pose)?;
+        // A pose given now outranks what a previous life kept.
+        self.resume = None;
         self.mcl
             .init_pose(pose, sigma_xy_m, sigma_theta_rad, &mut self.rng);
         self.restart(pose);

@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use serde::Deserialize;
 use strata_core::grid::OccupancyGrid;
-use strata_interfaces::catalogue::{LOCALIZATION_STATUS, ODOM, POSE, SCAN};
+use strata_interfaces::catalogue::{INITIAL_POSE, LOCALIZATION_STATUS, ODOM, POSE, SCAN};
 use strata_interfaces::check::Check;
 use strata_interfaces::fields::EnumField;
 use strata_interfaces::msg::{
@@ -169,17 +169,23 @@ pub fn run(
     let node = ctx.node()?;
     let pose_pub = node.publisher(POSE)?;
     let status_pub = node.publisher(LOCALIZATION_STATUS)?;
-    let publish_status = |status: &Status, now_ns: u64| {
-        if let Err(e) = status_pub.publish(status_message(status, config.method, now_ns)) {
+    let initial_poses = node.subscriber(INITIAL_POSE)?;
+    let (mut poses_set, mut poses_refused) = (0u32, 0u32);
+    let publish_status = |status: &Status, now_ns: u64, set: u32, refused: u32| {
+        let mut msg = status_message(status, config.method, now_ns);
+        msg.poses_set = set;
+        msg.poses_refused = refused;
+        if let Err(e) = status_pub.publish(msg) {
             tracing::warn!(error = %e, "localization status not published");
         }
     };
-    publish_status(&localizer.status(0), 0);
+    publish_status(&localizer.status(0), 0, 0, 0);
     let odoms = node.subscriber(ODOM)?;
     let scans = node.subscriber(SCAN)?;
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     let in_odom = exec.add_input(&odoms, None);
     let in_scan = exec.add_input(&scans, None);
+    let in_initial = exec.add_input(&initial_poses, None);
     exec.tick_every(Duration::from_secs(1));
     tracing::info!(
         width = map.width,
@@ -247,13 +253,39 @@ pub fn run(
                             "localization state"
                         );
                         state = status.state;
-                        publish_status(&status, scan.header.stamp_ns);
+                        publish_status(&status, scan.header.stamp_ns, poses_set, poses_refused);
                     }
                     if let ScanOutcome::Updated { injected, .. } = outcome {
                         if injected > 0 {
                             tracing::debug!(injected, "random particles injected");
                         }
                     }
+                }
+            }
+            Wake::Data(id) if id == in_initial => {
+                while let Ok(Some(msg)) = initial_poses.receive() {
+                    let taken = msg.check().map_err(|e| e.to_string()).and_then(|()| {
+                        localizer.set_pose(msg.pose, msg.sigma_xy_m(), msg.sigma_theta_rad())
+                    });
+                    match taken {
+                        Ok(()) => {
+                            poses_set += 1;
+                            tracing::info!(
+                                x_m = msg.pose.x_m,
+                                y_m = msg.pose.y_m,
+                                theta_rad = msg.pose.theta_rad,
+                                "initial pose taken"
+                            );
+                        }
+                        Err(e) => {
+                            poses_refused += 1;
+                            tracing::warn!(error = %e, "initial pose refused");
+                        }
+                    }
+                    let now_ns = node.clock().now_ns();
+                    let status = localizer.status(now_ns);
+                    state = status.state;
+                    publish_status(&status, now_ns, poses_set, poses_refused);
                 }
             }
             Wake::Tick { now_ns } => {
@@ -266,7 +298,7 @@ pub fn run(
                     );
                     state = status.state;
                 }
-                publish_status(&status, now_ns);
+                publish_status(&status, now_ns, poses_set, poses_refused);
             }
             _ => {}
         }
@@ -349,6 +381,8 @@ pub fn status_message(status: &Status, method: Method, now_ns: u64) -> Localizat
         method: EnumField::new(method),
         particles: u32::try_from(status.particles).unwrap_or(u32::MAX),
         matched_features: 0,
+        poses_set: 0,
+        poses_refused: 0,
         n_eff: finite(status.n_eff),
         match_score: finite(status.match_score),
         correction_age_s: if status.correction_age_s.is_finite() {

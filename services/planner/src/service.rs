@@ -6,9 +6,11 @@
 use std::time::Duration;
 
 use strata_core::grid::OccupancyGrid;
-use strata_interfaces::catalogue::{MAP, PATH, PLAN, POSE, SCAN, TRACKED_OBSTACLES};
+use strata_interfaces::catalogue::{
+    LOCALIZATION_STATUS, MAP, PATH, PLAN, POSE, SCAN, TRACKED_OBSTACLES,
+};
 use strata_interfaces::check::Check;
-use strata_interfaces::msg::{PlanFailure, PlanResponse, PlannerKind, Pose2D};
+use strata_interfaces::msg::{LocalizationState, PlanFailure, PlanResponse, PlannerKind, Pose2D};
 use strata_runtime::clock::Stopwatch;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
@@ -53,6 +55,10 @@ pub fn run(
     let scans = node.subscriber(SCAN)?;
     let poses = node.subscriber(POSE)?;
     let tracked = node.subscriber(TRACKED_OBSTACLES)?;
+    let localization = node.subscriber(LOCALIZATION_STATUS)?;
+    // Scans mark the costmap except while localization is degraded or lost (none publishes
+    // its status beside an oracle pose): a wrong pose would draw walls where there are none.
+    let mut marking = true;
     let mut people: Vec<(f64, f64, f64)> = Vec::new();
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.add_input(&server, None);
@@ -95,8 +101,22 @@ pub fn run(
                         .map(|o| (o.position.x_m, o.position.y_m, o.radius_m))
                         .collect();
                 }
+                if let Some(s) = localization.latest_checked(&node) {
+                    let trusted = !matches!(
+                        s.state.get(),
+                        Ok(LocalizationState::Degraded | LocalizationState::Lost)
+                    );
+                    if trusted != marking {
+                        tracing::info!(
+                            state = ?s.state.get(),
+                            marking = trusted,
+                            "costmap marking follows localization"
+                        );
+                        marking = trusted;
+                    }
+                }
                 if let Some(scan) = scans.latest_checked(&node) {
-                    if let (true, Some(p)) = (observe, pose) {
+                    if let (true, true, Some(p)) = (observe, marking, pose) {
                         let then = history.at(scan.header.stamp_ns).unwrap_or(p);
                         planner.observe_around(&scan, robot.laser_mount.in_map(then), &people);
                         map_dirty = true;

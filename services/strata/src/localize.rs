@@ -136,7 +136,7 @@ pub fn read_log(args: &LogArgs, with_truth: bool) -> anyhow::Result<Log> {
     let log = if head {
         mcap_log(path, with_truth)?
     } else {
-        let text = carmen::read_text(path).map_err(anyhow::Error::msg)?;
+        let text = read_text(path).map_err(anyhow::Error::msg)?;
         let parsed = carmen::parse(
             &text,
             ReadOptions {
@@ -172,7 +172,27 @@ pub fn read_log(args: &LogArgs, with_truth: bool) -> anyhow::Result<Log> {
     Ok(log)
 }
 
+/// Decompresses a gzip'd log (`.gz`), or passes plain text through; the error names the file.
+pub fn read_text(path: &std::path::Path) -> Result<String, String> {
+    use std::io::Read as _;
+    let bytes = std::fs::read(path).map_err(|e| format!("{}: cannot read: {e}", path.display()))?;
+    let text = if bytes.starts_with(&[0x1f, 0x8b]) {
+        let mut out = String::new();
+        flate2::read::MultiGzDecoder::new(&bytes[..])
+            .read_to_string(&mut out)
+            .map_err(|e| format!("{}: not a readable gzip'd text log: {e}", path.display()))?;
+        out
+    } else {
+        String::from_utf8(bytes).map_err(|e| format!("{}: not a text log: {e}", path.display()))?
+    };
+    Ok(text)
+}
+
 /// A Strata recording as a log: `odom`, `scan`, and `ground_truth` at each scan's stamp.
+pub fn read_recording(path: &Path, with_truth: bool) -> anyhow::Result<Log> {
+    mcap_log(path, with_truth)
+}
+
 fn mcap_log(path: &Path, with_truth: bool) -> anyhow::Result<Log> {
     let bytes = file::read(path)?;
     let (records, damage) = file::messages(&bytes);

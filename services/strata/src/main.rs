@@ -8,6 +8,7 @@ mod bench_dwa;
 mod bench_hopper;
 mod bench_ipc;
 mod bench_isolation;
+mod bench_localization;
 mod bench_motion;
 mod bench_paths;
 mod bench_record;
@@ -345,6 +346,27 @@ enum MapCommand {
 enum LocalizeCommand {
     /// Run the localizer over a log, one estimate per scan.
     Run(localize::RunOptions),
+    /// Tell a running deployment's localizer where the robot is (its particles start again
+    /// around the pose); waits until the localizer takes it or refuses it.
+    SetPose {
+        #[command(flatten)]
+        target: tools::Target,
+        /// x, metres (map frame).
+        #[arg(allow_hyphen_values = true)]
+        x: f64,
+        /// y, metres.
+        #[arg(allow_hyphen_values = true)]
+        y: f64,
+        /// Heading, radians.
+        #[arg(allow_hyphen_values = true)]
+        theta: f64,
+        /// Position standard deviation, metres.
+        #[arg(long, default_value_t = 0.25)]
+        sigma_xy: f64,
+        /// Heading standard deviation, radians.
+        #[arg(long, default_value_t = 0.2)]
+        sigma_theta: f64,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -384,6 +406,10 @@ enum BenchCommand {
     /// success, collisions (robot moving / standing), closest approach, time and path
     /// efficiency against the same route alone, replans.
     Crowd(bench_crowd::Options),
+    /// Whole missions with the localizer in the loop on paired seeds, against the simulator's
+    /// oracle pose: success, collisions, position and heading errors against the ground truth;
+    /// the filter's CPU per update at fixed particle counts.
+    Localization(bench_localization::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -819,6 +845,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         Command::Localize { command } => {
             match command {
                 LocalizeCommand::Run(options) => localize::run(&options)?,
+                LocalizeCommand::SetPose {
+                    target,
+                    x,
+                    y,
+                    theta,
+                    sigma_xy,
+                    sigma_theta,
+                } => tools::set_pose(&target, x, y, theta, sigma_xy, sigma_theta)?,
             }
             Ok(ExitCode::SUCCESS)
         }
@@ -842,6 +876,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Paths(options) => bench_paths::run(&options)?,
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
                 BenchCommand::Crowd(options) => bench_crowd::run(&options)?,
+                BenchCommand::Localization(options) => bench_localization::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }

@@ -202,6 +202,65 @@ pub fn goal(
     Ok(())
 }
 
+/// `strata localize set-pose`: gives the localizer an initial pose and waits until its status
+/// counts it taken or refused.
+pub fn set_pose(
+    target: &Target,
+    x_m: f64,
+    y_m: f64,
+    theta_rad: f64,
+    sigma_xy_m: f64,
+    sigma_theta_rad: f64,
+) -> anyhow::Result<()> {
+    use strata_interfaces::catalogue::{INITIAL_POSE, LOCALIZATION_STATUS};
+    use strata_interfaces::msg::{Pose2D, PoseEstimate};
+    if ![x_m, y_m, theta_rad].iter().all(|v| v.is_finite()) {
+        bail!("the pose must be finite numbers");
+    }
+    if ![sigma_xy_m, sigma_theta_rad]
+        .iter()
+        .all(|v| v.is_finite() && *v >= 0.0)
+    {
+        bail!("--sigma-xy and --sigma-theta must be finite numbers ≥ 0");
+    }
+    let node = target.node("set-pose")?;
+    let status = node.subscriber(LOCALIZATION_STATUS)?;
+    let publisher = node.publisher(INITIAL_POSE)?;
+    let before = wait_until(Duration::from_secs(2), || {
+        status.take_latest().ok().flatten()
+    })
+    .context("no localization status (is a localizer running under this prefix?)")?;
+    let msg = PoseEstimate {
+        pose: Pose2D {
+            x_m,
+            y_m,
+            theta_rad,
+        },
+        covariance: PoseEstimate::diagonal(sigma_xy_m, sigma_theta_rad),
+        ..Default::default()
+    };
+    let sent = wait_until(Duration::from_secs(2), || {
+        publisher.publish(msg).ok().filter(|n| *n > 0)
+    });
+    let answer = sent.and_then(|_| {
+        wait_until(Duration::from_secs(3), || {
+            status.take_latest().ok().flatten().filter(|s| {
+                s.poses_set > before.poses_set || s.poses_refused > before.poses_refused
+            })
+        })
+    });
+    drop((publisher, status, node));
+    cleanup_if_unused(target);
+    let s = answer.context("the localizer did not answer the pose (is it running?)")?;
+    if s.poses_refused > before.poses_refused {
+        bail!(
+            "the localizer refused ({x_m}, {y_m}): off the map, in an obstacle, or not finite              (its log names the nearest free cell)"
+        );
+    }
+    println!("pose ({x_m}, {y_m}, {theta_rad}) taken: the localizer starts again around it");
+    Ok(())
+}
+
 /// `strata cancel`: cancels one goal, or the current goal and the queue.
 pub fn cancel(target: &Target, goal_id: u64) -> anyhow::Result<()> {
     use strata_interfaces::catalogue::{CANCEL, MISSION_STATUS};
