@@ -11,7 +11,9 @@
 //! - [`frames`]: `map → odom → base_link`, composed and inverted;
 //! - [`carmen`]: Carmen laser logs (Radish's format), read and written;
 //! - [`offline`]: the localizer over a recorded log, and odometry errors for tests;
-//! - [`mapping`]: occupancy grid mapping with known poses, to map_server's PGM + YAML.
+//! - [`mapping`]: occupancy grid mapping with known poses, to map_server's PGM + YAML;
+//! - [`lines`]: line features (split-and-merge, total least squares) and the line-based EKF
+//!   update, for `ekf_lines` (not wired into the process yet).
 //!
 //! - [`service`]: the localization process — `odom` and `scan` in, `pose` out.
 //!
@@ -24,6 +26,7 @@ pub mod carmen;
 pub mod field;
 pub mod frames;
 pub mod kld;
+pub mod lines;
 pub mod localizer;
 pub mod mapping;
 pub mod mcl;
