@@ -384,3 +384,52 @@ fn a_pose_set_from_the_cli_is_taken_and_the_robot_localizes_again() {
         "{prefix} left shared memory"
     );
 }
+
+/// `strata bench localization` runs a whole mission with the localizer in the loop and reports
+/// its errors against the ground truth, and the filter's CPU per update on its recording.
+#[test]
+fn bench_localization_reports_a_missions_errors_and_the_filters_cpu() {
+    let _serial = serial();
+    let arena = std::fs::canonicalize(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../deploy/arena.toml"
+    ))
+    .unwrap();
+    let report = strata_json(&[
+        "bench",
+        "localization",
+        "--manifest",
+        arena.to_str().unwrap(),
+        "--seeds",
+        "1",
+        "--no-oracle",
+        "--time-scale",
+        "3",
+        "--particles",
+        "300",
+        "--json",
+    ]);
+    let runs = report["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 1, "{report}");
+    assert_eq!(runs[0]["world"], "arena", "{report}");
+    assert_eq!(runs[0]["success"], true, "{report}");
+    assert!(
+        runs[0]["position_rmse_m"].as_f64().unwrap() <= 0.06,
+        "{report}"
+    );
+    let cpu = &report["cpu"][0];
+    assert_eq!(cpu["particles"], 300, "{report}");
+    assert!(cpu["updates"].as_u64().unwrap() > 20, "{report}");
+    assert!(cpu["p99_us"].as_f64().unwrap() >= cpu["p50_us"].as_f64().unwrap());
+    // The derived manifest it wrote beside the arena's is gone.
+    let leftovers: Vec<_> = std::fs::read_dir(arena.parent().unwrap())
+        .unwrap()
+        .filter_map(Result::ok)
+        .filter(|e| {
+            e.file_name()
+                .to_string_lossy()
+                .starts_with(".bench-localization")
+        })
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+}

@@ -413,8 +413,12 @@ fn print_report(r: &Report) {
         "hdg rms°",
         "hdg max°"
     );
-    let mut keys: Vec<(String, &str)> = r.runs.iter().map(|x| (x.world.clone(), x.pose)).collect();
-    keys.dedup();
+    let mut keys: Vec<(String, &str)> = Vec::new();
+    for x in &r.runs {
+        if !keys.iter().any(|(w, p)| *w == x.world && *p == x.pose) {
+            keys.push((x.world.clone(), x.pose));
+        }
+    }
     for (world, pose) in keys {
         let runs: Vec<&Run> = r
             .runs
