@@ -62,13 +62,31 @@ impl PoseHistory {
             return Some(h[0].1);
         }
         let ((ta, a), (tb, b)) = (h[i - 1], h[i]);
-        let s = (stamp_ns - ta) as f64 / (tb - ta).max(1) as f64;
-        Some(Pose2D {
-            x_m: a.x_m + s * (b.x_m - a.x_m),
-            y_m: a.y_m + s * (b.y_m - a.y_m),
-            theta_rad: wrap_angle(a.theta_rad + s * wrap_angle(b.theta_rad - a.theta_rad)),
-        })
+        Some(lerp(a, b, (stamp_ns - ta) as f64 / (tb - ta).max(1) as f64))
     }
+}
+
+/// The pose a share `s` of the way from `a` to `b` (the heading the short way round).
+pub fn lerp(a: Pose2D, b: Pose2D, s: f64) -> Pose2D {
+    Pose2D {
+        x_m: a.x_m + s * (b.x_m - a.x_m),
+        y_m: a.y_m + s * (b.y_m - a.y_m),
+        theta_rad: wrap_angle(a.theta_rad + s * wrap_angle(b.theta_rad - a.theta_rad)),
+    }
+}
+
+/// The pose at `stamp_ns` in `samples` (stamp order), as [`PoseHistory::at`] gives it.
+pub fn at(samples: &[(u64, Pose2D)], stamp_ns: u64) -> Option<Pose2D> {
+    let &(t_last, last) = samples.last()?;
+    if stamp_ns >= t_last {
+        return Some(last);
+    }
+    let i = samples.partition_point(|&(t, _)| t <= stamp_ns);
+    if i == 0 {
+        return Some(samples[0].1);
+    }
+    let ((ta, a), (tb, b)) = (samples[i - 1], samples[i]);
+    Some(lerp(a, b, (stamp_ns - ta) as f64 / (tb - ta).max(1) as f64))
 }
 
 #[cfg(test)]

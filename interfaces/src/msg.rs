@@ -854,6 +854,18 @@ int_enum! {
     }
 }
 
+impl LocalizationState {
+    /// Whether navigation may act on the pose: neither lost nor starting over.
+    pub fn trusts_pose(self) -> bool {
+        !matches!(self, Self::Lost | Self::Initializing)
+    }
+
+    /// Whether scans may be drawn into a map with the pose: neither degraded nor lost.
+    pub fn marks_map(self) -> bool {
+        !matches!(self, Self::Degraded | Self::Lost)
+    }
+}
+
 int_enum! {
     /// How localization estimates the pose.
     #[derive(Default)]

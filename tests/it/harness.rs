@@ -26,8 +26,9 @@ pub fn serial() -> MutexGuard<'static, ()> {
 }
 
 /// `$STRATA_REFERENCE_DATA/<sub>`: the outside data a reference check reads (Moving AI's maps,
-/// the OptiOdom runs, Carmen logs; README, "Reference data"). Such tests are `#[ignore]`d, so a
-/// run that asks for them and has no data is a failure that says what is missing, not a skip.
+/// the OptiOdom runs, Carmen logs; README, "Reference data"). Such tests are ignored with the
+/// reason "needs STRATA_REFERENCE_DATA", so a run that asks for them and has no data is a
+/// failure that says what is missing, not a skip.
 pub fn reference_data(sub: &str) -> PathBuf {
     let root = std::env::var_os("STRATA_REFERENCE_DATA").unwrap_or_else(|| {
         panic!("STRATA_REFERENCE_DATA is not set: point it at the reference data folder (README, \"Reference data\")")

@@ -348,10 +348,7 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         let now_s = now_ns as f64 * 1e-9;
         // A pose the localizer does not trust (lost, or starting over after a restart) is no
         // pose: the robot holds where it is.
-        let trusted = !matches!(
-            localization_state,
-            Some(LocalizationState::Lost | LocalizationState::Initializing)
-        );
+        let trusted = localization_state.is_none_or(LocalizationState::trusts_pose);
         let fresh = pose
             .filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns)
             .filter(|_| trusted);

@@ -339,11 +339,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         let ended = actions.contains(&Action::Idle);
         // A goal starts on a pose the localizer trusts: the first once it is localized, later
         // ones unless it is lost or starting over.
-        let trusted = match localized {
-            None | Some(LocalizationState::Localized) => true,
-            Some(LocalizationState::Degraded) => started_any,
-            Some(LocalizationState::Initializing | LocalizationState::Lost) => false,
-        };
+        let trusted = localized.is_none_or(|s| {
+            s == LocalizationState::Localized || (started_any && s.trusts_pose())
+        });
         let hold = !trusted && !mission.has_current();
         if hold && !waiting_said && mission.unfinished() > 0 {
             waiting_said = true;

@@ -327,13 +327,7 @@ pub fn odometry_at(odometry: &[LogOdom], stamp_s: f64) -> Pose2D {
     } else {
         1.0
     };
-    Pose2D {
-        x_m: a.pose.x_m + t * (b.pose.x_m - a.pose.x_m),
-        y_m: a.pose.y_m + t * (b.pose.y_m - a.pose.y_m),
-        theta_rad: crate::frames::wrap(
-            a.pose.theta_rad + t * crate::frames::wrap(b.pose.theta_rad - a.pose.theta_rad),
-        ),
-    }
+    strata_core::pose_history::lerp(a.pose, b.pose, t)
 }
 
 /// Whether every stamp is positive and the stamps, in line order, never go backwards.

@@ -12,7 +12,7 @@ use rand::SeedableRng;
 use strata_interfaces::msg::Pose2D;
 
 use crate::field::LikelihoodField;
-use crate::frames::{compose, correction, wrap};
+use crate::frames::{compose, correction};
 use crate::mcl::{Beams, Estimate, Mcl, MclConfig, ScanView};
 use crate::motion::OdometryDelta;
 
@@ -377,11 +377,7 @@ impl Localizer {
         } else {
             1.0
         };
-        Some(Pose2D {
-            x_m: a.pose.x_m + t * (b.pose.x_m - a.pose.x_m),
-            y_m: a.pose.y_m + t * (b.pose.y_m - a.pose.y_m),
-            theta_rad: wrap(a.pose.theta_rad + t * wrap(b.pose.theta_rad - a.pose.theta_rad)),
-        })
+        Some(strata_core::pose_history::lerp(a.pose, b.pose, t))
     }
 
     /// The map pose at `stamp_ns` (a scan's), from the odometry then and the current correction.

@@ -96,30 +96,53 @@ pub struct Estimate {
     pub odom_error_m: Option<f64>,
 }
 
+/// A log's odometry, fed to a localizer in stamp order, with the distance travelled.
+#[derive(Debug)]
+pub struct OdometryFeed<'a> {
+    odometry: &'a [(u64, Pose2D)],
+    next: usize,
+    distance_m: f64,
+}
+
+impl<'a> OdometryFeed<'a> {
+    /// The feed of `log`'s odometry, none given yet.
+    pub fn new(log: &'a Log) -> Self {
+        Self {
+            odometry: &log.odometry,
+            next: 0,
+            distance_m: 0.0,
+        }
+    }
+
+    /// Gives `localizer` every sample stamped at or before `stamp_ns` not given yet.
+    pub fn until(&mut self, localizer: &mut Localizer, stamp_ns: u64) {
+        while let Some(&(stamp, pose)) = self.odometry.get(self.next) {
+            if stamp > stamp_ns {
+                break;
+            }
+            if let Some(&(_, p)) = self.next.checked_sub(1).and_then(|i| self.odometry.get(i)) {
+                self.distance_m += (pose.x_m - p.x_m).hypot(pose.y_m - p.y_m);
+            }
+            self.next += 1;
+            localizer.odometry(OdomSample {
+                stamp_ns: stamp,
+                seq: self.next as u64,
+                pose,
+                distance_m: self.distance_m,
+            });
+        }
+    }
+}
+
 /// Runs `localizer` over `log`: odometry up to each scan's stamp, then the scan. `start` is
 /// where the odometry-only comparison starts (the initial pose, or the first true pose).
 pub fn run(localizer: &mut Localizer, log: &Log, start: Option<Pose2D>) -> Vec<Estimate> {
     let mut out = Vec::with_capacity(log.scans.len());
-    let mut next = 0;
-    let mut distance = 0.0;
-    let mut previous: Option<Pose2D> = None;
+    let mut feed = OdometryFeed::new(log);
     let start = start.or_else(|| log.scans.iter().find_map(|s| s.truth));
     let odom_start = start.and_then(|s| log.odometry.first().map(|(_, o)| correction(s, *o)));
     for scan in &log.scans {
-        while next < log.odometry.len() && log.odometry[next].0 <= scan.stamp_ns {
-            let (stamp_ns, pose) = log.odometry[next];
-            if let Some(p) = previous {
-                distance += (pose.x_m - p.x_m).hypot(pose.y_m - p.y_m);
-            }
-            previous = Some(pose);
-            localizer.odometry(OdomSample {
-                stamp_ns,
-                seq: next as u64 + 1,
-                pose,
-                distance_m: distance,
-            });
-            next += 1;
-        }
+        feed.until(localizer, scan.stamp_ns);
         localizer.scan(scan.stamp_ns, &scan.view());
         let Some(pose) = localizer.pose_at(scan.stamp_ns) else {
             continue;

@@ -102,10 +102,7 @@ pub fn run(
                         .collect();
                 }
                 if let Some(s) = localization.latest_checked(&node) {
-                    let trusted = !matches!(
-                        s.state.get(),
-                        Ok(LocalizationState::Degraded | LocalizationState::Lost)
-                    );
+                    let trusted = s.state.get().is_ok_and(LocalizationState::marks_map);
                     if trusted != marking {
                         tracing::info!(
                             state = ?s.state.get(),

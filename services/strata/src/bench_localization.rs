@@ -354,24 +354,9 @@ fn cpu_per_update(
         let mut localizer =
             strata_localization::service::localizer(&c, &grid, None).map_err(anyhow::Error::msg)?;
         let mut times = Vec::new();
-        let mut next = 0;
-        let mut distance = 0.0;
-        let mut previous: Option<strata_interfaces::msg::Pose2D> = None;
+        let mut feed = strata_localization::offline::OdometryFeed::new(&log);
         for scan in &log.scans {
-            while next < log.odometry.len() && log.odometry[next].0 <= scan.stamp_ns {
-                let (stamp_ns, pose) = log.odometry[next];
-                if let Some(p) = previous {
-                    distance += (pose.x_m - p.x_m).hypot(pose.y_m - p.y_m);
-                }
-                previous = Some(pose);
-                localizer.odometry(strata_localization::localizer::OdomSample {
-                    stamp_ns,
-                    seq: next as u64 + 1,
-                    pose,
-                    distance_m: distance,
-                });
-                next += 1;
-            }
+            feed.until(&mut localizer, scan.stamp_ns);
             let watch = Stopwatch::start();
             let outcome = localizer.scan(scan.stamp_ns, &scan.view());
             let us = watch.elapsed().as_secs_f64() * 1e6;

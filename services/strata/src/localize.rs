@@ -296,28 +296,9 @@ fn laser_mount(bytes: &[u8]) -> Pose2D {
     }
 }
 
-/// The pose at `t` between the samples around it.
+/// The pose at `t` between the samples around it (held before the first and after the last).
 fn interpolate(samples: &[(u64, Pose2D)], t: u64) -> Pose2D {
-    let i = samples.partition_point(|(s, _)| *s <= t);
-    if i == 0 {
-        return samples[0].1;
-    }
-    if i == samples.len() {
-        return samples[i - 1].1;
-    }
-    let ((ta, a), (tb, b)) = (samples[i - 1], samples[i]);
-    let f = if tb > ta {
-        (t - ta) as f64 / (tb - ta) as f64
-    } else {
-        1.0
-    };
-    Pose2D {
-        x_m: a.x_m + f * (b.x_m - a.x_m),
-        y_m: a.y_m + f * (b.y_m - a.y_m),
-        theta_rad: strata_core::pose_history::wrap_angle(
-            a.theta_rad + f * strata_core::pose_history::wrap_angle(b.theta_rad - a.theta_rad),
-        ),
-    }
+    strata_core::pose_history::at(samples, t).unwrap_or_default()
 }
 
 /// `strata localize run`.

@@ -16,9 +16,8 @@ use strata_interfaces::catalogue::{
 };
 use strata_interfaces::msg::{
     AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, Cell, GridInfo, LocalMethod,
-    LocalizationState, LocalizationStatus, MissionState, MissionStatus, NavigationAction,
-    NavigationEvent, Path, PlanFailure, PlanReason, PlanRequest, PlanResponse, PlannerKind,
-    Point2D, Pose2D,
+    LocalizationStatus, MissionState, MissionStatus, NavigationAction, NavigationEvent, Path,
+    PlanFailure, PlanReason, PlanRequest, PlanResponse, PlannerKind, Point2D, Pose2D,
 };
 use strata_interfaces::{EnumField, IntEnum};
 use strata_runtime::node::{PendingRequest, SliceSubscriber};
@@ -443,10 +442,7 @@ impl NavSupervisor {
             .flatten()
             .filter(|s| strata_interfaces::check::Check::check(s).is_ok())
         {
-            let untrusted = matches!(
-                s.state.get(),
-                Ok(LocalizationState::Lost | LocalizationState::Initializing)
-            );
+            let untrusted = s.state.get().is_ok_and(|s| !s.trusts_pose());
             self.untrusted_since_s = match (untrusted, self.untrusted_since_s) {
                 (true, None) => {
                     tracing::warn!(goal_id = a.goal_id, state = ?s.state.get(), "localization does not trust the pose: the robot holds");
