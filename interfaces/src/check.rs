@@ -169,12 +169,24 @@ impl Check for LaserScan {
     /// The scan's frame must be usable; single beams may be NaN or out of range (no return),
     /// which the users of the ranges skip.
     fn check(&self) -> Result<(), Implausible> {
-        self.ranges_m
+        let ranges = self
+            .ranges_m
             .as_slice()
             .map_err(|e| Implausible(format!("ranges_m: {e}")))?;
         let angle = |what, v: f32| finite_within(what, f64::from(v), 1.0e3);
         angle("angle_min_rad", self.angle_min_rad)?;
         angle("angle_increment_rad", self.angle_increment_rad)?;
+        // The beams must fit their angles: several beams need a step between them, and all of
+        // them at most one turn (a count that disagrees with the angles is a broken driver).
+        let step = f64::from(self.angle_increment_rad).abs();
+        let span = step * ranges.len().saturating_sub(1) as f64;
+        if ranges.len() > 1 && (step == 0.0 || span > std::f64::consts::TAU + 1e-6) {
+            return Err(Implausible(format!(
+                "{} beams {} rad apart do not fit one turn",
+                ranges.len(),
+                self.angle_increment_rad
+            )));
+        }
         if !(self.range_min_m >= 0.0
             && self.range_min_m.is_finite()
             && self.range_max_m > self.range_min_m
@@ -291,6 +303,16 @@ mod tests {
         s.ranges_m.set_raw_len(5000);
         assert!(s.check().unwrap_err().0.starts_with("ranges_m"));
         s.ranges_m.set_raw_len(3);
+        // 1,000 beams a tenth of a radian apart span 100 rad; 3 beams with no step, one point.
+        let mut wide = s;
+        wide.ranges_m.set(&[1.0; 1000]).unwrap();
+        wide.angle_increment_rad = 0.1;
+        assert!(wide.check().unwrap_err().0.contains("do not fit one turn"));
+        wide.angle_increment_rad = std::f32::consts::TAU / 1000.0;
+        assert_eq!(wide.check(), Ok(()));
+        wide.ranges_m.set(&[1.0; 3]).unwrap();
+        wide.angle_increment_rad = 0.0;
+        assert!(wide.check().unwrap_err().0.contains("do not fit one turn"));
         s.range_max_m = f32::NAN;
         assert!(s.check().is_err());
     }

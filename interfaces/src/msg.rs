@@ -811,6 +811,9 @@ int_enum! {
         /// The simulator's pose estimate jumps by `magnitude` millimetres, in a direction
         /// drawn from `seed`, for `duration_ms`.
         PoseJump = 7 => "pose_jump",
+        /// The simulator carries the robot `magnitude` millimetres away, to a free place in a
+        /// direction drawn from `seed`, and turns it; the encoders see nothing (a kidnapping).
+        Kidnap = 8 => "kidnap",
     }
 }
 

@@ -284,7 +284,7 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let text = arena_taking_commands(
         &endpoint,
-        "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
+        "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\", \"initial_pose\"]\n\
          command_rate_hz = 100.0",
     );
     let prefix = unique("cmds");
@@ -293,6 +293,31 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     std::fs::write(&manifest, text).unwrap();
     let d = Deployment::start_manifest_with(dir, manifest, prefix, &["--time-scale", "3"]);
     d.wait_running(UP);
+
+    // The robot's pose from the command line, for its localizer: taken once the planner's map
+    // and the localizer's status are there (the robot stands at its start, (1, 1, 0)).
+    let taken = strata_runtime::clock::wait_until(UP, || {
+        let out = strata(
+            &[
+                "localize",
+                "set-pose",
+                "--remote",
+                "arena1",
+                "--connect",
+                &endpoint,
+                "--sigma-xy",
+                "0.1",
+                "1.0",
+                "1.0",
+                "0.0",
+            ],
+            None,
+        );
+        out.status.success().then_some(out)
+    })
+    .unwrap_or_else(|| panic!("no initial pose taken; log:\n{}", d.log()));
+    let reply: serde_json::Value = serde_json::from_slice(&taken.stdout).unwrap();
+    assert_eq!(reply["outcome"], "accepted", "{reply}");
 
     // A goal from the command line: accepted once the planner's map is there.
     let accepted = strata_runtime::clock::wait_until(UP, || {
@@ -364,6 +389,16 @@ fn remote_commands_are_validated_answered_and_carried_out() {
             "goal",
             r#"{"seq":6,"sender":"t","x_m":2.0,"y_m":2.0}"#,
             "older",
+        ),
+        (
+            "initial_pose",
+            r#"{"seq":9,"sender":"t","x_m":1000.0,"y_m":1.0,"theta_rad":0}"#,
+            "outside the map",
+        ),
+        (
+            "initial_pose",
+            r#"{"seq":10,"sender":"t","x_m":1.0,"y_m":1.0,"theta_rad":0,"sigma_xy_m":-1}"#,
+            "sigma_xy_m",
         ),
         ("cancel", big.as_str(), "at most 1024"),
         ("teleport", "{}", "unknown command"),

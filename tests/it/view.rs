@@ -345,7 +345,7 @@ fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Value {
 fn arena_with_commands(endpoint: &str, tag: &str) -> Deployment {
     let text = arena_taking_commands(
         endpoint,
-        "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\"]\n\
+        "commands = [\"goal\", \"cancel\", \"estop\", \"estop_release\", \"initial_pose\"]\n\
          command_rate_hz = 50.0",
     );
     let prefix = unique(tag);
@@ -493,6 +493,33 @@ fn the_viewer_serves_foxglove_and_carries_goals_and_estops_back() {
             "{schema}"
         );
     }
+
+    // Foxglove's "Publish pose estimate" (a ROS PoseWithCovarianceStamped on
+    // `/<robot_id>/initialpose`): the robot's start, taken by its localizer.
+    let mut cov = vec![0.0; 36];
+    cov[0] = 0.01;
+    cov[7] = 0.01;
+    cov[35] = 0.01;
+    let estimate = json!({ "header": { "stamp": { "sec": 0, "nsec": 0 }, "frame_id": "arena1/map" },
+        "pose": { "pose": { "position": { "x": 1.0, "y": 1.0, "z": 0.0 },
+                            "orientation": { "x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0 } },
+                  "covariance": cov } });
+    let taken = client.command(
+        "arena1",
+        "initialpose",
+        "geometry_msgs/msg/PoseWithCovarianceStamped",
+        &estimate,
+    );
+    assert_eq!(taken["outcome"], "accepted", "{taken}");
+    let counted = client.wait(Duration::from_secs(10), |l| {
+        let s = l.get("/arena1/localization_status")?;
+        (s["poses_set"].as_u64()? >= 1).then_some(())
+    });
+    assert!(
+        counted.is_some(),
+        "{:?}",
+        client.latest.get("/arena1/localization_status")
+    );
 
     // A goal through client publish (as Foxglove's "publish pose" does): validated by the
     // bridge, carried out by the robot.

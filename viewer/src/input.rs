@@ -9,6 +9,7 @@
 //! | `/<id>/goal` or `/<id>/goal_pose` | a pose: `foxglove.PoseInFrame` or a ROS-style `PoseStamped` (`{pose: {position, orientation}}`), a point (`{point: {x, y}}`), or `{x_m, y_m, theta_rad?, tolerance_m?}` |
 //! | `/<id>/cancel` | `{goal_id?}` (none or 0: the current goal and the queue) |
 //! | `/<id>/estop` | `{engage: true|false}` |
+//! | `/<id>/initialpose` or `/<id>/initial_pose` | a pose with covariance: ROS-style `PoseWithCovarianceStamped` (`{pose: {pose: {position, orientation}, covariance: [36]}}`, as Foxglove's *Publish pose estimate* sends it), `foxglove.PoseInFrame`, or `{x_m, y_m, theta_rad, sigma_xy_m?, sigma_theta_rad?}` |
 
 use serde_json::{json, Map, Value};
 use strata_bridge::command::MAX_COMMAND_BYTES;
@@ -19,7 +20,7 @@ use strata_bridge::command::MAX_COMMAND_BYTES;
 pub struct Request {
     /// The robot.
     pub robot_id: String,
-    /// `goal`, `cancel` or `estop`.
+    /// `goal`, `cancel`, `estop` or `initial_pose`.
     pub kind: &'static str,
     /// The command's fields.
     pub body: Map<String, Value>,
@@ -28,8 +29,10 @@ pub struct Request {
 /// Why a client message is not a command.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum InputError {
-    /// Not `/<robot_id>/<goal|goal_pose|cancel|estop>`.
-    #[error("`{0}` is not a command channel (/<robot_id>/goal, goal_pose, cancel or estop)")]
+    /// Not `/<robot_id>/<goal|goal_pose|cancel|estop|initialpose|initial_pose>`.
+    #[error(
+        "`{0}` is not a command channel (/<robot_id>/goal, goal_pose, cancel, estop, initialpose or initial_pose)"
+    )]
     Topic(String),
     /// Over the size limit.
     #[error("{0} bytes is over the {MAX_COMMAND_BYTES}-byte limit of a command")]
@@ -96,6 +99,62 @@ fn goal(v: &Value) -> Result<Map<String, Value>, InputError> {
     Ok(body)
 }
 
+/// The spreads of a ROS covariance (6 × 6, row-major over x, y, z, roll, pitch, yaw): the
+/// position's as the root of the mean of x's and y's variances, the heading's as yaw's. Zeros
+/// (an estimate that gives none) leave the bridge's defaults.
+fn spreads(cov: &Value, body: &mut Map<String, Value>) -> Result<(), InputError> {
+    if cov.is_null() {
+        return Ok(());
+    }
+    let c = cov
+        .as_array()
+        .filter(|c| c.len() == 36)
+        .ok_or_else(|| InputError::Payload("covariance must be 36 numbers".into()))?;
+    let var = |i: usize| {
+        c[i].as_f64()
+            .filter(|v| v.is_finite() && *v >= 0.0)
+            .ok_or_else(|| {
+                InputError::Payload(format!("covariance[{i}] must be a finite variance ≥ 0"))
+            })
+    };
+    let (xx, yy, tt) = (var(0)?, var(7)?, var(35)?);
+    if xx + yy > 0.0 {
+        body.insert("sigma_xy_m".into(), (0.5 * (xx + yy)).sqrt().into());
+    }
+    if tt > 0.0 {
+        body.insert("sigma_theta_rad".into(), tt.sqrt().into());
+    }
+    Ok(())
+}
+
+fn initial_pose(v: &Value) -> Result<Map<String, Value>, InputError> {
+    let mut body = Map::new();
+    // PoseWithCovarianceStamped nests the pose once more than PoseInFrame.
+    let (pose, cov) = if v["pose"]["pose"].is_object() {
+        (&v["pose"]["pose"], &v["pose"]["covariance"])
+    } else {
+        (&v["pose"], &Value::Null)
+    };
+    if pose.is_object() {
+        let p = &pose["position"];
+        body.insert("x_m".into(), finite(&p["x"], "position.x")?.into());
+        body.insert("y_m".into(), finite(&p["y"], "position.y")?.into());
+        let theta = heading(&pose["orientation"])?.unwrap_or(0.0);
+        body.insert("theta_rad".into(), theta.into());
+        spreads(cov, &mut body)?;
+    } else {
+        for key in ["x_m", "y_m", "theta_rad"] {
+            body.insert(key.into(), finite(&v[key], key)?.into());
+        }
+        for key in ["sigma_xy_m", "sigma_theta_rad"] {
+            if !v[key].is_null() {
+                body.insert(key.into(), finite(&v[key], key)?.into());
+            }
+        }
+    }
+    Ok(body)
+}
+
 /// Reads a client's message on `topic` as a command.
 pub fn parse(topic: &str, payload: &[u8]) -> Result<Request, InputError> {
     if payload.len() > MAX_COMMAND_BYTES {
@@ -143,6 +202,7 @@ pub fn parse(topic: &str, payload: &[u8]) -> Result<Request, InputError> {
                     .unwrap_or_default(),
             )
         }
+        "initialpose" | "initial_pose" => ("initial_pose", initial_pose(&v)?),
         _ => return Err(InputError::Topic(topic.to_string())),
     };
     Ok(Request {
@@ -185,6 +245,68 @@ mod tests {
         let r = parse("r2/goal", br#"{"x_m":1,"y_m":2,"tolerance_m":0.3}"#).unwrap();
         assert_eq!(r.robot_id, "r2");
         assert_eq!(r.body["tolerance_m"], 0.3);
+    }
+
+    #[test]
+    fn a_ros_pose_estimate_a_foxglove_pose_and_a_strata_pose_are_initial_poses() {
+        // As Foxglove's "Publish pose estimate" sends it: x/y σ 0.5 m, yaw σ 0.26 rad, facing -y.
+        let s = std::f64::consts::FRAC_1_SQRT_2;
+        let mut cov = vec![0.0; 36];
+        cov[0] = 0.25;
+        cov[7] = 0.25;
+        cov[35] = 0.0676;
+        let estimate = json!({ "header": { "stamp": { "sec": 1, "nsec": 0 }, "frame_id": "map" },
+            "pose": { "pose": { "position": { "x": 2.0, "y": -1.0, "z": 0.0 },
+                                "orientation": { "x": 0.0, "y": 0.0, "z": -s, "w": s } },
+                      "covariance": cov } });
+        let r = parse("/r1/initialpose", estimate.to_string().as_bytes()).unwrap();
+        assert_eq!((r.robot_id.as_str(), r.kind), ("r1", "initial_pose"));
+        assert_eq!(
+            (r.body["x_m"].as_f64(), r.body["y_m"].as_f64()),
+            (Some(2.0), Some(-1.0))
+        );
+        let theta = r.body["theta_rad"].as_f64().unwrap();
+        assert!(
+            (theta + std::f64::consts::FRAC_PI_2).abs() < 1e-12,
+            "{theta}"
+        );
+        assert!((r.body["sigma_xy_m"].as_f64().unwrap() - 0.5).abs() < 1e-12);
+        assert!((r.body["sigma_theta_rad"].as_f64().unwrap() - 0.26).abs() < 1e-12);
+
+        // A pose without covariance (or the identity heading) keeps the bridge's defaults.
+        let r = parse(
+            "/r1/initial_pose",
+            br#"{"pose":{"position":{"x":1,"y":1,"z":0},"orientation":{"x":0,"y":0,"z":0,"w":1}}}"#,
+        )
+        .unwrap();
+        assert_eq!(r.body["theta_rad"], 0.0);
+        assert!(r.body.get("sigma_xy_m").is_none());
+
+        let r = parse(
+            "/r1/initial_pose",
+            br#"{"x_m":1,"y_m":2,"theta_rad":0.5,"sigma_xy_m":0.1}"#,
+        )
+        .unwrap();
+        assert_eq!(r.body["sigma_xy_m"], 0.1);
+
+        for (payload, why) in [
+            (r#"{"x_m":1,"y_m":2}"#, "theta_rad must be"),
+            (
+                r#"{"pose":{"pose":{"position":{"x":1,"y":1}},"covariance":[1,2]}}"#,
+                "36 numbers",
+            ),
+        ] {
+            let e = parse("/r1/initialpose", payload.as_bytes())
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(why), "{payload}: {e}");
+        }
+        let mut bad = vec![0.0; 36];
+        bad[35] = -1.0;
+        let negative = json!({ "pose": { "pose": { "position": { "x": 1.0, "y": 1.0 } },
+                                         "covariance": bad } });
+        let e = parse("/r1/initialpose", negative.to_string().as_bytes()).unwrap_err();
+        assert!(e.to_string().contains("covariance[35]"), "{e}");
     }
 
     #[test]
@@ -236,7 +358,7 @@ mod tests {
         #[test]
         fn arbitrary_bytes_never_panic_and_goals_are_finite(
             payload in proptest::collection::vec(any::<u8>(), 0..1100),
-            channel in prop::sample::select(vec!["goal", "goal_pose", "cancel", "estop", "x"]),
+            channel in prop::sample::select(vec!["goal", "goal_pose", "cancel", "estop", "initialpose", "x"]),
         ) {
             if let Ok(r) = parse(&format!("/r1/{channel}"), &payload) {
                 for v in r.body.values() {

@@ -1,4 +1,4 @@
-//! Remote commands: goal, cancel, estop. Parsing and validation, pure (`docs/wire.md`).
+//! Remote commands: goal, cancel, estop, initial_pose. Parsing and validation, pure (`docs/wire.md`).
 //!
 //! A command is a Zenoh query on `strata/<robot_id>/cmd/<kind>` whose payload is one JSON
 //! object, at most [`MAX_COMMAND_BYTES`]. Every command carries the sender's id and a sequence
@@ -26,6 +26,8 @@ pub enum Permission {
     Estop,
     /// Release the emergency stop (a separate permission: off even where `estop` is on).
     EstopRelease,
+    /// Tell the localizer where the robot is (its particles start again around the pose).
+    InitialPose,
 }
 
 /// `strata/<robot_id>/cmd/goal`.
@@ -73,6 +75,47 @@ pub struct EstopCommand {
     pub engage: bool,
 }
 
+/// `strata/<robot_id>/cmd/initial_pose`: where the robot is, for the localizer.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InitialPoseCommand {
+    /// Sequence number.
+    pub seq: u64,
+    /// Who sends it.
+    pub sender: String,
+    /// x, metres (map frame).
+    pub x_m: f64,
+    /// y, metres.
+    pub y_m: f64,
+    /// Heading, radians.
+    pub theta_rad: f64,
+    /// Position standard deviation, metres (none: [`InitialPoseCommand::SIGMA_XY_M`]).
+    #[serde(default)]
+    pub sigma_xy_m: Option<f64>,
+    /// Heading standard deviation, radians (none: [`InitialPoseCommand::SIGMA_THETA_RAD`]).
+    #[serde(default)]
+    pub sigma_theta_rad: Option<f64>,
+}
+
+impl InitialPoseCommand {
+    /// The position spread when the sender gives none, metres (as `strata localize set-pose`).
+    pub const SIGMA_XY_M: f64 = 0.25;
+    /// The heading spread when the sender gives none, radians.
+    pub const SIGMA_THETA_RAD: f64 = 0.2;
+    /// The widest position spread taken, metres: wider is global localization, not a pose.
+    pub const MAX_SIGMA_XY_M: f64 = 10.0;
+
+    /// The position spread, metres.
+    pub fn sigma_xy(&self) -> f64 {
+        self.sigma_xy_m.unwrap_or(Self::SIGMA_XY_M)
+    }
+
+    /// The heading spread, radians.
+    pub fn sigma_theta(&self) -> f64 {
+        self.sigma_theta_rad.unwrap_or(Self::SIGMA_THETA_RAD)
+    }
+}
+
 /// A parsed, checked command.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Command {
@@ -82,6 +125,8 @@ pub enum Command {
     Cancel(CancelCommand),
     /// An emergency stop or its release.
     Estop(EstopCommand),
+    /// A pose for the localizer.
+    InitialPose(InitialPoseCommand),
 }
 
 impl Command {
@@ -91,6 +136,7 @@ impl Command {
             Command::Goal(c) => (&c.sender, c.seq),
             Command::Cancel(c) => (&c.sender, c.seq),
             Command::Estop(c) => (&c.sender, c.seq),
+            Command::InitialPose(c) => (&c.sender, c.seq),
         }
     }
 
@@ -101,6 +147,7 @@ impl Command {
             Command::Cancel(_) => Permission::Cancel,
             Command::Estop(c) if c.engage => Permission::Estop,
             Command::Estop(_) => Permission::EstopRelease,
+            Command::InitialPose(_) => Permission::InitialPose,
         }
     }
 }
@@ -217,10 +264,11 @@ pub fn parse(kind: &str, payload: &[u8]) -> Result<Command, Reply> {
         "goal" => Command::Goal(serde_json::from_slice(payload).map_err(bad)?),
         "cancel" => Command::Cancel(serde_json::from_slice(payload).map_err(bad)?),
         "estop" => Command::Estop(serde_json::from_slice(payload).map_err(bad)?),
+        "initial_pose" => Command::InitialPose(serde_json::from_slice(payload).map_err(bad)?),
         other => {
             return Err(Reply::refused(
                 0,
-                format!("unknown command `{other}`; known: goal, cancel, estop"),
+                format!("unknown command `{other}`; known: goal, cancel, estop, initial_pose"),
             ))
         }
     };
@@ -242,6 +290,26 @@ pub fn parse(kind: &str, payload: &[u8]) -> Result<Command, Reply> {
             return Err(Reply::refused(seq, "tolerance_m must be between 0 and 10"));
         }
     }
+    if let Command::InitialPose(p) = &command {
+        finite(&[("x_m", p.x_m), ("y_m", p.y_m), ("theta_rad", p.theta_rad)])
+            .map_err(|m| Reply::refused(seq, m))?;
+        let (xy, th) = (p.sigma_xy(), p.sigma_theta());
+        if !(xy.is_finite() && xy > 0.0 && xy <= InitialPoseCommand::MAX_SIGMA_XY_M) {
+            return Err(Reply::refused(
+                seq,
+                format!(
+                    "sigma_xy_m must be above 0 and at most {}",
+                    InitialPoseCommand::MAX_SIGMA_XY_M
+                ),
+            ));
+        }
+        if !(th.is_finite() && th > 0.0 && th <= std::f64::consts::PI) {
+            return Err(Reply::refused(
+                seq,
+                "sigma_theta_rad must be above 0 and at most pi",
+            ));
+        }
+    }
     Ok(command)
 }
 
@@ -258,8 +326,8 @@ pub fn permitted(command: &Command, allowed: &[Permission]) -> Result<(), Reply>
     }
 }
 
-/// Whether a goal at (`x_m`, `y_m`) lies on the map's free cells.
-pub fn goal_on_free_cell(info: &GridInfo, cells: &[u8], x_m: f64, y_m: f64) -> Result<(), String> {
+/// Whether a goal or a pose at (`x_m`, `y_m`) lies on the map's free cells.
+pub fn on_free_cell(info: &GridInfo, cells: &[u8], x_m: f64, y_m: f64) -> Result<(), String> {
     let res = info.resolution_m;
     let (w, h) = (info.width_cells as usize, info.height_cells as usize);
     if !(res.is_finite() && res > 0.0) || cells.len() != w * h {

@@ -757,6 +757,9 @@ enum Awaiting {
     Latched,
     /// A goal: the executive's verdict on the goal sent under this id.
     Verdict(u64),
+    /// An initial pose: the localizer's status counting it taken or refused (its counts of
+    /// poses set and refused when it was sent).
+    PoseAnswer { set: u32, refused: u32 },
 }
 
 /// How long a command waits for its effect (a latch, a verdict) before it is answered without.
@@ -777,6 +780,10 @@ struct Commands {
     estop: strata_runtime::Publisher<strata_interfaces::msg::EmergencyStop>,
     estop_state: Subscriber<strata_interfaces::msg::EstopState>,
     latched: Option<bool>,
+    initial_pose: strata_runtime::Publisher<strata_interfaces::msg::PoseEstimate>,
+    localization: Subscriber<strata_interfaces::msg::LocalizationStatus>,
+    /// The localizer's latest counts of poses set and refused.
+    poses: Option<(u32, u32)>,
     map: strata_runtime::node::SliceSubscriber<strata_interfaces::msg::GridInfo>,
     grid: Option<(strata_interfaces::msg::GridInfo, Vec<u8>)>,
     verdicts: Subscriber<strata_interfaces::msg::GoalVerdict>,
@@ -814,6 +821,9 @@ impl Commands {
             estop: node.publisher(catalogue::ESTOP)?,
             estop_state: node.subscriber(catalogue::ESTOP_STATE)?,
             latched: None,
+            initial_pose: node.publisher(catalogue::INITIAL_POSE)?,
+            localization: node.subscriber(catalogue::LOCALIZATION_STATUS)?,
+            poses: None,
             map: node.slice_subscriber(catalogue::MAP)?,
             grid: None,
             verdicts: node.subscriber(catalogue::GOAL_VERDICT)?,
@@ -832,6 +842,9 @@ impl Commands {
             .for_each(|info, cells| self.grid = Some((*info, cells.to_vec())));
         if let Ok(Some(s)) = self.estop_state.take_latest() {
             self.latched = s.latched.get().ok();
+        }
+        if let Ok(Some(s)) = self.localization.take_latest() {
+            self.poses = Some((s.poses_set, s.poses_refused));
         }
         while let Ok(Some(v)) = self.verdicts.receive() {
             if self.recent_verdicts.len() >= MAX_VERDICTS {
@@ -863,6 +876,21 @@ impl Commands {
                         reply
                     }
                     None => {
+                        self.pending.push(p);
+                        continue;
+                    }
+                },
+                Awaiting::PoseAnswer { set, refused } => match self.poses {
+                    Some((_, r)) if r > refused => Reply::refused(
+                        p.seq,
+                        "the localizer refused the pose (its log names why and the nearest free cell)",
+                    ),
+                    Some((s, _)) if s > set => Reply::accepted(p.seq, None),
+                    _ if now_ns >= p.deadline_ns => Reply::refused(
+                        p.seq,
+                        "delivered; the localizer did not answer within 2 s",
+                    ),
+                    _ => {
                         self.pending.push(p);
                         continue;
                     }
@@ -980,7 +1008,7 @@ impl Commands {
 
     /// Carries the command out: its answer, or what the answer waits for.
     fn decide(&mut self, command: &Command, now_ns: u64) -> Result<Effect, Reply> {
-        use strata_interfaces::msg::{Cancel, EmergencyStop, Goal, GoalKind, Pose2D};
+        use strata_interfaces::msg::{Cancel, EmergencyStop, Goal, GoalKind, Pose2D, PoseEstimate};
         use strata_interfaces::{EnumField, Flag, Name};
         let seq = command.id().1;
         command::permitted(command, &self.allowed)?;
@@ -992,7 +1020,7 @@ impl Commands {
                 let Some((info, cells)) = &self.grid else {
                     return Err(Reply::refused(seq, "no map yet: the planner publishes it"));
                 };
-                command::goal_on_free_cell(info, cells, g.x_m, g.y_m)
+                command::on_free_cell(info, cells, g.x_m, g.y_m)
                     .map_err(|m| Reply::refused(seq, m))?;
                 self.within_rate("goal", now_ns, seq)?;
                 let goal_id = self.next_goal;
@@ -1021,6 +1049,30 @@ impl Commands {
                     ..Default::default()
                 }))?;
                 Ok(Effect::Done(Reply::accepted(seq, None)))
+            }
+            Command::InitialPose(p) => {
+                let Some((info, cells)) = &self.grid else {
+                    return Err(Reply::refused(seq, "no map yet: the planner publishes it"));
+                };
+                command::on_free_cell(info, cells, p.x_m, p.y_m)
+                    .map_err(|m| Reply::refused(seq, m))?;
+                let Some((set, refused)) = self.poses else {
+                    return Err(Reply::refused(
+                        seq,
+                        "no localization status yet: is a localizer running?",
+                    ));
+                };
+                self.within_rate("initial_pose", now_ns, seq)?;
+                sent(self.initial_pose.publish(PoseEstimate {
+                    pose: Pose2D {
+                        x_m: p.x_m,
+                        y_m: p.y_m,
+                        theta_rad: p.theta_rad,
+                    },
+                    covariance: PoseEstimate::diagonal(p.sigma_xy(), p.sigma_theta()),
+                    ..Default::default()
+                }))?;
+                Ok(Effect::Await(Awaiting::PoseAnswer { set, refused }))
             }
             Command::Estop(e) => {
                 self.within_rate("estop", now_ns, seq)?;

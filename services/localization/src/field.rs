@@ -1,8 +1,10 @@
 //! The likelihood field's distance table: for every cell of the static map, the Euclidean
 //! distance to the nearest occupied cell, computed once per map (*Probabilistic Robotics*,
 //! Table 6.3, precomputes exactly this), measured to the occupied cell's edge (its centre less
-//! half a cell), where a beam ends. Outside the grid counts as occupied: a world's arena ends at
-//! its edge, and a beam that leaves a building's map has hit something there. The transform is exact — Felzenszwalb & Huttenlocher's
+//! half a cell), where a beam ends. The grid's edge counts as a wall: a world's arena ends at
+//! its edge, and a beam that leaves a building's map has hit something there; a point outside
+//! the grid is as far from a wall as it is from the edge (so a wrong pose that throws the
+//! endpoints far off the map is not rewarded for it). The transform is exact — Felzenszwalb & Huttenlocher's
 //! lower envelope of parabolas, one pass along the columns and one along the rows — and capped
 //! at `max_distance_m` (Nav2's `laser_likelihood_max_dist`): beyond it a beam's endpoint is as
 //! unlikely as anywhere far from a wall.
@@ -223,14 +225,21 @@ impl LikelihoodField {
 
     /// The distance from map point (x, y) to the nearest occupied cell, metres: from the
     /// point's cell centre to the occupied cell's centre less half a cell (0 in occupied cells),
-    /// capped; 0 outside the grid (the map's edge is a wall).
+    /// capped; outside the grid, the distance to the grid's edge (the map's edge is a wall).
     pub fn distance(&self, x_m: f64, y_m: f64) -> f64 {
         let c = ((x_m - self.origin.0) / self.resolution_m).floor();
         let r = ((y_m - self.origin.1) / self.resolution_m).floor();
         if c >= 0.0 && r >= 0.0 && c < self.width as f64 && r < self.height as f64 {
-            f64::from(self.distance_m[r as usize * self.width + c as usize])
+            return f64::from(self.distance_m[r as usize * self.width + c as usize]);
+        }
+        let (x0, y0, x1, y1) = self.bounds();
+        let dx = (x0 - x_m).max(x_m - x1).max(0.0);
+        let dy = (y0 - y_m).max(y_m - y1).max(0.0);
+        let d = dx.hypot(dy);
+        if d.is_finite() {
+            d.min(self.max_distance_m)
         } else {
-            0.0
+            self.max_distance_m
         }
     }
 
@@ -347,8 +356,10 @@ mod tests {
         assert!((f.distance(0.35, 0.35) - (0.02_f64.sqrt() - 0.05)).abs() < 1e-6);
         // Cell (0, 4), by the west edge: one cell from the wall beyond it, 0.05 m.
         assert!((f.distance(0.05, 0.45) - 0.05).abs() < 1e-6);
-        // Outside the grid: a wall.
-        assert_eq!(f.distance(-1.0, 0.0), 0.0);
+        // Outside the grid: as far as the edge, capped.
+        assert!((f.distance(-0.03, 0.45) - 0.03).abs() < 1e-9);
+        assert!((f.distance(-0.3, -0.4) - 0.5).abs() < 1e-9);
+        assert_eq!(f.distance(-100.0, 0.0), f.max_distance_m());
         assert_eq!(f.free_cells(), 80);
         assert!(!f.is_free(0.45, 0.45) && f.is_free(0.05, 0.05));
     }

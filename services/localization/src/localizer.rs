@@ -58,6 +58,26 @@ pub struct StatusRules {
     pub lost_updates: u32,
     /// No filter update for this long: degraded, nanoseconds of deployment time.
     pub stale_ns: u64,
+    /// Lost: the particles spread over the free space within this distance of the last good
+    /// pose first, metres (a robot carried off or slipping is most likely near it)…
+    pub relocalize_radius_m: f64,
+    /// …with this many particles (or `max_particles` if more)…
+    pub relocalize_particles: usize,
+    /// …for this long, then over the whole free space, deployment nanoseconds…
+    pub relocalize_near_ns: u64,
+    /// …spread again this often while still lost.
+    pub relocalize_global_ns: u64,
+    /// A search (global localization, or relocalizing) settles only after this many updates
+    /// in a row that would call it localized…
+    pub confirm_updates: u32,
+    /// …with at least this share of the beams fitting.
+    pub confirm_match: f64,
+    /// Below this share of fitting beams a localized filter has dropped sharply: it must
+    /// confirm its way back (as a search does), and `degraded_lost_updates` such updates in a
+    /// row make it lost.
+    pub degraded_match: f64,
+    /// Sharp-drop updates in a row before a degraded filter counts as lost.
+    pub degraded_lost_updates: u32,
 }
 
 impl Default for StatusRules {
@@ -70,6 +90,14 @@ impl Default for StatusRules {
             lost_match: 0.25,
             lost_updates: 3,
             stale_ns: 2_000_000_000,
+            relocalize_radius_m: 4.0,
+            relocalize_particles: 5000,
+            relocalize_near_ns: 5_000_000_000,
+            relocalize_global_ns: 20_000_000_000,
+            confirm_updates: 5,
+            confirm_match: 0.8,
+            degraded_match: 0.4,
+            degraded_lost_updates: 10,
         }
     }
 }
@@ -126,6 +154,17 @@ pub struct Status {
     pub bad_odometry: u64,
     /// Scan beams ignored as not finite.
     pub bad_ranges: u64,
+    /// Times the particles were spread again because the robot was lost.
+    pub relocalizations: u64,
+}
+
+/// Where a lost localizer looks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Search {
+    /// Round the last good pose, since this deployment time.
+    Near(u64),
+    /// Over the whole free space, since this deployment time.
+    Global(u64),
 }
 
 /// What a localizer leaves for the next life of its process: enough to carry on without a
@@ -146,6 +185,13 @@ pub struct Resume {
 
 /// Odometry kept for interpolating to scan stamps.
 const HISTORY: usize = 512;
+
+/// The roughening of a searching filter (initializing or lost) whose robot stands, per
+/// update: 2 cm and 1°, a tenth of the likelihood field's default σ_hit (0.2 m), so the cloud
+/// can climb towards the best fit without blurring it.
+const ROUGHEN_XY_M: f64 = 0.02;
+/// Its heading part, radians.
+const ROUGHEN_THETA_RAD: f64 = 0.0175;
 
 /// The localizer on one map.
 #[derive(Debug)]
@@ -168,6 +214,17 @@ pub struct Localizer {
     odom_resets: u64,
     bad_odometry: u64,
     bad_ranges: u64,
+    /// The estimate at the last localized update.
+    last_good: Option<Pose2D>,
+    /// Where it looks while lost.
+    search: Option<Search>,
+    relocalizations: u64,
+    /// Whether the particles come from a search (global or relocalizing) that has not
+    /// settled yet, and its clear updates in a row.
+    confirming: bool,
+    confirmed: u32,
+    /// Sharp-drop updates in a row (after it was localized).
+    degraded_updates: u32,
 }
 
 impl Localizer {
@@ -197,6 +254,12 @@ impl Localizer {
             odom_resets: 0,
             bad_odometry: 0,
             bad_ranges: 0,
+            last_good: None,
+            search: None,
+            relocalizations: 0,
+            confirming: false,
+            confirmed: 0,
+            degraded_updates: 0,
         })
     }
 
@@ -268,6 +331,10 @@ impl Localizer {
     /// Particles over the whole free space (global localization).
     pub fn start_global(&mut self) {
         self.mcl.init_global(&self.field, &mut self.rng);
+        self.search = None;
+        self.confirming = true;
+        self.confirmed = 0;
+        self.mcl.set_searching(true);
         self.state = State::Initializing;
         self.estimate = None;
         self.odom_ref = self.last.map(|s| s.pose);
@@ -276,6 +343,9 @@ impl Localizer {
 
     fn restart(&mut self, pose: Pose2D) {
         self.state = State::Initializing;
+        self.search = None;
+        self.confirming = false;
+        self.mcl.set_searching(false);
         self.poor_updates = 0;
         self.estimate = self.mcl.estimate();
         // The pose holds from now: the odometry so far maps onto it.
@@ -402,12 +472,26 @@ impl Localizer {
         let recent = self
             .last_update_ns
             .is_some_and(|t| stamp_ns.saturating_sub(t) < self.rules.stale_ns);
-        if settled && !self.mcl.moved_enough(&delta) && recent {
+        let beams = Beams::select(scan, self.mcl.config().laser_max_beams);
+        // A settled filter skips updates while the robot stands, but still checks that the
+        // scan fits where it believes the robot is (as well as `localized` asks): a robot
+        // carried off standing still is noticed at the next scan, not once the correction
+        // grows stale.
+        if settled
+            && !self.mcl.moved_enough(&delta)
+            && recent
+            && self.match_share(&beams, compose(self.correction, odom))
+                >= self.rules.localized_match
+        {
             return ScanOutcome::Skipped;
         }
-        let beams = Beams::select(scan, self.mcl.config().laser_max_beams);
         self.bad_ranges += beams.non_finite as u64;
         self.mcl.predict(&delta, &mut self.rng);
+        let searching = matches!(self.state, State::Initializing | State::Lost);
+        if searching && !self.mcl.moved_enough(&delta) {
+            self.mcl
+                .roughen(ROUGHEN_XY_M, ROUGHEN_THETA_RAD, &mut self.rng);
+        }
         self.odom_ref = Some(odom);
         let report = self.mcl.update(&self.field, &beams, &mut self.rng);
         self.last_update_ns = Some(stamp_ns);
@@ -418,11 +502,61 @@ impl Localizer {
         self.estimate = Some(estimate);
         self.match_score = self.match_share(&beams, estimate.pose);
         self.assess(&estimate, beams.endpoints.is_empty());
+        self.search_if_lost(stamp_ns);
         ScanOutcome::Updated {
             beams: report.beams,
             resampled: report.resampled,
             injected: report.injected,
         }
+    }
+
+    /// Localized: the pose is remembered as the last good one. Lost: the particles spread
+    /// round the last good pose, then over the whole free space (again every
+    /// `relocalize_global_ns` while still lost); the state stays `lost` until the scans fit.
+    fn search_if_lost(&mut self, now_ns: u64) {
+        let r = self.rules;
+        match self.state {
+            State::Localized => {
+                self.last_good = self.estimate.map(|e| e.pose);
+                self.search = None;
+                return;
+            }
+            State::Lost => {}
+            State::Initializing | State::Degraded => return,
+        }
+        let next = match (self.search, self.last_good) {
+            (None, Some(good)) => {
+                self.mcl.init_near(
+                    good,
+                    r.relocalize_radius_m,
+                    r.relocalize_particles,
+                    &self.field,
+                    &mut self.rng,
+                );
+                Search::Near(now_ns)
+            }
+            (Some(Search::Near(t)), _) if now_ns.saturating_sub(t) >= r.relocalize_near_ns => {
+                self.mcl.init_global(&self.field, &mut self.rng);
+                Search::Global(now_ns)
+            }
+            (Some(Search::Global(t)), _) if now_ns.saturating_sub(t) >= r.relocalize_global_ns => {
+                self.mcl.init_global(&self.field, &mut self.rng);
+                Search::Global(now_ns)
+            }
+            (None, None) => {
+                self.mcl.init_global(&self.field, &mut self.rng);
+                Search::Global(now_ns)
+            }
+            (Some(search), _) => {
+                self.search = Some(search);
+                return;
+            }
+        };
+        self.search = Some(next);
+        self.relocalizations += 1;
+        self.confirming = true;
+        self.confirmed = 0;
+        self.mcl.set_searching(true);
     }
 
     fn match_share(&self, beams: &Beams, pose: Pose2D) -> f64 {
@@ -445,12 +579,41 @@ impl Localizer {
     fn assess(&mut self, e: &Estimate, no_beams: bool) {
         let r = &self.rules;
         let sigma = (0.5 * (e.covariance[0] + e.covariance[4])).max(0.0).sqrt();
-        let good = !no_beams
+        let mut good = !no_beams
             && self.match_score >= r.localized_match
             && e.cluster_weight >= r.localized_cluster
             && sigma <= r.localized_sigma_m;
+        // A sharp drop from localized (a kidnapping, a slip) must be confirmed away too: the
+        // filter may settle on a look-alike place nearby without ever being lost.
+        if self.state == State::Localized && self.match_score < r.degraded_match {
+            self.confirming = true;
+            self.confirmed = 0;
+        }
+        // A search (global, or a lost robot's) settles on one hypothesis only after it fit
+        // clearly, several updates in a row: one lucky update must not make a look-alike place
+        // the robot's pose.
+        if self.confirming {
+            let clear = good && self.match_score >= r.confirm_match;
+            self.confirmed = if clear { self.confirmed + 1 } else { 0 };
+            good = self.confirmed >= r.confirm_updates;
+            if good {
+                self.confirming = false;
+                self.mcl.set_searching(false);
+            }
+        }
         let poor = no_beams || self.match_score < r.lost_match;
         self.poor_updates = if poor { self.poor_updates + 1 } else { 0 };
+        // Dropped sharply for long: the filter did not recover by itself (a kidnapping to a
+        // place that fits a little everywhere); lost, so that it searches.
+        let sharp = self.match_score < r.degraded_match;
+        self.degraded_updates = if !good && sharp && self.state != State::Initializing {
+            self.degraded_updates + 1
+        } else {
+            0
+        };
+        if self.degraded_updates >= r.degraded_lost_updates {
+            self.poor_updates = self.poor_updates.max(r.lost_updates);
+        }
         self.state = match (self.state, good) {
             (_, true) => State::Localized,
             // Nothing usable at all, whatever the state: lost.
@@ -480,12 +643,18 @@ impl Localizer {
             odom_resets: self.odom_resets,
             bad_odometry: self.bad_odometry,
             bad_ranges: self.bad_ranges,
+            relocalizations: self.relocalizations,
         }
     }
 
     /// The filter's latest estimate.
     pub fn estimate(&self) -> Option<&Estimate> {
         self.estimate.as_ref()
+    }
+
+    /// The filter's particles.
+    pub fn particles(&self) -> &[crate::mcl::Particle] {
+        self.mcl.particles()
     }
 }
 

@@ -295,7 +295,17 @@ pub struct Mcl {
     /// ln(z_hit·N(d; 0, σ²) + z_rand/z_max) by distance, 1 mm steps, for the last z_max.
     table: Vec<f64>,
     table_range_max: f64,
+    /// The σ_hit the table was made with.
+    table_sigma: f64,
+    /// While searching, the likelihood is no sharper than this σ_hit, metres.
+    search_sigma_hit: Option<f64>,
 }
+
+/// The likelihood's σ_hit while searching (a global localization or a lost robot), at least:
+/// a field as sharp as the simulator's 1 cm laser warrants (0.05 m) leaves a particle drawn
+/// 0.2 m or 5° off the truth with no more support than one across the room, so a search of a
+/// few thousand particles would rarely find it. Nav2's default σ_hit.
+pub const SEARCH_SIGMA_HIT_M: f64 = 0.2;
 
 const TABLE_STEP_M: f64 = 0.001;
 
@@ -318,6 +328,8 @@ impl Mcl {
             w_fast: 0.0,
             table: Vec::new(),
             table_range_max: f64::NAN,
+            table_sigma: f64::NAN,
+            search_sigma_hit: None,
         })
     }
 
@@ -394,9 +406,68 @@ impl Mcl {
         self.w_fast = 0.0;
     }
 
+    /// `n` particles (at least `max_particles`) spread uniformly over the free space within
+    /// `radius_m` of `pose`, heading uniform: relocalizing round the last good pose, where a
+    /// robot that was carried off or slipped most likely is. Falls back to the whole free
+    /// space for a particle when no free place lies within the radius (50 draws each). KLD
+    /// brings the count down again at the first resampling.
+    pub fn init_near(
+        &mut self,
+        pose: Pose2D,
+        radius_m: f64,
+        n: usize,
+        field: &LikelihoodField,
+        rng: &mut impl Rng,
+    ) {
+        let n = n.max(self.initial_count());
+        let r = radius_m.max(field.resolution_m());
+        self.particles.clear();
+        for _ in 0..n {
+            let near = (0..50).find_map(|_| {
+                // Uniform over the disc: the radius goes with the root of a uniform draw.
+                let d = r * rng.random::<f64>().sqrt();
+                let a = rng.random_range(-std::f64::consts::PI..std::f64::consts::PI);
+                let (x, y) = (pose.x_m + d * a.cos(), pose.y_m + d * a.sin());
+                field.is_free(x, y).then_some((x, y))
+            });
+            let pose = match near {
+                Some((x_m, y_m)) => Pose2D {
+                    x_m,
+                    y_m,
+                    theta_rad: rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+                },
+                None => random_free_pose(field, rng),
+            };
+            self.particles.push(Particle {
+                pose,
+                weight: 1.0 / n as f64,
+            });
+        }
+        self.w_slow = 0.0;
+        self.w_fast = 0.0;
+    }
+
     /// Whether the motion since the last update asks for one (`update_min_d`/`_a`).
     pub fn moved_enough(&self, delta: &OdometryDelta) -> bool {
         delta.trans >= self.config.update_min_d || delta.turn().abs() >= self.config.update_min_a
+    }
+
+    /// Roughening (Gordon, Salmond & Smith 1993): every particle jittered by zero-mean normal
+    /// noise of `sigma_xy_m` and `sigma_theta_rad`. A standing robot's odometry adds no noise,
+    /// so without it a filter that is still searching (initializing or lost) collapses onto
+    /// the best of its first draws and can never refine it.
+    pub fn roughen(&mut self, sigma_xy_m: f64, sigma_theta_rad: f64, rng: &mut impl Rng) {
+        let (Ok(gx), Ok(gt)) = (
+            Normal::new(0.0, sigma_xy_m.max(0.0)),
+            Normal::new(0.0, sigma_theta_rad.max(0.0)),
+        ) else {
+            return;
+        };
+        for p in &mut self.particles {
+            p.pose.x_m += gx.sample(rng);
+            p.pose.y_m += gx.sample(rng);
+            p.pose.theta_rad = wrap(p.pose.theta_rad + gt.sample(rng));
+        }
     }
 
     /// Moves every particle by the odometry motion `delta`, with sampled noise.
@@ -407,13 +478,30 @@ impl Mcl {
         }
     }
 
+    /// Searching (true) broadens the likelihood to at least [`SEARCH_SIGMA_HIT_M`]; settled
+    /// (false) it is the configured σ_hit again.
+    pub fn set_searching(&mut self, searching: bool) {
+        self.search_sigma_hit = searching.then_some(SEARCH_SIGMA_HIT_M);
+    }
+
+    fn sigma_hit(&self) -> f64 {
+        match self.search_sigma_hit {
+            Some(s) => self.config.sigma_hit.max(s),
+            None => self.config.sigma_hit,
+        }
+    }
+
     fn ensure_table(&mut self, field: &LikelihoodField, range_max_m: f64) {
-        if self.table_range_max == range_max_m && !self.table.is_empty() {
+        let sigma = self.sigma_hit();
+        if self.table_range_max == range_max_m
+            && self.table_sigma == sigma
+            && !self.table.is_empty()
+        {
             return;
         }
         let c = &self.config;
         let n = (field.max_distance_m() / TABLE_STEP_M).ceil() as usize + 2;
-        let norm = 1.0 / ((std::f64::consts::TAU).sqrt() * c.sigma_hit);
+        let norm = 1.0 / ((std::f64::consts::TAU).sqrt() * sigma);
         let uniform = if range_max_m > 0.0 {
             c.z_rand / range_max_m
         } else {
@@ -422,11 +510,12 @@ impl Mcl {
         self.table = (0..n)
             .map(|i| {
                 let d = i as f64 * TABLE_STEP_M;
-                let hit = c.z_hit * norm * (-0.5 * (d / c.sigma_hit).powi(2)).exp();
+                let hit = c.z_hit * norm * (-0.5 * (d / sigma).powi(2)).exp();
                 (hit + uniform).max(1e-300).ln()
             })
             .collect();
         self.table_range_max = range_max_m;
+        self.table_sigma = sigma;
     }
 
     /// ln p(scan | pose) under the likelihood field: the sum over the beams of

@@ -385,3 +385,109 @@ fn bad_parameters_are_named() {
     })
     .contains("alpha3"));
 }
+
+/// A localized robot standing still is carried 2.5 m off and turned (a kidnapping): the next
+/// scan no longer fits, so it is noticed at once; lost, the localizer spreads its particles
+/// round the last good pose and finds the robot again while it stands.
+#[test]
+fn a_kidnapped_robot_is_noticed_at_once_and_found_again_standing() {
+    use crate::localizer::{Localizer, OdomSample, State, StatusRules};
+    let grid = room(6.0, 4.0, &[(2.0, 2.5, 2.6, 4.0), (4.5, 0.0, 6.0, 0.8)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut l = Localizer::new(MclConfig::default(), field, StatusRules::default(), 4).unwrap();
+    let here = pose(1.0, 1.0, 0.0);
+    l.set_pose(here, 0.05, 0.05).unwrap();
+    let still = |k: u64| OdomSample {
+        stamp_ns: k * 100_000_000,
+        seq: k,
+        pose: Pose2D::default(),
+        distance_m: 0.0,
+    };
+    let mut k = 0;
+    let r = cast(&grid, here);
+    while l.status(k * 100_000_000).state != State::Localized {
+        l.odometry(still(k));
+        l.scan(k * 100_000_000, &view(&r));
+        k += 1;
+        assert!(k < 50, "localized at the start");
+    }
+    let there = pose(3.5, 1.5, 1.2);
+    let r = cast(&grid, there);
+    let kidnapped = k;
+    let mut noticed = None;
+    let mut found = None;
+    while found.is_none() && k < kidnapped + 100 {
+        l.odometry(still(k));
+        l.scan(k * 100_000_000, &view(&r));
+        let s = l.status(k * 100_000_000);
+        if noticed.is_none() && s.state != State::Localized {
+            noticed = Some(k - kidnapped);
+        }
+        let e = l.estimate().map(|e| error(e.pose, there));
+        if s.state == State::Localized && e.is_some_and(|(d, a)| d < 0.2 && a < 0.1) {
+            found = Some(k - kidnapped);
+        }
+        k += 1;
+    }
+    assert_eq!(noticed, Some(0), "noticed at the first scan after");
+    assert!(
+        found.is_some_and(|k| k <= 100),
+        "found again within 10 s: {:?}",
+        l.estimate()
+    );
+}
+
+/// Lost (here: scans with no usable beam), the localizer spreads its particles over the free
+/// space within 4 m of the last good pose, and after 5 s still lost over the whole map.
+#[test]
+fn a_lost_localizer_searches_round_the_last_good_pose_then_everywhere() {
+    use crate::localizer::{Localizer, OdomSample, State, StatusRules};
+    let grid = room(8.0, 6.0, &[(2.0, 2.5, 2.6, 6.0)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let mut l = Localizer::new(MclConfig::default(), field, StatusRules::default(), 9).unwrap();
+    let here = pose(1.0, 1.0, 0.0);
+    l.set_pose(here, 0.05, 0.05).unwrap();
+    let at = |k: u64| OdomSample {
+        stamp_ns: k * 100_000_000,
+        seq: k,
+        pose: Pose2D::default(),
+        distance_m: 0.0,
+    };
+    let r = cast(&grid, here);
+    let mut k = 0;
+    while l.status(k * 100_000_000).state != State::Localized {
+        l.odometry(at(k));
+        l.scan(k * 100_000_000, &view(&r));
+        k += 1;
+        assert!(k < 50, "localized at the start");
+    }
+    let blind = vec![f32::NAN; 180];
+    let farthest = |l: &Localizer| {
+        l.particles()
+            .iter()
+            .map(|p| (p.pose.x_m - here.x_m).hypot(p.pose.y_m - here.y_m))
+            .fold(0.0, f64::max)
+    };
+    let lost_at = k;
+    while l.status(k * 100_000_000).state != State::Lost {
+        l.odometry(at(k));
+        l.scan(k * 100_000_000, &view(&blind));
+        k += 1;
+        assert!(k < lost_at + 10, "lost after three blind scans");
+    }
+    let s = l.status(k * 100_000_000);
+    assert_eq!(s.relocalizations, 1);
+    let near = farthest(&l);
+    assert!(
+        near > 3.0 && near <= 4.0 + 1e-9,
+        "round the last good pose: {near}"
+    );
+    // 5 s on, still blind: over the whole room (its far corner is 8.6 m away).
+    for _ in 0..50 {
+        l.odometry(at(k));
+        l.scan(k * 100_000_000, &view(&blind));
+        k += 1;
+    }
+    assert_eq!(l.status(k * 100_000_000).relocalizations, 2);
+    assert!(farthest(&l) > 5.0, "everywhere: {}", farthest(&l));
+}

@@ -508,6 +508,23 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     keep_pose(&pose_path, sim.pose());
                 }
             }
+            Wake::Fault(fault) if fault.kind == FaultKind::Kidnap => {
+                let distance_m = f64::from(fault.magnitude) * 1e-3;
+                match sim.kidnap(distance_m, fault.seed) {
+                    Some((from, to)) => tracing::warn!(
+                        from_x_m = from.x_m,
+                        from_y_m = from.y_m,
+                        to_x_m = to.x_m,
+                        to_y_m = to.y_m,
+                        to_theta_rad = to.theta_rad,
+                        "strata chaos: the robot is kidnapped"
+                    ),
+                    None => tracing::warn!(
+                        distance_m,
+                        "strata chaos: no free place to carry the robot to; not kidnapped"
+                    ),
+                }
+            }
             Wake::Fault(fault) => out.inject(fault, node.clock().now_ns()),
             _ => {}
         }

@@ -51,6 +51,14 @@ impl Unicycle {
         self.pose
     }
 
+    /// Carried to `pose` (a kidnapping), keeping its velocity.
+    pub fn carry_to(&mut self, pose: Pose2D) {
+        self.pose = Pose2D {
+            theta_rad: wrap_angle(pose.theta_rad),
+            ..pose
+        };
+    }
+
     /// The body velocity.
     pub fn twist(&self) -> Twist2D {
         self.twist
@@ -238,6 +246,15 @@ impl DiffDrivePlant {
         self.pose
     }
 
+    /// Carried to `pose` (a kidnapping): the wheels keep their speed and angle, so the
+    /// encoders see nothing.
+    pub fn carry_to(&mut self, pose: Pose2D) {
+        self.pose = Pose2D {
+            theta_rad: wrap_angle(pose.theta_rad),
+            ..pose
+        };
+    }
+
     /// Wheel speeds (left, right), rad/s.
     pub fn wheel_speeds(&self) -> (f64, f64) {
         self.wheel_radps
@@ -388,6 +405,14 @@ impl CarPlant {
     /// Pose of the centre.
     pub fn pose(&self) -> Pose2D {
         self.pose
+    }
+
+    /// Carried to `pose` (a kidnapping), keeping its speed and steering.
+    pub fn carry_to(&mut self, pose: Pose2D) {
+        self.pose = Pose2D {
+            theta_rad: wrap_angle(pose.theta_rad),
+            ..pose
+        };
     }
 
     /// Steering angle φ, radians.

@@ -241,6 +241,11 @@ pub struct ContactMonitor {
 }
 
 impl ContactMonitor {
+    /// The robot's footprint radius, metres.
+    pub fn radius_m(&self) -> f64 {
+        self.radius_m
+    }
+
     /// A monitor for a footprint of radius `radius_m`.
     pub fn new(radius_m: f64) -> Self {
         Self {

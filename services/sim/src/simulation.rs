@@ -8,7 +8,7 @@ use rand::SeedableRng;
 use strata_core::robot::{MotionLimits, MountPose, RobotDescription};
 use strata_core::world::World;
 use strata_interfaces::msg::{
-    Bumper, GroundTruth, Header, LaserScan, Pose2D, PoseEstimate, Twist2D, WheelState,
+    Bumper, GroundTruth, Header, LaserScan, Point2D, Pose2D, PoseEstimate, Twist2D, WheelState,
 };
 use strata_interfaces::Flag;
 
@@ -117,6 +117,14 @@ impl Plant {
         }
     }
 
+    fn carry_to(&mut self, pose: Pose2D) {
+        match self {
+            Plant::Diff(p) => p.carry_to(pose),
+            Plant::Uni(p, _) => p.carry_to(pose),
+            Plant::Car(p, _) => p.carry_to(pose),
+        }
+    }
+
     fn twist(&self) -> Twist2D {
         match self {
             Plant::Diff(p) => p.twist(),
@@ -188,6 +196,36 @@ impl Every {
         }
         true
     }
+}
+
+/// How far `p` is from the lane a waypoint-following mover walks (its rim at the nearest
+/// point of its route, the closing leg included when it cycles); infinite for a mover on a
+/// constant velocity, whose way is not a lane.
+fn lane_distance(m: &strata_core::world::Mover, p: Point2D) -> f64 {
+    if m.velocity_mps.is_some() || m.waypoints.is_empty() {
+        return f64::INFINITY;
+    }
+    let w = &m.waypoints;
+    let closing = if m.cycle && w.len() > 2 { 1 } else { 0 };
+    let legs = w.len().saturating_sub(1) + closing;
+    let to_segment = |a: [f64; 2], b: [f64; 2]| {
+        let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+        let len2 = dx * dx + dy * dy;
+        let t = if len2 > 0.0 {
+            (((p.x_m - a[0]) * dx + (p.y_m - a[1]) * dy) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (p.x_m - a[0] - t * dx).hypot(p.y_m - a[1] - t * dy)
+    };
+    let nearest = if legs == 0 {
+        to_segment(w[0], w[0])
+    } else {
+        (0..legs)
+            .map(|k| to_segment(w[k], w[(k + 1) % w.len()]))
+            .fold(f64::INFINITY, f64::min)
+    };
+    nearest - m.radius_m
 }
 
 /// The simulated robot and its world.
@@ -277,9 +315,69 @@ impl Simulation {
         self.sim_ns
     }
 
+    /// The world simulated.
+    #[cfg(test)]
+    pub fn world_for_tests(&self) -> &World {
+        &self.world
+    }
+
     /// The true pose.
     pub fn pose(&self) -> Pose2D {
         self.plant.pose()
+    }
+
+    /// Kidnaps the robot: carries it `distance_m` away, in the direction `seed` draws (or the
+    /// nearest of 36 directions round it that lands on an open place: the footprint and a
+    /// 0.4 m margin clear of every obstacle and of the lanes people walk, inside the world's
+    /// bounds, where navigation could have brought it), and
+    /// turns it by an angle of 0.5–1.5 rad, either way, also from `seed`. The wheels keep
+    /// turning as they did and the encoders see nothing: only the laser can tell. Returns the
+    /// pose before and after, or `None` when no direction lands on a free place.
+    pub fn kidnap(&mut self, distance_m: f64, seed: u64) -> Option<(Pose2D, Pose2D)> {
+        const MARGIN_M: f64 = 0.4;
+        let from = self.plant.pose();
+        let heading = (seed % 3600) as f64 * std::f64::consts::TAU / 3600.0;
+        let turn = 0.5 + ((seed / 3600) % 1000) as f64 * 1e-3;
+        let turn = if (seed / 3_600_000).is_multiple_of(2) {
+            turn
+        } else {
+            -turn
+        };
+        let t_s = (self.sim_ns - self.t0_ns) as f64 * 1e-9;
+        let dynamic = sensors::dynamic_obstacles(&self.world, t_s, &self.appeared);
+        let clear = self.contact.radius_m() + MARGIN_M;
+        let to = (0..36).find_map(|k| {
+            // 0, +10°, -10°, +20°, ...: the drawn direction first.
+            let step = ((k + 1) / 2) as f64 * if k % 2 == 1 { 1.0 } else { -1.0 };
+            let a = heading + step * std::f64::consts::TAU / 36.0;
+            let p = Point2D {
+                x_m: from.x_m + distance_m * a.cos(),
+                y_m: from.y_m + distance_m * a.sin(),
+            };
+            let inside = self.world.bounds().is_none_or(|(lo, hi)| {
+                p.x_m - clear >= lo.x_m
+                    && p.y_m - clear >= lo.y_m
+                    && p.x_m + clear <= hi.x_m
+                    && p.y_m + clear <= hi.y_m
+            });
+            let free = inside
+                && self.world.static_distance(p) >= clear
+                && dynamic.iter().all(|c| {
+                    (p.x_m - c.centre.x_m).hypot(p.y_m - c.centre.y_m) - c.radius_m >= clear
+                })
+                && self
+                    .world
+                    .movers
+                    .iter()
+                    .all(|m| lane_distance(m, p) >= clear);
+            free.then_some(Pose2D {
+                x_m: p.x_m,
+                y_m: p.y_m,
+                theta_rad: from.theta_rad + turn,
+            })
+        })?;
+        self.plant.carry_to(to);
+        Some((from, self.plant.pose()))
     }
 
     /// A new command, received at `now_ns`. A non-finite one brakes (and counts as fresh, so the

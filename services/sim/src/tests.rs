@@ -279,3 +279,56 @@ fn a_mover_hitting_the_standing_robot_is_counted_apart() {
         "front bumper"
     );
 }
+
+/// A kidnapping carries the robot the asked distance to an open place and turns it; the
+/// encoders do not see it. Against a wall, the drawn direction gives way to one that lands
+/// inside the arena; with nowhere open, nothing moves.
+#[test]
+fn a_kidnapping_carries_the_robot_to_an_open_place_unseen_by_the_encoders() {
+    let quiet = Config {
+        encoder_noise_ticks: 0.0,
+        ..config(1)
+    };
+    let mut sim = Simulation::new(&quiet, &robot(), world(), 0);
+    let mut out = Recorder::default();
+    advance(&mut sim, 100_000_000, &mut out);
+    let ticks = *out.ticks.last().unwrap();
+    let (from, to) = sim.kidnap(2.0, 12_345).expect("an open place");
+    assert!(((to.x_m - from.x_m).hypot(to.y_m - from.y_m) - 2.0).abs() < 1e-9);
+    let turn = (to.theta_rad - from.theta_rad)
+        .sin()
+        .atan2((to.theta_rad - from.theta_rad).cos());
+    assert!((0.5..=1.5).contains(&turn.abs()), "{turn}");
+    let clear = sim.world_for_tests().static_distance(Point2D {
+        x_m: to.x_m,
+        y_m: to.y_m,
+    });
+    assert!(clear >= robot().footprint_radius_m + 0.4, "{clear}");
+    advance(&mut sim, 200_000_000, &mut out);
+    assert_eq!(
+        *out.ticks.last().unwrap(),
+        ticks,
+        "standing: the encoders read the same"
+    );
+    assert_eq!(sim.pose(), to);
+
+    // At (0.8, 5) beside the west wall, every westward direction lands outside.
+    let mut near_wall = config(1);
+    near_wall.start_x_m = 0.8;
+    let mut sim = Simulation::new(&near_wall, &robot(), world(), 0);
+    let west = 1800; // seed % 3600 = 1800: 180°
+    let (_, to) = sim.kidnap(1.5, west).expect("another direction");
+    assert!(to.x_m > 0.65 && to.x_m < 9.35, "{to:?}");
+
+    // A room too small for the robot to land anywhere 3 m away.
+    let mut tiny = World::open_space();
+    tiny.arena = Some(Arena {
+        width_m: 2.0,
+        height_m: 2.0,
+    });
+    let mut small = config(1);
+    (small.start_x_m, small.start_y_m) = (1.0, 1.0);
+    let mut sim = Simulation::new(&small, &robot(), tiny, 0);
+    assert_eq!(sim.kidnap(3.0, 7), None);
+    assert_eq!((sim.pose().x_m, sim.pose().y_m), (1.0, 1.0));
+}

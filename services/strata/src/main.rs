@@ -366,6 +366,13 @@ enum LocalizeCommand {
         /// Heading standard deviation, radians.
         #[arg(long, default_value_t = 0.2)]
         sigma_theta: f64,
+        /// Send it to this robot's bridge over Zenoh instead (its `robot_id`; the bridge must
+        /// list `initial_pose` in its `commands`).
+        #[arg(long, value_name = "ROBOT_ID", conflicts_with_all = ["manifest", "prefix"])]
+        remote: Option<String>,
+        /// With `--remote`: Zenoh endpoints to connect to (repeatable; none: scouting).
+        #[arg(long, value_name = "ENDPOINT", requires = "remote")]
+        connect: Vec<String>,
     },
 }
 
@@ -846,12 +853,36 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             match command {
                 LocalizeCommand::Run(options) => localize::run(&options)?,
                 LocalizeCommand::SetPose {
+                    remote: Some(robot_id),
+                    connect,
+                    x,
+                    y,
+                    theta,
+                    sigma_xy,
+                    sigma_theta,
+                    ..
+                } => {
+                    let mut body = serde_json::Map::new();
+                    for (key, value) in [
+                        ("x_m", x),
+                        ("y_m", y),
+                        ("theta_rad", theta),
+                        ("sigma_xy_m", sigma_xy),
+                        ("sigma_theta_rad", sigma_theta),
+                    ] {
+                        body.insert(key.into(), value.into());
+                    }
+                    let remote = tools::Remote { robot_id, connect };
+                    tools::remote_command(&remote, "initial_pose", body)?;
+                }
+                LocalizeCommand::SetPose {
                     target,
                     x,
                     y,
                     theta,
                     sigma_xy,
                     sigma_theta,
+                    ..
                 } => tools::set_pose(&target, x, y, theta, sigma_xy, sigma_theta)?,
             }
             Ok(ExitCode::SUCCESS)

@@ -8,6 +8,7 @@ const ALL: &[Permission] = &[
     Permission::Cancel,
     Permission::Estop,
     Permission::EstopRelease,
+    Permission::InitialPose,
 ];
 
 #[track_caller]
@@ -66,6 +67,60 @@ fn bad_commands_are_refused_with_their_reason() {
 }
 
 #[test]
+fn an_initial_pose_takes_default_spreads_and_refuses_bad_ones() {
+    let p = parse(
+        "initial_pose",
+        br#"{"seq":9,"sender":"op","x_m":1.0,"y_m":2.0,"theta_rad":-0.5}"#,
+    )
+    .unwrap();
+    assert_eq!(p.permission(), Permission::InitialPose);
+    let Command::InitialPose(p) = p else {
+        panic!("{p:?}")
+    };
+    assert_eq!(
+        (p.sigma_xy(), p.sigma_theta()),
+        (
+            InitialPoseCommand::SIGMA_XY_M,
+            InitialPoseCommand::SIGMA_THETA_RAD
+        )
+    );
+    refused(
+        "initial_pose",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2}"#,
+        "missing field `theta_rad`",
+    );
+    refused(
+        "initial_pose",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2,"theta_rad":0,"sigma_xy_m":0}"#,
+        "sigma_xy_m must be above 0",
+    );
+    refused(
+        "initial_pose",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2,"theta_rad":0,"sigma_xy_m":11}"#,
+        "at most 10",
+    );
+    refused(
+        "initial_pose",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2,"theta_rad":0,"sigma_theta_rad":4}"#,
+        "sigma_theta_rad",
+    );
+    refused(
+        "initial_pose",
+        r#"{"seq":1,"sender":"op","x_m":1,"y_m":2,"theta_rad":1e999}"#,
+        "malformed",
+    );
+    let pose = parse(
+        "initial_pose",
+        br#"{"seq":2,"sender":"op","x_m":1,"y_m":2,"theta_rad":0}"#,
+    )
+    .unwrap();
+    assert!(
+        permitted(&pose, &[Permission::Goal]).is_err(),
+        "off unless listed"
+    );
+}
+
+#[test]
 fn permissions_keep_release_apart_from_engage() {
     let release = parse("estop", br#"{"seq":1,"sender":"op","engage":false}"#).unwrap();
     let engage = parse("estop", br#"{"seq":2,"sender":"op","engage":true}"#).unwrap();
@@ -95,14 +150,14 @@ fn goals_must_fall_on_free_cells_of_the_map() {
     };
     let mut cells = vec![GridInfo::FREE; 8];
     cells[4 + 2] = GridInfo::OCCUPIED;
-    assert!(goal_on_free_cell(&info, &cells, -0.9, 0.1).is_ok());
-    assert!(goal_on_free_cell(&info, &cells, 0.2, 0.7)
+    assert!(on_free_cell(&info, &cells, -0.9, 0.1).is_ok());
+    assert!(on_free_cell(&info, &cells, 0.2, 0.7)
         .unwrap_err()
         .contains("inside an obstacle"));
-    assert!(goal_on_free_cell(&info, &cells, 5.0, 0.1)
+    assert!(on_free_cell(&info, &cells, 5.0, 0.1)
         .unwrap_err()
         .contains("outside the map"));
-    assert!(goal_on_free_cell(&info, &cells[..3], 0.0, 0.0).is_err());
+    assert!(on_free_cell(&info, &cells[..3], 0.0, 0.0).is_err());
 }
 
 #[test]

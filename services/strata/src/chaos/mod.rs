@@ -26,10 +26,12 @@ use anyhow::{bail, Context};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
 use strata_interfaces::catalogue::{
-    self, TopicVisitor, FAULT, GOAL, GROUND_TRUTH, HEALTH, MISSION_STATUS, ODOM, WHEEL_CMD,
+    self, TopicVisitor, FAULT, GOAL, GROUND_TRUTH, HEALTH, LOCALIZATION_STATUS, MISSION_STATUS,
+    ODOM, POSE, WHEEL_CMD,
 };
 use strata_interfaces::msg::{
-    DeploymentHealth, Fault, FaultKind, Goal, GoalKind, MissionState, Pose2D, SupervisedState,
+    DeploymentHealth, Fault, FaultKind, Goal, GoalKind, LocalizationState, MissionState, Pose2D,
+    SupervisedState,
 };
 use strata_interfaces::{EnumField, Name};
 use strata_runtime::clock::{monotonic_ns, wait_until};
@@ -117,6 +119,16 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         bail!("{}: the mission has no goals", manifest.path.display());
     }
     let classes = Class::parse_list(&options.faults).map_err(anyhow::Error::msg)?;
+    let localizes = manifest
+        .processes
+        .iter()
+        .any(|p| p.service == "localization");
+    if classes.contains(&Class::Kidnap) && !localizes {
+        bail!(
+            "{}: kidnap faults need a `localization` process (on the simulator's oracle pose nothing could notice a kidnapping)",
+            manifest.path.display()
+        );
+    }
     let count = match (options.count, options.rate) {
         (Some(n), _) if n <= 0 => bail!("--count must be at least 1, got {n}"),
         (Some(n), _) => Some(n as usize),
@@ -299,6 +311,16 @@ pub struct Outcome {
     pub processes_left: usize,
     /// Shared-memory files of the deployment left at the end.
     pub shm_files_left: usize,
+    /// Kidnappings to the localizer leaving `localized`, ms of deployment time.
+    pub kidnap_detect_ms: Vec<f64>,
+    /// Kidnappings to the localizer `localized` again within 0.3 m of the truth, ms of
+    /// deployment time.
+    pub kidnap_relocalize_ms: Vec<f64>,
+    /// Kidnappings the mission ended before they were resolved (counted against the
+    /// invariants), and those a killed supervisor cut short (not judged).
+    pub kidnaps_unresolved: u32,
+    /// Kidnappings cut short by a killed supervisor.
+    pub kidnaps_interrupted: u32,
     /// Lives of the supervisor.
     pub lives: u32,
     /// Laps of the mission driven.
@@ -329,6 +351,16 @@ struct Watch {
     hang: bool,
     detected: bool,
 }
+
+/// A kidnapping being timed, deployment nanoseconds (the ground truth's stamps).
+#[derive(Debug)]
+struct Kidnapped {
+    at_ns: u64,
+    detected_ns: Option<u64>,
+}
+
+/// Relocalized means `localized` with the estimate this near the ground truth, metres.
+const RELOCALIZED_M: f64 = 0.3;
 
 /// A stall or corrupt fault whose aftermath is being checked.
 #[derive(Debug)]
@@ -425,6 +457,11 @@ impl<'a> Run<'a> {
             let status = node.subscriber(MISSION_STATUS)?;
             let fault_pub = node.publisher(FAULT)?;
             let goal_pub = node.publisher(GOAL)?;
+            let loc_status = node.subscriber(LOCALIZATION_STATUS)?;
+            let estimates = node.subscriber(POSE)?;
+            let mut kidnaps: Vec<Kidnapped> = Vec::new();
+            let mut last_truth: Option<(u64, Pose2D)> = None;
+            let mut loc_state: Option<LocalizationState> = None;
             let killed_at = monotonic_ns();
             let ready = wait_until(Duration::from_secs(60), || {
                 if strata_runtime::signals::termination_requested() {
@@ -566,6 +603,7 @@ impl<'a> Run<'a> {
                 // Ground truth: collisions, limits, the brake.
                 while let Ok(Some(gt)) = truth.receive() {
                     truth_seen.add(&gt, &mut out);
+                    last_truth = Some((gt.header.stamp_ns, gt.pose));
                     let r = &self.manifest.robot.limits;
                     let v = gt.twist.v_mps;
                     let w = gt.twist.omega_radps.abs();
@@ -592,6 +630,37 @@ impl<'a> Run<'a> {
                         }
                     }
                     braking = now_braking;
+                }
+                // Kidnappings: the localizer leaves `localized`, then finds the robot again.
+                while let Ok(Some(ls)) = loc_status.receive() {
+                    loc_state = ls.state.get().ok();
+                    if loc_state != Some(LocalizationState::Localized) {
+                        for k in kidnaps.iter_mut().filter(|k| k.detected_ns.is_none()) {
+                            if ls.header.stamp_ns >= k.at_ns {
+                                k.detected_ns = Some(ls.header.stamp_ns);
+                                out.kidnap_detect_ms
+                                    .push((ls.header.stamp_ns - k.at_ns) as f64 * 1e-6);
+                            }
+                        }
+                    }
+                }
+                while let Ok(Some(e)) = estimates.receive() {
+                    let (Some((_, t)), Some(LocalizationState::Localized)) =
+                        (last_truth, loc_state)
+                    else {
+                        continue;
+                    };
+                    if (e.pose.x_m - t.x_m).hypot(e.pose.y_m - t.y_m) > RELOCALIZED_M {
+                        continue;
+                    }
+                    kidnaps.retain(|k| match k.detected_ns {
+                        Some(d) if e.header.stamp_ns > d => {
+                            out.kidnap_relocalize_ms
+                                .push((e.header.stamp_ns - k.at_ns) as f64 * 1e-6);
+                            false
+                        }
+                        _ => true,
+                    });
                 }
                 // The mission.
                 if let Ok(Some(s)) = status.take_latest() {
@@ -659,6 +728,14 @@ impl<'a> Run<'a> {
                             supervisor_killed = true;
                             done = true;
                         }
+                        if let (Class::Kidnap, None, Some((t, _))) =
+                            (f.action.class(), &skipped, last_truth)
+                        {
+                            kidnaps.push(Kidnapped {
+                                at_ns: t,
+                                detected_ns: None,
+                            });
+                        }
                         out.injected.push(Injected {
                             life,
                             at_s,
@@ -677,9 +754,15 @@ impl<'a> Run<'a> {
             }
             out.rejected += rejected_life;
             mission_s += life_dep_s(monotonic_ns());
+            if supervisor_killed {
+                out.kidnaps_interrupted += kidnaps.len() as u32;
+            } else {
+                out.kidnaps_unresolved += kidnaps.len() as u32;
+            }
             // Leave the prefix before the supervisor cleans it.
             drop((
-                health, truth, wheel_cmd, odom, status, fault_pub, goal_pub, node,
+                health, truth, wheel_cmd, odom, status, fault_pub, goal_pub, loc_status, estimates,
+                node,
             ));
             if supervisor_killed {
                 let _ = child.wait();
@@ -893,6 +976,11 @@ impl<'a> Run<'a> {
                 crate::signal_pid(supervisor_pid, libc::SIGKILL);
                 None
             }
+            Action::Kidnap {
+                process,
+                distance_mm,
+                seed,
+            } => send(process, FaultKind::Kidnap, 0, *distance_mm, *seed).err(),
         }
     }
 }

@@ -112,6 +112,13 @@ pub struct Report {
     pub brake_after_missing_command: Stats,
     /// From the supervisor's SIGKILL to every process ready in its next life.
     pub supervisor_restart: Stats,
+    /// A kidnapping to the localizer leaving `localized`, ms of deployment time.
+    pub kidnap_detection: Stats,
+    /// A kidnapping to the localizer `localized` again within 0.3 m of the truth, ms of
+    /// deployment time.
+    pub kidnap_relocalization: Stats,
+    /// Kidnappings not resolved before the mission ended.
+    pub kidnaps_unresolved: u32,
     /// Collisions with the robot moving.
     pub collisions_moving: u32,
     /// Collisions with the robot standing (a walker into a stopped robot).
@@ -315,6 +322,33 @@ impl Report {
             ),
             "0, 0".into(),
         ));
+        let kidnaps = injected
+            .iter()
+            .filter(|i| i.action.class() == Class::Kidnap)
+            .count() as u32;
+        if kidnaps > 0 {
+            // Judged in deployment time: the localizer runs on the deployment's clock.
+            let judged = kidnaps.saturating_sub(o.kidnaps_interrupted);
+            let detect = Stats::of(&o.kidnap_detect_ms);
+            let found = Stats::of(&o.kidnap_relocalize_ms);
+            inv.push(Invariant::new(
+                "kidnap_detected",
+                detect.n >= judged as usize && detect.max_ms.is_none_or(|m| m <= 2000.0),
+                format!("{} of {judged}; {}", detect.n, stats_text(&detect)),
+                "every one, max <= 2000 ms of deployment time".into(),
+            ));
+            inv.push(Invariant::new(
+                "kidnap_relocalized",
+                found.n >= judged as usize && found.max_ms.is_none_or(|m| m <= 10_000.0),
+                format!(
+                    "{} of {judged} ({} unresolved at the end); {}",
+                    found.n,
+                    o.kidnaps_unresolved,
+                    stats_text(&found)
+                ),
+                "every one, localized within 0.3 m, max <= 10000 ms of deployment time".into(),
+            ));
+        }
         if let Some(n) = requested {
             let total = injected.len();
             let every_kind = faults_by_kind.iter().all(|(_, k)| *k > 0);
@@ -343,6 +377,9 @@ impl Report {
             odom_gap: Stats::of(&o.odom_gap_ms),
             brake_after_missing_command: brake,
             supervisor_restart: Stats::of(&o.supervisor_restart_ms),
+            kidnap_detection: Stats::of(&o.kidnap_detect_ms),
+            kidnap_relocalization: Stats::of(&o.kidnap_relocalize_ms),
+            kidnaps_unresolved: o.kidnaps_unresolved,
             collisions_moving: o.collisions_moving,
             collisions_stopped: o.collisions_stopped,
             max_speed_mps: o.max_speed.0,

@@ -24,11 +24,14 @@ pub enum Class {
     Corrupt,
     /// SIGKILL `strata up` itself, then start it again.
     Supervisor,
+    /// The simulator carries the robot 1–3 m away and turns it: the localizer must notice and
+    /// find it again.
+    Kidnap,
 }
 
 impl Class {
     /// Every class, in `--faults` order.
-    pub const ALL: [Class; 7] = [
+    pub const ALL: [Class; 8] = [
         Class::Kill,
         Class::Stop,
         Class::Crash,
@@ -36,6 +39,7 @@ impl Class {
         Class::Sensor,
         Class::Corrupt,
         Class::Supervisor,
+        Class::Kidnap,
     ];
 
     /// Its name on the command line and in reports.
@@ -48,6 +52,7 @@ impl Class {
             Class::Sensor => "sensor",
             Class::Corrupt => "corrupt",
             Class::Supervisor => "supervisor",
+            Class::Kidnap => "kidnap",
         }
     }
 
@@ -136,6 +141,15 @@ pub enum Action {
     },
     /// SIGKILL the supervisor and start it again.
     Supervisor,
+    /// The simulator carries the robot off.
+    Kidnap {
+        /// The simulator process.
+        process: String,
+        /// How far, millimetres.
+        distance_mm: u32,
+        /// The direction and the turn.
+        seed: u64,
+    },
 }
 
 impl Action {
@@ -149,6 +163,7 @@ impl Action {
             Action::Sensor { .. } => Class::Sensor,
             Action::Corrupt { .. } => Class::Corrupt,
             Action::Supervisor => Class::Supervisor,
+            Action::Kidnap { .. } => Class::Kidnap,
         }
     }
 
@@ -159,7 +174,8 @@ impl Action {
             | Action::Stop { process }
             | Action::Crash { process, .. }
             | Action::Slow { process, .. }
-            | Action::Sensor { process, .. } => Some(process),
+            | Action::Sensor { process, .. }
+            | Action::Kidnap { process, .. } => Some(process),
             _ => None,
         }
     }
@@ -206,8 +222,8 @@ pub enum PlanError {
     /// Process faults but no process to aim at.
     #[error("no process to aim process faults at")]
     EmptyTargets,
-    /// Sensor faults without a simulator.
-    #[error("sensor faults need a simulator process (service `sim`)")]
+    /// Sensor or kidnap faults without a simulator.
+    #[error("sensor and kidnap faults need a simulator process (service `sim`)")]
     SensorWithoutSimulator,
 }
 
@@ -226,7 +242,8 @@ pub fn draw(plan: &Plan) -> Result<Vec<Planned>, PlanError> {
     if needs_process && plan.processes.is_empty() {
         return Err(PlanError::EmptyTargets);
     }
-    if plan.classes.contains(&Class::Sensor) && plan.sim.is_none() {
+    let needs_sim = plan.classes.contains(&Class::Sensor) || plan.classes.contains(&Class::Kidnap);
+    if needs_sim && plan.sim.is_none() {
         return Err(PlanError::SensorWithoutSimulator);
     }
     let mut rng = StdRng::seed_from_u64(plan.seed);
@@ -285,6 +302,11 @@ pub fn draw(plan: &Plan) -> Result<Vec<Planned>, PlanError> {
                 seed: rng.random(),
             },
             Class::Supervisor => Action::Supervisor,
+            Class::Kidnap => Action::Kidnap {
+                process: plan.sim.clone().unwrap_or_default(),
+                distance_mm: rng.random_range(1000..=3000),
+                seed: rng.random(),
+            },
         };
         out.push(Planned { gap_s, action });
     }
@@ -325,7 +347,7 @@ mod tests {
     #[test]
     fn every_kind_comes_first_then_any() {
         let s = draw(&plan(3, 50)).unwrap();
-        let mut first: Vec<Class> = s[..7].iter().map(|p| p.action.class()).collect();
+        let mut first: Vec<Class> = s[..8].iter().map(|p| p.action.class()).collect();
         first.sort();
         assert_eq!(first, Class::ALL.to_vec());
         assert_eq!(s.len(), 50);
@@ -355,6 +377,9 @@ mod tests {
                     assert!(CORRUPT_TOPICS.contains(&topic.as_str()));
                     assert!((5..=30).contains(&messages));
                 }
+                Action::Kidnap { distance_mm, .. } => {
+                    assert!((1000..=3000).contains(&distance_mm))
+                }
                 _ => {}
             }
         }
@@ -364,7 +389,7 @@ mod tests {
     fn bad_requests_are_named() {
         assert_eq!(
             Class::parse_list("kill,melt").unwrap_err(),
-            "unknown fault kind `melt`; the kinds are kill, stop, crash, slow, sensor, corrupt, supervisor"
+            "unknown fault kind `melt`; the kinds are kill, stop, crash, slow, sensor, corrupt, supervisor, kidnap"
         );
         assert_eq!(
             Class::parse_list("kill, stop,kill").unwrap(),
