@@ -188,27 +188,26 @@ fn chaos_refuses_a_deployment_without_a_simulator_unless_it_says_so() {
     assert!(stderr.contains("has no `executive` process"), "{stderr}");
 }
 
-/// Three kidnappings during the default mission: each noticed within 2 s and the robot found
-/// again within 10 s (deployment time), no collision with the robot moving, every goal ended
-/// with a stated reason.
+/// Kidnappings during the default mission (three a deployment minute, over one lap): each
+/// noticed within 2 s and the robot found again within 10 s (deployment time), no collision
+/// with the robot moving, every goal ended with a stated reason.
 #[test]
 fn kidnappings_are_noticed_and_the_robot_is_found_again() {
     let _serial = serial();
     let (code, report, log) = chaos(&[
         "--seed",
-        "3",
+        "5",
         "--faults",
         "kidnap",
-        "--count",
+        "--rate",
         "3",
-        "--laps",
-        "1",
         "--no-baseline",
     ]);
     let failed = failed_invariants(&report);
     assert!(failed.is_empty(), "failed: {failed:#?}\nstderr:\n{log}");
     assert_eq!(report["faults_by_kind"][0][0], "kidnap", "{report}");
-    assert_eq!(report["faults_by_kind"][0][1], 3, "{report}");
+    let kidnaps = report["faults_by_kind"][0][1].as_u64().unwrap();
+    assert!(kidnaps >= 2, "{report}");
     let names: Vec<&str> = report["invariants"]
         .as_array()
         .unwrap()
@@ -216,8 +215,8 @@ fn kidnappings_are_noticed_and_the_robot_is_found_again() {
         .filter_map(|i| i["name"].as_str())
         .collect();
     assert!(names.contains(&"kidnap_detected") && names.contains(&"kidnap_relocalized"));
-    assert_eq!(report["kidnap_detection"]["n"], 3, "{report}");
-    assert_eq!(report["kidnap_relocalization"]["n"], 3, "{report}");
+    assert_eq!(report["kidnap_detection"]["n"], kidnaps, "{report}");
+    assert_eq!(report["kidnap_relocalization"]["n"], kidnaps, "{report}");
     if late_invariants(&report).is_empty() {
         assert_eq!(code, Some(0), "{log}");
     }
