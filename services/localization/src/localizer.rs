@@ -73,10 +73,10 @@ pub struct StatusRules {
     /// …with at least this share of the beams fitting.
     pub confirm_match: f64,
     /// Below this share of fitting beams a localized filter has dropped sharply: it must
-    /// confirm its way back (as a search does), and `degraded_lost_updates` such updates in a
-    /// row make it lost.
+    /// confirm its way back (as a search does), within `degraded_lost_updates` updates, or it
+    /// is lost.
     pub degraded_match: f64,
-    /// Sharp-drop updates in a row before a degraded filter counts as lost.
+    /// Updates after a sharp drop, not yet confirmed back, before the filter counts as lost.
     pub degraded_lost_updates: u32,
 }
 
@@ -223,7 +223,7 @@ pub struct Localizer {
     /// settled yet, and its clear updates in a row.
     confirming: bool,
     confirmed: u32,
-    /// Sharp-drop updates in a row (after it was localized).
+    /// Updates since a sharp drop, not yet confirmed back.
     degraded_updates: u32,
 }
 
@@ -603,10 +603,12 @@ impl Localizer {
         }
         let poor = no_beams || self.match_score < r.lost_match;
         self.poor_updates = if poor { self.poor_updates + 1 } else { 0 };
-        // Dropped sharply for long: the filter did not recover by itself (a kidnapping to a
-        // place that fits a little everywhere); lost, so that it searches.
-        let sharp = self.match_score < r.degraded_match;
-        self.degraded_updates = if !good && sharp && self.state != State::Initializing {
+        // Dropped sharply and not back within a second: the filter did not recover by itself
+        // (a kidnapping to a place that fits a little everywhere); lost, so that it searches.
+        // Counted from the sharp drop until the filter confirms its way back, whatever the
+        // match does meanwhile (hovering about the threshold must not keep it degraded).
+        let unconfirmed = !good && self.confirming && self.state != State::Initializing;
+        self.degraded_updates = if unconfirmed {
             self.degraded_updates + 1
         } else {
             0
