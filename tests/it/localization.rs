@@ -152,7 +152,7 @@ const SPARSE_LOG_MCL: &str = "alpha1 = 0.05, alpha2 = 0.05, alpha3 = 0.05, alpha
 /// (more beams end on a wall cell) — then localizes with `mcl` on odometry made from those
 /// poses with a seeded 1–3 % scale error in translation and rotation plus noise: at most a
 /// fifth of the odometry's RMSE on both, RMSE ≤ 0.10 m on Freiburg 101. Örebro is held to
-/// 0.35 m: it does not meet the 0.10 m target yet (0.23 m).
+/// 0.35 m: it does not meet the 0.10 m target yet (0.137 m).
 #[test]
 #[ignore = "needs STRATA_REFERENCE_DATA"]
 fn reference_real_carmen_logs_are_mapped_and_localized_on_corrupted_odometry() {

@@ -510,8 +510,8 @@ impl Localizer {
         }
     }
 
-    /// Localized: the pose is remembered as the last good one. Lost: the particles spread
-    /// round the last good pose, then over the whole free space (again every
+    /// Localized: the pose is remembered as the last good one. Lost (and recovery on): the
+    /// particles spread round the last good pose, then over the whole free space (again every
     /// `relocalize_global_ns` while still lost); the state stays `lost` until the scans fit.
     fn search_if_lost(&mut self, now_ns: u64) {
         let r = self.rules;
@@ -521,8 +521,8 @@ impl Localizer {
                 self.search = None;
                 return;
             }
-            State::Lost => {}
-            State::Initializing | State::Degraded => return,
+            State::Lost if self.recovers() => {}
+            State::Lost | State::Initializing | State::Degraded => return,
         }
         let next = match (self.search, self.last_good) {
             (None, Some(good)) => {
@@ -557,6 +557,15 @@ impl Localizer {
         self.confirming = true;
         self.confirmed = 0;
         self.mcl.set_searching(true);
+    }
+
+    /// Whether the filter may spread its particles again by itself: not with AMCL's recovery
+    /// off (`recovery_alpha_slow` and `_fast` both 0), as the sparse real logs need (there a
+    /// search on a building-sized map takes the estimate away from a filter that would have
+    /// come back by itself: Örebro 18.5 m RMSE against 0.137 m).
+    fn recovers(&self) -> bool {
+        let c = self.mcl.config();
+        c.recovery_alpha_slow > 0.0 || c.recovery_alpha_fast > 0.0
     }
 
     fn match_share(&self, beams: &Beams, pose: Pose2D) -> f64 {
@@ -613,7 +622,7 @@ impl Localizer {
         } else {
             0
         };
-        if self.degraded_updates >= r.degraded_lost_updates {
+        if self.recovers() && self.degraded_updates >= r.degraded_lost_updates {
             self.poor_updates = self.poor_updates.max(r.lost_updates);
         }
         self.state = match (self.state, good) {
