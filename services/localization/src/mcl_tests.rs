@@ -386,39 +386,58 @@ fn bad_parameters_are_named() {
     .contains("alpha3"));
 }
 
+/// The odometry of a robot standing at its origin, sample `k` (every 100 ms).
+fn standing(k: u64) -> crate::localizer::OdomSample {
+    crate::localizer::OdomSample {
+        stamp_ns: k * 100_000_000,
+        seq: k,
+        pose: Pose2D::default(),
+        distance_m: 0.0,
+    }
+}
+
+/// One standing step `k` of `l`: its odometry, then a scan of `ranges`.
+fn step(l: &mut crate::localizer::Localizer, k: u64, ranges: &[f32]) {
+    l.odometry(standing(k));
+    l.scan(k * 100_000_000, &view(ranges));
+}
+
+/// A localizer (seed `seed`) given `here` on `grid` and fed standing scans from there until it
+/// is localized; returns it and the next step.
+fn localized_standing(
+    grid: &OccupancyGrid,
+    here: Pose2D,
+    seed: u64,
+) -> (crate::localizer::Localizer, u64) {
+    use crate::localizer::{Localizer, State, StatusRules};
+    let field = LikelihoodField::new(grid, 2.0).unwrap();
+    let mut l = Localizer::new(MclConfig::default(), field, StatusRules::default(), seed).unwrap();
+    l.set_pose(here, 0.05, 0.05).unwrap();
+    let r = cast(grid, here);
+    let mut k = 0;
+    while l.status(k * 100_000_000).state != State::Localized {
+        step(&mut l, k, &r);
+        k += 1;
+        assert!(k < 50, "localized at the start");
+    }
+    (l, k)
+}
+
 /// A localized robot standing still is carried 2.5 m off and turned (a kidnapping): the next
 /// scan no longer fits, so it is noticed at once; lost, the localizer spreads its particles
 /// round the last good pose and finds the robot again while it stands.
 #[test]
 fn a_kidnapped_robot_is_noticed_at_once_and_found_again_standing() {
-    use crate::localizer::{Localizer, OdomSample, State, StatusRules};
+    use crate::localizer::State;
     let grid = room(6.0, 4.0, &[(2.0, 2.5, 2.6, 4.0), (4.5, 0.0, 6.0, 0.8)]);
-    let field = LikelihoodField::new(&grid, 2.0).unwrap();
-    let mut l = Localizer::new(MclConfig::default(), field, StatusRules::default(), 4).unwrap();
-    let here = pose(1.0, 1.0, 0.0);
-    l.set_pose(here, 0.05, 0.05).unwrap();
-    let still = |k: u64| OdomSample {
-        stamp_ns: k * 100_000_000,
-        seq: k,
-        pose: Pose2D::default(),
-        distance_m: 0.0,
-    };
-    let mut k = 0;
-    let r = cast(&grid, here);
-    while l.status(k * 100_000_000).state != State::Localized {
-        l.odometry(still(k));
-        l.scan(k * 100_000_000, &view(&r));
-        k += 1;
-        assert!(k < 50, "localized at the start");
-    }
+    let (mut l, mut k) = localized_standing(&grid, pose(1.0, 1.0, 0.0), 4);
     let there = pose(3.5, 1.5, 1.2);
     let r = cast(&grid, there);
     let kidnapped = k;
     let mut noticed = None;
     let mut found = None;
     while found.is_none() && k < kidnapped + 100 {
-        l.odometry(still(k));
-        l.scan(k * 100_000_000, &view(&r));
+        step(&mut l, k, &r);
         let s = l.status(k * 100_000_000);
         if noticed.is_none() && s.state != State::Localized {
             noticed = Some(k - kidnapped);
@@ -441,26 +460,10 @@ fn a_kidnapped_robot_is_noticed_at_once_and_found_again_standing() {
 /// space within 4 m of the last good pose, and after 5 s still lost over the whole map.
 #[test]
 fn a_lost_localizer_searches_round_the_last_good_pose_then_everywhere() {
-    use crate::localizer::{Localizer, OdomSample, State, StatusRules};
+    use crate::localizer::{Localizer, State};
     let grid = room(8.0, 6.0, &[(2.0, 2.5, 2.6, 6.0)]);
-    let field = LikelihoodField::new(&grid, 2.0).unwrap();
-    let mut l = Localizer::new(MclConfig::default(), field, StatusRules::default(), 9).unwrap();
     let here = pose(1.0, 1.0, 0.0);
-    l.set_pose(here, 0.05, 0.05).unwrap();
-    let at = |k: u64| OdomSample {
-        stamp_ns: k * 100_000_000,
-        seq: k,
-        pose: Pose2D::default(),
-        distance_m: 0.0,
-    };
-    let r = cast(&grid, here);
-    let mut k = 0;
-    while l.status(k * 100_000_000).state != State::Localized {
-        l.odometry(at(k));
-        l.scan(k * 100_000_000, &view(&r));
-        k += 1;
-        assert!(k < 50, "localized at the start");
-    }
+    let (mut l, mut k) = localized_standing(&grid, here, 9);
     let blind = vec![f32::NAN; 180];
     let farthest = |l: &Localizer| {
         l.particles()
@@ -470,8 +473,7 @@ fn a_lost_localizer_searches_round_the_last_good_pose_then_everywhere() {
     };
     let lost_at = k;
     while l.status(k * 100_000_000).state != State::Lost {
-        l.odometry(at(k));
-        l.scan(k * 100_000_000, &view(&blind));
+        step(&mut l, k, &blind);
         k += 1;
         assert!(k < lost_at + 10, "lost after three blind scans");
     }
@@ -484,8 +486,7 @@ fn a_lost_localizer_searches_round_the_last_good_pose_then_everywhere() {
     );
     // 5 s on, still blind: over the whole room (its far corner is 8.6 m away).
     for _ in 0..50 {
-        l.odometry(at(k));
-        l.scan(k * 100_000_000, &view(&blind));
+        step(&mut l, k, &blind);
         k += 1;
     }
     assert_eq!(l.status(k * 100_000_000).relocalizations, 2);
