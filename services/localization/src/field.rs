@@ -243,6 +243,25 @@ impl LikelihoodField {
         }
     }
 
+    /// The distance stored for cell (`c`, `r`) (column, row from the origin), metres; the cap
+    /// outside the grid. The fast path of a search that steps whole cells.
+    #[inline]
+    pub fn cell_distance(&self, c: i64, r: i64) -> f32 {
+        if c >= 0 && r >= 0 && (c as usize) < self.width && (r as usize) < self.height {
+            self.distance_m[r as usize * self.width + c as usize]
+        } else {
+            self.max_distance_m as f32
+        }
+    }
+
+    /// The cell (column, row) holding map point (x, y), possibly outside the grid.
+    pub fn cell_of(&self, x_m: f64, y_m: f64) -> (i64, i64) {
+        (
+            ((x_m - self.origin.0) / self.resolution_m).floor() as i64,
+            ((y_m - self.origin.1) / self.resolution_m).floor() as i64,
+        )
+    }
+
     /// The distance cap, metres.
     pub fn max_distance_m(&self) -> f64 {
         self.max_distance_m

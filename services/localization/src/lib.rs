@@ -6,6 +6,7 @@
 //! - [`motion`]: the sampled odometry motion model;
 //! - [`kld`]: KLD-sampling's bound on the particle count;
 //! - [`mcl`]: Monte Carlo localization (`Mcl`): predict, weigh, resample, recover, estimate;
+//! - [`search`]: relocalization candidates by correlative scan matching over a pose lattice;
 //! - [`localizer`]: the filter between odometry and map: the `map → odom` correction, scans
 //!   placed at their stamps, odometry resets, the status;
 //! - [`frames`]: `map → odom → base_link`, composed and inverted;
@@ -32,6 +33,7 @@ pub mod mapping;
 pub mod mcl;
 pub mod motion;
 pub mod offline;
+pub mod search;
 pub mod service;
 
 #[cfg(test)]

@@ -15,6 +15,7 @@ use crate::field::LikelihoodField;
 use crate::frames::{compose, correction};
 use crate::mcl::{Beams, Estimate, Mcl, MclConfig, ScanView};
 use crate::motion::OdometryDelta;
+use crate::search::{self, Candidate, Lattice, Region};
 
 /// How sure the localizer is.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -78,6 +79,21 @@ pub struct StatusRules {
     pub degraded_match: f64,
     /// Updates after a sharp drop, not yet confirmed back, before the filter counts as lost.
     pub degraded_lost_updates: u32,
+    /// With recovery on, a localized filter has also dropped when its match falls this far
+    /// below its running mean (a kidnapping to a place that fits the old pose half-way, as a
+    /// parallel aisle turned round does), and a standing robot's scan is weighed when it does.
+    pub drop_match: f64,
+    /// A search's answer is refused when a place distinct from it, found by correlative scan
+    /// matching over the searched region, has at least this much larger a share of beams that
+    /// fit and saw no wall on their way ([`crate::search::consistent_share`]; a look-alike aisle
+    /// fits most of them, but some of its beams pass through a shelf).
+    pub verify_margin: f64,
+    /// A beam counts as having seen through a wall when the wall lies more than this short of
+    /// its end, metres.
+    pub see_through_m: f64,
+    /// A search's spread has this share of its particles seeded round the best places of the
+    /// region ([`crate::search::candidates`]); the rest stay uniform.
+    pub seed_share: f64,
 }
 
 impl Default for StatusRules {
@@ -95,9 +111,13 @@ impl Default for StatusRules {
             relocalize_near_ns: 5_000_000_000,
             relocalize_global_ns: 20_000_000_000,
             confirm_updates: 5,
-            confirm_match: 0.8,
+            confirm_match: 0.7,
             degraded_match: 0.4,
             degraded_lost_updates: 10,
+            drop_match: 0.2,
+            verify_margin: 0.05,
+            see_through_m: 0.2,
+            seed_share: 0.5,
         }
     }
 }
@@ -193,6 +213,12 @@ const ROUGHEN_XY_M: f64 = 0.02;
 /// Its heading part, radians.
 const ROUGHEN_THETA_RAD: f64 = 0.0175;
 
+/// The spread of particles seeded round a search's candidates: about a lattice step (0.1 m,
+/// 5°), within the broadened search likelihood's reach.
+const SEED_SIGMA_XY_M: f64 = 0.1;
+/// Its heading part, radians.
+const SEED_SIGMA_THETA_RAD: f64 = 0.08;
+
 /// The localizer on one map.
 #[derive(Debug)]
 pub struct Localizer {
@@ -225,6 +251,11 @@ pub struct Localizer {
     confirmed: u32,
     /// Updates since a sharp drop, not yet confirmed back.
     degraded_updates: u32,
+    /// The running mean of the match while localized (`None` before, and after a drop).
+    match_mean: Option<f64>,
+    /// A spread waiting for the next scan to seed it round that scan's best places.
+    pending_seed: Option<Region>,
+    lattice: Lattice,
 }
 
 impl Localizer {
@@ -260,6 +291,9 @@ impl Localizer {
             confirming: false,
             confirmed: 0,
             degraded_updates: 0,
+            match_mean: None,
+            pending_seed: None,
+            lattice: Lattice::default(),
         })
     }
 
@@ -331,6 +365,7 @@ impl Localizer {
     /// Particles over the whole free space (global localization).
     pub fn start_global(&mut self) {
         self.mcl.init_global(&self.field, &mut self.rng);
+        self.pending_seed = Some(Region::Everywhere);
         self.search = None;
         self.confirming = true;
         self.confirmed = 0;
@@ -344,6 +379,7 @@ impl Localizer {
     fn restart(&mut self, pose: Pose2D) {
         self.state = State::Initializing;
         self.search = None;
+        self.pending_seed = None;
         self.confirming = false;
         self.mcl.set_searching(false);
         self.poor_updates = 0;
@@ -477,13 +513,11 @@ impl Localizer {
         // scan fits where it believes the robot is (as well as `localized` asks): a robot
         // carried off standing still is noticed at the next scan, not once the correction
         // grows stale.
-        if settled
-            && !self.mcl.moved_enough(&delta)
-            && recent
-            && self.match_share(&beams, compose(self.correction, odom))
-                >= self.rules.localized_match
-        {
-            return ScanOutcome::Skipped;
+        if settled && !self.mcl.moved_enough(&delta) && recent {
+            let share = self.match_share(&beams, compose(self.correction, odom));
+            if share >= self.rules.localized_match && !self.fell(share) {
+                return ScanOutcome::Skipped;
+            }
         }
         self.bad_ranges += beams.non_finite as u64;
         self.mcl.predict(&delta, &mut self.rng);
@@ -493,6 +527,10 @@ impl Localizer {
                 .roughen(ROUGHEN_XY_M, ROUGHEN_THETA_RAD, &mut self.rng);
         }
         self.odom_ref = Some(odom);
+        if let Some(region) = self.pending_seed.take() {
+            let found = search::candidates(&self.field, &beams.endpoints, region, &self.lattice);
+            self.seed(&found);
+        }
         let report = self.mcl.update(&self.field, &beams, &mut self.rng);
         self.last_update_ns = Some(stamp_ns);
         let Some(estimate) = self.mcl.estimate() else {
@@ -501,7 +539,7 @@ impl Localizer {
         self.correction = correction(estimate.pose, odom);
         self.estimate = Some(estimate);
         self.match_score = self.match_share(&beams, estimate.pose);
-        self.assess(&estimate, beams.endpoints.is_empty());
+        self.assess(&estimate, &beams);
         self.search_if_lost(stamp_ns);
         ScanOutcome::Updated {
             beams: report.beams,
@@ -533,18 +571,25 @@ impl Localizer {
                     &self.field,
                     &mut self.rng,
                 );
+                self.pending_seed = Some(Region::Near {
+                    centre: good,
+                    radius_m: r.relocalize_radius_m,
+                });
                 Search::Near(now_ns)
             }
             (Some(Search::Near(t)), _) if now_ns.saturating_sub(t) >= r.relocalize_near_ns => {
                 self.mcl.init_global(&self.field, &mut self.rng);
+                self.pending_seed = Some(Region::Everywhere);
                 Search::Global(now_ns)
             }
             (Some(Search::Global(t)), _) if now_ns.saturating_sub(t) >= r.relocalize_global_ns => {
                 self.mcl.init_global(&self.field, &mut self.rng);
+                self.pending_seed = Some(Region::Everywhere);
                 Search::Global(now_ns)
             }
             (None, None) => {
                 self.mcl.init_global(&self.field, &mut self.rng);
+                self.pending_seed = Some(Region::Everywhere);
                 Search::Global(now_ns)
             }
             (Some(search), _) => {
@@ -585,18 +630,93 @@ impl Localizer {
         fit as f64 / beams.endpoints.len() as f64
     }
 
-    fn assess(&mut self, e: &Estimate, no_beams: bool) {
-        let r = &self.rules;
+    /// Seeds `seed_share` of the particles round `found` (a search's best places).
+    fn seed(&mut self, found: &[Candidate]) {
+        self.mcl.seed(
+            found,
+            self.rules.seed_share,
+            SEED_SIGMA_XY_M,
+            SEED_SIGMA_THETA_RAD,
+            &mut self.rng,
+        );
+    }
+
+    /// The region a search's answer is checked over: round the last good pose while the
+    /// search (or a sharp drop) is still near it, else the whole free space.
+    fn searched_region(&self) -> Region {
+        match (self.search, self.last_good) {
+            (Some(Search::Near(_)) | None, Some(centre)) => Region::Near {
+                centre,
+                radius_m: self.rules.relocalize_radius_m,
+            },
+            _ => Region::Everywhere,
+        }
+    }
+
+    /// Whether a search's answer `pose` holds against the best places of the searched region
+    /// for `beams`: none distinct from it has `verify_margin` more of its beams consistent
+    /// with the map. When one does, the particles are drawn round the most consistent (a
+    /// relocalization) and the search goes on there.
+    fn verify(&mut self, pose: Pose2D, beams: &Beams) -> bool {
+        let found = search::candidates(
+            &self.field,
+            &beams.endpoints,
+            self.searched_region(),
+            &self.lattice,
+        );
+        let consistent = |p: Pose2D| {
+            search::consistent_share(
+                &self.field,
+                beams,
+                p,
+                self.rules.match_distance_m,
+                self.rules.see_through_m,
+            )
+        };
+        let here = consistent(pose);
+        let best = found
+            .iter()
+            .filter(|c| search::distinct(c.pose, pose, &self.lattice))
+            .map(|c| (consistent(c.pose), c.pose))
+            .max_by(|a, b| a.0.total_cmp(&b.0));
+        match best {
+            Some((share, better)) if share >= here + self.rules.verify_margin => {
+                self.mcl
+                    .init_pose(better, SEED_SIGMA_XY_M, SEED_SIGMA_THETA_RAD, &mut self.rng);
+                self.relocalizations += 1;
+                false
+            }
+            _ => true,
+        }
+    }
+
+    /// Whether the match `share` of a localized filter fell `drop_match` below its running
+    /// mean (recovery on only).
+    fn fell(&self, share: f64) -> bool {
+        self.recovers()
+            && self
+                .match_mean
+                .is_some_and(|m| share < m - self.rules.drop_match)
+    }
+
+    fn assess(&mut self, e: &Estimate, beams: &Beams) {
+        let no_beams = beams.endpoints.is_empty();
+        let r = self.rules;
         let sigma = (0.5 * (e.covariance[0] + e.covariance[4])).max(0.0).sqrt();
         let mut good = !no_beams
             && self.match_score >= r.localized_match
             && e.cluster_weight >= r.localized_cluster
             && sigma <= r.localized_sigma_m;
-        // A sharp drop from localized (a kidnapping, a slip) must be confirmed away too: the
-        // filter may settle on a look-alike place nearby without ever being lost.
-        if self.state == State::Localized && self.match_score < r.degraded_match {
+        // A drop from localized (a kidnapping, a slip) must be confirmed away too: the filter
+        // may settle on a look-alike place nearby without ever being lost. With recovery on,
+        // any drop; with it off (sparse real logs, whose match hovers), only a sharp one.
+        let dropped = self.match_score < r.degraded_match
+            || (!good && self.recovers())
+            || self.fell(self.match_score);
+        if self.state == State::Localized && dropped {
             self.confirming = true;
             self.confirmed = 0;
+            self.match_mean = None;
         }
         // A search (global, or a lost robot's) settles on one hypothesis only after it fit
         // clearly, several updates in a row: one lucky update must not make a look-alike place
@@ -605,6 +725,10 @@ impl Localizer {
             let clear = good && self.match_score >= r.confirm_match;
             self.confirmed = if clear { self.confirmed + 1 } else { 0 };
             good = self.confirmed >= r.confirm_updates;
+            if good && !self.verify(e.pose, beams) {
+                good = false;
+                self.confirmed = 0;
+            }
             if good {
                 self.confirming = false;
                 self.mcl.set_searching(false);
@@ -634,6 +758,10 @@ impl Localizer {
             (State::Lost, false) => State::Lost,
             (_, false) => State::Degraded,
         };
+        if self.state == State::Localized {
+            let m = self.match_score;
+            self.match_mean = Some(self.match_mean.map_or(m, |mean| 0.8 * mean + 0.2 * m));
+        }
     }
 
     /// The status at deployment time `now_ns` (a localized filter with no update for a while

@@ -196,6 +196,8 @@ pub struct Beams {
     pub no_return: usize,
     /// The scan's maximum range, metres (the random part's support).
     pub range_max_m: f64,
+    /// Where the beams start: the laser's position in `base_link`, metres.
+    pub origin: (f64, f64),
 }
 
 impl Beams {
@@ -204,6 +206,7 @@ impl Beams {
         let n = scan.ranges_m.len();
         let mut out = Beams {
             range_max_m: scan.range_max_m,
+            origin: (scan.mount.x_m, scan.mount.y_m),
             ..Beams::default()
         };
         if n == 0 {
@@ -445,6 +448,41 @@ impl Mcl {
         }
         self.w_slow = 0.0;
         self.w_fast = 0.0;
+    }
+
+    /// `share` of the particles (the first ones) replaced by draws round `candidates`, in
+    /// equal parts, with standard deviations `sigma_xy_m` and `sigma_theta_rad`: a search's
+    /// spread seeded where the scan fits best ([`crate::search::candidates`]); the rest stay
+    /// where they were drawn, so a place the lattice missed can still win. Nothing changes
+    /// without candidates.
+    pub fn seed(
+        &mut self,
+        candidates: &[crate::search::Candidate],
+        share: f64,
+        sigma_xy_m: f64,
+        sigma_theta_rad: f64,
+        rng: &mut impl Rng,
+    ) {
+        if candidates.is_empty() || self.particles.is_empty() {
+            return;
+        }
+        let n = self.particles.len();
+        let seeded = ((share.clamp(0.0, 1.0) * n as f64).round() as usize).min(n);
+        let (Ok(gx), Ok(gt)) = (
+            Normal::new(0.0, sigma_xy_m.max(0.0)),
+            Normal::new(0.0, sigma_theta_rad.max(0.0)),
+        ) else {
+            return;
+        };
+        for (i, p) in self.particles.iter_mut().take(seeded).enumerate() {
+            let c = candidates[i % candidates.len()].pose;
+            p.pose = Pose2D {
+                x_m: c.x_m + gx.sample(rng),
+                y_m: c.y_m + gx.sample(rng),
+                theta_rad: wrap(c.theta_rad + gt.sample(rng)),
+            };
+            p.weight = 1.0 / n as f64;
+        }
     }
 
     /// Whether the motion since the last update asks for one (`update_min_d`/`_a`).

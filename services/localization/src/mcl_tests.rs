@@ -492,3 +492,165 @@ fn a_lost_localizer_searches_round_the_last_good_pose_then_everywhere() {
     assert_eq!(l.status(k * 100_000_000).relocalizations, 2);
     assert!(farthest(&l) > 5.0, "everywhere: {}", farthest(&l));
 }
+
+/// The default world (a store room with two shelves: three parallel aisles) and two people
+/// near the robot (arcs of short returns): kidnapped 1–3 m from anywhere to anywhere,
+/// standing, the robot is found again within 3 s of scans at 10 Hz every time, and the
+/// localizer never calls itself localized anywhere else (the aisle one over, turned round,
+/// fits most beams: the search's answer is checked against the best places of the region).
+#[test]
+fn kidnappings_in_the_store_room_are_found_again_and_never_confused_with_the_next_aisle() {
+    use crate::localizer::{Localizer, State, StatusRules};
+    use rand::Rng;
+    let grid = store_room();
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    // The robot manifest's settings (deploy/robot.toml).
+    let config = MclConfig {
+        sigma_hit: 0.05,
+        alpha1: 0.05,
+        alpha2: 0.05,
+        alpha3: 0.05,
+        alpha4: 0.05,
+        update_min_d: 0.1,
+        update_min_a: 0.1,
+        ..MclConfig::default()
+    };
+    let mut rng = rand::rngs::StdRng::seed_from_u64(1);
+    let (w, h) = (grid.width as f64 * RES, grid.height as f64 * RES);
+    let o = grid.origin;
+    let free = |rng: &mut rand::rngs::StdRng| loop {
+        let p = pose(
+            o.x_m + rng.random_range(0.0..w),
+            o.y_m + rng.random_range(0.0..h),
+            rng.random_range(-std::f64::consts::PI..std::f64::consts::PI),
+        );
+        if field.distance(p.x_m, p.y_m) >= 0.6 {
+            return p;
+        }
+    };
+    for trial in 0..24 {
+        let here = free(&mut rng);
+        let there = loop {
+            let p = free(&mut rng);
+            if (1.0..3.0).contains(&(p.x_m - here.x_m).hypot(p.y_m - here.y_m)) {
+                break p;
+            }
+        };
+        let field = LikelihoodField::new(&grid, 2.0).unwrap();
+        let mut l = Localizer::new(config, field, StatusRules::default(), trial).unwrap();
+        l.set_pose(here, 0.05, 0.05).unwrap();
+        let r = cast(&grid, here);
+        let mut k = 0;
+        while l.status(k * 100_000_000).state != State::Localized {
+            step(&mut l, k, &r);
+            k += 1;
+            assert!(k < 50, "trial {trial}: localized at the start");
+        }
+        let mut r = cast(&grid, there);
+        for _ in 0..2 {
+            let at = rng.random_range(0..r.len());
+            let range = rng.random_range(0.6..2.5f32);
+            for i in 0..8 {
+                let j = (at + i) % r.len();
+                r[j] = r[j].min(range);
+            }
+        }
+        let kidnapped = k;
+        let mut found = None;
+        while found.is_none() && k < kidnapped + 30 {
+            step(&mut l, k, &r);
+            if l.status(k * 100_000_000).state == State::Localized {
+                let (d, a) = error(l.estimate().unwrap().pose, there);
+                assert!(
+                    d < 0.3 && a < 0.2,
+                    "trial {trial}: localized {:?} off the truth {there:?} (from {here:?})",
+                    l.estimate().unwrap().pose
+                );
+                found = Some(k - kidnapped);
+            }
+            k += 1;
+        }
+        assert!(
+            found.is_some(),
+            "trial {trial}: not found within 3 s ({here:?} to {there:?}): {:?}",
+            l.status(k * 100_000_000)
+        );
+    }
+}
+
+/// Correlative scan matching over the whole room finds the pose a scan was taken at, first,
+/// and refines it to the centimetre; a lattice capped to a few positions still answers.
+#[test]
+fn the_lattice_search_finds_the_scans_pose_first() {
+    use crate::search::{candidates, Lattice, Region};
+    let grid = room(6.0, 4.0, &[(2.0, 2.5, 2.6, 4.0), (4.5, 0.0, 6.0, 0.8)]);
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let truth = pose(3.43, 1.27, 2.2);
+    let beams = Beams::select(&view(&cast(&grid, truth)), 60);
+    let found = candidates(
+        &field,
+        &beams.endpoints,
+        Region::Everywhere,
+        &Lattice::default(),
+    );
+    assert!(!found.is_empty() && found.len() <= Lattice::default().keep);
+    let (d, a) = error(found[0].pose, truth);
+    assert!(d < 0.03 && a < 0.02, "{:?}", found[0]);
+    assert!(found.windows(2).all(|w| w[0].score >= w[1].score));
+    let near = Region::Near {
+        centre: pose(2.5, 1.5, 0.0),
+        radius_m: 1.5,
+    };
+    let found = candidates(&field, &beams.endpoints, near, &Lattice::default());
+    assert!(error(found[0].pose, truth).0 < 0.03);
+    // Ten positions over the room: a coarse lattice, but an answer, and no stall.
+    let coarse = Lattice {
+        max_positions: 10,
+        ..Lattice::default()
+    };
+    assert!(!candidates(&field, &beams.endpoints, Region::Everywhere, &coarse).is_empty());
+    assert!(candidates(&field, &[], Region::Everywhere, &Lattice::default()).is_empty());
+}
+
+/// The store room's top aisle and its middle one (between the shelves): a scan taken in the
+/// top aisle facing up fits the middle one, also facing up, by most of its endpoints (its
+/// beams end on a shelf there too), but there some of them pass through a shelf; the
+/// consistent share tells the two apart.
+#[test]
+fn beams_that_would_pass_through_a_shelf_count_against_a_pose() {
+    use crate::search::consistent_share;
+    let grid = store_room();
+    let field = LikelihoodField::new(&grid, 2.0).unwrap();
+    let top = pose(4.08, 7.0, 1.59);
+    let middle = pose(4.08, 3.62, 1.59);
+    let beams = Beams::select(&view(&cast(&grid, top)), 180);
+    let fit = |p: Pose2D| {
+        let (s, c) = p.theta_rad.sin_cos();
+        let n = beams
+            .endpoints
+            .iter()
+            .filter(|&&(x, y)| field.distance(p.x_m + c * x - s * y, p.y_m + s * x + c * y) <= 0.1)
+            .count();
+        n as f64 / beams.endpoints.len() as f64
+    };
+    let at_truth = consistent_share(&field, &beams, top, 0.1, 0.2);
+    let at_look_alike = consistent_share(&field, &beams, middle, 0.1, 0.2);
+    assert!(
+        fit(middle) > 0.85,
+        "the look-alike fits by its endpoints: {}",
+        fit(middle)
+    );
+    assert!(at_truth > 0.95, "{at_truth}");
+    assert!(at_look_alike < 0.7, "{at_look_alike} against {at_truth}");
+}
+
+/// The default world's store room (deploy/worlds/default.toml), rasterised as the localizer
+/// does.
+fn store_room() -> OccupancyGrid {
+    let world = strata_core::world::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/../../deploy/worlds/default.toml"
+    )))
+    .unwrap();
+    world.rasterize(RES).unwrap().expect("a bounded world")
+}
