@@ -505,9 +505,11 @@ impl Localizer {
         let reference = self.odom_ref.unwrap_or(odom);
         let delta = OdometryDelta::between(reference, odom);
         let settled = self.state == State::Localized;
+        // A standing robot's filter updates at half the staleness bound, so that its status
+        // never reads stale (degraded) while all is well.
         let recent = self
             .last_update_ns
-            .is_some_and(|t| stamp_ns.saturating_sub(t) < self.rules.stale_ns);
+            .is_some_and(|t| stamp_ns.saturating_sub(t) < self.rules.stale_ns / 2);
         let beams = Beams::select(scan, self.mcl.config().laser_max_beams);
         // A settled filter skips updates while the robot stands, but still checks that the
         // scan fits where it believes the robot is (as well as `localized` asks): a robot
