@@ -65,6 +65,14 @@ impl Costmap {
             .collect()
     }
 
+    /// Forgets every observed obstacle (the static map stays); returns how many cells were
+    /// marked.
+    pub fn forget_observed(&mut self) -> usize {
+        let n = self.n_observed();
+        self.observed.fill(false);
+        n
+    }
+
     /// Adds one laser beam from `origin` ending at `end` (`hit`: it ended on an obstacle):
     /// cells along the beam are cleared, the end cell is marked when it was a hit. Returns
     /// whether any cell changed.

@@ -343,6 +343,18 @@ impl EpisodicPlanner {
         }
     }
 
+    /// Forgets what the laser marked (Nav2's clear-costmap recovery): the marks of scans placed
+    /// with a pose now known to be wrong (a kidnapped robot's first scan after it was carried
+    /// off lands on the old pose) would close ways and goals that are open. Later scans mark
+    /// again what is really there. Returns how many cells were marked.
+    pub fn forget_observed(&mut self) -> usize {
+        let n = self.costmap.forget_observed();
+        if n > 0 {
+            self.cache = None;
+        }
+        n
+    }
+
     /// How far round a tracked person laser hits are taken for theirs, metres (the tracked
     /// centre is their near side's, the radius short).
     const PERSON_BERTH_M: f64 = 0.3;
@@ -1042,6 +1054,10 @@ mod tests {
         // A person elsewhere does not hide them.
         p.observe_around(&scan, sensor, &[(4.5, 0.5, 0.25)]);
         assert_eq!(plan(&mut p, PlannerKind::AStar), Ok(PlanFailure::NoPath));
+        // Localization lost: the marks are forgotten, the door is open on the static map.
+        assert!(p.forget_observed() > 0);
+        assert_eq!(plan(&mut p, PlannerKind::AStar), Ok(PlanFailure::None));
+        assert_eq!(p.forget_observed(), 0);
     }
 
     #[test]

@@ -59,6 +59,8 @@ pub fn run(
     // Scans mark the costmap except while localization is degraded or lost (none publishes
     // its status beside an oracle pose): a wrong pose would draw walls where there are none.
     let mut marking = true;
+    // Whether the laser's marks were forgotten for the current loss.
+    let mut forgot = false;
     let mut people: Vec<(f64, f64, f64)> = Vec::new();
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.add_input(&server, None);
@@ -110,6 +112,16 @@ pub fn run(
                             "costmap marking follows localization"
                         );
                         marking = trusted;
+                    }
+                    // Lost: the last scans marked before it may have been placed on a wrong
+                    // pose; forget the laser's marks (fresh scans mark again once localized).
+                    if s.state.get() == Ok(LocalizationState::Lost) && !forgot {
+                        let cells = planner.forget_observed();
+                        tracing::info!(cells, "localization lost: laser marks forgotten");
+                        map_dirty = true;
+                        forgot = true;
+                    } else if s.state.get() != Ok(LocalizationState::Lost) {
+                        forgot = false;
                     }
                 }
                 if let Some(scan) = scans.latest_checked(&node) {
