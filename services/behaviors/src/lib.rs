@@ -33,5 +33,6 @@ pub mod navigator;
 pub mod potential;
 pub mod route;
 pub mod service;
+pub mod spin;
 pub mod tracker;
 pub mod vfh;

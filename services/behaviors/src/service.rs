@@ -69,6 +69,9 @@ pub struct Config {
     /// Lock-step replay (`strata replay --step`): no clock of its own; one cycle per
     /// `replay_step` request, at the request's replay time, answered when it is done.
     pub lockstep: bool,
+    /// The slow turn in place of a robot whose localizer stays lost during a goal (Nav2's
+    /// spin recovery; differential drive only).
+    pub spin_recovery: crate::spin::SpinConfig,
 }
 
 /// Which base behaviors drive, and so which navigator runs.
@@ -143,6 +146,7 @@ impl Default for Config {
             drive: Drive::Differential,
             car: CarConfig::default(),
             lockstep: false,
+            spin_recovery: crate::spin::SpinConfig::default(),
         }
     }
 }
@@ -172,6 +176,7 @@ impl Config {
             ("blocked_debounce_s", self.blocked_debounce_s),
             ("blocked_lookahead_m", self.blocked_lookahead_m),
         ])?;
+        self.spin_recovery.validate(self.max_yaw_rate_radps)?;
         if self.max_speed_mps > robot.limits.max_speed_mps {
             return Err(format!(
                 "max_speed_mps {} exceeds the robot's max_speed_mps {}",
@@ -211,6 +216,17 @@ impl Config {
 /// Parses and validates a behaviors process's configuration.
 pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Config, FileError> {
     spec.parse_checked(|c: &Config| c.validate(robot))
+}
+
+/// The shortest usable range of `scan`, metres (infinite when none).
+fn nearest_return(scan: &LaserScan) -> f64 {
+    scan.ranges_m
+        .as_slice()
+        .unwrap_or_default()
+        .iter()
+        .filter(|r| r.is_finite() && **r >= scan.range_min_m && **r < scan.range_max_m)
+        .map(|&r| f64::from(r))
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// The scan's hits as map-frame points.
@@ -307,6 +323,14 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
     let mut measured_v = 0.0;
     let mut last_debug_ns = 0u64;
     let mut last_wait_log_ns = 0u64;
+    let mut spin = crate::spin::SpinRecovery::new(config.spin_recovery);
+    let mut spin_turns = 0;
+    // The nearest laser return from the laser, metres, and how near one may be for a turn in
+    // place: the footprint (seen from the laser's mount) and the recovery's clearance.
+    let mut nearest_return_m = f64::INFINITY;
+    let turn_clearance_m = robot.footprint_radius_m
+        + robot.laser_mount.x_m.hypot(robot.laser_mount.y_m)
+        + config.spin_recovery.clearance_m;
     tracing::info!(
         rate_hz = config.rate_hz,
         drive = %config.drive,
@@ -352,7 +376,11 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         let fresh = pose
             .filter(|(stamp, _)| now_ns.saturating_sub(*stamp) <= pose_timeout_ns)
             .filter(|_| trusted);
-        if let (Some(scan), Some((_, p))) = (scans.latest_checked(&node), fresh) {
+        let scan = scans.latest_checked(&node);
+        if let Some(s) = &scan {
+            nearest_return_m = nearest_return(s);
+        }
+        if let (Some(scan), Some((_, p))) = (scan, fresh) {
             let then = history.at(scan.header.stamp_ns).unwrap_or(p);
             let sensor = robot.laser_mount.in_map(then);
             points = scan_points(&scan, sensor);
@@ -423,11 +451,23 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
                 }
             }
         }
+        // Lost during a goal: hold, and if the scans have not decided after a while, turn
+        // slowly in place (never with something within the footprint and a margin).
+        let lost = localization_state == Some(LocalizationState::Lost) && task.is_some() && !is_car;
+        let clear = nearest_return_m > turn_clearance_m;
+        let spin_radps = spin.step(now_s, lost, clear);
+        if spin.turns() != spin_turns {
+            spin_turns = spin.turns();
+            tracing::info!(turns = spin_turns, "localization lost: turning in place");
+        }
         let Some((_, here)) = fresh else {
-            // No current pose: hold still.
+            // No current pose: hold still (or turn in place, above).
             let _ = cmd_vel.publish(VelocityCommand {
                 header,
-                twist: Twist2D::default(),
+                twist: Twist2D {
+                    v_mps: 0.0,
+                    omega_radps: spin_radps,
+                },
             });
             return;
         };
