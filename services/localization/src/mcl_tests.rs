@@ -409,9 +409,19 @@ fn localized_standing(
     here: Pose2D,
     seed: u64,
 ) -> (crate::localizer::Localizer, u64) {
+    localized_standing_with(grid, here, seed, MclConfig::default())
+}
+
+/// [`localized_standing`] with the filter's settings `config`.
+fn localized_standing_with(
+    grid: &OccupancyGrid,
+    here: Pose2D,
+    seed: u64,
+    config: MclConfig,
+) -> (crate::localizer::Localizer, u64) {
     use crate::localizer::{Localizer, State, StatusRules};
     let field = LikelihoodField::new(grid, 2.0).unwrap();
-    let mut l = Localizer::new(MclConfig::default(), field, StatusRules::default(), seed).unwrap();
+    let mut l = Localizer::new(config, field, StatusRules::default(), seed).unwrap();
     l.set_pose(here, 0.05, 0.05).unwrap();
     let r = cast(grid, here);
     let mut k = 0;
@@ -500,7 +510,7 @@ fn a_lost_localizer_searches_round_the_last_good_pose_then_everywhere() {
 /// fits most beams: the search's answer is checked against the best places of the region).
 #[test]
 fn kidnappings_in_the_store_room_are_found_again_and_never_confused_with_the_next_aisle() {
-    use crate::localizer::{Localizer, State, StatusRules};
+    use crate::localizer::State;
     use rand::Rng;
     let grid = store_room();
     let field = LikelihoodField::new(&grid, 2.0).unwrap();
@@ -536,16 +546,7 @@ fn kidnappings_in_the_store_room_are_found_again_and_never_confused_with_the_nex
                 break p;
             }
         };
-        let field = LikelihoodField::new(&grid, 2.0).unwrap();
-        let mut l = Localizer::new(config, field, StatusRules::default(), trial).unwrap();
-        l.set_pose(here, 0.05, 0.05).unwrap();
-        let r = cast(&grid, here);
-        let mut k = 0;
-        while l.status(k * 100_000_000).state != State::Localized {
-            step(&mut l, k, &r);
-            k += 1;
-            assert!(k < 50, "trial {trial}: localized at the start");
-        }
+        let (mut l, mut k) = localized_standing_with(&grid, here, trial, config);
         let mut r = cast(&grid, there);
         for _ in 0..2 {
             let at = rng.random_range(0..r.len());
