@@ -115,8 +115,10 @@ fn umbmark_in_simulation_reaches_the_target_improvement() {
         "1",
         "--runs",
         "2",
+        // 4x, not 8x: at 8x a loaded 2-core machine once turned a clockwise square 1.2 m
+        // off (a CI run on 2026-12-22, with nothing else wrong), which no calibration fixes.
         "--time-scale",
-        "8",
+        "4",
         "--output",
         output.to_str().unwrap(),
         "--plot",
