@@ -220,29 +220,28 @@ pub fn check_config(spec: &ProcessSpec, robot: &RobotDescription) -> Result<Conf
 
 /// The shortest usable range of `scan`, metres (infinite when none).
 fn nearest_return(scan: &LaserScan) -> f64 {
+    hits(scan).map(|(_, r)| r).fold(f64::INFINITY, f64::min)
+}
+
+/// The scan's usable hits: (beam index, range in metres), finite, at least the minimum and
+/// short of the maximum (a no-return).
+fn hits(scan: &LaserScan) -> impl Iterator<Item = (usize, f64)> + '_ {
     scan.ranges_m
         .as_slice()
         .unwrap_or_default()
         .iter()
-        .filter(|r| r.is_finite() && **r >= scan.range_min_m && **r < scan.range_max_m)
-        .map(|&r| f64::from(r))
-        .fold(f64::INFINITY, f64::min)
+        .enumerate()
+        .filter(|(_, r)| r.is_finite() && **r >= scan.range_min_m && **r < scan.range_max_m)
+        .map(|(i, &r)| (i, f64::from(r)))
 }
 
 /// The scan's hits as map-frame points.
 pub fn scan_points(scan: &LaserScan, sensor: Pose2D) -> Vec<(f64, f64)> {
-    let Ok(ranges) = scan.ranges_m.as_slice() else {
-        return Vec::new();
-    };
-    ranges
-        .iter()
-        .enumerate()
-        .filter(|(_, r)| r.is_finite() && **r >= scan.range_min_m && **r < scan.range_max_m)
-        .map(|(i, &r)| {
+    hits(scan)
+        .map(|(i, r)| {
             let a = sensor.theta_rad
                 + f64::from(scan.angle_min_rad)
                 + f64::from(scan.angle_increment_rad) * i as f64;
-            let r = f64::from(r);
             (sensor.x_m + r * a.cos(), sensor.y_m + r * a.sin())
         })
         .collect()
