@@ -481,6 +481,18 @@ impl World {
     }
 
     /// The walls of the arena as segments.
+    /// The static world's straight edges: the arena's walls and every polygon's edges (not
+    /// circles, not a grid's cells). Line-feature localization matches its lines to these.
+    pub fn edges(&self) -> Vec<(Point2D, Point2D)> {
+        let mut out = self.walls();
+        for poly in &self.polygons {
+            for i in 0..poly.len() {
+                out.push((poly[i], poly[(i + 1) % poly.len()]));
+            }
+        }
+        out
+    }
+
     fn walls(&self) -> Vec<(Point2D, Point2D)> {
         let Some(a) = self.arena else {
             return Vec::new();

@@ -14,7 +14,9 @@
 //! - [`offline`]: the localizer over a recorded log, and odometry errors for tests;
 //! - [`mapping`]: occupancy grid mapping with known poses, to map_server's PGM + YAML;
 //! - [`lines`]: line features (split-and-merge, total least squares) and the line-based EKF
-//!   update, for `ekf_lines` (not wired into the process yet).
+//!   update;
+//! - [`ekf`]: `ekf_lines`, RoboX's line-based extended Kalman filter, on the map's segments;
+//! - [`filter`]: the trait both methods implement, which the localizer drives.
 //!
 //! - [`service`]: the localization process — `odom` and `scan` in, `pose` out.
 //!
@@ -24,7 +26,9 @@
 #![warn(missing_docs)]
 
 pub mod carmen;
+pub mod ekf;
 pub mod field;
+pub mod filter;
 pub mod frames;
 pub mod kld;
 pub mod lines;
@@ -36,5 +40,7 @@ pub mod offline;
 pub mod search;
 pub mod service;
 
+#[cfg(test)]
+mod ekf_tests;
 #[cfg(test)]
 mod mcl_tests;

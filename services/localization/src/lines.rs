@@ -1,5 +1,5 @@
-//! Line features for RoboX's own localization method (`ekf_lines`, not wired into the process
-//! yet): split-and-merge line extraction with total-least-squares fits (Siegwart & Nourbakhsh
+//! Line features for RoboX's own localization method (`ekf_lines`, [`crate::ekf`]):
+//! split-and-merge line extraction with total-least-squares fits (Siegwart & Nourbakhsh
 //! ch. 4.7) and one extended Kalman filter update on matched lines with a χ² gate (ch. 5.6.8;
 //! Arras et al.). `docs/localization.md` has the worked numbers the tests check.
 //!
@@ -26,6 +26,8 @@ pub struct Line {
     pub points: usize,
     /// Length between the extreme points' feet on the line, metres.
     pub length_m: f64,
+    /// The extreme points' feet on the line (x, y), in the points' frame.
+    pub ends: [(f64, f64); 2],
 }
 
 /// The total-least-squares line through `points` (at least two), with the covariance that
@@ -71,12 +73,15 @@ pub fn fit(points: &[(f64, f64)], sigma_m: f64) -> Option<Line> {
     // r = x̄ cos α + ȳ sin α: ∂r/∂α = t_c, the centroid's place along the line.
     let var_r = sigma_m * sigma_m / nf + tc * tc * var_alpha;
     let cov_ar = tc * var_alpha;
+    let (sa, ca) = alpha.sin_cos();
+    let foot = |t: f64| (r * ca - t * sa, r * sa + t * ca);
     Some(Line {
         alpha_rad: alpha,
         r_m: r,
         covariance: [var_alpha, cov_ar, cov_ar, var_r],
         points: n,
         length_m: hi - lo,
+        ends: [foot(lo), foot(hi)],
     })
 }
 

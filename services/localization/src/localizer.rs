@@ -12,6 +12,7 @@ use rand::SeedableRng;
 use strata_interfaces::msg::Pose2D;
 
 use crate::field::LikelihoodField;
+use crate::filter::Filter;
 use crate::frames::{compose, correction};
 use crate::mcl::{Beams, Estimate, Mcl, MclConfig, ScanView};
 use crate::motion::OdometryDelta;
@@ -222,7 +223,7 @@ const SEED_SIGMA_THETA_RAD: f64 = 0.08;
 /// The localizer on one map.
 #[derive(Debug)]
 pub struct Localizer {
-    mcl: Mcl,
+    filter: Box<dyn Filter>,
     field: LikelihoodField,
     rules: StatusRules,
     rng: StdRng,
@@ -267,8 +268,23 @@ impl Localizer {
         rules: StatusRules,
         seed: u64,
     ) -> Result<Self, String> {
-        Ok(Self {
-            mcl: Mcl::new(config)?,
+        Ok(Self::with_filter(
+            Box::new(Mcl::new(config)?),
+            field,
+            rules,
+            seed,
+        ))
+    }
+
+    /// A localizer driving `filter` (either method) on `field`, with no belief yet.
+    pub fn with_filter(
+        filter: Box<dyn Filter>,
+        field: LikelihoodField,
+        rules: StatusRules,
+        seed: u64,
+    ) -> Self {
+        Self {
+            filter,
             field,
             rules,
             rng: StdRng::seed_from_u64(seed),
@@ -294,7 +310,7 @@ impl Localizer {
             match_mean: None,
             pending_seed: None,
             lattice: Lattice::default(),
-        })
+        }
     }
 
     /// The map's field.
@@ -335,7 +351,7 @@ impl Localizer {
         self.check_pose(pose)?;
         // A pose given now outranks what a previous life kept.
         self.resume = None;
-        self.mcl
+        self.filter
             .init_pose(pose, sigma_xy_m, sigma_theta_rad, &mut self.rng);
         self.restart(pose);
         Ok(())
@@ -364,12 +380,12 @@ impl Localizer {
 
     /// Particles over the whole free space (global localization).
     pub fn start_global(&mut self) {
-        self.mcl.init_global(&self.field, &mut self.rng);
+        self.filter.init_global(&self.field, &mut self.rng);
         self.pending_seed = Some(Region::Everywhere);
         self.search = None;
         self.confirming = true;
         self.confirmed = 0;
-        self.mcl.set_searching(true);
+        self.filter.set_searching(true);
         self.state = State::Initializing;
         self.estimate = None;
         self.odom_ref = self.last.map(|s| s.pose);
@@ -381,9 +397,9 @@ impl Localizer {
         self.search = None;
         self.pending_seed = None;
         self.confirming = false;
-        self.mcl.set_searching(false);
+        self.filter.set_searching(false);
         self.poor_updates = 0;
-        self.estimate = self.mcl.estimate();
+        self.estimate = self.filter.estimate();
         // The pose holds from now: the odometry so far maps onto it.
         if let Some(s) = self.last {
             self.correction = correction(pose, s.pose);
@@ -413,7 +429,7 @@ impl Localizer {
             } else {
                 (r.pose, 0.3, 0.2)
             };
-            self.mcl.init_pose(
+            self.filter.init_pose(
                 pose,
                 r.sigma_xy_m.max(sigma_xy),
                 r.sigma_theta_rad.max(sigma_theta),
@@ -432,7 +448,7 @@ impl Localizer {
                 self.odom_resets += 1;
                 if let Some(r) = self.odom_ref {
                     let d = OdometryDelta::between(r, last.pose);
-                    self.mcl.predict(&d, &mut self.rng);
+                    self.filter.predict(&d, &mut self.rng);
                 }
                 let map = compose(self.correction, last.pose);
                 self.correction = correction(map, s.pose);
@@ -499,7 +515,8 @@ impl Localizer {
         let Some(odom) = self.odom_at(stamp_ns) else {
             return ScanOutcome::NotReady;
         };
-        if self.mcl.particles().is_empty() {
+        // A Gaussian filter that lost its belief waits for the search's seed.
+        if !self.filter.ready() && self.pending_seed.is_none() {
             return ScanOutcome::NotReady;
         }
         let reference = self.odom_ref.unwrap_or(odom);
@@ -510,32 +527,37 @@ impl Localizer {
         let recent = self
             .last_update_ns
             .is_some_and(|t| stamp_ns.saturating_sub(t) < self.rules.stale_ns / 2);
-        let beams = Beams::select(scan, self.mcl.config().laser_max_beams);
+        let beams = Beams::select(scan, self.filter.max_beams());
         // A settled filter skips updates while the robot stands, but still checks that the
         // scan fits where it believes the robot is (as well as `localized` asks): a robot
         // carried off standing still is noticed at the next scan, not once the correction
         // grows stale.
-        if settled && !self.mcl.moved_enough(&delta) && recent {
+        if settled && !self.filter.moved_enough(&delta) && recent {
             let share = self.match_share(&beams, compose(self.correction, odom));
             if share >= self.rules.localized_match && !self.fell(share) {
                 return ScanOutcome::Skipped;
             }
         }
         self.bad_ranges += beams.non_finite as u64;
-        self.mcl.predict(&delta, &mut self.rng);
+        self.filter.predict(&delta, &mut self.rng);
         let searching = matches!(self.state, State::Initializing | State::Lost);
-        if searching && !self.mcl.moved_enough(&delta) {
-            self.mcl
+        if searching && !self.filter.moved_enough(&delta) {
+            self.filter
                 .roughen(ROUGHEN_XY_M, ROUGHEN_THETA_RAD, &mut self.rng);
         }
         self.odom_ref = Some(odom);
         if let Some(region) = self.pending_seed.take() {
             let found = search::candidates(&self.field, &beams.endpoints, region, &self.lattice);
             self.seed(&found);
+            if !self.filter.ready() {
+                // Nothing found (no beams): the next scan searches again.
+                self.pending_seed = Some(region);
+                return ScanOutcome::NotReady;
+            }
         }
-        let report = self.mcl.update(&self.field, &beams, &mut self.rng);
+        let report = self.filter.update(&self.field, &beams, scan, &mut self.rng);
         self.last_update_ns = Some(stamp_ns);
-        let Some(estimate) = self.mcl.estimate() else {
+        let Some(estimate) = self.filter.estimate() else {
             return ScanOutcome::NotReady;
         };
         self.correction = correction(estimate.pose, odom);
@@ -566,7 +588,7 @@ impl Localizer {
         }
         let next = match (self.search, self.last_good) {
             (None, Some(good)) => {
-                self.mcl.init_near(
+                self.filter.init_near(
                     good,
                     r.relocalize_radius_m,
                     r.relocalize_particles,
@@ -580,17 +602,17 @@ impl Localizer {
                 Search::Near(now_ns)
             }
             (Some(Search::Near(t)), _) if now_ns.saturating_sub(t) >= r.relocalize_near_ns => {
-                self.mcl.init_global(&self.field, &mut self.rng);
+                self.filter.init_global(&self.field, &mut self.rng);
                 self.pending_seed = Some(Region::Everywhere);
                 Search::Global(now_ns)
             }
             (Some(Search::Global(t)), _) if now_ns.saturating_sub(t) >= r.relocalize_global_ns => {
-                self.mcl.init_global(&self.field, &mut self.rng);
+                self.filter.init_global(&self.field, &mut self.rng);
                 self.pending_seed = Some(Region::Everywhere);
                 Search::Global(now_ns)
             }
             (None, None) => {
-                self.mcl.init_global(&self.field, &mut self.rng);
+                self.filter.init_global(&self.field, &mut self.rng);
                 self.pending_seed = Some(Region::Everywhere);
                 Search::Global(now_ns)
             }
@@ -603,7 +625,7 @@ impl Localizer {
         self.relocalizations += 1;
         self.confirming = true;
         self.confirmed = 0;
-        self.mcl.set_searching(true);
+        self.filter.set_searching(true);
     }
 
     /// Whether the filter may spread its particles again by itself: not with AMCL's recovery
@@ -611,8 +633,7 @@ impl Localizer {
     /// search on a building-sized map takes the estimate away from a filter that would have
     /// come back by itself: Örebro 18.5 m RMSE against 0.137 m).
     fn recovers(&self) -> bool {
-        let c = self.mcl.config();
-        c.recovery_alpha_slow > 0.0 || c.recovery_alpha_fast > 0.0
+        self.filter.recovers()
     }
 
     fn match_share(&self, beams: &Beams, pose: Pose2D) -> f64 {
@@ -634,7 +655,7 @@ impl Localizer {
 
     /// Seeds `seed_share` of the particles round `found` (a search's best places).
     fn seed(&mut self, found: &[Candidate]) {
-        self.mcl.seed(
+        self.filter.seed(
             found,
             self.rules.seed_share,
             SEED_SIGMA_XY_M,
@@ -683,7 +704,7 @@ impl Localizer {
             .max_by(|a, b| a.0.total_cmp(&b.0));
         match best {
             Some((share, better)) if share >= here + self.rules.verify_margin => {
-                self.mcl
+                self.filter
                     .init_pose(better, SEED_SIGMA_XY_M, SEED_SIGMA_THETA_RAD, &mut self.rng);
                 self.relocalizations += 1;
                 false
@@ -733,7 +754,7 @@ impl Localizer {
             }
             if good {
                 self.confirming = false;
-                self.mcl.set_searching(false);
+                self.filter.set_searching(false);
             }
         }
         let poor = no_beams || self.match_score < r.lost_match;
@@ -776,8 +797,8 @@ impl Localizer {
         }
         Status {
             state,
-            particles: self.mcl.particles().len(),
-            n_eff: self.mcl.n_eff(),
+            particles: self.filter.size(),
+            n_eff: self.filter.n_eff(),
             match_score: self.match_score,
             correction_age_s: age_ns.map_or(f64::INFINITY, |a| a as f64 * 1e-9),
             correction: self.correction,
@@ -795,7 +816,7 @@ impl Localizer {
 
     /// The filter's particles.
     pub fn particles(&self) -> &[crate::mcl::Particle] {
-        self.mcl.particles()
+        self.filter.particles()
     }
 }
 

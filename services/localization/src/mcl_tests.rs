@@ -9,11 +9,11 @@ use crate::frames::wrap;
 use crate::mcl::{Beams, Mcl, MclConfig, ScanView};
 use crate::motion::{OdometryDelta, OdometryNoise};
 
-const RES: f64 = 0.05;
+pub(crate) const RES: f64 = 0.05;
 
 /// A `w × h` metre room with walls one cell thick and the given blocked boxes
 /// `(x0, y0, x1, y1)`.
-fn room(w: f64, h: f64, boxes: &[(f64, f64, f64, f64)]) -> OccupancyGrid {
+pub(crate) fn room(w: f64, h: f64, boxes: &[(f64, f64, f64, f64)]) -> OccupancyGrid {
     let (cw, ch) = ((w / RES).round() as usize, (h / RES).round() as usize);
     let mut blocked = vec![false; cw * ch];
     for r in 0..ch {
@@ -36,7 +36,7 @@ fn room(w: f64, h: f64, boxes: &[(f64, f64, f64, f64)]) -> OccupancyGrid {
 }
 
 /// 180 beams over 360° from `pose`, cast on `grid` in 1 cm steps, up to 8 m.
-fn cast(grid: &OccupancyGrid, pose: Pose2D) -> Vec<f32> {
+pub(crate) fn cast(grid: &OccupancyGrid, pose: Pose2D) -> Vec<f32> {
     (0..180)
         .map(|i| {
             let a =
@@ -53,7 +53,7 @@ fn cast(grid: &OccupancyGrid, pose: Pose2D) -> Vec<f32> {
         .collect()
 }
 
-fn view(ranges: &[f32]) -> ScanView<'_> {
+pub(crate) fn view(ranges: &[f32]) -> ScanView<'_> {
     ScanView {
         ranges_m: ranges,
         angle_min_rad: -std::f64::consts::PI,
@@ -64,7 +64,7 @@ fn view(ranges: &[f32]) -> ScanView<'_> {
     }
 }
 
-fn pose(x: f64, y: f64, t: f64) -> Pose2D {
+pub(crate) fn pose(x: f64, y: f64, t: f64) -> Pose2D {
     Pose2D {
         x_m: x,
         y_m: y,
@@ -72,7 +72,7 @@ fn pose(x: f64, y: f64, t: f64) -> Pose2D {
     }
 }
 
-fn error(a: Pose2D, b: Pose2D) -> (f64, f64) {
+pub(crate) fn error(a: Pose2D, b: Pose2D) -> (f64, f64) {
     (
         (a.x_m - b.x_m).hypot(a.y_m - b.y_m),
         wrap(a.theta_rad - b.theta_rad).abs(),
@@ -187,7 +187,7 @@ fn track(
     errors
 }
 
-fn straight(from: Pose2D, to: (f64, f64), steps: usize) -> Vec<Pose2D> {
+pub(crate) fn straight(from: Pose2D, to: (f64, f64), steps: usize) -> Vec<Pose2D> {
     let heading = (to.1 - from.y_m).atan2(to.0 - from.x_m);
     (0..=steps)
         .map(|i| {
@@ -387,7 +387,7 @@ fn bad_parameters_are_named() {
 }
 
 /// The odometry of a robot standing at its origin, sample `k` (every 100 ms).
-fn standing(k: u64) -> crate::localizer::OdomSample {
+pub(crate) fn standing(k: u64) -> crate::localizer::OdomSample {
     crate::localizer::OdomSample {
         stamp_ns: k * 100_000_000,
         seq: k,
@@ -397,7 +397,7 @@ fn standing(k: u64) -> crate::localizer::OdomSample {
 }
 
 /// One standing step `k` of `l`: its odometry, then a scan of `ranges`.
-fn step(l: &mut crate::localizer::Localizer, k: u64, ranges: &[f32]) {
+pub(crate) fn step(l: &mut crate::localizer::Localizer, k: u64, ranges: &[f32]) {
     l.odometry(standing(k));
     l.scan(k * 100_000_000, &view(ranges));
 }
@@ -647,7 +647,7 @@ fn beams_that_would_pass_through_a_shelf_count_against_a_pose() {
 
 /// The default world's store room (deploy/worlds/default.toml), rasterised as the localizer
 /// does.
-fn store_room() -> OccupancyGrid {
+pub(crate) fn store_room() -> OccupancyGrid {
     let world = strata_core::world::load(std::path::Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/../../deploy/worlds/default.toml"

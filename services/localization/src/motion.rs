@@ -59,7 +59,7 @@ impl OdometryDelta {
 
 /// A rotation's size for the noise: a robot backing up turns by π to face its motion, which
 /// is no rotation at all (Nav2 does the same).
-fn rotation_size(rot: f64) -> f64 {
+pub fn rotation_size(rot: f64) -> f64 {
     rot.abs().min(wrap(rot - std::f64::consts::PI).abs())
 }
 

@@ -18,9 +18,11 @@ use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::{Executor, Flow, ProcessContext, Wake};
 
+use crate::ekf::{EkfConfig, EkfLines, MapLines};
 use crate::field::LikelihoodField;
+use crate::filter::Filter;
 use crate::localizer::{Localizer, OdomSample, Resume, ScanOutcome, State, Status, StatusRules};
-use crate::mcl::{MclConfig, ScanView};
+use crate::mcl::{Mcl, MclConfig, ScanView};
 
 /// The localization method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize)]
@@ -29,7 +31,15 @@ pub enum Method {
     /// Monte Carlo localization.
     #[default]
     Mcl,
+    /// RoboX's line-based extended Kalman filter.
+    EkfLines,
 }
+
+/// A straight edge of a polygon world: its two (x, y) ends, metres.
+pub type Edge = ((f64, f64), (f64, f64));
+
+/// A polygon world's straight edges, the segments `ekf_lines` matches.
+pub type Edges = [Edge];
 
 /// Where the robot starts, as the manifest says it.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -89,6 +99,9 @@ pub struct Config {
     /// Monte Carlo localization's parameters (Nav2 AMCL's names).
     #[serde(default)]
     pub mcl: MclConfig,
+    /// The line-based EKF's parameters.
+    #[serde(default)]
+    pub ekf_lines: EkfConfig,
 }
 
 impl Config {
@@ -106,7 +119,10 @@ impl Config {
                 return Err("initial_pose must hold finite numbers and non-negative sigmas".into());
             }
         }
-        self.mcl.validate().map_err(|e| format!("mcl.{e}"))
+        self.mcl.validate().map_err(|e| format!("mcl.{e}"))?;
+        self.ekf_lines
+            .validate()
+            .map_err(|e| format!("ekf_lines.{e}"))
     }
 }
 
@@ -116,16 +132,29 @@ pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
 }
 
 /// The localizer for `config` on `map` (with its unknown cells marked, for a map_server
-/// map), its initial pose set or its particles spread; the error names what is wrong with the
-/// map or the pose.
+/// map), its initial pose set or its belief spread; `edges` are a polygon world's straight
+/// edges, the segments `ekf_lines` matches (without them, the grid's faces). The error names
+/// what is wrong with the map or the pose.
 pub fn localizer(
     config: &Config,
     map: &OccupancyGrid,
     unknown: Option<&[bool]>,
+    edges: Option<&Edges>,
 ) -> Result<Localizer, String> {
     let field = LikelihoodField::with_unknown(map, unknown, config.mcl.laser_likelihood_max_dist)
         .map_err(|e| e.to_string())?;
-    let mut localizer = Localizer::new(config.mcl, field, StatusRules::default(), config.seed)?;
+    let filter: Box<dyn Filter> = match config.method {
+        Method::Mcl => Box::new(Mcl::new(config.mcl)?),
+        Method::EkfLines => {
+            let min = config.ekf_lines.min_length_m;
+            let lines = match edges {
+                Some(e) => MapLines::from_edges(e.iter().copied(), min),
+                None => MapLines::from_grid(map, unknown, min),
+            };
+            Box::new(EkfLines::new(config.ekf_lines, lines)?)
+        }
+    };
+    let mut localizer = Localizer::with_filter(filter, field, StatusRules::default(), config.seed);
     match config.initial_pose {
         Some(p) => localizer.set_pose(
             Pose2D {
@@ -141,12 +170,14 @@ pub fn localizer(
     Ok(localizer)
 }
 
-/// Runs the localization process with its checked `config` on the static `map` until SIGTERM.
+/// Runs the localization process with its checked `config` on the static `map` (and a polygon
+/// world's `edges`, for `ekf_lines`) until SIGTERM.
 pub fn run(
     ctx: ProcessContext,
     config: Config,
     map: OccupancyGrid,
     unknown: Option<Vec<bool>>,
+    edges: Option<Vec<Edge>>,
 ) -> anyhow::Result<()> {
     let mount = ctx.robot().laser_mount;
     let mount = Pose2D {
@@ -154,8 +185,8 @@ pub fn run(
         y_m: mount.y_m,
         theta_rad: mount.theta_rad,
     };
-    let mut localizer =
-        localizer(&config, &map, unknown.as_deref()).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut localizer = localizer(&config, &map, unknown.as_deref(), edges.as_deref())
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
     // A previous life of this process (killed, crashed) left its correction: carry on from it.
     let resume_path = ctx.state_dir.join(strata_runtime::state::LOCALIZATION_POSE);
     if let Some(r) = read_resume(&resume_path) {
@@ -368,8 +399,9 @@ pub fn status_message(status: &Status, method: Method, now_ns: u64) -> Localizat
         State::Degraded => LocalizationState::Degraded,
         State::Lost => LocalizationState::Lost,
     };
-    let method = match method {
-        Method::Mcl => LocalizationMethod::Mcl,
+    let (method, particles, features) = match method {
+        Method::Mcl => (LocalizationMethod::Mcl, status.particles, 0),
+        Method::EkfLines => (LocalizationMethod::EkfLines, 0, status.particles),
     };
     let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
     LocalizationStatus {
@@ -379,8 +411,8 @@ pub fn status_message(status: &Status, method: Method, now_ns: u64) -> Localizat
         },
         state: EnumField::new(state),
         method: EnumField::new(method),
-        particles: u32::try_from(status.particles).unwrap_or(u32::MAX),
-        matched_features: 0,
+        particles: u32::try_from(particles).unwrap_or(u32::MAX),
+        matched_features: u32::try_from(features).unwrap_or(u32::MAX),
         poses_set: 0,
         poses_refused: 0,
         n_eff: finite(status.n_eff),

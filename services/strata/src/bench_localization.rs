@@ -351,8 +351,8 @@ fn cpu_per_update(
         c.mcl.fixed_particles = Some(n);
         c.mcl.min_particles = c.mcl.min_particles.min(n);
         c.mcl.max_particles = c.mcl.max_particles.max(n);
-        let mut localizer =
-            strata_localization::service::localizer(&c, &grid, None).map_err(anyhow::Error::msg)?;
+        let mut localizer = strata_localization::service::localizer(&c, &grid, None, None)
+            .map_err(anyhow::Error::msg)?;
         let mut times = Vec::new();
         let mut feed = strata_localization::offline::OdometryFeed::new(&log);
         for scan in &log.scans {

@@ -84,6 +84,10 @@ pub struct RunOptions {
     /// (`--mcl 'alpha1 = 0.05, sigma_hit = 0.05'`); unnamed keys keep their defaults.
     #[arg(long, value_name = "KEYS")]
     pub mcl: Option<String>,
+    /// The line-based EKF's settings, as a manifest's `ekf_lines` table holds them
+    /// (`--ekf-lines 'map_sigma_m = 0.03'`).
+    #[arg(long, value_name = "KEYS")]
+    pub ekf_lines: Option<String>,
     /// The log's poses are right (a corrected Carmen log; a recording's ground truth): each
     /// line carries the error against them, and the odometry alone's.
     #[arg(long)]
@@ -104,7 +108,8 @@ pub enum MethodArg {
     /// Monte Carlo localization.
     #[default]
     Mcl,
-    /// RoboX's line-feature EKF (not built yet).
+    /// RoboX's line-feature EKF.
+    #[value(name = "ekf_lines")]
     EkfLines,
 }
 
@@ -303,13 +308,10 @@ fn interpolate(samples: &[(u64, Pose2D)], t: u64) -> Pose2D {
 
 /// `strata localize run`.
 pub fn run(o: &RunOptions) -> anyhow::Result<()> {
-    if o.method == MethodArg::EkfLines {
-        bail!("--method ekf_lines is not built yet: use mcl");
-    }
     // A map_server map is used on its own grid, its unknown cells apart.
-    let (grid, unknown) = if o.map.extension().is_some_and(|e| e == "yaml" || e == "yml") {
+    let (grid, unknown, edges) = if o.map.extension().is_some_and(|e| e == "yaml" || e == "yml") {
         let (grid, unknown) = strata_core::world::load_ros_map_layers(&o.map)?;
-        (grid, Some(unknown))
+        (grid, Some(unknown), None)
     } else {
         let world = strata_core::world::load(&o.map)?;
         let grid = world
@@ -318,7 +320,7 @@ pub fn run(o: &RunOptions) -> anyhow::Result<()> {
             .ok_or_else(|| {
                 anyhow::anyhow!("{}: open space, nothing to localize on", o.map.display())
             })?;
-        (grid, None)
+        (grid, None, crate::services::polygon_edges(&world))
     };
     let mut log = read_log(&o.log, o.truth_from_log)?;
     if let Some(seed) = o.perturb_odometry {
@@ -355,16 +357,20 @@ pub fn run(o: &RunOptions) -> anyhow::Result<()> {
     let config = service::Config {
         map: o.map.clone(),
         resolution_m: o.resolution,
-        method: Method::Mcl,
+        method: match o.method {
+            MethodArg::Mcl => Method::Mcl,
+            MethodArg::EkfLines => Method::EkfLines,
+        },
         initial_pose,
         seed: o.seed,
-        mcl: mcl_settings(o.mcl.as_deref())?,
+        mcl: table_settings("mcl", o.mcl.as_deref())?,
+        ekf_lines: table_settings("ekf-lines", o.ekf_lines.as_deref())?,
     };
     config
         .validate()
         .map_err(|e| anyhow::anyhow!("the localizer's settings: {e}"))?;
-    let mut localizer =
-        service::localizer(&config, &grid, unknown.as_deref()).map_err(anyhow::Error::msg)?;
+    let mut localizer = service::localizer(&config, &grid, unknown.as_deref(), edges.as_deref())
+        .map_err(anyhow::Error::msg)?;
     let estimates = offline::run(&mut localizer, &log, initial);
     let mut out = std::io::stdout().lock();
     for e in &estimates {
@@ -402,18 +408,22 @@ pub fn run(o: &RunOptions) -> anyhow::Result<()> {
 }
 
 /// `--mcl`'s keys as an `mcl` table.
-fn mcl_settings(keys: Option<&str>) -> anyhow::Result<strata_localization::mcl::MclConfig> {
+/// A filter's settings from `--<flag> KEYS` (an inline TOML table's keys); defaults without.
+fn table_settings<T: serde::de::DeserializeOwned + Default>(
+    flag: &str,
+    keys: Option<&str>,
+) -> anyhow::Result<T> {
     #[derive(serde::Deserialize)]
     #[serde(deny_unknown_fields)]
-    struct Wrapper {
-        mcl: strata_localization::mcl::MclConfig,
+    struct Wrapper<T> {
+        table: T,
     }
     let Some(keys) = keys else {
-        return Ok(Default::default());
+        return Ok(T::default());
     };
-    toml::from_str::<Wrapper>(&format!("mcl = {{ {keys} }}"))
-        .map(|w| w.mcl)
-        .map_err(|e| anyhow::anyhow!("--mcl: {}", e.message()))
+    toml::from_str::<Wrapper<T>>(&format!("table = {{ {keys} }}"))
+        .map(|w| w.table)
+        .map_err(|e| anyhow::anyhow!("--{flag}: {}", e.message()))
 }
 
 /// `strata map from-log`.

@@ -52,7 +52,7 @@ pub const SERVICES: &[ServiceEntry] = &[
     },
     ServiceEntry {
         name: "localization",
-        summary: "localization: Monte Carlo localization on odom and scan against the static map, pose out",
+        summary: "localization: Monte Carlo localization or the line-based EKF on odom and scan against the static map, pose out",
         check: |spec, _| {
             let config = strata_localization::service::check_config(spec)?;
             static_map(spec, Some(&config.map), config.resolution_m, "resolution_m").map(|_| ())
@@ -63,14 +63,15 @@ pub const SERVICES: &[ServiceEntry] = &[
             let path = ctx.process.resolve(&config.map);
             if path.extension().is_some_and(|e| e == "yaml" || e == "yml") {
                 let (map, unknown) = strata_core::world::load_ros_map_layers(&path)?;
-                return strata_localization::service::run(ctx, config, map, Some(unknown));
+                return strata_localization::service::run(ctx, config, map, Some(unknown), None);
             }
             let world = static_world(&ctx.process, Some(&config.map))?;
             let map = raster(&ctx.process, world.as_ref(), config.resolution_m, "resolution_m")?
                 .ok_or_else(|| {
                     anyhow::anyhow!("the localization's map is open space: nothing to localize on")
                 })?;
-            strata_localization::service::run(ctx, config, map, None)
+            let edges = world.as_ref().and_then(polygon_edges);
+            strata_localization::service::run(ctx, config, map, None, edges)
         },
     },
     ServiceEntry {
@@ -136,6 +137,23 @@ pub const SERVICES: &[ServiceEntry] = &[
 
 /// A world's static obstacles as shapes for the planner's visibility graph: `None` for grid
 /// worlds, whose obstacles are cells.
+/// A polygon world's straight edges (walls and polygons) for `ekf_lines`; `None` for a grid
+/// world, whose lines come from its cells.
+pub(crate) fn polygon_edges(
+    world: &strata_core::world::World,
+) -> Option<Vec<strata_localization::service::Edge>> {
+    if world.grid.is_some() {
+        return None;
+    }
+    Some(
+        world
+            .edges()
+            .into_iter()
+            .map(|(a, b)| ((a.x_m, a.y_m), (b.x_m, b.y_m)))
+            .collect(),
+    )
+}
+
 pub(crate) fn shape_map(
     world: &strata_core::world::World,
 ) -> Option<strata_planner::service::ShapeMap> {
