@@ -28,6 +28,9 @@ pub struct Options {
     /// Deployment seconds per wall second.
     #[arg(long, default_value_t = 2.0)]
     pub time_scale: f64,
+    /// The localization methods (repeatable: `--method mcl --method ekf_lines`).
+    #[arg(long, value_enum, default_values_t = [crate::localize::MethodArg::Mcl])]
+    pub method: Vec<crate::localize::MethodArg>,
     /// Skip the oracle runs.
     #[arg(long)]
     pub no_oracle: bool,
@@ -45,7 +48,7 @@ pub struct Options {
 pub struct Run {
     /// The deployment's name (its manifest's file stem).
     pub world: String,
-    /// `localizer` or `oracle`.
+    /// The pose navigation drove on: the localizer's method (`mcl`, `ekf_lines`) or `oracle`.
     pub pose: &'static str,
     /// The seed.
     pub seed: u64,
@@ -65,10 +68,12 @@ pub struct Run {
     pub heading_max_deg: Option<f64>,
 }
 
-/// CPU per filter update at a fixed particle count.
+/// CPU per filter update (at a fixed particle count, for MCL).
 #[derive(Debug, Clone, Serialize)]
 pub struct Cpu {
-    /// Particles.
+    /// The method.
+    pub method: &'static str,
+    /// Particles (0 for the EKF).
     pub particles: usize,
     /// Updates timed.
     pub updates: usize,
@@ -109,11 +114,16 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     let temp = TempDir::new("bench-localization")?;
     let mut runs = Vec::new();
     let mut recording = None;
-    let poses: &[&'static str] = if options.no_oracle {
-        &["localizer"]
-    } else {
-        &["localizer", "oracle"]
-    };
+    let mut poses: Vec<&'static str> = Vec::new();
+    for m in &options.method {
+        let name = m.name();
+        if !poses.contains(&name) {
+            poses.push(name);
+        }
+    }
+    if !options.no_oracle {
+        poses.push("oracle");
+    }
     let total = manifests.len() as u64 * options.seeds * poses.len() as u64;
     let bar = crate::progress::bar(total, "missions {pos}/{len} [{bar:30}] {msg}", options.json);
     for (m, manifest) in manifests.iter().enumerate() {
@@ -125,8 +135,8 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         for seed in 1..=options.seeds {
-            for &pose in poses {
-                let record = (m == 0 && seed == 1 && pose == "localizer")
+            for &pose in &poses {
+                let record = (m == 0 && seed == 1 && pose != "oracle" && recording.is_none())
                     .then(|| temp.path().join("first.mcap"));
                 let summary = mission(
                     manifest,
@@ -164,9 +174,16 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     }
     bar.finish_and_clear();
     let mut cpu = Vec::new();
-    if let (Some(file), false) = (recording, options.particles.is_empty()) {
+    if let Some(file) = recording {
         let (config, map) = localization_config(&manifests[0])?;
-        cpu = cpu_per_update(&file, &map, &config, &options.particles)?;
+        for &pose in poses.iter().filter(|p| **p != "oracle") {
+            let counts: &[usize] = if pose == "mcl" {
+                &options.particles
+            } else {
+                &[0]
+            };
+            cpu.extend(cpu_per_update(&file, &map, &config, pose, counts)?);
+        }
     }
     let report = Report { runs, cpu };
     if options.json {
@@ -243,7 +260,8 @@ fn mission(
 }
 
 /// The manifest text `base` with seed `seed` for the simulator and the filter, pose source
-/// `pose` (`oracle`: no localizer, the simulator's pose), iceoryx2 prefix `prefix`, no bridge,
+/// `pose` (a method: the localizer with it; `oracle`: no localizer, the simulator's pose),
+/// iceoryx2 prefix `prefix`, no bridge,
 /// and (with `record`) a recorder of odom, scan and ground truth into that file.
 fn derived(
     base: &str,
@@ -299,6 +317,7 @@ fn derived(
             }
             "localization" => {
                 config.insert("seed".into(), (seed as i64).into());
+                config.insert("method".into(), pose.into());
             }
             _ => {}
         }
@@ -332,11 +351,13 @@ fn localization_config(
     Ok((config, map))
 }
 
-/// The filter's CPU per scan update on the recording `file`, at each fixed particle count.
+/// The filter's CPU per scan update on the recording `file` with `method`, at each fixed
+/// particle count (MCL; the EKF's count is 0).
 fn cpu_per_update(
     file: &Path,
     map_path: &Path,
     config: &strata_localization::service::Config,
+    method: &'static str,
     counts: &[usize],
 ) -> anyhow::Result<Vec<Cpu>> {
     let log = crate::localize::read_recording(file, false)?;
@@ -345,14 +366,21 @@ fn cpu_per_update(
         .rasterize(config.resolution_m)
         .map_err(anyhow::Error::msg)?
         .context("the localizer's map is open space")?;
+    let edges = crate::services::polygon_edges(&world);
     let mut out = Vec::new();
     for &n in counts {
         let mut c = config.clone();
-        c.mcl.fixed_particles = Some(n);
-        c.mcl.min_particles = c.mcl.min_particles.min(n);
-        c.mcl.max_particles = c.mcl.max_particles.max(n);
-        let mut localizer = strata_localization::service::localizer(&c, &grid, None, None)
-            .map_err(anyhow::Error::msg)?;
+        if method == "ekf_lines" {
+            c.method = strata_localization::service::Method::EkfLines;
+        } else {
+            c.method = strata_localization::service::Method::Mcl;
+            c.mcl.fixed_particles = Some(n);
+            c.mcl.min_particles = c.mcl.min_particles.min(n);
+            c.mcl.max_particles = c.mcl.max_particles.max(n);
+        }
+        let mut localizer =
+            strata_localization::service::localizer(&c, &grid, None, edges.as_deref())
+                .map_err(anyhow::Error::msg)?;
         let mut times = Vec::new();
         let mut feed = strata_localization::offline::OdometryFeed::new(&log);
         for scan in &log.scans {
@@ -376,6 +404,7 @@ fn cpu_per_update(
             }
         };
         out.push(Cpu {
+            method,
             particles: n,
             updates: times.len(),
             p50_us: at(0.5),
@@ -435,9 +464,14 @@ fn print_report(r: &Report) {
     }
     println!("(errors: the worst run's; against the ground truth at each estimate's stamp)");
     for c in &r.cpu {
+        let what = if c.method == "mcl" {
+            format!("mcl update, {} particles (fixed)", c.particles)
+        } else {
+            format!("{} update", c.method)
+        };
         println!(
-            "mcl update, {} particles (fixed): p50 {:.0} µs, p99 {:.0} µs over {} updates",
-            c.particles, c.p50_us, c.p99_us, c.updates
+            "{what}: p50 {:.0} µs, p99 {:.0} µs over {} updates",
+            c.p50_us, c.p99_us, c.updates
         );
     }
 }
@@ -482,7 +516,7 @@ service = "bridge"
     #[test]
     fn a_localizer_run_keeps_the_localizer_and_seeds_both_filters() {
         let file = Path::new("/tmp/first.mcap");
-        let doc: toml::Table = derived(BASE, 3, "localizer", "p_", 2.0, Some(file))
+        let doc: toml::Table = derived(BASE, 3, "ekf_lines", "p_", 2.0, Some(file))
             .unwrap()
             .parse()
             .unwrap();
@@ -492,6 +526,7 @@ service = "bridge"
         assert_eq!(ps.len(), 2, "no bridge: {ps:?}");
         assert_eq!(ps[0]["config"]["seed"].as_integer(), Some(3));
         assert_eq!(ps[1]["config"]["seed"].as_integer(), Some(3));
+        assert_eq!(ps[1]["config"]["method"].as_str(), Some("ekf_lines"));
         assert_eq!(doc["record"]["output"].as_str(), Some("/tmp/first.mcap"));
     }
 

@@ -113,6 +113,16 @@ pub enum MethodArg {
     EkfLines,
 }
 
+impl MethodArg {
+    /// The method's name, as manifests spell it.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Mcl => "mcl",
+            Self::EkfLines => "ekf_lines",
+        }
+    }
+}
+
 /// `strata map from-log`.
 #[derive(Debug, Args)]
 pub struct FromLogOptions {
