@@ -11,6 +11,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context as _};
 use serde::Serialize;
+use strata_interfaces::msg::Pose2D;
 use strata_runtime::clock::{wait_until, Stopwatch};
 use strata_supervisor::record::MissionSummary;
 
@@ -38,9 +39,78 @@ pub struct Options {
     /// first deployment's first run; none: no CPU figures.
     #[arg(long, value_delimiter = ',', default_value = "500,2000")]
     pub particles: Vec<usize>,
+    /// Global localizations per deployment and method: the robot starts at this many seeded
+    /// free places with no initial pose, and the time until its pose stays within 0.2 m of the
+    /// truth is measured (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub global_starts: u64,
+    /// Chaos runs with kidnappings per deployment and method (`strata chaos --faults kidnap
+    /// --rate 3 --no-baseline`, seeds 1, 2, …): the times to notice and to relocalize, pooled
+    /// (0: none).
+    #[arg(long, default_value_t = 0)]
+    pub kidnap_seeds: u64,
+    /// Also drive every seed with the simulator's UMBmark systematic errors (`deploy/umbmark.toml`'s
+    /// wheel-diameter and wheelbase errors), uncalibrated and then calibrated by
+    /// `strata calibrate umbmark --sim deploy/umbmark.toml` (MCL).
+    #[arg(long)]
+    pub umbmark: bool,
     /// One JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// One global localization.
+#[derive(Debug, Clone, Serialize)]
+pub struct Global {
+    /// The deployment's name.
+    pub world: String,
+    /// The method.
+    pub method: &'static str,
+    /// The start's seed.
+    pub start: u64,
+    /// Where the robot started (x, y, θ).
+    pub pose: (f64, f64, f64),
+    /// Deployment seconds until the pose stayed within 0.2 m of the truth (none: it did not by
+    /// the end of the run).
+    pub converged_s: Option<f64>,
+}
+
+/// The kidnappings of the chaos runs of one deployment and method, pooled.
+#[derive(Debug, Clone, Serialize)]
+pub struct Kidnaps {
+    /// The deployment's name.
+    pub world: String,
+    /// The method.
+    pub method: &'static str,
+    /// Chaos runs.
+    pub runs: u64,
+    /// Kidnappings injected.
+    pub injected: usize,
+    /// Each one's time to leave `localized`, ms of deployment time.
+    pub detect_ms: Vec<f64>,
+    /// Each resolved one's time to `localized` within 0.3 m of the truth, ms.
+    pub relocalize_ms: Vec<f64>,
+    /// Not resolved before the mission ended.
+    pub unresolved: u64,
+    /// Collisions with the robot moving, over the runs.
+    pub collisions_moving: u64,
+    /// Runs whose every invariant held.
+    pub passed: u64,
+}
+
+/// The particle count once a second, replaying the first recording through MCL with
+/// KLD-sampling from a global start, its odometry jumped halfway (a kidnapping, as the filter
+/// sees one).
+#[derive(Debug, Clone, Serialize)]
+pub struct ParticleSample {
+    /// Seconds into the recording.
+    pub t_s: f64,
+    /// Particles held.
+    pub particles: usize,
+    /// The localizer's state.
+    pub state: &'static str,
+    /// The estimate's error against the recording's truth, metres.
+    pub error_m: Option<f64>,
 }
 
 /// One mission.
@@ -90,6 +160,12 @@ pub struct Report {
     pub runs: Vec<Run>,
     /// The CPU figures.
     pub cpu: Vec<Cpu>,
+    /// The global localizations.
+    pub global: Vec<Global>,
+    /// The kidnappings.
+    pub kidnaps: Vec<Kidnaps>,
+    /// The particle count over time.
+    pub particles_over_time: Vec<ParticleSample>,
 }
 
 /// Runs `strata bench localization`.
@@ -103,6 +179,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     if let Some(n) = options.particles.iter().find(|n| **n == 0 || **n > 100_000) {
         bail!("--particles {n}: each count must be between 1 and 100000");
     }
+    if options.global_starts > 1000 || options.kidnap_seeds > 1000 {
+        bail!("--global-starts and --kidnap-seeds must be at most 1000");
+    }
     let manifests = if options.manifest.is_empty() {
         ["robot", "office", "arena"]
             .iter()
@@ -112,20 +191,42 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         options.manifest.clone()
     };
     let temp = TempDir::new("bench-localization")?;
-    let mut runs = Vec::new();
-    let mut recording = None;
-    let mut poses: Vec<&'static str> = Vec::new();
+    let mut methods: Vec<&'static str> = Vec::new();
     for m in &options.method {
-        let name = m.name();
-        if !poses.contains(&name) {
-            poses.push(name);
+        if !methods.contains(&m.name()) {
+            methods.push(m.name());
         }
     }
+    // What each seed's missions drive on: a method's localizer, the simulator's oracle, and
+    // the UMBmark variants (MCL on odometry with systematic errors, then calibrated).
+    let mut variants: Vec<(&'static str, Variant)> = methods
+        .iter()
+        .map(|&m| (m, Variant::localizer(m)))
+        .collect();
     if !options.no_oracle {
-        poses.push("oracle");
+        variants.push(("oracle", Variant::oracle()));
     }
-    let total = manifests.len() as u64 * options.seeds * poses.len() as u64;
-    let bar = crate::progress::bar(total, "missions {pos}/{len} [{bar:30}] {msg}", options.json);
+    if options.umbmark {
+        let (errors, calibration) = umbmark_calibration(temp.path())?;
+        variants.push(("mcl+umbmark", Variant::umbmark(errors.clone(), None)));
+        variants.push((
+            "mcl+umbmark-cal",
+            Variant::umbmark(errors, Some(calibration)),
+        ));
+    }
+    let missions = manifests.len() as u64
+        * (options.seeds * variants.len() as u64
+            + options.global_starts * methods.len() as u64
+            + options.kidnap_seeds * methods.len() as u64);
+    let bar = crate::progress::bar(
+        missions,
+        "missions {pos}/{len} [{bar:30}] {msg}",
+        options.json,
+    );
+    let mut runs = Vec::new();
+    let mut global = Vec::new();
+    let mut kidnaps = Vec::new();
+    let mut recording = None;
     for (m, manifest) in manifests.iter().enumerate() {
         let base = std::fs::read_to_string(manifest)
             .with_context(|| format!("cannot read {}", manifest.display()))?;
@@ -135,25 +236,26 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             .map(|s| s.to_string_lossy().into_owned())
             .unwrap_or_default();
         for seed in 1..=options.seeds {
-            for &pose in &poses {
-                let record = (m == 0 && seed == 1 && pose != "oracle" && recording.is_none())
+            for (label, variant) in &variants {
+                let record = (m == 0 && seed == 1 && *label == methods[0])
                     .then(|| temp.path().join("first.mcap"));
-                let summary = mission(
+                let job = Job {
                     manifest,
-                    &base,
-                    temp.path(),
+                    base: &base,
+                    dir: temp.path(),
                     seed,
-                    pose,
-                    options.time_scale,
-                    record.as_deref(),
-                )?;
+                    label,
+                    time_scale: options.time_scale,
+                    record: record.as_deref(),
+                };
+                let summary = mission(&job, variant)?;
                 if record.is_some() {
                     recording = record;
                 }
                 let e = summary.as_ref().and_then(|s| s.pose_error);
                 let run = Run {
                     world: world.clone(),
-                    pose,
+                    pose: label,
                     seed,
                     success: summary.as_ref().is_some_and(MissionSummary::success),
                     collisions: summary.as_ref().map_or(0, |s| s.collisions),
@@ -164,28 +266,102 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                     heading_max_deg: e.as_ref().map(|e| e.heading_max_deg),
                 };
                 bar.set_message(format!(
-                    "{world} {pose} seed {seed}: {}",
+                    "{world} {label} seed {seed}: {}",
                     if run.success { "ok" } else { "FAILED" }
                 ));
                 bar.inc(1);
                 runs.push(run);
             }
         }
+        if options.global_starts > 0 {
+            let starts = free_starts(manifest, options.global_starts)?;
+            for &method in &methods {
+                for (i, start) in starts.iter().enumerate() {
+                    let seed = i as u64 + 1;
+                    let label = format!("{method}-global");
+                    let job = Job {
+                        manifest,
+                        base: &base,
+                        dir: temp.path(),
+                        seed,
+                        label: &label,
+                        time_scale: options.time_scale,
+                        record: None,
+                    };
+                    let summary = mission(&job, &Variant::global(method, *start))?;
+                    let converged_s = summary.and_then(|s| s.pose_error?.converged_s);
+                    bar.set_message(format!("{world} {label} start {seed}: {converged_s:?} s"));
+                    bar.inc(1);
+                    global.push(Global {
+                        world: world.clone(),
+                        method,
+                        start: seed,
+                        pose: (start.x_m, start.y_m, start.theta_rad),
+                        converged_s,
+                    });
+                }
+            }
+        }
+        for &method in methods.iter().filter(|_| options.kidnap_seeds > 0) {
+            let mut k = Kidnaps {
+                world: world.clone(),
+                method,
+                runs: 0,
+                injected: 0,
+                detect_ms: Vec::new(),
+                relocalize_ms: Vec::new(),
+                unresolved: 0,
+                collisions_moving: 0,
+                passed: 0,
+            };
+            for seed in 1..=options.kidnap_seeds {
+                let report = kidnap_run(manifest, &base, temp.path(), method, seed, options)?;
+                bar.set_message(format!("{world} {method} kidnaps seed {seed}"));
+                bar.inc(1);
+                let Some(r) = report else { continue };
+                let list = |key: &str| -> Vec<f64> {
+                    r[key]
+                        .as_array()
+                        .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+                        .unwrap_or_default()
+                };
+                k.runs += 1;
+                k.injected += r["faults"].as_array().map_or(0, |f| {
+                    f.iter()
+                        .filter(|i| i["skipped"].is_null() && i["action"]["kind"] == "kidnap")
+                        .count()
+                });
+                k.detect_ms.extend(list("kidnap_detect_ms"));
+                k.relocalize_ms.extend(list("kidnap_relocalize_ms"));
+                k.unresolved += r["kidnaps_unresolved"].as_u64().unwrap_or(0);
+                k.collisions_moving += r["collisions_moving"].as_u64().unwrap_or(0);
+                k.passed += u64::from(r["passed"].as_bool().unwrap_or(false));
+            }
+            kidnaps.push(k);
+        }
     }
     bar.finish_and_clear();
     let mut cpu = Vec::new();
+    let mut particles_over_time = Vec::new();
     if let Some(file) = recording {
         let (config, map) = localization_config(&manifests[0])?;
-        for &pose in poses.iter().filter(|p| **p != "oracle") {
-            let counts: &[usize] = if pose == "mcl" {
+        for &method in &methods {
+            let counts: &[usize] = if method == "mcl" {
                 &options.particles
             } else {
                 &[0]
             };
-            cpu.extend(cpu_per_update(&file, &map, &config, pose, counts)?);
+            cpu.extend(cpu_per_update(&file, &map, &config, method, counts)?);
         }
+        particles_over_time = particle_series(&file, &map, &config)?;
     }
-    let report = Report { runs, cpu };
+    let report = Report {
+        runs,
+        cpu,
+        global,
+        kidnaps,
+        particles_over_time,
+    };
     if options.json {
         println!("{}", serde_json::to_string(&report)?);
     } else {
@@ -194,35 +370,97 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The manifest `base` with seed `seed`, pose source `pose`, a prefix of its own, no bridge,
-/// and (with `record`) a recorder of odom, scan and ground truth; written beside the base so
-/// that its relative paths hold, run, and removed.
-fn mission(
-    manifest: &Path,
-    base: &str,
-    dir: &Path,
+/// What one mission changes in its deployment beyond the seed.
+#[derive(Debug, Clone, Default)]
+struct Variant {
+    /// The localizer's method; `None`: no localizer, the simulator's oracle pose.
+    method: Option<&'static str>,
+    /// Where the robot starts, with no initial pose given and one goal at the start: a global
+    /// localization.
+    global_start: Option<Pose2D>,
+    /// The simulator's systematic odometry errors (its `errors` table).
+    sim_errors: Option<toml::Value>,
+    /// Motion control's calibration file.
+    calibration: Option<PathBuf>,
+}
+
+impl Variant {
+    fn localizer(method: &'static str) -> Self {
+        Self {
+            method: Some(method),
+            ..Self::default()
+        }
+    }
+
+    fn oracle() -> Self {
+        Self::default()
+    }
+
+    fn global(method: &'static str, start: Pose2D) -> Self {
+        Self {
+            method: Some(method),
+            global_start: Some(start),
+            ..Self::default()
+        }
+    }
+
+    fn umbmark(errors: toml::Value, calibration: Option<PathBuf>) -> Self {
+        Self {
+            method: Some("mcl"),
+            sim_errors: Some(errors),
+            calibration,
+            ..Self::default()
+        }
+    }
+}
+
+/// One mission to run.
+struct Job<'a> {
+    manifest: &'a Path,
+    base: &'a str,
+    dir: &'a Path,
     seed: u64,
-    pose: &str,
+    label: &'a str,
     time_scale: f64,
-    record: Option<&Path>,
-) -> anyhow::Result<Option<MissionSummary>> {
-    let prefix = format!(
-        "sbloc{}_{seed}{}_",
-        std::process::id() % 100_000,
-        &pose[..1]
-    );
-    let text = derived(base, seed, pose, &prefix, time_scale, record)?;
-    let stem = manifest
+    record: Option<&'a Path>,
+}
+
+/// The job's manifest changed by `variant`, with a prefix of its own, no bridge, and (with
+/// `record`) a recorder of odom, scan and ground truth; written beside the base so that its
+/// relative paths hold, run, and removed.
+fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSummary>> {
+    let seed = job.seed;
+    let prefix = format!("sbloc{}_{seed}_", std::process::id() % 100_000);
+    let text = derived(
+        job.base,
+        job.manifest,
+        seed,
+        variant,
+        &prefix,
+        job.time_scale,
+        job.record,
+    )?;
+    let stem = job
+        .manifest
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let derived = manifest.with_file_name(format!(
-        ".bench-localization-{}-{stem}-{seed}-{pose}.toml",
-        std::process::id()
+    let derived = job.manifest.with_file_name(format!(
+        ".bench-localization-{}-{stem}-{seed}-{}.toml",
+        std::process::id(),
+        job.label
     ));
     std::fs::write(&derived, text)
         .with_context(|| format!("cannot write {}", derived.display()))?;
-    let tag = format!("{stem}-{seed}-{pose}");
+    let tag = format!("{stem}-{seed}-{}", job.label);
+    let dir = job.dir;
+    // A global localization's run ends at its one goal; a robot that never localizes would
+    // wait for it for ever: 60 s of deployment time.
+    let limit_s = if variant.global_start.is_some() {
+        60.0
+    } else {
+        600.0
+    };
     let result = (|| {
         let out = std::fs::File::create(dir.join(format!("summary-{tag}.json")))?;
         let log = std::fs::File::create(dir.join(format!("up-{tag}.log")))?;
@@ -240,7 +478,7 @@ fn mission(
             .spawn()
             .context("cannot start strata up")?;
         // The goals' own timeouts end a stuck mission; this only guards against a hang.
-        let limit = Duration::from_secs_f64(600.0 / time_scale + 60.0);
+        let limit = Duration::from_secs_f64(limit_s / job.time_scale + 30.0);
         if wait_until(limit, || child.try_wait().ok().flatten()).is_none() {
             crate::signal_pid(child.id(), libc::SIGINT);
             if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
@@ -259,14 +497,15 @@ fn mission(
     result
 }
 
-/// The manifest text `base` with seed `seed` for the simulator and the filter, pose source
-/// `pose` (a method: the localizer with it; `oracle`: no localizer, the simulator's pose),
-/// iceoryx2 prefix `prefix`, no bridge,
-/// and (with `record`) a recorder of odom, scan and ground truth into that file.
+/// The manifest text `base` (of `manifest`) with seed `seed` for the simulator and the filter,
+/// changed by `variant` (no method: no localizer, the simulator's oracle pose), iceoryx2
+/// prefix `prefix`, no bridge, and (with `record`) a recorder of odom, scan and ground truth
+/// into that file.
 fn derived(
     base: &str,
+    manifest: &Path,
     seed: u64,
-    pose: &str,
+    variant: &Variant,
     prefix: &str,
     time_scale: f64,
     record: Option<&Path>,
@@ -300,24 +539,55 @@ fn derived(
             .to_string()
     };
     processes.retain(|p| service(p) != "bridge");
-    if pose == "oracle" {
+    let oracle = variant.method.is_none();
+    if oracle {
         processes.retain(|p| service(p) != "localization");
     }
     for p in processes.iter_mut() {
         let kind = service(p);
+        if kind == "motion" {
+            if let Some(file) = &variant.calibration {
+                inline_config(p, manifest)?
+                    .insert("calibration_file".into(), file.display().to_string().into());
+            }
+        }
         let Some(config) = p.get_mut("config").and_then(toml::Value::as_table_mut) else {
             continue;
         };
         match kind.as_str() {
             "sim" => {
                 config.insert("seed".into(), (seed as i64).into());
-                if pose == "oracle" {
+                if oracle {
                     config.insert("pose_source".into(), "oracle".into());
+                }
+                if let Some(start) = variant.global_start {
+                    config.insert("start_x_m".into(), start.x_m.into());
+                    config.insert("start_y_m".into(), start.y_m.into());
+                    config.insert("start_theta_rad".into(), start.theta_rad.into());
+                }
+                if let Some(errors) = &variant.sim_errors {
+                    config.insert("errors".into(), errors.clone());
                 }
             }
             "localization" => {
                 config.insert("seed".into(), (seed as i64).into());
-                config.insert("method".into(), pose.into());
+                if let Some(method) = variant.method {
+                    config.insert("method".into(), method.into());
+                }
+                if variant.global_start.is_some() {
+                    config.remove("initial_pose");
+                }
+            }
+            "executive" => {
+                if let Some(start) = variant.global_start {
+                    let mut goal = toml::Table::new();
+                    goal.insert("x_m".into(), start.x_m.into());
+                    goal.insert("y_m".into(), start.y_m.into());
+                    config.insert(
+                        "goals".into(),
+                        toml::Value::Array(vec![toml::Value::Table(goal)]),
+                    );
+                }
             }
             _ => {}
         }
@@ -326,7 +596,7 @@ fn derived(
         .get_mut("supervisor")
         .and_then(|s| s.get_mut("group"))
         .and_then(toml::Value::as_array_mut);
-    if let (Some(groups), true) = (for_groups, pose == "oracle") {
+    if let (Some(groups), true) = (for_groups, oracle) {
         for g in groups {
             if let Some(list) = g.get_mut("processes").and_then(toml::Value::as_array_mut) {
                 list.retain(|n| n.as_str() != Some("localization"));
@@ -334,6 +604,216 @@ fn derived(
         }
     }
     Ok(toml::to_string(&doc)?)
+}
+
+/// A process's `config` table, inlined from its `config_file` (relative to `manifest`) if it
+/// has one.
+fn inline_config<'a>(
+    p: &'a mut toml::Value,
+    manifest: &Path,
+) -> anyhow::Result<&'a mut toml::Table> {
+    let table = p.as_table_mut().context("a [[process]] is not a table")?;
+    if let Some(file) = table.remove("config_file") {
+        let file = file.as_str().context("config_file is not a string")?;
+        let path = manifest.parent().unwrap_or(Path::new(".")).join(file);
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("cannot read {}", path.display()))?;
+        let config: toml::Table = text
+            .parse()
+            .with_context(|| format!("{} is not TOML", path.display()))?;
+        table.insert("config".into(), toml::Value::Table(config));
+    }
+    table
+        .entry("config")
+        .or_insert_with(|| toml::Value::Table(Default::default()))
+        .as_table_mut()
+        .context("config is not a table")
+}
+
+/// `n` seeded start poses in the free space of `manifest`'s localization map, at least 0.5 m
+/// from anything static.
+fn free_starts(manifest: &Path, n: u64) -> anyhow::Result<Vec<Pose2D>> {
+    use rand::SeedableRng;
+    let (config, map) = localization_config(manifest)?;
+    let world = strata_core::world::load(&map)?;
+    let grid = world
+        .rasterize(config.resolution_m)
+        .map_err(anyhow::Error::msg)?
+        .context("the localizer's map is open space")?;
+    let field = strata_localization::field::LikelihoodField::new(&grid, 2.0)
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(20261222);
+    let mut out = Vec::new();
+    for _ in 0..n {
+        let pose = (0..100_000)
+            .map(|_| strata_localization::mcl::random_free_pose(&field, &mut rng))
+            .find(|p| field.distance(p.x_m, p.y_m) >= 0.5)
+            .with_context(|| format!("{}: no place 0.5 m from everything", map.display()))?;
+        out.push(pose);
+    }
+    Ok(out)
+}
+
+/// One chaos run with kidnappings on `manifest` (its localizer set to `method`): the report
+/// as JSON (`None` when chaos printed none).
+fn kidnap_run(
+    manifest: &Path,
+    base: &str,
+    dir: &Path,
+    method: &'static str,
+    seed: u64,
+    options: &Options,
+) -> anyhow::Result<Option<serde_json::Value>> {
+    let mut doc: toml::Table = base.parse().context("base manifest")?;
+    if let Some(processes) = doc.get_mut("process").and_then(toml::Value::as_array_mut) {
+        for p in processes.iter_mut() {
+            if p.get("service").and_then(toml::Value::as_str) == Some("localization") {
+                if let Some(c) = p.get_mut("config").and_then(toml::Value::as_table_mut) {
+                    c.insert("method".into(), method.into());
+                }
+            }
+        }
+    }
+    let stem = manifest
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let derived = manifest.with_file_name(format!(
+        ".bench-localization-{}-{stem}-kidnap-{method}-{seed}.toml",
+        std::process::id()
+    ));
+    std::fs::write(&derived, toml::to_string(&doc)?)
+        .with_context(|| format!("cannot write {}", derived.display()))?;
+    let tag = format!("{stem}-kidnap-{method}-{seed}");
+    let result = (|| {
+        let out = Command::new(std::env::current_exe()?)
+            .arg("chaos")
+            .arg(&derived)
+            .args(["--seed", &seed.to_string()])
+            .args([
+                "--faults",
+                "kidnap",
+                "--rate",
+                "3",
+                "--no-baseline",
+                "--json",
+            ])
+            .args(["--time-scale", &options.time_scale.to_string()])
+            .env("XDG_STATE_HOME", dir.join(format!("state-{tag}")))
+            .env_remove("NOTIFY_SOCKET")
+            .stdin(Stdio::null())
+            .stderr(std::fs::File::create(dir.join(format!("chaos-{tag}.log")))?)
+            .output()
+            .context("cannot start strata chaos")?;
+        let text = String::from_utf8_lossy(&out.stdout);
+        anyhow::Ok(
+            text.lines()
+                .rev()
+                .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()),
+        )
+    })();
+    let _ = std::fs::remove_file(&derived);
+    result
+}
+
+/// The simulator's UMBmark errors (`deploy/umbmark.toml`'s sim `errors` table) and a
+/// calibration file for them written by `strata calibrate umbmark --sim deploy/umbmark.toml`.
+fn umbmark_calibration(dir: &Path) -> anyhow::Result<(toml::Value, PathBuf)> {
+    let manifest = Path::new("deploy/umbmark.toml");
+    let text = std::fs::read_to_string(manifest)
+        .with_context(|| format!("cannot read {}", manifest.display()))?;
+    let doc: toml::Table = text.parse().context("deploy/umbmark.toml")?;
+    let errors = doc
+        .get("process")
+        .and_then(toml::Value::as_array)
+        .and_then(|ps| {
+            ps.iter()
+                .find(|p| p.get("service").and_then(toml::Value::as_str) == Some("sim"))
+        })
+        .and_then(|p| p.get("config")?.get("errors").cloned())
+        .context("deploy/umbmark.toml's sim has no errors table")?;
+    let output = dir.join("calibration.toml");
+    let status = Command::new(std::env::current_exe()?)
+        .args(["calibrate", "umbmark", "--sim"])
+        .arg(manifest)
+        .arg("--output")
+        .arg(&output)
+        .env("XDG_STATE_HOME", dir.join("state-umbmark"))
+        .env_remove("NOTIFY_SOCKET")
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(std::fs::File::create(dir.join("calibrate.log"))?)
+        .status()
+        .context("cannot start strata calibrate")?;
+    if !status.success() || !output.exists() {
+        bail!(
+            "strata calibrate umbmark --sim deploy/umbmark.toml failed (its log: {})",
+            dir.join("calibrate.log").display()
+        );
+    }
+    Ok((errors, output))
+}
+
+/// The particle count once a second: the recording `file` replayed through MCL with
+/// KLD-sampling from a global start (no initial pose), its odometry jumped by 2 m and 1 rad
+/// halfway through — a kidnapping as the filter sees one: its belief carried off the truth.
+fn particle_series(
+    file: &Path,
+    map_path: &Path,
+    config: &strata_localization::service::Config,
+) -> anyhow::Result<Vec<ParticleSample>> {
+    use strata_localization::frames::compose;
+    let mut log = crate::localize::read_recording(file, true)?;
+    let world = strata_core::world::load(map_path)?;
+    let grid = world
+        .rasterize(config.resolution_m)
+        .map_err(anyhow::Error::msg)?
+        .context("the localizer's map is open space")?;
+    let mut c = config.clone();
+    c.method = strata_localization::service::Method::Mcl;
+    c.mcl.fixed_particles = None;
+    c.initial_pose = None;
+    let (Some(first), Some(last)) = (log.scans.first(), log.scans.last()) else {
+        bail!("the recording has no scans");
+    };
+    let (t0, t1) = (first.stamp_ns, last.stamp_ns);
+    let jump_at = t0 + (t1 - t0) / 2;
+    let jump = Pose2D {
+        x_m: 2.0,
+        y_m: 0.0,
+        theta_rad: 1.0,
+    };
+    for (t, p) in &mut log.odometry {
+        if *t >= jump_at {
+            *p = compose(jump, *p);
+        }
+    }
+    let mut localizer = strata_localization::service::localizer(&c, &grid, None, None)
+        .map_err(anyhow::Error::msg)?;
+    let mut feed = strata_localization::offline::OdometryFeed::new(&log);
+    let mut out = Vec::new();
+    let mut next_s = 0.0;
+    for scan in &log.scans {
+        feed.until(&mut localizer, scan.stamp_ns);
+        localizer.scan(scan.stamp_ns, &scan.view());
+        let t_s = (scan.stamp_ns - t0) as f64 * 1e-9;
+        if t_s + 1e-9 < next_s {
+            continue;
+        }
+        next_s += 1.0;
+        let status = localizer.status(scan.stamp_ns);
+        let error_m = localizer
+            .pose_at(scan.stamp_ns)
+            .zip(scan.truth)
+            .map(|(p, t)| (p.x_m - t.x_m).hypot(p.y_m - t.y_m));
+        out.push(ParticleSample {
+            t_s,
+            particles: status.particles,
+            state: status.state.name(),
+            error_m,
+        });
+    }
+    Ok(out)
 }
 
 /// The localization process's configuration in `manifest`, and its map's path.
@@ -414,6 +894,46 @@ fn cpu_per_update(
     Ok(out)
 }
 
+fn sorted(v: &[f64]) -> Vec<f64> {
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v
+}
+
+/// The `q` quantile of sorted `v` (nearest rank), `None` when empty.
+fn quantile(v: &[f64], q: f64) -> Option<f64> {
+    (!v.is_empty()).then(|| v[((v.len() - 1) as f64 * q).round() as usize])
+}
+
+fn ms(v: Option<f64>) -> String {
+    v.map_or("–".into(), |v| format!("{v:.0}"))
+}
+
+fn print_global(global: &[Global]) {
+    let mut keys: Vec<(&str, &str)> = Vec::new();
+    for g in global {
+        if !keys.contains(&(g.world.as_str(), g.method)) {
+            keys.push((g.world.as_str(), g.method));
+        }
+    }
+    for (world, method) in keys {
+        let of: Vec<&Global> = global
+            .iter()
+            .filter(|g| g.world == world && g.method == method)
+            .collect();
+        let times = sorted(&of.iter().filter_map(|g| g.converged_s).collect::<Vec<_>>());
+        let within = times.iter().filter(|t| **t <= 10.0).count();
+        let s = |v: Option<f64>| v.map_or("–".into(), |v| format!("{v:.1}"));
+        println!(
+            "{world} {method} global localization: {} of {} starts converged (within 0.2 m), {within} within 10 s; p50 {} s, p99 {} s",
+            times.len(),
+            of.len(),
+            s(quantile(&times, 0.5)),
+            s(quantile(&times, 0.99)),
+        );
+    }
+}
+
 fn print_report(r: &Report) {
     println!(
         "{:<10} {:<9} {:>7} {:>10} {:>9} {:>9} {:>9} {:>10} {:>10}",
@@ -463,6 +983,37 @@ fn print_report(r: &Report) {
         );
     }
     println!("(errors: the worst run's; against the ground truth at each estimate's stamp)");
+    print_global(&r.global);
+    for k in &r.kidnaps {
+        let (d, f) = (sorted(&k.detect_ms), sorted(&k.relocalize_ms));
+        println!(
+            "{} {}: {} kidnappings over {} chaos runs ({} passed); noticed p50 {} p99 {} ms ({}), relocalized p50 {} p99 {} ms ({}), {} unresolved, {} collisions moving",
+            k.world,
+            k.method,
+            k.injected,
+            k.runs,
+            k.passed,
+            ms(quantile(&d, 0.5)),
+            ms(quantile(&d, 0.99)),
+            d.len(),
+            ms(quantile(&f, 0.5)),
+            ms(quantile(&f, 0.99)),
+            f.len(),
+            k.unresolved,
+            k.collisions_moving
+        );
+    }
+    if !r.particles_over_time.is_empty() {
+        let counts: Vec<String> = r
+            .particles_over_time
+            .iter()
+            .map(|p| p.particles.to_string())
+            .collect();
+        println!(
+            "mcl particles once a second (global start, odometry jumped 2 m / 1 rad halfway): {}",
+            counts.join(" ")
+        );
+    }
     for c in &r.cpu {
         let what = if c.method == "mcl" {
             format!("mcl update, {} particles (fixed)", c.particles)
@@ -516,10 +1067,19 @@ service = "bridge"
     #[test]
     fn a_localizer_run_keeps_the_localizer_and_seeds_both_filters() {
         let file = Path::new("/tmp/first.mcap");
-        let doc: toml::Table = derived(BASE, 3, "ekf_lines", "p_", 2.0, Some(file))
-            .unwrap()
-            .parse()
-            .unwrap();
+        let variant = Variant::localizer("ekf_lines");
+        let doc: toml::Table = derived(
+            BASE,
+            Path::new("m.toml"),
+            3,
+            &variant,
+            "p_",
+            2.0,
+            Some(file),
+        )
+        .unwrap()
+        .parse()
+        .unwrap();
         assert_eq!(doc["deployment"]["iceoryx2_prefix"].as_str(), Some("p_"));
         assert!(doc["deployment"].get("state_dir").is_none());
         let ps = processes(&doc);
@@ -532,15 +1092,48 @@ service = "bridge"
 
     #[test]
     fn an_oracle_run_drops_the_localizer_everywhere_and_asks_the_simulator_for_its_pose() {
-        let doc: toml::Table = derived(BASE, 1, "oracle", "p_", 2.0, None)
-            .unwrap()
-            .parse()
-            .unwrap();
+        let doc: toml::Table = derived(
+            BASE,
+            Path::new("m.toml"),
+            1,
+            &Variant::oracle(),
+            "p_",
+            2.0,
+            None,
+        )
+        .unwrap()
+        .parse()
+        .unwrap();
         let ps = processes(&doc);
         assert_eq!(ps.len(), 1);
         assert_eq!(ps[0]["config"]["pose_source"].as_str(), Some("oracle"));
         let group = &doc["supervisor"]["group"][0]["processes"];
         assert_eq!(group.as_array().unwrap().len(), 1, "{group}");
         assert!(doc.get("record").is_none());
+    }
+
+    #[test]
+    fn a_global_run_starts_the_robot_elsewhere_without_an_initial_pose_and_one_goal_there() {
+        let base = format!(
+            "{BASE}\n[[process]]\nname = \"executive\"\nservice = \"executive\"\n[process.config]\ngoals = [{{ x_m = 1.0, y_m = 1.0 }}, {{ x_m = 2.0, y_m = 2.0 }}]\n"
+        )
+        .replace("map = \"w.toml\"", "map = \"w.toml\"\ninitial_pose = { x_m = 1.0, y_m = 1.0 }");
+        let start = Pose2D {
+            x_m: 4.0,
+            y_m: 3.0,
+            theta_rad: 1.0,
+        };
+        let variant = Variant::global("mcl", start);
+        let doc: toml::Table = derived(&base, Path::new("m.toml"), 2, &variant, "p_", 2.0, None)
+            .unwrap()
+            .parse()
+            .unwrap();
+        let ps = processes(&doc);
+        assert_eq!(ps[0]["config"]["start_x_m"].as_float(), Some(4.0));
+        assert_eq!(ps[0]["config"]["start_theta_rad"].as_float(), Some(1.0));
+        assert!(ps[1]["config"].get("initial_pose").is_none(), "{:?}", ps[1]);
+        let goals = ps[2]["config"]["goals"].as_array().unwrap();
+        assert_eq!(goals.len(), 1);
+        assert_eq!(goals[0]["x_m"].as_float(), Some(4.0));
     }
 }

@@ -23,7 +23,15 @@ pub struct PoseErrorSummary {
     pub heading_rmse_deg: f64,
     /// Its largest, degrees.
     pub heading_max_deg: f64,
+    /// Deployment time of the estimate from which every later one was within
+    /// [`CONVERGED_M`] of the truth, seconds (null when the last one was not): a global
+    /// localization's time to converge.
+    #[serde(default)]
+    pub converged_s: Option<f64>,
 }
+
+/// An estimate this close to the truth counts as converged, metres.
+pub const CONVERGED_M: f64 = 0.2;
 
 /// Ground truth kept for interpolation, samples.
 const TRUTH_KEPT: usize = 256;
@@ -43,6 +51,8 @@ pub struct PoseErrors {
     max_m: f64,
     max_rad: f64,
     errors_m: Vec<f64>,
+    /// The stamp since which every estimate was within [`CONVERGED_M`].
+    within_since_ns: Option<u64>,
 }
 
 impl PoseErrors {
@@ -106,6 +116,11 @@ impl PoseErrors {
         if !(e.is_finite() && h.is_finite()) {
             return;
         }
+        if e < CONVERGED_M {
+            self.within_since_ns.get_or_insert(stamp_ns);
+        } else {
+            self.within_since_ns = None;
+        }
         self.samples += 1;
         self.sum_sq_m += e * e;
         self.sum_sq_rad += h * h;
@@ -133,6 +148,7 @@ impl PoseErrors {
             position_max_m: self.max_m,
             heading_rmse_deg: (self.sum_sq_rad / n).sqrt().to_degrees(),
             heading_max_deg: self.max_rad.to_degrees(),
+            converged_s: self.within_since_ns.map(|t| t as f64 * 1e-9),
         })
     }
 }
@@ -185,5 +201,24 @@ mod tests {
         e.estimate(5, p(0.0, 0.0, -3.1));
         let s = e.summary().unwrap();
         assert!((s.heading_max_deg - (std::f64::consts::TAU - 6.2).to_degrees()).abs() < 1e-9);
+    }
+
+    /// Converged from the first estimate after the last one 0.2 m or more off: a global
+    /// localization's wrong guesses, then the truth; a later slip starts it again.
+    #[test]
+    fn convergence_is_the_first_estimate_that_stays_within_0_2_m() {
+        let mut e = PoseErrors::default();
+        for k in 0..=10 {
+            e.truth(k * 1_000_000_000, p(0.0, 0.0, 0.0));
+        }
+        e.estimate(1_000_000_000, p(3.0, 0.0, 0.0));
+        assert_eq!(e.summary().unwrap().converged_s, None);
+        e.estimate(2_000_000_000, p(0.1, 0.0, 0.0));
+        e.estimate(3_000_000_000, p(0.5, 0.0, 0.0));
+        e.estimate(4_000_000_000, p(0.15, 0.0, 0.0));
+        e.estimate(5_000_000_000, p(0.05, 0.0, 0.0));
+        assert_eq!(e.summary().unwrap().converged_s, Some(4.0));
+        e.estimate(6_000_000_000, p(0.2, 0.0, 0.0));
+        assert_eq!(e.summary().unwrap().converged_s, None);
     }
 }

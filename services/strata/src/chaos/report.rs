@@ -117,6 +117,10 @@ pub struct Report {
     /// A kidnapping to the localizer `localized` again within 0.3 m of the truth, ms of
     /// deployment time.
     pub kidnap_relocalization: Stats,
+    /// Each kidnapping's detection, ms (for pooling over runs).
+    pub kidnap_detect_ms: Vec<f64>,
+    /// Each resolved kidnapping's relocalization, ms.
+    pub kidnap_relocalize_ms: Vec<f64>,
     /// Kidnappings not resolved before the mission ended.
     pub kidnaps_unresolved: u32,
     /// Collisions with the robot moving.
@@ -379,6 +383,8 @@ impl Report {
             supervisor_restart: Stats::of(&o.supervisor_restart_ms),
             kidnap_detection: Stats::of(&o.kidnap_detect_ms),
             kidnap_relocalization: Stats::of(&o.kidnap_relocalize_ms),
+            kidnap_detect_ms: o.kidnap_detect_ms.clone(),
+            kidnap_relocalize_ms: o.kidnap_relocalize_ms.clone(),
             kidnaps_unresolved: o.kidnaps_unresolved,
             collisions_moving: o.collisions_moving,
             collisions_stopped: o.collisions_stopped,
