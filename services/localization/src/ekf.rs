@@ -11,9 +11,8 @@
 //! - **update** with every matched line ([`crate::lines::update`]).
 //!
 //! The map's segments are a polygon world's straight edges (its walls and polygons; circles
-//! left out), or, for a grid map, the faces between free and blocked cells, merged into runs
-//! along the rows and columns ([`MapLines::from_grid`]): exact for a grid's own walls, and
-//! diagonal walls (stairs of cells) give no line.
+//! left out), or, for a grid map, lines extracted once from virtual scans of it
+//! ([`MapLines::from_grid`]).
 //!
 //! An EKF holds one hypothesis: it cannot localize globally or find a kidnapped robot by
 //! itself. The [`crate::localizer::Localizer`] does that for both methods, by correlative scan
@@ -218,82 +217,234 @@ impl MapLines {
         }
     }
 
-    /// The faces between free and blocked cells of `grid` (outside the grid counts as
-    /// blocked; a face beside an unknown cell is none), merged along each row and column into
-    /// runs at least `min_length_m` long.
+    /// Lines extracted once from a grid map, as the laser would see them: virtual 360° scans
+    /// ([`VIRTUAL_BEAMS`] beams, [`VIRTUAL_RANGE_M`]) cast on `grid` from its free places on a
+    /// [`VIEWPOINT_SPACING_M`] lattice, each scan's lines found by split-and-merge (split at 1.5
+    /// cells, so a diagonal wall's stair of cells stays one line), put in the map frame, and the
+    /// pieces of one wall merged ([`merge`]). Outside the grid counts as blocked, as in the
+    /// likelihood field; a ray that enters an unknown cell has no return. Walls at any angle
+    /// give lines, unlike the grid's own faces.
     pub fn from_grid(grid: &OccupancyGrid, unknown: Option<&[bool]>, min_length_m: f64) -> Self {
-        let (w, h, res) = (grid.width, grid.height, grid.resolution_m);
-        let (ox, oy) = (grid.origin.x_m, grid.origin.y_m);
-        // A cell's kind: Some(true) blocked, Some(false) free, None unknown.
-        let kind = |c: isize, r: isize| -> Option<bool> {
-            if c < 0 || r < 0 || c >= w as isize || r >= h as isize {
-                return Some(true);
+        let res = grid.resolution_m;
+        let kind = |c: i64, r: i64| -> Cell {
+            if c < 0 || r < 0 || c >= grid.width as i64 || r >= grid.height as i64 {
+                return Cell::Blocked;
             }
-            let i = r as usize * w + c as usize;
+            let i = r as usize * grid.width + c as usize;
             if unknown.is_some_and(|u| u.get(i).copied().unwrap_or(false)) {
-                return None;
-            }
-            Some(grid.blocked[i])
-        };
-        // A face between cells p and q: which side is free (+1: q, −1: p), or none.
-        let face = |p: Option<bool>, q: Option<bool>| match (p, q) {
-            (Some(true), Some(false)) => 1,
-            (Some(false), Some(true)) => -1,
-            _ => 0,
-        };
-        let mut segments = Vec::new();
-        let mut emit = |a: (f64, f64), b: (f64, f64)| {
-            if let Some(s) = MapSegment::new(a, b).filter(|s| s.length_m() >= min_length_m) {
-                segments.push(s);
+                Cell::Unknown
+            } else if grid.blocked[i] {
+                Cell::Blocked
+            } else {
+                Cell::Free
             }
         };
-        // Horizontal faces: between rows r − 1 and r, at y = oy + r·res.
-        for r in 0..=h as isize {
-            let y = oy + r as f64 * res;
-            let mut run: Option<(isize, i32)> = None;
-            for c in 0..=w as isize {
-                let f = if c < w as isize {
-                    face(kind(c, r - 1), kind(c, r))
-                } else {
-                    0
+        let (w_m, h_m) = (grid.width as f64 * res, grid.height as f64 * res);
+        // A coarser lattice on a huge map, so that the extraction stays bounded.
+        let spacing = VIEWPOINT_SPACING_M
+            .max((w_m * h_m / MAX_VIEWPOINTS as f64).sqrt())
+            .max(res);
+        let split = SplitMerge {
+            split_m: 1.5 * res,
+            gap_m: 0.3_f64.max(3.0 * res),
+            min_points: 8,
+            min_length_m: min_length_m.min(0.4),
+            sigma_m: res,
+        };
+        let mut pieces = Vec::new();
+        let (nx, ny) = ((w_m / spacing) as usize, (h_m / spacing) as usize);
+        for j in 0..=ny {
+            for i in 0..=nx {
+                let (x, y) = (
+                    grid.origin.x_m + (i as f64 + 0.5) * spacing,
+                    grid.origin.y_m + (j as f64 + 0.5) * spacing,
+                );
+                let cell = |x: f64, y: f64| {
+                    kind(
+                        ((x - grid.origin.x_m) / res).floor() as i64,
+                        ((y - grid.origin.y_m) / res).floor() as i64,
+                    )
                 };
-                match run {
-                    Some((start, side)) if side != f => {
-                        emit((ox + start as f64 * res, y), (ox + c as f64 * res, y));
-                        run = (f != 0).then_some((c, f));
-                    }
-                    None if f != 0 => run = Some((c, f)),
-                    _ => {}
+                // A free place with room round it (not wedged in a wall's stair).
+                let roomy = [(0.0, 0.0), (res, 0.0), (-res, 0.0), (0.0, res), (0.0, -res)]
+                    .iter()
+                    .all(|(dx, dy)| cell(x + dx, y + dy) == Cell::Free);
+                if !roomy {
+                    continue;
+                }
+                let points: Vec<(f64, f64)> = (0..VIRTUAL_BEAMS)
+                    .filter_map(|k| {
+                        let a = k as f64 * std::f64::consts::TAU / VIRTUAL_BEAMS as f64;
+                        cast(grid, &kind, (x, y), a, VIRTUAL_RANGE_M)
+                            .map(|(hx, hy)| (hx - x, hy - y))
+                    })
+                    .collect();
+                for l in lines::extract(&points, &split) {
+                    // Fitted again on the points that lie on it (within half a cell), so that
+                    // a neighbouring wall's points near a corner do not tilt it.
+                    let (sa, ca) = l.alpha_rad.sin_cos();
+                    let along = |p: &(f64, f64)| -p.0 * sa + p.1 * ca;
+                    let (t0, t1) = (along(&l.ends[0]), along(&l.ends[1]));
+                    let (lo, hi) = (t0.min(t1) - res, t0.max(t1) + res);
+                    let on: Vec<(f64, f64)> = points
+                        .iter()
+                        .filter(|p| {
+                            (p.0 * ca + p.1 * sa - l.r_m).abs() <= 0.5 * res
+                                && (lo..=hi).contains(&along(p))
+                        })
+                        .copied()
+                        .collect();
+                    let Some(l) = lines::fit(&on, res).filter(|l| l.points >= split.min_points)
+                    else {
+                        continue;
+                    };
+                    let [p, q] = l.ends;
+                    pieces.extend(MapSegment::new((p.0 + x, p.1 + y), (q.0 + x, q.1 + y)));
                 }
             }
         }
-        // Vertical faces: between columns c − 1 and c, at x = ox + c·res.
-        for c in 0..=w as isize {
-            let x = ox + c as f64 * res;
-            let mut run: Option<(isize, i32)> = None;
-            for r in 0..=h as isize {
-                let f = if r < h as isize {
-                    face(kind(c - 1, r), kind(c, r))
-                } else {
-                    0
-                };
-                match run {
-                    Some((start, side)) if side != f => {
-                        emit((x, oy + start as f64 * res), (x, oy + r as f64 * res));
-                        run = (f != 0).then_some((r, f));
-                    }
-                    None if f != 0 => run = Some((r, f)),
-                    _ => {}
-                }
-            }
+        Self {
+            segments: merge(&pieces, 0.75 * res)
+                .into_iter()
+                .filter(|s| s.length_m() >= min_length_m)
+                .collect(),
         }
-        Self { segments }
     }
 
     /// The segments.
     pub fn segments(&self) -> &[MapSegment] {
         &self.segments
     }
+}
+
+/// Beams of a virtual scan ([`MapLines::from_grid`]).
+pub const VIRTUAL_BEAMS: usize = 720;
+/// Its range, metres.
+pub const VIRTUAL_RANGE_M: f64 = 8.0;
+/// The viewpoints' lattice, metres.
+pub const VIEWPOINT_SPACING_M: f64 = 1.0;
+/// Viewpoints at most (a huge map's lattice is coarser).
+pub const MAX_VIEWPOINTS: usize = 20_000;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Cell {
+    Free,
+    Blocked,
+    Unknown,
+}
+
+/// The first blocked cell's boundary along the ray from `o` at heading `a` within `max_m`
+/// (cell by cell, Amanatides & Woo), or `None`: nothing, or an unknown cell first.
+fn cast(
+    grid: &OccupancyGrid,
+    kind: &impl Fn(i64, i64) -> Cell,
+    o: (f64, f64),
+    a: f64,
+    max_m: f64,
+) -> Option<(f64, f64)> {
+    let res = grid.resolution_m;
+    let (dx, dy) = (a.cos(), a.sin());
+    let (gx, gy) = ((o.0 - grid.origin.x_m) / res, (o.1 - grid.origin.y_m) / res);
+    let (mut c, mut r) = (gx.floor() as i64, gy.floor() as i64);
+    let (sc, sr) = (if dx > 0.0 { 1 } else { -1 }, if dy > 0.0 { 1 } else { -1 });
+    let next = |g: f64, d: f64| {
+        if d > 0.0 {
+            (g.floor() + 1.0 - g) / d
+        } else if d < 0.0 {
+            (g - g.floor()) / -d
+        } else {
+            f64::INFINITY
+        }
+    };
+    // Distances (in cells) to the next column and row boundary, and between boundaries.
+    let (mut tc, mut tr) = (next(gx, dx), next(gy, dy));
+    let (dc, dr) = (
+        if dx != 0.0 {
+            1.0 / dx.abs()
+        } else {
+            f64::INFINITY
+        },
+        if dy != 0.0 {
+            1.0 / dy.abs()
+        } else {
+            f64::INFINITY
+        },
+    );
+    let max_cells = max_m / res;
+    loop {
+        let t = if tc < tr {
+            c += sc;
+            let t = tc;
+            tc += dc;
+            t
+        } else {
+            r += sr;
+            let t = tr;
+            tr += dr;
+            t
+        };
+        if t > max_cells {
+            return None;
+        }
+        match kind(c, r) {
+            Cell::Free => {}
+            Cell::Unknown => return None,
+            Cell::Blocked => return Some((o.0 + t * res * dx, o.1 + t * res * dy)),
+        }
+    }
+}
+
+/// The pieces of one wall merged: a segment whose normal is within 2° of a wall's and whose
+/// ends lie within `tolerance_m` of its line, overlapping it or within 0.3 m along it, extends
+/// it. The longest piece of each wall sets its line (the best seen, least tilted by a corner);
+/// the others only extend it.
+pub fn merge(pieces: &[MapSegment], tolerance_m: f64) -> Vec<MapSegment> {
+    // A merged wall: its line and its extent along it (t, from the foot of the normal).
+    struct Wall {
+        alpha: f64,
+        r: f64,
+        lo: f64,
+        hi: f64,
+    }
+    let along = |alpha: f64, p: (f64, f64)| -p.0 * alpha.sin() + p.1 * alpha.cos();
+    let off = |w: &Wall, p: (f64, f64)| (p.0 * w.alpha.cos() + p.1 * w.alpha.sin() - w.r).abs();
+    let mut walls: Vec<Wall> = Vec::new();
+    let mut sorted: Vec<&MapSegment> = pieces.iter().collect();
+    sorted.sort_by(|a, b| b.length_m().total_cmp(&a.length_m()));
+    for s in sorted {
+        let found = walls.iter_mut().find(|w| {
+            let (t0, t1) = (along(w.alpha, s.a), along(w.alpha, s.b));
+            wrap(w.alpha - s.alpha_rad).abs() < 2f64.to_radians()
+                && off(w, s.a) <= tolerance_m
+                && off(w, s.b) <= tolerance_m
+                && t0.min(t1) <= w.hi + 0.3
+                && t0.max(t1) >= w.lo - 0.3
+        });
+        match found {
+            Some(w) => {
+                let (t0, t1) = (along(w.alpha, s.a), along(w.alpha, s.b));
+                w.lo = w.lo.min(t0.min(t1));
+                w.hi = w.hi.max(t0.max(t1));
+            }
+            None => {
+                let (t0, t1) = (along(s.alpha_rad, s.a), along(s.alpha_rad, s.b));
+                walls.push(Wall {
+                    alpha: s.alpha_rad,
+                    r: s.r_m,
+                    lo: t0.min(t1),
+                    hi: t0.max(t1),
+                });
+            }
+        }
+    }
+    walls
+        .iter()
+        .filter_map(|w| {
+            let (sa, ca) = w.alpha.sin_cos();
+            let at = |t: f64| (w.r * ca - t * sa, w.r * sa + t * ca);
+            MapSegment::new(at(w.lo), at(w.hi))
+        })
+        .collect()
 }
 
 /// The line-based EKF.
@@ -614,8 +765,8 @@ mod tests {
         assert!(MapSegment::new((1.0, 1.0), (1.0, 1.0)).is_none());
     }
 
-    /// A 6 m × 4 m room whose walls are one cell thick: four faces, each a cell inside the
-    /// border (the border cells are the walls), 5.9 m and 3.9 m long.
+    /// A 6 m × 4 m room whose walls are one cell thick: four lines on the faces, each a cell
+    /// inside the border (the border cells are the walls), 5.9 m and 3.9 m long.
     #[test]
     fn a_grid_rooms_faces_are_its_four_inner_walls() {
         let (w, h, res) = (120, 80, 0.05);
@@ -639,7 +790,9 @@ mod tests {
             .map(|s| (s.alpha_rad.to_degrees().round(), s.r_m, s.length_m()))
             .collect();
         got.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
-        // (α, r) as seen from the origin: the faces x = 0.05 and 5.95, y = 0.05 and 3.95.
+        // (α, r) as seen from the origin: the faces x = 0.05 and 5.95, y = 0.05 and 3.95, to
+        // a few millimetres (a corner's points tilt the pieces next to it a little), and each
+        // whole but for the last few centimetres into the corners.
         let want = [
             (0.0, 0.05, 3.9),
             (0.0, 5.95, 3.9),
@@ -649,7 +802,7 @@ mod tests {
         assert_eq!(got.len(), 4, "{got:?}");
         for (g, w) in got.iter().zip(want) {
             assert!(
-                (g.0 - w.0).abs() < 1e-9 && (g.1 - w.1).abs() < 1e-9 && (g.2 - w.2).abs() < 1e-9,
+                g.0 == w.0 && (g.1 - w.1).abs() < 0.005 && (g.2 - w.2).abs() < 0.05,
                 "{got:?}"
             );
         }
@@ -657,6 +810,47 @@ mod tests {
         let unknown: Vec<bool> = (0..w * h).map(|i| i % w < 2).collect();
         let half = MapLines::from_grid(&grid, Some(&unknown), 0.4);
         assert_eq!(half.segments().len(), 3);
+    }
+
+    /// A 4 m square room turned 20° on a grid of 5 cm cells: its walls are stairs of cells, and
+    /// still give four lines along them, within half a degree and a centimetre.
+    #[test]
+    fn a_turned_rooms_stairs_of_cells_give_its_four_walls() {
+        let (n, res) = (140, 0.05);
+        let (c, turn) = (3.5, 20f64.to_radians());
+        let blocked = (0..n * n)
+            .map(|i| {
+                let (x, y) = ((i % n) as f64 * res + 0.025, (i / n) as f64 * res + 0.025);
+                let (dx, dy) = (x - c, y - c);
+                let (u, v) = (
+                    dx * turn.cos() + dy * turn.sin(),
+                    -dx * turn.sin() + dy * turn.cos(),
+                );
+                u.abs() > 2.0 || v.abs() > 2.0
+            })
+            .collect();
+        let grid = OccupancyGrid {
+            origin: Point2D { x_m: 0.0, y_m: 0.0 },
+            width: n,
+            height: n,
+            resolution_m: res,
+            blocked,
+        };
+        let lines = MapLines::from_grid(&grid, None, 1.0);
+        assert_eq!(lines.segments().len(), 4, "{:?}", lines.segments());
+        for s in lines.segments() {
+            // Each wall is 2 m from the centre, its normal a multiple of 90° from 20°.
+            let off = (s.alpha_rad - turn).rem_euclid(std::f64::consts::FRAC_PI_2);
+            let off = off.min(std::f64::consts::FRAC_PI_2 - off);
+            assert!(off < 0.5f64.to_radians(), "{s:?}");
+            let (sa, ca) = s.alpha_rad.sin_cos();
+            let from_centre = (c * ca + c * sa - s.r_m).abs();
+            assert!(
+                (from_centre - 2.0).abs() < 0.01 + res,
+                "{s:?}: {from_centre}"
+            );
+            assert!(s.length_m() > 3.0, "{s:?}");
+        }
     }
 
     /// From P = 0 at θ = 0, a 1 m drive straight on with every α = 0.2: M = diag(0.2, 0.2,

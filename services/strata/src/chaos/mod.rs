@@ -279,6 +279,10 @@ pub struct Outcome {
     pub restart_after_hang_ms: Vec<f64>,
     /// Gaps in odometry across a fault in the simulator or motion, ms (deployment time).
     pub odom_gap_ms: Vec<f64>,
+    /// Gaps in `pose` across a fault in the localizer, ms (deployment time).
+    pub pose_gap_ms: Vec<f64>,
+    /// The first pose after such a gap against the ground truth then, metres.
+    pub pose_error_after_gap_m: Vec<f64>,
     /// A missing wheel command to the driver's brake, ms (deployment time).
     pub brake_ms: Vec<f64>,
     /// Missing commands the brake did not answer in time.
@@ -510,6 +514,8 @@ impl<'a> Run<'a> {
             let mut last_cmd_ns: Option<u64> = None;
             let mut last_odom_ns: Option<u64> = None;
             let mut odom_gap_pending = false;
+            let mut last_pose_ns: Option<u64> = None;
+            let mut pose_gap_pending = false;
             let mut braking = false;
             let mut supervisor_killed = false;
             let mut done = false;
@@ -645,6 +651,16 @@ impl<'a> Run<'a> {
                     }
                 }
                 while let Ok(Some(e)) = estimates.receive() {
+                    if let (true, Some(last)) = (pose_gap_pending, last_pose_ns) {
+                        out.pose_gap_ms
+                            .push(e.header.stamp_ns.saturating_sub(last) as f64 * 1e-6);
+                        if let Some((_, t)) = last_truth {
+                            out.pose_error_after_gap_m
+                                .push((e.pose.x_m - t.x_m).hypot(e.pose.y_m - t.y_m));
+                        }
+                        pose_gap_pending = false;
+                    }
+                    last_pose_ns = Some(e.header.stamp_ns);
                     let (Some((_, t)), Some(LocalizationState::Localized)) =
                         (last_truth, loc_state)
                     else {
@@ -711,6 +727,22 @@ impl<'a> Run<'a> {
                             &mut aftermaths,
                         );
                         if let Some(p) = f.action.process() {
+                            let localizer = self
+                                .manifest
+                                .process(p)
+                                .is_some_and(|s| s.service == "localization");
+                            // Killed or stopped, it publishes nothing more (a crash is
+                            // a message it may publish a little after: not timed).
+                            if localizer
+                                && skipped.is_none()
+                                && matches!(f.action.class(), Class::Kill | Class::Stop)
+                            {
+                                // What it published before the fault is not the gap.
+                                while let Ok(Some(e)) = estimates.receive() {
+                                    last_pose_ns = Some(e.header.stamp_ns);
+                                }
+                                pose_gap_pending = true;
+                            }
                             let sim_or_motion = self
                                 .manifest
                                 .process(p)

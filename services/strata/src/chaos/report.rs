@@ -108,6 +108,10 @@ pub struct Report {
     pub restart_after_hang: Stats,
     /// Gaps in odometry across faults in the simulator or motion (deployment time).
     pub odom_gap: Stats,
+    /// Gaps in `pose` across faults in the localizer (deployment time).
+    pub pose_gap: Stats,
+    /// The first pose after each such gap against the ground truth, metres.
+    pub pose_error_after_gap_m: Vec<f64>,
     /// From the last wheel command to the driver's brake (deployment time).
     pub brake_after_missing_command: Stats,
     /// From the supervisor's SIGKILL to every process ready in its next life.
@@ -379,6 +383,8 @@ impl Report {
             restart_bridge: Stats::of(&o.restart_bridge_ms),
             restart_after_hang: restart_hang,
             odom_gap: Stats::of(&o.odom_gap_ms),
+            pose_gap: Stats::of(&o.pose_gap_ms),
+            pose_error_after_gap_m: o.pose_error_after_gap_m.clone(),
             brake_after_missing_command: brake,
             supervisor_restart: Stats::of(&o.supervisor_restart_ms),
             kidnap_detection: Stats::of(&o.kidnap_detect_ms),
@@ -432,6 +438,15 @@ impl Report {
                 if i.wall_clock { " (wall clock)" } else { "" }
             );
         }
+        println!(
+            "pose gap across localizer faults: {} (first pose after, off the truth: {})",
+            stats_text(&self.pose_gap),
+            self.pose_error_after_gap_m
+                .iter()
+                .map(|m| format!("{m:.3} m"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
         println!(
             "odom gap across sim/motion faults: {}; bridge restart: {}; supervisor restart: {}",
             stats_text(&self.odom_gap),
