@@ -387,6 +387,10 @@ fn a_pose_set_from_the_cli_is_taken_and_the_robot_localizes_again() {
 
 /// `strata bench localization` runs a whole mission with the localizer in the loop and reports
 /// its errors against the ground truth, and the filter's CPU per update on its recording.
+/// The bench with the line EKF in the loop: a mission on the arena, a global localization from
+/// a seeded free start (no initial pose), the EKF's CPU per update, and MCL's particle count
+/// over a replay of the mission: many while it searches, fewer once converged, more again
+/// after the replay's odometry jump.
 #[test]
 fn bench_localization_reports_a_missions_errors_and_the_filters_cpu() {
     let _serial = serial();
@@ -400,27 +404,48 @@ fn bench_localization_reports_a_missions_errors_and_the_filters_cpu() {
         "localization",
         "--manifest",
         arena.to_str().unwrap(),
+        "--method",
+        "ekf_lines",
         "--seeds",
         "1",
         "--no-oracle",
+        "--global-starts",
+        "1",
         "--time-scale",
         "3",
-        "--particles",
-        "300",
         "--json",
     ]);
     let runs = report["runs"].as_array().unwrap();
     assert_eq!(runs.len(), 1, "{report}");
     assert_eq!(runs[0]["world"], "arena", "{report}");
+    assert_eq!(runs[0]["pose"], "ekf_lines", "{report}");
     assert_eq!(runs[0]["success"], true, "{report}");
     assert!(
-        runs[0]["position_rmse_m"].as_f64().unwrap() <= 0.06,
+        runs[0]["position_rmse_m"].as_f64().unwrap() <= 0.05,
         "{report}"
     );
     let cpu = &report["cpu"][0];
-    assert_eq!(cpu["particles"], 300, "{report}");
+    assert_eq!(cpu["method"], "ekf_lines", "{report}");
     assert!(cpu["updates"].as_u64().unwrap() > 20, "{report}");
-    assert!(cpu["p99_us"].as_f64().unwrap() >= cpu["p50_us"].as_f64().unwrap());
+    let global = &report["global"][0];
+    assert!(
+        global["converged_s"].as_f64().is_some_and(|t| t <= 10.0),
+        "converged within 10 s: {global}"
+    );
+    let counts: Vec<u64> = report["particles_over_time"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["particles"].as_u64().unwrap())
+        .collect();
+    let half = counts.len() / 2;
+    assert!(half > 5, "{counts:?}");
+    let settled = counts[half - 2];
+    assert!(counts[0] > settled, "fewer once converged: {counts:?}");
+    assert!(
+        counts[half..].iter().any(|&n| n > settled),
+        "more after the jump: {counts:?}"
+    );
     // The derived manifest it wrote beside the arena's is gone.
     let leftovers: Vec<_> = std::fs::read_dir(arena.parent().unwrap())
         .unwrap()
