@@ -29,7 +29,7 @@ use crate::field::LikelihoodField;
 use crate::filter::Filter;
 use crate::frames::{compose, wrap};
 use crate::lines::{self, Line, Pairing, SplitMerge, CHI2_2_95};
-use crate::mcl::{Beams, Estimate, ScanView, UpdateReport};
+use crate::mcl::{require_non_negative, require_positive, Beams, Estimate, ScanView, UpdateReport};
 use crate::motion::{rotation_size, OdometryDelta};
 use crate::search::Candidate;
 
@@ -102,11 +102,7 @@ impl EkfConfig {
             ("min_length_m", self.min_length_m),
             ("sigma_range_m", self.sigma_range_m),
         ];
-        for (k, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{k} must be a positive number, got {v}"));
-            }
-        }
+        require_positive(&positive)?;
         let non_negative = [
             ("alpha1", self.alpha1),
             ("alpha2", self.alpha2),
@@ -116,11 +112,7 @@ impl EkfConfig {
             ("update_min_a", self.update_min_a),
             ("map_sigma_m", self.map_sigma_m),
         ];
-        for (k, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{k} must be a non-negative number, got {v}"));
-            }
-        }
+        require_non_negative(&non_negative)?;
         if !(self.min_overlap.is_finite() && (0.0..=1.0).contains(&self.min_overlap)) {
             return Err(format!(
                 "min_overlap must be 0 to 1, got {}",
@@ -750,6 +742,19 @@ mod tests {
         (a - b).abs() < 1e-12
     }
 
+    const RES: f64 = 0.05;
+
+    /// A `w × h` grid of 5 cm cells from the origin, cell (column, row) blocked as `blocked` says.
+    fn grid(w: usize, h: usize, blocked: impl Fn(usize, usize) -> bool) -> OccupancyGrid {
+        OccupancyGrid {
+            origin: Point2D { x_m: 0.0, y_m: 0.0 },
+            width: w,
+            height: h,
+            resolution_m: RES,
+            blocked: (0..w * h).map(|i| blocked(i % w, i / w)).collect(),
+        }
+    }
+
     #[test]
     fn a_segment_has_its_lines_normal_and_distance() {
         let s = MapSegment::new((0.0, 1.0), (2.0, 1.0)).unwrap();
@@ -769,20 +774,8 @@ mod tests {
     /// inside the border (the border cells are the walls), 5.9 m and 3.9 m long.
     #[test]
     fn a_grid_rooms_faces_are_its_four_inner_walls() {
-        let (w, h, res) = (120, 80, 0.05);
-        let blocked = (0..w * h)
-            .map(|i| {
-                let (c, r) = (i % w, i / w);
-                c == 0 || r == 0 || c == w - 1 || r == h - 1
-            })
-            .collect();
-        let grid = OccupancyGrid {
-            origin: Point2D { x_m: 0.0, y_m: 0.0 },
-            width: w,
-            height: h,
-            resolution_m: res,
-            blocked,
-        };
+        let (w, h) = (120, 80);
+        let grid = grid(w, h, |c, r| c == 0 || r == 0 || c == w - 1 || r == h - 1);
         let lines = MapLines::from_grid(&grid, None, 0.4);
         let mut got: Vec<(f64, f64, f64)> = lines
             .segments()
@@ -816,26 +809,15 @@ mod tests {
     /// still give four lines along them, within half a degree and a centimetre.
     #[test]
     fn a_turned_rooms_stairs_of_cells_give_its_four_walls() {
-        let (n, res) = (140, 0.05);
         let (c, turn) = (3.5, 20f64.to_radians());
-        let blocked = (0..n * n)
-            .map(|i| {
-                let (x, y) = ((i % n) as f64 * res + 0.025, (i / n) as f64 * res + 0.025);
-                let (dx, dy) = (x - c, y - c);
-                let (u, v) = (
-                    dx * turn.cos() + dy * turn.sin(),
-                    -dx * turn.sin() + dy * turn.cos(),
-                );
-                u.abs() > 2.0 || v.abs() > 2.0
-            })
-            .collect();
-        let grid = OccupancyGrid {
-            origin: Point2D { x_m: 0.0, y_m: 0.0 },
-            width: n,
-            height: n,
-            resolution_m: res,
-            blocked,
-        };
+        let grid = grid(140, 140, |i, j| {
+            let (dx, dy) = (i as f64 * RES + 0.025 - c, j as f64 * RES + 0.025 - c);
+            let (u, v) = (
+                dx * turn.cos() + dy * turn.sin(),
+                -dx * turn.sin() + dy * turn.cos(),
+            );
+            u.abs() > 2.0 || v.abs() > 2.0
+        });
         let lines = MapLines::from_grid(&grid, None, 1.0);
         assert_eq!(lines.segments().len(), 4, "{:?}", lines.segments());
         for s in lines.segments() {
@@ -846,7 +828,7 @@ mod tests {
             let (sa, ca) = s.alpha_rad.sin_cos();
             let from_centre = (c * ca + c * sa - s.r_m).abs();
             assert!(
-                (from_centre - 2.0).abs() < 0.01 + res,
+                (from_centre - 2.0).abs() < 0.01 + RES,
                 "{s:?}: {from_centre}"
             );
             assert!(s.length_m() > 3.0, "{s:?}");

@@ -127,11 +127,7 @@ impl MclConfig {
             ("bin_xy_m", self.bin_xy_m),
             ("bin_theta_rad", self.bin_theta_rad),
         ];
-        for (k, v) in positive {
-            if !(v.is_finite() && v > 0.0) {
-                return Err(format!("{k} must be a positive number, got {v}"));
-            }
-        }
+        require_positive(&positive)?;
         let non_negative = [
             ("alpha1", self.alpha1),
             ("alpha2", self.alpha2),
@@ -144,11 +140,7 @@ impl MclConfig {
             ("recovery_alpha_slow", self.recovery_alpha_slow),
             ("recovery_alpha_fast", self.recovery_alpha_fast),
         ];
-        for (k, v) in non_negative {
-            if !(v.is_finite() && v >= 0.0) {
-                return Err(format!("{k} must be a non-negative number, got {v}"));
-            }
-        }
+        require_non_negative(&non_negative)?;
         if self.z_hit + self.z_rand <= 0.0 {
             return Err("z_hit + z_rand must be positive".into());
         }
@@ -284,6 +276,22 @@ pub struct UpdateReport {
     pub injected: usize,
     /// The average per-beam likelihood (geometric mean over the beams, mean over particles).
     pub w_avg: f64,
+}
+
+/// Each named value a positive number; the error names the first that is not.
+pub(crate) fn require_positive(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v > 0.0)) {
+        Some((k, v)) => Err(format!("{k} must be a positive number, got {v}")),
+        None => Ok(()),
+    }
+}
+
+/// Each named value a non-negative number; the error names the first that is not.
+pub(crate) fn require_non_negative(values: &[(&str, f64)]) -> Result<(), String> {
+    match values.iter().find(|(_, v)| !(v.is_finite() && *v >= 0.0)) {
+        Some((k, v)) => Err(format!("{k} must be a non-negative number, got {v}")),
+        None => Ok(()),
+    }
 }
 
 /// Monte Carlo localization on one map.
