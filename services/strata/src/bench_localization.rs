@@ -98,16 +98,16 @@ pub struct Kidnaps {
     pub passed: u64,
 }
 
-/// The particle count once a second, replaying the first recording through MCL with
+/// The most particles held in each second, replaying the first recording through MCL with
 /// KLD-sampling from a global start, its odometry jumped halfway (a kidnapping, as the filter
 /// sees one).
 #[derive(Debug, Clone, Serialize)]
 pub struct ParticleSample {
     /// Seconds into the recording.
     pub t_s: f64,
-    /// Particles held.
+    /// The most particles held in that second.
     pub particles: usize,
-    /// The localizer's state.
+    /// The localizer's state at its end.
     pub state: &'static str,
     /// The estimate's error against the recording's truth, metres.
     pub error_m: Option<f64>,
@@ -318,7 +318,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 let report = kidnap_run(manifest, &base, temp.path(), method, seed, options)?;
                 bar.set_message(format!("{world} {method} kidnaps seed {seed}"));
                 bar.inc(1);
-                let Some(r) = report else { continue };
+                let Some(r) = report.filter(|r| r.is_object()) else {
+                    continue;
+                };
                 let list = |key: &str| -> Vec<f64> {
                     r[key]
                         .as_array()
@@ -328,7 +330,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 k.runs += 1;
                 k.injected += r["faults"].as_array().map_or(0, |f| {
                     f.iter()
-                        .filter(|i| i["skipped"].is_null() && i["action"]["kind"] == "kidnap")
+                        .filter(|i| i["skipped"].is_null() && i["kind"] == "kidnap")
                         .count()
                 });
                 k.detect_ms.extend(list("kidnap_detect_ms"));
@@ -705,12 +707,9 @@ fn kidnap_run(
             .stderr(std::fs::File::create(dir.join(format!("chaos-{tag}.log")))?)
             .output()
             .context("cannot start strata chaos")?;
+        // The report is one (pretty-printed) JSON document.
         let text = String::from_utf8_lossy(&out.stdout);
-        anyhow::Ok(
-            text.lines()
-                .rev()
-                .find_map(|l| serde_json::from_str::<serde_json::Value>(l).ok()),
-        )
+        anyhow::Ok(serde_json::from_str::<serde_json::Value>(text.trim()).ok())
     })();
     let _ = std::fs::remove_file(&derived);
     result
@@ -754,7 +753,7 @@ fn umbmark_calibration(dir: &Path) -> anyhow::Result<(toml::Value, PathBuf)> {
     Ok((errors, output))
 }
 
-/// The particle count once a second: the recording `file` replayed through MCL with
+/// The most particles held in each second: the recording `file` replayed through MCL with
 /// KLD-sampling from a global start (no initial pose), its odometry jumped by 2 m and 1 rad
 /// halfway through — a kidnapping as the filter sees one: its belief carried off the truth.
 fn particle_series(
@@ -792,23 +791,26 @@ fn particle_series(
         .map_err(anyhow::Error::msg)?;
     let mut feed = strata_localization::offline::OdometryFeed::new(&log);
     let mut out = Vec::new();
-    let mut next_s = 0.0;
+    // The most particles held within each second, and the state and error at its end.
+    let mut most = 0;
+    let mut next_s = 1.0;
     for scan in &log.scans {
         feed.until(&mut localizer, scan.stamp_ns);
         localizer.scan(scan.stamp_ns, &scan.view());
         let t_s = (scan.stamp_ns - t0) as f64 * 1e-9;
-        if t_s + 1e-9 < next_s {
+        let status = localizer.status(scan.stamp_ns);
+        most = most.max(status.particles);
+        if t_s + 1e-9 < next_s && scan.stamp_ns != t1 {
             continue;
         }
         next_s += 1.0;
-        let status = localizer.status(scan.stamp_ns);
         let error_m = localizer
             .pose_at(scan.stamp_ns)
             .zip(scan.truth)
             .map(|(p, t)| (p.x_m - t.x_m).hypot(p.y_m - t.y_m));
         out.push(ParticleSample {
             t_s,
-            particles: status.particles,
+            particles: std::mem::take(&mut most),
             state: status.state.name(),
             error_m,
         });
@@ -1010,7 +1012,7 @@ fn print_report(r: &Report) {
             .map(|p| p.particles.to_string())
             .collect();
         println!(
-            "mcl particles once a second (global start, odometry jumped 2 m / 1 rad halfway): {}",
+            "mcl particles, the most in each second (global start, odometry jumped 2 m / 1 rad halfway): {}",
             counts.join(" ")
         );
     }
