@@ -130,6 +130,20 @@ fn check_refuses_two_pose_publishers_and_bad_localizer_settings_by_name() {
         check(&good.replace("update_min_a = 0.1 }", "update_min_a = 0.1, beams = 3 }"));
     assert_eq!(code, Some(1));
     assert!(err.contains("beams"), "{err}");
+    // The line EKF: its table checked too, and the method named as the manifest spells it.
+    const POSE: &str = "initial_pose = { x_m = 1.0, y_m = 1.0, theta_rad = 0.0 }\n";
+    assert!(good.contains(POSE));
+    let ekf = good.replace(POSE, &format!("{POSE}method = \"ekf_lines\"\n"));
+    assert_eq!(check(&ekf).0, Some(0), "{}", check(&ekf).1);
+    let (code, err) = check(&ekf.replace(
+        "method = \"ekf_lines\"\n",
+        "method = \"ekf_lines\"\nekf_lines = { min_overlap = 2.0 }\n",
+    ));
+    assert_eq!(code, Some(1));
+    assert!(err.contains("ekf_lines.min_overlap"), "{err}");
+    let (code, err) = check(&good.replace(POSE, &format!("{POSE}method = \"ekf\"\n")));
+    assert_eq!(code, Some(1));
+    assert!(err.contains("ekf_lines"), "{err}");
 }
 
 /// The root mean square of `key` over estimate lines.
