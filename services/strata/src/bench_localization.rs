@@ -54,6 +54,10 @@ pub struct Options {
     /// `strata calibrate umbmark --sim deploy/umbmark.toml` (MCL).
     #[arg(long)]
     pub umbmark: bool,
+    /// Keep every mission's log and summary in this folder (`up-<world>-<seed>-<pose>.log`,
+    /// `summary-….json`).
+    #[arg(long)]
+    pub keep: Option<PathBuf>,
     /// One JSON object.
     #[arg(long)]
     pub json: bool,
@@ -247,6 +251,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                     label,
                     time_scale: options.time_scale,
                     record: record.as_deref(),
+                    keep: options.keep.as_deref(),
                 };
                 let summary = mission(&job, variant)?;
                 if record.is_some() {
@@ -287,6 +292,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                         label: &label,
                         time_scale: options.time_scale,
                         record: None,
+                        keep: options.keep.as_deref(),
                     };
                     let summary = mission(&job, &Variant::global(method, *start))?;
                     let converged_s = summary.and_then(|s| s.pose_error?.converged_s);
@@ -425,6 +431,7 @@ struct Job<'a> {
     label: &'a str,
     time_scale: f64,
     record: Option<&'a Path>,
+    keep: Option<&'a Path>,
 }
 
 /// The job's manifest changed by `variant`, with a prefix of its own, no bridge, and (with
@@ -489,6 +496,14 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
                 if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(&prefix) {
                     crate::child::clean_up(&iox);
                 }
+            }
+        }
+        if let Some(keep) = job.keep {
+            std::fs::create_dir_all(keep)
+                .with_context(|| format!("cannot create {}", keep.display()))?;
+            for name in [format!("summary-{tag}.json"), format!("up-{tag}.log")] {
+                std::fs::copy(dir.join(&name), keep.join(&name))
+                    .with_context(|| format!("cannot keep {name} in {}", keep.display()))?;
             }
         }
         let text =
