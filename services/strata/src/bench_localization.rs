@@ -438,8 +438,14 @@ struct Job<'a> {
 /// `record`) a recorder of odom, scan and ground truth; written beside the base so that its
 /// relative paths hold, run, and removed.
 fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSummary>> {
+    // A prefix of each mission's own, so that a deployment still shutting down cannot talk to
+    // the next (suspected in the one failed EKF run in the office, 0.18 m RMSE: it ran right
+    // after the MCL run of the same seed on the same prefix; six runs on prefixes of their own
+    // did not fail).
+    static MISSIONS: std::sync::atomic::AtomicU32 = std::sync::atomic::AtomicU32::new(0);
     let seed = job.seed;
-    let prefix = format!("sbloc{}_{seed}_", std::process::id() % 100_000);
+    let n = MISSIONS.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let prefix = format!("sbloc{}_{n}_", std::process::id() % 100_000);
     let text = derived(
         job.base,
         job.manifest,
