@@ -316,7 +316,7 @@ pub const VIRTUAL_RANGE_M: f64 = 8.0;
 /// The viewpoints' lattice, metres.
 pub const VIEWPOINT_SPACING_M: f64 = 1.0;
 /// Viewpoints at most (a huge map's lattice is coarser).
-pub const MAX_VIEWPOINTS: usize = 20_000;
+pub const MAX_VIEWPOINTS: usize = 5_000;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Cell {
