@@ -353,15 +353,16 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     let mut particles_over_time = Vec::new();
     if let Some(file) = recording {
         let (config, map) = localization_config(&manifests[0])?;
+        let replay = Replay::load(&file, &map, &config)?;
         for &method in &methods {
             let counts: &[usize] = if method == "mcl" {
                 &options.particles
             } else {
                 &[0]
             };
-            cpu.extend(cpu_per_update(&file, &map, &config, method, counts)?);
+            cpu.extend(cpu_per_update(&replay, &config, method, counts)?);
         }
-        particles_over_time = particle_series(&file, &map, &config)?;
+        particles_over_time = particle_series(&replay, &config)?;
     }
     let report = Report {
         runs,
@@ -774,21 +775,41 @@ fn umbmark_calibration(dir: &Path) -> anyhow::Result<(toml::Value, PathBuf)> {
     Ok((errors, output))
 }
 
-/// The most particles held in each second: the recording `file` replayed through MCL with
+/// The first mission's recording (with its ground truth) and the localizer's map, loaded once
+/// for the offline figures.
+struct Replay {
+    log: strata_localization::offline::Log,
+    grid: strata_core::grid::OccupancyGrid,
+    edges: Option<Vec<strata_localization::service::Edge>>,
+}
+
+impl Replay {
+    fn load(
+        file: &Path,
+        map_path: &Path,
+        config: &strata_localization::service::Config,
+    ) -> anyhow::Result<Self> {
+        let log = crate::localize::read_recording(file, true)?;
+        let world = strata_core::world::load(map_path)?;
+        let grid = world
+            .rasterize(config.resolution_m)
+            .map_err(anyhow::Error::msg)?
+            .context("the localizer's map is open space")?;
+        let edges = crate::services::polygon_edges(&world);
+        Ok(Self { log, grid, edges })
+    }
+}
+
+/// The most particles held in each second: the recording replayed through MCL with
 /// KLD-sampling from a global start (no initial pose), its odometry jumped by 2 m and 1 rad
 /// halfway through — a kidnapping as the filter sees one: its belief carried off the truth.
 fn particle_series(
-    file: &Path,
-    map_path: &Path,
+    replay: &Replay,
     config: &strata_localization::service::Config,
 ) -> anyhow::Result<Vec<ParticleSample>> {
     use strata_localization::frames::compose;
-    let mut log = crate::localize::read_recording(file, true)?;
-    let world = strata_core::world::load(map_path)?;
-    let grid = world
-        .rasterize(config.resolution_m)
-        .map_err(anyhow::Error::msg)?
-        .context("the localizer's map is open space")?;
+    let mut log = replay.log.clone();
+    let grid = &replay.grid;
     let mut c = config.clone();
     c.method = strata_localization::service::Method::Mcl;
     c.mcl.fixed_particles = None;
@@ -808,7 +829,7 @@ fn particle_series(
             *p = compose(jump, *p);
         }
     }
-    let mut localizer = strata_localization::service::localizer(&c, &grid, None, None)
+    let mut localizer = strata_localization::service::localizer(&c, grid, None, None)
         .map_err(anyhow::Error::msg)?;
     let mut feed = strata_localization::offline::OdometryFeed::new(&log);
     let mut out = Vec::new();
@@ -854,22 +875,15 @@ fn localization_config(
     Ok((config, map))
 }
 
-/// The filter's CPU per scan update on the recording `file` with `method`, at each fixed
+/// The filter's CPU per scan update on the recording with `method`, at each fixed
 /// particle count (MCL; the EKF's count is 0).
 fn cpu_per_update(
-    file: &Path,
-    map_path: &Path,
+    replay: &Replay,
     config: &strata_localization::service::Config,
     method: &'static str,
     counts: &[usize],
 ) -> anyhow::Result<Vec<Cpu>> {
-    let log = crate::localize::read_recording(file, false)?;
-    let world = strata_core::world::load(map_path)?;
-    let grid = world
-        .rasterize(config.resolution_m)
-        .map_err(anyhow::Error::msg)?
-        .context("the localizer's map is open space")?;
-    let edges = crate::services::polygon_edges(&world);
+    let (log, grid, edges) = (&replay.log, &replay.grid, &replay.edges);
     let mut out = Vec::new();
     for &n in counts {
         let mut c = config.clone();
@@ -882,10 +896,10 @@ fn cpu_per_update(
             c.mcl.max_particles = c.mcl.max_particles.max(n);
         }
         let mut localizer =
-            strata_localization::service::localizer(&c, &grid, None, edges.as_deref())
+            strata_localization::service::localizer(&c, grid, None, edges.as_deref())
                 .map_err(anyhow::Error::msg)?;
         let mut times = Vec::new();
-        let mut feed = strata_localization::offline::OdometryFeed::new(&log);
+        let mut feed = strata_localization::offline::OdometryFeed::new(log);
         for scan in &log.scans {
             feed.until(&mut localizer, scan.stamp_ns);
             let watch = Stopwatch::start();
