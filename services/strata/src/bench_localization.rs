@@ -435,6 +435,28 @@ struct Job<'a> {
     keep: Option<&'a Path>,
 }
 
+/// A derived manifest written beside its base (so that its relative paths hold), removed when
+/// dropped.
+struct Derived(PathBuf);
+
+impl Derived {
+    /// `text` as `.bench-localization-<pid>-<tag>.toml` beside `manifest`.
+    fn write(manifest: &Path, tag: &str, text: &str) -> anyhow::Result<Self> {
+        let path = manifest.with_file_name(format!(
+            ".bench-localization-{}-{tag}.toml",
+            std::process::id()
+        ));
+        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+        Ok(Self(path))
+    }
+}
+
+impl Drop for Derived {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
 /// The job's manifest changed by `variant`, with a prefix of its own, no bridge, and (with
 /// `record`) a recorder of odom, scan and ground truth; written beside the base so that its
 /// relative paths hold, run, and removed.
@@ -461,14 +483,8 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let derived = job.manifest.with_file_name(format!(
-        ".bench-localization-{}-{stem}-{seed}-{}.toml",
-        std::process::id(),
-        job.label
-    ));
-    std::fs::write(&derived, text)
-        .with_context(|| format!("cannot write {}", derived.display()))?;
     let tag = format!("{stem}-{seed}-{}", job.label);
+    let derived = Derived::write(job.manifest, &tag, &text)?;
     let dir = job.dir;
     // A global localization's run ends at its one goal; a robot that never localizes would
     // wait for it for ever: 60 s of deployment time.
@@ -482,7 +498,7 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
         let log = std::fs::File::create(dir.join(format!("up-{tag}.log")))?;
         let mut child = Command::new(std::env::current_exe()?)
             .arg("up")
-            .arg(&derived)
+            .arg(&derived.0)
             .args(["--exit-when-done", "--json"])
             .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
             .env("XDG_STATE_HOME", dir.join(format!("state-{tag}")))
@@ -517,7 +533,7 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
             std::fs::read_to_string(dir.join(format!("summary-{tag}.json"))).unwrap_or_default();
         anyhow::Ok(serde_json::from_str::<MissionSummary>(text.trim()).ok())
     })();
-    let _ = std::fs::remove_file(&derived);
+    drop(derived);
     result
 }
 
@@ -702,17 +718,12 @@ fn kidnap_run(
         .file_stem()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let derived = manifest.with_file_name(format!(
-        ".bench-localization-{}-{stem}-kidnap-{method}-{seed}.toml",
-        std::process::id()
-    ));
-    std::fs::write(&derived, toml::to_string(&doc)?)
-        .with_context(|| format!("cannot write {}", derived.display()))?;
     let tag = format!("{stem}-kidnap-{method}-{seed}");
+    let derived = Derived::write(manifest, &tag, &toml::to_string(&doc)?)?;
     let result = (|| {
         let out = Command::new(std::env::current_exe()?)
             .arg("chaos")
-            .arg(&derived)
+            .arg(&derived.0)
             .args(["--seed", &seed.to_string()])
             .args([
                 "--faults",
@@ -733,7 +744,7 @@ fn kidnap_run(
         let text = String::from_utf8_lossy(&out.stdout);
         anyhow::Ok(serde_json::from_str::<serde_json::Value>(text.trim()).ok())
     })();
-    let _ = std::fs::remove_file(&derived);
+    drop(derived);
     result
 }
 
