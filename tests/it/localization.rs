@@ -413,6 +413,16 @@ fn bench_localization_reports_a_missions_errors_and_the_filters_cpu() {
         "/../../deploy/arena.toml"
     ))
     .unwrap();
+    let listing = |dir: &std::path::Path| {
+        let mut names: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .filter_map(Result::ok)
+            .map(|e| e.file_name())
+            .collect();
+        names.sort();
+        names
+    };
+    let before = listing(arena.parent().unwrap());
     let report = strata_json(&[
         "bench",
         "localization",
@@ -460,15 +470,6 @@ fn bench_localization_reports_a_missions_errors_and_the_filters_cpu() {
         counts[half..].iter().any(|&n| n > settled),
         "more after the jump: {counts:?}"
     );
-    // The derived manifest it wrote beside the arena's is gone.
-    let leftovers: Vec<_> = std::fs::read_dir(arena.parent().unwrap())
-        .unwrap()
-        .filter_map(Result::ok)
-        .filter(|e| {
-            e.file_name()
-                .to_string_lossy()
-                .starts_with(".bench-localization")
-        })
-        .collect();
-    assert!(leftovers.is_empty(), "{leftovers:?}");
+    // The manifests it derived went to a folder of its own, never beside the arena's.
+    assert_eq!(listing(arena.parent().unwrap()), before);
 }

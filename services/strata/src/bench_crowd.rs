@@ -6,15 +6,14 @@
 //! with it standing, the closest approach to a walker, time and path efficiency, replans.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::time::Duration;
 
 use anyhow::{bail, Context as _};
 use serde::Serialize;
-use strata_runtime::clock::wait_until;
 use strata_supervisor::record::{MissionSummary, Outcome};
 
 use crate::crowd::{self, CrowdWorld, Mix};
+use crate::mission_run::{self, Up};
 use crate::temp::TempDir;
 
 /// Where the robot's pose comes from in the bench's deployments.
@@ -161,16 +160,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     }
     let base_text = std::fs::read_to_string(&options.manifest)
         .with_context(|| format!("cannot read {}", options.manifest.display()))?;
-    let base_dir = options
-        .manifest
-        .parent()
-        .map(Path::to_path_buf)
-        .unwrap_or_default();
-    let base_dir = std::fs::canonicalize(if base_dir.as_os_str().is_empty() {
-        Path::new(".")
-    } else {
-        &base_dir
-    })?;
+    let base_dir = mission_run::base_dir(&options.manifest)?;
     // Checked once, as `strata up` would.
     strata_runtime::Manifest::from_str(&options.manifest, &base_text)?;
     let temp;
@@ -265,15 +255,14 @@ fn manifest_for(
     pose: PoseArg,
 ) -> anyhow::Result<String> {
     let mut doc: toml::Table = base_text.parse().context("base manifest")?;
-    let deployment = doc
-        .entry("deployment")
-        .or_insert_with(|| toml::Value::Table(Default::default()))
-        .as_table_mut()
-        .context("[deployment] is not a table")?;
-    deployment.insert("name".into(), "crowd".into());
-    deployment.insert("iceoryx2_prefix".into(), prefix.into());
-    deployment.insert("time_scale".into(), time_scale.into());
-    deployment.remove("state_dir");
+    mission_run::set_deployment(&mut doc, prefix, time_scale)?;
+    if let Some(d) = doc
+        .get_mut("deployment")
+        .and_then(toml::Value::as_table_mut)
+    {
+        d.insert("name".into(), "crowd".into());
+    }
+    mission_run::absolute_paths(&mut doc, base_dir);
     let processes = doc
         .get_mut("process")
         .and_then(toml::Value::as_array_mut)
@@ -287,10 +276,6 @@ fn manifest_for(
     let heading = (w.goal[1] - w.start[1]).atan2(w.goal[0] - w.start[0]);
     for p in processes.iter_mut() {
         let p = p.as_table_mut().context("a [[process]] is not a table")?;
-        if let Some(file) = p.get("config_file").and_then(toml::Value::as_str) {
-            let absolute = base_dir.join(file).display().to_string();
-            p.insert("config_file".into(), absolute.into());
-        }
         let service = p
             .get("service")
             .and_then(toml::Value::as_str)
@@ -368,48 +353,19 @@ fn drive(
             options.pose,
         )?,
     )?;
-    let out = std::fs::File::create(dir.join(format!("summary-{tag}.json")))?;
-    let log = std::fs::File::create(dir.join(format!("up-{tag}.log")))?;
-    let mut command = Command::new(std::env::current_exe()?);
-    if options.keep.is_some() {
-        command
-            .arg("up")
-            .arg("--plot")
-            .arg(dir.join(format!("plot-{tag}.png")));
-    } else {
-        command.arg("up");
-    }
-    let mut child = command
-        .arg(&manifest)
-        .args(["--exit-when-done", "--json"])
-        .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
-        .env("XDG_STATE_HOME", dir.join(format!("state-{tag}")))
-        .env_remove("NOTIFY_SOCKET")
-        .env_remove(strata_runtime::fault::ENV_CHAOS)
-        .stdin(Stdio::null())
-        .stdout(out)
-        .stderr(log)
-        .spawn()
-        .context("cannot start strata up")?;
     // The goal's own timeout ends a stuck run; this only guards against a hung deployment.
     let route = (w.goal[0] - w.start[0]).hypot(w.goal[1] - w.start[1]);
     let limit =
         Duration::from_secs_f64(((route / 0.1 + 60.0) / options.time_scale).max(60.0) + 30.0);
-    let status = wait_until(limit, || child.try_wait().ok().flatten());
-    if status.is_none() {
-        crate::signal_pid(child.id(), libc::SIGINT);
-        if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
-            let _ = child.kill();
-            let _ = child.wait();
-            // Its processes die with it (PR_SET_PDEATHSIG); what they left in shared memory
-            // goes here.
-            if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(&prefix) {
-                crate::child::clean_up(&iox);
-            }
-        }
+    let summary = Up {
+        manifest: &manifest,
+        prefix: &prefix,
+        dir,
+        tag: &tag,
+        limit,
+        plot: options.keep.is_some(),
     }
-    let text = std::fs::read_to_string(dir.join(format!("summary-{tag}.json"))).unwrap_or_default();
-    let summary = serde_json::from_str::<MissionSummary>(text.trim()).ok();
+    .run()?;
     Ok(Driven { summary })
 }
 

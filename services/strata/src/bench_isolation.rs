@@ -168,7 +168,12 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         bail!("the manifest has no behaviors process");
     }
     let text = std::fs::read_to_string(&options.manifest)?;
-    let with_bridge: toml::Table = toml::from_str(&text)?;
+    let mut with_bridge: toml::Table = toml::from_str(&text)?;
+    // Its copies go to the bench's own folder, never beside the shipped manifests.
+    crate::mission_run::absolute_paths(
+        &mut with_bridge,
+        &crate::mission_run::base_dir(&options.manifest)?,
+    );
     let without_bridge = remove_process(with_bridge.clone(), &bridge);
 
     let pid = std::process::id();
@@ -188,10 +193,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             } else {
                 &with_bridge
             };
-            // Beside the original, so its relative paths (worlds) still resolve.
-            let copy = options
-                .manifest
-                .with_file_name(format!(".bench-isolation-{pid}-{k}.toml"));
+            let copy = dir.join(format!("manifest-{k}.toml"));
             std::fs::write(&copy, toml::to_string(doc)?)?;
             let prefix = format!("benchiso{pid}_{k}_");
             let measured = measure_state(

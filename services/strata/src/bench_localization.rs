@@ -12,9 +12,10 @@ use std::time::Duration;
 use anyhow::{bail, Context as _};
 use serde::Serialize;
 use strata_interfaces::msg::Pose2D;
-use strata_runtime::clock::{wait_until, Stopwatch};
+use strata_runtime::clock::Stopwatch;
 use strata_supervisor::record::MissionSummary;
 
+use crate::mission_run::{self, Up};
 use crate::temp::TempDir;
 
 /// Options of `strata bench localization`.
@@ -435,26 +436,12 @@ struct Job<'a> {
     keep: Option<&'a Path>,
 }
 
-/// A derived manifest written beside its base (so that its relative paths hold), removed when
-/// dropped.
-struct Derived(PathBuf);
-
-impl Derived {
-    /// `text` as `.bench-localization-<pid>-<tag>.toml` beside `manifest`.
-    fn write(manifest: &Path, tag: &str, text: &str) -> anyhow::Result<Self> {
-        let path = manifest.with_file_name(format!(
-            ".bench-localization-{}-{tag}.toml",
-            std::process::id()
-        ));
-        std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
-        Ok(Self(path))
-    }
-}
-
-impl Drop for Derived {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
-    }
+/// Writes a manifest derived from `manifest` (its files already absolute) into `dir` as
+/// `manifest-<tag>.toml`: never beside the shipped manifests.
+fn write_derived(dir: &Path, tag: &str, text: &str) -> anyhow::Result<PathBuf> {
+    let path = dir.join(format!("manifest-{tag}.toml"));
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path)
 }
 
 /// The job's manifest changed by `variant`, with a prefix of its own, no bridge, and (with
@@ -484,7 +471,7 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tag = format!("{stem}-{seed}-{}", job.label);
-    let derived = Derived::write(job.manifest, &tag, &text)?;
+    let path = write_derived(job.dir, &tag, &text)?;
     let dir = job.dir;
     // A global localization's run ends at its one goal; a robot that never localizes would
     // wait for it for ever: 60 s of deployment time.
@@ -493,48 +480,24 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
     } else {
         600.0
     };
-    let result = (|| {
-        let out = std::fs::File::create(dir.join(format!("summary-{tag}.json")))?;
-        let log = std::fs::File::create(dir.join(format!("up-{tag}.log")))?;
-        let mut child = Command::new(std::env::current_exe()?)
-            .arg("up")
-            .arg(&derived.0)
-            .args(["--exit-when-done", "--json"])
-            .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
-            .env("XDG_STATE_HOME", dir.join(format!("state-{tag}")))
-            .env_remove("NOTIFY_SOCKET")
-            .env_remove(strata_runtime::fault::ENV_CHAOS)
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(log)
-            .spawn()
-            .context("cannot start strata up")?;
-        // The goals' own timeouts end a stuck mission; this only guards against a hang.
-        let limit = Duration::from_secs_f64(limit_s / job.time_scale + 30.0);
-        if wait_until(limit, || child.try_wait().ok().flatten()).is_none() {
-            crate::signal_pid(child.id(), libc::SIGINT);
-            if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
-                let _ = child.kill();
-                let _ = child.wait();
-                if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(&prefix) {
-                    crate::child::clean_up(&iox);
-                }
-            }
+    let up = Up {
+        manifest: &path,
+        prefix: &prefix,
+        dir,
+        tag: &tag,
+        limit: Duration::from_secs_f64(limit_s / job.time_scale + 30.0),
+        plot: false,
+    };
+    let summary = up.run()?;
+    if let Some(keep) = job.keep {
+        std::fs::create_dir_all(keep)
+            .with_context(|| format!("cannot create {}", keep.display()))?;
+        for name in [format!("summary-{tag}.json"), format!("up-{tag}.log")] {
+            std::fs::copy(dir.join(&name), keep.join(&name))
+                .with_context(|| format!("cannot keep {name} in {}", keep.display()))?;
         }
-        if let Some(keep) = job.keep {
-            std::fs::create_dir_all(keep)
-                .with_context(|| format!("cannot create {}", keep.display()))?;
-            for name in [format!("summary-{tag}.json"), format!("up-{tag}.log")] {
-                std::fs::copy(dir.join(&name), keep.join(&name))
-                    .with_context(|| format!("cannot keep {name} in {}", keep.display()))?;
-            }
-        }
-        let text =
-            std::fs::read_to_string(dir.join(format!("summary-{tag}.json"))).unwrap_or_default();
-        anyhow::Ok(serde_json::from_str::<MissionSummary>(text.trim()).ok())
-    })();
-    drop(derived);
-    result
+    }
+    Ok(summary)
 }
 
 /// The manifest text `base` (of `manifest`) with seed `seed` for the simulator and the filter,
@@ -551,14 +514,8 @@ fn derived(
     record: Option<&Path>,
 ) -> anyhow::Result<String> {
     let mut doc: toml::Table = base.parse().context("base manifest")?;
-    let deployment = doc
-        .entry("deployment")
-        .or_insert_with(|| toml::Value::Table(Default::default()))
-        .as_table_mut()
-        .context("[deployment] is not a table")?;
-    deployment.insert("iceoryx2_prefix".into(), prefix.into());
-    deployment.insert("time_scale".into(), time_scale.into());
-    deployment.remove("state_dir");
+    mission_run::set_deployment(&mut doc, prefix, time_scale)?;
+    mission_run::absolute_paths(&mut doc, &mission_run::base_dir(manifest)?);
     if let Some(file) = record {
         let mut table = toml::Table::new();
         table.insert("output".into(), file.display().to_string().into());
@@ -719,11 +676,12 @@ fn kidnap_run(
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tag = format!("{stem}-kidnap-{method}-{seed}");
-    let derived = Derived::write(manifest, &tag, &toml::to_string(&doc)?)?;
+    mission_run::absolute_paths(&mut doc, &mission_run::base_dir(manifest)?);
+    let derived = write_derived(dir, &tag, &toml::to_string(&doc)?)?;
     let result = (|| {
         let out = Command::new(std::env::current_exe()?)
             .arg("chaos")
-            .arg(&derived.0)
+            .arg(&derived)
             .args(["--seed", &seed.to_string()])
             .args([
                 "--faults",
@@ -744,7 +702,6 @@ fn kidnap_run(
         let text = String::from_utf8_lossy(&out.stdout);
         anyhow::Ok(serde_json::from_str::<serde_json::Value>(text.trim()).ok())
     })();
-    drop(derived);
     result
 }
 

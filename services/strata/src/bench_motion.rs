@@ -46,18 +46,14 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     let prefix = format!("benchm{}_", std::process::id());
     let dir = std::env::temp_dir().join(format!("strata-bench-motion-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let mut text = std::fs::read_to_string(&options.manifest)?;
-    if options.time_scale.is_some() {
-        let mut doc: toml::Table = toml::from_str(&text)?;
-        if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
-            d.insert("time_scale".into(), scale.into());
-        }
-        text = toml::to_string(&doc)?;
+    let mut doc: toml::Table = toml::from_str(&std::fs::read_to_string(&options.manifest)?)?;
+    if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
+        d.insert("time_scale".into(), scale.into());
     }
-    // Keep the manifest beside the original so its relative paths (worlds) still resolve.
-    let copy = options
-        .manifest
-        .with_file_name(format!(".bench-motion-{}.toml", std::process::id()));
+    // In the bench's own folder, never beside the shipped manifests: its files made absolute.
+    crate::mission_run::absolute_paths(&mut doc, &crate::mission_run::base_dir(&options.manifest)?);
+    let text = toml::to_string(&doc)?;
+    let copy = dir.join("manifest.toml");
     std::fs::write(&copy, text)?;
     let result = measure(&copy, &dir, &prefix, options.seconds, scale, config.rate_hz, &motion.name, None)
         .map(|m| {

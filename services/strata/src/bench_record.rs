@@ -106,10 +106,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         (Some(Compression::None), true),
     ];
     let mut figures: Vec<Rounds> = settings.iter().map(|_| Rounds::default()).collect();
-    // Beside the original so its relative paths (worlds) still resolve.
-    let copy = options
-        .manifest
-        .with_file_name(format!(".bench-record-{}.toml", std::process::id()));
+    // In the bench's own folder, never beside the shipped manifests: its files made absolute.
+    crate::mission_run::absolute_paths(&mut doc, &crate::mission_run::base_dir(&options.manifest)?);
+    let copy = dir.join("manifest.toml");
     let result = (|| -> anyhow::Result<()> {
         for round in 0..options.rounds {
             for (k, (setting, image)) in settings.iter().enumerate() {

@@ -9,6 +9,7 @@ mod bench_hopper;
 mod bench_ipc;
 mod bench_isolation;
 mod bench_localization;
+mod bench_missions;
 mod bench_motion;
 mod bench_paths;
 mod bench_record;
@@ -21,6 +22,7 @@ mod child;
 mod crowd;
 mod localize;
 mod mapgen;
+mod mission_run;
 mod plan;
 mod plot;
 mod progress;
@@ -417,6 +419,9 @@ enum BenchCommand {
     /// oracle pose: success, collisions, position and heading errors against the ground truth;
     /// the filter's CPU per update at fixed particle counts.
     Localization(bench_localization::Options),
+    /// One manifest's mission over a seeded set of runs (plain, or under `strata chaos`):
+    /// success, and collisions with the robot moving and standing, with each contact.
+    Missions(bench_missions::Options),
     /// The echo side of `bench ipc` (started by it).
     #[command(hide = true)]
     IpcPeer(bench_ipc::Options),
@@ -908,6 +913,7 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                 BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
                 BenchCommand::Crowd(options) => bench_crowd::run(&options)?,
                 BenchCommand::Localization(options) => bench_localization::run(&options)?,
+                BenchCommand::Missions(options) => bench_missions::run(&options)?,
             }
             Ok(ExitCode::SUCCESS)
         }
