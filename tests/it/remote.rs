@@ -178,20 +178,27 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
             .wait()
             .unwrap()
     };
-    let mut warned = None;
-    // At most three more kills: the default restart budget is 5 within 60 s.
-    for _ in 0..3 {
-        let pid = process(&d.wait_running(UP), "teleop").pid;
-        signal(pid, libc::SIGKILL);
-        warned = strata_runtime::clock::wait_until(Duration::from_secs(5), || {
-            let sample = log.try_recv().ok().flatten()?;
-            let v: serde_json::Value = serde_json::from_slice(&sample.payload().to_bytes()).ok()?;
-            (v["process"] == "supervisor").then(|| (sample.encoding().to_string(), v))
-        });
-        if warned.is_some() {
-            break;
-        }
+    // A put is dropped where no subscriber is known yet, and the declaration above returns
+    // before it reaches the bridge: that lost the first warning. Declarations travel in order
+    // on the link, so once a subscriber declared after it gets health (10 Hz), the bridge
+    // knows of the log subscriber too.
+    {
+        use zenoh::Wait;
+        let health = session
+            .declare_subscriber("strata/r1/health")
+            .with(zenoh::handlers::RingChannel::new(4))
+            .wait()
+            .unwrap();
+        let known = strata_runtime::clock::wait_until(UP, || health.try_recv().ok().flatten());
+        assert!(known.is_some(), "no health on strata/r1/health");
     }
+    let pid = process(&d.wait_running(UP), "teleop").pid;
+    signal(pid, libc::SIGKILL);
+    let warned = strata_runtime::clock::wait_until(UP, || {
+        let sample = log.try_recv().ok().flatten()?;
+        let v: serde_json::Value = serde_json::from_slice(&sample.payload().to_bytes()).ok()?;
+        (v["process"] == "supervisor").then(|| (sample.encoding().to_string(), v))
+    });
     let (encoding, line) = warned.expect("a supervisor warning on strata/r1/log");
     assert_eq!(encoding, "application/json;strata/LogLine/v1");
     assert_eq!(line["level"], "warn", "{line}");

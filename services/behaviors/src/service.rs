@@ -60,6 +60,11 @@ pub struct Config {
     pub blocked_lookahead_m: f64,
     /// A pose older than this stops the robot, milliseconds.
     pub pose_timeout_ms: u64,
+    /// A laser silent this long (deployment time since the newest scan's stamp) stops the
+    /// robot until scans come again, milliseconds: the tracker's people stay where they were
+    /// last seen and the avoidance's points go stale, so passive safety would judge an old
+    /// picture. Not applied in lock step (the replay decides what the tier sees).
+    pub scan_timeout_ms: u64,
     /// Goal tolerance when the command gives none, metres.
     pub default_tolerance_m: f64,
     /// The base behaviors drive.
@@ -142,6 +147,7 @@ impl Default for Config {
             blocked_debounce_s: 0.3,
             blocked_lookahead_m: 2.0,
             pose_timeout_ms: 500,
+            scan_timeout_ms: 500,
             default_tolerance_m: 0.1,
             drive: Drive::Differential,
             car: CarConfig::default(),
@@ -311,6 +317,10 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         }
     }
     let pose_timeout_ns = config.pose_timeout_ms * 1_000_000;
+    let scan_timeout_ns = config.scan_timeout_ms * 1_000_000;
+    // The newest scan's stamp, and whether the laser is silent now (said once each way).
+    let mut last_scan_ns: Option<u64> = None;
+    let mut blind = false;
     let mut pose: Option<(u64, Pose2D)> = None;
     let mut localization_state: Option<LocalizationState> = None;
     // Scans are placed with the pose of their stamp (the localizer publishes at the odometry's
@@ -378,6 +388,20 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
         let scan = scans.latest_checked(&node);
         if let Some(s) = &scan {
             nearest_return_m = nearest_return(s);
+            last_scan_ns = Some(last_scan_ns.unwrap_or(0).max(s.header.stamp_ns));
+        }
+        let silent = !config.lockstep
+            && last_scan_ns.is_some_and(|t| now_ns.saturating_sub(t) > scan_timeout_ns);
+        if silent != blind {
+            blind = silent;
+            if blind {
+                tracing::warn!(
+                    timeout_ms = config.scan_timeout_ms,
+                    "the laser is silent: holding until scans come again"
+                );
+            } else {
+                tracing::info!("scans again: driving on");
+            }
         }
         if let (Some(scan), Some((_, p))) = (scan, fresh) {
             let then = history.at(scan.header.stamp_ns).unwrap_or(p);
@@ -459,13 +483,21 @@ pub fn run(ctx: ProcessContext, config: Config, map: Option<OccupancyGrid>) -> a
             spin_turns = spin.turns();
             tracing::info!(turns = spin_turns, "localization lost: turning in place");
         }
-        let Some((_, here)) = fresh else {
-            // No current pose: hold still (or turn in place, above).
+        let Some((_, here)) = fresh.filter(|_| !blind) else {
+            // No current pose: hold still (or turn in place, above); blind: hold still.
+            if is_car {
+                last_car_speed = 0.0;
+                let _ = car_cmd.publish(CarCommand {
+                    header,
+                    speed_mps: 0.0,
+                    steering_rate_radps: 0.0,
+                });
+            }
             let _ = cmd_vel.publish(VelocityCommand {
                 header,
                 twist: Twist2D {
                     v_mps: 0.0,
-                    omega_radps: spin_radps,
+                    omega_radps: if blind { 0.0 } else { spin_radps },
                 },
             });
             return;

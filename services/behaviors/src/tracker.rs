@@ -68,6 +68,8 @@ pub struct Track {
     pub seen_s: f64,
     /// Updates so far.
     pub n_updates: u32,
+    /// Scans in a row that did not see it.
+    pub missed: u32,
     /// Whether it has been seen moving (a person, also while pausing).
     pub moved: bool,
 }
@@ -166,6 +168,9 @@ pub struct Tracker {
 }
 
 impl Tracker {
+    /// Scans in a row that must miss a track, beside its age, before it is dropped.
+    pub const MIN_MISSED: u32 = 3;
+
     /// The live tracks.
     pub fn tracks(&self) -> &[Track] {
         &self.tracks
@@ -224,11 +229,19 @@ impl Tracker {
             track.radius_m = 0.8 * track.radius_m + 0.2 * c.radius_m;
             track.seen_s = now_s;
             track.n_updates += 1;
+            track.missed = 0;
             if track.n_updates >= 3 && track.velocity.0.hypot(track.velocity.1) >= p.moved_mps {
                 track.moved = true;
             }
         }
-        self.tracks.retain(|t| now_s - t.seen_s <= p.max_age_s);
+        for (track, _) in self.tracks.iter_mut().zip(&updated).filter(|(_, &u)| !u) {
+            track.missed += 1;
+        }
+        // Dropped when unseen for `max_age_s` over at least `MIN_MISSED` scans: a laser that
+        // went silent for longer (no scans, so nothing seen or missed) keeps its people, to be
+        // found again near where their velocity took them.
+        self.tracks
+            .retain(|t| now_s - t.seen_s <= p.max_age_s || t.missed < Self::MIN_MISSED);
         for (k, c) in seen.iter().enumerate() {
             if !used[k] {
                 self.tracks.push(Track {
@@ -238,6 +251,7 @@ impl Tracker {
                     radius_m: c.radius_m,
                     seen_s: now_s,
                     n_updates: 1,
+                    missed: 0,
                     moved: false,
                 });
                 self.next_id = self.next_id.wrapping_add(1);
@@ -410,9 +424,39 @@ mod tests {
             }],
             &p,
         );
-        tracker.update(0.5, &[], &p);
-        assert_eq!(tracker.tracks().len(), 1);
-        tracker.update(1.6, &[], &p);
+        // Scans at 10 Hz that do not see it: kept for max_age_s (1 s), then dropped.
+        for k in 1..=10 {
+            tracker.update(0.1 * f64::from(k), &[], &p);
+            assert_eq!(tracker.tracks().len(), 1, "at {k}");
+        }
+        tracker.update(1.1, &[], &p);
         assert!(tracker.tracks().is_empty());
+    }
+
+    #[test]
+    fn a_silent_laser_keeps_its_people_and_finds_them_again_where_they_walked() {
+        let p = TrackerParams::default();
+        let mut tracker = Tracker::default();
+        // A walker at 0.3 m/s along x, seen at 10 Hz for a second.
+        let at = |t: f64| Cluster {
+            centre: (1.0 + 0.3 * t, 2.0),
+            radius_m: 0.2,
+        };
+        for k in 0..=10 {
+            let t = 0.1 * f64::from(k);
+            tracker.update(t, &[at(t)], &p);
+        }
+        let id = tracker.tracks()[0].id;
+        assert!(tracker.tracks()[0].moved);
+        // No scan for 2 s (a dropped driver), then scans again: one scan that misses them
+        // keeps the track, and the next that sees them 0.6 m on updates the same track.
+        tracker.update(3.0, &[], &p);
+        assert_eq!(tracker.tracks().len(), 1);
+        tracker.update(3.1, &[at(3.1)], &p);
+        assert_eq!(tracker.tracks().len(), 1, "{:?}", tracker.tracks());
+        let t = &tracker.tracks()[0];
+        assert_eq!(t.id, id);
+        assert!(t.moved && t.missed == 0);
+        assert!((t.position.0 - at(3.1).centre.0).abs() < 0.05, "{t:?}");
     }
 }

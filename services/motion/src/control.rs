@@ -57,6 +57,9 @@ pub struct ProtectiveStop {
     pub enabled: bool,
     /// Extra distance kept beyond the braking distance, metres.
     pub margin_m: f64,
+    /// A laser silent this long (deployment time since the newest scan's stamp) stops the
+    /// robot until scans come again: a protective stop cannot protect on a stale scan, ms.
+    pub scan_timeout_ms: u64,
 }
 
 impl Default for ProtectiveStop {
@@ -64,6 +67,7 @@ impl Default for ProtectiveStop {
         Self {
             enabled: true,
             margin_m: 0.10,
+            scan_timeout_ms: 500,
         }
     }
 }
@@ -360,13 +364,19 @@ impl MotionController {
         };
         if self.config.protective_stop.enabled {
             if let Some(scan) = &self.scan {
-                let limited = protective_limit(
-                    scan,
-                    &self.robot,
-                    self.limiter.current().v_mps,
-                    target.v_mps,
-                    self.config.protective_stop.margin_m,
-                );
+                let timeout_ns = self.config.protective_stop.scan_timeout_ms * 1_000_000;
+                let silent = now_ns.saturating_sub(scan.header.stamp_ns) > timeout_ns;
+                let limited = if silent {
+                    0.0
+                } else {
+                    protective_limit(
+                        scan,
+                        &self.robot,
+                        self.limiter.current().v_mps,
+                        target.v_mps,
+                        self.config.protective_stop.margin_m,
+                    )
+                };
                 if limited != target.v_mps && !self.protective_active {
                     self.protective_active = true;
                     self.n_protective += 1;

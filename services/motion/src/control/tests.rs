@@ -42,6 +42,46 @@ fn wheels(a: &Actuation) -> (f64, f64) {
 
 use crate::safety::tests::scan_with_wall_at as wall_at;
 
+fn stamped(mut scan: LaserScan, stamp_ns: u64) -> LaserScan {
+    scan.header.stamp_ns = stamp_ns;
+    scan
+}
+
+#[test]
+fn a_silent_laser_stops_the_robot_until_scans_come_again() {
+    let mut c = controller(Control::Speed);
+    // Nothing within 8 m: full speed while scans come at 10 Hz.
+    let clear = || wall_at(7.9);
+    let mut now = 0;
+    let mut drive = |c: &mut MotionController, until_ns: u64, scans: bool| {
+        let mut events = Vec::new();
+        while now < until_ns {
+            c.velocity_command(FORWARD, now).unwrap();
+            if scans && now % (100 * MS) == 0 {
+                c.scan(&stamped(clear(), now));
+            }
+            if let (_, Some(e)) = c.tick(now) {
+                events.push(e);
+            }
+            now += 5 * MS;
+        }
+        events
+    };
+    assert_eq!(drive(&mut c, 2000 * MS, true), vec![]);
+    assert!((c.current().v_mps - 0.8).abs() < 1e-9, "{:?}", c.current());
+    // The last scan was stamped 1.9 s: silent beyond 2.4 s, braking at 2 m/s² from there,
+    // standing by 2.8 s.
+    let events = drive(&mut c, 2400 * MS, false);
+    assert!(events.is_empty(), "{events:?}");
+    assert!(c.current().v_mps > 0.7, "{:?}", c.current());
+    let events = drive(&mut c, 3000 * MS, false);
+    assert_eq!(events, vec![ControlEvent::ProtectiveEngaged { n: 1 }]);
+    assert_eq!(c.current().v_mps, 0.0);
+    // Scans again: it drives on.
+    drive(&mut c, 3500 * MS, true);
+    assert!(c.current().v_mps > 0.5, "{:?}", c.current());
+}
+
 #[test]
 fn commands_ramp_up_within_the_limits_and_the_dead_man_stops_the_robot() {
     let mut c = controller(Control::Speed);
@@ -138,6 +178,10 @@ fn the_protective_stop_caps_speed_to_the_braking_distance() {
     let mut engaged = Vec::new();
     for k in 1..200 {
         c.velocity_command(FORWARD, k * 5 * MS).unwrap();
+        // A 10 Hz laser.
+        if k % 20 == 0 {
+            c.scan(&stamped(wall_at(0.45), k * 5 * MS));
+        }
         if let (_, Some(e)) = c.tick(k * 5 * MS) {
             engaged.push(e);
         }
