@@ -157,6 +157,14 @@ impl Node {
         }
     }
 
+    /// Counts `n` refusals the caller logs at its own rate (the bridge's refused remote
+    /// commands), into the same count as [`Node::reject`]'s.
+    pub fn count_rejected(&self, n: u64) {
+        if n > 0 {
+            self.n_rejected.fetch_add(n, Ordering::Relaxed);
+        }
+    }
+
     /// Messages refused so far ([`Node::reject`]).
     pub fn n_rejected(&self) -> u64 {
         self.n_rejected.load(Ordering::Relaxed)

@@ -84,18 +84,8 @@ fn a_short_seeded_chaos_run_on_the_default_mission_holds_every_invariant() {
         "1",
         "--no-baseline",
     ];
-    let (mut code, mut report, mut log) = chaos(&args);
-    let mut failed = failed_invariants(&report);
-    // Issue 13: the robot still bumps into fast walkers now and then, faults or not. One more
-    // run when that is the only failure, said in the test's output.
-    if failed.len() == 1 && failed[0].starts_with("\"collisions_moving\"") {
-        eprintln!(
-            "a collision with the robot moving ({}): running once more",
-            failed[0]
-        );
-        (code, report, log) = chaos(&args);
-        failed = failed_invariants(&report);
-    }
+    let (code, report, log) = chaos(&args);
+    let failed = failed_invariants(&report);
     assert!(failed.is_empty(), "failed: {failed:#?}\nstderr:\n{log}");
     let late = late_invariants(&report);
     if late.is_empty() {

@@ -158,6 +158,27 @@ fn check_refuses_worlds_and_rates_that_would_crash_or_hang_the_processes() {
 }
 
 #[test]
+fn check_refuses_mission_goals_off_the_map_or_inside_an_obstacle() {
+    let robot = deploy_manifest("robot");
+    let goal = "{ x_m = 8.6, y_m = 6.8 }";
+    assert!(robot.contains(goal));
+    check_rejects(
+        &robot.replace(goal, "{ x_m = 1e12, y_m = 6.8 }"),
+        &[
+            "bad.toml:",
+            ".goals[1]",
+            "goal 2 at (1000000000000, 6.8) is outside the map",
+            "default.toml",
+        ],
+    );
+    // Inside the shelf from (2.5, 2.0) to (6.5, 2.8).
+    check_rejects(
+        &robot.replace(goal, "{ x_m = 4.5, y_m = 2.4 }"),
+        &[".goals[1]", "goal 2 at (4.5, 2.4) is inside an obstacle"],
+    );
+}
+
+#[test]
 fn check_refuses_an_unknown_planner_or_avoidance_and_lists_the_known_ones() {
     let robot = deploy_manifest("robot");
     check_rejects(

@@ -15,10 +15,23 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
         "/../../deploy/robot.toml"
     ))
     .expect("deploy/robot.toml");
-    // Worlds 1, 15, 19 and 77 of seed 1: fast walkers (0.4–0.6 m/s), a corridor with three and
-    // halls with five or six, where walkers come within reach of the robot and walk into it.
+    // Four consecutive worlds of seed 1's hundred (two with easy walkers, two with fast ones),
+    // drawn by the day, not chosen by how they went: `STRATA_CROWD_FIRST=<n>` reruns a block.
+    let first_world = std::env::var("STRATA_CROWD_FIRST")
+        .ok()
+        .and_then(|v| v.parse::<usize>().ok())
+        .unwrap_or_else(|| {
+            let days = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .map_or(0, |d| d.as_secs() / 86_400);
+            (days % 25) as usize * 4
+        });
+    eprintln!(
+        "crowd worlds {first_world}..{} of seed 1 (rerun: STRATA_CROWD_FIRST={first_world})",
+        first_world + 3
+    );
     let mut runs = Vec::new();
-    for first in [1, 15, 19, 77] {
+    for first in first_world..first_world + 4 {
         let out = dir.0.join(format!("crowd-{first}.json"));
         let mut child = Command::new(STRATA)
             .args([
@@ -67,7 +80,7 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
     let succeeded = runs.iter().filter(|r| r["success"] == true).count();
     assert!(succeeded >= 3, "{succeeded} of 4 succeeded: {runs:?}");
     // Not a test of empty halls: the walkers came within half a metre of the robot's
-    // footprint in at least two worlds.
+    // footprint in at least one world.
     let close = runs
         .iter()
         .filter(|r| {
@@ -76,5 +89,5 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
                 .is_some_and(|c| c < 0.5)
         })
         .count();
-    assert!(close >= 2, "{runs:?}");
+    assert!(close >= 1, "{runs:?}");
 }

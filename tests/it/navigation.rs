@@ -268,27 +268,11 @@ fn bug2_carries_out_the_arena_mission() {
 #[test]
 fn the_car_crosses_the_hall_round_the_pillar_and_past_the_people() {
     let _serial = serial();
-    // At 1×: the car's crossing among people is the most timing-sensitive mission. The car
-    // still meets a walker now and then, depending on when it starts against the scripted
-    // walkers (issue 13). On 2026-12-17 one CI run in three collided, and a later one saw two
-    // runs in a row time out with the car pinned by a walker 4.2 m along its route. Until
-    // issue 13 mends the avoidance, a failed run gets up to two more tries, each reported;
-    // three in a row fail the test.
-    let attempt = || {
-        let (dir, manifest) = example("car", |t| t);
-        run_mission_at("nav_car", dir, &manifest, "1")
-    };
-    let mut run = attempt();
-    for retry in 1..=2 {
-        if run.summary["collisions"] == 0 && run.status.success() {
-            break;
-        }
-        eprintln!(
-            "car crossing: run {retry} failed (issue 13), trying again: {}",
-            run.summary
-        );
-        run = attempt();
-    }
+    // At 1×: the car's crossing among people is the most timing-sensitive mission (it starts
+    // against scripted walkers). One run, asserted once: `strata bench missions --manifest
+    // deploy/car.toml --runs 50` measures the rate over seeds.
+    let (dir, manifest) = example("car", |t| t);
+    let run = run_mission_at("nav_car", dir, &manifest, "1");
     assert_all_succeeded(&run, 1);
     assert_every_goal_used(&run, "local_methods", "car");
     // The planner's route bends round the pillar, about 10 m.

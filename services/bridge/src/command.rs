@@ -344,6 +344,55 @@ pub fn on_free_cell(info: &GridInfo, cells: &[u8], x_m: f64, y_m: f64) -> Result
     Ok(())
 }
 
+/// Refused commands: counted per kind, and logged at most once per period (a flood of bad
+/// commands must not flood the `log` topic and the supervisor's terminal); the next line logged
+/// says how many were left out. Pure: the caller passes the time.
+#[derive(Debug, Default)]
+pub struct RefusalLog {
+    last_logged_ns: Option<u64>,
+    suppressed: u64,
+    by_kind: std::collections::BTreeMap<String, u64>,
+}
+
+impl RefusalLog {
+    /// At most one refusal line per this many nanoseconds.
+    pub const PERIOD_NS: u64 = 1_000_000_000;
+
+    /// The most kinds counted apart; the rest count under `other` (the kind is the sender's).
+    pub const MAX_KINDS: usize = 16;
+
+    /// Counts a refusal of a `kind` command at `now_ns`: `Some(n)` when it is to be logged, `n`
+    /// refusals having been left out of the log since the last line; `None` to leave it out.
+    pub fn refused(&mut self, kind: &str, now_ns: u64) -> Option<u64> {
+        let key = if self.by_kind.contains_key(kind) || self.by_kind.len() < Self::MAX_KINDS {
+            kind
+        } else {
+            "other"
+        };
+        *self.by_kind.entry(key.to_string()).or_insert(0) += 1;
+        let due = self
+            .last_logged_ns
+            .is_none_or(|t| now_ns.saturating_sub(t) >= Self::PERIOD_NS);
+        if due {
+            self.last_logged_ns = Some(now_ns);
+            Some(std::mem::take(&mut self.suppressed))
+        } else {
+            self.suppressed += 1;
+            None
+        }
+    }
+
+    /// Refusals so far, per command kind.
+    pub fn by_kind(&self) -> &std::collections::BTreeMap<String, u64> {
+        &self.by_kind
+    }
+
+    /// Refusals so far.
+    pub fn total(&self) -> u64 {
+        self.by_kind.values().sum()
+    }
+}
+
 /// The replies already given, per sender: a retry gets the same reply, an older sequence number
 /// is refused.
 #[derive(Debug, Default)]

@@ -557,6 +557,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         if let Wake::Tick { now_ns } = wake {
             if let Some(c) = commands.as_mut() {
                 c.poll(now_ns);
+                node.count_rejected(std::mem::take(&mut c.unreported_refusals));
             }
             if let Ok(Some(h)) = health.take_latest() {
                 let running: Vec<String> = h
@@ -775,6 +776,9 @@ struct Commands {
     rates: HashMap<&'static str, RateLimit>,
     rate_hz: f64,
     decided: Decided,
+    refusals: command::RefusalLog,
+    /// Refusals not yet added to the node's `n_rejected`.
+    unreported_refusals: u64,
     goal: strata_runtime::Publisher<strata_interfaces::msg::Goal>,
     cancel: strata_runtime::Publisher<strata_interfaces::msg::Cancel>,
     estop: strata_runtime::Publisher<strata_interfaces::msg::EmergencyStop>,
@@ -816,6 +820,8 @@ impl Commands {
             rates: HashMap::new(),
             rate_hz: config.command_rate_hz,
             decided: Decided::default(),
+            refusals: command::RefusalLog::default(),
+            unreported_refusals: 0,
             goal: node.publisher(catalogue::GOAL)?,
             cancel: node.publisher(catalogue::CANCEL)?,
             estop: node.publisher(catalogue::ESTOP)?,
@@ -900,7 +906,7 @@ impl Commands {
                     continue;
                 }
             };
-            let reply = finish(&p.kind, &p.sender, p.origin, reply);
+            let reply = self.finish(&p.kind, &p.sender, p.origin, reply, now_ns);
             self.decided.record(&p.sender, p.seq, &reply);
             respond(&p.query, &reply);
         }
@@ -929,7 +935,7 @@ impl Commands {
         let command = match command::parse(&kind, &payload) {
             Ok(c) => c,
             Err(reply) => {
-                let reply = finish(&kind, "?", origin, reply);
+                let reply = self.finish(&kind, "?", origin, reply, now_ns);
                 return respond(&query, &reply);
             }
         };
@@ -954,7 +960,7 @@ impl Commands {
                 });
             }
             Ok(Effect::Done(reply)) | Err(reply) => {
-                let reply = finish(&kind, &sender, origin, reply);
+                let reply = self.finish(&kind, &sender, origin, reply, now_ns);
                 self.decided.record(&sender, seq, &reply);
                 respond(&query, &reply);
             }
@@ -1100,24 +1106,39 @@ enum Effect {
     Await(Awaiting),
 }
 
-/// Logs a decided command with where it came from, and puts that in its reply.
-fn finish(kind: &str, sender: &str, origin: Origin, mut reply: Reply) -> Reply {
-    let zid = origin.zid.as_deref().unwrap_or("undeclared");
-    if reply.outcome == command::Outcome::Accepted {
-        tracing::info!(
-            kind, sender, zid, direct_peer = origin.direct_peer, user = %origin.user,
-            seq = reply.seq, goal_id = ?reply.goal_id, note = %reply.reason,
-            "remote command accepted"
-        );
-    } else {
-        tracing::warn!(
-            kind, sender, zid, direct_peer = origin.direct_peer, user = %origin.user,
-            seq = reply.seq, reason = %reply.reason,
-            "remote command refused"
-        );
+impl Commands {
+    /// Logs a decided command with where it came from (refusals at most once a second, the
+    /// next line saying how many were left out, and counted in the bridge's `n_rejected` in
+    /// `health`), and puts that in its reply.
+    fn finish(
+        &mut self,
+        kind: &str,
+        sender: &str,
+        origin: Origin,
+        mut reply: Reply,
+        now_ns: u64,
+    ) -> Reply {
+        let zid = origin.zid.as_deref().unwrap_or("undeclared");
+        if reply.outcome == command::Outcome::Accepted {
+            tracing::info!(
+                kind, sender, zid, direct_peer = origin.direct_peer, user = %origin.user,
+                seq = reply.seq, goal_id = ?reply.goal_id, note = %reply.reason,
+                "remote command accepted"
+            );
+        } else {
+            self.unreported_refusals += 1;
+            if let Some(suppressed) = self.refusals.refused(kind, now_ns) {
+                tracing::warn!(
+                    kind, sender, zid, direct_peer = origin.direct_peer, user = %origin.user,
+                    seq = reply.seq, reason = %reply.reason, suppressed,
+                    refused = self.refusals.total(), by_kind = ?self.refusals.by_kind(),
+                    "remote command refused"
+                );
+            }
+        }
+        reply.origin = Some(Box::new(origin));
+        reply
     }
-    reply.origin = Some(Box::new(origin));
-    reply
 }
 
 fn respond(query: &zenoh::query::Query, reply: &Reply) {

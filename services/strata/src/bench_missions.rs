@@ -257,10 +257,14 @@ fn chaos_run(options: &Options, seed: u64, dir: &Path) -> anyhow::Result<RunRepo
     let report: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_default();
     let mut contacts_seen = Vec::new();
     if let Ok(entries) = std::fs::read_dir(&logs) {
-        for e in entries.flatten() {
-            if e.file_name().to_string_lossy().starts_with("sim") {
-                contacts_seen.extend(contacts(&e.path()));
-            }
+        let mut logs: Vec<PathBuf> = entries
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "log"))
+            .collect();
+        logs.sort();
+        for log in logs {
+            contacts_seen.extend(contacts(&log));
         }
     }
     if options.keep.is_none() {

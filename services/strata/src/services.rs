@@ -257,7 +257,49 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
     // The supervisor's own settings beyond what the manifest's schema checks.
     strata_supervisor::replan::ReplanConfig::from_manifest(manifest)?;
     check_pose_publishers(manifest)?;
-    check_margins(manifest)
+    check_margins(manifest)?;
+    check_goals(manifest)
+}
+
+/// The mission's goals lie on the planner's map, on free cells: the rule the bridge applies to
+/// remote goals, here at check time (at run time such a goal would only abort `invalid_goal`).
+fn check_goals(manifest: &Manifest) -> Result<(), FileError> {
+    let find = |service: &str| manifest.processes.iter().find(|p| p.service == service);
+    let (Some(executive), Some(planner)) = (find("executive"), find("planner")) else {
+        return Ok(());
+    };
+    let goals = strata_executive::service::check_config(executive)?.goals;
+    if goals.is_empty() {
+        return Ok(());
+    }
+    let config = strata_planner::service::check_config(planner)?;
+    let world = static_world(planner, config.map.as_deref())?;
+    let Some(grid) = raster(planner, world.as_ref(), config.resolution_m, "resolution_m")? else {
+        return Ok(());
+    };
+    for (k, g) in goals.iter().enumerate() {
+        let map = config
+            .map
+            .as_deref()
+            .map(|m| planner.resolve(m).display().to_string())
+            .unwrap_or_default();
+        let problem = match grid.cell(g.x_m, g.y_m) {
+            None => Some("outside the map"),
+            Some((c, r)) if grid.blocked[r * grid.width + c] => Some("inside an obstacle"),
+            Some(_) => None,
+        };
+        if let Some(problem) = problem {
+            return Err(executive
+                .config_error(format!(
+                    "goal {} at ({}, {}) is {problem} of the planner's map {map}",
+                    k + 1,
+                    g.x_m,
+                    g.y_m
+                ))
+                .at_key(format!("{}.goals[{k}]", executive.config_key)));
+        }
+    }
+    Ok(())
 }
 
 /// `pose` has one publisher: a simulator's oracle or a localization process, never both.

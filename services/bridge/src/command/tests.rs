@@ -225,3 +225,25 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn refusals_are_counted_in_full_and_logged_at_most_once_a_second() {
+    let mut log = RefusalLog::default();
+    const MS: u64 = 1_000_000;
+    // 200 malformed goals within 100 ms: one line, the rest counted.
+    let logged: Vec<Option<u64>> = (0..200).map(|k| log.refused("goal", k * MS / 2)).collect();
+    assert_eq!(logged[0], Some(0));
+    assert!(logged[1..].iter().all(Option::is_none));
+    assert_eq!(log.total(), 200);
+    // A second later the next line says 199 were left out.
+    assert_eq!(log.refused("cancel", 1100 * MS), Some(199));
+    assert_eq!(log.refused("cancel", 1200 * MS), None);
+    assert_eq!(log.by_kind()["goal"], 200);
+    assert_eq!(log.by_kind()["cancel"], 2);
+    // Kinds named by senders are bounded.
+    for k in 0..100 {
+        log.refused(&format!("kind{k}"), 5000 * MS);
+    }
+    assert!(log.by_kind().len() <= RefusalLog::MAX_KINDS + 1);
+    assert_eq!(log.total(), 302);
+}

@@ -191,7 +191,16 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         let prefix = format!("{base}b_");
         let run = Run::new(&manifest, &prefix, &dir, &goals, 1, false)?;
         let outcome = run.drive(&[], options.timeout_s, sim_config.as_ref())?;
-        Some(outcome.mission_time_s)
+        let succeeded = outcome.summary.as_ref().map_or(0, |s| {
+            s.goals
+                .iter()
+                .filter(|g| g.outcome == strata_supervisor::record::Outcome::Succeeded)
+                .count() as u32
+        });
+        Some(Baseline {
+            time_s: outcome.mission_time_s,
+            succeeded,
+        })
     };
     // With --count and no --laps, laps are added while faults remain.
     let (laps, more_laps) = match (options.laps, count) {
@@ -223,7 +232,10 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         count,
         laps,
         goals.len() as u32 * laps,
-        baseline.map(|b| b * f64::from(laps)),
+        baseline.map(|b| Baseline {
+            time_s: b.time_s * f64::from(laps),
+            succeeded: b.succeeded * laps,
+        }),
         &outcome,
     );
     if options.json {
@@ -248,6 +260,15 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         None => eprintln!("strata chaos: logs kept in {}", dir.display()),
     }
     Ok(passed)
+}
+
+/// The mission without faults (one lap), as `strata chaos` judges the faulted run against it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Baseline {
+    /// Deployment seconds of the mission.
+    pub time_s: f64,
+    /// Goals that succeeded.
+    pub succeeded: u32,
 }
 
 /// One chaos (or baseline) run of the deployment.

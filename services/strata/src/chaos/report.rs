@@ -183,9 +183,10 @@ impl Report {
         requested: Option<usize>,
         laps: u32,
         goals_expected: u32,
-        baseline_time_s: Option<f64>,
+        baseline: Option<super::Baseline>,
         o: &Outcome,
     ) -> Self {
+        let baseline_time_s = baseline.map(|b| b.time_s);
         let injected: Vec<&Injected> = o.injected.iter().filter(|i| i.skipped.is_none()).collect();
         let faults_by_kind: Vec<(&'static str, usize)> = classes
             .iter()
@@ -307,9 +308,25 @@ impl Report {
             ),
             "no receiver crashes or hangs".into(),
         ));
+        // Goals the faults may cost: those aborted for a reason a fault causes (a failed
+        // process or an emergency stop; localization lost), not a navigation failure.
+        let attributed = aborted
+            .iter()
+            .filter(|(_, r)| matches!(*r, "safety_stop" | "localization_lost"))
+            .count() as u32;
+        let (owed, against) = match baseline {
+            Some(b) => (b.succeeded, "the run without faults"),
+            None => (goals_expected, "every goal (no baseline)"),
+        };
+        inv.push(Invariant::new(
+            "goals_completed",
+            succeeded + attributed >= owed,
+            format!("{succeeded} succeeded, {attributed} aborted for a fault's reason"),
+            format!(">= {owed} ({against}) minus those aborted for a fault's reason"),
+        ));
         inv.push(Invariant::new(
             "mission_time",
-            true,
+            baseline_time_s.is_none_or(|b| o.mission_time_s <= 2.0 * b),
             match baseline_time_s {
                 Some(b) => format!(
                     "{:.0} s vs {:.0} s without faults (x{:.2})",
@@ -319,7 +336,10 @@ impl Report {
                 ),
                 None => format!("{:.0} s (no baseline)", o.mission_time_s),
             },
-            "reported".into(),
+            match baseline_time_s {
+                Some(b) => format!("<= {:.0} s (2x the run without faults)", 2.0 * b),
+                None => "not judged without a baseline".into(),
+            },
         ));
         inv.push(Invariant::new(
             "nothing_left_behind",
