@@ -347,6 +347,24 @@ impl Drop for Deployment {
     }
 }
 
+/// A loopback TCP port the OS has free now (bound to port 0, then let go), never one this test
+/// process handed out before: two runs of the tests never share one, as ports taken from the
+/// pid could.
+pub fn free_port() -> u16 {
+    static GIVEN: Mutex<Vec<u16>> = Mutex::new(Vec::new());
+    let mut given = GIVEN.lock().unwrap_or_else(|e| e.into_inner());
+    loop {
+        let port = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .expect("a free loopback port")
+            .port();
+        if !given.contains(&port) {
+            given.push(port);
+            return port;
+        }
+    }
+}
+
 pub fn wait_exit(child: &mut Child, timeout: Duration) -> Option<ExitStatus> {
     wait_until(timeout, || child.try_wait().ok().flatten())
 }
@@ -364,12 +382,53 @@ pub fn process<'a>(health: &'a DeploymentHealth, name: &str) -> &'a ProcessHealt
 
 /// Runs the strata command with `args` to completion.
 pub fn strata(args: &[&str], cwd: Option<&Path>) -> Output {
+    strata_within(args, cwd, STRATA_TIMEOUT)
+}
+
+/// The longest a `strata` command of a test may run (the longest, a chaos run or a bench, take
+/// a few minutes): past it the command is killed and the test fails, never hangs.
+pub const STRATA_TIMEOUT: Duration = Duration::from_secs(900);
+
+/// [`strata`] killed, and the test failed, if it runs past `timeout`.
+#[track_caller]
+pub fn strata_within(args: &[&str], cwd: Option<&Path>, timeout: Duration) -> Output {
     let mut cmd = Command::new(STRATA);
-    cmd.args(args).stdin(Stdio::null());
+    cmd.args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped());
     if let Some(dir) = cwd {
         cmd.current_dir(dir);
     }
-    cmd.output().expect("run strata")
+    let mut child = cmd.spawn().expect("run strata");
+    let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut bytes);
+            }
+            bytes
+        })
+    };
+    let stdout = drain(child.stdout.take().map(|p| Box::new(p) as _));
+    let stderr = drain(child.stderr.take().map(|p| Box::new(p) as _));
+    let status = wait_exit(&mut child, timeout);
+    if status.is_none() {
+        signal(child.id(), libc::SIGKILL);
+        let _ = child.wait();
+    }
+    let out = Output {
+        status: status.unwrap_or_else(|| child.wait().expect("reap strata")),
+        stdout: stdout.join().unwrap_or_default(),
+        stderr: stderr.join().unwrap_or_default(),
+    };
+    assert!(
+        status.is_some(),
+        "`strata {}` ran past {timeout:?} and was killed; stderr:\n{}",
+        args.join(" "),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
 }
 
 /// Runs the strata command, asserts it succeeded, and parses its output as one JSON object.

@@ -9,11 +9,6 @@ use crate::harness::*;
 
 const UP: Duration = Duration::from_secs(30);
 
-/// A loopback port for this test process (17400–17499, by pid), so parallel test runs differ.
-fn port() -> u16 {
-    17400 + (std::process::id() % 100) as u16
-}
-
 fn bridge(port: u16) -> String {
     format!(
         r#"
@@ -63,7 +58,7 @@ fn json_lines(out: &std::process::Output) -> Vec<serde_json::Value> {
 #[test]
 fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refused() {
     let _serial = serial();
-    let port = port();
+    let port = free_port();
     let processes = format!("{SIM_AND_TELEOP}{}", bridge(port));
     let prefix = unique("bridge");
     let dir = TempDir::new(&prefix);
@@ -257,6 +252,8 @@ fn remote_one(topic: &str, endpoint: &str) -> Option<serde_json::Value> {
             endpoint,
             "-n",
             "1",
+            "--timeout-s",
+            "10",
         ],
         None,
     );
@@ -287,7 +284,7 @@ fn command(session: &zenoh::Session, kind: &str, payload: &str) -> serde_json::V
 #[test]
 fn remote_commands_are_validated_answered_and_carried_out() {
     let _serial = serial();
-    let port = port() + 50;
+    let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let text = arena_taking_commands(
         &endpoint,
@@ -521,7 +518,7 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
     use std::sync::Arc;
     use zenoh::Wait;
     let _serial = serial();
-    let port = port() + 25;
+    let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     // The default command rate (5 per kind per second); no `estop_release`.
     let text = arena_taking_commands(&endpoint, "commands = [\"goal\", \"cancel\", \"estop\"]");
@@ -705,7 +702,7 @@ fn what_it_gets(session: &zenoh::Session) -> (usize, Option<serde_json::Value>) 
 #[test]
 fn with_authentication_and_access_control_only_known_users_see_and_only_operators_command() {
     let _serial = serial();
-    let port = port() + 75;
+    let port = free_port();
     let prefix = unique("auth");
     let dir = TempDir::new(&prefix);
     // The robot's Zenoh config file: user/password authentication against a dictionary, and
@@ -816,7 +813,7 @@ fn the_loops_run_on_whatever_the_viewer_does_and_the_viewer_is_live_within_2_s_o
         "network namespaces need root (root: {root}) and iproute2's `ip` (found: {have_ip})"
     );
     let manifest = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../deploy/robot.toml");
-    let port = (port() + 95).to_string();
+    let port = free_port().to_string();
     let v = strata_json(&[
         "bench",
         "isolation",

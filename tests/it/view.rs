@@ -21,10 +21,6 @@ use crate::harness::*;
 
 const UP: Duration = Duration::from_secs(40);
 
-fn port() -> u16 {
-    17600 + (std::process::id() % 100) as u16
-}
-
 /// Checks `value` against the subset of JSON Schema the viewer's schemas use (`type`,
 /// `properties`, `required`, `items`, `contentEncoding: base64`). `Err` names the path.
 fn conforms(value: &Value, schema: &Value, path: &str) -> Result<(), String> {
@@ -363,7 +359,7 @@ fn arena_with_commands(endpoint: &str, tag: &str) -> Deployment {
 #[ignore = "needs Debian's chromium, chromium-driver and python3-selenium"]
 fn the_page_in_headless_chromium_sends_a_goal_and_engages_and_releases_the_estop() {
     let _serial = serial();
-    let port = port() + 50;
+    let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut d = arena_with_commands(&endpoint, "page");
     let (viewer, ready) = start_viewer(&endpoint, &d.dir.0.join("view.log"));
@@ -389,7 +385,7 @@ fn the_page_in_headless_chromium_sends_a_goal_and_engages_and_releases_the_estop
 #[test]
 fn the_viewer_serves_foxglove_and_carries_goals_and_estops_back() {
     let _serial = serial();
-    let port = port();
+    let port = free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let mut d = arena_with_commands(&endpoint, "view");
 
@@ -614,10 +610,9 @@ fn the_viewer_serves_foxglove_and_carries_goals_and_estops_back() {
 #[test]
 fn two_deployments_on_one_machine_both_appear_in_one_viewer_and_each_goes_offline_alone() {
     let _serial = serial();
-    let base = port() + 20;
     let ids = ["fleet_a", "fleet_b"];
     let endpoints: Vec<String> = (0..2)
-        .map(|k| format!("tcp/127.0.0.1:{}", base + k))
+        .map(|_| format!("tcp/127.0.0.1:{}", free_port()))
         .collect();
     // Two deployments of the same manifest, told apart by `--robot-id` and their own port.
     let mut deployments: Vec<Deployment> = ids
@@ -702,7 +697,7 @@ zenoh = {{ listen = ["{endpoint}"] }}
 #[test]
 fn the_viewer_shows_the_hoppers_height_and_its_controllers_targets() {
     let _serial = serial();
-    let endpoint = format!("tcp/127.0.0.1:{}", port() + 30);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
     let prefix = unique("viewhop");
     let dir = TempDir::new(&prefix);
     let manifest = dir.0.join("hopper.toml");
