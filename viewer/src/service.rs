@@ -332,7 +332,15 @@ pub fn run(
     drop(view);
     done.store(true, Ordering::Relaxed);
     let _ = commands.join();
-    runtime.block_on(server.stop().wait());
+    // The server's tasks end once each client's connection has closed; a browser that does not
+    // answer the close must not hold the exit (the viewer stops within seconds of a SIGTERM).
+    let stopped = runtime.block_on(tokio::time::timeout(
+        Duration::from_secs(2),
+        server.stop().wait(),
+    ));
+    if stopped.is_err() {
+        tracing::warn!("the Foxglove server's clients did not close within 2 s: leaving them");
+    }
     strata_bridge::service::close_bounded(session, 4000);
     runtime.shutdown_timeout(Duration::from_secs(2));
     Ok(())
