@@ -376,6 +376,9 @@ fn bench_ipc_measures_every_transport() {
                 row["p99_us"].as_f64().unwrap(),
             );
             assert!(p50 > 0.0 && p99 >= p50, "{row}");
+            // A ping-pong on one machine: well under 50 ms at the median, and a p99 not a
+            // stall (a lost wake-up shows as a timeout-sized figure).
+            assert!(p50 < 50_000.0 && p99 < 1_000_000.0, "{row}");
         }
     }
 }
@@ -401,7 +404,10 @@ fn bench_motion_reports_the_control_period() {
         v["period_max_ms"].as_f64().unwrap(),
     );
     assert!(p50 > 0.0 && p50 <= p99 && p99 <= max, "{v}");
-    assert!(v["overruns"].is_u64());
+    // A 200 Hz loop: the median period is its 5 ms, within a 2x band for the machine's load.
+    assert!((2.5..=10.0).contains(&p50), "{v}");
+    let overruns = v["overruns"].as_u64().expect("overruns counted");
+    assert!(overruns <= v["samples"].as_u64().unwrap(), "{v}");
 }
 
 #[test]
@@ -440,6 +446,8 @@ fn bench_updown_starts_and_stops_a_deployment_and_leaves_nothing_behind() {
             v[phase]["p99_ms"].as_f64().unwrap(),
         );
         assert!(p50 > 0.0 && p99 >= p50, "{phase}: {v}");
+        // Seven processes up (or down) in seconds, not a timeout's worth.
+        assert!(p99 < 20_000.0, "{phase}: {v}");
     }
 }
 

@@ -76,9 +76,18 @@ fn the_hopper_regulates_its_apex_to_each_target_of_the_profile() {
         "{report}"
     );
     assert_eq!(hopper["n_bottomed_out"], 0);
+    let samples = hopper["loop_latency"]["n"].as_u64().unwrap();
+    assert!(samples > 10_000, "{report}");
+    // The loop kept up: the actuator's watchdog took the leg only before the first command (at
+    // most once), and at most 1 % of the 1 kHz deadlines were missed on this loaded machine.
     assert!(
-        hopper["loop_latency"]["n"].as_u64().unwrap() > 10_000,
+        hopper["n_watchdog_holds"].as_u64().unwrap() <= 1,
         "{report}"
+    );
+    let missed = hopper["n_missed_deadlines"].as_u64().unwrap();
+    assert!(
+        missed * 100 <= samples,
+        "{missed} missed of {samples}: {report}"
     );
     assert_eq!(report["job_done"], "hopper_control");
     assert_eq!(report["success"], true);

@@ -111,12 +111,16 @@ fn the_default_mission_succeeds_without_a_collision() {
     let (dir, manifest) = example("robot", |t| t);
     let run = run_mission("nav_main", dir, &manifest);
     assert_all_succeeded(&run, 4);
-    // The planner served each goal and the tracker saw the people walking about.
-    assert!(
-        run.log.matches("planned goal_id").count() >= 4,
-        "{}",
-        run.log
-    );
+    // The planner served each goal (its summary names the planners used), and the people
+    // walking about came near the robot.
+    for g in goals(&run) {
+        assert!(
+            g["planners"].as_array().is_some_and(|p| !p.is_empty()),
+            "{g}"
+        );
+    }
+    let walker = run.summary["min_walker_clearance_m"].as_f64();
+    assert!(walker.is_some_and(|c| c < 3.0), "{}", run.summary);
 }
 
 #[test]

@@ -480,7 +480,17 @@ fn bench_record_measures_the_motion_loop_with_the_recorder_off_and_on() {
         ]
     );
     for s in settings {
-        assert!(s["period_p99_ms"].as_f64().unwrap() > 0.0, "{s}");
+        // Motion control runs at 200 Hz whatever the recorder does: the period's median within
+        // a 2x band of its 5 ms, and its p99 not a stall (10x); load moves the p99, a starved
+        // loop or a figure in the wrong unit would not pass.
+        let (p50, p99) = (
+            s["period_p50_ms"].as_f64().unwrap(),
+            s["period_p99_ms"].as_f64().unwrap(),
+        );
+        assert!(
+            (2.5..=10.0).contains(&p50) && (p50..=50.0).contains(&p99),
+            "{s}"
+        );
         if !s["recorder"].as_str().unwrap().starts_with("off") {
             assert!(s["throughput_mb_s"].as_f64().unwrap() > 0.0, "{s}");
             assert!(s["mb_per_minute"].as_f64().unwrap() > 0.0, "{s}");

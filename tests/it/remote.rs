@@ -846,6 +846,22 @@ fn the_loops_run_on_whatever_the_viewer_does_and_the_viewer_is_live_within_2_s_o
             assert!(p50 > 0.0 && p99 >= p50, "{s}");
         }
     }
+    // The remote side's states do not reach the loops: each state's p99 within a noise band of
+    // the run without a bridge (3x plus 2 ms: identical runs on this shared 2-core machine
+    // differ by up to 1.6x at p99; a loop that waits on the viewer or the link would lose
+    // whole periods, or seconds while the viewer is stopped or the link is down).
+    let states = v["states"].as_array().unwrap();
+    for lp in ["motion", "behaviors"] {
+        let alone = states[0][lp]["p99_ms"].as_f64().unwrap();
+        for s in &states[1..] {
+            let p99 = s[lp]["p99_ms"].as_f64().unwrap();
+            assert!(
+                p99 <= 3.0 * alone + 2.0,
+                "{lp} p99 {p99} ms in {} against {alone} ms without a bridge: {v}",
+                s["state"]
+            );
+        }
+    }
     // The cut was real: by its end the viewer no longer had the robot online.
     let cut = &v["states"][3];
     assert_ne!(cut["viewer_presence"], "online", "{cut}");

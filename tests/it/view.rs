@@ -244,11 +244,16 @@ impl FoxgloveClient {
 }
 
 /// A running `strata view`, killed if the test fails before it stops it.
-struct Viewer(Option<Child>);
+/// A running `strata view` and the file its stderr goes to.
+struct Viewer(Option<Child>, std::path::PathBuf);
 
 impl Viewer {
     fn id(&self) -> u32 {
         self.0.as_ref().map_or(0, Child::id)
+    }
+
+    fn log(&self) -> String {
+        std::fs::read_to_string(&self.1).unwrap_or_default()
     }
 }
 
@@ -268,8 +273,8 @@ fn start_viewer(endpoint: &str, log: &std::path::Path) -> (Viewer, Value) {
 }
 
 /// `strata view` connected to every one of `endpoints`.
-fn start_viewer_of(endpoints: &[&str], log: &std::path::Path) -> (Viewer, Value) {
-    let log = std::fs::File::create(log).expect("viewer log");
+fn start_viewer_of(endpoints: &[&str], log_path: &std::path::Path) -> (Viewer, Value) {
+    let log = std::fs::File::create(log_path).expect("viewer log");
     let mut child = Command::new(STRATA)
         .arg("view")
         .args(endpoints.iter().flat_map(|e| ["--connect", e]))
@@ -295,14 +300,19 @@ fn start_viewer_of(endpoints: &[&str], log: &std::path::Path) -> (Viewer, Value)
         .recv_timeout(Duration::from_secs(30))
         .expect("the viewer prints its addresses");
     let ready: Value = serde_json::from_str(&line).expect("one JSON line");
-    (Viewer(Some(child)), ready)
+    (Viewer(Some(child), log_path.to_path_buf()), ready)
 }
 
 fn stop_viewer(mut viewer: Viewer) {
     let mut child = viewer.0.take().expect("a running viewer");
     signal(child.id(), libc::SIGTERM);
-    let status = wait_exit(&mut child, Duration::from_secs(10)).expect("the viewer stops");
-    assert!(status.success(), "viewer exit: {status}");
+    let status = wait_exit(&mut child, Duration::from_secs(10));
+    let status = status.unwrap_or_else(|| panic!("the viewer stops; log:\n{}", viewer.log()));
+    assert!(
+        status.success(),
+        "viewer exit: {status}; log:\n{}",
+        viewer.log()
+    );
 }
 
 /// The page, in Debian's headless Chromium driven by Selenium (`tests/browser/page.py`): its

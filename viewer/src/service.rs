@@ -334,10 +334,9 @@ pub fn run(
     let _ = commands.join();
     // The server's tasks end once each client's connection has closed; a browser that does not
     // answer the close must not hold the exit (the viewer stops within seconds of a SIGTERM).
-    let stopped = runtime.block_on(tokio::time::timeout(
-        Duration::from_secs(2),
-        server.stop().wait(),
-    ));
+    let stopped = runtime.block_on(async {
+        tokio::time::timeout(Duration::from_secs(2), server.stop().wait()).await
+    });
     if stopped.is_err() {
         tracing::warn!("the Foxglove server's clients did not close within 2 s: leaving them");
     }
