@@ -17,7 +17,7 @@ name = "bridge"
 service = "bridge"
 depends_on = ["sim"]
 [process.config]
-topics = [{{ name = "ground_truth", rate_hz = 20.0 }}, {{ name = "health" }}, {{ name = "log" }}]
+topics = [{{ name = "ground_truth", rate_hz = 20.0 }}, {{ name = "health" }}, {{ name = "log" }}, {{ name = "estop_state" }}]
 zenoh = {{ listen = ["tcp/127.0.0.1:{port}"] }}
 "#
     )
@@ -110,6 +110,57 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
         watch.elapsed() < Duration::from_secs(10),
         "latched state came at once"
     );
+
+    // Latching proper, on a topic nothing streams here (no motion control): one `estop_state`,
+    // the same sample published until a subscriber that is there sees the bridge carry it; a
+    // reader that joins afterwards gets that sample, which only the bridge's cache can give.
+    {
+        use strata_interfaces::msg::{EstopState, Header};
+        use strata_interfaces::Flag;
+        use strata_runtime::{Clock, Node};
+        use zenoh::Wait;
+        let session = viewer_session(port);
+        let carried = session
+            .declare_subscriber("strata/r1/estop_state")
+            .with(zenoh::handlers::RingChannel::new(4))
+            .wait()
+            .unwrap();
+        let node = Node::create("it-latch", &d.iox, Clock::start(1.0).unwrap()).unwrap();
+        let estop = node
+            .publisher(strata_interfaces::catalogue::ESTOP_STATE)
+            .unwrap();
+        let stamp = 4_242_000_000u64;
+        let sent = strata_runtime::clock::wait_until(UP, || {
+            let _ = estop.publish(EstopState {
+                header: Header {
+                    stamp_ns: stamp,
+                    ..Default::default()
+                },
+                latched: Flag::new(true),
+                ..Default::default()
+            });
+            carried
+                .recv_timeout(Duration::from_millis(200))
+                .ok()
+                .flatten()
+        });
+        assert!(sent.is_some(), "the bridge carried no estop_state");
+        drop(estop);
+        let watch = strata_runtime::clock::Stopwatch::start();
+        let out = echo("estop_state", port, "1");
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let latched = &json_lines(&out)[0];
+        assert_eq!(latched["header"]["stamp_ns"], stamp, "{latched}");
+        assert_eq!(latched["latched"], true, "{latched}");
+        assert!(
+            watch.elapsed() < Duration::from_secs(10),
+            "latched state came at once"
+        );
+    }
 
     // `status --remote` reads the same health over Zenoh.
     let endpoint = format!("tcp/127.0.0.1:{port}");
