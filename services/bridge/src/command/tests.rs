@@ -211,7 +211,82 @@ fn a_goal_reply_carries_the_executives_verdict() {
     assert_eq!(Reply::from_verdict(5, &corrupt).outcome, Outcome::Refused);
 }
 
+/// One field of a near-valid goal command: its JSON text (`None`: left out) and whether it is
+/// acceptable.
+#[derive(Debug, Clone)]
+struct Field(Option<String>, bool);
+
+fn field(name: &'static str, choices: Vec<(Option<String>, bool)>) -> impl Strategy<Value = Field> {
+    proptest::sample::select(choices)
+        .prop_map(move |(text, ok)| Field(text.map(|t| format!("\"{name}\": {t}")), ok))
+}
+
+fn number_field(
+    name: &'static str,
+    required: bool,
+    range: std::ops::Range<f64>,
+) -> impl Strategy<Value = Field> {
+    let valid = range.clone().prop_map(|x| (Some(format!("{x:?}")), true));
+    let invalid = proptest::sample::select(vec![
+        (Some("\"1.0\"".to_string()), false),
+        (Some("1e400".to_string()), false),
+        (Some("null".to_string()), !required),
+        (Some("[1.0]".to_string()), false),
+        (None, !required),
+    ]);
+    prop_oneof![3 => valid, 1 => invalid]
+        .prop_map(move |(text, ok)| Field(text.map(|t| format!("\"{name}\": {t}")), ok))
+}
+
 proptest! {
+    /// Goal commands one field away from valid (a field missing, of the wrong type, out of
+    /// range, too long, an unknown one added): each is refused exactly when a field is wrong,
+    /// and an accepted one carries the numbers sent.
+    #[test]
+    fn near_valid_goals_are_accepted_exactly_when_every_field_is(
+        seq in field("seq", vec![
+            (Some("7".into()), true),
+            (Some("-1".into()), false),
+            (Some("\"7\"".into()), false),
+            (Some("18446744073709551616".into()), false),
+            (None, false),
+        ]),
+        sender in field("sender", vec![
+            (Some("\"op\"".into()), true),
+            (Some(format!("\"{}\"", "s".repeat(47))), true),
+            (Some(format!("\"{}\"", "s".repeat(48))), false),
+            (Some("\"\"".into()), false),
+            (Some("\"a\\u0001b\"".into()), false),
+            (Some("3".into()), false),
+            (None, false),
+        ]),
+        x in number_field("x_m", true, -1e6..1e6),
+        y in number_field("y_m", true, -1e6..1e6),
+        theta in number_field("theta_rad", false, -10.0..10.0),
+        tolerance in prop_oneof![
+            3 => number_field("tolerance_m", false, 0.0..10.0),
+            1 => proptest::sample::select(vec![
+                (Some("10.5".to_string()), false),
+                (Some("-0.1".to_string()), false),
+            ]).prop_map(|(t, ok)| Field(t.map(|t| format!("\"tolerance_m\": {t}")), ok)),
+        ],
+        extra in field("speed_mps", vec![(None, true), (Some("1.0".into()), false)]),
+    ) {
+        let fields = [&seq, &sender, &x, &y, &theta, &tolerance, &extra];
+        let text = format!(
+            "{{{}}}",
+            fields.iter().filter_map(|f| f.0.clone()).collect::<Vec<_>>().join(", ")
+        );
+        let valid = fields.iter().all(|f| f.1);
+        let parsed = parse("goal", text.as_bytes());
+        prop_assert_eq!(parsed.is_ok(), valid, "{}: {:?}", text, parsed);
+        if let Ok(Command::Goal(g)) = parsed {
+            prop_assert!(g.x_m.is_finite() && g.y_m.is_finite());
+            prop_assert!(g.tolerance_m.is_none_or(|t| (0.0..=10.0).contains(&t)));
+            prop_assert_eq!(g.seq, 7);
+        }
+    }
+
     /// Whatever bytes arrive, parsing never panics, and nothing that is not a well-formed
     /// command of its kind is accepted.
     #[test]
