@@ -5,12 +5,11 @@
 //! test asserts a single run; this is where the rate over many is measured.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 use anyhow::{bail, Context as _};
 use serde::Serialize;
-use strata_runtime::clock::wait_until;
 use strata_supervisor::record::{MissionSummary, Outcome};
 
 use crate::mission_run::{self, Up};
@@ -233,26 +232,15 @@ fn chaos_run(options: &Options, seed: u64, dir: &Path) -> anyhow::Result<RunRepo
     if let Some(s) = options.time_scale {
         command.args(["--time-scale", &s.to_string()]);
     }
-    let mut child = command
-        .env_remove("NOTIFY_SOCKET")
-        .env_remove(strata_runtime::fault::ENV_CHAOS)
-        .stdin(Stdio::null())
-        .stdout(out)
-        .stderr(log)
-        .spawn()
-        .context("cannot start strata chaos")?;
     // chaos bounds its own run (--timeout-s, 1800 s by default); this guards against a hang.
-    if wait_until(Duration::from_secs(1900), || {
-        child.try_wait().ok().flatten()
-    })
-    .is_none()
-    {
-        crate::signal_pid(child.id(), libc::SIGINT);
-        if wait_until(Duration::from_secs(30), || child.try_wait().ok().flatten()).is_none() {
-            let _ = child.kill();
-            let _ = child.wait();
-        }
-    }
+    mission_run::run_bounded(
+        command,
+        "strata chaos",
+        (out, log),
+        Duration::from_secs(1900),
+        Duration::from_secs(30),
+        None,
+    )?;
     let text = std::fs::read_to_string(&out_path).unwrap_or_default();
     let report: serde_json::Value = serde_json::from_str(text.trim()).unwrap_or_default();
     let mut contacts_seen = Vec::new();

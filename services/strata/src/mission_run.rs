@@ -112,37 +112,62 @@ impl Up<'_> {
                 .arg("--plot")
                 .arg(self.dir.join(format!("plot-{}.png", self.tag)));
         }
-        let mut child = command
+        command
             .arg(self.manifest)
             .args(["--exit-when-done", "--json"])
             .args(["--zenoh-listen", "tcp/127.0.0.1:0"])
             .env(
                 "XDG_STATE_HOME",
                 self.dir.join(format!("state-{}", self.tag)),
-            )
-            .env_remove("NOTIFY_SOCKET")
-            .env_remove(strata_runtime::fault::ENV_CHAOS)
-            .stdin(Stdio::null())
-            .stdout(out)
-            .stderr(log)
-            .spawn()
-            .context("cannot start strata up")?;
-        // The goals' own timeouts end a stuck mission; this only guards against a hang.
-        if wait_until(self.limit, || child.try_wait().ok().flatten()).is_none() {
-            crate::signal_pid(child.id(), libc::SIGINT);
-            if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
-                let _ = child.kill();
-                let _ = child.wait();
-                // Its processes die with it (PR_SET_PDEATHSIG); what they left in shared
-                // memory goes here.
-                if let Ok(iox) = strata_runtime::iox::IoxConfig::for_prefix(self.prefix) {
-                    crate::child::clean_up(&iox);
-                }
-            }
-        }
+            );
+        // The goals' own timeouts end a stuck mission; the limit only guards against a hang.
+        run_bounded(
+            command,
+            "strata up",
+            (out, log),
+            self.limit,
+            Duration::from_secs(20),
+            Some(self.prefix),
+        )?;
         let text = std::fs::read_to_string(&summary).unwrap_or_default();
         Ok(serde_json::from_str::<MissionSummary>(text.trim()).ok())
     }
+}
+
+/// Runs `command` (a `strata` subcommand: no chaos or systemd environment, stdin closed) with
+/// its stdout and stderr into `files`, interrupted (SIGINT) past `limit` and killed `grace`
+/// later; after a kill, what its processes left in shared memory under `prefix` is removed.
+pub fn run_bounded(
+    mut command: Command,
+    what: &str,
+    files: (std::fs::File, std::fs::File),
+    limit: Duration,
+    grace: Duration,
+    prefix: Option<&str>,
+) -> anyhow::Result<()> {
+    let mut child = command
+        .env_remove("NOTIFY_SOCKET")
+        .env_remove(strata_runtime::fault::ENV_CHAOS)
+        .stdin(Stdio::null())
+        .stdout(files.0)
+        .stderr(files.1)
+        .spawn()
+        .with_context(|| format!("cannot start {what}"))?;
+    if wait_until(limit, || child.try_wait().ok().flatten()).is_none() {
+        crate::signal_pid(child.id(), libc::SIGINT);
+        if wait_until(grace, || child.try_wait().ok().flatten()).is_none() {
+            let _ = child.kill();
+            let _ = child.wait();
+            // Its processes die with it (PR_SET_PDEATHSIG); what they left in shared memory
+            // goes here.
+            if let Some(iox) =
+                prefix.and_then(|p| strata_runtime::iox::IoxConfig::for_prefix(p).ok())
+            {
+                crate::child::clean_up(&iox);
+            }
+        }
+    }
+    Ok(())
 }
 
 #[cfg(test)]
