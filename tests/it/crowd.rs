@@ -21,6 +21,8 @@ fn among_walkers_the_robot_is_only_ever_touched_standing() {
         .ok()
         .and_then(|v| v.parse::<usize>().ok())
         .unwrap_or_else(|| {
+            // The calendar date only picks which worlds run; nothing is timed by it.
+            #[allow(clippy::disallowed_methods)]
             let days = std::time::SystemTime::now()
                 .duration_since(std::time::UNIX_EPOCH)
                 .map_or(0, |d| d.as_secs() / 86_400);
