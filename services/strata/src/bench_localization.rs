@@ -436,14 +436,6 @@ struct Job<'a> {
     keep: Option<&'a Path>,
 }
 
-/// Writes a manifest derived from `manifest` (its files already absolute) into `dir` as
-/// `manifest-<tag>.toml`: never beside the shipped manifests.
-fn write_derived(dir: &Path, tag: &str, text: &str) -> anyhow::Result<PathBuf> {
-    let path = dir.join(format!("manifest-{tag}.toml"));
-    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
-    Ok(path)
-}
-
 /// The job's manifest changed by `variant`, with a prefix of its own, no bridge, and (with
 /// `record`) a recorder of odom, scan and ground truth; written beside the base so that its
 /// relative paths hold, run, and removed.
@@ -471,7 +463,7 @@ fn mission(job: &Job<'_>, variant: &Variant) -> anyhow::Result<Option<MissionSum
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
     let tag = format!("{stem}-{seed}-{}", job.label);
-    let path = write_derived(job.dir, &tag, &text)?;
+    let path = mission_run::write_manifest(job.dir, &tag, &text)?;
     let dir = job.dir;
     // A global localization's run ends at its one goal; a robot that never localizes would
     // wait for it for ever: 60 s of deployment time.
@@ -677,7 +669,7 @@ fn kidnap_run(
         .unwrap_or_default();
     let tag = format!("{stem}-kidnap-{method}-{seed}");
     mission_run::absolute_paths(&mut doc, &mission_run::base_dir(manifest)?);
-    let derived = write_derived(dir, &tag, &toml::to_string(&doc)?)?;
+    let derived = mission_run::write_manifest(dir, &tag, &toml::to_string(&doc)?)?;
     let result = (|| {
         let out = Command::new(std::env::current_exe()?)
             .arg("chaos")

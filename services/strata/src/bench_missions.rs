@@ -140,14 +140,13 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         let report = if options.chaos {
             chaos_run(options, seed, &dir)?
         } else {
-            let text = derived(&base_text, &base_dir, seed, &prefix(seed), time_scale)?;
-            let path = dir.join(format!("manifest-{seed}.toml"));
-            std::fs::write(&path, text)
-                .with_context(|| format!("cannot write {}", path.display()))?;
+            let prefix = prefix(seed);
+            let text = derived(&base_text, &base_dir, seed, &prefix, time_scale)?;
             let tag = seed.to_string();
+            let path = mission_run::write_manifest(&dir, &tag, &text)?;
             let up = Up {
                 manifest: &path,
-                prefix: &prefix(seed),
+                prefix: &prefix,
                 dir: &dir,
                 tag: &tag,
                 limit: Duration::from_secs_f64(900.0 / time_scale + 30.0),

@@ -67,6 +67,14 @@ pub fn set_deployment(doc: &mut toml::Table, prefix: &str, time_scale: f64) -> a
     Ok(())
 }
 
+/// Writes a derived manifest (its files already absolute) into `dir` as `manifest-<tag>.toml`:
+/// never beside the shipped manifests.
+pub fn write_manifest(dir: &Path, tag: &str, text: &str) -> anyhow::Result<PathBuf> {
+    let path = dir.join(format!("manifest-{tag}.toml"));
+    std::fs::write(&path, text).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(path)
+}
+
 /// The service of a `[[process]]` entry.
 pub fn service_of(p: &toml::Value) -> &str {
     p.get("service")

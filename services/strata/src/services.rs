@@ -277,12 +277,12 @@ fn check_goals(manifest: &Manifest) -> Result<(), FileError> {
     let Some(grid) = raster(planner, world.as_ref(), config.resolution_m, "resolution_m")? else {
         return Ok(());
     };
+    let map = config
+        .map
+        .as_deref()
+        .map(|m| planner.resolve(m).display().to_string())
+        .unwrap_or_default();
     for (k, g) in goals.iter().enumerate() {
-        let map = config
-            .map
-            .as_deref()
-            .map(|m| planner.resolve(m).display().to_string())
-            .unwrap_or_default();
         let problem = match grid.cell(g.x_m, g.y_m) {
             None => Some("outside the map"),
             Some((c, r)) if grid.blocked[r * grid.width + c] => Some("inside an obstacle"),
