@@ -8,6 +8,7 @@
 //! - [`world`]: world files (arenas of circles and polygons, Moving AI and ROS map_server grids,
 //!   moving and appearing obstacles) and the queries on them (ray casts, distances, rasters);
 //! - [`hopper`]: the one-legged hopper's model and its height controller;
+//! - [`polyline`]: the closest point on a segment, the distance to a path;
 //! - [`pose_history`]: recent poses by stamp, to place a reading with the pose of its time;
 //! - [`stats`]: percentiles for reports and benchmarks;
 //! - [`config`]: TOML through serde, and [`FileError`], the one error type for a file that cannot
@@ -21,6 +22,7 @@
 pub mod config;
 pub mod grid;
 pub mod hopper;
+pub mod polyline;
 pub mod pose_history;
 pub mod robot;
 pub mod stats;

@@ -82,10 +82,6 @@ pub(crate) fn carry_out(fault: InjectedFault) -> Option<InjectedFault> {
         FaultKind::Stall => {
             let stall = Duration::from_millis(u64::from(fault.duration_ms));
             tracing::warn!(stall_ms = fault.duration_ms, "strata chaos: injected stall");
-            #[allow(
-                clippy::disallowed_methods,
-                reason = "the stall is the fault: the loop stops for this wall time"
-            )]
             crate::clock::pause(stall);
             None
         }

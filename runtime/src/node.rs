@@ -68,6 +68,19 @@ macro_rules! try_port {
     };
 }
 
+/// An event service's port factory: every topic's data service is paired with one.
+type EventFactory = iceoryx2::service::port_factory::event::PortFactory<Ipc>;
+
+/// The notifier a topic's publisher wakes its subscribers with.
+fn notifier_on(events: &EventFactory, topic: &'static str) -> Result<Notifier<Ipc>, PortError> {
+    try_port!(events.notifier_builder().create(), topic, "create notifier")
+}
+
+/// The listener a topic's subscriber is woken by.
+fn listener_on(events: &EventFactory, topic: &'static str) -> Result<Listener<Ipc>, PortError> {
+    try_port!(events.listener_builder().create(), topic, "create listener")
+}
+
 /// Sending failed. Small and `Copy`: it is returned on the control path.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 pub enum SendError {
@@ -196,11 +209,7 @@ impl Node {
         &self.inner
     }
 
-    fn event_service(
-        &self,
-        topic: &'static str,
-        qos: &Qos,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortError> {
+    fn event_service(&self, topic: &'static str, qos: &Qos) -> Result<EventFactory, PortError> {
         let name = iox::service_name(topic).map_err(|e| port_err(topic, "service name")(&e))?;
         iox::retry_open(|| {
             self.inner
@@ -246,11 +255,7 @@ impl Node {
             topic.name,
             "create publisher"
         )?;
-        let notifier = try_port!(
-            events.notifier_builder().create(),
-            topic.name,
-            "create notifier"
-        )?;
+        let notifier = notifier_on(&events, topic.name)?;
         Ok(Publisher {
             topic,
             publisher,
@@ -258,6 +263,7 @@ impl Node {
             next_seq: Cell::new(0),
             clock: self.clock,
             n_send_errors: Arc::clone(&self.n_send_errors),
+            n_failed: Cell::new(0),
         })
     }
 
@@ -277,15 +283,12 @@ impl Node {
             topic.name,
             "create subscriber"
         )?;
-        let listener = try_port!(
-            events.listener_builder().create(),
-            topic.name,
-            "create listener"
-        )?;
+        let listener = listener_on(&events, topic.name)?;
         Ok(Subscriber {
             topic,
             subscriber,
             listener,
+            n_failed: Cell::new(0),
         })
     }
 
@@ -327,11 +330,7 @@ impl Node {
             builder = builder.override_sample_preallocation(move |_| n);
         }
         let publisher = try_port!(builder.create(), topic.name, "create publisher")?;
-        let notifier = try_port!(
-            events.notifier_builder().create(),
-            topic.name,
-            "create notifier"
-        )?;
+        let notifier = notifier_on(&events, topic.name)?;
         Ok(SlicePublisher {
             topic,
             publisher,
@@ -353,11 +352,7 @@ impl Node {
             topic.name,
             "create subscriber"
         )?;
-        let listener = try_port!(
-            events.listener_builder().create(),
-            topic.name,
-            "create listener"
-        )?;
+        let listener = listener_on(&events, topic.name)?;
         Ok(SliceSubscriber {
             topic,
             subscriber,
@@ -392,7 +387,7 @@ impl Node {
         &self,
         topic: &RpcTopic<Q, R>,
         direction: &'static str,
-    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<Ipc>, PortError> {
+    ) -> Result<EventFactory, PortError> {
         let qos = Qos::of(strata_interfaces::QosClass::Event)
             .with_publishers(topic.max_clients.max(topic.max_servers))
             .with_subscribers(topic.max_clients.max(topic.max_servers));
@@ -419,16 +414,8 @@ impl Node {
         Ok(Client {
             topic,
             client,
-            notifier: try_port!(
-                requests.notifier_builder().create(),
-                topic.name,
-                "create notifier"
-            )?,
-            listener: try_port!(
-                responses.listener_builder().create(),
-                topic.name,
-                "create listener"
-            )?,
+            notifier: notifier_on(&requests, topic.name)?,
+            listener: listener_on(&responses, topic.name)?,
             next_seq: Cell::new(0),
             clock: self.clock,
         })
@@ -450,16 +437,8 @@ impl Node {
         Ok(Server {
             topic,
             server,
-            listener: try_port!(
-                requests.listener_builder().create(),
-                topic.name,
-                "create listener"
-            )?,
-            notifier: try_port!(
-                responses.notifier_builder().create(),
-                topic.name,
-                "create notifier"
-            )?,
+            listener: listener_on(&requests, topic.name)?,
+            notifier: notifier_on(&responses, topic.name)?,
             next_seq: Cell::new(0),
             clock: self.clock,
         })
@@ -479,6 +458,21 @@ pub trait Input {
     }
 }
 
+/// Counts one more failure of a port in `count` and logs it, with iceoryx2's `cause`, at the
+/// 1st, 10th, 100th ... failure: a port that keeps failing shows in the log without flooding it.
+fn log_failure(
+    count: &Cell<u64>,
+    topic: &'static str,
+    what: &dyn std::fmt::Display,
+    cause: &dyn std::fmt::Display,
+) {
+    let n = count.get() + 1;
+    count.set(n);
+    if n.checked_ilog10().is_some_and(|d| 10u64.pow(d) == n) {
+        tracing::warn!(topic, error = %cause, failures = n, "{what}");
+    }
+}
+
 /// A typed publisher on a catalogue topic.
 pub struct Publisher<T: Message> {
     topic: Topic<T>,
@@ -487,6 +481,8 @@ pub struct Publisher<T: Message> {
     next_seq: Cell<u64>,
     clock: Clock,
     n_send_errors: Arc<AtomicU64>,
+    /// This publisher's failed loans and sends, for its log lines.
+    n_failed: Cell<u64>,
 }
 
 impl<T: Message> Publisher<T> {
@@ -512,10 +508,25 @@ impl<T: Message> Publisher<T> {
     pub fn publish(&self, mut msg: T) -> Result<usize, SendError> {
         self.stamp(msg.header_mut());
         self.counted(|| {
-            let sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
+            let sample = self
+                .publisher
+                .loan_uninit()
+                .map_err(|e| self.failed(SendError::Loan, &e))?;
             let sample = sample.write_payload(msg);
-            self.finish(sample.send().map_err(|_| SendError::Send)?)
+            self.finish(
+                sample
+                    .send()
+                    .map_err(|e| self.failed(SendError::Send, &e))?,
+            )
         })
+    }
+
+    /// A failed loan or send, logged with iceoryx2's reason at the 1st, 10th, 100th, ...
+    /// failure of this publisher: a publisher that stops delivering (its samples all held
+    /// somewhere) must show in the log, not only in `health`'s count.
+    fn failed(&self, kind: SendError, cause: &dyn std::fmt::Display) -> SendError {
+        log_failure(&self.n_failed, self.topic.name, &kind, cause);
+        kind
     }
 
     fn counted(&self, send: impl FnOnce() -> Result<usize, SendError>) -> Result<usize, SendError> {
@@ -530,11 +541,18 @@ impl<T: Message> Publisher<T> {
     /// default-initialised message to write into.
     pub fn publish_with(&self, fill: impl FnOnce(&mut T)) -> Result<usize, SendError> {
         self.counted(|| {
-            let sample = self.publisher.loan_uninit().map_err(|_| SendError::Loan)?;
+            let sample = self
+                .publisher
+                .loan_uninit()
+                .map_err(|e| self.failed(SendError::Loan, &e))?;
             let mut sample = sample.write_payload(T::default());
             fill(sample.payload_mut());
             self.stamp(sample.payload_mut().header_mut());
-            self.finish(sample.send().map_err(|_| SendError::Send)?)
+            self.finish(
+                sample
+                    .send()
+                    .map_err(|e| self.failed(SendError::Send, &e))?,
+            )
         })
     }
 
@@ -585,6 +603,8 @@ pub struct Subscriber<T: Message> {
     topic: Topic<T>,
     subscriber: iceoryx2::port::subscriber::Subscriber<Ipc, T, ()>,
     listener: Listener<Ipc>,
+    /// Failed receives, for the log lines.
+    n_failed: Cell<u64>,
 }
 
 impl<T: Message> Input for Subscriber<T> {
@@ -607,8 +627,16 @@ impl<T: Message> Subscriber<T> {
         match self.subscriber.receive() {
             Ok(Some(sample)) => Ok(Some(*sample.payload())),
             Ok(None) => Ok(None),
-            Err(_) => Err(ReceiveError::Receive),
+            Err(e) => Err(self.failed(&e)),
         }
+    }
+
+    /// A failed receive, logged with iceoryx2's reason at the 1st, 10th, 100th ... failure of
+    /// this subscriber: callers that carry on without the message must not hide a subscriber
+    /// that stopped receiving.
+    fn failed(&self, cause: &dyn std::fmt::Display) -> ReceiveError {
+        log_failure(&self.n_failed, self.topic.name, &"receive failed", cause);
+        ReceiveError::Receive
     }
 
     /// Drains the queue and returns the newest message, if any.
@@ -646,7 +674,7 @@ impl<T: Message> Subscriber<T> {
                     n += 1;
                 }
                 Ok(None) => return Ok(n),
-                Err(_) => return Err(ReceiveError::Receive),
+                Err(e) => return Err(self.failed(&e)),
             }
         }
     }

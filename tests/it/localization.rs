@@ -153,20 +153,20 @@ fn rms_of(lines: &[serde_json::Value], key: &str) -> f64 {
     (values.iter().map(|v| v * v).sum::<f64>() / values.len() as f64).sqrt()
 }
 
-/// Monte Carlo localization's settings for these logs: they hold one scan every 0.2–1 m, so
-/// the odometry model's noise is lower than Nav2's 0.2, and augmented MCL's random particles
-/// are off (on maps this large, one lands on a plausible wrong place and takes the estimate;
+/// Monte Carlo localization's settings for these logs, one for both: they hold one scan every
+/// 0.2–4 m, so the odometry model's noise is far lower than Nav2's 0.2 and the likelihood field
+/// sharper than its 0.2 m (each scan must pin the pose by itself), and augmented MCL's random
+/// particles are off (on maps this large, one lands on a plausible wrong place and takes the estimate;
 /// see the note in docs/localization.md).
-const SPARSE_LOG_MCL: &str = "alpha1 = 0.05, alpha2 = 0.05, alpha3 = 0.05, alpha4 = 0.05, \
-    recovery_alpha_fast = 0.0, recovery_alpha_slow = 0.0, laser_max_beams = 180, sigma_hit = 0.1, \
+const SPARSE_LOG_MCL: &str = "alpha1 = 0.02, alpha2 = 0.02, alpha3 = 0.02, alpha4 = 0.02, \
+    recovery_alpha_fast = 0.0, recovery_alpha_slow = 0.0, laser_max_beams = 180, sigma_hit = 0.05, \
     min_particles = 2000, max_particles = 5000";
 
 /// Two real corrected Carmen logs (Radish: Freiburg building 101, Örebro): each builds its map
 /// from the log's poses — the FLASER spacing chosen by the beam count gives the sharper map
 /// (more beams end on a wall cell) — then localizes with `mcl` on odometry made from those
 /// poses with a seeded 1–3 % scale error in translation and rotation plus noise: at most a
-/// fifth of the odometry's RMSE on both, RMSE ≤ 0.10 m on Freiburg 101. Örebro is held to
-/// 0.35 m: it does not meet the 0.10 m target yet (0.137 m).
+/// fifth of the odometry's RMSE and RMSE ≤ 0.10 m on both.
 #[test]
 #[ignore = "needs STRATA_REFERENCE_DATA"]
 fn reference_real_carmen_logs_are_mapped_and_localized_on_corrupted_odometry() {
@@ -175,7 +175,7 @@ fn reference_real_carmen_logs_are_mapped_and_localized_on_corrupted_odometry() {
     let carmen = reference_data("carmen");
     for (name, other, bound) in [
         ("freiburg-101-corrected.log.gz", "inclusive", 0.10),
-        ("orebro-corrected.log.gz", "from-start", 0.35),
+        ("orebro-corrected.log.gz", "from-start", 0.10),
     ] {
         let log = carmen.join(name);
         let log = log.to_str().unwrap();

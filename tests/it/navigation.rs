@@ -92,14 +92,27 @@ fn goals(run: &Run) -> &Vec<serde_json::Value> {
 fn assert_all_succeeded(run: &Run, n_goals: usize) {
     let goals = goals(run);
     assert_eq!(goals.len(), n_goals, "{}\n{}", run.summary, run.log);
+    // No contact with the robot moving, ever: that is what passive safety promises.
+    assert_eq!(run.summary["collisions"], 0, "{}\n{}", run.summary, run.log);
+    // A scripted walker is blind and can walk into the robot waiting for it (the simulator
+    // counts that apart, `collisions_while_stopped`; `bench missions` measures how often).
+    // Otherwise nothing may touch the footprint at all.
+    let walked_into = run.summary["collisions_while_stopped"]
+        .as_u64()
+        .expect("collisions_while_stopped");
     for g in goals {
         assert_eq!(g["outcome"], "succeeded", "{g}\n{}", run.log);
         assert_eq!(g["reason"], "none");
         assert!(g["path_length_m"].as_f64().unwrap() > 0.5, "{g}");
         assert!(g["time_s"].as_f64().unwrap() > 0.0, "{g}");
-        assert!(g["min_clearance_m"].as_f64().unwrap() > 0.0, "{g}");
+        let clearance = g["min_clearance_m"].as_f64().unwrap();
+        assert!(
+            clearance > 0.0 || walked_into > 0,
+            "{g}\n{}\n{}",
+            run.summary,
+            run.log
+        );
     }
-    assert_eq!(run.summary["collisions"], 0, "{}\n{}", run.summary, run.log);
     assert!(run.status.success(), "exit {:?}", run.status);
     let plot = std::fs::metadata(run.dir.0.join("plot.png")).expect("plot written");
     assert!(plot.len() > 1000);

@@ -338,13 +338,17 @@ fn browser(url: &str, goal: (f64, f64), screenshot: &std::path::Path) -> Value {
         .arg(screenshot)
         .output()
         .expect("run the browser check");
-    assert!(
-        out.status.success(),
-        "browser check failed:\n{}\n{}",
-        String::from_utf8_lossy(&out.stdout),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).expect("the browser check prints JSON")
+    let mut report: Value = serde_json::from_slice(&out.stdout).unwrap_or_else(|_| {
+        panic!(
+            "the browser check prints JSON:\n{}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    if !out.status.success() {
+        report["stderr"] = String::from_utf8_lossy(&out.stderr).into();
+    }
+    report
 }
 
 /// The arena deployment taking remote goals and e-stops, with a bridge on `endpoint`.
@@ -382,6 +386,14 @@ fn the_page_in_headless_chromium_sends_a_goal_and_engages_and_releases_the_estop
     );
     let shot = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("strata-view.png");
     let report = browser(ready["http"].as_str().unwrap(), (1.0, 3.0), &shot);
+    // How far the page got, and what the deployment and the viewer said meanwhile (the goal
+    // may wait for localization, the stream may stall: the logs tell which).
+    assert!(
+        report.get("error").is_none(),
+        "browser check failed: {report}\ndeployment log:\n{}\nviewer log:\n{}",
+        d.log(),
+        viewer.log()
+    );
     assert_eq!(report["goal_reply"]["outcome"], "accepted", "{report}");
     assert_eq!(report["goal_state"], "succeeded", "{report}");
     assert_eq!(report["estop_after_engage"], true, "{report}");

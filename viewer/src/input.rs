@@ -12,7 +12,7 @@
 //! | `/<id>/initialpose` or `/<id>/initial_pose` | a pose with covariance: ROS-style `PoseWithCovarianceStamped` (`{pose: {pose: {position, orientation}, covariance: [36]}}`, as Foxglove's *Publish pose estimate* sends it), `foxglove.PoseInFrame`, or `{x_m, y_m, theta_rad, sigma_xy_m?, sigma_theta_rad?}` |
 
 use serde_json::{json, Map, Value};
-use strata_bridge::command::MAX_COMMAND_BYTES;
+use strata_wire::command::MAX_COMMAND_BYTES;
 
 /// A command to forward to a robot's bridge (without the sequence number and sender, which the
 /// viewer adds).
@@ -165,7 +165,7 @@ pub fn parse(topic: &str, payload: &[u8]) -> Result<Request, InputError> {
     else {
         return Err(InputError::Topic(topic.to_string()));
     };
-    if !strata_bridge::wire::valid_chunk(robot_id) {
+    if !strata_wire::valid_chunk(robot_id) {
         return Err(InputError::Topic(topic.to_string()));
     }
     let v: Value = serde_json::from_slice(payload)

@@ -10,13 +10,13 @@ use std::collections::HashMap;
 
 use base64::Engine as _;
 use serde_json::{json, Value};
-use strata_bridge::command::Reply;
-use strata_bridge::wire;
 use strata_interfaces::msg::{
     GoalHistory, GridInfo, HopperState, LaserScan, LocalTrajectory, LogLine, Path, PoseEstimate,
     TrackedObstacles,
 };
 use strata_interfaces::msg::{LogLevel, MissionState};
+use strata_wire as wire;
+use strata_wire::command::Reply;
 
 /// What a channel carries and how its messages are described.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -24,10 +24,10 @@ use std::time::Duration;
 use foxglove::websocket::{Capability, ChannelView, Client, ClientChannel, ServerListener};
 use foxglove::{ChannelBuilder, Context, RawChannel, Schema};
 use serde_json::Value;
-use strata_bridge::command::Reply;
-use strata_bridge::wire;
 use strata_interfaces::catalogue;
 use strata_runtime::clock::monotonic_ns;
+use strata_wire as wire;
+use strata_wire::command::Reply;
 use zenoh::Wait;
 
 use crate::fleet::{Fleet, Presence, RobotEntry};
@@ -165,14 +165,14 @@ pub fn open_session(
     listen: &[String],
     config_file: Option<&std::path::Path>,
 ) -> anyhow::Result<zenoh::Session> {
-    let z = strata_bridge::service::ZenohConfig {
+    let z = strata_wire::session::ZenohConfig {
         listen: listen.to_vec(),
         connect: connect.to_vec(),
         scouting: connect.is_empty() && listen.is_empty(),
         ..Default::default()
     };
     let mut config =
-        strata_bridge::service::zenoh_config(&z, config_file).map_err(anyhow::Error::msg)?;
+        strata_wire::session::zenoh_config(&z, config_file).map_err(anyhow::Error::msg)?;
     if config_file.is_none() {
         // Reconnect to a robot within half a second of its link coming back (Zenoh's default backs
         // off to 4 s); a viewer's attempts are cheap. A config file sets its own.
@@ -340,7 +340,7 @@ pub fn run(
     if stopped.is_err() {
         tracing::warn!("the Foxglove server's clients did not close within 2 s: leaving them");
     }
-    strata_bridge::service::close_bounded(session, 4000);
+    strata_wire::session::close_bounded(session, 4000);
     runtime.shutdown_timeout(Duration::from_secs(2));
     Ok(())
 }
@@ -384,7 +384,7 @@ fn command_loop(
         body.insert("seq".into(), seq.into());
         body.insert("sender".into(), sender.into());
         let payload = serde_json::to_vec(&body).unwrap_or_default();
-        let reply = strata_bridge::service::send_command(
+        let reply = strata_wire::session::send_command(
             session,
             &request.robot_id,
             request.kind,

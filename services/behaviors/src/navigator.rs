@@ -21,7 +21,6 @@ use strata_core::robot::MotionLimits;
 
 use crate::lanes::Lanes;
 use crate::local::{self, Avoidance, Bug2Sensor, VfhSteering};
-pub use crate::route::distance_to_path;
 use crate::route::Route;
 
 /// Parameters of the navigator.

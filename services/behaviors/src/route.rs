@@ -1,30 +1,7 @@
 //! A path being followed: where along it the robot is and the points ahead of it. Pure.
 
 use crate::geom::dist;
-
-/// Closest point on segment ab to p, and its parameter.
-pub fn project(p: (f64, f64), a: (f64, f64), b: (f64, f64)) -> ((f64, f64), f64) {
-    let (dx, dy) = (b.0 - a.0, b.1 - a.1);
-    let l2 = dx * dx + dy * dy;
-    let t = if l2 < 1e-12 {
-        0.0
-    } else {
-        (((p.0 - a.0) * dx + (p.1 - a.1) * dy) / l2).clamp(0.0, 1.0)
-    };
-    ((a.0 + t * dx, a.1 + t * dy), t)
-}
-
-/// Distance from `p` to the polyline `path` (infinite for an empty path).
-pub fn distance_to_path(p: (f64, f64), path: &[(f64, f64)]) -> f64 {
-    match path {
-        [] => f64::INFINITY,
-        [only] => dist(p, *only),
-        _ => path
-            .windows(2)
-            .map(|s| dist(p, project(p, s[0], s[1]).0))
-            .fold(f64::INFINITY, f64::min),
-    }
-}
+pub use strata_core::polyline::{distance_to_path, project};
 
 /// A polyline and the progress along it.
 #[derive(Debug, Clone, PartialEq, Default)]

@@ -6,10 +6,11 @@
 //! only copies samples out into a bounded drop-oldest queue; a separate thread does the Zenoh
 //! puts, all with congestion control `Drop`.
 //!
-//! - [`wire`]: keys, the encoding (`application/json;strata/<Type>/vN`), and the check a reader
-//!   makes before decoding;
+//! The wire format, the remote commands and the Zenoh session's settings are `strata-wire`'s,
+//! shared with the viewer and the tools.
+//!
 //! - [`queue`]: the bounded drop-oldest queue between the two sides;
-//! - [`command`]: remote commands (goal, cancel, estop): parsing, validation, replies;
+//! - [`origin`]: where a command came from (its session, the users that could have sent it);
 //! - [`limit`]: per-topic rate limits and the per-robot byte budget (large streams drop first);
 //! - [`service`]: the process.
 //!
@@ -17,9 +18,7 @@
 
 #![warn(missing_docs)]
 
-pub mod command;
 pub mod limit;
 pub mod origin;
 pub mod queue;
 pub mod service;
-pub mod wire;

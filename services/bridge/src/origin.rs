@@ -10,57 +10,10 @@
 //!   so the bridge reads its own access-control list and names the users it lets query the
 //!   command's key. With no list (or one that allows by default) any authenticated user could.
 
-use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use zenoh::key_expr::KeyExpr;
 
-/// The largest attachment read, bytes; a longer one is ignored (and said so).
-pub const MAX_ATTACHMENT_BYTES: usize = 256;
-
-/// What a sender attaches to a command query: its Zenoh session id.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Attachment {
-    /// The sending session's Zenoh id (`Session::zid`), in hex.
-    pub zid: String,
-}
-
-impl Attachment {
-    /// The attachment a session sends.
-    pub fn of(session: &zenoh::Session) -> Vec<u8> {
-        serde_json::to_vec(&Attachment {
-            zid: session.zid().to_string(),
-        })
-        .unwrap_or_default()
-    }
-
-    /// Reads an attachment; `Err` says what is wrong with it.
-    pub fn parse(bytes: &[u8]) -> Result<Self, String> {
-        if bytes.len() > MAX_ATTACHMENT_BYTES {
-            return Err(format!(
-                "attachment of {} bytes, at most {MAX_ATTACHMENT_BYTES}",
-                bytes.len()
-            ));
-        }
-        let a: Attachment =
-            serde_json::from_slice(bytes).map_err(|e| format!("unreadable attachment: {e}"))?;
-        if a.zid.is_empty() || a.zid.len() > 32 || !a.zid.bytes().all(|b| b.is_ascii_hexdigit()) {
-            return Err("attachment zid must be 1 to 32 hex digits".into());
-        }
-        Ok(a)
-    }
-}
-
-/// Where one command came from, as logged and put in its reply.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Origin {
-    /// The Zenoh session id the sender declared (none: no readable attachment).
-    pub zid: Option<String>,
-    /// Whether that session is one of the bridge's direct peers (false through a router).
-    pub direct_peer: bool,
-    /// Who could have sent it, by the bridge's authentication and access-control settings.
-    pub user: String,
-}
+pub use strata_wire::{Attachment, Origin};
 
 /// The bridge's authentication and access-control settings, read once from its Zenoh config.
 #[derive(Debug, Clone, PartialEq)]
@@ -260,19 +213,5 @@ mod tests {
             Access::of(&config(&open)).who("strata/r1/cmd/goal"),
             "an authenticated user (Zenoh does not say which)"
         );
-    }
-
-    #[test]
-    fn attachments_are_read_strictly() {
-        assert_eq!(Attachment::parse(br#"{"zid":"a1b2"}"#).unwrap().zid, "a1b2");
-        for bad in [
-            &br#"{"zid":""}"#[..],
-            br#"{"zid":"not hex"}"#,
-            br#"{"zid":"a1","user":"x"}"#,
-            b"\xff\xfe",
-            &[b' '; 300],
-        ] {
-            assert!(Attachment::parse(bad).is_err(), "{bad:?}");
-        }
     }
 }

@@ -143,6 +143,8 @@ pub enum ScanOutcome {
     NotReady,
     /// The robot moved too little since the last update (and the filter is settled).
     Skipped,
+    /// The laser was covered ([`Beams::covered`]): the filter followed the odometry only.
+    Covered,
     /// The filter updated.
     Updated {
         /// Beams weighed.
@@ -177,6 +179,10 @@ pub struct Status {
     pub bad_ranges: u64,
     /// Times the particles were spread again because the robot was lost.
     pub relocalizations: u64,
+    /// Scans that found the laser covered ([`Beams::covered`]).
+    pub covered_scans: u64,
+    /// Whether the last scan found it covered.
+    pub covered: bool,
 }
 
 /// Where a lost localizer looks.
@@ -219,6 +225,18 @@ const ROUGHEN_THETA_RAD: f64 = 0.0175;
 const SEED_SIGMA_XY_M: f64 = 0.1;
 /// Its heading part, radians.
 const SEED_SIGMA_THETA_RAD: f64 = 0.08;
+/// Of two places a scan cannot tell apart, a search takes the one nearer the prior (the last
+/// good pose carried on by the odometry since) when it is nearer by more than this, metres
+/// (a heading difference counted at [`HEADING_WEIGHT_M_PER_RAD`]).
+pub const TIE_NEARER_M: f64 = 1.0;
+/// How a heading difference counts in that nearness, metres per radian.
+const HEADING_WEIGHT_M_PER_RAD: f64 = 1.0;
+/// Scans beyond a confirmation that a lost localizer whose laser was covered waits for the
+/// odometry's belief to fit again before it searches.
+const COVER_GRACE: u32 = 5;
+/// A laser covered this long leaves the localizer lost (the robot holds), deployment
+/// nanoseconds.
+const COVER_LOST_NS: u64 = 5_000_000_000;
 
 /// The localizer on one map.
 #[derive(Debug)]
@@ -243,6 +261,17 @@ pub struct Localizer {
     bad_ranges: u64,
     /// The estimate at the last localized update.
     last_good: Option<Pose2D>,
+    /// The `map → odom` correction then: composed with the odometry since, where the robot
+    /// should be now if nothing carried it off ([`Localizer::prior`]).
+    good_correction: Option<Pose2D>,
+    /// Scans that found the laser covered.
+    covered_scans: u64,
+    /// Since when the laser has been covered, deployment nanoseconds (`None`: the last scan
+    /// was not covered).
+    covered_since_ns: Option<u64>,
+    /// Scans a lost localizer still waits, after its laser was covered, for the odometry's
+    /// belief to fit again before it searches.
+    search_grace: u32,
     /// Where it looks while lost.
     search: Option<Search>,
     relocalizations: u64,
@@ -302,6 +331,10 @@ impl Localizer {
             bad_odometry: 0,
             bad_ranges: 0,
             last_good: None,
+            good_correction: None,
+            covered_scans: 0,
+            covered_since_ns: None,
+            search_grace: 0,
             search: None,
             relocalizations: 0,
             confirming: false,
@@ -528,6 +561,11 @@ impl Localizer {
             .last_update_ns
             .is_some_and(|t| stamp_ns.saturating_sub(t) < self.rules.stale_ns / 2);
         let beams = Beams::select(scan, self.filter.max_beams());
+        if beams.covered() {
+            self.hold_on_odometry(stamp_ns, &delta, odom);
+            return ScanOutcome::Covered;
+        }
+        self.covered_since_ns = None;
         // A settled filter skips updates while the robot stands, but still checks that the
         // scan fits where it believes the robot is (as well as `localized` asks): a robot
         // carried off standing still is noticed at the next scan, not once the correction
@@ -572,6 +610,41 @@ impl Localizer {
         }
     }
 
+    /// A covered laser: the filter follows the odometry (a robot a person walked into stands
+    /// where it stood, and its odometry is exact while it stands) and the state is
+    /// `degraded`, `lost` once covered for [`COVER_LOST_NS`] (so that the robot holds); no
+    /// search spreads the particles while nothing can be seen. Once the laser sees again, the
+    /// odometry's belief must confirm (and be verified) as a search's answer would; a lost
+    /// localizer gives it [`COVER_GRACE`] scans beyond a confirmation before it searches.
+    fn hold_on_odometry(&mut self, stamp_ns: u64, delta: &OdometryDelta, odom: Pose2D) {
+        let r = self.rules;
+        self.covered_scans += 1;
+        let since = *self.covered_since_ns.get_or_insert(stamp_ns);
+        self.filter.predict(delta, &mut self.rng);
+        self.odom_ref = Some(odom);
+        self.search_grace = r.confirm_updates + COVER_GRACE;
+        if self.state == State::Localized {
+            self.confirming = true;
+            self.confirmed = 0;
+            self.match_mean = None;
+        }
+        self.state = match self.state {
+            State::Initializing => State::Initializing,
+            State::Lost => State::Lost,
+            _ if stamp_ns.saturating_sub(since) >= COVER_LOST_NS => State::Lost,
+            _ => State::Degraded,
+        };
+    }
+
+    /// Where the robot should be now if nothing carried it off: the correction of the last
+    /// localized update composed with the odometry since (before any: `None`).
+    fn prior(&self) -> Option<Pose2D> {
+        match (self.good_correction, self.last) {
+            (Some(c), Some(s)) => Some(compose(c, s.pose)),
+            _ => self.last_good,
+        }
+    }
+
     /// Localized: the pose is remembered as the last good one. Lost (and recovery on): the
     /// particles spread round the last good pose, then over the whole free space (again every
     /// `relocalize_global_ns` while still lost); the state stays `lost` until the scans fit.
@@ -580,13 +653,19 @@ impl Localizer {
         match self.state {
             State::Localized => {
                 self.last_good = self.estimate.map(|e| e.pose);
+                self.good_correction = Some(self.correction);
                 self.search = None;
+                self.search_grace = 0;
+                return;
+            }
+            State::Lost if self.search_grace > 0 && self.search.is_none() => {
+                self.search_grace -= 1;
                 return;
             }
             State::Lost if self.recovers() => {}
             State::Lost | State::Initializing | State::Degraded => return,
         }
-        let next = match (self.search, self.last_good) {
+        let next = match (self.search, self.prior()) {
             (None, Some(good)) => {
                 self.filter.init_near(
                     good,
@@ -667,7 +746,7 @@ impl Localizer {
     /// The region a search's answer is checked over: round the last good pose while the
     /// search (or a sharp drop) is still near it, else the whole free space.
     fn searched_region(&self) -> Region {
-        match (self.search, self.last_good) {
+        match (self.search, self.prior()) {
             (Some(Search::Near(_)) | None, Some(centre)) => Region::Near {
                 centre,
                 radius_m: self.rules.relocalize_radius_m,
@@ -678,8 +757,10 @@ impl Localizer {
 
     /// Whether a search's answer `pose` holds against the best places of the searched region
     /// for `beams`: none distinct from it has `verify_margin` more of its beams consistent
-    /// with the map. When one does, the particles are drawn round the most consistent (a
-    /// relocalization) and the search goes on there.
+    /// with the map, and none about as consistent (within the margin) lies nearer the prior
+    /// ([`Localizer::prior`]) by more than [`TIE_NEARER_M`]. When one does, the
+    /// particles are drawn round it (the most consistent, else the nearest; a relocalization)
+    /// and the search goes on there.
     fn verify(&mut self, pose: Pose2D, beams: &Beams) -> bool {
         let found = search::candidates(
             &self.field,
@@ -697,19 +778,43 @@ impl Localizer {
             )
         };
         let here = consistent(pose);
-        let best = found
+        let others: Vec<(f64, Pose2D)> = found
             .iter()
             .filter(|c| search::distinct(c.pose, pose, &self.lattice))
             .map(|c| (consistent(c.pose), c.pose))
-            .max_by(|a, b| a.0.total_cmp(&b.0));
-        match best {
-            Some((share, better)) if share >= here + self.rules.verify_margin => {
+            .collect();
+        let margin = self.rules.verify_margin;
+        let best = others
+            .iter()
+            .copied()
+            .max_by(|a, b| a.0.total_cmp(&b.0))
+            .filter(|&(share, _)| share >= here + margin);
+        // Of places the scan cannot tell apart (a symmetric corridor and its mirror image),
+        // a search takes the one nearest the prior: a robot lost standing, or carried off, is
+        // most likely still near where the odometry says it went.
+        let nearer = self.prior().and_then(|good| {
+            // A half turn weighs as much as π metres: a corridor's mirror image at the same
+            // place faces the other way.
+            let from_good = |p: Pose2D| {
+                (p.x_m - good.x_m).hypot(p.y_m - good.y_m)
+                    + HEADING_WEIGHT_M_PER_RAD
+                        * strata_core::pose_history::wrap_angle(p.theta_rad - good.theta_rad).abs()
+            };
+            others
+                .iter()
+                .copied()
+                .filter(|&(share, _)| share > here - margin)
+                .min_by(|a, b| from_good(a.1).total_cmp(&from_good(b.1)))
+                .filter(|&(_, p)| from_good(p) + TIE_NEARER_M < from_good(pose))
+        });
+        match best.or(nearer) {
+            Some((_, better)) => {
                 self.filter
                     .init_pose(better, SEED_SIGMA_XY_M, SEED_SIGMA_THETA_RAD, &mut self.rng);
                 self.relocalizations += 1;
                 false
             }
-            _ => true,
+            None => true,
         }
     }
 
@@ -806,6 +911,8 @@ impl Localizer {
             bad_odometry: self.bad_odometry,
             bad_ranges: self.bad_ranges,
             relocalizations: self.relocalizations,
+            covered_scans: self.covered_scans,
+            covered: self.covered_since_ns.is_some(),
         }
     }
 

@@ -186,6 +186,10 @@ pub struct Beams {
     pub non_finite: usize,
     /// Beams skipped as no-returns (at or beyond the maximum) or shorter than the minimum.
     pub no_return: usize,
+    /// Of those, the beams ending within [`TOUCH_M`] of the minimum range (a laser reports
+    /// something against it at its minimum): no part of the map, since the laser sits inside
+    /// the robot's footprint.
+    pub short: usize,
     /// The scan's maximum range, metres (the random part's support).
     pub range_max_m: f64,
     /// Where the beams start: the laser's position in `base_link`, metres.
@@ -223,8 +227,9 @@ impl Beams {
                 out.non_finite += 1;
                 continue;
             }
-            if r >= scan.range_max_m || r < scan.range_min_m {
+            if r >= scan.range_max_m || r < scan.range_min_m + TOUCH_M {
                 out.no_return += 1;
+                out.short += usize::from(r < scan.range_min_m + TOUCH_M);
                 continue;
             }
             let a = scan.angle_min_rad + i as f64 * scan.angle_increment_rad;
@@ -241,6 +246,26 @@ impl Beams {
         out
     }
 }
+
+impl Beams {
+    /// Whether the laser is covered: most beams end short of its minimum range (something
+    /// stands against it: a person walking into the robot, a hand) and hardly any is left to
+    /// weigh. Such a scan says nothing about where the robot is, so it must not count as
+    /// evidence that it is elsewhere.
+    pub fn covered(&self) -> bool {
+        let selected = self.endpoints.len() + self.non_finite + self.no_return;
+        selected > 0
+            && 2 * self.short > selected
+            && self.endpoints.len() < (selected / 10).max(COVERED_MIN_ENDPOINTS)
+    }
+}
+
+/// Beams ending within this of the laser's minimum range touch it, metres.
+pub const TOUCH_M: f64 = 0.05;
+
+/// A scan keeping fewer endpoints than this (or a tenth of its beams) is too little to weigh
+/// when the rest of its beams are covered.
+const COVERED_MIN_ENDPOINTS: usize = 3;
 
 /// The filter's estimate: the most probable cluster of particles.
 #[derive(Debug, Clone, Copy, PartialEq)]

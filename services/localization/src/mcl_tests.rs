@@ -655,3 +655,92 @@ pub(crate) fn store_room() -> OccupancyGrid {
     .unwrap();
     world.rasterize(RES).unwrap().expect("a bounded world")
 }
+
+/// A bare 14 × 3.2 m corridor looks the same turned half round about its centre. A robot that
+/// went blind long enough for the search to spread over the whole corridor (a walker standing
+/// on the laser, in the crowd bench's corridors) is found again where it stood, not at the
+/// mirror image of that place: of places the scan cannot tell apart, the one nearest the last
+/// good pose wins.
+#[test]
+fn a_search_in_a_symmetric_corridor_finds_the_robot_where_it_was_not_at_its_mirror_image() {
+    use crate::localizer::State;
+    let grid = room(14.0, 3.2, &[]);
+    let here = pose(3.0, 1.3, 0.2);
+    let mirror = pose(11.0, 1.9, 0.2 + std::f64::consts::PI);
+    let r = cast(&grid, here);
+    assert_eq!(r, cast(&grid, mirror), "the corridor is symmetric");
+    let blind = vec![f32::NAN; 180];
+    for seed in 1..=6 {
+        let (mut l, mut k) = localized_standing(&grid, here, seed);
+        // Blind for 8 s: lost, round the last good pose for 5 s, then everywhere.
+        let blind_from = k;
+        while k < blind_from + 80 {
+            step(&mut l, k, &blind);
+            k += 1;
+        }
+        assert_eq!(l.status(k * 100_000_000).relocalizations, 2, "seed {seed}");
+        let seeing_from = k;
+        while l.status(k * 100_000_000).state != State::Localized {
+            step(&mut l, k, &r);
+            k += 1;
+            assert!(k < seeing_from + 100, "seed {seed}: found within 10 s");
+        }
+        let (d, a) = error(l.estimate().unwrap().pose, here);
+        assert!(
+            d < 0.2 && a < 0.1,
+            "seed {seed}: found at {:?}",
+            l.estimate().unwrap().pose
+        );
+    }
+}
+
+/// A person walking into the standing robot covers its laser: every beam ends at the minimum
+/// range. Such scans carry no evidence, so the localizer holds on the odometry — degraded,
+/// then lost after 5 s so that the robot holds — without spreading its particles, and once the laser sees
+/// again it confirms the pose it kept. At the corridor's centre the mirror image is the same
+/// place turned half round; a search could not tell them apart.
+#[test]
+fn a_covered_laser_holds_the_pose_on_the_odometry_and_searches_nowhere() {
+    use crate::localizer::{ScanOutcome, State};
+    let grid = room(14.0, 3.2, &[]);
+    let here = pose(7.0, 1.6, 0.2);
+    let r = cast(&grid, here);
+    let covered = vec![0.05_f32; 180];
+    assert!(Beams::select(&view(&covered), 60).covered());
+    assert!(!Beams::select(&view(&r), 60).covered());
+    // Bad readings are not a cover: a broken laser still goes lost and searches.
+    assert!(!Beams::select(&view(&[f32::NAN; 180]), 60).covered());
+    for seed in 1..=4 {
+        let (mut l, mut k) = localized_standing(&grid, here, seed);
+        let from = k;
+        while k < from + 80 {
+            l.odometry(standing(k));
+            assert_eq!(
+                l.scan(k * 100_000_000, &view(&covered)),
+                ScanOutcome::Covered
+            );
+            k += 1;
+            if k == from + 30 {
+                // 3 s covered: degraded, the pose still trusted.
+                assert_eq!(l.status(k * 100_000_000).state, State::Degraded);
+            }
+        }
+        let s = l.status(k * 100_000_000);
+        assert_eq!(
+            (s.state, s.relocalizations),
+            (State::Lost, 0),
+            "seed {seed}"
+        );
+        assert_eq!((s.covered, s.covered_scans), (true, 80));
+        let seeing_from = k;
+        while l.status(k * 100_000_000).state != State::Localized {
+            step(&mut l, k, &r);
+            k += 1;
+            assert!(k < seeing_from + 20, "seed {seed}: confirmed within 2 s");
+        }
+        let s = l.status(k * 100_000_000);
+        assert_eq!((s.relocalizations, s.covered), (0, false), "seed {seed}");
+        let (d, a) = error(l.estimate().unwrap().pose, here);
+        assert!(d < 0.05 && a < 0.05, "seed {seed}: {:?}", l.estimate());
+    }
+}

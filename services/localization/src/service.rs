@@ -226,6 +226,7 @@ pub fn run(
         "localization ready"
     );
     let mut state = State::Initializing;
+    let mut covered = false;
     exec.run(|wake| {
         match wake {
             Wake::Data(id) if id == in_odom => {
@@ -275,6 +276,14 @@ pub fn run(
                         keep(&resume_path, &r);
                     }
                     let status = localizer.status(scan.header.stamp_ns);
+                    if status.covered != covered {
+                        covered = status.covered;
+                        tracing::info!(
+                            covered,
+                            covered_scans = status.covered_scans,
+                            "laser covered: following the odometry"
+                        );
+                    }
                     if status.state != state {
                         tracing::info!(
                             from = state.name(),

@@ -114,6 +114,9 @@ pub struct Config {
     pub drive: Drive,
     /// Steering rate limit of a car-like base, rad/s.
     pub max_steering_rate_radps: f64,
+    /// Distance between the axles of a car-like base, metres: its encoders ride the rear axle,
+    /// and its odometry is of the guide point half this ahead (the simulator's `car.axle_distance_m`).
+    pub axle_distance_m: f64,
     /// PID or speed setpoints.
     pub control: Control,
     /// Wheel-speed PID gains (effort per rad/s of error).
@@ -138,6 +141,7 @@ impl Default for Config {
             rate_hz: 200.0,
             drive: Drive::Differential,
             max_steering_rate_radps: 1.0,
+            axle_distance_m: 0.4,
             control: Control::Pid,
             pid: PidGains {
                 kp: 0.05,

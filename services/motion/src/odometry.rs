@@ -79,10 +79,46 @@ impl Odometer {
     }
 }
 
+/// The pose of a point `ahead_m` in front of the tracked axle, in the same odom frame (which
+/// starts at that point): `T⁻¹ ∘ pose ∘ T` with `T` the offset. A car-like base's encoders ride
+/// its rear axle; its `base_link` (the guide point) lies half the axle distance ahead.
+pub fn ahead_of_axle(pose: Pose2D, ahead_m: f64) -> Pose2D {
+    let (s, c) = pose.theta_rad.sin_cos();
+    Pose2D {
+        x_m: pose.x_m + ahead_m * (c - 1.0),
+        y_m: pose.y_m + ahead_m * s,
+        theta_rad: pose.theta_rad,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    /// A point 0.2 m ahead of an axle that turned a quarter on the spot has swung from the
+    /// odom origin to (−0.2, 0.2); straight ahead it moves as the axle does.
+    #[test]
+    fn a_point_ahead_of_the_axle_swings_with_its_heading() {
+        let turned = ahead_of_axle(
+            Pose2D {
+                x_m: 0.0,
+                y_m: 0.0,
+                theta_rad: std::f64::consts::FRAC_PI_2,
+            },
+            0.2,
+        );
+        assert!((turned.x_m + 0.2).abs() < 1e-12 && (turned.y_m - 0.2).abs() < 1e-12);
+        let straight = ahead_of_axle(
+            Pose2D {
+                x_m: 1.5,
+                y_m: 0.0,
+                theta_rad: 0.0,
+            },
+            0.2,
+        );
+        assert_eq!((straight.x_m, straight.y_m), (1.5, 0.0));
+    }
 
     fn params(integration: Integration) -> OdometryParams {
         OdometryParams {

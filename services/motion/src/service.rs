@@ -60,6 +60,9 @@ pub fn check_config(
     if config.cmd_timeout_ms == 0 {
         return Err(spec.config_error("cmd_timeout_ms must be positive"));
     }
+    if !(config.axle_distance_m.is_finite() && config.axle_distance_m > 0.0) {
+        return Err(spec.config_error("axle_distance_m must be positive"));
+    }
     let calibration = match &config.calibration_file {
         Some(file) => {
             let base = spec
@@ -251,7 +254,13 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                             stamp_ns: msg.header.stamp_ns,
                             seq: 0,
                         },
-                        pose: odometer.pose,
+                        pose: match config.drive {
+                            Drive::Differential => odometer.pose,
+                            Drive::Car => crate::odometry::ahead_of_axle(
+                                odometer.pose,
+                                config.axle_distance_m / 2.0,
+                            ),
+                        },
                         twist: Twist2D {
                             v_mps: v,
                             omega_radps: w,

@@ -381,25 +381,47 @@ impl Default for CarParams {
     }
 }
 
-/// The car-like robot: q = [x y θ φ] with the guide point at the robot's centre.
+/// The car-like robot: q = [x y θ φ] with the guide point at the robot's centre, half the
+/// axle distance ahead of the rear axle. The rear wheels drive and carry the encoders: they
+/// roll without slipping, so each turns by its own arc (the axle's speed ∓ the yaw rate times
+/// half the track) over its actual radius, and odometry from them is a differential drive's on
+/// the rear axle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct CarPlant {
     /// Parameters.
     pub params: CarParams,
+    /// The rear wheels' actual radii and track (the robot description's wheels and wheelbase,
+    /// with the simulator's systematic errors).
+    pub rear: DiffDriveGeometry,
     pose: Pose2D,
     steering_rad: f64,
     speed_mps: f64,
+    wheel_angle_rad: (f64, f64),
+    wheel_radps: (f64, f64),
 }
 
 impl CarPlant {
-    /// At rest at `pose`, wheels straight.
-    pub fn new(params: CarParams, pose: Pose2D) -> Self {
+    /// At rest at `pose`, wheels straight, with rear wheels `rear`.
+    pub fn new(params: CarParams, rear: DiffDriveGeometry, pose: Pose2D) -> Self {
         Self {
             params,
+            rear,
             pose,
             steering_rad: 0.0,
             speed_mps: 0.0,
+            wheel_angle_rad: (0.0, 0.0),
+            wheel_radps: (0.0, 0.0),
         }
+    }
+
+    /// Rear wheel speeds (left, right), rad/s.
+    pub fn wheel_speeds(&self) -> (f64, f64) {
+        self.wheel_radps
+    }
+
+    /// Cumulative rear wheel angles (left, right), radians.
+    pub fn wheel_angles(&self) -> (f64, f64) {
+        self.wheel_angle_rad
     }
 
     /// Pose of the centre.
@@ -460,6 +482,14 @@ impl CarPlant {
         // Midpoint integration of ẋ = v cosθ − (v/2) sinθ tanφ, ẏ = v sinθ + (v/2) cosθ tanφ,
         // θ̇ = (v/l) tanφ.
         let dth = v / p.axle_distance_m * tphi * dt_s;
+        let half_track = self.rear.wheelbase_m / 2.0;
+        let (left_m, right_m) = (v * dt_s - dth * half_track, v * dt_s + dth * half_track);
+        self.wheel_radps = (
+            left_m / self.rear.left_radius_m / dt_s,
+            right_m / self.rear.right_radius_m / dt_s,
+        );
+        self.wheel_angle_rad.0 += left_m / self.rear.left_radius_m;
+        self.wheel_angle_rad.1 += right_m / self.rear.right_radius_m;
         let thm = th + dth / 2.0;
         self.pose = Pose2D {
             x_m: self.pose.x_m + (v * thm.cos() - v / 2.0 * thm.sin() * tphi) * dt_s,
@@ -473,26 +503,62 @@ impl CarPlant {
 mod car_tests {
     use super::*;
 
-    #[test]
-    fn a_constant_steering_angle_drives_a_circle_of_the_kinematic_radius() {
-        let mut lim = MotionLimits {
-            max_speed_mps: 1.0,
-            max_reverse_speed_mps: 0.5,
-            max_yaw_rate_radps: 5.0,
-            max_accel_mps2: 1e6,
-            max_decel_mps2: 1e6,
-            max_yaw_accel_radps2: 1e6,
-        };
-        lim.max_speed_mps = 1.0;
+    const REAR: DiffDriveGeometry = DiffDriveGeometry {
+        left_radius_m: 0.05,
+        right_radius_m: 0.05,
+        wheelbase_m: 0.35,
+    };
+
+    /// On a circle of radius R about the rear axle's centre the wheels roll R ∓ b/2: over one
+    /// lap at 0.2 rad of steering on a 1 m axle distance (R = 1 / tan 0.2 = 4.933 m) the left
+    /// wheel turns 2π (R − 0.175) / 0.05 rad and the right 2π (R + 0.175) / 0.05.
+    /// Limits that let the car reach any speed at once.
+    const INSTANT: MotionLimits = MotionLimits {
+        max_speed_mps: 1.0,
+        max_reverse_speed_mps: 0.5,
+        max_yaw_rate_radps: 5.0,
+        max_accel_mps2: 1e6,
+        max_decel_mps2: 1e6,
+        max_yaw_accel_radps2: 1e6,
+    };
+
+    /// A car with a 1 m axle distance, steered to 0.2 rad in one step.
+    fn steered_car() -> CarPlant {
         let params = CarParams {
             axle_distance_m: 1.0,
             max_steering_rad: 0.6,
             max_steering_rate_radps: 1000.0,
         };
-        let mut car = CarPlant::new(params, Pose2D::default());
-        // Steer to 0.2 rad in one step, then hold.
-        car.step(0.0, 0.2 / 1e-3, 1e-3, &lim);
+        let mut car = CarPlant::new(params, REAR, Pose2D::default());
+        car.step(0.0, 0.2 / 1e-3, 1e-3, &INSTANT);
         assert!((car.steering() - 0.2).abs() < 1e-12);
+        car
+    }
+
+    #[test]
+    fn the_rear_wheels_turn_by_their_own_arcs() {
+        let lim = INSTANT;
+        let mut car = steered_car();
+        let r = 1.0 / 0.2f64.tan();
+        let period = std::f64::consts::TAU * r / 0.5;
+        let n = (period / 1e-3).round() as usize;
+        for _ in 0..n {
+            car.step(0.5, 0.0, period / n as f64, &lim);
+        }
+        let (l, rr) = car.wheel_angles();
+        let tau = std::f64::consts::TAU;
+        assert!((l - tau * (r - 0.175) / 0.05).abs() < 1e-6, "{l}");
+        assert!((rr - tau * (r + 0.175) / 0.05).abs() < 1e-6, "{rr}");
+        let (wl, wr) = car.wheel_speeds();
+        assert!((wl - 0.5 * (1.0 - 0.175 / r) / 0.05).abs() < 1e-9, "{wl}");
+        assert!((wr - 0.5 * (1.0 + 0.175 / r) / 0.05).abs() < 1e-9, "{wr}");
+    }
+
+    #[test]
+    fn a_constant_steering_angle_drives_a_circle_of_the_kinematic_radius() {
+        let lim = INSTANT;
+        // Steered to 0.2 rad in one step, then held.
+        let mut car = steered_car();
         let yaw_rate = 0.5 / 1.0 * 0.2f64.tan();
         let period = std::f64::consts::TAU / yaw_rate;
         let n = (period / 1e-3).round() as usize;
@@ -517,7 +583,7 @@ mod car_tests {
             max_decel_mps2: 1.0,
             max_yaw_accel_radps2: 1.0,
         };
-        let mut car = CarPlant::new(CarParams::default(), Pose2D::default());
+        let mut car = CarPlant::new(CarParams::default(), REAR, Pose2D::default());
         for _ in 0..10_000 {
             car.step(0.3, 10.0, 1e-3, &lim);
         }

@@ -276,7 +276,10 @@ impl Simulation {
                 Unicycle::at(start.x_m, start.y_m, start.theta_rad),
                 robot.limits,
             ),
-            PlantKind::Car => Plant::Car(CarPlant::new(config.car, start), robot.limits),
+            PlantKind::Car => Plant::Car(
+                CarPlant::new(config.car, actual_geometry(robot, &config.errors), start),
+                robot.limits,
+            ),
         };
         let command = plant.brake();
         Self {
@@ -452,9 +455,13 @@ impl Simulation {
             seq: 0,
         };
         if self.encoder.due(sim_ns) {
-            if let Plant::Diff(p) = &self.plant {
-                let (left_ticks, right_ticks) = self.encoders.read(p.wheel_angles(), &mut self.rng);
-                let (left_radps, right_radps) = p.wheel_speeds();
+            let wheels = match &self.plant {
+                Plant::Diff(p) => Some((p.wheel_angles(), p.wheel_speeds())),
+                Plant::Car(p, _) => Some((p.wheel_angles(), p.wheel_speeds())),
+                Plant::Uni(..) => None,
+            };
+            if let Some((angles, (left_radps, right_radps))) = wheels {
+                let (left_ticks, right_ticks) = self.encoders.read(angles, &mut self.rng);
                 sink.wheel_state(WheelState {
                     header,
                     left_ticks,

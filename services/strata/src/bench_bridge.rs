@@ -2,7 +2,7 @@
 //!
 //! One viewer session listens on a loopback TCP port; N robot sessions connect to it, each
 //! putting the bridge's default topic set at its default rates, encoded as the bridge encodes
-//! them (`strata_bridge::wire`) and put as it puts them (congestion control `Drop`, the same
+//! them (`strata_wire`) and put as it puts them (congestion control `Drop`, the same
 //! priorities). Every sample carries its send time (monotonic) in `header.stamp_ns`, so the
 //! viewer side measures robot → viewer latency (encode, put, TCP loopback, receive, decode).
 //! The iceoryx2 leg into the bridge is `strata bench ipc`'s. Reports, per fleet size: samples
@@ -14,16 +14,16 @@ use std::time::Duration;
 
 use anyhow::bail;
 use serde::Serialize;
-use strata_bridge::wire;
 use strata_interfaces::fields::{Bounded, Name};
 use strata_interfaces::msg::{
     DeploymentHealth, Header, LaserScan, LocalTrajectory, MissionStatus, Odometry, Pose2D,
     PoseEstimate, ProcessHealth, TrackedObstacle, TrackedObstacles,
 };
 use strata_runtime::clock::{monotonic_ns, pause, wait_until, Stopwatch};
+use strata_wire as wire;
 use zenoh::Wait;
 
-use crate::bench_ipc::percentile;
+use strata_core::stats::percentile;
 
 /// Options of `strata bench bridge`.
 #[derive(Debug, Clone, clap::Args)]
@@ -339,9 +339,9 @@ fn run_fleet(n: usize, seconds: f64, beams: usize) -> anyhow::Result<FleetRun> {
     r.scan_us.sort_by(f64::total_cmp);
     for (s, publishers) in robots {
         drop(publishers);
-        strata_bridge::service::close_bounded(s, 2000);
+        strata_wire::session::close_bounded(s, 2000);
     }
-    strata_bridge::service::close_bounded(viewer, 2000);
+    strata_wire::session::close_bounded(viewer, 2000);
     Ok(FleetRun {
         robots: n,
         sent,

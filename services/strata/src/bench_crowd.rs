@@ -10,17 +10,22 @@ use std::time::Duration;
 
 use anyhow::{bail, Context as _};
 use serde::Serialize;
-use strata_supervisor::record::{MissionSummary, Outcome};
+use strata_supervisor::record::{GoalReport, MissionSummary, Outcome};
 
-use crate::crowd::{self, CrowdWorld, Mix};
+use crate::crowd::{self, CrowdWorld, Mix, Shape};
 use crate::mission_run::{self, Up};
 use crate::temp::TempDir;
+use strata_supervisor::pose_error::PoseErrorSummary;
 
 /// Where the robot's pose comes from in the bench's deployments.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum PoseArg {
     /// The manifest's localizer (as shipped).
     Localizer,
+    /// The manifest's localizer with `method = "ekf_lines"` (RoboX's line-feature EKF), to
+    /// measure it among walkers, whose legs are no map line.
+    #[value(name = "ekf_lines")]
+    EkfLines,
     /// The simulator's oracle (ground truth plus noise) and no localizer: the same seeds with a
     /// perfect pose, to compare navigation among people with and without localization.
     Oracle,
@@ -72,8 +77,9 @@ pub struct RunReport {
     pub world: CrowdWorld,
     /// The goal succeeded, with no collision with the robot moving.
     pub success: bool,
-    /// How the goal ended (`succeeded`, `aborted`, ...; `no_result` when the deployment gave
-    /// no summary).
+    /// How the goal ended (`succeeded`, `aborted`, ...; `off_goal` when the executive called
+    /// it succeeded but the robot truly ended farther than `END_ERROR_BOUND_M` from it;
+    /// `no_result` when the deployment gave no summary).
     pub outcome: String,
     /// Why it was aborted.
     pub reason: String,
@@ -99,6 +105,11 @@ pub struct RunReport {
     pub path_efficiency: Option<f64>,
     /// Replans.
     pub replans: u32,
+    /// How far the robot truly ended from the goal, metres (none: not measured).
+    pub end_error_m: Option<f64>,
+    /// The pose navigation drove on against the ground truth at each estimate's stamp (none
+    /// when the deployment gave no summary).
+    pub pose_error: Option<PoseErrorSummary>,
 }
 
 /// The totals.
@@ -126,6 +137,14 @@ pub struct Totals {
     pub mean_path_efficiency: Option<f64>,
     /// Replans, summed.
     pub replans: u32,
+    /// The median over the runs of their position RMSE, metres.
+    pub p50_position_rmse_m: Option<f64>,
+    /// The worst run's position RMSE, metres.
+    pub max_position_rmse_m: Option<f64>,
+    /// The largest position error of any run, metres.
+    pub max_position_error_m: Option<f64>,
+    /// The worst run's heading RMSE, degrees.
+    pub max_heading_rmse_deg: Option<f64>,
 }
 
 /// The whole report.
@@ -135,6 +154,8 @@ pub struct Report {
     pub seed: u64,
     /// Deployment seconds per wall second.
     pub time_scale: f64,
+    /// The pose navigation drove on (`--pose`).
+    pub pose: String,
     /// Per run.
     pub runs: Vec<RunReport>,
     /// Over all runs.
@@ -143,6 +164,10 @@ pub struct Report {
     pub easy: Totals,
     /// Over the fast runs.
     pub fast: Totals,
+    /// Over the halls.
+    pub halls: Totals,
+    /// Over the corridors (where the localizer's aliasing shows).
+    pub corridors: Totals,
 }
 
 /// What one deployment's mission gave.
@@ -231,9 +256,13 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     let report = Report {
         seed: options.seed,
         time_scale: options.time_scale,
+        pose: clap::ValueEnum::to_possible_value(&options.pose)
+            .map_or_else(String::new, |v| v.get_name().to_string()),
         total: totals(&|_| true),
         easy: totals(&|r| r.world.mix == Mix::Easy),
         fast: totals(&|r| r.world.mix == Mix::Fast),
+        halls: totals(&|r| r.world.shape == Shape::Hall),
+        corridors: totals(&|r| r.world.shape == Shape::Corridor),
         runs,
     };
     if options.json {
@@ -299,6 +328,9 @@ fn manifest_for(
             }
             "localization" => {
                 config.insert("map".into(), world.clone());
+                if pose == PoseArg::EkfLines {
+                    config.insert("method".into(), "ekf_lines".into());
+                }
                 let mut start = toml::Table::new();
                 start.insert("x_m".into(), w.start[0].into());
                 start.insert("y_m".into(), w.start[1].into());
@@ -379,7 +411,8 @@ fn report_of(
         .and_then(|s| s.goals.first())
         .filter(|g| g.outcome == Outcome::Succeeded);
     let collisions_moving = crowd.map_or(0, |s| s.collisions);
-    let succeeded = goal.is_some_and(|g| g.outcome == Outcome::Succeeded);
+    // On the robot's true end, not the executive's word alone.
+    let succeeded = goal.is_some_and(GoalReport::reached);
     let success = succeeded && collisions_moving == 0;
     let finite = |x: f64| x.is_finite().then_some(x);
     let (time_s, path_length_m) = goal.map_or((0.0, 0.0), |g| (g.time_s, g.path_length_m));
@@ -387,7 +420,13 @@ fn report_of(
     RunReport {
         world: w.clone(),
         success,
-        outcome: goal.map_or("no_result".into(), |g| g.outcome.name().to_string()),
+        outcome: goal.map_or("no_result".into(), |g| {
+            if g.outcome == Outcome::Succeeded && !g.reached() {
+                "off_goal".to_string()
+            } else {
+                g.outcome.name().to_string()
+            }
+        }),
         reason: goal.map_or("none".into(), |g| g.reason.name().to_string()),
         collisions_moving,
         collisions_standing: crowd.map_or(0, |s| s.collisions_while_stopped),
@@ -400,6 +439,8 @@ fn report_of(
         time_efficiency: ratio(alone.map(|g| g.time_s), time_s),
         path_efficiency: ratio(alone.map(|g| g.path_length_m), path_length_m),
         replans: goal.map_or(0, |g| g.replans),
+        end_error_m: goal.and_then(|g| finite(g.end_error_m)),
+        pose_error: crowd.and_then(|s| s.pose_error),
     }
 }
 
@@ -418,6 +459,13 @@ fn totals_of(runs: &[RunReport]) -> Totals {
     clearances.sort_by(f64::total_cmp);
     let time: Vec<f64> = runs.iter().filter_map(|r| r.time_efficiency).collect();
     let path: Vec<f64> = runs.iter().filter_map(|r| r.path_efficiency).collect();
+    let errors: Vec<&PoseErrorSummary> = runs
+        .iter()
+        .filter_map(|r| r.pose_error.as_ref())
+        .filter(|e| e.samples > 0)
+        .collect();
+    let mut rmse: Vec<f64> = errors.iter().map(|e| e.position_rmse_m).collect();
+    rmse.sort_by(f64::total_cmp);
     Totals {
         runs: n,
         succeeded,
@@ -431,6 +479,11 @@ fn totals_of(runs: &[RunReport]) -> Totals {
         mean_time_efficiency: mean(&time),
         mean_path_efficiency: mean(&path),
         replans: runs.iter().map(|r| r.replans).sum(),
+        p50_position_rmse_m: (!rmse.is_empty())
+            .then(|| strata_core::stats::percentile(&rmse, 50.0)),
+        max_position_rmse_m: rmse.last().copied(),
+        max_position_error_m: errors.iter().map(|e| e.position_max_m).reduce(f64::max),
+        max_heading_rmse_deg: errors.iter().map(|e| e.heading_rmse_deg).reduce(f64::max),
     }
 }
 
@@ -468,6 +521,19 @@ fn print_report(r: &Report) {
             opt(run.time_efficiency, 2),
             opt(run.path_efficiency, 2),
             run.replans
+        );
+    }
+    println!("pose: {}", r.pose);
+    for (name, t) in [("halls", &r.halls), ("corridors", &r.corridors)] {
+        println!(
+            "{name:>9}: {} runs, success {:.1} %, pose RMSE p50 {} m, worst {} m, max error {} m, \
+             heading RMSE worst {}°",
+            t.runs,
+            100.0 * t.success_rate,
+            opt(t.p50_position_rmse_m, 3),
+            opt(t.max_position_rmse_m, 3),
+            opt(t.max_position_error_m, 3),
+            opt(t.max_heading_rmse_deg, 2),
         );
     }
     for (name, t) in [("easy", &r.easy), ("fast", &r.fast), ("all", &r.total)] {
@@ -547,6 +613,28 @@ mod tests {
         assert_eq!(sim.config["pose_source"].as_str(), Some("oracle"));
         let localizer = config("localization");
         assert_eq!(localizer["map"].as_str(), Some("/tmp/some-world.toml"));
+        assert_eq!(localizer.get("method"), None, "the manifest's own method");
+        // With the line EKF: the same deployment, the localizer's method replaced.
+        let ekf = {
+            let text = manifest_for(
+                &base,
+                &deploy,
+                world,
+                &w,
+                "scrowd_e_",
+                3.0,
+                PoseArg::EkfLines,
+            )
+            .expect("edited");
+            strata_runtime::Manifest::from_str(&deploy.join("crowd.toml"), &text)
+                .expect("a valid manifest")
+        };
+        let ekf = ekf
+            .processes
+            .iter()
+            .find(|p| p.service == "localization")
+            .expect("a localizer");
+        assert_eq!(ekf.config["method"].as_str(), Some("ekf_lines"));
         assert_eq!(
             localizer["initial_pose"]["x_m"].as_float(),
             Some(w.start[0])

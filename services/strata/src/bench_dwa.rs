@@ -9,7 +9,7 @@ use strata_behaviors::dwa::{self, reference};
 
 use strata_runtime::clock::monotonic_ns;
 
-use crate::bench_ipc::percentile;
+use strata_core::stats::percentile;
 
 /// Options of `strata bench dwa`.
 #[derive(Debug, Clone, clap::Args)]

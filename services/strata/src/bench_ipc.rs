@@ -24,6 +24,7 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use iceoryx2::prelude::*;
+use strata_core::stats::percentile;
 use strata_interfaces::msg::{BenchHeader, Header};
 use strata_interfaces::{Qos, QosClass, SliceTopic};
 use strata_runtime::clock::{monotonic_ns, Stopwatch};
@@ -750,8 +751,6 @@ fn spawn_peer(options: &Options) -> anyhow::Result<Child> {
     }
     cmd.spawn().context("cannot start the benchmark peer")
 }
-
-pub(crate) use strata_core::stats::percentile;
 
 /// `strata bench ipc`.
 pub fn run(options: &Options) -> anyhow::Result<()> {

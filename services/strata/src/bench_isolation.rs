@@ -17,7 +17,7 @@
 //! the time until the viewer reports the robot online again (fresh pose) is measured.
 
 use std::io::BufRead;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::time::Duration;
@@ -30,18 +30,15 @@ use strata_runtime::clock::{monotonic_ns, wait_until, Stopwatch};
 use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
 
-use crate::bench_ipc::percentile;
 use crate::child::{load_with_motion, start_in, wait_all_running, Running};
+use strata_core::stats::percentile;
 
-/// Options of `strata bench isolation`.
+/// Options of `strata bench isolation` (the deployment needs motion, behaviors and a bridge
+/// process).
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
-    /// The deployment to measure: it needs motion, behaviors and a bridge process.
-    #[arg(long, default_value = "deploy/robot.toml")]
-    pub manifest: PathBuf,
-    /// Measuring window per state, wall seconds.
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
+    #[command(flatten)]
+    pub deployment: crate::bench_args::MeasuredDeployment,
     /// Rounds: each runs the four states once, in order, so noise is seen per state.
     #[arg(long, default_value_t = 1)]
     pub rounds: usize,
@@ -145,7 +142,7 @@ impl State {
 
 /// Runs `strata bench isolation`.
 pub fn run(options: &Options) -> anyhow::Result<()> {
-    if !(options.seconds.is_finite() && options.seconds >= 1.0) {
+    if !(options.deployment.seconds.is_finite() && options.deployment.seconds >= 1.0) {
         bail!("--seconds must be at least 1");
     }
     if options.rounds == 0 || options.rounds > 100 {
@@ -156,7 +153,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         bail!("bench isolation makes network namespaces (ip netns): run it as root");
     }
     signals::install()?;
-    let (manifest, _, _, _) = load_with_motion(&options.manifest)?;
+    let (manifest, _, _, _) = load_with_motion(&options.deployment.manifest)?;
     let bridge = manifest
         .processes
         .iter()
@@ -167,12 +164,12 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     if !manifest.processes.iter().any(|p| p.service == "behaviors") {
         bail!("the manifest has no behaviors process");
     }
-    let text = std::fs::read_to_string(&options.manifest)?;
+    let text = std::fs::read_to_string(&options.deployment.manifest)?;
     let mut with_bridge: toml::Table = toml::from_str(&text)?;
     // Its copies go to the bench's own folder, never beside the shipped manifests.
     crate::mission_run::absolute_paths(
         &mut with_bridge,
-        &crate::mission_run::base_dir(&options.manifest)?,
+        &crate::mission_run::base_dir(&options.deployment.manifest)?,
     );
     let without_bridge = remove_process(with_bridge.clone(), &bridge);
 
@@ -241,8 +238,8 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         .iter()
         .try_fold(0.0f64, |worst, s| s.map(|s| worst.max(s)));
     let report = Report {
-        manifest: options.manifest.display().to_string(),
-        seconds: options.seconds,
+        manifest: options.deployment.manifest.display().to_string(),
+        seconds: options.deployment.seconds,
         states,
         summary,
         link_back_online_s: slowest,
@@ -344,7 +341,7 @@ fn measure_state(
         (State::LinkCut, _) => net.link(false)?,
         _ => {}
     }
-    let windows = record(&node, Duration::from_secs_f64(options.seconds));
+    let windows = record(&node, Duration::from_secs_f64(options.deployment.seconds));
     // What the viewer made of the robot by the end of the window.
     let viewer_presence = viewer.as_mut().and_then(|v| {
         v.drain();

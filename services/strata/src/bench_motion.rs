@@ -5,7 +5,6 @@
 //! times in this process. The period distribution therefore includes the IPC hop and wake-up.
 //! Overruns are the motion process's own count (late or long ticks), from the supervisor.
 
-use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::bail;
@@ -15,18 +14,14 @@ use strata_runtime::clock::{monotonic_ns, wait_until, Stopwatch};
 use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
 
-use crate::bench_ipc::percentile;
 use crate::child::{load_with_motion, start};
+use strata_core::stats::percentile;
 
-/// Options of `strata bench motion`.
+/// Options of `strata bench motion` (the deployment needs a motion process).
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
-    /// The deployment to measure (needs a motion process).
-    #[arg(long, default_value = "deploy/robot.toml")]
-    pub manifest: PathBuf,
-    /// Measuring time, wall seconds.
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
+    #[command(flatten)]
+    pub deployment: crate::bench_args::MeasuredDeployment,
     /// Time scale (default: the manifest's).
     #[arg(long)]
     pub time_scale: Option<f64>,
@@ -37,25 +32,29 @@ pub struct Options {
 
 /// Runs `strata bench motion`.
 pub fn run(options: &Options) -> anyhow::Result<()> {
-    if !(options.seconds.is_finite() && options.seconds > 0.0) {
+    if !(options.deployment.seconds.is_finite() && options.deployment.seconds > 0.0) {
         bail!("--seconds must be positive");
     }
     signals::install()?;
-    let (manifest, motion, config, _) = load_with_motion(&options.manifest)?;
+    let (manifest, motion, config, _) = load_with_motion(&options.deployment.manifest)?;
     let scale = options.time_scale.unwrap_or(manifest.time_scale);
     let prefix = format!("benchm{}_", std::process::id());
     let dir = std::env::temp_dir().join(format!("strata-bench-motion-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let mut doc: toml::Table = toml::from_str(&std::fs::read_to_string(&options.manifest)?)?;
+    let mut doc: toml::Table =
+        toml::from_str(&std::fs::read_to_string(&options.deployment.manifest)?)?;
     if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
         d.insert("time_scale".into(), scale.into());
     }
     // In the bench's own folder, never beside the shipped manifests: its files made absolute.
-    crate::mission_run::absolute_paths(&mut doc, &crate::mission_run::base_dir(&options.manifest)?);
+    crate::mission_run::absolute_paths(
+        &mut doc,
+        &crate::mission_run::base_dir(&options.deployment.manifest)?,
+    );
     let text = toml::to_string(&doc)?;
     let copy = dir.join("manifest.toml");
     std::fs::write(&copy, text)?;
-    let result = measure(&copy, &dir, &prefix, options.seconds, scale, config.rate_hz, &motion.name, None)
+    let result = measure(&copy, &dir, &prefix, options.deployment.seconds, scale, config.rate_hz, &motion.name, None)
         .map(|m| {
         let (periods, overruns) = (m.periods_ms, m.overruns);
         let expected_ms = 1000.0 / config.rate_hz;

@@ -14,7 +14,7 @@ use strata_interfaces::msg::{PlanFailure, PlanRequest, PlannerKind, Pose2D};
 use strata_interfaces::EnumField;
 use strata_planner::service::{Config, EpisodicPlanner};
 
-use crate::bench_ipc::percentile;
+use strata_core::stats::percentile;
 
 /// Options of `strata bench paths`.
 #[derive(Debug, Clone, clap::Args)]

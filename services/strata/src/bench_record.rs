@@ -6,24 +6,18 @@
 //! recorder it also reads the recorder's CPU time (`/proc`) and the file (`strata record info`):
 //! throughput, size per minute of deployment time, drops.
 
-use std::path::PathBuf;
-
 use anyhow::bail;
 use serde::Serialize;
 
-use crate::bench_ipc::percentile;
 use crate::child::load_with_motion;
 use crate::record::Compression;
+use strata_core::stats::percentile;
 
-/// Options of `strata bench record`.
+/// Options of `strata bench record` (the deployment needs a motion process).
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
-    /// The deployment to record (needs a motion process).
-    #[arg(long, default_value = "deploy/robot.toml")]
-    pub manifest: PathBuf,
-    /// Measuring time per run, wall seconds.
-    #[arg(long, default_value_t = 10.0)]
-    pub seconds: f64,
+    #[command(flatten)]
+    pub deployment: crate::bench_args::MeasuredDeployment,
     /// Rounds over the settings.
     #[arg(long, default_value_t = 2)]
     pub rounds: u32,
@@ -83,15 +77,18 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 
 /// Runs `strata bench record`.
 pub fn run(options: &Options) -> anyhow::Result<()> {
-    if !(options.seconds.is_finite() && options.seconds > 0.0) || options.rounds == 0 {
+    if !(options.deployment.seconds.is_finite() && options.deployment.seconds > 0.0)
+        || options.rounds == 0
+    {
         bail!("--seconds must be positive and --rounds at least 1");
     }
     strata_runtime::signals::install()?;
-    let (manifest, motion, config, _) = load_with_motion(&options.manifest)?;
+    let (manifest, motion, config, _) = load_with_motion(&options.deployment.manifest)?;
     let scale = options.time_scale.unwrap_or(manifest.time_scale);
     let dir = std::env::temp_dir().join(format!("strata-bench-record-{}", std::process::id()));
     std::fs::create_dir_all(&dir)?;
-    let mut doc: toml::Table = toml::from_str(&std::fs::read_to_string(&options.manifest)?)?;
+    let mut doc: toml::Table =
+        toml::from_str(&std::fs::read_to_string(&options.deployment.manifest)?)?;
     if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
         d.insert("time_scale".into(), scale.into());
     }
@@ -107,7 +104,10 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     ];
     let mut figures: Vec<Rounds> = settings.iter().map(|_| Rounds::default()).collect();
     // In the bench's own folder, never beside the shipped manifests: its files made absolute.
-    crate::mission_run::absolute_paths(&mut doc, &crate::mission_run::base_dir(&options.manifest)?);
+    crate::mission_run::absolute_paths(
+        &mut doc,
+        &crate::mission_run::base_dir(&options.deployment.manifest)?,
+    );
     let copy = dir.join("manifest.toml");
     let result = (|| -> anyhow::Result<()> {
         for round in 0..options.rounds {
@@ -147,7 +147,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                     &copy,
                     &dir,
                     &prefix,
-                    options.seconds,
+                    options.deployment.seconds,
                     scale,
                     config.rate_hz,
                     &motion.name,
@@ -212,9 +212,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         println!(
             "{}",
             serde_json::json!({
-                "manifest": options.manifest.display().to_string(),
+                "manifest": options.deployment.manifest.display().to_string(),
                 "time_scale": scale,
-                "seconds": options.seconds,
+                "seconds": options.deployment.seconds,
                 "rounds": options.rounds,
                 "motion_rate_hz": config.rate_hz,
                 "settings": rows,
@@ -224,9 +224,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     }
     println!(
         "recording {} at time scale {scale}: {} rounds of {} s per setting, interleaved; motion loop at {} Hz",
-        options.manifest.display(),
+        options.deployment.manifest.display(),
         options.rounds,
-        options.seconds,
+        options.deployment.seconds,
         config.rate_hz
     );
     println!(

@@ -11,8 +11,8 @@ use serde::Serialize;
 use strata_runtime::clock::Stopwatch;
 use strata_runtime::{signals, Clock, Node};
 
-use crate::bench_ipc::percentile;
 use crate::child::{start, wait_all_running};
+use strata_core::stats::percentile;
 
 /// Options of `strata bench updown`.
 #[derive(Debug, Clone, clap::Args)]

@@ -12,8 +12,11 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use indicatif::ProgressBar;
-use strata_interfaces::catalogue::{CMD_VEL, GROUND_TRUTH, ODOM};
-use strata_interfaces::msg::{GroundTruth, Odometry, Pose2D, Twist2D, VelocityCommand};
+use strata_interfaces::catalogue::{CMD_VEL, GROUND_TRUTH, HEALTH, ODOM};
+use strata_interfaces::fields::IntEnum as _;
+use strata_interfaces::msg::{
+    DeploymentHealth, GroundTruth, Odometry, Pose2D, Twist2D, VelocityCommand,
+};
 use strata_motion::service::CalibrationFile;
 use strata_motion::square::{end_error, Direction, SquareDriver, SquareParams};
 use strata_motion::umbmark::{self, Calibration, EdWheelbase, Nominal, Runs};
@@ -50,7 +53,25 @@ pub struct SimOptions {
 struct Trial {
     params: CalibrationFile,
     runs: Runs,
+    /// Runs thrown away and driven again, because the deployment restarted sim or motion
+    /// while they ran.
+    discarded: Vec<Discarded>,
 }
+
+/// A run that measured nothing: a restarted motion counts its odometry from zero again and a
+/// restarted sim puts the robot back at the origin, so the end error compares two robots.
+#[derive(Debug, Clone, serde::Serialize)]
+struct Discarded {
+    /// The calibration pass (0: before calibration).
+    pass: usize,
+    direction: &'static str,
+    /// What restarted, and how the process had ended (`hung`: it missed its heartbeat).
+    reason: String,
+}
+
+/// Runs of one trial that may be discarded before the calibration gives up: a deployment that
+/// keeps restarting its base is not one to calibrate.
+const MAX_DISCARDED: usize = 3;
 
 fn nominal(params: &CalibrationFile, side_m: f64) -> Nominal {
     Nominal {
@@ -157,8 +178,13 @@ struct Feeds<'a> {
     odom: strata_runtime::Subscriber<Odometry>,
     truth: strata_runtime::Subscriber<GroundTruth>,
     cmd: strata_runtime::Publisher<VelocityCommand>,
+    health: strata_runtime::Subscriber<DeploymentHealth>,
     last_odom: Option<Odometry>,
     last_truth: Option<GroundTruth>,
+    /// Restarts seen so far: per process, its restart count and how it last ended.
+    restarts: Vec<(String, u32, String)>,
+    /// A feed counted from zero again (a sequence number or odometry's distance went back).
+    reset: bool,
     _node: &'a Node,
 }
 
@@ -166,13 +192,44 @@ impl Feeds<'_> {
     fn poll(&mut self) -> anyhow::Result<bool> {
         let mut fresh = false;
         if let Some(o) = self.odom.take_latest()? {
+            if let Some(last) = self.last_odom {
+                self.reset |= o.header.seq < last.header.seq || o.distance_m < last.distance_m;
+            }
             self.last_odom = Some(o);
             fresh = true;
         }
         if let Some(t) = self.truth.take_latest()? {
+            if let Some(last) = self.last_truth {
+                self.reset |= t.header.seq < last.header.seq;
+            }
             self.last_truth = Some(t);
         }
+        if let Some(h) = self.health.take_latest()? {
+            for p in h.processes.as_slice().unwrap_or_default() {
+                let name = p.process.as_str().unwrap_or("?");
+                let exit = || {
+                    p.last_exit
+                        .get()
+                        .map(|e| e.name())
+                        .unwrap_or("?")
+                        .to_string()
+                };
+                // Strings only for a process not seen yet or one that restarted since.
+                match self.restarts.iter_mut().find(|(n, _, _)| n == name) {
+                    Some(entry) if entry.1 != p.n_restarts => {
+                        *entry = (name.to_string(), p.n_restarts, exit());
+                    }
+                    Some(_) => {}
+                    None => self.restarts.push((name.to_string(), p.n_restarts, exit())),
+                }
+            }
+        }
         Ok(fresh)
+    }
+
+    /// Total restarts seen so far.
+    fn n_restarts(&self) -> u32 {
+        self.restarts.iter().map(|(_, n, _)| n).sum()
     }
 
     fn send(&self, twist: Twist2D) {
@@ -244,8 +301,11 @@ fn run_trial(
             odom: node.subscriber(ODOM)?,
             truth: node.subscriber(GROUND_TRUTH)?,
             cmd: node.publisher(CMD_VEL)?,
+            health: node.subscriber(HEALTH)?,
             last_odom: None,
             last_truth: None,
+            restarts: Vec::new(),
+            reset: false,
             _node: &node,
         };
         let up = Stopwatch::start();
@@ -271,13 +331,17 @@ fn run_trial(
         let limit = Duration::from_secs_f64((run_s * 20.0).max(60.0));
         let settle_ns = 300_000_000;
         let mut runs = Runs::default();
+        let mut discarded = Vec::new();
         for (direction, n) in [
             (Direction::Cw, options.runs),
             (Direction::Ccw, options.runs),
         ] {
-            for _ in 0..n {
+            let mut done = 0;
+            while done < n {
                 let watch = Stopwatch::start();
                 let (gt0, odo0) = feeds.settle(settle_ns, &watch, limit)?;
+                let restarts_before = feeds.n_restarts();
+                feeds.reset = false;
                 let mut driver = SquareDriver::new(square, direction, odo0);
                 while !driver.done() {
                     if watch.elapsed() > limit || signals::termination_requested() {
@@ -294,15 +358,52 @@ fn run_trial(
                     }
                 }
                 let (gt1, odo1) = feeds.settle(settle_ns, &watch, limit)?;
+                if feeds.reset || feeds.n_restarts() != restarts_before {
+                    let restarted: Vec<String> = feeds
+                        .restarts
+                        .iter()
+                        .filter(|(_, n, _)| *n > 0)
+                        .map(|(name, n, exit)| format!("{name} (restarts {n}, last ended {exit})"))
+                        .collect();
+                    let reason = if restarted.is_empty() {
+                        "odometry or ground truth counted from zero again".to_string()
+                    } else {
+                        format!("restarted: {}", restarted.join(", "))
+                    };
+                    tracing::warn!(trial_index, ?direction, %reason, "UMBmark run discarded");
+                    discarded.push(Discarded {
+                        pass: trial_index,
+                        direction: match direction {
+                            Direction::Cw => "cw",
+                            Direction::Ccw => "ccw",
+                        },
+                        reason,
+                    });
+                    if discarded.len() > MAX_DISCARDED {
+                        bail!(
+                            "the deployment restarted sim or motion during {} runs of pass {trial_index}; \
+                             no calibration from that (last: {}); deployment log:\n{}",
+                            discarded.len(),
+                            discarded.last().map(|d| d.reason.as_str()).unwrap_or_default(),
+                            running.log_text()
+                        );
+                    }
+                    continue;
+                }
                 let error = end_error(gt0, gt1, odo0, odo1);
                 match direction {
                     Direction::Cw => runs.cw.push(error),
                     Direction::Ccw => runs.ccw.push(error),
                 }
+                done += 1;
                 bar.inc(1);
             }
         }
-        Ok(Trial { params, runs })
+        Ok(Trial {
+            params,
+            runs,
+            discarded,
+        })
     })();
     running.stop()?;
     result
@@ -405,6 +506,7 @@ pub fn umbmark_sim(options: &SimOptions) -> anyhow::Result<()> {
                         "d_right_m": after.params.right_diameter_m,
                     },
                     "passes_detail": calibrations,
+                    "discarded_runs": trials.iter().flat_map(|t| t.discarded.iter()).collect::<Vec<_>>(),
                     "convention": {"integration": "exact_arc", "ed_wheelbase": "nominal"},
                     "calibration_file": options.output,
                     "plot": options.plot,
@@ -418,6 +520,12 @@ pub fn umbmark_sim(options: &SimOptions) -> anyhow::Result<()> {
                 trials.len() - 1
             );
             println!("convention: exact-arc odometry, E_d with the nominal wheelbase");
+            for d in trials.iter().flat_map(|t| t.discarded.iter()) {
+                println!(
+                    "discarded and driven again: a {} run of pass {} ({})",
+                    d.direction, d.pass, d.reason
+                );
+            }
             println!(
                 "{:<10} {:>14} {:>14} {:>12}",
                 "", "before (mm)", "after (mm)", "improvement"

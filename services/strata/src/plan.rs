@@ -12,7 +12,7 @@ use strata_planner::movingai::{self, Scenario};
 use strata_planner::search::GridSearch;
 use strata_runtime::clock::monotonic_ns;
 
-use crate::bench_ipc::percentile;
+use strata_core::stats::percentile;
 
 /// Options of `strata plan` and `strata bench planner`.
 #[derive(Debug, Clone, clap::Args)]

@@ -258,7 +258,41 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
     strata_supervisor::replan::ReplanConfig::from_manifest(manifest)?;
     check_pose_publishers(manifest)?;
     check_margins(manifest)?;
+    check_car_axles(manifest)?;
     check_goals(manifest)
+}
+
+/// A car-like base's odometry is of the guide point half the axle distance ahead of the rear
+/// axle its encoders ride: motion control must use the simulated car's axle distance.
+fn check_car_axles(manifest: &Manifest) -> Result<(), FileError> {
+    let find = |service: &str| manifest.processes.iter().find(|p| p.service == service);
+    let (Some(sim), Some(motion)) = (find("sim"), find("motion")) else {
+        return Ok(());
+    };
+    let (sim_config, _) = strata_sim::check_config(sim)?;
+    let (motion_config, _) = strata_motion::check_config(motion, &manifest.robot)?;
+    if sim_config.plant != strata_sim::PlantKind::Car
+        || motion_config.drive != strata_motion::service::Drive::Car
+    {
+        return Ok(());
+    }
+    let (simulated, used) = (
+        sim_config.car.axle_distance_m,
+        motion_config.axle_distance_m,
+    );
+    if (simulated - used).abs() > 1e-9 {
+        let mut e = FileError::new(
+            &motion.config_source,
+            format!(
+                "axle_distance_m {used} differs from the simulated car's {simulated} \
+                 (sim's car.axle_distance_m): the odometry would place base_link wrongly"
+            ),
+        )
+        .at_key(format!("{}.axle_distance_m", motion.config_key));
+        e.line = motion.config_line;
+        return Err(e);
+    }
+    Ok(())
 }
 
 /// The mission's goals lie on the planner's map, on free cells: the rule the bridge applies to

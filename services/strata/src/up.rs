@@ -2,29 +2,56 @@
 //! supervisor ([`strata_supervisor::run`]); draws the mission at the end with `--plot`.
 
 use std::path::PathBuf;
+use std::process::ExitCode;
 
 use anyhow::{bail, Context};
 use strata_runtime::context::{ENV_ROBOT_ID, ENV_STATE_DIR, ENV_ZENOH_LISTEN};
 use strata_runtime::manifest::Manifest;
+use strata_supervisor::hopper::{HopperRecord, HopperReport};
+use strata_supervisor::navsup::{NavReport, NavSupervisor};
 use strata_supervisor::{Outcome, RunOptions};
 
-/// Options of `strata up`.
-#[derive(Debug, Clone)]
+/// `strata up`'s arguments: the deployment's options and how to print the summary.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    pub options: UpOptions,
+    /// Print the summary as one JSON object on stdout (logs go to stderr).
+    #[arg(long, requires = "exit_when_done")]
+    pub json: bool,
+}
+
+/// `strata up`: runs the deployment; with `--exit-when-done`, prints how it ended.
+pub fn command(args: Args) -> anyhow::Result<ExitCode> {
+    report(up(&args.options)?, args.json)
+}
+
+/// Options of `strata up` (and of the deployments `strata replay` derives).
+#[derive(Debug, Clone, clap::Args)]
 pub struct UpOptions {
-    /// The manifest.
+    /// The deployment manifest.
     pub manifest: PathBuf,
-    /// Overrides the manifest's iceoryx2 prefix.
+    /// Use this iceoryx2 prefix instead of the manifest's (isolates parallel deployments).
+    #[arg(long)]
     pub prefix: Option<String>,
-    /// Overrides the manifest's time scale.
+    /// Use this time scale instead of the manifest's.
+    #[arg(long)]
     pub time_scale: Option<f64>,
-    /// End the deployment when the mission ends (an executive) or a process declares the job
-    /// done (a hopper controller).
+    /// Exit when the mission ends (status 0 only if every goal was reached, the robot truly
+    /// within 1 m of it, without a collision) or a process declares the job done (the
+    /// hopper: status 0 only if every step of its profile settled within 5 hops); prints a
+    /// summary.
+    #[arg(long)]
     pub exit_when_done: bool,
-    /// Draw the world, the planned paths and the driven trajectory here at the end.
+    /// Draw the world, the planned paths and the driven trajectory into this PNG.
+    #[arg(long)]
     pub plot: Option<PathBuf>,
-    /// Overrides the manifest's robot id.
+    /// Use this robot id instead of the manifest's (Zenoh keys strata/<robot_id>/...).
+    #[arg(long)]
     pub robot_id: Option<String>,
-    /// Overrides the endpoints the deployment's bridge listens on.
+    /// The bridge listens on this Zenoh endpoint instead of its config's (repeatable;
+    /// `tcp/127.0.0.1:0` picks a free port).
+    #[arg(long)]
     pub zenoh_listen: Vec<String>,
 }
 
@@ -32,15 +59,26 @@ pub struct UpOptions {
 /// controller at the end of its profile, the replayer at the end of its recording.
 pub const DECLARES_DONE: &[&str] = &["hopper_control", "replayer"];
 
+/// How a deployment ended, and what the supervisor's duties reported.
+#[derive(Debug)]
+pub struct Ended {
+    /// Why it ended.
+    pub outcome: Outcome,
+    /// Navigation supervision's report, for a deployment with a mission.
+    pub mission: Option<NavReport>,
+    /// The hopper's record, for a deployment with a hopper controller.
+    pub hopper: Option<HopperReport>,
+}
+
 /// Runs a deployment until it is stopped; returns how it ended.
-pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
+pub fn up(options: &UpOptions) -> anyhow::Result<Ended> {
     let mut manifest = Manifest::load(&options.manifest)?;
     manifest.path = std::fs::canonicalize(&manifest.path)
         .with_context(|| format!("cannot resolve {}", manifest.path.display()))?;
     let mut overrides = Vec::new();
     if let Some(id) = &options.robot_id {
         anyhow::ensure!(
-            strata_bridge::wire::valid_chunk(id),
+            strata_wire::valid_chunk(id),
             "--robot-id `{id}`: letters, digits, `_` and `-` only"
         );
         manifest.robot_id = id.clone();
@@ -95,32 +133,41 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
         None => None,
     };
     let name = manifest.name.clone();
-    let (outcome, track) = strata_supervisor::run(
+    let record = state_dir.join(strata_runtime::state::MISSION_RECORD);
+    // The supervisor's duties: RoboX's replanning for a mission, the record for a hopper.
+    let duties = |node: &strata_runtime::Node| {
+        let nav = replan
+            .map(|config| NavSupervisor::new(node, config, Some(record)))
+            .transpose()?;
+        let record = hopper.then(|| HopperRecord::new(node)).transpose()?;
+        Ok((nav, record))
+    };
+    let (outcome, report) = strata_supervisor::run(
         manifest,
         RunOptions {
             overrides,
-            replan,
             exit_when_done: options.exit_when_done,
-            hopper,
             state_dir,
         },
+        duties,
     )?;
-    if let (
-        Some(out),
-        Outcome::JobDone {
-            hopper: Some(summary),
-            trace,
-            ..
-        },
-    ) = (&options.plot, &outcome)
-    {
+    let (mission, hopper) = report.unwrap_or_default();
+    if let (Outcome::DutyDone, Some(m)) = (&outcome, &mission) {
+        tracing::info!(
+            goals = m.summary.goals.len(),
+            collisions = m.summary.collisions,
+            success = m.summary.success(),
+            "mission ended"
+        );
+    }
+    if let (Some(out), Outcome::JobDone { .. }, Some(h)) = (&options.plot, &outcome, &hopper) {
         let title = format!("{name}: body height, apexes and targets");
-        match crate::plot::hopper(out, &title, &trace.0, &summary.hops) {
+        match crate::plot::hopper(out, &title, &h.trace.0, &h.summary.hops) {
             Ok(()) => tracing::info!(file = %out.display(), "plot written"),
             Err(e) => tracing::warn!(error = %e, "no plot"),
         }
     }
-    if let (Some(out), Some(track)) = (&options.plot, &track) {
+    if let (Some(out), Some(track)) = (&options.plot, mission.as_ref().map(|m| &m.track)) {
         let (grid, movers) = match &world {
             Some((grid, movers)) => (Some(grid), mover_tracks(movers, track.end_s)),
             None => (None, Vec::new()),
@@ -136,7 +183,11 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Outcome> {
             Err(e) => tracing::warn!(error = %e, "no plot"),
         }
     }
-    Ok(outcome)
+    Ok(Ended {
+        outcome,
+        mission,
+        hopper,
+    })
 }
 
 /// The simulator's static world to draw, and its movers.
@@ -174,4 +225,120 @@ fn mover_tracks(movers: &[strata_core::world::Mover], end_s: f64) -> Vec<Vec<(f6
                 .collect()
         })
         .collect()
+}
+
+/// Prints how a deployment ended and turns it into the exit status of `strata up` (and of
+/// `strata replay`).
+pub fn report(ended: Ended, json: bool) -> anyhow::Result<ExitCode> {
+    use strata_supervisor::Outcome;
+    Ok(match ended.outcome {
+        Outcome::DutyDone => {
+            let Some(mission) = ended.mission else {
+                anyhow::bail!("the deployment's duty ended, but no mission was reported");
+            };
+            let summary = mission.summary;
+            if json {
+                println!("{}", serde_json::to_string(&summary)?);
+            } else {
+                print_summary(&summary);
+            }
+            if summary.success() {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Outcome::JobDone { process, success } => {
+            let hopper = ended.hopper.map(|h| h.summary);
+            let ok = success && hopper.as_ref().is_none_or(|h| h.success());
+            if json {
+                let report = serde_json::json!({
+                    "job_done": process,
+                    "success": ok,
+                    "hopper": hopper,
+                });
+                println!("{report}");
+            } else if let Some(h) = &hopper {
+                print_hopper(h);
+            } else {
+                println!("{process} declared the job done");
+            }
+            if ok {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            }
+        }
+        Outcome::Stopped => ExitCode::SUCCESS,
+        Outcome::AllExited { success: true } => ExitCode::SUCCESS,
+        Outcome::AllExited { success: false } => ExitCode::from(1),
+        Outcome::BudgetExhausted { .. } => ExitCode::from(2),
+    })
+}
+
+fn print_summary(s: &strata_supervisor::navsup::MissionSummary) {
+    println!(
+        "{:>5}  {:<10} {:<12} {:>8} {:>9} {:>13} {:>7}",
+        "goal", "outcome", "reason", "time_s", "driven_m", "clearance_m", "replans"
+    );
+    for g in &s.goals {
+        println!(
+            "{:>5}  {:<10} {:<12} {:>8.1} {:>9.2} {:>13.3} {:>7}",
+            g.index,
+            g.outcome.name(),
+            g.reason.name(),
+            g.time_s,
+            g.path_length_m,
+            g.min_clearance_m,
+            g.replans
+        );
+    }
+    println!(
+        "collisions: {}; mission {}",
+        s.collisions,
+        if s.success() { "succeeded" } else { "failed" }
+    );
+}
+
+fn print_hopper(h: &strata_supervisor::hopper::HopperSummary) {
+    println!(
+        "{:>4}  {:>8}  {:>8}  {:>9}  {:>6}  {:>4}  {:>8}",
+        "hop", "apex m", "target m", "error mm", "missed", "held", "stall ms"
+    );
+    for (i, hop) in h.hops.iter().enumerate() {
+        let (missed, held, stall) = (
+            hop.missed_deadlines,
+            hop.watchdog_holds,
+            hop.longest_stall_ms,
+        );
+        match (hop.target_m, hop.error_mm) {
+            (Some(t), Some(e)) => println!(
+                "{i:>4}  {:>8.5}  {t:>8.3}  {e:>9.3}  {missed:>6}  {held:>4}  {stall:>8.1}",
+                hop.apex_m
+            ),
+            _ => println!(
+                "{i:>4}  {:>8.5}  {:>8}  {:>9}  {missed:>6}  {held:>4}  {stall:>8.1}",
+                hop.apex_m, "-", "-"
+            ),
+        }
+    }
+    for s in &h.steps {
+        let settled = s
+            .settled_after_hops
+            .map_or("never".to_string(), |n| format!("after {n} hops"));
+        println!(
+            "target {:.3} m: {} hops, within 1 mm {settled}",
+            s.target_m, s.hops
+        );
+    }
+    let l = &h.loop_latency;
+    println!(
+        "loop latency (sample to command applied): p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs over {} commands; {} missed deadlines",
+        l.p50_us, l.p99_us, l.max_us, l.n, h.n_missed_deadlines
+    );
+    let p = &h.sample_period;
+    println!(
+        "sensor sample period: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs",
+        p.p50_us, p.p99_us, p.max_us
+    );
 }

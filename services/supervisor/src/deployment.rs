@@ -1,6 +1,6 @@
 //! The process layer of `strata up`: the loop that starts a deployment's processes, feeds the
 //! [`Policy`] their heartbeats and exits, carries out its commands, publishes `health`, runs
-//! the navigation duty, and stops everything at the end.
+//! the deployment's [`Duty`], and stops everything at the end.
 //!
 //! Borrowed from Erlang/OTP and systemd:
 //! - children cannot outlive the supervisor (parent-death signal) and sit in their own process
@@ -15,7 +15,6 @@ use std::path::PathBuf;
 use std::process::Child;
 use std::time::Duration;
 
-use crate::replan::ReplanConfig;
 use anyhow::Context;
 use iceoryx2::prelude::*;
 use strata_interfaces::catalogue::{ESTOP, HEALTH, HEARTBEAT, JOB_DONE, LOG};
@@ -30,7 +29,7 @@ use strata_runtime::node::{Input, Ipc};
 use strata_runtime::{signals, Clock, Node};
 
 use crate::budget::Spent;
-use crate::navsup::{MissionSummary, NavSupervisor, Track};
+use crate::duty::{Duty, Progress};
 use crate::notify::Notifier;
 use crate::policy::{Command, Event, Exit, KillReason, Policy};
 use crate::process::{self, describe, exit_of, kill_group};
@@ -43,13 +42,9 @@ pub const SUPERVISOR_NODE: &str = "supervisor";
 pub struct RunOptions {
     /// Environment every child gets on top of the deployment's own (`--robot-id`, …).
     pub overrides: Vec<(&'static str, String)>,
-    /// The replanning rules, when the deployment has a mission.
-    pub replan: Option<ReplanConfig>,
-    /// End the deployment when the mission ends, or when a process declares the job done
-    /// (`job_done`).
+    /// End the deployment when its duty is done (a mission ended), or when a process declares
+    /// the job done (`job_done`).
     pub exit_when_done: bool,
-    /// Keep the hopper's record (a deployment with a hopper controller).
-    pub hopper: bool,
     /// The deployment's state folder (the mission journal and record).
     pub state_dir: PathBuf,
 }
@@ -57,21 +52,14 @@ pub struct RunOptions {
 /// Why the deployment ended.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
-    /// The mission ended (`--exit-when-done`).
-    MissionDone {
-        /// Each goal's outcome.
-        summary: MissionSummary,
-    },
+    /// The deployment's duty is done: its mission ended (`--exit-when-done`).
+    DutyDone,
     /// A process declared the deployment's job done (`--exit-when-done`).
     JobDone {
         /// The process.
         process: String,
         /// Whether it said the job succeeded.
         success: bool,
-        /// The hopper's record, for a hopper deployment.
-        hopper: Option<crate::hopper::HopperSummary>,
-        /// The hopper's body height over time, for the plot.
-        trace: crate::hopper::Trace,
     },
     /// SIGINT / SIGTERM.
     Stopped,
@@ -378,10 +366,6 @@ impl Supervisor {
                 if watch.elapsed() >= timeout {
                     break false;
                 }
-                #[allow(
-                    clippy::disallowed_methods,
-                    reason = "the SIGTERM grace period is wall time"
-                )]
                 strata_runtime::clock::pause(Duration::from_millis(5));
             };
             if !stopped {
@@ -408,12 +392,16 @@ impl Supervisor {
     }
 }
 
-/// Runs a validated deployment until it is stopped; returns how it ended and, when it had a
-/// mission, what navigation did (for a plot).
+/// Runs a validated deployment until it is stopped; returns how it ended and the report of its
+/// duty, which `duty` builds on the loop's node (none if the loop failed before it was built).
 ///
-/// Whatever way the loop ends — a signal, the mission's end, a spent budget, an error, a panic
-/// — the children are stopped and the deployment's shared memory is cleaned.
-pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, Option<Track>)> {
+/// Whatever way the loop ends — a signal, the duty's end, a spent budget, an error, a panic —
+/// the children are stopped and the deployment's shared memory is cleaned.
+pub fn run<D: Duty>(
+    manifest: Manifest,
+    options: RunOptions,
+    duty: impl FnOnce(&Node) -> anyhow::Result<D>,
+) -> anyhow::Result<(Outcome, Option<D::Report>)> {
     let iox = IoxConfig::for_prefix(&manifest.prefix)?;
     let clock = Clock::start(manifest.time_scale)?;
     signals::install().context("cannot install signal handlers")?;
@@ -471,9 +459,9 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
         notified_ready: false,
         cleaner: Cleaner::start(iox.clone())?,
     };
-    let mut track = None;
+    let mut report = None;
     let result = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        run_loop(&mut sup, &mut track)
+        run_loop(&mut sup, duty, &mut report)
     }))
     .unwrap_or_else(|panic| {
         let what = panic
@@ -510,7 +498,7 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
         result,
         Ok(Outcome::Stopped
             | Outcome::AllExited { .. }
-            | Outcome::MissionDone { .. }
+            | Outcome::DutyDone
             | Outcome::JobDone { .. })
     ) {
         if let Err(e) = strata_runtime::state::clear(&state_dir) {
@@ -526,39 +514,25 @@ pub fn run(manifest: Manifest, options: RunOptions) -> anyhow::Result<(Outcome, 
     }
     let outcome = result?;
     tracing::info!(?outcome, "deployment ended");
-    Ok((outcome, track))
+    Ok((outcome, report))
 }
 
-fn run_loop(sup: &mut Supervisor, track: &mut Option<Track>) -> anyhow::Result<Outcome> {
+/// The loop on its node, with the duty built on it; the duty reports before the node goes.
+fn run_loop<D: Duty>(
+    sup: &mut Supervisor,
+    duty: impl FnOnce(&Node) -> anyhow::Result<D>,
+    report: &mut Option<D::Report>,
+) -> anyhow::Result<Outcome> {
     let node = Node::create(SUPERVISOR_NODE, &sup.iox, sup.clock)?;
-    let mut nav = match sup.options.replan {
-        Some(config) => Some(NavSupervisor::new(
-            &node,
-            config,
-            Some(
-                sup.options
-                    .state_dir
-                    .join(strata_runtime::state::MISSION_RECORD),
-            ),
-        )?),
-        None => None,
-    };
-    let result = supervise(sup, &node, nav.as_mut());
-    *track = nav.map(|n| n.track().clone());
+    let mut duty = duty(&node)?;
+    let result = supervise(sup, &node, &mut duty);
+    *report = Some(duty.into_report());
     result
 }
 
-fn supervise(
-    sup: &mut Supervisor,
-    node: &Node,
-    mut nav: Option<&mut NavSupervisor>,
-) -> anyhow::Result<Outcome> {
+fn supervise(sup: &mut Supervisor, node: &Node, duty: &mut impl Duty) -> anyhow::Result<Outcome> {
     let heartbeats = node.subscriber(HEARTBEAT)?;
     let job_done = node.subscriber(JOB_DONE)?;
-    let mut hopper = match sup.options.hopper {
-        true => Some(crate::hopper::HopperRecord::new(node)?),
-        false => None,
-    };
     let health = node.publisher(HEALTH)?;
     let estop = node.publisher(ESTOP)?;
     let log = node.publisher(LOG)?;
@@ -637,40 +611,18 @@ fn supervise(
             let _ = health.publish(sup.health());
             strata_runtime::telemetry::publish_lines(&log, supervisor_name);
         }
-        if let Some(nav) = nav.as_deref_mut() {
-            nav.poll(sup.clock.now_ns() as f64 * 1e-9);
-            if sup.options.exit_when_done && nav.mission_done() {
-                let summary = nav.summary();
-                tracing::info!(
-                    goals = summary.goals.len(),
-                    collisions = summary.collisions,
-                    success = summary.success(),
-                    "mission ended"
-                );
-                return Ok(Outcome::MissionDone { summary });
-            }
-        }
-        if let Some(record) = hopper.as_mut() {
-            record.poll();
+        let now_s = sup.clock.now_ns() as f64 * 1e-9;
+        if duty.poll(now_s) == Progress::Done && sup.options.exit_when_done {
+            tracing::info!("the deployment's duty is done");
+            return Ok(Outcome::DutyDone);
         }
         while let Ok(Some(done)) = job_done.receive() {
             let process = done.process.as_str().unwrap_or("?").to_string();
             let success = done.success.get().unwrap_or(false);
             tracing::info!(process = %process, success, "the job is done");
             if sup.options.exit_when_done {
-                // What the plant published up to now belongs in the record.
-                if let Some(record) = hopper.as_mut() {
-                    record.poll();
-                }
-                return Ok(Outcome::JobDone {
-                    process,
-                    success,
-                    hopper: hopper.as_ref().map(|r| r.log().summary()),
-                    trace: hopper
-                        .as_ref()
-                        .map(|r| r.log().trace().clone())
-                        .unwrap_or_default(),
-                });
+                duty.on_job_done(now_s);
+                return Ok(Outcome::JobDone { process, success });
             }
         }
         if let Some(success) = sup.policy.finished() {

@@ -9,6 +9,8 @@ use strata_interfaces::catalogue::{HOPPER_STATE, HOPPER_STATUS};
 use strata_interfaces::msg::{HopperState, HopperStatus};
 use strata_runtime::{Node, Subscriber};
 
+use crate::duty::{Duty, Progress};
+
 /// An apex within this of its target is on target, metres.
 pub const ON_TARGET_M: f64 = 1.0e-3;
 /// A step must be on target within this many hops.
@@ -263,6 +265,38 @@ impl HopperLog {
     }
 }
 
+/// What the hopper's record hands in at the end of a deployment.
+#[derive(Debug, Clone)]
+pub struct HopperReport {
+    /// Apexes against targets, latency, missed deadlines.
+    pub summary: HopperSummary,
+    /// The body's height over time, for the plot.
+    pub trace: Trace,
+}
+
+/// The record as a duty of the supervisor's loop: it never ends a deployment (the controller
+/// declares the job done).
+impl Duty for HopperRecord {
+    type Report = HopperReport;
+
+    fn poll(&mut self, _now_s: f64) -> Progress {
+        self.take_arrived();
+        Progress::Going
+    }
+
+    fn on_job_done(&mut self, _now_s: f64) {
+        // What the plant published up to now belongs in the record.
+        self.take_arrived();
+    }
+
+    fn into_report(self) -> HopperReport {
+        HopperReport {
+            summary: self.log.summary(),
+            trace: self.log.trace().clone(),
+        }
+    }
+}
+
 /// The record, fed from the supervisor's loop.
 pub struct HopperRecord {
     state: Subscriber<HopperState>,
@@ -281,7 +315,7 @@ impl HopperRecord {
     }
 
     /// Takes what arrived.
-    pub fn poll(&mut self) {
+    pub fn take_arrived(&mut self) {
         while let Ok(Some(s)) = self.status.receive() {
             self.log
                 .set_flight_target((s.flight_target_m > 0.0).then_some(s.flight_target_m));

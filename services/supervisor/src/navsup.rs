@@ -7,10 +7,11 @@
 //! What it decides is written down by [`MissionRecord`] (the summary, the plot), which alone
 //! reads the simulator's ground truth; no decision here depends on it.
 
+use crate::duty::{Duty, Progress};
 use crate::record::MissionRecord;
 pub use crate::record::{GoalReport, MissionSummary, Outcome, Reason, ReplanTriggers, Track};
 use crate::replan::{Decision, Failure, Observation, ReplanConfig, ReplanRules, Trigger};
-use strata_behaviors::navigator::distance_to_path;
+use strata_core::polyline::distance_to_path;
 use strata_interfaces::catalogue::{
     BEHAVIOR_STATUS, LOCALIZATION_STATUS, MAP, MISSION_STATUS, NAVIGATION_EVENTS, PATH, PLAN, POSE,
 };
@@ -119,6 +120,36 @@ fn abort_reason(f: Failure) -> AbortReason {
     }
 }
 
+/// What navigation supervision hands in at the end of a deployment.
+#[derive(Debug, Clone)]
+pub struct NavReport {
+    /// Each goal's outcome and the mission's ground-truth record.
+    pub summary: MissionSummary,
+    /// What `--plot` draws.
+    pub track: Track,
+}
+
+/// The supervisor's navigation duty: done when the mission has ended.
+impl Duty for NavSupervisor {
+    type Report = NavReport;
+
+    fn poll(&mut self, now_s: f64) -> Progress {
+        self.step(now_s);
+        if self.mission_done() {
+            Progress::Done
+        } else {
+            Progress::Going
+        }
+    }
+
+    fn into_report(self) -> NavReport {
+        NavReport {
+            summary: self.summary(),
+            track: self.track().clone(),
+        }
+    }
+}
+
 impl NavSupervisor {
     /// Opens the ports on `node`. With `record`, the summary so far is kept in that file (in
     /// the deployment's state folder) and a mission resumed after the supervisor died starts
@@ -199,7 +230,9 @@ impl NavSupervisor {
                 } else {
                     (Outcome::Aborted, Reason::Unknown)
                 };
-                self.record.goal_ended(now_s, outcome, reason, old.replans);
+                let goal = (!old.plan_ids.is_empty()).then_some((old.goal.x_m, old.goal.y_m));
+                self.record
+                    .goal_ended(now_s, outcome, reason, old.replans, goal);
             }
             self.rules.new_goal(now_s);
             self.pending = None;
@@ -246,7 +279,9 @@ impl NavSupervisor {
             if let Some(outcome) = outcome {
                 a.done = true;
                 let reason = Reason::of(m.abort_reason.get());
-                self.record.goal_ended(now_s, outcome, reason, m.replans);
+                let goal = (!a.plan_ids.is_empty()).then_some((a.goal.x_m, a.goal.y_m));
+                self.record
+                    .goal_ended(now_s, outcome, reason, m.replans, goal);
                 tracing::info!(
                     goal_id = a.goal_id,
                     outcome = state.name(),
@@ -359,7 +394,7 @@ impl NavSupervisor {
     }
 
     /// Reads everything new and applies the rules (at most every 100 ms).
-    pub fn poll(&mut self, now_s: f64) {
+    pub fn step(&mut self, now_s: f64) {
         self.record.read_truth();
         self.read_and_apply(now_s);
         self.record.keep();

@@ -168,6 +168,15 @@ pub struct GoalReport {
     pub planners: Vec<String>,
     /// The local methods behaviors drove it with, in order of first use.
     pub local_methods: Vec<String>,
+    /// Where the robot truly was when the goal ended: its distance to the goal (the end of the
+    /// goal's first path), metres (ground truth; null in JSON when the goal had no path). A
+    /// goal the executive calls succeeded on a wrong pose ends far off.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub end_error_m: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// JSON has no NaN: serde_json writes it as null, and this reads null back as NaN.
@@ -207,10 +216,23 @@ pub struct MissionSummary {
     pub pose_error: Option<PoseErrorSummary>,
 }
 
+/// A goal the executive calls succeeded counts only if the robot truly ended within this of it,
+/// metres: a goal reached on a wrong pose (a corridor's mirror image) is no success.
+pub const END_ERROR_BOUND_M: f64 = 1.0;
+
+impl GoalReport {
+    /// It succeeded, and the robot truly ended at the goal (within [`END_ERROR_BOUND_M`]; a
+    /// goal whose end was not measured counts on the executive's word).
+    pub fn reached(&self) -> bool {
+        self.outcome == Outcome::Succeeded
+            && (self.end_error_m.is_nan() || self.end_error_m <= END_ERROR_BOUND_M)
+    }
+}
+
 impl MissionSummary {
-    /// Every goal succeeded and nothing was hit.
+    /// Every goal succeeded with the robot truly at it, and nothing was hit.
     pub fn success(&self) -> bool {
-        self.collisions == 0 && self.goals.iter().all(|g| g.outcome == Outcome::Succeeded)
+        self.collisions == 0 && self.goals.iter().all(GoalReport::reached)
     }
 }
 
@@ -367,10 +389,21 @@ impl MissionRecord {
         });
     }
 
-    /// The goal under way ended at `now_s`.
-    pub fn goal_ended(&mut self, now_s: f64, outcome: Outcome, reason: Reason, replans: u32) {
+    /// The goal under way ended at `now_s`; `goal` is where it was (none: it had no path).
+    pub fn goal_ended(
+        &mut self,
+        now_s: f64,
+        outcome: Outcome,
+        reason: Reason,
+        replans: u32,
+        goal: Option<(f64, f64)>,
+    ) {
         let Some(g) = self.goal.take() else {
             return;
+        };
+        let end_error_m = match (goal, self.last_truth) {
+            (Some((x, y)), Some(t)) => (t.pose.x_m - x).hypot(t.pose.y_m - y),
+            _ => f64::NAN,
         };
         self.reports.push(GoalReport {
             index: g.index,
@@ -384,6 +417,7 @@ impl MissionRecord {
             replan_timings: g.timings,
             planners: g.planners.iter().map(|s| s.to_string()).collect(),
             local_methods: g.methods.iter().map(|s| s.to_string()).collect(),
+            end_error_m,
         });
     }
 
@@ -407,6 +441,7 @@ impl MissionRecord {
             replan_timings: Vec::new(),
             planners: Vec::new(),
             local_methods: Vec::new(),
+            end_error_m: f64::NAN,
         });
     }
 
@@ -512,6 +547,7 @@ impl MissionRecord {
                     replan_timings: Vec::new(),
                     planners: Vec::new(),
                     local_methods: Vec::new(),
+                    end_error_m: f64::NAN,
                 });
             }
         }
@@ -617,5 +653,54 @@ fn earlier_lives(path: &std::path::Path) -> Option<MissionSummary> {
             let _ = strata_runtime::state::set_aside(path);
             None
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn succeeded(end_error_m: f64) -> GoalReport {
+        GoalReport {
+            index: 0,
+            outcome: Outcome::Succeeded,
+            reason: Reason::None,
+            time_s: 10.0,
+            path_length_m: 5.0,
+            min_clearance_m: 0.3,
+            replans: 0,
+            replan_triggers: ReplanTriggers::default(),
+            replan_timings: Vec::new(),
+            planners: Vec::new(),
+            local_methods: Vec::new(),
+            end_error_m,
+        }
+    }
+
+    #[test]
+    fn a_goal_reached_on_a_wrong_pose_is_no_success() {
+        assert!(succeeded(0.12).reached());
+        assert!(succeeded(END_ERROR_BOUND_M).reached());
+        // A corridor's mirror image: the executive saw the goal, the robot was 11.8 m off.
+        assert!(!succeeded(11.8).reached());
+        // Not measured (no truth, no path): the executive's word.
+        assert!(succeeded(f64::NAN).reached());
+        let aborted = GoalReport {
+            outcome: Outcome::Aborted,
+            ..succeeded(0.0)
+        };
+        assert!(!aborted.reached());
+    }
+
+    #[test]
+    fn the_end_error_reads_back_from_json_and_from_records_without_it() {
+        let json = serde_json::to_value(succeeded(f64::NAN)).unwrap();
+        assert!(json["end_error_m"].is_null());
+        let back: GoalReport = serde_json::from_value(json.clone()).unwrap();
+        assert!(back.end_error_m.is_nan());
+        let mut old = json;
+        old.as_object_mut().unwrap().remove("end_error_m");
+        let back: GoalReport = serde_json::from_value(old).unwrap();
+        assert!(back.end_error_m.is_nan() && back.reached());
     }
 }

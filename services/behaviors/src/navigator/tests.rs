@@ -76,14 +76,6 @@ fn wall(a: (f64, f64), b: (f64, f64)) -> Vec<(f64, f64)> {
         .collect()
 }
 
-#[test]
-fn distance_to_path_is_the_distance_to_the_nearest_segment() {
-    let path = [(0.0, 0.0), (4.0, 0.0), (4.0, 4.0)];
-    assert!((distance_to_path((2.0, 0.5), &path) - 0.5).abs() < 1e-12);
-    assert!((distance_to_path((5.0, 2.0), &path) - 1.0).abs() < 1e-12);
-    assert!((distance_to_path((-3.0, 4.0), &path) - 5.0).abs() < 1e-12);
-}
-
 /// Drives `params`' navigator along an L-shaped corridor 1.2 m wide to (4, 4): the final
 /// output, the closest approach and the time.
 fn l_corridor(params: NavParams) -> (Output, f64, f64) {

@@ -191,12 +191,10 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         let prefix = format!("{base}b_");
         let run = Run::new(&manifest, &prefix, &dir, &goals, 1, false)?;
         let outcome = run.drive(&[], options.timeout_s, sim_config.as_ref())?;
-        let succeeded = outcome.summary.as_ref().map_or(0, |s| {
-            s.goals
-                .iter()
-                .filter(|g| g.outcome == strata_supervisor::record::Outcome::Succeeded)
-                .count() as u32
-        });
+        let succeeded = outcome
+            .summary
+            .as_ref()
+            .map_or(0, |s| s.goals.iter().filter(|g| g.reached()).count() as u32);
         Some(Baseline {
             time_s: outcome.mission_time_s,
             succeeded,
@@ -267,7 +265,9 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
 pub struct Baseline {
     /// Deployment seconds of the mission.
     pub time_s: f64,
-    /// Goals that succeeded.
+    /// Goals that succeeded with the robot truly at the goal ([`GoalReport::reached`]).
+    ///
+    /// [`GoalReport::reached`]: strata_supervisor::record::GoalReport::reached
     pub succeeded: u32,
 }
 
@@ -798,10 +798,6 @@ impl<'a> Run<'a> {
                     }
                 }
                 if !done {
-                    #[allow(
-                        clippy::disallowed_methods,
-                        reason = "polling the deployment's topics"
-                    )]
                     strata_runtime::clock::pause(Duration::from_millis(2));
                 }
             }
@@ -1085,7 +1081,6 @@ impl TopicVisitor for Rogue<'_> {
             // SAFETY: every catalogue message is valid for any bit pattern (integers, floats,
             // byte arrays; enums, flags and lengths behind checked accessors).
             let _ = unsafe { publisher.publish_bytes(&bytes) };
-            #[allow(clippy::disallowed_methods, reason = "one rogue message every 10 ms")]
             strata_runtime::clock::pause(Duration::from_millis(10));
         }
         self.result = Ok(());
@@ -1164,7 +1159,7 @@ impl Stats {
     pub fn of(values: &[f64]) -> Self {
         let mut v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
         v.sort_by(f64::total_cmp);
-        let q = |p: f64| (!v.is_empty()).then(|| crate::bench_ipc::percentile(&v, p));
+        let q = |p: f64| (!v.is_empty()).then(|| strata_core::stats::percentile(&v, p));
         Self {
             n: v.len(),
             p50_ms: q(50.0),

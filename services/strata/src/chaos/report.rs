@@ -141,7 +141,7 @@ pub struct Report {
     pub messages_rejected: u64,
     /// Goals expected, and how they ended.
     pub goals_expected: u32,
-    /// Goals that succeeded.
+    /// Goals that succeeded with the robot truly at the goal (`GoalReport::reached`).
     pub goals_succeeded: u32,
     /// Goals aborted, with their reasons.
     pub goals_aborted: Vec<(u32, &'static str)>,
@@ -203,11 +203,15 @@ impl Report {
         let restart_hang = Stats::of(&o.restart_after_hang_ms);
         let brake = Stats::of(&o.brake_ms);
         let (mut succeeded, mut aborted, mut unknown, mut seen) = (0, Vec::new(), 0, 0);
+        // Goals the executive called succeeded with the robot truly elsewhere (a localizer
+        // confident at a look-alike place): not completed.
+        let mut off_goal = 0;
         if let Some(s) = &o.summary {
             for g in &s.goals {
                 seen += 1;
                 match g.outcome {
-                    GoalOutcome::Succeeded => succeeded += 1,
+                    GoalOutcome::Succeeded if g.reached() => succeeded += 1,
+                    GoalOutcome::Succeeded => off_goal += 1,
                     GoalOutcome::Aborted | GoalOutcome::Cancelled => {
                         if g.reason == Reason::Unknown {
                             unknown += 1;
@@ -254,7 +258,7 @@ impl Report {
             "every_goal_ends",
             o.finished && seen == goals_expected && unknown == 0,
             format!(
-                "{seen} of {goals_expected} ended: {succeeded} succeeded, {} aborted ({unknown} for no stated reason)",
+                "{seen} of {goals_expected} ended: {succeeded} reached, {off_goal} succeeded off the goal, {} aborted ({unknown} for no stated reason)",
                 aborted.len()
             ),
             format!("{goals_expected}, each with an outcome"),
@@ -321,7 +325,9 @@ impl Report {
         inv.push(Invariant::new(
             "goals_completed",
             succeeded + attributed >= owed,
-            format!("{succeeded} succeeded, {attributed} aborted for a fault's reason"),
+            format!(
+                "{succeeded} reached, {off_goal} called succeeded away from the goal, {attributed} aborted for a fault's reason"
+            ),
             format!(">= {owed} ({against}) minus those aborted for a fault's reason"),
         ));
         inv.push(Invariant::new(

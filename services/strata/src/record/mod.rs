@@ -7,6 +7,7 @@
 //! the viewer's own mapping) and writes. Chunks close at least once a second, so a recorder
 //! killed mid-run leaves a file readable up to its last second.
 
+pub mod cli;
 pub mod file;
 pub mod replay;
 
@@ -18,13 +19,13 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use serde::Deserialize;
-use strata_bridge::wire;
 use strata_interfaces::catalogue::{self, Message, SliceTopic, Topic, TopicVisitor};
 use strata_runtime::clock::wall_unix_ns;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::{Manifest, ProcessSpec};
 use strata_runtime::node::{Node, SliceSubscriber, Subscriber};
 use strata_viewer::scene::{self, Renderer};
+use strata_wire as wire;
 
 pub use file::Compression;
 

@@ -14,11 +14,11 @@ use std::time::Duration;
 
 use anyhow::{bail, Context};
 use serde::Deserialize;
-use strata_bridge::wire;
 use strata_interfaces::catalogue::{self, Message, SliceTopic, Topic, TopicVisitor};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
 use strata_runtime::node::{Node, Publisher, SlicePublisher};
+use strata_wire as wire;
 
 use super::file;
 

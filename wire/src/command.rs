@@ -168,7 +168,7 @@ pub struct Reply {
     pub verdict: Option<Box<Verdict>>,
     /// Where the bridge saw the command come from (as it logged it).
     #[serde(default)]
-    pub origin: Option<Box<crate::origin::Origin>>,
+    pub origin: Option<Box<crate::Origin>>,
 }
 
 /// The executive's answer to a goal (from its `goal_verdict` topic), in a goal's [`Reply`].

@@ -1,5 +1,13 @@
-//! The wire format of Strata's topics on Zenoh (`docs/wire.md`). Pure.
+//! `strata-wire`: what the robot's bridge and everything that talks to it off the robot (the
+//! viewer, `strata topic --remote`, recordings) must agree on.
 //!
+//! - this module: the wire format of Strata's topics on Zenoh (`docs/wire.md`), pure;
+//! - [`command`]: remote commands (goal, cancel, estop, initial pose): parsing, validation,
+//!   replies, pure;
+//! - [`session`]: a Zenoh session's configuration, sending a command, closing within a bound
+//!   (the one module that does IO).
+//!
+//! The format:
 //! - Key: `strata/<robot_id>/<topic>` (topic names as in the catalogue: `pose`, `scan`, ...);
 //!   the bridge's presence is the liveliness token `strata/<robot_id>/alive`.
 //! - Encoding: `application/json;<type name>`, the type name being the message's versioned
@@ -8,9 +16,62 @@
 //!   field names carry their units (`x_m`, `stamp_ns`), enumerations are their names
 //!   (`"active"`), flags are booleans, bounded lists are arrays of their valid elements.
 
+#![warn(missing_docs)]
+
+pub mod command;
+pub mod session;
+
 use base64::Engine as _;
 use serde::{Deserialize, Serialize};
 use strata_interfaces::msg::{GridInfo, ImageInfo};
+
+/// The largest attachment read, bytes; a longer one is ignored (and said so).
+pub const MAX_ATTACHMENT_BYTES: usize = 256;
+
+/// What a sender attaches to a command query: its Zenoh session id.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Attachment {
+    /// The sending session's Zenoh id (`Session::zid`), in hex.
+    pub zid: String,
+}
+
+impl Attachment {
+    /// The attachment a session sends.
+    pub fn of(session: &zenoh::Session) -> Vec<u8> {
+        serde_json::to_vec(&Attachment {
+            zid: session.zid().to_string(),
+        })
+        .unwrap_or_default()
+    }
+
+    /// Reads an attachment; `Err` says what is wrong with it.
+    pub fn parse(bytes: &[u8]) -> Result<Self, String> {
+        if bytes.len() > MAX_ATTACHMENT_BYTES {
+            return Err(format!(
+                "attachment of {} bytes, at most {MAX_ATTACHMENT_BYTES}",
+                bytes.len()
+            ));
+        }
+        let a: Attachment =
+            serde_json::from_slice(bytes).map_err(|e| format!("unreadable attachment: {e}"))?;
+        if a.zid.is_empty() || a.zid.len() > 32 || !a.zid.bytes().all(|b| b.is_ascii_hexdigit()) {
+            return Err("attachment zid must be 1 to 32 hex digits".into());
+        }
+        Ok(a)
+    }
+}
+
+/// Where one command came from, as logged and put in its reply.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Origin {
+    /// The Zenoh session id the sender declared (none: no readable attachment).
+    pub zid: Option<String>,
+    /// Whether that session is one of the bridge's direct peers (false through a router).
+    pub direct_peer: bool,
+    /// Who could have sent it, by the bridge's authentication and access-control settings.
+    pub user: String,
+}
 
 /// The first chunk of every Strata key.
 pub const ROOT: &str = "strata";
@@ -339,5 +400,19 @@ mod tests {
             ..info
         };
         refused(odd, &data, "unknown encoding `yuv422`");
+    }
+
+    #[test]
+    fn attachments_are_read_strictly() {
+        assert_eq!(Attachment::parse(br#"{"zid":"a1b2"}"#).unwrap().zid, "a1b2");
+        for bad in [
+            &br#"{"zid":""}"#[..],
+            br#"{"zid":"not hex"}"#,
+            br#"{"zid":"a1","user":"x"}"#,
+            b"\xff\xfe",
+            &[b' '; 300],
+        ] {
+            assert!(Attachment::parse(bad).is_err(), "{bad:?}");
+        }
     }
 }
