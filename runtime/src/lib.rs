@@ -18,6 +18,8 @@ pub mod realtime;
 pub mod signals;
 pub mod state;
 pub mod telemetry;
+pub mod temp;
+pub mod thread;
 
 pub use clock::Clock;
 pub use context::ProcessContext;

@@ -309,83 +309,14 @@ impl Manifest {
     /// Validates the manifest text `text`, read from `path`.
     pub fn from_str(path: &Path, text: &str) -> Result<Self, FileError> {
         let mut raw: RawManifest = config::from_str(path, text)?;
-        let from_record = raw.record.is_some();
-        if let Some(record) = raw.record.take() {
-            if raw.processes.iter().any(|p| p.name == RECORDER_PROCESS) {
-                let mut e = FileError::new(
-                    path,
-                    format!(
-                        "`[record]` adds a process named `{RECORDER_PROCESS}`, and the manifest \
-                         already has one; keep one of the two"
-                    ),
-                )
-                .at_key("record");
-                e.line = Some(line_of(text, record.span().start));
-                return Err(e);
-            }
-            raw.processes.push(RawProcess {
-                name: RECORDER_PROCESS.into(),
-                service: "recorder".into(),
-                depends_on: Vec::new(),
-                restart: RestartPolicy::default(),
-                config: Some(record),
-                config_file: None,
-            });
-        }
-        let find_line = |needle: &str| text.find(needle).map(|offset| line_of(text, offset));
-        let err_at = |key: &str, needle: &str, message: String| {
-            let mut err = FileError::new(path, message).at_key(key);
-            err.line = find_line(needle);
-            err
-        };
-
-        let d = &raw.deployment;
-        if !valid_name(&d.name) {
-            return Err(err_at(
-                "deployment.name",
-                "name",
-                format!(
-                    "`{}` is not a valid name (1-{} ASCII letters, digits, `_`, `-`)",
-                    d.name,
-                    strata_interfaces::Name::CAPACITY
-                ),
-            ));
-        }
-        if !valid_name(&d.robot_id) {
-            return Err(err_at(
-                "deployment.robot_id",
-                "robot_id",
-                format!("`{}` is not a valid robot id", d.robot_id),
-            ));
-        }
-        let prefix = d
-            .iceoryx2_prefix
-            .clone()
-            .unwrap_or_else(|| format!("strata_{}_", d.name));
-        validate_prefix(&prefix)
-            .map_err(|m| err_at("deployment.iceoryx2_prefix", "iceoryx2_prefix", m))?;
-        crate::clock::Clock::with_epoch(0, d.time_scale)
-            .map_err(|e| err_at("deployment.time_scale", "time_scale", e.to_string()))?;
-
+        let src = Source { path, text };
+        let from_record = src.add_recorder(&mut raw)?;
+        let prefix = src.check_deployment(&raw.deployment)?;
         check_robot(&raw.robot).map_err(|(key, m)| {
             let field = key.rsplit('.').next().unwrap_or(&key).to_string();
-            err_at(&key, &field, m)
+            src.err_at(&key, &field, m)
         })?;
-        let s = &raw.supervisor;
-        if s.startup_timeout_ms == 0 || s.heartbeat_timeout_ms == 0 {
-            return Err(err_at(
-                "supervisor",
-                "[supervisor]",
-                "startup_timeout_ms and heartbeat_timeout_ms must be greater than 0".into(),
-            ));
-        }
-        if !(s.restart_window_s.is_finite() && s.restart_window_s > 0.0) {
-            return Err(err_at(
-                "supervisor.restart_window_s",
-                "restart_window_s",
-                "must be a positive number of seconds".into(),
-            ));
-        }
+        src.check_supervisor(&raw.supervisor)?;
         if raw.processes.len() > strata_interfaces::msg::DeploymentHealth::MAX_PROCESSES {
             return Err(FileError::new(
                 path,
@@ -396,115 +327,28 @@ impl Manifest {
                 ),
             ));
         }
-
         let base = path.parent().unwrap_or(Path::new("."));
-        let mut specs: Vec<ProcessSpec> = Vec::new();
-        let mut index_of: HashMap<&str, usize> = HashMap::new();
-        for (i, p) in raw.processes.iter().enumerate() {
-            let key = format!("process[{i}]");
-            let name_line = find_line(&format!("\"{}\"", p.name));
-            let name_err = |m: String| {
-                let mut e = FileError::new(path, m).at_key(format!("{key}.name"));
-                e.line = name_line;
-                e
-            };
-            if !valid_name(&p.name) {
-                return Err(name_err(format!(
-                    "`{}` is not a valid process name (1-{} ASCII letters, digits, `_`, `-`)",
-                    p.name,
-                    strata_interfaces::Name::CAPACITY
-                )));
-            }
-            if index_of.insert(&p.name, i).is_some() {
-                return Err(name_err(format!("duplicate process name `{}`", p.name)));
-            }
-            let (config, config_source, config_line, config_key) = match (&p.config, &p.config_file)
-            {
-                (Some(_), Some(_)) => {
-                    return Err(name_err(
-                        "set either `config` or `config_file`, not both".into(),
-                    ))
-                }
-                (Some(table), None) => (
-                    table.get_ref().clone(),
-                    path.to_path_buf(),
-                    Some(line_of(text, table.span().start)),
-                    format!("{key}.config"),
-                ),
-                (None, Some(file)) => {
-                    let file = base.join(file);
-                    let table: toml::Table = config::load(&file)?;
-                    (table, file, None, String::new())
-                }
-                (None, None) => (toml::Table::new(), path.to_path_buf(), None, key.clone()),
-            };
-            specs.push(ProcessSpec {
-                name: p.name.clone(),
-                index: i,
-                line: name_line,
-                service: p.service.clone(),
-                depends_on: p.depends_on.clone(),
-                restart: p.restart,
-                config,
-                config_source,
-                config_line,
-                config_key,
-            });
-        }
+        let mut specs = src.process_specs(&raw.processes, base)?;
         if from_record {
             // Its configuration's errors name the table the user wrote.
             if let Some(recorder) = specs.last_mut() {
                 recorder.config_key = "record".into();
             }
         }
-        for (i, p) in specs.iter().enumerate() {
-            for dep in &p.depends_on {
-                if !index_of.contains_key(dep.as_str()) {
-                    let mut e = FileError::new(
-                        path,
-                        format!("process `{}` depends on unknown process `{dep}`", p.name),
-                    )
-                    .at_key(format!("process[{i}].depends_on"));
-                    e.line = find_line(&format!("\"{dep}\""));
-                    return Err(e);
-                }
-            }
-        }
-        let mut grouped: HashMap<&str, &str> = HashMap::new();
-        for (g, group) in raw.supervisor.groups.iter().enumerate() {
-            let key = format!("supervisor.group[{g}].processes");
-            for member in &group.processes {
-                let mut e = FileError::new(path, String::new()).at_key(key.clone());
-                e.line = find_line(&format!("\"{member}\""));
-                if !index_of.contains_key(member.as_str()) {
-                    e.message = format!(
-                        "restart group `{}` names unknown process `{member}`",
-                        group.name
-                    );
-                    return Err(e);
-                }
-                if let Some(other) = grouped.insert(member, &group.name) {
-                    e.message = format!(
-                        "process `{member}` is in two restart groups, `{other}` and `{}`",
-                        group.name
-                    );
-                    return Err(e);
-                }
-            }
-        }
+        src.check_references(&specs, &raw.supervisor)?;
         let order = start_order(&specs).map_err(|cycle| {
             FileError::new(path, format!("dependency cycle: {}", cycle.join(" -> ")))
                 .at_key("process.depends_on")
         })?;
         let processes = order.into_iter().map(|i| specs[i].clone()).collect();
-
+        let d = raw.deployment;
         Ok(Manifest {
             path: path.to_path_buf(),
-            name: d.name.clone(),
-            robot_id: d.robot_id.clone(),
+            state_dir: d.state_dir.as_ref().map(|dir| base.join(dir)),
+            name: d.name,
+            robot_id: d.robot_id,
             prefix,
             time_scale: d.time_scale,
-            state_dir: d.state_dir.as_ref().map(|dir| base.join(dir)),
             chaos_allowed: d.chaos_allowed,
             robot: raw.robot,
             supervisor: raw.supervisor,
@@ -541,6 +385,219 @@ impl Manifest {
     /// Startup deadline in deployment time.
     pub fn startup_timeout(&self) -> Duration {
         Duration::from_millis(self.supervisor.startup_timeout_ms)
+    }
+}
+
+/// A manifest's text while it is checked: errors name its file, and the line of what they
+/// point at.
+struct Source<'a> {
+    path: &'a Path,
+    text: &'a str,
+}
+
+impl Source<'_> {
+    /// The line where `needle` first stands.
+    fn line(&self, needle: &str) -> Option<usize> {
+        self.text
+            .find(needle)
+            .map(|offset| line_of(self.text, offset))
+    }
+
+    /// An error at `key`, on the line of `needle`.
+    fn err_at(&self, key: &str, needle: &str, message: String) -> FileError {
+        let mut err = FileError::new(self.path, message).at_key(key);
+        err.line = self.line(needle);
+        err
+    }
+
+    /// `[record]` as the process it stands for; true when there was one.
+    fn add_recorder(&self, raw: &mut RawManifest) -> Result<bool, FileError> {
+        let Some(record) = raw.record.take() else {
+            return Ok(false);
+        };
+        if raw.processes.iter().any(|p| p.name == RECORDER_PROCESS) {
+            let mut e = FileError::new(
+                self.path,
+                format!(
+                    "`[record]` adds a process named `{RECORDER_PROCESS}`, and the manifest \
+                     already has one; keep one of the two"
+                ),
+            )
+            .at_key("record");
+            e.line = Some(line_of(self.text, record.span().start));
+            return Err(e);
+        }
+        raw.processes.push(RawProcess {
+            name: RECORDER_PROCESS.into(),
+            service: "recorder".into(),
+            depends_on: Vec::new(),
+            restart: RestartPolicy::default(),
+            config: Some(record),
+            config_file: None,
+        });
+        Ok(true)
+    }
+
+    /// `[deployment]`: its names and time scale; the iceoryx2 prefix it runs under.
+    fn check_deployment(&self, d: &RawDeployment) -> Result<String, FileError> {
+        if !valid_name(&d.name) {
+            return Err(self.err_at(
+                "deployment.name",
+                "name",
+                format!(
+                    "`{}` is not a valid name (1-{} ASCII letters, digits, `_`, `-`)",
+                    d.name,
+                    strata_interfaces::Name::CAPACITY
+                ),
+            ));
+        }
+        if !valid_name(&d.robot_id) {
+            return Err(self.err_at(
+                "deployment.robot_id",
+                "robot_id",
+                format!("`{}` is not a valid robot id", d.robot_id),
+            ));
+        }
+        let prefix = d
+            .iceoryx2_prefix
+            .clone()
+            .unwrap_or_else(|| format!("strata_{}_", d.name));
+        validate_prefix(&prefix)
+            .map_err(|m| self.err_at("deployment.iceoryx2_prefix", "iceoryx2_prefix", m))?;
+        crate::clock::Clock::with_epoch(0, d.time_scale)
+            .map_err(|e| self.err_at("deployment.time_scale", "time_scale", e.to_string()))?;
+        Ok(prefix)
+    }
+
+    /// `[supervisor]`'s deadlines and restart window.
+    fn check_supervisor(&self, s: &SupervisorConfig) -> Result<(), FileError> {
+        if s.startup_timeout_ms == 0 || s.heartbeat_timeout_ms == 0 {
+            return Err(self.err_at(
+                "supervisor",
+                "[supervisor]",
+                "startup_timeout_ms and heartbeat_timeout_ms must be greater than 0".into(),
+            ));
+        }
+        if !(s.restart_window_s.is_finite() && s.restart_window_s > 0.0) {
+            return Err(self.err_at(
+                "supervisor.restart_window_s",
+                "restart_window_s",
+                "must be a positive number of seconds".into(),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Each `[[process]]`, named once and configured once (inline or from a file relative to
+    /// `base`), in the manifest's order.
+    fn process_specs(
+        &self,
+        processes: &[RawProcess],
+        base: &Path,
+    ) -> Result<Vec<ProcessSpec>, FileError> {
+        let mut specs: Vec<ProcessSpec> = Vec::new();
+        for (i, p) in processes.iter().enumerate() {
+            let key = format!("process[{i}]");
+            let name_line = self.line(&format!("\"{}\"", p.name));
+            let name_err = |m: String| {
+                let mut e = FileError::new(self.path, m).at_key(format!("{key}.name"));
+                e.line = name_line;
+                e
+            };
+            if !valid_name(&p.name) {
+                return Err(name_err(format!(
+                    "`{}` is not a valid process name (1-{} ASCII letters, digits, `_`, `-`)",
+                    p.name,
+                    strata_interfaces::Name::CAPACITY
+                )));
+            }
+            if specs.iter().any(|s| s.name == p.name) {
+                return Err(name_err(format!("duplicate process name `{}`", p.name)));
+            }
+            let (config, config_source, config_line, config_key) = match (&p.config, &p.config_file)
+            {
+                (Some(_), Some(_)) => {
+                    return Err(name_err(
+                        "set either `config` or `config_file`, not both".into(),
+                    ))
+                }
+                (Some(table), None) => (
+                    table.get_ref().clone(),
+                    self.path.to_path_buf(),
+                    Some(line_of(self.text, table.span().start)),
+                    format!("{key}.config"),
+                ),
+                (None, Some(file)) => {
+                    let file = base.join(file);
+                    let table: toml::Table = config::load(&file)?;
+                    (table, file, None, String::new())
+                }
+                (None, None) => (
+                    toml::Table::new(),
+                    self.path.to_path_buf(),
+                    None,
+                    key.clone(),
+                ),
+            };
+            specs.push(ProcessSpec {
+                name: p.name.clone(),
+                index: i,
+                line: name_line,
+                service: p.service.clone(),
+                depends_on: p.depends_on.clone(),
+                restart: p.restart,
+                config,
+                config_source,
+                config_line,
+                config_key,
+            });
+        }
+        Ok(specs)
+    }
+
+    /// Every process a dependency or a restart group names exists, and none is in two groups.
+    fn check_references(
+        &self,
+        specs: &[ProcessSpec],
+        supervisor: &SupervisorConfig,
+    ) -> Result<(), FileError> {
+        let known = |name: &str| specs.iter().any(|s| s.name == name);
+        for (i, p) in specs.iter().enumerate() {
+            for dep in &p.depends_on {
+                if !known(dep) {
+                    let mut e = FileError::new(
+                        self.path,
+                        format!("process `{}` depends on unknown process `{dep}`", p.name),
+                    )
+                    .at_key(format!("process[{i}].depends_on"));
+                    e.line = self.line(&format!("\"{dep}\""));
+                    return Err(e);
+                }
+            }
+        }
+        let mut grouped: HashMap<&str, &str> = HashMap::new();
+        for (g, group) in supervisor.groups.iter().enumerate() {
+            let key = format!("supervisor.group[{g}].processes");
+            for member in &group.processes {
+                let mut e = FileError::new(self.path, String::new()).at_key(key.clone());
+                e.line = self.line(&format!("\"{member}\""));
+                if !known(member) {
+                    e.message = format!(
+                        "restart group `{}` names unknown process `{member}`",
+                        group.name
+                    );
+                    return Err(e);
+                }
+                if let Some(other) = grouped.insert(member, &group.name) {
+                    e.message = format!(
+                        "process `{member}` is in two restart groups, `{other}` and `{}`",
+                        group.name
+                    );
+                    return Err(e);
+                }
+            }
+        }
+        Ok(())
     }
 }
 

@@ -14,9 +14,11 @@ const WIRING: &[&str] = &[
     "services/behaviors/src/service.rs",
     "services/bridge/src/service.rs",
     "services/executive/src/service.rs",
+    "services/hopper/src/service.rs",
     "services/localization/src/service.rs",
     "services/motion/src/service.rs",
     "services/planner/src/service.rs",
+    "services/sim/src/camera.rs",
     "services/sim/src/lib.rs",
     "services/teleop/src/lib.rs",
     "viewer/src/service.rs",
@@ -63,6 +65,7 @@ fn algorithm_modules_use_no_runtime_clock_logger_or_files() {
         "services/behaviors/src",
         "services/bridge/src",
         "services/executive/src",
+        "services/hopper/src",
         "services/localization/src",
         "services/motion/src",
         "services/planner/src",
@@ -147,6 +150,16 @@ const EDGES: &[(&str, &[&str])] = &[
         ],
     ),
     (
+        "strata-recorder",
+        &[
+            "strata-interfaces",
+            "strata-core",
+            "strata-runtime",
+            "strata-wire",
+            "strata-viewer",
+        ],
+    ),
+    (
         "strata",
         &[
             "strata-interfaces",
@@ -164,6 +177,7 @@ const EDGES: &[(&str, &[&str])] = &[
             "strata-supervisor",
             "strata-bridge",
             "strata-viewer",
+            "strata-recorder",
         ],
     ),
 ];
@@ -214,7 +228,7 @@ fn workspace_edges() -> Vec<(String, Vec<String>)> {
 #[test]
 fn every_crate_depends_only_on_what_the_edges_table_allows() {
     let edges = workspace_edges();
-    assert!(edges.len() >= 16, "found the workspace: {edges:?}");
+    assert!(edges.len() >= 17, "found the workspace: {edges:?}");
     let mut offences = Vec::new();
     for (name, deps) in &edges {
         let Some((_, allowed)) = EDGES.iter().find(|(n, _)| n == name) else {

@@ -402,13 +402,14 @@ pub fn strata_within(args: &[&str], cwd: Option<&Path>, timeout: Duration) -> Ou
     }
     let mut child = cmd.spawn().expect("run strata");
     let drain = |pipe: Option<Box<dyn std::io::Read + Send>>| {
-        std::thread::spawn(move || {
+        strata_runtime::thread::spawn("strata-output", move || {
             let mut bytes = Vec::new();
             if let Some(mut p) = pipe {
                 let _ = p.read_to_end(&mut bytes);
             }
             bytes
         })
+        .expect("a thread for the command's output")
     };
     let stdout = drain(child.stdout.take().map(|p| Box::new(p) as _));
     let stderr = drain(child.stderr.take().map(|p| Box::new(p) as _));

@@ -1,5 +1,10 @@
 //! Process-level tests: real deployments started with `strata up`, one at a time.
 
+#![allow(
+    clippy::disallowed_macros,
+    reason = "a failing test prints what it saw (seeds to rerun, logs) on stderr"
+)]
+
 mod architecture;
 mod calibrate;
 mod chaos;

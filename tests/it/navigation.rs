@@ -197,89 +197,163 @@ fn assert_every_goal_used(run: &Run, field: &str, name: &str) {
     }
 }
 
+/// A mission carried out with one planner or local method in place of its default: every
+/// goal succeeds without a collision, and every goal's report names that method alone.
+struct Variant {
+    /// The example manifest (`deploy/<example>.toml`).
+    example: &'static str,
+    /// The process and its configuration key set (`planner` or `avoidance`).
+    service: &'static str,
+    key: &'static str,
+    value: &'static str,
+    goals: usize,
+    time_scale: &'static str,
+}
+
+impl Variant {
+    /// The report's field that names the method.
+    fn field(&self) -> &'static str {
+        if self.service == "planner" {
+            "planners"
+        } else {
+            "local_methods"
+        }
+    }
+}
+
+/// The table of variants: one process test each.
+const VARIANTS: &[Variant] = &[
+    Variant {
+        example: "robot",
+        service: "planner",
+        key: "planner",
+        value: "theta_star",
+        goals: 4,
+        time_scale: TIME_SCALE,
+    },
+    Variant {
+        example: "robot",
+        service: "planner",
+        key: "planner",
+        value: "voronoi",
+        goals: 4,
+        time_scale: TIME_SCALE,
+    },
+    // An unweighted wavefront's paths ran along the walls at the footprint, which behaviors saw
+    // as blocking the path (both goals timed out, and later the first after door B's
+    // blockage); NF1's steps are now weighted by the clearance costs.
+    Variant {
+        example: "office",
+        service: "planner",
+        key: "planner",
+        value: "nf1",
+        goals: 2,
+        time_scale: TIME_SCALE,
+    },
+    Variant {
+        example: "arena",
+        service: "planner",
+        key: "planner",
+        value: "visibility_graph",
+        goals: 4,
+        time_scale: TIME_SCALE,
+    },
+    Variant {
+        example: "office",
+        service: "behaviors",
+        key: "avoidance",
+        value: "vfh",
+        goals: 2,
+        time_scale: TIME_SCALE,
+    },
+    Variant {
+        example: "robot",
+        service: "behaviors",
+        key: "avoidance",
+        value: "potential",
+        goals: 4,
+        time_scale: TIME_SCALE,
+    },
+    // At 2x: goal 3 goes through the 1 m gap between the box and the circle, where Bug2 once
+    // turned round at each switch between the two boundaries and timed out
+    // (docs/local-avoidance.md).
+    Variant {
+        example: "arena",
+        service: "behaviors",
+        key: "avoidance",
+        value: "bug2",
+        goals: 4,
+        time_scale: "2",
+    },
+];
+
+/// Runs the variant of the table whose method is `value`, and checks it; the run, for more.
+fn run_variant(value: &str) -> Run {
+    let v = VARIANTS
+        .iter()
+        .find(|v| v.value == value)
+        .unwrap_or_else(|| panic!("no variant `{value}` in the table"));
+    let _serial = serial();
+    let (dir, manifest) = example(v.example, |t| with_setting(t, v.service, v.key, v.value));
+    let run = run_mission_at(&format!("nav_{value}"), dir, &manifest, v.time_scale);
+    assert_all_succeeded(&run, v.goals);
+    assert_every_goal_used(&run, v.field(), v.value);
+    run
+}
+
 #[test]
 fn theta_star_paths_carry_out_the_default_mission() {
-    let _serial = serial();
-    let (dir, manifest) = example("robot", |t| {
-        with_setting(t, "planner", "planner", "theta_star")
-    });
-    let run = run_mission("nav_theta", dir, &manifest);
-    assert_all_succeeded(&run, 4);
-    assert_every_goal_used(&run, "planners", "theta_star");
+    run_variant("theta_star");
 }
 
 #[test]
 fn voronoi_paths_carry_out_the_default_mission() {
-    let _serial = serial();
-    let (dir, manifest) = example("robot", |t| {
-        with_setting(t, "planner", "planner", "voronoi")
-    });
-    let run = run_mission("nav_voronoi", dir, &manifest);
-    assert_all_succeeded(&run, 4);
-    assert_every_goal_used(&run, "planners", "voronoi");
+    run_variant("voronoi");
 }
 
 #[test]
 fn nf1_paths_carry_out_the_office_mission() {
-    let _serial = serial();
-    // An unweighted wavefront's paths ran along the walls at the footprint, which behaviors saw
-    // as blocking the path (both goals timed out, and later the first after door B's
-    // blockage); NF1's steps are now weighted by the clearance costs.
-    let (dir, manifest) = example("office", |t| with_setting(t, "planner", "planner", "nf1"));
-    let run = run_mission("nav_nf1", dir, &manifest);
-    assert_all_succeeded(&run, 2);
-    assert_every_goal_used(&run, "planners", "nf1");
+    run_variant("nf1");
 }
 
 #[test]
 fn visibility_graph_paths_carry_out_the_arena_mission() {
-    let _serial = serial();
-    let (dir, manifest) = example("arena", |t| {
-        with_setting(t, "planner", "planner", "visibility_graph")
-    });
-    let run = run_mission("nav_visgraph", dir, &manifest);
-    assert_all_succeeded(&run, 4);
-    assert_every_goal_used(&run, "planners", "visibility_graph");
+    run_variant("visibility_graph");
 }
 
 #[test]
 fn vfh_follows_the_office_mission_round_the_blocked_door() {
-    let _serial = serial();
-    let (dir, manifest) = example("office", |t| {
-        with_setting(t, "behaviors", "avoidance", "vfh")
-    });
-    let run = run_mission("nav_vfh", dir, &manifest);
-    assert_all_succeeded(&run, 2);
+    let run = run_variant("vfh");
     assert!(
         goals(&run)[0]["replans"].as_u64().unwrap() >= 1,
         "{}",
         run.summary
     );
-    assert_every_goal_used(&run, "local_methods", "vfh");
 }
 
 #[test]
 fn the_potential_field_carries_out_the_default_mission() {
-    let _serial = serial();
-    let (dir, manifest) = example("robot", |t| {
-        with_setting(t, "behaviors", "avoidance", "potential")
-    });
-    let run = run_mission("nav_potential", dir, &manifest);
-    assert_all_succeeded(&run, 4);
-    assert_every_goal_used(&run, "local_methods", "potential");
+    run_variant("potential");
 }
 
 #[test]
 fn bug2_carries_out_the_arena_mission() {
-    let _serial = serial();
-    let (dir, manifest) = example("arena", |t| {
-        with_setting(t, "behaviors", "avoidance", "bug2")
-    });
-    // At 2x: goal 3 goes through the 1 m gap between the box and the circle, where Bug2 once
-    // turned round at each switch between the two boundaries and timed out (docs/local-avoidance.md).
-    let run = run_mission_at("nav_bug2", dir, &manifest, "2");
-    assert_all_succeeded(&run, 4);
-    assert_every_goal_used(&run, "local_methods", "bug2");
+    run_variant("bug2");
+}
+
+#[test]
+fn every_variant_of_the_table_has_its_test() {
+    let source = include_str!("navigation.rs");
+    for v in VARIANTS {
+        assert_eq!(
+            source
+                .matches(&format!("run_variant(\"{}\")", v.value))
+                .count(),
+            1,
+            "variant `{}` has no test of its own (or more than one)",
+            v.value
+        );
+    }
 }
 
 #[test]

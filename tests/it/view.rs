@@ -290,12 +290,13 @@ fn start_viewer_of(endpoints: &[&str], log_path: &std::path::Path) -> (Viewer, V
     let (tx, rx) = std::sync::mpsc::channel();
     // The first line is the addresses; the presence lines after it are read and passed on
     // (the viewer never writes into a full pipe).
-    std::thread::spawn(move || {
+    strata_runtime::thread::spawn("viewer-stdout", move || {
         for line in BufReader::new(stdout).lines() {
             let Ok(line) = line else { break };
             let _ = tx.send(line);
         }
-    });
+    })
+    .expect("a thread for the viewer's output");
     let line = rx
         .recv_timeout(Duration::from_secs(30))
         .expect("the viewer prints its addresses");

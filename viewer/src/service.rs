@@ -311,9 +311,9 @@ pub fn run(
     let done = Arc::new(AtomicBool::new(false));
     let commands = {
         let (session, inbox, done) = (session.clone(), inbox.clone(), Arc::clone(&done));
-        std::thread::Builder::new()
-            .name("viewer-commands".into())
-            .spawn(move || command_loop(&session, &sender_id, &command_rx, &inbox, &done))?
+        strata_runtime::thread::spawn("viewer-commands", move || {
+            command_loop(&session, &sender_id, &command_rx, &inbox, &done)
+        })?
     };
 
     // The fleet channel exists before the first client can connect.

@@ -128,12 +128,10 @@ pub fn send_command(
 /// to stop. Past that the session is left to the process's exit.
 pub fn close_bounded(session: zenoh::Session, timeout_ms: u64) {
     let (done_tx, done_rx) = std::sync::mpsc::channel();
-    let spawned = std::thread::Builder::new()
-        .name("zenoh-close".into())
-        .spawn(move || {
-            let _ = session.close().wait();
-            let _ = done_tx.send(());
-        });
+    let spawned = strata_runtime::thread::spawn("zenoh-close", move || {
+        let _ = session.close().wait();
+        let _ = done_tx.send(());
+    });
     if spawned.is_ok()
         && done_rx
             .recv_timeout(Duration::from_millis(timeout_ms.max(100) / 2))

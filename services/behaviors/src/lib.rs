@@ -32,6 +32,7 @@ pub mod local;
 pub mod navigator;
 pub mod potential;
 pub mod route;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod spin;
 pub mod tracker;

@@ -311,6 +311,9 @@ fn z(e: zenoh::Error) -> anyhow::Error {
     anyhow::anyhow!("zenoh: {e}")
 }
 
+/// Both sides' state behind one lock, and the condition the Zenoh side waits on.
+type SharedState = Arc<(Mutex<Shared>, Condvar)>;
+
 /// Runs the bridge until SIGTERM.
 pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let mut config = check_config(&ctx.process)?;
@@ -322,6 +325,90 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         wire::valid_chunk(&robot_id),
         "robot_id `{robot_id}` cannot be a Zenoh key chunk (letters, digits, `_`, `-`)"
     );
+    let (session, token, access) = open_session(&ctx, &config, &robot_id)?;
+
+    let node = ctx.node()?;
+    let slots = open_slots(&node, &config, &ctx)?;
+    let shared: SharedState = Arc::new((
+        Mutex::new(Shared {
+            queue: DropOldest::new(config.queue_depth),
+            latched: HashMap::new(),
+            running: None,
+            stop: false,
+        }),
+        Condvar::new(),
+    ));
+    let keys: Vec<String> = slots
+        .iter()
+        .map(|s| wire::key(&robot_id, &s.name))
+        .collect();
+    let encodings: Vec<String> = slots.iter().map(|s| wire::encoding(s.type_name)).collect();
+    let queryable = declare_latched(&session, &shared, &robot_id, &keys, &encodings)?;
+
+    // The Zenoh side.
+    let publishers = declare_publishers(&session, &slots, &keys, &encodings)?;
+    let sender = {
+        let shared = Arc::clone(&shared);
+        let tokens = ProcessTokens {
+            session: session.clone(),
+            robot_id: robot_id.clone(),
+            live: HashMap::new(),
+        };
+        strata_runtime::thread::spawn("bridge-zenoh", move || {
+            send_loop(&shared, &publishers, tokens)
+        })?
+    };
+
+    // The robot side. Remote commands: queries on strata/<robot_id>/cmd/<kind>, taken from a
+    // bounded channel by the robot side (never a callback that waits), answered with a `Reply`.
+    let mut robot_side = RobotSide {
+        // Which processes run, for their liveliness tokens (whatever the topic list says).
+        health: node.subscriber(catalogue::HEALTH)?,
+        running_before: Vec::new(),
+        commands: if config.commands.is_empty() {
+            None
+        } else {
+            Some(Commands::open(&session, &node, &robot_id, &config, access)?)
+        },
+        budget: ByteBudget::new(config.byte_budget_bps),
+        slots,
+        shared: Arc::clone(&shared),
+        reported_drops: 0,
+        reported_ns: 0,
+    };
+    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
+    exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
+    tracing::info!(
+        robot_id = %robot_id,
+        topics = robot_side.slots.len(),
+        listen = ?config.zenoh.listen,
+        connect = ?config.zenoh.connect,
+        "bridge ready"
+    );
+    let result = exec.run(|wake| match wake {
+        Wake::Tick { now_ns } => robot_side.tick(&node, now_ns),
+        _ => Flow::Continue,
+    });
+    if let Ok(mut s) = shared.0.lock() {
+        s.stop = true;
+    }
+    shared.1.notify_all();
+    let _ = sender.join();
+    drop(robot_side);
+    drop(queryable);
+    drop(token);
+    close_bounded(session, ctx.manifest.supervisor.stop_timeout_ms);
+    result?;
+    Ok(())
+}
+
+/// The Zenoh session, with the robot's liveliness token declared: refused when a live robot
+/// on the network already has this robot's id (one robot per id: never impersonate one).
+fn open_session(
+    ctx: &ProcessContext,
+    config: &Config,
+    robot_id: &str,
+) -> anyhow::Result<(zenoh::Session, zenoh::liveliness::LivelinessToken, Access)> {
     let file = config
         .zenoh
         .config_file
@@ -330,9 +417,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let zconfig = zenoh_config(&config.zenoh, file.as_deref()).map_err(anyhow::Error::msg)?;
     let access = Access::of(&zconfig);
     let session = zenoh::open(zconfig).wait().map_err(z)?;
-
-    // One robot per id on a network: refuse to impersonate a live one.
-    let alive = wire::alive_key(&robot_id);
+    let alive = wire::alive_key(robot_id);
     let existing = session
         .liveliness()
         .get(&alive)
@@ -348,12 +433,16 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         .declare_token(&alive)
         .wait()
         .map_err(z)?;
+    Ok((session, token, access))
+}
 
-    let node = ctx.node()?;
+/// A slot per configured topic, and the robot's description (footprint, limits, laser
+/// mount), always carried, once.
+fn open_slots(node: &Node, config: &Config, ctx: &ProcessContext) -> anyhow::Result<Vec<Slot>> {
     let mut slots = Vec::new();
     for t in &config.topics {
         let mut opener = Opener {
-            node: &node,
+            node,
             rate_hz: t.rate_hz,
             slot: None,
         };
@@ -363,7 +452,6 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             .unwrap_or_else(|| Err(anyhow::anyhow!("unknown topic `{}`", t.name)))?;
         slots.push(slot);
     }
-    // Always carried: the robot's description (footprint, limits, laser mount), once.
     slots.push(Slot {
         name: wire::ROBOT_TOPIC.to_string(),
         type_name: wire::ROBOT_TYPE,
@@ -374,58 +462,58 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             payload: Some(wire::encode(ctx.robot())),
         }),
     });
+    Ok(slots)
+}
 
-    let shared = Arc::new((
-        Mutex::new(Shared {
-            queue: DropOldest::new(config.queue_depth),
-            latched: HashMap::new(),
-            running: None,
-            stop: false,
-        }),
-        Condvar::new(),
-    ));
-    let keys: Vec<String> = slots
+/// Late joiners: the newest sample of every latched topic, on request.
+fn declare_latched(
+    session: &zenoh::Session,
+    shared: &SharedState,
+    robot_id: &str,
+    keys: &[String],
+    encodings: &[String],
+) -> anyhow::Result<zenoh::query::Queryable<()>> {
+    let shared = Arc::clone(shared);
+    let (keys, encodings) = (keys.to_vec(), encodings.to_vec());
+    // Parsed once here, not for every query.
+    let exprs = keys
         .iter()
-        .map(|s| wire::key(&robot_id, &s.name))
-        .collect();
-    let encodings: Vec<String> = slots.iter().map(|s| wire::encoding(s.type_name)).collect();
-
-    // Late joiners: the newest sample of every latched topic, on request.
-    let queryable = {
-        let shared = Arc::clone(&shared);
-        let (keys, encodings) = (keys.clone(), encodings.clone());
-        // Parsed once here, not for every query.
-        let exprs = keys
-            .iter()
-            .map(|k| zenoh::key_expr::KeyExpr::try_from(k.clone()).map_err(z))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        session
-            .declare_queryable(format!("{}/{robot_id}/**", wire::ROOT))
-            .callback(move |query| {
-                let wanted = query.key_expr().clone();
-                let answers: Vec<(usize, Vec<u8>)> = {
-                    let Ok(s) = shared.0.lock() else { return };
-                    s.latched
-                        .iter()
-                        .filter(|(i, _)| exprs[**i].intersects(&wanted))
-                        .map(|(i, p)| (*i, p.clone()))
-                        .collect()
-                };
-                for (i, payload) in answers {
-                    let reply = query
-                        .reply(keys[i].as_str(), payload)
-                        .encoding(zenoh::bytes::Encoding::from(encodings[i].as_str()))
-                        .wait();
-                    if let Err(e) = reply {
-                        tracing::debug!(error = %e, "reply not sent");
-                    }
+        .map(|k| zenoh::key_expr::KeyExpr::try_from(k.clone()).map_err(z))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    session
+        .declare_queryable(format!("{}/{robot_id}/**", wire::ROOT))
+        .callback(move |query| {
+            let wanted = query.key_expr().clone();
+            let answers: Vec<(usize, Vec<u8>)> = {
+                let Ok(s) = shared.0.lock() else { return };
+                s.latched
+                    .iter()
+                    .filter(|(i, _)| exprs[**i].intersects(&wanted))
+                    .map(|(i, p)| (*i, p.clone()))
+                    .collect()
+            };
+            for (i, payload) in answers {
+                let reply = query
+                    .reply(keys[i].as_str(), payload)
+                    .encoding(zenoh::bytes::Encoding::from(encodings[i].as_str()))
+                    .wait();
+                if let Err(e) = reply {
+                    tracing::debug!(error = %e, "reply not sent");
                 }
-            })
-            .wait()
-            .map_err(z)?
-    };
+            }
+        })
+        .wait()
+        .map_err(z)
+}
 
-    // The Zenoh side.
+/// A publisher per slot, never blocking (congestion control `Drop`), state before streams
+/// before bulk.
+fn declare_publishers(
+    session: &zenoh::Session,
+    slots: &[Slot],
+    keys: &[String],
+    encodings: &[String],
+) -> anyhow::Result<Vec<zenoh::pubsub::Publisher<'static>>> {
     let mut publishers = Vec::new();
     for (i, slot) in slots.iter().enumerate() {
         let priority = match slot.class {
@@ -443,107 +531,83 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 .map_err(z)?,
         );
     }
-    let sender = {
-        let shared = Arc::clone(&shared);
-        let tokens = ProcessTokens {
-            session: session.clone(),
-            robot_id: robot_id.clone(),
-            live: HashMap::new(),
-        };
-        std::thread::Builder::new()
-            .name("bridge-zenoh".into())
-            .spawn(move || send_loop(&shared, &publishers, tokens))?
-    };
-    // Which processes run, for their liveliness tokens (whatever the topic list says).
-    let health = node.subscriber(catalogue::HEALTH)?;
-    let mut running_before: Vec<String> = Vec::new();
+    Ok(publishers)
+}
 
-    // Remote commands: queries on strata/<robot_id>/cmd/<kind>, taken from a bounded channel by
-    // the robot side (never a callback that waits), answered with a `Reply`.
-    let mut commands = if config.commands.is_empty() {
-        None
-    } else {
-        Some(Commands::open(&session, &node, &robot_id, &config, access)?)
-    };
+/// The bridge's robot side: it only takes what is new from shared memory and pushes it into
+/// the bounded queue; it never waits for the network.
+struct RobotSide {
+    health: Subscriber<strata_interfaces::msg::DeploymentHealth>,
+    running_before: Vec<String>,
+    commands: Option<Commands>,
+    budget: ByteBudget,
+    slots: Vec<Slot>,
+    shared: SharedState,
+    reported_drops: u64,
+    reported_ns: u64,
+}
 
-    // The robot side.
-    let mut budget = ByteBudget::new(config.byte_budget_bps);
-    let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
-    exec.tick_every(Duration::from_secs_f64(1.0 / config.rate_hz));
-    let (mut reported_drops, mut reported_ns) = (0u64, 0u64);
-    tracing::info!(
-        robot_id = %robot_id,
-        topics = slots.len(),
-        listen = ?config.zenoh.listen,
-        connect = ?config.zenoh.connect,
-        "bridge ready"
-    );
-    let result = exec.run(|wake| {
-        if let Wake::Tick { now_ns } = wake {
-            if let Some(c) = commands.as_mut() {
-                c.poll(now_ns);
-                node.count_rejected(std::mem::take(&mut c.unreported_refusals));
-            }
-            if let Ok(Some(h)) = health.take_latest() {
-                let running: Vec<String> = h
-                    .processes
-                    .as_slice()
-                    .unwrap_or(&[])
-                    .iter()
-                    .filter(|p| p.state.get() == Ok(SupervisedState::Running))
-                    .filter_map(|p| p.process.as_str().ok().map(str::to_string))
-                    .collect();
-                if running != running_before {
-                    if let Ok(mut s) = shared.0.lock() {
-                        s.running = Some(running.clone());
-                    }
-                    shared.1.notify_one();
-                    running_before = running;
+impl RobotSide {
+    fn tick(&mut self, node: &Node, now_ns: u64) -> Flow {
+        if let Some(c) = self.commands.as_mut() {
+            c.poll(now_ns);
+            node.count_rejected(std::mem::take(&mut c.unreported_refusals));
+        }
+        if let Ok(Some(h)) = self.health.take_latest() {
+            let running: Vec<String> = h
+                .processes
+                .as_slice()
+                .unwrap_or(&[])
+                .iter()
+                .filter(|p| p.state.get() == Ok(SupervisedState::Running))
+                .filter_map(|p| p.process.as_str().ok().map(str::to_string))
+                .collect();
+            if running != self.running_before {
+                if let Ok(mut s) = self.shared.0.lock() {
+                    s.running = Some(running.clone());
                 }
-            }
-            for (i, slot) in slots.iter_mut().enumerate() {
-                if !slot.rate.allow(now_ns) {
-                    continue;
-                }
-                for payload in slot.source.take() {
-                    let latched = slot.latched.then(|| payload.clone());
-                    let fits = budget.allow(now_ns, payload.len(), slot.class);
-                    let Ok(mut s) = shared.0.lock() else {
-                        return Flow::Stop;
-                    };
-                    if let Some(p) = latched {
-                        s.latched.insert(i, p);
-                    }
-                    if fits {
-                        s.queue.push(Outgoing { topic: i, payload });
-                    }
-                    drop(s);
-                    shared.1.notify_one();
-                }
-            }
-            // Drops are reported at most every 5 s (deployment time).
-            let dropped =
-                shared.0.lock().map(|s| s.queue.n_dropped()).unwrap_or(0) + budget.n_refused();
-            if dropped > reported_drops && now_ns.saturating_sub(reported_ns) >= 5_000_000_000 {
-                tracing::warn!(
-                    dropped,
-                    "bridge dropped samples (queue full or over the byte budget)"
-                );
-                (reported_drops, reported_ns) = (dropped, now_ns);
+                self.shared.1.notify_one();
+                self.running_before = running;
             }
         }
+        for (i, slot) in self.slots.iter_mut().enumerate() {
+            if !slot.rate.allow(now_ns) {
+                continue;
+            }
+            for payload in slot.source.take() {
+                let latched = slot.latched.then(|| payload.clone());
+                let fits = self.budget.allow(now_ns, payload.len(), slot.class);
+                let Ok(mut s) = self.shared.0.lock() else {
+                    return Flow::Stop;
+                };
+                if let Some(p) = latched {
+                    s.latched.insert(i, p);
+                }
+                if fits {
+                    s.queue.push(Outgoing { topic: i, payload });
+                }
+                drop(s);
+                self.shared.1.notify_one();
+            }
+        }
+        // Drops are reported at most every 5 s (deployment time).
+        let dropped = self
+            .shared
+            .0
+            .lock()
+            .map(|s| s.queue.n_dropped())
+            .unwrap_or(0)
+            + self.budget.n_refused();
+        if dropped > self.reported_drops && now_ns.saturating_sub(self.reported_ns) >= 5_000_000_000
+        {
+            tracing::warn!(
+                dropped,
+                "bridge dropped samples (queue full or over the byte budget)"
+            );
+            (self.reported_drops, self.reported_ns) = (dropped, now_ns);
+        }
         Flow::Continue
-    });
-    if let Ok(mut s) = shared.0.lock() {
-        s.stop = true;
     }
-    shared.1.notify_all();
-    let _ = sender.join();
-    drop(queryable);
-    drop(token);
-    close_bounded(session, ctx.manifest.supervisor.stop_timeout_ms);
-    result?;
-    Ok(())
 }
 
 /// One liveliness token per running process: `strata/<robot_id>/process/<name>`.

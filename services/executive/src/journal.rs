@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 use strata_interfaces::msg::{AbortReason, GoalKind, MissionState, Pose2D};
 use strata_interfaces::{EnumField, IntEnum};
 
+use crate::mission::GoalConfig;
 use crate::mission::{GoalSpec, Outcome, Snapshot};
-use crate::service::GoalConfig;
 
 /// The journal's format version.
 pub const VERSION: u32 = 1;

@@ -12,4 +12,5 @@
 
 pub mod journal;
 pub mod mission;
+#[cfg(feature = "service")]
 pub mod service;

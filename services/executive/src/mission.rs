@@ -4,10 +4,29 @@
 
 use std::collections::VecDeque;
 
+use serde::{Deserialize, Serialize};
+
 use strata_interfaces::msg::{
     AbortReason, BehaviorKind, BehaviorState, BehaviorStatus, GoalKind, MissionState,
     NavigationAction, NavigationEvent, Path, PlanFailure, PlanReason, Pose2D,
 };
+
+/// One goal of the manifest's mission.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields)]
+pub struct GoalConfig {
+    /// Target x, metres (map frame).
+    pub x_m: f64,
+    /// Target y, metres.
+    pub y_m: f64,
+    /// Final heading, radians; given means the heading matters.
+    pub theta_rad: Option<f64>,
+    /// Position tolerance, metres (default: the process's `default_tolerance_m`).
+    pub tolerance_m: Option<f64>,
+    /// Pass through without stopping.
+    #[serde(default)]
+    pub waypoint: bool,
+}
 
 /// One goal of the mission.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -4,7 +4,7 @@
 
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 use strata_interfaces::catalogue::{
     BEHAVIOR_CMD, BEHAVIOR_STATUS, CANCEL, GOAL, GOAL_HISTORY, GOAL_VERDICT, LOCALIZATION_STATUS,
     MISSION_STATUS, NAVIGATION_EVENTS, PLAN, POSE,
@@ -16,28 +16,12 @@ use strata_interfaces::msg::{
 use strata_interfaces::{EnumField, Flag, Text};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
-use strata_runtime::node::PendingRequest;
-use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+use strata_runtime::node::{Client, PendingRequest};
+use strata_runtime::{Executor, Flow, ProcessContext, Publisher, Wake};
 
 use crate::journal::Journal;
+pub use crate::mission::GoalConfig;
 use crate::mission::{Action, GoalSpec, Mission};
-
-/// One goal of the manifest's mission.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
-#[serde(deny_unknown_fields)]
-pub struct GoalConfig {
-    /// Target x, metres (map frame).
-    pub x_m: f64,
-    /// Target y, metres.
-    pub y_m: f64,
-    /// Final heading, radians; given means the heading matters.
-    pub theta_rad: Option<f64>,
-    /// Position tolerance, metres (default: the process's `default_tolerance_m`).
-    pub tolerance_m: Option<f64>,
-    /// Pass through without stopping.
-    #[serde(default)]
-    pub waypoint: bool,
-}
 
 /// `[process.config]` of an executive process.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -272,11 +256,12 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
 
     // A restarted executive (or a restarted deployment, after its supervisor died) carries the
     // mission on from its journal: ended goals stay ended and none is driven twice.
-    let journal_path = ctx.state_dir.join(strata_runtime::state::MISSION_JOURNAL);
-    let mut mission = load_mission(&config, &journal_path);
-    // The mission as last written: the journal is rewritten only when it changes.
-    let mut written: Option<crate::mission::Snapshot> = None;
-    let mut journal_failing = false;
+    let mut journal = JournalWriter {
+        path: ctx.state_dir.join(strata_runtime::state::MISSION_JOURNAL),
+        written: None,
+        failing: false,
+    };
+    let mut mission = load_mission(&config, &journal.path);
     let mut pose: Option<Pose2D> = None;
     // The localizer's state, where one publishes it (none with an oracle pose).
     let mut localized: Option<LocalizationState> = None;
@@ -296,25 +281,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             localized = s.state.get().ok();
         }
         while let Ok(Some(g)) = goals.receive() {
-            let mut verdict = GoalVerdict {
-                requested_id: g.goal_id,
-                ..Default::default()
-            };
-            match config.goal_from_message(&g) {
-                Ok(spec) => {
-                    verdict.goals_ahead = mission.unfinished() as u32;
-                    verdict.goal_id = mission.push(spec);
-                    verdict.accepted = Flag::TRUE;
-                    tracing::info!(goal_id = verdict.goal_id, x_m = spec.pose.x_m, y_m = spec.pose.y_m, "goal queued");
-                }
-                Err(e) => {
-                    tracing::warn!(error = %e, "goal refused");
-                    verdict.reason = Text::truncated(&e);
-                }
-            }
-            if let Err(e) = verdict_pub.publish(verdict) {
-                tracing::warn!(error = %e, "goal verdict not sent");
-            }
+            queue_goal(&config, &mut mission, &g, &verdict_pub);
         }
         while let Ok(Some(c)) = cancels.receive() {
             tracing::info!(goal_id = c.goal_id, "cancel");
@@ -356,60 +323,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             commands.update_connections();
         }
         for a in actions {
-            match a {
-                Action::Plan { goal, reason } => {
-                    let Some(start) = pose else {
-                        tracing::warn!("no pose yet: the plan request waits for a retry");
-                        continue;
-                    };
-                    let req = PlanRequest {
-                        goal_id: goal.goal_id,
-                        start,
-                        goal: goal.pose,
-                        reason: EnumField::new(reason),
-                        planner: EnumField::new(PlannerKind::Default),
-                        ..Default::default()
-                    };
-                    match planner.request(req) {
-                        Ok(p) => pending.push(p),
-                        Err(e) => tracing::warn!(error = %e, "plan request not sent"),
-                    }
-                    if reason == PlanReason::NewGoal {
-                        tracing::info!(goal_id = goal.goal_id, x_m = goal.pose.x_m, y_m = goal.pose.y_m, "goal started");
-                    }
-                }
-                Action::Behave {
-                    goal,
-                    behavior,
-                    plan_id,
-                } => {
-                    let _ = commands.publish(BehaviorCommand {
-                        goal_id: goal.goal_id,
-                        plan_id,
-                        behavior: EnumField::new(behavior),
-                        goal_kind: EnumField::new(goal.kind),
-                        goal: goal.pose,
-                        tolerance_m: goal.tolerance_m,
-                        ..Default::default()
-                    });
-                }
-                Action::Idle => {
-                    if let Some(o) = mission.outcomes().last() {
-                        tracing::info!(
-                            goal_id = o.goal.goal_id,
-                            index = o.index,
-                            outcome = ?o.state,
-                            reason = ?o.reason,
-                            replans = o.replans,
-                            "goal ended"
-                        );
-                    }
-                    let _ = commands.publish(BehaviorCommand {
-                        behavior: EnumField::new(BehaviorKind::Idle),
-                        ..Default::default()
-                    });
-                }
-            }
+            carry_out(a, pose, &mission, &planner, &commands, &mut pending);
         }
         let status = status_message(&mission);
         let changed = last_status.is_none_or(|l| MissionStatus { header: l.header, ..status } != l);
@@ -418,26 +332,146 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             let _ = history_pub.publish(history_message(&mission, &status));
             last_status = Some(status);
         }
-        let snapshot = mission.snapshot();
-        if written.as_ref() != Some(&snapshot) {
-            let journal = Journal::of(&snapshot, &config.goals);
-            let bytes = serde_json::to_vec_pretty(&journal).unwrap_or_default();
-            match strata_runtime::state::write_atomic(&journal_path, &bytes) {
-                Ok(()) => {
-                    written = Some(snapshot);
-                    if std::mem::take(&mut journal_failing) {
-                        tracing::info!(path = %journal_path.display(), "mission journal written again");
-                    }
-                }
-                // Retried on the next cycle; said once, not every cycle.
-                Err(e) if !journal_failing => {
-                    journal_failing = true;
-                    tracing::warn!(path = %journal_path.display(), error = %e, "mission journal not written");
-                }
-                Err(_) => {}
-            }
-        }
+        journal.keep(&mission, &config.goals);
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// A goal from `goal`: queued, or refused with the reason, and the verdict sent either way.
+fn queue_goal(
+    config: &Config,
+    mission: &mut Mission,
+    g: &Goal,
+    verdict_pub: &Publisher<GoalVerdict>,
+) {
+    let mut verdict = GoalVerdict {
+        requested_id: g.goal_id,
+        ..Default::default()
+    };
+    match config.goal_from_message(g) {
+        Ok(spec) => {
+            verdict.goals_ahead = mission.unfinished() as u32;
+            verdict.goal_id = mission.push(spec);
+            verdict.accepted = Flag::TRUE;
+            tracing::info!(
+                goal_id = verdict.goal_id,
+                x_m = spec.pose.x_m,
+                y_m = spec.pose.y_m,
+                "goal queued"
+            );
+        }
+        Err(e) => {
+            tracing::warn!(error = %e, "goal refused");
+            verdict.reason = Text::truncated(&e);
+        }
+    }
+    if let Err(e) = verdict_pub.publish(verdict) {
+        tracing::warn!(error = %e, "goal verdict not sent");
+    }
+}
+
+/// Carries out one of the mission's actions: a plan request from the current pose, a
+/// behavior command, or idle.
+fn carry_out(
+    action: Action,
+    pose: Option<Pose2D>,
+    mission: &Mission,
+    planner: &Client<PlanRequest, PlanResponse>,
+    commands: &Publisher<BehaviorCommand>,
+    pending: &mut Vec<PendingRequest<PlanRequest, PlanResponse>>,
+) {
+    match action {
+        Action::Plan { goal, reason } => {
+            let Some(start) = pose else {
+                tracing::warn!("no pose yet: the plan request waits for a retry");
+                return;
+            };
+            let req = PlanRequest {
+                goal_id: goal.goal_id,
+                start,
+                goal: goal.pose,
+                reason: EnumField::new(reason),
+                planner: EnumField::new(PlannerKind::Default),
+                ..Default::default()
+            };
+            match planner.request(req) {
+                Ok(p) => pending.push(p),
+                Err(e) => tracing::warn!(error = %e, "plan request not sent"),
+            }
+            if reason == PlanReason::NewGoal {
+                tracing::info!(
+                    goal_id = goal.goal_id,
+                    x_m = goal.pose.x_m,
+                    y_m = goal.pose.y_m,
+                    "goal started"
+                );
+            }
+        }
+        Action::Behave {
+            goal,
+            behavior,
+            plan_id,
+        } => {
+            let _ = commands.publish(BehaviorCommand {
+                goal_id: goal.goal_id,
+                plan_id,
+                behavior: EnumField::new(behavior),
+                goal_kind: EnumField::new(goal.kind),
+                goal: goal.pose,
+                tolerance_m: goal.tolerance_m,
+                ..Default::default()
+            });
+        }
+        Action::Idle => {
+            if let Some(o) = mission.outcomes().last() {
+                tracing::info!(
+                    goal_id = o.goal.goal_id,
+                    index = o.index,
+                    outcome = ?o.state,
+                    reason = ?o.reason,
+                    replans = o.replans,
+                    "goal ended"
+                );
+            }
+            let _ = commands.publish(BehaviorCommand {
+                behavior: EnumField::new(BehaviorKind::Idle),
+                ..Default::default()
+            });
+        }
+    }
+}
+
+/// The mission journal: rewritten (atomically) whenever the mission changes.
+struct JournalWriter {
+    path: std::path::PathBuf,
+    /// The mission as last written.
+    written: Option<crate::mission::Snapshot>,
+    /// Whether the last write failed (said once, not every cycle).
+    failing: bool,
+}
+
+impl JournalWriter {
+    fn keep(&mut self, mission: &Mission, goals: &[GoalConfig]) {
+        let snapshot = mission.snapshot();
+        if self.written.as_ref() == Some(&snapshot) {
+            return;
+        }
+        let journal = Journal::of(&snapshot, goals);
+        let bytes = serde_json::to_vec_pretty(&journal).unwrap_or_default();
+        match strata_runtime::state::write_atomic(&self.path, &bytes) {
+            Ok(()) => {
+                self.written = Some(snapshot);
+                if std::mem::take(&mut self.failing) {
+                    tracing::info!(path = %self.path.display(), "mission journal written again");
+                }
+            }
+            // Retried on the next cycle; said once, not every cycle.
+            Err(e) if !self.failing => {
+                self.failing = true;
+                tracing::warn!(path = %self.path.display(), error = %e, "mission journal not written");
+            }
+            Err(_) => {}
+        }
+    }
 }

@@ -38,6 +38,7 @@ pub mod mcl;
 pub mod motion;
 pub mod offline;
 pub mod search;
+#[cfg(feature = "service")]
 pub mod service;
 
 #[cfg(test)]

@@ -12,11 +12,12 @@ use strata_interfaces::catalogue::{INITIAL_POSE, LOCALIZATION_STATUS, ODOM, POSE
 use strata_interfaces::check::Check;
 use strata_interfaces::fields::EnumField;
 use strata_interfaces::msg::{
-    Header, LocalizationMethod, LocalizationState, LocalizationStatus, Pose2D, PoseEstimate,
+    Header, LaserScan, LocalizationMethod, LocalizationState, LocalizationStatus, Odometry, Pose2D,
+    PoseEstimate,
 };
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
-use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+use strata_runtime::{Executor, Flow, ProcessContext, Publisher, Wake};
 
 use crate::ekf::{EkfConfig, EkfLines, MapLines};
 use crate::field::LikelihoodField;
@@ -198,19 +199,20 @@ pub fn run(
         localizer.resume(r);
     }
     let node = ctx.node()?;
-    let pose_pub = node.publisher(POSE)?;
-    let status_pub = node.publisher(LOCALIZATION_STATUS)?;
-    let initial_poses = node.subscriber(INITIAL_POSE)?;
-    let (mut poses_set, mut poses_refused) = (0u32, 0u32);
-    let publish_status = |status: &Status, now_ns: u64, set: u32, refused: u32| {
-        let mut msg = status_message(status, config.method, now_ns);
-        msg.poses_set = set;
-        msg.poses_refused = refused;
-        if let Err(e) = status_pub.publish(msg) {
-            tracing::warn!(error = %e, "localization status not published");
-        }
+    let mut tier = Tier {
+        pose_pub: node.publisher(POSE)?,
+        status_pub: node.publisher(LOCALIZATION_STATUS)?,
+        method: config.method,
+        mount,
+        resume_path,
+        state: State::Initializing,
+        covered: false,
+        poses_set: 0,
+        poses_refused: 0,
+        localizer,
     };
-    publish_status(&localizer.status(0), 0, 0, 0);
+    let initial_poses = node.subscriber(INITIAL_POSE)?;
+    tier.publish_status(&tier.localizer.status(0), 0);
     let odoms = node.subscriber(ODOM)?;
     let scans = node.subscriber(SCAN)?;
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
@@ -221,130 +223,170 @@ pub fn run(
     tracing::info!(
         width = map.width,
         height = map.height,
-        free_cells = localizer.field().free_cells(),
+        free_cells = tier.localizer.field().free_cells(),
         global = config.initial_pose.is_none(),
         "localization ready"
     );
-    let mut state = State::Initializing;
-    let mut covered = false;
     exec.run(|wake| {
         match wake {
             Wake::Data(id) if id == in_odom => {
-                let _ = odoms.for_each(|msg| {
-                    if let Err(e) = msg.check() {
-                        node.reject(ODOM.name, &e);
-                        return;
-                    }
-                    let sample = OdomSample {
-                        stamp_ns: msg.header.stamp_ns,
-                        seq: msg.header.seq,
-                        pose: msg.pose,
-                        distance_m: msg.distance_m,
-                    };
-                    if let Some(pose) = localizer.odometry(sample) {
-                        let out = PoseEstimate {
-                            header: strata_interfaces::msg::Header {
-                                stamp_ns: msg.header.stamp_ns.max(1),
-                                seq: 0,
-                            },
-                            pose,
-                            covariance: covariance(&localizer),
-                        };
-                        if let Err(e) = pose_pub.publish(out) {
-                            tracing::warn!(error = %e, "pose not published");
-                        }
-                    }
+                let _ = odoms.for_each(|msg| match msg.check() {
+                    Ok(()) => tier.on_odometry(msg),
+                    Err(e) => node.reject(ODOM.name, &e),
                 });
             }
             Wake::Data(id) if id == in_scan => {
                 if let Some(scan) = scans.latest_checked(&node) {
-                    let Ok(ranges) = scan.ranges_m.as_slice() else {
-                        return Flow::Continue;
-                    };
-                    let view = ScanView {
-                        ranges_m: ranges,
-                        angle_min_rad: f64::from(scan.angle_min_rad),
-                        angle_increment_rad: f64::from(scan.angle_increment_rad),
-                        range_min_m: f64::from(scan.range_min_m),
-                        range_max_m: f64::from(scan.range_max_m),
-                        mount,
-                    };
-                    let outcome = localizer.scan(scan.header.stamp_ns, &view);
-                    // The correction for the next life, at every update.
-                    if let (ScanOutcome::Updated { .. }, Some(r)) = (outcome, localizer.to_resume())
-                    {
-                        keep(&resume_path, &r);
-                    }
-                    let status = localizer.status(scan.header.stamp_ns);
-                    if status.covered != covered {
-                        covered = status.covered;
-                        tracing::info!(
-                            covered,
-                            covered_scans = status.covered_scans,
-                            "laser covered: following the odometry"
-                        );
-                    }
-                    if status.state != state {
-                        tracing::info!(
-                            from = state.name(),
-                            to = status.state.name(),
-                            match_score = status.match_score,
-                            particles = status.particles,
-                            "localization state"
-                        );
-                        state = status.state;
-                        publish_status(&status, scan.header.stamp_ns, poses_set, poses_refused);
-                    }
-                    if let ScanOutcome::Updated { injected, .. } = outcome {
-                        if injected > 0 {
-                            tracing::debug!(injected, "random particles injected");
-                        }
-                    }
+                    tier.on_scan(&scan);
                 }
             }
             Wake::Data(id) if id == in_initial => {
                 while let Ok(Some(msg)) = initial_poses.receive() {
-                    let taken = msg.check().map_err(|e| e.to_string()).and_then(|()| {
-                        localizer.set_pose(msg.pose, msg.sigma_xy_m(), msg.sigma_theta_rad())
-                    });
-                    match taken {
-                        Ok(()) => {
-                            poses_set += 1;
-                            tracing::info!(
-                                x_m = msg.pose.x_m,
-                                y_m = msg.pose.y_m,
-                                theta_rad = msg.pose.theta_rad,
-                                "initial pose taken"
-                            );
-                        }
-                        Err(e) => {
-                            poses_refused += 1;
-                            tracing::warn!(error = %e, "initial pose refused");
-                        }
-                    }
-                    let now_ns = node.clock().now_ns();
-                    let status = localizer.status(now_ns);
-                    state = status.state;
-                    publish_status(&status, now_ns, poses_set, poses_refused);
+                    tier.on_initial_pose(&msg, node.clock().now_ns());
                 }
             }
             Wake::Tick { now_ns } => {
-                let status = localizer.status(now_ns);
-                if status.state != state {
+                let status = tier.localizer.status(now_ns);
+                if status.state != tier.state {
                     tracing::info!(
-                        from = state.name(),
+                        from = tier.state.name(),
                         to = status.state.name(),
                         "localization state"
                     );
-                    state = status.state;
+                    tier.state = status.state;
                 }
-                publish_status(&status, now_ns, poses_set, poses_refused);
+                tier.publish_status(&status, now_ns);
             }
             _ => {}
         }
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// The localizer between the process's topics: what it publishes and what it has said.
+struct Tier {
+    localizer: Localizer,
+    pose_pub: Publisher<PoseEstimate>,
+    status_pub: Publisher<LocalizationStatus>,
+    method: Method,
+    /// The laser's mount on the robot.
+    mount: Pose2D,
+    /// Where the correction is kept for the next life.
+    resume_path: PathBuf,
+    /// The state last logged and published.
+    state: State,
+    /// Whether the laser was last seen covered.
+    covered: bool,
+    poses_set: u32,
+    poses_refused: u32,
+}
+
+impl Tier {
+    fn publish_status(&self, status: &Status, now_ns: u64) {
+        let mut msg = status_message(status, self.method, now_ns);
+        msg.poses_set = self.poses_set;
+        msg.poses_refused = self.poses_refused;
+        if let Err(e) = self.status_pub.publish(msg) {
+            tracing::warn!(error = %e, "localization status not published");
+        }
+    }
+
+    /// Odometry in: the last correction composed with it, out as `pose`.
+    fn on_odometry(&mut self, msg: &Odometry) {
+        let sample = OdomSample {
+            stamp_ns: msg.header.stamp_ns,
+            seq: msg.header.seq,
+            pose: msg.pose,
+            distance_m: msg.distance_m,
+        };
+        let Some(pose) = self.localizer.odometry(sample) else {
+            return;
+        };
+        let out = PoseEstimate {
+            header: Header {
+                stamp_ns: msg.header.stamp_ns.max(1),
+                seq: 0,
+            },
+            pose,
+            covariance: covariance(&self.localizer),
+        };
+        if let Err(e) = self.pose_pub.publish(out) {
+            tracing::warn!(error = %e, "pose not published");
+        }
+    }
+
+    /// A scan in: the filter's update, the correction kept, and the state when it changes.
+    fn on_scan(&mut self, scan: &LaserScan) {
+        let Ok(ranges) = scan.ranges_m.as_slice() else {
+            return;
+        };
+        let view = ScanView {
+            ranges_m: ranges,
+            angle_min_rad: f64::from(scan.angle_min_rad),
+            angle_increment_rad: f64::from(scan.angle_increment_rad),
+            range_min_m: f64::from(scan.range_min_m),
+            range_max_m: f64::from(scan.range_max_m),
+            mount: self.mount,
+        };
+        let outcome = self.localizer.scan(scan.header.stamp_ns, &view);
+        // The correction for the next life, at every update.
+        if let (ScanOutcome::Updated { .. }, Some(r)) = (outcome, self.localizer.to_resume()) {
+            keep(&self.resume_path, &r);
+        }
+        let status = self.localizer.status(scan.header.stamp_ns);
+        if status.covered != self.covered {
+            self.covered = status.covered;
+            tracing::info!(
+                covered = self.covered,
+                covered_scans = status.covered_scans,
+                "laser covered: following the odometry"
+            );
+        }
+        if status.state != self.state {
+            tracing::info!(
+                from = self.state.name(),
+                to = status.state.name(),
+                match_score = status.match_score,
+                particles = status.particles,
+                "localization state"
+            );
+            self.state = status.state;
+            self.publish_status(&status, scan.header.stamp_ns);
+        }
+        if let ScanOutcome::Updated { injected, .. } = outcome {
+            if injected > 0 {
+                tracing::debug!(injected, "random particles injected");
+            }
+        }
+    }
+
+    /// An initial pose: taken (the particles start again around it) or refused, counted and
+    /// said either way.
+    fn on_initial_pose(&mut self, msg: &PoseEstimate, now_ns: u64) {
+        let taken = msg.check().map_err(|e| e.to_string()).and_then(|()| {
+            self.localizer
+                .set_pose(msg.pose, msg.sigma_xy_m(), msg.sigma_theta_rad())
+        });
+        match taken {
+            Ok(()) => {
+                self.poses_set += 1;
+                tracing::info!(
+                    x_m = msg.pose.x_m,
+                    y_m = msg.pose.y_m,
+                    theta_rad = msg.pose.theta_rad,
+                    "initial pose taken"
+                );
+            }
+            Err(e) => {
+                self.poses_refused += 1;
+                tracing::warn!(error = %e, "initial pose refused");
+            }
+        }
+        let status = self.localizer.status(now_ns);
+        self.state = status.state;
+        self.publish_status(&status, now_ns);
+    }
 }
 
 /// Keeps the correction for the next life of the process.

@@ -11,8 +11,10 @@ pub mod odometry;
 pub mod optiodom;
 pub mod pid;
 pub mod safety;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod square;
 pub mod umbmark;
 
+#[cfg(feature = "service")]
 pub use service::{check_config, run};

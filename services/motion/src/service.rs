@@ -103,23 +103,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let car_cmd = node.subscriber(CAR_CMD)?;
     let car_drive = node.publisher(CAR_DRIVE)?;
 
-    let kinematics = DiffDrive {
-        wheel_radius_m: robot.wheel_radius_m,
-        wheelbase_m: robot.wheelbase_m,
-    };
-    let mut odo_params = OdometryParams {
-        left_diameter_m: calibration.left_diameter_m,
-        right_diameter_m: calibration.right_diameter_m,
-        wheelbase_m: calibration.wheelbase_m,
-        ticks_per_rev: 0.0,
-        integration: config.odometry,
-    };
-    tracing::info!(
-        wheelbase_m = calibration.wheelbase_m,
-        left_diameter_m = calibration.left_diameter_m,
-        right_diameter_m = calibration.right_diameter_m,
-        "odometry parameters"
-    );
+    let mut wheels = WheelOdometry::new(&config, &robot, &calibration);
     let period = Duration::from_secs_f64(1.0 / config.rate_hz);
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.tick_every(period);
@@ -131,48 +115,14 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let in_car = exec.add_input(&car_cmd, None);
 
     let mut controller = MotionController::new(&config, &robot);
-    let mut odometer = Odometer::default();
-    let mut last_ticks: Option<(i64, i64)> = None;
     // Protective-stop engagements are reported at most every 5 s (deployment time).
     let mut protective_logged_ns: Option<u64> = None;
-    let report = |event: Option<ControlEvent>, now_ns: u64, logged: &mut Option<u64>| match event {
-        None => {}
-        Some(ControlEvent::EstopEngaged) => tracing::warn!("emergency stop engaged"),
-        Some(ControlEvent::EstopReleased) => tracing::info!("emergency stop released"),
-        Some(ControlEvent::BumperEngaged) => {
-            tracing::warn!("bumper pressed: emergency stop engaged")
-        }
-        Some(ControlEvent::BumperHeld) => {
-            tracing::warn!("bumper pressed: stopped until the contact clears")
-        }
-        Some(ControlEvent::BumperCleared) => tracing::info!("bumper clear: driving again"),
-        Some(ControlEvent::CommandStale) => tracing::warn!("cmd_vel stale: controlled stop"),
-        Some(ControlEvent::ProtectiveEngaged { n })
-            if logged.is_none_or(|t| now_ns.saturating_sub(t) >= 5_000_000_000) =>
-        {
-            *logged = Some(now_ns);
-            tracing::warn!(
-                engagements = n,
-                "protective stop: obstacle inside the stopping distance"
-            );
-        }
-        Some(ControlEvent::ProtectiveEngaged { .. }) => {}
-    };
-
     // The e-stop as held here (latched): once at start, then on every change.
-    let estop_pub = node.publisher(ESTOP_STATE)?;
-    let publish_estop = |latched: bool, source: &str| {
-        let msg = EstopState {
-            latched: Flag::new(latched),
-            source: Name::new(source).unwrap_or_default(),
-            ..Default::default()
-        };
-        if let Err(e) = estop_pub.publish(msg) {
-            tracing::warn!(error = %e, "estop_state not published");
-        }
+    let mut estop_out = EstopOut {
+        publisher: node.publisher(ESTOP_STATE)?,
+        next_update_ns: 0,
     };
-    publish_estop(false, "start");
-    let mut next_estop_update_ns = 0u64;
+    estop_out.publish(false, "start");
     exec.run(|wake| {
         let now_ns = node.clock().now_ns();
         match wake {
@@ -197,7 +147,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                     if let Some(event) = controller.estop(msg.engage.get()) {
                         tracing::info!(source, "emergency stop request");
                         report(Some(event), now_ns, &mut protective_logged_ns);
-                        publish_estop(controller.estop_latched(), source);
+                        estop_out.publish(controller.estop_latched(), source);
                     }
                 }
             }
@@ -208,7 +158,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         tracing::warn!(bits = msg.contact_bits, "bumper contact");
                     }
                     if event == Some(ControlEvent::BumperEngaged) {
-                        publish_estop(true, "bumper");
+                        estop_out.publish(true, "bumper");
                     }
                     report(event, now_ns, &mut protective_logged_ns);
                 }
@@ -225,48 +175,8 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         return;
                     }
                     controller.measured(msg.left_radps, msg.right_radps);
-                    odo_params.ticks_per_rev = f64::from(msg.ticks_per_rev.max(1));
-                    if let Some((l0, r0)) = last_ticks {
-                        let (dl, dr) = (
-                            msg.left_ticks.wrapping_sub(l0),
-                            msg.right_ticks.wrapping_sub(r0),
-                        );
-                        // More than ten wheel turns between two readings is no wheel: a
-                        // restarted driver counting from zero, or a corrupt message. Start
-                        // counting again from this reading, without a jump in odometry.
-                        let most = i64::from(msg.ticks_per_rev) * 10;
-                        if dl.abs() > most || dr.abs() > most {
-                            node.reject(
-                                "wheel_state",
-                                &format!("encoder jump of {dl}/{dr} ticks: counting from here"),
-                            );
-                        } else {
-                            odometer.update(&odo_params, dl as f64, dr as f64);
-                        }
-                    }
-                    last_ticks = Some((msg.left_ticks, msg.right_ticks));
-                    let (v, w) = kinematics.forward(crate::kinematics::WheelSpeeds {
-                        left_radps: msg.left_radps,
-                        right_radps: msg.right_radps,
-                    });
-                    let _ = odom.publish(Odometry {
-                        header: strata_interfaces::msg::Header {
-                            stamp_ns: msg.header.stamp_ns,
-                            seq: 0,
-                        },
-                        pose: match config.drive {
-                            Drive::Differential => odometer.pose,
-                            Drive::Car => crate::odometry::ahead_of_axle(
-                                odometer.pose,
-                                config.axle_distance_m / 2.0,
-                            ),
-                        },
-                        twist: Twist2D {
-                            v_mps: v,
-                            omega_radps: w,
-                        },
-                        distance_m: odometer.distance_m,
-                    });
+                    let odometry = wheels.update(msg, &node);
+                    let _ = odom.publish(odometry);
                 });
             }
             Wake::Stale(id) if id == in_wheels => {
@@ -275,9 +185,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
             }
             Wake::Tick { now_ns } => {
                 // Subscribers that joined since get the held state (latched) within 100 ms.
-                if now_ns >= next_estop_update_ns {
-                    estop_pub.update_connections();
-                    next_estop_update_ns = now_ns + 100_000_000;
+                if now_ns >= estop_out.next_update_ns {
+                    estop_out.publisher.update_connections();
+                    estop_out.next_update_ns = now_ns + 100_000_000;
                 }
                 let (actuation, event) = controller.tick(now_ns);
                 report(event, now_ns, &mut protective_logged_ns);
@@ -291,4 +201,136 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// Logs a controller event; protective-stop engagements at most every 5 s (`logged`: when
+/// one was last).
+fn report(event: Option<ControlEvent>, now_ns: u64, logged: &mut Option<u64>) {
+    match event {
+        None => {}
+        Some(ControlEvent::EstopEngaged) => tracing::warn!("emergency stop engaged"),
+        Some(ControlEvent::EstopReleased) => tracing::info!("emergency stop released"),
+        Some(ControlEvent::BumperEngaged) => {
+            tracing::warn!("bumper pressed: emergency stop engaged")
+        }
+        Some(ControlEvent::BumperHeld) => {
+            tracing::warn!("bumper pressed: stopped until the contact clears")
+        }
+        Some(ControlEvent::BumperCleared) => tracing::info!("bumper clear: driving again"),
+        Some(ControlEvent::CommandStale) => tracing::warn!("cmd_vel stale: controlled stop"),
+        Some(ControlEvent::ProtectiveEngaged { n })
+            if logged.is_none_or(|t| now_ns.saturating_sub(t) >= 5_000_000_000) =>
+        {
+            *logged = Some(now_ns);
+            tracing::warn!(
+                engagements = n,
+                "protective stop: obstacle inside the stopping distance"
+            );
+        }
+        Some(ControlEvent::ProtectiveEngaged { .. }) => {}
+    }
+}
+
+/// `estop_state`, latched: the e-stop as motion control holds it.
+struct EstopOut {
+    publisher: strata_runtime::Publisher<EstopState>,
+    /// When connections are next updated, so that late subscribers get the held state.
+    next_update_ns: u64,
+}
+
+impl EstopOut {
+    fn publish(&self, latched: bool, source: &str) {
+        let msg = EstopState {
+            latched: Flag::new(latched),
+            source: Name::new(source).unwrap_or_default(),
+            ..Default::default()
+        };
+        if let Err(e) = self.publisher.publish(msg) {
+            tracing::warn!(error = %e, "estop_state not published");
+        }
+    }
+}
+
+/// Odometry from the encoders: the calibrated dead reckoning (`odom → base_link`) and the
+/// measured twist.
+struct WheelOdometry {
+    kinematics: DiffDrive,
+    params: OdometryParams,
+    odometer: Odometer,
+    last_ticks: Option<(i64, i64)>,
+    drive: Drive,
+    axle_distance_m: f64,
+}
+
+impl WheelOdometry {
+    fn new(config: &Config, robot: &RobotDescription, calibration: &CalibrationFile) -> Self {
+        tracing::info!(
+            wheelbase_m = calibration.wheelbase_m,
+            left_diameter_m = calibration.left_diameter_m,
+            right_diameter_m = calibration.right_diameter_m,
+            "odometry parameters"
+        );
+        Self {
+            kinematics: DiffDrive {
+                wheel_radius_m: robot.wheel_radius_m,
+                wheelbase_m: robot.wheelbase_m,
+            },
+            params: OdometryParams {
+                left_diameter_m: calibration.left_diameter_m,
+                right_diameter_m: calibration.right_diameter_m,
+                wheelbase_m: calibration.wheelbase_m,
+                ticks_per_rev: 0.0,
+                integration: config.odometry,
+            },
+            odometer: Odometer::default(),
+            last_ticks: None,
+            drive: config.drive,
+            axle_distance_m: config.axle_distance_m,
+        }
+    }
+
+    /// One encoder reading in, the odometry at its stamp out.
+    fn update(&mut self, msg: &WheelState, node: &strata_runtime::Node) -> Odometry {
+        self.params.ticks_per_rev = f64::from(msg.ticks_per_rev.max(1));
+        if let Some((l0, r0)) = self.last_ticks {
+            let (dl, dr) = (
+                msg.left_ticks.wrapping_sub(l0),
+                msg.right_ticks.wrapping_sub(r0),
+            );
+            // More than ten wheel turns between two readings is no wheel: a restarted driver
+            // counting from zero, or a corrupt message. Start counting again from this
+            // reading, without a jump in odometry.
+            let most = i64::from(msg.ticks_per_rev) * 10;
+            if dl.abs() > most || dr.abs() > most {
+                node.reject(
+                    "wheel_state",
+                    &format!("encoder jump of {dl}/{dr} ticks: counting from here"),
+                );
+            } else {
+                self.odometer.update(&self.params, dl as f64, dr as f64);
+            }
+        }
+        self.last_ticks = Some((msg.left_ticks, msg.right_ticks));
+        let (v, w) = self.kinematics.forward(crate::kinematics::WheelSpeeds {
+            left_radps: msg.left_radps,
+            right_radps: msg.right_radps,
+        });
+        Odometry {
+            header: strata_interfaces::msg::Header {
+                stamp_ns: msg.header.stamp_ns,
+                seq: 0,
+            },
+            pose: match self.drive {
+                Drive::Differential => self.odometer.pose,
+                Drive::Car => {
+                    crate::odometry::ahead_of_axle(self.odometer.pose, self.axle_distance_m / 2.0)
+                }
+            },
+            twist: Twist2D {
+                v_mps: v,
+                omega_radps: w,
+            },
+            distance_m: self.odometer.distance_m,
+        }
+    }
 }

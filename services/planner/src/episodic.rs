@@ -492,7 +492,7 @@ impl EpisodicPlanner {
         let escape_cells =
             (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
         let (w, h) = (self.width, self.height);
-        let (comfort, costs, method) = (&derived.comfort, derived.costs.as_slice(), derived.method);
+        let comfort = &derived.comfort;
         // The request's blocked cells that lie on the grid.
         let blocked: Vec<Cell> = blocked
             .iter()
@@ -525,64 +525,12 @@ impl EpisodicPlanner {
             y_m: req.goal.y_m,
         };
         let mut points: Vec<Point2D> = if kind == PlannerKind::VisibilityGraph {
-            let extra = self.extra_pieces(&blocked);
-            let escape_m = self.config.start_escape_m;
-            let step_m = self.frame().resolution_m / 2.0;
-            let Some(roadmap) = self.roadmap() else {
-                return fail(PlanFailure::InvalidRequest);
-            };
-            let p = |q: Point2D| (q.x_m, q.y_m);
-            if !roadmap.free(p(goal_point), &extra) {
-                return fail(PlanFailure::GoalOccupied);
+            match self.roadmap_points(&blocked, start_point, goal_point) {
+                Ok(points) => points,
+                Err(failure) => return fail(failure),
             }
-            // A start inside the grown shapes leaves them for the nearest free point.
-            let Some(from) = roadmap.nearest_free(p(start_point), &extra, escape_m, step_m) else {
-                return fail(PlanFailure::StartOccupied);
-            };
-            let Some((route, _)) = roadmap.shortest_path(from, p(goal_point), &extra) else {
-                return fail(PlanFailure::NoPath);
-            };
-            let mut points = vec![start_point];
-            points.extend(
-                route
-                    .iter()
-                    .skip(usize::from(from == p(start_point)))
-                    .map(|&(x, y)| Point2D { x_m: x, y_m: y }),
-            );
-            points
         } else {
-            let cells = match kind {
-                // The wavefront settles each cell once: bounded by the (bounded) map. Its steps
-                // are weighted by the clearance costs A* uses (NF1's values where they are
-                // zero), so its paths keep off the walls where there is room.
-                PlannerKind::Nf1 => {
-                    let values = nf1::weighted_wavefront(lethal, Some(costs), goal);
-                    nf1::descend_weighted(lethal, &values, entry).ok_or(SearchError::NoPath)
-                }
-                PlannerKind::ThetaStar => {
-                    thetastar::search_bounded(lethal, Some(costs), entry, goal, budget)
-                        .map(|p| p.cells)
-                }
-                // The widest way there is, along the diagram, straightened only where it
-                // keeps its clearance; the ends' own surroundings (a footprint's width round
-                // each) are theirs whichever way is taken, so they are left and reached by a
-                // straight segment (`voronoi::route`).
-                PlannerKind::Voronoi => {
-                    // The diagram of the obstacles as they are, not of this request's grid:
-                    // cells a request blocks as well are closed to the search.
-                    let v = derived
-                        .voronoi
-                        .get_or_init(|| Voronoi::new(&self.costmap.planning_grid(0.0), costs));
-                    let radius = 2.0 * self.robot_radius_m / self.costmap.frame().resolution_m;
-                    let from = voronoi::Reach::new(&v.diagram, lethal, entry, radius);
-                    let to = voronoi::Reach::new(&v.diagram, lethal, goal, radius);
-                    voronoi::route(&v.diagram, lethal, &v.costs, &from, &to, budget)
-                }
-                _ => self
-                    .search
-                    .search_bounded(lethal, Some(costs), method, entry, goal, budget)
-                    .map(|p| p.cells),
-            };
+            let cells = self.search_cells(kind, lethal, derived, (entry, goal), budget);
             let cells = match cells {
                 Ok(cells) => cells,
                 Err(SearchError::NoPath) => return fail(PlanFailure::NoPath),
@@ -633,6 +581,85 @@ impl EpisodicPlanner {
         path.planner = EnumField::new(kind);
         self.next_plan_id += 1;
         path
+    }
+
+    /// The visibility graph's route from the start to the goal, around the shapes grown by
+    /// the robot's radius and the request's blocked cells.
+    fn roadmap_points(
+        &mut self,
+        blocked: &[Cell],
+        start_point: Point2D,
+        goal_point: Point2D,
+    ) -> Result<Vec<Point2D>, PlanFailure> {
+        let extra = self.extra_pieces(blocked);
+        let escape_m = self.config.start_escape_m;
+        let step_m = self.frame().resolution_m / 2.0;
+        let Some(roadmap) = self.roadmap() else {
+            return Err(PlanFailure::InvalidRequest);
+        };
+        let p = |q: Point2D| (q.x_m, q.y_m);
+        if !roadmap.free(p(goal_point), &extra) {
+            return Err(PlanFailure::GoalOccupied);
+        }
+        // A start inside the grown shapes leaves them for the nearest free point.
+        let Some(from) = roadmap.nearest_free(p(start_point), &extra, escape_m, step_m) else {
+            return Err(PlanFailure::StartOccupied);
+        };
+        let Some((route, _)) = roadmap.shortest_path(from, p(goal_point), &extra) else {
+            return Err(PlanFailure::NoPath);
+        };
+        let mut points = vec![start_point];
+        points.extend(
+            route
+                .iter()
+                .skip(usize::from(from == p(start_point)))
+                .map(|&(x, y)| Point2D { x_m: x, y_m: y }),
+        );
+        Ok(points)
+    }
+
+    /// The grid search of planner `kind` on `lethal` from `entry` to `goal`, within `budget`
+    /// expansions: the cells of the path.
+    fn search_cells(
+        &mut self,
+        kind: PlannerKind,
+        lethal: &Grid,
+        derived: &Derived,
+        (entry, goal): (Cell, Cell),
+        budget: usize,
+    ) -> Result<Vec<Cell>, SearchError> {
+        let (costs, method) = (derived.costs.as_slice(), derived.method);
+        match kind {
+            // The wavefront settles each cell once: bounded by the (bounded) map. Its steps
+            // are weighted by the clearance costs A* uses (NF1's values where they are
+            // zero), so its paths keep off the walls where there is room.
+            PlannerKind::Nf1 => {
+                let values = nf1::weighted_wavefront(lethal, Some(costs), goal);
+                nf1::descend_weighted(lethal, &values, entry).ok_or(SearchError::NoPath)
+            }
+            PlannerKind::ThetaStar => {
+                thetastar::search_bounded(lethal, Some(costs), entry, goal, budget).map(|p| p.cells)
+            }
+            // The widest way there is, along the diagram, straightened only where it
+            // keeps its clearance; the ends' own surroundings (a footprint's width round
+            // each) are theirs whichever way is taken, so they are left and reached by a
+            // straight segment (`voronoi::route`).
+            PlannerKind::Voronoi => {
+                // The diagram of the obstacles as they are, not of this request's grid:
+                // cells a request blocks as well are closed to the search.
+                let v = derived
+                    .voronoi
+                    .get_or_init(|| Voronoi::new(&self.costmap.planning_grid(0.0), costs));
+                let radius = 2.0 * self.robot_radius_m / self.costmap.frame().resolution_m;
+                let from = voronoi::Reach::new(&v.diagram, lethal, entry, radius);
+                let to = voronoi::Reach::new(&v.diagram, lethal, goal, radius);
+                voronoi::route(&v.diagram, lethal, &v.costs, &from, &to, budget)
+            }
+            _ => self
+                .search
+                .search_bounded(lethal, Some(costs), method, entry, goal, budget)
+                .map(|p| p.cells),
+        }
     }
 
     /// Whether the segment a–b crosses only passable cells of `grid` (every cell it passes

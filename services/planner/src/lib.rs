@@ -32,6 +32,7 @@ pub mod landmarks;
 pub mod movingai;
 pub mod nf1;
 pub mod search;
+#[cfg(feature = "service")]
 pub mod service;
 pub mod smooth;
 pub mod thetastar;

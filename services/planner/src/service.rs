@@ -10,11 +10,14 @@ use strata_interfaces::catalogue::{
     LOCALIZATION_STATUS, MAP, PATH, PLAN, POSE, SCAN, TRACKED_OBSTACLES,
 };
 use strata_interfaces::check::Check;
-use strata_interfaces::msg::{LocalizationState, PlanFailure, PlanResponse, PlannerKind, Pose2D};
+use strata_interfaces::msg::{
+    LocalizationState, LocalizationStatus, Path, PlanFailure, PlanRequest, PlanResponse,
+    PlannerKind, Pose2D, TrackedObstacles,
+};
 use strata_runtime::clock::Stopwatch;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
-use strata_runtime::{Executor, Flow, ProcessContext, Wake};
+use strata_runtime::{Executor, Flow, ProcessContext, Publisher, Wake};
 
 pub use crate::episodic::{Config, EpisodicPlanner, ShapeMap};
 
@@ -56,11 +59,10 @@ pub fn run(
     let poses = node.subscriber(POSE)?;
     let tracked = node.subscriber(TRACKED_OBSTACLES)?;
     let localization = node.subscriber(LOCALIZATION_STATUS)?;
-    // Scans mark the costmap except while localization is degraded or lost (none publishes
-    // its status beside an oracle pose): a wrong pose would draw walls where there are none.
-    let mut marking = true;
-    // Whether the laser's marks were forgotten for the current loss.
-    let mut forgot = false;
+    let mut marks = Marks {
+        marking: true,
+        forgot: false,
+    };
     let mut people: Vec<(f64, f64, f64)> = Vec::new();
     let mut exec = Executor::new(&node, ctx.heartbeat_period())?;
     exec.add_input(&server, None);
@@ -94,74 +96,19 @@ pub fn run(
                     pose = Some(latest);
                 }
                 if let Some(t) = tracked.latest_checked(&node) {
-                    people = t
-                        .obstacles
-                        .as_slice()
-                        .unwrap_or_default()
-                        .iter()
-                        .filter(|o| o.person.get() == Ok(true))
-                        .map(|o| (o.position.x_m, o.position.y_m, o.radius_m))
-                        .collect();
+                    people = people_of(&t);
                 }
                 if let Some(s) = localization.latest_checked(&node) {
-                    let trusted = s.state.get().is_ok_and(LocalizationState::marks_map);
-                    if trusted != marking {
-                        tracing::info!(
-                            state = ?s.state.get(),
-                            marking = trusted,
-                            "costmap marking follows localization"
-                        );
-                        marking = trusted;
-                    }
-                    // Lost: the last scans marked before it may have been placed on a wrong
-                    // pose; forget the laser's marks (fresh scans mark again once localized).
-                    if s.state.get() == Ok(LocalizationState::Lost) && !forgot {
-                        let cells = planner.forget_observed();
-                        tracing::info!(cells, "localization lost: laser marks forgotten");
-                        map_dirty = true;
-                        forgot = true;
-                    } else if s.state.get() != Ok(LocalizationState::Lost) {
-                        forgot = false;
-                    }
+                    map_dirty |= marks.follow(&s, &mut planner);
                 }
                 if let Some(scan) = scans.latest_checked(&node) {
-                    if let (true, true, Some(p)) = (observe, marking, pose) {
+                    if let (true, true, Some(p)) = (observe, marks.marking, pose) {
                         let then = history.at(scan.header.stamp_ns).unwrap_or(p);
                         planner.observe_around(&scan, robot.laser_mount.in_map(then), &people);
                         map_dirty = true;
                     }
                 }
-                let served = server.serve(|req| {
-                    let watch = Stopwatch::start();
-                    let path = planner.plan(req);
-                    let compute_us = watch.elapsed().as_micros() as u64;
-                    match path.failure.get() {
-                        Ok(PlanFailure::None) => {
-                            tracing::info!(
-                                goal_id = path.goal_id,
-                                plan_id = path.plan_id,
-                                length_m = path.length_m,
-                                points = path.points.raw_len(),
-                                compute_us,
-                                reason = ?req.reason.get(),
-                                "planned"
-                            );
-                            if let Err(e) = path_pub.publish(path) {
-                                tracing::warn!(error = %e, "path not published");
-                            }
-                        }
-                        other => tracing::warn!(
-                            goal_id = path.goal_id,
-                            failure = ?other,
-                            "no plan"
-                        ),
-                    }
-                    PlanResponse {
-                        compute_us,
-                        path,
-                        ..Default::default()
-                    }
-                });
+                let served = server.serve(|req| plan_one(&mut planner, req, &path_pub));
                 if let Err(e) = served {
                     tracing::warn!(error = %e, "plan requests not served");
                 }
@@ -182,4 +129,84 @@ pub fn run(
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// Whether scans mark the costmap: not while localization is degraded or lost (none publishes
+/// its status beside an oracle pose), since a wrong pose would draw walls where there are none.
+struct Marks {
+    marking: bool,
+    /// Whether the laser's marks were forgotten for the current loss.
+    forgot: bool,
+}
+
+impl Marks {
+    /// Follows the localizer's state; true when the costmap changed.
+    fn follow(&mut self, s: &LocalizationStatus, planner: &mut EpisodicPlanner) -> bool {
+        let trusted = s.state.get().is_ok_and(LocalizationState::marks_map);
+        if trusted != self.marking {
+            tracing::info!(
+                state = ?s.state.get(),
+                marking = trusted,
+                "costmap marking follows localization"
+            );
+            self.marking = trusted;
+        }
+        // Lost: the last scans marked before it may have been placed on a wrong pose; forget
+        // the laser's marks (fresh scans mark again once localized).
+        let lost = s.state.get() == Ok(LocalizationState::Lost);
+        if lost && !self.forgot {
+            let cells = planner.forget_observed();
+            tracing::info!(cells, "localization lost: laser marks forgotten");
+            self.forgot = true;
+            return true;
+        }
+        if !lost {
+            self.forgot = false;
+        }
+        false
+    }
+}
+
+/// The people among the tracked obstacles: position and radius.
+fn people_of(t: &TrackedObstacles) -> Vec<(f64, f64, f64)> {
+    t.obstacles
+        .as_slice()
+        .unwrap_or_default()
+        .iter()
+        .filter(|o| o.person.get() == Ok(true))
+        .map(|o| (o.position.x_m, o.position.y_m, o.radius_m))
+        .collect()
+}
+
+/// Answers one plan request, timed, and publishes the path when there is one.
+fn plan_one(
+    planner: &mut EpisodicPlanner,
+    req: &PlanRequest,
+    path_pub: &Publisher<Path>,
+) -> PlanResponse {
+    let watch = Stopwatch::start();
+    let path = planner.plan(req);
+    let compute_us = watch.elapsed().as_micros() as u64;
+    match path.failure.get() {
+        Ok(PlanFailure::None) => {
+            tracing::info!(
+                goal_id = path.goal_id,
+                plan_id = path.plan_id,
+                length_m = path.length_m,
+                points = path.points.raw_len(),
+                compute_us,
+                reason = ?req.reason.get(),
+                "planned"
+            );
+            if let Err(e) = path_pub.publish(path) {
+                tracing::warn!(error = %e, "path not published");
+            }
+        }
+        other => tracing::warn!(goal_id = path.goal_id, failure = ?other, "no plan"),
+    }
+    PlanResponse {
+        compute_us,
+        path,
+        ..Default::default()
+    }
 }

@@ -6,9 +6,12 @@
 //! unicycle (driven by `cmd_vel`). Sensors: encoders (`wheel_state`), a ray-cast laser (`scan`),
 //! bumpers; a localization stand-in (`pose`); ground truth with collisions and clearance. A motor
 //! driver watchdog brakes the wheels when `wheel_cmd` goes stale.
+//!
+//! Beside it, [`camera`]: a synthetic camera, the stand-in for an image driver.
 
 #![warn(missing_docs)]
 
+pub mod camera;
 pub mod hopper;
 pub mod plant;
 pub mod sensors;

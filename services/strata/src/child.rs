@@ -168,3 +168,19 @@ pub fn load_with_motion(
     let (config, calibration) = strata_motion::check_config(&motion, &manifest.robot)?;
     Ok((manifest, motion, config, calibration))
 }
+
+/// Whether process `pid` exists (a zombie counts until it is reaped).
+pub fn pid_alive(pid: u32) -> bool {
+    // SAFETY: signal 0 only checks that the process exists.
+    pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
+}
+
+/// Sends `signal` to process `pid`.
+pub fn signal_pid(pid: u32, signal: libc::c_int) {
+    if pid != 0 {
+        // SAFETY: plain syscall; a process that is gone gives ESRCH, ignored.
+        unsafe {
+            libc::kill(pid as libc::pid_t, signal);
+        }
+    }
+}

@@ -15,7 +15,7 @@ use strata_localization::mapping::{self, MapperConfig};
 use strata_localization::offline::{self, Log, Perturbation, Scan};
 use strata_localization::service::{self, InitialPose, Method};
 
-use crate::record::file;
+use strata_recorder::file;
 
 /// FLASER's beam spacing, as a flag.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
@@ -539,7 +539,7 @@ mod tests {
 
     #[test]
     fn a_log_without_scans_or_with_a_bad_line_is_refused_by_name() {
-        let dir = crate::temp::TempDir::new("localize-bad").unwrap();
+        let dir = strata_runtime::temp::TempDir::new("localize-bad").unwrap();
         let empty = dir.path().join("empty.log");
         std::fs::write(&empty, "# nothing\nODOM 0 0 0 0 0 0 1 h 1\n").unwrap();
         let e = read_log(&args(&empty), false).unwrap_err().to_string();
@@ -556,7 +556,7 @@ mod tests {
 
     #[test]
     fn a_recording_without_scan_or_odom_is_refused_by_name() {
-        let dir = crate::temp::TempDir::new("localize-mcap").unwrap();
+        let dir = strata_runtime::temp::TempDir::new("localize-mcap").unwrap();
         let path = dir.path().join("odom-only.mcap");
         let mut w = file::RecordWriter::create(&path, file::Compression::None, 1 << 16).unwrap();
         let odom = serde_json::to_vec(&Odometry::default()).unwrap();

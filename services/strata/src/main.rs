@@ -2,22 +2,14 @@
 //! deployments, benchmarks — and every service as a subcommand (`strata service <name>`), so
 //! that one binary is all a robot computer needs.
 
-mod bench_args;
-mod bench_bridge;
-mod bench_crowd;
-mod bench_dwa;
-mod bench_hopper;
-mod bench_ipc;
-mod bench_isolation;
-mod bench_localization;
-mod bench_missions;
-mod bench_motion;
-mod bench_paths;
-mod bench_record;
-mod bench_updown;
+#![allow(
+    clippy::disallowed_macros,
+    reason = "the command line is what prints: reports, tables and JSON on stdout, errors on stderr"
+)]
+
+mod bench;
 mod calibrate;
 mod calibrate_sim;
-mod camera;
 mod chaos;
 mod child;
 mod crowd;
@@ -31,7 +23,6 @@ mod progress;
 mod record;
 mod reference;
 mod services;
-mod temp;
 mod up;
 mod view;
 
@@ -61,7 +52,7 @@ enum Command {
     /// Replay a recording into a fresh deployment of a manifest, in place of the processes it
     /// replaces (`--replace sim`: the recorded scans and poses, the planner and behaviors live;
     /// none: every process but bridges and recorders). Timed by deployment time.
-    Replay(record::cli::ReplayArgs),
+    Replay(record::ReplayArgs),
     /// Validate a manifest and everything it references.
     Check {
         /// The deployment manifest.
@@ -72,7 +63,7 @@ enum Command {
     /// Record a running deployment's topics into an MCAP file until Ctrl-C or `--duration`
     /// (`strata record info FILE`: what a recording holds; `--recover FILE`: rewrite a cut-off
     /// recording whole). For recording from the start, add a `[record]` table to the manifest.
-    Record(record::cli::RecordArgs),
+    Record(record::RecordArgs),
     /// Inspect the topics of a running deployment.
     Topic {
         #[command(subcommand)]
@@ -108,7 +99,7 @@ enum Command {
     /// Benchmarks.
     Bench {
         #[command(subcommand)]
-        command: BenchCommand,
+        command: bench::Command,
     },
     /// List the services this binary runs.
     Services,
@@ -147,71 +138,6 @@ enum LocalizeCommand {
     SetPose(inspect::command::SetPoseArgs),
 }
 
-#[derive(Debug, Subcommand)]
-enum BenchCommand {
-    /// Cross-process ping-pong latency: Strata topics, raw iceoryx2, Zenoh over TCP, a Unix socket.
-    Ipc(bench_ipc::Options),
-    /// The dynamic window approach on the classic reference scenario: compute per cycle, time
-    /// to the goal, path length, closest approach.
-    Dwa(bench_dwa::Options),
-    /// Grid search per query and map: the jump point search and our A* against the
-    /// `pathfinding` crate's A*, same grids and rules.
-    Planner(plan::BenchOptions),
-    /// The planner process's planning step on a world, per planner (A*, NF1, Theta*, Voronoi,
-    /// the visibility graph): compute per query (p50 / p99), paths found, mean length and
-    /// clearance.
-    Paths(bench_paths::Options),
-    /// The motion-control loop's period across processes (p50 / p99 / max, overruns).
-    Motion(bench_motion::Options),
-    /// What recording costs and writes: the motion loop's period with the recorder off and on
-    /// (per compression), the recorder's CPU, MB/s, MB per minute, drops.
-    Record(bench_record::Options),
-    /// The Zenoh leg of the remote side: N synthetic robots (the bridge's default topic set,
-    /// encoded and put as the bridge does) into one viewer: latency p50 / p99 of pose and scan,
-    /// delivered and dropped samples, bytes per second per robot, CPU.
-    Bridge(bench_bridge::Options),
-    /// Whether the robot's loops notice the remote side: the motion period and the behaviors
-    /// cycle with no bridge, with a viewer, with the viewer SIGSTOPped and with its link cut
-    /// (network namespaces: needs root), and how soon the viewer is live after the link is back.
-    Isolation(bench_isolation::Options),
-    /// Start a deployment until every process is ready and stop it, N times: time to ready,
-    /// to stop and per cycle (p50 / p99 / max), and processes and shared memory left behind.
-    Updown(bench_updown::Options),
-    /// The hopper's 1 kHz loop across processes (with and without real-time scheduling)
-    /// against the same controller in one process: loop latency, missed deadlines, apex error.
-    Hopper(bench_hopper::Options),
-    /// Navigation among walkers over seeded halls and corridors, with the real processes:
-    /// success, collisions (robot moving / standing), closest approach, time and path
-    /// efficiency against the same route alone, replans.
-    Crowd(bench_crowd::Options),
-    /// Whole missions with the localizer in the loop on paired seeds, against the simulator's
-    /// oracle pose: success, collisions, position and heading errors against the ground truth;
-    /// the filter's CPU per update at fixed particle counts.
-    Localization(bench_localization::Options),
-    /// One manifest's mission over a seeded set of runs (plain, or under `strata chaos`):
-    /// success, and collisions with the robot moving and standing, with each contact.
-    Missions(bench_missions::Options),
-    /// The echo side of `bench ipc` (started by it).
-    #[command(hide = true)]
-    IpcPeer(bench_ipc::Options),
-}
-
-/// Whether process `pid` exists (a zombie counts until it is reaped).
-pub(crate) fn pid_alive(pid: u32) -> bool {
-    // SAFETY: signal 0 only checks that the process exists.
-    pid != 0 && unsafe { libc::kill(pid as libc::pid_t, 0) == 0 }
-}
-
-/// Sends `signal` to process `pid`.
-pub(crate) fn signal_pid(pid: u32, signal: libc::c_int) {
-    if pid != 0 {
-        // SAFETY: plain syscall; a process that is gone gives ESRCH, ignored.
-        unsafe {
-            libc::kill(pid as libc::pid_t, signal);
-        }
-    }
-}
-
 fn run(cli: Cli) -> anyhow::Result<ExitCode> {
     match cli.command {
         Command::Up(args) => up::command(args),
@@ -221,25 +147,10 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         } else {
             ExitCode::from(1)
         }),
-        Command::Check { manifest } => {
-            let m = strata_runtime::Manifest::load(&manifest)?;
-            services::check_manifest(&m)?;
-            println!(
-                "{}: ok — deployment `{}`, {} processes in start order: {}",
-                manifest.display(),
-                m.name,
-                m.processes.len(),
-                m.processes
-                    .iter()
-                    .map(|p| p.name.as_str())
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            );
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Check { manifest } => services::check_command(&manifest),
         Command::Status(args) => inspect::status::run(args),
-        Command::Record(args) => record::cli::record(args),
-        Command::Replay(args) => record::cli::replay(args),
+        Command::Record(args) => record::record(args),
+        Command::Replay(args) => record::replay(args),
         Command::Topic { command } => inspect::topic::run(command),
         Command::Hop(args) => inspect::command::hop_command(args),
         Command::Goal(args) => inspect::command::goal_command(args),
@@ -271,41 +182,14 @@ fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             Ok(ExitCode::SUCCESS)
         }
         Command::Bench { command } => {
-            match command {
-                BenchCommand::Ipc(options) => bench_ipc::run(&options)?,
-                BenchCommand::IpcPeer(options) => bench_ipc::peer(&options)?,
-                BenchCommand::Motion(options) => bench_motion::run(&options)?,
-                BenchCommand::Record(options) => bench_record::run(&options)?,
-                BenchCommand::Bridge(options) => bench_bridge::run(&options)?,
-                BenchCommand::Isolation(options) => bench_isolation::run(&options)?,
-                BenchCommand::Updown(options) => bench_updown::run(&options)?,
-                BenchCommand::Hopper(options) => bench_hopper::run(&options)?,
-                BenchCommand::Planner(options) => plan::bench(&options)?,
-                BenchCommand::Paths(options) => bench_paths::run(&options)?,
-                BenchCommand::Dwa(options) => bench_dwa::run(&options)?,
-                BenchCommand::Crowd(options) => bench_crowd::run(&options)?,
-                BenchCommand::Localization(options) => bench_localization::run(&options)?,
-                BenchCommand::Missions(options) => bench_missions::run(&options)?,
-            }
+            bench::run(command)?;
             Ok(ExitCode::SUCCESS)
         }
         Command::Services => {
-            for s in services::SERVICES {
-                println!("{:<10} {}", s.name, s.summary);
-            }
+            services::list();
             Ok(ExitCode::SUCCESS)
         }
-        Command::Service { name } => {
-            let entry =
-                services::find(&name).ok_or_else(|| anyhow::anyhow!("unknown service `{name}`"))?;
-            strata_runtime::signals::install()?;
-            let ctx = strata_runtime::ProcessContext::from_env()?;
-            let span = tracing::info_span!("service", name = %ctx.process.name);
-            let _guard = span.enter();
-            (entry.run)(ctx)?;
-            tracing::info!("stopped");
-            Ok(ExitCode::SUCCESS)
-        }
+        Command::Service { name } => services::run_service(&name),
     }
 }
 

@@ -162,7 +162,7 @@ pub fn run_bounded(
         .spawn()
         .with_context(|| format!("cannot start {what}"))?;
     if wait_until(limit, || child.try_wait().ok().flatten()).is_none() {
-        crate::signal_pid(child.id(), libc::SIGINT);
+        crate::child::signal_pid(child.id(), libc::SIGINT);
         if wait_until(grace, || child.try_wait().ok().flatten()).is_none() {
             let _ = child.kill();
             let _ = child.wait();

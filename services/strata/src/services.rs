@@ -100,14 +100,14 @@ pub const SERVICES: &[ServiceEntry] = &[
     ServiceEntry {
         name: "recorder",
         summary: "recorder: chosen topics into an MCAP file, with their Foxglove view (strata record)",
-        check: |spec, _| crate::record::check_config(spec).map(|_| ()),
-        run: crate::record::run,
+        check: |spec, _| strata_recorder::check_config(spec).map(|_| ()),
+        run: strata_recorder::run,
     },
     ServiceEntry {
         name: "replayer",
         summary: "replayer: a recording's topics published on deployment time (strata replay)",
-        check: |spec, _| crate::record::replay::check_config(spec).map(|_| ()),
-        run: crate::record::replay::run,
+        check: |spec, _| strata_recorder::replay::check_config(spec).map(|_| ()),
+        run: strata_recorder::replay::run,
     },
     ServiceEntry {
         name: "bridge",
@@ -124,8 +124,8 @@ pub const SERVICES: &[ServiceEntry] = &[
     ServiceEntry {
         name: "camera",
         summary: "synthetic camera: a moving test pattern on `image` (4 MiB RGBA at 30 Hz by default)",
-        check: |spec, _| crate::camera::check_config(spec).map(|_| ()),
-        run: crate::camera::run,
+        check: |spec, _| strata_sim::camera::check_config(spec).map(|_| ()),
+        run: strata_sim::camera::run,
     },
     ServiceEntry {
         name: "teleop",
@@ -228,6 +228,45 @@ fn size_error(
         .unwrap_or_default();
     spec.config_error(format!("the map{world} is too large: {message}"))
         .at_key(format!("{}.{key}", spec.config_key))
+}
+
+/// `strata check MANIFEST`: loads the manifest, checks it and everything it references, and
+/// says what it starts.
+pub fn check_command(path: &std::path::Path) -> anyhow::Result<std::process::ExitCode> {
+    let m = Manifest::load(path)?;
+    check_manifest(&m)?;
+    println!(
+        "{}: ok — deployment `{}`, {} processes in start order: {}",
+        path.display(),
+        m.name,
+        m.processes.len(),
+        m.processes
+            .iter()
+            .map(|p| p.name.as_str())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(std::process::ExitCode::SUCCESS)
+}
+
+/// `strata services`: the table, one line each.
+pub fn list() {
+    for s in SERVICES {
+        println!("{:<10} {}", s.name, s.summary);
+    }
+}
+
+/// `strata service NAME`: runs one service in this process, its context from the environment
+/// `strata up` gave it, until its loop ends.
+pub fn run_service(name: &str) -> anyhow::Result<std::process::ExitCode> {
+    let entry = find(name).ok_or_else(|| anyhow::anyhow!("unknown service `{name}`"))?;
+    strata_runtime::signals::install()?;
+    let ctx = ProcessContext::from_env()?;
+    let span = tracing::info_span!("service", name = %ctx.process.name);
+    let _guard = span.enter();
+    (entry.run)(ctx)?;
+    tracing::info!("stopped");
+    Ok(std::process::ExitCode::SUCCESS)
 }
 
 /// The service named `name`.

@@ -109,22 +109,17 @@ struct Cleaner {
 impl Cleaner {
     fn start(iox: IoxConfig) -> anyhow::Result<Self> {
         let (requests, rx) = std::sync::mpsc::channel::<()>();
-        let worker = std::thread::Builder::new()
-            .name("iox-cleanup".into())
-            .spawn(move || {
-                while rx.recv().is_ok() {
-                    // Requests that came meanwhile are served by this one round.
-                    while rx.try_recv().is_ok() {}
-                    let cleanup = iox::cleanup_dead_nodes(&iox);
-                    if cleanup.removed > 0 {
-                        tracing::info!(
-                            removed = cleanup.removed,
-                            "removed resources of dead nodes"
-                        );
-                    }
+        let worker = strata_runtime::thread::spawn("iox-cleanup", move || {
+            while rx.recv().is_ok() {
+                // Requests that came meanwhile are served by this one round.
+                while rx.try_recv().is_ok() {}
+                let cleanup = iox::cleanup_dead_nodes(&iox);
+                if cleanup.removed > 0 {
+                    tracing::info!(removed = cleanup.removed, "removed resources of dead nodes");
                 }
-            })
-            .context("cannot start the cleanup thread")?;
+            }
+        })
+        .context("cannot start the cleanup thread")?;
         Ok(Self {
             requests: Some(requests),
             worker: Some(worker),

@@ -83,10 +83,10 @@ pub fn spawn(
     for (stream, is_err) in streams {
         let Some(stream) = stream else { continue };
         let name = spec.name.clone();
-        std::thread::Builder::new()
-            .name(format!("out-{name}"))
-            .spawn(move || forward_output(&name, stream, is_err))
-            .context("cannot start an output thread")?;
+        strata_runtime::thread::spawn(format!("out-{name}"), move || {
+            forward_output(&name, stream, is_err)
+        })
+        .context("cannot start an output thread")?;
     }
     Ok(child)
 }

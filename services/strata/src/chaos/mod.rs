@@ -25,18 +25,20 @@ use std::time::Duration;
 use anyhow::{bail, Context};
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
+use strata_core::MotionLimits;
 use strata_interfaces::catalogue::{
     self, TopicVisitor, FAULT, GOAL, GROUND_TRUTH, HEALTH, LOCALIZATION_STATUS, MISSION_STATUS,
     ODOM, POSE, WHEEL_CMD,
 };
 use strata_interfaces::msg::{
-    DeploymentHealth, Fault, FaultKind, Goal, GoalKind, LocalizationState, MissionState, Pose2D,
-    SupervisedState,
+    DeploymentHealth, Fault, FaultKind, Goal, GoalKind, GroundTruth, LocalizationState,
+    LocalizationStatus, MissionState, MissionStatus, Odometry, Pose2D, PoseEstimate,
+    SupervisedState, WheelCommand,
 };
 use strata_interfaces::{EnumField, Name};
 use strata_runtime::clock::{monotonic_ns, wait_until};
 use strata_runtime::iox::{self, IoxConfig};
-use strata_runtime::{Clock, Manifest, Node};
+use strata_runtime::{Clock, Manifest, Node, Publisher, Subscriber};
 
 use report::{Report, Stats};
 pub use schedule::Class;
@@ -395,6 +397,266 @@ struct Aftermath {
     process: Option<String>,
 }
 
+/// What a run keeps across the supervisor's lives: the fault plan and how far it got, the
+/// laps sent, and every process it saw (to check that none is left).
+struct Course<'f> {
+    faults: &'f [Planned],
+    deadline_ns: u64,
+    next: usize,
+    laps_sent: u32,
+    all_pids: HashSet<u32>,
+    up_pids: Vec<u32>,
+}
+
+/// The chaos node's ports on the deployment, for one life of the supervisor.
+struct Ports {
+    health: Subscriber<DeploymentHealth>,
+    truth: Subscriber<GroundTruth>,
+    wheel_cmd: Subscriber<WheelCommand>,
+    odom: Subscriber<Odometry>,
+    status: Subscriber<MissionStatus>,
+    fault_pub: Publisher<Fault>,
+    goal_pub: Publisher<Goal>,
+    loc_status: Subscriber<LocalizationStatus>,
+    estimates: Subscriber<PoseEstimate>,
+    /// Dropped after its ports.
+    node: Node,
+}
+
+impl Ports {
+    fn open(iox: &IoxConfig, scale: f64) -> anyhow::Result<Self> {
+        let node = Node::create("chaos", iox, Clock::start(scale)?)?;
+        Ok(Self {
+            health: node.subscriber(HEALTH)?,
+            truth: node.subscriber(GROUND_TRUTH)?,
+            wheel_cmd: node.subscriber(WHEEL_CMD)?,
+            odom: node.subscriber(ODOM)?,
+            status: node.subscriber(MISSION_STATUS)?,
+            fault_pub: node.publisher(FAULT)?,
+            goal_pub: node.publisher(GOAL)?,
+            loc_status: node.subscriber(LOCALIZATION_STATUS)?,
+            estimates: node.subscriber(POSE)?,
+            node,
+        })
+    }
+}
+
+/// What is watched in one life of the supervisor, from the moment all its processes run.
+struct Life {
+    number: u32,
+    ready_ns: u64,
+    scale: f64,
+    pids: HashMap<String, u32>,
+    restarts: HashMap<String, u32>,
+    rejected: u64,
+    kidnaps: Vec<Kidnapped>,
+    last_truth: Option<(u64, Pose2D)>,
+    loc_state: Option<LocalizationState>,
+    last_fault_ns: u64,
+    watches: Vec<Watch>,
+    aftermaths: Vec<Aftermath>,
+    truth_seen: TruthSeen,
+    last_cmd_ns: Option<u64>,
+    last_odom_ns: Option<u64>,
+    odom_gap_pending: bool,
+    last_pose_ns: Option<u64>,
+    pose_gap_pending: bool,
+    braking: bool,
+    supervisor_killed: bool,
+    done: bool,
+}
+
+impl Life {
+    /// Deployment seconds of this life at monotonic time `now`.
+    fn dep_s(&self, now: u64) -> f64 {
+        now.saturating_sub(self.ready_ns) as f64 * 1e-9 * self.scale
+    }
+
+    /// Health: pids, restarts, refusals; a watched fault detected, or its process back.
+    fn on_health(
+        &mut self,
+        h: &DeploymentHealth,
+        manifest: &Manifest,
+        all_pids: &mut HashSet<u32>,
+        out: &mut Outcome,
+    ) {
+        let now = monotonic_ns();
+        let new_pids = pids_of(h);
+        all_pids.extend(new_pids.values().copied().filter(|&p| p != 0));
+        self.rejected = self.rejected.max(rejected_of(h));
+        for w in &mut self.watches {
+            let pid = new_pids.get(&w.process).copied().unwrap_or(0);
+            let state = state_of(h, &w.process);
+            if !w.detected && (pid != w.old_pid || state != Some(SupervisedState::Running)) {
+                w.detected = true;
+                let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
+                if w.hang {
+                    out.hang_ms.push(ms);
+                } else {
+                    out.death_ms.push(ms);
+                }
+            }
+        }
+        self.watches.retain(|w| {
+            let pid = new_pids.get(&w.process).copied().unwrap_or(0);
+            let back = w.detected
+                && pid != 0
+                && pid != w.old_pid
+                && state_of(h, &w.process) == Some(SupervisedState::Running);
+            if back {
+                let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
+                let bridge = manifest
+                    .process(&w.process)
+                    .is_some_and(|p| p.service == "bridge");
+                if w.hang {
+                    out.restart_after_hang_ms.push(ms);
+                } else if bridge {
+                    out.restart_bridge_ms.push(ms);
+                } else {
+                    out.restart_ms.push(ms);
+                }
+            }
+            !back
+        });
+        self.pids = new_pids;
+        self.restarts = restarts_of(h);
+    }
+
+    /// The aftermath of stalls and corruption, once over: whether anybody restarted meanwhile.
+    fn settle_aftermaths(&mut self, now: u64, out: &mut Outcome) {
+        let restarts = &self.restarts;
+        self.aftermaths.retain(|a| {
+            if now < a.until_ns {
+                return true;
+            }
+            let total: u32 = match &a.process {
+                Some(p) => restarts.get(p).copied().unwrap_or(0),
+                None => restarts.values().sum(),
+            };
+            let restarted = total > a.restarts_before;
+            match a.process {
+                Some(_) if restarted => out.stalls_ridden.1 += 1,
+                Some(_) => out.stalls_ridden.0 += 1,
+                None if restarted => out.corrupt_restarts += 1,
+                None => {}
+            }
+            false
+        });
+    }
+
+    /// Odometry: the gap after a fault of its source.
+    fn on_odom(&mut self, stamp_ns: u64, out: &mut Outcome) {
+        if let (true, Some(last)) = (self.odom_gap_pending, self.last_odom_ns) {
+            out.odom_gap_ms
+                .push(stamp_ns.saturating_sub(last) as f64 * 1e-6);
+            self.odom_gap_pending = false;
+        }
+        self.last_odom_ns = Some(stamp_ns);
+    }
+
+    /// Ground truth: collisions, limits, the driver's brake.
+    fn on_truth(&mut self, gt: &GroundTruth, r: &MotionLimits, out: &mut Outcome) {
+        self.truth_seen.add(gt, out);
+        self.last_truth = Some((gt.header.stamp_ns, gt.pose));
+        let v = gt.twist.v_mps;
+        let w = gt.twist.omega_radps.abs();
+        out.max_speed.0 = out.max_speed.0.max(v);
+        out.max_speed.1 = out.max_speed.1.max(-v);
+        out.max_speed.2 = out.max_speed.2.max(w);
+        if v > r.max_speed_mps * 1.05 + 0.02
+            || -v > r.max_reverse_speed_mps * 1.05 + 0.02
+            || w > r.max_yaw_rate_radps * 1.05 + 0.05
+            || !v.is_finite()
+        {
+            out.limit_violations += 1;
+        }
+        let now_braking = gt.watchdog_braking.get() == Ok(true);
+        if let Some(last) = self.last_cmd_ns {
+            let silent_ms = gt.header.stamp_ns.saturating_sub(last) as f64 * 1e-6;
+            if now_braking && !self.braking {
+                out.brake_ms.push(silent_ms);
+            }
+            if !now_braking && silent_ms > out.brake_bound_ms && v.abs() > 0.05 {
+                out.brake_late += 1;
+                // Counted once per silence.
+                self.last_cmd_ns = None;
+            }
+        }
+        self.braking = now_braking;
+    }
+
+    /// Kidnappings: the localizer leaves `localized`.
+    fn on_localization(&mut self, ls: &LocalizationStatus, out: &mut Outcome) {
+        self.loc_state = ls.state.get().ok();
+        if self.loc_state != Some(LocalizationState::Localized) {
+            for k in self.kidnaps.iter_mut().filter(|k| k.detected_ns.is_none()) {
+                if ls.header.stamp_ns >= k.at_ns {
+                    k.detected_ns = Some(ls.header.stamp_ns);
+                    out.kidnap_detect_ms
+                        .push((ls.header.stamp_ns - k.at_ns) as f64 * 1e-6);
+                }
+            }
+        }
+    }
+
+    /// The pose: the gap after a killed localizer, and a kidnapped robot found again.
+    fn on_estimate(&mut self, e: &PoseEstimate, out: &mut Outcome) {
+        if let (true, Some(last)) = (self.pose_gap_pending, self.last_pose_ns) {
+            out.pose_gap_ms
+                .push(e.header.stamp_ns.saturating_sub(last) as f64 * 1e-6);
+            if let Some((_, t)) = self.last_truth {
+                out.pose_error_after_gap_m
+                    .push((e.pose.x_m - t.x_m).hypot(e.pose.y_m - t.y_m));
+            }
+            self.pose_gap_pending = false;
+        }
+        self.last_pose_ns = Some(e.header.stamp_ns);
+        let (Some((_, t)), Some(LocalizationState::Localized)) = (self.last_truth, self.loc_state)
+        else {
+            return;
+        };
+        if (e.pose.x_m - t.x_m).hypot(e.pose.y_m - t.y_m) > RELOCALIZED_M {
+            return;
+        }
+        self.kidnaps.retain(|k| match k.detected_ns {
+            Some(d) if e.header.stamp_ns > d => {
+                out.kidnap_relocalize_ms
+                    .push((e.header.stamp_ns - k.at_ns) as f64 * 1e-6);
+                false
+            }
+            _ => true,
+        });
+    }
+}
+
+/// What a run left behind: processes of every life, and shared memory; counted, then cleaned.
+fn leftovers(prefix: &str, iox_config: &IoxConfig, course: &Course, out: &mut Outcome) {
+    wait_until(Duration::from_secs(5), || {
+        course
+            .all_pids
+            .iter()
+            .all(|&p| !crate::child::pid_alive(p))
+            .then_some(())
+    });
+    let everyone = || course.all_pids.iter().chain(course.up_pids.iter());
+    out.processes_left = everyone().filter(|&&p| crate::child::pid_alive(p)).count();
+    out.shm_files_left = iox::shm_files(prefix).len();
+    if out.processes_left > 0 || out.shm_files_left > 0 {
+        tracing::warn!(
+            processes = out.processes_left,
+            shm_files = out.shm_files_left,
+            "the deployment left things behind; cleaning them"
+        );
+        for &p in everyone() {
+            if crate::child::pid_alive(p) {
+                crate::child::signal_pid(p, libc::SIGKILL);
+            }
+        }
+        iox::cleanup_dead_nodes(iox_config);
+        let _ = iox::remove_all(iox_config);
+    }
+}
+
 impl<'a> Run<'a> {
     fn new(
         manifest: &'a Manifest,
@@ -452,7 +714,6 @@ impl<'a> Run<'a> {
         sim: Option<&strata_sim::Config>,
     ) -> anyhow::Result<Outcome> {
         let iox_config = IoxConfig::for_prefix(&self.prefix)?;
-        let scale = self.manifest.time_scale;
         let mut out = Outcome {
             brake_bound_ms: sim.map_or(f64::NAN, |s| {
                 // The driver's timeout, one physics step, and one ground-truth period in which
@@ -463,373 +724,58 @@ impl<'a> Run<'a> {
         };
         // Whatever way this ends, the prefix is left clean (after our own node is gone).
         let _clean = PrefixGuard(iox_config.clone());
-        let started = monotonic_ns();
-        let deadline = started + (timeout_s * 1e9) as u64;
-        let mut life = 1u32;
-        let mut child = self.start_up(life)?;
-        let mut all_pids: HashSet<u32> = HashSet::new();
-        let mut up_pids: Vec<u32> = vec![child.id()];
-        let mut next = 0usize;
-        let mut laps_sent = self.laps;
+        let mut course = Course {
+            faults,
+            deadline_ns: monotonic_ns() + (timeout_s * 1e9) as u64,
+            next: 0,
+            laps_sent: self.laps,
+            all_pids: HashSet::new(),
+            up_pids: Vec::new(),
+        };
+        let mut number = 1u32;
+        let mut child = self.start_up(number)?;
+        course.up_pids.push(child.id());
         let mut mission_s = 0.0f64;
         loop {
             // One life of the supervisor.
-            let node = Node::create("chaos", &iox_config, Clock::start(scale)?)?;
-            let health = node.subscriber(HEALTH)?;
-            let truth = node.subscriber(GROUND_TRUTH)?;
-            let wheel_cmd = node.subscriber(WHEEL_CMD)?;
-            let odom = node.subscriber(ODOM)?;
-            let status = node.subscriber(MISSION_STATUS)?;
-            let fault_pub = node.publisher(FAULT)?;
-            let goal_pub = node.publisher(GOAL)?;
-            let loc_status = node.subscriber(LOCALIZATION_STATUS)?;
-            let estimates = node.subscriber(POSE)?;
-            let mut kidnaps: Vec<Kidnapped> = Vec::new();
-            let mut last_truth: Option<(u64, Pose2D)> = None;
-            let mut loc_state: Option<LocalizationState> = None;
+            let ports = Ports::open(&iox_config, self.manifest.time_scale)?;
             let killed_at = monotonic_ns();
-            let ready = wait_until(Duration::from_secs(60), || {
-                if strata_runtime::signals::termination_requested() {
-                    return Some(None);
-                }
-                let h = health.take_latest().ok().flatten()?;
-                all_running(&h).then_some(Some(h))
-            })
-            .flatten();
-            let Some(h) = ready else {
-                stop_up(&mut child);
-                bail!(
-                    "the deployment did not come up within 60 s (life {life}); see {}",
-                    self.dir.display()
-                );
-            };
-            let life_ready_ns = monotonic_ns();
-            if life > 1 {
+            let mut life = self.come_up(&ports, &mut child, number, &mut course)?;
+            if number > 1 {
                 out.supervisor_restart_ms
-                    .push(life_ready_ns.saturating_sub(killed_at) as f64 * 1e-6);
+                    .push(life.ready_ns.saturating_sub(killed_at) as f64 * 1e-6);
             }
-            let mut pids = pids_of(&h);
-            all_pids.extend(pids.values().copied());
-            let mut restarts = restarts_of(&h);
-            let mut rejected_life = 0u64;
-            if life == 1 && self.laps > 1 {
-                for lap in 1..self.laps {
-                    self.send_lap(&goal_pub, lap)?;
-                }
-                let want = self.goals.len() as u32 * self.laps;
-                wait_until(Duration::from_secs(10), || {
-                    status
-                        .take_latest()
-                        .ok()
-                        .flatten()
-                        .filter(|s| s.n_goals >= want)
-                })
-                .with_context(|| {
-                    format!("the executive did not count the {want} goals of the laps")
-                })?;
+            if number == 1 && self.laps > 1 {
+                self.send_first_laps(&ports)?;
             }
-            let mut last_fault_ns = life_ready_ns;
-            let mut watches: Vec<Watch> = Vec::new();
-            let mut aftermaths: Vec<Aftermath> = Vec::new();
-            let mut truth_seen = TruthSeen::default();
-            let mut last_cmd_ns: Option<u64> = None;
-            let mut last_odom_ns: Option<u64> = None;
-            let mut odom_gap_pending = false;
-            let mut last_pose_ns: Option<u64> = None;
-            let mut pose_gap_pending = false;
-            let mut braking = false;
-            let mut supervisor_killed = false;
-            let mut done = false;
-            let life_dep_s = |now: u64| now.saturating_sub(life_ready_ns) as f64 * 1e-9 * scale;
-            while !done {
-                if strata_runtime::signals::termination_requested() {
-                    stop_up(&mut child);
-                    bail!("interrupted");
-                }
-                if monotonic_ns() > deadline {
-                    tracing::error!("strata chaos: timed out; stopping the deployment");
-                    break;
-                }
-                // Health: pids, restarts, detections.
-                if let Ok(Some(h)) = health.take_latest() {
-                    let now = monotonic_ns();
-                    let new_pids = pids_of(&h);
-                    all_pids.extend(new_pids.values().copied().filter(|&p| p != 0));
-                    rejected_life = rejected_life.max(rejected_of(&h));
-                    for w in &mut watches {
-                        let pid = new_pids.get(&w.process).copied().unwrap_or(0);
-                        let state = state_of(&h, &w.process);
-                        if !w.detected
-                            && (pid != w.old_pid || state != Some(SupervisedState::Running))
-                        {
-                            w.detected = true;
-                            let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
-                            if w.hang {
-                                out.hang_ms.push(ms);
-                            } else {
-                                out.death_ms.push(ms);
-                            }
-                        }
-                    }
-                    watches.retain(|w| {
-                        let pid = new_pids.get(&w.process).copied().unwrap_or(0);
-                        let back = w.detected
-                            && pid != 0
-                            && pid != w.old_pid
-                            && state_of(&h, &w.process) == Some(SupervisedState::Running);
-                        if back {
-                            let ms = now.saturating_sub(w.since_ns) as f64 * 1e-6;
-                            let bridge = self
-                                .manifest
-                                .process(&w.process)
-                                .is_some_and(|p| p.service == "bridge");
-                            if w.hang {
-                                out.restart_after_hang_ms.push(ms);
-                            } else if bridge {
-                                out.restart_bridge_ms.push(ms);
-                            } else {
-                                out.restart_ms.push(ms);
-                            }
-                        }
-                        !back
-                    });
-                    pids = new_pids;
-                    restarts = restarts_of(&h);
-                }
-                // Aftermath of stalls and corruption: nobody restarted meanwhile.
-                let now = monotonic_ns();
-                aftermaths.retain(|a| {
-                    if now < a.until_ns {
-                        return true;
-                    }
-                    let total: u32 = match &a.process {
-                        Some(p) => restarts.get(p).copied().unwrap_or(0),
-                        None => restarts.values().sum(),
-                    };
-                    let restarted = total > a.restarts_before;
-                    match a.process {
-                        Some(_) if restarted => out.stalls_ridden.1 += 1,
-                        Some(_) => out.stalls_ridden.0 += 1,
-                        None if restarted => out.corrupt_restarts += 1,
-                        None => {}
-                    }
-                    false
-                });
-                // Wheel commands and odometry: gaps.
-                while let Ok(Some(c)) = wheel_cmd.receive() {
-                    last_cmd_ns = Some(c.header.stamp_ns);
-                }
-                while let Ok(Some(o)) = odom.receive() {
-                    if let (true, Some(last)) = (odom_gap_pending, last_odom_ns) {
-                        out.odom_gap_ms
-                            .push(o.header.stamp_ns.saturating_sub(last) as f64 * 1e-6);
-                        odom_gap_pending = false;
-                    }
-                    last_odom_ns = Some(o.header.stamp_ns);
-                }
-                // Ground truth: collisions, limits, the brake.
-                while let Ok(Some(gt)) = truth.receive() {
-                    truth_seen.add(&gt, &mut out);
-                    last_truth = Some((gt.header.stamp_ns, gt.pose));
-                    let r = &self.manifest.robot.limits;
-                    let v = gt.twist.v_mps;
-                    let w = gt.twist.omega_radps.abs();
-                    out.max_speed.0 = out.max_speed.0.max(v);
-                    out.max_speed.1 = out.max_speed.1.max(-v);
-                    out.max_speed.2 = out.max_speed.2.max(w);
-                    if v > r.max_speed_mps * 1.05 + 0.02
-                        || -v > r.max_reverse_speed_mps * 1.05 + 0.02
-                        || w > r.max_yaw_rate_radps * 1.05 + 0.05
-                        || !v.is_finite()
-                    {
-                        out.limit_violations += 1;
-                    }
-                    let now_braking = gt.watchdog_braking.get() == Ok(true);
-                    if let Some(last) = last_cmd_ns {
-                        let silent_ms = gt.header.stamp_ns.saturating_sub(last) as f64 * 1e-6;
-                        if now_braking && !braking {
-                            out.brake_ms.push(silent_ms);
-                        }
-                        if !now_braking && silent_ms > out.brake_bound_ms && v.abs() > 0.05 {
-                            out.brake_late += 1;
-                            // Counted once per silence.
-                            last_cmd_ns = None;
-                        }
-                    }
-                    braking = now_braking;
-                }
-                // Kidnappings: the localizer leaves `localized`, then finds the robot again.
-                while let Ok(Some(ls)) = loc_status.receive() {
-                    loc_state = ls.state.get().ok();
-                    if loc_state != Some(LocalizationState::Localized) {
-                        for k in kidnaps.iter_mut().filter(|k| k.detected_ns.is_none()) {
-                            if ls.header.stamp_ns >= k.at_ns {
-                                k.detected_ns = Some(ls.header.stamp_ns);
-                                out.kidnap_detect_ms
-                                    .push((ls.header.stamp_ns - k.at_ns) as f64 * 1e-6);
-                            }
-                        }
-                    }
-                }
-                while let Ok(Some(e)) = estimates.receive() {
-                    if let (true, Some(last)) = (pose_gap_pending, last_pose_ns) {
-                        out.pose_gap_ms
-                            .push(e.header.stamp_ns.saturating_sub(last) as f64 * 1e-6);
-                        if let Some((_, t)) = last_truth {
-                            out.pose_error_after_gap_m
-                                .push((e.pose.x_m - t.x_m).hypot(e.pose.y_m - t.y_m));
-                        }
-                        pose_gap_pending = false;
-                    }
-                    last_pose_ns = Some(e.header.stamp_ns);
-                    let (Some((_, t)), Some(LocalizationState::Localized)) =
-                        (last_truth, loc_state)
-                    else {
-                        continue;
-                    };
-                    if (e.pose.x_m - t.x_m).hypot(e.pose.y_m - t.y_m) > RELOCALIZED_M {
-                        continue;
-                    }
-                    kidnaps.retain(|k| match k.detected_ns {
-                        Some(d) if e.header.stamp_ns > d => {
-                            out.kidnap_relocalize_ms
-                                .push((e.header.stamp_ns - k.at_ns) as f64 * 1e-6);
-                            false
-                        }
-                        _ => true,
-                    });
-                }
-                // The mission.
-                if let Ok(Some(s)) = status.take_latest() {
-                    let expected_goals = self.goals.len() as u32 * laps_sent;
-                    // Faults remain and the mission nears its end: one more lap.
-                    if self.more_laps
-                        && next < faults.len()
-                        && laps_sent < 50
-                        && s.n_goals >= expected_goals
-                        && s.n_goals.saturating_sub(s.goal_index) <= 2
-                    {
-                        self.send_lap(&goal_pub, laps_sent)?;
-                        laps_sent += 1;
-                    }
-                    let expected_goals = self.goals.len() as u32 * laps_sent;
-                    let terminal = matches!(
-                        s.state.get(),
-                        Ok(MissionState::Succeeded
-                            | MissionState::Aborted
-                            | MissionState::Cancelled)
-                    );
-                    if terminal && s.goal_index + 1 >= s.n_goals && s.n_goals >= expected_goals {
-                        done = true;
-                        out.finished = true;
-                    }
-                }
-                // The supervisor ended by itself: the mission ended (or it gave up).
-                if let Ok(Some(_)) = child.try_wait() {
-                    done = true;
-                    out.finished = true;
-                }
-                // The next fault.
-                if !done && next < faults.len() {
-                    let due = last_fault_ns + (faults[next].gap_s / scale * 1e9) as u64;
-                    if monotonic_ns() >= due {
-                        let f = &faults[next];
-                        next += 1;
-                        last_fault_ns = monotonic_ns();
-                        let at_s = life_dep_s(last_fault_ns);
-                        let skipped = self.inject(
-                            f,
-                            &pids,
-                            &restarts,
-                            &fault_pub,
-                            &node,
-                            child.id(),
-                            &mut watches,
-                            &mut aftermaths,
-                        );
-                        if let Some(p) = f.action.process() {
-                            let localizer = self
-                                .manifest
-                                .process(p)
-                                .is_some_and(|s| s.service == "localization");
-                            // Killed or stopped, it publishes nothing more (a crash is
-                            // a message it may publish a little after: not timed).
-                            if localizer
-                                && skipped.is_none()
-                                && matches!(f.action.class(), Class::Kill | Class::Stop)
-                            {
-                                // What it published before the fault is not the gap.
-                                while let Ok(Some(e)) = estimates.receive() {
-                                    last_pose_ns = Some(e.header.stamp_ns);
-                                }
-                                pose_gap_pending = true;
-                            }
-                            let sim_or_motion = self
-                                .manifest
-                                .process(p)
-                                .is_some_and(|s| s.service == "sim" || s.service == "motion");
-                            if sim_or_motion
-                                && matches!(
-                                    f.action.class(),
-                                    Class::Kill | Class::Stop | Class::Crash
-                                )
-                            {
-                                odom_gap_pending = true;
-                            }
-                        }
-                        if f.action == Action::Supervisor && skipped.is_none() {
-                            supervisor_killed = true;
-                            done = true;
-                        }
-                        if let (Class::Kidnap, None, Some((t, _))) =
-                            (f.action.class(), &skipped, last_truth)
-                        {
-                            kidnaps.push(Kidnapped {
-                                at_ns: t,
-                                detected_ns: None,
-                            });
-                        }
-                        out.injected.push(Injected {
-                            life,
-                            at_s,
-                            action: f.action.clone(),
-                            skipped,
-                        });
-                    }
-                }
-                if !done {
-                    strata_runtime::clock::pause(Duration::from_millis(2));
-                }
-            }
-            out.rejected += rejected_life;
-            mission_s += life_dep_s(monotonic_ns());
-            if supervisor_killed {
-                out.kidnaps_interrupted += kidnaps.len() as u32;
+            self.watch(&mut life, &ports, &mut child, &mut course, &mut out)?;
+            out.rejected += life.rejected;
+            mission_s += life.dep_s(monotonic_ns());
+            if life.supervisor_killed {
+                out.kidnaps_interrupted += life.kidnaps.len() as u32;
             } else {
-                out.kidnaps_unresolved += kidnaps.len() as u32;
+                out.kidnaps_unresolved += life.kidnaps.len() as u32;
             }
             // Leave the prefix before the supervisor cleans it.
-            drop((
-                health, truth, wheel_cmd, odom, status, fault_pub, goal_pub, loc_status, estimates,
-                node,
-            ));
-            if supervisor_killed {
+            drop(ports);
+            if life.supervisor_killed {
                 let _ = child.wait();
                 // Its children die with it (parent-death signal).
                 wait_until(Duration::from_secs(5), || {
-                    pids.values()
-                        .all(|&p| p == 0 || !crate::pid_alive(p))
+                    life.pids
+                        .values()
+                        .all(|&p| p == 0 || !crate::child::pid_alive(p))
                         .then_some(())
                 });
-                life += 1;
-                child = self.start_up(life)?;
-                up_pids.push(child.id());
+                number += 1;
+                child = self.start_up(number)?;
+                course.up_pids.push(child.id());
                 continue;
             }
             // The mission ended: the supervisor stops by itself (--exit-when-done).
             let exited = wait_until(Duration::from_secs(30), || child.try_wait().ok().flatten());
             if exited.is_none() {
-                crate::signal_pid(child.id(), libc::SIGINT);
+                crate::child::signal_pid(child.id(), libc::SIGINT);
                 if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none()
                 {
                     let _ = child.kill();
@@ -838,11 +784,11 @@ impl<'a> Run<'a> {
             }
             break;
         }
-        out.lives = life;
-        out.laps = laps_sent;
+        out.lives = number;
+        out.laps = course.laps_sent;
         out.mission_time_s = mission_s;
         let text = std::fs::read_to_string(self.dir.join(format!(
-            "{}-summary-{life}.json",
+            "{}-summary-{number}.json",
             if self.chaos { "chaos" } else { "baseline" }
         )))
         .unwrap_or_default();
@@ -850,31 +796,231 @@ impl<'a> Run<'a> {
             .lines()
             .rev()
             .find_map(|l| serde_json::from_str(l).ok());
-        // What is left: processes of every life, and shared memory.
-        wait_until(Duration::from_secs(5), || {
-            all_pids.iter().all(|&p| !crate::pid_alive(p)).then_some(())
-        });
-        out.processes_left = all_pids
-            .iter()
-            .chain(up_pids.iter())
-            .filter(|&&p| crate::pid_alive(p))
-            .count();
-        out.shm_files_left = iox::shm_files(&self.prefix).len();
-        if out.processes_left > 0 || out.shm_files_left > 0 {
-            tracing::warn!(
-                processes = out.processes_left,
-                shm_files = out.shm_files_left,
-                "the deployment left things behind; cleaning them"
-            );
-            for &p in all_pids.iter().chain(up_pids.iter()) {
-                if crate::pid_alive(p) {
-                    crate::signal_pid(p, libc::SIGKILL);
-                }
-            }
-            iox::cleanup_dead_nodes(&iox_config);
-            let _ = iox::remove_all(&iox_config);
-        }
+        leftovers(&self.prefix, &iox_config, &course, &mut out);
         Ok(out)
+    }
+
+    /// Waits until every process of a life runs (60 s at most), and starts watching it.
+    fn come_up(
+        &self,
+        ports: &Ports,
+        child: &mut Child,
+        number: u32,
+        course: &mut Course,
+    ) -> anyhow::Result<Life> {
+        let ready = wait_until(Duration::from_secs(60), || {
+            if strata_runtime::signals::termination_requested() {
+                return Some(None);
+            }
+            let h = ports.health.take_latest().ok().flatten()?;
+            all_running(&h).then_some(Some(h))
+        })
+        .flatten();
+        let Some(h) = ready else {
+            stop_up(child);
+            bail!(
+                "the deployment did not come up within 60 s (life {number}); see {}",
+                self.dir.display()
+            );
+        };
+        let ready_ns = monotonic_ns();
+        let pids = pids_of(&h);
+        course.all_pids.extend(pids.values().copied());
+        Ok(Life {
+            number,
+            ready_ns,
+            scale: self.manifest.time_scale,
+            pids,
+            restarts: restarts_of(&h),
+            rejected: 0,
+            kidnaps: Vec::new(),
+            last_truth: None,
+            loc_state: None,
+            last_fault_ns: ready_ns,
+            watches: Vec::new(),
+            aftermaths: Vec::new(),
+            truth_seen: TruthSeen::default(),
+            last_cmd_ns: None,
+            last_odom_ns: None,
+            odom_gap_pending: false,
+            last_pose_ns: None,
+            pose_gap_pending: false,
+            braking: false,
+            supervisor_killed: false,
+            done: false,
+        })
+    }
+
+    /// Sends laps 1.. of a mission driven in laps, and waits until the executive counts them.
+    fn send_first_laps(&self, ports: &Ports) -> anyhow::Result<()> {
+        for lap in 1..self.laps {
+            self.send_lap(&ports.goal_pub, lap)?;
+        }
+        let want = self.goals.len() as u32 * self.laps;
+        wait_until(Duration::from_secs(10), || {
+            ports
+                .status
+                .take_latest()
+                .ok()
+                .flatten()
+                .filter(|s| s.n_goals >= want)
+        })
+        .with_context(|| format!("the executive did not count the {want} goals of the laps"))?;
+        Ok(())
+    }
+
+    /// Watches one life until the mission ends, the supervisor is killed, or time runs out.
+    fn watch(
+        &self,
+        life: &mut Life,
+        ports: &Ports,
+        child: &mut Child,
+        course: &mut Course,
+        out: &mut Outcome,
+    ) -> anyhow::Result<()> {
+        while !life.done {
+            if strata_runtime::signals::termination_requested() {
+                stop_up(child);
+                bail!("interrupted");
+            }
+            if monotonic_ns() > course.deadline_ns {
+                tracing::error!("strata chaos: timed out; stopping the deployment");
+                break;
+            }
+            if let Ok(Some(h)) = ports.health.take_latest() {
+                life.on_health(&h, self.manifest, &mut course.all_pids, out);
+            }
+            life.settle_aftermaths(monotonic_ns(), out);
+            while let Ok(Some(c)) = ports.wheel_cmd.receive() {
+                life.last_cmd_ns = Some(c.header.stamp_ns);
+            }
+            while let Ok(Some(o)) = ports.odom.receive() {
+                life.on_odom(o.header.stamp_ns, out);
+            }
+            while let Ok(Some(gt)) = ports.truth.receive() {
+                life.on_truth(&gt, &self.manifest.robot.limits, out);
+            }
+            while let Ok(Some(ls)) = ports.loc_status.receive() {
+                life.on_localization(&ls, out);
+            }
+            while let Ok(Some(e)) = ports.estimates.receive() {
+                life.on_estimate(&e, out);
+            }
+            if let Ok(Some(s)) = ports.status.take_latest() {
+                self.on_mission(&s, life, &ports.goal_pub, course, out)?;
+            }
+            // The supervisor ended by itself: the mission ended (or it gave up).
+            if let Ok(Some(_)) = child.try_wait() {
+                life.done = true;
+                out.finished = true;
+            }
+            if !life.done && course.next < course.faults.len() {
+                self.inject_when_due(life, ports, child.id(), course, out);
+            }
+            if !life.done {
+                strata_runtime::clock::pause(Duration::from_millis(2));
+            }
+        }
+        Ok(())
+    }
+
+    /// The mission's status: one more lap while faults remain and the mission nears its end;
+    /// done once its last goal is over.
+    fn on_mission(
+        &self,
+        s: &MissionStatus,
+        life: &mut Life,
+        goal_pub: &Publisher<Goal>,
+        course: &mut Course,
+        out: &mut Outcome,
+    ) -> anyhow::Result<()> {
+        let expected_goals = self.goals.len() as u32 * course.laps_sent;
+        if self.more_laps
+            && course.next < course.faults.len()
+            && course.laps_sent < 50
+            && s.n_goals >= expected_goals
+            && s.n_goals.saturating_sub(s.goal_index) <= 2
+        {
+            self.send_lap(goal_pub, course.laps_sent)?;
+            course.laps_sent += 1;
+        }
+        let expected_goals = self.goals.len() as u32 * course.laps_sent;
+        let terminal = matches!(
+            s.state.get(),
+            Ok(MissionState::Succeeded | MissionState::Aborted | MissionState::Cancelled)
+        );
+        if terminal && s.goal_index + 1 >= s.n_goals && s.n_goals >= expected_goals {
+            life.done = true;
+            out.finished = true;
+        }
+        Ok(())
+    }
+
+    /// Injects the next fault once its gap since the last one has passed, and starts timing
+    /// what it should cause.
+    fn inject_when_due(
+        &self,
+        life: &mut Life,
+        ports: &Ports,
+        supervisor_pid: u32,
+        course: &mut Course,
+        out: &mut Outcome,
+    ) {
+        let faults = course.faults;
+        let f = &faults[course.next];
+        let due = life.last_fault_ns + (f.gap_s / self.manifest.time_scale * 1e9) as u64;
+        if monotonic_ns() < due {
+            return;
+        }
+        course.next += 1;
+        life.last_fault_ns = monotonic_ns();
+        let at_s = life.dep_s(life.last_fault_ns);
+        let skipped = self.inject(
+            f,
+            &life.pids,
+            &life.restarts,
+            &ports.fault_pub,
+            &ports.node,
+            supervisor_pid,
+            &mut life.watches,
+            &mut life.aftermaths,
+        );
+        if let Some(p) = f.action.process() {
+            let service = self.manifest.process(p).map(|s| s.service.as_str());
+            // Killed or stopped, the localizer publishes nothing more (a crash is a message
+            // it may publish a little after: not timed).
+            if service == Some("localization")
+                && skipped.is_none()
+                && matches!(f.action.class(), Class::Kill | Class::Stop)
+            {
+                // What it published before the fault is not the gap.
+                while let Ok(Some(e)) = ports.estimates.receive() {
+                    life.last_pose_ns = Some(e.header.stamp_ns);
+                }
+                life.pose_gap_pending = true;
+            }
+            if matches!(service, Some("sim" | "motion"))
+                && matches!(f.action.class(), Class::Kill | Class::Stop | Class::Crash)
+            {
+                life.odom_gap_pending = true;
+            }
+        }
+        if f.action == Action::Supervisor && skipped.is_none() {
+            life.supervisor_killed = true;
+            life.done = true;
+        }
+        if let (Class::Kidnap, None, Some((t, _))) = (f.action.class(), &skipped, life.last_truth) {
+            life.kidnaps.push(Kidnapped {
+                at_ns: t,
+                detected_ns: None,
+            });
+        }
+        out.injected.push(Injected {
+            life: life.number,
+            at_s,
+            action: f.action.clone(),
+            skipped,
+        });
     }
 
     /// Sends the mission's goals again, as lap `lap` (from 1; lap 0 is the manifest's).
@@ -951,7 +1097,7 @@ impl<'a> Run<'a> {
                     return Some(format!("`{process}` was not running"));
                 };
                 let stop = matches!(fault.action, Action::Stop { .. });
-                crate::signal_pid(pid, if stop { libc::SIGSTOP } else { libc::SIGKILL });
+                crate::child::signal_pid(pid, if stop { libc::SIGSTOP } else { libc::SIGKILL });
                 watches.push(watch(process, pid, stop));
                 None
             }
@@ -1022,7 +1168,7 @@ impl<'a> Run<'a> {
                 rogue.result.err()
             }
             Action::Supervisor => {
-                crate::signal_pid(supervisor_pid, libc::SIGKILL);
+                crate::child::signal_pid(supervisor_pid, libc::SIGKILL);
                 None
             }
             Action::Kidnap {
@@ -1036,7 +1182,7 @@ impl<'a> Run<'a> {
 
 /// Stops a `strata up` child: SIGINT (it stops its processes and cleans up), SIGKILL after 20 s.
 fn stop_up(child: &mut Child) {
-    crate::signal_pid(child.id(), libc::SIGINT);
+    crate::child::signal_pid(child.id(), libc::SIGINT);
     if wait_until(Duration::from_secs(20), || child.try_wait().ok().flatten()).is_none() {
         let _ = child.kill();
         let _ = child.wait();

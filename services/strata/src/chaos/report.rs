@@ -173,57 +173,55 @@ fn stats_text(s: &Stats) -> String {
     )
 }
 
-impl Report {
-    /// Builds the report and judges each invariant.
-    #[allow(clippy::too_many_arguments)]
-    pub fn build(
-        manifest: &Manifest,
-        options: &Options,
-        classes: &[Class],
-        requested: Option<usize>,
-        laps: u32,
-        goals_expected: u32,
-        baseline: Option<super::Baseline>,
-        o: &Outcome,
-    ) -> Self {
-        let baseline_time_s = baseline.map(|b| b.time_s);
-        let injected: Vec<&Injected> = o.injected.iter().filter(|i| i.skipped.is_none()).collect();
-        let faults_by_kind: Vec<(&'static str, usize)> = classes
-            .iter()
-            .map(|c| {
-                (
-                    c.name(),
-                    injected.iter().filter(|i| i.action.class() == *c).count(),
-                )
-            })
-            .collect();
-        let death = Stats::of(&o.death_ms);
-        let hang = Stats::of(&o.hang_ms);
-        let restart = Stats::of(&o.restart_ms);
-        let restart_hang = Stats::of(&o.restart_after_hang_ms);
-        let brake = Stats::of(&o.brake_ms);
-        let (mut succeeded, mut aborted, mut unknown, mut seen) = (0, Vec::new(), 0, 0);
-        // Goals the executive called succeeded with the robot truly elsewhere (a localizer
-        // confident at a look-alike place): not completed.
-        let mut off_goal = 0;
-        if let Some(s) = &o.summary {
-            for g in &s.goals {
-                seen += 1;
-                match g.outcome {
-                    GoalOutcome::Succeeded if g.reached() => succeeded += 1,
-                    GoalOutcome::Succeeded => off_goal += 1,
-                    GoalOutcome::Aborted | GoalOutcome::Cancelled => {
-                        if g.reason == Reason::Unknown {
-                            unknown += 1;
-                        }
-                        aborted.push((g.index, g.reason.name()));
+/// The mission summary's goals, by outcome.
+#[derive(Debug, Default)]
+struct GoalTally {
+    seen: u32,
+    /// Succeeded with the robot at the goal.
+    succeeded: u32,
+    /// Called succeeded by the executive with the robot truly elsewhere (a localizer confident
+    /// at a look-alike place): not completed.
+    off_goal: u32,
+    /// Aborted or cancelled for no stated reason.
+    unknown: u32,
+    /// Aborted or cancelled: index and reason.
+    aborted: Vec<(u32, &'static str)>,
+}
+
+impl GoalTally {
+    fn of(o: &Outcome) -> Self {
+        let mut t = Self::default();
+        for g in o.summary.iter().flat_map(|s| &s.goals) {
+            t.seen += 1;
+            match g.outcome {
+                GoalOutcome::Succeeded if g.reached() => t.succeeded += 1,
+                GoalOutcome::Succeeded => t.off_goal += 1,
+                GoalOutcome::Aborted | GoalOutcome::Cancelled => {
+                    if g.reason == Reason::Unknown {
+                        t.unknown += 1;
                     }
+                    t.aborted.push((g.index, g.reason.name()));
                 }
             }
         }
-        let hb = manifest.supervisor.heartbeat_timeout_ms as f64;
-        let mut inv = Vec::new();
-        inv.push(Invariant::new(
+        t
+    }
+
+    /// Those aborted for a reason a fault causes (a failed process or an emergency stop;
+    /// localization lost), not a navigation failure: the goals the faults may cost.
+    fn attributed(&self) -> u32 {
+        self.aborted
+            .iter()
+            .filter(|(_, r)| matches!(*r, "safety_stop" | "localization_lost"))
+            .count() as u32
+    }
+}
+
+/// What the robot did: no collision moving, within its limits, braked when commands stopped.
+fn safety_invariants(manifest: &Manifest, o: &Outcome, brake: &Stats) -> Vec<Invariant> {
+    let r = &manifest.robot.limits;
+    vec![
+        Invariant::new(
             "collisions_moving",
             o.collisions_moving == 0,
             format!(
@@ -231,9 +229,8 @@ impl Report {
                 o.collisions_moving, o.collisions_stopped
             ),
             "0".into(),
-        ));
-        let r = &manifest.robot.limits;
-        inv.push(Invariant::new(
+        ),
+        Invariant::new(
             "within_limits",
             o.limit_violations == 0,
             format!(
@@ -244,57 +241,63 @@ impl Report {
                 "{:.2} m/s, {:.2} m/s, {:.2} rad/s (+5 %)",
                 r.max_speed_mps, r.max_reverse_speed_mps, r.max_yaw_rate_radps
             ),
-        ));
-        inv.push(Invariant::new(
+        ),
+        Invariant::new(
             "brake_on_missing_command",
             o.brake_late == 0 && brake.max_ms.is_none_or(|m| m <= o.brake_bound_ms),
-            format!("{}; late {}", stats_text(&brake), o.brake_late),
+            format!("{}; late {}", stats_text(brake), o.brake_late),
             format!(
                 "<= {:.0} ms (driver timeout + step + sample)",
                 o.brake_bound_ms
             ),
-        ));
-        inv.push(Invariant::new(
-            "every_goal_ends",
-            o.finished && seen == goals_expected && unknown == 0,
-            format!(
-                "{seen} of {goals_expected} ended: {succeeded} reached, {off_goal} succeeded off the goal, {} aborted ({unknown} for no stated reason)",
-                aborted.len()
-            ),
-            format!("{goals_expected}, each with an outcome"),
-        ));
-        inv.push(Invariant::wall_clock(
+        ),
+    ]
+}
+
+/// What the supervisor did: deaths and hangs seen in time, restarts fast, stalls ridden out,
+/// corruption rejected.
+fn supervision_invariants(
+    manifest: &Manifest,
+    o: &Outcome,
+    death: &Stats,
+    hang: &Stats,
+    restart: &Stats,
+    restart_hang: &Stats,
+) -> Vec<Invariant> {
+    let hb = manifest.supervisor.heartbeat_timeout_ms as f64;
+    vec![
+        Invariant::wall_clock(
             "death_detection",
-            &death,
+            death,
             death.max_ms,
             100.0,
             "max <= 100 ms".into(),
-        ));
-        inv.push(Invariant::wall_clock(
+        ),
+        Invariant::wall_clock(
             "hang_detection",
-            &hang,
+            hang,
             hang.max_ms,
             500.0,
             format!("max <= 500 ms (timeout {hb:.0} ms)"),
-        ));
-        inv.push(Invariant::wall_clock(
+        ),
+        Invariant::wall_clock(
             "restart_to_publishing",
-            &restart,
+            restart,
             restart.p99_ms,
             200.0,
             "p99 <= 200 ms from a death (every tier but the bridge)".into(),
-        ));
-        inv.push(Invariant::wall_clock(
+        ),
+        Invariant::wall_clock(
             "restart_after_hang",
-            &restart_hang,
+            restart_hang,
             restart_hang.p99_ms,
             200.0 + hb,
             format!(
                 "p99 <= {:.0} ms from the stop (timeout + 200 ms)",
                 200.0 + hb
             ),
-        ));
-        inv.push(Invariant::new(
+        ),
+        Invariant::new(
             "stalls_ridden_out",
             o.stalls_ridden.1 == 0,
             format!(
@@ -302,8 +305,8 @@ impl Report {
                 o.stalls_ridden.0, o.stalls_ridden.1
             ),
             "no restart".into(),
-        ));
-        inv.push(Invariant::new(
+        ),
+        Invariant::new(
             "corrupt_messages_rejected",
             o.corrupt_restarts == 0,
             format!(
@@ -311,26 +314,50 @@ impl Report {
                 o.rejected, o.corrupt_restarts
             ),
             "no receiver crashes or hangs".into(),
-        ));
-        // Goals the faults may cost: those aborted for a reason a fault causes (a failed
-        // process or an emergency stop; localization lost), not a navigation failure.
-        let attributed = aborted
-            .iter()
-            .filter(|(_, r)| matches!(*r, "safety_stop" | "localization_lost"))
-            .count() as u32;
-        let (owed, against) = match baseline {
-            Some(b) => (b.succeeded, "the run without faults"),
-            None => (goals_expected, "every goal (no baseline)"),
-        };
-        inv.push(Invariant::new(
+        ),
+    ]
+}
+
+/// What the mission did: every goal ended, at least those a run without faults completes
+/// (less those a fault's reason aborted), in at most twice its time.
+fn mission_invariants(
+    o: &Outcome,
+    goals: &GoalTally,
+    goals_expected: u32,
+    baseline: Option<&super::Baseline>,
+) -> Vec<Invariant> {
+    let GoalTally {
+        seen,
+        succeeded,
+        off_goal,
+        unknown,
+        ..
+    } = *goals;
+    let attributed = goals.attributed();
+    let (owed, against) = match baseline {
+        Some(b) => (b.succeeded, "the run without faults"),
+        None => (goals_expected, "every goal (no baseline)"),
+    };
+    let baseline_time_s = baseline.map(|b| b.time_s);
+    vec![
+        Invariant::new(
+            "every_goal_ends",
+            o.finished && seen == goals_expected && unknown == 0,
+            format!(
+                "{seen} of {goals_expected} ended: {succeeded} reached, {off_goal} succeeded off the goal, {} aborted ({unknown} for no stated reason)",
+                goals.aborted.len()
+            ),
+            format!("{goals_expected}, each with an outcome"),
+        ),
+        Invariant::new(
             "goals_completed",
             succeeded + attributed >= owed,
             format!(
                 "{succeeded} reached, {off_goal} called succeeded away from the goal, {attributed} aborted for a fault's reason"
             ),
             format!(">= {owed} ({against}) minus those aborted for a fault's reason"),
-        ));
-        inv.push(Invariant::new(
+        ),
+        Invariant::new(
             "mission_time",
             baseline_time_s.is_none_or(|b| o.mission_time_s <= 2.0 * b),
             match baseline_time_s {
@@ -346,8 +373,8 @@ impl Report {
                 Some(b) => format!("<= {:.0} s (2x the run without faults)", 2.0 * b),
                 None => "not judged without a baseline".into(),
             },
-        ));
-        inv.push(Invariant::new(
+        ),
+        Invariant::new(
             "nothing_left_behind",
             o.processes_left == 0 && o.shm_files_left == 0,
             format!(
@@ -355,33 +382,87 @@ impl Report {
                 o.processes_left, o.shm_files_left
             ),
             "0, 0".into(),
+        ),
+    ]
+}
+
+/// Kidnappings, judged in deployment time (the localizer runs on the deployment's clock):
+/// each detected within 2 s and relocalized within 10 s.
+fn kidnap_invariants(o: &Outcome, kidnaps: u32) -> Vec<Invariant> {
+    let judged = kidnaps.saturating_sub(o.kidnaps_interrupted);
+    let detect = Stats::of(&o.kidnap_detect_ms);
+    let found = Stats::of(&o.kidnap_relocalize_ms);
+    vec![
+        Invariant::new(
+            "kidnap_detected",
+            detect.n >= judged as usize && detect.max_ms.is_none_or(|m| m <= 2000.0),
+            format!("{} of {judged}; {}", detect.n, stats_text(&detect)),
+            "every one, max <= 2000 ms of deployment time".into(),
+        ),
+        Invariant::new(
+            "kidnap_relocalized",
+            found.n >= judged as usize && found.max_ms.is_none_or(|m| m <= 10_000.0),
+            format!(
+                "{} of {judged} ({} unresolved at the end); {}",
+                found.n,
+                o.kidnaps_unresolved,
+                stats_text(&found)
+            ),
+            "every one, localized within 0.3 m, max <= 10000 ms of deployment time".into(),
+        ),
+    ]
+}
+
+impl Report {
+    /// Builds the report and judges each invariant.
+    #[allow(clippy::too_many_arguments)]
+    pub fn build(
+        manifest: &Manifest,
+        options: &Options,
+        classes: &[Class],
+        requested: Option<usize>,
+        laps: u32,
+        goals_expected: u32,
+        baseline: Option<super::Baseline>,
+        o: &Outcome,
+    ) -> Self {
+        let injected: Vec<&Injected> = o.injected.iter().filter(|i| i.skipped.is_none()).collect();
+        let faults_by_kind: Vec<(&'static str, usize)> = classes
+            .iter()
+            .map(|c| {
+                (
+                    c.name(),
+                    injected.iter().filter(|i| i.action.class() == *c).count(),
+                )
+            })
+            .collect();
+        let death = Stats::of(&o.death_ms);
+        let hang = Stats::of(&o.hang_ms);
+        let restart = Stats::of(&o.restart_ms);
+        let restart_hang = Stats::of(&o.restart_after_hang_ms);
+        let brake = Stats::of(&o.brake_ms);
+        let goals = GoalTally::of(o);
+        let mut inv = safety_invariants(manifest, o, &brake);
+        inv.extend(supervision_invariants(
+            manifest,
+            o,
+            &death,
+            &hang,
+            &restart,
+            &restart_hang,
+        ));
+        inv.extend(mission_invariants(
+            o,
+            &goals,
+            goals_expected,
+            baseline.as_ref(),
         ));
         let kidnaps = injected
             .iter()
             .filter(|i| i.action.class() == Class::Kidnap)
             .count() as u32;
         if kidnaps > 0 {
-            // Judged in deployment time: the localizer runs on the deployment's clock.
-            let judged = kidnaps.saturating_sub(o.kidnaps_interrupted);
-            let detect = Stats::of(&o.kidnap_detect_ms);
-            let found = Stats::of(&o.kidnap_relocalize_ms);
-            inv.push(Invariant::new(
-                "kidnap_detected",
-                detect.n >= judged as usize && detect.max_ms.is_none_or(|m| m <= 2000.0),
-                format!("{} of {judged}; {}", detect.n, stats_text(&detect)),
-                "every one, max <= 2000 ms of deployment time".into(),
-            ));
-            inv.push(Invariant::new(
-                "kidnap_relocalized",
-                found.n >= judged as usize && found.max_ms.is_none_or(|m| m <= 10_000.0),
-                format!(
-                    "{} of {judged} ({} unresolved at the end); {}",
-                    found.n,
-                    o.kidnaps_unresolved,
-                    stats_text(&found)
-                ),
-                "every one, localized within 0.3 m, max <= 10000 ms of deployment time".into(),
-            ));
+            inv.extend(kidnap_invariants(o, kidnaps));
         }
         if let Some(n) = requested {
             let total = injected.len();
@@ -425,10 +506,10 @@ impl Report {
             max_yaw_rate_radps: o.max_speed.2,
             messages_rejected: o.rejected,
             goals_expected,
-            goals_succeeded: succeeded,
-            goals_aborted: aborted,
+            goals_succeeded: goals.succeeded,
+            goals_aborted: goals.aborted,
             mission_time_s: o.mission_time_s,
-            baseline_time_s,
+            baseline_time_s: baseline.map(|b| b.time_s),
             left_processes: o.processes_left,
             left_shm_files: o.shm_files_left,
             invariants: inv,

@@ -13,7 +13,7 @@ use serde::Serialize;
 use strata_supervisor::record::{MissionSummary, Outcome};
 
 use crate::mission_run::{self, Up};
-use crate::temp::TempDir;
+use strata_runtime::temp::TempDir;
 
 /// Options of `strata bench missions`.
 #[derive(Debug, Clone, clap::Args)]

@@ -14,7 +14,7 @@ use strata_supervisor::record::{GoalReport, MissionSummary, Outcome};
 
 use crate::crowd::{self, CrowdWorld, Mix, Shape};
 use crate::mission_run::{self, Up};
-use crate::temp::TempDir;
+use strata_runtime::temp::TempDir;
 use strata_supervisor::pose_error::PoseErrorSummary;
 
 /// Where the robot's pose comes from in the bench's deployments.

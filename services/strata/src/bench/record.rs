@@ -10,14 +10,14 @@ use anyhow::bail;
 use serde::Serialize;
 
 use crate::child::load_with_motion;
-use crate::record::Compression;
 use strata_core::stats::percentile;
+use strata_recorder::Compression;
 
 /// Options of `strata bench record` (the deployment needs a motion process).
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
     #[command(flatten)]
-    pub deployment: crate::bench_args::MeasuredDeployment,
+    pub deployment: crate::bench::args::MeasuredDeployment,
     /// Rounds over the settings.
     #[arg(long, default_value_t = 2)]
     pub rounds: u32,
@@ -143,7 +143,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 }
                 std::fs::write(&copy, toml::to_string(&run_doc)?)?;
                 let prefix = format!("benchr{}_{round}{k}", std::process::id());
-                let m = crate::bench_motion::measure(
+                let m = crate::bench::motion::measure(
                     &copy,
                     &dir,
                     &prefix,
@@ -158,7 +158,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 f.p99.push(percentile(&m.periods_ms, 99.0));
                 f.overruns += m.overruns;
                 if setting.is_some() {
-                    let info = crate::record::file::info(&file)?;
+                    let info = strata_recorder::file::info(&file)?;
                     let wall = info.duration_s.max(1e-9);
                     f.cpu.extend(m.cpu_share);
                     f.mb_s.push(info.bytes as f64 / wall / 1e6);

@@ -1,4 +1,5 @@
-//! The command lines of `strata record` (record, recover, info, export) and `strata replay`.
+//! The command lines of `strata record` (record, recover, info, export) and `strata replay`;
+//! the recorder and replayer services and the MCAP file are `strata_recorder`'s.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -30,11 +31,11 @@ pub struct RecordArgs {
     pub duration: Option<f64>,
     /// Chunk compression.
     #[arg(long, value_enum, default_value_t)]
-    pub compression: super::Compression,
+    pub compression: strata_recorder::Compression,
     /// Start a new file once the current one reaches this size (`1GiB`, `512MiB`): the
     /// output, then `<stem>_001.mcap`, `<stem>_002.mcap` ..., each whole on its own.
     #[arg(long, value_name = "SIZE")]
-    pub split_size: Option<super::ByteSize>,
+    pub split_size: Option<strata_recorder::ByteSize>,
     /// Rewrite this cut-off or damaged recording whole into `--output` (the input is only read).
     #[arg(long, value_name = "FILE", conflicts_with_all = ["manifest", "topics", "duration", "split_size"])]
     pub recover: Option<PathBuf>,
@@ -67,7 +68,7 @@ pub enum RecordCommand {
 /// `strata record` and its subcommands.
 pub fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     if let Some(RecordCommand::Info { file, json }) = &args.command {
-        let info = super::file::info(file)?;
+        let info = strata_recorder::file::info(file)?;
         if *json {
             println!("{}", serde_json::to_string(&info)?);
         } else {
@@ -85,7 +86,7 @@ pub fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     if let Some(input) = &args.recover {
-        let (n, damage) = super::file::recover(input, &args.output)?;
+        let (n, damage) = strata_recorder::file::recover(input, &args.output)?;
         println!(
             "{}: {n} messages recovered into {}{}",
             input.display(),
@@ -108,7 +109,7 @@ pub fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
         strata_runtime::manifest::validate_prefix(prefix).map_err(anyhow::Error::msg)?;
         manifest.prefix = prefix.clone();
     }
-    let config = super::RecordConfig {
+    let config = strata_recorder::RecordConfig {
         output: args.output.clone(),
         topics: args.topics.clone(),
         compression: args.compression,
@@ -123,7 +124,7 @@ pub fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
         &iox,
         strata_runtime::Clock::start(1.0)?,
     )?;
-    let totals = super::record_running(
+    let totals = strata_recorder::record_running(
         &node,
         &manifest,
         &config,
@@ -142,7 +143,7 @@ pub fn record(args: RecordArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn print_record_info(info: &super::file::Info) {
+fn print_record_info(info: &strata_recorder::file::Info) {
     println!(
         "{}: {} bytes, {} messages over {:.1} s{}",
         info.file,
@@ -243,7 +244,7 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
     let file = std::fs::canonicalize(&file)
         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", file.display()))?;
     // Read it now: a bad file is refused before anything starts.
-    super::file::info(&file)?;
+    strata_recorder::file::info(&file)?;
     let text = std::fs::read_to_string(&manifest)
         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", manifest.display()))?;
     // Relative to where the command runs, as a user expects of an output path.
@@ -251,9 +252,9 @@ pub fn replay(args: ReplayArgs) -> anyhow::Result<ExitCode> {
         Some(c) if c.is_relative() => Some(std::env::current_dir()?.join(c)),
         c => c.clone(),
     };
-    let derived = super::replay::replay_manifest(
+    let derived = strata_recorder::replay::replay_manifest(
         &text,
-        &super::replay::ReplayOptions {
+        &strata_recorder::replay::ReplayOptions {
             file: &file,
             replace: &replace,
             repeat,

@@ -535,7 +535,7 @@ pub fn recover(input: &Path, output: &Path) -> anyhow::Result<(u64, Option<Strin
 mod tests {
     use super::*;
 
-    use crate::temp::TempDir;
+    use strata_runtime::temp::TempDir;
 
     /// `run.mcap` in a test's own folder (removed when `dir` is dropped, passed or not).
     fn run(dir: &TempDir) -> PathBuf {

@@ -21,7 +21,7 @@ use strata_core::stats::percentile;
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
     #[command(flatten)]
-    pub deployment: crate::bench_args::MeasuredDeployment,
+    pub deployment: crate::bench::args::MeasuredDeployment,
     /// Time scale (default: the manifest's).
     #[arg(long)]
     pub time_scale: Option<f64>,

@@ -7,7 +7,6 @@
 //! the viewer's own mapping) and writes. Chunks close at least once a second, so a recorder
 //! killed mid-run leaves a file readable up to its last second.
 
-pub mod cli;
 pub mod file;
 pub mod replay;
 
@@ -382,9 +381,9 @@ impl Recorder {
         let (tx, rx) = std::sync::mpsc::sync_channel(config.queue);
         let thread = {
             let (taken, dropped) = (Arc::clone(&taken), Arc::clone(&dropped));
-            std::thread::Builder::new()
-                .name("recorder-writer".into())
-                .spawn(move || write_loop(&rx, &preamble, first, &types, &taken, &dropped))?
+            strata_runtime::thread::spawn("recorder-writer", move || {
+                write_loop(&rx, &preamble, first, &types, &taken, &dropped)
+            })?
         };
         Ok(Self {
             taps,

@@ -16,7 +16,7 @@ use strata_runtime::clock::Stopwatch;
 use strata_supervisor::record::MissionSummary;
 
 use crate::mission_run::{self, Up};
-use crate::temp::TempDir;
+use strata_runtime::temp::TempDir;
 
 /// Options of `strata bench localization`.
 #[derive(Debug, Clone, clap::Args)]

@@ -38,7 +38,7 @@ use strata_core::stats::percentile;
 #[derive(Debug, Clone, clap::Args)]
 pub struct Options {
     #[command(flatten)]
-    pub deployment: crate::bench_args::MeasuredDeployment,
+    pub deployment: crate::bench::args::MeasuredDeployment,
     /// Rounds: each runs the four states once, in order, so noise is seen per state.
     #[arg(long, default_value_t = 1)]
     pub rounds: usize,
@@ -424,7 +424,7 @@ fn periods(arrivals: &[u64], scale: f64) -> anyhow::Result<Periods> {
     if arrivals.len() < 10 {
         bail!("only {} samples arrived", arrivals.len());
     }
-    let p = crate::bench_motion::sorted_periods_ms(arrivals, scale);
+    let p = crate::bench::motion::sorted_periods_ms(arrivals, scale);
     Ok(Periods {
         samples: p.len(),
         p50_ms: percentile(&p, 50.0),
@@ -541,21 +541,19 @@ impl Viewer {
             .context("cannot start the viewer")?;
         let stdout = child.stdout.take().context("viewer stdout")?;
         let (tx, lines) = std::sync::mpsc::channel();
-        std::thread::Builder::new()
-            .name("bench-viewer-out".into())
-            .spawn(move || {
-                for line in std::io::BufReader::new(stdout).lines() {
-                    let Ok(line) = line else { break };
-                    let presence = serde_json::from_str::<serde_json::Value>(&line)
-                        .ok()
-                        .and_then(|v| v.get("presence")?.as_str().map(String::from));
-                    if let Some(p) = presence {
-                        if tx.send(p).is_err() {
-                            break;
-                        }
+        strata_runtime::thread::spawn("bench-viewer-out", move || {
+            for line in std::io::BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                let presence = serde_json::from_str::<serde_json::Value>(&line)
+                    .ok()
+                    .and_then(|v| v.get("presence")?.as_str().map(String::from));
+                if let Some(p) = presence {
+                    if tx.send(p).is_err() {
+                        break;
                     }
                 }
-            })?;
+            }
+        })?;
         Ok(Self {
             child,
             lines,
