@@ -26,6 +26,7 @@ pub mod polyline;
 pub mod pose_history;
 pub mod robot;
 pub mod stats;
+pub mod supervision;
 pub mod world;
 
 pub use config::FileError;

@@ -162,6 +162,35 @@ impl<'a> Executor<'a> {
         }
     }
 
+    /// What a wake says before the handler sees it: an input's notifications drained and its
+    /// staleness, a late tick counted as an overrun.
+    fn account(&mut self, wake: Wake, last_tick_ns: &mut Option<u64>, tick_wall: Option<Duration>) {
+        match wake {
+            Wake::Data(InputId(i)) => {
+                self.inputs[i].input.drain_notifications();
+                self.inputs[i].stale = false;
+            }
+            Wake::Stale(InputId(i)) => {
+                self.stats.n_stale_inputs += 1;
+                if !self.inputs[i].stale {
+                    tracing::warn!(topic = self.inputs[i].input.topic_name(), "input stale");
+                }
+                self.inputs[i].stale = true;
+            }
+            Wake::Tick { .. } => {
+                let now = monotonic_ns();
+                if let (Some(last), Some(period)) = (*last_tick_ns, tick_wall) {
+                    let gap = now.saturating_sub(last);
+                    if gap as f64 > period.as_nanos() as f64 * 1.5 {
+                        self.stats.n_overruns += 1;
+                    }
+                }
+                *last_tick_ns = Some(now);
+            }
+            Wake::Fault(_) => {}
+        }
+    }
+
     /// Runs until the handler stops or SIGINT/SIGTERM arrives. The first heartbeat (state
     /// `ready`) goes out before the first wait: the ports are open by then.
     pub fn run(&mut self, mut handler: impl FnMut(Wake) -> Flow) -> Result<LoopExit, LoopError> {
@@ -170,16 +199,7 @@ impl<'a> Executor<'a> {
         let tick_wall = self.tick.map(|t| clock.to_wall(t));
         // Ticks come from a timerfd on an exact grid (the WaitSet's own interval rounds each
         // wait up to a millisecond); from the WaitSet's interval if no timer can be made.
-        let timer = match tick_wall {
-            Some(period) => match crate::clock::PeriodicTimer::new(period) {
-                Ok(t) => Some(t),
-                Err(e) => {
-                    tracing::warn!(error = %e, "no precise timer; ticking on the WaitSet's interval");
-                    None
-                }
-            },
-            None => None,
-        };
+        let timer = tick_wall.and_then(precise_timer);
         let waitset = WaitSetBuilder::new()
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<Ipc>()
@@ -273,33 +293,7 @@ impl<'a> Executor<'a> {
                 }
             }
             for wake in wakes {
-                match wake {
-                    Wake::Data(InputId(i)) => {
-                        self.inputs[i].input.drain_notifications();
-                        self.inputs[i].stale = false;
-                    }
-                    Wake::Stale(InputId(i)) => {
-                        self.stats.n_stale_inputs += 1;
-                        if !self.inputs[i].stale {
-                            tracing::warn!(
-                                topic = self.inputs[i].input.topic_name(),
-                                "input stale"
-                            );
-                        }
-                        self.inputs[i].stale = true;
-                    }
-                    Wake::Tick { .. } => {
-                        let now = monotonic_ns();
-                        if let (Some(last), Some(period)) = (last_tick_ns, tick_wall) {
-                            let gap = now.saturating_sub(last);
-                            if gap as f64 > period.as_nanos() as f64 * 1.5 {
-                                self.stats.n_overruns += 1;
-                            }
-                        }
-                        last_tick_ns = Some(now);
-                    }
-                    Wake::Fault(_) => {}
-                }
+                self.account(wake, &mut last_tick_ns, tick_wall);
                 let started = monotonic_ns();
                 self.stats.n_iterations += 1;
                 let flow = handler(wake);
@@ -323,5 +317,17 @@ impl<'a> Executor<'a> {
         } else {
             LoopExit::Terminated
         })
+    }
+}
+
+/// Ticks from a timerfd on an exact grid (the WaitSet's own interval rounds each wait up to a
+/// millisecond); `None`, said once, if the OS gives no timer.
+fn precise_timer(period: Duration) -> Option<crate::clock::PeriodicTimer> {
+    match crate::clock::PeriodicTimer::new(period) {
+        Ok(t) => Some(t),
+        Err(e) => {
+            tracing::warn!(error = %e, "no precise timer; ticking on the WaitSet's interval");
+            None
+        }
     }
 }

@@ -8,11 +8,12 @@ use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 pub use strata_core::robot::{MountPose, RobotDescription};
 
 use crate::config::{self, line_of, FileError};
+pub use strata_core::supervision::{RestartPolicy, Strategy};
 
 /// The TOML schema of a manifest.
 #[derive(Debug, Clone, Deserialize)]
@@ -109,19 +110,6 @@ pub struct GroupConfig {
     pub processes: Vec<String>,
 }
 
-/// What restarts with a failed process (Erlang/OTP's restart strategies).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Strategy {
-    /// Only the failed process.
-    #[default]
-    OneForOne,
-    /// The failed process and the group's members started after it.
-    RestForOne,
-    /// Every member of the group.
-    OneForAll,
-}
-
 impl SupervisorConfig {
     /// The deployment-wide restart budget: `max_restarts_total`, or three per-process budgets.
     pub fn total_restarts(&self) -> u32 {
@@ -144,19 +132,6 @@ impl Default for SupervisorConfig {
             replan: None,
         }
     }
-}
-
-/// When a process that ended is started again (Erlang/OTP's terms).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Deserialize, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum RestartPolicy {
-    /// Always restarted.
-    #[default]
-    Permanent,
-    /// Restarted only when it failed (non-zero exit, signal, hang).
-    Transient,
-    /// Never restarted.
-    Temporary,
 }
 
 /// `[[process]]`.

@@ -192,6 +192,22 @@ impl Deployment {
         )
     }
 
+    /// Writes `manifest.toml` (deployment `name`, at 1x, default supervision) with
+    /// `processes` into `dir`, and starts `strata up` on it with `args` only: the remote and
+    /// viewer tests' bridges listen where their manifests say.
+    pub fn start_in(
+        dir: TempDir,
+        prefix: String,
+        name: &str,
+        processes: &str,
+        args: &[&str],
+    ) -> Self {
+        let manifest = dir.0.join("manifest.toml");
+        std::fs::write(&manifest, manifest_text(name, &prefix, 1.0, "", processes))
+            .expect("write manifest");
+        Self::start_manifest_with(dir, manifest, prefix, args)
+    }
+
     /// [`Deployment::start_manifest`] with `strata up` given `args` (and nothing else added).
     pub fn start_manifest_with(
         dir: TempDir,

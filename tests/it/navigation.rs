@@ -200,6 +200,8 @@ fn assert_every_goal_used(run: &Run, field: &str, name: &str) {
 /// A mission carried out with one planner or local method in place of its default: every
 /// goal succeeds without a collision, and every goal's report names that method alone.
 struct Variant {
+    /// The test's tag (its iceoryx2 prefix is made of it: short).
+    tag: &'static str,
     /// The example manifest (`deploy/<example>.toml`).
     example: &'static str,
     /// The process and its configuration key set (`planner` or `avoidance`).
@@ -224,6 +226,7 @@ impl Variant {
 /// The table of variants: one process test each.
 const VARIANTS: &[Variant] = &[
     Variant {
+        tag: "nav_theta",
         example: "robot",
         service: "planner",
         key: "planner",
@@ -232,6 +235,7 @@ const VARIANTS: &[Variant] = &[
         time_scale: TIME_SCALE,
     },
     Variant {
+        tag: "nav_voronoi",
         example: "robot",
         service: "planner",
         key: "planner",
@@ -243,6 +247,7 @@ const VARIANTS: &[Variant] = &[
     // as blocking the path (both goals timed out, and later the first after door B's
     // blockage); NF1's steps are now weighted by the clearance costs.
     Variant {
+        tag: "nav_nf1",
         example: "office",
         service: "planner",
         key: "planner",
@@ -251,6 +256,7 @@ const VARIANTS: &[Variant] = &[
         time_scale: TIME_SCALE,
     },
     Variant {
+        tag: "nav_visgraph",
         example: "arena",
         service: "planner",
         key: "planner",
@@ -259,6 +265,7 @@ const VARIANTS: &[Variant] = &[
         time_scale: TIME_SCALE,
     },
     Variant {
+        tag: "nav_vfh",
         example: "office",
         service: "behaviors",
         key: "avoidance",
@@ -267,6 +274,7 @@ const VARIANTS: &[Variant] = &[
         time_scale: TIME_SCALE,
     },
     Variant {
+        tag: "nav_potential",
         example: "robot",
         service: "behaviors",
         key: "avoidance",
@@ -278,6 +286,7 @@ const VARIANTS: &[Variant] = &[
     // turned round at each switch between the two boundaries and timed out
     // (docs/local-avoidance.md).
     Variant {
+        tag: "nav_bug2",
         example: "arena",
         service: "behaviors",
         key: "avoidance",
@@ -295,7 +304,7 @@ fn run_variant(value: &str) -> Run {
         .unwrap_or_else(|| panic!("no variant `{value}` in the table"));
     let _serial = serial();
     let (dir, manifest) = example(v.example, |t| with_setting(t, v.service, v.key, v.value));
-    let run = run_mission_at(&format!("nav_{value}"), dir, &manifest, v.time_scale);
+    let run = run_mission_at(v.tag, dir, &manifest, v.time_scale);
     assert_all_succeeded(&run, v.goals);
     assert_every_goal_used(&run, v.field(), v.value);
     run

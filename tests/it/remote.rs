@@ -62,14 +62,8 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
     let processes = format!("{SIM_AND_TELEOP}{}", bridge(port));
     let prefix = unique("bridge");
     let dir = TempDir::new(&prefix);
-    let manifest = dir.0.join("manifest.toml");
-    std::fs::write(
-        &manifest,
-        manifest_text("bridge", &prefix, 1.0, "", &processes),
-    )
-    .unwrap();
     // The bridge's own endpoint, as configured: the remote reader connects to it.
-    let mut d = Deployment::start_manifest_with(dir, manifest, prefix, &[]);
+    let mut d = Deployment::start_in(dir, prefix, "bridge", &processes, &[]);
     d.wait_running(UP);
 
     // A stream: ground truth, as JSON objects with their fields.
@@ -805,13 +799,7 @@ zenoh = {{ listen = ["tcp/127.0.0.1:{port}"], config_file = "{}" }}
 "#,
         zenoh_file.display()
     );
-    let manifest = dir.0.join("manifest.toml");
-    std::fs::write(
-        &manifest,
-        manifest_text("auth", &prefix, 1.0, "", &processes),
-    )
-    .unwrap();
-    let d = Deployment::start_manifest_with(dir, manifest, prefix, &[]);
+    let d = Deployment::start_in(dir, prefix, "auth", &processes, &[]);
     d.wait_running(UP);
 
     // The operator sees the robot and is answered (the goal is refused for want of a map:

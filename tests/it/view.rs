@@ -655,13 +655,7 @@ zenoh = {{ listen = ["{endpoint}"] }}
             );
             let prefix = unique(id);
             let dir = TempDir::new(&prefix);
-            let manifest = dir.0.join("fleet.toml");
-            std::fs::write(
-                &manifest,
-                manifest_text("fleet", &prefix, 1.0, "", &processes),
-            )
-            .unwrap();
-            let d = Deployment::start_manifest_with(dir, manifest, prefix, &["--robot-id", id]);
+            let d = Deployment::start_in(dir, prefix, "fleet", &processes, &["--robot-id", id]);
             d.wait_running(UP);
             d
         })

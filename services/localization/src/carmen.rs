@@ -182,75 +182,24 @@ pub fn parse(text: &str, options: ReadOptions) -> Result<CarmenLog, CarmenError>
                     pose,
                 });
             }
-            "FLASER" => {
-                let n = fields.count("beam count")?;
-                let ranges_m = fields.ranges(n)?;
-                let pose = fields.pose("x y θ")?;
-                let odom = fields.pose("odom_x odom_y odom_θ")?;
-                let stamp_s = fields.stamp()?;
-                let (angle_min_rad, angle_increment_rad) = options.flaser_spacing.angles(n);
-                log.scans.push(LogScan {
-                    line,
-                    stamp_s,
-                    angle_min_rad,
-                    angle_increment_rad,
-                    // Set below, once the longest reading is known.
-                    range_max_m: f64::NAN,
-                    ranges_m,
-                    mount: Pose2D::default(),
-                    pose,
-                    odom,
-                });
-            }
+            "FLASER" => log.scans.push(fields.flaser(options)?),
             "ROBOTLASER1" => {
-                fields.number("laser_type")?;
-                let start = fields.number("start_angle")?;
-                let fov = fields.number("field_of_view")?;
-                let resolution = fields.number("angular_resolution")?;
-                let max_range = fields.number("maximum_range")?;
-                fields.number("accuracy")?;
-                fields.number("remission_mode")?;
-                let n = fields.count("beam count")?;
-                let ranges_m = fields.ranges(n)?;
-                let m = fields.count("remission count")?;
-                for _ in 0..m {
-                    fields.number("remission")?;
-                }
-                let laser = fields.pose("laser_x laser_y laser_θ")?;
-                let robot = fields.pose("robot_x robot_y robot_θ")?;
-                for what in ["tv", "rv", "forward_safety", "side_safety", "turn_axis"] {
-                    fields.number(what)?;
-                }
-                let stamp_s = fields.stamp()?;
-                if !(max_range > 0.0 && fov >= 0.0 && resolution >= 0.0) {
-                    return Err(fields.error(
-                        "the maximum range must be positive, the field of view and resolution not negative".into(),
-                    ));
-                }
-                if n > 1 && (resolution * (n - 1) as f64 - fov).abs() > resolution.max(1e-6) {
-                    return Err(fields.error(format!(
-                        "{n} beams at {resolution} rad do not span the field of view of {fov} rad"
-                    )));
-                }
                 robot_lasers.push(log.scans.len());
-                log.scans.push(LogScan {
-                    line,
-                    stamp_s,
-                    angle_min_rad: start,
-                    angle_increment_rad: resolution,
-                    range_max_m: max_range,
-                    ranges_m,
-                    mount: compose(inverse(robot), laser),
-                    pose: robot,
-                    // From the ODOM lines when the log has them (below).
-                    odom: robot,
-                });
+                log.scans.push(fields.robot_laser()?);
             }
             other => {
                 *log.skipped.entry(other.to_string()).or_default() += 1;
             }
         }
     }
+    finish(&mut log, flaser_max, &robot_lasers);
+    Ok(log)
+}
+
+/// What a log's lines leave to the whole: FLASER's maximum range (the `robot_front_laser_max`
+/// parameter, or the saturation value its longest reading shows), stamps by line where the
+/// log's do not increase, and ROBOTLASER1's odometry from the ODOM lines.
+fn finish(log: &mut CarmenLog, flaser_max: Option<f64>, robot_lasers: &[usize]) {
     let longest = log
         .scans
         .iter()
@@ -267,7 +216,7 @@ pub fn parse(text: &str, options: ReadOptions) -> Result<CarmenLog, CarmenError>
     for s in log.scans.iter_mut().filter(|s| s.range_max_m.is_nan()) {
         s.range_max_m = flaser_max;
     }
-    log.ordered_by_line = !stamps_increase(&log);
+    log.ordered_by_line = !stamps_increase(log);
     if log.ordered_by_line {
         for s in &mut log.scans {
             s.stamp_s = s.line as f64 * LINE_PERIOD_S;
@@ -278,12 +227,11 @@ pub fn parse(text: &str, options: ReadOptions) -> Result<CarmenLog, CarmenError>
     }
     // A ROBOTLASER1 line's robot pose may be corrected; the odometry is on the ODOM lines.
     if !log.odometry.is_empty() {
-        for k in robot_lasers {
+        for &k in robot_lasers {
             let s = &mut log.scans[k];
             s.odom = odometry_at(&log.odometry, s.stamp_s);
         }
     }
-    Ok(log)
 }
 
 impl CarmenLog {
@@ -350,6 +298,79 @@ struct Fields<'a> {
 }
 
 impl<'a> Fields<'a> {
+    /// A FLASER line after its kind: `n r1…rn x y θ odom_x odom_y odom_θ` and the stamps; its
+    /// maximum range is set once the log is read.
+    fn flaser(&mut self, options: ReadOptions) -> Result<LogScan, CarmenError> {
+        let line = self.line;
+        let n = self.count("beam count")?;
+        let ranges_m = self.ranges(n)?;
+        let pose = self.pose("x y θ")?;
+        let odom = self.pose("odom_x odom_y odom_θ")?;
+        let stamp_s = self.stamp()?;
+        let (angle_min_rad, angle_increment_rad) = options.flaser_spacing.angles(n);
+        Ok(LogScan {
+            line,
+            stamp_s,
+            angle_min_rad,
+            angle_increment_rad,
+            // Set once the longest reading is known.
+            range_max_m: f64::NAN,
+            ranges_m,
+            mount: Pose2D::default(),
+            pose,
+            odom,
+        })
+    }
+
+    /// A ROBOTLASER1 line after its kind: the laser's own start angle, field of view and
+    /// resolution, its ranges and remissions, the laser's and the robot's poses; its odometry
+    /// is the robot pose until the ODOM lines give one.
+    fn robot_laser(&mut self) -> Result<LogScan, CarmenError> {
+        let line = self.line;
+        self.number("laser_type")?;
+        let start = self.number("start_angle")?;
+        let fov = self.number("field_of_view")?;
+        let resolution = self.number("angular_resolution")?;
+        let max_range = self.number("maximum_range")?;
+        self.number("accuracy")?;
+        self.number("remission_mode")?;
+        let n = self.count("beam count")?;
+        let ranges_m = self.ranges(n)?;
+        let m = self.count("remission count")?;
+        for _ in 0..m {
+            self.number("remission")?;
+        }
+        let laser = self.pose("laser_x laser_y laser_θ")?;
+        let robot = self.pose("robot_x robot_y robot_θ")?;
+        for what in ["tv", "rv", "forward_safety", "side_safety", "turn_axis"] {
+            self.number(what)?;
+        }
+        let stamp_s = self.stamp()?;
+        if !(max_range > 0.0 && fov >= 0.0 && resolution >= 0.0) {
+            return Err(self.error(
+                "the maximum range must be positive, the field of view and resolution not negative"
+                    .into(),
+            ));
+        }
+        if n > 1 && (resolution * (n - 1) as f64 - fov).abs() > resolution.max(1e-6) {
+            return Err(self.error(format!(
+                "{n} beams at {resolution} rad do not span the field of view of {fov} rad"
+            )));
+        }
+        Ok(LogScan {
+            line,
+            stamp_s,
+            angle_min_rad: start,
+            angle_increment_rad: resolution,
+            range_max_m: max_range,
+            ranges_m,
+            mount: compose(inverse(robot), laser),
+            pose: robot,
+            // From the ODOM lines when the log has them (`finish`).
+            odom: robot,
+        })
+    }
+
     fn error(&self, message: String) -> CarmenError {
         CarmenError {
             line: self.line,

@@ -233,7 +233,6 @@ impl AStar {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::m1;
     use proptest::prelude::*;
 
     #[test]
@@ -257,36 +256,6 @@ mod tests {
             off_wall > 8,
             "most of the path leaves the costly rows: {off_wall}"
         );
-    }
-
-    #[test]
-    fn case_m1_a_star_cost() {
-        let g = m1();
-        let mut a = AStar::new(&g);
-        let p = a.search(&g, (0, 7), (9, 0)).unwrap();
-        assert!((p.length - 14.242641).abs() < 1e-6, "{}", p.length);
-        let inflated = g.inflated(1.0);
-        let mut a = AStar::new(&inflated);
-        let p = a.search(&inflated, (0, 7), (9, 0)).unwrap();
-        assert!((p.length - 14.828427).abs() < 1e-6, "{}", p.length);
-    }
-
-    #[test]
-    fn blocked_ends_and_walls_give_no_path() {
-        let g = Grid::from_rows(&["..#..", "..#..", "..#.."]);
-        let mut a = AStar::new(&g);
-        assert!(a.search(&g, (0, 0), (4, 0)).is_none());
-        assert!(a.search(&g, (2, 0), (4, 0)).is_none(), "start blocked");
-        // Reuse after a failed query.
-        assert_eq!(a.search(&g, (0, 0), (1, 2)).unwrap().length, 1.0 + SQRT2);
-    }
-
-    #[test]
-    fn diagonal_moves_never_cut_corners() {
-        // The only diagonal would squeeze between two blocked cells.
-        let g = Grid::from_rows(&[".#", "#."]);
-        let mut a = AStar::new(&g);
-        assert!(a.search(&g, (0, 0), (1, 1)).is_none());
     }
 
     fn random_grid() -> impl Strategy<Value = Grid> {

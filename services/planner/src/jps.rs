@@ -516,18 +516,6 @@ mod tests {
     use proptest::prelude::*;
 
     #[test]
-    fn case_m1_the_same_length_as_a_star() {
-        let g = crate::m1();
-        let p = Jps::new(&g).search(&g, (0, 7), (9, 0)).unwrap();
-        assert!((p.length - 14.242641).abs() < 1e-6, "{}", p.length);
-        let inflated = g.inflated(1.0);
-        let p = Jps::new(&inflated)
-            .search(&inflated, (0, 7), (9, 0))
-            .unwrap();
-        assert!((p.length - 14.828427).abs() < 1e-6, "{}", p.length);
-    }
-
-    #[test]
     fn an_open_room_takes_few_expansions() {
         let g = Grid::new(64, 64, vec![true; 64 * 64]);
         let mut j = Jps::new(&g);
@@ -536,34 +524,6 @@ mod tests {
         assert!(p.expanded <= 4, "{} jump points", p.expanded);
         let a = AStar::new(&g).search(&g, (0, 0), (63, 40)).unwrap();
         assert!(a.expanded > 10 * p.expanded);
-    }
-
-    #[test]
-    fn walls_corners_and_blocked_ends() {
-        let g = Grid::from_rows(&["..#..", "..#..", "..#.."]);
-        let mut j = Jps::new(&g);
-        assert!(j.search(&g, (0, 0), (4, 0)).is_none());
-        assert!(j.search(&g, (2, 0), (4, 0)).is_none(), "start blocked");
-        assert_eq!(j.search(&g, (0, 0), (1, 2)).unwrap().length, 1.0 + SQRT2);
-        let g = Grid::from_rows(&[".#", "#."]);
-        assert!(
-            Jps::new(&g).search(&g, (0, 0), (1, 1)).is_none(),
-            "no corner cutting"
-        );
-        let g = Grid::from_rows(&["..."]);
-        let p = Jps::new(&g).search(&g, (1, 0), (1, 0)).unwrap();
-        assert_eq!((p.cells, p.length), (vec![(1, 0)], 0.0));
-    }
-
-    #[test]
-    fn the_budget_bounds_the_work() {
-        let g = crate::m1();
-        let mut j = Jps::new(&g);
-        assert_eq!(
-            j.search_bounded(&g, (0, 7), (9, 0), 1),
-            Err(SearchError::BudgetExhausted)
-        );
-        assert!(j.search_bounded(&g, (0, 7), (9, 0), 10_000).is_ok());
     }
 
     #[test]

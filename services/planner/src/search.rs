@@ -81,6 +81,99 @@ impl GridSearch {
 mod tests {
     use super::*;
 
+    use std::f64::consts::SQRT_2;
+
+    /// The conformance suite: every method through [`GridSearch`] on uniform costs gives the
+    /// same answers under the same rules (what each method does beyond that, its own tests
+    /// check beside it).
+    const METHODS: [Method; 2] = [Method::JumpPoint, Method::AStar];
+
+    fn search(s: &mut GridSearch, g: &Grid, m: Method, start: Cell, goal: Cell) -> Option<f64> {
+        s.search_bounded(g, None, m, start, goal, usize::MAX)
+            .ok()
+            .map(|p| p.length)
+    }
+
+    #[test]
+    fn every_method_finds_case_m1s_lengths() {
+        // algorithms.md's case M1: 14.242641 on the grid, 14.828427 once inflated by one cell.
+        let g = crate::m1();
+        let inflated = g.inflated(1.0);
+        for m in METHODS {
+            let l = search(&mut GridSearch::new(&g), &g, m, (0, 7), (9, 0)).unwrap();
+            assert!((l - 14.242641).abs() < 1e-6, "{m:?}: {l}");
+            let l = search(
+                &mut GridSearch::new(&inflated),
+                &inflated,
+                m,
+                (0, 7),
+                (9, 0),
+            )
+            .unwrap();
+            assert!((l - 14.828427).abs() < 1e-6, "{m:?} inflated: {l}");
+        }
+    }
+
+    #[test]
+    fn every_method_refuses_walls_blocked_starts_and_cut_corners() {
+        let wall = Grid::from_rows(&["..#..", "..#..", "..#.."]);
+        let corner = Grid::from_rows(&[".#", "#."]);
+        for m in METHODS {
+            let mut s = GridSearch::new(&wall);
+            assert_eq!(
+                search(&mut s, &wall, m, (0, 0), (4, 0)),
+                None,
+                "{m:?}: a wall"
+            );
+            assert_eq!(
+                search(&mut s, &wall, m, (2, 0), (4, 0)),
+                None,
+                "{m:?}: start blocked"
+            );
+            // The buffers serve again after a failed query.
+            assert_eq!(
+                search(&mut s, &wall, m, (0, 0), (1, 2)),
+                Some(1.0 + SQRT_2),
+                "{m:?}"
+            );
+            let mut s = GridSearch::new(&corner);
+            assert_eq!(
+                search(&mut s, &corner, m, (0, 0), (1, 1)),
+                None,
+                "{m:?}: a corner cut"
+            );
+        }
+    }
+
+    #[test]
+    fn every_method_answers_a_start_at_the_goal_with_that_cell() {
+        let g = Grid::from_rows(&["..."]);
+        for m in METHODS {
+            let p = GridSearch::new(&g)
+                .search_bounded(&g, None, m, (1, 0), (1, 0), usize::MAX)
+                .unwrap();
+            assert_eq!((p.cells, p.length), (vec![(1, 0)], 0.0), "{m:?}");
+        }
+    }
+
+    #[test]
+    fn every_method_stops_at_its_budget() {
+        let g = crate::m1();
+        for m in METHODS {
+            let mut s = GridSearch::new(&g);
+            assert_eq!(
+                s.search_bounded(&g, None, m, (0, 7), (9, 0), 1),
+                Err(SearchError::BudgetExhausted),
+                "{m:?}"
+            );
+            assert!(
+                s.search_bounded(&g, None, m, (0, 7), (9, 0), 10_000)
+                    .is_ok(),
+                "{m:?}"
+            );
+        }
+    }
+
     #[test]
     fn costs_pick_the_method() {
         assert_eq!(Method::for_costs(None), Method::JumpPoint);

@@ -623,12 +623,11 @@ pub fn replay_manifest(
     published_by: &dyn Fn(&str) -> Option<&'static [&'static str]>,
 ) -> anyhow::Result<String> {
     let ReplayOptions {
-        file,
         replace,
         repeat,
-        start_s,
         step,
         commands_out,
+        ..
     } = *options;
     anyhow::ensure!(
         !(step && repeat),
@@ -642,16 +641,6 @@ pub fn replay_manifest(
     let Some(toml::Value::Array(processes)) = doc.get_mut("process") else {
         bail!("the manifest has no [[process]]");
     };
-    let name_of = |p: &toml::Value| {
-        p.get("name")
-            .and_then(toml::Value::as_str)
-            .map(String::from)
-    };
-    let service_of = |p: &toml::Value| {
-        p.get("service")
-            .and_then(toml::Value::as_str)
-            .map(String::from)
-    };
     let keep_live = ["bridge", "recorder"];
     let replaced: Vec<String> = if replace.is_empty() {
         processes
@@ -662,64 +651,9 @@ pub fn replay_manifest(
     } else {
         replace.to_vec()
     };
-    let mut topics: Vec<String> = Vec::new();
-    for r in &replaced {
-        let Some(p) = processes.iter().find(|p| name_of(p).as_deref() == Some(r)) else {
-            bail!("--replace {r}: the manifest has no process `{r}`");
-        };
-        let service = service_of(p).unwrap_or_default();
-        let Some(published) = published_by(&service) else {
-            bail!("--replace {r}: unknown service `{service}`");
-        };
-        topics.extend(published.iter().map(|t| (*t).to_string()));
-    }
-    topics.sort();
-    topics.dedup();
-    // What a process kept live publishes is not replayed as well: a topic has one publisher
-    // (a simulator that gave no pose leaves `pose` to the live localizer).
-    for p in processes.iter() {
-        if name_of(p).is_some_and(|n| replaced.contains(&n)) {
-            continue;
-        }
-        if let Some(live) = service_of(p).as_deref().and_then(published_by) {
-            topics.retain(|t| !live.contains(&t.as_str()));
-        }
-    }
+    let mut topics = replayed_topics(processes, &replaced, published_by)?;
     if step {
-        // The recording's end is the replay's: the recorded mission's end would stop the
-        // deployment before the last steps.
-        topics.retain(|t| t != "mission_status");
-        let live: Vec<&str> = BEHAVIOR_INPUTS
-            .into_iter()
-            .filter(|t| !topics.iter().any(|r| r == t))
-            .collect();
-        if !live.is_empty() {
-            tracing::warn!(
-                live = %live.join(", "),
-                "lock-step with behaviors' inputs published live: replays may differ"
-            );
-        }
-        let mut n_behaviors = 0;
-        for p in processes.iter_mut() {
-            let kept = name_of(p).is_none_or(|n| !replaced.contains(&n));
-            if !kept || service_of(p).as_deref() != Some("behaviors") {
-                continue;
-            }
-            n_behaviors += 1;
-            let Some(table) = p.as_table_mut() else {
-                continue;
-            };
-            let config = table
-                .entry("config")
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            if let toml::Value::Table(c) = config {
-                c.insert("lockstep".into(), true.into());
-            }
-        }
-        anyhow::ensure!(
-            n_behaviors == 1,
-            "--step needs exactly one live behaviors process; the replay would have {n_behaviors}"
-        );
+        set_lockstep(processes, &replaced, &mut topics)?;
     }
     anyhow::ensure!(
         !topics.is_empty(),
@@ -736,33 +670,7 @@ pub fn replay_manifest(
             }
         }
     }
-    // A recorder kept live records the replay beside the original, never over the file read.
-    let replay_output = |t: &mut toml::Table| {
-        let output = t
-            .get("output")
-            .and_then(toml::Value::as_str)
-            .unwrap_or("strata.mcap")
-            .to_string();
-        let replayed = Path::new(&output).with_extension("replay.mcap");
-        t.insert("output".into(), replayed.display().to_string().into());
-    };
-    for p in processes.iter_mut() {
-        if service_of(p).as_deref() != Some("recorder") {
-            continue;
-        }
-        if let Some(table) = p.as_table_mut() {
-            let config = table
-                .entry("config")
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            if let toml::Value::Table(t) = config {
-                replay_output(t);
-            }
-        }
-    }
-    // So does a `[record]` table's.
-    if let Some(toml::Value::Table(t)) = doc.get_mut("record") {
-        replay_output(t);
-    }
+    record_beside(&mut doc);
     // Restart groups name the replayer where they named what it replaces.
     if let Some(toml::Value::Array(groups)) =
         doc.get_mut("supervisor").and_then(|s| s.get_mut("group"))
@@ -780,24 +688,149 @@ pub fn replay_manifest(
     let Some(toml::Value::Array(processes)) = doc.get_mut("process") else {
         bail!("the manifest has no [[process]]");
     };
+    processes.insert(0, replayer_entry(options, topics));
+    Ok(toml::to_string(&doc)?)
+}
+
+/// A `[[process]]` entry's name.
+fn name_of(p: &toml::Value) -> Option<String> {
+    p.get("name")
+        .and_then(toml::Value::as_str)
+        .map(String::from)
+}
+
+/// A `[[process]]` entry's service.
+fn service_of(p: &toml::Value) -> Option<String> {
+    p.get("service")
+        .and_then(toml::Value::as_str)
+        .map(String::from)
+}
+
+/// What the replaced processes published, less what a process kept live publishes: a topic
+/// has one publisher (a simulator that gave no pose leaves `pose` to the live localizer).
+fn replayed_topics(
+    processes: &[toml::Value],
+    replaced: &[String],
+    published_by: &dyn Fn(&str) -> Option<&'static [&'static str]>,
+) -> anyhow::Result<Vec<String>> {
+    let mut topics: Vec<String> = Vec::new();
+    for r in replaced {
+        let Some(p) = processes.iter().find(|p| name_of(p).as_deref() == Some(r)) else {
+            bail!("--replace {r}: the manifest has no process `{r}`");
+        };
+        let service = service_of(p).unwrap_or_default();
+        let Some(published) = published_by(&service) else {
+            bail!("--replace {r}: unknown service `{service}`");
+        };
+        topics.extend(published.iter().map(|t| (*t).to_string()));
+    }
+    topics.sort();
+    topics.dedup();
+    for p in processes {
+        if name_of(p).is_some_and(|n| replaced.contains(&n)) {
+            continue;
+        }
+        if let Some(live) = service_of(p).as_deref().and_then(published_by) {
+            topics.retain(|t| !live.contains(&t.as_str()));
+        }
+    }
+    Ok(topics)
+}
+
+/// Lock-step: the one live behaviors process steps on the replayer's requests, and the
+/// recorded mission's status is not replayed (its end would stop the deployment before the
+/// last steps).
+fn set_lockstep(
+    processes: &mut [toml::Value],
+    replaced: &[String],
+    topics: &mut Vec<String>,
+) -> anyhow::Result<()> {
+    topics.retain(|t| t != "mission_status");
+    let live: Vec<&str> = BEHAVIOR_INPUTS
+        .into_iter()
+        .filter(|t| !topics.iter().any(|r| r == t))
+        .collect();
+    if !live.is_empty() {
+        tracing::warn!(
+            live = %live.join(", "),
+            "lock-step with behaviors' inputs published live: replays may differ"
+        );
+    }
+    let mut n_behaviors = 0;
+    for p in processes.iter_mut() {
+        let kept = name_of(p).is_none_or(|n| !replaced.contains(&n));
+        if !kept || service_of(p).as_deref() != Some("behaviors") {
+            continue;
+        }
+        n_behaviors += 1;
+        let Some(table) = p.as_table_mut() else {
+            continue;
+        };
+        let config = table
+            .entry("config")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(c) = config {
+            c.insert("lockstep".into(), true.into());
+        }
+    }
+    anyhow::ensure!(
+        n_behaviors == 1,
+        "--step needs exactly one live behaviors process; the replay would have {n_behaviors}"
+    );
+    Ok(())
+}
+
+/// A recorder kept live (a process or a `[record]` table) records the replay beside the
+/// original, never over the file read.
+fn record_beside(doc: &mut toml::Table) {
+    let replay_output = |t: &mut toml::Table| {
+        let output = t
+            .get("output")
+            .and_then(toml::Value::as_str)
+            .unwrap_or("strata.mcap")
+            .to_string();
+        let replayed = Path::new(&output).with_extension("replay.mcap");
+        t.insert("output".into(), replayed.display().to_string().into());
+    };
+    if let Some(toml::Value::Array(processes)) = doc.get_mut("process") {
+        for p in processes.iter_mut() {
+            if service_of(p).as_deref() != Some("recorder") {
+                continue;
+            }
+            if let Some(table) = p.as_table_mut() {
+                let config = table
+                    .entry("config")
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                if let toml::Value::Table(t) = config {
+                    replay_output(t);
+                }
+            }
+        }
+    }
+    if let Some(toml::Value::Table(t)) = doc.get_mut("record") {
+        replay_output(t);
+    }
+}
+
+/// The `replay` process: the replayer publishing `topics` from the recording.
+fn replayer_entry(options: &ReplayOptions<'_>, topics: Vec<String>) -> toml::Value {
     let mut config = toml::Table::new();
-    config.insert("file".into(), file.display().to_string().into());
+    config.insert("file".into(), options.file.display().to_string().into());
     config.insert(
         "topics".into(),
         toml::Value::Array(topics.into_iter().map(toml::Value::String).collect()),
     );
-    config.insert("start_s".into(), start_s.into());
-    config.insert("loop".into(), repeat.into());
-    config.insert("step".into(), step.into());
-    if let Some(out) = commands_out {
+    config.insert("start_s".into(), options.start_s.into());
+    config.insert("loop".into(), options.repeat.into());
+    config.insert("step".into(), options.step.into());
+    if let Some(out) = options.commands_out {
         config.insert("commands_out".into(), out.display().to_string().into());
     }
     let mut entry = toml::Table::new();
     entry.insert("name".into(), "replay".into());
     entry.insert("service".into(), "replayer".into());
     entry.insert("config".into(), toml::Value::Table(config));
-    processes.insert(0, toml::Value::Table(entry));
-    Ok(toml::to_string(&doc)?)
+    toml::Value::Table(entry)
 }
 
 #[cfg(test)]

@@ -227,6 +227,22 @@ impl Feeds<'_> {
         Ok(fresh)
     }
 
+    /// Why a run is discarded: the processes that restarted during it, or a feed that
+    /// counted from zero again.
+    fn why_discarded(&self) -> String {
+        let restarted: Vec<String> = self
+            .restarts
+            .iter()
+            .filter(|(_, n, _)| *n > 0)
+            .map(|(name, n, exit)| format!("{name} (restarts {n}, last ended {exit})"))
+            .collect();
+        if restarted.is_empty() {
+            "odometry or ground truth counted from zero again".to_string()
+        } else {
+            format!("restarted: {}", restarted.join(", "))
+        }
+    }
+
     /// Total restarts seen so far.
     fn n_restarts(&self) -> u32 {
         self.restarts.iter().map(|(_, n, _)| n).sum()
@@ -359,17 +375,7 @@ fn run_trial(
                 }
                 let (gt1, odo1) = feeds.settle(settle_ns, &watch, limit)?;
                 if feeds.reset || feeds.n_restarts() != restarts_before {
-                    let restarted: Vec<String> = feeds
-                        .restarts
-                        .iter()
-                        .filter(|(_, n, _)| *n > 0)
-                        .map(|(name, n, exit)| format!("{name} (restarts {n}, last ended {exit})"))
-                        .collect();
-                    let reason = if restarted.is_empty() {
-                        "odometry or ground truth counted from zero again".to_string()
-                    } else {
-                        format!("restarted: {}", restarted.join(", "))
-                    };
+                    let reason = feeds.why_discarded();
                     tracing::warn!(trial_index, ?direction, %reason, "UMBmark run discarded");
                     discarded.push(Discarded {
                         pass: trial_index,
@@ -483,90 +489,103 @@ pub fn umbmark_sim(options: &SimOptions) -> anyhow::Result<()> {
             &after.runs,
             EdWheelbase::Nominal,
         )?;
-        let improvement_cw = pct(b.mean_radial_cw_m, a.mean_radial_cw_m);
-        let improvement_ccw = pct(b.mean_radial_ccw_m, a.mean_radial_ccw_m);
-        if options.json {
-            println!(
-                "{}",
-                serde_json::json!({
-                    "side_m": options.side_m,
-                    "runs_per_direction": options.runs,
-                    "passes": trials.len() - 1,
-                    "mean_radial_before_cw_m": b.mean_radial_cw_m,
-                    "mean_radial_before_ccw_m": b.mean_radial_ccw_m,
-                    "mean_radial_after_cw_m": a.mean_radial_cw_m,
-                    "mean_radial_after_ccw_m": a.mean_radial_ccw_m,
-                    "improvement_cw_pct": improvement_cw,
-                    "improvement_ccw_pct": improvement_ccw,
-                    "e_max_syst_before_m": b.e_max_syst_m,
-                    "e_max_syst_after_m": a.e_max_syst_m,
-                    "calibration": {
-                        "b_m": after.params.wheelbase_m,
-                        "d_left_m": after.params.left_diameter_m,
-                        "d_right_m": after.params.right_diameter_m,
-                    },
-                    "passes_detail": calibrations,
-                    "discarded_runs": trials.iter().flat_map(|t| t.discarded.iter()).collect::<Vec<_>>(),
-                    "convention": {"integration": "exact_arc", "ed_wheelbase": "nominal"},
-                    "calibration_file": options.output,
-                    "plot": options.plot,
-                })
-            );
-        } else {
-            println!(
-                "UMBmark in simulation: {} m square, {} runs each way, {} calibration pass(es)",
-                options.side_m,
-                options.runs,
-                trials.len() - 1
-            );
-            println!("convention: exact-arc odometry, E_d with the nominal wheelbase");
-            for d in trials.iter().flat_map(|t| t.discarded.iter()) {
-                println!(
-                    "discarded and driven again: a {} run of pass {} ({})",
-                    d.direction, d.pass, d.reason
-                );
-            }
-            println!(
-                "{:<10} {:>14} {:>14} {:>12}",
-                "", "before (mm)", "after (mm)", "improvement"
-            );
-            println!(
-                "{:<10} {:>14.1} {:>14.1} {:>11.1}%",
-                "CW mean",
-                b.mean_radial_cw_m * 1e3,
-                a.mean_radial_cw_m * 1e3,
-                improvement_cw
-            );
-            println!(
-                "{:<10} {:>14.1} {:>14.1} {:>11.1}%",
-                "CCW mean",
-                b.mean_radial_ccw_m * 1e3,
-                a.mean_radial_ccw_m * 1e3,
-                improvement_ccw
-            );
-            println!(
-                "{:<10} {:>14.1} {:>14.1} {:>11.1}%",
-                "E_max,syst",
-                b.e_max_syst_m * 1e3,
-                a.e_max_syst_m * 1e3,
-                pct(b.e_max_syst_m, a.e_max_syst_m)
-            );
-            println!(
-                "calibrated: b = {:.6} m, D_L = {:.6} m, D_R = {:.6} m -> {}",
-                after.params.wheelbase_m,
-                after.params.left_diameter_m,
-                after.params.right_diameter_m,
-                options.output.display()
-            );
-            println!(
-                "plot: {} (CW before red, CCW before blue, CW after orange, CCW after cyan; grid 5 cm)",
-                options.plot.display()
-            );
-        }
+        print_result(&options, &trials, &calibrations, &b, &a);
         Ok(())
     })();
     let _ = std::fs::remove_dir_all(&dir);
     result
+}
+
+/// What `calibrate umbmark --sim` found, as JSON or a table: before (`b`) and after (`a`) the
+/// last pass, every pass's calibration, and the runs discarded and driven again.
+fn print_result(
+    options: &SimOptions,
+    trials: &[Trial],
+    calibrations: &[Calibration],
+    b: &Calibration,
+    a: &Calibration,
+) {
+    let after = trials.last().expect("trials");
+    let improvement_cw = pct(b.mean_radial_cw_m, a.mean_radial_cw_m);
+    let improvement_ccw = pct(b.mean_radial_ccw_m, a.mean_radial_ccw_m);
+    if options.json {
+        println!(
+            "{}",
+            serde_json::json!({
+                "side_m": options.side_m,
+                "runs_per_direction": options.runs,
+                "passes": trials.len() - 1,
+                "mean_radial_before_cw_m": b.mean_radial_cw_m,
+                "mean_radial_before_ccw_m": b.mean_radial_ccw_m,
+                "mean_radial_after_cw_m": a.mean_radial_cw_m,
+                "mean_radial_after_ccw_m": a.mean_radial_ccw_m,
+                "improvement_cw_pct": improvement_cw,
+                "improvement_ccw_pct": improvement_ccw,
+                "e_max_syst_before_m": b.e_max_syst_m,
+                "e_max_syst_after_m": a.e_max_syst_m,
+                "calibration": {
+                    "b_m": after.params.wheelbase_m,
+                    "d_left_m": after.params.left_diameter_m,
+                    "d_right_m": after.params.right_diameter_m,
+                },
+                "passes_detail": calibrations,
+                "discarded_runs": trials.iter().flat_map(|t| t.discarded.iter()).collect::<Vec<_>>(),
+                "convention": {"integration": "exact_arc", "ed_wheelbase": "nominal"},
+                "calibration_file": options.output,
+                "plot": options.plot,
+            })
+        );
+    } else {
+        println!(
+            "UMBmark in simulation: {} m square, {} runs each way, {} calibration pass(es)",
+            options.side_m,
+            options.runs,
+            trials.len() - 1
+        );
+        println!("convention: exact-arc odometry, E_d with the nominal wheelbase");
+        for d in trials.iter().flat_map(|t| t.discarded.iter()) {
+            println!(
+                "discarded and driven again: a {} run of pass {} ({})",
+                d.direction, d.pass, d.reason
+            );
+        }
+        println!(
+            "{:<10} {:>14} {:>14} {:>12}",
+            "", "before (mm)", "after (mm)", "improvement"
+        );
+        println!(
+            "{:<10} {:>14.1} {:>14.1} {:>11.1}%",
+            "CW mean",
+            b.mean_radial_cw_m * 1e3,
+            a.mean_radial_cw_m * 1e3,
+            improvement_cw
+        );
+        println!(
+            "{:<10} {:>14.1} {:>14.1} {:>11.1}%",
+            "CCW mean",
+            b.mean_radial_ccw_m * 1e3,
+            a.mean_radial_ccw_m * 1e3,
+            improvement_ccw
+        );
+        println!(
+            "{:<10} {:>14.1} {:>14.1} {:>11.1}%",
+            "E_max,syst",
+            b.e_max_syst_m * 1e3,
+            a.e_max_syst_m * 1e3,
+            pct(b.e_max_syst_m, a.e_max_syst_m)
+        );
+        println!(
+            "calibrated: b = {:.6} m, D_L = {:.6} m, D_R = {:.6} m -> {}",
+            after.params.wheelbase_m,
+            after.params.left_diameter_m,
+            after.params.right_diameter_m,
+            options.output.display()
+        );
+        println!(
+            "plot: {} (CW before red, CCW before blue, CW after orange, CCW after cyan; grid 5 cm)",
+            options.plot.display()
+        );
+    }
 }
 
 fn umbmark_mean(errors: &[(f64, f64)]) -> f64 {

@@ -294,7 +294,10 @@ pub fn check_manifest(manifest: &Manifest) -> Result<(), FileError> {
         (service.check)(p, &manifest.robot)?;
     }
     // The supervisor's own settings beyond what the manifest's schema checks.
-    strata_supervisor::replan::ReplanConfig::from_manifest(manifest)?;
+    strata_supervisor::replan::ReplanConfig::from_table(
+        &manifest.path,
+        manifest.supervisor.replan.as_ref(),
+    )?;
     check_pose_publishers(manifest)?;
     check_margins(manifest)?;
     check_car_axles(manifest)?;

@@ -110,7 +110,12 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Ended> {
         .processes
         .iter()
         .find(|p| p.service == "executive")
-        .map(|_| strata_supervisor::replan::ReplanConfig::from_manifest(&manifest))
+        .map(|_| {
+            strata_supervisor::replan::ReplanConfig::from_table(
+                &manifest.path,
+                manifest.supervisor.replan.as_ref(),
+            )
+        })
         .transpose()?;
     let has = |services: &[&str]| {
         manifest

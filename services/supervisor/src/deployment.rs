@@ -31,7 +31,7 @@ use strata_runtime::{signals, Clock, Node};
 use crate::budget::Spent;
 use crate::duty::{Duty, Progress};
 use crate::notify::Notifier;
-use crate::policy::{Command, Event, Exit, KillReason, Policy};
+use crate::policy::{ChildSpec, Command, Event, Exit, Group, KillReason, Limits, Policy};
 use crate::process::{self, describe, exit_of, kill_group};
 
 /// The supervisor's iceoryx2 node name; one live node of this name marks a prefix in use.
@@ -443,7 +443,7 @@ pub fn run<D: Duty>(
         .collect();
     let state_dir = options.state_dir.clone();
     let mut sup = Supervisor {
-        policy: Policy::for_manifest(&manifest),
+        policy: policy_of(&manifest),
         manifest,
         clock,
         iox: iox.clone(),
@@ -625,4 +625,43 @@ fn supervise(sup: &mut Supervisor, node: &Node, duty: &mut impl Duty) -> anyhow:
             return Ok(Outcome::AllExited { success });
         }
     }
+}
+
+/// The policy of a validated manifest's processes and restart groups.
+fn policy_of(manifest: &Manifest) -> Policy {
+    let index = |name: &str| manifest.processes.iter().position(|p| p.name == name);
+    let specs = manifest
+        .processes
+        .iter()
+        .map(|p| ChildSpec {
+            name: p.name.clone(),
+            restart: p.restart,
+            depends_on: p.depends_on.iter().filter_map(|d| index(d)).collect(),
+        })
+        .collect();
+    let groups = manifest
+        .supervisor
+        .groups
+        .iter()
+        .map(|g| {
+            let mut members: Vec<usize> = g.processes.iter().filter_map(|m| index(m)).collect();
+            members.sort_unstable();
+            Group {
+                name: g.name.clone(),
+                strategy: g.strategy,
+                members,
+            }
+        })
+        .collect();
+    let s = &manifest.supervisor;
+    let ms = 1_000_000;
+    let limits = Limits {
+        startup_timeout_ns: s.startup_timeout_ms * ms,
+        heartbeat_timeout_ns: s.heartbeat_timeout_ms * ms,
+        restart_delay_ns: s.restart_delay_ms * ms,
+        max_restarts: s.max_restarts,
+        max_restarts_total: s.total_restarts(),
+        restart_window_ns: (s.restart_window_s * 1e9) as u64,
+    };
+    Policy::new(specs, groups, limits)
 }

@@ -19,8 +19,8 @@
 //!
 //! Times are wall-clock nanoseconds from any fixed origin.
 
+use strata_core::supervision::{RestartPolicy, Strategy};
 use strata_interfaces::msg::{ExitKind, SupervisedState};
-use strata_runtime::manifest::{Manifest, RestartPolicy, Strategy};
 
 use crate::budget::{RestartBudget, Spent};
 
@@ -217,45 +217,6 @@ impl Policy {
             start_order: Vec::new(),
             stopping: false,
         }
-    }
-
-    /// The policy of a validated manifest's processes and restart groups.
-    pub fn for_manifest(manifest: &Manifest) -> Self {
-        let index = |name: &str| manifest.processes.iter().position(|p| p.name == name);
-        let specs = manifest
-            .processes
-            .iter()
-            .map(|p| ChildSpec {
-                name: p.name.clone(),
-                restart: p.restart,
-                depends_on: p.depends_on.iter().filter_map(|d| index(d)).collect(),
-            })
-            .collect();
-        let groups = manifest
-            .supervisor
-            .groups
-            .iter()
-            .map(|g| {
-                let mut members: Vec<usize> = g.processes.iter().filter_map(|m| index(m)).collect();
-                members.sort_unstable();
-                Group {
-                    name: g.name.clone(),
-                    strategy: g.strategy,
-                    members,
-                }
-            })
-            .collect();
-        let s = &manifest.supervisor;
-        let ms = 1_000_000;
-        let limits = Limits {
-            startup_timeout_ns: s.startup_timeout_ms * ms,
-            heartbeat_timeout_ns: s.heartbeat_timeout_ms * ms,
-            restart_delay_ns: s.restart_delay_ms * ms,
-            max_restarts: s.max_restarts,
-            max_restarts_total: s.total_restarts(),
-            restart_window_ns: (s.restart_window_s * 1e9) as u64,
-        };
-        Self::new(specs, groups, limits)
     }
 
     /// The children's specifications.

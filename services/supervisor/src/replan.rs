@@ -1,10 +1,11 @@
 //! The replanning rules (docs/replanning.md) as one pure state machine: inputs and `now` in,
 //! one decision out. No clock, no IO. Their settings are the manifest's `[supervisor] replan`
-//! table ([`ReplanConfig::from_manifest`]).
+//! table ([`ReplanConfig::from_table`]).
 
 use serde::Deserialize;
-use strata_runtime::config::FileError;
-use strata_runtime::manifest::Manifest;
+use std::path::Path;
+
+use strata_core::config::FileError;
 
 /// Rule parameters (the defaults are docs/replanning.md's).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
@@ -55,21 +56,20 @@ impl Default for ReplanConfig {
 
 impl ReplanConfig {
     /// The manifest's `[supervisor] replan` table (the defaults without one), checked; errors
-    /// name the file and the key.
-    pub fn from_manifest(manifest: &Manifest) -> Result<Self, FileError> {
-        let Some(table) = &manifest.supervisor.replan else {
+    /// name the manifest at `path` and the key.
+    pub fn from_table(path: &Path, table: Option<&toml::Table>) -> Result<Self, FileError> {
+        let Some(table) = table else {
             return Ok(Self::default());
         };
-        let config: Self =
-            strata_runtime::config::from_table(&manifest.path, None, "supervisor.replan", table)?;
-        config.validate().map_err(|m| {
-            FileError::new(&manifest.path, m).at_key("supervisor.replan".to_string())
-        })?;
+        let config: Self = strata_core::config::from_table(path, None, "supervisor.replan", table)?;
+        config
+            .validate()
+            .map_err(|m| FileError::new(path, m).at_key("supervisor.replan".to_string()))?;
         Ok(config)
     }
 
     fn validate(&self) -> Result<(), String> {
-        strata_runtime::config::non_negative(&[
+        strata_core::config::non_negative(&[
             ("debounce_s", self.debounce_s),
             ("min_interval_s", self.min_interval_s),
             ("budget_window_s", self.budget_window_s),

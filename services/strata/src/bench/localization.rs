@@ -175,18 +175,7 @@ pub struct Report {
 
 /// Runs `strata bench localization`.
 pub fn run(options: &Options) -> anyhow::Result<()> {
-    if options.seeds == 0 || options.seeds > 1000 {
-        bail!("--seeds must be between 1 and 1000");
-    }
-    if !(options.time_scale.is_finite() && options.time_scale > 0.0 && options.time_scale <= 10.0) {
-        bail!("--time-scale must be in (0, 10]");
-    }
-    if let Some(n) = options.particles.iter().find(|n| **n == 0 || **n > 100_000) {
-        bail!("--particles {n}: each count must be between 1 and 100000");
-    }
-    if options.global_starts > 1000 || options.kidnap_seeds > 1000 {
-        bail!("--global-starts and --kidnap-seeds must be at most 1000");
-    }
+    check_options(options)?;
     let manifests = if options.manifest.is_empty() {
         ["robot", "office", "arena"]
             .iter()
@@ -258,19 +247,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 if record.is_some() {
                     recording = record;
                 }
-                let e = summary.as_ref().and_then(|s| s.pose_error);
-                let run = Run {
-                    world: world.clone(),
-                    pose: label,
-                    seed,
-                    success: summary.as_ref().is_some_and(MissionSummary::success),
-                    collisions: summary.as_ref().map_or(0, |s| s.collisions),
-                    position_rmse_m: e.as_ref().map(|e| e.position_rmse_m),
-                    position_p99_m: e.as_ref().map(|e| e.position_p99_m),
-                    position_max_m: e.as_ref().map(|e| e.position_max_m),
-                    heading_rmse_deg: e.as_ref().map(|e| e.heading_rmse_deg),
-                    heading_max_deg: e.as_ref().map(|e| e.heading_max_deg),
-                };
+                let run = Run::of(&world, label, seed, summary.as_ref());
                 bar.set_message(format!(
                     "{world} {label} seed {seed}: {}",
                     if run.success { "ok" } else { "FAILED" }
@@ -279,74 +256,21 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 runs.push(run);
             }
         }
+        let set = Set {
+            manifest,
+            base: &base,
+            dir: temp.path(),
+            world: &world,
+            options,
+            bar: &bar,
+        };
         if options.global_starts > 0 {
-            let starts = free_starts(manifest, options.global_starts)?;
-            for &method in &methods {
-                for (i, start) in starts.iter().enumerate() {
-                    let seed = i as u64 + 1;
-                    let label = format!("{method}-global");
-                    let job = Job {
-                        manifest,
-                        base: &base,
-                        dir: temp.path(),
-                        seed,
-                        label: &label,
-                        time_scale: options.time_scale,
-                        record: None,
-                        keep: options.keep.as_deref(),
-                    };
-                    let summary = mission(&job, &Variant::global(method, *start))?;
-                    let converged_s = summary.and_then(|s| s.pose_error?.converged_s);
-                    bar.set_message(format!("{world} {label} start {seed}: {converged_s:?} s"));
-                    bar.inc(1);
-                    global.push(Global {
-                        world: world.clone(),
-                        method,
-                        start: seed,
-                        pose: (start.x_m, start.y_m, start.theta_rad),
-                        converged_s,
-                    });
-                }
-            }
+            global.extend(set.global_starts(&methods)?);
         }
-        for &method in methods.iter().filter(|_| options.kidnap_seeds > 0) {
-            let mut k = Kidnaps {
-                world: world.clone(),
-                method,
-                runs: 0,
-                injected: 0,
-                detect_ms: Vec::new(),
-                relocalize_ms: Vec::new(),
-                unresolved: 0,
-                collisions_moving: 0,
-                passed: 0,
-            };
-            for seed in 1..=options.kidnap_seeds {
-                let report = kidnap_run(manifest, &base, temp.path(), method, seed, options)?;
-                bar.set_message(format!("{world} {method} kidnaps seed {seed}"));
-                bar.inc(1);
-                let Some(r) = report.filter(|r| r.is_object()) else {
-                    continue;
-                };
-                let list = |key: &str| -> Vec<f64> {
-                    r[key]
-                        .as_array()
-                        .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
-                        .unwrap_or_default()
-                };
-                k.runs += 1;
-                k.injected += r["faults"].as_array().map_or(0, |f| {
-                    f.iter()
-                        .filter(|i| i["skipped"].is_null() && i["kind"] == "kidnap")
-                        .count()
-                });
-                k.detect_ms.extend(list("kidnap_detect_ms"));
-                k.relocalize_ms.extend(list("kidnap_relocalize_ms"));
-                k.unresolved += r["kidnaps_unresolved"].as_u64().unwrap_or(0);
-                k.collisions_moving += r["collisions_moving"].as_u64().unwrap_or(0);
-                k.passed += u64::from(r["passed"].as_bool().unwrap_or(false));
+        if options.kidnap_seeds > 0 {
+            for &method in &methods {
+                kidnaps.push(set.kidnaps(method)?);
             }
-            kidnaps.push(k);
         }
     }
     bar.finish_and_clear();
@@ -378,6 +302,141 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         print_report(&report);
     }
     Ok(())
+}
+
+/// `--seeds`, `--time-scale`, `--particles`, `--global-starts` and `--kidnap-seeds` within
+/// their bounds.
+fn check_options(options: &Options) -> anyhow::Result<()> {
+    if options.seeds == 0 || options.seeds > 1000 {
+        bail!("--seeds must be between 1 and 1000");
+    }
+    if !(options.time_scale.is_finite() && options.time_scale > 0.0 && options.time_scale <= 10.0) {
+        bail!("--time-scale must be in (0, 10]");
+    }
+    if let Some(n) = options.particles.iter().find(|n| **n == 0 || **n > 100_000) {
+        bail!("--particles {n}: each count must be between 1 and 100000");
+    }
+    if options.global_starts > 1000 || options.kidnap_seeds > 1000 {
+        bail!("--global-starts and --kidnap-seeds must be at most 1000");
+    }
+    Ok(())
+}
+
+impl Run {
+    /// One paired mission's figures from its summary (`None`: it gave none).
+    fn of(world: &str, pose: &'static str, seed: u64, summary: Option<&MissionSummary>) -> Self {
+        let e = summary.and_then(|s| s.pose_error);
+        Self {
+            world: world.to_string(),
+            pose,
+            seed,
+            success: summary.is_some_and(MissionSummary::success),
+            collisions: summary.map_or(0, |s| s.collisions),
+            position_rmse_m: e.as_ref().map(|e| e.position_rmse_m),
+            position_p99_m: e.as_ref().map(|e| e.position_p99_m),
+            position_max_m: e.as_ref().map(|e| e.position_max_m),
+            heading_rmse_deg: e.as_ref().map(|e| e.heading_rmse_deg),
+            heading_max_deg: e.as_ref().map(|e| e.heading_max_deg),
+        }
+    }
+}
+
+/// One world's sets beyond the paired missions: global localization and kidnappings.
+struct Set<'a> {
+    manifest: &'a Path,
+    base: &'a str,
+    dir: &'a Path,
+    world: &'a str,
+    options: &'a Options,
+    bar: &'a indicatif::ProgressBar,
+}
+
+impl Set<'_> {
+    /// Global localization from `--global-starts` seeded free poses, per method: the time to
+    /// converge.
+    fn global_starts(&self, methods: &[&'static str]) -> anyhow::Result<Vec<Global>> {
+        let (options, bar, world) = (self.options, self.bar, self.world);
+        let mut global = Vec::new();
+        let starts = free_starts(self.manifest, options.global_starts)?;
+        for &method in methods {
+            for (i, start) in starts.iter().enumerate() {
+                let seed = i as u64 + 1;
+                let label = format!("{method}-global");
+                let job = Job {
+                    manifest: self.manifest,
+                    base: self.base,
+                    dir: self.dir,
+                    seed,
+                    label: &label,
+                    time_scale: options.time_scale,
+                    record: None,
+                    keep: options.keep.as_deref(),
+                };
+                let summary = mission(&job, &Variant::global(method, *start))?;
+                let converged_s = summary.and_then(|s| s.pose_error?.converged_s);
+                bar.set_message(format!("{world} {label} start {seed}: {converged_s:?} s"));
+                bar.inc(1);
+                global.push(Global {
+                    world: world.to_string(),
+                    method,
+                    start: seed,
+                    pose: (start.x_m, start.y_m, start.theta_rad),
+                    converged_s,
+                });
+            }
+        }
+        Ok(global)
+    }
+
+    /// `--kidnap-seeds` chaos runs with kidnappings for `method`: detection and
+    /// relocalization times, collisions, and how many held every invariant.
+    fn kidnaps(&self, method: &'static str) -> anyhow::Result<Kidnaps> {
+        let mut k = Kidnaps {
+            world: self.world.to_string(),
+            method,
+            runs: 0,
+            injected: 0,
+            detect_ms: Vec::new(),
+            relocalize_ms: Vec::new(),
+            unresolved: 0,
+            collisions_moving: 0,
+            passed: 0,
+        };
+        for seed in 1..=self.options.kidnap_seeds {
+            let report = kidnap_run(
+                self.manifest,
+                self.base,
+                self.dir,
+                method,
+                seed,
+                self.options,
+            )?;
+            self.bar
+                .set_message(format!("{} {method} kidnaps seed {seed}", self.world));
+            self.bar.inc(1);
+            let Some(r) = report.filter(|r| r.is_object()) else {
+                continue;
+            };
+            let list = |key: &str| -> Vec<f64> {
+                r[key]
+                    .as_array()
+                    .map(|a| a.iter().filter_map(serde_json::Value::as_f64).collect())
+                    .unwrap_or_default()
+            };
+            k.runs += 1;
+            k.injected += r["faults"].as_array().map_or(0, |f| {
+                f.iter()
+                    .filter(|i| i["skipped"].is_null() && i["kind"] == "kidnap")
+                    .count()
+            });
+            k.detect_ms.extend(list("kidnap_detect_ms"));
+            k.relocalize_ms.extend(list("kidnap_relocalize_ms"));
+            k.unresolved += r["kidnaps_unresolved"].as_u64().unwrap_or(0);
+            k.collisions_moving += r["collisions_moving"].as_u64().unwrap_or(0);
+            k.passed += u64::from(r["passed"].as_bool().unwrap_or(false));
+        }
+        Ok(k)
+    }
 }
 
 /// What one mission changes in its deployment beyond the seed.

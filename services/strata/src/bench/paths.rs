@@ -102,86 +102,14 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         planner = planner.with_shapes(shapes);
         kinds.push((PlannerKind::VisibilityGraph, "visibility_graph"));
     }
-    // Pairs of free cells' centres (free after inflation), far enough apart to need a plan.
-    let free = planner.planning_grid();
-    let frame = planner.frame();
-    let (w, h) = planner.size();
-    let mut rng = StdRng::seed_from_u64(options.seed);
-    let mut pick = || loop {
-        let (c, r) = (rng.random_range(0..w), rng.random_range(0..h));
-        if free.passable((c, r)) {
-            return Pose2D {
-                x_m: frame.origin_x_m + (c as f64 + 0.5) * frame.resolution_m,
-                y_m: frame.origin_y_m + (r as f64 + 0.5) * frame.resolution_m,
-                theta_rad: 0.0,
-            };
-        }
-    };
-    anyhow::ensure!(
-        free.cells().iter().any(|&p| p),
-        "{} has no free cell for a {} m robot",
-        options.world.display(),
-        options.radius_m
-    );
-    let mut pairs = Vec::with_capacity(options.queries);
-    while pairs.len() < options.queries {
-        let (a, b) = (pick(), pick());
-        if (a.x_m - b.x_m).hypot(a.y_m - b.y_m) >= 1.0 {
-            pairs.push((a, b));
-        }
-    }
+    let pairs = query_pairs(&mut planner, options)?;
     let mut all = Vec::new();
     let mut lengths: Vec<Vec<Option<f64>>> = Vec::new();
     let mut clearances: Vec<Vec<Option<f64>>> = Vec::new();
     for (kind, name) in kinds {
-        let mut times = Vec::with_capacity(pairs.len());
-        let mut found = Vec::with_capacity(pairs.len());
-        let mut clear = Vec::with_capacity(pairs.len());
-        let mut failures = [0; 4];
-        for (i, &(start, goal)) in pairs.iter().enumerate() {
-            let request = PlanRequest {
-                goal_id: i as u64 + 1,
-                start,
-                goal,
-                planner: EnumField::new(kind),
-                ..Default::default()
-            };
-            let watch = Stopwatch::start();
-            let path = planner.plan(&request);
-            times.push(watch.elapsed().as_secs_f64() * 1e6);
-            let failure = path.failure.get();
-            found.push((failure == Ok(PlanFailure::None)).then_some(path.length_m));
-            clear.push(
-                (failure == Ok(PlanFailure::None))
-                    .then(|| {
-                        path.points
-                            .as_slice()
-                            .ok()
-                            .and_then(|p| clearance(&world, p, options.radius_m))
-                    })
-                    .flatten(),
-            );
-            match failure {
-                Ok(PlanFailure::None) => {}
-                Ok(PlanFailure::StartOccupied) => failures[0] += 1,
-                Ok(PlanFailure::GoalOccupied) => failures[1] += 1,
-                Ok(PlanFailure::NoPath) => failures[2] += 1,
-                _ => failures[3] += 1,
-            }
-        }
-        times.sort_by(f64::total_cmp);
-        all.push(Figures {
-            planner: name,
-            queries: pairs.len(),
-            found: found.iter().flatten().count(),
-            p50_us: percentile(&times, 50.0),
-            p99_us: percentile(&times, 99.0),
-            mean_length_m: f64::NAN,
-            mean_clearance_m: f64::NAN,
-            min_clearance_m: f64::NAN,
-            least_at: None,
-            failures,
-        });
+        let (figures, found, clear) =
+            one_planner(&mut planner, kind, name, &pairs, &world, options);
+        all.push(figures);
         lengths.push(found);
         clearances.push(clear);
     }
@@ -213,39 +141,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(f)?);
         }
     } else {
-        println!(
-            "{} ({} × {} cells of {} m), {} queries, robot radius {} m",
-            options.world.display(),
-            w,
-            h,
-            options.resolution_m,
-            options.queries,
-            options.radius_m
-        );
-        println!(
-            "{:<17} {:>6} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8}  failures (start, goal occupied, no path, other)",
-            "planner", "found", "p50 µs", "p99 µs", "length m", "clearance m", "least m", "at query"
-        );
-        for f in &all {
-            println!(
-                "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2} {:>11.3} {:>10.3} {:>8}  {:?}",
-                f.planner,
-                f.found,
-                f.p50_us,
-                f.p99_us,
-                f.mean_length_m,
-                f.mean_clearance_m,
-                f.min_clearance_m,
-                f.least_at
-                    .as_ref()
-                    .map_or_else(|| "-".to_string(), |q| q.index.to_string()),
-                f.failures
-            );
-        }
-        println!(
-            "(lengths and clearances: over the {} pairs every planner solved; clearance leaves out 0.5 m at each end; `--json` gives each least's start and goal)",
-            common.len()
-        );
+        print_table(options, planner.size(), &all, common.len());
     }
     Ok(())
 }
@@ -293,6 +189,139 @@ fn clearance(
         least = least.min(world.static_distance(p) - radius_m);
     }
     Some(least)
+}
+
+/// `--queries` pairs of free cells' centres (free after inflation), seeded, far enough apart
+/// (1 m) to need a plan.
+fn query_pairs(
+    planner: &mut EpisodicPlanner,
+    options: &Options,
+) -> anyhow::Result<Vec<(Pose2D, Pose2D)>> {
+    let free = planner.planning_grid();
+    let frame = planner.frame();
+    let (w, h) = planner.size();
+    let mut rng = StdRng::seed_from_u64(options.seed);
+    let mut pick = || loop {
+        let (c, r) = (rng.random_range(0..w), rng.random_range(0..h));
+        if free.passable((c, r)) {
+            return Pose2D {
+                x_m: frame.origin_x_m + (c as f64 + 0.5) * frame.resolution_m,
+                y_m: frame.origin_y_m + (r as f64 + 0.5) * frame.resolution_m,
+                theta_rad: 0.0,
+            };
+        }
+    };
+    anyhow::ensure!(
+        free.cells().iter().any(|&p| p),
+        "{} has no free cell for a {} m robot",
+        options.world.display(),
+        options.radius_m
+    );
+    let mut pairs = Vec::with_capacity(options.queries);
+    while pairs.len() < options.queries {
+        let (a, b) = (pick(), pick());
+        if (a.x_m - b.x_m).hypot(a.y_m - b.y_m) >= 1.0 {
+            pairs.push((a, b));
+        }
+    }
+    Ok(pairs)
+}
+
+/// One planner over every pair: its figures (lengths and clearances filled in later, over the
+/// pairs every planner solved), and each pair's length and clearance where it found a path.
+fn one_planner(
+    planner: &mut EpisodicPlanner,
+    kind: PlannerKind,
+    name: &'static str,
+    pairs: &[(Pose2D, Pose2D)],
+    world: &strata_core::world::World,
+    options: &Options,
+) -> (Figures, Vec<Option<f64>>, Vec<Option<f64>>) {
+    let mut times = Vec::with_capacity(pairs.len());
+    let mut found = Vec::with_capacity(pairs.len());
+    let mut clear = Vec::with_capacity(pairs.len());
+    let mut failures = [0; 4];
+    for (i, &(start, goal)) in pairs.iter().enumerate() {
+        let request = PlanRequest {
+            goal_id: i as u64 + 1,
+            start,
+            goal,
+            planner: EnumField::new(kind),
+            ..Default::default()
+        };
+        let watch = Stopwatch::start();
+        let path = planner.plan(&request);
+        times.push(watch.elapsed().as_secs_f64() * 1e6);
+        let failure = path.failure.get();
+        found.push((failure == Ok(PlanFailure::None)).then_some(path.length_m));
+        clear.push(
+            (failure == Ok(PlanFailure::None))
+                .then(|| {
+                    path.points
+                        .as_slice()
+                        .ok()
+                        .and_then(|p| clearance(world, p, options.radius_m))
+                })
+                .flatten(),
+        );
+        match failure {
+            Ok(PlanFailure::None) => {}
+            Ok(PlanFailure::StartOccupied) => failures[0] += 1,
+            Ok(PlanFailure::GoalOccupied) => failures[1] += 1,
+            Ok(PlanFailure::NoPath) => failures[2] += 1,
+            _ => failures[3] += 1,
+        }
+    }
+    times.sort_by(f64::total_cmp);
+    let figures = Figures {
+        planner: name,
+        queries: pairs.len(),
+        found: found.iter().flatten().count(),
+        p50_us: percentile(&times, 50.0),
+        p99_us: percentile(&times, 99.0),
+        mean_length_m: f64::NAN,
+        mean_clearance_m: f64::NAN,
+        min_clearance_m: f64::NAN,
+        least_at: None,
+        failures,
+    };
+    (figures, found, clear)
+}
+
+/// The figures as a table.
+fn print_table(options: &Options, (w, h): (usize, usize), all: &[Figures], common: usize) {
+    println!(
+        "{} ({} × {} cells of {} m), {} queries, robot radius {} m",
+        options.world.display(),
+        w,
+        h,
+        options.resolution_m,
+        options.queries,
+        options.radius_m
+    );
+    println!(
+        "{:<17} {:>6} {:>10} {:>10} {:>10} {:>11} {:>10} {:>8}  failures (start, goal occupied, no path, other)",
+        "planner", "found", "p50 µs", "p99 µs", "length m", "clearance m", "least m", "at query"
+    );
+    for f in all {
+        println!(
+            "{:<17} {:>6} {:>10.0} {:>10.0} {:>10.2} {:>11.3} {:>10.3} {:>8}  {:?}",
+            f.planner,
+            f.found,
+            f.p50_us,
+            f.p99_us,
+            f.mean_length_m,
+            f.mean_clearance_m,
+            f.min_clearance_m,
+            f.least_at
+                .as_ref()
+                .map_or_else(|| "-".to_string(), |q| q.index.to_string()),
+            f.failures
+        );
+    }
+    println!(
+        "(lengths and clearances: over the {common} pairs every planner solved; clearance leaves out 0.5 m at each end; `--json` gives each least's start and goal)"
+    );
 }
 
 #[cfg(test)]

@@ -115,32 +115,8 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 if strata_runtime::signals::termination_requested() {
                     bail!("interrupted");
                 }
-                let mut run_doc = doc.clone();
                 let file = dir.join(format!("run-{round}-{k}.mcap"));
-                if *image {
-                    let mut entry = toml::Table::new();
-                    entry.insert("name".into(), "camera".into());
-                    entry.insert("service".into(), "camera".into());
-                    if let Some(toml::Value::Array(ps)) = run_doc.get_mut("process") {
-                        ps.push(toml::Value::Table(entry));
-                    }
-                }
-                if let Some(c) = setting {
-                    let mut cfg = toml::Table::new();
-                    cfg.insert("output".into(), file.display().to_string().into());
-                    let name = serde_json::to_value(c)?
-                        .as_str()
-                        .unwrap_or("zstd")
-                        .to_string();
-                    cfg.insert("compression".into(), name.into());
-                    let mut entry = toml::Table::new();
-                    entry.insert("name".into(), "recorder".into());
-                    entry.insert("service".into(), "recorder".into());
-                    entry.insert("config".into(), toml::Value::Table(cfg));
-                    if let Some(toml::Value::Array(ps)) = run_doc.get_mut("process") {
-                        ps.push(toml::Value::Table(entry));
-                    }
-                }
+                let run_doc = with_setting(&doc, *setting, *image, &file)?;
                 std::fs::write(&copy, toml::to_string(&run_doc)?)?;
                 let prefix = format!("benchr{}_{round}{k}", std::process::id());
                 let m = crate::bench::motion::measure(
@@ -158,22 +134,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
                 f.p99.push(percentile(&m.periods_ms, 99.0));
                 f.overruns += m.overruns;
                 if setting.is_some() {
-                    let info = strata_recorder::file::info(&file)?;
-                    let wall = info.duration_s.max(1e-9);
-                    f.cpu.extend(m.cpu_share);
-                    f.mb_s.push(info.bytes as f64 / wall / 1e6);
-                    f.mb_min
-                        .push(info.bytes as f64 / (wall * scale) * 60.0 / 1e6);
-                    f.msg_s.push(info.messages as f64 / wall);
-                    if *image {
-                        let frames = info
-                            .channels
-                            .iter()
-                            .find(|c| c.topic == "image")
-                            .map_or(0, |c| c.messages);
-                        f.fps.push(frames as f64 / wall);
-                    }
-                    f.dropped += info.drops.map_or(0, |d| d.values().sum());
+                    f.add_recording(&file, &m, scale, *image)?;
                     let _ = std::fs::remove_file(&file);
                 }
             }
@@ -222,12 +183,84 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         );
         return Ok(());
     }
+    print_table(options, scale, config.rate_hz, &rows);
+    Ok(())
+}
+
+/// The run's manifest for one setting: `doc` with a camera publishing 4 MiB frames when
+/// `image`, and a recorder writing `file` with compression `setting` (none: no recorder).
+fn with_setting(
+    doc: &toml::Table,
+    setting: Option<Compression>,
+    image: bool,
+    file: &std::path::Path,
+) -> anyhow::Result<toml::Table> {
+    let mut run_doc = doc.clone();
+    if image {
+        let mut entry = toml::Table::new();
+        entry.insert("name".into(), "camera".into());
+        entry.insert("service".into(), "camera".into());
+        if let Some(toml::Value::Array(ps)) = run_doc.get_mut("process") {
+            ps.push(toml::Value::Table(entry));
+        }
+    }
+    if let Some(c) = setting {
+        let mut cfg = toml::Table::new();
+        cfg.insert("output".into(), file.display().to_string().into());
+        let name = serde_json::to_value(c)?
+            .as_str()
+            .unwrap_or("zstd")
+            .to_string();
+        cfg.insert("compression".into(), name.into());
+        let mut entry = toml::Table::new();
+        entry.insert("name".into(), "recorder".into());
+        entry.insert("service".into(), "recorder".into());
+        entry.insert("config".into(), toml::Value::Table(cfg));
+        if let Some(toml::Value::Array(ps)) = run_doc.get_mut("process") {
+            ps.push(toml::Value::Table(entry));
+        }
+    }
+    Ok(run_doc)
+}
+
+impl Rounds {
+    /// What a round's recording wrote and cost: the recorder's CPU, MB/s and MB per minute of
+    /// deployment time, messages and image frames per second, drops.
+    fn add_recording(
+        &mut self,
+        file: &std::path::Path,
+        m: &crate::bench::motion::Measured,
+        scale: f64,
+        image: bool,
+    ) -> anyhow::Result<()> {
+        let info = strata_recorder::file::info(file)?;
+        let wall = info.duration_s.max(1e-9);
+        self.cpu.extend(m.cpu_share);
+        self.mb_s.push(info.bytes as f64 / wall / 1e6);
+        self.mb_min
+            .push(info.bytes as f64 / (wall * scale) * 60.0 / 1e6);
+        self.msg_s.push(info.messages as f64 / wall);
+        if image {
+            let frames = info
+                .channels
+                .iter()
+                .find(|c| c.topic == "image")
+                .map_or(0, |c| c.messages);
+            self.fps.push(frames as f64 / wall);
+        }
+        self.dropped += info.drops.map_or(0, |d| d.values().sum());
+        Ok(())
+    }
+}
+
+/// The settings' figures as a table.
+fn print_table(options: &Options, scale: f64, rate_hz: f64, rows: &[Setting]) {
     println!(
         "recording {} at time scale {scale}: {} rounds of {} s per setting, interleaved; motion loop at {} Hz",
         options.deployment.manifest.display(),
         options.rounds,
         options.deployment.seconds,
-        config.rate_hz
+        rate_hz
     );
     println!(
         "  {:<10} {:>9} {:>9} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8} {:>9}",
@@ -243,7 +276,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         "image/s"
     );
     let opt = |v: Option<f64>, d: usize| v.map_or("-".to_string(), |v| format!("{v:.d$}"));
-    for r in &rows {
+    for r in rows {
         println!(
             "  {:<10} {:>9.3} {:>9.3} {:>8} {:>9} {:>8} {:>10} {:>8} {:>8} {:>9}",
             r.recorder,
@@ -258,5 +291,4 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             opt(r.image_fps, 1)
         );
     }
-    Ok(())
 }

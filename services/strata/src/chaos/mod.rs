@@ -131,39 +131,8 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
             manifest.path.display()
         );
     }
-    let count = match (options.count, options.rate) {
-        (Some(n), _) if n <= 0 => bail!("--count must be at least 1, got {n}"),
-        (Some(n), _) => Some(n as usize),
-        (None, Some(r)) if !(r.is_finite() && r > 0.0) => {
-            bail!("--rate must be a positive number of faults per minute, got {r}")
-        }
-        (None, Some(_)) => None,
-        (None, None) => Some(20),
-    };
-    if options.laps == Some(0) {
-        bail!("--laps must be at least 1");
-    }
-    let processes: Vec<String> = match &options.targets {
-        Some(list) => {
-            let names: Vec<String> = list.split(',').map(|s| s.trim().to_string()).collect();
-            for n in &names {
-                if manifest.process(n).is_none() {
-                    bail!(
-                        "--targets: no process `{n}` in {}; its processes are {}",
-                        manifest.path.display(),
-                        manifest
-                            .processes
-                            .iter()
-                            .map(|p| p.name.as_str())
-                            .collect::<Vec<_>>()
-                            .join(", ")
-                    );
-                }
-            }
-            names
-        }
-        None => manifest.processes.iter().map(|p| p.name.clone()).collect(),
-    };
+    let count = fault_count(options)?;
+    let processes = target_processes(options, &manifest)?;
     let sim_config = match sim {
         Some(s) => Some(strata_sim::check_config(s)?.0),
         None => None,
@@ -244,22 +213,72 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
         report.print_table();
     }
     let passed = report.passed;
+    keep_logs(options, &dir, passed)?;
+    Ok(passed)
+}
+
+/// How many faults `--count` or `--rate` asks for (`None`: as many as the rate fits), with
+/// `--laps` checked too.
+fn fault_count(options: &Options) -> anyhow::Result<Option<usize>> {
+    let count = match (options.count, options.rate) {
+        (Some(n), _) if n <= 0 => bail!("--count must be at least 1, got {n}"),
+        (Some(n), _) => Some(n as usize),
+        (None, Some(r)) if !(r.is_finite() && r > 0.0) => {
+            bail!("--rate must be a positive number of faults per minute, got {r}")
+        }
+        (None, Some(_)) => None,
+        (None, None) => Some(20),
+    };
+    if options.laps == Some(0) {
+        bail!("--laps must be at least 1");
+    }
+    Ok(count)
+}
+
+/// The processes `--targets` names (each checked against the manifest), or every process.
+fn target_processes(options: &Options, manifest: &Manifest) -> anyhow::Result<Vec<String>> {
+    Ok(match &options.targets {
+        Some(list) => {
+            let names: Vec<String> = list.split(',').map(|s| s.trim().to_string()).collect();
+            for n in &names {
+                if manifest.process(n).is_none() {
+                    bail!(
+                        "--targets: no process `{n}` in {}; its processes are {}",
+                        manifest.path.display(),
+                        manifest
+                            .processes
+                            .iter()
+                            .map(|p| p.name.as_str())
+                            .collect::<Vec<_>>()
+                            .join(", ")
+                    );
+                }
+            }
+            names
+        }
+        None => manifest.processes.iter().map(|p| p.name.clone()).collect(),
+    })
+}
+
+/// `--keep-logs`: the run's logs copied there; otherwise removed when every invariant held,
+/// kept (and said where) when one did not.
+fn keep_logs(options: &Options, dir: &Path, passed: bool) -> anyhow::Result<()> {
     match &options.keep_logs {
         Some(keep) => {
             std::fs::create_dir_all(keep)?;
-            for entry in std::fs::read_dir(&dir)?.flatten() {
+            for entry in std::fs::read_dir(dir)?.flatten() {
                 if entry.path().is_file() {
                     let _ = std::fs::copy(entry.path(), keep.join(entry.file_name()));
                 }
             }
-            let _ = std::fs::remove_dir_all(&dir);
+            let _ = std::fs::remove_dir_all(dir);
         }
         None if passed => {
-            let _ = std::fs::remove_dir_all(&dir);
+            let _ = std::fs::remove_dir_all(dir);
         }
         None => eprintln!("strata chaos: logs kept in {}", dir.display()),
     }
-    Ok(passed)
+    Ok(())
 }
 
 /// The mission without faults (one lap), as `strata chaos` judges the faulted run against it.
