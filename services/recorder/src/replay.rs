@@ -473,15 +473,7 @@ fn lockstep(
                             n_refused += 1;
                         }
                         let stamp = steps[k].at_ns;
-                        let command = match (cmd_vel.take_latest(), car_cmd.take_latest()) {
-                            (_, Ok(Some(c))) if c.header.stamp_ns == stamp => {
-                                Some(Command::CarCmd(c))
-                            }
-                            (Ok(Some(c)), _) if c.header.stamp_ns == stamp => {
-                                Some(Command::CmdVel(c))
-                            }
-                            _ => None,
-                        };
+                        let command = command_at(&cmd_vel, &car_cmd, stamp);
                         let recorded = steps[k].recorded;
                         lines.push(StepLine {
                             step: k as u64,
@@ -511,22 +503,7 @@ fn lockstep(
             }
             if k == steps.len() {
                 done = true;
-                let same = lines.iter().filter(|l| l.same_as_recorded).count();
-                let missing = lines.iter().filter(|l| l.command.is_none()).count();
-                tracing::info!(
-                    steps = lines.len(),
-                    same_as_recorded = same,
-                    without_command = missing,
-                    refused = n_refused,
-                    resent = n_resent,
-                    "lock-step replay done"
-                );
-                if let Some(out) = &config.commands_out {
-                    let out = ctx.process.resolve(out);
-                    result = write_lines(&out, &lines);
-                }
-                let success = result.is_ok() && n_refused == 0 && missing == 0;
-                let _ = job_done.publish(done_message(&ctx.process.name, success));
+                result = finish_lockstep(ctx, config, &lines, (n_refused, n_resent), &job_done);
                 break 'wake;
             }
             // The step's inputs, with their recorded stamps, then the step itself.
@@ -567,6 +544,48 @@ fn lockstep(
     if n_failed > 0 {
         tracing::debug!(n_failed, "replayed messages nobody heard");
     }
+    result
+}
+
+/// The command behaviors answered a step with: the one stamped with the step's time.
+fn command_at(
+    cmd_vel: &strata_runtime::Subscriber<strata_interfaces::msg::VelocityCommand>,
+    car_cmd: &strata_runtime::Subscriber<strata_interfaces::msg::CarCommand>,
+    stamp: u64,
+) -> Option<Command> {
+    match (cmd_vel.take_latest(), car_cmd.take_latest()) {
+        (_, Ok(Some(c))) if c.header.stamp_ns == stamp => Some(Command::CarCmd(c)),
+        (Ok(Some(c)), _) if c.header.stamp_ns == stamp => Some(Command::CmdVel(c)),
+        _ => None,
+    }
+}
+
+/// The end of a lock-step replay: what it found said, the step lines written where asked,
+/// and `job_done` (a success when no step was refused and each got its command).
+fn finish_lockstep(
+    ctx: &strata_runtime::ProcessContext,
+    config: &ReplayConfig,
+    lines: &[StepLine],
+    (n_refused, n_resent): (u64, u64),
+    job_done: &strata_runtime::Publisher<strata_interfaces::msg::JobDone>,
+) -> anyhow::Result<()> {
+    let same = lines.iter().filter(|l| l.same_as_recorded).count();
+    let missing = lines.iter().filter(|l| l.command.is_none()).count();
+    tracing::info!(
+        steps = lines.len(),
+        same_as_recorded = same,
+        without_command = missing,
+        refused = n_refused,
+        resent = n_resent,
+        "lock-step replay done"
+    );
+    let mut result = Ok(());
+    if let Some(out) = &config.commands_out {
+        let out = ctx.process.resolve(out);
+        result = write_lines(&out, lines);
+    }
+    let success = result.is_ok() && n_refused == 0 && missing == 0;
+    let _ = job_done.publish(done_message(&ctx.process.name, success));
     result
 }
 

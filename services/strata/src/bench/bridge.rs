@@ -124,46 +124,6 @@ fn load(beams: usize) -> Vec<TopicLoad> {
             obstacles: Bounded::from_slice(&[o, o, o]).unwrap_or_default(),
         })
     };
-    let trajectory = |t| {
-        let poses: Vec<Pose2D> = (0..20)
-            .map(|i| Pose2D {
-                x_m: 0.1 * f64::from(i),
-                y_m: 0.01 * f64::from(i),
-                theta_rad: 0.05,
-            })
-            .collect();
-        wire::encode(&LocalTrajectory {
-            header: header(t),
-            goal_id: 1,
-            horizon_s: 2.0,
-            poses: Bounded::from_slice(&poses).unwrap_or_default(),
-            ..Default::default()
-        })
-    };
-    let health = |t| {
-        let processes: Vec<ProcessHealth> = [
-            "sim",
-            "motion",
-            "planner",
-            "behaviors",
-            "executive",
-            "bridge",
-        ]
-        .iter()
-        .map(|p| ProcessHealth {
-            process: Name::truncated(p),
-            pid: 4242,
-            last_heartbeat_ns: t,
-            ..Default::default()
-        })
-        .collect();
-        wire::encode(&DeploymentHealth {
-            header: header(t),
-            deployment: Name::truncated("robot"),
-            processes: Bounded::from_slice(&processes).unwrap_or_default(),
-            ..Default::default()
-        })
-    };
     let mission = |t| {
         wire::encode(&MissionStatus {
             header: header(t),
@@ -196,7 +156,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
             "strata/LocalTrajectory/v1",
             10.0,
             Data,
-            Box::new(trajectory),
+            Box::new(trajectory_sample),
         ),
         // Health changes every 100 ms (its stamps), so the bridge carries it at 10 Hz.
         topic(
@@ -204,7 +164,7 @@ fn load(beams: usize) -> Vec<TopicLoad> {
             "strata/DeploymentHealth/v3",
             10.0,
             InteractiveHigh,
-            Box::new(health),
+            Box::new(health_sample),
         ),
         topic(
             "mission_status",
@@ -214,6 +174,50 @@ fn load(beams: usize) -> Vec<TopicLoad> {
             Box::new(mission),
         ),
     ]
+}
+
+/// A behaviors cycle's arc: 20 poses over 2 s, as the bridge carries it.
+fn trajectory_sample(t: u64) -> Vec<u8> {
+    let poses: Vec<Pose2D> = (0..20)
+        .map(|i| Pose2D {
+            x_m: 0.1 * f64::from(i),
+            y_m: 0.01 * f64::from(i),
+            theta_rad: 0.05,
+        })
+        .collect();
+    wire::encode(&LocalTrajectory {
+        header: header(t),
+        goal_id: 1,
+        horizon_s: 2.0,
+        poses: Bounded::from_slice(&poses).unwrap_or_default(),
+        ..Default::default()
+    })
+}
+
+/// The default deployment's health: six processes, as the bridge carries it.
+fn health_sample(t: u64) -> Vec<u8> {
+    let processes: Vec<ProcessHealth> = [
+        "sim",
+        "motion",
+        "planner",
+        "behaviors",
+        "executive",
+        "bridge",
+    ]
+    .iter()
+    .map(|p| ProcessHealth {
+        process: Name::truncated(p),
+        pid: 4242,
+        last_heartbeat_ns: t,
+        ..Default::default()
+    })
+    .collect();
+    wire::encode(&DeploymentHealth {
+        header: header(t),
+        deployment: Name::truncated("robot"),
+        processes: Bounded::from_slice(&processes).unwrap_or_default(),
+        ..Default::default()
+    })
 }
 
 /// This process's user + system CPU time, seconds (from `/proc/self/stat`).
