@@ -184,11 +184,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                 controller.measured(0.0, 0.0);
             }
             Wake::Tick { now_ns } => {
-                // Subscribers that joined since get the held state (latched) within 100 ms.
-                if now_ns >= estop_out.next_update_ns {
-                    estop_out.publisher.update_connections();
-                    estop_out.next_update_ns = now_ns + 100_000_000;
-                }
+                estop_out.keep_latched(now_ns);
                 let (actuation, event) = controller.tick(now_ns);
                 report(event, now_ns, &mut protective_logged_ns);
                 let _ = match actuation {
@@ -239,6 +235,14 @@ struct EstopOut {
 }
 
 impl EstopOut {
+    /// Subscribers that joined since get the held state (latched) within 100 ms.
+    fn keep_latched(&mut self, now_ns: u64) {
+        if now_ns >= self.next_update_ns {
+            self.publisher.update_connections();
+            self.next_update_ns = now_ns + 100_000_000;
+        }
+    }
+
     fn publish(&self, latched: bool, source: &str) {
         let msg = EstopState {
             latched: Flag::new(latched),

@@ -435,65 +435,62 @@ pub fn umbmark_sim(options: &SimOptions) -> anyhow::Result<()> {
         manifest: manifest_path,
         ..options.clone()
     };
-    let dir = std::env::temp_dir().join(format!("strata-umbmark-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    // The runs' own folder, removed however the calibration ends.
+    let temp = strata_runtime::temp::TempDir::new("umbmark")?;
+    let dir = temp.path();
     let total_runs = (2 * options.runs * (options.passes + 1)) as u64;
     let bar = crate::progress::bar(
         total_runs,
         "{msg:>18} [{bar:40}] {pos}/{len} runs ({elapsed})",
         options.json,
     );
-    let result = (|| -> anyhow::Result<()> {
-        bar.set_message("before calibration");
-        let before = run_trial(&options, &dir, start_params, 0, &bar)?;
-        let mut trials = vec![before.clone()];
-        let mut calibrations: Vec<Calibration> = Vec::new();
-        for pass in 1..=options.passes {
-            let last = trials.last().expect("at least one trial");
-            let c = umbmark::calibrate(
-                &nominal(&last.params, options.side_m),
-                &last.runs,
-                EdWheelbase::Nominal,
-            )?;
-            calibrations.push(c);
-            let params = CalibrationFile {
-                wheelbase_m: c.b_m,
-                left_diameter_m: c.d_left_m,
-                right_diameter_m: c.d_right_m,
-            };
-            bar.set_message(format!("after pass {pass}"));
-            let after = run_trial(&options, &dir, params, pass, &bar)?;
-            let improved = (
-                pct(umbmark_mean(&before.runs.cw), umbmark_mean(&after.runs.cw)),
-                pct(
-                    umbmark_mean(&before.runs.ccw),
-                    umbmark_mean(&after.runs.ccw),
-                ),
-            );
-            trials.push(after);
-            if improved.0 >= options.target_pct && improved.1 >= options.target_pct {
-                break;
-            }
+    bar.set_message("before calibration");
+    let before = run_trial(&options, dir, start_params, 0, &bar)?;
+    let mut trials = vec![before.clone()];
+    let mut calibrations: Vec<Calibration> = Vec::new();
+    for pass in 1..=options.passes {
+        let last = trials.last().expect("at least one trial");
+        let c = umbmark::calibrate(
+            &nominal(&last.params, options.side_m),
+            &last.runs,
+            EdWheelbase::Nominal,
+        )?;
+        calibrations.push(c);
+        let params = CalibrationFile {
+            wheelbase_m: c.b_m,
+            left_diameter_m: c.d_left_m,
+            right_diameter_m: c.d_right_m,
+        };
+        bar.set_message(format!("after pass {pass}"));
+        let after = run_trial(&options, dir, params, pass, &bar)?;
+        let improved = (
+            pct(umbmark_mean(&before.runs.cw), umbmark_mean(&after.runs.cw)),
+            pct(
+                umbmark_mean(&before.runs.ccw),
+                umbmark_mean(&after.runs.ccw),
+            ),
+        );
+        trials.push(after);
+        if improved.0 >= options.target_pct && improved.1 >= options.target_pct {
+            break;
         }
-        bar.finish_and_clear();
-        let after = trials.last().expect("trials");
-        write_calibration(&options.output, &after.params)?;
-        plot(&options.plot, &before.runs, &after.runs)?;
-        let b = umbmark::calibrate(
-            &nominal(&before.params, options.side_m),
-            &before.runs,
-            EdWheelbase::Nominal,
-        )?;
-        let a = umbmark::calibrate(
-            &nominal(&after.params, options.side_m),
-            &after.runs,
-            EdWheelbase::Nominal,
-        )?;
-        print_result(&options, &trials, &calibrations, &b, &a);
-        Ok(())
-    })();
-    let _ = std::fs::remove_dir_all(&dir);
-    result
+    }
+    bar.finish_and_clear();
+    let after = trials.last().expect("trials");
+    write_calibration(&options.output, &after.params)?;
+    plot(&options.plot, &before.runs, &after.runs)?;
+    let b = umbmark::calibrate(
+        &nominal(&before.params, options.side_m),
+        &before.runs,
+        EdWheelbase::Nominal,
+    )?;
+    let a = umbmark::calibrate(
+        &nominal(&after.params, options.side_m),
+        &after.runs,
+        EdWheelbase::Nominal,
+    )?;
+    print_result(&options, &trials, &calibrations, &b, &a);
+    Ok(())
 }
 
 /// What `calibrate umbmark --sim` found, as JSON or a table: before (`b`) and after (`a`) the

@@ -12,6 +12,7 @@ use serde::Serialize;
 use crate::child::load_with_motion;
 use strata_core::stats::percentile;
 use strata_recorder::Compression;
+use strata_runtime::temp::TempDir;
 
 /// Options of `strata bench record` (the deployment needs a motion process).
 #[derive(Debug, Clone, clap::Args)]
@@ -85,8 +86,9 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     strata_runtime::signals::install()?;
     let (manifest, motion, config, _) = load_with_motion(&options.deployment.manifest)?;
     let scale = options.time_scale.unwrap_or(manifest.time_scale);
-    let dir = std::env::temp_dir().join(format!("strata-bench-record-{}", std::process::id()));
-    std::fs::create_dir_all(&dir)?;
+    // The bench's own folder, removed (with its recordings) however the bench ends.
+    let temp = TempDir::new("bench-record")?;
+    let dir = temp.path();
     let mut doc: toml::Table =
         toml::from_str(&std::fs::read_to_string(&options.deployment.manifest)?)?;
     if let Some(d) = doc.get_mut("deployment").and_then(|d| d.as_table_mut()) {
@@ -109,41 +111,35 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         &crate::mission_run::base_dir(&options.deployment.manifest)?,
     );
     let copy = dir.join("manifest.toml");
-    let result = (|| -> anyhow::Result<()> {
-        for round in 0..options.rounds {
-            for (k, (setting, image)) in settings.iter().enumerate() {
-                if strata_runtime::signals::termination_requested() {
-                    bail!("interrupted");
-                }
-                let file = dir.join(format!("run-{round}-{k}.mcap"));
-                let run_doc = with_setting(&doc, *setting, *image, &file)?;
-                std::fs::write(&copy, toml::to_string(&run_doc)?)?;
-                let prefix = format!("benchr{}_{round}{k}", std::process::id());
-                let m = crate::bench::motion::measure(
-                    &copy,
-                    &dir,
-                    &prefix,
-                    options.deployment.seconds,
-                    scale,
-                    config.rate_hz,
-                    &motion.name,
-                    setting.map(|_| "recorder"),
-                )?;
-                let f = &mut figures[k];
-                f.p50.push(percentile(&m.periods_ms, 50.0));
-                f.p99.push(percentile(&m.periods_ms, 99.0));
-                f.overruns += m.overruns;
-                if setting.is_some() {
-                    f.add_recording(&file, &m, scale, *image)?;
-                    let _ = std::fs::remove_file(&file);
-                }
+    for round in 0..options.rounds {
+        for (k, (setting, image)) in settings.iter().enumerate() {
+            if strata_runtime::signals::termination_requested() {
+                bail!("interrupted");
+            }
+            let file = dir.join(format!("run-{round}-{k}.mcap"));
+            let run_doc = with_setting(&doc, *setting, *image, &file)?;
+            std::fs::write(&copy, toml::to_string(&run_doc)?)?;
+            let prefix = format!("benchr{}_{round}{k}", std::process::id());
+            let m = crate::bench::motion::measure(
+                &copy,
+                dir,
+                &prefix,
+                options.deployment.seconds,
+                scale,
+                config.rate_hz,
+                &motion.name,
+                setting.map(|_| "recorder"),
+            )?;
+            let f = &mut figures[k];
+            f.p50.push(percentile(&m.periods_ms, 50.0));
+            f.p99.push(percentile(&m.periods_ms, 99.0));
+            f.overruns += m.overruns;
+            if setting.is_some() {
+                f.add_recording(&file, &m, scale, *image)?;
+                let _ = std::fs::remove_file(&file);
             }
         }
-        Ok(())
-    })();
-    let _ = std::fs::remove_file(&copy);
-    let _ = std::fs::remove_dir_all(&dir);
-    result?;
+    }
     let rows: Vec<Setting> = settings
         .iter()
         .zip(figures)
