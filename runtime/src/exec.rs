@@ -281,32 +281,16 @@ impl<'a> Executor<'a> {
                 Ok(_) => {}
                 Err(e) => return Err(ws_err(&e)),
             }
-            if fault_due {
-                if let Some(sub) = &faults {
-                    sub.drain_notifications();
-                    for fault in crate::fault::take_mine(sub, self.process) {
-                        // Crashes and stalls happen here; the rest is the service's.
-                        if let Some(fault) = crate::fault::carry_out(fault) {
-                            wakes.push(Wake::Fault(fault));
-                        }
+            if let (true, Some(sub)) = (fault_due, &faults) {
+                sub.drain_notifications();
+                for fault in crate::fault::take_mine(sub, self.process) {
+                    // Crashes and stalls happen here; the rest is the service's.
+                    if let Some(fault) = crate::fault::carry_out(fault) {
+                        wakes.push(Wake::Fault(fault));
                     }
                 }
             }
-            for wake in wakes {
-                self.account(wake, &mut last_tick_ns, tick_wall);
-                let started = monotonic_ns();
-                self.stats.n_iterations += 1;
-                let flow = handler(wake);
-                if let (Wake::Tick { .. }, Some(period)) = (wake, tick_wall) {
-                    if monotonic_ns().saturating_sub(started) > period.as_nanos() as u64 {
-                        self.stats.n_overruns += 1;
-                    }
-                }
-                if flow == Flow::Stop {
-                    stop = true;
-                    break;
-                }
-            }
+            stop = self.dispatch(&wakes, &mut handler, &mut last_tick_ns, tick_wall);
             if beat_due {
                 self.beat(self.state());
             }
@@ -317,6 +301,32 @@ impl<'a> Executor<'a> {
         } else {
             LoopExit::Terminated
         })
+    }
+
+    /// Hands `wakes` to `handler` in order, counting iterations and a tick's overrun of its
+    /// period; whether the handler asked to stop (the wakes after that one are dropped).
+    fn dispatch(
+        &mut self,
+        wakes: &[Wake],
+        handler: &mut impl FnMut(Wake) -> Flow,
+        last_tick_ns: &mut Option<u64>,
+        tick_wall: Option<Duration>,
+    ) -> bool {
+        for &wake in wakes {
+            self.account(wake, last_tick_ns, tick_wall);
+            let started = monotonic_ns();
+            self.stats.n_iterations += 1;
+            let flow = handler(wake);
+            if let (Wake::Tick { .. }, Some(period)) = (wake, tick_wall) {
+                if monotonic_ns().saturating_sub(started) > period.as_nanos() as u64 {
+                    self.stats.n_overruns += 1;
+                }
+            }
+            if flow == Flow::Stop {
+                return true;
+            }
+        }
+        false
     }
 }
 

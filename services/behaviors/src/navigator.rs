@@ -427,23 +427,7 @@ impl Navigator {
             .filter(|&pt| dist(pt, here) <= p.obstacle_range_m)
             .collect();
 
-        // Blockage: static points near the path ahead.
-        let ahead = self
-            .route
-            .samples(q, p.blocked_lookahead_m.min(remaining), 0.1);
-        // A point blocks where the footprint cannot pass it even slowly.
-        let clear_m = p.radius_m + TIGHT_MARGIN_M;
-        let blocking: Vec<(f64, f64)> = near
-            .iter()
-            .copied()
-            .filter(|&pt| {
-                !moving
-                    .iter()
-                    .any(|m| dist(pt, m.position) <= m.radius_m + 0.2)
-                    && ahead.iter().any(|&a| dist(a, pt) < clear_m)
-            })
-            .collect();
-        let blocked_now = !blocking.is_empty();
+        let blocking = self.blocking(q, remaining, &near, &moving);
 
         // Moving obstacles are predicted along each candidate arc in time (the window); when one
         // will reach the robot within `sweep_s` wherever it stands, it gets out of the way.
@@ -488,12 +472,50 @@ impl Navigator {
                 .omega_radps;
         }
         self.last = twist;
+        self.judge_blockage(inp.now_s, blocking, admissible, q, remaining)
+    }
 
-        let now = inp.now_s;
-        if blocked_now {
-            self.blocked_since_s.get_or_insert(now);
-        } else {
+    /// The static points near the route ahead of `q` that the footprint cannot pass even
+    /// slowly (points within reach of a mover are the mover's, not a blockage).
+    fn blocking(
+        &self,
+        q: (f64, f64),
+        remaining: f64,
+        near: &[(f64, f64)],
+        moving: &[MovingDisc],
+    ) -> Vec<(f64, f64)> {
+        let p = self.params;
+        let ahead = self
+            .route
+            .samples(q, p.blocked_lookahead_m.min(remaining), 0.1);
+        let clear_m = p.radius_m + TIGHT_MARGIN_M;
+        near.iter()
+            .copied()
+            .filter(|&pt| {
+                !moving
+                    .iter()
+                    .any(|m| dist(pt, m.position) <= m.radius_m + 0.2)
+                    && ahead.iter().any(|&a| dist(a, pt) < clear_m)
+            })
+            .collect()
+    }
+
+    /// The running output at time `now`, `blocked` once points have blocked the route for
+    /// `blocked_debounce_s` or no command was admissible for `stuck_s`, with where (the
+    /// blocking points' centre, else just ahead on the route) and how wide.
+    fn judge_blockage(
+        &mut self,
+        now: f64,
+        blocking: Vec<(f64, f64)>,
+        admissible: bool,
+        q: (f64, f64),
+        remaining: f64,
+    ) -> Output {
+        let p = self.params;
+        if blocking.is_empty() {
             self.blocked_since_s = None;
+        } else {
+            self.blocked_since_s.get_or_insert(now);
         }
         if !admissible {
             self.stuck_since_s.get_or_insert(now);
@@ -519,7 +541,7 @@ impl Navigator {
             let spread = pts.iter().map(|&a| dist(a, c)).fold(0.0, f64::max);
             out.state = BehaviorState::Blocked;
             out.blocked_at = c;
-            out.blocked_radius_m = spread + clear_m;
+            out.blocked_radius_m = spread + p.radius_m + TIGHT_MARGIN_M;
         }
         out
     }

@@ -9,7 +9,7 @@ use strata_interfaces::catalogue::{
     HOPPER_CMD, HOPPER_SENSORS, HOPPER_STATUS, HOPPER_TARGET, JOB_DONE,
 };
 use strata_interfaces::check::Check;
-use strata_interfaces::msg::{HopperCommand, HopperStatus, JobDone};
+use strata_interfaces::msg::{HopperCommand, HopperSensors, HopperStatus, JobDone};
 use strata_interfaces::{EnumField, Flag, Name};
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::ProcessSpec;
@@ -117,30 +117,9 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
                         node.reject("hopper_sensors", &e);
                         continue;
                     }
-                    let sample = Sample {
-                        t_s: msg.header.stamp_ns as f64 * 1e-9,
-                        leg_m: msg.leg_length_m,
-                        accel_mps2: msg.accel_mps2,
-                        contact: msg.contact.get().unwrap_or(false),
-                    };
-                    if let Ok(plan) = plans.try_recv() {
-                        controller.apply_plan(plan);
-                        changed = true;
-                    }
-                    let out = controller.step(sample);
-                    if let Some(request) = out.plan_request {
-                        let _ = requests.send(request);
-                    }
-                    if let Some(t) = out.transition {
-                        changed = true;
-                        if let Transition::LiftOff {
-                            speed_minus_mps, ..
-                        } = t
-                        {
-                            tracing::debug!(speed_minus_mps, "lift-off");
-                        }
-                    }
-                    newest = Some((msg.header, out.force_n));
+                    let (stepped, force_n) = feed(&mut controller, &msg, &plans, &requests);
+                    changed |= stepped;
+                    newest = Some((msg.header, force_n));
                 }
                 if let Some((header, Some(force))) = newest {
                     let _ = commands.publish(HopperCommand {
@@ -192,6 +171,42 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
         Flow::Continue
     })?;
     Ok(())
+}
+
+/// One sensor sample into the controller, after the planner's newest lift-off plan (if one
+/// came) and before its next request goes out; returns whether the phase or the plan changed
+/// and the leg force to command.
+fn feed(
+    controller: &mut HopperController,
+    msg: &HopperSensors,
+    plans: &Receiver<LiftOffPlan>,
+    requests: &Sender<PlanRequest>,
+) -> (bool, Option<f64>) {
+    let mut changed = false;
+    let sample = Sample {
+        t_s: msg.header.stamp_ns as f64 * 1e-9,
+        leg_m: msg.leg_length_m,
+        accel_mps2: msg.accel_mps2,
+        contact: msg.contact.get().unwrap_or(false),
+    };
+    if let Ok(plan) = plans.try_recv() {
+        controller.apply_plan(plan);
+        changed = true;
+    }
+    let out = controller.step(sample);
+    if let Some(request) = out.plan_request {
+        let _ = requests.send(request);
+    }
+    if let Some(t) = out.transition {
+        changed = true;
+        if let Transition::LiftOff {
+            speed_minus_mps, ..
+        } = t
+        {
+            tracing::debug!(speed_minus_mps, "lift-off");
+        }
+    }
+    (changed, out.force_n)
 }
 
 /// The hops flown that a previous life wrote; `None` for none. An unreadable file is set aside.

@@ -231,6 +231,14 @@ const SEED_SIGMA_THETA_RAD: f64 = 0.08;
 pub const TIE_NEARER_M: f64 = 1.0;
 /// How a heading difference counts in that nearness, metres per radian.
 const HEADING_WEIGHT_M_PER_RAD: f64 = 1.0;
+/// How far apart two poses are for [`TIE_NEARER_M`], metres: the distance plus the heading
+/// difference at [`HEADING_WEIGHT_M_PER_RAD`] (a half turn weighs as much as π metres: a
+/// corridor's mirror image at the same place faces the other way).
+fn apart(a: Pose2D, b: Pose2D) -> f64 {
+    (a.x_m - b.x_m).hypot(a.y_m - b.y_m)
+        + HEADING_WEIGHT_M_PER_RAD
+            * strata_core::pose_history::wrap_angle(a.theta_rad - b.theta_rad).abs()
+}
 /// Scans beyond a confirmation that a lost localizer whose laser was covered waits for the
 /// odometry's belief to fit again before it searches.
 const COVER_GRACE: u32 = 5;
@@ -440,6 +448,9 @@ impl Localizer {
         } else {
             self.correction = pose;
         }
+        // A pose given now is the prior a later search starts from, not one from before it.
+        self.good_correction = Some(self.correction);
+        self.last_good = Some(pose);
     }
 
     /// One odometry sample: the map pose it gives (`None` while the localizer has no estimate
@@ -603,6 +614,9 @@ impl Localizer {
         self.match_score = self.match_share(&beams, estimate.pose);
         self.assess(&estimate, &beams);
         self.search_if_lost(stamp_ns);
+        if let Some(held) = self.held_correction() {
+            self.correction = held;
+        }
         ScanOutcome::Updated {
             beams: report.beams,
             resampled: report.resampled,
@@ -643,6 +657,20 @@ impl Localizer {
             (Some(c), Some(s)) => Some(compose(c, s.pose)),
             _ => self.last_good,
         }
+    }
+
+    /// The correction `pose` keeps while the filter's belief is unsettled (lost, or a search
+    /// or a sharp drop not yet confirmed and verified) and lies more than [`TIE_NEARER_M`]
+    /// from the prior: the last good one, so that the published pose is the last good pose
+    /// carried on by the odometry (dead reckoning) until the filter's new place is confirmed,
+    /// not the best cluster of particles spread to search or injected by augmented MCL, which
+    /// can jump to any place the scan fits (a symmetric corridor's mirror image). `None` (the
+    /// filter's own correction) otherwise, small corrections included, and when there is no
+    /// good pose to hold (a global localization from the start).
+    fn held_correction(&self) -> Option<Pose2D> {
+        let unsettled = self.state == State::Lost || self.confirming;
+        let (good, prior, estimate) = (self.good_correction?, self.prior()?, self.estimate?);
+        (unsettled && apart(estimate.pose, prior) > TIE_NEARER_M).then_some(good)
     }
 
     /// Localized: the pose is remembered as the last good one. Lost (and recovery on): the
@@ -793,13 +821,7 @@ impl Localizer {
         // a search takes the one nearest the prior: a robot lost standing, or carried off, is
         // most likely still near where the odometry says it went.
         let nearer = self.prior().and_then(|good| {
-            // A half turn weighs as much as π metres: a corridor's mirror image at the same
-            // place faces the other way.
-            let from_good = |p: Pose2D| {
-                (p.x_m - good.x_m).hypot(p.y_m - good.y_m)
-                    + HEADING_WEIGHT_M_PER_RAD
-                        * strata_core::pose_history::wrap_angle(p.theta_rad - good.theta_rad).abs()
-            };
+            let from_good = |p: Pose2D| apart(p, good);
             others
                 .iter()
                 .copied()

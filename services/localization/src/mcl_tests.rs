@@ -663,7 +663,7 @@ pub(crate) fn store_room() -> OccupancyGrid {
 /// good pose wins.
 #[test]
 fn a_search_in_a_symmetric_corridor_finds_the_robot_where_it_was_not_at_its_mirror_image() {
-    use crate::localizer::State;
+    use crate::localizer::{State, TIE_NEARER_M};
     let grid = room(14.0, 3.2, &[]);
     let here = pose(3.0, 1.3, 0.2);
     let mirror = pose(11.0, 1.9, 0.2 + std::f64::consts::PI);
@@ -672,19 +672,39 @@ fn a_search_in_a_symmetric_corridor_finds_the_robot_where_it_was_not_at_its_mirr
     let blind = vec![f32::NAN; 180];
     for seed in 1..=6 {
         let (mut l, mut k) = localized_standing(&grid, here, seed);
+        // Whatever the search weighs, the published pose stays the last good one carried on
+        // by the odometry (here: standing) until a place is confirmed; the filter's own
+        // estimate wanders over the corridor meanwhile.
+        let mut wandered = 0.0_f64;
+        let mut published_held = |l: &crate::localizer::Localizer, k: u64| {
+            let published = l.pose_at(k * 100_000_000).unwrap();
+            let (d, a) = error(published, here);
+            assert!(
+                d + a <= TIE_NEARER_M + 1e-9,
+                "seed {seed}, step {k}: published {published:?}"
+            );
+            let (d, _) = error(l.estimate().unwrap().pose, here);
+            wandered = wandered.max(d);
+        };
         // Blind for 8 s: lost, round the last good pose for 5 s, then everywhere.
         let blind_from = k;
         while k < blind_from + 80 {
             step(&mut l, k, &blind);
+            published_held(&l, k);
             k += 1;
         }
         assert_eq!(l.status(k * 100_000_000).relocalizations, 2, "seed {seed}");
         let seeing_from = k;
         while l.status(k * 100_000_000).state != State::Localized {
             step(&mut l, k, &r);
+            published_held(&l, k);
             k += 1;
             assert!(k < seeing_from + 100, "seed {seed}: found within 10 s");
         }
+        assert!(
+            wandered > 2.0,
+            "seed {seed}: the search's estimate went {wandered} m off"
+        );
         let (d, a) = error(l.estimate().unwrap().pose, here);
         assert!(
             d < 0.2 && a < 0.1,

@@ -492,7 +492,6 @@ impl EpisodicPlanner {
         let escape_cells =
             (self.config.start_escape_m / self.frame().resolution_m).round() as usize;
         let (w, h) = (self.width, self.height);
-        let comfort = &derived.comfort;
         // The request's blocked cells that lie on the grid.
         let blocked: Vec<Cell> = blocked
             .iter()
@@ -530,31 +529,11 @@ impl EpisodicPlanner {
                 Err(failure) => return fail(failure),
             }
         } else {
-            let cells = self.search_cells(kind, lethal, derived, (entry, goal), budget);
-            let cells = match cells {
-                Ok(cells) => cells,
-                Err(SearchError::NoPath) => return fail(PlanFailure::NoPath),
-                Err(SearchError::BudgetExhausted) => return fail(PlanFailure::BudgetExhausted),
-            };
-            // Smooth where the path keeps the extra clearance; where it runs through a passage
-            // narrower than that, line of sight fails and the A* cells stay. Theta*'s corners
-            // are already in sight of each other, and the Voronoi path is straightened by its own
-            // rule (keeping its clearance).
-            let corners = if matches!(kind, PlannerKind::ThetaStar | PlannerKind::Voronoi) {
-                cells
-            } else {
-                smooth::smooth(comfort, &cells)
-            };
-            let mut points: Vec<Point2D> = Vec::with_capacity(corners.len() + 1);
-            points.push(start_point);
-            for &c in corners.iter().skip(1) {
-                points.push(self.centre(c));
+            let ends = ((entry, goal), (start_point, goal_point));
+            match self.grid_points(kind, lethal, derived, ends, budget) {
+                Ok(points) => points,
+                Err(failure) => return fail(failure),
             }
-            if points.len() > 1 {
-                points.pop();
-            }
-            points.push(goal_point);
-            points
         };
         // The exact start and goal lie inside their cells, not at the centres the smoothing
         // checked: where the segment to or from them would graze the inflation, go through the
@@ -581,6 +560,42 @@ impl EpisodicPlanner {
         path.planner = EnumField::new(kind);
         self.next_plan_id += 1;
         path
+    }
+
+    /// A grid search's route from `entry` to `goal` (within `budget` expansions), smoothed
+    /// where it keeps the extra clearance, as points from the exact start to the exact goal.
+    fn grid_points(
+        &mut self,
+        kind: PlannerKind,
+        lethal: &Grid,
+        derived: &Derived,
+        ((entry, goal), (start_point, goal_point)): ((Cell, Cell), (Point2D, Point2D)),
+        budget: usize,
+    ) -> Result<Vec<Point2D>, PlanFailure> {
+        let cells = match self.search_cells(kind, lethal, derived, (entry, goal), budget) {
+            Ok(cells) => cells,
+            Err(SearchError::NoPath) => return Err(PlanFailure::NoPath),
+            Err(SearchError::BudgetExhausted) => return Err(PlanFailure::BudgetExhausted),
+        };
+        // Smooth where the path keeps the extra clearance; where it runs through a passage
+        // narrower than that, line of sight fails and the A* cells stay. Theta*'s corners
+        // are already in sight of each other, and the Voronoi path is straightened by its own
+        // rule (keeping its clearance).
+        let corners = if matches!(kind, PlannerKind::ThetaStar | PlannerKind::Voronoi) {
+            cells
+        } else {
+            smooth::smooth(&derived.comfort, &cells)
+        };
+        let mut points: Vec<Point2D> = Vec::with_capacity(corners.len() + 1);
+        points.push(start_point);
+        for &c in corners.iter().skip(1) {
+            points.push(self.centre(c));
+        }
+        if points.len() > 1 {
+            points.pop();
+        }
+        points.push(goal_point);
+        Ok(points)
     }
 
     /// The visibility graph's route from the start to the goal, around the shapes grown by

@@ -255,6 +255,41 @@ impl Feeds<'_> {
         });
     }
 
+    /// Waits up to `limit` for the first odometry and ground truth; whether both came.
+    fn first_samples(&mut self, limit: Duration) -> anyhow::Result<bool> {
+        let up = Stopwatch::start();
+        while self.last_odom.is_none() || self.last_truth.is_none() {
+            if up.elapsed() > limit {
+                return Ok(false);
+            }
+            self.poll()?;
+            strata_runtime::clock::pause(Duration::from_millis(5));
+        }
+        Ok(true)
+    }
+
+    /// Commands `driver`'s square on each fresh odometry sample until it is done; false when
+    /// `watch` passed `limit` first (or termination was asked for).
+    fn drive(
+        &mut self,
+        driver: &mut SquareDriver,
+        watch: &Stopwatch,
+        limit: Duration,
+    ) -> anyhow::Result<bool> {
+        while !driver.done() {
+            if watch.elapsed() > limit || signals::termination_requested() {
+                return Ok(false);
+            }
+            if self.poll()? {
+                let odom = self.last_odom.map(|o| o.pose).unwrap_or_default();
+                self.send(driver.command(odom));
+            } else {
+                strata_runtime::clock::pause(Duration::from_micros(500));
+            }
+        }
+        Ok(true)
+    }
+
     /// Commands zero until the robot has stood still for `settle_ns` of deployment time; returns
     /// (ground truth, odometry) poses then.
     fn settle(
@@ -324,16 +359,11 @@ fn run_trial(
             reset: false,
             _node: &node,
         };
-        let up = Stopwatch::start();
-        while feeds.last_odom.is_none() || feeds.last_truth.is_none() {
-            if up.elapsed() > Duration::from_secs(60) {
-                bail!(
-                    "no odometry or ground truth from the deployment; its log:\n{}",
-                    running.log_text()
-                );
-            }
-            feeds.poll()?;
-            strata_runtime::clock::pause(Duration::from_millis(5));
+        if !feeds.first_samples(Duration::from_secs(60))? {
+            bail!(
+                "no odometry or ground truth from the deployment; its log:\n{}",
+                running.log_text()
+            );
         }
         let square = SquareParams {
             side_m: options.side_m,
@@ -359,19 +389,11 @@ fn run_trial(
                 let restarts_before = feeds.n_restarts();
                 feeds.reset = false;
                 let mut driver = SquareDriver::new(square, direction, odo0);
-                while !driver.done() {
-                    if watch.elapsed() > limit || signals::termination_requested() {
-                        bail!(
-                            "a UMBmark run did not finish in time; deployment log:\n{}",
-                            running.log_text()
-                        );
-                    }
-                    if feeds.poll()? {
-                        let odom = feeds.last_odom.map(|o| o.pose).unwrap_or_default();
-                        feeds.send(driver.command(odom));
-                    } else {
-                        strata_runtime::clock::pause(Duration::from_micros(500));
-                    }
+                if !feeds.drive(&mut driver, &watch, limit)? {
+                    bail!(
+                        "a UMBmark run did not finish in time; deployment log:\n{}",
+                        running.log_text()
+                    );
                 }
                 let (gt1, odo1) = feeds.settle(settle_ns, &watch, limit)?;
                 if feeds.reset || feeds.n_restarts() != restarts_before {

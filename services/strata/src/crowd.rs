@@ -177,32 +177,7 @@ pub fn generate(seed: u64, index: usize, mix: Mix) -> CrowdWorld {
             10..=15 => Lane::Along,
             _ => Lane::TurnBack,
         };
-        let (from, to) = match lane {
-            Lane::Across => {
-                let x = rng.random_range(2.2..w - 2.2);
-                let skew = rng.random_range(-1.0..=1.0);
-                ([x - skew / 2.0, wall], [x + skew / 2.0, h - wall])
-            }
-            Lane::Along => {
-                let y = rng.random_range(wall..h - wall);
-                ([2.0, y], [w - 2.0, y])
-            }
-            Lane::TurnBack => {
-                // A couple of metres paced across or along, near the straight route.
-                let f = rng.random_range(0.3..0.7);
-                let c = [
-                    start[0] + f * (goal[0] - start[0]),
-                    start[1] + f * (goal[1] - start[1]),
-                ];
-                let a: f64 = rng.random_range(0.0..std::f64::consts::PI);
-                let half = rng.random_range(1.0..2.0);
-                let clamp = |p: [f64; 2]| [p[0].clamp(2.0, w - 2.0), p[1].clamp(wall, h - wall)];
-                (
-                    clamp([c[0] - half * a.cos(), c[1] - half * a.sin()]),
-                    clamp([c[0] + half * a.cos(), c[1] + half * a.sin()]),
-                )
-            }
-        };
+        let (from, to) = lane_ends(&mut rng, lane, [w, h], wall, (start, goal));
         if dist(from, to) < 1.0 || (lane == Lane::Along && shape == Shape::Corridor && along > 0) {
             continue;
         }
@@ -244,6 +219,43 @@ pub fn generate(seed: u64, index: usize, mix: Mix) -> CrowdWorld {
         walkers,
         start,
         goal,
+    }
+}
+
+/// A walker's two ends on `lane` in a `w × h` world, keeping `wall` from the long walls (a
+/// turn-back lane paced near the straight route from `start` to `goal`).
+fn lane_ends(
+    rng: &mut StdRng,
+    lane: Lane,
+    [w, h]: [f64; 2],
+    wall: f64,
+    (start, goal): ([f64; 2], [f64; 2]),
+) -> ([f64; 2], [f64; 2]) {
+    match lane {
+        Lane::Across => {
+            let x = rng.random_range(2.2..w - 2.2);
+            let skew = rng.random_range(-1.0..=1.0);
+            ([x - skew / 2.0, wall], [x + skew / 2.0, h - wall])
+        }
+        Lane::Along => {
+            let y = rng.random_range(wall..h - wall);
+            ([2.0, y], [w - 2.0, y])
+        }
+        Lane::TurnBack => {
+            // A couple of metres paced across or along, near the straight route.
+            let f = rng.random_range(0.3..0.7);
+            let c = [
+                start[0] + f * (goal[0] - start[0]),
+                start[1] + f * (goal[1] - start[1]),
+            ];
+            let a: f64 = rng.random_range(0.0..std::f64::consts::PI);
+            let half = rng.random_range(1.0..2.0);
+            let clamp = |p: [f64; 2]| [p[0].clamp(2.0, w - 2.0), p[1].clamp(wall, h - wall)];
+            (
+                clamp([c[0] - half * a.cos(), c[1] - half * a.sin()]),
+                clamp([c[0] + half * a.cos(), c[1] + half * a.sin()]),
+            )
+        }
     }
 }
 

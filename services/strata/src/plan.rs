@@ -295,36 +295,15 @@ pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
             if times.is_empty() {
                 continue;
             }
-            let prepared = implementation == "jps_landmarks";
-            let (p50, p99) = (percentile(times, 50.0), percentile(times, 99.0));
-            if options.json {
-                let mut row = serde_json::json!({
-                    "map": name, "family": family(&name), "impl": implementation,
-                    "p50_us": p50, "p99_us": p99, "queries": times.len(),
-                    "speedup_p50": reference_p50 / p50,
-                });
-                if prepared {
-                    row["landmarks"] = options.landmarks.into();
-                    row["prepare_ms"] = prepare_ms.into();
-                    row["table_mib"] = table_mib.into();
-                }
-                println!("{row}");
-            } else {
-                let prepare = if prepared {
-                    format!(
-                        "   {} landmarks: {prepare_ms:.0} ms once, {table_mib:.1} MiB",
-                        options.landmarks
-                    )
-                } else {
-                    String::new()
-                };
-                println!(
-                    "{name:<24} {:<8} {implementation:<14} p50 {p50:>10.1} us   p99 {p99:>10.1} us   {:>6.2}x   ({} queries){prepare}",
-                    family(&name),
-                    reference_p50 / p50,
-                    times.len()
-                );
-            }
+            let prepared = (implementation == "jps_landmarks").then_some((prepare_ms, table_mib));
+            print_row(
+                options,
+                &name,
+                implementation,
+                times,
+                reference_p50,
+                prepared,
+            );
         }
     }
     if !options.json {
@@ -341,4 +320,45 @@ pub fn bench(options: &BenchOptions) -> anyhow::Result<()> {
         bail!("{n_disagree} queries disagree with each other or with the published optimum");
     }
     Ok(())
+}
+
+/// One implementation's row of `bench planner` on map `name` (`prepared`: the landmarks'
+/// preparation time, ms, and table size, MiB), a JSON line or a table line.
+fn print_row(
+    options: &BenchOptions,
+    name: &str,
+    implementation: &str,
+    times: &[f64],
+    reference_p50: f64,
+    prepared: Option<(f64, f64)>,
+) {
+    let (p50, p99) = (percentile(times, 50.0), percentile(times, 99.0));
+    if options.json {
+        let mut row = serde_json::json!({
+            "map": name, "family": family(name), "impl": implementation,
+            "p50_us": p50, "p99_us": p99, "queries": times.len(),
+            "speedup_p50": reference_p50 / p50,
+        });
+        if let Some((prepare_ms, table_mib)) = prepared {
+            row["landmarks"] = options.landmarks.into();
+            row["prepare_ms"] = prepare_ms.into();
+            row["table_mib"] = table_mib.into();
+        }
+        println!("{row}");
+    } else {
+        let prepare = if let Some((prepare_ms, table_mib)) = prepared {
+            format!(
+                "   {} landmarks: {prepare_ms:.0} ms once, {table_mib:.1} MiB",
+                options.landmarks
+            )
+        } else {
+            String::new()
+        };
+        println!(
+            "{name:<24} {:<8} {implementation:<14} p50 {p50:>10.1} us   p99 {p99:>10.1} us   {:>6.2}x   ({} queries){prepare}",
+            family(name),
+            reference_p50 / p50,
+            times.len()
+        );
+    }
 }

@@ -75,32 +75,7 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Ended> {
     let mut manifest = Manifest::load(&options.manifest)?;
     manifest.path = std::fs::canonicalize(&manifest.path)
         .with_context(|| format!("cannot resolve {}", manifest.path.display()))?;
-    let mut overrides = Vec::new();
-    if let Some(id) = &options.robot_id {
-        anyhow::ensure!(
-            strata_wire::valid_chunk(id),
-            "--robot-id `{id}`: letters, digits, `_` and `-` only"
-        );
-        manifest.robot_id = id.clone();
-        overrides.push((ENV_ROBOT_ID, id.clone()));
-    }
-    if !options.zenoh_listen.is_empty() {
-        anyhow::ensure!(
-            options
-                .zenoh_listen
-                .iter()
-                .all(|e| !e.is_empty() && !e.contains(',')),
-            "--zenoh-listen takes one endpoint each, such as tcp/127.0.0.1:7447"
-        );
-        overrides.push((ENV_ZENOH_LISTEN, options.zenoh_listen.join(",")));
-    }
-    if let Some(prefix) = &options.prefix {
-        strata_runtime::manifest::validate_prefix(prefix).map_err(anyhow::Error::msg)?;
-        manifest.prefix = prefix.clone();
-    }
-    if let Some(scale) = options.time_scale {
-        manifest.time_scale = scale;
-    }
+    let mut overrides = apply_options(options, &mut manifest)?;
     crate::services::check_manifest(&manifest)?;
     // What must outlive the processes (the mission journal) lives here; the children learn it
     // from the environment, as it follows `--prefix`.
@@ -193,6 +168,41 @@ pub fn up(options: &UpOptions) -> anyhow::Result<Ended> {
         mission,
         hopper,
     })
+}
+
+/// `--robot-id`, `--zenoh-listen`, `--prefix` and `--time-scale` applied to `manifest`, checked;
+/// returns the environment the children get for those the manifest does not carry.
+fn apply_options(
+    options: &UpOptions,
+    manifest: &mut Manifest,
+) -> anyhow::Result<Vec<(&'static str, String)>> {
+    let mut overrides = Vec::new();
+    if let Some(id) = &options.robot_id {
+        anyhow::ensure!(
+            strata_wire::valid_chunk(id),
+            "--robot-id `{id}`: letters, digits, `_` and `-` only"
+        );
+        manifest.robot_id = id.clone();
+        overrides.push((ENV_ROBOT_ID, id.clone()));
+    }
+    if !options.zenoh_listen.is_empty() {
+        anyhow::ensure!(
+            options
+                .zenoh_listen
+                .iter()
+                .all(|e| !e.is_empty() && !e.contains(',')),
+            "--zenoh-listen takes one endpoint each, such as tcp/127.0.0.1:7447"
+        );
+        overrides.push((ENV_ZENOH_LISTEN, options.zenoh_listen.join(",")));
+    }
+    if let Some(prefix) = &options.prefix {
+        strata_runtime::manifest::validate_prefix(prefix).map_err(anyhow::Error::msg)?;
+        manifest.prefix = prefix.clone();
+    }
+    if let Some(scale) = options.time_scale {
+        manifest.time_scale = scale;
+    }
+    Ok(overrides)
 }
 
 /// The simulator's static world to draw, and its movers.

@@ -61,6 +61,9 @@ pub struct NavSupervisor {
     record: MissionRecord,
     n_goals: u32,
     mission_done: bool,
+    /// The newest path for a goal not yet seen running (the planner answered before the
+    /// mission status told of the goal), taken once it is.
+    early_path: Option<Box<Path>>,
 }
 
 /// The cells of `frame` within `radius_m` of `centre`, nearest first, at most `max`.
@@ -180,6 +183,7 @@ impl NavSupervisor {
             last_eval_s: f64::NEG_INFINITY,
             n_goals: 0,
             mission_done: false,
+            early_path: None,
         })
     }
 
@@ -249,6 +253,9 @@ impl NavSupervisor {
                 n_succeeded_before: m.n_succeeded,
             });
             self.record.goal_started(m.goal_index, now_s);
+            if let Some(early) = self.early_path.take().filter(|p| p.goal_id == m.goal_id) {
+                self.on_path(now_s, &early);
+            }
             tracing::info!(
                 goal_id = m.goal_id,
                 index = m.goal_index,
@@ -300,6 +307,10 @@ impl NavSupervisor {
             return;
         };
         let pts: Vec<(f64, f64)> = points.iter().map(|q| (q.x_m, q.y_m)).collect();
+        if self.active.as_ref().is_none_or(|a| a.goal_id != p.goal_id) {
+            self.early_path = Some(Box::new(*p));
+            return;
+        }
         let Some(a) = self
             .active
             .as_mut()

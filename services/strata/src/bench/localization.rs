@@ -191,23 +191,7 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
             methods.push(m.name());
         }
     }
-    // What each seed's missions drive on: a method's localizer, the simulator's oracle, and
-    // the UMBmark variants (MCL on odometry with systematic errors, then calibrated).
-    let mut variants: Vec<(&'static str, Variant)> = methods
-        .iter()
-        .map(|&m| (m, Variant::localizer(m)))
-        .collect();
-    if !options.no_oracle {
-        variants.push(("oracle", Variant::oracle()));
-    }
-    if options.umbmark {
-        let (errors, calibration) = umbmark_calibration(temp.path())?;
-        variants.push(("mcl+umbmark", Variant::umbmark(errors.clone(), None)));
-        variants.push((
-            "mcl+umbmark-cal",
-            Variant::umbmark(errors, Some(calibration)),
-        ));
-    }
+    let variants = variants(options, &methods, temp.path())?;
     let missions = manifests.len() as u64
         * (options.seeds * variants.len() as u64
             + options.global_starts * methods.len() as u64
@@ -274,21 +258,10 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         }
     }
     bar.finish_and_clear();
-    let mut cpu = Vec::new();
-    let mut particles_over_time = Vec::new();
-    if let Some(file) = recording {
-        let (config, map) = localization_config(&manifests[0])?;
-        let replay = Replay::load(&file, &map, &config)?;
-        for &method in &methods {
-            let counts: &[usize] = if method == "mcl" {
-                &options.particles
-            } else {
-                &[0]
-            };
-            cpu.extend(cpu_per_update(&replay, &config, method, counts)?);
-        }
-        particles_over_time = particle_series(&replay, &config)?;
-    }
+    let (cpu, particles_over_time) = match recording {
+        Some(file) => on_recording(&file, &manifests[0], &methods, &options.particles)?,
+        None => (Vec::new(), Vec::new()),
+    };
     let report = Report {
         runs,
         cpu,
@@ -302,6 +275,49 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
         print_report(&report);
     }
     Ok(())
+}
+
+/// What each seed's missions drive on: a method's localizer, the simulator's oracle, and the
+/// UMBmark variants (MCL on odometry with systematic errors, then calibrated).
+fn variants(
+    options: &Options,
+    methods: &[&'static str],
+    dir: &Path,
+) -> anyhow::Result<Vec<(&'static str, Variant)>> {
+    let mut variants: Vec<(&'static str, Variant)> = methods
+        .iter()
+        .map(|&m| (m, Variant::localizer(m)))
+        .collect();
+    if !options.no_oracle {
+        variants.push(("oracle", Variant::oracle()));
+    }
+    if options.umbmark {
+        let (errors, calibration) = umbmark_calibration(dir)?;
+        variants.push(("mcl+umbmark", Variant::umbmark(errors.clone(), None)));
+        variants.push((
+            "mcl+umbmark-cal",
+            Variant::umbmark(errors, Some(calibration)),
+        ));
+    }
+    Ok(variants)
+}
+
+/// Each filter's CPU per update (MCL at each of `particles`) and MCL's particle count over
+/// time, on the recording `file` of `manifest`'s first mission.
+fn on_recording(
+    file: &Path,
+    manifest: &Path,
+    methods: &[&'static str],
+    particles: &[usize],
+) -> anyhow::Result<(Vec<Cpu>, Vec<ParticleSample>)> {
+    let (config, map) = localization_config(manifest)?;
+    let replay = Replay::load(file, &map, &config)?;
+    let mut cpu = Vec::new();
+    for &method in methods {
+        let counts: &[usize] = if method == "mcl" { particles } else { &[0] };
+        cpu.extend(cpu_per_update(&replay, &config, method, counts)?);
+    }
+    Ok((cpu, particle_series(&replay, &config)?))
 }
 
 /// `--seeds`, `--time-scale`, `--particles`, `--global-starts` and `--kidnap-seeds` within

@@ -90,22 +90,8 @@ const MEAN_GAP_S: f64 = 4.0;
 
 /// Runs `strata chaos`; the exit code says whether every invariant held.
 pub fn run(options: &Options) -> anyhow::Result<bool> {
-    let mut manifest = Manifest::load(&options.manifest)?;
-    manifest.path = std::fs::canonicalize(&manifest.path)
-        .with_context(|| format!("cannot resolve {}", manifest.path.display()))?;
-    crate::services::check_manifest(&manifest)?;
-    if let Some(scale) = options.time_scale {
-        strata_runtime::Clock::with_epoch(0, scale)
-            .map_err(|e| anyhow::anyhow!("--time-scale: {e}"))?;
-        manifest.time_scale = scale;
-    }
+    let manifest = load(options)?;
     let sim = manifest.processes.iter().find(|p| p.service == "sim");
-    if sim.is_none() && !manifest.chaos_allowed {
-        bail!(
-            "{}: no simulator in this deployment, so the faults would hit a real robot; set `chaos_allowed = true` in [deployment] if that is what you want",
-            manifest.path.display()
-        );
-    }
     let executive = manifest
         .processes
         .iter()
@@ -158,18 +144,9 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
     let baseline = if options.no_baseline {
         None
     } else {
-        eprintln!("strata chaos: the mission without faults first (one lap)");
         let prefix = format!("{base}b_");
         let run = Run::new(&manifest, &prefix, &dir, &goals, 1, false)?;
-        let outcome = run.drive(&[], options.timeout_s, sim_config.as_ref())?;
-        let succeeded = outcome
-            .summary
-            .as_ref()
-            .map_or(0, |s| s.goals.iter().filter(|g| g.reached()).count() as u32);
-        Some(Baseline {
-            time_s: outcome.mission_time_s,
-            succeeded,
-        })
+        Some(baseline(&run, options, sim_config.as_ref())?)
     };
     // With --count and no --laps, laps are added while faults remain.
     let (laps, more_laps) = match (options.laps, count) {
@@ -215,6 +192,46 @@ pub fn run(options: &Options) -> anyhow::Result<bool> {
     let passed = report.passed;
     keep_logs(options, &dir, passed)?;
     Ok(passed)
+}
+
+/// The deployment of `--manifest`, checked, resolved and at `--time-scale`; refused when it has
+/// no simulator and does not allow chaos on a real robot.
+fn load(options: &Options) -> anyhow::Result<Manifest> {
+    let mut manifest = Manifest::load(&options.manifest)?;
+    manifest.path = std::fs::canonicalize(&manifest.path)
+        .with_context(|| format!("cannot resolve {}", manifest.path.display()))?;
+    crate::services::check_manifest(&manifest)?;
+    if let Some(scale) = options.time_scale {
+        strata_runtime::Clock::with_epoch(0, scale)
+            .map_err(|e| anyhow::anyhow!("--time-scale: {e}"))?;
+        manifest.time_scale = scale;
+    }
+    let has_sim = manifest.processes.iter().any(|p| p.service == "sim");
+    if !has_sim && !manifest.chaos_allowed {
+        bail!(
+            "{}: no simulator in this deployment, so the faults would hit a real robot; set `chaos_allowed = true` in [deployment] if that is what you want",
+            manifest.path.display()
+        );
+    }
+    Ok(manifest)
+}
+
+/// The mission without faults, one lap: its time and the goals it reached.
+fn baseline(
+    run: &Run,
+    options: &Options,
+    sim_config: Option<&strata_sim::Config>,
+) -> anyhow::Result<Baseline> {
+    eprintln!("strata chaos: the mission without faults first (one lap)");
+    let outcome = run.drive(&[], options.timeout_s, sim_config)?;
+    let succeeded = outcome
+        .summary
+        .as_ref()
+        .map_or(0, |s| s.goals.iter().filter(|g| g.reached()).count() as u32);
+    Ok(Baseline {
+        time_s: outcome.mission_time_s,
+        succeeded,
+    })
 }
 
 /// How many faults `--count` or `--rate` asks for (`None`: as many as the rate fits), with
@@ -1155,36 +1172,26 @@ impl<'a> Run<'a> {
                 duration_ms,
                 magnitude_mm,
                 seed,
-            } => {
-                let kind = [
-                    FaultKind::ScanDrop,
-                    FaultKind::ScanNan,
-                    FaultKind::PoseFreeze,
-                    FaultKind::PoseJump,
-                ]
-                .into_iter()
-                .find(|k| k.to_string() == *fault)
-                .unwrap_or(FaultKind::None);
-                send(process, kind, *duration_ms, *magnitude_mm, *seed).err()
-            }
+            } => send(
+                process,
+                sensor_kind(fault),
+                *duration_ms,
+                *magnitude_mm,
+                *seed,
+            )
+            .err(),
             Action::Corrupt {
                 topic,
                 messages,
                 seed,
             } => {
-                let mut rogue = Rogue {
-                    node,
-                    messages: *messages,
-                    rng: StdRng::seed_from_u64(*seed),
-                    result: Err("unknown topic".into()),
-                };
-                catalogue::visit_topic(topic, &mut rogue);
+                let result = corrupt(node, topic, *messages, *seed);
                 aftermaths.push(Aftermath {
                     until_ns: monotonic_ns() + 2_000_000_000,
                     restarts_before: restarts.values().sum(),
                     process: None,
                 });
-                rogue.result.err()
+                result.err()
             }
             Action::Supervisor => {
                 crate::child::signal_pid(supervisor_pid, libc::SIGKILL);
@@ -1197,6 +1204,32 @@ impl<'a> Run<'a> {
             } => send(process, FaultKind::Kidnap, 0, *distance_mm, *seed).err(),
         }
     }
+}
+
+/// The sensor fault named `fault` (`FaultKind::None` for a name that is none).
+fn sensor_kind(fault: &str) -> FaultKind {
+    [
+        FaultKind::ScanDrop,
+        FaultKind::ScanNan,
+        FaultKind::PoseFreeze,
+        FaultKind::PoseJump,
+    ]
+    .into_iter()
+    .find(|k| k.to_string() == fault)
+    .unwrap_or(FaultKind::None)
+}
+
+/// Publishes `messages` corrupted samples (drawn from `seed`) on `topic`, as a rogue
+/// publisher would.
+fn corrupt(node: &Node, topic: &str, messages: u32, seed: u64) -> Result<(), String> {
+    let mut rogue = Rogue {
+        node,
+        messages,
+        rng: StdRng::seed_from_u64(seed),
+        result: Err("unknown topic".into()),
+    };
+    catalogue::visit_topic(topic, &mut rogue);
+    rogue.result
 }
 
 /// Stops a `strata up` child: SIGINT (it stops its processes and cleans up), SIGKILL after 20 s.
