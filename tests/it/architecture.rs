@@ -165,7 +165,6 @@ const EDGES: &[(&str, &[&str])] = &[
             "strata-core",
             "strata-runtime",
             "strata-wire",
-            "strata-viewer",
         ],
     ),
     (

@@ -110,6 +110,18 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
     let prefix = unique("hopkill");
     let dir = TempDir::new(&prefix);
     let manifest = hopper_manifest(&dir, "[{ apex_m = 0.85, hops = 1000 }]");
+    // The controller writes its progress on a helper thread after each hop: the kill below
+    // waits until the file holds the hops the status said were flown.
+    let progress = strata_runtime::manifest::Manifest::load(&manifest)
+        .expect("the hopper manifest loads")
+        .state_dir_for(&prefix)
+        .join(strata_runtime::state::HOPPER_PROGRESS);
+    let saved = || -> u32 {
+        std::fs::read_to_string(&progress)
+            .ok()
+            .and_then(|t| t.trim().parse().ok())
+            .unwrap_or(0)
+    };
     let mut d = Deployment::start_manifest(dir, manifest, prefix);
     let health = d.wait_running(UP);
     let controller = process(&health, "hopper_control").pid;
@@ -141,6 +153,7 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
         while let Ok(Some(s)) = status.receive() {
             flown_before = s.profile_hops_flown;
         }
+        wait_until(Duration::from_secs(2), || (saved() >= flown_before).then_some(()))?;
         signal(controller, libc::SIGKILL);
         let killed = Stopwatch::start();
         let held = next(Duration::from_secs(2), &mut |s| {

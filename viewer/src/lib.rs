@@ -6,12 +6,11 @@
 //! same protocol. What a client publishes (a goal, a cancel, an e-stop) goes to the robot's
 //! bridge as a command, which the bridge validates before any tier sees it.
 //!
-//! - [`scene`]: Strata messages as Foxglove schemas (pure);
+//! - `strata_wire::scene`: Strata messages as Foxglove schemas (pure; the recorder uses it too);
 //! - [`fleet`]: which robots are online, and how fresh their data is (pure);
 //! - [`input`]: what a client may publish, read as a command (pure);
 //! - [`service`]: the wiring (Zenoh, the WebSocket and HTTP servers, the loops).
 
 pub mod fleet;
 pub mod input;
-pub mod scene;
 pub mod service;

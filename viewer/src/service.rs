@@ -5,7 +5,7 @@
 //! Threads:
 //! - Zenoh callbacks (samples, liveliness, query replies) only copy into one bounded channel
 //!   (`try_send`: when full, the sample is dropped and counted; Zenoh is never held up);
-//! - the **viewer loop** takes from it, converts ([`crate::scene`]), logs to Foxglove channels,
+//! - the **viewer loop** takes from it, converts ([`strata_wire::scene`]), logs to Foxglove channels,
 //!   keeps the newest message of each channel for clients that subscribe late, and publishes
 //!   `/fleet` four times a second;
 //! - the **command thread** forwards what clients publish ([`crate::input`]) to the robot's
@@ -32,7 +32,7 @@ use zenoh::Wait;
 
 use crate::fleet::{Fleet, Presence, RobotEntry};
 use crate::input::{self, Request};
-use crate::scene::{self, ChannelSpec, CHANNELS, FLEET_CHANNEL};
+use strata_wire::scene::{self, ChannelSpec, CHANNELS, FLEET_CHANNEL};
 
 /// How `strata view` is set up.
 #[derive(Debug, Clone)]

@@ -4,6 +4,8 @@
 //! - this module: the wire format of Strata's topics on Zenoh (`docs/wire.md`), pure;
 //! - [`command`]: remote commands (goal, cancel, estop, initial pose): parsing, validation,
 //!   replies, pure;
+//! - [`scene`]: Strata messages as Foxglove's own schemas, for the viewer and for recordings
+//!   (pure);
 //! - [`session`]: a Zenoh session's configuration, sending a command, closing within a bound
 //!   (the one module that does IO).
 //!
@@ -19,6 +21,7 @@
 #![warn(missing_docs)]
 
 pub mod command;
+pub mod scene;
 pub mod session;
 
 use base64::Engine as _;

@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use serde::{Deserialize, Serialize};
-use strata_viewer::scene::{self, ChannelSpec};
+use strata_wire::scene::{self, ChannelSpec};
 
 /// The MCAP profile of Strata's recordings.
 pub const PROFILE: &str = "strata";

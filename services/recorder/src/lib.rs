@@ -3,7 +3,7 @@
 //!
 //! The recorder never slows the robot (the bridge's rule): its loop only copies each new sample
 //! out of shared memory into a bounded queue, counting what does not fit; a writer thread of its
-//! own encodes (the wire JSON, and the Foxglove view through [`strata_viewer::scene::Renderer`],
+//! own encodes (the wire JSON, and the Foxglove view through [`strata_wire::scene::Renderer`],
 //! the viewer's own mapping) and writes. Chunks close at least once a second, so a recorder
 //! killed mid-run leaves a file readable up to its last second.
 
@@ -23,7 +23,7 @@ use strata_runtime::clock::wall_unix_ns;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::{Manifest, ProcessSpec};
 use strata_runtime::node::{Node, SliceSubscriber, Subscriber};
-use strata_viewer::scene::{self, Renderer};
+use strata_wire::scene::{self, Renderer};
 use strata_wire as wire;
 
 pub use file::Compression;

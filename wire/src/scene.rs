@@ -15,8 +15,8 @@ use strata_interfaces::msg::{
     TrackedObstacles,
 };
 use strata_interfaces::msg::{LogLevel, MissionState};
-use strata_wire as wire;
-use strata_wire::command::Reply;
+use crate as wire;
+use crate::command::Reply;
 
 /// What a channel carries and how its messages are described.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
