@@ -153,7 +153,9 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
         while let Ok(Some(s)) = status.receive() {
             flown_before = s.profile_hops_flown;
         }
-        wait_until(Duration::from_secs(2), || (saved() >= flown_before).then_some(()))?;
+        wait_until(Duration::from_secs(2), || {
+            (saved() >= flown_before).then_some(())
+        })?;
         signal(controller, libc::SIGKILL);
         let killed = Stopwatch::start();
         let held = next(Duration::from_secs(2), &mut |s| {

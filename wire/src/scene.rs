@@ -8,6 +8,8 @@
 
 use std::collections::HashMap;
 
+use crate as wire;
+use crate::command::Reply;
 use base64::Engine as _;
 use serde_json::{json, Value};
 use strata_interfaces::msg::{
@@ -15,8 +17,6 @@ use strata_interfaces::msg::{
     TrackedObstacles,
 };
 use strata_interfaces::msg::{LogLevel, MissionState};
-use crate as wire;
-use crate::command::Reply;
 
 /// What a channel carries and how its messages are described.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -23,8 +23,8 @@ use strata_runtime::clock::wall_unix_ns;
 use strata_runtime::config::FileError;
 use strata_runtime::manifest::{Manifest, ProcessSpec};
 use strata_runtime::node::{Node, SliceSubscriber, Subscriber};
-use strata_wire::scene::{self, Renderer};
 use strata_wire as wire;
+use strata_wire::scene::{self, Renderer};
 
 pub use file::Compression;
 
