@@ -15,6 +15,18 @@ use strata_runtime::clock::wait_until;
 use strata_runtime::iox::{self, IoxConfig};
 use strata_runtime::{Clock, Node};
 
+/// The `XDG_STATE_HOME` of every deployment this harness starts, inside the test's own folder.
+pub const STATE_HOME: &str = "state-home";
+
+/// The state folder of a deployment this harness started in `dir` with `--prefix prefix`
+/// (`strata up`'s default: `$XDG_STATE_HOME/strata/<prefix without its trailing _>`).
+pub fn state_dir_of(dir: &TempDir, prefix: &str) -> PathBuf {
+    dir.0
+        .join(STATE_HOME)
+        .join("strata")
+        .join(prefix.trim_end_matches('_'))
+}
+
 pub const STRATA: &str = env!("CARGO_BIN_EXE_strata");
 
 static SERIAL: Mutex<()> = Mutex::new(());
@@ -235,7 +247,7 @@ impl Deployment {
             .arg(&prefix)
             .env("STRATA_LOG", "info")
             // The default state folder (the mission journal) inside the test's own folder.
-            .env("XDG_STATE_HOME", dir.0.join("state-home"))
+            .env("XDG_STATE_HOME", dir.0.join(STATE_HOME))
             .envs(envs.iter().map(|(k, v)| (*k, v.as_str())))
             .stdin(Stdio::null())
             .stdout(log.try_clone().expect("log"))
@@ -535,7 +547,7 @@ pub fn start_mission_at(
         .args(extra)
         .env("STRATA_LOG", "info")
         // The default state folder (the mission journal) inside the test's own folder.
-        .env("XDG_STATE_HOME", dir.0.join("state-home"))
+        .env("XDG_STATE_HOME", dir.0.join(STATE_HOME))
         .stdin(Stdio::null())
         .stdout(stdout)
         .stderr(stderr)

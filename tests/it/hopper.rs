@@ -112,10 +112,7 @@ fn a_killed_controller_leaves_the_leg_held_and_the_restarted_one_waits_for_a_tou
     let manifest = hopper_manifest(&dir, "[{ apex_m = 0.85, hops = 1000 }]");
     // The controller writes its progress on a helper thread after each hop: the kill below
     // waits until the file holds the hops the status said were flown.
-    let progress = strata_runtime::manifest::Manifest::load(&manifest)
-        .expect("the hopper manifest loads")
-        .state_dir_for(&prefix)
-        .join(strata_runtime::state::HOPPER_PROGRESS);
+    let progress = state_dir_of(&dir, &prefix).join(strata_runtime::state::HOPPER_PROGRESS);
     let saved = || -> u32 {
         std::fs::read_to_string(&progress)
             .ok()
