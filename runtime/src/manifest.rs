@@ -273,6 +273,12 @@ fn valid_name(name: &str) -> bool {
             .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
 }
 
+/// The state folder of a deployment under iceoryx2 prefix `prefix` whose state home
+/// (`$XDG_STATE_HOME`) is `base`: `<base>/strata/<prefix without its trailing _>`.
+pub fn state_dir_in(base: &Path, prefix: &str) -> PathBuf {
+    base.join("strata").join(prefix.trim_end_matches('_'))
+}
+
 impl Manifest {
     /// Reads and validates the manifest at `path`.
     pub fn load(path: &Path) -> Result<Self, FileError> {
@@ -339,7 +345,6 @@ impl Manifest {
         if let Some(dir) = &self.state_dir {
             return dir.clone();
         }
-        let name = prefix.trim_end_matches('_');
         let base = std::env::var_os("XDG_STATE_HOME")
             .filter(|v| !v.is_empty())
             .map(PathBuf::from)
@@ -349,7 +354,7 @@ impl Manifest {
                     .map(|h| PathBuf::from(h).join(".local/state"))
             })
             .unwrap_or_else(|| std::env::temp_dir().join("strata-state"));
-        base.join("strata").join(name)
+        state_dir_in(&base, prefix)
     }
 
     /// The process named `name`.

@@ -18,13 +18,9 @@ use strata_runtime::{Clock, Node};
 /// The `XDG_STATE_HOME` of every deployment this harness starts, inside the test's own folder.
 pub const STATE_HOME: &str = "state-home";
 
-/// The state folder of a deployment this harness started in `dir` with `--prefix prefix`
-/// (`strata up`'s default: `$XDG_STATE_HOME/strata/<prefix without its trailing _>`).
+/// The state folder of a deployment this harness started in `dir` with `--prefix prefix`.
 pub fn state_dir_of(dir: &TempDir, prefix: &str) -> PathBuf {
-    dir.0
-        .join(STATE_HOME)
-        .join("strata")
-        .join(prefix.trim_end_matches('_'))
+    strata_runtime::manifest::state_dir_in(&dir.0.join(STATE_HOME), prefix)
 }
 
 pub const STRATA: &str = env!("CARGO_BIN_EXE_strata");

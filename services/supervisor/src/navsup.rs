@@ -306,11 +306,11 @@ impl NavSupervisor {
         let Ok(points) = p.points.as_slice() else {
             return;
         };
-        let pts: Vec<(f64, f64)> = points.iter().map(|q| (q.x_m, q.y_m)).collect();
         if self.active.as_ref().is_none_or(|a| a.goal_id != p.goal_id) {
             self.early_path = Some(Box::new(*p));
             return;
         }
+        let pts: Vec<(f64, f64)> = points.iter().map(|q| (q.x_m, q.y_m)).collect();
         let Some(a) = self
             .active
             .as_mut()
