@@ -260,8 +260,7 @@ impl Node {
             topic,
             publisher,
             notifier,
-            next_seq: Cell::new(0),
-            clock: self.clock,
+            stamper: Stamper::new(self.clock),
             n_send_errors: Arc::clone(&self.n_send_errors),
             n_failed: Cell::new(0),
         })
@@ -335,8 +334,7 @@ impl Node {
             topic,
             publisher,
             notifier,
-            next_seq: Cell::new(0),
-            clock: self.clock,
+            stamper: Stamper::new(self.clock),
         })
     }
 
@@ -404,8 +402,7 @@ impl Node {
         topic: RpcTopic<Q, R>,
     ) -> Result<Client<Q, R>, PortError> {
         let service = self.rpc_service(&topic)?;
-        let requests = self.rpc_events(&topic, "request")?;
-        let responses = self.rpc_events(&topic, "response")?;
+        let link = self.rpc_link(&topic, RpcSide::Client)?;
         let client = try_port!(
             service.client_builder().create(),
             topic.name,
@@ -414,10 +411,7 @@ impl Node {
         Ok(Client {
             topic,
             client,
-            notifier: notifier_on(&requests, topic.name)?,
-            listener: listener_on(&responses, topic.name)?,
-            next_seq: Cell::new(0),
-            clock: self.clock,
+            link,
         })
     }
 
@@ -427,8 +421,7 @@ impl Node {
         topic: RpcTopic<Q, R>,
     ) -> Result<Server<Q, R>, PortError> {
         let service = self.rpc_service(&topic)?;
-        let requests = self.rpc_events(&topic, "request")?;
-        let responses = self.rpc_events(&topic, "response")?;
+        let link = self.rpc_link(&topic, RpcSide::Server)?;
         let server = try_port!(
             service.server_builder().create(),
             topic.name,
@@ -437,12 +430,77 @@ impl Node {
         Ok(Server {
             topic,
             server,
-            listener: listener_on(&requests, topic.name)?,
-            notifier: notifier_on(&responses, topic.name)?,
-            next_seq: Cell::new(0),
-            clock: self.clock,
+            link,
         })
     }
+
+    /// The events one side of `topic` wakes the other with, and waits on.
+    fn rpc_link<Q, R>(&self, topic: &RpcTopic<Q, R>, side: RpcSide) -> Result<RpcLink, PortError> {
+        let requests = self.rpc_events(topic, "request")?;
+        let responses = self.rpc_events(topic, "response")?;
+        let (sends, waits) = match side {
+            RpcSide::Client => (&requests, &responses),
+            RpcSide::Server => (&responses, &requests),
+        };
+        Ok(RpcLink {
+            notifier: notifier_on(sends, topic.name)?,
+            listener: listener_on(waits, topic.name)?,
+            stamper: Stamper::new(self.clock),
+        })
+    }
+}
+
+/// Which end of a request-response service a port is.
+#[derive(Clone, Copy)]
+enum RpcSide {
+    Client,
+    Server,
+}
+
+/// An RPC port's events (it notifies the other side and listens for it) and its stamper.
+struct RpcLink {
+    notifier: Notifier<Ipc>,
+    listener: Listener<Ipc>,
+    stamper: Stamper,
+}
+
+/// Numbers the messages one port sends, and stamps those that carry no time of their own.
+struct Stamper {
+    next_seq: Cell<u64>,
+    clock: Clock,
+}
+
+impl Stamper {
+    fn new(clock: Clock) -> Self {
+        Self {
+            next_seq: Cell::new(0),
+            clock,
+        }
+    }
+
+    /// Sets `header`'s sequence number, and its stamp when 0.
+    fn stamp(&self, header: &mut strata_interfaces::msg::Header) {
+        header.seq = self.next_seq.get();
+        self.next_seq.set(header.seq + 1);
+        if header.stamp_ns == 0 {
+            header.stamp_ns = self.clock.now_ns();
+        }
+    }
+}
+
+/// Implements [`Input`] for a port type whose listener is at `self.<path>` and whose topic is
+/// `self.topic`.
+macro_rules! impl_input {
+    ($port:ident<$($param:ident),+>, $($path:ident).+) => {
+        impl<$($param: Message),+> Input for $port<$($param),+> {
+            fn listener(&self) -> &Listener<Ipc> {
+                &self.$($path).+
+            }
+            fn topic_name(&self) -> &'static str {
+                self.topic.name
+            }
+        }
+    };
 }
 
 /// Something a process's loop can wait on: it owns a listener that wakes the WaitSet.
@@ -478,8 +536,7 @@ pub struct Publisher<T: Message> {
     topic: Topic<T>,
     publisher: iceoryx2::port::publisher::Publisher<Ipc, T, ()>,
     notifier: Notifier<Ipc>,
-    next_seq: Cell<u64>,
-    clock: Clock,
+    stamper: Stamper,
     n_send_errors: Arc<AtomicU64>,
     /// This publisher's failed loans and sends, for its log lines.
     n_failed: Cell<u64>,
@@ -492,11 +549,7 @@ impl<T: Message> Publisher<T> {
     }
 
     fn stamp(&self, header: &mut strata_interfaces::msg::Header) {
-        header.seq = self.next_seq.get();
-        self.next_seq.set(header.seq + 1);
-        if header.stamp_ns == 0 {
-            header.stamp_ns = self.clock.now_ns();
-        }
+        self.stamper.stamp(header);
     }
 
     /// Publishes `msg`, setting its sequence number (and its stamp when 0), and wakes the
@@ -607,14 +660,7 @@ pub struct Subscriber<T: Message> {
     n_failed: Cell<u64>,
 }
 
-impl<T: Message> Input for Subscriber<T> {
-    fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
-    }
-    fn topic_name(&self) -> &'static str {
-        self.topic.name
-    }
-}
+impl_input!(Subscriber<T>, listener);
 
 impl<T: Message> Subscriber<T> {
     /// The topic.
@@ -685,8 +731,7 @@ pub struct SlicePublisher<H: Message> {
     topic: SliceTopic<H, u8>,
     publisher: iceoryx2::port::publisher::Publisher<Ipc, [u8], H>,
     notifier: Notifier<Ipc>,
-    next_seq: Cell<u64>,
-    clock: Clock,
+    stamper: Stamper,
 }
 
 impl<H: Message> SlicePublisher<H> {
@@ -697,12 +742,7 @@ impl<H: Message> SlicePublisher<H> {
 
     /// Publishes `header` with a copy of `payload`.
     pub fn publish(&self, mut header: H, payload: &[u8]) -> Result<usize, SendError> {
-        let h = header.header_mut();
-        h.seq = self.next_seq.get();
-        self.next_seq.set(h.seq + 1);
-        if h.stamp_ns == 0 {
-            h.stamp_ns = self.clock.now_ns();
-        }
+        self.stamper.stamp(header.header_mut());
         let mut sample = self
             .publisher
             .loan_slice_uninit(payload.len())
@@ -748,14 +788,7 @@ pub struct SliceSubscriber<H: Message> {
     listener: Listener<Ipc>,
 }
 
-impl<H: Message> Input for SliceSubscriber<H> {
-    fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
-    }
-    fn topic_name(&self) -> &'static str {
-        self.topic.name
-    }
-}
+impl_input!(SliceSubscriber<H>, listener);
 
 impl<H: Message> SliceSubscriber<H> {
     /// Calls `f` with the header and bytes of each queued sample, in place, oldest first.
@@ -778,10 +811,7 @@ impl<H: Message> SliceSubscriber<H> {
 pub struct Client<Q: Message, R: Message> {
     topic: RpcTopic<Q, R>,
     client: iceoryx2::port::client::Client<Ipc, Q, (), R, ()>,
-    notifier: Notifier<Ipc>,
-    listener: Listener<Ipc>,
-    next_seq: Cell<u64>,
-    clock: Clock,
+    link: RpcLink,
 }
 
 /// A request in flight.
@@ -805,29 +835,17 @@ impl<Q: Message, R: Message> PendingRequest<Q, R> {
     }
 }
 
-impl<Q: Message, R: Message> Input for Client<Q, R> {
-    fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
-    }
-    fn topic_name(&self) -> &'static str {
-        self.topic.name
-    }
-}
+impl_input!(Client<Q, R>, link.listener);
 
 impl<Q: Message, R: Message> Client<Q, R> {
     /// Sends `request` (stamping its header) and wakes the servers.
     pub fn request(&self, mut request: Q) -> Result<PendingRequest<Q, R>, SendError> {
-        let h = request.header_mut();
-        h.seq = self.next_seq.get();
-        self.next_seq.set(h.seq + 1);
-        if h.stamp_ns == 0 {
-            h.stamp_ns = self.clock.now_ns();
-        }
+        self.link.stamper.stamp(request.header_mut());
         let pending = self
             .client
             .send_copy(request)
             .map_err(|_| SendError::Send)?;
-        let _ = self.notifier.notify();
+        let _ = self.link.notifier.notify();
         Ok(PendingRequest { pending })
     }
 }
@@ -836,20 +854,10 @@ impl<Q: Message, R: Message> Client<Q, R> {
 pub struct Server<Q: Message, R: Message> {
     topic: RpcTopic<Q, R>,
     server: iceoryx2::port::server::Server<Ipc, Q, (), R, ()>,
-    listener: Listener<Ipc>,
-    notifier: Notifier<Ipc>,
-    next_seq: Cell<u64>,
-    clock: Clock,
+    link: RpcLink,
 }
 
-impl<Q: Message, R: Message> Input for Server<Q, R> {
-    fn listener(&self) -> &Listener<Ipc> {
-        &self.listener
-    }
-    fn topic_name(&self) -> &'static str {
-        self.topic.name
-    }
-}
+impl_input!(Server<Q, R>, link.listener);
 
 impl<Q: Message, R: Message> Server<Q, R> {
     /// Answers every queued request with `answer(request)`; returns how many were answered.
@@ -862,18 +870,13 @@ impl<Q: Message, R: Message> Server<Q, R> {
                 Err(_) => return Err(ReceiveError::Receive),
             };
             let mut response = answer(active.payload());
-            let h = response.header_mut();
-            h.seq = self.next_seq.get();
-            self.next_seq.set(h.seq + 1);
-            if h.stamp_ns == 0 {
-                h.stamp_ns = self.clock.now_ns();
-            }
+            self.link.stamper.stamp(response.header_mut());
             // A client that vanished cannot be answered; that is not the server's failure.
             let _ = active.send_copy(response);
             n += 1;
         }
         if n > 0 {
-            let _ = self.notifier.notify();
+            let _ = self.link.notifier.notify();
         }
         Ok(n)
     }
