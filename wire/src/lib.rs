@@ -6,6 +6,8 @@
 //!   replies, pure;
 //! - [`scene`]: Strata messages as Foxglove's own schemas, for the viewer and for recordings
 //!   (pure);
+//! - [`ros2`]: ROS 2's dialect on Zenoh as rmw_zenoh speaks it (keys, CDR, attachments,
+//!   liveliness tokens) and Strata's messages as ROS 2's (pure);
 //! - [`session`]: a Zenoh session's configuration, sending a command, closing within a bound
 //!   (the one module that does IO).
 //!
@@ -21,6 +23,7 @@
 #![warn(missing_docs)]
 
 pub mod command;
+pub mod ros2;
 pub mod scene;
 pub mod session;
 
