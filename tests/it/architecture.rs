@@ -13,6 +13,8 @@ fn root() -> PathBuf {
 const WIRING: &[&str] = &[
     "services/behaviors/src/service.rs",
     "services/bridge/src/service.rs",
+    // The ROS 2 slots: subscribers and the clock's epoch (its dialect, `wire::ros2`, is pure).
+    "services/bridge/src/ros2.rs",
     "services/executive/src/service.rs",
     "services/hopper/src/service.rs",
     "services/localization/src/service.rs",

@@ -18,5 +18,6 @@ mod plan;
 mod record;
 mod remote;
 mod robot;
+mod ros2;
 mod supervision;
 mod view;

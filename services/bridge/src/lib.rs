@@ -12,13 +12,15 @@
 //! - [`queue`]: the bounded drop-oldest queue between the two sides;
 //! - [`origin`]: where a command came from (its session, the users that could have sent it);
 //! - [`limit`]: per-topic rate limits and the per-robot byte budget (large streams drop first);
+//! - [`ros2`]: the ROS 2 topics (rmw_zenoh's dialect), slots like the others;
 //! - [`service`]: the process.
 //!
-//! Everything but [`service`] is pure.
+//! Everything but [`service`] and [`ros2`]'s slots is pure.
 
 #![warn(missing_docs)]
 
 pub mod limit;
 pub mod origin;
 pub mod queue;
+pub mod ros2;
 pub mod service;

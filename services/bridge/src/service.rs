@@ -63,6 +63,8 @@ pub struct Config {
     pub commands: Vec<Permission>,
     /// At most this many commands of each kind per second; more are refused.
     pub command_rate_hz: f64,
+    /// ROS 2 on the same Zenoh, in rmw_zenoh's dialect (off unless present).
+    pub ros2: Option<crate::ros2::Ros2Config>,
 }
 
 impl Default for Config {
@@ -93,6 +95,7 @@ impl Default for Config {
             zenoh: ZenohConfig::default(),
             commands: Vec::new(),
             command_rate_hz: 5.0,
+            ros2: None,
         }
     }
 }
@@ -163,6 +166,9 @@ impl Config {
         if self.zenoh.mode == Mode::Client && self.zenoh.connect.is_empty() {
             return Err("zenoh.mode = \"client\" needs zenoh.connect (the router)".into());
         }
+        if let Some(r) = &self.ros2 {
+            r.validate()?;
+        }
         // Every endpoint must parse as Zenoh's own.
         zenoh_config(&self.zenoh, None).map(|_| ())
     }
@@ -182,6 +188,8 @@ pub fn check_config(spec: &ProcessSpec) -> Result<Config, FileError> {
 struct Outgoing {
     topic: usize,
     payload: Vec<u8>,
+    /// rmw_zenoh's attachment, on a ROS 2 topic.
+    attachment: Option<[u8; 33]>,
 }
 
 /// What both sides share.
@@ -195,18 +203,20 @@ struct Shared {
 }
 
 /// One carried topic on the robot side.
-struct Slot {
-    name: String,
-    type_name: &'static str,
-    class: Class,
-    latched: bool,
-    rate: RateLimit,
-    source: Box<dyn Source>,
+pub(crate) struct Slot {
+    pub(crate) name: String,
+    pub(crate) type_name: &'static str,
+    pub(crate) class: Class,
+    pub(crate) latched: bool,
+    pub(crate) rate: RateLimit,
+    pub(crate) source: Box<dyn Source>,
+    /// A ROS 2 topic's key and attachment (none: a Strata topic, `strata/<robot_id>/<name>`).
+    pub(crate) ros2: Option<crate::ros2::Ros2Link>,
 }
 
 /// What a topic has that is new, encoded: the newest sample of a stream or state, or every
 /// waiting sample of a topic where each one counts (`log`).
-trait Source {
+pub(crate) trait Source {
     fn take(&mut self) -> Vec<Vec<u8>>;
 }
 
@@ -280,6 +290,7 @@ impl TopicVisitor for Opener<'_> {
                         subscriber,
                         every_sample: topic.name == "log",
                     }),
+                    ros2: None,
                 }),
         );
     }
@@ -302,6 +313,7 @@ impl TopicVisitor for Opener<'_> {
                     latched: true,
                     rate: RateLimit::new(self.rate_hz),
                     source: Box::new(MapSource { subscriber }),
+                    ros2: None,
                 }),
         );
     }
@@ -328,7 +340,23 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let (session, token, access) = open_session(&ctx, &config, &robot_id)?;
 
     let node = ctx.node()?;
-    let slots = open_slots(&node, &config, &ctx)?;
+    let mut slots = open_slots(&node, &config, &ctx)?;
+    // ROS 2's topics are slots like the others; their liveliness tokens live as long as the
+    // session (`ros2 node list`, `ros2 topic list`).
+    let mut ros2_tokens = Vec::new();
+    if let Some(r) = &config.ros2 {
+        let side = crate::ros2::open(&node, &ctx, r, &session.zid())?;
+        for key in &side.tokens {
+            ros2_tokens.push(session.liveliness().declare_token(key).wait().map_err(z)?);
+        }
+        tracing::info!(
+            domain_id = r.domain_id,
+            namespace = %r.namespace,
+            topics = side.slots.len(),
+            "ROS 2 topics on (rmw_zenoh)"
+        );
+        slots.extend(side.slots);
+    }
     let shared: SharedState = Arc::new((
         Mutex::new(Shared {
             queue: DropOldest::new(config.queue_depth),
@@ -340,9 +368,19 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     ));
     let keys: Vec<String> = slots
         .iter()
-        .map(|s| wire::key(&robot_id, &s.name))
+        .map(|s| match &s.ros2 {
+            Some(r) => r.key.clone(),
+            None => wire::key(&robot_id, &s.name),
+        })
         .collect();
-    let encodings: Vec<String> = slots.iter().map(|s| wire::encoding(s.type_name)).collect();
+    // A ROS 2 sample's encoding is Zenoh's default: rmw_zenoh reads the type from the key.
+    let encodings: Vec<String> = slots
+        .iter()
+        .map(|s| match s.ros2 {
+            Some(_) => String::new(),
+            None => wire::encoding(s.type_name),
+        })
+        .collect();
     let queryable = declare_latched(&session, &shared, &robot_id, &keys, &encodings)?;
 
     // The Zenoh side.
@@ -396,6 +434,7 @@ pub fn run(ctx: ProcessContext) -> anyhow::Result<()> {
     let _ = sender.join();
     drop(robot_side);
     drop(queryable);
+    drop(ros2_tokens);
     drop(token);
     close_bounded(session, ctx.manifest.supervisor.stop_timeout_ms);
     result?;
@@ -461,6 +500,7 @@ fn open_slots(node: &Node, config: &Config, ctx: &ProcessContext) -> anyhow::Res
         source: Box::new(Description {
             payload: Some(wire::encode(ctx.robot())),
         }),
+        ros2: None,
     });
     Ok(slots)
 }
@@ -584,7 +624,15 @@ impl RobotSide {
                     s.latched.insert(i, p);
                 }
                 if fits {
-                    s.queue.push(Outgoing { topic: i, payload });
+                    let attachment = slot
+                        .ros2
+                        .as_mut()
+                        .map(|r| r.next_attachment(strata_runtime::clock::wall_unix_ns()));
+                    s.queue.push(Outgoing {
+                        topic: i,
+                        payload,
+                        attachment,
+                    });
                 }
                 drop(s);
                 self.shared.1.notify_one();
@@ -667,7 +715,11 @@ fn send_loop(
                 };
             }
         };
-        if let Err(e) = publishers[next.topic].put(next.payload).wait() {
+        let mut put = publishers[next.topic].put(next.payload);
+        if let Some(a) = next.attachment {
+            put = put.attachment(a.to_vec());
+        }
+        if let Err(e) = put.wait() {
             tracing::debug!(error = %e, "put failed");
         }
     }

@@ -1,0 +1,477 @@
+//! The bridge's ROS 2 side (`[process.config.ros2]`): Strata's topics put again in ROS 2's
+//! dialect (`strata_wire::ros2`), so that ROS 2 tools on rmw_zenoh see the robot. Each ROS 2
+//! topic is one more slot of the bridge: the same rate limits, byte budget, bounded queue and
+//! `Drop` congestion control as the Strata wire, so a stalled ROS 2 subscriber costs samples,
+//! never the robot's time.
+
+use serde::Deserialize;
+use strata_interfaces::catalogue;
+use strata_interfaces::check::Check;
+use strata_interfaces::msg::{LaserScan, LocalizationStatus, Odometry, Pose2D, PoseEstimate};
+use strata_runtime::{Node, ProcessContext, Subscriber};
+use strata_wire::ros2::{self, convert, EntityKind, NodeId, Qos, RosType};
+
+use crate::limit::{Class, RateLimit};
+use crate::service::{Slot, Source};
+
+/// What a ROS 2 output carries, and its Nav2 default topic, type and QoS.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Output {
+    Scan,
+    Odom,
+    Pose,
+    Tf,
+    TfStatic,
+}
+
+impl Output {
+    const ALL: [Output; 5] = [
+        Output::Scan,
+        Output::Odom,
+        Output::Pose,
+        Output::Tf,
+        Output::TfStatic,
+    ];
+
+    fn of(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|o| o.name() == name)
+    }
+
+    /// The name an entry of `publish` gives.
+    fn name(self) -> &'static str {
+        match self {
+            Output::Scan => "scan",
+            Output::Odom => "odom",
+            Output::Pose => "pose",
+            Output::Tf => "tf",
+            Output::TfStatic => "tf_static",
+        }
+    }
+
+    /// The ROS 2 topic, as Nav2 names it.
+    fn default_topic(self) -> &'static str {
+        match self {
+            Output::Scan => "scan",
+            Output::Odom => "odom",
+            Output::Pose => "amcl_pose",
+            Output::Tf => "tf",
+            Output::TfStatic => "tf_static",
+        }
+    }
+
+    fn ros_type(self) -> RosType {
+        match self {
+            Output::Scan => ros2::LASER_SCAN,
+            Output::Odom => ros2::ODOMETRY,
+            Output::Pose => ros2::POSE_WITH_COVARIANCE_STAMPED,
+            Output::Tf | Output::TfStatic => ros2::TF_MESSAGE,
+        }
+    }
+
+    fn qos(self) -> Qos {
+        match self {
+            Output::Scan => Qos::SENSOR,
+            Output::TfStatic => Qos::LATCHED,
+            _ => Qos::DEFAULT,
+        }
+    }
+
+    fn class(self) -> Class {
+        match self {
+            Output::Scan => Class::Bulk,
+            Output::TfStatic => Class::State,
+            _ => Class::Stream,
+        }
+    }
+}
+
+/// One entry of `publish`: a Strata output, written `"scan"` or
+/// `{ strata = "scan", topic = "scan", rate_hz = 10.0 }`.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(untagged)]
+pub enum PublishEntry {
+    /// The output with its default topic and rate.
+    Name(String),
+    /// The output with its topic and rate set.
+    Full {
+        /// `scan`, `odom`, `pose`, `tf` or `tf_static`.
+        strata: String,
+        /// The ROS 2 topic, relative to the namespace (default: Nav2's name).
+        #[serde(default)]
+        topic: Option<String>,
+        /// At most this many samples per second (default: every one the bridge sees).
+        #[serde(default)]
+        rate_hz: Option<f64>,
+    },
+}
+
+impl PublishEntry {
+    fn strata(&self) -> &str {
+        match self {
+            PublishEntry::Name(n) | PublishEntry::Full { strata: n, .. } => n,
+        }
+    }
+}
+
+/// `[process.config.ros2]`: off unless present.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Ros2Config {
+    /// The ROS 2 domain (`ROS_DOMAIN_ID`), 0–232.
+    #[serde(default)]
+    pub domain_id: u32,
+    /// The robot's namespace (`/robot1`); every topic is under it.
+    pub namespace: String,
+    /// Frame ids are `<frame_prefix>map`, `…odom`, `…base_link`, `…laser` (default: none;
+    /// the namespace already keeps two robots' `tf` apart).
+    #[serde(default)]
+    pub frame_prefix: String,
+    /// What goes out (default: scan, odom, pose, tf, tf_static).
+    #[serde(default = "default_publish")]
+    pub publish: Vec<PublishEntry>,
+    /// What comes in from ROS 2. Nothing yet: a non-empty list is refused.
+    #[serde(default)]
+    pub subscribe: Vec<String>,
+}
+
+fn default_publish() -> Vec<PublishEntry> {
+    Output::ALL
+        .iter()
+        .map(|o| PublishEntry::Name(o.name().into()))
+        .collect()
+}
+
+impl Ros2Config {
+    /// Checks every name, rate and topic.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.domain_id > 232 {
+            return Err(format!(
+                "ros2.domain_id {}: ROS 2 domains are 0 to 232",
+                self.domain_id
+            ));
+        }
+        let ns = ros2::namespace(&self.namespace).map_err(|e| format!("ros2.namespace: {e}"))?;
+        if !self.subscribe.is_empty() {
+            return Err(format!(
+                "ros2.subscribe {:?}: the bridge takes nothing from ROS 2 yet (goal_pose, \
+                 initialpose and cmd_vel are not carried); leave it empty",
+                self.subscribe
+            ));
+        }
+        let mut topics = Vec::new();
+        for entry in &self.publish {
+            let Some(out) = Output::of(entry.strata()) else {
+                return Err(format!(
+                    "ros2.publish: `{}` is not an output; the bridge has {}",
+                    entry.strata(),
+                    Output::ALL.map(Output::name).join(", ")
+                ));
+            };
+            let (topic, rate) = match entry {
+                PublishEntry::Name(_) => (None, None),
+                PublishEntry::Full { topic, rate_hz, .. } => (topic.clone(), *rate_hz),
+            };
+            if rate.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
+                return Err(format!(
+                    "ros2.publish: `{}` rate_hz must be positive",
+                    out.name()
+                ));
+            }
+            let topic = topic.unwrap_or_else(|| out.default_topic().into());
+            let fq = ros2::fully_qualified(&ns, &topic)
+                .map_err(|e| format!("ros2.publish `{}`: {e}", out.name()))?;
+            if topics.contains(&fq) {
+                return Err(format!("ros2.publish: two outputs on `{fq}`"));
+            }
+            topics.push(fq);
+        }
+        Ok(())
+    }
+}
+
+/// What a ROS 2 slot needs beyond a Strata one: its key and what its attachment carries.
+pub(crate) struct Ros2Link {
+    /// The topic key.
+    pub key: String,
+    /// The publisher's gid.
+    pub gid: [u8; 16],
+    /// The next sample's sequence number.
+    pub next_seq: i64,
+}
+
+impl Ros2Link {
+    /// The attachment of the next sample, put at `unix_ns`.
+    pub fn next_attachment(&mut self, unix_ns: u64) -> [u8; 33] {
+        self.next_seq += 1;
+        ros2::attachment(
+            self.next_seq,
+            i64::try_from(unix_ns).unwrap_or(i64::MAX),
+            &self.gid,
+        )
+    }
+}
+
+/// The ROS 2 side of one bridge: its slots and the liveliness tokens that announce them.
+pub(crate) struct Ros2Side {
+    /// One slot per output.
+    pub slots: Vec<Slot>,
+    /// The node's token, then one per publisher.
+    pub tokens: Vec<String>,
+}
+
+/// The robot's ROS 2 node and one slot per configured output, numbered from 1 (the node's
+/// entities; the node itself is 0).
+pub(crate) fn open(
+    node: &Node,
+    ctx: &ProcessContext,
+    config: &Ros2Config,
+    zid: &zenoh::session::ZenohId,
+) -> anyhow::Result<Ros2Side> {
+    let ns = ros2::namespace(&config.namespace).map_err(anyhow::Error::msg)?;
+    let ros_node = NodeId {
+        domain_id: config.domain_id,
+        zid: zid.to_string(),
+        node_id: 0,
+        namespace: ns.clone(),
+        name: "strata_bridge".into(),
+    };
+    let frames = convert::Frames::with_prefix(&config.frame_prefix);
+    let stamps = stamps_of(node);
+    let mount = ctx.robot().laser_mount;
+    let mount = Pose2D {
+        x_m: mount.x_m,
+        y_m: mount.y_m,
+        theta_rad: mount.theta_rad,
+    };
+    let mut tokens = vec![ros_node.token()];
+    let mut slots = Vec::new();
+    for (i, entry) in config.publish.iter().enumerate() {
+        let out = Output::of(entry.strata())
+            .ok_or_else(|| anyhow::anyhow!("ros2.publish: `{}`", entry.strata()))?;
+        let (topic, rate_hz) = match entry {
+            PublishEntry::Name(_) => (out.default_topic().to_string(), None),
+            PublishEntry::Full { topic, rate_hz, .. } => (
+                topic.clone().unwrap_or_else(|| out.default_topic().into()),
+                *rate_hz,
+            ),
+        };
+        let fq = ros2::fully_qualified(&ns, &topic).map_err(anyhow::Error::msg)?;
+        let ty = out.ros_type();
+        let entity_id = u32::try_from(i + 1).unwrap_or(u32::MAX);
+        tokens.push(ros_node.entity_token(entity_id, EntityKind::Publisher, &fq, &ty, out.qos()));
+        let converter = Converter {
+            stamps,
+            frames: frames.clone(),
+        };
+        let source: Box<dyn Source> = match out {
+            Output::Scan => Box::new(ScanOut {
+                scans: node.subscriber(catalogue::SCAN)?,
+                converter,
+            }),
+            Output::Odom => Box::new(OdomOut {
+                odoms: node.subscriber(catalogue::ODOM)?,
+                converter,
+            }),
+            Output::Pose => Box::new(PoseOut {
+                poses: node.subscriber(catalogue::POSE)?,
+                converter,
+            }),
+            Output::Tf => Box::new(TfOut {
+                odoms: node.subscriber(catalogue::ODOM)?,
+                statuses: node.subscriber(catalogue::LOCALIZATION_STATUS)?,
+                map_to_odom: None,
+                converter,
+            }),
+            Output::TfStatic => Box::new(TfStaticOut {
+                payload: ros2::encode(&convert::tf_static(&mount, &stamps, &frames)),
+            }),
+        };
+        slots.push(Slot {
+            name: format!("ros2:{fq}"),
+            type_name: ty.name,
+            class: out.class(),
+            latched: false,
+            // tf_static is put again every second, so that a late joiner has it within one
+            // (rmw_zenoh's transient-local cache for late joiners is not spoken yet).
+            rate: RateLimit::new(rate_hz.or((out == Output::TfStatic).then_some(1.0))),
+            source,
+            ros2: Some(Ros2Link {
+                key: ros2::topic_key(config.domain_id, &fq, &ty),
+                gid: ros2::gid(&zid.to_le_bytes(), entity_id),
+                next_seq: 0,
+            }),
+        });
+    }
+    Ok(Ros2Side { slots, tokens })
+}
+
+/// Stamps on the Unix epoch: the deployment's start (deployment time 0) read once from the
+/// wall clock and the monotonic clock together.
+fn stamps_of(node: &Node) -> convert::Stamps {
+    let clock = node.clock();
+    let since_start =
+        strata_runtime::clock::monotonic_ns().saturating_sub(clock.epoch_monotonic_ns());
+    convert::Stamps {
+        start_unix_ns: strata_runtime::clock::wall_unix_ns().saturating_sub(since_start),
+    }
+}
+
+/// Stamps and frames, shared by every output.
+struct Converter {
+    stamps: convert::Stamps,
+    frames: convert::Frames,
+}
+
+/// The newest sample of `sub` that passes its checks (a malformed one is never put).
+fn newest<T: strata_interfaces::Message + Check>(sub: &Subscriber<T>) -> Option<T> {
+    let mut newest = None;
+    while let Ok(Some(m)) = sub.receive() {
+        if m.check().is_ok() {
+            newest = Some(m);
+        }
+    }
+    newest
+}
+
+struct ScanOut {
+    scans: Subscriber<LaserScan>,
+    converter: Converter,
+}
+
+impl Source for ScanOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let c = &self.converter;
+        newest(&self.scans)
+            .map(|s| ros2::encode(&convert::laser_scan(&s, &c.stamps, &c.frames)))
+            .into_iter()
+            .collect()
+    }
+}
+
+struct OdomOut {
+    odoms: Subscriber<Odometry>,
+    converter: Converter,
+}
+
+impl Source for OdomOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let c = &self.converter;
+        newest(&self.odoms)
+            .map(|o| ros2::encode(&convert::odometry(&o, &c.stamps, &c.frames)))
+            .into_iter()
+            .collect()
+    }
+}
+
+struct PoseOut {
+    poses: Subscriber<PoseEstimate>,
+    converter: Converter,
+}
+
+impl Source for PoseOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let c = &self.converter;
+        newest(&self.poses)
+            .map(|p| ros2::encode(&convert::pose_estimate(&p, &c.stamps, &c.frames)))
+            .into_iter()
+            .collect()
+    }
+}
+
+/// `odom → base_link` with every odometry sample, and `map → odom` from the localizer's last
+/// correction once it has published one.
+struct TfOut {
+    odoms: Subscriber<Odometry>,
+    statuses: Subscriber<LocalizationStatus>,
+    map_to_odom: Option<Pose2D>,
+    converter: Converter,
+}
+
+impl Source for TfOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        if let Some(s) = newest(&self.statuses) {
+            if s.correction_age_s >= 0.0 {
+                self.map_to_odom = Some(s.map_to_odom);
+            }
+        }
+        let c = &self.converter;
+        newest(&self.odoms)
+            .map(|o| {
+                ros2::encode(&convert::tf(
+                    &o,
+                    self.map_to_odom.as_ref(),
+                    &c.stamps,
+                    &c.frames,
+                ))
+            })
+            .into_iter()
+            .collect()
+    }
+}
+
+/// `base_link → laser`, the same bytes every time.
+struct TfStaticOut {
+    payload: Vec<u8>,
+}
+
+impl Source for TfStaticOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        vec![self.payload.clone()]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse(text: &str) -> Result<Ros2Config, String> {
+        let c: Ros2Config = toml::from_str(text).map_err(|e| e.to_string())?;
+        c.validate().map(|()| c)
+    }
+
+    #[test]
+    fn the_defaults_publish_every_output_under_the_namespace() {
+        let c = parse("namespace = \"/robot1\"").unwrap();
+        assert_eq!(c.domain_id, 0);
+        let names: Vec<&str> = c.publish.iter().map(PublishEntry::strata).collect();
+        assert_eq!(names, ["scan", "odom", "pose", "tf", "tf_static"]);
+        let c = parse(
+            "namespace = \"robot1\"\npublish = [\"scan\", { strata = \"pose\", topic = \"localization/pose\", rate_hz = 2.0 }]",
+        )
+        .unwrap();
+        assert_eq!(c.publish.len(), 2);
+    }
+
+    #[test]
+    fn bad_settings_are_refused_by_name() {
+        let cases = [
+            ("namespace = \"/robot 1\"", "ros2.namespace"),
+            ("namespace = \"/r\"\ndomain_id = 300", "0 to 232"),
+            (
+                "namespace = \"/r\"\npublish = [\"lidar\"]",
+                "`lidar` is not an output",
+            ),
+            (
+                "namespace = \"/r\"\npublish = [{ strata = \"scan\", rate_hz = 0.0 }]",
+                "rate_hz must be positive",
+            ),
+            (
+                "namespace = \"/r\"\npublish = [{ strata = \"scan\", topic = \"1x\" }]",
+                "ros2.publish `scan`",
+            ),
+            (
+                "namespace = \"/r\"\npublish = [\"odom\", { strata = \"pose\", topic = \"odom\" }]",
+                "two outputs on `/r/odom`",
+            ),
+            (
+                "namespace = \"/r\"\nsubscribe = [\"goal_pose\"]",
+                "takes nothing from ROS 2 yet",
+            ),
+        ];
+        for (text, wanted) in cases {
+            let e = parse(text).unwrap_err();
+            assert!(e.contains(wanted), "{text}: {e}");
+        }
+        assert!(parse("namespace = \"/r\"\nbogus = 1").is_err());
+    }
+}

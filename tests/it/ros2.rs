@@ -1,0 +1,222 @@
+//! ROS 2 on the bridge's Zenoh: a peer that is not Strata (`tests/ros2/peer.py`: Python's Zenoh
+//! and rosbags' own CDR codec and Jazzy type hashes) reads `deploy/robot-ros2.toml`'s robot the
+//! way rmw_zenoh does, and what it decodes is checked against Strata's own topics.
+
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use crate::harness::*;
+
+const UP: Duration = Duration::from_secs(30);
+
+/// The peer's report: every sample it took, decoded by rosbags, and the graph it saw.
+fn peer_report(python: &str, endpoint: &str, dir: &TempDir) -> serde_json::Value {
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/ros2/peer.py");
+    let out_path = dir.0.join("peer.json");
+    let err_path = dir.0.join("peer.err");
+    let mut child = Command::new(python)
+        .args([script, "--connect", endpoint, "--seconds", "5"])
+        .stdin(Stdio::null())
+        .stdout(std::fs::File::create(&out_path).expect("peer output"))
+        .stderr(std::fs::File::create(&err_path).expect("peer errors"))
+        .spawn()
+        .expect("start the Python peer");
+    let status = wait_exit(&mut child, Duration::from_secs(60)).unwrap_or_else(|| {
+        let _ = child.kill();
+        panic!("the Python peer did not end within 60 s")
+    });
+    let err = std::fs::read_to_string(&err_path).unwrap_or_default();
+    assert!(status.success(), "the peer failed: {err}");
+    let text = std::fs::read_to_string(&out_path).expect("peer report");
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("peer report: {e}: {text}"))
+}
+
+/// A ROS 2 range as the peer reported it ("inf" for no return), as an `f32`.
+fn ros_range(v: &serde_json::Value) -> Option<f32> {
+    match v {
+        serde_json::Value::String(s) if s == "inf" => Some(f32::INFINITY),
+        v => v.as_f64().map(|r| r as f32),
+    }
+}
+
+/// Whether Strata's scan `s` becomes exactly the ROS 2 ranges `ros`: the same beams, a beam at
+/// or past the range limit as `+inf`.
+fn same_scan(s: &serde_json::Value, ros: &[Option<f32>]) -> bool {
+    let max = s["range_max_m"].as_f64().unwrap_or(0.0) as f32;
+    let Some(ranges) = s["ranges_m"].as_array() else {
+        return false;
+    };
+    ranges.len() == ros.len()
+        && ranges.iter().zip(ros).all(|(r, ros)| {
+            let r = r.as_f64().map(|r| r as f32);
+            match (r, ros) {
+                (Some(r), Some(ros)) if r >= max => ros.is_infinite(),
+                (Some(r), Some(ros)) => r == *ros,
+                _ => false,
+            }
+        })
+}
+
+#[test]
+#[ignore = "needs STRATA_ROS2_PYTHON, a Python with eclipse-zenoh and rosbags"]
+fn a_ros2_peer_decodes_every_topic_with_rosbags_and_sees_the_robots_graph() {
+    let _serial = serial();
+    let python = std::env::var("STRATA_ROS2_PYTHON")
+        .expect("STRATA_ROS2_PYTHON names a Python with eclipse-zenoh and rosbags");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let prefix = unique("ros2");
+    let dir = TempDir::new(&prefix);
+    let manifest = dir.0.join("manifest.toml");
+    let text = deploy_manifest("robot-ros2").replace("tcp/127.0.0.1:7447", &endpoint);
+    std::fs::write(&manifest, text).expect("manifest");
+    let mut d = Deployment::start_manifest_with(dir, manifest, prefix.clone(), &[]);
+    d.wait_running(UP);
+
+    // Strata's own scans from shared memory, read while the peer reads ROS 2's.
+    let echo = {
+        let prefix = prefix.clone();
+        strata_runtime::thread::spawn("strata-echo-scan", move || {
+            strata(
+                &[
+                    "topic",
+                    "echo",
+                    "scan",
+                    "--prefix",
+                    &prefix,
+                    "-n",
+                    "70",
+                    "--timeout-s",
+                    "20",
+                ],
+                None,
+            )
+        })
+        .expect("echo thread")
+    };
+    let report = peer_report(&python, &endpoint, &d.dir);
+    let echo = echo.join().expect("echo thread");
+    assert!(echo.status.success(), "{}", d.log());
+    let strata_scans: Vec<serde_json::Value> = String::from_utf8_lossy(&echo.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str(l).ok())
+        .collect();
+
+    assert_eq!(report["errors"], serde_json::json!([]), "{report}");
+    let topics = &report["topics"];
+    let wanted = [
+        ("/robot1/scan", "sensor_msgs/msg/LaserScan"),
+        ("/robot1/odom", "nav_msgs/msg/Odometry"),
+        (
+            "/robot1/amcl_pose",
+            "geometry_msgs/msg/PoseWithCovarianceStamped",
+        ),
+        ("/robot1/tf", "tf2_msgs/msg/TFMessage"),
+        ("/robot1/tf_static", "tf2_msgs/msg/TFMessage"),
+    ];
+    for (topic, ty) in wanted {
+        let t = &topics[topic];
+        assert_eq!(t["type"], ty, "{topic}: {report}");
+        assert!(t["samples"].as_u64().unwrap_or(0) >= 2, "{topic}: {t}");
+        // The hash on the key is the one rosbags computes from the Jazzy definitions.
+        assert_eq!(t["hash_on_key"], t["hash_rosbags"], "{topic}");
+        let attachments = t["attachments"].as_array().expect("attachments");
+        assert!(
+            !attachments.is_empty(),
+            "{topic}: every sample has rmw_zenoh's attachment"
+        );
+        let seqs: Vec<i64> = attachments
+            .iter()
+            .map(|a| a["sequence"].as_i64().unwrap())
+            .collect();
+        assert!(seqs.windows(2).all(|w| w[1] > w[0]), "{topic}: {seqs:?}");
+        let wall = report["wall_unix_ns"].as_i64().unwrap();
+        for a in attachments {
+            assert_eq!(a["gid_len"], 16);
+            let age = wall - a["source_timestamp_ns"].as_i64().unwrap();
+            assert!((0..60_000_000_000).contains(&age), "{topic}: {a}");
+        }
+    }
+
+    // The scan: the laser frame, stamps on the Unix epoch (time scale 1), and the very ranges
+    // of one of Strata's own scans, a beam that returned nothing as +inf.
+    let scans = topics["/robot1/scan"]["summaries"].as_array().unwrap();
+    let wall = report["wall_unix_ns"].as_i64().unwrap();
+    for s in scans {
+        assert_eq!(s["frame_id"], "laser");
+        let age = wall - s["stamp_ns"].as_i64().unwrap();
+        assert!((0..60_000_000_000).contains(&age), "stamp {s}");
+    }
+    let first = &scans[0];
+    let ros: Vec<Option<f32>> = first["ranges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(ros_range)
+        .collect();
+    assert!(
+        strata_scans.iter().any(|s| same_scan(s, &ros)),
+        "no Strata scan of {} has the ROS 2 scan's ranges",
+        strata_scans.len()
+    );
+    let own = &strata_scans[0];
+    assert_eq!(
+        first["angle_increment"].as_f64().map(|v| v as f32),
+        own["angle_increment_rad"].as_f64().map(|v| v as f32)
+    );
+    assert_eq!(
+        first["angle_min"].as_f64().map(|v| v as f32),
+        own["angle_min_rad"].as_f64().map(|v| v as f32)
+    );
+
+    // Frames as REP 105 names them, the map → odom correction included.
+    let chains = topics["/robot1/tf"]["chains"].as_array().unwrap();
+    assert!(
+        chains.contains(&serde_json::json!([["map", "odom"], ["odom", "base_link"]])),
+        "{chains:?}"
+    );
+    let stat = &topics["/robot1/tf_static"]["summaries"][0];
+    assert_eq!(stat["chain"], serde_json::json!([["base_link", "laser"]]));
+    assert_eq!(stat["translations"], serde_json::json!([[0.12, 0.0]]));
+    let odom = &topics["/robot1/odom"]["summaries"][0];
+    assert_eq!(
+        (odom["frame_id"].as_str(), odom["child_frame_id"].as_str()),
+        (Some("odom"), Some("base_link"))
+    );
+    let pose = &topics["/robot1/amcl_pose"]["summaries"][0];
+    assert_eq!(pose["frame_id"], "map");
+    assert_eq!(pose["symmetric"], true);
+    let diag = pose["covariance_diagonal"].as_array().unwrap();
+    for i in [2, 3, 4] {
+        assert_eq!(diag[i], 1e6, "z, roll and pitch unknown: {pose}");
+    }
+    assert!(diag[0].as_f64().unwrap() > 0.0 && diag[0].as_f64().unwrap() < 1.0);
+
+    // The graph: one node, and a publisher token per topic with its type, hash and QoS.
+    let tokens = report["tokens"].as_array().expect("tokens");
+    let nodes: Vec<&serde_json::Value> = tokens.iter().filter(|t| t["kind"] == "node").collect();
+    assert_eq!(nodes.len(), 1, "{tokens:?}");
+    assert_eq!(nodes[0]["namespace"], "/robot1");
+    assert_eq!(nodes[0]["node"], "strata_bridge");
+    for (topic, ty) in wanted {
+        let publisher = tokens
+            .iter()
+            .find(|t| t["kind"] == "publisher" && t["topic"] == topic)
+            .unwrap_or_else(|| panic!("no publisher token for {topic}: {tokens:?}"));
+        assert_eq!(publisher["type"], ty);
+        assert_eq!(publisher["hash"], topics[topic]["hash_rosbags"]);
+        assert_eq!(publisher["zid"], nodes[0]["zid"]);
+    }
+    let scan_token = tokens
+        .iter()
+        .find(|t| t["topic"] == "/robot1/scan")
+        .unwrap();
+    assert_eq!(scan_token["qos"]["reliability"], "best_effort");
+    let static_token = tokens
+        .iter()
+        .find(|t| t["topic"] == "/robot1/tf_static")
+        .unwrap();
+    assert_eq!(static_token["qos"]["durability"], "transient_local");
+
+    assert!(d.stop().success(), "{}", d.log());
+    d.assert_clean();
+}
