@@ -5,17 +5,27 @@
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
+use strata_runtime::clock::wait_until;
+
 use crate::harness::*;
 
 const UP: Duration = Duration::from_secs(30);
 
 /// The peer's report: every sample it took, decoded by rosbags, and the graph it saw.
-fn peer_report(python: &str, endpoint: &str, dir: &TempDir) -> serde_json::Value {
+fn peer_report(python: &str, endpoint: &str, dir: &TempDir, goal: &str) -> serde_json::Value {
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/../../tests/ros2/peer.py");
     let out_path = dir.0.join("peer.json");
     let err_path = dir.0.join("peer.err");
     let mut child = Command::new(python)
-        .args([script, "--connect", endpoint, "--seconds", "5"])
+        .args([
+            script,
+            "--connect",
+            endpoint,
+            "--seconds",
+            "5",
+            "--goal",
+            goal,
+        ])
         .stdin(Stdio::null())
         .stdout(std::fs::File::create(&out_path).expect("peer output"))
         .stderr(std::fs::File::create(&err_path).expect("peer errors"))
@@ -93,7 +103,28 @@ fn a_ros2_peer_decodes_every_topic_with_rosbags_and_sees_the_robots_graph() {
         })
         .expect("echo thread")
     };
-    let report = peer_report(&python, &endpoint, &d.dir);
+    // The goal the peer sends as RViz2's 2D Goal Pose would, taken off the `goal` topic.
+    let goals = {
+        let prefix = prefix.clone();
+        strata_runtime::thread::spawn("strata-echo-goal", move || {
+            strata(
+                &[
+                    "topic",
+                    "echo",
+                    "goal",
+                    "--prefix",
+                    &prefix,
+                    "-n",
+                    "1",
+                    "--timeout-s",
+                    "30",
+                ],
+                None,
+            )
+        })
+        .expect("echo thread")
+    };
+    let report = peer_report(&python, &endpoint, &d.dir, "8.8,1.0,0.5");
     let echo = echo.join().expect("echo thread");
     assert!(echo.status.success(), "{}", d.log());
     let strata_scans: Vec<serde_json::Value> = String::from_utf8_lossy(&echo.stdout)
@@ -216,6 +247,60 @@ fn a_ros2_peer_decodes_every_topic_with_rosbags_and_sees_the_robots_graph() {
         .find(|t| t["topic"] == "/robot1/tf_static")
         .unwrap();
     assert_eq!(static_token["qos"]["durability"], "transient_local");
+
+    // In: the goal arrived as a goal, the pose estimate reached the localizer, and the five
+    // bad messages were refused and counted (the bridge's `n_rejected` in `health`).
+    let goal = goals.join().expect("goal echo");
+    assert!(goal.status.success(), "no goal: {}", d.log());
+    let goal: serde_json::Value = serde_json::from_str(
+        String::from_utf8_lossy(&goal.stdout)
+            .lines()
+            .next()
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(goal["pose"]["x_m"], 8.8, "{goal}");
+    assert_eq!(goal["pose"]["y_m"], 1.0, "{goal}");
+    assert!((goal["pose"]["theta_rad"].as_f64().unwrap() - 0.5).abs() < 1e-9);
+    let sent: Vec<&str> = report["published"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|p| p["what"].as_str())
+        .collect();
+    assert_eq!(
+        sent,
+        [
+            "goal",
+            "initialpose",
+            "truncated",
+            "wrong_hash",
+            "oversized",
+            "nan",
+            "odom_frame"
+        ]
+    );
+    let taken = wait_until(Duration::from_secs(10), || {
+        let status = echo_one("localization_status", &prefix, "5", "localization status");
+        let health = echo_one("health", &prefix, "5", "health");
+        let bridge = health["processes"]
+            .as_array()?
+            .iter()
+            .find(|p| p["process"] == "bridge")?
+            .clone();
+        (status["poses_set"].as_u64()? >= 1 && bridge["n_rejected"].as_u64()? >= 5)
+            .then_some((status, bridge))
+    });
+    assert!(
+        taken.is_some(),
+        "pose not set or refusals not counted: {}",
+        d.log()
+    );
+    let (_, bridge) = taken.unwrap();
+    assert_eq!(
+        bridge["n_rejected"], 5,
+        "exactly the five bad messages: {bridge}"
+    );
 
     assert!(d.stop().success(), "{}", d.log());
     d.assert_clean();

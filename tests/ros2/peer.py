@@ -4,6 +4,11 @@ own CDR codec and Jazzy message definitions, never with Strata's code. It prints
 on stdout for the test to judge.
 
     peer.py --connect tcp/127.0.0.1:7447 --domain 0 --namespace /robot1 --seconds 6
+
+With --goal X,Y,YAW it then publishes, as RViz2 would, a goal (PoseStamped on goal_pose) and a
+pose estimate (PoseWithCovarianceStamped on initialpose, at the last amcl_pose it read), and
+five messages the robot must refuse: a truncated CDR body, a wrong type hash, an oversized
+payload, a NaN goal and a goal in the odom frame.
 """
 
 import argparse
@@ -82,10 +87,12 @@ def summary(type_name, msg):
         }
     if type_name == "geometry_msgs/msg/PoseWithCovarianceStamped":
         c = msg.pose.covariance
+        o = msg.pose.pose.orientation
         return {
             "frame_id": msg.header.frame_id,
             "x": msg.pose.pose.position.x,
             "y": msg.pose.pose.position.y,
+            "yaw": math.atan2(2 * (o.w * o.z + o.x * o.y), 1 - 2 * (o.y * o.y + o.z * o.z)),
             "covariance_diagonal": [float(c[i * 7]) for i in range(6)],
             "symmetric": all(c[i * 6 + j] == c[j * 6 + i] for i in range(6) for j in range(6)),
         }
@@ -97,6 +104,68 @@ def summary(type_name, msg):
     return {}
 
 
+def header(store, frame):
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    now = time.time_ns()
+    return Header(stamp=Time(sec=now // 1_000_000_000, nanosec=now % 1_000_000_000), frame_id=frame)
+
+
+def pose(store, x, y, yaw):
+    t = store.types
+    return t["geometry_msgs/msg/Pose"](
+        position=t["geometry_msgs/msg/Point"](x=x, y=y, z=0.0),
+        orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=math.sin(yaw / 2), w=math.cos(yaw / 2)),
+    )
+
+
+def publish(session, store, args, prefix, topics):
+    """RViz2's goal and pose estimate, then five messages to refuse; returns what was sent."""
+    import numpy as np
+
+    t = store.types
+    gid = bytes(range(16))
+
+    def put(topic, type_name, payload, hash_=None, seq=[0]):
+        seq[0] += 1
+        dds = type_name.replace("/msg/", "::msg::dds_::") + "_"
+        dds = dds.replace("/", "::")
+        key = f"{prefix}{topic}/{dds}/{hash_ or store.hash_rihs01(type_name)}"
+        attachment = zenoh.ext.z_serialize((zenoh.ext.Int64(seq[0]), zenoh.ext.Int64(time.time_ns()), gid))
+        session.put(key, payload, attachment=attachment)
+        return key
+
+    x, y, yaw = (float(v) for v in args.goal.split(","))
+    sent = []
+    ps = "geometry_msgs/msg/PoseStamped"
+    goal = t[ps](header=header(store, "map"), pose=pose(store, x, y, yaw))
+    sent.append({"what": "goal", "key": put("goal_pose", ps, bytes(store.serialize_cdr(goal, ps)))})
+
+    amcl = topics.get("/" + args.namespace.strip("/") + "/amcl_pose", {}).get("summaries", [])
+    if amcl:
+        last = amcl[-1]
+        pwc = "geometry_msgs/msg/PoseWithCovarianceStamped"
+        cov = np.zeros(36)
+        cov[0], cov[7], cov[35] = 0.25, 0.25, 0.06853891945200942
+        est = t[pwc](
+            header=header(store, "map"),
+            pose=t["geometry_msgs/msg/PoseWithCovariance"](pose=pose(store, last["x"], last["y"], last["yaw"]), covariance=cov),
+        )
+        sent.append({"what": "initialpose", "x": last["x"], "y": last["y"],
+                     "key": put("initialpose", pwc, bytes(store.serialize_cdr(est, pwc)))})
+
+    good = bytes(store.serialize_cdr(goal, ps))
+    sent.append({"what": "truncated", "key": put("goal_pose", ps, good[: len(good) - 9])})
+    sent.append({"what": "wrong_hash", "key": put("goal_pose", ps, good, hash_="RIHS01_" + "0" * 64)})
+    sent.append({"what": "oversized", "key": put("goal_pose", ps, good + bytes(70_000))})
+    nan_goal = t[ps](header=header(store, "map"), pose=pose(store, float("nan"), y, yaw))
+    sent.append({"what": "nan", "key": put("goal_pose", ps, bytes(store.serialize_cdr(nan_goal, ps)))})
+    odom_goal = t[ps](header=header(store, "odom"), pose=pose(store, x, y, yaw))
+    sent.append({"what": "odom_frame", "key": put("goal_pose", ps, bytes(store.serialize_cdr(odom_goal, ps)))})
+    time.sleep(1.0)
+    return sent
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--connect", required=True)
@@ -104,6 +173,7 @@ def main():
     ap.add_argument("--namespace", default="/robot1")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--min-samples", type=int, default=3)
+    ap.add_argument("--goal", default=None, help="X,Y,YAW: publish a goal, a pose estimate and bad messages")
     args = ap.parse_args()
 
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -154,6 +224,8 @@ def main():
         time.sleep(0.1)
     sub.undeclare()
 
+    published = publish(session, store, args, prefix, topics) if args.goal else []
+
     tokens = []
     for reply in session.liveliness().get(f"@ros2_lv/{args.domain}/**", timeout=2.0):
         if reply.ok is None:
@@ -171,6 +243,7 @@ def main():
         },
         "tokens": tokens,
         "errors": errors,
+        "published": published,
         "wall_unix_ns": time.time_ns(),
     }
     json.dump(report, sys.stdout)

@@ -272,6 +272,12 @@ pub fn parse(kind: &str, payload: &[u8]) -> Result<Command, Reply> {
             ))
         }
     };
+    validate(command)
+}
+
+/// The checks every command passes however it came (JSON on `cmd/<kind>`, a ROS 2 message):
+/// its sender, finite numbers, tolerances and spreads within their bounds.
+pub fn validate(command: Command) -> Result<Command, Reply> {
     let (sender, seq) = command.id();
     if sender.is_empty() || sender.len() > 47 || sender.chars().any(char::is_control) {
         return Err(Reply::refused(

@@ -9,7 +9,9 @@ use strata_interfaces::catalogue;
 use strata_interfaces::check::Check;
 use strata_interfaces::msg::{LaserScan, LocalizationStatus, Odometry, Pose2D, PoseEstimate};
 use strata_runtime::{Node, ProcessContext, Subscriber};
+use strata_wire::command::{Command, Permission};
 use strata_wire::ros2::{self, convert, EntityKind, NodeId, Qos, RosType};
+use zenoh::Wait;
 
 use crate::limit::{Class, RateLimit};
 use crate::service::{Slot, Source};
@@ -129,7 +131,9 @@ pub struct Ros2Config {
     /// What goes out (default: scan, odom, pose, tf, tf_static).
     #[serde(default = "default_publish")]
     pub publish: Vec<PublishEntry>,
-    /// What comes in from ROS 2. Nothing yet: a non-empty list is refused.
+    /// What comes in from ROS 2 (none unless listed): `goal_pose` (RViz2's 2D Goal Pose, a
+    /// goal: needs `goal` in the bridge's `commands`) and `initialpose` (RViz2's 2D Pose
+    /// Estimate, for the localizer: needs `initial_pose`). Each is checked as a remote command.
     #[serde(default)]
     pub subscribe: Vec<String>,
 }
@@ -151,12 +155,14 @@ impl Ros2Config {
             ));
         }
         let ns = ros2::namespace(&self.namespace).map_err(|e| format!("ros2.namespace: {e}"))?;
-        if !self.subscribe.is_empty() {
-            return Err(format!(
-                "ros2.subscribe {:?}: the bridge takes nothing from ROS 2 yet (goal_pose, \
-                 initialpose and cmd_vel are not carried); leave it empty",
-                self.subscribe
-            ));
+        for name in &self.subscribe {
+            if Inbound::of(name).is_none() {
+                return Err(format!(
+                    "ros2.subscribe: `{name}` is not taken; the bridge takes {} (cmd_vel is not \
+                     carried yet: there is no velocity mux in front of motion control)",
+                    Inbound::ALL.map(Inbound::name).join(", ")
+                ));
+            }
         }
         let mut topics = Vec::new();
         for entry in &self.publish {
@@ -186,6 +192,168 @@ impl Ros2Config {
             topics.push(fq);
         }
         Ok(())
+    }
+}
+
+/// What comes in from ROS 2: RViz2's goal and pose estimate, each a remote command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) enum Inbound {
+    GoalPose,
+    InitialPose,
+}
+
+impl Inbound {
+    const ALL: [Inbound; 2] = [Inbound::GoalPose, Inbound::InitialPose];
+
+    fn of(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|i| i.name() == name)
+    }
+
+    /// Its ROS 2 topic (and the name in `subscribe`).
+    fn name(self) -> &'static str {
+        match self {
+            Inbound::GoalPose => "goal_pose",
+            Inbound::InitialPose => "initialpose",
+        }
+    }
+
+    fn ros_type(self) -> RosType {
+        match self {
+            Inbound::GoalPose => ros2::POSE_STAMPED,
+            Inbound::InitialPose => ros2::POSE_WITH_COVARIANCE_STAMPED,
+        }
+    }
+
+    /// The remote command it stands for (the bridge's `commands` must permit it).
+    pub(crate) fn permission(self) -> Permission {
+        match self {
+            Inbound::GoalPose => Permission::Goal,
+            Inbound::InitialPose => Permission::InitialPose,
+        }
+    }
+
+    /// The command kind, as refusals are logged and counted.
+    pub(crate) fn kind(self) -> &'static str {
+        match self {
+            Inbound::GoalPose => "goal",
+            Inbound::InitialPose => "initial_pose",
+        }
+    }
+}
+
+impl Ros2Config {
+    /// The inbound topics listed in `subscribe`.
+    pub(crate) fn inbound(&self) -> Vec<Inbound> {
+        self.subscribe
+            .iter()
+            .filter_map(|n| Inbound::of(n))
+            .collect()
+    }
+}
+
+/// The samples of one inbound topic, in a bounded ring.
+type RingSubscriber =
+    zenoh::pubsub::Subscriber<zenoh::handlers::RingChannelHandler<zenoh::sample::Sample>>;
+
+/// ROS 2 messages in: one subscription per listed topic, on any type and hash (so that a
+/// peer with the wrong type is seen and refused), into a bounded ring (a flood costs old
+/// samples, never a wait in Zenoh's threads).
+pub(crate) struct Ros2Inbound {
+    subscribers: Vec<(Inbound, RingSubscriber)>,
+    domain_id: u32,
+    namespace: String,
+    frames: convert::Frames,
+    next_seq: u64,
+}
+
+/// One ROS 2 sample taken in: the command it stands for, or why it was refused.
+pub(crate) struct Taken {
+    pub inbound: Inbound,
+    pub key: String,
+    pub command: Result<Command, String>,
+}
+
+impl Ros2Inbound {
+    /// Subscribes to every topic `config.subscribe` lists (none: `None`).
+    pub(crate) fn open(
+        session: &zenoh::Session,
+        config: &Ros2Config,
+    ) -> anyhow::Result<Option<Self>> {
+        let inbound = config.inbound();
+        if inbound.is_empty() {
+            return Ok(None);
+        }
+        let ns = ros2::namespace(&config.namespace).map_err(anyhow::Error::msg)?;
+        let mut subscribers = Vec::new();
+        for i in inbound {
+            let fq = ros2::fully_qualified(&ns, i.name()).map_err(anyhow::Error::msg)?;
+            let sub = session
+                .declare_subscriber(ros2::topic_key_any_type(config.domain_id, &fq))
+                .with(zenoh::handlers::RingChannel::new(64))
+                .wait()
+                .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
+            subscribers.push((i, sub));
+        }
+        Ok(Some(Self {
+            subscribers,
+            domain_id: config.domain_id,
+            namespace: ns,
+            frames: convert::Frames::with_prefix(&config.frame_prefix),
+            next_seq: 0,
+        }))
+    }
+
+    /// At most `max` waiting samples of each topic, each decoded and converted (or refused
+    /// with the reason): the right type and hash on the key, a CDR body that decodes, a map
+    /// frame, a rotation.
+    pub(crate) fn take(&mut self, max: usize) -> Vec<Taken> {
+        let mut samples = Vec::new();
+        for (i, sub) in &self.subscribers {
+            for _ in 0..max {
+                let Ok(Some(sample)) = sub.try_recv() else {
+                    break;
+                };
+                samples.push((*i, sample));
+            }
+        }
+        samples
+            .into_iter()
+            .map(|(i, sample)| {
+                self.next_seq += 1;
+                let key = sample.key_expr().as_str().to_string();
+                let payload = sample.payload().to_bytes();
+                Taken {
+                    inbound: i,
+                    command: self.convert(i, &key, &payload),
+                    key,
+                }
+            })
+            .collect()
+    }
+
+    fn convert(&self, i: Inbound, key: &str, payload: &[u8]) -> Result<Command, String> {
+        let ty = i.ros_type();
+        let fq = ros2::fully_qualified(&self.namespace, i.name()).map_err(|e| e.to_string())?;
+        let wanted = ros2::topic_key(self.domain_id, &fq, &ty);
+        if key != wanted {
+            return Err(format!(
+                "`{key}`: not {} with type hash {} (rmw_zenoh's key is `{wanted}`)",
+                ty.name, ty.hash
+            ));
+        }
+        let seq = self.next_seq;
+        match i {
+            Inbound::GoalPose => {
+                let msg: ros2::msg::PoseStamped =
+                    ros2::decode(&ty, payload).map_err(|e| e.to_string())?;
+                convert::goal_command(&msg, &self.frames, seq)
+            }
+            Inbound::InitialPose => {
+                let msg: ros2::msg::PoseWithCovarianceStamped =
+                    ros2::decode(&ty, payload).map_err(|e| e.to_string())?;
+                convert::initial_pose_command(&msg, &self.frames, seq)
+            }
+        }
     }
 }
 
@@ -245,6 +413,18 @@ pub(crate) fn open(
     };
     let mut tokens = vec![ros_node.token()];
     let mut slots = Vec::new();
+    // Subscriptions are numbered after the publishers.
+    for (k, i) in config.inbound().into_iter().enumerate() {
+        let fq = ros2::fully_qualified(&ns, i.name()).map_err(anyhow::Error::msg)?;
+        let entity_id = u32::try_from(config.publish.len() + k + 1).unwrap_or(u32::MAX);
+        tokens.push(ros_node.entity_token(
+            entity_id,
+            EntityKind::Subscription,
+            &fq,
+            &i.ros_type(),
+            Qos::DEFAULT,
+        ));
+    }
     for (i, entry) in config.publish.iter().enumerate() {
         let out = Output::of(entry.strata())
             .ok_or_else(|| anyhow::anyhow!("ros2.publish: `{}`", entry.strata()))?;
@@ -464,8 +644,8 @@ mod tests {
                 "two outputs on `/r/odom`",
             ),
             (
-                "namespace = \"/r\"\nsubscribe = [\"goal_pose\"]",
-                "takes nothing from ROS 2 yet",
+                "namespace = \"/r\"\nsubscribe = [\"cmd_vel\"]",
+                "cmd_vel is not carried yet",
             ),
         ];
         for (text, wanted) in cases {

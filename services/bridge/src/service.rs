@@ -168,6 +168,17 @@ impl Config {
         }
         if let Some(r) = &self.ros2 {
             r.validate()?;
+            for i in r.inbound() {
+                if !self.commands.contains(&i.permission()) {
+                    return Err(format!(
+                        "ros2.subscribe: `{}` is a remote {} command, which `commands` does not \
+                         permit; add \"{}\" to `commands`",
+                        i.kind(),
+                        i.kind(),
+                        i.kind()
+                    ));
+                }
+            }
         }
         // Every endpoint must parse as Zenoh's own.
         zenoh_config(&self.zenoh, None).map(|_| ())
@@ -781,6 +792,8 @@ struct Commands {
     next_goal: u64,
     session: zenoh::Session,
     access: Access,
+    /// ROS 2's goals and pose estimates (`ros2.subscribe`), checked as these commands are.
+    ros2_in: Option<crate::ros2::Ros2Inbound>,
 }
 
 const REPLY_ENCODING: &str = "application/json;strata/CommandReply/v1";
@@ -823,6 +836,10 @@ impl Commands {
             next_goal: (u64::from(std::process::id()) << 32) | 1,
             session: session.clone(),
             access,
+            ros2_in: match &config.ros2 {
+                Some(r) => crate::ros2::Ros2Inbound::open(session, r)?,
+                None => None,
+            },
         })
     }
 
@@ -849,6 +866,7 @@ impl Commands {
             };
             self.handle(query, now_ns);
         }
+        self.take_ros2(now_ns);
         // E-stops are answered once motion control reports the state they asked for; goals
         // once the executive gives its verdict.
         let pending = std::mem::take(&mut self.pending);
@@ -894,6 +912,43 @@ impl Commands {
             let reply = self.finish(&p.kind, &p.sender, p.origin, reply, now_ns);
             self.decided.record(&p.sender, p.seq, &reply);
             respond(&p.query, &reply);
+        }
+    }
+
+    /// ROS 2's goals and pose estimates: each refused with its reason, or checked and carried
+    /// out as the remote command it stands for (no reply: ROS 2 topics have none; the log
+    /// line and `health`'s refusal count say what happened).
+    fn take_ros2(&mut self, now_ns: u64) {
+        let Some(inbound) = self.ros2_in.as_mut() else {
+            return;
+        };
+        for taken in inbound.take(32) {
+            let origin = Origin {
+                zid: None,
+                direct_peer: false,
+                user: self.access.who(&taken.key),
+            };
+            let kind = taken.inbound.kind();
+            let checked = taken
+                .command
+                .map_err(|reason| Reply::refused(0, reason))
+                .and_then(command::validate);
+            let (sender, reply) = match checked {
+                Err(reply) => ("ros2".to_string(), reply),
+                Ok(c) => {
+                    let (sender, seq) = (c.id().0.to_string(), c.id().1);
+                    let reply = match self.decide(&c, now_ns) {
+                        Ok(Effect::Done(r)) | Err(r) => r,
+                        Ok(Effect::Await(_)) => {
+                            let mut r = Reply::accepted(seq, None);
+                            r.reason = "delivered (a ROS 2 topic has no reply)".into();
+                            r
+                        }
+                    };
+                    (sender, reply)
+                }
+            };
+            self.finish(kind, &sender, origin, reply, now_ns);
         }
     }
 

@@ -227,3 +227,89 @@ pub fn tf_static(mount: &strata::Pose2D, stamps: &Stamps, frames: &Frames) -> Tf
         )],
     }
 }
+
+/// The heading of a planar orientation: refused when the quaternion is not finite or has no
+/// length; normalized otherwise (a sender's rounding is not an error).
+pub fn yaw_of(q: &Quaternion) -> Result<f64, String> {
+    let norm = (q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w).sqrt();
+    if !norm.is_finite() || norm < 1e-6 {
+        return Err(format!(
+            "orientation ({}, {}, {}, {}) is not a rotation",
+            q.x, q.y, q.z, q.w
+        ));
+    }
+    let n = |v: f64| v / norm;
+    Ok(Quaternion {
+        x: n(q.x),
+        y: n(q.y),
+        z: n(q.z),
+        w: n(q.w),
+    }
+    .yaw())
+}
+
+/// A header's frame must be the map's (an empty one is taken as the map's, as RViz2 leaves it
+/// to its fixed frame).
+fn in_map(header: &Header, frames: &Frames) -> Result<(), String> {
+    if header.frame_id.is_empty() || header.frame_id == frames.map {
+        Ok(())
+    } else {
+        Err(format!(
+            "frame `{}`: only poses in `{}` are taken",
+            header.frame_id, frames.map
+        ))
+    }
+}
+
+/// RViz2's *2D Goal Pose* (`geometry_msgs/msg/PoseStamped` on `goal_pose`) as the remote goal
+/// command it stands for, to be validated and carried out like any other.
+pub fn goal_command(
+    msg: &super::msg::PoseStamped,
+    frames: &Frames,
+    seq: u64,
+) -> Result<crate::command::Command, String> {
+    in_map(&msg.header, frames)?;
+    Ok(crate::command::Command::Goal(crate::command::GoalCommand {
+        seq,
+        sender: "ros2:goal_pose".into(),
+        x_m: msg.pose.position.x,
+        y_m: msg.pose.position.y,
+        theta_rad: Some(yaw_of(&msg.pose.orientation)?),
+        tolerance_m: None,
+    }))
+}
+
+/// RViz2's *2D Pose Estimate* (`geometry_msgs/msg/PoseWithCovarianceStamped` on
+/// `initialpose`) as an initial-pose command: the spreads from the covariance's x, y and yaw
+/// variances (none given, all zero: the command's defaults).
+pub fn initial_pose_command(
+    msg: &PoseWithCovarianceStamped,
+    frames: &Frames,
+    seq: u64,
+) -> Result<crate::command::Command, String> {
+    in_map(&msg.header, frames)?;
+    let c = &msg.pose.covariance.0;
+    let (var_xy, var_yaw) = (0.5 * (c[0] + c[7]), c[35]);
+    // None given (0): the command's defaults; negative or NaN: a spread its checks refuse.
+    let sigma = |v: f64| {
+        if v == 0.0 {
+            None
+        } else if v > 0.0 {
+            Some(v.sqrt())
+        } else {
+            Some(f64::NAN)
+        }
+    };
+    let p = &msg.pose.pose;
+    Ok(crate::command::Command::InitialPose(
+        crate::command::InitialPoseCommand {
+            seq,
+            sender: "ros2:initialpose".into(),
+            x_m: p.position.x,
+            y_m: p.position.y,
+            theta_rad: yaw_of(&p.orientation)?,
+            sigma_xy_m: sigma(var_xy),
+            sigma_theta_rad: sigma(var_yaw),
+        },
+    ))
+}

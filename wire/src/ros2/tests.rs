@@ -243,3 +243,91 @@ fn a_yaw_comes_back_from_its_quaternion() {
         );
     }
 }
+
+#[test]
+fn rviz_goals_and_pose_estimates_become_checked_commands() {
+    use crate::command::{self, Command};
+    let frames = Frames::with_prefix("");
+    let mut goal = PoseStamped {
+        header: Header {
+            stamp: Time::default(),
+            frame_id: "map".into(),
+        },
+        pose: Pose {
+            position: Point {
+                x: 2.0,
+                y: 1.0,
+                z: 0.0,
+            },
+            orientation: Quaternion::from_yaw(1.0),
+        },
+    };
+    let Command::Goal(g) = convert::goal_command(&goal, &frames, 3).unwrap() else {
+        panic!("a goal")
+    };
+    assert_eq!((g.x_m, g.y_m, g.seq), (2.0, 1.0, 3));
+    assert!((g.theta_rad.unwrap() - 1.0).abs() < 1e-12);
+
+    goal.header.frame_id = "odom".into();
+    assert!(convert::goal_command(&goal, &frames, 4)
+        .unwrap_err()
+        .contains("only poses in `map`"));
+    goal.header.frame_id = String::new();
+    goal.pose.orientation = Quaternion {
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        w: 0.0,
+    };
+    assert!(convert::goal_command(&goal, &frames, 5)
+        .unwrap_err()
+        .contains("not a rotation"));
+    // A NaN position passes the conversion and is refused by the checks every command passes.
+    goal.pose.orientation = Quaternion::from_yaw(0.0);
+    goal.pose.position.x = f64::NAN;
+    let c = convert::goal_command(&goal, &frames, 6).unwrap();
+    assert!(command::validate(c).is_err());
+
+    // RViz2's 2D Pose Estimate: variances 0.25 (x, y) and 0.0685 (yaw).
+    let mut cov = [0.0; 36];
+    (cov[0], cov[7], cov[35]) = (0.25, 0.25, 0.0685);
+    let mut estimate = PoseWithCovarianceStamped {
+        header: Header {
+            stamp: Time::default(),
+            frame_id: "map".into(),
+        },
+        pose: PoseWithCovariance {
+            pose: Pose {
+                position: Point {
+                    x: 1.0,
+                    y: 2.0,
+                    z: 0.0,
+                },
+                orientation: Quaternion::from_yaw(-0.5),
+            },
+            covariance: Covariance6(cov),
+        },
+    };
+    let c =
+        command::validate(convert::initial_pose_command(&estimate, &frames, 1).unwrap()).unwrap();
+    let Command::InitialPose(p) = c else {
+        panic!("a pose")
+    };
+    assert!((p.sigma_xy() - 0.5).abs() < 1e-12);
+    assert!((p.sigma_theta() - 0.0685f64.sqrt()).abs() < 1e-12);
+    assert!((p.theta_rad + 0.5).abs() < 1e-12);
+    estimate.pose.covariance.0[0] = -1.0;
+    estimate.pose.covariance.0[7] = -1.0;
+    let c = convert::initial_pose_command(&estimate, &frames, 2).unwrap();
+    assert!(
+        command::validate(c).is_err(),
+        "a negative variance is refused"
+    );
+    estimate.pose.covariance = Covariance6::default();
+    let Command::InitialPose(p) =
+        command::validate(convert::initial_pose_command(&estimate, &frames, 3).unwrap()).unwrap()
+    else {
+        panic!("a pose")
+    };
+    assert_eq!(p.sigma_xy(), command::InitialPoseCommand::SIGMA_XY_M);
+}
