@@ -41,6 +41,34 @@ fn peer_report(python: &str, endpoint: &str, dir: &TempDir, goal: &str) -> serde
     serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("peer report: {e}: {text}"))
 }
 
+/// The newest `topic` sample over the Strata wire (the bridge on `endpoint`), as JSON.
+fn echo_one_remote(topic: &str, endpoint: &str) -> serde_json::Value {
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            topic,
+            "--remote",
+            "robot1",
+            "--connect",
+            endpoint,
+            "-n",
+            "1",
+            "--timeout-s",
+            "10",
+        ],
+        None,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().next().unwrap_or_else(|| {
+        panic!(
+            "no {topic} over the Strata wire: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    serde_json::from_str(line).expect("a JSON line")
+}
+
 /// A ROS 2 range as the peer reported it ("inf" for no return), as an `f32`.
 fn ros_range(v: &serde_json::Value) -> Option<f32> {
     match v {
@@ -143,11 +171,18 @@ fn a_ros2_peer_decodes_every_topic_with_rosbags_and_sees_the_robots_graph() {
         ),
         ("/robot1/tf", "tf2_msgs/msg/TFMessage"),
         ("/robot1/tf_static", "tf2_msgs/msg/TFMessage"),
+        (
+            "/robot1/global_costmap/costmap",
+            "nav_msgs/msg/OccupancyGrid",
+        ),
+        ("/robot1/plan", "nav_msgs/msg/Path"),
+        ("/robot1/local_plan", "nav_msgs/msg/Path"),
     ];
     for (topic, ty) in wanted {
         let t = &topics[topic];
         assert_eq!(t["type"], ty, "{topic}: {report}");
-        assert!(t["samples"].as_u64().unwrap_or(0) >= 2, "{topic}: {t}");
+        // The path comes as it changes: once is enough.
+        assert!(t["samples"].as_u64().unwrap_or(0) >= 1, "{topic}: {t}");
         // The hash on the key is the one rosbags computes from the Jazzy definitions.
         assert_eq!(t["hash_on_key"], t["hash_rosbags"], "{topic}");
         let attachments = t["attachments"].as_array().expect("attachments");
@@ -247,6 +282,32 @@ fn a_ros2_peer_decodes_every_topic_with_rosbags_and_sees_the_robots_graph() {
         .find(|t| t["topic"] == "/robot1/tf_static")
         .unwrap();
     assert_eq!(static_token["qos"]["durability"], "transient_local");
+
+    // The costmap: the planner's grid, cell for cell (-1 unknown, 0 free, 100 occupied are
+    // Strata's 255, 0, 100): the very cells of one of the maps the bridge put on the Strata
+    // wire meanwhile, which the peer also read.
+    let grid = &topics["/robot1/global_costmap/costmap"]["last"];
+    let own = echo_one_remote("map", &endpoint);
+    assert_eq!(grid["frame_id"], "map");
+    assert_eq!(grid["width"], own["info"]["width_cells"]);
+    assert_eq!(grid["height"], own["info"]["height_cells"]);
+    assert_eq!(
+        grid["resolution"].as_f64().map(|r| r as f32),
+        own["info"]["resolution_m"].as_f64().map(|r| r as f32)
+    );
+    assert_eq!(grid["origin"][0], own["info"]["origin"]["x_m"]);
+    assert_eq!(grid["origin"][1], own["info"]["origin"]["y_m"]);
+    let strata_maps = report["strata_maps"]
+        .as_array()
+        .expect("the Strata wire's maps");
+    assert!(
+        strata_maps.contains(&grid["data_base64"]),
+        "the ROS 2 costmap is none of the {} grids the planner published meanwhile",
+        strata_maps.len()
+    );
+    let plan = &topics["/robot1/plan"]["summaries"][0];
+    assert_eq!(plan["frame_id"], "map");
+    assert!(plan["points"].as_array().unwrap().len() >= 2, "{plan}");
 
     // In: the goal arrived as a goal, the pose estimate reached the localizer, and the five
     // bad messages were refused and counted (the bridge's `n_rejected` in `health`).

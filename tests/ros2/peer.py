@@ -96,6 +96,24 @@ def summary(type_name, msg):
             "covariance_diagonal": [float(c[i * 7]) for i in range(6)],
             "symmetric": all(c[i * 6 + j] == c[j * 6 + i] for i in range(6) for j in range(6)),
         }
+    if type_name == "nav_msgs/msg/OccupancyGrid":
+        import base64
+
+        o = msg.info.origin.position
+        return {
+            "frame_id": msg.header.frame_id,
+            "width": int(msg.info.width),
+            "height": int(msg.info.height),
+            "resolution": float(msg.info.resolution),
+            "origin": [o.x, o.y],
+            # The int8 cells as unsigned bytes (-1 as 255), base64: Strata's own cell encoding.
+            "data_base64": base64.b64encode(msg.data.astype("int8").tobytes()).decode(),
+        }
+    if type_name == "nav_msgs/msg/Path":
+        return {
+            "frame_id": msg.header.frame_id,
+            "points": [[p.pose.position.x, p.pose.position.y] for p in msg.poses],
+        }
     if type_name == "tf2_msgs/msg/TFMessage":
         return {
             "chain": [[t.header.frame_id, t.child_frame_id] for t in msg.transforms],
@@ -173,6 +191,7 @@ def main():
     ap.add_argument("--namespace", default="/robot1")
     ap.add_argument("--seconds", type=float, default=6.0)
     ap.add_argument("--min-samples", type=int, default=3)
+    ap.add_argument("--robot-id", default="robot1")
     ap.add_argument("--goal", default=None, help="X,Y,YAW: publish a goal, a pose estimate and bad messages")
     args = ap.parse_args()
 
@@ -207,6 +226,7 @@ def main():
             s = summary(type_name, msg)
             if len(entry["summaries"]) < 5:
                 entry["summaries"].append(s)
+            entry["last"] = s
             # Every distinct frame chain seen (map -> odom joins once the localizer has spoken).
             if "chain" in s and s["chain"] not in entry.setdefault("chains", []):
                 entry["chains"].append(s["chain"])
@@ -219,10 +239,25 @@ def main():
             errors.append(f"{key}: {type(e).__name__}: {e}")
 
     sub = session.declare_subscriber(f"{prefix}**", on_sample)
+    # The same robot's map on the Strata wire (JSON, cells in base64), for the test to find the
+    # very grid each ROS 2 costmap was made from.
+    strata_maps = []
+
+    def on_strata_map(sample):
+        try:
+            cells = json.loads(bytes(sample.payload.to_bytes()))["cells_base64"]
+        except Exception as e:
+            errors.append(f"strata map: {e}")
+            return
+        if cells not in strata_maps:
+            strata_maps.append(cells)
+
+    strata_sub = session.declare_subscriber(f"strata/{args.robot_id}/map", on_strata_map)
     deadline = time.monotonic() + args.seconds
     while time.monotonic() < deadline:
         time.sleep(0.1)
     sub.undeclare()
+    strata_sub.undeclare()
 
     published = publish(session, store, args, prefix, topics) if args.goal else []
 
@@ -244,6 +279,7 @@ def main():
         "tokens": tokens,
         "errors": errors,
         "published": published,
+        "strata_maps": strata_maps[-50:],
         "wall_unix_ns": time.time_ns(),
     }
     json.dump(report, sys.stdout)

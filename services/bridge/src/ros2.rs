@@ -24,15 +24,21 @@ enum Output {
     Pose,
     Tf,
     TfStatic,
+    Costmap,
+    Path,
+    LocalTrajectory,
 }
 
 impl Output {
-    const ALL: [Output; 5] = [
+    const ALL: [Output; 8] = [
         Output::Scan,
         Output::Odom,
         Output::Pose,
         Output::Tf,
         Output::TfStatic,
+        Output::Costmap,
+        Output::Path,
+        Output::LocalTrajectory,
     ];
 
     fn of(name: &str) -> Option<Self> {
@@ -47,6 +53,9 @@ impl Output {
             Output::Pose => "pose",
             Output::Tf => "tf",
             Output::TfStatic => "tf_static",
+            Output::Costmap => "costmap",
+            Output::Path => "path",
+            Output::LocalTrajectory => "local_trajectory",
         }
     }
 
@@ -58,6 +67,9 @@ impl Output {
             Output::Pose => "amcl_pose",
             Output::Tf => "tf",
             Output::TfStatic => "tf_static",
+            Output::Costmap => "global_costmap/costmap",
+            Output::Path => "plan",
+            Output::LocalTrajectory => "local_plan",
         }
     }
 
@@ -67,21 +79,34 @@ impl Output {
             Output::Odom => ros2::ODOMETRY,
             Output::Pose => ros2::POSE_WITH_COVARIANCE_STAMPED,
             Output::Tf | Output::TfStatic => ros2::TF_MESSAGE,
+            Output::Costmap => ros2::OCCUPANCY_GRID,
+            Output::Path | Output::LocalTrajectory => ros2::PATH,
         }
     }
 
     fn qos(self) -> Qos {
         match self {
             Output::Scan => Qos::SENSOR,
-            Output::TfStatic => Qos::LATCHED,
+            Output::TfStatic | Output::Costmap => Qos::LATCHED,
             _ => Qos::DEFAULT,
+        }
+    }
+
+    /// How often a latched output (tf_static, the costmap, the path: state, not a stream) is
+    /// put again, so that a late joiner has it soon (rmw_zenoh's transient-local cache for late
+    /// joiners is not spoken yet); a new path waits at most half a second.
+    fn repeat_hz(self) -> Option<f64> {
+        match self {
+            Output::TfStatic | Output::Costmap => Some(1.0),
+            Output::Path => Some(2.0),
+            _ => None,
         }
     }
 
     fn class(self) -> Class {
         match self {
-            Output::Scan => Class::Bulk,
-            Output::TfStatic => Class::State,
+            Output::Scan | Output::Costmap => Class::Bulk,
+            Output::TfStatic | Output::Path => Class::State,
             _ => Class::Stream,
         }
     }
@@ -128,7 +153,8 @@ pub struct Ros2Config {
     /// the namespace already keeps two robots' `tf` apart).
     #[serde(default)]
     pub frame_prefix: String,
-    /// What goes out (default: scan, odom, pose, tf, tf_static).
+    /// What goes out (default: every output: scan, odom, pose, tf, tf_static, costmap, path,
+    /// local_trajectory).
     #[serde(default = "default_publish")]
     pub publish: Vec<PublishEntry>,
     /// What comes in from ROS 2 (none unless listed): `goal_pose` (RViz2's 2D Goal Pose, a
@@ -462,8 +488,22 @@ pub(crate) fn open(
                 map_to_odom: None,
                 converter,
             }),
-            Output::TfStatic => Box::new(TfStaticOut {
-                payload: ros2::encode(&convert::tf_static(&mount, &stamps, &frames)),
+            Output::TfStatic => Box::new(Repeated {
+                payload: Some(ros2::encode(&convert::tf_static(&mount, &stamps, &frames))),
+            }),
+            Output::Costmap => Box::new(CostmapOut {
+                grids: node.slice_subscriber(catalogue::MAP)?,
+                last: Repeated { payload: None },
+                converter,
+            }),
+            Output::Path => Box::new(PathOut {
+                paths: node.subscriber(catalogue::PATH)?,
+                last: Repeated { payload: None },
+                converter,
+            }),
+            Output::LocalTrajectory => Box::new(LocalPlanOut {
+                trajectories: node.subscriber(catalogue::LOCAL_TRAJECTORY)?,
+                converter,
             }),
         };
         slots.push(Slot {
@@ -471,9 +511,7 @@ pub(crate) fn open(
             type_name: ty.name,
             class: out.class(),
             latched: false,
-            // tf_static is put again every second, so that a late joiner has it within one
-            // (rmw_zenoh's transient-local cache for late joiners is not spoken yet).
-            rate: RateLimit::new(rate_hz.or((out == Output::TfStatic).then_some(1.0))),
+            rate: RateLimit::new(rate_hz.or(out.repeat_hz())),
             source,
             ros2: Some(Ros2Link {
                 key: ros2::topic_key(config.domain_id, &fq, &ty),
@@ -589,14 +627,79 @@ impl Source for TfOut {
     }
 }
 
-/// `base_link → laser`, the same bytes every time.
-struct TfStaticOut {
-    payload: Vec<u8>,
+/// The last payload, put again at every take (latched state for late joiners: tf_static's
+/// `base_link → laser`, the newest costmap).
+struct Repeated {
+    payload: Option<Vec<u8>>,
 }
 
-impl Source for TfStaticOut {
+impl Source for Repeated {
     fn take(&mut self) -> Vec<Vec<u8>> {
-        vec![self.payload.clone()]
+        self.payload.iter().cloned().collect()
+    }
+}
+
+/// The planner's grid (Strata's `map` topic, laser marks included) as Nav2's global costmap.
+struct CostmapOut {
+    grids: strata_runtime::node::SliceSubscriber<strata_interfaces::msg::GridInfo>,
+    last: Repeated,
+    converter: Converter,
+}
+
+impl Source for CostmapOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let c = &self.converter;
+        let mut newest = None;
+        let _ = self.grids.for_each(|info, cells| {
+            let whole = u64::from(info.width_cells) * u64::from(info.height_cells);
+            if whole == cells.len() as u64
+                && info.resolution_m.is_finite()
+                && info.resolution_m > 0.0
+            {
+                newest = Some(ros2::encode(&convert::occupancy_grid(
+                    info, cells, &c.stamps, &c.frames,
+                )));
+            }
+        });
+        if newest.is_some() {
+            self.last.payload = newest;
+        }
+        self.last.take()
+    }
+}
+
+struct PathOut {
+    paths: Subscriber<strata_interfaces::msg::Path>,
+    last: Repeated,
+    converter: Converter,
+}
+
+impl Source for PathOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let c = &self.converter;
+        // A path has no checks of its own: its points are carried as they are.
+        if let Ok(Some(p)) = self.paths.take_latest() {
+            self.last.payload = Some(ros2::encode(&convert::plan(&p, &c.stamps, &c.frames)));
+        }
+        self.last.take()
+    }
+}
+
+struct LocalPlanOut {
+    trajectories: Subscriber<strata_interfaces::msg::LocalTrajectory>,
+    converter: Converter,
+}
+
+impl Source for LocalPlanOut {
+    fn take(&mut self) -> Vec<Vec<u8>> {
+        let c = &self.converter;
+        self.trajectories
+            .take_latest()
+            .ok()
+            .flatten()
+            .map(|t| ros2::encode(&convert::local_plan(&t, &c.stamps, &c.frames)))
+            .into_iter()
+            .collect()
     }
 }
 
@@ -614,7 +717,19 @@ mod tests {
         let c = parse("namespace = \"/robot1\"").unwrap();
         assert_eq!(c.domain_id, 0);
         let names: Vec<&str> = c.publish.iter().map(PublishEntry::strata).collect();
-        assert_eq!(names, ["scan", "odom", "pose", "tf", "tf_static"]);
+        assert_eq!(
+            names,
+            [
+                "scan",
+                "odom",
+                "pose",
+                "tf",
+                "tf_static",
+                "costmap",
+                "path",
+                "local_trajectory"
+            ]
+        );
         let c = parse(
             "namespace = \"robot1\"\npublish = [\"scan\", { strata = \"pose\", topic = \"localization/pose\", rate_hz = 2.0 }]",
         )

@@ -4,9 +4,9 @@
 use strata_interfaces::msg as strata;
 
 use super::msg::{
-    Covariance6, Header, LaserScan, Odometry, Point, Pose, PoseWithCovariance,
-    PoseWithCovarianceStamped, Quaternion, TfMessage, Time, Transform, TransformStamped, Twist,
-    TwistWithCovariance, Vector3,
+    Covariance6, Header, LaserScan, MapMetaData, OccupancyGrid, Odometry, Path, Point, Pose,
+    PoseStamped, PoseWithCovariance, PoseWithCovarianceStamped, Quaternion, TfMessage, Time,
+    Transform, TransformStamped, Twist, TwistWithCovariance, Vector3,
 };
 
 /// The variance given to what a planar robot does not estimate (z, roll, pitch): large, so
@@ -226,6 +226,77 @@ pub fn tf_static(mount: &strata::Pose2D, stamps: &Stamps, frames: &Frames) -> Tf
             mount,
         )],
     }
+}
+
+/// A Strata grid (the `map` slice topic: the planner's map, laser marks included) as an
+/// occupancy grid in `map`: free 0, occupied 100, unknown -1; cells row-major from (0, 0), as
+/// both lay them out.
+pub fn occupancy_grid(
+    info: &strata::GridInfo,
+    cells: &[u8],
+    stamps: &Stamps,
+    frames: &Frames,
+) -> OccupancyGrid {
+    let data = cells
+        .iter()
+        .map(|&c| match c {
+            strata::GridInfo::FREE => 0,
+            strata::GridInfo::UNKNOWN => -1,
+            c => i8::try_from(c.min(100)).unwrap_or(100),
+        })
+        .collect();
+    OccupancyGrid {
+        header: stamps.header(info.header.stamp_ns, &frames.map),
+        info: MapMetaData {
+            map_load_time: stamps.time(info.header.stamp_ns),
+            resolution: info.resolution_m as f32,
+            width: info.width_cells,
+            height: info.height_cells,
+            origin: pose(&info.origin),
+        },
+        data,
+    }
+}
+
+fn path_of(points: impl Iterator<Item = strata::Pose2D>, header: &Header) -> Path {
+    Path {
+        header: header.clone(),
+        poses: points
+            .map(|p| PoseStamped {
+                header: header.clone(),
+                pose: pose(&p),
+            })
+            .collect(),
+    }
+}
+
+/// The planner's path (`plan`), in `map`: each point heading for the next (the last one as
+/// the one before it).
+pub fn plan(p: &strata::Path, stamps: &Stamps, frames: &Frames) -> Path {
+    let points = p.points.as_slice().unwrap_or(&[]);
+    let heading = |i: usize| {
+        let (a, b) = match (points.get(i), points.get(i + 1)) {
+            (Some(a), Some(b)) => (a, b),
+            _ if i > 0 => (&points[i - 1], &points[i]),
+            _ => return 0.0,
+        };
+        (b.y_m - a.y_m).atan2(b.x_m - a.x_m)
+    };
+    let header = stamps.header(p.header.stamp_ns, &frames.map);
+    path_of(
+        points.iter().enumerate().map(|(i, q)| strata::Pose2D {
+            x_m: q.x_m,
+            y_m: q.y_m,
+            theta_rad: heading(i),
+        }),
+        &header,
+    )
+}
+
+/// The trajectory behaviors chose (`local_plan`), in `map`.
+pub fn local_plan(t: &strata::LocalTrajectory, stamps: &Stamps, frames: &Frames) -> Path {
+    let header = stamps.header(t.header.stamp_ns, &frames.map);
+    path_of(t.poses.as_slice().unwrap_or(&[]).iter().copied(), &header)
 }
 
 /// The heading of a planar orientation: refused when the quaternion is not finite or has no

@@ -65,13 +65,26 @@ pub const TF_MESSAGE: RosType = RosType {
     hash: "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
 };
 
+/// `nav_msgs/msg/OccupancyGrid`.
+pub const OCCUPANCY_GRID: RosType = RosType {
+    name: "nav_msgs/msg/OccupancyGrid",
+    hash: "RIHS01_8d348150c12913a31ee0ec170fbf25089e4745d17035792a1ba94d6f0bc0cfc7",
+};
+/// `nav_msgs/msg/Path`.
+pub const PATH: RosType = RosType {
+    name: "nav_msgs/msg/Path",
+    hash: "RIHS01_1957a5bb3cee5da65c4e52e52b65a93df227efce4c20f8458b36e73066ca334b",
+};
+
 /// Every type this module encodes or decodes.
-pub const TYPES: [RosType; 5] = [
+pub const TYPES: [RosType; 7] = [
     LASER_SCAN,
     ODOMETRY,
     POSE_WITH_COVARIANCE_STAMPED,
     POSE_STAMPED,
     TF_MESSAGE,
+    OCCUPANCY_GRID,
+    PATH,
 ];
 
 /// Why a ROS 2 payload or name was refused.

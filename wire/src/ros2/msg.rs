@@ -261,3 +261,38 @@ pub struct TfMessage {
     /// The transforms.
     pub transforms: Vec<TransformStamped>,
 }
+
+/// `nav_msgs/msg/MapMetaData`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct MapMetaData {
+    /// When the map was loaded.
+    pub map_load_time: Time,
+    /// Edge length of a cell, metres.
+    pub resolution: f32,
+    /// Columns.
+    pub width: u32,
+    /// Rows.
+    pub height: u32,
+    /// The pose of cell (0, 0)'s corner in the map frame.
+    pub origin: Pose,
+}
+
+/// `nav_msgs/msg/OccupancyGrid`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct OccupancyGrid {
+    /// Stamp and frame.
+    pub header: Header,
+    /// The grid's size and place.
+    pub info: MapMetaData,
+    /// Row-major from cell (0, 0), rows along +y: 0 free, 100 occupied, -1 unknown.
+    pub data: Vec<i8>,
+}
+
+/// `nav_msgs/msg/Path`.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Path {
+    /// Stamp and frame.
+    pub header: Header,
+    /// The poses, start first.
+    pub poses: Vec<PoseStamped>,
+}

@@ -331,3 +331,51 @@ fn rviz_goals_and_pose_estimates_become_checked_commands() {
     };
     assert_eq!(p.sigma_xy(), command::InitialPoseCommand::SIGMA_XY_M);
 }
+
+#[test]
+fn grids_and_paths_carry_their_cells_and_headings() {
+    let frames = Frames::with_prefix("r1/");
+    let info = strata::GridInfo {
+        width_cells: 3,
+        height_cells: 2,
+        resolution_m: 0.05,
+        origin: strata::Pose2D {
+            x_m: -1.0,
+            y_m: 2.0,
+            theta_rad: 0.0,
+        },
+        ..Default::default()
+    };
+    let cells = [0, 100, 255, 0, 0, 100];
+    let grid = convert::occupancy_grid(&info, &cells, &stamps(), &frames);
+    let back: OccupancyGrid = decode(&OCCUPANCY_GRID, &encode(&grid)).unwrap();
+    assert_eq!(back.data, [0, 100, -1, 0, 0, 100]);
+    assert_eq!((back.info.width, back.info.height), (3, 2));
+    assert_eq!(back.info.origin.position.x, -1.0);
+    assert_eq!(back.header.frame_id, "r1/map");
+
+    let path = strata::Path {
+        points: strata_interfaces::Bounded::from_slice(&[
+            strata::Point2D { x_m: 0.0, y_m: 0.0 },
+            strata::Point2D { x_m: 1.0, y_m: 1.0 },
+            strata::Point2D { x_m: 1.0, y_m: 2.0 },
+        ])
+        .unwrap(),
+        ..Default::default()
+    };
+    let ros = convert::plan(&path, &stamps(), &frames);
+    let back: super::msg::Path = decode(&PATH, &encode(&ros)).unwrap();
+    let yaws: Vec<f64> = back
+        .poses
+        .iter()
+        .map(|p| p.pose.orientation.yaw())
+        .collect();
+    let q = std::f64::consts::FRAC_PI_4;
+    assert!((yaws[0] - q).abs() < 1e-12, "towards the next point");
+    assert!((yaws[1] - 2.0 * q).abs() < 1e-12);
+    assert!(
+        (yaws[2] - 2.0 * q).abs() < 1e-12,
+        "the last as the one before it"
+    );
+    assert_eq!(back.poses[2].pose.position.y, 2.0);
+}

@@ -530,8 +530,8 @@ pub fn topic_echo_remote(
             catalogue::TOPIC_NAMES.join(", ")
         );
     }
-    let rows = catalogue::topics();
-    let known: Vec<&str> = rows.iter().map(|r| r.type_name).collect();
+    // The catalogue's types and the wire's own (the map with its cells, images, the robot).
+    let known = strata_wire::known_types();
     let session = remote.session()?;
     let key = strata_wire::key(&remote.robot_id, topic);
     let z = |e: zenoh::Error| anyhow::anyhow!("zenoh: {e}");
