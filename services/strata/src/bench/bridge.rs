@@ -8,6 +8,11 @@
 //! The iceoryx2 leg into the bridge is `strata bench ipc`'s. Reports, per fleet size: samples
 //! sent, delivered and dropped, pose and scan latency p50 / p99, bytes per second per robot, and
 //! this process's CPU (robots and viewer together).
+//!
+//! Before the fleets, the cost of the two encodings the bridge writes, in the same run: the
+//! Strata wire's JSON and ROS 2's CDR (`wire::ros2`, as with a `ros2` table), µs per message
+//! and bytes per message for a scan, an odometry sample, a pose and a `tf` message, and bytes
+//! per second per robot at each encoding's default rates.
 
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -65,6 +70,186 @@ pub struct FleetRun {
     pub bytes_per_s_per_robot: f64,
     /// This process's CPU over the sending time, percent of one core.
     pub cpu_percent: f64,
+}
+
+/// One message kind's encoding cost, JSON wire beside ROS 2 CDR.
+#[derive(Debug, Clone, Serialize)]
+pub struct EncodingCost {
+    /// What is encoded.
+    pub message: &'static str,
+    /// JSON: µs per message, median.
+    pub json_p50_us: f64,
+    /// JSON: µs per message, 99th percentile.
+    pub json_p99_us: f64,
+    /// JSON: bytes per message.
+    pub json_bytes: usize,
+    /// ROS 2 CDR (conversion included): µs per message, median.
+    pub cdr_p50_us: f64,
+    /// ROS 2 CDR: µs per message, 99th percentile.
+    pub cdr_p99_us: f64,
+    /// ROS 2 CDR: bytes per message (encapsulation header included).
+    pub cdr_bytes: usize,
+}
+
+/// The encodings' costs, and each wire's bytes per second per robot at its default rates
+/// (JSON: scan 5 Hz, odom and pose 10 Hz; ROS 2, as `deploy/robot-ros2.toml`: scan 10 Hz, odom
+/// and tf 20 Hz, pose 10 Hz).
+#[derive(Debug, Clone, Serialize)]
+pub struct Encodings {
+    /// Per message kind.
+    pub messages: Vec<EncodingCost>,
+    /// JSON wire, bytes per second per robot for scan, odom and pose.
+    pub json_bytes_per_s: f64,
+    /// ROS 2, bytes per second per robot for scan, odom, amcl_pose and tf.
+    pub ros2_bytes_per_s: f64,
+}
+
+/// Times `encode` over `n` runs: median and p99 µs, and the size of one message.
+fn time_encoding(n: usize, encode: &dyn Fn(u64) -> Vec<u8>) -> (f64, f64, usize) {
+    let mut us = Vec::with_capacity(n);
+    let mut bytes = 0;
+    for i in 0..n {
+        let watch = Stopwatch::start();
+        let out = encode(i as u64);
+        us.push(watch.elapsed().as_secs_f64() * 1e6);
+        bytes = std::hint::black_box(out).len();
+    }
+    us.sort_by(f64::total_cmp);
+    (percentile(&us, 50.0), percentile(&us, 99.0), bytes)
+}
+
+fn encodings(beams: usize) -> Encodings {
+    use strata_wire::ros2::{self, convert};
+    let stamps = convert::Stamps {
+        start_unix_ns: 1_798_000_000_000_000_000,
+    };
+    let frames = convert::Frames::with_prefix("");
+    let ranges: Vec<f32> = (0..beams.min(LaserScan::MAX_BEAMS))
+        .map(|i| 1.0 + (i % 97) as f32 * 0.0371)
+        .collect();
+    let scan = LaserScan {
+        header: header(1),
+        angle_min_rad: -std::f32::consts::PI,
+        angle_increment_rad: std::f32::consts::TAU / ranges.len().max(1) as f32,
+        range_min_m: 0.05,
+        range_max_m: 8.0,
+        ranges_m: Bounded::from_slice(&ranges).unwrap_or_default(),
+    };
+    let odom = Odometry {
+        header: header(1),
+        pose: Pose2D {
+            x_m: 3.217,
+            y_m: 1.904,
+            theta_rad: 0.6523,
+        },
+        ..Default::default()
+    };
+    let pose = PoseEstimate {
+        header: header(1),
+        pose: odom.pose,
+        covariance: PoseEstimate::diagonal(0.02, 0.01),
+    };
+    let correction = Pose2D {
+        x_m: 0.1,
+        y_m: -0.05,
+        theta_rad: 0.01,
+    };
+    type Encode<'a> = Box<dyn Fn(u64) -> Vec<u8> + 'a>;
+    // Each message restamped per run (not built with `..base`, which trips rustc 1.95 on a
+    // const-generic field inside a closure).
+    let scan_at = |t: u64| {
+        let mut s = scan;
+        s.header = header(t);
+        s
+    };
+    let odom_at = |t: u64| {
+        let mut o = odom;
+        o.header = header(t);
+        o
+    };
+    let pose_at = |t: u64| {
+        let mut p = pose;
+        p.header = header(t);
+        p
+    };
+    let kinds: Vec<(&'static str, Encode, Encode)> = vec![
+        (
+            "scan",
+            Box::new(|t| wire::encode(&scan_at(t))),
+            Box::new(|t| ros2::encode(&convert::laser_scan(&scan_at(t), &stamps, &frames))),
+        ),
+        (
+            "odom",
+            Box::new(|t| wire::encode(&odom_at(t))),
+            Box::new(|t| ros2::encode(&convert::odometry(&odom_at(t), &stamps, &frames))),
+        ),
+        (
+            "pose",
+            Box::new(|t| wire::encode(&pose_at(t))),
+            Box::new(|t| ros2::encode(&convert::pose_estimate(&pose_at(t), &stamps, &frames))),
+        ),
+        (
+            // The Strata wire has no tf: its JSON column is the odometry it comes from.
+            "tf",
+            Box::new(|t| wire::encode(&odom_at(t))),
+            Box::new(|t| {
+                ros2::encode(&convert::tf(
+                    &odom_at(t),
+                    Some(&correction),
+                    &stamps,
+                    &frames,
+                ))
+            }),
+        ),
+    ];
+    let messages: Vec<EncodingCost> = kinds
+        .iter()
+        .map(|(message, json, cdr)| {
+            let (json_p50_us, json_p99_us, json_bytes) = time_encoding(2000, json);
+            let (cdr_p50_us, cdr_p99_us, cdr_bytes) = time_encoding(2000, cdr);
+            EncodingCost {
+                message,
+                json_p50_us,
+                json_p99_us,
+                json_bytes,
+                cdr_p50_us,
+                cdr_p99_us,
+                cdr_bytes,
+            }
+        })
+        .collect();
+    let size = |i: usize, cdr: bool| {
+        let m = &messages[i];
+        (if cdr { m.cdr_bytes } else { m.json_bytes }) as f64
+    };
+    Encodings {
+        json_bytes_per_s: 5.0 * size(0, false) + 10.0 * size(1, false) + 10.0 * size(2, false),
+        ros2_bytes_per_s: 10.0 * size(0, true)
+            + 20.0 * size(1, true)
+            + 10.0 * size(2, true)
+            + 20.0 * size(3, true),
+        messages,
+    }
+}
+
+fn print_encodings(e: &Encodings) {
+    println!("message   JSON p50/p99 µs   bytes   ROS 2 CDR p50/p99 µs   bytes");
+    for m in &e.messages {
+        println!(
+            "{:<8}  {:>6.2} / {:<7.2}  {:>6}  {:>9.2} / {:<9.2}  {:>6}",
+            m.message,
+            m.json_p50_us,
+            m.json_p99_us,
+            m.json_bytes,
+            m.cdr_p50_us,
+            m.cdr_p99_us,
+            m.cdr_bytes
+        );
+    }
+    println!(
+        "bytes/s per robot at the default rates: JSON wire {:.0}, ROS 2 {:.0}\n",
+        e.json_bytes_per_s, e.ros2_bytes_per_s
+    );
 }
 
 /// The default topic set of one robot: key chunk, rate, priority, and a sample with `stamp`.
@@ -367,6 +552,12 @@ pub fn run(options: &Options) -> anyhow::Result<()> {
     }
     if options.robots.iter().any(|&n| n == 0 || n > 200) {
         bail!("--robots: each fleet size must be between 1 and 200");
+    }
+    let costs = encodings(options.beams);
+    if options.json {
+        println!("{}", serde_json::json!({ "encodings": costs }));
+    } else {
+        print_encodings(&costs);
     }
     if !options.json {
         println!(
