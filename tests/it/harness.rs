@@ -485,6 +485,29 @@ pub fn strata_json_lines(args: &[&str]) -> Vec<serde_json::Value> {
 
 /// The first message `strata topic echo <topic> --prefix <prefix>` prints within `timeout_s`, as
 /// JSON (panics with `context` when none comes).
+/// The first message of robot `robot_id`'s `topic` that `strata topic echo --remote` prints
+/// through the bridge on `endpoint` (within 10 s), as JSON.
+pub fn remote_one(robot_id: &str, topic: &str, endpoint: &str) -> Option<serde_json::Value> {
+    let out = strata(
+        &[
+            "topic",
+            "echo",
+            topic,
+            "--remote",
+            robot_id,
+            "--connect",
+            endpoint,
+            "-n",
+            "1",
+            "--timeout-s",
+            "10",
+        ],
+        None,
+    );
+    let text = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(text.lines().next()?).ok()
+}
+
 pub fn echo_one(topic: &str, prefix: &str, timeout_s: &str, context: &str) -> serde_json::Value {
     let out = strata(
         &[

@@ -284,27 +284,6 @@ fn a_remote_reader_gets_streams_and_latched_state_and_a_second_robot_id_is_refus
     d.assert_clean();
 }
 
-/// The first message of the arena robot's `topic` that `strata topic echo --remote` prints.
-fn remote_one(topic: &str, endpoint: &str) -> Option<serde_json::Value> {
-    let out = strata(
-        &[
-            "topic",
-            "echo",
-            topic,
-            "--remote",
-            "arena1",
-            "--connect",
-            endpoint,
-            "-n",
-            "1",
-            "--timeout-s",
-            "10",
-        ],
-        None,
-    );
-    serde_json::from_slice(&out.stdout).ok()
-}
-
 /// Sends `payload` as a `kind` command over `session` and returns the bridge's reply.
 fn command(session: &zenoh::Session, kind: &str, payload: &str) -> serde_json::Value {
     use zenoh::Wait;
@@ -476,7 +455,7 @@ fn remote_commands_are_validated_answered_and_carried_out() {
         r#"{"seq":20,"sender":"t","engage":true}"#,
     );
     assert_eq!(stop["outcome"], "accepted", "{stop}");
-    let state = remote_one("estop_state", &endpoint).expect("estop_state");
+    let state = remote_one("arena1", "estop_state", &endpoint).expect("estop_state");
     assert_eq!(state["latched"], true, "{state}");
     assert_eq!(state["source"], "bridge:t", "{state}");
     let release = command(
@@ -491,7 +470,7 @@ fn remote_commands_are_validated_answered_and_carried_out() {
     // A viewer joining now learns what became of the goals: the latched goal history.
     let goal_id = reply["goal_id"].as_u64().unwrap();
     let ended = strata_runtime::clock::wait_until(UP, || {
-        let history = remote_one("goal_history", &endpoint)?;
+        let history = remote_one("arena1", "goal_history", &endpoint)?;
         let record = history["records"]
             .as_array()?
             .iter()
@@ -669,7 +648,7 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
 
     // The robot carries out the four valid goals.
     let done = strata_runtime::clock::wait_until(Duration::from_secs(120), || {
-        let history = remote_one("goal_history", &endpoint)?;
+        let history = remote_one("arena1", "goal_history", &endpoint)?;
         let records = history["records"].as_array()?.clone();
         goal_ids
             .iter()
@@ -683,7 +662,7 @@ fn ten_thousand_bad_commands_are_refused_while_valid_goals_are_carried_out() {
     assert!(
         done.is_some(),
         "goals {goal_ids:?} succeeded; history {:?}; log:\n{}",
-        remote_one("goal_history", &endpoint),
+        remote_one("arena1", "goal_history", &endpoint),
         d.log()
     );
     drop(session);

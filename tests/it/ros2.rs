@@ -41,34 +41,6 @@ fn peer_report(python: &str, endpoint: &str, dir: &TempDir, goal: &str) -> serde
     serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("peer report: {e}: {text}"))
 }
 
-/// The newest `topic` sample over the Strata wire (the bridge on `endpoint`), as JSON.
-fn echo_one_remote(topic: &str, endpoint: &str) -> serde_json::Value {
-    let out = strata(
-        &[
-            "topic",
-            "echo",
-            topic,
-            "--remote",
-            "robot1",
-            "--connect",
-            endpoint,
-            "-n",
-            "1",
-            "--timeout-s",
-            "10",
-        ],
-        None,
-    );
-    let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().next().unwrap_or_else(|| {
-        panic!(
-            "no {topic} over the Strata wire: {}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    });
-    serde_json::from_str(line).expect("a JSON line")
-}
-
 /// A ROS 2 range as the peer reported it ("inf" for no return), as an `f32`.
 fn ros_range(v: &serde_json::Value) -> Option<f32> {
     match v {
@@ -287,7 +259,7 @@ fn a_ros2_peer_decodes_every_topic_with_rosbags_and_sees_the_robots_graph() {
     // Strata's 255, 0, 100): the very cells of one of the maps the bridge put on the Strata
     // wire meanwhile, which the peer also read.
     let grid = &topics["/robot1/global_costmap/costmap"]["last"];
-    let own = echo_one_remote("map", &endpoint);
+    let own = remote_one("robot1", "map", &endpoint).expect("the map over the Strata wire");
     assert_eq!(grid["frame_id"], "map");
     assert_eq!(grid["width"], own["info"]["width_cells"]);
     assert_eq!(grid["height"], own["info"]["height_cells"]);

@@ -7,7 +7,7 @@
 use serde::Deserialize;
 use strata_interfaces::catalogue;
 use strata_interfaces::check::Check;
-use strata_interfaces::msg::{LaserScan, LocalizationStatus, Odometry, Pose2D, PoseEstimate};
+use strata_interfaces::msg::{LocalizationStatus, Odometry, Pose2D};
 use strata_runtime::{Node, ProcessContext, Subscriber};
 use strata_wire::command::{Command, Permission};
 use strata_wire::ros2::{self, convert, EntityKind, NodeId, Qos, RosType};
@@ -470,16 +470,19 @@ pub(crate) fn open(
             frames: frames.clone(),
         };
         let source: Box<dyn Source> = match out {
-            Output::Scan => Box::new(ScanOut {
-                scans: node.subscriber(catalogue::SCAN)?,
+            Output::Scan => Box::new(Converted {
+                subscriber: node.subscriber(catalogue::SCAN)?,
+                convert: |s, st, f| ros2::encode(&convert::laser_scan(s, st, f)),
                 converter,
             }),
-            Output::Odom => Box::new(OdomOut {
-                odoms: node.subscriber(catalogue::ODOM)?,
+            Output::Odom => Box::new(Converted {
+                subscriber: node.subscriber(catalogue::ODOM)?,
+                convert: |o, st, f| ros2::encode(&convert::odometry(o, st, f)),
                 converter,
             }),
-            Output::Pose => Box::new(PoseOut {
-                poses: node.subscriber(catalogue::POSE)?,
+            Output::Pose => Box::new(Converted {
+                subscriber: node.subscriber(catalogue::POSE)?,
+                convert: |p, st, f| ros2::encode(&convert::pose_estimate(p, st, f)),
                 converter,
             }),
             Output::Tf => Box::new(TfOut {
@@ -551,46 +554,18 @@ fn newest<T: strata_interfaces::Message + Check>(sub: &Subscriber<T>) -> Option<
     newest
 }
 
-struct ScanOut {
-    scans: Subscriber<LaserScan>,
+/// A stream as ROS 2's: its newest checked sample, converted.
+struct Converted<T: strata_interfaces::Message> {
+    subscriber: Subscriber<T>,
+    convert: fn(&T, &convert::Stamps, &convert::Frames) -> Vec<u8>,
     converter: Converter,
 }
 
-impl Source for ScanOut {
+impl<T: strata_interfaces::Message + Check> Source for Converted<T> {
     fn take(&mut self) -> Vec<Vec<u8>> {
         let c = &self.converter;
-        newest(&self.scans)
-            .map(|s| ros2::encode(&convert::laser_scan(&s, &c.stamps, &c.frames)))
-            .into_iter()
-            .collect()
-    }
-}
-
-struct OdomOut {
-    odoms: Subscriber<Odometry>,
-    converter: Converter,
-}
-
-impl Source for OdomOut {
-    fn take(&mut self) -> Vec<Vec<u8>> {
-        let c = &self.converter;
-        newest(&self.odoms)
-            .map(|o| ros2::encode(&convert::odometry(&o, &c.stamps, &c.frames)))
-            .into_iter()
-            .collect()
-    }
-}
-
-struct PoseOut {
-    poses: Subscriber<PoseEstimate>,
-    converter: Converter,
-}
-
-impl Source for PoseOut {
-    fn take(&mut self) -> Vec<Vec<u8>> {
-        let c = &self.converter;
-        newest(&self.poses)
-            .map(|p| ros2::encode(&convert::pose_estimate(&p, &c.stamps, &c.frames)))
+        newest(&self.subscriber)
+            .map(|m| (self.convert)(&m, &c.stamps, &c.frames))
             .into_iter()
             .collect()
     }
