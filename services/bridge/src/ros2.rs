@@ -138,6 +138,31 @@ impl PublishEntry {
             PublishEntry::Name(n) | PublishEntry::Full { strata: n, .. } => n,
         }
     }
+
+    /// The output, its fully qualified topic in namespace `ns` (the entry's, else Nav2's
+    /// default) and its rate: what `validate` checks and `open` declares.
+    fn resolve(&self, ns: &str) -> Result<(Output, String, Option<f64>), String> {
+        let out = Output::of(self.strata()).ok_or_else(|| {
+            format!(
+                "ros2.publish: `{}` is not an output; the bridge has {}",
+                self.strata(),
+                Output::ALL.map(Output::name).join(", ")
+            )
+        })?;
+        let (topic, rate) = match self {
+            PublishEntry::Name(_) => (None, None),
+            PublishEntry::Full { topic, rate_hz, .. } => (topic.as_deref(), *rate_hz),
+        };
+        if rate.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
+            return Err(format!(
+                "ros2.publish: `{}` rate_hz must be positive",
+                out.name()
+            ));
+        }
+        let fq = ros2::fully_qualified(ns, topic.unwrap_or(out.default_topic()))
+            .map_err(|e| format!("ros2.publish `{}`: {e}", out.name()))?;
+        Ok((out, fq, rate))
+    }
 }
 
 /// `[process.config.ros2]`: off unless present.
@@ -192,26 +217,7 @@ impl Ros2Config {
         }
         let mut topics = Vec::new();
         for entry in &self.publish {
-            let Some(out) = Output::of(entry.strata()) else {
-                return Err(format!(
-                    "ros2.publish: `{}` is not an output; the bridge has {}",
-                    entry.strata(),
-                    Output::ALL.map(Output::name).join(", ")
-                ));
-            };
-            let (topic, rate) = match entry {
-                PublishEntry::Name(_) => (None, None),
-                PublishEntry::Full { topic, rate_hz, .. } => (topic.clone(), *rate_hz),
-            };
-            if rate.is_some_and(|hz| !(hz.is_finite() && hz > 0.0)) {
-                return Err(format!(
-                    "ros2.publish: `{}` rate_hz must be positive",
-                    out.name()
-                ));
-            }
-            let topic = topic.unwrap_or_else(|| out.default_topic().into());
-            let fq = ros2::fully_qualified(&ns, &topic)
-                .map_err(|e| format!("ros2.publish `{}`: {e}", out.name()))?;
+            let (_, fq, _) = entry.resolve(&ns)?;
             if topics.contains(&fq) {
                 return Err(format!("ros2.publish: two outputs on `{fq}`"));
             }
@@ -285,9 +291,8 @@ type RingSubscriber =
 /// peer with the wrong type is seen and refused), into a bounded ring (a flood costs old
 /// samples, never a wait in Zenoh's threads).
 pub(crate) struct Ros2Inbound {
-    subscribers: Vec<(Inbound, RingSubscriber)>,
-    domain_id: u32,
-    namespace: String,
+    /// Each topic, the key rmw_zenoh puts its type on, and its subscription.
+    subscribers: Vec<(Inbound, String, RingSubscriber)>,
     frames: convert::Frames,
     next_seq: u64,
 }
@@ -318,12 +323,11 @@ impl Ros2Inbound {
                 .with(zenoh::handlers::RingChannel::new(64))
                 .wait()
                 .map_err(|e| anyhow::anyhow!("zenoh: {e}"))?;
-            subscribers.push((i, sub));
+            let wanted = ros2::topic_key(config.domain_id, &fq, &i.ros_type());
+            subscribers.push((i, wanted, sub));
         }
         Ok(Some(Self {
             subscribers,
-            domain_id: config.domain_id,
-            namespace: ns,
             frames: convert::Frames::with_prefix(&config.frame_prefix),
             next_seq: 0,
         }))
@@ -334,51 +338,55 @@ impl Ros2Inbound {
     /// frame, a rotation.
     pub(crate) fn take(&mut self, max: usize) -> Vec<Taken> {
         let mut samples = Vec::new();
-        for (i, sub) in &self.subscribers {
+        for (i, wanted, sub) in &self.subscribers {
             for _ in 0..max {
                 let Ok(Some(sample)) = sub.try_recv() else {
                     break;
                 };
-                samples.push((*i, sample));
+                samples.push((*i, wanted, sample));
             }
         }
-        samples
-            .into_iter()
-            .map(|(i, sample)| {
-                self.next_seq += 1;
-                let key = sample.key_expr().as_str().to_string();
-                let payload = sample.payload().to_bytes();
-                Taken {
-                    inbound: i,
-                    command: self.convert(i, &key, &payload),
-                    key,
-                }
-            })
-            .collect()
+        let mut taken = Vec::with_capacity(samples.len());
+        for (i, wanted, sample) in samples {
+            self.next_seq += 1;
+            let key = sample.key_expr().as_str().to_string();
+            let payload = sample.payload().to_bytes();
+            taken.push(Taken {
+                inbound: i,
+                command: convert_in(i, &key, wanted, &payload, &self.frames, self.next_seq),
+                key,
+            });
+        }
+        taken
     }
+}
 
-    fn convert(&self, i: Inbound, key: &str, payload: &[u8]) -> Result<Command, String> {
-        let ty = i.ros_type();
-        let fq = ros2::fully_qualified(&self.namespace, i.name()).map_err(|e| e.to_string())?;
-        let wanted = ros2::topic_key(self.domain_id, &fq, &ty);
-        if key != wanted {
-            return Err(format!(
-                "`{key}`: not {} with type hash {} (rmw_zenoh's key is `{wanted}`)",
-                ty.name, ty.hash
-            ));
+/// One inbound sample as the command it stands for, numbered `seq`.
+fn convert_in(
+    i: Inbound,
+    key: &str,
+    wanted: &str,
+    payload: &[u8],
+    frames: &convert::Frames,
+    seq: u64,
+) -> Result<Command, String> {
+    let ty = i.ros_type();
+    if key != wanted {
+        return Err(format!(
+            "`{key}`: not {} with type hash {} (rmw_zenoh's key is `{wanted}`)",
+            ty.name, ty.hash
+        ));
+    }
+    match i {
+        Inbound::GoalPose => {
+            let msg: ros2::msg::PoseStamped =
+                ros2::decode(&ty, payload).map_err(|e| e.to_string())?;
+            convert::goal_command(&msg, frames, seq)
         }
-        let seq = self.next_seq;
-        match i {
-            Inbound::GoalPose => {
-                let msg: ros2::msg::PoseStamped =
-                    ros2::decode(&ty, payload).map_err(|e| e.to_string())?;
-                convert::goal_command(&msg, &self.frames, seq)
-            }
-            Inbound::InitialPose => {
-                let msg: ros2::msg::PoseWithCovarianceStamped =
-                    ros2::decode(&ty, payload).map_err(|e| e.to_string())?;
-                convert::initial_pose_command(&msg, &self.frames, seq)
-            }
+        Inbound::InitialPose => {
+            let msg: ros2::msg::PoseWithCovarianceStamped =
+                ros2::decode(&ty, payload).map_err(|e| e.to_string())?;
+            convert::initial_pose_command(&msg, frames, seq)
         }
     }
 }
@@ -452,16 +460,7 @@ pub(crate) fn open(
         ));
     }
     for (i, entry) in config.publish.iter().enumerate() {
-        let out = Output::of(entry.strata())
-            .ok_or_else(|| anyhow::anyhow!("ros2.publish: `{}`", entry.strata()))?;
-        let (topic, rate_hz) = match entry {
-            PublishEntry::Name(_) => (out.default_topic().to_string(), None),
-            PublishEntry::Full { topic, rate_hz, .. } => (
-                topic.clone().unwrap_or_else(|| out.default_topic().into()),
-                *rate_hz,
-            ),
-        };
-        let fq = ros2::fully_qualified(&ns, &topic).map_err(anyhow::Error::msg)?;
+        let (out, fq, rate_hz) = entry.resolve(&ns).map_err(anyhow::Error::msg)?;
         let ty = out.ros_type();
         let entity_id = u32::try_from(i + 1).unwrap_or(u32::MAX);
         tokens.push(ros_node.entity_token(entity_id, EntityKind::Publisher, &fq, &ty, out.qos()));
